@@ -1,0 +1,302 @@
+"""The two containers that flow between the parts: ``Dataset`` (what was recorded)
+and ``Estimate`` (what an estimator believes). Both validate on construction and
+save to / load from ``.npz`` losslessly.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .geometry import wrap_angle
+from .validation import choice, finite_array, index_array, positive_int
+
+KINDS = ("filter", "smoother")
+
+
+def _optional(name, value, shape):
+    return None if value is None else finite_array(name, value, shape)
+
+
+def _wrapped_poses(name, value, length):
+    poses = _optional(name, value, (length, 3))
+    if poses is not None:
+        poses[:, 2] = wrap_angle(poses[:, 2])
+    return poses
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A recorded run: controls, observations and (when simulated) the truth.
+
+    Steps are numbered 0..T-1: ``controls[t]`` moves the car from pose ``t-1``
+    (``start_pose`` for t = 0) to pose ``t``, where it takes the observations
+    whose ``obs_step`` is ``t``. Observations are flat arrays in time order.
+
+    Fields
+    ------
+    start_pose : (3,) the known pose before step 0.
+    controls : (T, 2) the control applied at each step.
+    obs_step : (K,) int, 0..T-1, non-decreasing.
+    obs_landmark : (K,) int, 0..M-1: which landmark (known data association).
+    obs_z : (K, 2) range (metres, > 0) and bearing (radians, in [-pi, pi]).
+    true_poses : (T, 3) or None; true_landmarks : (M, 2) or None;
+    dead_reckoning : (T, 3) or None, the noise-free integration of the controls.
+    n_landmarks : M; taken from ``true_landmarks`` when given, else required
+        (or inferred from the largest observed index).
+    name : a label for tables and plots.
+
+    Headings in ``start_pose``, ``true_poses`` and ``dead_reckoning`` are stored
+    wrapped to [-pi, pi).
+    """
+
+    start_pose: np.ndarray
+    controls: np.ndarray
+    obs_step: np.ndarray
+    obs_landmark: np.ndarray
+    obs_z: np.ndarray
+    true_poses: np.ndarray | None = None
+    true_landmarks: np.ndarray | None = None
+    dead_reckoning: np.ndarray | None = None
+    n_landmarks: int | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        setf = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731
+        start = finite_array("start_pose", self.start_pose, (3,))
+        start[2] = wrap_angle(start[2])
+        setf("start_pose", start)
+        controls = finite_array("controls", self.controls, (None, 2))
+        if len(controls) == 0:
+            raise ValueError("controls: a dataset needs at least one step, got 0 controls")
+        setf("controls", controls)
+        n_steps = len(controls)
+        setf("true_poses", _wrapped_poses("true_poses", self.true_poses, n_steps))
+        setf("dead_reckoning", _wrapped_poses("dead_reckoning", self.dead_reckoning, n_steps))
+        setf("true_landmarks", _optional("true_landmarks", self.true_landmarks, (None, 2)))
+
+        obs_z = finite_array("obs_z", self.obs_z, (None, 2)) if np.size(self.obs_z) else np.zeros((0, 2))
+        n_obs = len(obs_z)
+        if self.true_landmarks is not None:
+            if self.n_landmarks is not None and self.n_landmarks != len(self.true_landmarks):
+                raise ValueError(
+                    f"n_landmarks: {self.n_landmarks} disagrees with true_landmarks, "
+                    f"which holds {len(self.true_landmarks)}"
+                )
+            n_landmarks = len(self.true_landmarks)
+        elif self.n_landmarks is not None:
+            n_landmarks = positive_int("n_landmarks", self.n_landmarks)
+        else:
+            n_landmarks = int(np.max(self.obs_landmark)) + 1 if n_obs else 0
+        if n_landmarks == 0:
+            raise ValueError("n_landmarks: a dataset needs at least one landmark (pass n_landmarks=)")
+        setf("n_landmarks", int(n_landmarks))
+
+        obs_step = index_array("obs_step", self.obs_step, n_steps, n_obs)
+        obs_landmark = index_array("obs_landmark", self.obs_landmark, n_landmarks, n_obs)
+        if n_obs and np.any(np.diff(obs_step) < 0):
+            i = int(np.argmax(np.diff(obs_step) < 0)) + 1
+            raise ValueError(
+                f"obs_step: observations must be in time order; step {obs_step[i]} follows step "
+                f"{obs_step[i - 1]} at index {i} (sort them with np.argsort(obs_step, kind='stable'))"
+            )
+        pair = obs_step * n_landmarks + obs_landmark
+        if n_obs and len(np.unique(pair)) != n_obs:
+            _, first = np.unique(pair, return_index=True)
+            i = int(np.setdiff1d(np.arange(n_obs), first)[0])
+            raise ValueError(
+                f"obs_landmark: landmark {obs_landmark[i]} is observed twice at step {obs_step[i]} "
+                f"(index {i}); keep one measurement per landmark per step"
+            )
+        if n_obs and np.any(obs_z[:, 0] <= 0):
+            i = int(np.argmax(obs_z[:, 0] <= 0))
+            raise ValueError(f"obs_z: ranges must be > 0, got {obs_z[i, 0]} at index {i}")
+        if n_obs and np.any(np.abs(obs_z[:, 1]) > np.pi):
+            i = int(np.argmax(np.abs(obs_z[:, 1]) > np.pi))
+            raise ValueError(
+                f"obs_z: bearings must be wrapped to [-pi, pi], got {obs_z[i, 1]} at index {i} "
+                "(use slamedu.wrap_angle)"
+            )
+        setf("obs_step", obs_step)
+        setf("obs_landmark", obs_landmark)
+        setf("obs_z", obs_z)
+        setf("name", str(self.name))
+
+    # --- sizes and per-step access -------------------------------------------------
+    @property
+    def n_steps(self) -> int:
+        """T, the number of steps (controls)."""
+        return len(self.controls)
+
+    @property
+    def n_obs(self) -> int:
+        """K, the number of range-bearing observations."""
+        return len(self.obs_z)
+
+    @property
+    def has_truth(self) -> bool:
+        return self.true_poses is not None and self.true_landmarks is not None
+
+    @cached_property
+    def obs_offsets(self) -> np.ndarray:
+        """(T+1,) offsets: the observations of step t are ``slice(offsets[t], offsets[t+1])``."""
+        return np.searchsorted(self.obs_step, np.arange(self.n_steps + 1), side="left")
+
+    def observations_at(self, step: int):
+        """``(landmark_indices, z)`` observed at ``step`` (possibly empty)."""
+        lo, hi = self.obs_offsets[step], self.obs_offsets[step + 1]
+        return self.obs_landmark[lo:hi], self.obs_z[lo:hi]
+
+    @cached_property
+    def landmark_observed(self) -> np.ndarray:
+        """(M,) bool: was landmark j observed at least once?"""
+        seen = np.zeros(self.n_landmarks, dtype=bool)
+        seen[self.obs_landmark] = True
+        return seen
+
+    def truncate(self, n_steps: int) -> "Dataset":
+        """The first ``n_steps`` steps of this run, with their observations."""
+        n_steps = positive_int("n_steps", n_steps)
+        if n_steps > self.n_steps:
+            raise ValueError(f"n_steps: this dataset has {self.n_steps} steps, asked for {n_steps}")
+        keep = slice(0, self.obs_offsets[n_steps])
+        cut = lambda a: None if a is None else a[:n_steps]  # noqa: E731
+        return Dataset(
+            start_pose=self.start_pose, controls=self.controls[:n_steps],
+            obs_step=self.obs_step[keep], obs_landmark=self.obs_landmark[keep], obs_z=self.obs_z[keep],
+            true_poses=cut(self.true_poses), true_landmarks=self.true_landmarks,
+            dead_reckoning=cut(self.dead_reckoning), n_landmarks=self.n_landmarks, name=self.name,
+        )
+
+    # --- save / load ---------------------------------------------------------------
+    _ARRAYS = ("start_pose", "controls", "obs_step", "obs_landmark", "obs_z",
+               "true_poses", "true_landmarks", "dead_reckoning")
+
+    def save(self, path) -> Path:
+        """Write every field to ``path`` (.npz); ``Dataset.load`` gives back an equal dataset."""
+        arrays = {key: getattr(self, key) for key in self._ARRAYS if getattr(self, key) is not None}
+        path = Path(path)
+        np.savez(path, n_landmarks=self.n_landmarks, name=self.name, **arrays)
+        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+    @classmethod
+    def load(cls, path) -> "Dataset":
+        with np.load(path, allow_pickle=False) as archive:
+            fields = {key: archive[key] for key in cls._ARRAYS if key in archive}
+            return cls(n_landmarks=int(archive["n_landmarks"]), name=str(archive["name"]), **fields)
+
+    def __repr__(self) -> str:
+        truth = "with truth" if self.has_truth else "no truth"
+        return (f"Dataset({self.name or 'unnamed'}: T={self.n_steps} steps, M={self.n_landmarks} "
+                f"landmarks, K={self.n_obs} observations, {truth})")
+
+
+def _check_covs(name, covs, method):
+    covs = finite_array(name, covs, (None, covs.shape[1], covs.shape[1]) if np.ndim(covs) == 3 else None)
+    if covs.ndim != 3:
+        raise ValueError(f"{name}: expected a stack of square matrices, got shape {covs.shape}")
+    asym = np.abs(covs - np.swapaxes(covs, 1, 2)).max(initial=0.0)
+    scale = np.abs(covs).max(initial=1.0)
+    if asym > 1e-8 * max(scale, 1.0):
+        raise ValueError(f"{name}: covariances from {method} are not symmetric (max asymmetry {asym:.3g})")
+    if len(covs):
+        smallest = np.linalg.eigvalsh(0.5 * (covs + np.swapaxes(covs, 1, 2))).min()
+        if smallest < -1e-9 * max(scale, 1.0):
+            raise ValueError(
+                f"{name}: covariances from {method} are not positive semi-definite "
+                f"(smallest eigenvalue {smallest:.3g})"
+            )
+    return covs
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """What an estimator returns.
+
+    ``poses`` (T, 3) and ``pose_covs`` (T, 3, 3); ``landmarks`` (M, 2) and
+    ``landmark_covs`` (M, 2, 2). For a *filter* (``kind="filter"``) ``poses[t]``
+    uses the observations up to step t and the map is the one at the last step;
+    for a *smoother* every entry uses all the data. ``info`` holds what is
+    specific to the method (ELBO history, ESS, NIS, ...). Landmarks never
+    observed keep their prior mean and covariance.
+    """
+
+    poses: np.ndarray
+    pose_covs: np.ndarray
+    landmarks: np.ndarray
+    landmark_covs: np.ndarray
+    method: str
+    kind: str
+    runtime_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        setf = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731
+        where = f"method {self.method!r}"
+        poses = finite_array("poses", self.poses, (None, 3))
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        setf("poses", poses)
+        setf("pose_covs", _check_covs("pose_covs", finite_array("pose_covs", self.pose_covs, (len(poses), 3, 3)), where))
+        landmarks = finite_array("landmarks", self.landmarks, (None, 2))
+        setf("landmarks", landmarks)
+        setf("landmark_covs", _check_covs(
+            "landmark_covs", finite_array("landmark_covs", self.landmark_covs, (len(landmarks), 2, 2)), where))
+        choice("kind", self.kind, KINDS)
+        setf("method", str(self.method))
+        setf("runtime_s", float(self.runtime_s))
+        if not isinstance(self.info, dict):
+            raise TypeError(f"info: expected a dict, got {type(self.info).__name__}")
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.poses)
+
+    @property
+    def n_landmarks(self) -> int:
+        return len(self.landmarks)
+
+    def save(self, path) -> Path:
+        """Write to ``.npz``. ``info`` may hold arrays, numbers, strings and dicts of arrays."""
+        arrays, layout = {}, {}
+        for key, value in self.info.items():
+            if isinstance(value, dict):
+                layout[key] = [str(k) for k in value]
+                for sub, item in value.items():
+                    arrays[f"info__{key}__{sub}"] = np.asarray(item)
+            else:
+                array = np.asarray(value)
+                if array.dtype == object:
+                    raise TypeError(f"info[{key!r}]: cannot save a {type(value).__name__}; use arrays or dicts of arrays")
+                arrays[f"info__{key}"] = array
+                layout[key] = None
+        path = Path(path)
+        np.savez(path, poses=self.poses, pose_covs=self.pose_covs, landmarks=self.landmarks,
+                 landmark_covs=self.landmark_covs, method=self.method, kind=self.kind,
+                 runtime_s=self.runtime_s, info_layout=json.dumps(layout), **arrays)
+        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+    @classmethod
+    def load(cls, path) -> "Estimate":
+        with np.load(path, allow_pickle=False) as archive:
+            info = {}
+            for key, subs in json.loads(str(archive["info_layout"])).items():
+                if subs is None:
+                    value = archive[f"info__{key}"]
+                    info[key] = value.item() if value.ndim == 0 else value
+                else:
+                    info[key] = {_key(sub): archive[f"info__{key}__{sub}"] for sub in subs}
+            return cls(poses=archive["poses"], pose_covs=archive["pose_covs"], landmarks=archive["landmarks"],
+                       landmark_covs=archive["landmark_covs"], method=str(archive["method"]),
+                       kind=str(archive["kind"]), runtime_s=float(archive["runtime_s"]), info=info)
+
+    def __repr__(self) -> str:
+        return (f"Estimate({self.method}, {self.kind}: T={self.n_steps}, M={self.n_landmarks}, "
+                f"{self.runtime_s * 1e3:.1f} ms)")
+
+
+def _key(text: str):
+    """Dict keys come back as ints when they were ints (e.g. snapshot steps)."""
+    return int(text) if text.lstrip("-").isdigit() else text
