@@ -1,0 +1,53 @@
+# slamedu: `make demo` runs the main job, `make test` runs every test.
+# Both create .venv and install everything on first use (torch==2.13.0 first:
+# a bare `torch` could pull a multi-GB CUDA build).
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+OUT ?= out
+export MPLBACKEND ?= Agg
+export NO_MKDOCS_2_WARNING := 1
+
+.PHONY: demo test test-fast docs lessons bench browser clean help
+
+help:
+	@echo "make demo   - run the main job on the seed world (writes $(OUT)/)"
+	@echo "make test   - run the whole test suite (lessons, site and browser check included)"
+	@echo "make docs   - build the site offline into site/ (mkdocs build --strict)"
+	@echo "make lessons - regenerate lessons/*.ipynb from the .py files (keeps your outputs)"
+	@echo "make bench  - the scaling benchmark (slamedu bench)"
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev,docs]'
+	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (slamedu)" > /dev/null
+	touch $@
+
+# The browser check of the site needs Debian's chromium.
+browser:
+	@command -v chromium > /dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium > /dev/null)
+
+demo: $(STAMP)
+	$(VENV)/bin/slamedu demo --out $(OUT)
+
+test: $(STAMP) browser
+	$(PY) -m pytest -q
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict
+
+lessons: $(STAMP)
+	$(VENV)/bin/jupytext --sync lessons/*.py
+
+bench: $(STAMP)
+	$(VENV)/bin/slamedu bench --out $(OUT)/bench
+
+clean:
+	rm -rf site $(OUT) .pytest_cache .cache
