@@ -32,7 +32,7 @@ browser:
 	@command -v chromium > /dev/null || (apt-get update -qq && apt-get install -y -qq --no-install-recommends chromium > /dev/null)
 
 demo: $(STAMP)
-	$(VENV)/bin/slamedu demo --out $(OUT)
+	$(VENV)/bin/slamedu simulate --scenario seed --out $(OUT)/seed_world.npz --plot $(OUT)/seed_world.png
 
 test: $(STAMP) browser
 	$(PY) -m pytest -q

@@ -1,0 +1,48 @@
+"""Shared test set-up: a headless matplotlib, tools' home folders in a temp dir, small worlds."""
+import os
+import tempfile
+
+import numpy as np
+import pytest
+
+_HOME = tempfile.mkdtemp(prefix="slamedu-test-home-")
+for var, sub in (("IPYTHONDIR", "ipython"), ("MPLCONFIGDIR", "matplotlib"), ("JUPYTER_CONFIG_DIR", "jupyter"),
+                 ("JUPYTER_RUNTIME_DIR", "jupyter-runtime")):
+    os.environ.setdefault(var, os.path.join(_HOME, sub))
+os.environ["MPLBACKEND"] = "Agg"
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+
+import slamedu as se  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+@pytest.fixture(scope="session")
+def seed_world():
+    return se.scenarios.seed()
+
+
+@pytest.fixture(scope="session")
+def seed_data(seed_world):
+    return se.simulate(seed_world, seed=0)
+
+
+@pytest.fixture(scope="session")
+def small_circuit():
+    """A 200-step circuit with 30 landmarks: quick for every estimator."""
+    world = se.scenarios.circuit(200, 30, seed=1)
+    return world, se.simulate(world, seed=1)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
