@@ -51,6 +51,8 @@ def call_student(exercise: str, function, *args):
     """
     try:
         return function(*args), None
+    except NotImplementedError:
+        return None, failed(exercise, "not implemented yet: replace the `raise NotImplementedError` with your code")
     except Exception as error:  # noqa: BLE001 - any error is the student's to see
         return None, failed(exercise, f"your function raised {type(error).__name__}: {error}")
 
