@@ -216,6 +216,8 @@ class RangeBearingSensor:
     max_range: float = 50.0
     min_bearing: float = -0.3 * np.pi
     max_bearing: float = 0.3 * np.pi
+    #: Which measurement components are angles (their residuals are wrapped).
+    angle_mask = (False, True)
 
     def __post_init__(self):
         lo = positive_scalar("min_range", self.min_range, allow_zero=True)

@@ -1,0 +1,195 @@
+r"""The SLAM posterior as a factor graph: the one objective both smoothers work on.
+
+The unknowns are all poses and all landmarks, stacked into one vector
+:math:`x = (s_0, \dots, s_{T-1}, m_0, \dots, m_{M-1})` of length :math:`3T + 2M`.
+The posterior is a product of Gaussian factors,
+
+.. math::
+
+    p(S, M \mid Z, U) \propto
+    \prod_t N\big(s_t;\, f(s_{t-1}, u_t),\, Q\big)\;
+    \prod_k N\big(z_k;\, h(s_{t_k}, m_{j_k}),\, R\big)\;
+    \prod_j N\big(m_j;\, \mu_0,\, \sigma_0^2 I\big),
+
+with :math:`s_{-1}` the known start pose. Each factor contributes a *whitened*
+residual :math:`r = L^{-1} e` (:math:`L L^\top` its covariance), so
+
+.. math::
+
+    -\log p(x \mid Z, U) = \tfrac12 \lVert r(x) \rVert^2 + \text{const}.
+
+Angle residuals (the heading of each motion factor, the bearing of each
+observation) are wrapped to :math:`[-\pi, \pi)`: a heading of
+:math:`\pi - 0.01` against a prediction of :math:`-\pi + 0.01` is 0.02 rad off,
+not 6.26. The residuals are evaluated in numpy with a sparse Jacobian (for
+Gauss-Newton) and in torch over a batch of samples (for the ELBO), from the
+same model functions.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import sparse
+
+from .data import Dataset
+from .geometry import array_namespace, is_torch, wrap_angle
+from .models import SlamModel
+
+
+def _like(value, like):
+    """A constant as an array of the same library (and torch dtype and device) as ``like``."""
+    if is_torch(like):
+        import torch
+
+        return torch.as_tensor(value, dtype=like.dtype, device=like.device)
+    return np.asarray(value, dtype=float)
+
+
+class FactorGraph:
+    """Motion, range-bearing and landmark-prior factors of ``data`` under ``model``.
+
+    ``wrap_residuals=False`` reproduces the seed notebook, which leaves the
+    heading residual of the motion factors unwrapped (only for teaching).
+    """
+
+    def __init__(self, model: SlamModel, data: Dataset, wrap_residuals: bool = True):
+        model.check_dataset(data)
+        self.model, self.data = model, data
+        self.wrap_residuals = bool(wrap_residuals)
+        self.n_steps, self.n_landmarks, self.n_obs = data.n_steps, data.n_landmarks, data.n_obs
+        self.n_vars = 3 * self.n_steps + 2 * self.n_landmarks
+        self.n_residuals = 3 * self.n_steps + 2 * self.n_obs + 2 * self.n_landmarks
+        # Whitening: r = L^{-1} e, with L the lower Cholesky factor of each covariance.
+        self.motion_whitener = np.linalg.inv(np.linalg.cholesky(model.motion_noise))
+        self.obs_whitener = np.linalg.inv(np.linalg.cholesky(model.obs_noise))
+        self.prior_scale = 1.0 / model.landmark_prior_std
+        self.obs_angle = np.asarray(model.sensor.angle_mask, dtype=bool)
+        #: log of the Gaussian normalising constants: log p = log_normaliser - ||r||^2 / 2
+        self.log_normaliser = (
+            -0.5 * self.n_residuals * math.log(2 * math.pi)
+            + self.n_steps * np.log(np.abs(np.linalg.det(self.motion_whitener)))
+            + self.n_obs * np.log(np.abs(np.linalg.det(self.obs_whitener)))
+            + 2 * self.n_landmarks * math.log(self.prior_scale)
+        )
+        self._pattern = self._jacobian_pattern()
+
+    # --- packing ---------------------------------------------------------------
+    def pack(self, poses, landmarks) -> np.ndarray:
+        """``(T, 3)`` poses and ``(M, 2)`` landmarks into one vector ``x``."""
+        return np.concatenate([np.asarray(poses, float).reshape(-1), np.asarray(landmarks, float).reshape(-1)])
+
+    def unpack(self, x):
+        """``x`` (..., n) back into poses (..., T, 3) and landmarks (..., M, 2) (numpy or torch)."""
+        split = 3 * self.n_steps
+        lead = x.shape[:-1]
+        return x[..., :split].reshape(*lead, self.n_steps, 3), x[..., split:].reshape(*lead, self.n_landmarks, 2)
+
+    def pose_index(self, t):
+        """Indices of pose ``t`` in ``x``."""
+        return 3 * np.asarray(t)[..., None] + np.arange(3)
+
+    def landmark_index(self, j):
+        """Indices of landmark ``j`` in ``x``."""
+        return 3 * self.n_steps + 2 * np.asarray(j)[..., None] + np.arange(2)
+
+    # --- residuals ---------------------------------------------------------------
+    def _errors(self, poses, landmarks):
+        """Unwhitened errors of every factor: motion (..., T, 3), observation (..., K, 2), prior (..., M, 2)."""
+        model, data = self.model, self.data
+        xp = array_namespace(poses)
+        concat = np.concatenate if xp is np else xp.cat
+        start = _like(data.start_pose, poses)
+        previous = concat([start.expand(*poses.shape[:-2], 1, 3) if xp is not np
+                           else np.broadcast_to(start, poses.shape[:-2] + (1, 3)), poses[..., :-1, :]], -2)
+        motion = poses - model.motion.f(previous, _like(data.controls, poses))
+        if self.wrap_residuals:
+            motion = concat([motion[..., :2], wrap_angle(motion[..., 2:3])], -1)
+        observed = model.sensor.h(poses[..., data.obs_step, :], landmarks[..., data.obs_landmark, :])
+        observed = observed - _like(data.obs_z, poses)
+        observed = xp.stack([wrap_angle(observed[..., i]) if angle else observed[..., i]
+                             for i, angle in enumerate(self.obs_angle)], -1)
+        return motion, observed, landmarks - _like(model.landmark_prior_mean, poses)
+
+    def residuals(self, x) -> np.ndarray:
+        """Whitened residual vector ``r(x)`` (numpy), motion then observations then prior."""
+        poses, landmarks = self.unpack(np.asarray(x, dtype=float))
+        motion, observed, prior = self._errors(poses, landmarks)
+        return np.concatenate([
+            (motion @ self.motion_whitener.T).reshape(-1),
+            (observed @ self.obs_whitener.T).reshape(-1),
+            (prior * self.prior_scale).reshape(-1),
+        ])
+
+    def residuals_torch(self, x):
+        """Whitened residuals of a batch ``x`` (..., n) of torch tensors: (..., n_residuals)."""
+        import torch
+
+        poses, landmarks = self.unpack(x)
+        motion, observed, prior = self._errors(poses, landmarks)
+        motion_w = torch.as_tensor(self.motion_whitener, dtype=x.dtype, device=x.device)
+        obs_w = torch.as_tensor(self.obs_whitener, dtype=x.dtype, device=x.device)
+        lead = x.shape[:-1]
+        return torch.cat([
+            (motion @ motion_w.T).reshape(*lead, -1),
+            (observed @ obs_w.T).reshape(*lead, -1),
+            (prior * self.prior_scale).reshape(*lead, -1),
+        ], -1)
+
+    def log_posterior_torch(self, x):
+        """Unnormalised log posterior, including the Gaussian constants: (...,) for x (..., n)."""
+        return self.log_normaliser - 0.5 * (self.residuals_torch(x) ** 2).sum(-1)
+
+    def objective(self, x) -> float:
+        r""":math:`\tfrac12 \lVert r(x) \rVert^2`, the negative log posterior up to a constant."""
+        r = self.residuals(x)
+        return 0.5 * float(r @ r)
+
+    # --- Jacobian ----------------------------------------------------------------
+    def _jacobian_pattern(self):
+        """Row and column of every structural non-zero, in the order ``jacobian`` fills them."""
+        T, data = self.n_steps, self.data
+        t = np.arange(T)
+        rows3 = 3 * t[:, None] + np.arange(3)  # (T, 3) residual rows of motion factor t
+        # d r_t / d s_t: 3x3 block (the whitener); d r_t / d s_{t-1}: 3x3 block, t >= 1.
+        own_rows = np.repeat(rows3, 3, axis=1).reshape(T, 3, 3)
+        own_cols = np.broadcast_to(self.pose_index(t)[:, None, :], (T, 3, 3))
+        prev_rows, prev_cols = own_rows[1:], np.broadcast_to(self.pose_index(t[:-1])[:, None, :], (T - 1, 3, 3))
+        k = np.arange(self.n_obs)
+        obs_rows = 3 * T + 2 * k[:, None] + np.arange(2)  # (K, 2)
+        pose_rows = np.repeat(obs_rows, 3, axis=1).reshape(-1, 2, 3)
+        pose_cols = np.broadcast_to(self.pose_index(data.obs_step)[:, None, :], (self.n_obs, 2, 3))
+        lm_rows = np.repeat(obs_rows, 2, axis=1).reshape(-1, 2, 2)
+        lm_cols = np.broadcast_to(self.landmark_index(data.obs_landmark)[:, None, :], (self.n_obs, 2, 2))
+        prior_rows = 3 * T + 2 * self.n_obs + np.arange(2 * self.n_landmarks)
+        prior_cols = 3 * T + np.arange(2 * self.n_landmarks)
+        rows = np.concatenate([own_rows.ravel(), prev_rows.ravel(), pose_rows.ravel(), lm_rows.ravel(), prior_rows])
+        cols = np.concatenate([own_cols.ravel(), prev_cols.ravel(), pose_cols.ravel(), lm_cols.ravel(), prior_cols])
+        return rows, cols
+
+    def jacobian(self, x) -> sparse.csr_matrix:
+        """The sparse Jacobian ``dr/dx`` (n_residuals x n_vars) at ``x``."""
+        poses, landmarks = self.unpack(np.asarray(x, dtype=float))
+        model, data = self.model, self.data
+        previous = np.vstack([data.start_pose, poses[:-1]])
+        motion_jac = model.motion.jacobian_state(previous[1:], data.controls[1:])  # (T-1, 3, 3)
+        own = np.broadcast_to(self.motion_whitener, (self.n_steps, 3, 3))
+        prev = -self.motion_whitener @ motion_jac
+        h_pose, h_landmark = model.sensor.jacobians(poses[data.obs_step], landmarks[data.obs_landmark])
+        values = np.concatenate([
+            own.ravel(), prev.ravel(),
+            (self.obs_whitener @ h_pose).ravel(), (self.obs_whitener @ h_landmark).ravel(),
+            np.full(2 * self.n_landmarks, self.prior_scale),
+        ])
+        rows, cols = self._pattern
+        return sparse.csr_matrix((values, (rows, cols)), shape=(self.n_residuals, self.n_vars))
+
+    def initial_guess(self) -> np.ndarray:
+        """Dead reckoning for the poses; each landmark from its first sighting (else the prior mean)."""
+        data, model = self.data, self.model
+        poses = data.dead_reckoning if data.dead_reckoning is not None else model.motion.rollout(data.start_pose, data.controls)
+        landmarks = np.tile(model.landmark_prior_mean, (self.n_landmarks, 1))
+        first = np.unique(data.obs_landmark, return_index=True)[1]
+        js = data.obs_landmark[first]
+        landmarks[js] = model.sensor.inverse(poses[data.obs_step[first]], data.obs_z[first])
+        return self.pack(poses, landmarks)
