@@ -1,0 +1,140 @@
+"""Dataset and Estimate: built from arrays, validated at the boundary, saved losslessly."""
+import numpy as np
+import pytest
+
+import slamedu as se
+
+
+def arrays(data):
+    return dict(start_pose=data.start_pose, controls=data.controls, obs_step=data.obs_step,
+                obs_landmark=data.obs_landmark, obs_z=data.obs_z, true_poses=data.true_poses,
+                true_landmarks=data.true_landmarks, dead_reckoning=data.dead_reckoning)
+
+
+def test_build_from_keyword_arrays(seed_data):
+    rebuilt = se.Dataset(**arrays(seed_data))
+    assert rebuilt.n_steps == 40 and rebuilt.n_landmarks == 4 and rebuilt.n_obs == seed_data.n_obs
+
+
+def test_ground_truth_is_optional(seed_data):
+    recording = se.Dataset(start_pose=seed_data.start_pose, controls=seed_data.controls,
+                           obs_step=seed_data.obs_step, obs_landmark=seed_data.obs_landmark,
+                           obs_z=seed_data.obs_z, n_landmarks=4)
+    assert not recording.has_truth and recording.n_landmarks == 4
+    inferred = se.Dataset(start_pose=seed_data.start_pose, controls=seed_data.controls,
+                          obs_step=seed_data.obs_step, obs_landmark=seed_data.obs_landmark, obs_z=seed_data.obs_z)
+    assert inferred.n_landmarks == 4
+    with pytest.raises(ValueError, match="no ground truth"):
+        se.metrics.dead_reckoning_summary(recording)
+
+
+def test_save_load_roundtrip_is_lossless(seed_data, tmp_path):
+    path = seed_data.save(tmp_path / "world.npz")
+    loaded = se.Dataset.load(path)
+    for key, value in arrays(seed_data).items():
+        assert np.array_equal(getattr(loaded, key), value), key
+    assert loaded.name == seed_data.name and loaded.n_landmarks == seed_data.n_landmarks
+    no_truth = se.Dataset(start_pose=[0, 0, 0], controls=[[1.0, 0.0]], obs_step=[], obs_landmark=[],
+                          obs_z=np.zeros((0, 2)), n_landmarks=3)
+    again = se.Dataset.load(no_truth.save(tmp_path / "empty"))
+    assert again.true_poses is None and again.n_obs == 0 and again.n_landmarks == 3
+
+
+def test_per_step_access(seed_data):
+    total = 0
+    for t in range(seed_data.n_steps):
+        landmarks, z = seed_data.observations_at(t)
+        assert len(landmarks) == len(z)
+        assert np.all(seed_data.obs_step[total:total + len(z)] == t)
+        total += len(z)
+    assert total == seed_data.n_obs
+    assert len(seed_data.observations_at(6)[0]) == 0  # the seed sees nothing at step 6
+    short = seed_data.truncate(10)
+    assert short.n_steps == 10 and np.all(short.obs_step < 10)
+    assert short.n_obs == np.sum(seed_data.obs_step < 10)
+
+
+@pytest.mark.parametrize("change, field, message", [
+    (dict(start_pose=[0, 0]), "start_pose", "shape"),
+    (dict(controls=np.zeros((0, 2))), "controls", "at least one step"),
+    (dict(controls=np.full((40, 2), np.nan)), "controls", "finite"),
+    (dict(controls=np.zeros((40, 3))), "controls", "shape"),
+    (dict(true_poses=np.zeros((39, 3))), "true_poses", "shape"),
+    (dict(obs_z=np.zeros((48, 3))), "obs_z", "shape"),
+    (dict(obs_step=np.arange(48)[::-1] % 40), "obs_step", "time order"),
+    (dict(obs_step=np.full(48, 40)), "obs_step", "out of range"),
+    (dict(obs_landmark=np.full(48, 7)), "obs_landmark", "index 7 is out of range"),
+    (dict(obs_landmark=np.full(48, -1)), "obs_landmark", "out of range"),
+    (dict(obs_landmark=np.full(48, 0.5)), "obs_landmark", "integer"),
+    (dict(obs_step=np.zeros(47, int)), "obs_step", "expected 48 entries"),
+])
+def test_dataset_rejects_bad_fields(seed_data, change, field, message):
+    fields = arrays(seed_data)
+    fields.update(change)
+    with pytest.raises((ValueError, TypeError), match=f"{field}.*{message}"):
+        se.Dataset(**fields)
+
+
+def test_dataset_rejects_bad_observations(seed_data):
+    fields = arrays(seed_data)
+    z = seed_data.obs_z.copy()
+    z[3, 0] = np.nan
+    with pytest.raises(ValueError, match="obs_z.*finite.*index \\(3, 0\\)"):
+        se.Dataset(**{**fields, "obs_z": z})
+    z = seed_data.obs_z.copy()
+    z[0, 0] = -1
+    with pytest.raises(ValueError, match="obs_z: ranges must be > 0"):
+        se.Dataset(**{**fields, "obs_z": z})
+    z = seed_data.obs_z.copy()
+    z[0, 1] = 4.0
+    with pytest.raises(ValueError, match="obs_z: bearings must be wrapped"):
+        se.Dataset(**{**fields, "obs_z": z})
+    twice = dict(fields, obs_step=np.zeros(48, int), obs_landmark=np.zeros(48, int))
+    with pytest.raises(ValueError, match="observed twice"):
+        se.Dataset(**twice)
+    with pytest.raises(ValueError, match="n_landmarks: 5 disagrees"):
+        se.Dataset(**fields, n_landmarks=5)
+
+
+def make_estimate(data, **changes):
+    fields = dict(poses=data.true_poses, pose_covs=np.tile(np.eye(3), (data.n_steps, 1, 1)),
+                  landmarks=data.true_landmarks, landmark_covs=np.tile(np.eye(2), (data.n_landmarks, 1, 1)),
+                  method="truth", kind="smoother", runtime_s=0.5,
+                  info={"elbo": np.arange(5.0), "iterations": 7, "note": "ok", "snapshots": {3: np.ones(2), 9: np.zeros(3)}})
+    fields.update(changes)
+    return se.Estimate(**fields)
+
+
+def test_estimate_roundtrip(seed_data, tmp_path):
+    est = make_estimate(seed_data)
+    loaded = se.Estimate.load(est.save(tmp_path / "est.npz"))
+    assert np.array_equal(loaded.poses, est.poses) and np.array_equal(loaded.landmark_covs, est.landmark_covs)
+    assert loaded.method == "truth" and loaded.kind == "smoother" and loaded.runtime_s == 0.5
+    assert np.array_equal(loaded.info["elbo"], np.arange(5.0)) and loaded.info["iterations"] == 7
+    assert loaded.info["note"] == "ok" and set(loaded.info["snapshots"]) == {3, 9}
+    with pytest.raises(TypeError, match="info\\['bad'\\]"):
+        make_estimate(seed_data, info={"bad": object()}).save(tmp_path / "bad.npz")
+
+
+@pytest.mark.parametrize("change, field, message", [
+    (dict(poses=np.full((40, 3), np.nan)), "poses", "finite"),
+    (dict(pose_covs=np.zeros((40, 2, 2))), "pose_covs", "shape"),
+    (dict(pose_covs=np.tile(-np.eye(3), (40, 1, 1))), "pose_covs", "positive semi-definite"),
+    (dict(pose_covs=np.tile(np.triu(np.ones((3, 3))), (40, 1, 1))), "pose_covs", "symmetric"),
+    (dict(landmarks=np.zeros((4, 3))), "landmarks", "shape"),
+    (dict(kind="oracle"), "kind", "filter"),
+])
+def test_estimate_rejects_bad_fields(seed_data, change, field, message):
+    with pytest.raises(ValueError, match=f"{field}.*{message}"):
+        make_estimate(seed_data, **change)
+
+
+def test_metrics_of_the_truth_and_of_dead_reckoning(seed_data):
+    row = se.metrics.summary(make_estimate(seed_data), seed_data)
+    assert row["pose_rmse"] == 0 and row["landmark_rmse"] == 0 and row["nees"] == 0
+    dr = se.metrics.dead_reckoning_summary(seed_data)
+    assert 5.0 < dr["pose_rmse"] < 15.0  # the seed's dead reckoning drifts by metres
+    lo, hi = se.metrics.chi2_band(3, 50)
+    assert lo < 3 < hi and hi - lo < 1.5
+    table = se.metrics.format_table([row])
+    assert "truth" in table and "pose [m]" in table
