@@ -1,0 +1,325 @@
+r"""FastSLAM: a Rao-Blackwellised particle filter over the path, a small EKF per landmark.
+
+Given the whole path :math:`s_{1:t}`, the landmarks are independent of each
+other (each is seen from known poses), so the posterior factorises
+(Montemerlo et al., 2002):
+
+.. math::
+
+    p(s_{1:t}, m \mid z_{1:t}, u_{1:t})
+    = p(s_{1:t} \mid z_{1:t}, u_{1:t}) \prod_{j=1}^{M} p(m_j \mid s_{1:t}, z_{1:t})
+
+The path is carried by N weighted samples ("particles"); each particle holds,
+for each landmark, a 2-D Gaussian :math:`N(\mu_{ij}, P_{ij})` updated by a 2x2
+EKF. One step of FastSLAM 1.0, for every particle i at once:
+
+1. **Sample the pose** from the motion model,
+   :math:`s_i \sim N(f(s_i, u_t), Q)`.
+2. **Update each observed landmark** j with measurement z:
+   :math:`\hat z = h(s_i, \mu_{ij})`, :math:`H = \partial h/\partial m`,
+   :math:`S = H P_{ij} H^\top + R`, :math:`K = P_{ij} H^\top S^{-1}`,
+   :math:`\mu_{ij} \leftarrow \mu_{ij} + K(z - \hat z)`,
+   :math:`P_{ij} \leftarrow (I - KH) P_{ij} (I - KH)^\top + K R K^\top`
+   (Joseph form: symmetric and positive definite by construction).
+3. **Weight** by how well the particle predicted the measurements,
+   :math:`\log w_i \mathrel{+}= \sum_j \log N(z_j;\, \hat z_{ij}, S_{ij})`.
+4. A landmark seen for the first time is **initialised** from the inverse
+   sensor model, :math:`\mu_{ij} = h^{-1}(s_i, z)`,
+   :math:`P_{ij} = G_z R G_z^\top`; it does not change the weight.
+5. **Resample** when the effective sample size :math:`1/\sum_i w_i^2` falls
+   below ``resample_threshold * N``.
+
+FastSLAM 2.0 (``version=2``) replaces step 1 by a proposal that already uses
+the step's measurements of known landmarks, linearised at the predicted pose
+:math:`\bar s_i = f(s_i, u_t)`:
+
+.. math::
+
+    \Sigma_i^{-1} = Q^{-1} + \sum_j H_{s,j}^\top S_j^{-1} H_{s,j}, \quad
+    s_i \sim N\Big(\bar s_i + \Sigma_i \sum_j H_{s,j}^\top S_j^{-1} (z_j - \hat z_j),\ \Sigma_i\Big)
+
+and weights each particle by the predictive likelihood
+:math:`N(z;\ \hat z,\ H_s Q H_s^\top + \operatorname{diag}(S_j))`, evaluated
+with the matrix determinant lemma and Woodbury's identity so that only 3x3
+and 2x2 matrices are inverted.
+
+Everything is vectorised over particles and over the measurements of a step
+(with known data association the measurements of one step concern distinct
+landmarks, so their updates are independent given the pose): the only Python
+loop is the one over time steps.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..data import Dataset, Estimate
+from ..geometry import wrap_angle
+from ..models import SlamModel
+from ..validation import choice, positive_int
+from . import batched2x2 as m2
+from . import particle_tools
+from .particle_tools import RESAMPLING_METHODS
+
+
+class ParticleSet:
+    """The particles' state: poses (N, 3), landmark means (N, M, 2) and
+    covariances (N, M, 2, 2), log-weights (N,).
+
+    Every particle observes the same measurements (known data association), so
+    whether a landmark has been seen is one mask ``seen`` (M,) shared by all.
+    Landmarks not yet seen hold the prior in every particle.
+    """
+
+    def __init__(self, model: SlamModel, n_particles: int, n_landmarks: int, start_pose):
+        prior_cov = model.landmark_prior_std**2 * np.eye(2)
+        self.poses = np.tile(np.asarray(start_pose, dtype=float), (n_particles, 1))
+        self.landmark_means = np.tile(model.landmark_prior_mean, (n_particles, n_landmarks, 1))
+        self.landmark_covs = np.tile(prior_cov, (n_particles, n_landmarks, 1, 1))
+        self.log_weights = np.full(n_particles, -np.log(n_particles))
+        self.seen = np.zeros(n_landmarks, dtype=bool)
+
+    @property
+    def n_particles(self) -> int:
+        return len(self.poses)
+
+    def resample(self, indices) -> None:
+        """Keep particles ``indices`` (with repeats), each one an independent copy.
+
+        Fancy indexing returns new arrays, so two copies of one particle own
+        separate map buffers: updating one never changes the other.
+        """
+        self.poses = self.poses[indices]
+        self.landmark_means = self.landmark_means[indices]
+        self.landmark_covs = self.landmark_covs[indices]
+        self.log_weights = np.full(self.n_particles, -np.log(self.n_particles))
+
+
+class FastSLAM:
+    """FastSLAM 1.0 (or 2.0) with known data association.
+
+    Parameters
+    ----------
+    model : SlamModel — motion and sensor models and their noise.
+    n_particles : N, the number of particles (>= 1).
+    resampling : ``"systematic"`` (default), ``"stratified"``, ``"residual"`` or ``"multinomial"``.
+    resample_threshold : resample when ESS < ``resample_threshold * N``; in [0, 1]
+        (0: never resample, 1: whenever the weights are not all equal).
+    version : 1 (sample poses from the motion model) or 2 (proposal that uses
+        the step's measurements).
+    record_particles_at : step indices whose particle set is kept in ``info`` for figures.
+    seed : the only source of randomness; the same seed gives the same numbers.
+    progress : show a tqdm progress bar for long runs.
+
+    ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``:
+    ``poses[t]`` and ``pose_covs[t]`` are the weighted mean and covariance of
+    the particles after step t's measurements (heading averaged on the circle),
+    the map is the particle mixture at the last step, its covariance by the law
+    of total covariance. Both get :data:`particle_tools.COVARIANCE_FLOOR` on the
+    diagonal, so a collapsed particle cloud still reports a positive-definite
+    covariance.
+
+    ``info`` keys
+    -------------
+    ``ess`` (T,) effective sample size after each step's weighting, before resampling;
+    ``resampled`` (T,) bool and ``resampling_steps`` (R,) the steps that resampled;
+    ``distinct_ancestors`` (T,) how many particles of step t are ancestors of the
+    final particles (path degeneracy); ``particle_poses``, ``particle_weights`` and
+    ``particle_landmarks``: dicts step -> (N, 3), (N,), (N, M, 2) at
+    ``record_particles_at`` (before that step's resampling); ``n_particles``,
+    ``resampling``, ``version``, ``seed``.
+    """
+
+    def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
+                 resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
+                 seed: int = 0, progress: bool = True):
+        if not isinstance(model, SlamModel):
+            raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
+        self.model = model
+        self.n_particles = positive_int("n_particles", n_particles)
+        self.resampling = choice("resampling", resampling, RESAMPLING_METHODS)
+        try:
+            threshold = float(resample_threshold)
+        except (TypeError, ValueError):
+            raise TypeError(f"resample_threshold: expected a number in [0, 1], got {resample_threshold!r}") from None
+        if not 0.0 <= threshold <= 1.0:
+            raise ValueError(f"resample_threshold: must lie in [0, 1] (a fraction of N), got {resample_threshold}")
+        self.resample_threshold = threshold
+        self.version = choice("version", version, (1, 2))
+        self.record_particles_at = _step_list(record_particles_at)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.progress = bool(progress)
+
+    def __repr__(self) -> str:
+        return (f"FastSLAM(n_particles={self.n_particles}, resampling={self.resampling!r}, "
+                f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed})")
+
+    # --- the filter ------------------------------------------------------------------
+    def run(self, data: Dataset) -> Estimate:
+        """Filter ``data`` step by step; see the class docstring for what is returned."""
+        if not isinstance(data, Dataset):
+            raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate), got {type(data).__name__}")
+        self.model.check_dataset(data)
+        for name in ("controls", "obs_z", "start_pose"):
+            if not np.all(np.isfinite(getattr(data, name))):
+                raise ValueError(f"{name}: the dataset holds NaN or inf (was it modified after construction?)")
+        late = [t for t in self.record_particles_at if t >= data.n_steps]
+        if late:
+            raise ValueError(f"record_particles_at: step {late[0]} is past the last step {data.n_steps - 1}")
+
+        start = time.perf_counter()
+        rng = np.random.default_rng(self.seed)
+        n, n_steps = self.n_particles, data.n_steps
+        particles = ParticleSet(self.model, n, data.n_landmarks, data.start_pose)
+        motion_chol = np.linalg.cholesky(self.model.motion_noise)
+        poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
+        ess = np.empty(n_steps)
+        parents = np.tile(np.arange(n), (n_steps, 1))
+        resampled = np.zeros(n_steps, dtype=bool)
+        recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
+        record = set(self.record_particles_at)
+
+        for t in tqdm(range(n_steps), desc="FastSLAM", delay=0.5, disable=not self.progress):
+            landmarks, z = data.observations_at(t)
+            is_new = ~particles.seen[landmarks]
+            known, z_known = landmarks[~is_new], z[~is_new]
+            predicted = self.model.motion.f(particles.poses, data.controls[t])
+            if self.version == 2 and len(known):
+                particles.poses, log_likelihood = self._propose_v2(particles, predicted, known, z_known, rng)
+                self._update_landmarks(particles, known, z_known)
+            else:
+                noise = rng.standard_normal((n, 3)) @ motion_chol.T
+                particles.poses = _wrap_heading(predicted + noise)
+                log_likelihood = self._update_landmarks(particles, known, z_known)
+            particles.log_weights, weights = particle_tools.normalise_log_weights(
+                particles.log_weights + log_likelihood)
+            self._initialise_landmarks(particles, landmarks[is_new], z[is_new])
+
+            poses[t], pose_covs[t] = particle_tools.weighted_pose_stats(particles.poses, weights)
+            ess[t] = particle_tools.effective_sample_size(weights)
+            if t in record:
+                recorded["particle_poses"][t] = particles.poses.copy()
+                recorded["particle_weights"][t] = weights.copy()
+                recorded["particle_landmarks"][t] = particles.landmark_means.copy()
+            if ess[t] < self.resample_threshold * n:
+                parents[t] = particle_tools.resample(weights, self.resampling, rng)
+                particles.resample(parents[t])
+                resampled[t] = True
+
+        landmarks_mean, landmark_covs = self._map_estimate(particles)
+        info = {
+            "ess": ess, "resampled": resampled, "resampling_steps": np.flatnonzero(resampled),
+            "distinct_ancestors": particle_tools.distinct_ancestors(parents),
+            **recorded, "n_particles": n, "resampling": self.resampling, "version": self.version,
+            "seed": self.seed,
+        }
+        return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks_mean, landmark_covs=landmark_covs,
+                        method=f"FastSLAM {self.version}.0 (N={n})", kind="filter",
+                        runtime_s=time.perf_counter() - start, info=info)
+
+    # --- the pieces of one step --------------------------------------------------------
+    def _predict_measurements(self, poses, particles, known):
+        """Predicted measurements, Jacobians and innovation covariances of landmarks ``known``.
+
+        Shapes: ``z_hat`` (N, K, 2), ``h_pose`` (N, K, 2, 3), ``h_landmark`` (N, K, 2, 2),
+        ``innovation_cov`` (N, K, 2, 2), for the N particles and K landmarks.
+        """
+        sensor = self.model.sensor
+        pose = poses[:, None, :]
+        means = particles.landmark_means[:, known]
+        covs = particles.landmark_covs[:, known]
+        z_hat = sensor.h(pose, means)
+        h_pose, h_landmark = sensor.jacobians(pose, means)
+        innovation_cov = m2.sandwich(h_landmark, covs) + self.model.obs_noise
+        return means, covs, z_hat, h_pose, h_landmark, innovation_cov
+
+    def _update_landmarks(self, particles, known, z):
+        """The per-landmark EKF updates (steps 2 and 3); returns the log-likelihood (N,)."""
+        if len(known) == 0:
+            return np.zeros(particles.n_particles)
+        means, covs, z_hat, _, h_landmark, innovation_cov = self._predict_measurements(
+            particles.poses, particles, known)
+        innovation = _innovation(z, z_hat)
+        cov_inv, cov_det = m2.inv(innovation_cov)
+        gain = m2.matmul(m2.matmul(covs, m2.transpose(h_landmark)), cov_inv)
+        i_minus_kh = np.eye(2) - m2.matmul(gain, h_landmark)
+        particles.landmark_means[:, known] = means + m2.matvec(gain, innovation)
+        particles.landmark_covs[:, known] = (
+            m2.sandwich(i_minus_kh, covs) + m2.sandwich(gain, self.model.obs_noise))
+        log_likelihood = m2.quadratic_form(innovation, cov_inv) + np.log((2 * np.pi) ** 2 * cov_det)
+        return -0.5 * np.sum(log_likelihood, axis=1)
+
+    def _initialise_landmarks(self, particles, new, z):
+        """Step 4: landmarks seen for the first time, from the inverse sensor model."""
+        if len(new) == 0:
+            return
+        sensor = self.model.sensor
+        pose = particles.poses[:, None, :]
+        particles.landmark_means[:, new] = sensor.inverse(pose, z[None])
+        _, g_z = sensor.inverse_jacobians(pose, z[None])
+        particles.landmark_covs[:, new] = m2.sandwich(g_z, self.model.obs_noise)
+        particles.seen[new] = True
+
+    def _propose_v2(self, particles, predicted, known, z, rng):
+        """FastSLAM 2.0's proposal: ``(sampled poses (N, 3), log-likelihood (N,))``.
+
+        With :math:`b = \\sum_j H_{s,j}^\\top S_j^{-1} \\nu_j` and :math:`\\Lambda = \\Sigma^{-1}`,
+        the predictive log-likelihood of all K measurements is
+        :math:`-\\tfrac12\\big[\\sum_j (\\nu_j^\\top S_j^{-1}\\nu_j + \\log|2\\pi S_j|) - b^\\top\\Sigma b
+        + \\log|Q| + \\log|\\Lambda|\\big]`.
+        """
+        _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(predicted, particles, known)
+        innovation = _innovation(z, z_hat)
+        cov_inv, cov_det = m2.inv(innovation_cov)
+        h_pose_t = np.swapaxes(h_pose, -1, -2)
+        information = np.linalg.inv(self.model.motion_noise) + np.sum(h_pose_t @ cov_inv @ h_pose, axis=1)
+        b = np.sum(h_pose_t @ cov_inv @ innovation[..., None], axis=1)[..., 0]
+        proposal_cov = np.linalg.inv(information)
+        proposal_cov = 0.5 * (proposal_cov + np.swapaxes(proposal_cov, -1, -2))
+        shift = np.einsum("nij,nj->ni", proposal_cov, b)
+        noise = np.einsum("nij,nj->ni", np.linalg.cholesky(proposal_cov), rng.standard_normal(predicted.shape))
+        mahalanobis = np.einsum("nki,nkij,nkj->n", innovation, cov_inv, innovation) - np.einsum("ni,ni->n", b, shift)
+        log_det = (np.sum(np.log((2 * np.pi) ** 2 * cov_det), axis=1)
+                   + np.linalg.slogdet(self.model.motion_noise)[1] + np.linalg.slogdet(information)[1])
+        return _wrap_heading(predicted + shift + noise), -0.5 * (mahalanobis + log_det)
+
+    def _map_estimate(self, particles):
+        """The weighted mixture of every particle's map; unseen landmarks keep the prior exactly."""
+        _, weights = particle_tools.normalise_log_weights(particles.log_weights)
+        means, covs = particle_tools.mixture_stats(particles.landmark_means, particles.landmark_covs, weights)
+        unseen = ~particles.seen
+        means[unseen] = self.model.landmark_prior_mean
+        covs[unseen] = self.model.landmark_prior_std**2 * np.eye(2)
+        return means, covs
+
+
+def _innovation(z, z_hat):
+    """Measurement minus prediction, the bearing difference wrapped to [-pi, pi)."""
+    innovation = z - z_hat
+    innovation[..., 1] = wrap_angle(innovation[..., 1])
+    return innovation
+
+
+def _wrap_heading(poses):
+    poses[..., 2] = wrap_angle(poses[..., 2])
+    return poses
+
+
+def _step_list(steps) -> tuple:
+    """``record_particles_at`` as a sorted tuple of distinct non-negative ints."""
+    if steps is None:
+        return ()
+    if isinstance(steps, (int, np.integer)) and not isinstance(steps, bool):
+        steps = [steps]
+    try:
+        steps = list(steps)
+    except TypeError:
+        raise TypeError(f"record_particles_at: expected step indices, got {steps!r}") from None
+    for step in steps:
+        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 0:
+            raise ValueError(f"record_particles_at: steps must be non-negative integers, got {step!r}")
+    return tuple(sorted({int(s) for s in steps}))
