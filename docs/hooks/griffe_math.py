@@ -1,0 +1,74 @@
+"""A griffe extension: the package's reST math and roles, turned into Markdown for mkdocstrings.
+
+slamedu's docstrings are written for Sphinx-style readers (filterpy's habit):
+``:math:`\\theta``` inline, ``.. math::`` display blocks, ``:meth:`name``` cross
+references. mkdocstrings renders docstrings as Markdown with the site's
+extensions, so this rewrites them, before griffe parses the numpy sections, to
+
+- ``:math:`X``` -> ``$X$`` and ``.. math::`` blocks -> ``$$ ... $$``, which
+  pymdownx.arithmatex hands to MathJax (a block with top-level ``&`` alignment
+  is wrapped in ``aligned``, as Sphinx does);
+- ``:meth:`x```, ``:func:`x```, ``:class:`x``` ... -> inline code.
+
+The docstrings in the package stay as they are (``help()`` still reads well).
+"""
+from __future__ import annotations
+
+import re
+
+import griffe
+
+_INLINE_MATH = re.compile(r":math:`([^`]+)`")
+_ROLE = re.compile(r":(?:py:)?(?:meth|func|class|attr|mod|obj|data|exc|ref|term):`~?([^`]+)`")
+_DIRECTIVE = re.compile(r"^(?P<indent>[ \t]*)\.\. math::[ \t]*(?P<rest>.*)$")
+_ENVIRONMENT = re.compile(r"\\begin\{(\w+\*?)\}.*?\\end\{\1\}", re.DOTALL)
+
+
+def _display(tex: str) -> str:
+    """Wrap multi-line alignment in ``aligned`` unless the block brings its own environment."""
+    outside_environments = _ENVIRONMENT.sub("", tex)
+    if "&" in outside_environments:
+        return "\\begin{aligned}\n" + tex + "\n\\end{aligned}"
+    return tex
+
+
+def convert(text: str) -> str:
+    """The docstring ``text`` with reST math and roles as Markdown and arithmatex math."""
+    lines = text.splitlines()
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        match = _DIRECTIVE.match(lines[i])
+        if not match:
+            out.append(lines[i])
+            i += 1
+            continue
+        indent = len(match["indent"].expandtabs())
+        block = [match["rest"]] if match["rest"].strip() else []
+        i += 1
+        while i < len(lines):
+            line = lines[i]
+            if line.strip() and len(line.expandtabs()) - len(line.expandtabs().lstrip()) <= indent:
+                break
+            block.append(line)
+            i += 1
+        body = block
+        while body and not body[0].strip():
+            body.pop(0)
+        while body and not body[-1].strip():
+            body.pop()
+        margin = min((len(b) - len(b.lstrip()) for b in body if b.strip()), default=0)
+        tex = "\n".join(b[margin:] for b in body)
+        prefix = match["indent"]
+        out += ["", prefix + "$$", *(prefix + t for t in _display(tex).splitlines()), prefix + "$$", ""]
+    text = "\n".join(out)
+    text = _INLINE_MATH.sub(lambda m: f"${m[1].strip()}$", text)
+    return _ROLE.sub(lambda m: f"`{m[1]}`", text)
+
+
+class ReSTMath(griffe.Extension):
+    """Rewrite every docstring once, when griffe creates the object."""
+
+    def on_instance(self, *, obj: griffe.Object, **kwargs) -> None:
+        if obj.docstring is not None:
+            obj.docstring.value = convert(obj.docstring.value)

@@ -1,0 +1,168 @@
+"""mkdocs hook: the parts of the site that follow the repository instead of mkdocs.yml.
+
+- Every ``lessons/NN_*.py`` becomes a page (mkdocs-jupyter executes and renders
+  it); the nav entry ``Lessons: LESSONS`` is replaced by them in order, titled
+  by each lesson's first heading. A new lesson needs no edit here.
+- The API reference: one page per group of modules, listing the modules that
+  exist (``API`` in the nav), so a new estimator module shows up by itself.
+- The home page's figure is drawn by ``docs/make_figures.py`` on every build.
+- Lesson pages: nbconvert's template emits a MathJax 2 loader with an empty
+  ``src`` and a mermaid loader that names a CDN; both go (the site's own
+  MathJax 3 typesets the page), and the build fails if any page still loads a
+  script, style, font or image from another host.
+"""
+from __future__ import annotations
+
+import importlib.util
+import logging
+import os
+import re
+from pathlib import Path
+
+from mkdocs.exceptions import PluginError
+from mkdocs.plugins import event_priority
+from mkdocs.structure.files import File
+
+log = logging.getLogger("mkdocs.hooks.slamedu")
+
+ROOT = Path(__file__).resolve().parents[2]
+LESSON_GLOB = "[0-9][0-9]_*.py"
+
+# (page, title, intro, modules): modules are names, or globs of files under slamedu/.
+API_GROUPS = [
+    ("api/index.md", "The package", "The public names, `import slamedu as se`.", ["slamedu"]),
+    ("api/models.md", "Models and geometry",
+     "The single source of the maths: motion and sensor models with their Jacobians, and the angle helpers.",
+     ["slamedu.models", "slamedu.geometry"]),
+    ("api/data.md", "Worlds and data",
+     "Scenarios, the simulator, and the validated containers every estimator reads and writes.",
+     ["slamedu.scenarios", "slamedu.simulate", "slamedu.data"]),
+    ("api/estimators.md", "Estimators",
+     "One module per estimator; each takes a `SlamModel` and returns an `Estimate` from `run(data)`.",
+     ["estimators/*.py"]),
+    ("api/metrics.md", "Metrics and plotting", "Errors, consistency (NEES) and the figures of the lessons.",
+     ["slamedu.metrics", "plotting*.py"]),
+    ("api/exercises.md", "Exercise checkers", "The feedback the lessons' exercises give.",
+     ["slamedu.exercises", "exercises/lesson*.py"]),
+    ("api/tools.md", "Command line and benchmarks", "The `slamedu` command and the scaling experiments.",
+     ["cli.py", "bench*.py"]),
+    ("api/validation.md", "Input validation", "The checks behind the clear error messages.",
+     ["slamedu.validation"]),
+]
+
+_TITLE = re.compile(r"^#\s+(.+?)\s*$", re.MULTILINE)
+
+
+def lessons() -> list[Path]:
+    return sorted((ROOT / "lessons").glob(LESSON_GLOB))
+
+
+def lesson_title(path: Path) -> str:
+    """The first markdown heading of the lesson (``# Lesson 1 — The world``)."""
+    import jupytext
+
+    for cell in jupytext.read(path).cells:
+        if cell.cell_type == "markdown":
+            match = _TITLE.search(cell.source)
+            if match:
+                return match[1]
+    return path.stem.replace("_", " ")
+
+
+def _module_names(spec: str) -> list[str]:
+    """``slamedu.x`` stays as it is; a glob under slamedu/ lists the files that exist now."""
+    if not spec.endswith(".py"):
+        return [spec]
+    names = []
+    for path in sorted((ROOT / "slamedu").glob(spec)):
+        if path.name == "__init__.py":
+            continue
+        names.append(".".join(("slamedu", *path.relative_to(ROOT / "slamedu").with_suffix("").parts)))
+    return names
+
+
+def api_pages() -> list[tuple[str, str, str]]:
+    """``(page, title, markdown)`` for every group that has at least one module."""
+    pages = []
+    for page, title, intro, specs in API_GROUPS:
+        modules = [name for spec in specs for name in _module_names(spec)]
+        modules = [name for name in modules if importlib.util.find_spec(name) is not None]
+        if not modules:
+            continue
+        body = [f"# {title}", "", intro, ""]
+        for name in modules:
+            options = ["    options:", "      members: false"] if name == "slamedu" else []
+            body += [f"::: {name}", *options, ""]
+        pages.append((page, title, "\n".join(body)))
+    return pages
+
+
+def on_config(config):
+    # The lessons' kernels inherit this process's environment: figures must come back as
+    # inline PNGs (the Makefile exports MPLBACKEND=Agg, which would show none).
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    nav = []
+    for entry in config["nav"]:
+        key, value = next(iter(entry.items())) if isinstance(entry, dict) else (None, entry)
+        if value == "LESSONS":
+            entry = {key: [{lesson_title(p): f"lessons/{p.name}"} for p in lessons()]}
+        elif value == "API":
+            entry = {key: [{title: page} for page, title, _ in api_pages()]}
+        nav.append(entry)
+    config["nav"] = nav
+    return config
+
+
+@event_priority(100)  # before mkdocs-jupyter's on_files, which wraps the lesson files
+def on_files(files, config):
+    # Plain Files rooted at the repository (not File.generated): mkdocs-jupyter's wrapper
+    # recomputes abs_src_path from src_dir and src_uri, which a generated file lacks.
+    for path in lessons():
+        notebook = path.with_suffix(".ipynb")  # the paired notebook, to download from the page
+        for source in (path, notebook) if notebook.exists() else (path,):
+            files.append(File(f"lessons/{source.name}", src_dir=str(ROOT), dest_dir=config["site_dir"],
+                              use_directory_urls=config["use_directory_urls"]))
+    for page, _, markdown in api_pages():
+        files.append(File.generated(config, page, content=markdown))
+
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import make_figures
+    finally:
+        sys.path.pop(0)
+    for name, png in make_figures.figures().items():
+        files.append(File.generated(config, name, content=png))
+    return files
+
+
+_EMPTY_SCRIPT = re.compile(r'<script src="">\s*</script>')
+_MATHJAX2_CONFIG = re.compile(r'<script type="text/x-mathjax-config">.*?</script>', re.DOTALL)
+_MERMAID = re.compile(r'<script type="module">(?:(?!</script>).)*?mermaid(?:(?!</script>).)*?</script>', re.DOTALL)
+_EXTERNAL = re.compile(
+    r"""<(?:script|link|img|iframe|source|audio|video)\b[^>]*?\b(?:src|href)\s*=\s*["']?(?:https?:)?//"""
+    r"""|url\(\s*["']?(?:https?:)?//|@import\s+["']?(?:https?:)?//""",
+    re.IGNORECASE,
+)
+
+
+def on_post_page(output, page, config):
+    if page.file.src_uri.startswith("lessons/"):
+        output = _EMPTY_SCRIPT.sub("", output)
+        output = _MATHJAX2_CONFIG.sub("", output)
+        output = _MERMAID.sub("", output)
+        if page.file.src_uri.endswith(".py"):
+            notebook = Path(page.file.abs_src_path).with_suffix(".ipynb")
+            if notebook.exists():
+                link = (f'<p class="lesson-download"><a href="{notebook.name}" download>'
+                        f"Download this lesson as a notebook ({notebook.name})</a></p>")
+                output = output.replace('<div class="jupyter-wrapper">', link + '<div class="jupyter-wrapper">', 1)
+    external = _EXTERNAL.search(output)
+    if external:
+        start = max(external.start() - 80, 0)
+        raise PluginError(
+            f"{page.file.src_uri}: loads something from another host, the site must work offline: "
+            f"...{output[start:external.end() + 80]}..."
+        )
+    return output
