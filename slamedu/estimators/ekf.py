@@ -1,0 +1,310 @@
+r"""EKF-SLAM: one joint Gaussian over the pose and the map, updated step by step.
+
+The belief after step t is :math:`N(\mu_t, P_t)` over the state
+:math:`x = (s, m_0, \dots, m_{M-1})`, the pose :math:`s = (x, y, \theta)` and
+every landmark seen so far (known data association: the dataset says which
+landmark each measurement is of). Landmark ``j`` lives at rows
+``3 + 2j, 3 + 2j + 1`` of a state preallocated for all M landmarks; a landmark
+not seen yet has zero rows and columns in ``P`` (it is not part of the
+Gaussian), so inserting it is writing two rows, never reallocating.
+
+Prediction (``O(M)``): only the pose moves, so with
+:math:`F = \partial f/\partial s` the dense motion Jacobian is
+:math:`\mathrm{diag}(F, I)` and
+
+.. math::
+
+    \mu_s \leftarrow f(\mu_s, u), \qquad
+    P_{ss} \leftarrow F P_{ss} F^\top + Q, \qquad
+    P_{sm} \leftarrow F P_{sm}, \quad P_{ms} = P_{sm}^\top
+
+(the landmark-landmark block :math:`P_{mm}` is untouched).
+
+Update with a measurement :math:`z = (r, \beta)` of landmark ``j`` (``O(M^2)``):
+:math:`H = [H_s\ 0 \cdots H_{m_j} \cdots 0]` has only the pose and landmark-j
+columns, so :math:`P H^\top = P_{:,s} H_s^\top + P_{:,j} H_{m_j}^\top` costs
+``O(M)`` and
+
+.. math::
+
+    y &= z - h(\mu_s, \mu_j) \quad (\text{bearing wrapped}), \qquad
+    S = H P H^\top + R, \qquad K = P H^\top S^{-1} \\
+    \mu &\leftarrow \mu + K y, \qquad \mathrm{NIS} = y^\top S^{-1} y \sim \chi^2_2 \\
+    P &\leftarrow (I - K H) P (I - K H)^\top + K R K^\top
+       = P - K (PH^\top)^\top - (PH^\top) K^\top + K S K^\top .
+
+The last line is the Joseph form expanded so that it is one rank-4 update
+:math:`P \leftarrow P + [KS - PH^\top,\ -K]\,[K,\ PH^\top]^\top`, done in place
+by BLAS ``dgemm`` (``beta = 1``): the same numbers as the textbook product,
+without ever forming the dense :math:`(3+2M)^2` matrix :math:`I - KH`. It is
+valid for any gain, so rounding in :math:`K` does not break positive
+semi-definiteness; after each step ``P`` is made exactly symmetric.
+The measurements of one step are processed one after another, each
+linearised at the mean the previous one left.
+
+A landmark seen for the first time enters through the inverse sensor model
+:math:`m = g(s, z)` with Jacobians :math:`G_s, G_z`:
+
+.. math::
+
+    \mu_j = g(\mu_s, z), \qquad
+    P_{jj} = G_s P_{ss} G_s^\top + G_z R G_z^\top, \qquad
+    P_{j,x} = G_s P_{s,x}
+
+for every other block ``x`` (pose and landmarks): the new landmark is
+correlated with the pose, and so with the whole map, from the start. In one
+step, the re-sighted landmarks update the state first; the new ones are then
+placed from the improved pose.
+
+Optional gating: a re-sighting whose NIS exceeds a chi-square threshold is
+rejected (counted in ``info["n_gated"]``).
+
+filterpy
+--------
+filterpy's ``ExtendedKalmanFilter`` is the reference and the baseline: the
+same filter written densely with it (:mod:`slamedu.estimators.ekf_reference`)
+gives the same numbers (tests/test_ekf.py), and is ``O(M^3)`` per measurement
+because its ``update`` forms :math:`I - KH` and two dense products
+(``benchmarks/bench_ekf.py`` times both). Here the same equations (filterpy's
+Joseph form) are written for the block structure, which filterpy's classes
+cannot express; ``filterpy.stats.NEES``-style quantities come from
+:mod:`slamedu.metrics`. The maths of motion and sensor come from
+:mod:`slamedu.models` only.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import stats
+from scipy.linalg import blas, cho_factor, cho_solve
+from tqdm.auto import tqdm
+
+from ..data import Dataset, Estimate
+from ..geometry import wrap_angle
+from ..models import SlamModel
+from ..validation import finite_array
+
+POSE = slice(0, 3)
+
+
+def landmark_slice(j: int) -> slice:
+    """Rows of landmark ``j`` in the state: ``3 + 2j`` and ``3 + 2j + 1``."""
+    return slice(3 + 2 * j, 5 + 2 * j)
+
+
+def predict_covariance(cov: np.ndarray, jacobian: np.ndarray, motion_noise: np.ndarray) -> np.ndarray:
+    r"""The ``O(M)`` covariance prediction, in place; returns ``cov``.
+
+    Equal to :math:`\bar F P \bar F^\top + \bar Q` with
+    :math:`\bar F = \mathrm{diag}(F, I)` and :math:`\bar Q = \mathrm{diag}(Q, 0)`,
+    without forming :math:`\bar F`: the pose block becomes :math:`F P_{ss} F^\top + Q`,
+    the pose-landmark rows :math:`F P_{sm}` (and the columns their transpose).
+    """
+    cross = jacobian @ cov[POSE, 3:]
+    pose_block = jacobian @ cov[POSE, POSE] @ jacobian.T + motion_noise
+    cov[POSE, POSE] = 0.5 * (pose_block + pose_block.T)
+    cov[POSE, 3:] = cross
+    cov[3:, POSE] = cross.T
+    return cov
+
+
+def add_landmark(mean, cov, j, z, sensor, obs_noise) -> None:
+    """Insert landmark ``j`` seen as ``z`` into ``mean, cov`` (in place), from the inverse model."""
+    pose = mean[POSE]
+    rows = landmark_slice(j)
+    g_pose, g_z = sensor.inverse_jacobians(pose, z)
+    mean[rows] = sensor.inverse(pose, z)
+    cross = g_pose @ cov[POSE, :]  # G_s P_{s,x}: zero in its own (not yet active) columns
+    cov[rows, :] = cross
+    cov[:, rows] = cross.T
+    block = g_pose @ cov[POSE, POSE] @ g_pose.T + g_z @ obs_noise @ g_z.T
+    cov[rows, rows] = 0.5 * (block + block.T)
+
+
+def innovation(mean, cov, j, z, sensor, obs_noise):
+    """``(y, S, P H^T)``: innovation, its covariance and the cross term, for a measurement ``z`` of active landmark ``j``."""
+    rows = landmark_slice(j)
+    pose, landmark = mean[POSE], mean[rows]
+    predicted = sensor.h(pose, landmark)
+    y = np.array([z[0] - predicted[0], wrap_angle(z[1] - predicted[1])])
+    h_pose, h_landmark = sensor.jacobians(pose, landmark)
+    cov_ht = cov[:, POSE] @ h_pose.T + cov[:, rows] @ h_landmark.T  # P H^T, O(M): H is sparse
+    s = h_pose @ cov_ht[POSE] + h_landmark @ cov_ht[rows] + obs_noise
+    return y, 0.5 * (s + s.T), cov_ht
+
+
+def joseph_update(mean, cov, y, s, cov_ht) -> float:
+    r"""Apply the update of one measurement in place (Joseph form, one BLAS rank-4 update); returns the NIS.
+
+    ``cov`` must be a Fortran-ordered float64 array so that ``dgemm`` updates it in place.
+    """
+    factor = cho_factor(s, lower=True)
+    gain = cho_solve(factor, cov_ht.T).T  # K = P H^T S^-1
+    nis = float(y @ cho_solve(factor, y))
+    mean += gain @ y
+    mean[2] = wrap_angle(mean[2])
+    left = np.hstack([gain @ s - cov_ht, -gain])
+    right = np.hstack([gain, cov_ht])
+    blas.dgemm(1.0, left, right, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+    return nis
+
+
+def _gate_threshold(gating):
+    if gating is None:
+        return None
+    value = float(finite_array("gating", gating, shape=()))
+    if value <= 0 or value == 1:
+        raise ValueError(
+            f"gating: expected None, a probability in (0, 1) or an NIS threshold > 1, got {gating!r}"
+        )
+    return float(stats.chi2.ppf(value, 2)) if value < 1 else value
+
+
+class EKFSLAM:
+    r"""Extended Kalman filter SLAM with known data association (see the module docstring for the equations).
+
+    Parameters
+    ----------
+    model : SlamModel
+        What the filter assumes: motion and sensor models, Q and R, the landmark prior
+        (reported for landmarks never seen).
+    gating : None, float
+        None: use every measurement. A probability in (0, 1), e.g. 0.999: reject a
+        re-sighting whose NIS exceeds that chi-square(2) quantile. A number > 1: the
+        NIS threshold itself.
+    record_map_at : iterable of int, optional
+        Steps (negative counts from the end) at which to keep the map and the joint covariance.
+    progress : bool
+        Show a tqdm bar on long runs.
+
+    ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]``,
+    ``pose_covs[t]`` after the measurements of step t; the map at the last step. ``info`` keys:
+
+    - ``nis`` (K,): NIS of each measurement in dataset order (NaN for first sightings, which
+      place a landmark rather than update it); ``gated`` (K,) bool: rejected by the gate.
+    - ``n_updates``, ``n_initialised``, ``n_gated``: counts; ``gate_threshold`` (NaN without gating).
+    - ``map_at``, ``map_covs_at``, ``state_cov_at``: dicts step -> (M, 2) means, (M, 2, 2) covariances
+      (prior for landmarks not seen yet) and the (3+2M, 3+2M) joint covariance (zero rows for
+      landmarks not seen yet), for the steps in ``record_map_at``.
+    - ``step_times_s`` (T,): wall time of each step (for the benchmark).
+    """
+
+    method = "EKF-SLAM"
+
+    def __init__(self, model: SlamModel, gating=None, record_map_at=None, progress: bool = True):
+        if not isinstance(model, SlamModel):
+            raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
+        self.model = model
+        self.gating = gating
+        self.gate_threshold = _gate_threshold(gating)
+        if record_map_at is None:
+            record_map_at = ()
+        try:
+            steps = [int(s) for s in np.atleast_1d(np.asarray(record_map_at))]
+        except (TypeError, ValueError):
+            raise TypeError(f"record_map_at: expected step numbers, got {record_map_at!r}") from None
+        if np.asarray(record_map_at).dtype.kind not in "iu" and len(steps):
+            raise TypeError(f"record_map_at: expected integer steps, got {record_map_at!r}")
+        self.record_map_at = tuple(steps)
+        self.progress = bool(progress)
+
+    def run(self, data: Dataset) -> Estimate:
+        if not isinstance(data, Dataset):
+            raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate), got {type(data).__name__}")
+        model = self.model
+        model.check_dataset(data)
+        n_steps, n_landmarks = data.n_steps, data.n_landmarks
+        snapshot_steps = set()
+        for step in self.record_map_at:
+            if not -n_steps <= step < n_steps:
+                raise ValueError(f"record_map_at: step {step} is outside this dataset's 0..{n_steps - 1}")
+            snapshot_steps.add(step % n_steps)
+
+        start = time.perf_counter()
+        dim = 3 + 2 * n_landmarks
+        mean = np.zeros(dim)
+        mean[POSE] = data.start_pose
+        cov = np.zeros((dim, dim), order="F")  # Fortran order: BLAS updates it in place
+        seen = np.zeros(n_landmarks, dtype=bool)
+        motion, sensor, q, r = model.motion, model.sensor, model.motion_noise, model.obs_noise
+
+        poses = np.empty((n_steps, 3))
+        pose_covs = np.empty((n_steps, 3, 3))
+        nis = np.full(data.n_obs, np.nan)
+        gated = np.zeros(data.n_obs, dtype=bool)
+        step_times = np.empty(n_steps)
+        snapshots = {"map_at": {}, "map_covs_at": {}, "state_cov_at": {}}
+        offsets = data.obs_offsets
+
+        for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
+            tick = time.perf_counter()
+            control = data.controls[t]
+            jacobian = motion.jacobian_state(mean[POSE], control)
+            mean[POSE] = motion.f(mean[POSE], control)
+            predict_covariance(cov, jacobian, q)
+
+            lo, hi = offsets[t], offsets[t + 1]
+            indices = data.obs_landmark[lo:hi]
+            if hi > lo:
+                new = ~seen[indices]
+                for k in np.flatnonzero(~new):
+                    z, j = data.obs_z[lo + k], indices[k]
+                    y, s, cov_ht = innovation(mean, cov, j, z, sensor, r)
+                    if self.gate_threshold is not None:
+                        score = float(y @ np.linalg.solve(s, y))
+                        if score > self.gate_threshold:
+                            nis[lo + k], gated[lo + k] = score, True
+                            continue
+                    nis[lo + k] = joseph_update(mean, cov, y, s, cov_ht)
+                for k in np.flatnonzero(new):
+                    add_landmark(mean, cov, indices[k], data.obs_z[lo + k], sensor, r)
+                seen[indices] = True
+                # Rounding leaves P asymmetric at the 1e-16 level; keep it exactly symmetric.
+                cov += cov.T
+                cov *= 0.5
+            if not np.all(np.isfinite(mean[POSE])):
+                raise FloatingPointError(
+                    f"EKF-SLAM diverged at step {t} (non-finite pose); check the model's noise "
+                    "(motion_noise, obs_noise) against the data"
+                )
+            poses[t] = mean[POSE]
+            pose_covs[t] = cov[POSE, POSE]
+            if t in snapshot_steps:
+                landmarks, landmark_covs = self._map(mean, cov, seen)
+                snapshots["map_at"][t] = landmarks
+                snapshots["map_covs_at"][t] = landmark_covs
+                snapshots["state_cov_at"][t] = np.array(cov, order="C")
+            step_times[t] = time.perf_counter() - tick
+
+        landmarks, landmark_covs = self._map(mean, cov, seen)
+        if not np.all(np.isfinite(cov)):
+            raise FloatingPointError("EKF-SLAM: the covariance became non-finite; check the model's noise")
+        info = {
+            "nis": nis,
+            "gated": gated,
+            "n_updates": int(np.sum(np.isfinite(nis) & ~gated)),
+            "n_initialised": int(seen.sum()),
+            "n_gated": int(gated.sum()),
+            "gate_threshold": float("nan") if self.gate_threshold is None else self.gate_threshold,
+            "step_times_s": step_times,
+            **{key: value for key, value in snapshots.items() if value},
+        }
+        return Estimate(
+            poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
+            method=self.method, kind="filter", runtime_s=time.perf_counter() - start, info=info,
+        )
+
+    def _map(self, mean, cov, seen):
+        """``(M, 2)`` means and ``(M, 2, 2)`` covariances; landmarks not seen keep the prior."""
+        n_landmarks = len(seen)
+        landmarks = np.tile(self.model.landmark_prior_mean, (n_landmarks, 1))
+        landmark_covs = np.tile(np.eye(2) * self.model.landmark_prior_std**2, (n_landmarks, 1, 1))
+        idx = np.flatnonzero(seen)
+        rows = 3 + 2 * idx[:, None] + np.arange(2)
+        landmarks[idx] = mean[rows]
+        landmark_covs[idx] = cov[rows[:, :, None], rows[:, None, :]]
+        return landmarks, landmark_covs
+
+    def __repr__(self) -> str:
+        return f"EKFSLAM(gating={self.gating!r}, record_map_at={self.record_map_at!r})"
