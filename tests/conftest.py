@@ -46,3 +46,10 @@ def small_circuit():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# Reference solutions of the exercises live in tests/exercise_solutions (not in the package).
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))

@@ -47,7 +47,8 @@ def failed(exercise: str, message: str) -> Feedback:
 def call_student(exercise: str, function, *args):
     """Call the student's function; a crash becomes feedback instead of a traceback.
 
-    Returns ``(result, None)`` or ``(None, Feedback)``.
+    Returns ``(result, None)`` or ``(None, Feedback)``. Test the second with
+    ``is not None``: a failed Feedback is falsy.
     """
     try:
         return function(*args), None
@@ -58,7 +59,7 @@ def call_student(exercise: str, function, *args):
 
 
 def compare_array(exercise: str, got, expected, where: str, labels=None, rtol=1e-6, atol=1e-8):
-    """Compare one array result with the expected one; ``None`` if it matches, else Feedback.
+    """Compare one array result with the expected one; ``None`` if it matches, else a (falsy) Feedback.
 
     ``labels`` maps an index tuple to a readable name of the entry, such as
     ``"d(bearing)/d(heading)"``, so the message points at the wrong entry.
