@@ -265,27 +265,12 @@ class FastSLAM:
         particles.seen[new] = True
 
     def _propose_v2(self, particles, predicted, known, z, rng):
-        """FastSLAM 2.0's proposal: ``(sampled poses (N, 3), log-likelihood (N,))``.
-
-        With :math:`b = \\sum_j H_{s,j}^\\top S_j^{-1} \\nu_j` and :math:`\\Lambda = \\Sigma^{-1}`,
-        the predictive log-likelihood of all K measurements is
-        :math:`-\\tfrac12\\big[\\sum_j (\\nu_j^\\top S_j^{-1}\\nu_j + \\log|2\\pi S_j|) - b^\\top\\Sigma b
-        + \\log|Q| + \\log|\\Lambda|\\big]`.
-        """
+        """FastSLAM 2.0's step 1: ``(sampled poses (N, 3), log-likelihood (N,))``."""
         _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(predicted, particles, known)
-        innovation = _innovation(z, z_hat)
-        cov_inv, cov_det = m2.inv(innovation_cov)
-        h_pose_t = np.swapaxes(h_pose, -1, -2)
-        information = np.linalg.inv(self.model.motion_noise) + np.sum(h_pose_t @ cov_inv @ h_pose, axis=1)
-        b = np.sum(h_pose_t @ cov_inv @ innovation[..., None], axis=1)[..., 0]
-        proposal_cov = np.linalg.inv(information)
-        proposal_cov = 0.5 * (proposal_cov + np.swapaxes(proposal_cov, -1, -2))
-        shift = np.einsum("nij,nj->ni", proposal_cov, b)
-        noise = np.einsum("nij,nj->ni", np.linalg.cholesky(proposal_cov), rng.standard_normal(predicted.shape))
-        mahalanobis = np.einsum("nki,nkij,nkj->n", innovation, cov_inv, innovation) - np.einsum("ni,ni->n", b, shift)
-        log_det = (np.sum(np.log((2 * np.pi) ** 2 * cov_det), axis=1)
-                   + np.linalg.slogdet(self.model.motion_noise)[1] + np.linalg.slogdet(information)[1])
-        return _wrap_heading(predicted + shift + noise), -0.5 * (mahalanobis + log_det)
+        mean, cov, log_likelihood = pose_proposal(predicted, h_pose, _innovation(z, z_hat), innovation_cov,
+                                                  self.model.motion_noise)
+        noise = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), rng.standard_normal(predicted.shape))
+        return _wrap_heading(mean + noise), log_likelihood
 
     def _map_estimate(self, particles):
         """The weighted mixture of every particle's map; unseen landmarks keep the prior exactly."""
@@ -295,6 +280,38 @@ class FastSLAM:
         means[unseen] = self.model.landmark_prior_mean
         covs[unseen] = self.model.landmark_prior_std**2 * np.eye(2)
         return means, covs
+
+
+def pose_proposal(predicted, h_pose, innovation, innovation_cov, motion_noise):
+    r"""FastSLAM 2.0's Gaussian proposal for the pose and the predictive log-likelihood.
+
+    For N particles and K measurements: ``predicted`` (N, 3) the poses
+    :math:`\bar s = f(s, u)`, ``h_pose`` (N, K, 2, 3), ``innovation`` (N, K, 2)
+    :math:`\nu_j = z_j - \hat z_j` and ``innovation_cov`` (N, K, 2, 2) :math:`S_j`
+    (landmark uncertainty plus R), ``motion_noise`` Q. With
+    :math:`\Lambda = Q^{-1} + \sum_j H_{s,j}^\top S_j^{-1} H_{s,j}` and
+    :math:`b = \sum_j H_{s,j}^\top S_j^{-1} \nu_j`, the proposal is
+    :math:`N(\bar s + \Lambda^{-1} b,\ \Lambda^{-1})` and the predictive
+    log-likelihood of all K measurements, :math:`\log N(\nu;\ 0,\ H_s Q H_s^\top
+    + \operatorname{diag}(S_j))`, is by Woodbury's identity and the matrix
+    determinant lemma
+
+    .. math:: -\tfrac12\Big[\sum_j \big(\nu_j^\top S_j^{-1}\nu_j + \log|2\pi S_j|\big)
+              - b^\top\Lambda^{-1} b + \log|Q| + \log|\Lambda|\Big]
+
+    Returns ``(mean (N, 3), cov (N, 3, 3), log_likelihood (N,))``.
+    """
+    cov_inv, cov_det = m2.inv(innovation_cov)
+    h_pose_t = np.swapaxes(h_pose, -1, -2)
+    information = np.linalg.inv(motion_noise) + np.sum(h_pose_t @ cov_inv @ h_pose, axis=1)
+    b = np.sum(h_pose_t @ m2.matvec(cov_inv, innovation)[..., None], axis=1)[..., 0]
+    cov = np.linalg.inv(information)
+    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
+    shift = np.einsum("nij,nj->ni", cov, b)
+    mahalanobis = np.sum(m2.quadratic_form(innovation, cov_inv), axis=1) - np.einsum("ni,ni->n", b, shift)
+    log_det = (np.sum(np.log((2 * np.pi) ** 2 * cov_det), axis=1)
+               + np.linalg.slogdet(motion_noise)[1] + np.linalg.slogdet(information)[1])
+    return predicted + shift, cov, -0.5 * (mahalanobis + log_det)
 
 
 def _innovation(z, z_hat):
