@@ -33,12 +33,12 @@ columns, so :math:`P H^\top = P_{:,s} H_s^\top + P_{:,j} H_{m_j}^\top` costs
     P &\leftarrow (I - K H) P (I - K H)^\top + K R K^\top
        = P - K (PH^\top)^\top - (PH^\top) K^\top + K S K^\top .
 
-The last line is the Joseph form expanded so that it is one rank-4 update
-:math:`P \leftarrow P + [KS - PH^\top,\ -K]\,[K,\ PH^\top]^\top`, done in place
-by BLAS ``dgemm`` (``beta = 1``): the same numbers as the textbook product,
-without ever forming the dense :math:`(3+2M)^2` matrix :math:`I - KH`. It is
-valid for any gain, so rounding in :math:`K` does not break positive
-semi-definiteness; after each step ``P`` is made exactly symmetric.
+The last line is the Joseph form expanded; :func:`joseph_update` writes it as
+one symmetric low-rank product added to ``P`` in place by BLAS ``dgemm``
+(``beta = 1``): the same numbers as the textbook product, without ever forming
+the dense :math:`(3+2M)^2` matrix :math:`I - KH`, and symmetric by construction.
+It holds for any gain, so rounding in :math:`K` does not break positive
+semi-definiteness.
 The measurements of one step are processed one after another, each
 linearised at the mean the previous one left.
 
@@ -77,7 +77,7 @@ import time
 
 import numpy as np
 from scipy import stats
-from scipy.linalg import blas, cho_factor, cho_solve
+from scipy.linalg import blas
 from tqdm.auto import tqdm
 
 from ..data import Dataset, Estimate
@@ -134,20 +134,30 @@ def innovation(mean, cov, j, z, sensor, obs_noise):
     return y, 0.5 * (s + s.T), cov_ht
 
 
-def joseph_update(mean, cov, y, s, cov_ht) -> float:
-    r"""Apply the update of one measurement in place (Joseph form, one BLAS rank-4 update); returns the NIS.
+def joseph_update(mean, cov, y, s, cov_ht) -> None:
+    r"""Apply the update of one measurement to ``mean, cov`` in place (Joseph form).
 
-    ``cov`` must be a Fortran-ordered float64 array so that ``dgemm`` updates it in place.
+    With :math:`K = PH^\top S^{-1}`, :math:`S = LL^\top`, :math:`W = KL` and the gain's
+    rounding residual :math:`E = PH^\top - KS`, the Joseph form is exactly
+
+    .. math:: P \leftarrow P - WW^\top - (KE^\top + EK^\top)
+              = P - WW^\top - \tfrac12 (K+E)(K+E)^\top + \tfrac12 (K-E)(K-E)^\top,
+
+    one rank-6 product :math:`X D X^\top` with :math:`X = [W, K+E, K-E]` and
+    :math:`D = \mathrm{diag}(-1, -1, -\tfrac12, -\tfrac12, \tfrac12, \tfrac12)`. Scaling by powers of
+    two is exact, so BLAS computes entries (i, j) and (j, i) from the same products: ``P``
+    stays symmetric without a separate (transposing) pass. ``cov`` must be a Fortran-ordered
+    float64 array so that ``dgemm`` (``beta = 1``) updates it in place.
     """
-    factor = cho_factor(s, lower=True)
-    gain = cho_solve(factor, cov_ht.T).T  # K = P H^T S^-1
-    nis = float(y @ cho_solve(factor, y))
+    gain = cov_ht @ np.linalg.inv(s)
+    residual = cov_ht - gain @ s
     mean += gain @ y
     mean[2] = wrap_angle(mean[2])
-    left = np.hstack([gain @ s - cov_ht, -gain])
-    right = np.hstack([gain, cov_ht])
-    blas.dgemm(1.0, left, right, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
-    return nis
+    factors = np.hstack([gain @ np.linalg.cholesky(s), gain + residual, gain - residual])
+    blas.dgemm(1.0, factors * _JOSEPH_SIGNS, factors, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+
+
+_JOSEPH_SIGNS = np.array([-1.0, -1.0, -0.5, -0.5, 0.5, 0.5])
 
 
 def _gate_threshold(gating):
@@ -251,18 +261,14 @@ class EKFSLAM:
                 for k in np.flatnonzero(~new):
                     z, j = data.obs_z[lo + k], indices[k]
                     y, s, cov_ht = innovation(mean, cov, j, z, sensor, r)
-                    if self.gate_threshold is not None:
-                        score = float(y @ np.linalg.solve(s, y))
-                        if score > self.gate_threshold:
-                            nis[lo + k], gated[lo + k] = score, True
-                            continue
-                    nis[lo + k] = joseph_update(mean, cov, y, s, cov_ht)
+                    nis[lo + k] = y @ np.linalg.solve(s, y)
+                    if self.gate_threshold is not None and nis[lo + k] > self.gate_threshold:
+                        gated[lo + k] = True
+                        continue
+                    joseph_update(mean, cov, y, s, cov_ht)
                 for k in np.flatnonzero(new):
                     add_landmark(mean, cov, indices[k], data.obs_z[lo + k], sensor, r)
                 seen[indices] = True
-                # Rounding leaves P asymmetric at the 1e-16 level; keep it exactly symmetric.
-                cov += cov.T
-                cov *= 0.5
             if not np.all(np.isfinite(mean[POSE])):
                 raise FloatingPointError(
                     f"EKF-SLAM diverged at step {t} (non-finite pose); check the model's noise "
