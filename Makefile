@@ -10,13 +10,14 @@ OUT ?= out
 export MPLBACKEND ?= Agg
 export NO_MKDOCS_2_WARNING := 1
 
-.PHONY: demo test test-fast docs lessons bench browser clean help
+.PHONY: demo test test-fast docs lessons lab bench browser clean help
 
 help:
 	@echo "make demo   - run the main job on the seed world (writes $(OUT)/)"
 	@echo "make test   - run the whole test suite (lessons, site and browser check included)"
 	@echo "make docs   - build the site offline into site/ (mkdocs build --strict)"
 	@echo "make lessons - regenerate lessons/*.ipynb from the .py files (keeps your outputs)"
+	@echo "make lab    - open the lessons in JupyterLab (installs it into .venv once)"
 	@echo "make bench  - the scaling benchmark (slamedu bench)"
 
 $(STAMP): pyproject.toml
@@ -45,6 +46,10 @@ docs: $(STAMP)
 
 lessons: $(STAMP)
 	$(VENV)/bin/jupytext --sync lessons/*.py
+
+lab: $(STAMP)
+	@$(PY) -c "import jupyterlab" 2> /dev/null || $(PY) -m pip install --quiet jupyterlab
+	$(VENV)/bin/jupyter lab lessons/
 
 bench: $(STAMP)
 	$(VENV)/bin/slamedu bench --out $(OUT)/bench
