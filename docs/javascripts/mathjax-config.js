@@ -16,7 +16,7 @@ window.MathJax = {
     tags: "ams",
   },
   options: {
-    // the default ignoreHtmlClass ("tex2jax_ignore") and processHtmlClass ("tex2jax_process")
+    // MathJax 3's defaults: skip elements of class "mathjax_ignore", force "mathjax_process"
   },
   // The fonts load from [mathjax]/output/chtml/fonts/woff-v2, next to tex-mml-chtml.js.
 };
