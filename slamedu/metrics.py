@@ -112,20 +112,20 @@ def dead_reckoning_summary(data: Dataset) -> dict:
     }
 
 
-_COLUMNS = (("method", "{:<24}", "method"), ("kind", "{:<9}", "kind"), ("pose_rmse", "{:>9.3f}", "pose [m]"),
-            ("heading_rmse", "{:>10.4f}", "head [rad]"), ("landmark_rmse", "{:>9.3f}", "map [m]"),
-            ("nees", "{:>10.1f}", "NEES (3)"), ("runtime_s", "{:>10.3f}", "time [s]"))
+#: (key, title, width, number format) of each column of the comparison table.
+_COLUMNS = (("method", "method", -24, ""), ("kind", "kind", -9, ""), ("pose_rmse", "pose [m]", 9, ".3f"),
+            ("heading_rmse", "head [rad]", 10, ".4f"), ("landmark_rmse", "map [m]", 9, ".3f"),
+            ("nees", "NEES (3)", 10, ".4g"), ("runtime_s", "time [s]", 10, ".3f"))
 
 
 def format_table(rows) -> str:
-    """A plain-text table of ``summary`` rows."""
-    header = "  ".join(fmt.replace(".3f", "").replace(".4f", "").replace(".1f", "").format(title)
-                       for _, fmt, title in _COLUMNS)
+    """A plain-text table of ``summary`` rows; missing entries stay blank."""
+    def cell(text, width):
+        return f"{text:<{-width}}" if width < 0 else f"{text:>{width}}"
+
+    header = "  ".join(cell(title, width) for _, title, width, _ in _COLUMNS)
     lines = [header, "-" * len(header)]
     for row in rows:
-        cells = []
-        for key, fmt, _ in _COLUMNS:
-            value = row.get(key, "")
-            cells.append(fmt.format(value) if value != "" else fmt.replace(".3f", "").replace(".4f", "").replace(".1f", "").format(""))
-        lines.append("  ".join(cells))
+        lines.append("  ".join(cell(format(row[key], spec) if key in row else "", width)
+                               for key, _, width, spec in _COLUMNS))
     return "\n".join(lines)

@@ -1,0 +1,165 @@
+"""Scaling experiments: time and peak memory of each estimator against T and M.
+
+``sweep`` runs every method on circuit worlds of growing length T (map size
+fixed) and growing map size M (length fixed), about ten landmarks in view per
+step, and ``fit_slopes`` fits the exponent of ``cost ~ size^slope`` on a
+log-log scale. ``slamedu bench`` writes the rows as CSV and the figure.
+"""
+from __future__ import annotations
+
+import csv
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .compare import CompareOptions, make_estimator, parse_methods
+from .scenarios import circuit
+from .simulate import simulate
+from .validation import positive_int
+
+_PAGE_BYTES = 4096
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as statm:
+        return int(statm.read().split()[1]) * _PAGE_BYTES
+
+
+class PeakMemory:
+    """Peak resident memory above the starting level while the block runs (sampled every 2 ms).
+
+    Resident memory counts numpy and torch buffers alike, which tracemalloc does not.
+    """
+
+    def __enter__(self):
+        self.baseline = self.peak = _rss_bytes()
+        self._running = True
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def _sample(self):
+        while self._running:
+            self.peak = max(self.peak, _rss_bytes())
+            time.sleep(0.002)
+
+    def __exit__(self, *exc):
+        self._running = False
+        self._thread.join()
+        self.peak = max(self.peak, _rss_bytes())
+
+    @property
+    def megabytes(self) -> float:
+        return (self.peak - self.baseline) / 2**20
+
+
+@dataclass(frozen=True)
+class SweepSizes:
+    """The sizes of a sweep: T values at ``fixed_landmarks``, M values at ``fixed_steps``."""
+
+    steps: tuple = (250, 500, 1000, 2000, 4000)
+    landmarks: tuple = (50, 100, 200, 400, 800)
+    fixed_steps: int = 200
+    fixed_landmarks: int = 50
+
+    def __post_init__(self):
+        for name in ("steps", "landmarks"):
+            values = tuple(getattr(self, name))
+            if not values:
+                raise ValueError(f"{name}: need at least one size")
+            for value in values:
+                positive_int(name, value)
+            object.__setattr__(self, name, values)
+        positive_int("fixed_steps", self.fixed_steps)
+        positive_int("fixed_landmarks", self.fixed_landmarks)
+
+
+QUICK = SweepSizes(steps=(100, 200, 400), landmarks=(20, 40, 80), fixed_steps=100, fixed_landmarks=20)
+
+
+def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions, seed: int = 0) -> dict:
+    """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error."""
+    from .metrics import position_errors, rmse
+
+    world = circuit(n_steps, n_landmarks, seed=seed)
+    data = simulate(world, seed=seed)
+    estimator = make_estimator(method, world.model(), options)
+    with PeakMemory() as memory:
+        start = time.perf_counter()
+        estimate = estimator.run(data)
+        elapsed = time.perf_counter() - start
+    return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
+            "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
+            "pose_rmse": rmse(position_errors(estimate, data))}
+
+
+def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOptions = CompareOptions(progress=False),
+          progress: bool = True) -> list[dict]:
+    """Measure every method over ``sizes``; each row says which sweep (``"T"`` or ``"M"``) it belongs to."""
+    from tqdm.auto import tqdm
+
+    methods = parse_methods(methods)
+    jobs = [(m, "T", t, sizes.fixed_landmarks) for m in methods for t in sizes.steps]
+    jobs += [(m, "M", sizes.fixed_steps, n) for m in methods for n in sizes.landmarks]
+    rows = []
+    for method, axis, n_steps, n_landmarks in tqdm(jobs, desc="bench", disable=not progress):
+        rows.append({"sweep": axis, **measure(method, n_steps, n_landmarks, options)})
+    return rows
+
+
+def fit_slope(sizes, values) -> float:
+    """Exponent b of ``value ~ a size^b``, by least squares on log-log (NaN with fewer than 2 points)."""
+    sizes, values = np.asarray(sizes, float), np.asarray(values, float)
+    keep = (sizes > 0) & (values > 0)
+    if keep.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(sizes[keep]), np.log(values[keep]), 1)[0])
+
+
+def fit_slopes(rows, quantity: str = "time_s") -> dict:
+    """``{(method, "T" or "M"): slope}`` of ``quantity`` against the swept size."""
+    slopes = {}
+    for method in dict.fromkeys(r["method"] for r in rows):
+        for axis, size in (("T", "n_steps"), ("M", "n_landmarks")):
+            chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis]
+            slopes[(method, axis)] = fit_slope([r[size] for r in chosen], [r[quantity] for r in chosen])
+    return slopes
+
+
+def write_csv(rows, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def plot_scaling(rows):
+    """Log-log panels: time and peak memory against T and against M, fitted slopes in the legend."""
+    import matplotlib.pyplot as plt
+
+    from .compare import COLORS
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    for col, (axis, size, label) in enumerate((("T", "n_steps", "steps T"), ("M", "n_landmarks", "landmarks M"))):
+        for row, (quantity, ylabel) in enumerate((("time_s", "run time [s]"), ("peak_mb", "peak memory [MB]"))):
+            ax = axes[row, col]
+            slopes = fit_slopes(rows, quantity)
+            for method in dict.fromkeys(r["method"] for r in rows):
+                chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis]
+                x = [r[size] for r in chosen]
+                y = [max(r[quantity], 1e-3) for r in chosen]
+                ax.loglog(x, y, "o-", color=COLORS.get(method), label=f"{method} (slope {slopes[(method, axis)]:.2f})")
+            other = [r for r in rows if r["sweep"] == axis]
+            fixed = other[0]["n_landmarks"] if axis == "T" else other[0]["n_steps"]
+            ax.set(xlabel=label, ylabel=ylabel,
+                   title=f"{ylabel.split(' [')[0]} against {label.split()[1]} ({'M' if axis == 'T' else 'T'} = {fixed})")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize="small")
+    fig.tight_layout()
+    return fig

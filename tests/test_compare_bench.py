@@ -1,0 +1,102 @@
+"""`slamedu compare` and `slamedu bench` end to end on small sizes, and their bad options."""
+import json
+
+import numpy as np
+import pytest
+
+import slamedu as se
+from slamedu import cli
+from slamedu.bench import PeakMemory, SweepSizes, fit_slope, fit_slopes
+from slamedu.compare import METHODS, compare, parse_methods
+
+
+def test_compare_runs_every_method_and_writes_outputs(tmp_path, capsys):
+    out, table = tmp_path / "out", tmp_path / "table.json"
+    code = cli.main(["compare", "--scenario", "seed", "--matched", "--particles", "50", "--out", str(out),
+                     "--json", str(table), "--quiet"])
+    assert code == 0
+    rows = json.loads(table.read_text())
+    assert [r["method"] for r in rows] == ["dead reckoning", *METHODS]
+    printed = capsys.readouterr().out
+    for method in METHODS:
+        assert method in printed
+        assert (out / f"estimate_{method}.npz").exists()
+    assert (out / "compare.png").stat().st_size > 20_000
+    assert se.Dataset.load(out / "dataset.npz").n_steps == 40
+    by_method = {r["method"]: r for r in rows}
+    # Every estimator beats dead reckoning on the seed world with the matched model.
+    for method in METHODS:
+        assert by_method[method]["pose_rmse"] < by_method["dead reckoning"]["pose_rmse"], method
+
+
+def test_compare_on_a_circuit_subset(tmp_path, capsys):
+    assert cli.main(["compare", "--scenario", "circuit", "--steps", "60", "--landmarks", "8", "--methods",
+                     "ekf,gauss-newton", "--out", str(tmp_path), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "ekf" in printed and "gauss-newton" in printed and "fastslam" not in printed
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["compare", "--methods", "ekf,kalman"], "methods: unknown method(s) ['kalman']"),
+    (["compare", "--scenario", "circuit", "--steps", "-3"], "--steps must be positive"),
+    (["compare", "--particles", "0"], "--particles must be positive"),
+    (["bench", "--steps-list", "10,-5"], "sizes must be positive"),
+    (["bench", "--landmarks-list", "ten"], "expected comma-separated integers"),
+])
+def test_bad_options_fail_clearly(argv, message, capsys, tmp_path):
+    argv = argv + ["--out", str(tmp_path)]
+    try:
+        code = cli.main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    assert code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_parse_methods():
+    assert parse_methods("all") == list(METHODS)
+    assert parse_methods("ekf, fastslam") == ["ekf", "fastslam"]
+    with pytest.raises(ValueError, match="methods"):
+        parse_methods("")
+
+
+def test_compare_checks_the_model(seed_data):
+    wrong = se.scenarios.circuit(20, 7).model()
+    with pytest.raises(ValueError, match="n_landmarks"):
+        compare(seed_data, wrong, ["ekf"])
+
+
+def test_bench_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "bench"
+    assert cli.main(["bench", "--methods", "ekf,gauss-newton", "--steps-list", "40,80", "--landmarks-list", "10,20",
+                     "--out", str(out), "--quiet"]) == 0
+    lines = (out / "bench.csv").read_text().splitlines()
+    assert lines[0].startswith("sweep,method,n_steps,n_landmarks")
+    assert len(lines) == 1 + 2 * 2 * 2
+    assert (out / "bench.png").stat().st_size > 20_000
+    assert "time~T^" in capsys.readouterr().out
+
+
+def test_fit_slope_recovers_exponents():
+    sizes = np.array([10, 20, 40, 80])
+    assert fit_slope(sizes, 3 * sizes**2.0) == pytest.approx(2.0)
+    assert np.isnan(fit_slope([10], [1.0]))
+    rows = [{"method": "x", "sweep": "T", "n_steps": n, "n_landmarks": 5, "time_s": 0.1 * n} for n in sizes]
+    rows += [{"method": "x", "sweep": "M", "n_steps": 9, "n_landmarks": n, "time_s": 0.1 * n**2} for n in sizes]
+    slopes = fit_slopes(rows)
+    assert slopes[("x", "T")] == pytest.approx(1.0) and slopes[("x", "M")] == pytest.approx(2.0)
+
+
+def test_peak_memory_sees_a_large_array():
+    with PeakMemory() as memory:
+        block = np.ones(30_000_000)  # 240 MB
+        block[::1000] = 2.0
+        del block
+    assert memory.megabytes > 150
+
+
+def test_sweep_sizes_are_validated():
+    with pytest.raises(ValueError, match="steps"):
+        SweepSizes(steps=(10, 0))
+    with pytest.raises(ValueError, match="landmarks"):
+        SweepSizes(landmarks=())
