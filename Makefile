@@ -13,7 +13,7 @@ export NO_MKDOCS_2_WARNING := 1
 .PHONY: demo test test-fast docs lessons lab bench browser clean help
 
 help:
-	@echo "make demo   - run the main job on the seed world (writes $(OUT)/)"
+	@echo "make demo   - compare every estimator on the seed world, with the seed's model and the matched one (writes $(OUT)/)"
 	@echo "make test   - run the whole test suite (lessons, site and browser check included)"
 	@echo "make docs   - build the site offline into site/ (mkdocs build --strict)"
 	@echo "make lessons - regenerate lessons/*.ipynb from the .py files (keeps your outputs)"
@@ -34,6 +34,8 @@ browser:
 
 demo: $(STAMP)
 	$(VENV)/bin/slamedu simulate --scenario seed --out $(OUT)/seed_world.npz --plot $(OUT)/seed_world.png
+	$(VENV)/bin/slamedu compare --scenario seed --out $(OUT)/seed_model
+	$(VENV)/bin/slamedu compare --scenario seed --matched --out $(OUT)/matched_model
 
 test: $(STAMP) browser
 	$(PY) -m pytest -q
