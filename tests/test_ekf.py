@@ -1,0 +1,322 @@
+"""EKF-SLAM: equal to filterpy's dense EKF, consistent where it should be, O(M) prediction, bad input.
+
+Tests named ``test_lesson02_*`` back a claim of lessons/02_ekf.py (named in the docstring).
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import slamedu as se
+from slamedu.estimators.ekf import EKFSLAM, add_landmark, landmark_slice, predict_covariance
+from slamedu.estimators.ekf_reference import dense_filterpy_ekf
+from slamedu.plotting_ekf import correlation_matrix
+
+N_RUNS = 50
+
+
+def monte_carlo_nees(world, model, n_runs=N_RUNS):
+    """(n_runs, T) pose NEES of the EKF on ``n_runs`` simulations of ``world`` (seeds 0..n_runs-1)."""
+    runs = []
+    for seed in range(n_runs):
+        data = se.simulate(world, seed=seed)
+        runs.append(se.metrics.pose_nees(EKFSLAM(model, progress=False).run(data), data))
+    return np.array(runs)
+
+
+def low_noise_seed(scale=0.1):
+    """The seed world with every noise standard deviation multiplied by ``scale``."""
+    world = se.scenarios.seed()
+    return dataclasses.replace(world, motion_noise=world.motion_noise * scale**2, obs_noise=world.obs_noise * scale**2)
+
+
+@pytest.fixture(scope="module")
+def seed_run(seed_world, seed_data):
+    est = EKFSLAM(seed_world.model(matched=True), record_map_at=[0, 13, 39], progress=False).run(seed_data)
+    return est
+
+
+@pytest.fixture(scope="module")
+def loop_world():
+    """A circuit driven 1.3 laps with about 3 landmarks in view: the loop closes near step 65."""
+    world = se.scenarios.circuit(85, 30, landmarks_in_view=3, seed=2)
+    return world, se.simulate(world, seed=0)
+
+
+# --- the reference implementation -----------------------------------------------------------
+
+@pytest.mark.parametrize("case", ["seed", "velocity-circuit"])
+def test_equals_filterpy_dense_ekf(case, seed_world, seed_data):
+    """The block algorithm gives the numbers of filterpy's dense ExtendedKalmanFilter."""
+    if case == "seed":
+        model, data = seed_world.model(matched=True), seed_data
+    else:
+        world = se.scenarios.circuit(120, 15, seed=3, motion="velocity")
+        model, data = world.model(), se.simulate(world, seed=3)
+    est = EKFSLAM(model, record_map_at=[-1], progress=False).run(data)
+    ref = dense_filterpy_ekf(model, data)
+    np.testing.assert_allclose(est.poses, ref["poses"], atol=1e-9)
+    np.testing.assert_allclose(est.pose_covs, ref["pose_covs"], atol=1e-9)
+    np.testing.assert_allclose(est.info["state_cov_at"][data.n_steps - 1], ref["cov"], atol=1e-9)
+    seen = ref["seen"]
+    np.testing.assert_allclose(est.landmarks[seen], ref["mean"][3:].reshape(-1, 2)[seen], atol=1e-9)
+
+
+def test_prediction_is_dense_fpft_plus_q(rng):
+    """O(M) block prediction = diag(F, I) P diag(F, I)^T + diag(Q, 0)."""
+    dim = 3 + 2 * 5
+    a = rng.standard_normal((dim, dim))
+    cov = a @ a.T
+    jacobian = se.CarMotion().jacobian_state(np.array([1.0, 2.0, 0.5]), np.array([3.0, 0.2]))
+    q = np.diag([0.1, 0.2, 0.05]) ** 2
+    dense_f = np.eye(dim)
+    dense_f[:3, :3] = jacobian
+    dense_q = np.zeros((dim, dim))
+    dense_q[:3, :3] = q
+    expected = dense_f @ cov @ dense_f.T + dense_q
+    got = predict_covariance(np.array(cov, order="F"), jacobian, q)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(got[5:, 5:], cov[5:, 5:])  # the map block is not touched
+
+
+def test_new_landmark_gets_jacobian_covariances(rng):
+    """A first sighting: P_jj = Gs Pss Gs^T + Gz R Gz^T and P_j,x = Gs P_s,x (not a large diagonal guess)."""
+    sensor = se.RangeBearingSensor()
+    r = np.diag([0.1, 0.01]) ** 2
+    mean = np.zeros(3 + 2 * 3)
+    mean[:5] = [1.0, 2.0, 0.3, 10.0, 5.0]
+    cov = np.zeros((9, 9), order="F")
+    a = rng.standard_normal((5, 5))
+    cov[:5, :5] = a @ a.T * 0.01
+    z = np.array([7.0, 0.4])
+    add_landmark(mean, cov, 2, z, sensor, r)
+    g_pose, g_z = sensor.inverse_jacobians(mean[:3], z)
+    rows = landmark_slice(2)
+    np.testing.assert_allclose(mean[rows], sensor.inverse(mean[:3], z))
+    np.testing.assert_allclose(cov[rows, rows], g_pose @ cov[:3, :3] @ g_pose.T + g_z @ r @ g_z.T)
+    np.testing.assert_allclose(cov[rows, :5], g_pose @ cov[:3, :5])
+    np.testing.assert_array_equal(cov, cov.T)
+    assert np.linalg.eigvalsh(cov).min() > -1e-12
+
+
+# --- consistency ----------------------------------------------------------------------------
+
+def test_lesson02_low_noise_world_consistent_all_40_steps():
+    """Lesson 02: on the seed world with every noise sd ten times smaller, the matched EKF's average
+    NEES over 50 runs lies inside the 95% chi-square band at all 40 steps."""
+    world = low_noise_seed(0.1)
+    nees = monte_carlo_nees(world, world.model(matched=True)).mean(0)
+    lo, hi = se.metrics.chi2_band(3, N_RUNS)
+    assert np.all((nees >= lo) & (nees <= hi)), np.round(nees, 2)
+
+
+def test_lesson02_matched_seed_consistent_first_five_steps_then_lost(seed_world):
+    """Lesson 02: with the seed's own noise (matched), the NEES is in band for the first 5 steps, then the
+    linearisation error makes the EKF overconfident: mean NEES over steps 10..39 above 10 (band top ~3.7)."""
+    nees = monte_carlo_nees(seed_world, seed_world.model(matched=True)).mean(0)
+    lo, hi = se.metrics.chi2_band(3, N_RUNS)
+    assert np.all((nees[:5] >= lo) & (nees[:5] <= hi)), np.round(nees[:5], 2)
+    assert nees[10:].mean() > 10
+
+
+def test_lesson02_overconfident_seed_model_far_outside_band(seed_world):
+    """Lesson 02: the seed notebook's assumed motion sd 0.01 (truth 0.1) gives NEES over 50 times the band's
+    top at every step."""
+    nees = monte_carlo_nees(seed_world, seed_world.model()).mean(0)
+    _, hi = se.metrics.chi2_band(3, N_RUNS)
+    assert nees.min() > 50 * hi
+
+
+def test_lesson02_heading_noise_is_the_culprit():
+    """Lesson 02: the seed world with only the motion noise ten times smaller (sensor unchanged) stays
+    in band at least 90% of the 40 steps: the large heading noise breaks the linearisation."""
+    world = se.scenarios.seed()
+    world = dataclasses.replace(world, motion_noise=world.motion_noise * 0.01)
+    nees = monte_carlo_nees(world, world.model(matched=True)).mean(0)
+    lo, hi = se.metrics.chi2_band(3, N_RUNS)
+    assert np.mean((nees >= lo) & (nees <= hi)) >= 0.9
+
+
+def test_nis_is_chi2_2_on_low_noise_world():
+    """Consistent filter: the NIS of the updates averages about 2 (two degrees of freedom)."""
+    world = low_noise_seed(0.1)
+    nis = np.concatenate([EKFSLAM(world.model(matched=True), progress=False).run(se.simulate(world, seed=s))
+                          .info["nis"] for s in range(10)])
+    nis = nis[np.isfinite(nis)]
+    assert len(nis) > 300
+    assert 1.7 < nis.mean() < 2.3
+
+
+# --- accuracy and the lesson's numbers ------------------------------------------------------
+
+def test_lesson02_beats_dead_reckoning_about_five_times(seed_run, seed_data):
+    """Lesson 02: on the seed world with the matched model, the EKF's position RMSE is about five times
+    (between 4 and 7 times) smaller than dead reckoning's."""
+    ekf = se.metrics.summary(seed_run, seed_data)["pose_rmse"]
+    dead = se.metrics.dead_reckoning_summary(seed_data)["pose_rmse"]
+    assert 4 < dead / ekf < 7
+
+
+def test_lesson02_seed_uncertainty_grows_then_shrinks(seed_run):
+    """Lesson 02: on the seed world the position sd grows above 3 m by step 13, then falls below 0.5 m
+    within the next 5 steps when the landmarks seen at the start come back into view."""
+    std = np.sqrt(seed_run.pose_covs[:, 0, 0] + seed_run.pose_covs[:, 1, 1])
+    assert std[0] < 0.2
+    assert std[:14].max() > 3.0
+    assert std[14:19].min() < 0.5
+
+
+def test_lesson02_loop_closure_shrinks_pose_and_map(loop_world):
+    """Lesson 02: on a 1.3-lap circuit the position sd grows through the lap and drops more than five-fold
+    within 5 steps of re-sighting the first landmarks; the map's mean sd shrinks more than two-fold."""
+    world, data = loop_world
+    before = 60
+    est = EKFSLAM(world.model(), record_map_at=[before, -1], progress=False).run(data)
+    std = np.sqrt(est.pose_covs[:, 0, 0] + est.pose_covs[:, 1, 1])
+    peak = int(np.argmax(std))
+    assert 55 <= peak <= 70
+    assert std[peak] / std[peak:peak + 5].min() > 5
+    covs_before = est.info["map_covs_at"][before]
+    seen = data.obs_landmark[data.obs_step <= before]
+    seen = np.unique(seen)
+    map_std = lambda covs: np.sqrt(covs[seen, 0, 0] + covs[seen, 1, 1]).mean()  # noqa: E731
+    assert map_std(covs_before) / map_std(est.landmark_covs) > 2
+
+
+def test_lesson02_landmarks_become_correlated(loop_world):
+    """Lesson 02: after the loop closure the landmark positions are strongly correlated with one another
+    (mean |correlation| between landmark x coordinates above 0.5)."""
+    world, data = loop_world
+    est = EKFSLAM(world.model(), record_map_at=[-1], progress=False).run(data)
+    corr = correlation_matrix(est.info["state_cov_at"][data.n_steps - 1])
+    x_rows = 3 + 2 * np.flatnonzero(data.landmark_observed)
+    block = corr[np.ix_(x_rows, x_rows)]
+    off = np.abs(block[~np.eye(len(x_rows), dtype=bool)])
+    assert off.mean() > 0.5
+
+
+def test_velocity_motion_filters_odometry():
+    """Works with the velocity model (speed, turn rate): beats dead reckoning, NEES of sane size."""
+    world = se.scenarios.circuit(300, 25, seed=4, motion="velocity")
+    data = se.simulate(world, seed=4)
+    est = EKFSLAM(world.model(), progress=False).run(data)
+    summary = se.metrics.summary(est, data)
+    assert summary["pose_rmse"] < 0.5 * se.metrics.dead_reckoning_summary(data)["pose_rmse"]
+    assert summary["nees"] < 10
+
+
+# --- numerics, determinism, bookkeeping ------------------------------------------------------
+
+def test_covariance_symmetric_psd_after_10000_steps():
+    world = se.scenarios.circuit(10000, 20, seed=0)
+    data = se.simulate(world, seed=0)
+    est = EKFSLAM(world.model(), record_map_at=[-1], progress=False).run(data)
+    cov = est.info["state_cov_at"][data.n_steps - 1]
+    assert np.abs(cov - cov.T).max() <= 1e-12 * np.abs(cov).max()
+    eigenvalues = np.linalg.eigvalsh(cov)
+    assert eigenvalues.min() > -1e-12 * eigenvalues.max()
+    assert np.all(np.linalg.eigvalsh(est.pose_covs) > 0)
+
+
+def test_deterministic(seed_world, seed_data):
+    a = EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
+    b = EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.pose_covs, b.pose_covs)
+    np.testing.assert_array_equal(a.info["nis"], b.info["nis"])
+
+
+def test_estimate_and_info(seed_run, seed_data):
+    est = seed_run
+    assert est.kind == "filter" and est.method == "EKF-SLAM"
+    assert est.poses.shape == (40, 3) and est.landmark_covs.shape == (4, 2, 2)
+    info = est.info
+    first = np.zeros(seed_data.n_obs, bool)
+    first[[int(np.flatnonzero(seed_data.obs_landmark == j)[0]) for j in range(4)]] = True
+    assert np.all(np.isnan(info["nis"][first])) and np.all(np.isfinite(info["nis"][~first]))
+    assert info["n_initialised"] == 4
+    assert info["n_updates"] + info["n_initialised"] + info["n_gated"] == seed_data.n_obs
+    assert set(info["map_at"]) == {0, 13, 39} and info["state_cov_at"][13].shape == (11, 11)
+    assert info["step_times_s"].shape == (40,)
+    # landmarks not seen yet at step 0 keep the prior
+    unseen = np.flatnonzero(~np.isin(np.arange(4), seed_data.observations_at(0)[0]))
+    np.testing.assert_array_equal(info["map_at"][0][unseen], 0.0)
+    np.testing.assert_allclose(info["map_covs_at"][0][unseen], np.broadcast_to(np.eye(2) * 100.0**2, (len(unseen), 2, 2)))
+    assert np.all(info["state_cov_at"][0][:, 3 + 2 * unseen] == 0)
+
+
+def test_steps_without_observations_are_dead_reckoning(seed_world, seed_data):
+    """No measurement at all: the filter predicts only, its mean is the dead-reckoning path."""
+    empty = se.Dataset(start_pose=seed_data.start_pose, controls=seed_data.controls, obs_step=[], obs_landmark=[],
+                       obs_z=np.zeros((0, 2)), n_landmarks=4)
+    est = EKFSLAM(seed_world.model(), progress=False).run(empty)
+    np.testing.assert_allclose(est.poses, seed_data.dead_reckoning, atol=1e-9)
+    q = seed_world.model().motion_noise
+    np.testing.assert_allclose(np.diff(est.pose_covs[:, 2, 2]), q[2, 2])  # the heading variance adds Q each step
+    np.testing.assert_allclose(est.landmark_covs, np.tile(np.eye(2) * 100.0**2, (4, 1, 1)))
+
+
+def test_gating_rejects_an_outlier(seed_world, seed_data):
+    obs_z = seed_data.obs_z.copy()
+    bad = 30
+    obs_z[bad, 0] += 5.0  # a 5 m range error against a 1 cm sensor
+    corrupted = dataclasses.replace(seed_data, obs_z=obs_z)
+    model = seed_world.model(matched=True)
+    gated = EKFSLAM(model, gating=0.9999, progress=False).run(corrupted)
+    plain = EKFSLAM(model, progress=False).run(corrupted)
+    assert gated.info["gated"][bad] and gated.info["n_gated"] >= 1
+    assert plain.info["n_gated"] == 0 and np.isnan(plain.info["gate_threshold"])
+    assert gated.info["gate_threshold"] == pytest.approx(18.42, abs=0.01)
+    assert se.metrics.summary(gated, seed_data)["pose_rmse"] < se.metrics.summary(plain, seed_data)["pose_rmse"]
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+def test_model_dataset_landmark_count_mismatch(seed_world, seed_data):
+    model = seed_world.model().replace(n_landmarks=5)
+    with pytest.raises(ValueError, match="n_landmarks"):
+        EKFSLAM(model).run(seed_data)
+
+
+def test_nan_observation_rejected_at_the_boundary(seed_data):
+    obs_z = seed_data.obs_z.copy()
+    obs_z[3, 1] = np.nan
+    with pytest.raises(ValueError, match="obs_z"):
+        dataclasses.replace(seed_data, obs_z=obs_z)
+
+
+def test_unknown_landmark_rejected(seed_data):
+    obs_landmark = seed_data.obs_landmark.copy()
+    obs_landmark[0] = 7
+    with pytest.raises(ValueError, match="obs_landmark"):
+        dataclasses.replace(seed_data, obs_landmark=obs_landmark)
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"gating": -0.5}, ValueError, "gating"),
+    ({"gating": 1.0}, ValueError, "gating"),
+    ({"gating": float("nan")}, ValueError, "gating"),
+    ({"record_map_at": [1.5]}, TypeError, "record_map_at"),
+    ({"record_map_at": "end"}, TypeError, "record_map_at"),
+])
+def test_bad_configuration(seed_world, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        EKFSLAM(seed_world.model(), **kwargs)
+
+
+def test_bad_run_arguments(seed_world, seed_data):
+    with pytest.raises(TypeError, match="model"):
+        EKFSLAM("not a model")
+    with pytest.raises(TypeError, match="data"):
+        EKFSLAM(seed_world.model()).run({"controls": []})
+    with pytest.raises(ValueError, match="record_map_at"):
+        EKFSLAM(seed_world.model(), record_map_at=[40]).run(seed_data)
+
+
+def test_negative_noise_rejected(seed_world):
+    with pytest.raises(ValueError, match="motion_noise"):
+        seed_world.model().replace(motion_noise=-np.eye(3))
+
+
+def test_public_name():
+    assert se.EKFSLAM is EKFSLAM
