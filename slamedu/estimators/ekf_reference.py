@@ -31,16 +31,19 @@ def _residual(z, predicted):
     return y
 
 
-def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = None) -> dict:
-    """Run the dense filterpy EKF-SLAM over the first ``n_steps`` steps (all by default).
+def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = None, first_step: int = 0,
+                       initial=None) -> dict:
+    """Run the dense filterpy EKF-SLAM for ``n_steps`` steps (to the end by default) from ``first_step``.
 
-    Returns a dict: ``poses`` (n, 3), ``pose_covs`` (n, 3, 3), ``mean`` and ``cov`` (the final
+    ``initial = (mean, cov, seen)`` is the joint state after step ``first_step - 1`` (e.g. taken
+    from :class:`~slamedu.EKFSLAM`'s ``state_cov_at``), so a benchmark can time a few steps with
+    the full map without running the slow filter from the start. Returns a dict: ``poses`` (n, 3), ``pose_covs`` (n, 3, 3), ``mean`` and ``cov`` (the final
     joint state, landmark ``j`` at rows ``3 + 2j``), ``seen`` (M,) bool and ``step_times_s`` (n,).
     """
     if not isinstance(model, SlamModel):
         raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
     model.check_dataset(data)
-    n_steps = data.n_steps if n_steps is None else int(n_steps)
+    n_steps = data.n_steps - first_step if n_steps is None else int(n_steps)
     n_landmarks = data.n_landmarks
     dim = 3 + 2 * n_landmarks
     motion, sensor, obs_noise = model.motion, model.sensor, model.obs_noise
@@ -53,6 +56,9 @@ def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = No
     kf.Q[:3, :3] = model.motion_noise
     kf.R = obs_noise
     seen = np.zeros(n_landmarks, dtype=bool)
+    if initial is not None:
+        mean, cov, seen = (np.array(a, dtype=dtype) for a, dtype in zip(initial, (float, float, bool)))
+        kf.x, kf.P = mean, cov
 
     def rows(j):
         return slice(3 + 2 * j, 5 + 2 * j)
@@ -68,7 +74,7 @@ def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = No
         return jac
 
     poses, pose_covs, step_times = [], [], []
-    for t in range(n_steps):
+    for t in range(first_step, first_step + n_steps):
         tick = time.perf_counter()
         control = data.controls[t]
         kf.F = np.eye(dim)
