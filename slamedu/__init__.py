@@ -10,7 +10,8 @@ and torch is loaded only when the variational smoother is.
 """
 from importlib import import_module
 
-from . import metrics, scenarios
+from . import bench, metrics, plotting, scenarios
+from .comparison import compare
 from .data import Dataset, Estimate
 from .geometry import circular_mean, wrap_angle
 from .models import CarMotion, RangeBearingSensor, SlamModel, VelocityMotion
@@ -28,7 +29,8 @@ _ESTIMATORS = {
 
 __all__ = [
     "CarMotion", "Dataset", "Estimate", "RangeBearingSensor", "Scenario", "SlamModel",
-    "VelocityMotion", "circular_mean", "metrics", "scenarios", "simulate", "wrap_angle",
+    "VelocityMotion", "bench", "circular_mean", "compare", "metrics", "plotting", "scenarios", "simulate",
+    "wrap_angle",
     *_ESTIMATORS,
 ]
 

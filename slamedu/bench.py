@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare import CompareOptions, make_estimator, parse_methods
+from .comparison import CompareOptions, make_estimator, parse_methods
 from .scenarios import circuit
 from .simulate import simulate
 from .validation import positive_int
@@ -143,7 +143,7 @@ def plot_scaling(rows):
     """Log-log panels: time and peak memory against T and against M, fitted slopes in the legend."""
     import matplotlib.pyplot as plt
 
-    from .compare import COLORS
+    from .comparison import COLORS
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
     for col, (axis, size, label) in enumerate((("T", "n_steps", "steps T"), ("M", "n_landmarks", "landmarks M"))):

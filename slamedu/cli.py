@@ -69,7 +69,7 @@ def _compare(args) -> int:
     matplotlib.use("Agg")
 
     from . import metrics
-    from .compare import CompareOptions, compare, parse_methods, plot_comparison
+    from .comparison import CompareOptions, compare, parse_methods, plot_comparison
     from .simulate import simulate
 
     methods = parse_methods(args.methods)
@@ -102,7 +102,7 @@ def _bench(args) -> int:
     matplotlib.use("Agg")
 
     from .bench import QUICK, SweepSizes, fit_slopes, plot_scaling, sweep, write_csv
-    from .compare import CompareOptions
+    from .comparison import CompareOptions
 
     sizes = QUICK if args.quick else SweepSizes()
     if args.steps_list or args.landmarks_list:
@@ -151,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plot", help="write the world figure here (.png, .pdf, .svg)")
     simulate.set_defaults(run=_simulate, positive=("steps", "landmarks"))
 
-    from .compare import METHODS
+    from .comparison import METHODS
 
     methods_help = f"comma-separated subset of {','.join(METHODS)} (default: all)"
     compare = sub.add_parser("compare", help="run every estimator on one world and print the table",

@@ -7,7 +7,7 @@ import pytest
 import slamedu as se
 from slamedu import cli
 from slamedu.bench import PeakMemory, SweepSizes, fit_slope, fit_slopes
-from slamedu.compare import METHODS, compare, parse_methods
+from slamedu.comparison import METHODS, compare, parse_methods
 
 
 def test_compare_runs_every_method_and_writes_outputs(tmp_path, capsys):
