@@ -157,7 +157,12 @@ def on_post_page(output, page, config):
             if notebook.exists():
                 link = (f'<p class="lesson-download"><a href="{notebook.name}" download>'
                         f"Download this lesson as a notebook ({notebook.name})</a></p>")
-                output = output.replace('<div class="jupyter-wrapper">', link + '<div class="jupyter-wrapper">', 1)
+                # right under the lesson's title (the first heading of the notebook)
+                start = output.find('<div class="jupyter-wrapper">')
+                end = output.find("</h1>", start)
+                if start >= 0 and end >= 0:
+                    end += len("</h1>")
+                    output = output[:end] + link + output[end:]
     external = _EXTERNAL.search(output)
     if external:
         start = max(external.start() - 80, 0)
