@@ -5,7 +5,9 @@
 
 Each world is a circuit with about 10 landmarks in view per step
 (``se.scenarios.circuit(n_steps, M, landmarks_in_view=10)``), driven a little
-more than one lap so that the whole map is in the state. ``EKFSLAM`` runs the
+more than one lap so that the whole map is in the state. The route never
+shrinks below a 20 m radius, so the small maps have fewer landmarks in view:
+the script also prints the time per update (step time / observations). ``EKFSLAM`` runs the
 whole way (three times, keeping each step's fastest time); its step time is the
 median over the last 20 steps (map complete).
 The dense filterpy ``ExtendedKalmanFilter`` EKF-SLAM
@@ -57,7 +59,7 @@ def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, 
     which filterpy's dense EKF is also timed, over ``dense_steps`` steps that start where the
     block EKF's last ``timed_steps`` steps start. Keys: ``n_landmarks``, ``state_dim``,
     ``n_steps``, ``obs_per_step`` (over the timed steps), ``landmarks_in_state``, ``ekf_ms``
-    (median step time), ``ekf_run_s``, ``dense_ms`` (median, NaN when not run), ``speedup``,
+    (median step time), ``update_ms`` (``ekf_ms`` per observation), ``ekf_run_s``, ``dense_ms`` (median, NaN when not run), ``speedup``,
     ``max_pose_difference`` (block vs dense after the dense steps, metres).
     """
     dense_sizes = sizes if dense_sizes is None else dense_sizes
@@ -79,10 +81,12 @@ def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, 
             "landmarks_in_state": int(np.any(est.info["state_cov_at"][start - 1][3::2] != 0, axis=1).sum()),
             "ekf_ms": float(np.median(step_times[timed]) * 1e3),
             "ekf_run_s": min(run.runtime_s for run in runs),
+            "update_ms": float("nan"),
             "dense_ms": float("nan"),
             "speedup": float("nan"),
             "max_pose_difference": float("nan"),
         }
+        row["update_ms"] = row["ekf_ms"] / max(row["obs_per_step"], 1e-9)
         if n_landmarks in dense_sizes and dense_steps > 0:
             cov = est.info["state_cov_at"][start - 1]
             mean = np.concatenate([est.poses[start - 1], est.info["map_at"][start - 1].ravel()])
@@ -107,11 +111,12 @@ def loglog_slope(rows, key="ekf_ms", min_landmarks=0) -> float:
 
 
 def format_rows(rows) -> str:
-    header = f"{'M':>5} {'dim':>5} {'steps':>6} {'obs/step':>8} {'EKF ms/step':>12} {'filterpy ms/step':>17} {'speed-up':>9}"
+    header = (f"{'M':>5} {'dim':>5} {'steps':>6} {'obs/step':>8} {'EKF ms/step':>12} {'ms/update':>10} "
+              f"{'filterpy ms/step':>17} {'speed-up':>9}")
     lines = [header, "-" * len(header)]
     for r in rows:
         lines.append(f"{r['n_landmarks']:>5} {r['state_dim']:>5} {r['n_steps']:>6} {r['obs_per_step']:>8.1f} "
-                     f"{r['ekf_ms']:>12.2f} {r['dense_ms']:>17.1f} {r['speedup']:>8.0f}x")
+                     f"{r['ekf_ms']:>12.2f} {r['update_ms']:>10.3f} {r['dense_ms']:>17.1f} {r['speedup']:>8.0f}x")
     return "\n".join(lines)
 
 
@@ -130,6 +135,8 @@ def main(argv=None):
     print(format_rows(rows))
     print(f"log-log slope of the EKF step time against M: {loglog_slope(rows):.2f} over all sizes, "
           f"{loglog_slope(rows, min_landmarks=200):.2f} for M >= 200 (O(M^2) per update: 2)")
+    print(f"log-log slope of the time per update (step time / observations): {loglog_slope(rows, 'update_ms'):.2f} "
+          f"over all sizes, {loglog_slope(rows, 'update_ms', min_landmarks=200):.2f} for M >= 200")
     print(f"log-log slope of filterpy's dense step: {loglog_slope(rows, 'dense_ms'):.2f} (O(M^3): 3)")
     for r in rows:
         if r["n_landmarks"] == 400 and np.isfinite(r["speedup"]):
