@@ -69,7 +69,7 @@ def _compare(args) -> int:
     matplotlib.use("Agg")
 
     from . import metrics
-    from .comparison import CompareOptions, compare, parse_methods, plot_comparison
+    from .comparison import compare, parse_methods, plot_comparison
     from .simulate import simulate
 
     methods = parse_methods(args.methods)
@@ -78,8 +78,8 @@ def _compare(args) -> int:
     model = world.model(matched=args.matched)
     if not args.quiet:
         print(f"{data}\nmodel: {model}")
-    estimates, rows = compare(data, model, methods, CompareOptions(n_particles=args.particles, seed=args.seed,
-                                                                  progress=not args.quiet))
+    estimates, rows = compare(data, model, methods, n_particles=args.particles, seed=args.seed,
+                              progress=not args.quiet)
     print(metrics.format_table(rows))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

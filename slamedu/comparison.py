@@ -65,12 +65,15 @@ def make_estimator(method: str, model: SlamModel, options: CompareOptions = Comp
     raise ValueError(f"methods: unknown method {method!r}, expected one of {', '.join(METHODS)}")
 
 
-def compare(data: Dataset, model: SlamModel, methods=None, options: CompareOptions = CompareOptions()):
+def compare(data: Dataset, model: SlamModel, methods=None, *, n_particles: int = 200, seed: int = 0,
+            progress: bool = True):
     """Run each method on ``data``; returns ``(estimates: dict, rows: list of summary dicts)``.
 
-    The rows start with dead reckoning, the baseline every method must beat,
-    when the data has ground truth.
+    ``methods`` is a list or a comma-separated string of names from ``METHODS``
+    (default: all). The rows start with dead reckoning, the baseline every
+    method must beat, when the data has ground truth.
     """
+    options = CompareOptions(n_particles=n_particles, seed=seed, progress=progress)
     if not isinstance(data, Dataset):
         raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
     model.check_dataset(data)
