@@ -8,7 +8,8 @@ extensions, so this rewrites them, before griffe parses the numpy sections, to
 - ``:math:`X``` -> ``$X$`` and ``.. math::`` blocks -> ``$$ ... $$``, which
   pymdownx.arithmatex hands to MathJax (a block with top-level ``&`` alignment
   is wrapped in ``aligned``, as Sphinx does);
-- ``:meth:`x```, ``:func:`x```, ``:class:`x``` ... -> inline code.
+- ``:meth:`x```, ``:func:`x```, ``:class:`x``` ... -> inline code;
+- bare ``>>>`` examples -> fenced ``pycon`` blocks (Markdown would quote them).
 
 The docstrings in the package stay as they are (``help()`` still reads well).
 """
@@ -21,6 +22,7 @@ import griffe
 _INLINE_MATH = re.compile(r":math:`([^`]+)`")
 _ROLE = re.compile(r":(?:py:)?(?:meth|func|class|attr|mod|obj|data|exc|ref|term):`~?([^`]+)`")
 _DIRECTIVE = re.compile(r"^(?P<indent>[ \t]*)\.\. math::[ \t]*(?P<rest>.*)$")
+_DOCTEST_FLAG = re.compile(r"\s*#\s*doctest:.*$")
 _ENVIRONMENT = re.compile(r"\\begin\{(\w+\*?)\}.*?\\end\{\1\}", re.DOTALL)
 
 
@@ -30,6 +32,27 @@ def _display(tex: str) -> str:
     if "&" in outside_environments:
         return "\\begin{aligned}\n" + tex + "\n\\end{aligned}"
     return tex
+
+
+def _doctests(text: str) -> str:
+    """Bare ``>>>`` examples (Markdown would read them as quotes) become fenced ``pycon`` blocks."""
+    lines, out, i = text.splitlines(), [], 0
+    in_fence = False
+    while i < len(lines):
+        line = lines[i]
+        if line.lstrip().startswith("```"):
+            in_fence = not in_fence
+        if in_fence or not line.lstrip().startswith(">>>"):
+            out.append(line)
+            i += 1
+            continue
+        indent = line[: len(line) - len(line.lstrip())]
+        block = []
+        while i < len(lines) and lines[i].strip():
+            block.append(_DOCTEST_FLAG.sub("", lines[i][len(indent):]))
+            i += 1
+        out += ["", indent + "```pycon", *(indent + b for b in block), indent + "```", ""]
+    return "\n".join(out)
 
 
 def convert(text: str) -> str:
@@ -61,7 +84,7 @@ def convert(text: str) -> str:
         tex = "\n".join(b[margin:] for b in body)
         prefix = match["indent"]
         out += ["", prefix + "$$", *(prefix + t for t in _display(tex).splitlines()), prefix + "$$", ""]
-    text = "\n".join(out)
+    text = _doctests("\n".join(out))
     text = _INLINE_MATH.sub(lambda m: f"${m[1].strip()}$", text)
     return _ROLE.sub(lambda m: f"`{m[1]}`", text)
 

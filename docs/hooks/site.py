@@ -17,6 +17,7 @@ import importlib.util
 import logging
 import os
 import re
+import sys
 from pathlib import Path
 
 from mkdocs.exceptions import PluginError
@@ -26,6 +27,16 @@ from mkdocs.structure.files import File
 log = logging.getLogger("mkdocs.hooks.slamedu")
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _local_module(path: Path):
+    """Import a helper of the docs by its file (mkdocs resets sys.path after loading a hook)."""
+    if path.stem not in sys.modules:
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[path.stem] = module
+        spec.loader.exec_module(module)
+    return sys.modules[path.stem]
 LESSON_GLOB = "[0-9][0-9]_*.py"
 
 # (page, title, intro, modules): modules are names, or globs of files under slamedu/.
@@ -39,17 +50,22 @@ API_GROUPS = [
      ["slamedu.scenarios", "slamedu.simulate", "slamedu.data"]),
     ("api/estimators.md", "Estimators",
      "One module per estimator; each takes a `SlamModel` and returns an `Estimate` from `run(data)`.",
-     ["estimators/*.py"]),
+     ["estimators/ekf.py", "estimators/fastslam.py", "estimators/variational*.py", "estimators/gauss_newton*.py"]),
+    ("api/building_blocks.md", "Building blocks",
+     "The factor graph both smoothers share, and the helpers and references behind the estimators.",
+     ["slamedu.factors", "estimators/*.py"]),
     ("api/metrics.md", "Metrics and plotting", "Errors, consistency (NEES) and the figures of the lessons.",
      ["slamedu.metrics", "plotting*.py"]),
     ("api/exercises.md", "Exercise checkers", "The feedback the lessons' exercises give.",
      ["slamedu.exercises", "exercises/lesson*.py"]),
-    ("api/tools.md", "Command line and benchmarks", "The `slamedu` command and the scaling experiments.",
-     ["cli.py", "bench*.py"]),
+    ("api/tools.md", "Comparisons, benchmarks and the command line",
+     "Every estimator side by side, the scaling experiments, and the `slamedu` command.",
+     ["compar*.py", "bench*.py", "cli.py"]),
     ("api/validation.md", "Input validation", "The checks behind the clear error messages.",
      ["slamedu.validation"]),
 ]
 
+_API_PAGES: list[tuple[str, str, str]] = []
 _TITLE = re.compile(r"^#\s+(.+?)\s*$", re.MULTILINE)
 
 
@@ -81,18 +97,61 @@ def _module_names(spec: str) -> list[str]:
     return names
 
 
+def _public_names(rendered: set[str]) -> list[str]:
+    """A table of ``slamedu.__all__``: each name, where it is documented, its first docstring line."""
+    import inspect
+    import types
+
+    import slamedu
+    convert = _local_module(ROOT / "docs" / "hooks" / "griffe_math.py").convert
+
+    rows = ["| name | what it is |", "| --- | --- |"]
+    for name in sorted(slamedu.__all__, key=str.lower):
+        try:
+            obj = getattr(slamedu, name)
+        except ModuleNotFoundError as error:  # an estimator exported before its module is written
+            if not (error.name or "").startswith("slamedu."):
+                raise
+            log.info("API table: %s skipped, %s does not exist yet", name, error.name)
+            continue
+        if isinstance(obj, types.ModuleType):
+            identifier, module = obj.__name__, obj.__name__
+        else:
+            module = getattr(obj, "__module__", "")
+            identifier = f"{module}.{getattr(obj, '__qualname__', name)}"
+        label = f"`se.{name}`"
+        cell = f"[{label}][{identifier}]" if module in rendered else label
+        summary = (inspect.getdoc(obj) or "").strip().split("\n\n")[0]  # the first paragraph
+        summary = convert(" ".join(summary.split())).replace("|", "\\|")
+        rows.append(f"| {cell} | {summary} |")
+    return rows
+
+
 def api_pages() -> list[tuple[str, str, str]]:
     """``(page, title, markdown)`` for every group that has at least one module."""
-    pages = []
+    groups, rendered = [], set()
     for page, title, intro, specs in API_GROUPS:
         modules = [name for spec in specs for name in _module_names(spec)]
-        modules = [name for name in modules if importlib.util.find_spec(name) is not None]
-        if not modules:
-            continue
+        # each module once, on the first page that names it
+        modules = [name for name in dict.fromkeys(modules) if name not in rendered
+                   and importlib.util.find_spec(name) is not None]
+        rendered |= set(modules)
+        if modules:
+            groups.append((page, title, intro, modules))
+    # a module no group names still gets documented, on a page of its own group
+    others = [name for name in _module_names("*.py") + _module_names("*/*.py") if name not in rendered
+              and not any(part.startswith("_") for part in name.split("."))]
+    if others:
+        groups.append(("api/other.md", "Other modules", "Modules not yet filed in a group above.", others))
+        rendered |= set(others)
+    pages = []
+    for page, title, intro, modules in groups:
         body = [f"# {title}", "", intro, ""]
         for name in modules:
             options = ["    options:", "      members: false"] if name == "slamedu" else []
             body += [f"::: {name}", *options, ""]
+            if name == "slamedu":
+                body += ["## Public names", "", *_public_names(rendered), ""]
         pages.append((page, title, "\n".join(body)))
     return pages
 
@@ -101,13 +160,14 @@ def on_config(config):
     # The lessons' kernels inherit this process's environment: figures must come back as
     # inline PNGs (the Makefile exports MPLBACKEND=Agg, which would show none).
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    _API_PAGES[:] = api_pages()  # once per build, for the nav here and the files below
     nav = []
     for entry in config["nav"]:
         key, value = next(iter(entry.items())) if isinstance(entry, dict) else (None, entry)
         if value == "LESSONS":
             entry = {key: [{lesson_title(p): f"lessons/{p.name}"} for p in lessons()]}
         elif value == "API":
-            entry = {key: [{title: page} for page, title, _ in api_pages()]}
+            entry = {key: [{title: page} for page, title, _ in _API_PAGES]}
         nav.append(entry)
     config["nav"] = nav
     return config
@@ -122,16 +182,10 @@ def on_files(files, config):
         for source in (path, notebook) if notebook.exists() else (path,):
             files.append(File(f"lessons/{source.name}", src_dir=str(ROOT), dest_dir=config["site_dir"],
                               use_directory_urls=config["use_directory_urls"]))
-    for page, _, markdown in api_pages():
+    for page, _, markdown in _API_PAGES:
         files.append(File.generated(config, page, content=markdown))
 
-    import sys
-
-    sys.path.insert(0, str(ROOT / "docs"))
-    try:
-        import make_figures
-    finally:
-        sys.path.pop(0)
+    make_figures = _local_module(ROOT / "docs" / "make_figures.py")
     for name, png in make_figures.figures().items():
         files.append(File.generated(config, name, content=png))
     return files
