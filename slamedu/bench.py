@@ -28,13 +28,34 @@ def _rss_bytes() -> int:
         return int(statm.read().split()[1]) * _PAGE_BYTES
 
 
+def _map_large_buffers() -> None:
+    """Ask glibc to mmap every buffer above 64 KiB and unmap it when freed.
+
+    By default glibc raises its mmap threshold after the first large free and
+    then recycles freed heap memory, so resident memory stops tracking what
+    is in use. A fixed threshold turns that off. Elsewhere this does nothing.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"))
+        libc.mallopt(-3, 64 * 1024)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 128 * 1024)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError, TypeError):
+        pass
+
+
 class PeakMemory:
     """Peak resident memory above the starting level while the block runs (sampled every 2 ms).
 
-    Resident memory counts numpy and torch buffers alike, which tracemalloc does not.
+    Resident memory counts numpy and torch buffers alike, which tracemalloc
+    does not; with large buffers mapped and unmapped one by one (see
+    ``_map_large_buffers``) it tracks the memory in use to within a page.
     """
 
     def __enter__(self):
+        _map_large_buffers()
         self.baseline = self.peak = _rss_bytes()
         self._running = True
         self._thread = threading.Thread(target=self._sample, daemon=True)
@@ -98,10 +119,16 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions
 
 def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOptions = CompareOptions(progress=False),
           progress: bool = True) -> list[dict]:
-    """Measure every method over ``sizes``; each row says which sweep (``"T"`` or ``"M"``) it belongs to."""
+    """Measure every method over ``sizes``; each row says which sweep (``"T"`` or ``"M"``) it belongs to.
+
+    Each method first runs once, unmeasured, on the smallest world, so that
+    one-time costs (imports, first allocations) do not count against the first size.
+    """
     from tqdm.auto import tqdm
 
     methods = parse_methods(methods)
+    for method in methods:
+        measure(method, min(sizes.steps), min(sizes.landmarks), options)
     jobs = [(m, "T", t, sizes.fixed_landmarks) for m in methods for t in sizes.steps]
     jobs += [(m, "M", sizes.fixed_steps, n) for m in methods for n in sizes.landmarks]
     rows = []
