@@ -158,12 +158,20 @@ def test_lesson02_beats_dead_reckoning_about_five_times(seed_run, seed_data):
 
 
 def test_lesson02_seed_uncertainty_grows_then_shrinks(seed_run):
-    """Lesson 02: on the seed world the position sd grows above 3 m by step 13, then falls below 0.5 m
-    within the next 5 steps when the landmarks seen at the start come back into view."""
+    """Lesson 02: on the seed world the position sd grows above 3 m by step 13; re-sighting landmark 1 at
+    step 14 roughly halves it, and landmark 3 at step 17 brings it below 0.5 m."""
     std = np.sqrt(seed_run.pose_covs[:, 0, 0] + seed_run.pose_covs[:, 1, 1])
     assert std[0] < 0.2
     assert std[:14].max() > 3.0
     assert std[14:19].min() < 0.5
+    assert 0.35 < std[14] / std[13] < 0.6  # re-sighting landmark 1 "roughly halves" it
+    assert std[17] < 0.5
+
+
+def test_lesson02_first_landmark_correlated_with_heading(seed_run):
+    """Lesson 02: at step 0 landmark 1 is correlated with the heading above 0.9 in absolute value."""
+    corr = correlation_matrix(seed_run.info["state_cov_at"][0])
+    assert np.abs(corr[5:7, 2]).max() > 0.9
 
 
 def test_lesson02_loop_closure_shrinks_pose_and_map(loop_world):
@@ -184,15 +192,15 @@ def test_lesson02_loop_closure_shrinks_pose_and_map(loop_world):
 
 
 def test_lesson02_landmarks_become_correlated(loop_world):
-    """Lesson 02: after the loop closure the landmark positions are strongly correlated with one another
-    (mean |correlation| between landmark x coordinates above 0.5)."""
+    """Lesson 02: after the loop closure the landmark x coordinates are correlated with one another,
+    "about one half" in absolute value on average (between 0.4 and 0.6)."""
     world, data = loop_world
     est = EKFSLAM(world.model(), record_map_at=[-1], progress=False).run(data)
     corr = correlation_matrix(est.info["state_cov_at"][data.n_steps - 1])
     x_rows = 3 + 2 * np.flatnonzero(data.landmark_observed)
     block = corr[np.ix_(x_rows, x_rows)]
     off = np.abs(block[~np.eye(len(x_rows), dtype=bool)])
-    assert off.mean() > 0.5
+    assert 0.4 < off.mean() < 0.6
 
 
 def test_velocity_motion_filters_odometry():
