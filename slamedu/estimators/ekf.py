@@ -61,15 +61,23 @@ rejected (counted in ``info["n_gated"]``).
 
 filterpy
 --------
-filterpy's ``ExtendedKalmanFilter`` is the reference and the baseline: the
-same filter written densely with it (:mod:`slamedu.estimators.ekf_reference`)
-gives the same numbers (tests/test_ekf.py), and is ``O(M^3)`` per measurement
-because its ``update`` forms :math:`I - KH` and two dense products
-(``benchmarks/bench_ekf.py`` times both). Here the same equations (filterpy's
-Joseph form) are written for the block structure, which filterpy's classes
-cannot express; ``filterpy.stats.NEES``-style quantities come from
-:mod:`slamedu.metrics`. The maths of motion and sensor come from
-:mod:`slamedu.models` only.
+What of filterpy is used, and why not more:
+
+- ``filterpy.kalman.ExtendedKalmanFilter`` is the reference implementation and the
+  baseline. The same filter written densely with it
+  (:func:`slamedu.estimators.ekf_reference.dense_filterpy_ekf`) gives the same numbers to
+  1e-9 (tests/test_ekf.py), and costs ``O(M^3)`` per measurement because its ``update``
+  forms :math:`I - KH` and multiplies it into ``P`` twice (``benchmarks/bench_ekf.py``
+  times both: at M = 400 this module is two orders of magnitude faster).
+- Its update equations (the innovation, :math:`S`, :math:`K`, the Joseph form that
+  filterpy's ``update`` uses) are the ones written here, for the block structure that
+  filterpy's classes, built around a dense ``H`` and ``F``, cannot express.
+- ``filterpy.stats.mahalanobis`` / ``NEES`` were not used in the loop: the NIS is one 2x2
+  solve on the innovation already in hand, and NEES lives in :mod:`slamedu.metrics`, shared
+  by every estimator. ``filterpy.common.Q_discrete_white_noise`` does not apply: the
+  model states its pose noise ``Q`` directly.
+
+The maths of motion and sensor come from :mod:`slamedu.models` only.
 """
 from __future__ import annotations
 
@@ -78,7 +86,7 @@ import time
 import numpy as np
 from scipy import stats
 from scipy.linalg import blas
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..geometry import wrap_angle
@@ -194,9 +202,9 @@ class EKFSLAM:
     - ``nis`` (K,): NIS of each measurement in dataset order (NaN for first sightings, which
       place a landmark rather than update it); ``gated`` (K,) bool: rejected by the gate.
     - ``n_updates``, ``n_initialised``, ``n_gated``: counts; ``gate_threshold`` (NaN without gating).
-    - ``map_at``, ``map_covs_at``, ``state_cov_at``: dicts step -> (M, 2) means, (M, 2, 2) covariances
-      (prior for landmarks not seen yet) and the (3+2M, 3+2M) joint covariance (zero rows for
-      landmarks not seen yet), for the steps in ``record_map_at``.
+    - ``map_at``, ``map_covs_at``, ``state_cov_at`` (only with ``record_map_at``): dicts step ->
+      (M, 2) means, (M, 2, 2) covariances (prior for landmarks not seen yet) and the
+      (3+2M, 3+2M) joint covariance (zero rows for landmarks not seen yet), after that step.
     - ``step_times_s`` (T,): wall time of each step (for the benchmark).
     """
 
