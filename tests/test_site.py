@@ -107,6 +107,14 @@ def test_display_math_with_its_own_environment_is_not_wrapped():
     assert "aligned" not in out and "$$\nH = \\begin{pmatrix} a & b \\end{pmatrix}\n$$" in out
 
 
+def test_doctests_and_simple_tables_become_markdown():
+    out = griffe_math.convert(">>> x = 1  # doctest: +SKIP\n>>> x\n1\n\n"
+                              "=======  =====\n``ekf``  EKF-SLAM (filter)\n``gn``   Gauss-Newton\n=======  =====\n")
+    assert "```pycon\n>>> x = 1\n>>> x\n1\n```" in out
+    assert "| ``ekf`` | EKF-SLAM (filter) |" in out and "| ``gn`` | Gauss-Newton |" in out
+    assert "=====" not in out
+
+
 # --------------------------------------------------------------------------- the browser
 
 

@@ -9,7 +9,8 @@ extensions, so this rewrites them, before griffe parses the numpy sections, to
   pymdownx.arithmatex hands to MathJax (a block with top-level ``&`` alignment
   is wrapped in ``aligned``, as Sphinx does);
 - ``:meth:`x```, ``:func:`x```, ``:class:`x``` ... -> inline code;
-- bare ``>>>`` examples -> fenced ``pycon`` blocks (Markdown would quote them).
+- bare ``>>>`` examples -> fenced ``pycon`` blocks (Markdown would quote them);
+- reST simple tables (``===  ===`` borders) -> Markdown tables.
 
 The docstrings in the package stay as they are (``help()`` still reads well).
 """
@@ -22,6 +23,7 @@ import griffe
 _INLINE_MATH = re.compile(r":math:`([^`]+)`")
 _ROLE = re.compile(r":(?:py:)?(?:meth|func|class|attr|mod|obj|data|exc|ref|term):`~?([^`]+)`")
 _DIRECTIVE = re.compile(r"^(?P<indent>[ \t]*)\.\. math::[ \t]*(?P<rest>.*)$")
+_BORDER = re.compile(r"^\s*=+(?:\s+=+)+\s*$")
 _DOCTEST_FLAG = re.compile(r"\s*#\s*doctest:.*$")
 _ENVIRONMENT = re.compile(r"\\begin\{(\w+\*?)\}.*?\\end\{\1\}", re.DOTALL)
 
@@ -55,6 +57,49 @@ def _doctests(text: str) -> str:
     return "\n".join(out)
 
 
+def _table_row(line: str, spans) -> list[str]:
+    cells = [line[a:b].strip() for a, b in spans[:-1]] + [line[spans[-1][0]:].strip()]
+    return [cell.replace("|", "\\|") for cell in cells]
+
+
+def _simple_tables(text: str) -> str:
+    """reST simple tables (``====  ====`` borders) become Markdown tables.
+
+    Without a header the first row is the header row, in Markdown's sense, kept as data
+    by an empty header line.
+    """
+    lines, out, i = text.splitlines(), [], 0
+    while i < len(lines):
+        if not _BORDER.match(lines[i]):
+            out.append(lines[i])
+            i += 1
+            continue
+        border = lines[i]
+        spans = [m.span() for m in re.finditer(r"=+", border)]
+        rows, header, j = [], None, i + 1
+        while j < len(lines) and not _BORDER.match(lines[j]):
+            if lines[j].strip():
+                rows.append(_table_row(lines[j], spans))
+            j += 1
+        if j >= len(lines):  # no closing border: not a table
+            out.append(lines[i])
+            i += 1
+            continue
+        if j + 1 < len(lines) and any(_BORDER.match(l) for l in lines[j + 1:j + 50]) and len(rows) == 1:
+            header, rows, k = rows[0], [], j + 1  # a header row between the first two borders
+            while k < len(lines) and not _BORDER.match(lines[k]):
+                if lines[k].strip():
+                    rows.append(_table_row(lines[k], spans))
+                k += 1
+            j = k
+        indent = border[: len(border) - len(border.lstrip())]
+        head = header or [" "] * len(spans)
+        out += ["", indent + "| " + " | ".join(head) + " |", indent + "|" + " --- |" * len(spans)]
+        out += [indent + "| " + " | ".join(row) + " |" for row in rows] + [""]
+        i = j + 1
+    return "\n".join(out)
+
+
 def convert(text: str) -> str:
     """The docstring ``text`` with reST math and roles as Markdown and arithmatex math."""
     lines = text.splitlines()
@@ -84,7 +129,7 @@ def convert(text: str) -> str:
         tex = "\n".join(b[margin:] for b in body)
         prefix = match["indent"]
         out += ["", prefix + "$$", *(prefix + t for t in _display(tex).splitlines()), prefix + "$$", ""]
-    text = _doctests("\n".join(out))
+    text = _simple_tables(_doctests("\n".join(out)))
     text = _INLINE_MATH.sub(lambda m: f"${m[1].strip()}$", text)
     return _ROLE.sub(lambda m: f"`{m[1]}`", text)
 
