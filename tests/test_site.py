@@ -107,6 +107,11 @@ def test_display_math_with_its_own_environment_is_not_wrapped():
     assert "aligned" not in out and "$$\nH = \\begin{pmatrix} a & b \\end{pmatrix}\n$$" in out
 
 
+def test_blank_lines_separate_equations_of_one_math_block():
+    out = griffe_math.convert(".. math::\n\n    a = 1\n\n    b = 2\n\nText.")
+    assert "$$\na = 1\n$$" in out and "$$\nb = 2\n$$" in out
+
+
 def test_doctests_and_simple_tables_become_markdown():
     out = griffe_math.convert(">>> x = 1  # doctest: +SKIP\n>>> x\n1\n\n"
                               "=======  =====\n``ekf``  EKF-SLAM (filter)\n``gn``   Gauss-Newton\n=======  =====\n")

@@ -126,9 +126,10 @@ def convert(text: str) -> str:
         while body and not body[-1].strip():
             body.pop()
         margin = min((len(b) - len(b.lstrip()) for b in body if b.strip()), default=0)
-        tex = "\n".join(b[margin:] for b in body)
         prefix = match["indent"]
-        out += ["", prefix + "$$", *(prefix + t for t in _display(tex).splitlines()), prefix + "$$", ""]
+        # as in Sphinx, blank lines separate equations (Markdown would end the block there)
+        for tex in re.split(r"\n\s*\n", "\n".join(b[margin:] for b in body)):
+            out += ["", prefix + "$$", *(prefix + t for t in _display(tex).splitlines()), prefix + "$$", ""]
     text = _simple_tables(_doctests("\n".join(out)))
     text = _INLINE_MATH.sub(lambda m: f"${m[1].strip()}$", text)
     return _ROLE.sub(lambda m: f"`{m[1]}`", text)
