@@ -253,6 +253,14 @@ def test_estimate_and_info(seed_run, seed_data):
     assert np.all(info["state_cov_at"][0][:, 3 + 2 * unseen] == 0)
 
 
+def test_estimate_saves_and_loads(seed_run, tmp_path):
+    loaded = se.Estimate.load(seed_run.save(tmp_path / "ekf.npz"))
+    np.testing.assert_array_equal(loaded.pose_covs, seed_run.pose_covs)
+    np.testing.assert_array_equal(loaded.info["nis"], seed_run.info["nis"])
+    np.testing.assert_array_equal(loaded.info["state_cov_at"][13], seed_run.info["state_cov_at"][13])
+    assert loaded.info["n_updates"] == seed_run.info["n_updates"]
+
+
 def test_steps_without_observations_are_dead_reckoning(seed_world, seed_data):
     """No measurement at all: the filter predicts only, its mean is the dead-reckoning path."""
     empty = se.Dataset(start_pose=seed_data.start_pose, controls=seed_data.controls, obs_step=[], obs_landmark=[],
