@@ -15,12 +15,14 @@ PARTICLE_COLOR = "tab:orange"
 
 
 def plot_particle_cloud(est: Estimate, data: Dataset, ax=None, steps=None, max_size: float = 60.0,
-                        title: str | None = None, legend: bool = True):
+                        title: str | None = None, legend: bool = True, zoom: bool = False):
     """The true path, the filter's path, and the particles at the recorded ``steps``.
 
     Each particle is a dot whose area is proportional to its weight (the
     heaviest of each step at ``max_size``), so a step where a few particles
-    carry the weight shows a few big dots among many specks.
+    carry the weight shows a few big dots among many specks. ``zoom=True``
+    draws one step close up: its particles, the true pose and the estimate,
+    without the paths and the map.
     """
     ax = _axes(ax)
     clouds = est.info.get("particle_poses", {})
@@ -29,6 +31,8 @@ def plot_particle_cloud(est: Estimate, data: Dataset, ax=None, steps=None, max_s
     if missing:
         raise ValueError(f"steps: no particles recorded at step {missing[0]}; run FastSLAM with "
                          f"record_particles_at={steps}")
+    if zoom:
+        return _zoomed_cloud(est, data, ax, steps, max_size, title, legend)
     if data.true_poses is not None:
         path = np.vstack([data.start_pose, data.true_poses])
         ax.plot(path[:, 0], path[:, 1], "-", color=TRUTH_COLOR, lw=1.0, label="true path")
@@ -44,6 +48,27 @@ def plot_particle_cloud(est: Estimate, data: Dataset, ax=None, steps=None, max_s
     if data.true_landmarks is not None:
         plot_landmarks(data.true_landmarks, ax, size=60)
     return finish_map(ax, title, legend)
+
+
+def _zoomed_cloud(est, data, ax, steps, max_size, title, legend):
+    if len(steps) != 1:
+        raise ValueError(f"steps: a zoomed view shows one step, got {steps}")
+    t = steps[0]
+    poses, weights = est.info["particle_poses"][t], est.info["particle_weights"][t]
+    ax.scatter(poses[:, 0], poses[:, 1], s=max_size * weights / weights.max() + 0.5, color=PARTICLE_COLOR,
+               alpha=0.6, linewidths=0, label="particles (area ∝ weight)")
+    points = [np.percentile(poses[:, :2], [1, 99], axis=0), est.poses[t : t + 1, :2].repeat(2, 0)]
+    ax.plot(*est.poses[t, :2], "P", color="tab:blue", ms=9, label="estimate (weighted mean)")
+    if data.true_poses is not None:
+        ax.plot(*data.true_poses[t, :2], "x", color="k", ms=9, mew=2, label="true pose")
+        points.append(data.true_poses[t : t + 1, :2].repeat(2, 0))
+    lo, hi = np.min([p[0] for p in points], axis=0), np.max([p[1] for p in points], axis=0)
+    center, half = (lo + hi) / 2, 0.6 * np.max(hi - lo) + 0.01
+    finish_map(ax, title, legend)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlim(center[0] - half, center[0] + half)
+    ax.set_ylim(center[1] - half, center[1] + half)
+    return ax
 
 
 def plot_weights(weights, ax=None, title: str | None = None):

@@ -1,0 +1,397 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 3 — Particles
+#
+# EKF-SLAM keeps one Gaussian over the pose and the whole map. FastSLAM keeps
+# many guesses of the *path*, called particles, and for each guess a small
+# Gaussian per landmark. It needs no linearisation of the motion, it can hold
+# beliefs that are not Gaussian, and its cost grows with the number of
+# particles instead of the square of the map. It also has a weakness that is
+# built into the way it works: over time the particles forget their own
+# history. This lesson shows both.
+#
+# **What you will learn**
+#
+# - how FastSLAM factorises the SLAM posterior (Rao-Blackwellisation) and what one step does;
+# - what the particle weights are, why they are kept as logarithms, and what the effective sample size measures;
+# - when and how resampling happens, and how it makes every particle descend from one ancestor (path degeneracy);
+# - how the accuracy depends on the number of particles, side by side with EKF-SLAM;
+# - a case where the particles win (large heading noise, where the EKF's linearisation fails) and a case where they lose.
+
+# %%
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import slamedu as se
+from slamedu.plotting import covariance_ellipse, finish_map, plot_landmarks
+from slamedu.plotting_particles import (plot_accuracy_vs_particles, plot_ancestors, plot_ess,
+                                        plot_particle_cloud, plot_weights)
+
+FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
+plt.rcParams["figure.dpi"] = 100
+
+# %% [markdown]
+# ## One path per particle, one small EKF per landmark
+#
+# If you knew the car's whole path $s_{1:t}$, mapping would be easy: every
+# landmark is then measured from known poses, and the landmarks are
+# independent of each other. FastSLAM exploits that by splitting the posterior:
+#
+# $$
+# p(s_{1:t}, m \mid z_{1:t}, u_{1:t}) = p(s_{1:t} \mid z_{1:t}, u_{1:t})\,\prod_{j=1}^{M} p(m_j \mid s_{1:t}, z_{1:t})
+# $$
+#
+# The path factor is represented by $N$ sampled paths; given a sampled path,
+# each landmark factor is a 2-D Gaussian $N(\mu_{ij}, P_{ij})$, updated by a
+# 2×2 EKF. (Sampling one part and computing the other exactly is called
+# Rao-Blackwellisation.) One step, for every particle $i$:
+#
+# 1. **move**: draw the new pose from the motion model, $s_i \sim N(f(s_i, u_t), Q)$;
+# 2. **update** each observed landmark with the usual EKF equations, in 2-D:
+#    $S = H P_{ij} H^\top + R$, $K = P_{ij} H^\top S^{-1}$,
+#    $\mu_{ij} \leftarrow \mu_{ij} + K(z - \hat z)$;
+# 3. **weight** the particle by how well it predicted the measurements,
+#    $w_i \leftarrow w_i \prod_j N(z_j;\ \hat z_{ij},\ S_{ij})$;
+# 4. **resample** when too few particles carry the weight.
+#
+# `se.FastSLAM` does all of this with numpy arrays of shape (N, M, 2) and
+# (N, M, 2, 2), without a Python loop over particles or landmarks. We run it
+# on a 150-step circuit with 40 landmarks and keep the particle sets of a few
+# steps for the figures.
+
+# %%
+world = se.scenarios.circuit(150, 40, seed=1)
+data = se.simulate(world, seed=1)
+model = world.model()
+cloud_steps = [10, 60, 120]
+fastslam = se.FastSLAM(model, n_particles=200, record_particles_at=cloud_steps, seed=0)
+est = fastslam.run(data)
+ekf = se.EKFSLAM(model, progress=False).run(data)
+print(data)
+rows = [se.metrics.dead_reckoning_summary(data), se.metrics.summary(est, data), se.metrics.summary(ekf, data)]
+print(se.metrics.format_table(rows))
+
+# %% [markdown]
+# Both filters beat dead reckoning by a wide margin (compare the pose
+# column). The figure shows what FastSLAM's estimate is made of: the path is
+# the weighted mean of the particles at every step, and on the right you see
+# the particles themselves at three steps, close up, each dot drawn with an
+# area proportional to its weight. The width of the cloud changes a lot from
+# step to step (the numbers below the figure): it grows while few landmarks
+# are in view and shrinks when many are, and it need not be one round blob
+# at all; a particle set can hold a belief with several clumps, which no
+# single Gaussian can. Look also at where the true pose is: at step 120 it
+# lies well outside the cloud (the distance is printed below, in units of
+# the cloud's width). The particles agree with each other on a pose that is
+# wrong; we come back to that optimism below.
+
+# %%
+fig, axes = plt.subplots(1, 4, figsize=(17, 4.6), gridspec_kw={"width_ratios": [2, 1, 1, 1]})
+plot_particle_cloud(est, data, ax=axes[0], steps=cloud_steps, title="FastSLAM (N = 200) on the circuit")
+for ax, t in zip(axes[1:], cloud_steps):
+    plot_particle_cloud(est, data, ax=ax, steps=[t], zoom=True, legend=(t == cloud_steps[0]), title=f"step {t}, close up")
+fig.tight_layout()
+plt.show()
+spread = {t: 100 * float(est.info["particle_poses"][t][:, :2].std(axis=0).max()) for t in cloud_steps}
+print("particle spread (largest sd of x and y) [cm]:", {t: round(v, 1) for t, v in spread.items()})
+print(f"widest / narrowest: {max(spread.values()) / min(spread.values()):.0f} times")
+miss = np.linalg.norm(est.poses[120, :2] - data.true_poses[120, :2])
+print(f"step 120: the truth is {100 * miss:.0f} cm from the estimate, {miss / (spread[120] / 100):.1f} cloud widths (sd)")
+
+# %% [markdown]
+# ## Weights, log-weights and the effective sample size
+#
+# A particle's weight is a product of Gaussian densities. With ten
+# measurements of 1 cm accuracy that product is easily $e^{-800}$ for a
+# particle a little off, and $e^{-800}$ is 0 in floating point: if every
+# particle is a little off, normalising the weights divides 0 by 0. So the
+# filter keeps $\log w_i$ and normalises with the log-sum-exp trick,
+#
+# $$
+# \log w_i \leftarrow \log w_i - \Big(a + \log \sum_j e^{\log w_j - a}\Big),\qquad a = \max_j \log w_j ,
+# $$
+#
+# which gives the best particle $e^0 = 1$ before normalising, so nothing
+# underflows. How many particles really carry the weight is measured by the
+# effective sample size
+#
+# $$
+# \mathrm{ESS} = \frac{1}{\sum_i w_i^2},
+# $$
+#
+# which is $N$ when all weights are equal and 1 when one particle has them
+# all. When it falls below $N/2$ the filter **resamples**: it draws $N$ new
+# particles from the old ones with probabilities $w_i$ (systematic
+# resampling: one random offset, then $N$ evenly spaced picks), copies their
+# poses and maps, and resets the weights to $1/N$.
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(13, 4))
+plot_weights(est.info["particle_weights"][60], ax=axes[0],
+             title=f"weights at step 60: ESS = {est.info['ess'][60]:.1f} of N = 200")
+plot_ess(est, ax=axes[1], title="effective sample size over the run")
+fig.tight_layout()
+plt.show()
+weights60 = est.info["particle_weights"][60]
+print(f"step 60: heaviest / lightest weight {weights60.max() / weights60.min():.1e}; "
+      f"{np.mean(weights60 > 1 / 200):.0%} of the particles weigh more than 1/N")
+print(f"resampled at {est.info['resampled'].sum()} of {data.n_steps} steps ({est.info['resampled'].mean():.0%}); "
+      f"median ESS {np.median(est.info['ess']):.1f} of 200")
+
+# %% [markdown]
+# The weights span many orders of magnitude (note the log scale), and only a
+# minority of the particles weigh more than $1/N$. The ESS drops below the
+# threshold at most steps, so the filter resamples at most steps. Several
+# precise measurements per step make a sharp likelihood, and a sample drawn
+# from the motion model, which knows nothing about those measurements, mostly
+# lands where the likelihood is small.
+
+# %% [markdown]
+# ## Path degeneracy: everyone descends from one ancestor
+#
+# Resampling duplicates heavy particles and drops light ones. Follow the
+# final 200 particles back in time: two that are copies of the same parent
+# merge into one line, and lines only ever merge. The number of distinct
+# ancestors at each step therefore falls as we look further back.
+# `info["distinct_ancestors"]` counts it.
+
+# %%
+ancestors = est.info["distinct_ancestors"]
+fig, ax = plt.subplots(figsize=(8, 4))
+plot_ancestors(est, ax=ax, title="how many particles of step t are ancestors of the final 200")
+plt.show()
+single = int(np.flatnonzero(ancestors == 1).max()) if (ancestors == 1).any() else -1
+print(f"final step: {ancestors[-1]} distinct particles; step {data.n_steps - 11}: {ancestors[-11]}; "
+      f"steps 0..{single}: a single ancestor")
+
+# %% [markdown]
+# A few steps back the 200 particles already share only a handful of
+# ancestors, and beyond that one single particle is the ancestor of them all.
+# For the *pose* this is harmless: the filter only needs the current pose.
+# For the *map* it is not: a landmark seen long ago was estimated from that
+# one ancestor's path, so all 200 particles hold practically the same copy of
+# it. The spread between particles, which should carry the uncertainty of the
+# old path, is gone, and the map's reported uncertainty is just the
+# covariance of a single 2×2 EKF that assumed its path was exact.
+#
+# ## Where the particles lose: a long run
+#
+# Over a long run this makes FastSLAM **optimistic**. The normalised error
+# of a landmark, $e^\top P^{-1} e$ (NEES), is about 2 on average when the
+# reported covariance $P$ is honest. We drive 400 steps, two and a half laps.
+
+# %%
+long_world = se.scenarios.circuit(400, 60, seed=0)
+long_data = se.simulate(long_world, seed=0)
+long_fast = se.FastSLAM(long_world.model(), n_particles=100, seed=0, progress=False).run(long_data)
+long_ekf = se.EKFSLAM(long_world.model(), progress=False).run(long_data)
+long_rows = [se.metrics.summary(long_fast, long_data), se.metrics.summary(long_ekf, long_data)]
+print(se.metrics.format_table(long_rows))
+for row in long_rows:
+    print(f"{row['method']:<24} landmark NEES {row['landmark_nees']:10.1f} (honest: about 2)")
+print("distinct ancestors at step 0, 200, 390:", long_fast.info["distinct_ancestors"][[0, 200, 390]])
+print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['landmark_nees']:.0f} times the EKF's")
+
+# %% [markdown]
+# The errors of the two filters are of the same size (compare the pose and
+# map columns), but FastSLAM claims far more certainty than it has: its
+# landmark NEES is hundreds or thousands of times the EKF's, which sits near
+# the honest value. More particles do not cure it (try `n_particles=1000`:
+# the NEES stays far above 2). The lasting fixes are proposals that need
+# fewer resamplings (FastSLAM 2.0, below) or a smoother that revisits the
+# whole path (lesson 5).
+#
+# ## How many particles?
+#
+# With more particles the filter explores more paths. We run FastSLAM with
+# $N$ = 10 to 1,000 particles on several simulated runs of the circuit, each
+# beside EKF-SLAM on the same data.
+
+# %%
+counts = [10, 100, 1000] if FAST else [10, 30, 100, 300, 1000]
+run_seeds = range(2) if FAST else range(5)
+fast_rmse, ekf_rmse = [], []
+for s in run_seeds:
+    w = se.scenarios.circuit(150, 40, seed=s)
+    d = se.simulate(w, seed=s)
+    ekf_rmse.append(se.metrics.summary(se.EKFSLAM(w.model(), progress=False).run(d), d)["pose_rmse"])
+    fast_rmse.append([se.metrics.summary(se.FastSLAM(w.model(), n_particles=n, seed=s, progress=False).run(d), d)["pose_rmse"]
+                      for n in counts])
+fast_rmse = np.array(fast_rmse)
+fig, ax = plt.subplots(figsize=(8, 4.5))
+plot_accuracy_vs_particles(counts, fast_rmse, ekf_rmse, ax=ax, title="pose RMSE against the number of particles")
+plt.show()
+median = np.median(fast_rmse, axis=0)
+print("median pose RMSE [m] by N:", {n: round(float(m), 2) for n, m in zip(counts, median)},
+      f"| EKF-SLAM: {np.median(ekf_rmse):.2f}")
+
+# %% [markdown]
+# Ten particles are clearly worse than a thousand. Beyond a few tens,
+# though, the curve is nearly flat, and it stays above EKF-SLAM's line. On
+# this world, with precise sensors and small, nearly Gaussian errors, the EKF's
+# linearisation is accurate, and FastSLAM 1.0 spends its particles badly:
+# whatever $N$, resampling keeps only a few distinct recent histories.
+#
+# ## Where the particles win: large heading noise
+#
+# The EKF linearises the motion and the measurements at its current mean.
+# That is accurate while the uncertainty is small compared with how much the
+# models bend, and it fails when the heading is very uncertain: the same
+# range and bearing put a landmark 15 m away in very different places for a
+# car pointing 20 degrees left and for one pointing straight ahead. Below,
+# the car starts next to twelve landmarks, drives a lap of a 25 m circle in
+# the dark with a heading noise of 0.05 rad per step (about 3 degrees), comes
+# back past the same landmarks and drives on into the dark.
+#
+# FastSLAM 2.0 (`version=2`) draws each particle's pose from a proposal that
+# already includes the step's measurements,
+# $\Sigma^{-1} = Q^{-1} + \sum_j H_{s,j}^\top S_j^{-1} H_{s,j}$, linearised
+# per particle, at that particle's own pose, rather than once at the mean.
+# We compare the three filters over the last 15 steps, after the return.
+
+# %%
+def dark_loop(heading_std, seed):
+    """A lap of a 25 m circle; all twelve landmarks lie near the start."""
+    rng = np.random.default_rng(seed)
+    route = se.scenarios.EllipseRoute(semi_axes=(25.0, 25.0), speed=2.0, lookahead=4.0)
+    angle, radius = rng.uniform(-0.5, 0.5, 12), 25 + rng.uniform(-8, 8, 12)
+    noise, obs = np.diag([0.05, 0.05, heading_std]) ** 2, np.diag([0.1, 0.01]) ** 2
+    return se.Scenario(name="dark loop", landmarks=np.column_stack([radius * np.cos(angle), radius * np.sin(angle)]),
+                       start_pose=route.start_pose(), route=route, n_steps=100, motion=se.CarMotion(),
+                       sensor=se.RangeBearingSensor(0.5, 15.0, -np.pi / 3, np.pi / 3), motion_noise=noise,
+                       obs_noise=obs, assumed_motion_noise=noise, assumed_obs_noise=obs)
+
+
+def dark_loop_runs(seed):
+    """EKF-SLAM, FastSLAM 1.0 and 2.0 (N = 1000) on one simulated dark loop."""
+    w = dark_loop(0.05, seed)
+    d = se.simulate(w, seed=seed)
+    runs = [se.EKFSLAM(w.model(), progress=False).run(d)] + [
+        se.FastSLAM(w.model(), n_particles=1000, version=v, record_particles_at=[60], seed=seed, progress=False).run(d)
+        for v in (1, 2)]
+    return d, runs
+
+
+after_return = slice(85, 100)  # the last 15 steps, after the car has passed the start landmarks again
+loop_names = ["EKF-SLAM", "FastSLAM 1.0 (N=1000)", "FastSLAM 2.0 (N=1000)"]
+loop_errors, loop_headings = [], []
+for s in range(3) if FAST else range(8):
+    d, runs = dark_loop_runs(s)
+    loop_errors.append([se.metrics.rmse(se.metrics.position_errors(r, d)[after_return]) for r in runs])
+    loop_headings.append([se.metrics.rmse(se.metrics.pose_errors(r, d)[after_return, 2]) for r in runs])
+loop_median, heading_median = np.median(loop_errors, axis=0), np.median(loop_headings, axis=0)
+for name, value, heading in zip(loop_names, loop_median, heading_median):
+    print(f"{name:<24} after the return, median RMSE: position {value:5.2f} m, heading {heading:.3f} rad")
+print(f"the EKF's position error is {loop_median[0] / loop_median[2]:.1f} times FastSLAM 2.0's")
+
+# %% [markdown]
+# After the return the EKF's error is several times FastSLAM 2.0's (the
+# ratio printed above), and the heading errors show why: the EKF leaves the
+# landmarks with a worse heading, and every step in the dark after that
+# inherits it. The figure shows the first of these runs. On the left, step 60,
+# just before the landmarks come back into view: the particles are spread
+# over tens of metres, and the EKF describes the same belief with one ellipse
+# and linearises at one point, its mean. On the right, each filter's error
+# along the run; the shaded steps are those with landmarks in view.
+
+# %%
+d, (loop_ekf, loop_fast1, loop_fast2) = dark_loop_runs(0)
+fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
+plot_particle_cloud(loop_fast2, d, ax=axes[0], steps=[60], max_size=20, legend=False)
+covariance_ellipse(axes[0], loop_ekf.poses[60], loop_ekf.pose_covs[60], 2.0, color="tab:purple", lw=2,
+                   label="EKF-SLAM at step 60: 2σ ellipse")
+axes[0].plot(*loop_ekf.poses[60, :2], "P", color="tab:purple", ms=10, label="EKF-SLAM mean at step 60")
+finish_map(axes[0], "step 60: FastSLAM 2.0's particles and the EKF's ellipse")
+axes[0].legend(fontsize="small", loc="upper left")
+in_view = np.bincount(d.obs_step, minlength=d.n_steps) > 0
+for t in np.flatnonzero(in_view):
+    axes[1].axvspan(t - 0.5, t + 0.5, color="0.9", lw=0)
+for run, color in zip((loop_ekf, loop_fast1, loop_fast2), ("tab:purple", "tab:green", "tab:orange")):
+    axes[1].plot(se.metrics.position_errors(run, d), color=color, lw=1.5, label=run.method)
+axes[1].set_xlabel("step")
+axes[1].set_ylabel("position error [m]")
+axes[1].set_title("error along the run (grey: landmarks in view)")
+axes[1].legend(fontsize="small")
+fig.tight_layout()
+plt.show()
+
+# %% [markdown]
+# FastSLAM 1.0 holds a similar cloud, but its particles were drawn without
+# looking at the measurements. With precise measurements only the few that
+# happen to sit in the narrow region the measurements allow keep any weight,
+# and it ends up worse than FastSLAM 2.0: how the particles are proposed
+# matters as much as how many there are.
+#
+# ## Summary
+#
+# - FastSLAM samples paths and, given a path, estimates each landmark by its own 2×2 EKF.
+#   Vectorised over particles and measurements it handles 1,000 particles on a 500-landmark map
+#   at tens of steps per second on a laptop (`benchmarks/bench_fastslam.py` measures it).
+# - Weights are products of many small densities: keep them as logarithms and normalise with
+#   log-sum-exp. The effective sample size $1/\sum_i w_i^2$ says how many particles count.
+# - Resampling keeps the filter alive but merges the particles' histories: a few steps back they
+#   all descend from one ancestor. The map of old landmarks loses its between-particle spread,
+#   and over a long run FastSLAM becomes overconfident (landmark NEES far above 2).
+# - On a world where the EKF's linearisation is good, more particles help only up to a few tens,
+#   and FastSLAM 1.0 does not reach the EKF's accuracy.
+# - With large heading uncertainty one linearisation at the mean is not good enough; there
+#   FastSLAM 2.0, whose proposal uses the measurements and linearises per particle, beats the EKF.
+#
+# ## Exercises
+#
+# Each exercise has a checker: run it after writing your function and it tells
+# you what is right and what is wrong.
+#
+# **1. Stable weights.** Write `normalise_log_weights(log_w)` that returns the normalised weights
+# (summing to 1) and the effective sample size, without ever overflowing or dividing 0 by 0, even
+# when every log-weight is around $-10^4$.
+
+# %%
+from slamedu.exercises import lesson03
+
+
+def normalise_log_weights(log_w):
+    raise NotImplementedError  # your code here: return (weights, ess)
+
+
+lesson03.check_normalise_log_weights(normalise_log_weights)
+
+# %% [markdown]
+# **2. Systematic resampling.** Write `systematic_resample(weights, u)` that returns the $N$
+# indices picked by the positions $(u + k)/N$, $k = 0, \dots, N-1$, for a given offset
+# $u \in [0, 1)$. (Hint: `np.cumsum` and `np.searchsorted`.)
+
+# %%
+def systematic_resample(weights, u):
+    raise NotImplementedError  # your code here
+
+
+lesson03.check_systematic_resample(systematic_resample)
+
+# %% [markdown]
+# **3. The mean heading.** Write `weighted_mean_heading(headings, weights)` returning the weighted
+# mean of angles in $[-\pi, \pi)$, correct when the particles straddle $\pm\pi$.
+
+# %%
+def weighted_mean_heading(headings, weights):
+    raise NotImplementedError  # your code here
+
+
+lesson03.check_weighted_mean_heading(weighted_mean_heading)
