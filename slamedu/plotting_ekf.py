@@ -87,9 +87,8 @@ def plot_covariance_image(ax, cov, correlation: bool = True, title: str | None =
     else:
         ax.set_xlabel("state index (pose, then landmarks)")
         ax.set_ylabel("state index")
-    for edge in (2.5,):
-        ax.axhline(edge, color="k", lw=0.8)
-        ax.axvline(edge, color="k", lw=0.8)
+    ax.axhline(2.5, color="k", lw=0.8)  # the pose block's edge
+    ax.axvline(2.5, color="k", lw=0.8)
     if colorbar:
         ax.figure.colorbar(shown, ax=ax, fraction=0.046, pad=0.04, label=what)
     if title:
