@@ -184,6 +184,18 @@ class FactorGraph:
         rows, cols = self._pattern
         return sparse.csr_matrix((values, (rows, cols)), shape=(self.n_residuals, self.n_vars))
 
+    def gradient(self, x) -> np.ndarray:
+        r"""Gradient of the objective, :math:`J^\top r` at ``x``."""
+        return self.jacobian(x).T @ self.residuals(x)
+
+    def information(self, x) -> sparse.csr_matrix:
+        r"""The Gauss-Newton information matrix :math:`\Lambda = J^\top J` at ``x`` (sparse, n_vars square).
+
+        At the MAP, :math:`N(\hat x, \Lambda^{-1})` is the Laplace approximation of the posterior.
+        """
+        jacobian = self.jacobian(x)
+        return (jacobian.T @ jacobian).tocsr()
+
     def initial_guess(self) -> np.ndarray:
         """Dead reckoning for the poses; each landmark from its first sighting (else the prior mean)."""
         data, model = self.data, self.model
