@@ -289,6 +289,8 @@ def test_bad_configuration_is_rejected(seed_world):
         se.FastSLAM(model, resample_threshold="half")
     with pytest.raises(ValueError, match="version"):
         se.FastSLAM(model, version=3)
+    with pytest.raises(TypeError, match="version"):
+        se.FastSLAM(model, version=True)
     with pytest.raises(ValueError, match="record_particles_at"):
         se.FastSLAM(model, record_particles_at=[-1])
     with pytest.raises(ValueError, match="seed"):

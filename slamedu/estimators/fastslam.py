@@ -147,7 +147,9 @@ class FastSLAM:
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"resample_threshold: must lie in [0, 1] (a fraction of N), got {resample_threshold}")
         self.resample_threshold = threshold
-        self.version = choice("version", version, (1, 2))
+        if isinstance(version, bool) or not isinstance(version, (int, np.integer)):
+            raise TypeError(f"version: expected 1 or 2, got {version!r}")
+        self.version = int(choice("version", version, (1, 2)))
         self.record_particles_at = _step_list(record_particles_at)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
@@ -178,7 +180,7 @@ class FastSLAM:
         motion_chol = np.linalg.cholesky(self.model.motion_noise)
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         ess = np.empty(n_steps)
-        parents = np.tile(np.arange(n), (n_steps, 1))
+        parents = np.tile(np.arange(n, dtype=np.int32), (n_steps, 1))  # identity where no resampling
         resampled = np.zeros(n_steps, dtype=bool)
         recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
         record = set(self.record_particles_at)
@@ -188,6 +190,7 @@ class FastSLAM:
             is_new = ~particles.seen[landmarks]
             known, z_known = landmarks[~is_new], z[~is_new]
             predicted = self.model.motion.f(particles.poses, data.controls[t])
+            # FastSLAM 2.0's proposal needs landmarks already in the map; without any it is the motion model
             if self.version == 2 and len(known):
                 particles.poses, log_likelihood = self._propose_v2(particles, predicted, known, z_known, rng)
                 self._update_landmarks(particles, known, z_known)
