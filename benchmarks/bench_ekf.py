@@ -137,6 +137,12 @@ def main(argv=None):
           f"{loglog_slope(rows, min_landmarks=200):.2f} for M >= 200 (O(M^2) per update: 2)")
     print(f"log-log slope of the time per update (step time / observations): {loglog_slope(rows, 'update_ms'):.2f} "
           f"over all sizes, {loglog_slope(rows, 'update_ms', min_landmarks=200):.2f} for M >= 200")
+    floor = min(rows, key=lambda r: r["n_landmarks"])
+    above = [dict(r, marginal_ms=r["update_ms"] - floor["update_ms"]) for r in rows if r is not floor]
+    above = [r for r in above if r["marginal_ms"] > 0]
+    print(f"... of the time per update above the M = {floor['n_landmarks']} floor (the fixed Python cost of "
+          f"one measurement, {floor['update_ms']:.3f} ms): {loglog_slope(above, 'marginal_ms', min_landmarks=200):.2f} "
+          "for M >= 200")
     print(f"log-log slope of filterpy's dense step: {loglog_slope(rows, 'dense_ms'):.2f} (O(M^3): 3)")
     for r in rows:
         if r["n_landmarks"] == 400 and np.isfinite(r["speedup"]):
