@@ -14,22 +14,51 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import slamedu as se  # noqa: E402
 from slamedu import plotting  # noqa: E402
 
 
+def _draw(ax, est, data, color: str, every: int = 8):
+    """An estimate over the truth: path with 2-sigma pose ellipses, observed landmarks with theirs."""
+    plotting.plot_world(data, ax=ax, rays=False, legend=False)
+    path = np.vstack([data.start_pose, est.poses])
+    ax.plot(path[:, 0], path[:, 1], "-", color=color, lw=1.6, label="estimated path")
+    for t in range(every - 1, est.n_steps, every):
+        plotting.covariance_ellipse(ax, est.poses[t], est.pose_covs[t], 2.0, color=color, lw=0.8, alpha=0.8)
+    seen = data.landmark_observed  # never-seen landmarks keep the 100 m prior: nothing to draw
+    ax.scatter(*est.landmarks[seen].T, marker="D", s=22, color=color, zorder=6,
+               label="estimated landmarks (2σ ellipses)")
+    for mean, cov in zip(est.landmarks[seen], est.landmark_covs[seen]):
+        plotting.covariance_ellipse(ax, mean, cov, 2.0, color=color, lw=1.0)
+
+
 def hero() -> Figure:
-    """The home page's figure: a generated circuit, the truth, the drift of dead reckoning, the rays."""
-    world = se.scenarios.circuit(160, 40, seed=3, motion_std=(0.15, 0.15, 0.02))
+    """The home page's figure: one run, filtered (EKF-SLAM) and smoothed (Gauss-Newton), side by side."""
+    world = se.scenarios.circuit(160, 40, seed=3, motion_std=(0.1, 0.1, 0.02))
     data = se.simulate(world, seed=3)
-    fig = Figure(figsize=(10, 5.6), dpi=110, layout="constrained")
-    ax = fig.add_subplot()
-    plotting.plot_world(data, ax=ax, max_rays=600, legend=False,
-                        title=f"{data.n_steps} steps, {data.n_landmarks} landmarks, "
-                              f"{data.n_obs} range-bearing measurements")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
+    model = world.model()
+    runs = [("Filter: EKF-SLAM", "tab:blue", se.EKFSLAM(model, progress=False).run(data)),
+            ("Smoother: Gauss-Newton + Laplace", "tab:purple",
+             se.GaussNewtonSmoother(model, progress=False).run(data))]
+    fig = Figure(figsize=(12, 5.6), dpi=110, layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, (name, color, est) in zip(axes, runs):
+        _draw(ax, est, data, color)
+        summary = se.metrics.summary(est, data)
+        plotting.finish_map(ax, title=f"{name}\npose RMSE {summary['pose_rmse']:.2f} m, "
+                                      f"landmark RMSE {summary['landmark_rmse']:.2f} m", legend=False)
+    # the same window on both panels, so the two can be compared by eye
+    xlim = (min(a.get_xlim()[0] for a in axes), max(a.get_xlim()[1] for a in axes))
+    ylim = (min(a.get_ylim()[0] for a in axes), max(a.get_ylim()[1] for a in axes))
+    for ax in axes:
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlim(xlim)
+        ax.set_ylim(ylim)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=3, fontsize="small", frameon=False)
     return fig
 
 
