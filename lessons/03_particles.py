@@ -94,10 +94,9 @@ print(se.metrics.format_table(rows))
 # the weighted mean of the particles at every step, and on the right you see
 # the particles themselves at three steps, close up, each dot drawn with an
 # area proportional to its weight. The width of the cloud changes a lot from
-# step to step (the numbers below the figure): it grows while few landmarks
-# are in view and shrinks when many are, and it need not be one round blob
-# at all; a particle set can hold a belief with several clumps, which no
-# single Gaussian can. Look also at where the true pose is: at step 120 it
+# step to step (the numbers below the figure), and the cloud need not be one
+# round blob at all: a particle set can hold a belief with several clumps,
+# which no single Gaussian can. Look also at where the true pose is: at step 120 it
 # lies well outside the cloud (the distance is printed below, in units of
 # the cloud's width). The particles agree with each other on a pose that is
 # wrong; we come back to that optimism below.
@@ -195,7 +194,7 @@ print(f"final step: {ancestors[-1]} distinct particles; step {data.n_steps - 11}
 #
 # Over a long run this makes FastSLAM **optimistic**. The normalised error
 # of a landmark, $e^\top P^{-1} e$ (NEES), is about 2 on average when the
-# reported covariance $P$ is honest. We drive 400 steps, two and a half laps.
+# reported covariance $P$ is honest. We drive 400 steps, lap after lap.
 
 # %%
 long_world = se.scenarios.circuit(400, 60, seed=0)
@@ -203,6 +202,7 @@ long_data = se.simulate(long_world, seed=0)
 long_fast = se.FastSLAM(long_world.model(), n_particles=100, seed=0, progress=False).run(long_data)
 long_ekf = se.EKFSLAM(long_world.model(), progress=False).run(long_data)
 long_rows = [se.metrics.summary(long_fast, long_data), se.metrics.summary(long_ekf, long_data)]
+print(f"{long_world.n_steps * long_world.route.speed / long_world.route.length:.1f} laps of the circuit")
 print(se.metrics.format_table(long_rows))
 for row in long_rows:
     print(f"{row['method']:<24} landmark NEES {row['landmark_nees']:10.1f} (honest: about 2)")
@@ -214,9 +214,11 @@ print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['la
 # map columns), but FastSLAM claims far more certainty than it has: its
 # landmark NEES is hundreds or thousands of times the EKF's, which sits near
 # the honest value. More particles do not cure it (try `n_particles=1000`:
-# the NEES stays far above 2). The lasting fixes are proposals that need
-# fewer resamplings (FastSLAM 2.0, below) or a smoother that revisits the
-# whole path (lesson 5).
+# the NEES stays far above 2). What helps is resampling less often: a
+# better proposal such as FastSLAM 2.0 (below) keeps the weights more even,
+# so it resamples at fewer steps and is less overconfident, though still far
+# from honest (try `version=2`). A smoother, which revisits the whole path,
+# avoids the problem altogether (lesson 5).
 #
 # ## How many particles?
 #

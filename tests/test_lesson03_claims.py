@@ -73,6 +73,17 @@ def test_long_run_fastslam_is_overconfident():
     assert many["landmark_nees"] > 100
 
 
+def test_long_run_fastslam2_resamples_less_and_is_less_overconfident():
+    """Lesson 03: FastSLAM 2.0 'resamples at fewer steps and is less overconfident, though still
+    far from honest'."""
+    world = se.scenarios.circuit(400, 60, seed=0)
+    data = se.simulate(world, seed=0)
+    runs = [se.FastSLAM(world.model(), n_particles=100, version=v, seed=0, progress=False).run(data) for v in (1, 2)]
+    (one, two), (one_nees, two_nees) = runs, [se.metrics.summary(r, data)["landmark_nees"] for r in runs]
+    assert two.info["resampled"].mean() < one.info["resampled"].mean()
+    assert two_nees < one_nees and two_nees > 20
+
+
 def test_accuracy_against_particle_count():
     """Lesson 03: 'Ten particles are clearly worse than a thousand. Beyond a few tens the curve is
     nearly flat, and it stays above EKF-SLAM's line' (five runs; the fast mode's two runs too)."""
