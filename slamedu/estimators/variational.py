@@ -1,0 +1,340 @@
+r"""Variational smoother: the seed notebook's method (Gaussian VI of the SLAM posterior), made right and fast.
+
+The posterior :math:`p(x \mid Z, U)`, :math:`x = (S, M)`, is approximated by a
+Gaussian :math:`q(x) = N(\mu, \Lambda^{-1})` from a family chosen by name
+(:mod:`~slamedu.estimators.variational_families`) that maximises the evidence
+lower bound
+
+.. math::
+
+    \mathrm{ELBO}(q) = \mathbb E_q[\log p(x, Z \mid U)] + H[q] \;\le\; \log p(Z \mid U),
+
+where :math:`\log p(x, Z \mid U)` sums the motion, observation and landmark-prior
+log densities (with their Gaussian constants, so the ELBO is in nats) and
+:math:`H[q]` is the entropy. The expectation is a reparameterised Monte Carlo
+average, :math:`x_s = \mu + \delta(\varepsilon_s)`, evaluated in torch over a
+batch of samples.
+
+Two optimisers:
+
+``optimizer="natural"`` (default, every family): second-order updates of the
+Gaussian's parameters, the fixed point of the ELBO's stationarity conditions
+:math:`\mathbb E_q[\nabla\log p] = 0`, :math:`\Lambda = \mathbb E_q[-\nabla^2\log p]`:
+
+.. math::
+
+    \Lambda \leftarrow \widehat{\mathbb E_q[-\nabla^2\log p]}, \qquad
+    \mu \leftarrow \mu + (\Lambda + \nu\,\mathrm{diag}\Lambda)^{-1}\,
+    \tfrac1S\textstyle\sum_s \nabla\log p(x_s)
+
+(for the mean field the step uses the full Gauss-Newton matrix :math:`J^\top J`,
+the ELBO's Hessian in :math:`\mu`). The samples are fixed antithetic pairs
+(a sample-average approximation: the objective is deterministic, so every step
+is accepted only if it raises the ELBO, Levenberg-Marquardt style, and the
+fit converges in tens of iterations). It stops when the ELBO rises by less
+than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
+
+``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
+ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step,
+``torch.optim.Adam`` and a learning rate halved whenever the ELBO averaged
+over a window of ``window`` steps stops rising; it stops when that windowed
+ELBO changes by less than ``tolerance * (1 + |ELBO|)`` between windows.
+"""
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+from types import SimpleNamespace
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from ..data import Dataset, Estimate
+from ..factors import FactorGraph
+from ..geometry import wrap_angle
+from ..models import SlamModel
+from ..validation import choice, positive_int, positive_scalar
+from .variational_families import FAMILIES, GaussianFamily, make_family
+
+OPTIMIZERS = ("natural", "adam")
+DEFAULTS = {  # (n_samples, max_iterations, tolerance)
+    "natural": (32, 200, 1e-9),
+    "adam": (16, 20000, 1e-5),
+}
+DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
+                 "or start from a better init (e.g. a filter's Estimate)")
+
+
+@contextmanager
+def _threads_for(batch_size: int, device):
+    """Evaluate small CPU batches on one thread: below ~1e6 entries, thread hand-offs cost more than
+    they save (ten times more on a busy two-core machine). The setting is restored afterwards."""
+    if device.type != "cpu" or batch_size > 1_000_000:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+class VariationalDiverged(FloatingPointError):
+    """The ELBO became non-finite: the fit diverged."""
+
+
+class VariationalSmoother:
+    r"""Gaussian variational inference of the whole SLAM posterior (kind ``"smoother"``).
+
+    Parameters
+    ----------
+    model : SlamModel, what is assumed (the model); the family is how it is approximated.
+    family : ``"mean-field"`` (the seed's ADVI), ``"full-rank"`` (dense, small problems) or
+        ``"structured"`` (sparse precision with the factor graph's sparsity).
+    optimizer : ``"natural"`` (second-order, default) or ``"adam"`` (mean field only).
+    n_samples : Monte Carlo samples per ELBO evaluation (even for ``"natural"``: antithetic
+        pairs). Default 32 (natural) or 16 (adam).
+    max_iterations : default 200 (natural) or 20000 (adam).
+    lr : Adam's initial learning rate (adam only).
+    tolerance : relative ELBO change that counts as converged (see the module docstring);
+        default 1e-9 (natural) or 1e-5 (adam).
+    window : iterations per smoothing window of the adam criterion and schedule.
+    init : ``None`` (dead reckoning and each landmark's first sighting) or an ``Estimate``
+        (e.g. a filter's) whose poses and landmarks become the initial mean. The initial
+        precision is the family's part of the Gauss-Newton matrix :math:`J^\top J` there
+        (for the mean field :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}`, the mean-field
+        optimum of the local Gaussian).
+    seed : all randomness (the samples) comes from it; same seed, same numbers.
+    device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
+    progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
+    wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
+
+    ``run(data)`` returns an :class:`~slamedu.Estimate` whose ``info`` holds:
+    ``elbo_history`` (np array, one ELBO per iteration, nats), ``elbo`` (the final one),
+    ``iterations``, ``converged`` (bool), ``family``, ``optimizer``, ``n_samples``,
+    ``entropy``. After ``run``, ``posterior``
+    is the fitted family object and :meth:`sample` draws posterior samples of the path
+    and map; :meth:`elbo_terms` splits the ELBO into its parts.
+    """
+
+    def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
+                 n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
+                 tolerance: float | None = None, window: int = 50, init=None, seed: int = 0,
+                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True):
+        if not isinstance(model, SlamModel):
+            raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
+        self.model = model
+        self.family = choice("family", family, FAMILIES)
+        self.optimizer = choice("optimizer", optimizer, OPTIMIZERS)
+        if self.optimizer == "adam" and self.family != "mean-field":
+            raise ValueError(f"optimizer: 'adam' fits the mean-field family only (the seed's ADVI); "
+                             f"fit {family!r} with optimizer='natural'")
+        default_samples, default_iterations, default_tolerance = DEFAULTS[self.optimizer]
+        self.n_samples = positive_int("n_samples", default_samples if n_samples is None else n_samples)
+        if self.optimizer == "natural" and self.n_samples % 2:
+            raise ValueError(f"n_samples: the natural optimizer uses antithetic pairs; give an even number, "
+                             f"got {self.n_samples}")
+        self.max_iterations = positive_int("max_iterations",
+                                           default_iterations if max_iterations is None else max_iterations)
+        self.lr = positive_scalar("lr", lr)
+        self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
+        self.window = positive_int("window", window)
+        if init is not None and not isinstance(init, Estimate):
+            raise TypeError(f"init: expected None or an Estimate, got {type(init).__name__}")
+        self.init = init
+        self.seed = int(seed)
+        self.device = torch.device(device)
+        if dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
+        self.dtype = dtype
+        self.progress = bool(progress)
+        self.wrap_residuals = bool(wrap_residuals)
+        self.posterior: GaussianFamily | None = None
+        self.graph: FactorGraph | None = None
+
+    # --- the public entry points -----------------------------------------------------------
+    def run(self, data: Dataset) -> Estimate:
+        if not isinstance(data, Dataset):
+            raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
+        self.model.check_dataset(data)
+        start = time.perf_counter()
+        graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
+        family = make_family(self.family, graph.n_steps, graph.n_landmarks)
+        x0 = self._initial_mean(graph)
+        jacobian = graph.jacobian(x0)
+        family.mean = x0
+        family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
+        fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
+        with _threads_for(self.n_samples * graph.n_residuals, self.device):
+            history, iterations, converged = fit(graph, family)
+        self.posterior, self.graph = family, graph
+        poses, landmarks = graph.unpack(family.mean)
+        pose_covs, landmark_covs = family.marginals()
+        info = {
+            "elbo_history": np.asarray(history), "elbo": float(history[-1]), "iterations": iterations,
+            "converged": bool(converged), "family": self.family, "optimizer": self.optimizer,
+            "n_samples": self.n_samples, "entropy": family.entropy(),
+        }
+        return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
+                        method=f"variational ({self.family}, {self.optimizer})", kind="smoother",
+                        runtime_s=time.perf_counter() - start, info=info)
+
+    def sample(self, n: int, seed=None):
+        """``(poses (n, T, 3), landmarks (n, M, 2))``: draws from the fitted q (after ``run``)."""
+        self._require_fit()
+        x = self.posterior.sample(positive_int("n", n), self.seed if seed is None else seed)
+        poses, landmarks = self.graph.unpack(x)
+        poses = poses.copy()
+        poses[..., 2] = wrap_angle(poses[..., 2])
+        return poses, landmarks
+
+    def elbo_terms(self, n_samples: int = 512, seed: int = 0) -> dict:
+        """The ELBO split into its parts (nats), from ``n_samples`` fresh samples of q (after ``run``).
+
+        ``motion``, ``observations``, ``prior``: expected log densities of the motion factors,
+        the range-bearing measurements and the landmark prior; ``entropy``: H[q]; ``elbo``:
+        their sum.
+        """
+        self._require_fit()
+        graph, family = self.graph, self.posterior
+        x = torch.as_tensor(family.sample(positive_int("n_samples", n_samples), seed), dtype=self.dtype,
+                            device=self.device)
+        with torch.no_grad():
+            squares = (graph.residuals_torch(x) ** 2).mean(0).cpu().numpy()
+        T, K, M = graph.n_steps, graph.n_obs, graph.n_landmarks
+        log_det = lambda w: math.log(abs(np.linalg.det(w)))  # noqa: E731
+        parts = {
+            "motion": (slice(0, 3 * T), T * (log_det(graph.motion_whitener) - 1.5 * math.log(2 * math.pi))),
+            "observations": (slice(3 * T, 3 * T + 2 * K), K * (log_det(graph.obs_whitener) - math.log(2 * math.pi))),
+            "prior": (slice(3 * T + 2 * K, None), 2 * M * (math.log(graph.prior_scale) - 0.5 * math.log(2 * math.pi))),
+        }
+        terms = {name: float(constant - 0.5 * squares[rows].sum()) for name, (rows, constant) in parts.items()}
+        terms["entropy"] = family.entropy()
+        terms["elbo"] = sum(terms.values())
+        return terms
+
+    # --- fitting -------------------------------------------------------------------------------
+    def _require_fit(self):
+        if self.posterior is None:
+            raise RuntimeError("call run(data) first: there is no fitted posterior yet")
+
+    def _initial_mean(self, graph: FactorGraph) -> np.ndarray:
+        if self.init is None:
+            return graph.initial_guess()
+        if self.init.n_steps != graph.n_steps or self.init.n_landmarks != graph.n_landmarks:
+            raise ValueError(f"init: the estimate has T={self.init.n_steps}, M={self.init.n_landmarks} but the "
+                             f"dataset has T={graph.n_steps}, M={graph.n_landmarks}")
+        return graph.pack(self.init.poses, self.init.landmarks)
+
+    def _log_joint_and_grad(self, graph: FactorGraph, x: np.ndarray):
+        """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch."""
+        batch = torch.as_tensor(x, dtype=self.dtype, device=self.device).requires_grad_(True)
+        log_joint = graph.log_posterior_torch(batch)
+        (grad,) = torch.autograd.grad(log_joint.sum(), batch)
+        return log_joint.detach().cpu().double().numpy(), grad.cpu().double().numpy()
+
+    def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray):
+        """Everything one natural step needs at the family's current (mean, precision); None if non-finite."""
+        jacobian = graph.jacobian(family.mean)
+        jtj = (jacobian.T @ jacobian).tocsr()
+        delta = family.offsets(eps)
+        log_joint, grads = self._log_joint_and_grad(graph, family.mean + delta)
+        if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
+            return None
+        elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj) + family.entropy()
+        if not np.isfinite(elbo):
+            return None
+        return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jtj=jtj, delta=delta,
+                               corrections=grads + (jtj @ delta.T).T)
+
+    def _fit_natural(self, graph: FactorGraph, family: GaussianFamily):
+        rng = np.random.default_rng(self.seed)
+        half = rng.standard_normal((self.n_samples // 2, graph.n_vars))
+        sampled = np.vstack([half, -half])  # antithetic: odd terms of the Taylor expansion cancel exactly
+        history, phases, iterations = [], [], 0
+        bar = tqdm(total=self.max_iterations, desc=f"VI {self.family}", delay=0.5, disable=not self.progress)
+        # Phase 1 evaluates at the mean only (one zero "sample"): the ELBO of the local quadratic
+        # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
+        # fits the sampled (exact) ELBO from there.
+        for eps in (np.zeros((1, graph.n_vars)), sampled):
+            done, converged = self._natural_phase(graph, family, eps, history, bar, self.max_iterations - iterations)
+            iterations += done
+            phases.append(done)
+        bar.close()
+        self._phase_iterations = phases
+        return history, iterations, converged
+
+    def _natural_phase(self, graph, family, eps, history, bar, budget):
+        current = self._evaluate(graph, family, eps)
+        if current is None:
+            raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
+        history.append(current.elbo)
+        damping, converged, iteration = 1e-4, False, 0
+        for iteration in range(1, budget + 1):
+            before = family.snapshot()
+            family.update_curvature(current.jtj, current.corrections, current.delta)
+            accepted = None
+            for attempt in range(24):
+                step = family.mean_step(current.grad, current.jtj, damping)
+                family.mean = before[0] + step
+                candidate = self._evaluate(graph, family, eps)
+                if candidate is not None and candidate.elbo >= current.elbo - 1e-12 * abs(current.elbo):
+                    accepted = candidate
+                    break
+                damping = max(4.0 * damping, 1e-4)
+                if attempt == 11:  # the new precision itself lowers the ELBO here: keep the old one
+                    family.restore(before)
+            if accepted is None:  # no step raises the (deterministic) objective: we are at its optimum
+                family.restore(before)
+                converged = True
+                break
+            gain, predicted = accepted.elbo - current.elbo, 0.5 * float(current.grad @ step)
+            current = accepted
+            history.append(current.elbo)
+            damping = damping / 10.0 if damping > 1e-7 else 0.0
+            bar.update(1)
+            bar.set_postfix(elbo=f"{current.elbo:.2f}")
+            scale = self.tolerance * (1.0 + abs(current.elbo))
+            if abs(gain) <= scale and abs(predicted) <= scale:
+                converged = True
+                break
+        return iteration, converged
+
+    def _fit_adam(self, graph: FactorGraph, family: GaussianFamily):
+        n = graph.n_vars
+        options = dict(dtype=self.dtype, device=self.device)
+        mean = torch.tensor(family.mean, **options).requires_grad_(True)
+        log_std = torch.tensor(0.5 * -np.log(family.precision), **options).requires_grad_(True)
+        optimizer = torch.optim.Adam([mean, log_std], lr=self.lr)
+        schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="max", factor=0.5, patience=2,
+                                                              threshold=0.0)
+        generator = torch.Generator(device=self.device).manual_seed(self.seed)
+        entropy_constant = 0.5 * n * (1.0 + math.log(2 * math.pi))
+        history, windows, converged = [], [], False
+        bar = tqdm(total=self.max_iterations, desc="VI mean-field (adam)", delay=0.5, disable=not self.progress)
+        iteration = 0
+        for iteration in range(1, self.max_iterations + 1):
+            eps = torch.randn(self.n_samples, n, generator=generator, **options)
+            elbo = graph.log_posterior_torch(mean + torch.exp(log_std) * eps).mean() + log_std.sum() + entropy_constant
+            if not torch.isfinite(elbo):
+                bar.close()
+                raise VariationalDiverged(f"the ELBO became non-finite at iteration {iteration}; {DIVERGED_HINT}")
+            optimizer.zero_grad()
+            (-elbo).backward()
+            optimizer.step()
+            history.append(float(elbo.detach()))
+            bar.update(1)
+            if iteration % self.window == 0:
+                windows.append(float(np.mean(history[-self.window:])))
+                bar.set_postfix(elbo=f"{windows[-1]:.2f}")
+                schedule.step(windows[-1])
+                if len(windows) >= 2 and abs(windows[-1] - windows[-2]) <= self.tolerance * (1 + abs(windows[-1])):
+                    converged = True
+                    break
+        bar.close()
+        family.mean = mean.detach().cpu().double().numpy()
+        family.set_precision(np.exp(-2.0 * log_std.detach().cpu().double().numpy()))
+        return history, iteration, converged
