@@ -234,6 +234,35 @@ def test_deterministic_given_seed(short_circuit):
 
 
 # --- building blocks ---------------------------------------------------------------------
+def test_landmark_update_is_filterpys_ekf(seed_world):
+    """Each particle's landmark update is a 2-D EKF with the pose held fixed: the same mean,
+    covariance and log-likelihood as filterpy's ExtendedKalmanFilter on that landmark."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    model = seed_world.model(matched=True)
+    sensor = model.sensor
+    particles = ParticleSet(model, 3, 4, np.zeros(3))
+    particles.poses = np.array([[0.0, -5.0, 0.1], [1.0, -4.0, 0.3], [-0.5, -5.5, -0.2]])
+    particles.landmark_means[:, 1] = [[19.0, 0.5], [20.5, -0.3], [21.0, 1.0]]
+    particles.landmark_covs[:, 1] = [np.diag([0.5, 0.2]), np.array([[1.0, 0.3], [0.3, 0.4]]), np.eye(2)]
+    particles.seen[1] = True
+    expected = []
+    z = np.array([[20.3, 0.05]])
+    for pose, mean, cov in zip(particles.poses, particles.landmark_means[:, 1], particles.landmark_covs[:, 1]):
+        ekf = ExtendedKalmanFilter(dim_x=2, dim_z=2)
+        ekf.x, ekf.P, ekf.R = mean.copy(), cov.copy(), model.obs_noise
+        ekf.update(z[0], lambda m: sensor.jacobians(pose, m)[1], lambda m: sensor.h(pose, m),
+                   residual=lambda a, b: np.array([a[0] - b[0], se.wrap_angle(a[1] - b[1])]))
+        expected.append((ekf.x.copy(), ekf.P.copy(), ekf.log_likelihood))
+    log_likelihood = se.FastSLAM(model)._update_landmarks(particles, np.array([1]), z)
+    for i, (mean, cov, log_lik) in enumerate(expected):
+        np.testing.assert_allclose(particles.landmark_means[i, 1], mean, rtol=1e-10)
+        np.testing.assert_allclose(particles.landmark_covs[i, 1], cov, rtol=1e-8, atol=1e-14)
+        assert log_likelihood[i] == pytest.approx(log_lik, rel=1e-9)
+    assert np.all(particles.landmark_means[:, 0] == 0.0)  # other landmarks untouched
+
+
+
 def test_batched_2x2_algebra_matches_numpy(rng):
     a, b = rng.normal(size=(2, 7, 3, 2, 2))
     v = rng.normal(size=(7, 3, 2))
