@@ -67,6 +67,9 @@ def test_every_lesson_is_a_page(site):
         html = page.read_text()
         assert "jp-OutputArea" in html, f"{page.name}: the lesson was not executed (no outputs)"
         assert "data:image/png;base64," in html, f"{page.name}: the lesson shows no figure"
+        if lesson.with_suffix(".ipynb").exists():
+            assert (site / "lessons" / f"{lesson.stem}.ipynb").exists(), f"{lesson.stem}.ipynb is not downloadable"
+            assert f'href="{lesson.stem}.ipynb"' in html, f"{page.name} has no download link for its notebook"
 
 
 @pytest.mark.slow
@@ -173,10 +176,10 @@ class DevTools:
 @pytest.fixture(scope="session")
 def chromium():
     """A headless Chromium with a fresh profile; fails (not skips) when it is missing."""
-    binary = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
-    if binary is None:
-        pytest.fail("chromium is not installed: `make browser` installs Debian's chromium package "
-                    "(make test does it for you)")
+    binary = os.environ.get("CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+    if not (Path(binary).is_file() and os.access(binary, os.X_OK)):
+        pytest.fail(f"chromium is not installed (looked for {binary}): `make browser` installs Debian's "
+                    "chromium package (make test does it for you); CHROMIUM=/path/to/chromium picks another")
     try:
         import websocket  # noqa: F401
     except ImportError:
