@@ -40,7 +40,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.plotting import covariance_ellipse, finish_map, plot_landmarks
+from slamedu.plotting import covariance_ellipse, finish_map
 from slamedu.plotting_particles import (plot_accuracy_vs_particles, plot_ancestors, plot_ess,
                                         plot_particle_cloud, plot_weights)
 
