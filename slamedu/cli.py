@@ -79,7 +79,7 @@ def _compare(args) -> int:
     if not args.quiet:
         print(f"{data}\nmodel: {model}")
     estimates, rows = compare(data, model, methods, n_particles=args.particles, seed=args.seed,
-                              progress=not args.quiet)
+                              progress=not args.quiet, initial=args.initial)
     print(metrics.format_table(rows))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--matched", action="store_true",
                          help="assume the simulation's own noise (default: the scenario's assumed model)")
     compare.add_argument("--particles", type=int, default=200, help="FastSLAM particles (default 200)")
+    compare.add_argument("--initial", choices=("ekf", "dead-reckoning"), default="ekf",
+                         help="where the smoothers start: an EKF-SLAM estimate (default) or dead reckoning")
     compare.add_argument("--out", default="out", help="folder for the figure and the estimates (default out/)")
     compare.add_argument("--json", help="also write the table as JSON here")
     compare.add_argument("--quiet", action="store_true", help="no progress bars or chatter; the table only")

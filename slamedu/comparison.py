@@ -12,7 +12,7 @@ This is what ``slamedu compare`` and ``make demo`` run. Methods are named:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,6 +33,8 @@ class CompareOptions:
     n_particles: int = 200
     seed: int = 0
     progress: bool = True
+    #: Where the smoothers start: "ekf" (from an EKF-SLAM estimate of the same data) or "dead-reckoning".
+    initial: str = "ekf"
 
 
 def parse_methods(methods) -> list[str]:
@@ -47,41 +49,62 @@ def parse_methods(methods) -> list[str]:
     return names
 
 
-def make_estimator(method: str, model: SlamModel, options: CompareOptions = CompareOptions()):
-    """The estimator object for ``method`` (imported on demand: torch loads only for the VI ones)."""
+SMOOTHERS = ("vi-mean-field", "vi-structured", "gauss-newton")
+INITIALS = ("ekf", "dead-reckoning")
+
+
+def make_estimator(method: str, model: SlamModel, options: CompareOptions = CompareOptions(), start=None):
+    """The estimator object for ``method`` (imported on demand: torch loads only for the VI ones).
+
+    ``start`` is an Estimate the smoothers start from (None: dead reckoning and first sightings).
+    """
     import slamedu as se
 
+    start = "dead-reckoning" if start is None else start
     if method == "ekf":
         return se.EKFSLAM(model, progress=options.progress)
     if method == "fastslam":
         return se.FastSLAM(model, n_particles=positive_int("n_particles", options.n_particles),
                            seed=options.seed, progress=options.progress)
     if method == "vi-mean-field":
-        return se.VariationalSmoother(model, family="mean-field", seed=options.seed, progress=options.progress)
+        return se.VariationalSmoother(model, family="mean-field", initial=start, seed=options.seed,
+                                      progress=options.progress)
     if method == "vi-structured":
-        return se.VariationalSmoother(model, family="structured", seed=options.seed, progress=options.progress)
+        return se.VariationalSmoother(model, family="structured", initial=start, seed=options.seed,
+                                      progress=options.progress)
     if method == "gauss-newton":
-        return se.GaussNewtonSmoother(model, progress=options.progress)
+        return se.GaussNewtonSmoother(model, initial=start, progress=options.progress)
     raise ValueError(f"methods: unknown method {method!r}, expected one of {', '.join(METHODS)}")
 
 
 def compare(data: Dataset, model: SlamModel, methods=None, *, n_particles: int = 200, seed: int = 0,
-            progress: bool = True):
+            progress: bool = True, initial: str = "ekf"):
     """Run each method on ``data``; returns ``(estimates: dict, rows: list of summary dicts)``.
 
     ``methods`` is a list or a comma-separated string of names from ``METHODS``
-    (default: all). The rows start with dead reckoning, the baseline every
-    method must beat, when the data has ground truth.
+    (default: all). The smoothers start from an EKF-SLAM estimate of the same
+    data (``initial="ekf"``, the EKF's run time not counted in theirs) or from
+    dead reckoning and first sightings (``initial="dead-reckoning"``): on long
+    runs with heading noise, a Gauss-Newton solve from dead reckoning can stall
+    in a wrong local optimum. The rows start with dead reckoning, the baseline
+    every method must beat, when the data has ground truth.
     """
-    options = CompareOptions(n_particles=n_particles, seed=seed, progress=progress)
+    if initial not in INITIALS:
+        raise ValueError(f"initial: unknown value {initial!r}, expected one of {', '.join(INITIALS)}")
+    options = CompareOptions(n_particles=n_particles, seed=seed, progress=progress, initial=initial)
     if not isinstance(data, Dataset):
         raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
     model.check_dataset(data)
     estimates, rows = {}, []
     if data.has_truth:
         rows.append({**metrics.dead_reckoning_summary(data), "kind": "-"})
-    for method in parse_methods(methods):
-        estimate = make_estimator(method, model, options).run(data)
+    methods = parse_methods(methods)
+    start = None
+    if initial == "ekf" and any(m in SMOOTHERS for m in methods):
+        start = make_estimator("ekf", model, replace(options, progress=False)).run(data)
+    for method in methods:
+        estimate = start if method == "ekf" and start is not None else \
+            make_estimator(method, model, options, start if method in SMOOTHERS else None).run(data)
         estimates[method] = estimate
         if data.has_truth:
             rows.append({**metrics.summary(estimate, data), "method": method})

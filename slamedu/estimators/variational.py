@@ -64,7 +64,7 @@ DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "adam": (16, 20000, 1e-5),
 }
 DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
-                 "or start from a better init (e.g. a filter's Estimate)")
+                 "or start from a better initial estimate (initial=a filter's Estimate)")
 
 
 @contextmanager
@@ -102,8 +102,9 @@ class VariationalSmoother:
     tolerance : relative ELBO change that counts as converged (see the module docstring);
         default 1e-9 (natural) or 1e-5 (adam).
     window : iterations per smoothing window of the adam criterion and schedule.
-    init : ``None`` (dead reckoning and each landmark's first sighting) or an ``Estimate``
-        (e.g. a filter's) whose poses and landmarks become the initial mean. The initial
+    initial : ``"dead-reckoning"`` (dead reckoning and each landmark's first sighting) or an
+        ``Estimate`` (e.g. a filter's) whose poses and landmarks become the initial mean, as for
+        :class:`GaussNewtonSmoother`. The initial
         precision is the family's part of the Gauss-Newton matrix :math:`J^\top J` there
         (for the mean field :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}`, the mean-field
         optimum of the local Gaussian).
@@ -122,7 +123,7 @@ class VariationalSmoother:
 
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
-                 tolerance: float | None = None, window: int = 50, init=None, seed: int = 0,
+                 tolerance: float | None = None, window: int = 50, initial="dead-reckoning", seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
@@ -142,9 +143,13 @@ class VariationalSmoother:
         self.lr = positive_scalar("lr", lr)
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
-        if init is not None and not isinstance(init, Estimate):
-            raise TypeError(f"init: expected None or an Estimate, got {type(init).__name__}")
-        self.init = init
+        if isinstance(initial, str):
+            if initial != "dead-reckoning":
+                raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning' or an Estimate")
+            initial = None
+        elif not isinstance(initial, Estimate):
+            raise TypeError(f"initial: expected 'dead-reckoning' or an Estimate, got {type(initial).__name__}")
+        self.initial = initial
         self.seed = int(seed)
         self.device = torch.device(device)
         if dtype not in (torch.float32, torch.float64):
@@ -222,12 +227,12 @@ class VariationalSmoother:
             raise RuntimeError("call run(data) first: there is no fitted posterior yet")
 
     def _initial_mean(self, graph: FactorGraph) -> np.ndarray:
-        if self.init is None:
+        if self.initial is None:
             return graph.initial_guess()
-        if self.init.n_steps != graph.n_steps or self.init.n_landmarks != graph.n_landmarks:
-            raise ValueError(f"init: the estimate has T={self.init.n_steps}, M={self.init.n_landmarks} but the "
-                             f"dataset has T={graph.n_steps}, M={graph.n_landmarks}")
-        return graph.pack(self.init.poses, self.init.landmarks)
+        if self.initial.n_steps != graph.n_steps or self.initial.n_landmarks != graph.n_landmarks:
+            raise ValueError(f"initial: the estimate has T={self.initial.n_steps}, M={self.initial.n_landmarks} "
+                             f"but the dataset has T={graph.n_steps}, M={graph.n_landmarks}")
+        return graph.pack(self.initial.poses, self.initial.landmarks)
 
     def _log_joint_and_grad(self, graph: FactorGraph, x: np.ndarray):
         """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch."""
