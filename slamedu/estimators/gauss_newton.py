@@ -39,7 +39,7 @@ import time
 import warnings
 
 import numpy as np
-from scipy import sparse
+from scipy import linalg, sparse
 from scipy.sparse import linalg as sparse_linalg
 from tqdm.auto import tqdm
 
@@ -55,6 +55,8 @@ DAMPINGS = ("levenberg-marquardt", "none")
 _MAX_LAMBDA = 1e16
 #: ``laplace_covariance`` builds a dense matrix: only for problems this small.
 DENSE_LIMIT = 4000
+#: Normal equations up to this size are solved dense.
+DENSE_SOLVE_LIMIT = 600
 
 
 class _NormalEquations:
@@ -64,6 +66,9 @@ class _NormalEquations:
         self._order = None
 
     def solve(self, matrix, rhs):
+        if matrix.shape[0] <= DENSE_SOLVE_LIMIT:
+            # Small problems (the seed world): a dense Cholesky beats sparse bookkeeping.
+            return linalg.cho_solve(linalg.cho_factor(matrix.toarray()), rhs)
         matrix = sparse.csc_matrix(matrix)
         options = dict(SymmetricMode=True)
         if self._order is None or len(self._order) != matrix.shape[0]:
@@ -116,7 +121,7 @@ class GaussNewtonSmoother:
     - ``log_posterior``: the unnormalised log posterior at the MAP, including Gaussian constants
     """
 
-    def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-10,
+    def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
                  damping: str = "levenberg-marquardt", initial_lambda: float = 1e-4,
                  initial="dead-reckoning", wrap_residuals: bool = True, progress: bool = True):
         if not isinstance(model, SlamModel):

@@ -1,0 +1,232 @@
+"""GaussNewtonSmoother: exact on a linear-Gaussian world, optimal on the seed world, Laplace marginals
+equal to the dense inverse, wrapped heading residuals, bad input and divergence."""
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+import slamedu as se
+from slamedu.estimators.gauss_newton import GaussNewtonSmoother
+from slamedu.estimators.laplace import laplace_marginals
+from slamedu.factors import FactorGraph
+
+from linear_world import exact_posterior, linear_world
+
+
+def _blocks(cov, n_steps, n_landmarks):
+    """Diagonal 3x3 pose and 2x2 landmark blocks of a dense joint covariance."""
+    t, j = np.arange(n_steps), np.arange(n_landmarks)
+    pose = cov[:3 * n_steps, :3 * n_steps].reshape(n_steps, 3, n_steps, 3)[t, :, t, :]
+    lm = cov[3 * n_steps:, 3 * n_steps:].reshape(n_landmarks, 2, n_landmarks, 2)[j, :, j, :]
+    return pose, lm
+
+
+@pytest.fixture(scope="module")
+def linear():
+    model, data = linear_world(n_steps=8, n_landmarks=3, seed=0, unobserved=1)
+    return model, data, *exact_posterior(model, data)
+
+
+@pytest.fixture(scope="module")
+def seed_map(seed_world, seed_data):
+    """The MAP under the seed notebook's model (motion sd 0.01 assumed, 0.1 simulated)."""
+    return GaussNewtonSmoother(seed_world.model(), tolerance=1e-12, progress=False).run(seed_data)
+
+
+# --- exactness on a linear-Gaussian problem -------------------------------------------------
+@pytest.mark.filterwarnings("ignore:GaussNewtonSmoother. not converged")  # max_iterations=1 on purpose
+def test_linear_gaussian_exact_in_one_step(linear):
+    model, data, mean, cov = linear
+    est = GaussNewtonSmoother(model, damping="none", max_iterations=1, progress=False).run(data)
+    assert est.info["iterations"] == 1
+    np.testing.assert_allclose(est.info["x"], mean, atol=1e-9)
+    poses, landmarks = FactorGraph(model, data).unpack(mean)
+    np.testing.assert_allclose(est.poses, poses, atol=1e-9)
+    np.testing.assert_allclose(est.landmarks, landmarks, atol=1e-9)
+    pose_cov, lm_cov = _blocks(cov, data.n_steps, data.n_landmarks)
+    np.testing.assert_allclose(est.pose_covs, pose_cov, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(est.landmark_covs, lm_cov, rtol=1e-9, atol=1e-12)
+
+
+def test_linear_gaussian_laplace_covariance_is_the_exact_covariance(linear):
+    model, data, mean, cov = linear
+    smoother = GaussNewtonSmoother(model, progress=False)
+    est = smoother.run(data)
+    np.testing.assert_allclose(est.info["x"], mean, atol=1e-6)  # damped: a few steps, same answer
+    np.testing.assert_allclose(smoother.laplace_covariance(data, est), cov, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(smoother.information_matrix(data, mean).toarray(), np.linalg.inv(cov),
+                               rtol=1e-8, atol=1e-8)
+
+
+def test_unobserved_landmark_keeps_the_prior(linear):
+    model, data, _, _ = linear
+    est = GaussNewtonSmoother(model, progress=False).run(data)
+    hidden = ~data.landmark_observed
+    assert hidden.sum() == 1
+    np.testing.assert_allclose(est.landmarks[hidden], [model.landmark_prior_mean], atol=1e-9)
+    np.testing.assert_allclose(est.landmark_covs[hidden][0], model.landmark_prior_std ** 2 * np.eye(2), rtol=1e-9)
+
+
+# --- the seed world --------------------------------------------------------------------------
+def test_seed_map_satisfies_the_optimality_conditions(seed_world, seed_data, seed_map):
+    """Independently of the numpy Jacobian: torch autograd of 0.5 ||r||^2 at the MAP is ~0, and the
+    Newton decrement g^T H^{-1} g with the exact (torch) Hessian is far below a nat."""
+    graph = FactorGraph(seed_world.model(), seed_data)
+
+    def objective(x):
+        return 0.5 * (graph.residuals_torch(x) ** 2).sum()
+
+    def grad_at(x):
+        x = torch.tensor(x, requires_grad=True)
+        return torch.autograd.grad(objective(x), x)[0].numpy()
+
+    g_map, g_start = grad_at(seed_map.info["x"]), grad_at(graph.initial_guess())
+    assert np.abs(g_map).max() < 1e-8 * np.abs(g_start).max()
+    hessian = torch.autograd.functional.hessian(objective, torch.tensor(seed_map.info["x"])).numpy()
+    assert np.linalg.eigvalsh(hessian).min() > 0  # a strict local minimum
+    assert g_map @ np.linalg.solve(hessian, g_map) < 1e-8
+    assert seed_map.info["converged"]
+    assert seed_map.info["gradient_norm"] == pytest.approx(np.abs(g_map).max(), rel=1e-3, abs=1e-9)
+
+
+def test_seed_map_rmse_as_quoted_and_beats_dead_reckoning(seed_world, seed_data, seed_map):
+    """Issue 5 and lesson 04: under the seed's model the MAP trajectory RMSE is 2.30 m; dead reckoning
+    is about four times worse; the matched model's MAP is better still (below 1 m)."""
+    summary = se.metrics.summary(seed_map, seed_data)
+    dead = se.metrics.dead_reckoning_summary(seed_data)["pose_rmse"]
+    assert summary["pose_rmse"] == pytest.approx(2.30, abs=0.01)
+    assert dead > 3 * summary["pose_rmse"]
+    matched = GaussNewtonSmoother(seed_world.model(matched=True), progress=False).run(seed_data)
+    assert se.metrics.summary(matched, seed_data)["pose_rmse"] < 1.0
+    assert matched.info["converged"]
+
+
+def test_seed_laplace_marginals_equal_the_dense_inverse(seed_world, seed_data, seed_map):
+    smoother = GaussNewtonSmoother(seed_world.model(), progress=False)
+    cov = smoother.laplace_covariance(seed_data, seed_map)
+    pose_cov, lm_cov = _blocks(cov, seed_data.n_steps, seed_data.n_landmarks)
+    np.testing.assert_allclose(seed_map.pose_covs, pose_cov, rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(seed_map.landmark_covs, lm_cov, rtol=1e-7, atol=1e-12)
+
+
+def test_marginals_on_a_circuit_equal_the_dense_inverse(small_circuit):
+    world, data = small_circuit
+    graph = FactorGraph(world.model(), data)
+    information = graph.information(graph.initial_guess())
+    pose_covs, lm_covs = laplace_marginals(information, data.n_steps, data.n_landmarks)
+    pose_cov, lm_cov = _blocks(np.linalg.inv(information.toarray()), data.n_steps, data.n_landmarks)
+    np.testing.assert_allclose(pose_covs, pose_cov, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(lm_covs, lm_cov, rtol=1e-6, atol=1e-10)
+
+
+def test_estimate_fields_and_info(seed_world, seed_data, seed_map):
+    assert seed_map.kind == "smoother" and seed_map.runtime_s > 0
+    info = seed_map.info
+    history = info["objective_history"]
+    assert len(history) == info["iterations"] + 1 == len(info["lambda_history"]) + 1
+    assert np.all(np.diff(history) <= 0)  # Levenberg-Marquardt only takes steps that decrease f
+    assert info["objective"] == pytest.approx(FactorGraph(seed_world.model(), seed_data).objective(info["x"]))
+    assert np.all(np.linalg.eigvalsh(seed_map.pose_covs) > 0)
+
+
+def test_start_from_an_ekf_estimate_reaches_the_same_map(seed_world, seed_data, seed_map):
+    model = seed_world.model()
+    ekf = se.EKFSLAM(model, progress=False).run(seed_data)
+    est = GaussNewtonSmoother(model, initial=ekf, tolerance=1e-12, progress=False).run(seed_data)
+    np.testing.assert_allclose(est.poses, seed_map.poses, atol=1e-5)
+    np.testing.assert_allclose(est.landmarks, seed_map.landmarks, atol=1e-5)
+
+
+def test_deterministic(seed_world, seed_data):
+    a = GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
+    b = GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.pose_covs, b.pose_covs)
+    np.testing.assert_array_equal(a.info["objective_history"], b.info["objective_history"])
+
+
+def test_sparse_and_dense_solves_agree(small_circuit, monkeypatch):
+    """The sparse LU path (large problems) and the dense Cholesky path (small ones) give one MAP."""
+    from slamedu.estimators import gauss_newton
+
+    world, data = small_circuit
+    sparse_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    monkeypatch.setattr(gauss_newton, "DENSE_SOLVE_LIMIT", 10 ** 6)
+    dense_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    assert sparse_est.info["iterations"] == dense_est.info["iterations"]
+    np.testing.assert_allclose(sparse_est.info["x"], dense_est.info["x"], atol=1e-7)
+
+
+# --- wrapped heading residuals ------------------------------------------------------------
+def test_unwrapped_heading_residual_needs_more_iterations_and_ends_worse():
+    """Lesson 04: leaving the heading residual unwrapped (as the seed does) on a run that crosses
+    +-pi several times needs about twice the iterations and stops at a far worse point."""
+    world = se.scenarios.circuit(200, 30, seed=1)
+    data = se.simulate(world, seed=1)
+    crossings = np.sum(np.abs(np.diff(data.true_poses[:, 2])) > np.pi)
+    assert crossings >= 3
+    wrapped = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    unwrapped = GaussNewtonSmoother(world.model(), wrap_residuals=False, progress=False).run(data)
+    assert unwrapped.info["iterations"] >= 1.5 * wrapped.info["iterations"]
+    assert unwrapped.info["objective"] > 10 * wrapped.info["objective"]
+    assert se.metrics.summary(unwrapped, data)["pose_rmse"] > 5 * se.metrics.summary(wrapped, data)["pose_rmse"]
+
+
+# --- bad input, non-convergence, divergence ------------------------------------------------
+@pytest.mark.parametrize("kwargs, error, match", [
+    (dict(max_iterations=0), ValueError, "max_iterations"),
+    (dict(max_iterations=2.5), TypeError, "max_iterations"),
+    (dict(tolerance=-1.0), ValueError, "tolerance"),
+    (dict(damping="newton"), ValueError, "damping"),
+    (dict(initial_lambda=0.0), ValueError, "initial_lambda"),
+    (dict(initial="zeros"), ValueError, "initial"),
+    (dict(initial=[0.0, np.nan]), ValueError, "initial"),
+    (dict(initial=np.zeros((2, 3))), ValueError, "initial"),
+])
+def test_bad_configuration(seed_world, kwargs, error, match):
+    with pytest.raises(error, match=match):
+        GaussNewtonSmoother(seed_world.model(), **kwargs)
+
+
+def test_bad_model_and_data(seed_world, seed_data, small_circuit):
+    with pytest.raises(TypeError, match="model"):
+        GaussNewtonSmoother("seed")
+    smoother = GaussNewtonSmoother(seed_world.model(), progress=False)
+    with pytest.raises(TypeError, match="data"):
+        smoother.run(seed_data.controls)
+    with pytest.raises(ValueError, match="n_landmarks"):
+        smoother.run(small_circuit[1])  # a 30-landmark dataset for a 4-landmark model
+    with pytest.raises(ValueError, match="initial"):
+        GaussNewtonSmoother(seed_world.model(), initial=np.zeros(5), progress=False).run(seed_data)
+    wrong_size = GaussNewtonSmoother(small_circuit[0].model(), progress=False).run(small_circuit[1])
+    with pytest.raises(ValueError, match="initial"):
+        GaussNewtonSmoother(seed_world.model(), initial=wrong_size, progress=False).run(seed_data)
+    with pytest.raises(ValueError, match="x"):
+        smoother.laplace_covariance(seed_data, np.zeros(3))
+
+
+def test_dense_covariance_refused_for_large_problems(monkeypatch, seed_world, seed_data, seed_map):
+    from slamedu.estimators import gauss_newton
+
+    monkeypatch.setattr(gauss_newton, "DENSE_LIMIT", 10)
+    with pytest.raises(ValueError, match="too many"):
+        GaussNewtonSmoother(seed_world.model()).laplace_covariance(seed_data, seed_map)
+
+
+def test_not_converging_warns(seed_world, seed_data):
+    with pytest.warns(RuntimeWarning, match="not converged"):
+        est = GaussNewtonSmoother(seed_world.model(), max_iterations=2, progress=False).run(seed_data)
+    assert not est.info["converged"] and est.info["iterations"] == 2
+
+
+def test_divergence_raises_with_a_hint(seed_world, seed_data):
+    """A landmark placed exactly on a pose that sees it: the range Jacobian is 0/0."""
+    graph = FactorGraph(seed_world.model(), seed_data)
+    x0 = graph.initial_guess()
+    t, j = seed_data.obs_step[0], seed_data.obs_landmark[0]
+    x0[graph.landmark_index(j)] = x0[graph.pose_index(t)[:2]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # numpy's 0/0 warning
+        with pytest.raises(FloatingPointError, match="Hint"):
+            GaussNewtonSmoother(seed_world.model(), initial=x0, progress=False).run(seed_data)
