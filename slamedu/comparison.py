@@ -129,7 +129,7 @@ def plot_comparison(data: Dataset, estimates: dict, n_std: float = 2.0, title: s
             path = np.vstack([data.start_pose, data.dead_reckoning])
             ax.plot(path[:, 0], path[:, 1], "-", color="tab:green", lw=0.8, alpha=0.5, label="dead reckoning")
         plot_estimate(est, ax, color=COLORS.get(method, "tab:blue"), n_std=n_std, label=method,
-                      start_pose=data.start_pose)
+                      start_pose=data.start_pose, landmark_observed=data.landmark_observed)
         if data.true_landmarks is not None:
             plot_landmarks(data.true_landmarks, ax)
         summary = ""

@@ -79,7 +79,7 @@ def plot_landmarks(landmarks, ax=None, label: str = "landmarks (true)", size: fl
     ax = _axes(ax)
     landmarks = np.asarray(landmarks)
     colors = landmark_colors(len(landmarks)) if len(landmarks) <= 10 else "goldenrod"
-    ax.scatter(landmarks[:, 0], landmarks[:, 1], marker="*", s=size if len(landmarks) <= 50 else 40,
+    ax.scatter(landmarks[:, 0], landmarks[:, 1], marker="*", s=size if len(landmarks) <= 10 else 60,
                c=colors, edgecolors="k", linewidths=0.5, zorder=5, label=label)
     return ax
 
@@ -101,11 +101,13 @@ def covariance_ellipse(ax, mean, cov, n_std: float = 2.0, **kwargs):
 
 def plot_estimate(est: Estimate, ax=None, color: str = "tab:blue", ellipses_every: int | None = None,
                   n_std: float = 2.0, label: str | None = None, landmark_ellipses: bool = True,
-                  start_pose=None):
+                  start_pose=None, landmark_observed=None):
     """An estimated path and map with ``n_std``-sigma ellipses (positions only).
 
     ``ellipses_every`` draws a pose ellipse every so many steps (default: about
-    twenty along the path).
+    twenty along the path). ``landmark_observed`` (M,) bool, e.g.
+    ``data.landmark_observed``, leaves out landmarks never seen: their estimate
+    is the prior, whose ellipse would dwarf the map.
     """
     ax = _axes(ax)
     label = label or est.method
@@ -114,9 +116,10 @@ def plot_estimate(est: Estimate, ax=None, color: str = "tab:blue", ellipses_ever
     every = ellipses_every or max(1, est.n_steps // 20)
     for t in range(every - 1, est.n_steps, every):
         covariance_ellipse(ax, est.poses[t], est.pose_covs[t], n_std, color=color, lw=0.8, alpha=0.7)
-    ax.scatter(est.landmarks[:, 0], est.landmarks[:, 1], marker="D", s=25, color=color, zorder=6,
+    shown = np.ones(est.n_landmarks, bool) if landmark_observed is None else np.asarray(landmark_observed, bool)
+    ax.scatter(est.landmarks[shown, 0], est.landmarks[shown, 1], marker="D", s=25, color=color, zorder=6,
                label=f"{label}: landmarks ({n_std:g}σ ellipses)")
     if landmark_ellipses:
-        for mean, cov in zip(est.landmarks, est.landmark_covs):
+        for mean, cov in zip(est.landmarks[shown], est.landmark_covs[shown]):
             covariance_ellipse(ax, mean, cov, n_std, color=color, lw=1.0)
     return ax

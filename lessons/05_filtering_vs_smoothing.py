@@ -1,0 +1,331 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 5 — Filtering versus smoothing
+#
+# Four lessons built four estimators. Here they meet on *one* dataset, with
+# *one* model, and we ask the question this course is named after: what does
+# an estimator gain by looking at all the data at once?
+#
+# A **filter** (EKF-SLAM, FastSLAM) estimates pose $t$ from the data up to
+# step $t$: $p(s_t, M \mid z_{1:t}, u_{1:t})$. It can run live, on board, but
+# it never revises the past. A **smoother** (Gauss-Newton, the variational
+# smoother) estimates every pose from all the data:
+# $p(s_{1:T}, M \mid z_{1:T}, u_{1:T})$. When the car comes back and
+# recognises a landmark, a smoother fixes the whole loop it just drove.
+#
+# **What you will learn**
+#
+# - how the errors of filters and smoothers compare, step by step, on the same data;
+# - what a loop closure does to past poses, in a smoother and in a filter;
+# - why a smoother still needs a good starting point;
+# - whose uncertainty is honest: NEES against its chi-square band over many runs;
+# - the maps each produces.
+
+# %%
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import slamedu as se
+from slamedu.comparison import COLORS, plot_comparison
+from slamedu.plotting import finish_map, plot_landmarks
+from slamedu.plotting_ekf import plot_nees
+
+FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
+N_RUNS = 6 if FAST else 25
+plt.rcParams["figure.dpi"] = 100
+
+# %% [markdown]
+# ## One dataset, every estimator
+#
+# The world is a closed circuit with 40 landmarks, driven for 300 steps, a
+# bit under five laps. The heading noise is 0.02 rad per step, so dead
+# reckoning is off by metres after a lap. Every estimator is given the
+# simulation's own noise (a *matched* model): differences below come from
+# the method, not from a wrong model. FastSLAM uses 200 particles. The
+# smoothers start from the EKF's estimate; we will see why.
+
+# %%
+world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
+data = se.simulate(world, seed=2)
+model = world.model()
+print(data)
+print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
+      f"{world.route.length / world.route.speed:.0f} steps")
+
+estimates, rows = se.compare(data, model, n_particles=200, seed=0, progress=False)
+print(se.metrics.format_table(rows))
+errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
+filter_error = np.mean([errors["ekf"].mean(), errors["fastslam"].mean()])
+smoother_error = np.mean([errors[m].mean() for m in ("gauss-newton", "vi-structured", "vi-mean-field")])
+print(f"mean position error: filters {filter_error:.2f} m, smoothers {smoother_error:.2f} m")
+
+# %% [markdown]
+# Every method beats dead reckoning by a wide margin, and every smoother is
+# closer to the truth than either filter. The three smoothers land close
+# together: they describe the same thing, the posterior given all the data,
+# and differ in how they approximate it (a MAP point with a Laplace Gaussian,
+# or a Gaussian fitted by maximising the ELBO, whose mean need not be the MAP).
+#
+# ## Error over time
+#
+# Plot the position error of each estimate against the step. For a filter,
+# the point at step $t$ is what it knew *at* step $t$. For a smoother, it is
+# what it knows at the end about step $t$.
+
+# %%
+steps = np.arange(data.n_steps)
+fig, ax = plt.subplots(figsize=(10, 4))
+for method, error in errors.items():
+    style = "-" if estimates[method].kind == "smoother" else "--"
+    ax.plot(steps, error, style, color=COLORS[method], lw=1.2, label=f"{method} ({estimates[method].kind})")
+ax.set(xlabel="step t", ylabel="position error [m]", title="Position error of each estimate of pose t")
+ax.set_yscale("log")
+ax.legend(ncol=3, fontsize="small")
+plt.show()
+
+half = data.n_steps // 2
+print(f"first half of the run: EKF {errors['ekf'][:half].mean():.2f} m, Gauss-Newton {errors['gauss-newton'][:half].mean():.2f} m")
+print(f"last step: EKF {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
+
+# %% [markdown]
+# The smoothers' curves (solid) lie below the filters' (dashed) almost
+# everywhere, and most clearly early in the run: the first laps are
+# estimated by the filters from little data, by the smoothers from
+# everything that came after.
+#
+# At the very last step a filter and a smoother use exactly the same data, so
+# in a linear Gaussian world their estimates would coincide there. They do not
+# quite here, because the EKF linearised each step once, at the estimate it had
+# then, and cannot take those linearisations back. A smoother relinearises
+# everything at every iteration.
+#
+# ## What a loop closure does
+#
+# The car closes its first loop when it sees again a landmark it first saw
+# at least 40 steps earlier. Run the smoother on the data up to the step
+# before, and again with that one step more.
+
+# %%
+first_seen = {}
+closure = None
+for t, j in zip(data.obs_step, data.obs_landmark):
+    if j in first_seen and t - first_seen[j] >= 40:
+        closure = int(t)
+        break
+    first_seen.setdefault(j, t)
+
+
+def smooth(upto):
+    """Gauss-Newton on the first `upto` steps, started from the EKF on the same data."""
+    part = data.truncate(upto)
+    return part, se.GaussNewtonSmoother(model, initial=se.EKFSLAM(model, progress=False).run(part),
+                                        progress=False).run(part)
+
+
+before_data, before = smooth(closure)
+after_data, after = smooth(closure + 1)
+moved = np.linalg.norm(after.poses[:closure, :2] - before.poses[:closure, :2], axis=1)
+error_before = np.linalg.norm(before.poses[:closure, :2] - data.true_poses[:closure, :2], axis=1)
+error_after = np.linalg.norm(after.poses[:closure, :2] - data.true_poses[:closure, :2], axis=1)
+sd_before = np.sqrt(np.trace(before.pose_covs[closure - 1, :2, :2]))
+sd_after = np.sqrt(np.trace(after.pose_covs[closure - 1, :2, :2]))
+print(f"loop closure at step {closure} (landmark first seen at step {first_seen[j]})")
+print(f"one more step of data moves past poses by up to {moved.max():.2f} m (mean {moved.mean():.2f} m)")
+print(f"mean error of poses 0..{closure - 1}: {error_before.mean():.2f} m before, {error_after.mean():.2f} m after")
+print(f"position sd of pose {closure - 1}: {sd_before:.2f} m before, {sd_after:.2f} m after")
+
+# %%
+fig, ax = plt.subplots(figsize=(7, 6))
+ax.plot(*data.true_poses[:closure + 1, :2].T, "-", color="0.2", lw=1, label="true path")
+ax.plot(*before.poses[:, :2].T, "-", color="tab:orange", lw=1.5, label=f"smoothed with data to step {closure - 1}")
+ax.plot(*after.poses[:, :2].T, "-", color="tab:green", lw=1.5, label=f"smoothed with data to step {closure}")
+ax.quiver(*before.poses[:closure, :2].T, *(after.poses[:closure, :2] - before.poses[:closure, :2]).T,
+          angles="xy", scale_units="xy", scale=1, width=0.003, color="tab:green", alpha=0.7)
+plot_landmarks(world.landmarks[j][None], ax, label="the landmark seen again")
+finish_map(ax, "A loop closure moves the whole past path")
+plt.show()
+
+# %% [markdown]
+# One measurement of a known landmark pulls the end of the loop onto it, and
+# the smoother spreads the correction back along the whole loop, through the
+# chain of motion factors: the arrows show each past pose moving. The
+# uncertainty of the pose just before the closure collapses.
+#
+# A filter cannot do this. EKF-SLAM keeps only the *current* pose: its
+# estimate of step 30 was reported at step 30 and is never revisited. The
+# loop closure still helps it, through the correlations in its covariance:
+# the current pose and the landmarks move. But its record of the past
+# stays as it was. That is the whole difference between the two families,
+# in one figure.
+#
+# ## A smoother needs a starting point
+#
+# Gauss-Newton finds a *local* optimum. Started from dead reckoning, which
+# is several metres off after a lap, it can settle in the wrong one: a loop
+# closed onto the wrong landmark positions, consistent enough with the data
+# that no small step improves it.
+
+# %%
+from_dead_reckoning = se.GaussNewtonSmoother(model, max_iterations=300, progress=False).run(data)
+from_ekf = estimates["gauss-newton"]
+print(f"Gauss-Newton from dead reckoning: pose RMSE {se.metrics.summary(from_dead_reckoning, data)['pose_rmse']:.2f} m "
+      f"after {from_dead_reckoning.info['iterations']} iterations")
+print(f"Gauss-Newton from the EKF:        pose RMSE {se.metrics.summary(from_ekf, data)['pose_rmse']:.2f} m "
+      f"after {from_ekf.info['iterations']} iterations")
+
+# %% [markdown]
+# Started from the filter, the smoother converges in a handful of
+# iterations to a much better answer. This is how practical SLAM systems
+# work: a filter (or an incremental smoother) keeps a good estimate as the
+# data arrive, and the batch smoother refines it.
+#
+# ## Whose uncertainty is honest?
+#
+# Every estimate comes with a covariance. The normalised estimation error
+# squared,
+#
+# $$ \epsilon_t = e_t^\top P_t^{-1} e_t, \qquad e_t = \hat s_t - s_t, $$
+#
+# is $\chi^2_3$-distributed if the covariance $P_t$ is right, so its average
+# over $N$ runs should stay inside a band around 3. Above the band, the
+# estimator claims more certainty than it has (overconfident); below, less.
+# We run every estimator on the same smaller circuit with different noise
+# draws.
+
+# %%
+mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
+mc_model = mc_world.model()
+nees = {method: [] for method in se.comparison.METHODS}
+for run in range(N_RUNS):
+    run_data = se.simulate(mc_world, seed=100 + run)
+    run_estimates, _ = se.compare(run_data, mc_model, n_particles=200, seed=run, progress=False)
+    for method, est in run_estimates.items():
+        nees[method].append(se.metrics.pose_nees(est, run_data))
+lo, hi = se.metrics.chi2_band(3, N_RUNS)
+print(f"95% band for the mean of {N_RUNS} runs: [{lo:.2f}, {hi:.2f}]")
+for method, values in nees.items():
+    mean = np.mean(values, axis=0)
+    print(f"{method:15s} average NEES {mean.mean():12.4g}   steps inside the band: {np.mean((mean >= lo) & (mean <= hi)):.0%}")
+
+# %%
+fig, ax = plt.subplots(figsize=(10, 4.5))
+for i, (method, values) in enumerate(nees.items()):
+    plot_nees(ax, np.array(values), dof=3, label=method, color=COLORS[method], band=(i == 0))
+ax.set_title(f"Pose NEES, mean of {N_RUNS} runs (log scale)")
+ax.legend(ncol=3, fontsize="small")
+plt.show()
+
+# %% [markdown]
+# Three groups appear.
+#
+# - **Gauss-Newton's Laplace covariance and the structured variational
+#   family** stay in the band nearly everywhere: they keep the correlations
+#   between consecutive poses, and their Gaussian describes this posterior well.
+# - **EKF-SLAM** is close to honest but drifts above the band at times: each
+#   linearisation error it makes is never undone, and it does not know about
+#   them.
+# - **Mean-field** variational inference and **FastSLAM** are overconfident,
+#   by orders of magnitude. Mean-field is a known effect: a factorised
+#   Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches the
+#   *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than its
+#   marginal variances when poses are strongly correlated, as along a chain
+#   (lesson 4). FastSLAM's particles collapse onto few ancestors (lesson 3),
+#   and its covariance is the spread of a cloud that has lost its diversity.
+#
+# The seed world shows what a *wrong* model does: with the seed's assumed
+# motion noise, ten times too small, the EKF's NEES is far above even the
+# wide band of a single run, while with the matched model it sits inside it.
+
+# %%
+seed_world = se.scenarios.seed()
+seed_data = se.simulate(seed_world, seed=0)
+for matched in (False, True):
+    est = se.EKFSLAM(seed_world.model(matched=matched), progress=False).run(seed_data)
+    print(f"EKF on the seed world, {'matched' if matched else 'seed'} model: average NEES "
+          f"{se.metrics.summary(est, seed_data)['nees']:.1f} (band for one run: "
+          f"[{se.metrics.chi2_band(3)[0]:.2f}, {se.metrics.chi2_band(3)[1]:.2f}])")
+
+# %% [markdown]
+# ## The maps
+#
+# Finally, the map and path of every estimate over the truth, with 2σ
+# ellipses (landmarks never observed are left out: their estimate is just the
+# prior). The filters' laps fan out around the true path, the EKF's most,
+# and their landmarks sit further from the stars; the smoothers' laps lie on
+# top of one another and of the truth. FastSLAM's landmark ellipses are
+# mostly too small to see: the overconfidence of the NEES plot, drawn on the map.
+
+# %%
+fig = plot_comparison(data, estimates, title="Every estimate of the same run (matched model)")
+plt.show()
+
+# %% [markdown]
+# ## Summary
+#
+# - A filter's estimate of step $t$ uses the data up to $t$; a smoother's uses
+#   all of it. On past poses the smoothers' errors are clearly lower.
+# - A loop closure moves the whole past path in a smoother; a filter keeps
+#   only its current pose, so its past estimates never improve.
+# - Gauss-Newton finds a local optimum: start it from a filter's estimate.
+# - Gauss-Newton's Laplace covariance and the structured variational family
+#   are consistent here; EKF-SLAM nearly so; mean-field VI and FastSLAM are
+#   overconfident, each for a reason we can name. With a wrong noise model,
+#   every estimator is overconfident.
+#
+# ## Exercises
+#
+# **1. NEES.** Write `pose_nees(estimate, cov, truth)` for one pose. Mind the heading.
+
+# %%
+from slamedu.exercises import lesson05
+
+
+def pose_nees(estimate, cov, truth):
+    raise NotImplementedError  # your code here
+
+
+lesson05.check_pose_nees(pose_nees)
+
+# %% [markdown]
+# **2. The band.** Write `nees_band(dof, n_runs, confidence)` returning the two-sided band
+# that the *average* NEES of `n_runs` independent runs stays in with probability
+# `confidence`. (Hint: $N$ times the average is $\chi^2_{N \cdot \mathrm{dof}}$; use `scipy.stats.chi2.ppf`.)
+
+# %%
+def nees_band(dof, n_runs, confidence):
+    raise NotImplementedError  # your code here
+
+
+lesson05.check_nees_band(nees_band)
+
+# %% [markdown]
+# **3. Smoothing by hand.** For a 1-D random walk $x_t = x_{t-1} + w_t$ measured as
+# $z_t = x_t + v_t$, the Kalman filter gives filtered and predicted means and variances
+# (`lesson05.kalman_filter_1d`). Write the Rauch-Tung-Striebel backward pass that turns them
+# into smoothed ones: from the last step back, with $C_t = P_{t|t} / P_{t+1|t}$,
+# $m_t = m_{t|t} + C_t (m_{t+1} - m_{t+1|t})$ and $P_t = P_{t|t} + C_t^2 (P_{t+1} - P_{t+1|t})$.
+# The checker compares your result with the exact posterior.
+
+# %%
+def rts_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q):
+    raise NotImplementedError  # your code here
+
+
+lesson05.check_rts_backward_pass(rts_backward)
