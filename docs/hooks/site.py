@@ -18,6 +18,7 @@ import logging
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from mkdocs.exceptions import PluginError
@@ -189,6 +190,22 @@ def on_files(files, config):
     for name, png in make_figures.figures().items():
         files.append(File.generated(config, name, content=png))
     return files
+
+
+_STARTED: dict[str, float] = {}
+
+
+def on_pre_page(page, config, files):
+    _STARTED[page.file.src_uri] = time.perf_counter()
+    return page
+
+
+def on_page_content(html, page, config, files):
+    if page.file.src_uri.startswith("lessons/") and page.file.src_uri in _STARTED:
+        mode = "fast mode" if os.environ.get("SLAMEDU_FAST") == "1" else "full"
+        log.info("%s executed and rendered in %.1f s (%s)", page.file.src_uri,
+                 time.perf_counter() - _STARTED[page.file.src_uri], mode)
+    return html
 
 
 _EMPTY_SCRIPT = re.compile(r'<script src="">\s*</script>')
