@@ -24,8 +24,8 @@ gives everything in :math:`O(T\,M^2 + M^3)` time and :math:`O(T\,M)` memory:
   :math:`y_m \sim N(0, S^{-1})`, then :math:`x = (y_s - A^{-1} B\, y_m,\; y_m)`;
 * marginals: :math:`\Sigma_{mm} = S^{-1}` and the pose blocks
   :math:`\Sigma_{tt} = (A^{-1})_{tt} + (W S^{-1} W^\top)_{tt}` with
-  :math:`W = A^{-1} B`, where the block diagonal of :math:`A^{-1}` comes from the
-  Rauch-Tung-Striebel-style recursion over the chain.
+  :math:`W = A^{-1} B`, by the Gauss-Newton smoother's
+  :func:`~slamedu.estimators.laplace.laplace_marginals` (the same elimination).
 
 :math:`A` is banded (half-bandwidth 5), so it is factorised with LAPACK's banded
 Cholesky (``scipy.linalg.cholesky_banded``) in :math:`O(T)`.
@@ -35,6 +35,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import linalg, sparse
 from scipy.linalg import lapack
+
+from .laplace import laplace_marginals
 
 #: Half-bandwidth of the pose block: pose t (3 rows) couples to pose t+1 (3 columns).
 POSE_BANDWIDTH = 5
@@ -54,6 +56,7 @@ class SlamPrecision:
 
     def __init__(self, precision, n_steps: int, n_landmarks: int):
         precision = sparse.csr_matrix(precision)
+        self._precision = precision
         self.n_steps, self.n_landmarks = int(n_steps), int(n_landmarks)
         self.split = 3 * self.n_steps
         n = self.split + 2 * self.n_landmarks
@@ -123,53 +126,13 @@ class SlamPrecision:
         return self._upper
 
     def marginals(self):
-        """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``: the block diagonal of ``Lambda^{-1}``."""
-        T, M = self.n_steps, self.n_landmarks
-        # S^{-1} = L_S^{-T} L_S^{-1}; V = W L_S^{-T} so that W S^{-1} W^T = V V^T.
-        inv_chol_s = linalg.solve_triangular(self._chol_s, np.eye(2 * M), lower=True, check_finite=False)
-        landmark_cov = inv_chol_s.T @ inv_chol_s
-        v = (self._w @ inv_chol_s.T).reshape(T, 3, 2 * M)
-        pose_covs = pose_chain_marginals(self._pose_block, T) + np.einsum("tik,tjk->tij", v, v)
-        every = np.arange(M)
-        landmark_covs = landmark_cov.reshape(M, 2, M, 2)[every, :, every, :]
-        return _symmetric(pose_covs), _symmetric(landmark_covs)
+        """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``: the block diagonal of ``Lambda^{-1}``
+        (the Gauss-Newton smoother's selected inversion, :func:`~slamedu.estimators.laplace.laplace_marginals`)."""
+        return laplace_marginals(self._precision, self.n_steps, self.n_landmarks)
 
     def dense_covariance(self) -> np.ndarray:
         """The full ``Lambda^{-1}`` (dense; for tests on small problems)."""
         return self.solve(np.eye(self.n_vars))
-
-
-def pose_chain_marginals(pose_block, n_steps: int) -> np.ndarray:
-    r"""Diagonal blocks of :math:`A^{-1}` for a block-tridiagonal ``A`` (3x3 blocks), ``(T, 3, 3)``.
-
-    Forward Schur complements :math:`P_0 = D_0`,
-    :math:`P_t = D_t - E_{t-1}^\top P_{t-1}^{-1} E_{t-1}` (:math:`D_t` the diagonal
-    blocks, :math:`E_t = A_{t,t+1}`), then backwards
-    :math:`G_{T-1} = P_{T-1}^{-1}`,
-    :math:`G_t = P_t^{-1} + P_t^{-1} E_t\, G_{t+1} E_t^\top P_t^{-1}`: the
-    information form of the Rauch-Tung-Striebel smoother.
-    """
-    a = sparse.csr_matrix(pose_block)
-    index = 3 * np.arange(n_steps)[:, None] + np.arange(3)
-
-    def blocks(row_index, col_index):
-        rows, cols = np.broadcast_arrays(row_index[:, :, None], col_index[:, None, :])
-        return np.asarray(a[rows.ravel(), cols.ravel()]).reshape(-1, 3, 3)
-
-    diag = blocks(index, index)
-    off = blocks(index[:-1], index[1:])
-    inv_p = np.empty((n_steps, 3, 3))
-    p = diag[0]
-    inv_p[0] = np.linalg.inv(p)
-    for t in range(1, n_steps):
-        p = diag[t] - off[t - 1].T @ inv_p[t - 1] @ off[t - 1]
-        inv_p[t] = np.linalg.inv(p)
-    covs = np.empty((n_steps, 3, 3))
-    covs[-1] = inv_p[-1]
-    for t in range(n_steps - 2, -1, -1):
-        gain = inv_p[t] @ off[t]
-        covs[t] = inv_p[t] + gain @ covs[t + 1] @ gain.T
-    return covs
 
 
 def _dense_fortran(matrix):
@@ -181,5 +144,3 @@ def _dense_fortran(matrix):
     return dense
 
 
-def _symmetric(covs):
-    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
