@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .comparison import CompareOptions, make_estimator, parse_methods
+from .comparison import SMOOTHERS, CompareOptions, make_estimator, parse_methods
 from .scenarios import circuit
 from .simulate import simulate
 from .validation import positive_int
@@ -102,18 +102,25 @@ QUICK = SweepSizes(steps=(100, 200, 400), landmarks=(20, 40, 80), fixed_steps=10
 
 
 def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions, seed: int = 0) -> dict:
-    """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error."""
+    """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error.
+
+    Smoothers start from an EKF-SLAM estimate of the same data (``options.initial="ekf"``),
+    computed before the clock starts, as ``slamedu compare`` does.
+    """
     from .metrics import position_errors, rmse
 
     world = circuit(n_steps, n_landmarks, seed=seed)
     data = simulate(world, seed=seed)
-    estimator = make_estimator(method, world.model(), options)
+    start = None
+    if method in SMOOTHERS and options.initial == "ekf":
+        start = make_estimator("ekf", world.model(), options).run(data)
+    estimator = make_estimator(method, world.model(), options, start)
     with PeakMemory() as memory:
         start = time.perf_counter()
         estimate = estimator.run(data)
         elapsed = time.perf_counter() - start
     return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
-            "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
+            "iterations": estimate.info.get("iterations", ""), "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
             "pose_rmse": rmse(position_errors(estimate, data))}
 
 
