@@ -7,6 +7,10 @@ site_dir: site
 # Plain file links (lessons/01_world.html), so the site works from file:// without a web server.
 use_directory_urls: false
 strict: true
+# `mkdocs serve` rebuilds when a lesson or the package changes, not only docs/
+watch:
+  - lessons
+  - slamedu
 
 # docs/ holds the build's Python helpers too; they are not pages.
 exclude_docs: |

@@ -6,8 +6,8 @@ lesson and the API page of the models from ``file://``. Chromium is driven
 through the DevTools protocol (websocket-client). On each page: every image
 loads, MathJax typeset the math and no raw ``$`` or ``\\(`` is left in the
 visible text, the console shows no error, and every request the page made is
-``file://`` or ``data:`` (nothing leaves the machine). A full-page screenshot
-of each goes to ``test-artifacts/``.
+``file://`` or ``data:`` (nothing leaves the machine); on the home page the
+search finds something. A full-page screenshot of each goes to ``test-artifacts/``.
 """
 from __future__ import annotations
 
@@ -231,8 +231,24 @@ _IMAGES_JS = r"""
 """
 
 
-def _open(chromium: str, page: Path, name: str) -> dict:
-    """Load ``page`` in a new tab, wait for MathJax, and report what the page did."""
+def _search(tab: DevTools, query: str) -> int:
+    """Type ``query`` into material's search box; the number of results (0 if none within 5 s)."""
+    tab.evaluate("document.querySelector('input.md-search__input').focus()")
+    tab.send("Input.insertText", text=query)
+    for _ in range(50):
+        found = tab.evaluate("document.querySelectorAll('.md-search-result__item').length")
+        if found:
+            return found
+        time.sleep(0.1)
+    return 0
+
+
+def _open(chromium: str, page: Path, name: str, search: str | None = None) -> dict:
+    """Load ``page`` in a new tab, wait for MathJax, and report what the page did.
+
+    With ``search``, type it into the search box after the screenshot (offline search
+    loads its index as a script from file://) and report the number of results.
+    """
     request = urllib.request.Request(f"{chromium}/json/new?about:blank", method="PUT")
     with urllib.request.urlopen(request, timeout=30) as response:
         target = json.load(response)
@@ -262,6 +278,8 @@ def _open(chromium: str, page: Path, name: str) -> dict:
                         clip={"x": 0, "y": 0, "width": 1280, "height": min(height, 8000), "scale": 1})
         ARTIFACTS.mkdir(exist_ok=True)
         (ARTIFACTS / f"site-{name}.png").write_bytes(base64.b64decode(shot["data"]))
+        if search:
+            report["search_results"] = _search(tab, search)
         tab.send("Page.navigate", url="about:blank")  # flush the page's remaining events
         time.sleep(0.2)
         tab.send("Runtime.evaluate", expression="1")
@@ -296,7 +314,7 @@ def _pages(site: Path):
 def test_page_in_the_browser(site, chromium, name):
     page = _pages(site)[name]
     assert page.exists(), f"{page} was not built"
-    report = _open(chromium, page, name)
+    report = _open(chromium, page, name, search="Joseph" if name == "home" else None)
     where = f"{name} page ({page.relative_to(site)})"
 
     leaving = [url for url in report["requests"] if not url.startswith(LOCAL_SCHEMES)]
@@ -316,3 +334,5 @@ def test_page_in_the_browser(site, chromium, name):
     assert report["mathjax_errors"] == 0, f"{where}: MathJax reported {report['mathjax_errors']} TeX errors"
     assert not report["raw_math"], f"{where}: raw TeX left in the visible text: {report['raw_math'][:5]}"
     assert (ARTIFACTS / f"site-{name}.png").stat().st_size > 10_000
+    if name == "home":  # the EKF theory page and API mention the Joseph form
+        assert report["search_results"] > 0, "search found nothing: the offline search index did not load"
