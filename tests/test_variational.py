@@ -1,0 +1,348 @@
+"""VariationalSmoother: exactness on a linear-Gaussian world, the mean-field optimum and the
+structured family on the seed world, and the claims of lesson 04 ("The seed, reproduced and improved")."""
+import numpy as np
+import pytest
+import torch
+from scipy import sparse
+
+import slamedu as se
+from linear_world import exact_posterior, linear_world
+from slamedu.estimators.sparse_gaussian import NotPositiveDefinite, SlamPrecision
+from slamedu.estimators.variational import VariationalDiverged, VariationalSmoother
+from slamedu.factors import FactorGraph
+
+FAMILIES = ("mean-field", "full-rank", "structured")
+
+
+def fit(model, data, **options):
+    smoother = VariationalSmoother(model, progress=False, **options)
+    return smoother, smoother.run(data)
+
+
+def blocks(cov, T, M):
+    poses = np.stack([cov[3 * t:3 * t + 3, 3 * t:3 * t + 3] for t in range(T)])
+    lms = np.stack([cov[3 * T + 2 * j:3 * T + 2 * j + 2, 3 * T + 2 * j:3 * T + 2 * j + 2] for j in range(M)])
+    return poses, lms
+
+
+def flat_var(est):
+    return np.concatenate([np.diagonal(est.pose_covs, axis1=1, axis2=2).ravel(),
+                           np.diagonal(est.landmark_covs, axis1=1, axis2=2).ravel()])
+
+
+@pytest.fixture(scope="module")
+def linear():
+    model, data = linear_world(n_steps=8, n_landmarks=3, unobserved=1)
+    mean, cov = exact_posterior(model, data)
+    return model, data, mean, cov
+
+
+@pytest.fixture(scope="module")
+def seed_fits(seed_world, seed_data):
+    """Gauss-Newton MAP + Laplace, and the three families, with the seed's (mismatched) model."""
+    model = seed_world.model()
+    gn = se.GaussNewtonSmoother(model, progress=False).run(seed_data)
+    fits = {family: fit(model, seed_data, family=family) for family in FAMILIES}
+    return model, gn, fits
+
+
+# --- exactness on the linear-Gaussian world ------------------------------------------------------
+def test_mean_field_linear_is_exact(linear):
+    """The mean-field optimum of a Gaussian posterior: the exact mean, variances 1 / diag(precision)."""
+    model, data, mean, cov = linear
+    smoother, est = fit(model, data, family="mean-field")
+    precision = np.linalg.inv(cov)
+    x = FactorGraph(model, data).pack(est.poses, est.landmarks)
+    np.testing.assert_allclose(x, mean, atol=1e-8)
+    np.testing.assert_allclose(flat_var(est), 1.0 / np.diag(precision), rtol=1e-8)
+    assert est.info["converged"]
+
+
+@pytest.mark.parametrize("family", ["full-rank", "structured"])
+def test_full_rank_and_structured_linear_are_exact(linear, family):
+    """Both keep the correlations: their covariance is the exact posterior covariance."""
+    model, data, mean, cov = linear
+    smoother, est = fit(model, data, family=family)
+    np.testing.assert_allclose(smoother.posterior.mean, mean, atol=1e-8)
+    pose_covs, landmark_covs = blocks(cov, data.n_steps, data.n_landmarks)
+    np.testing.assert_allclose(est.pose_covs, pose_covs, atol=1e-10)
+    np.testing.assert_allclose(est.landmark_covs, landmark_covs, atol=1e-10)
+    if family == "structured":  # the whole joint, not only the blocks
+        np.testing.assert_allclose(smoother.posterior.factor.dense_covariance(), cov, atol=1e-10)
+    else:
+        np.testing.assert_allclose(smoother.posterior.covariance(), cov, atol=1e-10)
+
+
+def test_unobserved_landmark_keeps_its_prior(linear):
+    model, data, _, _ = linear
+    hidden = np.flatnonzero(~data.landmark_observed)
+    assert len(hidden) == 1
+    for family in FAMILIES:
+        _, est = fit(model, data, family=family)
+        np.testing.assert_allclose(est.landmarks[hidden], model.landmark_prior_mean[None], atol=1e-9)
+        np.testing.assert_allclose(est.landmark_covs[hidden], model.landmark_prior_std ** 2 * np.eye(2)[None],
+                                   rtol=1e-9)
+
+
+def test_adam_reaches_the_linear_optimum(linear):
+    """The seed's optimiser (Adam on mu, log sigma) gets there too on a well-conditioned problem."""
+    model, data, mean, cov = linear
+    _, est = fit(model, data, optimizer="adam", lr=0.05, max_iterations=1000, n_samples=32, tolerance=1e-7)
+    x = FactorGraph(model, data).pack(est.poses, est.landmarks)
+    mf_std = 1.0 / np.sqrt(np.diag(np.linalg.inv(cov)))
+    assert np.max(np.abs(x - mean) / mf_std) < 0.5
+    np.testing.assert_allclose(np.sqrt(flat_var(est)), mf_std, rtol=0.1)
+
+
+# --- the sparse Gaussian algebra -----------------------------------------------------------------
+def test_slam_precision_matches_dense_algebra(seed_world, seed_data):
+    graph = FactorGraph(seed_world.model(), seed_data)
+    jacobian = graph.jacobian(graph.initial_guess())
+    information = (jacobian.T @ jacobian).tocsr()
+    factor = SlamPrecision(information, graph.n_steps, graph.n_landmarks)
+    dense = information.toarray()
+    cov = np.linalg.inv(dense)
+    assert factor.logdet() == pytest.approx(np.linalg.slogdet(dense)[1], rel=1e-10)
+    rhs = np.random.default_rng(0).standard_normal((graph.n_vars, 3))
+    np.testing.assert_allclose(factor.solve(rhs), cov @ rhs, rtol=1e-7, atol=1e-12)
+    # sample_offsets is a square root of the covariance: D D^T for D = offsets(I) is exactly Sigma
+    root = factor.sample_offsets(np.eye(graph.n_vars)).T
+    np.testing.assert_allclose(root @ root.T, cov, rtol=1e-6, atol=1e-12)
+    pose_covs, landmark_covs = factor.marginals()
+    want_poses, want_lms = blocks(cov, graph.n_steps, graph.n_landmarks)
+    np.testing.assert_allclose(pose_covs, want_poses, rtol=1e-6, atol=1e-14)
+    np.testing.assert_allclose(landmark_covs, want_lms, rtol=1e-6, atol=1e-12)
+
+
+def test_slam_precision_rejects_bad_matrices(seed_world, seed_data):
+    graph = FactorGraph(seed_world.model(), seed_data)
+    T, M, n = graph.n_steps, graph.n_landmarks, graph.n_vars
+    with pytest.raises(NotPositiveDefinite):
+        SlamPrecision(-sparse.eye(n), T, M)
+    tied = sparse.lil_matrix(sparse.eye(n))
+    tied[0, 3 * (T - 1)] = tied[3 * (T - 1), 0] = 0.1  # the first pose tied to the last: not a chain
+    with pytest.raises(ValueError, match="block-tridiagonal"):
+        SlamPrecision(tied, T, M)
+    with pytest.raises(ValueError, match="shape"):
+        SlamPrecision(sparse.eye(n + 1), T, M)
+
+
+# --- the seed world ----------------------------------------------------------------------------------
+def test_mean_field_converges_on_the_seed_world(seed_fits):
+    """Converged by the ELBO criterion, within 1 nat of its best, means within 5 cm of the MAP."""
+    model, gn, fits = seed_fits
+    _, est = fits["mean-field"]
+    history = est.info["elbo_history"]
+    assert est.info["converged"] and est.info["iterations"] < 50
+    assert history[-1] >= history.max() - 1.0
+    assert np.all(np.isfinite(history))
+    distance = np.linalg.norm(est.poses[:, :2] - gn.poses[:, :2], axis=1).max()
+    assert distance < 0.05, distance
+    assert np.linalg.norm(est.landmarks - gn.landmarks, axis=1).max() < 0.05
+
+
+def test_mean_field_is_the_true_mean_field_optimum(seed_world, seed_data, seed_fits):
+    """Both stationarity conditions of the exact ELBO hold, checked independently of the fit:
+    E_q[grad log p] = 0 (large fresh sample) and 1 / sigma_i^2 = E_q[-d^2 log p / dx_i^2]
+    with the exact Hessian (torch.func, no Gauss-Newton approximation). The fit's own estimate
+    uses n_samples draws, so its error shrinks like 1/sqrt(n_samples): < 1 % with the default 32,
+    < 0.5 % with 128, where the Gauss-Newton diagonal alone is more than 1 % off."""
+    model, _, fits = seed_fits
+    for smoother, tolerance in ((fits["mean-field"][0], 1e-2), (fit(model, seed_data, n_samples=128)[0], 5e-3)):
+        graph, q = smoother.graph, smoother.posterior
+        x = torch.as_tensor(q.sample(4096, seed=123)).requires_grad_(True)
+        (grad,) = torch.autograd.grad(graph.log_posterior_torch(x).sum(), x)
+        # a z-score of the Monte Carlo mean gradient, per coordinate
+        z = grad.mean(0).numpy() / (grad.std(0).numpy() / np.sqrt(4096))
+        assert np.abs(z).max() < 6.0
+        hessian = torch.func.vmap(torch.func.hessian(lambda v: graph.log_posterior_torch(v)))
+        diag = torch.diagonal(hessian(torch.as_tensor(q.sample(64, seed=7))), dim1=1, dim2=2).mean(0).numpy()
+        error = np.abs(q.precision / -diag - 1)
+        assert error.max() < tolerance and np.median(error) < 1e-3
+    jacobian = graph.jacobian(q.mean)
+    gn_diag = np.asarray((jacobian.T @ jacobian).diagonal())
+    assert np.abs(gn_diag / -diag - 1).max() > 1e-2
+
+
+def test_mean_field_shrinks_the_variance(seed_fits):
+    """Lesson 04: every mean-field variance is below the Laplace one; median std ratio about 0.09."""
+    model, gn, fits = seed_fits
+    _, est = fits["mean-field"]
+    ratio = np.sqrt(flat_var(est) / flat_var(gn))
+    print(f"mean-field / Laplace std: median {np.median(ratio):.3f}, min {ratio.min():.4f}, max {ratio.max():.3f}")
+    assert np.all(ratio < 1.0)
+    assert np.median(ratio) < 0.2
+
+
+def test_structured_matches_laplace_and_full_rank(seed_fits):
+    """Lesson 04: the structured family's marginal stds agree with Laplace within 5 %, and with
+    the full-rank family within 1e-6 (same optimum, found with sparse algebra)."""
+    model, gn, fits = seed_fits
+    _, structured = fits["structured"]
+    _, full = fits["full-rank"]
+    ratio = np.sqrt(flat_var(structured) / flat_var(gn))
+    print(f"structured / Laplace std: {ratio.min():.4f} .. {ratio.max():.4f}")
+    assert np.abs(ratio - 1).max() < 0.05
+    np.testing.assert_allclose(structured.pose_covs, full.pose_covs, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(structured.poses, full.poses, atol=1e-6)
+    assert structured.info["converged"] and structured.info["iterations"] < 50
+
+
+def test_seed_needed_its_iterations_conditioning(seed_fits):
+    """Lesson 04: the seed's posterior is badly conditioned. Its Laplace stds span a factor > 30,
+    and even after scaling each coordinate (what Adam's step sizes do) the curvature's condition
+    number exceeds 1e4; the seed's final ADVI loss, 1,879, is over 200 nats short of the optimum."""
+    model, gn, fits = seed_fits
+    std = np.sqrt(flat_var(gn))
+    assert std.max() / std.min() > 30
+    smoother, est = fits["mean-field"]
+    jacobian = smoother.graph.jacobian(smoother.posterior.mean)
+    information = (jacobian.T @ jacobian).toarray()
+    scale = 1.0 / np.sqrt(np.diag(information))
+    eigenvalues = np.linalg.eigvalsh(information * scale[:, None] * scale[None])
+    assert eigenvalues.max() / eigenvalues.min() > 1e4
+    assert est.info["elbo"] > -1879.0 + 200.0
+
+
+def test_adam_is_far_from_the_optimum_after_a_thousand_steps(seed_world, seed_data, seed_fits):
+    """Lesson 04: the seed's method (Adam) is still more than 100 nats below the optimum after
+    1,000 steps, and the natural-gradient fit needs fewer than 50 iterations."""
+    _, _, fits = seed_fits
+    _, natural = fits["mean-field"]
+    _, adam = fit(seed_world.model(), seed_data, optimizer="adam", max_iterations=1000)
+    assert adam.info["iterations"] == 1000 and len(adam.info["elbo_history"]) == 1000
+    assert natural.info["elbo"] - adam.info["elbo_history"][-100:].mean() > 100.0
+    assert natural.info["iterations"] < 50
+
+
+def test_the_mismatched_model_is_overconfident(seed_world, seed_data, seed_fits):
+    """Lesson 04: with the seed's motion sd (0.01 assumed, 0.1 simulated) the errors are about ten
+    reported standard deviations (median > 5) and the path is worse than with the matched model."""
+    _, _, fits = seed_fits
+    _, seed_est = fits["structured"]
+    _, matched = fit(seed_world.model(matched=True), seed_data, family="structured")
+    error = lambda est: np.linalg.norm(est.poses[:, :2] - seed_data.true_poses[:, :2], axis=1)  # noqa: E731
+    spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
+    assert np.median(error(seed_est) / spread(seed_est)) > 5
+    assert np.median(error(matched) / spread(matched)) < 3
+    rmse = lambda est: np.sqrt(np.mean(error(est) ** 2))  # noqa: E731
+    assert rmse(matched) < 0.6 * rmse(seed_est)
+
+
+def test_wrapping_the_heading_residual_matters(seed_world, seed_data, seed_fits):
+    """Lesson 04: the seed's car turns through +-pi; without wrapping the heading residual the
+    dead-reckoned start sits 2 pi away at those steps and the fit ends far worse."""
+    _, _, fits = seed_fits
+    _, wrapped = fits["mean-field"]
+    _, unwrapped = fit(seed_world.model(), seed_data, wrap_residuals=False)
+    assert unwrapped.info["elbo"] < wrapped.info["elbo"] - 100.0
+
+
+def test_elbo_terms_add_up(seed_fits):
+    _, _, fits = seed_fits
+    smoother, est = fits["mean-field"]
+    terms = smoother.elbo_terms(n_samples=2048, seed=1)
+    assert set(terms) == {"motion", "observations", "prior", "entropy", "elbo"}
+    assert terms["elbo"] == pytest.approx(sum(v for k, v in terms.items() if k != "elbo"))
+    assert terms["entropy"] == pytest.approx(est.info["entropy"])
+    assert terms["elbo"] == pytest.approx(est.info["elbo"], abs=2.0)
+
+
+def test_posterior_samples(seed_fits, seed_data):
+    _, _, fits = seed_fits
+    smoother, est = fits["structured"]
+    poses, landmarks = smoother.sample(4000, seed=3)
+    assert poses.shape == (4000, seed_data.n_steps, 3) and landmarks.shape == (4000, seed_data.n_landmarks, 2)
+    assert np.all(np.abs(poses[..., 2]) <= np.pi)
+    np.testing.assert_allclose(landmarks.mean(0), est.landmarks, atol=0.05)
+    np.testing.assert_allclose(landmarks.std(0), np.sqrt(np.diagonal(est.landmark_covs, axis1=1, axis2=2)),
+                               rtol=0.1)
+    again, _ = smoother.sample(10, seed=3)
+    np.testing.assert_array_equal(again, poses[:10])
+
+
+def test_deterministic_under_seed(seed_world, seed_data):
+    runs = [fit(seed_world.model(), seed_data, seed=s)[1] for s in (5, 5, 6)]
+    np.testing.assert_array_equal(runs[0].poses, runs[1].poses)
+    np.testing.assert_array_equal(runs[0].info["elbo_history"], runs[1].info["elbo_history"])
+    assert not np.array_equal(runs[0].poses, runs[2].poses)
+
+
+def test_init_from_an_estimate(seed_world, seed_data, seed_fits):
+    """Starting from a good estimate (here the MAP) converges to the same optimum, faster."""
+    _, gn, fits = seed_fits
+    _, cold = fits["mean-field"]
+    _, warm = fit(seed_world.model(), seed_data, initial=gn)
+    assert warm.info["iterations"] < cold.info["iterations"]
+    np.testing.assert_allclose(warm.poses[:, :2], cold.poses[:, :2], atol=1e-3)
+
+
+# --- failures ---------------------------------------------------------------------------------------
+def test_divergence_raises_with_a_hint(seed_world, seed_data):
+    with pytest.raises(VariationalDiverged, match="lower lr"):
+        fit(seed_world.model(), seed_data, optimizer="adam", lr=1e4, max_iterations=200)
+    far = se.GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
+    broken = se.Estimate(poses=far.poses, pose_covs=far.pose_covs, landmarks=far.landmarks * 1e160,
+                         landmark_covs=far.landmark_covs, method="broken", kind="smoother")
+    with pytest.raises(VariationalDiverged, match="initial"):
+        fit(seed_world.model(), seed_data, initial=broken)
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(family="gaussian-mixture"), "family"),
+    (dict(optimizer="sgd"), "optimizer"),
+    (dict(family="structured", optimizer="adam"), "optimizer"),
+    (dict(n_samples=0), "n_samples"),
+    (dict(n_samples=7), "n_samples"),
+    (dict(lr=-0.1), "lr"),
+    (dict(lr=float("nan")), "lr"),
+    (dict(tolerance=0.0), "tolerance"),
+    (dict(max_iterations=0), "max_iterations"),
+    (dict(dtype=torch.int64), "dtype"),
+])
+def test_bad_configuration(seed_world, options, match):
+    with pytest.raises(ValueError, match=match):
+        VariationalSmoother(seed_world.model(), **options)
+
+
+def test_bad_input(seed_world, seed_data, small_circuit):
+    with pytest.raises(TypeError, match="model"):
+        VariationalSmoother("seed")
+    with pytest.raises(TypeError, match="initial"):
+        VariationalSmoother(seed_world.model(), initial=np.zeros(3))
+    smoother = VariationalSmoother(seed_world.model(), progress=False)
+    with pytest.raises(TypeError, match="data"):
+        smoother.run({"controls": seed_data.controls})
+    with pytest.raises(RuntimeError, match="run"):
+        smoother.sample(3)
+    circuit_world, circuit_data = small_circuit
+    with pytest.raises(ValueError, match="n_landmarks"):  # model for 4 landmarks, data with 30
+        smoother.run(circuit_data)
+    gn = se.GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
+    short = seed_data.truncate(10)
+    with pytest.raises(ValueError, match="initial"):
+        VariationalSmoother(seed_world.model(), initial=gn, progress=False).run(short)
+    with pytest.raises(ValueError, match="structured"):
+        VariationalSmoother(circuit_world.model(), family="full-rank", progress=False).run(
+            se.simulate(se.scenarios.circuit(1000, 30, seed=1), seed=1))
+
+
+def test_progress_off_is_quiet_and_on_shows_a_bar(seed_world, seed_data, capsys):
+    fit(seed_world.model(), seed_data)
+    assert capsys.readouterr().err == ""
+    VariationalSmoother(seed_world.model(), optimizer="adam", max_iterations=400, progress=True).run(seed_data)
+    err = capsys.readouterr().err
+    assert "VI mean-field" in err or err == ""  # tqdm prints only for runs longer than half a second
+
+
+def test_float32_and_device_argument(seed_world, seed_data):
+    _, est64 = fit(seed_world.model(), seed_data, device="cpu")
+    _, est32 = fit(seed_world.model(), seed_data, device=torch.device("cpu"), dtype=torch.float32)
+    assert np.linalg.norm(est32.poses[:, :2] - est64.poses[:, :2], axis=1).max() < 0.05
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_cpu(seed_world, seed_data):
+    _, cpu = fit(seed_world.model(), seed_data)
+    _, gpu = fit(seed_world.model(), seed_data, device="cuda")
+    np.testing.assert_allclose(gpu.poses, cpu.poses, atol=1e-6)
