@@ -60,7 +60,7 @@ from .variational_families import FAMILIES, GaussianFamily, make_family
 
 OPTIMIZERS = ("natural", "adam")
 DEFAULTS = {  # (n_samples, max_iterations, tolerance)
-    "natural": (32, 200, 1e-9),
+    "natural": (32, 200, 1e-7),
     "adam": (16, 20000, 1e-5),
 }
 DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
@@ -100,7 +100,7 @@ class VariationalSmoother:
     max_iterations : default 200 (natural) or 20000 (adam).
     lr : Adam's initial learning rate (adam only).
     tolerance : relative ELBO change that counts as converged (see the module docstring);
-        default 1e-9 (natural) or 1e-5 (adam).
+        default 1e-7 (natural) or 1e-5 (adam).
     window : iterations per smoothing window of the adam criterion and schedule.
     initial : ``"dead-reckoning"`` (dead reckoning and each landmark's first sighting) or an
         ``Estimate`` (e.g. a filter's) whose poses and landmarks become the initial mean, as for
