@@ -121,6 +121,8 @@ def test_doctests_and_simple_tables_become_markdown():
     assert "```pycon\n>>> x = 1\n>>> x\n1\n```" in out
     assert "| ``ekf`` | EKF-SLAM (filter) |" in out and "| ``gn`` | Gauss-Newton |" in out
     assert "=====" not in out
+    continued = griffe_math.convert("=====  =====\n``a``  first\n       second\n=====  =====\n")
+    assert "| ``a`` | first second |" in continued
 
 
 # --------------------------------------------------------------------------- the browser

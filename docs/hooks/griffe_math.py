@@ -79,7 +79,11 @@ def _simple_tables(text: str) -> str:
         rows, header, j = [], None, i + 1
         while j < len(lines) and not _BORDER.match(lines[j]):
             if lines[j].strip():
-                rows.append(_table_row(lines[j], spans))
+                row = _table_row(lines[j], spans)
+                if rows and not row[0]:  # an empty first column continues the row above
+                    rows[-1] = [f"{a} {b}".strip() for a, b in zip(rows[-1], row)]
+                else:
+                    rows.append(row)
             j += 1
         if j >= len(lines):  # no closing border: not a table
             out.append(lines[i])
