@@ -93,6 +93,23 @@ def test_mathjax_is_served_by_the_site(site):
     assert (mathjax / "input" / "tex" / "extensions").is_dir()
 
 
+def test_site_configuration_keeps_its_promises():
+    """Lessons executed afresh, a raising lesson fails the build, only lessons/NN_*.py are notebooks."""
+    import yaml
+
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+    assert config["strict"] is True and config["use_directory_urls"] is False
+    assert config["theme"]["font"] is False
+    plugins = {next(iter(p)) if isinstance(p, dict) else p: (p[next(iter(p))] if isinstance(p, dict) else {})
+               for p in config["plugins"]}
+    jupyter = plugins["mkdocs-jupyter"]
+    assert jupyter["execute"] is True and jupyter["allow_errors"] is False and jupyter["cache"] is False
+    assert jupyter["include"] == ["lessons/[0-9][0-9]_*.py"]
+    assert "offline" in plugins
+    scripts = config["extra_javascript"] + config["extra"]["polyfills"]
+    assert all(not re.match(r"(https?:)?//", script) for script in scripts), scripts
+
+
 # --------------------------------------------------------------------------- reST math in docstrings
 
 
