@@ -119,6 +119,7 @@ class GaussNewtonSmoother:
     - ``gradient_norm``: :math:`\lVert J^\top r\rVert_\infty` at the returned MAP
     - ``x``: the MAP vector (poses flattened, then landmarks); ``objective``: :math:`f(\hat x)`
     - ``log_posterior``: the unnormalised log posterior at the MAP, including Gaussian constants
+    - ``optimise_s``, ``laplace_s``: seconds spent finding the MAP and computing the marginals
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
@@ -151,8 +152,10 @@ class GaussNewtonSmoother:
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         x, info = self._optimise(graph, self._initial_x(graph))
+        info["optimise_s"] = time.perf_counter() - start
         information = graph.information(x)
         pose_covs, landmark_covs = laplace_marginals(information, graph.n_steps, graph.n_landmarks)
+        info["laplace_s"] = time.perf_counter() - start - info["optimise_s"]
         poses, landmarks = graph.unpack(x)
         info["log_posterior"] = graph.log_normaliser - info["objective"]
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,

@@ -1,0 +1,173 @@
+"""The smoothers on the seed world and on long circuits: time, iterations, error, memory.
+
+    .venv/bin/python benchmarks/bench_smoothers.py            # everything (a few minutes)
+    .venv/bin/python benchmarks/bench_smoothers.py --quick    # smaller long runs
+
+Sections (each a function returning rows, so other scripts and lessons can import them):
+
+1. ``seed_rows``: Gauss-Newton on the seed world, with the seed's model and the matched one
+   (best of ``repeat`` runs; the issue's target is about 20 ms).
+2. ``scaling_rows``: Gauss-Newton on circuits of T = 1000, 2000, 5000 steps with 200 landmarks and
+   the matched model, from dead reckoning: time (MAP and Laplace marginals separately),
+   iterations, RMSE and peak resident memory above the start (``slamedu.bench.PeakMemory``),
+   to show that memory grows linearly in T (target for T = 5000: under 2 s).
+3. ``wrap_rows``: wrapped against unwrapped heading residuals on circuits that cross +-pi.
+4. ``stall_rows``: the seed's noise (motion sd 0.1 simulated, 0.01 assumed; observations sd 0.01)
+   on a long circuit: Levenberg-Marquardt from dead reckoning stalls far from the truth, started
+   from an EKF-SLAM estimate it converges.
+5. ``variational_rows``: the place for the variational smoother's mean-field and structured rows.
+
+BLAS uses the machine's threads (``--threads N`` to pin them). Times are wall clock
+(``time.perf_counter``); on a shared machine they vary by tens of percent.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+if __name__ == "__main__" and "--threads" in sys.argv:
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_var] = sys.argv[sys.argv.index("--threads") + 1]
+
+import warnings  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import slamedu as se  # noqa: E402
+from slamedu.bench import PeakMemory  # noqa: E402
+
+#: The seed notebook's noise on a long circuit (see ``stall_rows``).
+SEED_NOISE = dict(motion_std=(0.1, 0.1, 0.1), obs_std=(0.01, 0.01), assumed_motion_std=(0.01, 0.01, 0.01))
+
+
+def _row(label, estimate, data, memory=None, **extra):
+    summary = se.metrics.summary(estimate, data)
+    row = {
+        "label": label, "method": estimate.method, "n_steps": data.n_steps, "n_landmarks": data.n_landmarks,
+        "n_obs": data.n_obs, "time_s": estimate.runtime_s,
+        "optimise_s": estimate.info.get("optimise_s", float("nan")),
+        "laplace_s": estimate.info.get("laplace_s", float("nan")),
+        "iterations": estimate.info.get("iterations", ""), "converged": estimate.info.get("converged", ""),
+        "pose_rmse": summary["pose_rmse"], "landmark_rmse": summary["landmark_rmse"],
+        "dead_reckoning_rmse": se.metrics.dead_reckoning_summary(data)["pose_rmse"],
+        "peak_mb": float("nan") if memory is None else memory.megabytes,
+    }
+    row.update(extra)
+    return row
+
+
+def gauss_newton_rows(cases, repeat: int = 1, measure_memory: bool = True, **options) -> list[dict]:
+    """Run ``GaussNewtonSmoother(model, **options)`` on each ``(label, model, data)`` of ``cases``.
+
+    The fastest of ``repeat`` runs is kept; peak memory is measured on the first.
+    The variational smoother's rows may call this for the Gauss-Newton reference.
+    """
+    rows = []
+    for label, model, data in cases:
+        smoother = se.GaussNewtonSmoother(model, progress=False, **options)
+        runs = []
+        for i in range(repeat):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a stall is what some cases show
+                if measure_memory and i == 0:
+                    with PeakMemory() as memory:
+                        runs.append(smoother.run(data))
+                else:
+                    runs.append(smoother.run(data))
+        best = min(runs, key=lambda est: est.runtime_s)
+        rows.append(_row(label, best, data, memory if measure_memory else None))
+    return rows
+
+
+def seed_rows(repeat: int = 20) -> list[dict]:
+    world = se.scenarios.seed()
+    data = se.simulate(world, seed=0)
+    se.GaussNewtonSmoother(world.model(), progress=False).run(data)  # warm-up: imports, first allocations
+    cases = [("seed world, seed model", world.model(), data),
+             ("seed world, matched model", world.model(matched=True), data)]
+    return gauss_newton_rows(cases, repeat=repeat, measure_memory=False)
+
+
+def scaling_rows(steps=(1000, 2000, 5000), n_landmarks: int = 200, repeat: int = 1) -> list[dict]:
+    cases = []
+    for n_steps in steps:
+        world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
+        cases.append((f"circuit T={n_steps} M={n_landmarks}, matched", world.model(), se.simulate(world, seed=0)))
+    small = se.scenarios.circuit(200, 30, seed=0)
+    gauss_newton_rows([("warm-up", small.model(), se.simulate(small, seed=0))], measure_memory=False)
+    return gauss_newton_rows(cases, repeat=repeat)
+
+
+def wrap_rows(sizes=((200, 30), (400, 40), (1000, 60))) -> list[dict]:
+    rows = []
+    for n_steps, n_landmarks in sizes:
+        world = se.scenarios.circuit(n_steps, n_landmarks, seed=1)
+        data = se.simulate(world, seed=1)
+        crossings = int(np.sum(np.abs(np.diff(data.true_poses[:, 2])) > np.pi))
+        for wrap in (True, False):
+            label = f"circuit T={n_steps} M={n_landmarks} ({crossings} crossings of +-pi), " + \
+                    ("wrapped" if wrap else "unwrapped") + " heading residual"
+            row = gauss_newton_rows([(label, world.model(), data)], measure_memory=False,
+                                    wrap_residuals=wrap, max_iterations=300)[0]
+            rows.append(row)
+    return rows
+
+
+def stall_rows(n_steps: int = 1000, n_landmarks: int = 50, max_iterations: int = 100) -> list[dict]:
+    """Levenberg-Marquardt from dead reckoning and from an EKF-SLAM estimate, under the seed's noise."""
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=0, **SEED_NOISE)
+    data = se.simulate(world, seed=0)
+    model = world.model()
+    ekf = se.EKFSLAM(model, progress=False).run(data)
+    rows = [_row(f"seed noise T={n_steps} M={n_landmarks}: EKF-SLAM", ekf, data)]
+    for label, initial in (("LM from dead reckoning", "dead-reckoning"), ("LM from the EKF estimate", ekf)):
+        rows += gauss_newton_rows([(f"seed noise T={n_steps} M={n_landmarks}: {label}", model, data)],
+                                  measure_memory=False, initial=initial, max_iterations=max_iterations)
+    return rows
+
+
+def variational_rows(quick: bool = False) -> list[dict]:
+    """VARIATIONAL SMOOTHER ROWS GO HERE (issue 5): mean-field and structured families on the seed
+    world and on ``circuit(5000, 200)``, in the same row format (``_row``). Empty until written."""
+    return []
+
+
+def format_rows(rows) -> str:
+    header = (f"{'case':<72} {'time s':>8} {'MAP s':>7} {'Lapl. s':>7} {'iter':>5} {'conv':>5} "
+              f"{'RMSE m':>8} {'DR m':>7} {'peak MB':>8}")
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        lines.append(f"{r['label']:<72} {r['time_s']:>8.3f} {r['optimise_s']:>7.3f} {r['laplace_s']:>7.3f} "
+                     f"{str(r['iterations']):>5} {str(r['converged']):>5} {r['pose_rmse']:>8.3f} "
+                     f"{r['dead_reckoning_rmse']:>7.2f} {r['peak_mb']:>8.1f}")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="T = 500, 1000, 2000 and a shorter stall run")
+    parser.add_argument("--threads", default=None, help="BLAS threads (set before numpy loads)")
+    args = parser.parse_args(argv)
+    steps = (500, 1000, 2000) if args.quick else (1000, 2000, 5000)
+
+    print("Gauss-Newton on the seed world (best of 20)")
+    print(format_rows(seed_rows()))
+    print("\nGauss-Newton on circuits with 200 landmarks, matched model, from dead reckoning")
+    rows = scaling_rows(steps)
+    print(format_rows(rows))
+    t, mb = np.array([r["n_steps"] for r in rows]), np.array([r["peak_mb"] for r in rows])
+    print(f"peak memory per step: {', '.join(f'{m / n * 1e3:.1f} kB' for m, n in zip(mb, t))} "
+          f"(log-log slope of memory against T: {np.polyfit(np.log(t), np.log(mb), 1)[0]:.2f})")
+    print("\nWrapped against unwrapped heading residuals")
+    print(format_rows(wrap_rows(((200, 30), (400, 40)) if args.quick else ((200, 30), (400, 40), (1000, 60)))))
+    print("\nThe stall: the seed's noise (motion sd 0.1 simulated, 0.01 assumed) on a long circuit")
+    print(format_rows(stall_rows(500 if args.quick else 1000)))
+    rows = variational_rows(args.quick)
+    if rows:
+        print("\nVariational smoother")
+        print(format_rows(rows))
+
+
+if __name__ == "__main__":
+    main()
