@@ -13,36 +13,31 @@ FAMILY_COLORS = {"mean-field": "tab:orange", "structured": "tab:blue", "full-ran
                  "laplace": "tab:green"}
 
 
-def plot_elbo(histories: dict, ax=None, reference: dict | None = None, best: float | None = None,
-              smooth: int = 1, title: str | None = None):
-    """ELBO (nats) against iteration for each ``name -> history``, on a log iteration axis.
+def plot_elbo(histories: dict, best: float, ax=None, reference: dict | None = None, smooth: int = 1,
+              floor: float = 1e-2, title: str | None = None):
+    """How far each run's ELBO is below the optimum ``best`` (nats, log scale) against iteration (log scale).
 
-    ``reference`` maps labels to constant ELBO values drawn as dashed lines (e.g. the seed's
-    final loss); ``best`` draws the optimum and sets the y range to show the last few
-    hundred nats below it, where the runs differ; ``smooth`` averages noisy (Adam) curves
-    over that many iterations.
+    ``histories`` maps a label to an ELBO history; ``reference`` maps labels to constant ELBO
+    values drawn as dashed lines (e.g. the seed's final ELBO); ``smooth`` averages noisy
+    (Adam) curves over that many iterations; gaps below ``floor`` are drawn at ``floor``.
     """
     ax = _axes(ax)
-    lowest = np.inf
     for name, history in histories.items():
         history = np.asarray(history, dtype=float)
-        if smooth > 1 and len(history) > smooth:
+        if smooth > 1 and len(history) > 10 * smooth:
             history = np.convolve(history, np.ones(smooth) / smooth, mode="valid")
         steps = np.arange(1, len(history) + 1)
-        ax.plot(steps, history, "-o" if len(history) < 60 else "-", ms=3, lw=1.2, label=name)
-        lowest = min(lowest, np.nanmin(history[len(history) // 2:]))
+        ax.plot(steps, np.maximum(best - history, floor), "-o" if len(history) < 100 else "-", ms=3, lw=1.3,
+                label=name)
     for label, value in (reference or {}).items():
-        ax.axhline(value, ls="--", color="0.4", lw=1.0, label=label)
-        lowest = min(lowest, value)
-    if best is not None:
-        ax.axhline(best, ls=":", color="k", lw=1.0, label=f"optimum {best:.1f} nats")
-        ax.set_ylim(max(lowest, best - 1000.0) - 0.1 * (best - lowest + 1.0), best + 0.05 * (best - lowest + 10.0))
+        ax.axhline(max(best - value, floor), ls="--", color="0.4", lw=1.0, label=label)
     ax.set_xscale("log")
+    ax.set_yscale("log")
     ax.set_xlabel("iteration")
-    ax.set_ylabel("ELBO [nats]")
+    ax.set_ylabel("ELBO below the optimum [nats]")
     if title:
         ax.set_title(title)
-    ax.legend(loc="lower right", fontsize="small")
+    ax.legend(loc="upper right", fontsize="small")
     return ax
 
 
@@ -71,22 +66,32 @@ def plot_posterior_samples(data: Dataset, poses, landmarks, ax=None, n_paths: in
     return finish_map(ax, title)
 
 
-def plot_uncertainty_comparison(estimates: dict, ax=None, poses_every: int = 5, n_std: float = 2.0,
-                                landmarks=True, title: str | None = None):
-    """``n_std``-sigma position ellipses of several estimates of one run (``label -> Estimate``),
-    on every ``poses_every``-th pose and on the landmarks, each estimate in its own colour."""
+STYLES = ({"lw": 2.4, "ls": "-"}, {"lw": 1.6, "ls": "--"}, {"lw": 2.0, "ls": "-"}, {"lw": 1.0, "ls": "-."})
+
+
+def plot_uncertainty_comparison(estimates: dict, ax=None, step: int | None = None, landmark: int | None = None,
+                                n_std: float = 2.0, title: str | None = None):
+    """Zoom on one pose (``step``) or one landmark and draw each estimate's ``n_std``-sigma
+    position ellipse there (``label -> Estimate``), each in its own colour and line style,
+    so ellipses that differ by a factor of ten, or not at all, are both visible."""
+    if (step is None) == (landmark is None):
+        raise ValueError("step: give exactly one of step= or landmark=")
     ax = _axes(ax)
+    extent = 0.0
     for i, (label, est) in enumerate(estimates.items()):
         color = FAMILY_COLORS.get(label.split()[0].lower(), f"C{i}")
-        ax.plot(est.poses[:, 0], est.poses[:, 1], "-", color=color, lw=1.0, alpha=0.8, label=f"{label}: path")
-        for t in range(poses_every - 1, est.n_steps, poses_every):
-            covariance_ellipse(ax, est.poses[t], est.pose_covs[t], n_std, color=color, lw=1.0)
-        if landmarks:
-            ax.scatter(est.landmarks[:, 0], est.landmarks[:, 1], marker="D", s=16, color=color, zorder=6)
-            for mean, cov in zip(est.landmarks, est.landmark_covs):
-                covariance_ellipse(ax, mean, cov, n_std, color=color, lw=1.2)
-        ax.plot([], [], color=color, lw=1.0, label=f"{label}: {n_std:g}σ ellipses")
-    return finish_map(ax, title)
+        mean = est.poses[step, :2] if landmark is None else est.landmarks[landmark]
+        cov = est.pose_covs[step, :2, :2] if landmark is None else est.landmark_covs[landmark]
+        covariance_ellipse(ax, mean, cov, n_std, color=color, **STYLES[i % len(STYLES)])
+        ax.plot(*mean, "+", color=color, ms=9, mew=1.5)
+        ax.plot([], [], color=color, **STYLES[i % len(STYLES)],
+                label=f"{label}: {n_std:g}σ ({np.sqrt(np.linalg.eigvalsh(cov).max()) * 100:.1f} cm)")
+        extent = max(extent, n_std * np.sqrt(np.linalg.eigvalsh(cov).max()))
+        center = mean
+    ax.set_xlim(center[0] - 1.3 * extent, center[0] + 1.3 * extent)
+    ax.set_ylim(center[1] - 1.3 * extent, center[1] + 1.3 * extent)
+    what = f"pose {step}" if landmark is None else f"landmark {landmark}"
+    return finish_map(ax, title or f"{what}: position uncertainty")
 
 
 def plot_std_ratio(ratios: dict, ax=None, title: str | None = None):

@@ -171,7 +171,7 @@ def test_mean_field_shrinks_the_variance(seed_fits):
     ratio = np.sqrt(flat_var(est) / flat_var(gn))
     print(f"mean-field / Laplace std: median {np.median(ratio):.3f}, min {ratio.min():.4f}, max {ratio.max():.3f}")
     assert np.all(ratio < 1.0)
-    assert np.median(ratio) < 0.2
+    assert 0.05 < np.median(ratio) < 0.2
 
 
 def test_structured_matches_laplace_and_full_rank(seed_fits):
@@ -191,7 +191,7 @@ def test_structured_matches_laplace_and_full_rank(seed_fits):
 def test_seed_needed_its_iterations_conditioning(seed_fits):
     """Lesson 04: the seed's posterior is badly conditioned. Its Laplace stds span a factor > 30,
     and even after scaling each coordinate (what Adam's step sizes do) the curvature's condition
-    number exceeds 1e4; the seed's final ADVI loss, 1,879, is over 200 nats short of the optimum."""
+    number exceeds 1e4; the seed's final ADVI loss, 1,879, is about 270 nats short of the optimum."""
     model, gn, fits = seed_fits
     std = np.sqrt(flat_var(gn))
     assert std.max() / std.min() > 30
@@ -201,7 +201,7 @@ def test_seed_needed_its_iterations_conditioning(seed_fits):
     scale = 1.0 / np.sqrt(np.diag(information))
     eigenvalues = np.linalg.eigvalsh(information * scale[:, None] * scale[None])
     assert eigenvalues.max() / eigenvalues.min() > 1e4
-    assert est.info["elbo"] > -1879.0 + 200.0
+    assert 250.0 < est.info["elbo"] - (-1879.0) < 290.0  # "about 270 nats"
 
 
 def test_adam_is_far_from_the_optimum_after_a_thousand_steps(seed_world, seed_data, seed_fits):
@@ -224,9 +224,14 @@ def test_the_mismatched_model_is_overconfident(seed_world, seed_data, seed_fits)
     error = lambda est: np.linalg.norm(est.poses[:, :2] - seed_data.true_poses[:, :2], axis=1)  # noqa: E731
     spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
     assert np.median(error(seed_est) / spread(seed_est)) > 5
-    assert np.median(error(matched) / spread(matched)) < 3
+    assert np.median(error(matched) / spread(matched)) < 1.2
     rmse = lambda est: np.sqrt(np.mean(error(est) ** 2))  # noqa: E731
     assert rmse(matched) < 0.6 * rmse(seed_est)
+    # the MAP (Gauss-Newton) the same way: more than twice the error with the seed's model
+    gn_seed = se.GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
+    gn_matched = se.GaussNewtonSmoother(seed_world.model(matched=True), progress=False).run(seed_data)
+    assert rmse(gn_seed) > 2 * rmse(gn_matched)
+    assert np.median(error(gn_seed) / spread(gn_seed)) > 5 and np.median(error(gn_matched) / spread(gn_matched)) < 1.2
 
 
 def test_wrapping_the_heading_residual_matters(seed_world, seed_data, seed_fits):
@@ -239,9 +244,12 @@ def test_wrapping_the_heading_residual_matters(seed_world, seed_data, seed_fits)
 
 
 def test_elbo_terms_add_up(seed_fits):
+    """Lesson 04: the motion term is the most negative part of the ELBO; the entropy is negative."""
     _, _, fits = seed_fits
     smoother, est = fits["mean-field"]
     terms = smoother.elbo_terms(n_samples=2048, seed=1)
+    assert terms["motion"] < min(terms["observations"], terms["prior"], terms["entropy"])
+    assert terms["entropy"] < 0
     assert set(terms) == {"motion", "observations", "prior", "entropy", "elbo"}
     assert terms["elbo"] == pytest.approx(sum(v for k, v in terms.items() if k != "elbo"))
     assert terms["entropy"] == pytest.approx(est.info["entropy"])
