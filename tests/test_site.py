@@ -29,6 +29,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = ROOT / "test-artifacts"
 LESSONS = sorted((ROOT / "lessons").glob("[0-9][0-9]_*.py"))
+# taken before the build: colleagues may add files while it runs
+NOTEBOOKS = {lesson.stem for lesson in LESSONS if lesson.with_suffix(".ipynb").exists()}
 CHROMIUM_FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -67,7 +69,7 @@ def test_every_lesson_is_a_page(site):
         html = page.read_text()
         assert "jp-OutputArea" in html, f"{page.name}: the lesson was not executed (no outputs)"
         assert "data:image/png;base64," in html, f"{page.name}: the lesson shows no figure"
-        if lesson.with_suffix(".ipynb").exists():
+        if lesson.stem in NOTEBOOKS:
             assert (site / "lessons" / f"{lesson.stem}.ipynb").exists(), f"{lesson.stem}.ipynb is not downloadable"
             assert f'href="{lesson.stem}.ipynb"' in html, f"{page.name} has no download link for its notebook"
 

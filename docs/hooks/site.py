@@ -38,6 +38,8 @@ def _local_module(path: Path):
         sys.modules[path.stem] = module
         spec.loader.exec_module(module)
     return sys.modules[path.stem]
+
+
 LESSON_GLOB = "[0-9][0-9]_*.py"
 
 # (page, title, intro, modules): modules are names, or globs of files under slamedu/.
@@ -67,6 +69,7 @@ API_GROUPS = [
 ]
 
 _API_PAGES: list[tuple[str, str, str]] = []
+_NOTEBOOKS: set[str] = set()  # lessons whose paired .ipynb ships with this build
 _TITLE = re.compile(r"^#\s+(.+?)\s*$", re.MULTILINE)
 
 
@@ -178,8 +181,11 @@ def on_config(config):
 def on_files(files, config):
     # Plain Files rooted at the repository (not File.generated): mkdocs-jupyter's wrapper
     # recomputes abs_src_path from src_dir and src_uri, which a generated file lacks.
+    _NOTEBOOKS.clear()
     for path in lessons():
         notebook = path.with_suffix(".ipynb")  # the paired notebook, to download from the page
+        if notebook.exists():
+            _NOTEBOOKS.add(f"lessons/{path.name}")
         for source in (path, notebook) if notebook.exists() else (path,):
             files.append(File(f"lessons/{source.name}", src_dir=str(ROOT), dest_dir=config["site_dir"],
                               use_directory_urls=config["use_directory_urls"]))
@@ -223,17 +229,16 @@ def on_post_page(output, page, config):
         output = _EMPTY_SCRIPT.sub("", output)
         output = _MATHJAX2_CONFIG.sub("", output)
         output = _MERMAID.sub("", output)
-        if page.file.src_uri.endswith(".py"):
-            notebook = Path(page.file.abs_src_path).with_suffix(".ipynb")
-            if notebook.exists():
-                link = (f'<p class="lesson-download"><a href="{notebook.name}" download>'
-                        f"Download this lesson as a notebook ({notebook.name})</a></p>")
-                # right under the lesson's title (the first heading of the notebook)
-                start = output.find('<div class="jupyter-wrapper">')
-                end = output.find("</h1>", start)
-                if start >= 0 and end >= 0:
-                    end += len("</h1>")
-                    output = output[:end] + link + output[end:]
+        if page.file.src_uri in _NOTEBOOKS:
+            name = Path(page.file.src_uri).with_suffix(".ipynb").name
+            link = (f'<p class="lesson-download"><a href="{name}" download>'
+                    f"Download this lesson as a notebook ({name})</a></p>")
+            # right under the lesson's title (the first heading of the notebook)
+            start = output.find('<div class="jupyter-wrapper">')
+            end = output.find("</h1>", start)
+            if start >= 0 and end >= 0:
+                end += len("</h1>")
+                output = output[:end] + link + output[end:]
     external = _EXTERNAL.search(output)
     if external:
         start = max(external.start() - 80, 0)
