@@ -17,8 +17,10 @@ Sections (each a function returning rows, so other scripts and lessons can impor
    from an EKF-SLAM estimate it converges.
 5. ``variational_rows``: the place for the variational smoother's mean-field and structured rows.
 
-BLAS uses the machine's threads (``--threads N`` to pin them). Times are wall clock
-(``time.perf_counter``); on a shared machine they vary by tens of percent.
+BLAS runs single-threaded by default (``--threads N`` to change): on a shared machine threads
+competing for cores make the dense products slower, not faster. Times are wall clock
+(``time.perf_counter``) and vary by tens of percent with the load; the CPU column
+(``time.process_time``, this process only) is what to compare across a busy machine.
 """
 from __future__ import annotations
 
@@ -26,10 +28,12 @@ import argparse
 import os
 import sys
 
-if __name__ == "__main__" and "--threads" in sys.argv:
+if __name__ == "__main__":
+    _threads = sys.argv[sys.argv.index("--threads") + 1] if "--threads" in sys.argv else "1"
     for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[_var] = sys.argv[sys.argv.index("--threads") + 1]
+        os.environ[_var] = _threads
 
+import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -51,7 +55,7 @@ def _row(label, estimate, data, memory=None, **extra):
         "iterations": estimate.info.get("iterations", ""), "converged": estimate.info.get("converged", ""),
         "pose_rmse": summary["pose_rmse"], "landmark_rmse": summary["landmark_rmse"],
         "dead_reckoning_rmse": se.metrics.dead_reckoning_summary(data)["pose_rmse"],
-        "peak_mb": float("nan") if memory is None else memory.megabytes,
+        "peak_mb": float("nan") if memory is None else memory.megabytes, "cpu_s": float("nan"),
     }
     row.update(extra)
     return row
@@ -66,17 +70,19 @@ def gauss_newton_rows(cases, repeat: int = 1, measure_memory: bool = True, **opt
     rows = []
     for label, model, data in cases:
         smoother = se.GaussNewtonSmoother(model, progress=False, **options)
-        runs = []
+        runs, cpu = [], []
         for i in range(repeat):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # a stall is what some cases show
+                start = time.process_time()
                 if measure_memory and i == 0:
                     with PeakMemory() as memory:
                         runs.append(smoother.run(data))
                 else:
                     runs.append(smoother.run(data))
-        best = min(runs, key=lambda est: est.runtime_s)
-        rows.append(_row(label, best, data, memory if measure_memory else None))
+                cpu.append(time.process_time() - start)
+        best = int(np.argmin([est.runtime_s for est in runs]))
+        rows.append(_row(label, runs[best], data, memory if measure_memory else None, cpu_s=cpu[best]))
     return rows
 
 
@@ -89,14 +95,23 @@ def seed_rows(repeat: int = 20) -> list[dict]:
     return gauss_newton_rows(cases, repeat=repeat, measure_memory=False)
 
 
-def scaling_rows(steps=(1000, 2000, 5000), n_landmarks: int = 200, repeat: int = 1) -> list[dict]:
+def scaling_rows(steps=(1000, 2000, 5000), n_landmarks: int = 200, repeat: int = 1,
+                 from_ekf: bool = True) -> list[dict]:
+    """From dead reckoning at every T; with ``from_ekf`` also the longest run started from an
+    EKF-SLAM estimate (the EKF's own time is not counted; it is in the row's label)."""
     cases = []
     for n_steps in steps:
         world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
         cases.append((f"circuit T={n_steps} M={n_landmarks}, matched", world.model(), se.simulate(world, seed=0)))
     small = se.scenarios.circuit(200, 30, seed=0)
     gauss_newton_rows([("warm-up", small.model(), se.simulate(small, seed=0))], measure_memory=False)
-    return gauss_newton_rows(cases, repeat=repeat)
+    rows = gauss_newton_rows(cases, repeat=repeat)
+    if from_ekf:
+        label, model, data = cases[-1]
+        ekf = se.EKFSLAM(model, progress=False).run(data)
+        rows += gauss_newton_rows([(f"{label}, from EKF-SLAM (EKF {ekf.runtime_s:.1f} s)", model, data)],
+                                  measure_memory=False, initial=ekf)
+    return rows
 
 
 def wrap_rows(sizes=((200, 30), (400, 40), (1000, 60))) -> list[dict]:
@@ -134,11 +149,11 @@ def variational_rows(quick: bool = False) -> list[dict]:
 
 
 def format_rows(rows) -> str:
-    header = (f"{'case':<72} {'time s':>8} {'MAP s':>7} {'Lapl. s':>7} {'iter':>5} {'conv':>5} "
+    header = (f"{'case':<72} {'time s':>8} {'CPU s':>7} {'MAP s':>7} {'Lapl. s':>7} {'iter':>5} {'conv':>5} "
               f"{'RMSE m':>8} {'DR m':>7} {'peak MB':>8}")
     lines = [header, "-" * len(header)]
     for r in rows:
-        lines.append(f"{r['label']:<72} {r['time_s']:>8.3f} {r['optimise_s']:>7.3f} {r['laplace_s']:>7.3f} "
+        lines.append(f"{r['label']:<72} {r['time_s']:>8.3f} {r['cpu_s']:>7.3f} {r['optimise_s']:>7.3f} {r['laplace_s']:>7.3f} "
                      f"{str(r['iterations']):>5} {str(r['converged']):>5} {r['pose_rmse']:>8.3f} "
                      f"{r['dead_reckoning_rmse']:>7.2f} {r['peak_mb']:>8.1f}")
     return "\n".join(lines)
@@ -156,6 +171,7 @@ def main(argv=None):
     print("\nGauss-Newton on circuits with 200 landmarks, matched model, from dead reckoning")
     rows = scaling_rows(steps)
     print(format_rows(rows))
+    rows = [r for r in rows if np.isfinite(r["peak_mb"])]
     t, mb = np.array([r["n_steps"] for r in rows]), np.array([r["peak_mb"] for r in rows])
     print(f"peak memory per step: {', '.join(f'{m / n * 1e3:.1f} kB' for m, n in zip(mb, t))} "
           f"(log-log slope of memory against T: {np.polyfit(np.log(t), np.log(mb), 1)[0]:.2f})")

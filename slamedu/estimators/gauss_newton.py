@@ -151,9 +151,9 @@ class GaussNewtonSmoother:
             raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
-        x, info = self._optimise(graph, self._initial_x(graph))
+        x, info, jacobian = self._optimise(graph, self._initial_x(graph))
         info["optimise_s"] = time.perf_counter() - start
-        information = graph.information(x)
+        information = (jacobian.T @ jacobian).tocsr()  # the Gauss-Newton information at the MAP
         pose_covs, landmark_covs = laplace_marginals(information, graph.n_steps, graph.n_landmarks)
         info["laplace_s"] = time.perf_counter() - start - info["optimise_s"]
         poses, landmarks = graph.unpack(x)
@@ -263,14 +263,15 @@ class GaussNewtonSmoother:
             warnings.warn(f"GaussNewtonSmoother: not converged in {self.max_iterations} iterations "
                           f"(objective {objective:.6g}); raise max_iterations or start from a filter's "
                           "estimate (initial=EKFSLAM(model).run(data))", RuntimeWarning, stacklevel=3)
-        gradient = graph.jacobian(x).T @ residuals
+        jacobian = graph.jacobian(x)
+        gradient = jacobian.T @ residuals
         info = {
             "iterations": len(objectives) - 1, "converged": converged, "stop_reason": reason,
             "objective_history": np.array(objectives), "lambda_history": np.array(lambdas),
             "n_rejected": n_rejected, "gradient_norm": float(np.abs(gradient).max()),
             "x": x, "objective": objective,
         }
-        return x, info
+        return x, info, jacobian
 
 
 def _check_finite(values, what, iteration):

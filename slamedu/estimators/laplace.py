@@ -117,7 +117,7 @@ def laplace_marginals(information, n_steps: int, n_landmarks: int):
         chain_covs[t] = inv_chol[t].T @ inv_chol[t] + gain @ chain_covs[t + 1] @ gain.T
     # W_t S^{-1} W_t^T = Y_t Y_t^T with Y = W L_S^{-T}: one BLAS product, then 3x3 blocks.
     y = (w.reshape(split, 2 * M) @ inv_schur_chol.T).reshape(T, 3, 2 * M)
-    pose_covs = chain_covs + y @ np.swapaxes(y, 1, 2)
+    pose_covs = chain_covs + np.einsum("tik,tjk->tij", y, y)  # (batched matmul is 40x slower here)
     return _symmetric(pose_covs), _symmetric(landmark_covs)
 
 
