@@ -120,6 +120,16 @@ def test_marginals_on_a_circuit_equal_the_dense_inverse(small_circuit):
     np.testing.assert_allclose(lm_covs, lm_cov, rtol=1e-6, atol=1e-10)
 
 
+def test_a_one_step_run(seed_world, seed_data):
+    """The chain recursions' edge case: T = 1 (no motion factor between poses)."""
+    data = seed_data.truncate(1)
+    smoother = GaussNewtonSmoother(seed_world.model(), progress=False)
+    est = smoother.run(data)
+    pose_cov, lm_cov = _blocks(smoother.laplace_covariance(data, est), 1, data.n_landmarks)
+    np.testing.assert_allclose(est.pose_covs, pose_cov, rtol=1e-7, atol=1e-14)
+    np.testing.assert_allclose(est.landmark_covs, lm_cov, rtol=1e-7, atol=1e-14)
+
+
 def test_estimate_fields_and_info(seed_world, seed_data, seed_map):
     assert seed_map.kind == "smoother" and seed_map.runtime_s > 0
     info = seed_map.info

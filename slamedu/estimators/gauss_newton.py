@@ -18,6 +18,7 @@ here as Levenberg-Marquardt (Marquardt's scaling :math:`D = \operatorname{diag}(
 :math:`J^\top J` is sparse (a pose touches its neighbours in time and the landmarks it sees),
 so the normal equations are solved with a sparse LU factorisation (``scipy.sparse.linalg.splu``)
 under a fill-reducing ordering that is computed once per run: the sparsity never changes.
+Small problems (up to ``DENSE_SOLVE_LIMIT`` unknowns, e.g. the seed world) use a dense Cholesky.
 A step is taken when the gain ratio
 
 .. math::
