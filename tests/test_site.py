@@ -1,8 +1,8 @@
 """The docs site builds offline with --strict and reads correctly in a real browser.
 
 The site is built once per session into a temp dir (lessons in their fast mode,
-``SLAMEDU_FAST=1``), then headless Chromium opens the home page, the first
-lesson and the API page of the models from ``file://``. Chromium is driven
+``SLAMEDU_FAST=1``), then headless Chromium opens the home page, every lesson
+and the API page of the models from ``file://``. Chromium is driven
 through the DevTools protocol (websocket-client). On each page: every image
 loads, MathJax typeset the math and no raw ``$`` or ``\\(`` is left in the
 visible text, the console shows no error, and every request the page made is
@@ -321,19 +321,15 @@ def _open(chromium: str, page: Path, name: str, search: str | None = None) -> di
     return report
 
 
-def _pages(site: Path):
-    assert LESSONS, "no lessons/NN_*.py found"
-    return {
-        "home": site / "index.html",
-        "lesson": site / "lessons" / f"{LESSONS[0].stem}.html",
-        "api": site / "api" / "models.html",
-    }
+# The home page, the API page of the models (math from docstrings), and every lesson.
+PAGES = {"home": "index.html", "api": "api/models.html",
+         **{f"lesson-{lesson.stem}": f"lessons/{lesson.stem}.html" for lesson in LESSONS}}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["home", "lesson", "api"])
+@pytest.mark.parametrize("name", list(PAGES))
 def test_page_in_the_browser(site, chromium, name):
-    page = _pages(site)[name]
+    page = site / PAGES[name]
     assert page.exists(), f"{page} was not built"
     report = _open(chromium, page, name, search="Joseph" if name == "home" else None)
     where = f"{name} page ({page.relative_to(site)})"
@@ -345,7 +341,7 @@ def test_page_in_the_browser(site, chromium, name):
 
     # the event capture works: the page and the site's own MathJax were requested
     assert any(url.endswith("/tex-mml-chtml.js") for url in report["requests"]), report["requests"]
-    if name in ("home", "lesson"):
+    if name != "api":
         assert report["images"], f"{where}: no image on the page"
     broken = [img for img in report["images"] if not img["complete"] or img["width"] == 0]
     assert not broken, f"{where}: images did not load: {broken}"
