@@ -131,7 +131,7 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOption
     Each method first runs once, unmeasured, on the smallest world, so that
     one-time costs (imports, first allocations) do not count against the first size.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     methods = parse_methods(methods)
     for method in methods:

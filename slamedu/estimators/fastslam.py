@@ -53,7 +53,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..geometry import wrap_angle
