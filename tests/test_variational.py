@@ -132,7 +132,7 @@ def test_mean_field_converges_on_the_seed_world(seed_fits):
     """Converged by the ELBO criterion, within 1 nat of its best, means within 5 cm of the MAP."""
     model, gn, fits = seed_fits
     _, est = fits["mean-field"]
-    history = est.info["elbo_history"]
+    history = est.info["elbo_history"][est.info["sampled_from"]:]  # the sampled ELBO (phase 2)
     assert est.info["converged"] and est.info["iterations"] < 50
     assert history[-1] >= history.max() - 1.0
     assert np.all(np.isfinite(history))

@@ -24,14 +24,17 @@ Gaussian's parameters, the fixed point of the ELBO's stationarity conditions
 .. math::
 
     \Lambda \leftarrow \widehat{\mathbb E_q[-\nabla^2\log p]}, \qquad
-    \mu \leftarrow \mu + (\Lambda + \nu\,\mathrm{diag}\Lambda)^{-1}\,
+    \mu \leftarrow \mu + \alpha\,\Lambda^{-1}\,
     \tfrac1S\textstyle\sum_s \nabla\log p(x_s)
 
 (for the mean field the step uses the full Gauss-Newton matrix :math:`J^\top J`,
 the ELBO's Hessian in :math:`\mu`). The samples are fixed antithetic pairs
-(a sample-average approximation: the objective is deterministic, so every step
-is accepted only if it raises the ELBO, Levenberg-Marquardt style, and the
-fit converges in tens of iterations). It stops when the ELBO rises by less
+(a sample-average approximation: the objective is deterministic, so the step
+length :math:`\alpha` is halved from 1 until the step raises the ELBO at the new
+precision, and the fit converges in tens of iterations). The first phase
+evaluates at the mean only (the quadratic model's ELBO; its steps are
+Gauss-Newton steps towards the MAP, cheap while the mean is far away), the
+second the sampled ELBO. It stops when the ELBO rises by less
 than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
 
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
@@ -96,7 +99,7 @@ class VariationalSmoother:
         ``"structured"`` (sparse precision with the factor graph's sparsity).
     optimizer : ``"natural"`` (second-order, default) or ``"adam"`` (mean field only).
     n_samples : Monte Carlo samples per ELBO evaluation (even for ``"natural"``: antithetic
-        pairs). Default 32 (natural) or 16 (adam).
+        pairs). Default 32 for the mean field (natural; 16 with adam), 16 for the other families.
     max_iterations : default 200 (natural) or 20000 (adam).
     lr : Adam's initial learning rate (adam only).
     tolerance : relative ELBO change that counts as converged (see the module docstring);
@@ -112,11 +115,23 @@ class VariationalSmoother:
     device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
+    expectation : natural optimizer only. ``"samples"`` (default for the mean field) runs both
+        phases, so the expectations are Monte Carlo averages over q and the mean field reaches
+        its exact optimum. ``"mean"`` (default for ``"full-rank"`` and ``"structured"``) stops
+        after phase 1, where the expectations are taken at the mean: with their Gauss-Newton
+        curvature that is the Laplace-like fixed point (the MAP, precision J^T J there). With
+        ``"samples"`` these two families move the mean to the sampled ELBO's optimum *for the
+        Laplace precision*, which on strongly non-Gaussian posteriors (e.g. the seed world
+        with the matched model, where that precision is far too wide) drifts away from the
+        truth: the precision that would narrow q needs the exact expected Hessian. With
+        ``"mean"`` the reported ``elbo`` is the quadratic model's (the Laplace evidence
+        approximation); :meth:`elbo_terms` gives a sampled estimate.
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` whose ``info`` holds:
     ``elbo_history`` (np array, one ELBO per iteration, nats), ``elbo`` (the final one),
     ``iterations``, ``converged`` (bool), ``family``, ``optimizer``, ``n_samples``,
-    ``entropy``. After ``run``, ``posterior``
+    ``entropy``, ``sampled_from`` (natural: ``elbo_history[:sampled_from]`` are the phase-1
+    values of the quadratic model, the rest the sampled ELBO). After ``run``, ``posterior``
     is the fitted family object and :meth:`sample` draws posterior samples of the path
     and map; :meth:`elbo_terms` splits the ELBO into its parts.
     """
@@ -124,7 +139,8 @@ class VariationalSmoother:
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
                  tolerance: float | None = None, window: int = 50, initial="dead-reckoning", seed: int = 0,
-                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True):
+                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True,
+                 expectation: str | None = None):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
         self.model = model
@@ -134,6 +150,8 @@ class VariationalSmoother:
             raise ValueError(f"optimizer: 'adam' fits the mean-field family only (the seed's ADVI); "
                              f"fit {family!r} with optimizer='natural'")
         default_samples, default_iterations, default_tolerance = DEFAULTS[self.optimizer]
+        if self.family != "mean-field":  # samples only average the mean's gradient there (no Stein diagonal)
+            default_samples //= 2
         self.n_samples = positive_int("n_samples", default_samples if n_samples is None else n_samples)
         if self.optimizer == "natural" and self.n_samples % 2:
             raise ValueError(f"n_samples: the natural optimizer uses antithetic pairs; give an even number, "
@@ -143,6 +161,9 @@ class VariationalSmoother:
         self.lr = positive_scalar("lr", lr)
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
+        default_expectation = "samples" if self.family == "mean-field" else "mean"
+        self.expectation = choice("expectation", default_expectation if expectation is None else expectation,
+                                  ("samples", "mean"))
         if isinstance(initial, str):
             if initial != "dead-reckoning":
                 raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning' or an Estimate")
@@ -182,6 +203,7 @@ class VariationalSmoother:
             "elbo_history": np.asarray(history), "elbo": float(history[-1]), "iterations": iterations,
             "converged": bool(converged), "family": self.family, "optimizer": self.optimizer,
             "n_samples": self.n_samples, "entropy": family.entropy(),
+            "sampled_from": self._sampled_from if self.optimizer == "natural" else 0,
         }
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
                         method=f"variational ({self.family}, {self.optimizer})", kind="smoother",
@@ -241,11 +263,14 @@ class VariationalSmoother:
         (grad,) = torch.autograd.grad(log_joint.sum(), batch)
         return log_joint.detach().cpu().double().numpy(), grad.cpu().double().numpy()
 
-    def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray):
-        """Everything one natural step needs at the family's current (mean, precision); None if non-finite."""
-        jacobian = graph.jacobian(family.mean)
-        jtj = (jacobian.T @ jacobian).tocsr()
-        delta = family.offsets(eps)
+    def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jtj=None):
+        """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
+
+        ``jtj``: the Gauss-Newton matrix at this mean, when already known."""
+        if jtj is None:
+            jacobian = graph.jacobian(family.mean)
+            jtj = (jacobian.T @ jacobian).tocsr()
+        delta = family.offsets(eps) if eps.any() else np.zeros_like(eps)  # phase 1: at the mean
         log_joint, grads = self._log_joint_and_grad(graph, family.mean + delta)
         if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
             return None
@@ -264,45 +289,59 @@ class VariationalSmoother:
         # Phase 1 evaluates at the mean only (one zero "sample"): the ELBO of the local quadratic
         # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
         # fits the sampled (exact) ELBO from there.
-        for eps in (np.zeros((1, graph.n_vars)), sampled):
-            done, converged = self._natural_phase(graph, family, eps, history, bar, self.max_iterations - iterations)
+        # Phase 1 stops at a looser tolerance when phase 2 moves the mean again anyway.
+        phases_to_run = [(np.zeros((1, graph.n_vars)), self.tolerance)]
+        if self.expectation == "samples":
+            phases_to_run = [(phases_to_run[0][0], 100 * self.tolerance), (sampled, self.tolerance)]
+        for eps, tolerance in phases_to_run:
+            done, converged = self._natural_phase(graph, family, eps, history, bar,
+                                                  self.max_iterations - iterations, tolerance)
             iterations += done
             phases.append(done)
         bar.close()
         self._phase_iterations = phases
+        # history[:sampled_from] is phase 1, the rest the sampled ELBO
+        self._sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
         return history, iterations, converged
 
-    def _natural_phase(self, graph, family, eps, history, bar, budget):
+    def _natural_phase(self, graph, family, eps, history, bar, budget, tolerance):
         current = self._evaluate(graph, family, eps)
         if current is None:
             raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
         history.append(current.elbo)
-        damping, converged, iteration = 1e-4, False, 0
+        converged, iteration = False, 0
         for iteration in range(1, budget + 1):
             before = family.snapshot()
             family.update_curvature(current.jtj, current.corrections, current.delta)
-            accepted = None
-            for attempt in range(24):
-                step = family.mean_step(current.grad, current.jtj, damping)
-                family.mean = before[0] + step
+            # The mean step is judged against the ELBO at the *new* precision and the old mean, so
+            # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
+            reference = self._evaluate(graph, family, eps, jtj=current.jtj)
+            if reference is None:
+                family.restore(before)
+                reference = current
+            # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
+            direction = family.mean_step(reference.grad, reference.jtj, 0.0)
+            slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
+            accepted, length = None, 1.0
+            for _ in range(30):
+                family.mean = before[0] + length * direction
                 candidate = self._evaluate(graph, family, eps)
-                if candidate is not None and candidate.elbo >= current.elbo - 1e-12 * abs(current.elbo):
+                if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
                     accepted = candidate
                     break
-                damping = max(4.0 * damping, 1e-4)
-                if attempt == 11:  # the new precision itself lowers the ELBO here: keep the old one
-                    family.restore(before)
-            if accepted is None:  # no step raises the (deterministic) objective: we are at its optimum
-                family.restore(before)
+                length *= 0.5
+            if accepted is None:  # no step raises the (deterministic) objective: the mean is optimal
+                family.mean = before[0]
+                history.append(reference.elbo)
                 converged = True
                 break
-            gain, predicted = accepted.elbo - current.elbo, 0.5 * float(current.grad @ step)
+            gain = accepted.elbo - reference.elbo
+            predicted = length * slope - 0.5 * length**2 * curvature  # the quadratic model's gain
             current = accepted
             history.append(current.elbo)
-            damping = damping / 10.0 if damping > 1e-7 else 0.0
             bar.update(1)
             bar.set_postfix(elbo=f"{current.elbo:.2f}")
-            scale = self.tolerance * (1.0 + abs(current.elbo))
+            scale = tolerance * (1.0 + abs(current.elbo))
             if abs(gain) <= scale and abs(predicted) <= scale:
                 converged = True
                 break

@@ -1,0 +1,143 @@
+"""Variational smoother performance: the seed world with the seed's model, a 5,000-step circuit
+with the matched model, and peak memory against the length of the run.
+
+    python benchmarks/bench_variational.py            # the full table (a few minutes)
+    python benchmarks/bench_variational.py --quick    # smaller circuit, fewer memory points
+
+Times are wall clock (``time.perf_counter``) and CPU time of this process
+(``time.process_time``; less sensitive to other jobs on a shared machine). BLAS runs on one
+thread (``OPENBLAS_NUM_THREADS=1``, set below unless already set): the dense blocks here are
+small, and on a busy two-core machine BLAS threads fight each other and cost ten times more.
+
+Reference (not run: PyMC is not installed): the seed notebook's PyMC3 mean-field ADVI ran
+200,000 iterations in 425 s and ended at a loss of 1,879 nats (an ELBO of -1,879).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import slamedu as se  # noqa: E402
+
+SEED_ADVI = {"iterations": 200_000, "seconds": 425.0, "elbo": -1879.0}
+
+
+def timed(estimator, data):
+    wall, cpu = time.perf_counter(), time.process_time()
+    est = estimator.run(data)
+    return est, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def distance_to_map(est, reference):
+    poses = np.linalg.norm(est.poses[:, :2] - reference.poses[:, :2], axis=1).max()
+    landmarks = np.linalg.norm(est.landmarks - reference.landmarks, axis=1).max()
+    return max(poses, landmarks)
+
+
+def row(name, est, wall, cpu, reference, best=None):
+    info = est.info
+    elbo = info.get("elbo", np.nan)
+    sampled = info["elbo_history"][info.get("sampled_from", 0):] if "elbo_history" in info else None
+    gap = (np.max(sampled) - elbo) if sampled is not None else np.nan
+    to_best = (best - elbo) if best is not None and np.isfinite(elbo) else np.nan
+    iterations = info.get("iterations", "")
+    print(f"| {name:38s} | {wall:8.3f} | {cpu:8.3f} | {iterations!s:>6} | {elbo:12.2f} | {gap:8.2g} | "
+          f"{to_best:9.3g} | {100 * distance_to_map(est, reference):9.2f} |")
+
+
+def header(title):
+    print(f"\n### {title}\n")
+    print("| method                                 | wall [s] | CPU [s]  | iters  | ELBO [nats]  | "
+          "gap [n] | below opt | to MAP [cm] |")
+    print("|---|---|---|---|---|---|---|---|")
+
+
+def bench_seed(adam_steps):
+    world = se.scenarios.seed()
+    data = se.simulate(world, seed=0)
+    model = world.model()
+    gn, wall, cpu = timed(se.GaussNewtonSmoother(model, progress=False), data)
+    header("seed world, the seed's model (T=40, M=4)")
+    print(f"| {'Gauss-Newton MAP + Laplace':38s} | {wall:8.3f} | {cpu:8.3f} | {gn.info['iterations']:>6} | "
+          f"{'':12s} | {'':8s} | {'':9s} | {0.0:9.2f} |")
+    results = {}
+    for family in ("mean-field", "structured", "full-rank"):
+        results[family] = timed(se.VariationalSmoother(model, family=family, progress=False), data)
+    best = results["mean-field"][0].info["elbo"]
+    for family, (est, wall, cpu) in results.items():
+        row(f"VI {family}, natural", est, wall, cpu, gn, best if family == "mean-field" else None)
+    est, wall, cpu = timed(se.VariationalSmoother(model, optimizer="adam", max_iterations=adam_steps,
+                                                  progress=False), data)
+    row(f"VI mean-field, Adam ({adam_steps} steps)", est, wall, cpu, gn, best)
+    print(f"| {'seed: PyMC3 ADVI (quoted, not run)':38s} | {SEED_ADVI['seconds']:8.0f} | {'':8s} | "
+          f"{SEED_ADVI['iterations']:>6} | {SEED_ADVI['elbo']:12.2f} | {'':8s} | {best - SEED_ADVI['elbo']:9.3g} | "
+          f"{'':9s} |")
+    print("\ngap: best (sampled) ELBO in the run's history minus its final ELBO; below opt: the natural "
+          "mean-field optimum minus this run's ELBO (mean-field runs only)")
+
+
+def bench_circuit(n_steps, n_landmarks):
+    world = se.scenarios.circuit(n_steps, n_landmarks)
+    data = se.simulate(world, seed=0)
+    model = world.model(matched=True)
+    gn, wall, cpu = timed(se.GaussNewtonSmoother(model, progress=False), data)
+    header(f"circuit T={n_steps}, M={n_landmarks}, matched model ({data.n_obs} observations)")
+    print(f"| {'Gauss-Newton MAP + Laplace':38s} | {wall:8.3f} | {cpu:8.3f} | {gn.info['iterations']:>6} | "
+          f"{'':12s} | {'':8s} | {'':9s} | {0.0:9.2f} |")
+    for family in ("structured", "mean-field"):
+        est, wall, cpu = timed(se.VariationalSmoother(model, family=family, progress=False), data)
+        row(f"VI {family}, natural", est, wall, cpu, gn)
+        print(f"|   pose RMSE {se.metrics.summary(est, data)['pose_rmse']:.3f} m "
+              f"(MAP {se.metrics.summary(gn, data)['pose_rmse']:.3f} m) | | | | | | | |")
+
+
+def memory_child(n_steps, n_landmarks, family):
+    """Run one fit; print the process's peak RSS (MiB) and the fit's peak numpy/scipy heap (tracemalloc)."""
+    import resource
+    import tracemalloc
+
+    world = se.scenarios.circuit(n_steps, n_landmarks)
+    data = se.simulate(world, seed=0)
+    smoother = se.VariationalSmoother(world.model(matched=True), family=family, progress=False)
+    tracemalloc.start()
+    smoother.run(data)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    print(f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} {peak:.1f}")
+
+
+def bench_memory(lengths, n_landmarks):
+    print(f"\n### peak memory of one fit (fresh process each; M={n_landmarks}, matched model)\n")
+    print("| T | family | process peak RSS [MiB] | fit's peak numpy heap [MiB] (tracemalloc) |")
+    print("|---|---|---|---|")
+    for family in ("structured", "mean-field"):
+        for n_steps in lengths:
+            out = subprocess.run([sys.executable, __file__, "--memory-child", str(n_steps), str(n_landmarks), family],
+                                 capture_output=True, text=True, check=True).stdout.split()
+            rss, heap = float(out[-2]), float(out[-1])
+            print(f"| {n_steps} | {family} | {rss:.0f} | {heap:.1f} |")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="a 1,000-step circuit and fewer memory points")
+    parser.add_argument("--memory-child", nargs=3, metavar=("T", "M", "FAMILY"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.memory_child:
+        memory_child(int(args.memory_child[0]), int(args.memory_child[1]), args.memory_child[2])
+        return
+    print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, torch threads "
+          f"{__import__('torch').get_num_threads()}, {os.cpu_count()} CPUs")
+    bench_seed(adam_steps=2000 if args.quick else 10000)
+    bench_circuit(*((1000, 50) if args.quick else (5000, 200)))
+    bench_memory((500, 1000) if args.quick else (1000, 2000, 4000), 100 if not args.quick else 50)
+
+
+if __name__ == "__main__":
+    main()
