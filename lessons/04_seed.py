@@ -203,9 +203,13 @@ print(f"ELBO with the heading residual wrapped {est_mf.info['elbo']:.0f} nats, "
 #
 # A posterior is more than its mean. Drawing from $q$ shows what each family believes. The
 # *structured* family keeps the correlations: its precision matrix has the sparsity of the
-# factor graph (each pose tied to its neighbours, each landmark to the poses that saw it),
-# which is exactly where the true posterior's precision is non-zero, so it loses nothing
-# against a dense Gaussian and still scales linearly in the length of the run.
+# factor graph (each pose tied to its neighbours, each landmark to the poses that saw it).
+# Because $-\log p$ is a sum of factors, its expected Hessian is non-zero exactly there, so
+# the best Gaussian of all already has this sparsity: the structured family loses nothing
+# against a dense one and scales linearly in the length of the run. With its default
+# Gauss-Newton curvature, evaluated at the mean, its fixed point is the Laplace
+# approximation, computed with sparse algebra (a Schur complement on the landmarks and a
+# banded Cholesky factor of the pose chain); that also gives its samples.
 
 # %%
 structured = se.VariationalSmoother(seed_model, family="structured", progress=False)
