@@ -320,7 +320,7 @@ class VariationalSmoother:
                 family.restore(before)
                 reference = current
             # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
-            direction = family.mean_step(reference.grad, reference.jtj, 0.0)
+            direction = family.mean_step(reference.grad, reference.jtj)
             slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
             accepted, length = None, 1.0
             for _ in range(30):

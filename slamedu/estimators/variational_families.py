@@ -91,8 +91,8 @@ class GaussianFamily:
         """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``."""
         raise NotImplementedError
 
-    def mean_step(self, grad, jtj, damping: float) -> np.ndarray:
-        r"""The natural-gradient step :math:`(\Lambda + \nu\,\mathrm{diag}\Lambda)^{-1} g` for the mean."""
+    def mean_step(self, grad, jtj) -> np.ndarray:
+        r"""The natural-gradient direction :math:`\Lambda^{-1} g` for the mean."""
         raise NotImplementedError
 
     # --- shared ------------------------------------------------------------------------
@@ -134,12 +134,6 @@ class GaussianFamily:
         self.mean = state[0].copy()
         self._restore_precision(state[1])
 
-    def marginal_stds(self) -> np.ndarray:
-        """(n,) standard deviation of every coordinate under q."""
-        pose_covs, landmark_covs = self.marginals()
-        return np.sqrt(np.concatenate([np.diagonal(pose_covs, axis1=1, axis2=2).ravel(),
-                                       np.diagonal(landmark_covs, axis1=1, axis2=2).ravel()]))
-
 
 class MeanField(GaussianFamily):
     r"""Diagonal Gaussian :math:`q = \prod_i N(\mu_i, \sigma_i^2)`, :math:`\lambda_i = 1/\sigma_i^2`.
@@ -169,10 +163,6 @@ class MeanField(GaussianFamily):
     def logdet_precision(self):
         return float(np.log(self.precision).sum())
 
-    @property
-    def std(self) -> np.ndarray:
-        return 1.0 / np.sqrt(self.precision)
-
     def marginals(self):
         split = 3 * self.n_steps
         var = 1.0 / self.precision
@@ -182,10 +172,10 @@ class MeanField(GaussianFamily):
         landmark_covs[:, np.arange(2), np.arange(2)] = var[split:].reshape(-1, 2)
         return pose_covs, landmark_covs
 
-    def mean_step(self, grad, jtj, damping):
+    def mean_step(self, grad, jtj):
         # The ELBO's Hessian in the mean is E_q[grad^2 log p], the full matrix ~ J^T J, not its
         # diagonal: using it (Newton in mu) is what makes the mean field converge in tens of steps.
-        return _damped_solve(jtj, grad, damping, self.n_steps, self.n_landmarks)
+        return SlamPrecision(jtj, self.n_steps, self.n_landmarks).solve(grad)
 
     def quadratic_control(self, delta, eps, jtj):
         # The quadratic model's expectation is exact for the diagonal: sampled minus exact.
@@ -249,9 +239,8 @@ class FullRank(GaussianFamily):
     def marginals(self):
         return _blocks(self.covariance(), self.n_steps, self.n_landmarks)
 
-    def mean_step(self, grad, jtj, damping):
-        damped = self.precision + damping * np.diag(np.diag(self.precision))
-        return linalg.cho_solve(linalg.cho_factor(damped, lower=True), grad)
+    def mean_step(self, grad, jtj):
+        return linalg.cho_solve((self.chol, True), grad)
 
     def _precision_state(self):
         return self.precision.copy(), self.chol.copy()
@@ -292,10 +281,8 @@ class Structured(GaussianFamily):
     def marginals(self):
         return self.factor.marginals()
 
-    def mean_step(self, grad, jtj, damping):
-        if damping == 0.0:
-            return self.factor.solve(grad)
-        return _damped_solve(self.precision, grad, damping, self.n_steps, self.n_landmarks)
+    def mean_step(self, grad, jtj):
+        return self.factor.solve(grad)
 
     def _precision_state(self):
         return self.precision, self.factor
@@ -312,14 +299,6 @@ def make_family(name: str, n_steps: int, n_landmarks: int) -> GaussianFamily:
     if name not in FAMILIES:
         raise ValueError(f"family: expected one of {sorted(FAMILIES)}, got {name!r}")
     return FAMILIES[name](n_steps, n_landmarks)
-
-
-def _damped_solve(matrix, rhs, damping, n_steps, n_landmarks):
-    """``(A + damping diag A)^{-1} rhs`` for a sparse SLAM-structured ``A`` (Levenberg-Marquardt)."""
-    matrix = sparse.csr_matrix(matrix)
-    if damping:
-        matrix = matrix + damping * sparse.diags(matrix.diagonal())
-    return SlamPrecision(matrix, n_steps, n_landmarks).solve(rhs)
 
 
 def _blocks(cov, n_steps, n_landmarks):
