@@ -10,7 +10,8 @@ Sections (each a function returning rows, so other scripts and lessons can impor
 2. ``scaling_rows``: Gauss-Newton on circuits of T = 1000, 2000, 5000 steps with 200 landmarks and
    the matched model, from dead reckoning: time (MAP and Laplace marginals separately),
    iterations, RMSE and peak resident memory above the start (``slamedu.bench.PeakMemory``),
-   to show that memory grows linearly in T (target for T = 5000: under 2 s).
+   to show that memory grows linearly in T (target for T = 5000: under 2 s); for T = 5000 also
+   with ``FAST_DAMPING`` and started from an EKF-SLAM estimate.
 3. ``wrap_rows``: wrapped against unwrapped heading residuals on circuits that cross +-pi.
 4. ``stall_rows``: the seed's noise (motion sd 0.1 simulated, 0.01 assumed; observations sd 0.01)
    on a long circuit: Levenberg-Marquardt from dead reckoning stalls far from the truth, started
@@ -41,6 +42,8 @@ import numpy as np  # noqa: E402
 import slamedu as se  # noqa: E402
 from slamedu.bench import PeakMemory  # noqa: E402
 
+#: A cautious start of the damping that is let go quickly: fewer iterations on long runs.
+FAST_DAMPING = dict(initial_lambda=0.1, max_lambda_decrease=10.0)
 #: The seed notebook's noise on a long circuit (see ``stall_rows``).
 SEED_NOISE = dict(motion_std=(0.1, 0.1, 0.1), obs_std=(0.01, 0.01), assumed_motion_std=(0.01, 0.01, 0.01))
 
@@ -106,8 +109,10 @@ def scaling_rows(steps=(1000, 2000, 5000), n_landmarks: int = 200, repeat: int =
     small = se.scenarios.circuit(200, 30, seed=0)
     gauss_newton_rows([("warm-up", small.model(), se.simulate(small, seed=0))], measure_memory=False)
     rows = gauss_newton_rows(cases, repeat=repeat)
+    label, model, data = cases[-1]
+    rows += gauss_newton_rows([(f"{label}, initial_lambda=0.1, max_lambda_decrease=10", model, data)],
+                              measure_memory=False, **FAST_DAMPING)
     if from_ekf:
-        label, model, data = cases[-1]
         ekf = se.EKFSLAM(model, progress=False).run(data)
         rows += gauss_newton_rows([(f"{label}, from EKF-SLAM (EKF {ekf.runtime_s:.1f} s)", model, data)],
                                   measure_memory=False, initial=ekf)

@@ -190,6 +190,7 @@ def test_unwrapped_heading_residual_needs_more_iterations_and_ends_worse():
     (dict(tolerance=-1.0), ValueError, "tolerance"),
     (dict(damping="newton"), ValueError, "damping"),
     (dict(initial_lambda=0.0), ValueError, "initial_lambda"),
+    (dict(max_lambda_decrease=0.5), ValueError, "max_lambda_decrease"),
     (dict(initial="zeros"), ValueError, "initial"),
     (dict(initial=[0.0, np.nan]), ValueError, "initial"),
     (dict(initial=np.zeros((2, 3))), ValueError, "initial"),

@@ -25,10 +25,11 @@ A step is taken when the gain ratio
 
     \rho = \frac{f(x) - f(x + \delta)}{\tfrac12\, \delta^\top(\lambda D \delta - J^\top r)}
 
-is positive; then :math:`\lambda \leftarrow \lambda \max(\tfrac1{10}, 1 - (2\rho - 1)^3)`,
+is positive; then :math:`\lambda \leftarrow \lambda \max(1/c, 1 - (2\rho - 1)^3)`,
 otherwise :math:`\lambda` doubles (and keeps doubling) and the step is retried (Nielsen's rule,
-with a floor of 1/10 instead of 1/3: started cautiously at :math:`\lambda = 0.1`, the damping
-falls quickly once the steps are good, which halves the iterations on long runs).
+:math:`c = 3`). On long runs from dead reckoning, a cautious start that is let go quickly
+(``initial_lambda=0.1, max_lambda_decrease=10``) often takes far fewer iterations
+(``benchmarks/bench_smoothers.py`` measures both).
 The iteration stops when the relative decrease of the objective or the relative step is below
 ``tolerance``.
 
@@ -56,9 +57,6 @@ DAMPINGS = ("levenberg-marquardt", "none")
 #: Above this damping no step can decrease the objective any more (the gradient is
 #: numerically zero): the iteration stops.
 _MAX_LAMBDA = 1e16
-#: The most one successful step may shrink lambda by (Nielsen uses 1/3; a faster decrease
-#: from a cautious start saves iterations on long runs).
-_LAMBDA_FLOOR = 0.1
 #: ``laplace_covariance`` builds a dense matrix: only for problems this small.
 DENSE_LIMIT = 4000
 #: Normal equations up to this size are solved dense.
@@ -107,6 +105,8 @@ class GaussNewtonSmoother:
         one step on a linear-Gaussian problem).
     initial_lambda : float
         Starting :math:`\lambda` for Levenberg-Marquardt (relative to :math:`\operatorname{diag}(J^\top J)`).
+    max_lambda_decrease : float
+        The most one good step divides :math:`\lambda` by (>= 1; Nielsen's rule uses 3).
     initial : ``"dead-reckoning"`` (dead-reckoned poses, landmarks at their first sighting), an
         :class:`~slamedu.Estimate` (e.g. an EKF's, to start from a filter's answer), or an
         array ``x0`` of length 3T + 2M.
@@ -129,7 +129,8 @@ class GaussNewtonSmoother:
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
-                 damping: str = "levenberg-marquardt", initial_lambda: float = 1e-1,
+                 damping: str = "levenberg-marquardt", initial_lambda: float = 1e-4,
+                 max_lambda_decrease: float = 3.0,
                  initial="dead-reckoning", wrap_residuals: bool = True, progress: bool = True):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
@@ -140,6 +141,9 @@ class GaussNewtonSmoother:
             raise ValueError(f"damping: unknown value {damping!r}, expected one of {list(DAMPINGS)}")
         self.damping = damping
         self.initial_lambda = positive_scalar("initial_lambda", initial_lambda)
+        self.max_lambda_decrease = positive_scalar("max_lambda_decrease", max_lambda_decrease)
+        if self.max_lambda_decrease < 1.0:
+            raise ValueError(f"max_lambda_decrease: must be >= 1, got {max_lambda_decrease}")
         if isinstance(initial, str):
             if initial != "dead-reckoning":
                 raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning', "
@@ -253,7 +257,7 @@ class GaussNewtonSmoother:
                 objectives.append(objective)
                 break
             if lm:
-                lam, growth = lam * max(_LAMBDA_FLOOR, 1.0 - (2.0 * gain - 1.0) ** 3), 2.0
+                lam, growth = lam * max(1.0 / self.max_lambda_decrease, 1.0 - (2.0 * gain - 1.0) ** 3), 2.0
             decrease = objective - trial_objective
             x, residuals, objective = trial, trial_residuals, trial_objective
             objectives.append(objective)
