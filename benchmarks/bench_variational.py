@@ -44,8 +44,10 @@ def distance_to_map(est, reference):
 def row(name, est, wall, cpu, reference, best=None):
     info = est.info
     elbo = info.get("elbo", np.nan)
-    sampled = info["elbo_history"][info.get("sampled_from", 0):] if "elbo_history" in info else None
-    gap = (np.max(sampled) - elbo) if sampled is not None else np.nan
+    history = info["elbo_history"]
+    final_phase = history[info.get("sampled_from", 0):]  # the sampled ELBO when there is a phase 2
+    final_phase = final_phase if len(final_phase) else history
+    gap = np.max(final_phase) - elbo
     to_best = (best - elbo) if best is not None and np.isfinite(elbo) else np.nan
     iterations = info.get("iterations", "")
     print(f"| {name:38s} | {wall:8.3f} | {cpu:8.3f} | {iterations!s:>6} | {elbo:12.2f} | {gap:8.2g} | "
@@ -79,8 +81,9 @@ def bench_seed(adam_steps):
     print(f"| {'seed: PyMC3 ADVI (quoted, not run)':38s} | {SEED_ADVI['seconds']:8.0f} | {'':8s} | "
           f"{SEED_ADVI['iterations']:>6} | {SEED_ADVI['elbo']:12.2f} | {'':8s} | {best - SEED_ADVI['elbo']:9.3g} | "
           f"{'':9s} |")
-    print("\ngap: best (sampled) ELBO in the run's history minus its final ELBO; below opt: the natural "
-          "mean-field optimum minus this run's ELBO (mean-field runs only)")
+    print("\ngap: best ELBO of the run's last phase minus its final ELBO (structured, full-rank: the quadratic "
+          "model's ELBO at the mean); below opt: the natural mean-field optimum minus this run's ELBO "
+          "(mean-field runs only)")
 
 
 def bench_circuit(n_steps, n_landmarks):

@@ -263,21 +263,28 @@ class VariationalSmoother:
         (grad,) = torch.autograd.grad(log_joint.sum(), batch)
         return log_joint.detach().cpu().double().numpy(), grad.cpu().double().numpy()
 
-    def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jtj=None):
+    def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jacobian=None, jtj=None):
         """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
 
-        ``jtj``: the Gauss-Newton matrix at this mean, when already known."""
-        if jtj is None:
+        ``jacobian``, ``jtj``: the Jacobian and Gauss-Newton matrix at this mean, when already known."""
+        if jacobian is None:
             jacobian = graph.jacobian(family.mean)
             jtj = (jacobian.T @ jacobian).tocsr()
-        delta = family.offsets(eps) if eps.any() else np.zeros_like(eps)  # phase 1: at the mean
-        log_joint, grads = self._log_joint_and_grad(graph, family.mean + delta)
+        if eps.any():
+            delta = family.offsets(eps)
+            log_joint, grads = self._log_joint_and_grad(graph, family.mean + delta)
+        else:  # phase 1, at the mean: log p and its gradient -J^T r in numpy, no autograd needed
+            delta = np.zeros_like(eps)
+            with np.errstate(over="ignore", invalid="ignore"):
+                residuals = graph.residuals(family.mean)
+                log_joint = np.array([graph.log_normaliser - 0.5 * float(residuals @ residuals)])
+                grads = -(jacobian.T @ residuals)[None]
         if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
             return None
         elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj) + family.entropy()
         if not np.isfinite(elbo):
             return None
-        return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jtj=jtj, delta=delta,
+        return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jacobian=jacobian, jtj=jtj, delta=delta,
                                corrections=grads + (jtj @ delta.T).T)
 
     def _fit_natural(self, graph: FactorGraph, family: GaussianFamily):
@@ -315,7 +322,7 @@ class VariationalSmoother:
             family.update_curvature(current.jtj, current.corrections, current.delta)
             # The mean step is judged against the ELBO at the *new* precision and the old mean, so
             # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
-            reference = self._evaluate(graph, family, eps, jtj=current.jtj)
+            reference = self._evaluate(graph, family, eps, jacobian=current.jacobian, jtj=current.jtj)
             if reference is None:
                 family.restore(before)
                 reference = current
