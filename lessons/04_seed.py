@@ -176,8 +176,9 @@ print(f"Adam after {adam.info['iterations']} steps: {adam.info['elbo_history'][-
       f"({adam.runtime_s:.1f} s); natural: {est_mf.info['elbo']:.0f} nats ({est_mf.runtime_s:.2f} s)")
 
 # %% [markdown]
-# The second-order fit converges in a few dozen iterations; Adam, after a thousand steps,
-# is still more than a hundred nats below, and the seed, after 200,000, still about 270.
+# The second-order fit converges in a few dozen iterations at most (here about ten); Adam,
+# after the thousands of steps we gave it, is still more than a hundred nats below, and the
+# seed, after 200,000, still about 270.
 # The first iterations of the natural fit use the quadratic model of the ELBO at the mean
 # (cheap Gauss-Newton steps while the mean is far away), then the sampled ELBO itself.
 #

@@ -206,13 +206,14 @@ def test_seed_needed_its_iterations_conditioning(seed_fits):
 
 def test_adam_is_far_from_the_optimum_after_a_thousand_steps(seed_world, seed_data, seed_fits):
     """Lesson 04: the seed's method (Adam) is still more than 100 nats below the optimum after
-    1,000 steps, and the natural-gradient fit needs fewer than 50 iterations."""
+    1,000 steps (the lesson's fast mode; benchmarks/bench_variational.py shows 7,350 steps still
+    about 300 below), and the natural-gradient fit needs fewer than 50 iterations (about ten)."""
     _, _, fits = seed_fits
     _, natural = fits["mean-field"]
     _, adam = fit(seed_world.model(), seed_data, optimizer="adam", max_iterations=1000)
     assert adam.info["iterations"] == 1000 and len(adam.info["elbo_history"]) == 1000
     assert natural.info["elbo"] - adam.info["elbo_history"][-100:].mean() > 100.0
-    assert natural.info["iterations"] < 50
+    assert natural.info["iterations"] < 20
 
 
 def test_the_mismatched_model_is_overconfident(seed_world, seed_data, seed_fits):
