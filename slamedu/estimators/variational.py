@@ -40,7 +40,7 @@ than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
 ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step,
 ``torch.optim.Adam`` and a learning rate halved whenever the ELBO averaged
-over a window of ``window`` steps stops rising; it stops when that windowed
+over a window of ``window`` steps has not risen for three windows; it stops when that windowed
 ELBO changes by less than ``tolerance * (1 + |ELBO|)`` between windows.
 """
 from __future__ import annotations
