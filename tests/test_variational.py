@@ -350,8 +350,15 @@ def test_float32_and_device_argument(seed_world, seed_data):
     assert np.linalg.norm(est32.poses[:, :2] - est64.poses[:, :2], axis=1).max() < 0.05
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
-def test_cuda_matches_cpu(seed_world, seed_data):
-    _, cpu = fit(seed_world.model(), seed_data)
-    _, gpu = fit(seed_world.model(), seed_data, device="cuda")
-    np.testing.assert_allclose(gpu.poses, cpu.poses, atol=1e-6)
+def test_bad_device_is_a_clear_error(seed_world):
+    """The suite runs on the CPU; asking for a device torch cannot use fails at construction."""
+    with pytest.raises(ValueError, match="device: 'gpu0' is not a torch device"):
+        VariationalSmoother(seed_world.model(), device="gpu0")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="device: 'cuda' was asked for"):
+            VariationalSmoother(seed_world.model(), device="cuda")
+    else:  # on a machine with a GPU, the GPU fit equals the CPU fit
+        data = se.simulate(seed_world, seed=0)
+        _, cpu = fit(seed_world.model(), data)
+        _, gpu = fit(seed_world.model(), data, device="cuda")
+        np.testing.assert_allclose(gpu.poses, cpu.poses, atol=1e-6)

@@ -52,7 +52,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..factors import FactorGraph
@@ -172,7 +172,12 @@ class VariationalSmoother:
             raise TypeError(f"initial: expected 'dead-reckoning' or an Estimate, got {type(initial).__name__}")
         self.initial = initial
         self.seed = int(seed)
-        self.device = torch.device(device)
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError) as error:
+            raise ValueError(f"device: {device!r} is not a torch device ({error})") from None
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError("device: 'cuda' was asked for but torch sees no CUDA device here; use device='cpu'")
         if dtype not in (torch.float32, torch.float64):
             raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
         self.dtype = dtype
