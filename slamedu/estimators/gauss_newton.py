@@ -76,7 +76,10 @@ class _NormalEquations:
         matrix = sparse.csc_matrix(matrix)
         options = dict(SymmetricMode=True)
         if self._order is None or len(self._order) != matrix.shape[0]:
-            # First factorisation: let SuperLU's minimum-degree ordering on A + A^T choose.
+            # First factorisation: SuperLU's minimum-degree ordering on A + A^T (about 15x less
+            # fill than COLAMD here). It factors Pr A Pc with Pc[perm_c[i], i] = 1, so the
+            # symmetric permutation argsort(perm_c) given later with NATURAL ordering reproduces
+            # the same fill without ordering again.
             lu = sparse_linalg.splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=options)
             self._order = np.argsort(lu.perm_c)
             return lu.solve(rhs)
@@ -96,7 +99,8 @@ class GaussNewtonSmoother:
     model : SlamModel
         The assumed motion, sensor and noise (the same object the filters take).
     max_iterations : int
-        Outer iterations (accepted or not); not converging within them warns.
+        Outer iterations, each ending with an accepted step (after any rejected LM trials) or a
+        stop; not converging within them warns.
     tolerance : float
         Stop when :math:`(f_{k-1} - f_k) \le \text{tol}\, f_k` on an accepted step, or when
         :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`.
