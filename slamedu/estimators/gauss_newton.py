@@ -77,9 +77,9 @@ class _NormalEquations:
         options = dict(SymmetricMode=True)
         if self._order is None or len(self._order) != matrix.shape[0]:
             # First factorisation: SuperLU's minimum-degree ordering on A + A^T (about 15x less
-            # fill than COLAMD here). It factors Pr A Pc with Pc[perm_c[i], i] = 1, so the
-            # symmetric permutation argsort(perm_c) given later with NATURAL ordering reproduces
-            # the same fill without ordering again.
+            # fill than COLAMD here). It factors Pr A Pc, where A Pc = A[:, argsort(perm_c)] (and
+            # Pr = Pc^T here), so giving A[q][:, q] with q = argsort(perm_c) and NATURAL ordering
+            # later reproduces the same fill without ordering again.
             lu = sparse_linalg.splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=options)
             self._order = np.argsort(lu.perm_c)
             return lu.solve(rhs)
