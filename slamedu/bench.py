@@ -105,8 +105,12 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions
     """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error.
 
     Smoothers start from an EKF-SLAM estimate of the same data (``options.initial="ekf"``),
-    computed before the clock starts, as ``slamedu compare`` does.
+    computed before the clock starts, as ``slamedu compare`` does. The run uses one BLAS
+    and OpenMP thread: these are scaling experiments, and on a small machine two threads
+    competing with other work make small matrix operations erratically slow.
     """
+    from threadpoolctl import threadpool_limits
+
     from .metrics import position_errors, rmse
 
     world = circuit(n_steps, n_landmarks, seed=seed)
@@ -115,7 +119,7 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions
     if method in SMOOTHERS and options.initial == "ekf":
         start = make_estimator("ekf", world.model(), options).run(data)
     estimator = make_estimator(method, world.model(), options, start)
-    with PeakMemory() as memory:
+    with threadpool_limits(limits=1), PeakMemory() as memory:
         start = time.perf_counter()
         estimate = estimator.run(data)
         elapsed = time.perf_counter() - start
@@ -173,15 +177,16 @@ def write_csv(rows, path) -> Path:
     return path
 
 
-def plot_scaling(rows):
-    """Log-log panels: time and peak memory against T and against M, fitted slopes in the legend."""
+def plot_scaling(rows, memory: bool = True):
+    """Log-log panels: time (and peak memory) against T and against M, fitted slopes in the legend."""
     import matplotlib.pyplot as plt
 
     from .comparison import COLORS
 
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8.5))
+    quantities = (("time_s", "run time [s]"), ("peak_mb", "peak memory [MB]"))[: 2 if memory else 1]
+    fig, axes = plt.subplots(len(quantities), 2, figsize=(11, 4.25 * len(quantities)), squeeze=False)
     for col, (axis, size, label) in enumerate((("T", "n_steps", "steps T"), ("M", "n_landmarks", "landmarks M"))):
-        for row, (quantity, ylabel) in enumerate((("time_s", "run time [s]"), ("peak_mb", "peak memory [MB]"))):
+        for row, (quantity, ylabel) in enumerate(quantities):
             ax = axes[row, col]
             slopes = fit_slopes(rows, quantity)
             for method in dict.fromkeys(r["method"] for r in rows):

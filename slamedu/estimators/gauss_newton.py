@@ -45,7 +45,7 @@ import warnings
 import numpy as np
 from scipy import linalg, sparse
 from scipy.sparse import linalg as sparse_linalg
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..factors import FactorGraph

@@ -1,0 +1,323 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 6 — Scaling
+#
+# An estimator that is right but too slow is no use on a robot. This lesson
+# measures how the cost of each estimator grows with the length of the run
+# $T$ and the size of the map $M$, puts the theory beside the measurements,
+# and shows where each one breaks.
+#
+# **What you will learn**
+#
+# - the cost of each estimator in $T$ and $M$, from the algorithm, and how to measure it
+#   (a log-log plot, and the slope of its line);
+# - why EKF-SLAM is quadratic in the map, per step, and what that means for memory;
+# - what FastSLAM pays per particle and per landmark;
+# - why the smoothers are linear in $T$: the sparsity of the information matrix;
+# - where each estimator breaks, shown, not only said.
+
+# %%
+import os
+import tracemalloc
+
+import matplotlib.pyplot as plt
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+import slamedu as se
+from slamedu.bench import SweepSizes, fit_slope, fit_slopes, plot_scaling, sweep
+from slamedu.comparison import CompareOptions
+from slamedu.factors import FactorGraph
+
+FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: smaller sizes, same lesson
+plt.rcParams["figure.dpi"] = 100
+
+# %% [markdown]
+# ## The theory
+#
+# Write $k$ for the number of landmarks seen per step (about ten in the
+# worlds below), $K = kT$ for the number of observations, $N$ for the number
+# of particles and $n = 3T + 2M$ for the number of unknowns of a smoother.
+#
+# | estimator | cost | memory |
+# | --- | --- | --- |
+# | EKF-SLAM | $O(M)$ to predict, $O(M^2)$ per observation: $O(k M^2)$ per step | $O(M^2)$: the joint covariance |
+# | FastSLAM | $O(N k)$ per step for the updates, $O(N M)$ per resampling (copying the maps) | $O(N M)$ |
+# | Gauss-Newton | per iteration a sparse factorisation of $J^\top J$: about $O(T + K)$ on a chain with local loops | $O(T + K)$ |
+# | variational, mean-field | per iteration $O(S (T + K))$ for $S$ samples of the ELBO | $O(S\, n)$ |
+# | variational, structured | per iteration one sparse factorisation, as Gauss-Newton, plus sampling | $O(T + K)$ |
+#
+# A cost $c = a\, n^b$ is a straight line of slope $b$ on a log-log plot,
+# $\log c = \log a + b \log n$. Fitting that line to measured times gives the
+# exponent. Small sizes are dominated by fixed costs (Python overhead per
+# step, per call), which flatten the line: the slope approaches the theory
+# only as the sizes grow.
+#
+# ## Measured: every estimator against T and against M
+#
+# `se.bench.sweep` runs each estimator on circuit worlds of growing length
+# (map fixed) and growing map (length fixed), about ten landmarks in view per
+# step, and records run time and peak memory. (`slamedu bench` runs the same
+# sweep from the shell and writes a CSV.)
+
+# %%
+if FAST:
+    sizes = SweepSizes(steps=(150, 300, 600), landmarks=(40, 80, 160), fixed_steps=100, fixed_landmarks=30)
+else:
+    sizes = SweepSizes(steps=(250, 500, 1000, 2000), landmarks=(50, 100, 200, 400), fixed_steps=200, fixed_landmarks=50)
+rows = sweep(None, sizes, CompareOptions(n_particles=100, progress=False), progress=False)
+for row in rows:  # the smoothers' cost per iteration, the quantity the theory table gives
+    row["time_per_iteration_s"] = row["time_s"] / row["iterations"] if row["iterations"] else row["time_s"]
+slopes = fit_slopes(rows, "time_s")
+per_iteration = fit_slopes(rows, "time_per_iteration_s")
+print(f"{'method':15s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
+for method in dict.fromkeys(r["method"] for r in rows):
+    iterations = [r["iterations"] for r in rows if r["method"] == method and r["sweep"] == "T"]
+    smoother = method in se.comparison.SMOOTHERS
+    print(f"{method:15s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
+          f"{per_iteration[(method, 'T')] if smoother else float('nan'):20.2f}  {iterations if smoother else ''}")
+
+# %%
+fig = plot_scaling(rows, memory=False)  # memory: below, where it matters
+plt.show()
+
+# %% [markdown]
+# Read the slopes against the table. The filters do the same work at each
+# step, so their time grows about linearly in $T$. A smoother's total time
+# is its cost per iteration times its number of iterations, and the
+# iterations change from one world to the next (they depend on how far the
+# start is from the optimum), so its total-time slope scatters; its cost
+# *per iteration*, the quantity in the table, is the one to compare with
+# the theory. Against $M$ the EKF is the steepest. At these small sizes
+# fixed costs (Python overhead per step and per call) flatten every slope,
+# and timings on a shared machine are noisy: a slope fitted to three or four
+# points is good to a few tenths.
+#
+# ## EKF-SLAM is quadratic in the map
+#
+# Every observation updates the whole joint covariance: the Kalman gain
+# $K = P H^\top S^{-1}$ has a row for every state, and
+# $P \leftarrow P - K S K^\top$ touches all $(3 + 2M)^2$ entries. That is
+# $O(M^2)$ per observation whatever $k$ is. To see the exponent, time the
+# update alone: subtract the fixed cost per measurement (measured on a
+# tiny map), which is Python overhead the algorithm does not need.
+
+# %%
+def time_per_update(n_landmarks, n_steps=40, repeats=3, **world_options):
+    """Best-of-`repeats` wall time per observation of EKF-SLAM on a circuit with `n_landmarks`.
+
+    One BLAS thread: the updates are small matrix operations, and two threads
+    competing with other work on a 2-core machine make the timings erratic.
+    """
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=1, **world_options)
+    data = se.simulate(world, seed=1)
+    best = np.inf
+    with threadpool_limits(limits=1):
+        for _ in range(repeats):
+            est = se.EKFSLAM(world.model(), progress=False).run(data)
+            best = min(best, est.info["step_times_s"].sum() / data.n_obs)
+    return best
+
+
+ekf_sizes = np.array([200, 400, 800, 1600])
+floor = time_per_update(10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
+per_update = np.array([time_per_update(m) for m in ekf_sizes])
+ekf_slope = fit_slope(ekf_sizes, per_update - floor)
+for m, t in zip(ekf_sizes, per_update):
+    print(f"M = {m:5d}: {1e3 * t:7.3f} ms per update")
+print(f"fixed cost per measurement (M = 10): {1e3 * floor:.3f} ms;  slope of the rest: {ekf_slope:.2f}")
+
+# %% [markdown]
+# The slope of the update's own cost is about 2: double the map, four times
+# the work. The memory is the same story: the covariance holds
+# $(3 + 2M)^2$ numbers of 8 bytes.
+
+# %%
+for m in (100, 1_000, 10_000, 100_000):
+    print(f"M = {m:7,d}: the covariance takes {8 * (3 + 2 * m) ** 2 / 2**20:12,.1f} MiB")
+world = se.scenarios.circuit(20, 800, seed=1)
+data = se.simulate(world, seed=1)
+tracemalloc.start()  # counts every numpy buffer allocated while it runs
+se.EKFSLAM(world.model(), progress=False).run(data)
+peak_mib = tracemalloc.get_traced_memory()[1] / 2**20
+tracemalloc.stop()
+print(f"measured at M = 800: peak {peak_mib:.1f} MiB allocated, formula {8 * 1603**2 / 2**20:.1f} MiB")
+
+# %% [markdown]
+# At ten thousand landmarks the covariance alone is 3 GiB and every update
+# touches all of it: this is where EKF-SLAM breaks, and why large maps are
+# built by smoothers or by submaps.
+#
+# ## FastSLAM pays per particle
+#
+# Each particle carries its own map, $M$ small EKFs, so memory is $O(NM)$,
+# and every resampling copies maps. The updates cost $O(k)$ per particle. So
+# time grows linearly with the number of particles.
+
+# %%
+world = se.scenarios.circuit(100, 100, seed=1)
+data = se.simulate(world, seed=1)
+particle_counts = np.array([50, 100, 200, 400] if FAST else [50, 100, 200, 400, 800, 1600])
+particle_times = []
+for n in particle_counts:
+    est = se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data)
+    particle_times.append(est.runtime_s)
+particle_slope = fit_slope(particle_counts, particle_times)
+marginal = np.diff(particle_times) / np.diff(particle_counts)  # seconds per extra particle
+print("particles:", particle_counts.tolist())
+print("time [s]: ", np.round(particle_times, 3).tolist())
+print("cost of one more particle [ms]:", np.round(1e3 * marginal, 3).tolist())
+print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,000: "
+      f"{1000 * 10_000 * 6 * 8 / 2**30:.1f} GiB")
+
+# %% [markdown]
+# Each extra particle costs about the same, so beyond a fixed cost per step
+# (the Python loop over time, the same for any $N$) the time is linear in
+# $N$. At these small $N$ that fixed cost is a large share, which flattens
+# the fitted slope below 1; it approaches 1 as $N$ grows. FastSLAM does
+# not break on cost: it breaks on accuracy. Lesson 3 showed the path
+# degeneracy: however many particles, after enough steps they all descend
+# from one, and the uncertainty they report collapses. More steps need more
+# particles, and the number needed grows with the length of the run.
+#
+# ## Smoothers are linear in T: sparsity
+#
+# A smoother works on all $n = 3T + 2M$ unknowns at once, so one might
+# fear $O(n^3)$. But the information matrix $\Lambda = J^\top J$ is sparse:
+# pose $t$ is linked only to poses $t \pm 1$ (motion factors) and to the
+# landmarks it saw (observation factors). Its non-zeros grow like $T + K$.
+
+# %%
+small = se.scenarios.circuit(60, 12, seed=1)
+small_data = se.simulate(small, seed=1)
+graph = FactorGraph(small.model(), small_data)
+information = graph.information(graph.initial_guess())
+fig, ax = plt.subplots(figsize=(5.5, 5.5))
+ax.spy(information, markersize=1.5, color="tab:blue")
+ax.axhline(3 * small_data.n_steps - 0.5, color="tab:red", lw=0.8)
+ax.axvline(3 * small_data.n_steps - 0.5, color="tab:red", lw=0.8, label="poses | landmarks")
+ax.set(xlabel="unknown (3 per pose, then 2 per landmark)", ylabel="unknown",
+       title=f"Non-zeros of the information matrix (T={small_data.n_steps}, M={small_data.n_landmarks})")
+ax.legend(loc="lower left", fontsize="small")
+plt.show()
+
+density = []
+for n_steps in (250, 500, 1000, 2000):
+    big = se.scenarios.circuit(n_steps, 50, seed=1)
+    big_data = se.simulate(big, seed=1)
+    big_graph = FactorGraph(big.model(), big_data)
+    nnz = big_graph.information(big_graph.initial_guess()).nnz
+    density.append((n_steps, big_graph.n_vars, nnz))
+    print(f"T = {n_steps:5d}: n = {big_graph.n_vars:6d} unknowns, {nnz:8,d} non-zeros "
+          f"({nnz / big_graph.n_vars**2:.2%} of the dense matrix)")
+nnz_slope = fit_slope([d[0] for d in density], [d[2] for d in density])
+print(f"non-zeros grow like T^{nnz_slope:.2f}")
+
+# %% [markdown]
+# The band along the diagonal is the pose chain; the vertical and horizontal
+# stripes at the right and bottom are the pose-landmark links; the landmark
+# block at the bottom right is diagonal, because landmarks are linked only
+# through poses. The non-zeros grow linearly in $T$ while the dense matrix
+# grows quadratically, and a fill-reducing ordering keeps the factorisation
+# close to linear as well. That is why a batch smoother over thousands of
+# steps takes seconds, and why graph SLAM replaced EKF-SLAM for large maps.
+#
+# The smoothers break elsewhere. Gauss-Newton needs a good starting point
+# (lesson 5: from dead reckoning it can settle in a wrong optimum). And a
+# smoother's cost is its cost per iteration *times its number of
+# iterations*, which depends on the *conditioning* of the posterior. A chain
+# of poses is badly conditioned, and more so the longer it is: the
+# posterior's curvature, even after scaling each coordinate to unit
+# variance, differs by orders of magnitude between its stiff and its soft
+# directions.
+
+# %%
+condition = []
+for n_steps in (50, 100, 200, 400):
+    chain_world = se.scenarios.circuit(n_steps, 20, seed=1)
+    chain_data = se.simulate(chain_world, seed=1)
+    chain_model = chain_world.model()
+    start = se.EKFSLAM(chain_model, progress=False).run(chain_data)
+    best = se.GaussNewtonSmoother(chain_model, initial=start, progress=False).run(chain_data)
+    curvature = FactorGraph(chain_model, chain_data).information(best.info["x"]).toarray()
+    scale = 1 / np.sqrt(np.diag(curvature))
+    eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
+    condition.append(eigenvalues.max() / eigenvalues.min())
+    print(f"T = {n_steps:4d}: condition number of the scaled curvature {condition[-1]:.2g}")
+print(f"it grows like T^{fit_slope([50, 100, 200, 400], condition):.2f}")
+natural_iterations = [r["iterations"] for r in rows if r["method"] == "vi-mean-field" and r["sweep"] == "T"]
+print(f"iterations of the second-order mean-field fit in the sweep above: {natural_iterations}")
+
+# %% [markdown]
+# A first-order method such as the seed's ADVI takes steps limited by the
+# stiffest direction, so the number of steps it needs grows with the
+# condition number: hundreds of thousands on the seed world (lesson 4), more
+# on longer runs. The second-order updates of the variational smoother and
+# Gauss-Newton's steps use the curvature itself, and their iteration counts
+# stay at about ten however long the run. That is what makes smoothing
+# thousands of steps a matter of seconds.
+
+# %% [markdown]
+# ## Summary
+#
+# - Measure cost on a log-log plot: the slope is the exponent. Fixed costs
+#   flatten it at small sizes.
+# - EKF-SLAM: $O(M^2)$ per observation and $O(M^2)$ memory; it breaks on large maps.
+# - FastSLAM: linear in the number of particles and $O(NM)$ memory; it breaks
+#   on long runs, through path degeneracy, before it breaks on cost.
+# - The smoothers: linear in $T$ thanks to the sparsity of $J^\top J$; they
+#   break on bad starting points, and a first-order fit breaks on the
+#   conditioning of long chains, which second-order updates sidestep.
+#
+# ## Exercises
+#
+# **1. Fit an exponent.** Write `loglog_slope(sizes, times)` returning $b$ in $t \approx a\, n^b$.
+
+# %%
+from slamedu.exercises import lesson06
+
+
+def loglog_slope(sizes, times):
+    raise NotImplementedError  # your code here
+
+
+lesson06.check_loglog_slope(loglog_slope)
+
+# %% [markdown]
+# **2. The sparsity pattern.** Write `information_pattern(n_steps, n_landmarks, obs_step, obs_landmark)`
+# returning the $(3T + 2M) \times (3T + 2M)$ boolean matrix of the blocks of $J^\top J$ that can be
+# non-zero: a 3×3 block for each pose and each pair of consecutive poses, a 2×2 block for each
+# landmark, and a 3×2 block (and its transpose) for each observation.
+
+# %%
+def information_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
+    raise NotImplementedError  # your code here
+
+
+lesson06.check_information_sparsity(information_pattern)
+
+# %% [markdown]
+# **3. EKF memory.** Write `ekf_memory(n_landmarks)` returning the bytes of EKF-SLAM's dense
+# float64 covariance over the pose and the map.
+
+# %%
+def ekf_memory(n_landmarks):
+    raise NotImplementedError  # your code here
+
+
+lesson06.check_ekf_memory(ekf_memory)

@@ -1,0 +1,88 @@
+"""The claims lesson 6 (scaling) makes, computed. Timing-based checks use one thread and best-of-n
+timings, with wide bounds: they check exponents, not speeds."""
+import tracemalloc
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+import slamedu as se
+from slamedu.bench import SweepSizes, fit_slope, sweep
+from slamedu.comparison import CompareOptions
+from slamedu.factors import FactorGraph
+
+
+def _time_per_update(n_landmarks, n_steps=40, repeats=3, **world_options):
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=1, **world_options)
+    data = se.simulate(world, seed=1)
+    best = np.inf
+    with threadpool_limits(limits=1):
+        for _ in range(repeats):
+            est = se.EKFSLAM(world.model(), progress=False).run(data)
+            best = min(best, est.info["step_times_s"].sum() / data.n_obs)
+    return best
+
+
+def test_ekf_update_is_quadratic_in_the_map():
+    """Lesson 6: the fitted slope of the EKF update's own cost against M is about 2."""
+    floor = _time_per_update(10, min_radius=3)
+    sizes = [200, 400, 800, 1600]
+    slope = fit_slope(sizes, [_time_per_update(m) - floor for m in sizes])
+    assert 1.6 < slope < 2.6, slope
+
+
+def test_ekf_memory_is_the_covariance():
+    """Lesson 6: the peak memory allocated at M = 800 is 8 (3 + 2M)^2 bytes, the covariance, and little more."""
+    world = se.scenarios.circuit(20, 800, seed=1)
+    data = se.simulate(world, seed=1)
+    tracemalloc.start()
+    se.EKFSLAM(world.model(), progress=False).run(data)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    formula = 8 * 1603**2 / 2**20
+    assert formula < peak < 1.5 * formula, (peak, formula)
+
+
+def test_fastslam_cost_per_extra_particle_is_roughly_constant():
+    """Lesson 6: beyond a fixed cost per step, FastSLAM's time is linear in N."""
+    world = se.scenarios.circuit(100, 100, seed=1)
+    data = se.simulate(world, seed=1)
+    counts = np.array([100, 400, 1600])
+    times = []
+    with threadpool_limits(limits=1):
+        for n in counts:
+            times.append(min(se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data).runtime_s
+                             for _ in range(2)))
+    marginal = np.diff(times) / np.diff(counts)
+    assert np.all(marginal > 0)
+    assert 0.4 < marginal[1] / marginal[0] < 2.5
+    assert times[-1] > times[0]
+
+
+def test_information_matrix_nonzeros_grow_linearly_in_t():
+    """Lesson 6: the non-zeros of J^T J grow like T^1 while the dense matrix grows like T^2."""
+    sizes, nonzeros = [250, 500, 1000, 2000], []
+    for n_steps in sizes:
+        world = se.scenarios.circuit(n_steps, 50, seed=1)
+        graph = FactorGraph(world.model(), se.simulate(world, seed=1))
+        nonzeros.append(graph.information(graph.initial_guess()).nnz)
+    assert 0.95 < fit_slope(sizes, nonzeros) < 1.05
+
+
+def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
+    """Lesson 6: the scaled condition number grows with T; second-order fits take about ten iterations."""
+    condition = []
+    for n_steps in (50, 100, 200, 400):
+        world = se.scenarios.circuit(n_steps, 20, seed=1)
+        data = se.simulate(world, seed=1)
+        model = world.model()
+        best = se.GaussNewtonSmoother(model, initial=se.EKFSLAM(model, progress=False).run(data),
+                                      progress=False).run(data)
+        curvature = FactorGraph(model, data).information(best.info["x"]).toarray()
+        scale = 1 / np.sqrt(np.diag(curvature))
+        eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
+        condition.append(eigenvalues.max() / eigenvalues.min())
+    assert np.all(np.diff(condition) > 0) and condition[0] > 1e4
+    rows = sweep(["vi-mean-field", "gauss-newton"], SweepSizes(steps=(150, 300, 600), landmarks=(40,),
+                                                               fixed_steps=100, fixed_landmarks=30),
+                 CompareOptions(progress=False), progress=False)
+    assert all(r["iterations"] <= 20 for r in rows)
