@@ -278,6 +278,27 @@ plt.show()
 # With the matched model the path error drops by more than a third and the reported
 # uncertainty is honest: the errors are at most about one standard deviation, not ten.
 #
+# One warning before you trust the mean field with it. "The mean field gets the centre
+# right" held above because the seed's narrow posterior is nearly Gaussian, and for a
+# Gaussian the mean-field mean *is* the posterior mean. The matched posterior is wide
+# (0.1 rad of heading noise per step) and far from Gaussian along the chain.
+
+# %%
+matched_mf = se.VariationalSmoother(matched_model, family="mean-field", progress=False).run(data)
+shift = np.linalg.norm(matched_mf.poses[:, :2] - matched.poses[:, :2], axis=1)
+mf_error = np.linalg.norm(matched_mf.poses[:, :2] - data.true_poses[:, :2], axis=1)
+print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.2f} m; its path lies up to "
+      f"{shift.max():.1f} m from the structured (Laplace) one")
+
+# %% [markdown]
+# The mean field now sits metres away from the centre. Its ELBO is
+# $\mathbb E_q[\log p] + \sum_i \log \sigma_i + 	ext{const}$, and its best $\sigma_i$ are the
+# posterior's *conditional* standard deviations, which depend on where $q$ sits because the
+# model is nonlinear. Moving the whole path can buy more entropy than it costs in
+# log-probability, and on this posterior it does. The structured family, which keeps the
+# correlations, has no such incentive. Read the mean field's centre with care whenever the
+# posterior is wide.
+#
 # ## Summary
 #
 # - The seed's model assumes motion noise ten times smaller than the simulation's; its
@@ -289,7 +310,8 @@ plt.show()
 #   same mean-field family converge in a few dozen iterations, in a fraction of a second.
 # - Angles must be compared modulo $2\pi$: wrap every angle residual.
 # - The mean field shrinks the variances (here by about ten times); a structured Gaussian
-#   with the factor graph's sparsity keeps the correlations and matches Laplace.
+#   with the factor graph's sparsity keeps the correlations and matches Laplace. On a wide,
+#   non-Gaussian posterior (the matched model) the mean field's centre moves too.
 #
 # ## Exercises
 #

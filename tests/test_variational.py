@@ -235,6 +235,16 @@ def test_the_mismatched_model_is_overconfident(seed_world, seed_data, seed_fits)
     assert np.median(error(gn_seed) / spread(gn_seed)) > 5 and np.median(error(gn_matched) / spread(gn_matched)) < 1.2
 
 
+def test_on_the_wide_matched_posterior_the_mean_field_centre_moves(seed_world, seed_data):
+    """Lesson 04: with the matched model the mean-field path lies metres from the structured (Laplace)
+    one, while with the seed's narrow model it is within centimetres (tested above)."""
+    _, structured = fit(seed_world.model(matched=True), seed_data, family="structured")
+    _, mean_field = fit(seed_world.model(matched=True), seed_data, family="mean-field")
+    shift = np.linalg.norm(mean_field.poses[:, :2] - structured.poses[:, :2], axis=1)
+    assert shift.max() > 2.0
+    assert mean_field.info["converged"]
+
+
 def test_wrapping_the_heading_residual_matters(seed_world, seed_data, seed_fits):
     """Lesson 04: the seed's car turns through +-pi; without wrapping the heading residual the
     dead-reckoned start sits 2 pi away at those steps and the fit ends far worse."""
