@@ -157,12 +157,18 @@ def fit_slope(sizes, values) -> float:
     return float(np.polyfit(np.log(sizes[keep]), np.log(values[keep]), 1)[0])
 
 
+#: Resident memory is counted in pages and malloc keeps small blocks: below this many MB a
+#: peak is at the resolution of the measurement, and it is left out of the memory fits.
+MEMORY_RESOLUTION_MB = 0.1
+
+
 def fit_slopes(rows, quantity: str = "time_s") -> dict:
-    """``{(method, "T" or "M"): slope}`` of ``quantity`` against the swept size."""
+    """``{(method, "T" or "M"): slope}`` of ``quantity`` against the swept size (NaN if under 2 points)."""
     slopes = {}
     for method in dict.fromkeys(r["method"] for r in rows):
         for axis, size in (("T", "n_steps"), ("M", "n_landmarks")):
-            chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis]
+            chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis
+                      and (quantity != "peak_mb" or r[quantity] >= MEMORY_RESOLUTION_MB)]
             slopes[(method, axis)] = fit_slope([r[size] for r in chosen], [r[quantity] for r in chosen])
     return slopes
 
@@ -193,11 +199,16 @@ def plot_scaling(rows, memory: bool = True):
                 chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis]
                 x = [r[size] for r in chosen]
                 y = [max(r[quantity], 1e-3) for r in chosen]
-                ax.loglog(x, y, "o-", color=COLORS.get(method), label=f"{method} (slope {slopes[(method, axis)]:.2f})")
+                slope = slopes[(method, axis)]
+                shown = f"slope {slope:.2f}" if np.isfinite(slope) else "too small to fit"
+                ax.loglog(x, y, "o-", color=COLORS.get(method), label=f"{method} ({shown})")
             other = [r for r in rows if r["sweep"] == axis]
             fixed = other[0]["n_landmarks"] if axis == "T" else other[0]["n_steps"]
             ax.set(xlabel=label, ylabel=ylabel,
                    title=f"{ylabel.split(' [')[0]} against {label.split()[1]} ({'M' if axis == 'T' else 'T'} = {fixed})")
+            sizes = sorted({r[size] for r in other})
+            ax.set_xticks(sizes, [str(v) for v in sizes])
+            ax.xaxis.set_minor_formatter(plt.NullFormatter())
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize="small")
     fig.tight_layout()
