@@ -37,10 +37,9 @@ import tracemalloc
 
 import matplotlib.pyplot as plt
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 import slamedu as se
-from slamedu.bench import SweepSizes, fit_slope, fit_slopes, plot_scaling, sweep
+from slamedu.bench import SweepSizes, ekf_time_per_update, fit_slope, fit_slopes, plot_scaling, sweep
 from slamedu.comparison import CompareOptions
 from slamedu.factors import FactorGraph
 
@@ -118,25 +117,9 @@ plt.show()
 # tiny map), which is Python overhead the algorithm does not need.
 
 # %%
-def time_per_update(n_landmarks, n_steps=40, repeats=3, **world_options):
-    """Best-of-`repeats` wall time per observation of EKF-SLAM on a circuit with `n_landmarks`.
-
-    One BLAS thread: the updates are small matrix operations, and two threads
-    competing with other work on a 2-core machine make the timings erratic.
-    """
-    world = se.scenarios.circuit(n_steps, n_landmarks, seed=1, **world_options)
-    data = se.simulate(world, seed=1)
-    best = np.inf
-    with threadpool_limits(limits=1):
-        for _ in range(repeats):
-            est = se.EKFSLAM(world.model(), progress=False).run(data)
-            best = min(best, est.info["step_times_s"].sum() / data.n_obs)
-    return best
-
-
 ekf_sizes = np.array([200, 400, 800, 1600])
-floor = time_per_update(10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
-per_update = np.array([time_per_update(m) for m in ekf_sizes])
+floor = ekf_time_per_update(10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
+per_update = np.array([ekf_time_per_update(m) for m in ekf_sizes])  # best of 3, one BLAS thread
 ekf_slope = fit_slope(ekf_sizes, per_update - floor)
 for m, t in zip(ekf_sizes, per_update):
     print(f"M = {m:5d}: {1e3 * t:7.3f} ms per update")

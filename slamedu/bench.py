@@ -148,6 +148,27 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOption
     return rows
 
 
+def ekf_time_per_update(n_landmarks: int, n_steps: int = 40, repeats: int = 3, **world_options) -> float:
+    """Best-of-``repeats`` wall time per observation of EKF-SLAM on a circuit with ``n_landmarks``.
+
+    One BLAS thread: the updates are small matrix operations, and two threads
+    competing with other work on a 2-core machine make the timings erratic.
+    ``world_options`` go to :func:`slamedu.scenarios.circuit`.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from .estimators.ekf import EKFSLAM
+
+    world = circuit(n_steps, n_landmarks, seed=1, **world_options)
+    data = simulate(world, seed=1)
+    best = float("inf")
+    with threadpool_limits(limits=1):
+        for _ in range(repeats):
+            estimate = EKFSLAM(world.model(), progress=False).run(data)
+            best = min(best, float(estimate.info["step_times_s"].sum()) / data.n_obs)
+    return best
+
+
 def fit_slope(sizes, values) -> float:
     """Exponent b of ``value ~ a size^b``, by least squares on log-log (NaN with fewer than 2 points)."""
     sizes, values = np.asarray(sizes, float), np.asarray(values, float)

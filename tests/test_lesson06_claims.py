@@ -6,27 +6,16 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import slamedu as se
-from slamedu.bench import SweepSizes, fit_slope, sweep
+from slamedu.bench import SweepSizes, ekf_time_per_update, fit_slope, sweep
 from slamedu.comparison import CompareOptions
 from slamedu.factors import FactorGraph
 
 
-def _time_per_update(n_landmarks, n_steps=40, repeats=3, **world_options):
-    world = se.scenarios.circuit(n_steps, n_landmarks, seed=1, **world_options)
-    data = se.simulate(world, seed=1)
-    best = np.inf
-    with threadpool_limits(limits=1):
-        for _ in range(repeats):
-            est = se.EKFSLAM(world.model(), progress=False).run(data)
-            best = min(best, est.info["step_times_s"].sum() / data.n_obs)
-    return best
-
-
 def test_ekf_update_is_quadratic_in_the_map():
     """Lesson 6: the fitted slope of the EKF update's own cost against M is about 2."""
-    floor = _time_per_update(10, min_radius=3)
+    floor = ekf_time_per_update(10, min_radius=3)
     sizes = [200, 400, 800, 1600]
-    slope = fit_slope(sizes, [_time_per_update(m) - floor for m in sizes])
+    slope = fit_slope(sizes, [ekf_time_per_update(m) - floor for m in sizes])
     assert 1.6 < slope < 2.6, slope
 
 
