@@ -17,7 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import array_namespace, wrap_angle
-from .validation import covariance, finite_array, positive_int, positive_scalar
+from .validation import choice, covariance, finite_array, positive_int, positive_scalar
+
+#: Observation losses a model can assume: ``"gaussian"`` (squared whitened residual) or a
+#: robust one that grows more slowly for outliers (see :class:`SlamModel`).
+OBS_LOSSES = ("gaussian", "huber", "cauchy")
+#: Default ``obs_loss_scale`` (in whitened units, i.e. standard deviations) of each robust loss:
+#: 95 % efficiency on Gaussian data.
+DEFAULT_LOSS_SCALE = {"huber": 1.345, "cauchy": 2.3849}
 
 
 def _prepare(*arrays):
@@ -312,6 +319,13 @@ class SlamModel:
         :math:`m_j \\sim N(\\mu_0, \\sigma_0^2 I)`.
     landmark_prior_mean : (2,) prior mean of every landmark; the origin by default.
     n_landmarks : the size of the map this model is meant for, or None to take it from the data.
+    obs_loss : ``"gaussian"`` (default), ``"huber"`` or ``"cauchy"``: the loss the smoothers put on
+        each observation's whitened residual norm :math:`e = \lVert R^{-1/2}(z - h)\rVert`
+        (robust losses down-weight outliers; the filters ignore it).
+    obs_loss_scale : where a robust loss leaves the quadratic, in whitened units (standard
+        deviations); None for the loss's default (``DEFAULT_LOSS_SCALE``).
+    gate : None (default: every measurement is used) or a probability in (0, 1), e.g. 0.999:
+        the filters reject a re-sighting whose innovation NIS exceeds that chi-square(2) quantile.
     """
 
     motion: MotionModel
@@ -321,6 +335,9 @@ class SlamModel:
     landmark_prior_std: float = 100.0
     landmark_prior_mean: np.ndarray = (0.0, 0.0)
     n_landmarks: int | None = None
+    obs_loss: str = "gaussian"
+    obs_loss_scale: float | None = None
+    gate: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.motion, MotionModel):
@@ -337,6 +354,23 @@ class SlamModel:
         )
         if self.n_landmarks is not None:
             object.__setattr__(self, "n_landmarks", positive_int("n_landmarks", self.n_landmarks))
+        choice("obs_loss", self.obs_loss, OBS_LOSSES)
+        if self.obs_loss_scale is not None:
+            if self.obs_loss == "gaussian":
+                raise ValueError("obs_loss_scale: only a robust obs_loss ('huber' or 'cauchy') has a scale")
+            object.__setattr__(self, "obs_loss_scale", positive_scalar("obs_loss_scale", self.obs_loss_scale))
+        if self.gate is not None:
+            gate = positive_scalar("gate", self.gate)
+            if not gate < 1:
+                raise ValueError(f"gate: expected None or a probability in (0, 1), e.g. 0.999, got {self.gate!r}")
+            object.__setattr__(self, "gate", gate)
+
+    @property
+    def loss_scale(self) -> float | None:
+        """The robust loss's scale in standard deviations (None for the Gaussian loss)."""
+        if self.obs_loss == "gaussian":
+            return None
+        return self.obs_loss_scale if self.obs_loss_scale is not None else DEFAULT_LOSS_SCALE[self.obs_loss]
 
     def check_dataset(self, data) -> None:
         """Raise if ``data`` cannot be explained by this model (map size)."""
