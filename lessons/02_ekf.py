@@ -40,7 +40,7 @@ import numpy as np
 
 import slamedu as se
 from slamedu.plotting import finish_map, plot_estimate, plot_world
-from slamedu.plotting_ekf import correlation_matrix, plot_covariance_image, plot_nees, plot_position_std
+from slamedu.plotting import correlation_matrix, plot_covariance_image, plot_nees, plot_position_std
 
 FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode (this lesson is quick either way)
 N_RUNS = 50  # Monte Carlo runs for NEES; cheap on the seed world, so the same in fast mode

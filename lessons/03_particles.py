@@ -41,7 +41,7 @@ import numpy as np
 
 import slamedu as se
 from slamedu.plotting import covariance_ellipse, finish_map
-from slamedu.plotting_particles import (plot_accuracy_vs_particles, plot_ancestors, plot_ess,
+from slamedu.plotting import (plot_accuracy_vs_particles, plot_ancestors, plot_ess,
                                         plot_particle_cloud, plot_weights)
 
 FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs

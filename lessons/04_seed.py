@@ -41,7 +41,7 @@ import numpy as np
 
 import slamedu as se
 from slamedu.plotting import finish_map, plot_estimate, plot_world
-from slamedu.plotting_variational import (plot_elbo, plot_posterior_samples, plot_std_ratio,
+from slamedu.plotting import (plot_elbo, plot_posterior_samples, plot_std_ratio,
                                           plot_uncertainty_comparison)
 
 FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: a shorter Adam run

@@ -43,9 +43,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.comparison import COLORS, plot_comparison
-from slamedu.plotting import finish_map, plot_landmarks
-from slamedu.plotting_ekf import plot_nees
+from slamedu.plotting import finish_map, method_color, plot_comparison, plot_landmarks, plot_nees
 
 FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
 N_RUNS = 6 if FAST else 25
@@ -94,7 +92,7 @@ steps = np.arange(data.n_steps)
 fig, ax = plt.subplots(figsize=(10, 4))
 for method, error in errors.items():
     style = "-" if estimates[method].kind == "smoother" else "--"
-    ax.plot(steps, error, style, color=COLORS[method], lw=1.2, label=f"{method} ({estimates[method].kind})")
+    ax.plot(steps, error, style, color=method_color(method), lw=1.2, label=f"{method} ({estimates[method].kind})")
 ax.set(xlabel="step t", ylabel="position error [m]", title="Position error of each estimate of pose t")
 ax.set_yscale("log")
 ax.legend(ncol=3, fontsize="small")
@@ -135,8 +133,7 @@ for t, j in zip(data.obs_step, data.obs_landmark):
 def smooth(upto):
     """Gauss-Newton on the first `upto` steps, started from the EKF on the same data."""
     part = data.truncate(upto)
-    return part, se.GaussNewtonSmoother(model, initial=se.EKFSLAM(model, progress=False).run(part),
-                                        progress=False).run(part)
+    return part, se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
 
 
 before_data, before = smooth(closure)
@@ -212,7 +209,7 @@ print(f"Gauss-Newton from the EKF:        pose RMSE {se.metrics.summary(from_ekf
 # %%
 mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
 mc_model = mc_world.model()
-nees = {method: [] for method in se.comparison.METHODS}
+nees = {method: [] for method in se.estimators.names()}
 for run in range(N_RUNS):
     run_data = se.simulate(mc_world, seed=100 + run)
     run_estimates, _ = se.compare(run_data, mc_model, n_particles=200, seed=run, progress=False)
@@ -227,7 +224,7 @@ for method, values in nees.items():
 # %%
 fig, ax = plt.subplots(figsize=(10, 4.5))
 for i, (method, values) in enumerate(nees.items()):
-    plot_nees(ax, np.array(values), dof=3, label=method, color=COLORS[method], band=(i == 0))
+    plot_nees(ax, np.array(values), dof=3, label=method, color=method_color(method), band=(i == 0))
 ax.set_title(f"Pose NEES, mean of {N_RUNS} runs (log scale)")
 ax.legend(ncol=3, fontsize="small")
 plt.show()

@@ -39,9 +39,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.bench import SweepSizes, ekf_time_per_update, fit_slope, fit_slopes, plot_scaling, sweep
-from slamedu.comparison import CompareOptions
-from slamedu.factors import FactorGraph
+from slamedu.experiments.bench import SweepSizes, fit_slope, fit_slopes, sweep, time_per_observation
+from slamedu.plotting import plot_scaling
+
 
 FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: smaller sizes, same lesson
 plt.rcParams["figure.dpi"] = 100
@@ -79,7 +79,7 @@ if FAST:
     sizes = SweepSizes(steps=(150, 300, 600), landmarks=(40, 80, 160), fixed_steps=100, fixed_landmarks=30)
 else:
     sizes = SweepSizes(steps=(250, 500, 1000, 2000), landmarks=(50, 100, 200, 400), fixed_steps=200, fixed_landmarks=50)
-rows = sweep(None, sizes, CompareOptions(n_particles=100, progress=False), progress=False)
+rows = sweep(None, sizes, se.estimators.Options(n_particles=100, progress=False), progress=False)
 for row in rows:  # the smoothers' cost per iteration, the quantity the theory table gives
     row["time_per_iteration_s"] = row["time_s"] / row["iterations"] if row["iterations"] else row["time_s"]
 slopes = fit_slopes(rows, "time_s")
@@ -87,7 +87,7 @@ per_iteration = fit_slopes(rows, "time_per_iteration_s")
 print(f"{'method':15s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
 for method in dict.fromkeys(r["method"] for r in rows):
     iterations = [r["iterations"] for r in rows if r["method"] == method and r["sweep"] == "T"]
-    smoother = method in se.comparison.SMOOTHERS
+    smoother = method in se.estimators.names("smoother")
     print(f"{method:15s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
           f"{per_iteration[(method, 'T')] if smoother else float('nan'):20.2f}  {iterations if smoother else ''}")
 
@@ -118,8 +118,8 @@ plt.show()
 
 # %%
 ekf_sizes = np.array([200, 400, 800, 1600])
-floor = ekf_time_per_update(10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
-per_update = np.array([ekf_time_per_update(m) for m in ekf_sizes])  # best of 3, one BLAS thread
+floor = time_per_observation("ekf", 10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
+per_update = np.array([time_per_observation("ekf", m) for m in ekf_sizes])  # best of 3, one BLAS thread
 ekf_slope = fit_slope(ekf_sizes, per_update - floor)
 for m, t in zip(ekf_sizes, per_update):
     print(f"M = {m:5d}: {1e3 * t:7.3f} ms per update")
@@ -188,7 +188,7 @@ print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,0
 # %%
 small = se.scenarios.circuit(60, 12, seed=1)
 small_data = se.simulate(small, seed=1)
-graph = FactorGraph(small.model(), small_data)
+graph = se.FactorGraph(small.model(), small_data)
 information = graph.information(graph.initial_guess())
 fig, ax = plt.subplots(figsize=(5.5, 5.5))
 ax.spy(information, markersize=1.5, color="tab:blue")
@@ -203,7 +203,7 @@ density = []
 for n_steps in (250, 500, 1000, 2000):
     big = se.scenarios.circuit(n_steps, 50, seed=1)
     big_data = se.simulate(big, seed=1)
-    big_graph = FactorGraph(big.model(), big_data)
+    big_graph = se.FactorGraph(big.model(), big_data)
     nnz = big_graph.information(big_graph.initial_guess()).nnz
     density.append((n_steps, big_graph.n_vars, nnz))
     print(f"T = {n_steps:5d}: n = {big_graph.n_vars:6d} unknowns, {nnz:8,d} non-zeros "
@@ -236,8 +236,8 @@ for n_steps in (50, 100, 200, 400):
     chain_data = se.simulate(chain_world, seed=1)
     chain_model = chain_world.model()
     start = se.EKFSLAM(chain_model, progress=False).run(chain_data)
-    best = se.GaussNewtonSmoother(chain_model, initial=start, progress=False).run(chain_data)
-    curvature = FactorGraph(chain_model, chain_data).information(best.info["x"]).toarray()
+    best = se.GaussNewtonSmoother(chain_model, progress=False).run(chain_data, initial=start)
+    curvature = se.FactorGraph(chain_model, chain_data).information(best.info["x"]).toarray()
     scale = 1 / np.sqrt(np.diag(curvature))
     eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
     condition.append(eigenvalues.max() / eigenvalues.min())

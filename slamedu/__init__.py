@@ -5,14 +5,14 @@
 >>> data = se.simulate(world, seed=0)
 >>> est = se.EKFSLAM(world.model(matched=True)).run(data)   # doctest: +SKIP
 
-The estimators are imported on first use, so ``import slamedu`` stays quick
-and torch is loaded only when the variational smoother is.
+The estimator classes (``se.EKFSLAM``, ``se.FastSLAM``, ...) are the ones registered in
+:mod:`slamedu.estimators.registry`; they are imported on first use, so ``import slamedu``
+stays quick and torch is loaded only when an estimator is asked for.
 """
-from importlib import import_module
-
-from . import bench, metrics, plotting, scenarios
-from .comparison import compare
+from . import estimators, experiments, metrics, plotting, scenarios
 from .data import Dataset, Estimate
+from .factors import FactorGraph
+from .experiments import bench, compare
 from .geometry import circular_mean, wrap_angle
 from .models import CarMotion, RangeBearingSensor, SlamModel, VelocityMotion
 from .scenarios import Scenario
@@ -20,24 +20,27 @@ from .simulate import simulate
 
 __version__ = "0.1.0"
 
-_ESTIMATORS = {
-    "EKFSLAM": "slamedu.estimators.ekf",
-    "FastSLAM": "slamedu.estimators.fastslam",
-    "VariationalSmoother": "slamedu.estimators.variational",
-    "GaussNewtonSmoother": "slamedu.estimators.gauss_newton",
-}
-
-__all__ = [
-    "CarMotion", "Dataset", "Estimate", "RangeBearingSensor", "Scenario", "SlamModel",
-    "VelocityMotion", "bench", "circular_mean", "compare", "metrics", "plotting", "scenarios", "simulate",
-    "wrap_angle",
-    *_ESTIMATORS,
+_BASE_NAMES = [
+    "CarMotion", "Dataset", "Estimate", "FactorGraph", "RangeBearingSensor", "Scenario", "SlamModel", "VelocityMotion",
+    "bench", "circular_mean", "compare", "estimators", "experiments", "metrics", "plotting", "scenarios",
+    "simulate", "wrap_angle",
 ]
 
 
+def _estimator_classes() -> dict:
+    return estimators.registry.public_classes()
+
+
 def __getattr__(name):
-    if name in _ESTIMATORS:
-        value = getattr(import_module(_ESTIMATORS[name]), name)
-        globals()[name] = value
-        return value
+    if name == "__all__":
+        return _BASE_NAMES + sorted(_estimator_classes())
+    if name[:1].isupper():
+        classes = _estimator_classes()
+        if name in classes:
+            globals()[name] = classes[name]
+            return classes[name]
     raise AttributeError(f"module 'slamedu' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__getattr__("__all__")))

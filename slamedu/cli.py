@@ -1,34 +1,75 @@
 """The ``slamedu`` command: ``simulate``, ``compare`` and ``bench``.
 
-``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare``
-runs every estimator on one world and prints the table (``make demo``);
-``slamedu bench`` measures how their cost scales.
+``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare`` runs every
+registered estimator on one world (simulated, a saved ``.npz`` or a recorded run) and prints
+the table (``make demo``); ``slamedu bench`` measures how their cost scales. Every error is
+one line on stderr and exit status 2, before any long computation starts.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import warnings
 from pathlib import Path
 
-from . import scenarios
+from . import __version__, scenarios
+from .estimators import registry
+from .estimators.registry import FASTSLAM_VERSIONS, INITIALS, Options
+
+CIRCUIT_ONLY = ("steps", "landmarks", "motion", "world_seed")
 
 
-def _scenario_from_args(args) -> "scenarios.Scenario":
-    if args.scenario == "seed":
-        return scenarios.seed()
-    return scenarios.circuit(args.steps, args.landmarks, seed=args.world_seed, motion=args.motion)
+class CliError(Exception):
+    """A mistake in the command line or its files: printed as one line, exit status 2."""
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options that pick a world, shared by every subcommand."""
+    """The options that pick a simulated world (defaults None: given or not is checked)."""
     parser.add_argument("--scenario", choices=sorted(scenarios.SCENARIOS), default="seed",
                         help="seed: the 2017 notebook's world; circuit: a generated closed route (default: seed)")
-    parser.add_argument("--steps", type=int, default=500, help="circuit only: number of steps T (default 500)")
-    parser.add_argument("--landmarks", type=int, default=50, help="circuit only: number of landmarks M (default 50)")
-    parser.add_argument("--motion", choices=("car", "velocity"), default="car",
-                        help="circuit only: car (speed, steering) or velocity (speed, turn rate) controls")
-    parser.add_argument("--world-seed", type=int, default=0, help="circuit only: seed of the landmark layout")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulation noise (default 0)")
+    parser.add_argument("--steps", type=int, help="circuit only: number of steps T (default 500)")
+    parser.add_argument("--landmarks", type=int, help="circuit only: number of landmarks M (default 50)")
+    parser.add_argument("--motion", choices=("car", "velocity"),
+                        help="circuit only: car (speed, steering; default) or velocity (speed, turn rate) controls")
+    parser.add_argument("--world-seed", type=int, help="circuit only: seed of the landmark layout (default 0)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulation noise and the estimators (default 0)")
+
+
+def _scenario(args) -> scenarios.Scenario:
+    given = [name for name in CIRCUIT_ONLY if getattr(args, name, None) is not None]
+    if args.scenario != "circuit":
+        if given:
+            flags = ", ".join("--" + name.replace("_", "-") for name in given)
+            raise CliError(f"{flags}: only for --scenario circuit (the {args.scenario} world is fixed)")
+        return scenarios.get(args.scenario)
+    return scenarios.get("circuit", n_steps=args.steps or 500, n_landmarks=args.landmarks or 50,
+                         seed=args.world_seed or 0, motion=args.motion or "car")
+
+
+def _output_folder(path: str, flag: str = "--out") -> Path:
+    """A folder that can be written, made now (so a mistake is found before the work)."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise CliError(f"{flag}: {folder} exists and is a file; give a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise CliError(f"{flag}: cannot create the folder {folder} ({error.strerror})") from None
+    if not os.access(folder, os.W_OK):
+        raise CliError(f"{flag}: the folder {folder} is not writable")
+    return folder
+
+
+def _output_file(path: str | None, flag: str) -> Path | None:
+    """A file path whose folder exists (or can be made) and can be written; None stays None."""
+    if path is None:
+        return None
+    file = Path(path)
+    if file.is_dir():
+        raise CliError(f"{flag}: {file} is a folder; give a file name")
+    _output_folder(str(file.parent) if str(file.parent) else ".", flag)
+    return file
 
 
 def _simulate(args) -> int:
@@ -36,12 +77,12 @@ def _simulate(args) -> int:
 
     from .simulate import simulate
 
-    data = simulate(_scenario_from_args(args), seed=args.seed)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        written = data.save(args.out)
-        print(f"wrote {written}")
-    if args.plot:
+    world = _scenario(args)
+    out, plot = _output_file(args.out, "--out"), _output_file(args.plot, "--plot")
+    data = simulate(world, seed=args.seed)
+    if out:
+        print(f"wrote {data.save(out, model=world.model(matched=True))}")
+    if plot:
         import matplotlib
 
         matplotlib.use("Agg")
@@ -51,14 +92,35 @@ def _simulate(args) -> int:
 
         fig, ax = plt.subplots(figsize=(8, 7))
         plot_world(data, ax, title=data.name)
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(args.plot, dpi=120, bbox_inches="tight")
-        print(f"wrote {args.plot}")
+        fig.savefig(plot, dpi=120, bbox_inches="tight")
+        print(f"wrote {plot}")
     print(data)
     if data.has_truth:
         drift = np.linalg.norm(data.dead_reckoning[-1, :2] - data.true_poses[-1, :2])
         print(f"dead reckoning ends {drift:.2f} m from the true final position")
     return 0
+
+
+def _recorded(args):
+    """``(data, model, title)`` of ``--data FILE`` or ``--dataset NAME``."""
+    from .data import Dataset, DatasetFileError
+
+    if args.data:
+        try:
+            data, model = Dataset.load(args.data, with_model=True)
+        except DatasetFileError as error:
+            raise CliError(f"--data: {error}") from None
+        if model is None:
+            raise CliError(f"--data: {args.data} holds no model (files written by 'slamedu simulate --out' do); "
+                           "load it in Python and pass a SlamModel to se.compare")
+        return data, model, data.name or Path(args.data).name
+    from . import datasets
+
+    try:
+        run = datasets.by_name(args.dataset)
+    except ValueError as error:
+        raise CliError(f"--dataset: {error}") from None
+    return run.data, run.model(), run.data.name
 
 
 def _compare(args) -> int:
@@ -69,28 +131,37 @@ def _compare(args) -> int:
     matplotlib.use("Agg")
 
     from . import metrics
-    from .comparison import compare, parse_methods, plot_comparison
+    from .experiments.comparison import compare
+    from .plotting import plot_comparison
     from .simulate import simulate
 
-    methods = parse_methods(args.methods)
-    world = _scenario_from_args(args)
-    data = simulate(world, seed=args.seed)
-    model = world.model(matched=args.matched)
+    methods = _methods(args.methods)
+    if args.data or args.dataset:
+        if args.data and args.dataset:
+            raise CliError("--data, --dataset: give one of them")
+        if args.scenario != "seed" or any(getattr(args, n) is not None for n in CIRCUIT_ONLY) or args.matched:
+            raise CliError("--scenario, --steps, --landmarks, --motion, --world-seed, --matched: only for simulated "
+                           "worlds, not with --data or --dataset")
+        data, model, title = _recorded(args)
+    else:
+        world = _scenario(args)
+        data, model = simulate(world, seed=args.seed), world.model(matched=args.matched)
+        title = f"{data.name}, {'matched' if args.matched else 'assumed'} model"
+    out = _output_folder(args.out)
+    json_path = _output_file(args.json, "--json")
+    options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, seed=args.seed,
+                      progress=not args.quiet, initial=args.initial)
     if not args.quiet:
-        print(f"{data}\nmodel: {model}")
-    estimates, rows = compare(data, model, methods, n_particles=args.particles, seed=args.seed,
-                              progress=not args.quiet, initial=args.initial)
+        print(f"{data}\nmodel: {model!r}")
+    estimates, rows = compare(data, model, methods, options=options)
     print(metrics.format_table(rows))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    fig = plot_comparison(data, estimates, title=f"{data.name}, {'matched' if args.matched else 'assumed'} model")
+    fig = plot_comparison(data, estimates, title=title)
     fig.savefig(out / "compare.png", dpi=110, bbox_inches="tight")
-    data.save(out / "dataset.npz")
+    data.save(out / "dataset.npz", model=model)
     for method, estimate in estimates.items():
         estimate.save(out / f"estimate_{method}.npz")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(rows, indent=2))
+    if json_path:
+        json_path.write_text(json.dumps(rows, indent=2))
     if not args.quiet:
         print(f"wrote {out / 'compare.png'}, the dataset and one estimate per method into {out}/")
     return 0
@@ -101,15 +172,17 @@ def _bench(args) -> int:
 
     matplotlib.use("Agg")
 
-    from .bench import QUICK, SweepSizes, fit_slopes, plot_scaling, sweep, write_csv
-    from .comparison import CompareOptions
+    from .experiments.bench import QUICK, SweepSizes, fit_slopes, sweep, write_csv
+    from .plotting import plot_scaling
 
+    methods = _methods(args.methods)
+    out = _output_folder(args.out)
     sizes = QUICK if args.quick else SweepSizes()
     if args.steps_list or args.landmarks_list:
         sizes = SweepSizes(steps=tuple(args.steps_list or sizes.steps), landmarks=tuple(args.landmarks_list or sizes.landmarks),
                            fixed_steps=sizes.fixed_steps, fixed_landmarks=sizes.fixed_landmarks)
-    rows = sweep(args.methods, sizes, CompareOptions(n_particles=args.particles, progress=False), progress=not args.quiet)
-    out = Path(args.out)
+    options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False)
+    rows = sweep(methods, sizes, options, progress=not args.quiet)
     write_csv(rows, out / "bench.csv")
     plot_scaling(rows).savefig(out / "bench.png", dpi=110, bbox_inches="tight")
     print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7}")
@@ -119,6 +192,13 @@ def _bench(args) -> int:
               f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f}")
     print(f"wrote {out / 'bench.csv'} and {out / 'bench.png'}")
     return 0
+
+
+def _methods(text: str) -> list[str]:
+    try:
+        return registry.parse_methods(text)
+    except ValueError as error:
+        raise CliError(f"--{error}") from None
 
 
 def _size_list(text: str) -> list[int]:
@@ -136,50 +216,69 @@ def _positive(parser, args, *names):
         value = getattr(args, name, None)
         if value is not None and value <= 0:
             parser.error(f"--{name.replace('_', '-')} must be positive, got {value}")
-    if getattr(args, "seed", 0) < 0:
-        parser.error(f"--seed must be non-negative, got {args.seed}")
+    for name in ("seed", "world_seed"):
+        value = getattr(args, name, None)
+        if value is not None and value < 0:
+            parser.error(f"--{name.replace('_', '-')} must be non-negative, got {value}")
+
+
+def _methods_help() -> str:
+    lines = [f"  {spec.name:<15} {spec.kind:<9} {spec.summary}" for spec in registry.specs()]
+    return "estimators (--methods):\n" + "\n".join(lines)
+
+
+def _add_estimator_arguments(parser, particles: int) -> None:
+    parser.add_argument("--methods", default="all",
+                        help=f"comma-separated subset of {','.join(registry.names())} (default: all)")
+    parser.add_argument("--particles", type=int, default=particles, help=f"FastSLAM particles (default {particles})")
+    parser.add_argument("--fastslam-version", type=int, choices=FASTSLAM_VERSIONS, default=Options().fastslam_version,
+                        help="FastSLAM 1.0 (motion-model proposal) or 2.0 (proposal that uses the measurements; "
+                             "default: 1.0 degenerates when the motion noise is much wider than the measurements)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="slamedu", description="Filtering versus smoothing in 2-D landmark SLAM.")
+    formatter = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(prog="slamedu", description="Filtering versus smoothing in 2-D landmark SLAM.",
+                                     epilog=_methods_help(), formatter_class=formatter)
+    parser.add_argument("--version", action="version", version=f"slamedu {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     simulate = sub.add_parser("simulate", help="simulate a world and save it (.npz) and its figure",
                               description="Simulate a world: the truth, the controls, the range-bearing "
                                           "observations and dead reckoning.")
     add_scenario_arguments(simulate)
-    simulate.add_argument("--out", help="write the dataset here (.npz)")
+    simulate.add_argument("--out", help="write the dataset (and the simulation's own model) here (.npz)")
     simulate.add_argument("--plot", help="write the world figure here (.png, .pdf, .svg)")
     simulate.set_defaults(run=_simulate, positive=("steps", "landmarks"))
 
-    from .comparison import METHODS
-
-    methods_help = f"comma-separated subset of {','.join(METHODS)} (default: all)"
     compare = sub.add_parser("compare", help="run every estimator on one world and print the table",
-                             description="Run EKF-SLAM, FastSLAM, the variational smoother (both families) and "
-                                         "Gauss-Newton on the same data; print pose/heading/map RMSE, NEES and "
-                                         "run time, and write one figure of every estimate over the truth.")
+                             description="Run every registered estimator on the same data; print pose/heading/map "
+                                         "RMSE, NEES and run time, and write one figure of every estimate over "
+                                         "the truth.", epilog=_methods_help(), formatter_class=formatter)
     add_scenario_arguments(compare)
-    compare.add_argument("--methods", default="all", help=methods_help)
+    compare.add_argument("--data", help="a saved dataset (.npz from 'slamedu simulate --out') instead of a scenario")
+    compare.add_argument("--dataset", help="a recorded run bundled with slamedu, e.g. mrclam6:2 (MR.CLAM dataset 6, "
+                                           "robot 2), with its calibrated model")
+    _add_estimator_arguments(compare, particles=200)
     compare.add_argument("--matched", action="store_true",
                          help="assume the simulation's own noise (default: the scenario's assumed model)")
-    compare.add_argument("--particles", type=int, default=200, help="FastSLAM particles (default 200)")
-    compare.add_argument("--initial", choices=("ekf", "dead-reckoning"), default="ekf",
-                         help="where the smoothers start: an EKF-SLAM estimate (default) or dead reckoning")
+    compare.add_argument("--initial", choices=INITIALS, default=Options().initial,
+                         help=f"where the smoothers start: a filter's estimate or dead reckoning (default "
+                              f"{Options().initial})")
     compare.add_argument("--out", default="out", help="folder for the figure and the estimates (default out/)")
     compare.add_argument("--json", help="also write the table as JSON here")
-    compare.add_argument("--quiet", action="store_true", help="no progress bars or chatter; the table only")
+    compare.add_argument("--quiet", action="store_true", help="no progress bars, warnings or chatter; the table only")
     compare.set_defaults(run=_compare, positive=("steps", "landmarks", "particles"))
 
     bench = sub.add_parser("bench", help="time and memory of each estimator against T and M",
                            description="Sweep the number of steps T and of landmarks M on circuit worlds; write "
-                                       "bench.csv and a log-log figure with fitted slopes into --out.")
-    bench.add_argument("--methods", default="all", help=methods_help)
+                                       "bench.csv and a log-log figure with fitted slopes into --out.",
+                           epilog=_methods_help(), formatter_class=formatter)
+    _add_estimator_arguments(bench, particles=100)
     bench.add_argument("--quick", action="store_true", help="small sizes: under a minute")
     bench.add_argument("--steps-list", type=_size_list, help="T values of the T sweep, e.g. 250,500,1000")
     bench.add_argument("--landmarks-list", type=_size_list, help="M values of the M sweep, e.g. 50,100,200")
-    bench.add_argument("--particles", type=int, default=100, help="FastSLAM particles (default 100)")
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
-    bench.add_argument("--quiet", action="store_true", help="no progress bar")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)
     return parser
 
@@ -188,11 +287,17 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _positive(parser, args, *getattr(args, "positive", ()))
-    try:
-        return args.run(args)
-    except (ValueError, TypeError) as error:
-        print(f"slamedu {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    with warnings.catch_warnings():
+        if getattr(args, "quiet", False):
+            warnings.simplefilter("ignore")
+        try:
+            return args.run(args)
+        except CliError as error:
+            print(f"slamedu {args.command}: error: {error}", file=sys.stderr)
+            return 2
+        except (ValueError, TypeError) as error:
+            print(f"slamedu {args.command}: error: {error}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":

@@ -28,6 +28,10 @@ def _wrapped_poses(name, value, length):
     return poses
 
 
+class DatasetFileError(ValueError):
+    """A dataset file that cannot be loaded: missing, corrupt, or not written by ``Dataset.save``."""
+
+
 @dataclass(frozen=True, eq=False)
 class Dataset:
     """A recorded run: controls, observations and (when simulated) the truth.
@@ -175,18 +179,56 @@ class Dataset:
     _ARRAYS = ("start_pose", "controls", "obs_step", "obs_landmark", "obs_z",
                "true_poses", "true_landmarks", "dead_reckoning")
 
-    def save(self, path) -> Path:
-        """Write every field to ``path`` (.npz); ``Dataset.load`` gives back an equal dataset."""
+    def save(self, path, model=None) -> Path:
+        """Write every field to ``path`` (.npz); ``Dataset.load`` gives back an equal dataset.
+
+        ``model``: a :class:`~slamedu.SlamModel` to keep beside the data (as JSON), e.g. the
+        simulation's own, so that ``slamedu compare --data FILE`` can run on it.
+        """
         arrays = {key: getattr(self, key) for key in self._ARRAYS if getattr(self, key) is not None}
+        if model is not None:
+            arrays["model_json"] = json.dumps(model.to_dict())
         path = Path(path)
         np.savez(path, n_landmarks=self.n_landmarks, name=self.name, **arrays)
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
     @classmethod
-    def load(cls, path) -> "Dataset":
-        with np.load(path, allow_pickle=False) as archive:
-            fields = {key: archive[key] for key in cls._ARRAYS if key in archive}
-            return cls(n_landmarks=int(archive["n_landmarks"]), name=str(archive["name"]), **fields)
+    def load(cls, path, with_model: bool = False):
+        """The dataset saved at ``path``; with ``with_model``, ``(dataset, model or None)``.
+
+        A missing, corrupt or foreign file raises :class:`DatasetFileError` naming what is wrong.
+        """
+        from .models import SlamModel
+
+        path = Path(path)
+        if not path.is_file():
+            raise DatasetFileError(f"{path}: no such file")
+        with path.open("rb") as handle:
+            if handle.read(4) != b"PK\x03\x04":
+                raise DatasetFileError(f"{path}: not an .npz archive (written by Dataset.save)")
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                if not hasattr(archive, "files"):
+                    raise DatasetFileError(f"{path}: a single array, not a slamedu dataset (.npz from Dataset.save)")
+                missing = [key for key in ("start_pose", "controls", "obs_step", "obs_landmark", "obs_z",
+                                           "n_landmarks", "name") if key not in archive.files]
+                if missing:
+                    raise DatasetFileError(f"{path}: not a slamedu dataset, missing {', '.join(missing)}")
+                fields = {key: archive[key] for key in cls._ARRAYS if key in archive.files}
+                model_json = str(archive["model_json"]) if "model_json" in archive.files else None
+                n_landmarks, name = int(archive["n_landmarks"]), str(archive["name"])
+        except DatasetFileError:
+            raise
+        except (OSError, EOFError, ValueError, KeyError) as error:
+            kind = "holds Python objects, which slamedu never loads" if "pickle" in str(error) else \
+                f"cannot be read as .npz ({type(error).__name__})"
+            raise DatasetFileError(f"{path}: {kind}") from None
+        try:
+            data = cls(n_landmarks=n_landmarks, name=name, **fields)
+            model = SlamModel.from_dict(json.loads(model_json)) if model_json else None
+        except (ValueError, TypeError) as error:
+            raise DatasetFileError(f"{path}: {error}") from None
+        return (data, model) if with_model else data
 
     def __repr__(self) -> str:
         truth = "with truth" if self.has_truth else "no truth"

@@ -32,9 +32,10 @@ import math
 import numpy as np
 from scipy import sparse
 
-from .data import Dataset
+from .data import Dataset, Estimate
 from .geometry import array_namespace, is_torch, wrap_angle
 from .models import SlamModel
+from .validation import finite_array
 
 
 def _like(value, like):
@@ -205,3 +206,26 @@ class FactorGraph:
         js = data.obs_landmark[first]
         landmarks[js] = model.sensor.inverse(poses[data.obs_step[first]], data.obs_z[first])
         return self.pack(poses, landmarks)
+
+
+def initial_vector(graph: FactorGraph, initial) -> np.ndarray:
+    """The smoothers' starting point ``x0`` (3T + 2M) from ``run``'s ``initial`` argument.
+
+    None or ``"dead-reckoning"``: dead-reckoned poses and each landmark at its first sighting;
+    an :class:`~slamedu.Estimate` of the same T and M (e.g. a filter's); or a vector ``x0``.
+    """
+    if initial is None or (isinstance(initial, str) and initial == "dead-reckoning"):
+        return graph.initial_guess()
+    if isinstance(initial, str):
+        raise ValueError(f"initial: unknown value {initial!r}, expected None, 'dead-reckoning', an Estimate "
+                         "or an array x0")
+    if isinstance(initial, Estimate):
+        if initial.n_steps != graph.n_steps or initial.n_landmarks != graph.n_landmarks:
+            raise ValueError(f"initial: the Estimate has T={initial.n_steps}, M={initial.n_landmarks} but the "
+                             f"dataset has T={graph.n_steps}, M={graph.n_landmarks}")
+        return graph.pack(initial.poses, initial.landmarks)
+    x0 = finite_array("initial", initial, (None,))
+    if len(x0) != graph.n_vars:
+        raise ValueError(f"initial: expected a vector of 3T + 2M = {graph.n_vars} numbers "
+                         f"(T={graph.n_steps}, M={graph.n_landmarks}), got {len(x0)}")
+    return x0

@@ -56,7 +56,14 @@ class MotionModel:
     ``(..., 3, 3)``) and ``jacobian_control`` (:math:`\partial f/\partial u`, ``(..., 3, 2)``).
     """
 
-    control_names: tuple = ()
+    def residual(self, pose, predicted):
+        """``pose - predicted`` with the heading difference wrapped to [-pi, pi) (numpy or torch).
+
+        The one place a motion residual is formed: every estimator and factor uses it.
+        """
+        xp, (pose, predicted) = _prepare(pose, predicted)
+        difference = pose - predicted
+        return xp.stack([difference[..., 0], difference[..., 1], wrap_angle(difference[..., 2])], -1)
 
     def jacobians(self, state, control):
         """``(F, G)``: the Jacobians with respect to the state and to the control."""
@@ -132,7 +139,6 @@ class CarMotion(MotionModel):
 
     dt: float = 1.0
     wheelbase: float = 2.0
-    control_names = ("velocity", "steering")
 
     def __post_init__(self):
         object.__setattr__(self, "dt", positive_scalar("dt", self.dt))
@@ -177,7 +183,6 @@ class VelocityMotion(MotionModel):
     """
 
     dt: float = 1.0
-    control_names = ("speed", "turn_rate")
 
     def __post_init__(self):
         object.__setattr__(self, "dt", positive_scalar("dt", self.dt))
@@ -250,6 +255,15 @@ class RangeBearingSensor:
         dy = landmark[..., 1] - pose[..., 1]
         return xp.stack([xp.sqrt(dx * dx + dy * dy), wrap_angle(xp.arctan2(dy, dx) - pose[..., 2])], -1)
 
+    def residual(self, z, predicted):
+        """``z - predicted`` with the bearing difference wrapped to [-pi, pi) (numpy or torch).
+
+        The one place a measurement residual (innovation) is formed: every estimator uses it.
+        """
+        xp, (z, predicted) = _prepare(z, predicted)
+        difference = z - predicted
+        return xp.stack([difference[..., 0], wrap_angle(difference[..., 1])], -1)
+
     def visible(self, pose, landmark):
         """Boolean mask ``(...)``: is ``landmark`` inside the range band and field of view?"""
         z = self.h(pose, landmark)
@@ -320,7 +334,7 @@ class SlamModel:
     landmark_prior_mean : (2,) prior mean of every landmark; the origin by default.
     n_landmarks : the size of the map this model is meant for, or None to take it from the data.
     obs_loss : ``"gaussian"`` (default), ``"huber"`` or ``"cauchy"``: the loss the smoothers put on
-        each observation's whitened residual norm :math:`e = \lVert R^{-1/2}(z - h)\rVert`
+        each observation's whitened residual norm :math:`e = \\lVert R^{-1/2}(z - h)\\rVert`
         (robust losses down-weight outliers; the filters ignore it).
     obs_loss_scale : where a robust loss leaves the quadratic, in whitened units (standard
         deviations); None for the loss's default (``DEFAULT_LOSS_SCALE``).
@@ -386,10 +400,66 @@ class SlamModel:
         fields.update(changes)
         return SlamModel(**fields)
 
+    @classmethod
+    def from_std(cls, motion: MotionModel, sensor: RangeBearingSensor, motion_std, obs_std, **fields) -> "SlamModel":
+        """A model with diagonal noise from standard deviations: ``motion_std`` (x, y, heading) and
+        ``obs_std`` (range, bearing); ``fields`` are the other arguments (``landmark_prior_std=...``)."""
+        motion_std = finite_array("motion_std", motion_std, (3,))
+        obs_std = finite_array("obs_std", obs_std, (2,))
+        return cls(motion=motion, sensor=sensor, motion_noise=np.diag(motion_std**2), obs_noise=np.diag(obs_std**2),
+                   **fields)
+
+    @property
+    def motion_std(self) -> np.ndarray:
+        """(3,) standard deviations of the motion noise (the square roots of Q's diagonal)."""
+        return np.sqrt(np.diag(self.motion_noise))
+
+    @property
+    def obs_std(self) -> np.ndarray:
+        """(2,) standard deviations of range and bearing (the square roots of R's diagonal)."""
+        return np.sqrt(np.diag(self.obs_noise))
+
+    @property
+    def landmark_prior_cov(self) -> np.ndarray:
+        """(2, 2) prior covariance of every landmark, :math:`\\sigma_0^2 I`."""
+        return self.landmark_prior_std**2 * np.eye(2)
+
+    def to_dict(self) -> dict:
+        """Plain numbers and strings (JSON-ready); :meth:`from_dict` gives the model back."""
+        motion = {"type": type(self.motion).__name__, **{k: float(getattr(self.motion, k))
+                                                         for k in self.motion.__dataclass_fields__}}
+        sensor = {k: float(getattr(self.sensor, k)) for k in self.sensor.__dataclass_fields__}
+        fields = {name: getattr(self, name) for name in self.__dataclass_fields__ if name not in ("motion", "sensor")}
+        for name in ("motion_noise", "obs_noise", "landmark_prior_mean"):
+            fields[name] = np.asarray(fields[name]).tolist()
+        return {"motion": motion, "sensor": sensor, **fields}
+
+    @classmethod
+    def from_dict(cls, fields: dict) -> "SlamModel":
+        """The model :meth:`to_dict` wrote."""
+        try:
+            fields = dict(fields)
+            motion = dict(fields.pop("motion"))
+            kind = {"CarMotion": CarMotion, "VelocityMotion": VelocityMotion}[motion.pop("type")]
+            sensor = RangeBearingSensor(**fields.pop("sensor"))
+            return cls(motion=kind(**motion), sensor=sensor, **fields)
+        except (KeyError, TypeError) as error:
+            raise ValueError(f"model: not a SlamModel description ({error!r})") from None
+
     def __repr__(self) -> str:
-        motion_std = np.sqrt(np.diag(self.motion_noise))
-        obs_std = np.sqrt(np.diag(self.obs_noise))
-        return (
-            f"SlamModel(motion={self.motion}, sensor={self.sensor}, motion_std={motion_std.round(4).tolist()}, "
-            f"obs_std={obs_std.round(4).tolist()}, landmark_prior_std={self.landmark_prior_std})"
-        )
+        """Pastes back as Python (with ``import numpy as np`` and the model classes in scope)."""
+        def matrix(value):
+            value = np.asarray(value)
+            if np.array_equal(value, np.diag(np.diag(value))):
+                return f"np.diag({np.diag(value).tolist()})"
+            return f"np.array({value.tolist()})"
+
+        text = (f"SlamModel(motion={self.motion!r}, sensor={self.sensor!r}, motion_noise={matrix(self.motion_noise)}, "
+                f"obs_noise={matrix(self.obs_noise)}, landmark_prior_std={self.landmark_prior_std!r}")
+        if np.any(self.landmark_prior_mean != 0):
+            text += f", landmark_prior_mean={np.asarray(self.landmark_prior_mean).tolist()}"
+        for name in ("n_landmarks", "obs_loss", "obs_loss_scale", "gate"):
+            value = getattr(self, name)
+            if value != self.__dataclass_fields__[name].default:
+                text += f", {name}={value!r}"
+        return text + ")"

@@ -100,3 +100,70 @@ def choice(name: str, value, options) -> str:
     if value not in options:
         raise ValueError(f"{name}: unknown value {value!r}, expected one of {sorted(options)}")
     return value
+
+
+# --- the estimators' boundary: the same checks, and the same messages, for every estimator ----------
+
+def seed(name: str, value) -> int:
+    """A non-negative integer seed (``True`` is not a seed)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
+    return int(value)
+
+
+def model(value):
+    """A :class:`~slamedu.SlamModel` (what every estimator's constructor takes first)."""
+    from .models import SlamModel
+
+    if not isinstance(value, SlamModel):
+        raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(value).__name__}")
+    return value
+
+
+def dataset(value, model=None):
+    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain."""
+    from .data import Dataset
+
+    if not isinstance(value, Dataset):
+        raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
+                        f"got {type(value).__name__}")
+    if model is not None:
+        model.check_dataset(value)
+    return value
+
+
+def steps(name: str, value) -> tuple:
+    """Step numbers (non-negative, or negative counting from the end) as a sorted tuple of distinct ints.
+
+    Resolve them against a dataset's length with :func:`resolve_steps`.
+    """
+    if value is None:
+        return ()
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        value = [value]
+    try:
+        items = list(value)
+    except TypeError:
+        raise TypeError(f"{name}: expected step numbers, got {value!r}") from None
+    for item in items:
+        if isinstance(item, bool) or not isinstance(item, (int, np.integer)):
+            raise TypeError(f"{name}: expected integer steps, got {item!r}")
+    return tuple(sorted({int(item) for item in items}))
+
+
+def resolve_steps(name: str, values: tuple, n_steps: int) -> tuple:
+    """``values`` (from :func:`steps`) as indices 0..T-1 of a run of ``n_steps`` steps."""
+    resolved = set()
+    for step in values:
+        if not -n_steps <= step < n_steps:
+            raise ValueError(f"{name}: step {step} is outside this dataset's 0..{n_steps - 1} "
+                             f"(negative steps count from the end)")
+        resolved.add(step % n_steps)
+    return tuple(sorted(resolved))
+
+
+def filter_initial(initial, who: str) -> None:
+    """Filters start from the dataset's start pose and the landmark prior: ``initial`` must be None."""
+    if initial is not None:
+        raise ValueError(f"initial: {who} is a filter and starts from the dataset's start_pose; "
+                         "initial= is a warm start for the smoothers")

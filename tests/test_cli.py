@@ -59,3 +59,98 @@ def test_world_figure_is_labelled_and_equal_aspect(seed_data):
     assert len(segments) == seed_data.n_obs
     ends = segments[:, 1]
     assert np.allclose(ends, seed_data.true_landmarks[seed_data.obs_landmark], atol=1.5)
+
+
+# --- mistakes are one line and exit status 2, found before any long work -------------------------------
+def _fails(argv, capsys):
+    try:
+        code = cli.main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    return err
+
+
+def test_out_that_is_a_file_fails_before_the_work(tmp_path, capsys, monkeypatch):
+    existing = tmp_path / "table.txt"
+    existing.write_text("keep me")
+    calls = []
+    monkeypatch.setattr("slamedu.experiments.comparison.compare", lambda *a, **k: calls.append(a))
+    assert "--out" in _fails(["compare", "--out", str(existing), "--quiet"], capsys)
+    assert "--out" in _fails(["bench", "--quick", "--out", str(existing), "--quiet"], capsys)
+    assert not calls and existing.read_text() == "keep me"
+
+
+def test_unwritable_out_is_one_line(tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    (locked / "file").write_text("")
+    err = _fails(["compare", "--out", str(locked / "file" / "sub"), "--quiet"], capsys)
+    assert "--out" in err and err.count("\n") == 1
+
+
+def test_circuit_options_are_refused_on_the_seed_world(capsys):
+    err = _fails(["compare", "--scenario", "seed", "--steps", "1000", "--quiet"], capsys)
+    assert "--steps" in err and "circuit" in err
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["--version"])
+    assert stop.value.code == 0 and se.__version__ in capsys.readouterr().out
+
+
+def test_help_lists_every_registered_estimator():
+    text = cli.build_parser().format_help()
+    for spec in se.estimators.specs():
+        assert spec.name in text and spec.summary in text
+
+
+def test_compare_reads_a_saved_dataset_with_its_model(tmp_path, capsys):
+    world_file = tmp_path / "world.npz"
+    assert cli.main(["simulate", "--scenario", "circuit", "--steps", "40", "--landmarks", "6", "--out",
+                     str(world_file)]) == 0
+    capsys.readouterr()
+    assert cli.main(["compare", "--data", str(world_file), "--methods", "ekf,gauss-newton", "--out",
+                     str(tmp_path / "out"), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "gauss-newton" in printed and "fastslam" not in printed
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"not a zip archive", "not an .npz archive"),
+    (None, "no such file"),
+])
+def test_compare_bad_data_file(tmp_path, capsys, content, message):
+    path = tmp_path / "broken.npz"
+    if content is not None:
+        path.write_bytes(content)
+    err = _fails(["compare", "--data", str(path), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert message in err and "pickle" not in err
+
+
+def test_compare_data_without_a_model_or_of_the_wrong_kind(tmp_path, capsys, seed_data):
+    bare = seed_data.save(tmp_path / "bare.npz")
+    assert "no model" in _fails(["compare", "--data", str(bare), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    np.savez(tmp_path / "other.npz", weights=np.ones(3))
+    err = _fails(["compare", "--data", str(tmp_path / "other.npz"), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert "not a slamedu dataset" in err
+
+
+def test_pasted_model_repr_is_the_same_model():
+    model = se.scenarios.seed().model().replace(gate=0.999, obs_loss="huber")
+    names = {"np": np, **{n: getattr(se, n) for n in ("SlamModel", "CarMotion", "VelocityMotion", "RangeBearingSensor")}}
+    again = eval(repr(model), names)  # what `slamedu compare` prints must paste back
+    assert repr(again) == repr(model)
+    np.testing.assert_array_equal(again.motion_noise, model.motion_noise)
+    assert again.gate == 0.999 and again.obs_loss == "huber"
+
+
+def test_quiet_prints_no_warnings(tmp_path):
+    result = subprocess.run([sys.executable, "-W", "default", "-m", "slamedu.cli", "compare", "--scenario", "circuit",
+                             "--steps", "30", "--landmarks", "40", "--methods", "ekf", "--out", str(tmp_path),
+                             "--quiet"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""

@@ -6,8 +6,10 @@ import pytest
 
 import slamedu as se
 from slamedu import cli
-from slamedu.bench import PeakMemory, SweepSizes, fit_slope, fit_slopes
-from slamedu.comparison import METHODS, compare, parse_methods
+from slamedu.estimators.registry import parse_methods
+from slamedu.experiments.bench import PeakMemory, SweepSizes, fit_slope, fit_slopes
+
+METHODS = se.estimators.names()
 
 
 def test_compare_runs_every_method_and_writes_outputs(tmp_path, capsys):
@@ -17,6 +19,8 @@ def test_compare_runs_every_method_and_writes_outputs(tmp_path, capsys):
     assert code == 0
     rows = json.loads(table.read_text())
     assert [r["method"] for r in rows] == ["dead reckoning", *METHODS]
+    # each row says what its estimate is, by the estimator's own label
+    assert [r["label"] for r in rows][1:] == [se.Estimate.load(out / f"estimate_{m}.npz").method for m in METHODS]
     printed = capsys.readouterr().out
     for method in METHODS:
         assert method in printed
@@ -63,7 +67,7 @@ def test_parse_methods():
 def test_compare_checks_the_model(seed_data):
     wrong = se.scenarios.circuit(20, 7).model()
     with pytest.raises(ValueError, match="n_landmarks"):
-        compare(seed_data, wrong, ["ekf"])
+        se.compare(seed_data, wrong, ["ekf"])
 
 
 def test_bench_quick_end_to_end(tmp_path, capsys):

@@ -10,7 +10,7 @@ import pytest
 import slamedu as se
 from slamedu.estimators.ekf import EKFSLAM, add_landmark, landmark_slice, predict_covariance
 from slamedu.estimators.ekf_reference import dense_filterpy_ekf
-from slamedu.plotting_ekf import correlation_matrix
+from slamedu.plotting import correlation_matrix
 
 N_RUNS = 50
 

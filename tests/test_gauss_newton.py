@@ -143,7 +143,7 @@ def test_estimate_fields_and_info(seed_world, seed_data, seed_map):
 def test_start_from_an_ekf_estimate_reaches_the_same_map(seed_world, seed_data, seed_map):
     model = seed_world.model()
     ekf = se.EKFSLAM(model, progress=False).run(seed_data)
-    est = GaussNewtonSmoother(model, initial=ekf, tolerance=1e-12, progress=False).run(seed_data)
+    est = GaussNewtonSmoother(model, tolerance=1e-12, progress=False).run(seed_data, initial=ekf)
     np.testing.assert_allclose(est.poses, seed_map.poses, atol=1e-5)
     np.testing.assert_allclose(est.landmarks, seed_map.landmarks, atol=1e-5)
 
@@ -191,9 +191,6 @@ def test_unwrapped_heading_residual_needs_more_iterations_and_ends_worse():
     (dict(damping="newton"), ValueError, "damping"),
     (dict(initial_lambda=0.0), ValueError, "initial_lambda"),
     (dict(max_lambda_decrease=0.5), ValueError, "max_lambda_decrease"),
-    (dict(initial="zeros"), ValueError, "initial"),
-    (dict(initial=[0.0, np.nan]), ValueError, "initial"),
-    (dict(initial=np.zeros((2, 3))), ValueError, "initial"),
 ])
 def test_bad_configuration(seed_world, kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -209,10 +206,13 @@ def test_bad_model_and_data(seed_world, seed_data, small_circuit):
     with pytest.raises(ValueError, match="n_landmarks"):
         smoother.run(small_circuit[1])  # a 30-landmark dataset for a 4-landmark model
     with pytest.raises(ValueError, match="initial"):
-        GaussNewtonSmoother(seed_world.model(), initial=np.zeros(5), progress=False).run(seed_data)
+        smoother.run(seed_data, initial=np.zeros(5))
+    for bad in ("zeros", [0.0, np.nan], np.zeros((2, 3))):
+        with pytest.raises(ValueError, match="initial"):
+            smoother.run(seed_data, initial=bad)
     wrong_size = GaussNewtonSmoother(small_circuit[0].model(), progress=False).run(small_circuit[1])
     with pytest.raises(ValueError, match="initial"):
-        GaussNewtonSmoother(seed_world.model(), initial=wrong_size, progress=False).run(seed_data)
+        smoother.run(seed_data, initial=wrong_size)
     with pytest.raises(ValueError, match="x"):
         smoother.laplace_covariance(seed_data, np.zeros(3))
 
@@ -240,4 +240,4 @@ def test_divergence_raises_with_a_hint(seed_world, seed_data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # numpy's 0/0 warning
         with pytest.raises(FloatingPointError, match="Hint"):
-            GaussNewtonSmoother(seed_world.model(), initial=x0, progress=False).run(seed_data)
+            GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data, initial=x0)

@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 import slamedu as se
-from slamedu.comparison import METHODS
 
 FILTERS, SMOOTHERS = ("ekf", "fastslam"), ("vi-mean-field", "vi-structured", "gauss-newton")
 
@@ -19,7 +18,7 @@ def lesson_run():
 def test_every_smoother_beats_both_filters_and_all_beat_dead_reckoning(lesson_run):
     """Lesson 5: 'every method beats dead reckoning by a wide margin, and every smoother is closer than either filter'."""
     _, _, _, rows = lesson_run
-    for method in METHODS:
+    for method in se.estimators.names():
         assert rows[method]["pose_rmse"] < rows["dead reckoning"]["pose_rmse"] / 4
     assert max(rows[m]["pose_rmse"] for m in SMOOTHERS) < min(rows[m]["pose_rmse"] for m in FILTERS)
 
@@ -60,7 +59,7 @@ def test_loop_closure_moves_the_past_path_in_a_smoother(lesson_run):
 
     def smooth(upto):
         part = data.truncate(upto)
-        return se.GaussNewtonSmoother(model, initial=se.EKFSLAM(model, progress=False).run(part), progress=False).run(part)
+        return se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
 
     before, after = smooth(closure), smooth(closure + 1)
     moved = np.linalg.norm(after.poses[:closure, :2] - before.poses[:closure, :2], axis=1)
@@ -87,7 +86,7 @@ def test_whose_uncertainty_is_honest():
     """Lesson 5's Monte Carlo (fast-mode size, 6 runs): Laplace and structured in band, mean-field and FastSLAM far above."""
     world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
     n_runs = 6
-    nees = {m: [] for m in METHODS}
+    nees = {m: [] for m in se.estimators.names()}
     for run in range(n_runs):
         data = se.simulate(world, seed=100 + run)
         estimates, _ = se.compare(data, world.model(), n_particles=200, seed=run, progress=False)

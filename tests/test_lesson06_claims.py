@@ -6,16 +6,16 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import slamedu as se
-from slamedu.bench import SweepSizes, ekf_time_per_update, fit_slope, sweep
-from slamedu.comparison import CompareOptions
+from slamedu.estimators import Options
+from slamedu.experiments.bench import SweepSizes, fit_slope, sweep, time_per_observation
 from slamedu.factors import FactorGraph
 
 
 def test_ekf_update_is_quadratic_in_the_map():
     """Lesson 6: the fitted slope of the EKF update's own cost against M is about 2."""
-    floor = ekf_time_per_update(10, min_radius=3)
+    floor = time_per_observation("ekf", 10, min_radius=3)
     sizes = [200, 400, 800, 1600]
-    slope = fit_slope(sizes, [ekf_time_per_update(m) - floor for m in sizes])
+    slope = fit_slope(sizes, [time_per_observation("ekf", m) - floor for m in sizes])
     assert 1.6 < slope < 2.6, slope
 
 
@@ -73,5 +73,5 @@ def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
     assert np.all(np.diff(condition) > 0) and condition[0] > 1e4
     rows = sweep(["vi-mean-field", "gauss-newton"], SweepSizes(steps=(150, 300, 600), landmarks=(40,),
                                                                fixed_steps=100, fixed_landmarks=30),
-                 CompareOptions(progress=False), progress=False)
+                 Options(progress=False), progress=False)
     assert all(r["iterations"] <= 20 for r in rows)

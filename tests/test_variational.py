@@ -14,9 +14,9 @@ from slamedu.factors import FactorGraph
 FAMILIES = ("mean-field", "full-rank", "structured")
 
 
-def fit(model, data, **options):
+def fit(model, data, initial=None, **options):
     smoother = VariationalSmoother(model, progress=False, **options)
-    return smoother, smoother.run(data)
+    return smoother, smoother.run(data, initial=initial)
 
 
 def blocks(cov, T, M):
@@ -327,9 +327,9 @@ def test_bad_configuration(seed_world, options, match):
 def test_bad_input(seed_world, seed_data, small_circuit):
     with pytest.raises(TypeError, match="model"):
         VariationalSmoother("seed")
-    with pytest.raises(TypeError, match="initial"):
-        VariationalSmoother(seed_world.model(), initial=np.zeros(3))
     smoother = VariationalSmoother(seed_world.model(), progress=False)
+    with pytest.raises(ValueError, match="initial"):
+        smoother.run(seed_data, initial=np.zeros(3))
     with pytest.raises(TypeError, match="data"):
         smoother.run({"controls": seed_data.controls})
     with pytest.raises(RuntimeError, match="run"):
@@ -340,7 +340,7 @@ def test_bad_input(seed_world, seed_data, small_circuit):
     gn = se.GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
     short = seed_data.truncate(10)
     with pytest.raises(ValueError, match="initial"):
-        VariationalSmoother(seed_world.model(), initial=gn, progress=False).run(short)
+        smoother.run(short, initial=gn)
     with pytest.raises(ValueError, match="structured"):
         VariationalSmoother(circuit_world.model(), family="full-rank", progress=False).run(
             se.simulate(se.scenarios.circuit(1000, 30, seed=1), seed=1))

@@ -91,7 +91,9 @@ from tqdm import tqdm
 from ..data import Dataset, Estimate
 from ..geometry import wrap_angle
 from ..models import SlamModel
+from .. import validation
 from ..validation import finite_array
+from .registry import EstimatorSpec, register
 
 POSE = slice(0, 3)
 
@@ -211,33 +213,19 @@ class EKFSLAM:
     method = "EKF-SLAM"
 
     def __init__(self, model: SlamModel, gating=None, record_map_at=None, progress: bool = True):
-        if not isinstance(model, SlamModel):
-            raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
-        self.model = model
+        self.model = validation.model(model)
         self.gating = gating
         self.gate_threshold = _gate_threshold(gating)
-        if record_map_at is None:
-            record_map_at = ()
-        try:
-            steps = [int(s) for s in np.atleast_1d(np.asarray(record_map_at))]
-        except (TypeError, ValueError):
-            raise TypeError(f"record_map_at: expected step numbers, got {record_map_at!r}") from None
-        if np.asarray(record_map_at).dtype.kind not in "iu" and len(steps):
-            raise TypeError(f"record_map_at: expected integer steps, got {record_map_at!r}")
-        self.record_map_at = tuple(steps)
+        self.record_map_at = validation.steps("record_map_at", record_map_at)
         self.progress = bool(progress)
 
-    def run(self, data: Dataset) -> Estimate:
-        if not isinstance(data, Dataset):
-            raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate), got {type(data).__name__}")
+    def run(self, data: Dataset, initial=None) -> Estimate:
+        """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
+        validation.filter_initial(initial, "EKFSLAM")
         model = self.model
-        model.check_dataset(data)
+        validation.dataset(data, model)
         n_steps, n_landmarks = data.n_steps, data.n_landmarks
-        snapshot_steps = set()
-        for step in self.record_map_at:
-            if not -n_steps <= step < n_steps:
-                raise ValueError(f"record_map_at: step {step} is outside this dataset's 0..{n_steps - 1}")
-            snapshot_steps.add(step % n_steps)
+        snapshot_steps = set(validation.resolve_steps("record_map_at", self.record_map_at, n_steps))
 
         start = time.perf_counter()
         dim = 3 + 2 * n_landmarks
@@ -322,3 +310,10 @@ class EKFSLAM:
 
     def __repr__(self) -> str:
         return f"EKFSLAM(gating={self.gating!r}, record_map_at={self.record_map_at!r})"
+
+
+register(EstimatorSpec(
+    name="ekf", kind="filter", label="EKF-SLAM", color="tab:blue", order=10, public_name="EKFSLAM",
+    summary="EKF-SLAM: one joint Gaussian over the pose and the map, updated step by step",
+    build=lambda model, options: EKFSLAM(model, progress=options.progress),
+))

@@ -58,7 +58,9 @@ from tqdm import tqdm
 from ..data import Dataset, Estimate
 from ..geometry import wrap_angle
 from ..models import SlamModel
+from .. import validation
 from ..validation import choice, positive_int
+from .registry import EstimatorSpec, register
 from . import batched2x2 as m2
 from . import particle_tools
 from .particle_tools import RESAMPLING_METHODS
@@ -135,9 +137,7 @@ class FastSLAM:
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
                  seed: int = 0, progress: bool = True):
-        if not isinstance(model, SlamModel):
-            raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
-        self.model = model
+        self.model = validation.model(model)
         self.n_particles = positive_int("n_particles", n_particles)
         self.resampling = choice("resampling", resampling, RESAMPLING_METHODS)
         try:
@@ -150,10 +150,8 @@ class FastSLAM:
         if isinstance(version, bool) or not isinstance(version, (int, np.integer)):
             raise TypeError(f"version: expected 1 or 2, got {version!r}")
         self.version = int(choice("version", version, (1, 2)))
-        self.record_particles_at = _step_list(record_particles_at)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-        self.seed = int(seed)
+        self.record_particles_at = validation.steps("record_particles_at", record_particles_at)
+        self.seed = validation.seed("seed", seed)
         self.progress = bool(progress)
 
     def __repr__(self) -> str:
@@ -161,17 +159,14 @@ class FastSLAM:
                 f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed})")
 
     # --- the filter ------------------------------------------------------------------
-    def run(self, data: Dataset) -> Estimate:
-        """Filter ``data`` step by step; see the class docstring for what is returned."""
-        if not isinstance(data, Dataset):
-            raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate), got {type(data).__name__}")
-        self.model.check_dataset(data)
+    def run(self, data: Dataset, initial=None) -> Estimate:
+        """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
+        validation.filter_initial(initial, "FastSLAM")
+        validation.dataset(data, self.model)
         for name in ("controls", "obs_z", "start_pose"):
             if not np.all(np.isfinite(getattr(data, name))):
                 raise ValueError(f"{name}: the dataset holds NaN or inf (was it modified after construction?)")
-        late = [t for t in self.record_particles_at if t >= data.n_steps]
-        if late:
-            raise ValueError(f"record_particles_at: step {late[0]} is past the last step {data.n_steps - 1}")
+        record = set(validation.resolve_steps("record_particles_at", self.record_particles_at, data.n_steps))
 
         start = time.perf_counter()
         rng = np.random.default_rng(self.seed)
@@ -183,7 +178,6 @@ class FastSLAM:
         parents = np.tile(np.arange(n, dtype=np.int32), (n_steps, 1))  # identity where no resampling
         resampled = np.zeros(n_steps, dtype=bool)
         recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
-        record = set(self.record_particles_at)
 
         for t in tqdm(range(n_steps), desc="FastSLAM", delay=0.5, disable=not self.progress):
             landmarks, z = data.observations_at(t)
@@ -329,17 +323,9 @@ def _wrap_heading(poses):
     return poses
 
 
-def _step_list(steps) -> tuple:
-    """``record_particles_at`` as a sorted tuple of distinct non-negative ints."""
-    if steps is None:
-        return ()
-    if isinstance(steps, (int, np.integer)) and not isinstance(steps, bool):
-        steps = [steps]
-    try:
-        steps = list(steps)
-    except TypeError:
-        raise TypeError(f"record_particles_at: expected step indices, got {steps!r}") from None
-    for step in steps:
-        if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 0:
-            raise ValueError(f"record_particles_at: steps must be non-negative integers, got {step!r}")
-    return tuple(sorted({int(s) for s in steps}))
+register(EstimatorSpec(
+    name="fastslam", kind="filter", label="FastSLAM", color="tab:orange", order=20, public_name="FastSLAM",
+    summary="FastSLAM (2.0 by default): particles over the path, a small EKF per landmark per particle",
+    build=lambda model, options: FastSLAM(model, n_particles=options.n_particles, version=options.fastslam_version,
+                                          seed=options.seed, progress=options.progress),
+))

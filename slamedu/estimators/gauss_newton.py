@@ -48,9 +48,11 @@ from scipy.sparse import linalg as sparse_linalg
 from tqdm import tqdm
 
 from ..data import Dataset, Estimate
-from ..factors import FactorGraph
+from ..factors import FactorGraph, initial_vector
 from ..models import SlamModel
+from .. import validation
 from ..validation import finite_array, positive_int, positive_scalar
+from .registry import EstimatorSpec, register
 from .laplace import laplace_marginals
 
 DAMPINGS = ("levenberg-marquardt", "none")
@@ -111,9 +113,6 @@ class GaussNewtonSmoother:
         Starting :math:`\lambda` for Levenberg-Marquardt (relative to :math:`\operatorname{diag}(J^\top J)`).
     max_lambda_decrease : float
         The most one good step divides :math:`\lambda` by (>= 1; Nielsen's rule uses 3).
-    initial : ``"dead-reckoning"`` (dead-reckoned poses, landmarks at their first sighting), an
-        :class:`~slamedu.Estimate` (e.g. an EKF's, to start from a filter's answer), or an
-        array ``x0`` of length 3T + 2M.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -134,11 +133,8 @@ class GaussNewtonSmoother:
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
                  damping: str = "levenberg-marquardt", initial_lambda: float = 1e-4,
-                 max_lambda_decrease: float = 3.0,
-                 initial="dead-reckoning", wrap_residuals: bool = True, progress: bool = True):
-        if not isinstance(model, SlamModel):
-            raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
-        self.model = model
+                 max_lambda_decrease: float = 3.0, wrap_residuals: bool = True, progress: bool = True):
+        self.model = validation.model(model)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
         if damping not in DAMPINGS:
@@ -148,24 +144,21 @@ class GaussNewtonSmoother:
         self.max_lambda_decrease = positive_scalar("max_lambda_decrease", max_lambda_decrease)
         if self.max_lambda_decrease < 1.0:
             raise ValueError(f"max_lambda_decrease: must be >= 1, got {max_lambda_decrease}")
-        if isinstance(initial, str):
-            if initial != "dead-reckoning":
-                raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning', "
-                                 "an Estimate or an array x0")
-        elif not isinstance(initial, Estimate):
-            initial = finite_array("initial", initial, (None,))
-        self.initial = initial
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
 
     # --- public -------------------------------------------------------------------
-    def run(self, data: Dataset) -> Estimate:
-        """The MAP path and map of ``data`` with their Laplace marginal covariances."""
-        if not isinstance(data, Dataset):
-            raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
+    def run(self, data: Dataset, initial=None) -> Estimate:
+        """The MAP path and map of ``data`` with their Laplace marginal covariances.
+
+        ``initial``: where the iteration starts: None or ``"dead-reckoning"`` (dead-reckoned
+        poses, landmarks at their first sighting), an :class:`~slamedu.Estimate` (e.g. an EKF's,
+        to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
+        """
+        validation.dataset(data, self.model)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
-        x, info, jacobian = self._optimise(graph, self._initial_x(graph))
+        x, info, jacobian = self._optimise(graph, initial_vector(graph, initial))
         info["optimise_s"] = time.perf_counter() - start
         information = (jacobian.T @ jacobian).tocsr()  # the Gauss-Newton information at the MAP
         pose_covs, landmark_covs = laplace_marginals(information, graph.n_steps, graph.n_landmarks)
@@ -199,17 +192,6 @@ class GaussNewtonSmoother:
         return np.linalg.inv(information.toarray())
 
     # --- the iteration --------------------------------------------------------------
-    def _initial_x(self, graph: FactorGraph) -> np.ndarray:
-        if isinstance(self.initial, str):
-            return graph.initial_guess()
-        if isinstance(self.initial, Estimate):
-            est = self.initial
-            if est.n_steps != graph.n_steps or est.n_landmarks != graph.n_landmarks:
-                raise ValueError(f"initial: the Estimate has T={est.n_steps}, M={est.n_landmarks} but the "
-                                 f"dataset has T={graph.n_steps}, M={graph.n_landmarks}")
-            return graph.pack(est.poses, est.landmarks)
-        return self._check_x(graph, self.initial, "initial")
-
     @staticmethod
     def _check_x(graph, x, name):
         x = finite_array(name, x, (None,))
@@ -276,7 +258,7 @@ class GaussNewtonSmoother:
         if not converged:
             warnings.warn(f"GaussNewtonSmoother: not converged in {self.max_iterations} iterations "
                           f"(objective {objective:.6g}); raise max_iterations or start from a filter's "
-                          "estimate (initial=EKFSLAM(model).run(data))", RuntimeWarning, stacklevel=3)
+                          "estimate (run(data, initial=EKFSLAM(model).run(data)))", RuntimeWarning, stacklevel=3)
         jacobian = graph.jacobian(x)
         gradient = jacobian.T @ residuals
         info = {
@@ -293,5 +275,13 @@ def _check_finite(values, what, iteration):
         raise FloatingPointError(
             f"GaussNewtonSmoother diverged: {what} is not finite at iteration {iteration}. Hint: a "
             "landmark may sit on top of a pose that sees it (range 0), or the initial guess is far "
-            "off; start from a filter's estimate (initial=EKFSLAM(model).run(data)) and keep "
+            "off; start from a filter's estimate (run(data, initial=EKFSLAM(model).run(data))) and keep "
             "damping='levenberg-marquardt'")
+
+
+register(EstimatorSpec(
+    name="gauss-newton", kind="smoother", label="Gauss-Newton (Laplace)", color="tab:green", order=90,
+    public_name="GaussNewtonSmoother",
+    summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
+    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
+))

@@ -55,10 +55,12 @@ import torch
 from tqdm import tqdm
 
 from ..data import Dataset, Estimate
-from ..factors import FactorGraph
+from ..factors import FactorGraph, initial_vector
 from ..geometry import wrap_angle
 from ..models import SlamModel
+from .. import validation
 from ..validation import choice, positive_int, positive_scalar
+from .registry import EstimatorSpec, register
 from .variational_families import FAMILIES, GaussianFamily, make_family
 
 OPTIMIZERS = ("natural", "adam")
@@ -67,7 +69,7 @@ DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "adam": (16, 20000, 1e-5),
 }
 DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
-                 "or start from a better initial estimate (initial=a filter's Estimate)")
+                 "or start from a better initial estimate (run(data, initial=a filter's Estimate))")
 
 
 @contextmanager
@@ -105,9 +107,8 @@ class VariationalSmoother:
     tolerance : relative ELBO change that counts as converged (see the module docstring);
         default 1e-7 (natural) or 1e-5 (adam).
     window : iterations per smoothing window of the adam criterion and schedule.
-    initial : ``"dead-reckoning"`` (dead reckoning and each landmark's first sighting) or an
-        ``Estimate`` (e.g. a filter's) whose poses and landmarks become the initial mean, as for
-        :class:`GaussNewtonSmoother`. The initial
+    ``run(data, initial=None)``: ``initial`` is the initial mean (None: dead reckoning and each
+        landmark's first sighting; or an ``Estimate``, e.g. a filter's). The initial
         precision is the family's part of the Gauss-Newton matrix :math:`J^\top J` there
         (for the mean field :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}`, the mean-field
         optimum of the local Gaussian).
@@ -138,12 +139,10 @@ class VariationalSmoother:
 
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
-                 tolerance: float | None = None, window: int = 50, initial="dead-reckoning", seed: int = 0,
+                 tolerance: float | None = None, window: int = 50, seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True,
                  expectation: str | None = None):
-        if not isinstance(model, SlamModel):
-            raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
-        self.model = model
+        self.model = validation.model(model)
         self.family = choice("family", family, FAMILIES)
         self.optimizer = choice("optimizer", optimizer, OPTIMIZERS)
         if self.optimizer == "adam" and self.family != "mean-field":
@@ -164,14 +163,7 @@ class VariationalSmoother:
         default_expectation = "samples" if self.family == "mean-field" else "mean"
         self.expectation = choice("expectation", default_expectation if expectation is None else expectation,
                                   ("samples", "mean"))
-        if isinstance(initial, str):
-            if initial != "dead-reckoning":
-                raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning' or an Estimate")
-            initial = None
-        elif not isinstance(initial, Estimate):
-            raise TypeError(f"initial: expected 'dead-reckoning' or an Estimate, got {type(initial).__name__}")
-        self.initial = initial
-        self.seed = int(seed)
+        self.seed = validation.seed("seed", seed)
         try:
             self.device = torch.device(device)
         except (RuntimeError, TypeError) as error:
@@ -187,14 +179,15 @@ class VariationalSmoother:
         self.graph: FactorGraph | None = None
 
     # --- the public entry points -----------------------------------------------------------
-    def run(self, data: Dataset) -> Estimate:
-        if not isinstance(data, Dataset):
-            raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
-        self.model.check_dataset(data)
+    def run(self, data: Dataset, initial=None) -> Estimate:
+        """Fit q to the posterior of ``data``; ``initial`` (None or ``"dead-reckoning"``, an
+        Estimate such as a filter's, or a vector) is the initial mean, as for
+        :class:`GaussNewtonSmoother`."""
+        validation.dataset(data, self.model)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
-        x0 = self._initial_mean(graph)
+        x0 = initial_vector(graph, initial)
         jacobian = graph.jacobian(x0)
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
@@ -252,14 +245,6 @@ class VariationalSmoother:
     def _require_fit(self):
         if self.posterior is None:
             raise RuntimeError("call run(data) first: there is no fitted posterior yet")
-
-    def _initial_mean(self, graph: FactorGraph) -> np.ndarray:
-        if self.initial is None:
-            return graph.initial_guess()
-        if self.initial.n_steps != graph.n_steps or self.initial.n_landmarks != graph.n_landmarks:
-            raise ValueError(f"initial: the estimate has T={self.initial.n_steps}, M={self.initial.n_landmarks} "
-                             f"but the dataset has T={graph.n_steps}, M={graph.n_landmarks}")
-        return graph.pack(self.initial.poses, self.initial.landmarks)
 
     def _log_joint_and_grad(self, graph: FactorGraph, x: np.ndarray):
         """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch."""
@@ -394,3 +379,18 @@ class VariationalSmoother:
         family.mean = mean.detach().cpu().double().numpy()
         family.set_precision(np.exp(-2.0 * log_std.detach().cpu().double().numpy()))
         return history, iteration, converged
+
+
+register(EstimatorSpec(
+    name="vi-mean-field", kind="smoother", label="mean-field VI", color="tab:purple", order=40,
+    public_name="VariationalSmoother",
+    summary="variational smoother, mean-field Gaussian q, fitted by maximising the ELBO (torch)",
+    build=lambda model, options: VariationalSmoother(model, family="mean-field", seed=options.seed,
+                                                     progress=options.progress),
+))
+register(EstimatorSpec(
+    name="vi-structured", kind="smoother", label="structured VI", color="tab:red", order=41,
+    summary="variational smoother, Gaussian q with the factor graph's sparse precision",
+    build=lambda model, options: VariationalSmoother(model, family="structured", seed=options.seed,
+                                                     progress=options.progress),
+))

@@ -6,15 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import chi2_band
+from ..metrics import chi2_band
+from .style import axes
 
 
 def _axes(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=(7, 4))
-    return ax
+    return axes(ax, figsize=(7, 4))
 
 
 def plot_nees(ax, nees, dof: int = 3, n_runs: int = 1, label: str = "NEES", color=None,

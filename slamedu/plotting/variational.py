@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .data import Dataset
-from .plotting import TRUTH_COLOR, _axes, covariance_ellipse, finish_map, landmark_colors, plot_landmarks
-
-FAMILY_COLORS = {"mean-field": "tab:orange", "structured": "tab:blue", "full-rank": "tab:purple",
-                 "laplace": "tab:green"}
+from ..data import Dataset
+from .maps import covariance_ellipse, finish_map, landmark_colors, plot_landmarks
+from .style import TRUTH_COLOR
+from .style import axes as _axes
 
 
 def plot_elbo(histories: dict, best: float, ax=None, reference: dict | None = None, smooth: int = 1,
@@ -70,16 +69,17 @@ STYLES = ({"lw": 2.4, "ls": "-"}, {"lw": 1.6, "ls": "--"}, {"lw": 2.0, "ls": "-"
 
 
 def plot_uncertainty_comparison(estimates: dict, ax=None, step: int | None = None, landmark: int | None = None,
-                                n_std: float = 2.0, title: str | None = None):
+                                n_std: float = 2.0, title: str | None = None, colors: dict | None = None):
     """Zoom on one pose (``step``) or one landmark and draw each estimate's ``n_std``-sigma
     position ellipse there (``label -> Estimate``), each in its own colour and line style,
-    so ellipses that differ by a factor of ten, or not at all, are both visible."""
+    so ellipses that differ by a factor of ten, or not at all, are both visible.
+    ``colors``: ``label -> colour`` (e.g. from ``FAMILY_COLORS``); matplotlib's cycle otherwise."""
     if (step is None) == (landmark is None):
         raise ValueError("step: give exactly one of step= or landmark=")
     ax = _axes(ax)
     extent = 0.0
     for i, (label, est) in enumerate(estimates.items()):
-        color = FAMILY_COLORS.get(label.split()[0].lower(), f"C{i}")
+        color = (colors or {}).get(label, f"C{i}")
         mean = est.poses[step, :2] if landmark is None else est.landmarks[landmark]
         cov = est.pose_covs[step, :2, :2] if landmark is None else est.landmark_covs[landmark]
         covariance_ellipse(ax, mean, cov, n_std, color=color, **STYLES[i % len(STYLES)])

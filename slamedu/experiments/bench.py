@@ -15,10 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .comparison import SMOOTHERS, CompareOptions, make_estimator, parse_methods
-from .scenarios import circuit
-from .simulate import simulate
-from .validation import positive_int
+from ..estimators import registry
+from ..estimators.registry import Options
+from ..scenarios import circuit
+from ..simulate import simulate
+from ..validation import positive_int
+from .comparison import start_estimate
 
 _PAGE_BYTES = 4096
 
@@ -101,34 +103,33 @@ class SweepSizes:
 QUICK = SweepSizes(steps=(100, 200, 400), landmarks=(20, 40, 80), fixed_steps=100, fixed_landmarks=20)
 
 
-def measure(method: str, n_steps: int, n_landmarks: int, options: CompareOptions, seed: int = 0) -> dict:
+def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed: int = 0) -> dict:
     """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error.
 
-    Smoothers start from an EKF-SLAM estimate of the same data (``options.initial="ekf"``),
+    Smoothers start from an EKF-SLAM estimate of the same data (``options.initial``, a filter's name),
     computed before the clock starts, as ``slamedu compare`` does. The run uses one BLAS
     and OpenMP thread: these are scaling experiments, and on a small machine two threads
     competing with other work make small matrix operations erratically slow.
     """
     from threadpoolctl import threadpool_limits
 
-    from .metrics import position_errors, rmse
+    from ..metrics import position_errors, rmse
 
     world = circuit(n_steps, n_landmarks, seed=seed)
     data = simulate(world, seed=seed)
-    start = None
-    if method in SMOOTHERS and options.initial == "ekf":
-        start = make_estimator("ekf", world.model(), options).run(data)
-    estimator = make_estimator(method, world.model(), options, start)
+    spec = registry.get(method)
+    initial = start_estimate(data, world.model(), options) if spec.is_smoother else None
+    estimator = spec.build(world.model(), options)
     with threadpool_limits(limits=1), PeakMemory() as memory:
         start = time.perf_counter()
-        estimate = estimator.run(data)
+        estimate = estimator.run(data, initial=initial)
         elapsed = time.perf_counter() - start
     return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
             "iterations": estimate.info.get("iterations", ""), "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
             "pose_rmse": rmse(position_errors(estimate, data))}
 
 
-def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOptions = CompareOptions(progress=False),
+def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Options(progress=False),
           progress: bool = True) -> list[dict]:
     """Measure every method over ``sizes``; each row says which sweep (``"T"`` or ``"M"``) it belongs to.
 
@@ -137,7 +138,7 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOption
     """
     from tqdm import tqdm
 
-    methods = parse_methods(methods)
+    methods = registry.parse_methods(methods)
     for method in methods:
         measure(method, min(sizes.steps), min(sizes.landmarks), options)
     jobs = [(m, "T", t, sizes.fixed_landmarks) for m in methods for t in sizes.steps]
@@ -148,24 +149,27 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: CompareOption
     return rows
 
 
-def ekf_time_per_update(n_landmarks: int, n_steps: int = 40, repeats: int = 3, **world_options) -> float:
-    """Best-of-``repeats`` wall time per observation of EKF-SLAM on a circuit with ``n_landmarks``.
+def time_per_observation(method: str, n_landmarks: int, n_steps: int = 40, repeats: int = 3,
+                         **world_options) -> float:
+    """Best-of-``repeats`` wall time per observation of ``method`` (e.g. ``"ekf"``) on a circuit.
 
-    One BLAS thread: the updates are small matrix operations, and two threads
-    competing with other work on a 2-core machine make the timings erratic.
-    ``world_options`` go to :func:`slamedu.scenarios.circuit`.
+    A filter that records ``info["step_times_s"]`` is timed by its steps alone (no set-up).
+    One BLAS thread: the updates are small matrix operations, and two threads competing with
+    other work on a 2-core machine make the timings erratic. ``world_options`` go to
+    :func:`slamedu.scenarios.circuit`.
     """
     from threadpoolctl import threadpool_limits
 
-    from .estimators.ekf import EKFSLAM
-
     world = circuit(n_steps, n_landmarks, seed=1, **world_options)
     data = simulate(world, seed=1)
+    spec = registry.get(method)
     best = float("inf")
     with threadpool_limits(limits=1):
-        for _ in range(repeats):
-            estimate = EKFSLAM(world.model(), progress=False).run(data)
-            best = min(best, float(estimate.info["step_times_s"].sum()) / data.n_obs)
+        for _ in range(positive_int("repeats", repeats)):
+            estimate = spec.build(world.model(), Options(progress=False)).run(data)
+            steps = estimate.info.get("step_times_s")
+            elapsed = float(np.sum(steps)) if steps is not None else estimate.runtime_s
+            best = min(best, elapsed / max(data.n_obs, 1))
     return best
 
 
@@ -202,35 +206,3 @@ def write_csv(rows, path) -> Path:
         writer.writeheader()
         writer.writerows(rows)
     return path
-
-
-def plot_scaling(rows, memory: bool = True):
-    """Log-log panels: time (and peak memory) against T and against M, fitted slopes in the legend."""
-    import matplotlib.pyplot as plt
-
-    from .comparison import COLORS
-
-    quantities = (("time_s", "run time [s]"), ("peak_mb", "peak memory [MB]"))[: 2 if memory else 1]
-    fig, axes = plt.subplots(len(quantities), 2, figsize=(11, 4.25 * len(quantities)), squeeze=False)
-    for col, (axis, size, label) in enumerate((("T", "n_steps", "steps T"), ("M", "n_landmarks", "landmarks M"))):
-        for row, (quantity, ylabel) in enumerate(quantities):
-            ax = axes[row, col]
-            slopes = fit_slopes(rows, quantity)
-            for method in dict.fromkeys(r["method"] for r in rows):
-                chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis]
-                x = [r[size] for r in chosen]
-                y = [max(r[quantity], 1e-3) for r in chosen]
-                slope = slopes[(method, axis)]
-                shown = f"slope {slope:.2f}" if np.isfinite(slope) else "too small to fit"
-                ax.loglog(x, y, "o-", color=COLORS.get(method), label=f"{method} ({shown})")
-            other = [r for r in rows if r["sweep"] == axis]
-            fixed = other[0]["n_landmarks"] if axis == "T" else other[0]["n_steps"]
-            ax.set(xlabel=label, ylabel=ylabel,
-                   title=f"{ylabel.split(' [')[0]} against {label.split()[1]} ({'M' if axis == 'T' else 'T'} = {fixed})")
-            sizes = sorted({r[size] for r in other})
-            ax.set_xticks(sizes, [str(v) for v in sizes])
-            ax.xaxis.set_minor_formatter(plt.NullFormatter())
-            ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize="small")
-    fig.tight_layout()
-    return fig

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .data import Dataset, Estimate
-from .plotting import TRUTH_COLOR, _axes, finish_map, plot_landmarks
-
-PARTICLE_COLOR = "tab:orange"
+from ..data import Dataset, Estimate
+from .maps import finish_map, plot_landmarks
+from .style import PARTICLE_COLOR, TRUTH_COLOR
+from .style import axes as _axes
 
 
 def plot_particle_cloud(est: Estimate, data: Dataset, ax=None, steps=None, max_size: float = 60.0,

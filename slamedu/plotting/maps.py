@@ -7,19 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .data import Dataset, Estimate
-
-TRUTH_COLOR = "0.15"
-DEAD_RECKONING_COLOR = "tab:green"
-RAY_COLOR = "tab:red"
-
-
-def _axes(ax):
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, ax = plt.subplots(figsize=(7, 6))
-    return ax
+from ..data import Dataset, Estimate
+from .style import DEAD_RECKONING_COLOR, DEAD_RECKONING_LINESTYLE, RAY_COLOR, TRUTH_COLOR
+from .style import axes as _axes
 
 
 def landmark_colors(n_landmarks: int):
@@ -66,21 +56,35 @@ def plot_world(data: Dataset, ax=None, rays: bool = True, dead_reckoning: bool =
         ax.plot(path[:, 0], path[:, 1], "-o", color=TRUTH_COLOR, ms=2.5, lw=1.2, label="true path")
     if dead_reckoning and data.dead_reckoning is not None:
         path = np.vstack([data.start_pose, data.dead_reckoning])
-        ax.plot(path[:, 0], path[:, 1], "-o", color=DEAD_RECKONING_COLOR, ms=2.5, lw=1.0, alpha=0.8,
-                label="dead reckoning (controls only)")
+        ax.plot(path[:, 0], path[:, 1], DEAD_RECKONING_LINESTYLE, marker="o", color=DEAD_RECKONING_COLOR, ms=2.5,
+                lw=1.0, alpha=0.8, label="dead reckoning (controls only)")
     ax.plot(*data.start_pose[:2], "s", color="k", ms=7, label="start")
     if data.true_landmarks is not None:
         plot_landmarks(data.true_landmarks, ax)
     return finish_map(ax, title, legend)
 
 
-def plot_landmarks(landmarks, ax=None, label: str = "landmarks (true)", size: float = 180):
-    """True landmarks as stars, one colour each (up to ten), the seed's convention."""
+#: Maps with at most this many landmarks write each landmark's number beside it.
+MAX_NUMBERED_LANDMARKS = 30
+
+
+def plot_landmarks(landmarks, ax=None, label: str = "landmarks (true)", size: float = 180, numbers=None):
+    """True landmarks as stars, one colour each (up to ten), the seed's convention.
+
+    ``numbers``: write each landmark's index j (as in ``obs_landmark``) beside it; by default
+    when there are at most ``MAX_NUMBERED_LANDMARKS``.
+    """
     ax = _axes(ax)
     landmarks = np.asarray(landmarks)
     colors = landmark_colors(len(landmarks)) if len(landmarks) <= 10 else "goldenrod"
     ax.scatter(landmarks[:, 0], landmarks[:, 1], marker="*", s=size if len(landmarks) <= 10 else 60,
                c=colors, edgecolors="k", linewidths=0.5, zorder=5, label=label)
+    if numbers is None:
+        numbers = len(landmarks) <= MAX_NUMBERED_LANDMARKS
+    if numbers:
+        for j, (x, y) in enumerate(landmarks):
+            ax.annotate(str(j), (x, y), xytext=(5, 5), textcoords="offset points", fontsize=8, color="0.1",
+                        zorder=7)
     return ax
 
 

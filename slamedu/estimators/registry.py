@@ -1,0 +1,194 @@
+"""The one list of estimators: each estimator module registers itself here.
+
+An estimator module ends with a call such as::
+
+    register(EstimatorSpec(
+        name="ekf", kind="filter", label="EKF-SLAM", color="tab:blue", order=10,
+        summary="the joint Gaussian filter",
+        build=lambda model, options: EKFSLAM(model, progress=options.progress),
+    ))
+
+and everything that lists estimators iterates over :func:`specs`: ``se.compare``,
+``se.bench``, the command line's choices and help, the package's public names, the
+docs' API pages and the home page's table. Adding an estimator is one module (plus its
+theory page and its test file); nothing else names it.
+
+Modules are found by walking the :mod:`slamedu.estimators` package, so the first call
+of :func:`specs` imports every estimator (and so torch, for the variational smoother).
+"""
+from __future__ import annotations
+
+import pkgutil
+from dataclasses import dataclass
+from importlib import import_module
+from typing import Callable
+
+from ..validation import choice, positive_int
+
+KINDS = ("filter", "smoother")
+INITIALS = ("ekf", "dead-reckoning")
+FASTSLAM_VERSIONS = (1, 2)
+
+
+@dataclass(frozen=True)
+class Options:
+    """The settings shared by every estimator that ``compare`` and ``bench`` build.
+
+    n_particles : FastSLAM's number of particles.
+    fastslam_version : 1 (proposal from the motion model) or 2 (the proposal that uses the
+        step's measurements; the default, since 1.0 degenerates when the motion noise is much
+        wider than the measurements, as on the seed world: lesson 3).
+    seed : the seed of every random choice.
+    progress : tqdm progress bars.
+    initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its
+        time not counted) or ``"dead-reckoning"``.
+    """
+
+    n_particles: int = 200
+    fastslam_version: int = 2
+    seed: int = 0
+    progress: bool = True
+    initial: str = "ekf"
+
+    def __post_init__(self):
+        positive_int("n_particles", self.n_particles)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
+        choice("fastslam_version", self.fastslam_version, FASTSLAM_VERSIONS)
+        choice("initial", self.initial, INITIALS)
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """What ``compare``, ``bench``, the CLI and the docs need to know about one estimator.
+
+    name : the key on the command line and in tables (``"ekf"``); lower case, no spaces.
+    kind : ``"filter"`` (``poses[t]`` uses the data up to t) or ``"smoother"`` (all of it).
+    label : what the result is called in tables and figures (``"EKF-SLAM"``).
+    color : its matplotlib colour in every figure.
+    build : ``build(model, options) -> estimator``; the estimator has ``run(data, initial=None)``.
+    summary : one line for the CLI's help and the home page's table.
+    order : where it stands in tables (filters first, the reference smoother last).
+    public_name : the class exported as ``se.<public_name>`` (None: not exported, e.g. a
+        second configuration of a class already exported).
+    module : the module that registered it (filled in by :func:`register`).
+    """
+
+    name: str
+    kind: str
+    label: str
+    color: str
+    build: Callable
+    summary: str
+    order: int = 100
+    public_name: str | None = None
+    module: str = ""
+
+    def __post_init__(self):
+        if not self.name or self.name != self.name.strip().lower() or " " in self.name or "," in self.name:
+            raise ValueError(f"name: expected a lower-case key without spaces or commas, got {self.name!r}")
+        choice("kind", self.kind, KINDS)
+        if not callable(self.build):
+            raise TypeError(f"build: expected a callable build(model, options), got {type(self.build).__name__}")
+
+    @property
+    def is_smoother(self) -> bool:
+        return self.kind == "smoother"
+
+
+_SPECS: dict[str, EstimatorSpec] = {}
+_DISCOVERED = False
+
+
+def register(spec: EstimatorSpec, module: str | None = None) -> EstimatorSpec:
+    """Add ``spec`` to the registry (an estimator module calls this at import); returns it.
+
+    Registering the same name again from the same module replaces it (a module reloaded);
+    from another module it is an error.
+    """
+    if not isinstance(spec, EstimatorSpec):
+        raise TypeError(f"spec: expected an EstimatorSpec, got {type(spec).__name__}")
+    module = module or spec.module or _caller_module()
+    old = _SPECS.get(spec.name)
+    if old is not None and old.module != module:
+        raise ValueError(f"name: {spec.name!r} is already registered by {old.module}")
+    spec = EstimatorSpec(**{**spec.__dict__, "module": module})
+    _SPECS[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> None:
+    """Remove ``name`` (for tests that register a toy estimator)."""
+    _SPECS.pop(name, None)
+
+
+def _caller_module() -> str:
+    import inspect
+
+    frame = inspect.currentframe().f_back.f_back
+    return frame.f_globals.get("__name__", "")
+
+
+def _discover() -> None:
+    global _DISCOVERED
+    if _DISCOVERED:
+        return
+    _DISCOVERED = True
+    package = import_module("slamedu.estimators")
+    for info in pkgutil.iter_modules(package.__path__):
+        if not info.name.startswith("_") and info.name != "registry":
+            import_module(f"slamedu.estimators.{info.name}")
+
+
+def specs(kind: str | None = None) -> list[EstimatorSpec]:
+    """Every registered estimator (of ``kind``, if given), in table order."""
+    _discover()
+    chosen = [s for s in _SPECS.values() if kind is None or s.kind == choice("kind", kind, KINDS)]
+    return sorted(chosen, key=lambda s: (s.order, s.name))
+
+
+def names(kind: str | None = None) -> list[str]:
+    """The registered names, in table order."""
+    return [s.name for s in specs(kind)]
+
+
+def get(name: str) -> EstimatorSpec:
+    """The spec registered as ``name``; a clear error naming the choices otherwise."""
+    _discover()
+    if name not in _SPECS:
+        raise ValueError(f"methods: unknown method {name!r}, expected one of {', '.join(names())}")
+    return _SPECS[name]
+
+
+def parse_methods(methods) -> list[str]:
+    """``"ekf,fastslam"`` or a list, checked against the registry; ``"all"`` or None for every one."""
+    if methods is None or methods == "all":
+        return names()
+    if isinstance(methods, str):
+        chosen = [m.strip() for m in methods.split(",")]
+    else:
+        try:
+            chosen = list(methods)
+        except TypeError:
+            raise TypeError(f"methods: expected a comma-separated string or a list of names, got {methods!r}") from None
+    unknown = [m for m in chosen if not isinstance(m, str) or m not in names()]
+    if unknown or not chosen or "" in chosen:
+        raise ValueError(f"methods: unknown method(s) {unknown or chosen}, expected a comma-separated "
+                         f"subset of {', '.join(names())}")
+    return list(dict.fromkeys(chosen))
+
+
+def public_classes() -> dict[str, type]:
+    """``{public_name: class}`` of every estimator exported as ``se.<name>``."""
+    classes = {}
+    for spec in specs():
+        if spec.public_name:
+            classes[spec.public_name] = getattr(import_module(spec.module), spec.public_name)
+    return classes
+
+
+def build(name: str, model, options: Options = Options()):
+    """The estimator registered as ``name``, configured from ``options``."""
+    if not isinstance(options, Options):
+        raise TypeError(f"options: expected registry.Options, got {type(options).__name__}")
+    return get(name).build(model, options)

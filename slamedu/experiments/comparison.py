@@ -1,0 +1,62 @@
+"""Every estimator on the same data: ``compare``, what ``slamedu compare`` and ``make demo`` run.
+
+The estimators come from the registry (:mod:`slamedu.estimators.registry`): ``compare`` runs
+whichever are registered, in table order, each built from the same
+:class:`~slamedu.estimators.registry.Options`. ``se.estimators.names()`` lists them.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from .. import metrics, validation
+from ..data import Dataset
+from ..estimators import registry
+from ..estimators.registry import Options
+
+
+def start_estimate(data: Dataset, model, options: Options):
+    """What the smoothers start from: a filter's estimate of ``data`` (``options.initial`` names it), or
+    None for dead reckoning and first sightings."""
+    if options.initial == "dead-reckoning":
+        return None
+    spec = registry.get(options.initial)
+    if spec.is_smoother:
+        raise ValueError(f"initial: {options.initial!r} is a smoother; the smoothers start from a filter's "
+                         "estimate or from dead reckoning")
+    return spec.build(model, replace(options, progress=False)).run(data)
+
+
+def compare(data: Dataset, model, methods=None, *, options: Options | None = None, **settings):
+    """Run each method on ``data``; returns ``(estimates, rows)``.
+
+    ``estimates`` maps each registry name (``"ekf"``) to its :class:`~slamedu.Estimate`;
+    ``rows`` are :func:`slamedu.metrics.summary` dicts (with ``method``, the registry name, and
+    ``label``, what the estimate is), starting with dead reckoning, the baseline every method must
+    beat, when the data has ground truth.
+
+    ``methods``: a list or a comma-separated string of registry names (default: all).
+    ``options`` (or its fields as keywords: ``n_particles``, ``fastslam_version``, ``seed``,
+    ``progress``, ``initial``): the shared settings. The smoothers start from an EKF-SLAM estimate
+    of the same data by default (its run time not counted in theirs), or from dead reckoning and
+    first sightings with ``initial="dead-reckoning"``: on long runs with heading noise, a solve
+    from dead reckoning can end in a wrong local optimum (lesson 5).
+    """
+    if options is None:
+        options = Options(**settings)
+    elif settings:
+        options = replace(options, **settings)
+    validation.dataset(data, validation.model(model))
+    specs = [registry.get(name) for name in registry.parse_methods(methods)]
+    estimates, rows = {}, []
+    if data.has_truth:
+        rows.append({**metrics.dead_reckoning_summary(data), "label": "dead reckoning", "kind": "-"})
+    start = start_estimate(data, model, options) if any(s.is_smoother for s in specs) else None
+    for spec in specs:
+        if start is not None and spec.name == options.initial:
+            estimate = start  # the warm start is this filter's own run: no need to run it twice
+        else:
+            estimate = spec.build(model, options).run(data, initial=start if spec.is_smoother else None)
+        estimates[spec.name] = estimate
+        if data.has_truth:
+            rows.append({**metrics.summary(estimate, data), "method": spec.name, "label": estimate.method})
+    return estimates, rows
