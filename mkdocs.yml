@@ -112,13 +112,8 @@ nav:
   - Installation: installation.md
   # The hook replaces this entry with every lessons/NN_*.py, in order.
   - Lessons: LESSONS
-  - Theory:
-      - Overview: theory/index.md
-      - Motion and sensor models: theory/models.md
-      - EKF-SLAM: theory/ekf.md
-      - FastSLAM: theory/fastslam.md
-      - Variational inference: theory/variational.md
-      - Gauss-Newton and Laplace: theory/gauss_newton.md
+  # The hook lists the overview, the models, then each registered estimator's theory page.
+  - Theory: THEORY
   # The hook fills this section with the modules that exist.
   - API reference: API
   - For instructors: instructors.md

@@ -67,7 +67,9 @@ print(data)
 print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
       f"{world.route.length / world.route.speed:.0f} steps")
 
-estimates, rows = se.compare(data, model, n_particles=200, seed=0, progress=False)
+# FastSLAM 1.0 here: on this world the motion model's spread covers the likelihood (lesson 3 shows
+# the seed world, where it does not and FastSLAM 2.0, the default of `se.compare`, is needed).
+estimates, rows = se.compare(data, model, n_particles=200, fastslam_version=1, seed=0, progress=False)
 print(se.metrics.format_table(rows))
 errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
 filter_error = np.mean([errors["ekf"].mean(), errors["fastslam"].mean()])
@@ -212,7 +214,7 @@ mc_model = mc_world.model()
 nees = {method: [] for method in se.estimators.names()}
 for run in range(N_RUNS):
     run_data = se.simulate(mc_world, seed=100 + run)
-    run_estimates, _ = se.compare(run_data, mc_model, n_particles=200, seed=run, progress=False)
+    run_estimates, _ = se.compare(run_data, mc_model, n_particles=200, fastslam_version=1, seed=run, progress=False)
     for method, est in run_estimates.items():
         nees[method].append(se.metrics.pose_nees(est, run_data))
 lo, hi = se.metrics.chi2_band(3, N_RUNS)

@@ -320,8 +320,8 @@ def test_bad_configuration_is_rejected(seed_world):
         se.FastSLAM(model, version=3)
     with pytest.raises(TypeError, match="version"):
         se.FastSLAM(model, version=True)
-    with pytest.raises(ValueError, match="record_particles_at"):
-        se.FastSLAM(model, record_particles_at=[-1])
+    with pytest.raises(TypeError, match="record_particles_at"):
+        se.FastSLAM(model, record_particles_at=["last"])
     with pytest.raises(ValueError, match="seed"):
         se.FastSLAM(model, seed=-1)
 

@@ -11,7 +11,7 @@ FILTERS, SMOOTHERS = ("ekf", "fastslam"), ("vi-mean-field", "vi-structured", "ga
 def lesson_run():
     world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
     data = se.simulate(world, seed=2)
-    estimates, rows = se.compare(data, world.model(), n_particles=200, seed=0, progress=False)
+    estimates, rows = se.compare(data, world.model(), n_particles=200, fastslam_version=1, seed=0, progress=False)
     return world, data, estimates, {r["method"]: r for r in rows}
 
 
@@ -89,7 +89,7 @@ def test_whose_uncertainty_is_honest():
     nees = {m: [] for m in se.estimators.names()}
     for run in range(n_runs):
         data = se.simulate(world, seed=100 + run)
-        estimates, _ = se.compare(data, world.model(), n_particles=200, seed=run, progress=False)
+        estimates, _ = se.compare(data, world.model(), n_particles=200, fastslam_version=1, seed=run, progress=False)
         for method, est in estimates.items():
             nees[method].append(se.metrics.pose_nees(est, data))
     lo, hi = se.metrics.chi2_band(3, n_runs)

@@ -64,9 +64,8 @@ def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
         world = se.scenarios.circuit(n_steps, 20, seed=1)
         data = se.simulate(world, seed=1)
         model = world.model()
-        best = se.GaussNewtonSmoother(model, initial=se.EKFSLAM(model, progress=False).run(data),
-                                      progress=False).run(data)
-        curvature = FactorGraph(model, data).information(best.info["x"]).toarray()
+        best = se.GaussNewtonSmoother(model, progress=False).run(data, initial=se.EKFSLAM(model, progress=False).run(data))
+        curvature = se.FactorGraph(model, data).information(best.info["x"]).toarray()
         scale = 1 / np.sqrt(np.diag(curvature))
         eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
         condition.append(eigenvalues.max() / eigenvalues.min())

@@ -52,18 +52,19 @@ API_GROUPS = [
      "Scenarios, the simulator, and the validated containers every estimator reads and writes.",
      ["slamedu.scenarios", "slamedu.simulate", "slamedu.data"]),
     ("api/estimators.md", "Estimators",
-     "One module per estimator; each takes a `SlamModel` and returns an `Estimate` from `run(data)`.",
-     ["estimators/ekf.py", "estimators/fastslam.py", "estimators/variational*.py", "estimators/gauss_newton*.py"]),
+     "One module per estimator, in the order of the registry; each takes a `SlamModel` and returns an "
+     "`Estimate` from `run(data, initial=None)`.",
+     ["REGISTRY"]),
     ("api/building_blocks.md", "Building blocks",
-     "The factor graph both smoothers share, and the helpers and references behind the estimators.",
-     ["slamedu.factors", "estimators/*.py"]),
+     "The registry, the factor graph the smoothers share, and the helpers and references behind the estimators.",
+     ["slamedu.estimators", "slamedu.factors", "estimators/*.py"]),
     ("api/metrics.md", "Metrics and plotting", "Errors, consistency (NEES) and the figures of the lessons.",
-     ["slamedu.metrics", "plotting*.py"]),
+     ["slamedu.metrics", "slamedu.plotting", "plotting/*.py"]),
     ("api/exercises.md", "Exercise checkers", "The feedback the lessons' exercises give.",
      ["slamedu.exercises", "exercises/lesson*.py"]),
     ("api/tools.md", "Comparisons, benchmarks and the command line",
      "Every estimator side by side, the scaling experiments, and the `slamedu` command.",
-     ["compar*.py", "bench*.py", "cli.py"]),
+     ["slamedu.experiments", "experiments/*.py", "cli.py"]),
     ("api/validation.md", "Input validation", "The checks behind the clear error messages.",
      ["slamedu.validation"]),
 ]
@@ -89,8 +90,49 @@ def lesson_title(path: Path) -> str:
     return path.stem.replace("_", " ")
 
 
+THEORY_FIRST = ("theory/index.md", "theory/models.md")
+
+
+def theory_pages() -> list[str]:
+    """The overview and the models, then each estimator's page in the registry's order, then the rest."""
+    from slamedu.estimators import registry
+
+    pages = [*THEORY_FIRST, *(spec.theory for spec in registry.specs() if spec.theory)]
+    pages += [f"theory/{p.name}" for p in sorted((ROOT / "docs" / "theory").glob("*.md"))]
+    return [page for page in dict.fromkeys(pages) if (ROOT / "docs" / page).exists()]
+
+
+def theory_title(page: str) -> str:
+    """The page's first heading, or "Overview" for the section's index."""
+    if page.endswith("index.md"):
+        return "Overview"
+    match = _TITLE.search((ROOT / "docs" / page).read_text())
+    return match[1].split(":")[0] if match else Path(page).stem.replace("_", " ")
+
+
+def estimator_modules() -> list[str]:
+    """The modules that registered an estimator, in the registry's order (each once)."""
+    from slamedu.estimators import registry
+
+    return list(dict.fromkeys(spec.module for spec in registry.specs()))
+
+
+def estimator_table() -> str:
+    """The home page's table of estimators, from the registry."""
+    from slamedu.estimators import registry
+
+    rows = ["| name | kind | what it is |", "| --- | --- | --- |"]
+    for spec in registry.specs():
+        name = f"`se.{spec.public_name}`" if spec.public_name else ""
+        rows.append(f"| `{spec.name}` {name} | {spec.kind} | {spec.summary} |")
+    return "\n".join(rows)
+
+
 def _module_names(spec: str) -> list[str]:
-    """``slamedu.x`` stays as it is; a glob under slamedu/ lists the files that exist now."""
+    """``slamedu.x`` stays as it is; a glob under slamedu/ lists the files that exist now;
+    ``REGISTRY`` lists the estimator modules."""
+    if spec == "REGISTRY":
+        return estimator_modules()
     if not spec.endswith(".py"):
         return [spec]
     names = []
@@ -172,6 +214,8 @@ def on_config(config):
             entry = {key: [{lesson_title(p): f"lessons/{p.name}"} for p in lessons()]}
         elif value == "API":
             entry = {key: [{title: page} for page, title, _ in _API_PAGES]}
+        elif value == "THEORY":
+            entry = {key: [{theory_title(page): page} for page in theory_pages()]}
         nav.append(entry)
     config["nav"] = nav
     return config
@@ -199,6 +243,13 @@ def on_files(files, config):
 
 
 _STARTED: dict[str, float] = {}
+ESTIMATOR_TABLE = "<!-- ESTIMATORS: the hook writes the registry's table here -->"
+
+
+def on_page_markdown(markdown, page, config, files):
+    if ESTIMATOR_TABLE in markdown:
+        markdown = markdown.replace(ESTIMATOR_TABLE, estimator_table())
+    return markdown
 
 
 def on_pre_page(page, config, files):

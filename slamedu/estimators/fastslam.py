@@ -325,6 +325,7 @@ def _wrap_heading(poses):
 
 register(EstimatorSpec(
     name="fastslam", kind="filter", label="FastSLAM", color="tab:orange", order=20, public_name="FastSLAM",
+    theory="theory/fastslam.md",
     summary="FastSLAM (2.0 by default): particles over the path, a small EKF per landmark per particle",
     build=lambda model, options: FastSLAM(model, n_particles=options.n_particles, version=options.fastslam_version,
                                           seed=options.seed, progress=options.progress),

@@ -282,6 +282,7 @@ def _check_finite(values, what, iteration):
 register(EstimatorSpec(
     name="gauss-newton", kind="smoother", label="Gauss-Newton (Laplace)", color="tab:green", order=90,
     public_name="GaussNewtonSmoother",
+    theory="theory/gauss_newton.md",
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
     build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
 ))

@@ -71,6 +71,7 @@ class EstimatorSpec:
     order : where it stands in tables (filters first, the reference smoother last).
     public_name : the class exported as ``se.<public_name>`` (None: not exported, e.g. a
         second configuration of a class already exported).
+    theory : its page on the site, relative to ``docs/`` (``"theory/ekf.md"``), listed under Theory.
     module : the module that registered it (filled in by :func:`register`).
     """
 
@@ -82,6 +83,7 @@ class EstimatorSpec:
     summary: str
     order: int = 100
     public_name: str | None = None
+    theory: str | None = None
     module: str = ""
 
     def __post_init__(self):

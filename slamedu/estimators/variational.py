@@ -384,12 +384,14 @@ class VariationalSmoother:
 register(EstimatorSpec(
     name="vi-mean-field", kind="smoother", label="mean-field VI", color="tab:purple", order=40,
     public_name="VariationalSmoother",
+    theory="theory/variational.md",
     summary="variational smoother, mean-field Gaussian q, fitted by maximising the ELBO (torch)",
     build=lambda model, options: VariationalSmoother(model, family="mean-field", seed=options.seed,
                                                      progress=options.progress),
 ))
 register(EstimatorSpec(
     name="vi-structured", kind="smoother", label="structured VI", color="tab:red", order=41,
+    theory="theory/variational.md",
     summary="variational smoother, Gaussian q with the factor graph's sparse precision",
     build=lambda model, options: VariationalSmoother(model, family="structured", seed=options.seed,
                                                      progress=options.progress),

@@ -151,7 +151,7 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Opt
 
 def time_per_observation(method: str, n_landmarks: int, n_steps: int = 40, repeats: int = 3,
                          **world_options) -> float:
-    """Best-of-``repeats`` wall time per observation of ``method`` (e.g. ``"ekf"``) on a circuit.
+    """Best-of-``repeats`` wall time per observation of ``method`` (a registry name such as ``ekf``) on a circuit.
 
     A filter that records ``info["step_times_s"]`` is timed by its steps alone (no set-up).
     One BLAS thread: the updates are small matrix operations, and two threads competing with

@@ -29,7 +29,7 @@ def start_estimate(data: Dataset, model, options: Options):
 def compare(data: Dataset, model, methods=None, *, options: Options | None = None, **settings):
     """Run each method on ``data``; returns ``(estimates, rows)``.
 
-    ``estimates`` maps each registry name (``"ekf"``) to its :class:`~slamedu.Estimate`;
+    ``estimates`` maps each registry name (e.g. ``ekf``) to its :class:`~slamedu.Estimate`;
     ``rows`` are :func:`slamedu.metrics.summary` dicts (with ``method``, the registry name, and
     ``label``, what the estimate is), starting with dead reckoning, the baseline every method must
     beat, when the data has ground truth.

@@ -12,7 +12,7 @@ from .style import DEAD_RECKONING_COLOR, DEAD_RECKONING_LINESTYLE, TRUTH_COLOR, 
 def plot_comparison(data: Dataset, estimates: dict, n_std: float = 2.0, title: str | None = None):
     """One map per estimate (truth, dead reckoning, the estimate with its ellipses), and the errors.
 
-    ``estimates`` maps registry names (``"ekf"``) to estimates, as ``se.compare`` returns them.
+    ``estimates`` maps registry names (e.g. ``ekf``) to estimates, as ``se.compare`` returns them.
     With ground truth, one more panel draws every estimate's position error against the step,
     so a grid of three columns has no empty panel for five estimators; other empty cells are
     removed.

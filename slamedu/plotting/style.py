@@ -20,7 +20,7 @@ FAMILY_COLORS = {"mean-field": "tab:purple", "structured": "tab:red", "full-rank
 
 
 def method_color(name: str, fallback: str = "tab:blue") -> str:
-    """The registered colour of estimator ``name`` (a registry key such as ``"ekf"``)."""
+    """The registered colour of estimator ``name`` (a registry key such as ``ekf``)."""
     from ..estimators import registry
 
     try:
