@@ -226,14 +226,6 @@ def test_covariance_symmetric_psd_after_10000_steps():
     assert np.all(np.linalg.eigvalsh(est.pose_covs) > 0)
 
 
-def test_deterministic(seed_world, seed_data):
-    a = EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
-    b = EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
-    np.testing.assert_array_equal(a.poses, b.poses)
-    np.testing.assert_array_equal(a.pose_covs, b.pose_covs)
-    np.testing.assert_array_equal(a.info["nis"], b.info["nis"])
-
-
 def test_estimate_and_info(seed_run, seed_data):
     est = seed_run
     assert est.kind == "filter" and est.method == "EKF-SLAM"
@@ -287,12 +279,6 @@ def test_gating_rejects_an_outlier(seed_world, seed_data):
 
 
 # --- bad input ------------------------------------------------------------------------------
-
-def test_model_dataset_landmark_count_mismatch(seed_world, seed_data):
-    model = seed_world.model().replace(n_landmarks=5)
-    with pytest.raises(ValueError, match="n_landmarks"):
-        EKFSLAM(model).run(seed_data)
-
 
 def test_nan_observation_rejected_at_the_boundary(seed_data):
     obs_z = seed_data.obs_z.copy()

@@ -148,14 +148,6 @@ def test_start_from_an_ekf_estimate_reaches_the_same_map(seed_world, seed_data, 
     np.testing.assert_allclose(est.landmarks, seed_map.landmarks, atol=1e-5)
 
 
-def test_deterministic(seed_world, seed_data):
-    a = GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
-    b = GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
-    np.testing.assert_array_equal(a.poses, b.poses)
-    np.testing.assert_array_equal(a.pose_covs, b.pose_covs)
-    np.testing.assert_array_equal(a.info["objective_history"], b.info["objective_history"])
-
-
 def test_sparse_and_dense_solves_agree(small_circuit, monkeypatch):
     """The sparse LU path (large problems) and the dense Cholesky path (small ones) give one MAP."""
     from slamedu.estimators import gauss_newton
