@@ -264,6 +264,11 @@ class Estimate:
     for a *smoother* every entry uses all the data. ``info`` holds what is
     specific to the method (ELBO history, ESS, NIS, ...). Landmarks never
     observed keep their prior mean and covariance.
+
+    ``posterior`` is what further analysis needs beyond the marginals, as a typed object
+    (see :mod:`slamedu.estimators.posteriors`): the fitted variational family with its
+    samples and ELBO terms, the Laplace approximation with its information matrix, the final
+    particle set. It lives in memory only: ``save`` writes the marginals and ``info``.
     """
 
     poses: np.ndarray
@@ -274,6 +279,7 @@ class Estimate:
     kind: str
     runtime_s: float = 0.0
     info: dict = field(default_factory=dict)
+    posterior: object = field(default=None, repr=False)
 
     def __post_init__(self):
         setf = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731

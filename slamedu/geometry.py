@@ -70,12 +70,3 @@ def circular_mean(angles, weights=None, axis=-1):
     s = np.sum(weights * np.sin(angles), axis=axis)
     c = np.sum(weights * np.cos(angles), axis=axis)
     return wrap_angle(np.arctan2(s, c))
-
-
-def rotation_matrix(theta):
-    """2x2 rotation matrices for the angles ``theta`` (shape ``theta.shape + (2, 2)``)."""
-    xp = array_namespace(theta)
-    c, s = xp.cos(theta), xp.sin(theta)
-    row0 = xp.stack([c, -s], -1)
-    row1 = xp.stack([s, c], -1)
-    return xp.stack([row0, row1], -2)

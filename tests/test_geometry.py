@@ -6,7 +6,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slamedu.geometry import circular_mean, rotation_matrix, wrap_angle
+from slamedu.geometry import circular_mean, wrap_angle
 
 angles = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
@@ -66,9 +66,3 @@ def test_circular_mean_across_the_seam():
     assert abs(abs(circular_mean([3.1, -3.1])) - math.pi) < 1e-12
     assert circular_mean([0.1, 0.3], weights=[3, 1]) == pytest.approx(math.atan2(3 * math.sin(0.1) + math.sin(0.3),
                                                                                 3 * math.cos(0.1) + math.cos(0.3)))
-
-
-def test_rotation_matrix():
-    r = rotation_matrix(np.array([0.0, np.pi / 2]))
-    assert r.shape == (2, 2, 2)
-    assert np.allclose(r[1] @ [1, 0], [0, 1])

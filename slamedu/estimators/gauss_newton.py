@@ -54,6 +54,7 @@ from .. import validation
 from ..validation import finite_array, positive_int, positive_scalar
 from .registry import EstimatorSpec, register
 from .laplace import laplace_marginals
+from .posteriors import LaplacePosterior
 
 DAMPINGS = ("levenberg-marquardt", "none")
 #: Above this damping no step can decrease the objective any more (the gradient is
@@ -167,7 +168,8 @@ class GaussNewtonSmoother:
         info["log_posterior"] = graph.log_normaliser - info["objective"]
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
                         method="Gauss-Newton (Laplace)", kind="smoother",
-                        runtime_s=time.perf_counter() - start, info=info)
+                        runtime_s=time.perf_counter() - start, info=info,
+                        posterior=LaplacePosterior(graph, x, information))
 
     def information_matrix(self, data: Dataset, x) -> sparse.csr_matrix:
         r"""The Gauss-Newton information :math:`\Lambda = J^\top J` of ``data`` at ``x`` (sparse)."""
