@@ -25,12 +25,6 @@ from ..geometry import wrap_angle
 from ..models import SlamModel
 
 
-def _residual(z, predicted):
-    y = np.subtract(z, predicted)
-    y[1] = wrap_angle(y[1])
-    return y
-
-
 def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = None, first_step: int = 0,
                        initial=None) -> dict:
     """Run the dense filterpy EKF-SLAM for ``n_steps`` steps (to the end by default) from ``first_step``.
@@ -90,7 +84,7 @@ def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = No
         for j, z in zip(indices, zs):
             if seen[j]:
                 kf.update(z, measurement_jacobian, measurement, R=obs_noise, args=(j,), hx_args=(j,),
-                          residual=_residual)
+                          residual=model.sensor.residual)
                 kf.x[2] = wrap_angle(kf.x[2])
         for j, z in zip(indices, zs):
             if not seen[j]:
