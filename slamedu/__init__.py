@@ -10,7 +10,7 @@ and torch is loaded only when the variational smoother is.
 """
 from importlib import import_module
 
-from . import bench, metrics, plotting, scenarios
+from . import bench, datasets, metrics, plotting, scenarios
 from .comparison import compare
 from .data import Dataset, Estimate
 from .geometry import circular_mean, wrap_angle
@@ -29,7 +29,7 @@ _ESTIMATORS = {
 
 __all__ = [
     "CarMotion", "Dataset", "Estimate", "RangeBearingSensor", "Scenario", "SlamModel",
-    "VelocityMotion", "bench", "circular_mean", "compare", "metrics", "plotting", "scenarios", "simulate",
+    "VelocityMotion", "bench", "circular_mean", "compare", "datasets", "metrics", "plotting", "scenarios", "simulate",
     "wrap_angle",
     *_ESTIMATORS,
 ]

@@ -41,7 +41,9 @@ class Dataset:
     start_pose : (3,) the known pose before step 0.
     controls : (T, 2) the control applied at each step.
     obs_step : (K,) int, 0..T-1, non-decreasing.
-    obs_landmark : (K,) int, 0..M-1: which landmark (known data association).
+    obs_landmark : (K,) int, 0..M-1: which landmark (known data association). One landmark
+        may be measured several times in one step (a real sensor does that, and binning a
+        log to fixed steps makes it common); every estimator uses each measurement.
     obs_z : (K, 2) range (metres, > 0) and bearing (radians, in [-pi, pi]).
     true_poses : (T, 3) or None; true_landmarks : (M, 2) or None;
     dead_reckoning : (T, 3) or None, the noise-free integration of the controls.
@@ -103,14 +105,6 @@ class Dataset:
                 f"obs_step: observations must be in time order; step {obs_step[i]} follows step "
                 f"{obs_step[i - 1]} at index {i} (sort them with np.argsort(obs_step, kind='stable'))"
             )
-        pair = obs_step * n_landmarks + obs_landmark
-        if n_obs and len(np.unique(pair)) != n_obs:
-            _, first = np.unique(pair, return_index=True)
-            i = int(np.setdiff1d(np.arange(n_obs), first)[0])
-            raise ValueError(
-                f"obs_landmark: landmark {obs_landmark[i]} is observed twice at step {obs_step[i]} "
-                f"(index {i}); keep one measurement per landmark per step"
-            )
         if n_obs and np.any(obs_z[:, 0] <= 0):
             i = int(np.argmax(obs_z[:, 0] <= 0))
             raise ValueError(f"obs_z: ranges must be > 0, got {obs_z[i, 0]} at index {i}")
@@ -149,6 +143,22 @@ class Dataset:
         """``(landmark_indices, z)`` observed at ``step`` (possibly empty)."""
         lo, hi = self.obs_offsets[step], self.obs_offsets[step + 1]
         return self.obs_landmark[lo:hi], self.obs_z[lo:hi]
+
+    @cached_property
+    def obs_repeat(self) -> np.ndarray:
+        """(K,) int: 0 for the first measurement of its landmark in its step, 1 for the second, ...
+
+        All zeros when no landmark is measured twice in a step (every simulated world).
+        """
+        repeat = np.zeros(self.n_obs, dtype=int)
+        if self.n_obs:
+            pair = self.obs_step.astype(np.int64) * self.n_landmarks + self.obs_landmark
+            order = np.lexsort((np.arange(self.n_obs), pair))  # by pair, then dataset order
+            sorted_pair = pair[order]
+            first = np.r_[0, np.flatnonzero(np.diff(sorted_pair)) + 1]
+            run_start = np.repeat(first, np.diff(np.r_[first, self.n_obs]))
+            repeat[order] = np.arange(self.n_obs) - run_start
+        return repeat
 
     @cached_property
     def landmark_observed(self) -> np.ndarray:

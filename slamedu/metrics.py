@@ -64,6 +64,40 @@ def landmark_nees(est: Estimate, data: Dataset) -> np.ndarray:
     return np.where(data.landmark_observed, nees, np.nan)
 
 
+def align_rigid(estimated, reference):
+    r"""The rotation and translation that best map ``estimated`` (N, 2) points onto ``reference`` (N, 2).
+
+    Least squares over all points (Horn 1987; Umeyama 1991 without scale): with the centroids
+    :math:`\bar p, \bar q` and the SVD :math:`U \Sigma V^\top` of
+    :math:`\sum_i (q_i - \bar q)(p_i - \bar p)^\top`, the rotation is
+    :math:`R = U\,\mathrm{diag}(1, \det UV^\top)\,V^\top` (a proper rotation, never a
+    reflection) and the translation :math:`\bar q - R \bar p`. Returns ``(R (2, 2), t (2,))``:
+    ``estimated @ R.T + t`` is the aligned trajectory.
+    """
+    p = np.asarray(estimated, dtype=float)
+    q = np.asarray(reference, dtype=float)
+    if p.shape != q.shape or p.ndim != 2 or p.shape[1] != 2 or len(p) == 0:
+        raise ValueError(f"estimated, reference: expected two (N, 2) arrays, got {p.shape} and {q.shape}")
+    p_mean, q_mean = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
+    rotation = u @ np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0]) @ vt
+    return rotation, q_mean - rotation @ p_mean
+
+
+def ate(est: Estimate, data: Dataset) -> float:
+    """Absolute trajectory error (m): position RMSE after the best rigid alignment of the whole path.
+
+    The estimate's positions are rotated and translated (:func:`align_rigid`, no scale) onto the
+    true ones before the RMSE, so an error that is one rigid motion of the whole run (where the
+    map's frame is anchored) does not count; the usual metric for recorded runs (Sturm et al.,
+    2012). ``pose_rmse`` is the same RMSE without the alignment, so ``ate <= pose_rmse``.
+    """
+    _check_sizes(est, data)
+    rotation, translation = align_rigid(est.poses[:, :2], data.true_poses[:, :2])
+    aligned = est.poses[:, :2] @ rotation.T + translation
+    return rmse(np.linalg.norm(aligned - data.true_poses[:, :2], axis=1))
+
+
 def chi2_band(dof: int, n_runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided band for the average of ``n_runs`` independent NEES values of ``dof`` dimensions."""
     alpha = 1.0 - confidence
@@ -81,7 +115,8 @@ def rmse(values) -> float:
 def summary(est: Estimate, data: Dataset) -> dict:
     """One row of the comparison table.
 
-    ``pose_rmse`` (m) and ``heading_rmse`` (rad) over all steps; ``landmark_rmse``
+    ``pose_rmse`` (m) and ``heading_rmse`` (rad) over all steps; ``ate`` (m) the position RMSE
+    after the best rigid alignment of the whole trajectory (:func:`ate`); ``landmark_rmse``
     (m) over observed landmarks; ``nees`` the mean pose NEES (3 if honest) and
     ``nees_in_band`` the fraction of steps whose NEES lies in the single-run
     95% chi-square band; ``landmark_nees`` the mean over observed landmarks.
@@ -93,6 +128,7 @@ def summary(est: Estimate, data: Dataset) -> dict:
         "kind": est.kind,
         "pose_rmse": rmse(position_errors(est, data)),
         "heading_rmse": rmse(pose_errors(est, data)[:, 2]),
+        "ate": ate(est, data),
         "landmark_rmse": rmse(landmark_errors(est, data)),
         "nees": float(np.mean(nees)),
         "nees_in_band": float(np.mean((nees >= lo) & (nees <= hi))),
@@ -105,16 +141,19 @@ def dead_reckoning_summary(data: Dataset) -> dict:
     """Errors of the dead-reckoning path, the baseline every estimator must beat."""
     _require_truth(data)
     error = data.dead_reckoning - data.true_poses
+    rotation, translation = align_rigid(data.dead_reckoning[:, :2], data.true_poses[:, :2])
+    aligned = data.dead_reckoning[:, :2] @ rotation.T + translation
     return {
         "method": "dead reckoning",
         "pose_rmse": rmse(np.linalg.norm(error[:, :2], axis=1)),
+        "ate": rmse(np.linalg.norm(aligned - data.true_poses[:, :2], axis=1)),
         "heading_rmse": rmse(wrap_angle(error[:, 2])),
     }
 
 
 #: (key, title, width, number format) of each column of the comparison table.
 _COLUMNS = (("method", "method", -24, ""), ("kind", "kind", -9, ""), ("pose_rmse", "pose [m]", 9, ".3f"),
-            ("heading_rmse", "head [rad]", 10, ".4f"), ("landmark_rmse", "map [m]", 9, ".3f"),
+            ("ate", "ATE [m]", 8, ".3f"), ("heading_rmse", "head [rad]", 10, ".4f"), ("landmark_rmse", "map [m]", 9, ".3f"),
             ("nees", "NEES (3)", 10, ".4g"), ("runtime_s", "time [s]", 10, ".3f"))
 
 

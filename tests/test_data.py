@@ -89,11 +89,21 @@ def test_dataset_rejects_bad_observations(seed_data):
     z[0, 1] = 4.0
     with pytest.raises(ValueError, match="obs_z: bearings must be wrapped"):
         se.Dataset(**{**fields, "obs_z": z})
-    twice = dict(fields, obs_step=np.zeros(48, int), obs_landmark=np.zeros(48, int))
-    with pytest.raises(ValueError, match="observed twice"):
-        se.Dataset(**twice)
     with pytest.raises(ValueError, match="n_landmarks: 5 disagrees"):
         se.Dataset(**fields, n_landmarks=5)
+
+
+def test_several_measurements_of_one_landmark_in_one_step(seed_data):
+    """A real sensor measures a landmark more than once per step: accepted, numbered by obs_repeat."""
+    fields = arrays(seed_data)
+    fields.update(obs_step=np.repeat(np.arange(24), 2), obs_landmark=np.zeros(48, int))
+    twice = se.Dataset(**fields)
+    assert twice.n_obs == 48
+    assert np.array_equal(twice.obs_repeat, np.tile([0, 1], 24))
+    assert np.array_equal(twice.observations_at(3)[0], [0, 0])
+    assert not np.any(seed_data.obs_repeat)
+    mixed = se.Dataset(**dict(arrays(seed_data), obs_step=np.zeros(48, int), obs_landmark=np.arange(48) % 3))
+    assert np.array_equal(mixed.obs_repeat, np.arange(48) // 3)
 
 
 def make_estimate(data, **changes):
