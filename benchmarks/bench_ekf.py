@@ -51,7 +51,7 @@ def _world(n_landmarks, n_steps, landmarks_in_view, seed):
 
 
 def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, dense_sizes=None,
-              timed_steps=20, repeat=3, seed=0, progress=False) -> list[dict]:
+              timed_steps=20, repeat=3, seed=0, progress=False, update="batch") -> list[dict]:
     """Time an EKF-SLAM step at each map size in ``sizes``; one dict per size.
 
     ``n_steps`` defaults to one lap plus 30 steps. The block EKF runs ``repeat`` times and each
@@ -60,7 +60,8 @@ def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, 
     block EKF's last ``timed_steps`` steps start. Keys: ``n_landmarks``, ``state_dim``,
     ``n_steps``, ``obs_per_step`` (over the timed steps), ``landmarks_in_state``, ``ekf_ms``
     (median step time), ``update_ms`` (``ekf_ms`` per observation), ``ekf_run_s``, ``dense_ms`` (median, NaN when not run), ``speedup``,
-    ``max_pose_difference`` (block vs dense after the dense steps, metres).
+    ``max_pose_difference`` (block vs dense after the dense steps, metres). ``update``: the
+    EKF's ``"batch"`` (default: one joint update of a step's re-sightings) or ``"sequential"``.
     """
     dense_sizes = sizes if dense_sizes is None else dense_sizes
     rows = []
@@ -69,7 +70,7 @@ def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, 
         data = se.simulate(world, seed=seed)
         model = world.model()
         start = data.n_steps - timed_steps
-        runs = [se.EKFSLAM(model, record_map_at=[start - 1], progress=progress).run(data) for _ in range(repeat)]
+        runs = [se.EKFSLAM(model, record_map_at=[start - 1], update=update, progress=progress).run(data) for _ in range(repeat)]
         est = runs[0]
         step_times = np.min([run.info["step_times_s"] for run in runs], axis=0)
         timed = slice(start, data.n_steps)
@@ -126,13 +127,20 @@ def main(argv=None):
     parser.add_argument("--sizes", type=int, nargs="+", help="map sizes M to time")
     parser.add_argument("--dense-steps", type=int, default=None, help="steps of the dense filterpy EKF per size")
     parser.add_argument("--threads", default="1", help="BLAS threads for both filters (default 1)")
+    parser.add_argument("--update", choices=("batch", "sequential", "both"), default="both",
+                        help="the EKF's update of a step's re-sightings; 'both' also times the sequential one at M=400")
     args = parser.parse_args(argv)
     sizes = tuple(args.sizes) if args.sizes else ((50, 100, 200, 400) if args.quick else SIZES)
     dense_steps = args.dense_steps if args.dense_steps is not None else (2 if args.quick else 3)
     print(f"EKF-SLAM step time, circuit worlds with ~10 landmarks in view, BLAS threads: "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'default')}")
-    rows = benchmark(sizes, dense_steps=dense_steps)
+    rows = benchmark(sizes, dense_steps=dense_steps, update="sequential" if args.update == "sequential" else "batch")
     print(format_rows(rows))
+    if args.update == "both" and 400 in sizes:
+        seq = benchmark((400,), dense_steps=0, update="sequential")[0]
+        batch = next(r for r in rows if r["n_landmarks"] == 400)
+        print(f"M = 400, {batch['obs_per_step']:.1f} measurements per step: batch update {batch['ekf_ms']:.2f} ms per step "
+              f"(target < 2 ms), sequential {seq['ekf_ms']:.2f} ms")
     print(f"log-log slope of the EKF step time against M: {loglog_slope(rows):.2f} over all sizes, "
           f"{loglog_slope(rows, min_landmarks=200):.2f} for M >= 200 (O(M^2) per update: 2)")
     print(f"log-log slope of the time per update (step time / observations): {loglog_slope(rows, 'update_ms'):.2f} "

@@ -305,7 +305,7 @@ class RangeBearingSensor:
 
 @dataclass(frozen=True, eq=False)
 class SlamModel:
-    """What an estimator assumes: the motion and sensor models and their noise.
+    r"""What an estimator assumes: the motion and sensor models and their noise.
 
     Parameters
     ----------

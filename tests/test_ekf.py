@@ -47,19 +47,111 @@ def loop_world():
 
 @pytest.mark.parametrize("case", ["seed", "velocity-circuit"])
 def test_equals_filterpy_dense_ekf(case, seed_world, seed_data):
-    """The block algorithm gives the numbers of filterpy's dense ExtendedKalmanFilter."""
+    """The block algorithm (sequential updates) gives the numbers of filterpy's dense ExtendedKalmanFilter."""
     if case == "seed":
         model, data = seed_world.model(matched=True), seed_data
     else:
         world = se.scenarios.circuit(120, 15, seed=3, motion="velocity")
         model, data = world.model(), se.simulate(world, seed=3)
-    est = EKFSLAM(model, record_map_at=[-1], progress=False).run(data)
+    est = EKFSLAM(model, record_map_at=[-1], update="sequential", progress=False).run(data)
     ref = dense_filterpy_ekf(model, data)
     np.testing.assert_allclose(est.poses, ref["poses"], atol=1e-9)
     np.testing.assert_allclose(est.pose_covs, ref["pose_covs"], atol=1e-9)
     np.testing.assert_allclose(est.info["state_cov_at"][data.n_steps - 1], ref["cov"], atol=1e-9)
     seen = ref["seen"]
     np.testing.assert_allclose(est.landmarks[seen], ref["mean"][3:].reshape(-1, 2)[seen], atol=1e-9)
+
+
+class LinearSensor:
+    """z = A m - (x, y) + theta * (1, -1): linear in pose and landmark (no angles to wrap in this test)."""
+
+    A = np.array([[1.0, 0.5], [-0.3, 2.0]])
+
+    def h(self, pose, landmark):
+        pose, landmark = np.asarray(pose), np.asarray(landmark)
+        return landmark @ self.A.T - pose[..., :2] + pose[..., 2:3] * np.array([1.0, -1.0])
+
+    def jacobians(self, pose, landmark):
+        shape = np.broadcast_shapes(np.shape(pose)[:-1], np.shape(landmark)[:-1])
+        h_pose = np.broadcast_to(np.array([[-1.0, 0.0, 1.0], [0.0, -1.0, -1.0]]), shape + (2, 3))
+        return h_pose.copy(), np.broadcast_to(self.A, shape + (2, 2)).copy()
+
+
+def test_batch_update_is_exactly_the_sequential_updates_of_a_linear_sensor(rng):
+    """For a linear sensor the joint update of k measurements (two of one landmark) equals k sequential ones."""
+    from slamedu.estimators.ekf import batch_innovation, batch_update, innovation, joseph_update
+
+    dim = 3 + 2 * 4
+    a = rng.normal(size=(dim, dim))
+    cov = np.asfortranarray(a @ a.T * 0.05 + np.eye(dim) * 0.01)
+    mean = rng.normal(size=dim) * 0.1  # bearings small: the wrap in the innovation never acts
+    landmarks = np.array([0, 2, 2, 3])
+    zs = rng.normal(size=(4, 2)) * 0.1
+    r = np.diag([0.2, 0.05]) ** 2
+    sensor = LinearSensor()
+    m1, c1 = mean.copy(), cov.copy(order="F")
+    y, s, g, blocks = batch_innovation(m1, c1, landmarks, zs, sensor, r)
+    assert s.shape == (8, 8) and g.shape == (dim, 8)
+    batch_update(m1, c1, y.ravel(), s, g)
+    m2, c2 = mean.copy(), cov.copy(order="F")
+    for j, z in zip(landmarks, zs):
+        joseph_update(m2, c2, *innovation(m2, c2, j, z, sensor, r))
+    np.testing.assert_allclose(m1, m2, atol=1e-12)
+    np.testing.assert_allclose(c1, c2, atol=1e-12)
+    np.testing.assert_allclose(blocks[1], s[2:4, 2:4])
+    assert np.array_equal(c1, c1.T)  # symmetric by construction
+
+
+def test_batch_and_sequential_differ_only_by_the_linearisation_point():
+    """On a range-bearing world where the filter is consistent the two forms agree far inside the reported
+    uncertainty. (With this circuit's full noise the pose sd reaches 0.25 m against landmarks 20 m away, the
+    bearing is far from linear over it, the sequential filter's relinearisation matters and the two drift apart.)"""
+    world = se.scenarios.circuit(150, 20, landmarks_in_view=6, seed=4, motion="velocity")
+    world = dataclasses.replace(world, motion_noise=world.motion_noise * 0.09, obs_noise=world.obs_noise * 0.09)
+    data = se.simulate(world, seed=1)
+    model = world.model(matched=True)
+    batch = EKFSLAM(model, update="batch", progress=False).run(data)
+    seq = EKFSLAM(model, update="sequential", progress=False).run(data)
+    error = batch.poses - seq.poses
+    error[:, 2] = se.wrap_angle(error[:, 2])
+    sd = np.sqrt(np.diagonal(seq.pose_covs, axis1=1, axis2=2))
+    assert np.max(np.abs(error) / sd) < 0.2
+    scale = np.max(np.diagonal(seq.pose_covs, axis1=1, axis2=2), axis=1)[:, None, None]
+    assert np.max(np.abs(batch.pose_covs - seq.pose_covs) / scale) < 0.05
+    assert batch.info["n_updates"] == seq.info["n_updates"]
+    np.testing.assert_allclose(batch.landmarks, seq.landmarks, atol=0.1 * np.sqrt(seq.landmark_covs.max()))
+
+
+def test_several_measurements_of_one_landmark_in_a_step():
+    """Re-sighted twice in a step: both update (NIS each); first seen twice: placed from the first, updated with the second."""
+    world = se.scenarios.circuit(60, 10, landmarks_in_view=4, seed=5, motion="velocity")
+    data = se.simulate(world, seed=2)
+    model = world.model(matched=True)
+    # every measurement twice: the second a fresh draw of the same sensor noise
+    rng = np.random.default_rng(3)
+    order = np.repeat(np.arange(data.n_obs), 2)
+    truth = model.sensor.h(data.true_poses[data.obs_step[order]], data.true_landmarks[data.obs_landmark[order]])
+    z = truth + rng.multivariate_normal(np.zeros(2), model.obs_noise, len(order))
+    z[:, 1] = se.wrap_angle(z[:, 1])
+    doubled = dataclasses.replace(data, obs_step=data.obs_step[order], obs_landmark=data.obs_landmark[order], obs_z=z)
+    assert doubled.obs_repeat.max() == 1
+    for update in ("batch", "sequential"):
+        est = EKFSLAM(model, update=update, progress=False).run(doubled)
+        single = EKFSLAM(model, update=update, progress=False).run(data)
+        first = np.isnan(est.info["nis"])
+        assert first.sum() == doubled.landmark_observed.sum()  # one placement per landmark
+        assert not np.any(first & (doubled.obs_repeat == 1))  # the second of a pair always updates
+        assert est.info["n_updates"] == doubled.n_obs - first.sum()
+        # twice the measurements: a tighter pose than with each measurement once
+        assert np.mean(est.pose_covs[:, 0, 0]) < np.mean(single.pose_covs[:, 0, 0])
+        assert se.metrics.summary(est, doubled)["nees"] < 3 * 3
+
+
+def test_gating_default_comes_from_the_model(seed_world):
+    model = seed_world.model()
+    assert EKFSLAM(model).gate_threshold is None
+    assert EKFSLAM(model.replace(gate=0.999)).gate_threshold == pytest.approx(13.8155, abs=1e-3)
+    assert EKFSLAM(model.replace(gate=0.999), gating=None).gate_threshold is None
 
 
 def test_prediction_is_dense_fpft_plus_q(rng):

@@ -39,8 +39,20 @@ one symmetric low-rank product added to ``P`` in place by BLAS ``dgemm``
 the dense :math:`(3+2M)^2` matrix :math:`I - KH`, and symmetric by construction.
 It holds for any gain, so rounding in :math:`K` does not break positive
 semi-definiteness.
-The measurements of one step are processed one after another, each
-linearised at the mean the previous one left.
+
+The k re-sightings of one step are by default (``update="batch"``) one joint
+update: :math:`y`, :math:`H` and :math:`R` stack the k measurements
+(:math:`2k` rows, :math:`R` block-diagonal), :math:`S` is :math:`2k \times 2k`,
+and the covariance update is one rank-2k product (:func:`batch_innovation`,
+:func:`batch_update`): one ``O(k M^2)`` BLAS call per step instead of k, a third
+of the flops of k rank-6 Joseph products, and the models evaluated once,
+vectorised, instead of k times in Python. For a
+linear sensor this is exactly the k sequential updates; for range and bearing
+the only difference is the linearisation point: the batch linearises every
+measurement at the predicted mean, the sequential filter (``update="sequential"``,
+the textbook form that filterpy's ``ExtendedKalmanFilter`` reproduces) each
+one at the mean the previous one left. Several measurements of one landmark in
+one step are stacked like any others (one row pair each).
 
 A landmark seen for the first time enters through the inverse sensor model
 :math:`m = g(s, z)` with Jacobians :math:`G_s, G_z`:
@@ -54,10 +66,14 @@ A landmark seen for the first time enters through the inverse sensor model
 for every other block ``x`` (pose and landmarks): the new landmark is
 correlated with the pose, and so with the whole map, from the start. In one
 step, the re-sighted landmarks update the state first; the new ones are then
-placed from the improved pose.
+placed from the improved pose. A landmark first seen twice (or more) in one
+step is placed from its first measurement and updated with the others.
 
 Optional gating: a re-sighting whose NIS exceeds a chi-square threshold is
-rejected (counted in ``info["n_gated"]``).
+rejected (counted in ``info["n_gated"]``); in a batch each measurement is
+judged on its own innovation at the predicted mean, before the joint update.
+The default comes from the model (``SlamModel.gate``: None on the simulated
+worlds, 0.999 in the recommended settings for recorded runs).
 
 filterpy
 --------
@@ -91,7 +107,7 @@ from tqdm import tqdm
 from ..data import Dataset, Estimate
 from ..geometry import wrap_angle
 from ..models import SlamModel
-from ..validation import finite_array
+from ..validation import choice, finite_array
 
 POSE = slice(0, 3)
 
@@ -142,8 +158,51 @@ def innovation(mean, cov, j, z, sensor, obs_noise):
     return y, 0.5 * (s + s.T), cov_ht
 
 
+def batch_innovation(mean, cov, landmarks, zs, sensor, obs_noise):
+    """``(y (k, 2), S (2k, 2k), P H^T (n, 2k), S_i (k, 2, 2))`` for measurements ``zs`` (k, 2) of active ``landmarks`` (k,).
+
+    The stacked innovation, its joint covariance and cross term, and each measurement's own
+    innovation covariance (the diagonal blocks of ``S``, for its NIS); every model evaluated
+    once over the k measurements.
+    """
+    k = len(landmarks)
+    cols = 3 + 2 * np.asarray(landmarks)[:, None] + np.arange(2)  # (k, 2)
+    pose, points = mean[POSE], mean[cols]
+    y = zs - sensor.h(pose, points)
+    y[:, 1] = wrap_angle(y[:, 1])
+    h_pose, h_landmark = sensor.jacobians(pose, points)  # (k, 2, 3), (k, 2, 2)
+    p_cols = cov[:, cols]  # (n, k, 2)
+    cov_ht = cov[:, POSE] @ h_pose.reshape(2 * k, 3).T  # (n, 2k)
+    cov_ht += np.einsum("nkc,kbc->nkb", p_cols, h_landmark).reshape(-1, 2 * k)
+    lead = cov_ht.reshape(-1, k, 2)
+    s = (h_pose.reshape(2 * k, 3) @ cov_ht[POSE]).reshape(k, 2, k, 2)
+    s += np.einsum("ibc,iclq->iblq", h_landmark, lead[cols]) if k else 0.0
+    s = s.reshape(2 * k, 2 * k) + np.kron(np.eye(k), obs_noise)
+    s = 0.5 * (s + s.T)
+    blocks = s.reshape(k, 2, k, 2)[np.arange(k), :, np.arange(k), :]
+    return y, s, cov_ht, blocks
+
+
+def batch_update(mean, cov, y, s, cov_ht) -> None:
+    r"""The joint update of a batch, ``y`` (2k,), ``s`` (2k, 2k), ``cov_ht`` (n, 2k), in place.
+
+    :math:`P \leftarrow P - WW^\top` with :math:`W = KL`, :math:`S = LL^\top`: the Joseph form
+    of :func:`joseph_update` without its gain-residual terms :math:`KE^\top + EK^\top`, which for a
+    gain computed as :math:`PH^\top S^{-1}` are of the order of the rounding of the product itself
+    (:math:`E = PH^\top - KS` is a rounding residual). One rank-2k ``dgemm`` instead of rank 6k:
+    the batch's whole point is the cost, and this is a third of the flops. Symmetric by
+    construction like :func:`joseph_update` (entries (i, j) and (j, i) are the same products).
+    """
+    factor = np.linalg.cholesky(s)
+    gain = cov_ht @ np.linalg.inv(s)
+    mean += gain @ y
+    mean[2] = wrap_angle(mean[2])
+    w = gain @ factor
+    blas.dgemm(-1.0, w, w, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+
+
 def joseph_update(mean, cov, y, s, cov_ht) -> None:
-    r"""Apply the update of one measurement to ``mean, cov`` in place (Joseph form).
+    r"""Apply the update of one measurement, or of a stacked batch, to ``mean, cov`` in place (Joseph form).
 
     With :math:`K = PH^\top S^{-1}`, :math:`S = LL^\top`, :math:`W = KL` and the gain's
     rounding residual :math:`E = PH^\top - KS`, the Joseph form is exactly
@@ -152,7 +211,8 @@ def joseph_update(mean, cov, y, s, cov_ht) -> None:
               = P - WW^\top - \tfrac12 (K+E)(K+E)^\top + \tfrac12 (K-E)(K-E)^\top,
 
     one rank-6 product :math:`X D X^\top` with :math:`X = [W, K+E, K-E]` and
-    :math:`D = \mathrm{diag}(-1, -1, -\tfrac12, -\tfrac12, \tfrac12, \tfrac12)`. Scaling by powers of
+    :math:`D = \mathrm{diag}(-1, -1, -\tfrac12, -\tfrac12, \tfrac12, \tfrac12)` (rank 6k for a
+    batch of k measurements: ``y`` (2k,), ``s`` (2k, 2k), ``cov_ht`` (n, 2k)). Scaling by powers of
     two is exact, so BLAS computes entries (i, j) and (j, i) from the same products: ``P``
     stays symmetric without a separate (transposing) pass. ``cov`` must be a Fortran-ordered
     float64 array so that ``dgemm`` (``beta = 1``) updates it in place.
@@ -162,10 +222,13 @@ def joseph_update(mean, cov, y, s, cov_ht) -> None:
     mean += gain @ y
     mean[2] = wrap_angle(mean[2])
     factors = np.hstack([gain @ np.linalg.cholesky(s), gain + residual, gain - residual])
-    blas.dgemm(1.0, factors * _JOSEPH_SIGNS, factors, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+    signs = np.repeat([-1.0, -0.5, 0.5], len(y))
+    blas.dgemm(1.0, factors * signs, factors, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
 
 
-_JOSEPH_SIGNS = np.array([-1.0, -1.0, -0.5, -0.5, 0.5, 0.5])
+UPDATES = ("batch", "sequential")
+#: ``gating=`` default: take the gate from ``model.gate``.
+FROM_MODEL = "model"
 
 
 def _gate_threshold(gating):
@@ -187,10 +250,14 @@ class EKFSLAM:
     model : SlamModel
         What the filter assumes: motion and sensor models, Q and R, the landmark prior
         (reported for landmarks never seen).
-    gating : None, float
-        None: use every measurement. A probability in (0, 1), e.g. 0.999: reject a
-        re-sighting whose NIS exceeds that chi-square(2) quantile. A number > 1: the
-        NIS threshold itself.
+    gating : "model" (default), None, float
+        ``"model"``: the model's ``gate`` (None, i.e. off, on the simulated worlds; 0.999 in
+        a recorded run's recommended model). None: use every measurement. A probability in
+        (0, 1), e.g. 0.999: reject a re-sighting whose NIS exceeds that chi-square(2)
+        quantile. A number > 1: the NIS threshold itself.
+    update : ``"batch"`` (default) or ``"sequential"``
+        One joint update of a step's re-sightings, or one after another, each relinearised
+        (the textbook form, equal to filterpy's dense EKF); see the module docstring.
     record_map_at : iterable of int, optional
         Steps (negative counts from the end) at which to keep the map and the joint covariance.
     progress : bool
@@ -210,11 +277,15 @@ class EKFSLAM:
 
     method = "EKF-SLAM"
 
-    def __init__(self, model: SlamModel, gating=None, record_map_at=None, progress: bool = True):
+    def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "batch",
+                 progress: bool = True):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
         self.model = model
+        if isinstance(gating, str) and gating == FROM_MODEL:
+            gating = model.gate
         self.gating = gating
+        self.update = choice("update", update, UPDATES)
         self.gate_threshold = _gate_threshold(gating)
         if record_map_at is None:
             record_map_at = ()
@@ -263,19 +334,19 @@ class EKFSLAM:
             predict_covariance(cov, jacobian, q)
 
             lo, hi = offsets[t], offsets[t + 1]
-            indices = data.obs_landmark[lo:hi]
             if hi > lo:
-                new = ~seen[indices]
-                for k in np.flatnonzero(~new):
-                    z, j = data.obs_z[lo + k], indices[k]
-                    y, s, cov_ht = innovation(mean, cov, j, z, sensor, r)
-                    nis[lo + k] = y @ np.linalg.solve(s, y)
-                    if self.gate_threshold is not None and nis[lo + k] > self.gate_threshold:
-                        gated[lo + k] = True
-                        continue
-                    joseph_update(mean, cov, y, s, cov_ht)
-                for k in np.flatnonzero(new):
-                    add_landmark(mean, cov, indices[k], data.obs_z[lo + k], sensor, r)
+                indices = data.obs_landmark[lo:hi]
+                known = seen[indices]
+                self._update(mean, cov, lo + np.flatnonzero(known), data, nis, gated)
+                fresh = np.flatnonzero(~known)
+                if len(fresh):
+                    # a landmark first seen in this step: placed from its first measurement ...
+                    _, first = np.unique(indices[fresh], return_index=True)
+                    placing = np.sort(fresh[first])
+                    for k in placing:
+                        add_landmark(mean, cov, indices[k], data.obs_z[lo + k], sensor, r)
+                    # ... and updated with its other measurements of the step
+                    self._update(mean, cov, lo + np.setdiff1d(fresh, placing), data, nis, gated)
                 seen[indices] = True
             if not np.all(np.isfinite(mean[POSE])):
                 raise FloatingPointError(
@@ -309,6 +380,36 @@ class EKFSLAM:
             method=self.method, kind="filter", runtime_s=time.perf_counter() - start, info=info,
         )
 
+    def _update(self, mean, cov, rows, data, nis, gated) -> None:
+        """Update ``mean, cov`` with the measurements ``rows`` (dataset indices) of active landmarks."""
+        if len(rows) == 0:
+            return
+        sensor, r, threshold = self.model.sensor, self.model.obs_noise, self.gate_threshold
+        if self.update == "sequential":
+            for i in rows:
+                y, s, cov_ht = innovation(mean, cov, data.obs_landmark[i], data.obs_z[i], sensor, r)
+                nis[i] = y @ np.linalg.solve(s, y)
+                if threshold is not None and nis[i] > threshold:
+                    gated[i] = True
+                    continue
+                joseph_update(mean, cov, y, s, cov_ht)
+            return
+        y, s, cov_ht, blocks = batch_innovation(mean, cov, data.obs_landmark[rows], data.obs_z[rows], sensor, r)
+        nis[rows] = np.einsum("ki,ki->k", y, np.linalg.solve(blocks, y[..., None])[..., 0])
+        if threshold is not None:
+            reject = nis[rows] > threshold
+            gated[rows] = reject
+            if reject.all():
+                return
+            if reject.any():
+                keep = np.flatnonzero(~reject)
+                cols = (2 * keep[:, None] + np.arange(2)).ravel()
+                y, s, cov_ht = y[keep], s[np.ix_(cols, cols)], cov_ht[:, cols]
+        if len(y) == 1:
+            joseph_update(mean, cov, y[0], s, cov_ht)  # one measurement: the same numbers as sequential
+        else:
+            batch_update(mean, cov, y.ravel(), s, cov_ht)
+
     def _map(self, mean, cov, seen):
         """``(M, 2)`` means and ``(M, 2, 2)`` covariances; landmarks not seen keep the prior."""
         n_landmarks = len(seen)
@@ -321,4 +422,4 @@ class EKFSLAM:
         return landmarks, landmark_covs
 
     def __repr__(self) -> str:
-        return f"EKFSLAM(gating={self.gating!r}, record_map_at={self.record_map_at!r})"
+        return f"EKFSLAM(gating={self.gating!r}, update={self.update!r}, record_map_at={self.record_map_at!r})"
