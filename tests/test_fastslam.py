@@ -359,3 +359,75 @@ def test_bad_data_and_model_fail_before_the_filter(seed_data):
     world = se.scenarios.seed()
     with pytest.raises(ValueError, match="motion_noise"):
         world.model().replace(motion_noise=-np.eye(3))
+
+
+# --- several measurements of a landmark in a step, gating --------------------------------------
+def _doubled(data, model, seed=3):
+    """Every measurement twice in its step, the second a fresh draw of the sensor noise."""
+    import dataclasses
+
+    rng = np.random.default_rng(seed)
+    order = np.repeat(np.arange(data.n_obs), 2)
+    truth = model.sensor.h(data.true_poses[data.obs_step[order]], data.true_landmarks[data.obs_landmark[order]])
+    z = truth + rng.multivariate_normal(np.zeros(2), model.obs_noise, len(order))
+    z[:, 1] = se.wrap_angle(z[:, 1])
+    return dataclasses.replace(data, obs_step=data.obs_step[order], obs_landmark=data.obs_landmark[order], obs_z=z)
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_repeated_measurements_in_a_step_are_each_used_in_rounds(low_noise, version):
+    """A step with two measurements of one landmark equals the same two measurements in two steps
+    without motion between them: nothing dropped, nothing mixed (one particle, no motion noise)."""
+    import dataclasses
+
+    world, data = low_noise
+    model = world.model(matched=True).replace(motion_noise=np.eye(3) * 1e-24)
+    doubled = _doubled(data, model)
+    # the same measurements with each second one moved to an extra step of zero control
+    steps, obs_step = [], []
+    for t in range(data.n_steps):
+        steps.append(data.controls[t])
+        steps.append(np.zeros(2))
+    first = doubled.obs_repeat == 0
+    obs_step = np.where(first, 2 * doubled.obs_step, 2 * doubled.obs_step + 1)
+    order = np.argsort(obs_step, kind="stable")
+    split = se.Dataset(start_pose=data.start_pose, controls=np.array(steps), obs_step=obs_step[order],
+                       obs_landmark=doubled.obs_landmark[order], obs_z=doubled.obs_z[order],
+                       n_landmarks=data.n_landmarks)
+    fast = dict(n_particles=1, version=version, seed=0, progress=False)
+    together = se.FastSLAM(model, **fast).run(doubled)
+    apart = se.FastSLAM(model, **fast).run(split)
+    assert together.info["n_rounds"] == 2 and apart.info["n_rounds"] == 1
+    np.testing.assert_allclose(together.landmarks, apart.landmarks, atol=1e-8)
+    np.testing.assert_allclose(together.landmark_covs, apart.landmark_covs, atol=1e-10)
+    np.testing.assert_allclose(together.poses, apart.poses[1::2], atol=1e-8)
+    once = se.FastSLAM(model, **fast).run(data)
+    seen = data.landmark_observed
+    assert np.all(np.trace(together.landmark_covs[seen], axis1=1, axis2=2)
+                  < np.trace(once.landmark_covs[seen], axis1=1, axis2=2))
+
+
+def test_gating_rejects_an_outlier_for_every_particle(low_noise, seed_world):
+    """A 5 m range error on a consistent world: gated (and only a handful of others), the map better for it."""
+    import dataclasses
+
+    world, data = low_noise
+    obs_z = data.obs_z.copy()
+    resighting = [k for k in range(data.n_obs) if data.obs_step[k] >= 35
+                  and data.obs_landmark[k] in data.obs_landmark[data.obs_step < data.obs_step[k]]]
+    bad = resighting[0]
+    obs_z[bad, 0] += 5.0
+    corrupted = dataclasses.replace(data, obs_z=obs_z)
+    model = world.model(matched=True)
+    for version in (1, 2):
+        gated = se.FastSLAM(model, n_particles=200, version=version, gating=0.9999, progress=False).run(corrupted)
+        plain = se.FastSLAM(model, n_particles=200, version=version, progress=False).run(corrupted)
+        assert gated.info["gated"][bad] and 1 <= gated.info["n_gated"] <= 5
+        assert plain.info["n_gated"] == 0 and np.isnan(plain.info["gate_threshold"])
+        j = data.obs_landmark[bad]
+        assert (np.linalg.norm(gated.landmarks[j] - data.true_landmarks[j])
+                < np.linalg.norm(plain.landmarks[j] - data.true_landmarks[j]))
+    model = seed_world.model()
+    from_model = se.FastSLAM(model.replace(gate=0.999), progress=False)
+    assert from_model.gate_threshold == pytest.approx(13.8155, abs=1e-3)
+    assert se.FastSLAM(model, progress=False).gate_threshold is None

@@ -43,10 +43,27 @@ and weights each particle by the predictive likelihood
 with the matrix determinant lemma and Woodbury's identity so that only 3x3
 and 2x2 matrices are inverted.
 
-Everything is vectorised over particles and over the measurements of a step
-(with known data association the measurements of one step concern distinct
-landmarks, so their updates are independent given the pose): the only Python
-loop is the one over time steps.
+Everything is vectorised over particles and over the measurements of a step:
+given the pose, measurements of distinct landmarks update independent EKFs.
+When one landmark is measured more than once in a step (real sensors do, and
+binning a log to fixed steps makes it common) the step is processed in rounds
+(``Dataset.obs_repeat``): round r holds the r-th measurement of each landmark,
+so within a round the landmarks are distinct; round 0 samples the pose (and
+FastSLAM 2.0's proposal uses round 0's measurements), later rounds update the
+landmark EKFs and the weights from the same sampled pose, exactly as
+processing the measurements one after another would. A landmark first seen
+twice in a step is initialised by the first and updated by the second. The
+Python loops are over time steps and rounds only.
+
+Optional gating (``gating=``, by default the model's ``gate``: off on the
+simulated worlds, 0.999 for recorded runs): a re-sighting is rejected for every
+particle when its NIS against the particle mixture's predictive distribution
+exceeds the chi-square(2) threshold: with each particle's prediction
+:math:`\hat z_i` and :math:`S_i`, the innovation is :math:`z - \sum_i w_i \hat z_i`
+and its covariance :math:`\sum_i w_i (S_i + (\hat z_i - \bar z)(\hat z_i - \bar z)^\top)`,
+the spread of the particles standing in for the EKF's pose uncertainty. One
+decision for all particles keeps their weights comparable. Rejections are counted in
+``info["n_gated"]``.
 """
 from __future__ import annotations
 
@@ -61,6 +78,7 @@ from ..models import SlamModel
 from ..validation import choice, positive_int
 from . import batched2x2 as m2
 from . import particle_tools
+from .ekf import FROM_MODEL, _gate_threshold
 from .particle_tools import RESAMPLING_METHODS
 
 
@@ -109,6 +127,8 @@ class FastSLAM:
         (0: never resample, 1: whenever the weights are not all equal).
     version : 1 (sample poses from the motion model) or 2 (proposal that uses
         the step's measurements).
+    gating : ``"model"`` (default: ``model.gate``), None (off), a probability in (0, 1) or an
+        NIS threshold > 1, as for :class:`~slamedu.EKFSLAM` (see the module docstring).
     record_particles_at : step indices whose particle set is kept in ``info`` for figures.
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
@@ -129,15 +149,20 @@ class FastSLAM:
     final particles (path degeneracy); ``particle_poses``, ``particle_weights`` and
     ``particle_landmarks``: dicts step -> (N, 3), (N,), (N, M, 2) at
     ``record_particles_at`` (before that step's resampling); ``n_particles``,
-    ``resampling``, ``version``, ``seed``.
+    ``resampling``, ``version``, ``seed``; ``gated`` (K,) bool, ``n_gated`` and
+    ``gate_threshold`` (NaN without gating); ``n_rounds`` the most rounds one step needed.
     """
 
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
-                 seed: int = 0, progress: bool = True):
+                 seed: int = 0, gating=FROM_MODEL, progress: bool = True):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
         self.model = model
+        if isinstance(gating, str) and gating == FROM_MODEL:
+            gating = model.gate
+        self.gating = gating
+        self.gate_threshold = _gate_threshold(gating)
         self.n_particles = positive_int("n_particles", n_particles)
         self.resampling = choice("resampling", resampling, RESAMPLING_METHODS)
         try:
@@ -158,7 +183,8 @@ class FastSLAM:
 
     def __repr__(self) -> str:
         return (f"FastSLAM(n_particles={self.n_particles}, resampling={self.resampling!r}, "
-                f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed})")
+                f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed}, "
+                f"gating={self.gating!r})")
 
     # --- the filter ------------------------------------------------------------------
     def run(self, data: Dataset) -> Estimate:
@@ -185,22 +211,45 @@ class FastSLAM:
         recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
         record = set(self.record_particles_at)
 
+        gated = np.zeros(data.n_obs, dtype=bool)
+        offsets, repeats = data.obs_offsets, data.obs_repeat
+        n_rounds = 1
         for t in tqdm(range(n_steps), desc="FastSLAM", delay=0.5, disable=not self.progress):
-            landmarks, z = data.observations_at(t)
-            is_new = ~particles.seen[landmarks]
-            known, z_known = landmarks[~is_new], z[~is_new]
-            predicted = self.model.motion.f(particles.poses, data.controls[t])
-            # FastSLAM 2.0's proposal needs landmarks already in the map; without any it is the motion model
-            if self.version == 2 and len(known):
-                particles.poses, log_likelihood = self._propose_v2(particles, predicted, known, z_known, rng)
-                self._update_landmarks(particles, known, z_known)
-            else:
-                noise = rng.standard_normal((n, 3)) @ motion_chol.T
-                particles.poses = _wrap_heading(predicted + noise)
-                log_likelihood = self._update_landmarks(particles, known, z_known)
+            lo, hi = offsets[t], offsets[t + 1]
+            landmarks, z, rounds = data.obs_landmark[lo:hi], data.obs_z[lo:hi], repeats[lo:hi]
+            n_rounds = max(n_rounds, int(rounds.max(initial=0)) + 1)
+            log_likelihood = np.zeros(n)
+            prior_weights = np.exp(particles.log_weights - particles.log_weights.max())
+            prior_weights /= prior_weights.sum()
+            for r in range(int(rounds.max(initial=0)) + 1):
+                rows = np.flatnonzero(rounds == r)  # one measurement per landmark in a round
+                is_new = ~particles.seen[landmarks[rows]]
+                known_rows = rows[~is_new]
+                if r == 0:
+                    predicted = self.model.motion.f(particles.poses, data.controls[t])
+                    if self.version == 2 and len(known_rows):
+                        # FastSLAM 2.0's proposal needs landmarks already in the map; gate before it
+                        known_rows = self._gate(particles, predicted, landmarks, z, known_rows, prior_weights,
+                                                gated, lo)
+                    if self.version == 2 and len(known_rows):
+                        known, z_known = landmarks[known_rows], z[known_rows]
+                        particles.poses, log_likelihood = self._propose_v2(particles, predicted, known, z_known, rng)
+                        self._update_landmarks(particles, known, z_known)
+                    else:
+                        noise = rng.standard_normal((n, 3)) @ motion_chol.T
+                        particles.poses = _wrap_heading(predicted + noise)
+                        if self.version == 1:
+                            known_rows = self._gate(particles, particles.poses, landmarks, z, known_rows,
+                                                    prior_weights, gated, lo)
+                            log_likelihood = self._update_landmarks(particles, landmarks[known_rows], z[known_rows])
+                else:
+                    known_rows = self._gate(particles, particles.poses, landmarks, z, known_rows, prior_weights,
+                                            gated, lo)
+                    log_likelihood = log_likelihood + self._update_landmarks(
+                        particles, landmarks[known_rows], z[known_rows])
+                self._initialise_landmarks(particles, landmarks[rows[is_new]], z[rows[is_new]])
             particles.log_weights, weights = particle_tools.normalise_log_weights(
                 particles.log_weights + log_likelihood)
-            self._initialise_landmarks(particles, landmarks[is_new], z[is_new])
 
             poses[t], pose_covs[t] = particle_tools.weighted_pose_stats(particles.poses, weights)
             ess[t] = particle_tools.effective_sample_size(weights)
@@ -218,7 +267,9 @@ class FastSLAM:
             "ess": ess, "resampled": resampled, "resampling_steps": np.flatnonzero(resampled),
             "distinct_ancestors": particle_tools.distinct_ancestors(parents),
             **recorded, "n_particles": n, "resampling": self.resampling, "version": self.version,
-            "seed": self.seed,
+            "seed": self.seed, "gated": gated, "n_gated": int(gated.sum()),
+            "gate_threshold": float("nan") if self.gate_threshold is None else self.gate_threshold,
+            "n_rounds": n_rounds,
         }
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks_mean, landmark_covs=landmark_covs,
                         method=f"FastSLAM {self.version}.0 (N={n})", kind="filter",
@@ -255,6 +306,22 @@ class FastSLAM:
             m2.sandwich(i_minus_kh, covs) + m2.sandwich(gain, self.model.obs_noise))
         log_likelihood = m2.quadratic_form(innovation, cov_inv) + np.log((2 * np.pi) ** 2 * cov_det)
         return -0.5 * np.sum(log_likelihood, axis=1)
+
+    def _gate(self, particles, poses, landmarks, z, rows, weights, gated, offset):
+        """The rows (of the step's measurements) that pass the gate; marks the others in ``gated``."""
+        if self.gate_threshold is None or len(rows) == 0:
+            return rows
+        _, _, z_hat, _, _, innovation_cov = self._predict_measurements(poses, particles, landmarks[rows])
+        innovation = _innovation(z[rows], z_hat)  # (N, K, 2)
+        mean = np.einsum("n,nki->ki", weights, innovation)
+        spread = innovation - mean
+        total = (np.einsum("n,nkij->kij", weights, innovation_cov)
+                 + np.einsum("n,nki,nkj->kij", weights, spread, spread))
+        total_inv, _ = m2.inv(total)
+        nis = m2.quadratic_form(mean, total_inv)  # (K,): against the mixture's predictive moments
+        reject = nis > self.gate_threshold
+        gated[offset + rows[reject]] = True
+        return rows[~reject]
 
     def _initialise_landmarks(self, particles, new, z):
         """Step 4: landmarks seen for the first time, from the inverse sensor model."""
