@@ -213,7 +213,10 @@ def bin_run(raw: dict, robot: int, dt: float = 0.2, gap_s: float = 0.25, max_hol
     is_robot = (subject >= 1) & (subject <= N_ROBOTS)
     landmark = np.array([index_of_subject.get(s, -1) for s in subject.tolist()], dtype=int)
     unknown = (landmark < 0) & ~is_robot
-    step = np.rint((measurements[:, 0] - t0) / dt).astype(np.int64) - 1
+    # nearest pose; a measurement exactly half-way goes to the later pose. Times since t0 are rounded to
+    # 0.1 ms first (MR.CLAM's clock ticks in ms; Unix seconds in float64 carry ~2e-7 s of parsing noise),
+    # so the same log gives the same steps however it was read
+    step = np.floor(np.round(np.round(measurements[:, 0] - t0, 4) / dt, 6) + 0.5).astype(np.int64) - 1
     inside = (step >= 0) & (step < total_steps)
     keep = (landmark >= 0) & inside
     order = np.flatnonzero(keep)
