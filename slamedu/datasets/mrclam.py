@@ -153,6 +153,12 @@ def bin_run(raw: dict, robot: int, dt: float = 0.2, gap_s: float = 0.25, max_hol
     measurements = measurements[np.argsort(measurements[:, 0], kind="stable")]
     if len(odometry) < 2 or len(groundtruth) < 2:
         raise ValueError("raw: a run needs at least two odometry and two ground-truth records")
+    # times from here on are seconds since the first odometry record, rounded to 0.1 ms: MR.CLAM's clock
+    # ticks in ms, and Unix seconds in float64 carry ~2e-7 s of parsing noise that would otherwise move
+    # a measurement half-way between two poses from one step to the other
+    t_unix = odometry[0, 0]
+    for table in (odometry, groundtruth, measurements):
+        table[:, 0] = np.round(table[:, 0] - t_unix, 4)
 
     # landmark index j <-> subject 6..20 in Barcodes.dat order; robots' barcodes are not landmarks
     barcodes = np.asarray(raw["barcodes"], float).astype(int)
@@ -165,7 +171,7 @@ def bin_run(raw: dict, robot: int, dt: float = 0.2, gap_s: float = 0.25, max_hol
     index_of_subject = {s: j for j, s in enumerate(landmark_subjects.tolist())}
     true_landmarks = np.array([landmark_table[landmark_table[:, 0] == s, 1:3][0] for s in landmark_subjects])
 
-    t0 = odometry[0, 0]
+    t0 = 0.0
     t_end = min(odometry[-1, 0], groundtruth[-1, 0])
     total_steps = int(np.floor((t_end - t0) / dt + 1e-9))
     if n_steps is not None:
@@ -213,10 +219,8 @@ def bin_run(raw: dict, robot: int, dt: float = 0.2, gap_s: float = 0.25, max_hol
     is_robot = (subject >= 1) & (subject <= N_ROBOTS)
     landmark = np.array([index_of_subject.get(s, -1) for s in subject.tolist()], dtype=int)
     unknown = (landmark < 0) & ~is_robot
-    # nearest pose; a measurement exactly half-way goes to the later pose. Times since t0 are rounded to
-    # 0.1 ms first (MR.CLAM's clock ticks in ms; Unix seconds in float64 carry ~2e-7 s of parsing noise),
-    # so the same log gives the same steps however it was read
-    step = np.floor(np.round(np.round(measurements[:, 0] - t0, 4) / dt, 6) + 0.5).astype(np.int64) - 1
+    # nearest pose; a measurement exactly half-way goes to the later pose
+    step = np.floor(np.round((measurements[:, 0] - t0) / dt, 6) + 0.5).astype(np.int64) - 1
     inside = (step >= 0) & (step < total_steps)
     keep = (landmark >= 0) & inside
     order = np.flatnonzero(keep)
@@ -233,7 +237,7 @@ def bin_run(raw: dict, robot: int, dt: float = 0.2, gap_s: float = 0.25, max_hol
     info = {
         "robot": int(robot),
         "dt": dt,
-        "t0": float(t0),
+        "t0": float(t_unix),
         "n_steps": data.n_steps,
         "duration_s": data.n_steps * dt,
         "n_obs": data.n_obs,
