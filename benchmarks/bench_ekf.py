@@ -51,7 +51,7 @@ def _world(n_landmarks, n_steps, landmarks_in_view, seed):
 
 
 def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, dense_sizes=None,
-              timed_steps=20, repeat=3, seed=0, progress=False, update="batch") -> list[dict]:
+              timed_steps=20, repeat=3, seed=0, progress=False, update="sequential") -> list[dict]:
     """Time an EKF-SLAM step at each map size in ``sizes``; one dict per size.
 
     ``n_steps`` defaults to one lap plus 30 steps. The block EKF runs ``repeat`` times and each
@@ -61,7 +61,8 @@ def benchmark(sizes=SIZES, n_steps=None, landmarks_in_view=10.0, dense_steps=3, 
     ``n_steps``, ``obs_per_step`` (over the timed steps), ``landmarks_in_state``, ``ekf_ms``
     (median step time), ``update_ms`` (``ekf_ms`` per observation), ``ekf_run_s``, ``dense_ms`` (median, NaN when not run), ``speedup``,
     ``max_pose_difference`` (block vs dense after the dense steps, metres). ``update``: the
-    EKF's ``"batch"`` (default: one joint update of a step's re-sightings) or ``"sequential"``.
+    EKF's ``"sequential"`` updates (the default, as in ``EKFSLAM``) or ``"batch"`` (one joint update of a
+    step's re-sightings).
     """
     dense_sizes = sizes if dense_sizes is None else dense_sizes
     rows = []
@@ -128,11 +129,12 @@ def main(argv=None):
     parser.add_argument("--dense-steps", type=int, default=None, help="steps of the dense filterpy EKF per size")
     parser.add_argument("--threads", default="1", help="BLAS threads for both filters (default 1)")
     parser.add_argument("--update", choices=("batch", "sequential", "both"), default="both",
-                        help="the EKF's update of a step's re-sightings; 'both' also times the sequential one at M=400")
+                        help="the EKF's update of a step's re-sightings; 'both' (default): the table for the batch "
+                             "update, and the sequential one timed at M=400 beside it")
     args = parser.parse_args(argv)
     sizes = tuple(args.sizes) if args.sizes else ((50, 100, 200, 400) if args.quick else SIZES)
     dense_steps = args.dense_steps if args.dense_steps is not None else (2 if args.quick else 3)
-    print(f"EKF-SLAM step time, circuit worlds with ~10 landmarks in view, BLAS threads: "
+    print(f"EKF-SLAM step time ({'sequential' if args.update == 'sequential' else 'batch'} update), circuit worlds with ~10 landmarks in view, BLAS threads: "
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'default')}")
     rows = benchmark(sizes, dense_steps=dense_steps, update="sequential" if args.update == "sequential" else "batch")
     print(format_rows(rows))

@@ -53,7 +53,8 @@ def test_equals_filterpy_dense_ekf(case, seed_world, seed_data):
     else:
         world = se.scenarios.circuit(120, 15, seed=3, motion="velocity")
         model, data = world.model(), se.simulate(world, seed=3)
-    est = EKFSLAM(model, record_map_at=[-1], update="sequential", progress=False).run(data)
+    est = EKFSLAM(model, record_map_at=[-1], progress=False).run(data)
+    assert EKFSLAM(model).update == "sequential"  # the default
     ref = dense_filterpy_ekf(model, data)
     np.testing.assert_allclose(est.poses, ref["poses"], atol=1e-9)
     np.testing.assert_allclose(est.pose_covs, ref["pose_covs"], atol=1e-9)

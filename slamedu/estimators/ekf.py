@@ -40,7 +40,7 @@ the dense :math:`(3+2M)^2` matrix :math:`I - KH`, and symmetric by construction.
 It holds for any gain, so rounding in :math:`K` does not break positive
 semi-definiteness.
 
-The k re-sightings of one step are by default (``update="batch"``) one joint
+With ``update="batch"`` the k re-sightings of one step are one joint
 update: :math:`y`, :math:`H` and :math:`R` stack the k measurements
 (:math:`2k` rows, :math:`R` block-diagonal), :math:`S` is :math:`2k \times 2k`,
 and the covariance update is one rank-2k product (:func:`batch_innovation`,
@@ -50,8 +50,11 @@ vectorised, instead of k times in Python. For a
 linear sensor this is exactly the k sequential updates; for range and bearing
 the only difference is the linearisation point: the batch linearises every
 measurement at the predicted mean, the sequential filter (``update="sequential"``,
-the textbook form that filterpy's ``ExtendedKalmanFilter`` reproduces) each
-one at the mean the previous one left. Several measurements of one landmark in
+the default: the textbook form that filterpy's ``ExtendedKalmanFilter``
+reproduces) each one at the mean the previous one left. Where the filter is
+consistent the two agree far inside the reported uncertainty (tests/test_ekf.py);
+where the pose is uncertain against distant landmarks the relinearisation
+matters and they differ. Several measurements of one landmark in
 one step are stacked like any others (one row pair each).
 
 A landmark seen for the first time enters through the inverse sensor model
@@ -255,9 +258,14 @@ class EKFSLAM:
         a recorded run's recommended model). None: use every measurement. A probability in
         (0, 1), e.g. 0.999: reject a re-sighting whose NIS exceeds that chi-square(2)
         quantile. A number > 1: the NIS threshold itself.
-    update : ``"batch"`` (default) or ``"sequential"``
-        One joint update of a step's re-sightings, or one after another, each relinearised
-        (the textbook form, equal to filterpy's dense EKF); see the module docstring.
+    update : ``"sequential"`` (default) or ``"batch"``
+        One measurement after another, each relinearised (the textbook form, equal to filterpy's
+        dense EKF), or one joint update of a step's re-sightings, about 4 times faster per step
+        at M = 400 with ~8 in view (``benchmarks/bench_ekf.py``); see the module docstring.
+        Sequential stays the default because lessons 2, 3 and 5 quote its numbers: on their
+        strongly nonlinear circuits (pose sd 0.3 m or more, landmarks 20 m away) the two differ
+        by more than sampling noise, either way (lesson 5's world: batch 0.90 m RMSE, sequential
+        1.11 m).
     record_map_at : iterable of int, optional
         Steps (negative counts from the end) at which to keep the map and the joint covariance.
     progress : bool
@@ -277,7 +285,7 @@ class EKFSLAM:
 
     method = "EKF-SLAM"
 
-    def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "batch",
+    def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "sequential",
                  progress: bool = True):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")

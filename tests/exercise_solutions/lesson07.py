@@ -1,0 +1,15 @@
+"""Reference solutions of lesson 7's exercises (instructors only)."""
+import numpy as np
+
+
+def mad_std(values):
+    values = np.asarray(values, dtype=float)
+    return 1.4826 * np.median(np.abs(values - np.median(values)))
+
+
+def align_rigid(estimated, reference):
+    p, q = np.asarray(estimated, float), np.asarray(reference, float)
+    p_mean, q_mean = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
+    rotation = u @ np.diag([1.0, np.linalg.det(u @ vt)]) @ vt
+    return rotation, q_mean - rotation @ p_mean
