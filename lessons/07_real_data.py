@@ -1,0 +1,431 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 7 — Real data
+#
+# Six lessons ran on worlds the package simulates: the noise was Gaussian,
+# white, and exactly what the model said (or wrong in a way we chose). Here
+# the data come from real robots. Nobody tells us the noise; the odometry log
+# has holes; the camera misreads a barcode now and then; and the errors of
+# one step are not independent of the next. The estimators are the same.
+# What changes is everything around them.
+#
+# The data are the **UTIAS Multi-Robot Cooperative Localization and Mapping
+# dataset** (MR.CLAM): K. Y. K. Leung, Y. Halpern, T. D. Barfoot and
+# H. H. T. Liu, "The UTIAS multi-robot cooperative localization and mapping
+# dataset", *International Journal of Robotics Research* 30(8):969-974, 2011.
+# Five small wheeled robots drove for about 15 minutes among 15 landmarks
+# (paper tubes with barcodes) in a 15 m × 8 m room. Each robot logged its
+# commanded speed and turn rate (odometry) and the range and bearing of every
+# barcode its monocular camera read; a Vicon motion-capture system recorded
+# where every robot and landmark really was. Robots 2 and 3 of dataset 6 are
+# bundled with the package.
+#
+# **What you will learn**
+#
+# - how a recorded run becomes a `Dataset`: fixed steps, held commands, gaps, measurements to their nearest pose;
+# - how to calibrate the noise from ground truth, robustly, and why the one-step spread is not enough;
+# - how EKF-SLAM and FastSLAM do on robot 2, and what their NEES says there;
+# - what a chi-square gate does, on a run that needs it (robot 3) and one that hardly does (robot 2);
+# - what changes from the simulated worlds.
+
+# %%
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import slamedu as se
+from slamedu.datasets.calibration import grouped_obs_std, windowed_std
+from slamedu.plotting import finish_map, plot_estimate, plot_landmarks, plot_world
+
+FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer particles
+N_PARTICLES = 50 if FAST else 100
+plt.rcParams["figure.dpi"] = 100
+
+# %% [markdown]
+# ## Loading a recorded run
+#
+# `se.datasets.mrclam(6, robot=2)` reads the bundled copy of the published
+# files and bins them to steps of 0.2 s, the velocity model's `dt`:
+#
+# - **controls**: each logged command holds until the next one (the log holds
+#   commands, which the robot executes until told otherwise), and a step's
+#   control is the time average of the held command over the step;
+# - **gaps**: the odometry log has holes of up to a second. They are found
+#   and reported; over them the last command is held (at most 2 s), and the
+#   Vicon motion over the gaps agrees with that (`gap_check`, the median ratio
+#   of the true distance to the held command's);
+# - **measurements** go to the pose nearest in time (at most 0.1 s away);
+#   barcodes of the other robots are not landmarks and are dropped;
+# - **ground truth**: the Vicon pose interpolated at each step, the landmarks
+#   from the Vicon survey.
+#
+# The same function for a dataset you download is
+# `se.datasets.load_mrclam(folder, robot)`.
+
+# %%
+run2 = se.datasets.mrclam(6, robot=2)
+run3 = se.datasets.mrclam(6, robot=3)
+print(run2.citation)
+for run in (run2, run3):
+    info = run.info
+    print(f"\n{run}\n  {run.data}")
+    print(f"  odometry gaps: {len(info['gaps'])} (longest {info['gaps'][:, 1].max():.2f} s, touching "
+          f"{len(info['gap_steps'])} steps); Vicon distance / held command over them: {info['gap_check']:.2f}")
+    print(f"  dropped: {info['dropped_robot_barcodes']} sightings of other robots, "
+          f"{info['dropped_unknown_barcodes']} of unknown barcodes; a landmark seen twice in one step: "
+          f"{info['repeated_in_step']} times")
+    print(f"  bearings within ±{info['max_abs_bearing']:.2f} rad (the camera's field of view), "
+          f"ranges up to {info['max_range']:.1f} m")
+
+# %% [markdown]
+# ## The ground truth
+#
+# The room, the 15 landmarks, robot 2's true path (Vicon), and the path its
+# odometry alone gives (dead reckoning). The rays are the camera's
+# measurements, drawn from the true pose.
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(14, 6))
+for ax, run in zip(axes, (run2, run3)):
+    plot_world(run.data, ax=ax, max_rays=300, legend=ax is axes[0],
+               title=f"MR.CLAM 6, robot {run.robot}: {run.data.n_steps * run.dt / 60:.0f} minutes")
+    dr = se.metrics.dead_reckoning_summary(run.data)
+    ax.text(0.02, 0.02, f"dead reckoning: ATE {dr['ate']:.2f} m", transform=ax.transAxes)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Dead reckoning is metres off within minutes: the odometry is a command, not
+# a measurement of the motion. We will score trajectories by the **absolute
+# trajectory error** (ATE, `se.metrics.ate`): the position RMSE after the best
+# rotation and translation of the whole path onto the truth. SLAM fixes the
+# map only up to where its frame is anchored; a small rotation of everything
+# around the start is not an error of the method, and ATE does not count it.
+
+# %% [markdown]
+# ## Calibrating the noise
+#
+# With the truth in hand, every factor of the SLAM posterior leaves a residual
+# that would be pure noise if the model were right: the motion residual
+# $w_t = s_t - f(s_{t-1}, u_t)$ and the observation residual
+# $v_k = z_k - h(s_{t_k}, m_{j_k})$. Their spread is the noise to assume.
+# `se.datasets.calibrate_noise` measures it **robustly**: by the median
+# absolute deviation, $1.4826\,\mathrm{MAD}$, which equals the standard
+# deviation for Gaussian noise and does not move when a few residuals are
+# enormous. The histograms (log scale) show why that matters.
+
+# %%
+cal = run2.calibration
+step = se.datasets.calibrate_noise(run2.data, se.VelocityMotion(0.2), run2.sensor, horizon=1, obs_horizon=1)
+panels = [("motion x [m]", step.motion_residuals[:, 0], step.step_motion_std[0], step.plain_motion_std[0]),
+          ("motion heading [rad]", step.motion_residuals[:, 2], step.step_motion_std[2], step.plain_motion_std[2]),
+          ("range [m]", step.obs_residuals[:, 0], step.step_obs_std[0], step.plain_obs_std[0]),
+          ("bearing [rad]", step.obs_residuals[:, 1], step.step_obs_std[1], step.plain_obs_std[1])]
+fig, axes = plt.subplots(1, 4, figsize=(16, 3.6))
+for ax, (title, values, robust, plain) in zip(axes, panels):
+    centre = np.median(values)
+    edges = np.linspace(centre - 8 * robust, centre + 8 * robust, 81)
+    ax.hist(np.clip(values, edges[0], edges[-1]), bins=edges, density=True, color="0.7", label="residuals")
+    grid = np.linspace(edges[0], edges[-1], 400)
+    for sd, style, name in ((robust, "-", "robust (MAD)"), (plain, "--", "plain sd")):
+        ax.plot(grid, np.exp(-0.5 * ((grid - centre) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)), style, label=f"{name} {sd:.3g}")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-3 / robust, 2 / robust)
+    ax.set_title(title)
+    ax.legend(fontsize="x-small")
+fig.suptitle("Robot 2: one-step residuals against the truth (values beyond 8 robust sd piled at the edges)")
+plt.tight_layout()
+plt.show()
+print(f"heading residual: plain sd {step.plain_motion_std[2]:.4f} rad, robust {step.step_motion_std[2]:.4f} rad; "
+      f"bearing: plain {step.plain_obs_std[1]:.4f}, robust {step.step_obs_std[1]:.4f}")
+print(f"observations beyond 5 robust sd: robot 2 {run2.info['obs_outliers']}, robot 3 {run3.info['obs_outliers']}")
+
+# %% [markdown]
+# The centre of each histogram is close to Gaussian; the tails are not. A
+# plain standard deviation is pulled out by the tails (the heading's is
+# several times the core's): an estimator told that noise would trust every
+# measurement too little.
+#
+# ### The noise is not white
+#
+# A simulated world draws fresh noise each step. A real robot does not: a
+# wheel slightly larger than nominal, a turn-rate bias, a landmark whose range
+# the camera always reads long. Sum $n$ consecutive motion residuals: white
+# noise of spread $\sigma$ gives a spread $\sigma\sqrt n$. Divide the
+# measured spread of the sums by $\sqrt n$ and plot it against $n$: flat means
+# white; rising means correlated.
+
+# %%
+horizons = [1, 2, 5, 10, 25, 50, 100, 200]
+groups = [1, 2, 3, 5, 10, 20]
+fig, axes = plt.subplots(1, 2, figsize=(13, 4))
+for run, marker in ((run2, "o"), (run3, "s")):
+    w = run.calibration.motion_residuals
+    spread = np.array([windowed_std(w, n) for n in horizons])
+    axes[0].plot(horizons, spread[:, 0] / spread[0, 0], marker + "-", label=f"robot {run.robot}: position")
+    axes[0].plot(horizons, spread[:, 2] / spread[0, 2], marker + "--", label=f"robot {run.robot}: heading")
+    v = run.calibration.obs_residuals
+    obs = np.array([grouped_obs_std(v, run.data.obs_landmark, g) for g in groups])
+    axes[1].plot(groups, obs[:, 0] / obs[0, 0], marker + "-", label=f"robot {run.robot}: range")
+    axes[1].plot(groups, obs[:, 1] / obs[0, 1], marker + "--", label=f"robot {run.robot}: bearing")
+axes[0].axvline(100, color="0.6", lw=0.8)
+axes[1].axvline(5, color="0.6", lw=0.8)
+axes[0].set(xscale="log", xlabel="horizon n [steps]", ylabel="spread of n-step sums / sqrt(n), relative",
+            title="motion: white noise would stay at 1")
+axes[1].set(xscale="log", xlabel="consecutive sightings of one landmark",
+            ylabel="spread of means x sqrt(n), relative", title="observations: the same test")
+for ax in axes:
+    ax.axhline(1, color="k", lw=0.8)
+    ax.legend(fontsize="small")
+plt.tight_layout()
+plt.show()
+print("robot 2, per-step std the model assumes (100-step horizon):", cal.motion_std.round(4),
+      " one-step:", cal.step_motion_std.round(4))
+print("robot 2, per-measurement std (5 sightings):", cal.obs_std.round(4), " one sighting:", cal.step_obs_std.round(4))
+
+# %% [markdown]
+# Both rise, a lot. Over 20 s (100 steps) the position drifts as if the
+# per-step noise were about five times the one-step spread; five consecutive
+# sightings of a landmark average out far less than five independent ones
+# would. A filter given the one-step spreads is confident between landmark
+# sightings that it has no right to be. So `calibrate_noise` measures the
+# motion noise on 100-step sums (robot 3 drives up to 55 s without seeing a
+# landmark) and the observation noise on means of 5 sightings, one pass by a
+# landmark. `run.model()` uses that calibration, a 360° sensor out to 8 m,
+# `VelocityMotion(0.2)`, and the **recommended robust settings for recorded
+# runs**: a chi-square gate of 0.999 in the filters and a robust loss for
+# the smoothers, the one whose density fits the residuals best.
+
+# %%
+for run in (run2, run3):
+    model = run.model()
+    scores = run.info["obs_loss_scores"]
+    print(f"robot {run.robot}: gate {model.gate}, loss {model.obs_loss!r}  (mean log-likelihood of the whitened "
+          f"residuals: " + ", ".join(f"{k} {v:.2f}" for k, v in scores.items()) + ")")
+
+# %% [markdown]
+# Robot 2's residuals have moderate tails: Huber, quadratic in the middle and
+# linear outside, fits them best. Robot 3's have gross outliers (we will meet
+# them): Cauchy, whose influence falls back to zero far out, fits best.
+#
+# ## Both filters on robot 2
+
+# %%
+data2, model2 = run2.data, run2.model()
+ekf2 = se.EKFSLAM(model2, progress=False).run(data2)
+fast2 = se.FastSLAM(model2, n_particles=N_PARTICLES, seed=0, progress=False).run(data2)
+rows = [se.metrics.dead_reckoning_summary(data2) | {"kind": "-"}] + [se.metrics.summary(e, data2) for e in (ekf2, fast2)]
+print(se.metrics.format_table(rows))
+for est in (ekf2, fast2):
+    print(f"{est.method}: ATE {se.metrics.ate(est, data2):.3f} m, gated {est.info['n_gated']} of {data2.n_obs} "
+          f"measurements, {est.runtime_s:.1f} s")
+
+# %%
+fig, axes = plt.subplots(1, 3, figsize=(18, 5.5))
+for ax, est, color in ((axes[0], ekf2, "tab:blue"), (axes[1], fast2, "tab:orange")):
+    ax.plot(data2.true_poses[:, 0], data2.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
+    plot_estimate(est, ax=ax, color=color, ellipses_every=200, landmark_observed=data2.landmark_observed)
+    plot_landmarks(data2.true_landmarks, ax, size=60)
+    finish_map(ax, f"robot 2: {est.method}, ATE {se.metrics.ate(est, data2):.2f} m", legend=ax is axes[0])
+time_s = np.arange(1, data2.n_steps + 1) * run2.dt
+for est, color in ((ekf2, "tab:blue"), (fast2, "tab:orange")):
+    axes[2].plot(time_s, se.metrics.position_errors(est, data2), color=color, label=est.method)
+axes[2].set(xlabel="time [s]", ylabel="position error [m] (not aligned)", title="error over time")
+axes[2].legend()
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Both filters keep robot 2 within a few decimetres of the Vicon truth for
+# fifteen minutes, where dead reckoning is off by metres. Is the reported
+# uncertainty honest? On one run the NEES is a noisy per-step number; its
+# running average should sit near 3, inside the band.
+
+# %%
+lo, hi = se.metrics.chi2_band(3)
+fig, ax = plt.subplots(figsize=(10, 3.5))
+for est, color in ((ekf2, "tab:blue"), (fast2, "tab:orange")):
+    nees = se.metrics.pose_nees(est, data2)
+    ax.semilogy(time_s, np.convolve(nees, np.ones(50) / 50, mode="same"), color=color,
+                label=f"{est.method}: mean NEES {nees.mean():.3g}")
+ax.axhspan(lo, hi, color="0.85", label="95% band of one step's NEES")
+ax.axhline(3, color="k", lw=0.8)
+ax.set(xlabel="time [s]", ylabel="pose NEES (10 s running mean)", title="robot 2: honest uncertainty would sit at 3")
+ax.legend(fontsize="small")
+plt.tight_layout()
+plt.show()
+print(f"EKF: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.pose_nees(ekf2, data2) <= hi)):.0%} "
+      f"of steps inside the band; FastSLAM ancestors of the final particles at step 0: "
+      f"{fast2.info['distinct_ancestors'][0]}")
+
+# %% [markdown]
+# The EKF is overconfident by a factor of about two and a half in NEES (one
+# and a half in standard deviation): far better than with the one-step
+# noise, not perfect; the errors of real data are correlated in ways a
+# per-step Gaussian cannot express. FastSLAM's NEES is astronomical: after
+# fifteen minutes every particle descends from one ancestor (lesson 3's path
+# degeneracy), the cloud has collapsed to a point, and its covariance says
+# "certain" while the path is decimetres off. Its *path* is good; its
+# uncertainty is not usable.
+#
+# ## Gating, on and off
+#
+# The gate rejects a re-sighting whose innovation is too unlikely under the
+# filter's own prediction: NIS above the chi-square(2) quantile 0.999,
+# 13.8. On robot 2 it rejects a few dozen of about 3,200 measurements and
+# changes little. Robot 3 is the run that needs it.
+
+# %%
+data3, model3 = run3.data, run3.model()
+variants = {
+    "EKF, gate 0.999": se.EKFSLAM(model3, progress=False),
+    "EKF, no gate": se.EKFSLAM(model3, gating=None, progress=False),
+    "FastSLAM, gate 0.999": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, progress=False),
+    "FastSLAM, no gate": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, gating=None, progress=False),
+}
+runs3 = {name: estimator.run(data3) for name, estimator in variants.items()}
+ekf2_open = se.EKFSLAM(model2, gating=None, progress=False).run(data2)
+print(f"robot 2, EKF: ATE {se.metrics.ate(ekf2, data2):.3f} m with the gate, {se.metrics.ate(ekf2_open, data2):.3f} m without")
+for name, est in runs3.items():
+    print(f"robot 3, {name:21s}: ATE {se.metrics.ate(est, data3):.3f} m, gated {est.info['n_gated']:4d}, "
+          f"mean NEES {se.metrics.summary(est, data3)['nees']:.3g}")
+
+# %%
+residual = run3.calibration.obs_residuals
+worst = np.flatnonzero(np.abs(residual[:, 1]) > 1.0)
+print("robot 3's worst measurements (bearing error > 1 rad):")
+for k in worst:
+    subject = run3.info["landmark_subjects"][data3.obs_landmark[k]]
+    print(f"  step {data3.obs_step[k]} ({data3.obs_step[k] * run3.dt:.0f} s), landmark subject {subject}: "
+          f"bearing {data3.obs_z[k, 1]:+.3f} rad, off by {residual[k, 1]:+.2f} rad")
+fig, ax = plt.subplots(figsize=(12, 4))
+time3 = np.arange(1, data3.n_steps + 1) * run3.dt
+for (name, est), style in zip(runs3.items(), ("-", "--", "-", "--")):
+    color = "tab:blue" if name.startswith("EKF") else "tab:orange"
+    ax.plot(time3, se.metrics.position_errors(est, data3), style, color=color, label=name)
+for k in worst:
+    ax.axvline(data3.obs_step[k] * run3.dt, color="tab:red", lw=0.6)
+ax.set(xlabel="time [s]", ylabel="position error [m]", yscale="log",
+       title="robot 3: red lines, bearings misread by about 3 rad")
+ax.legend(fontsize="small")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Four readings of landmark 20, a second apart, say it is 0.4 rad to the
+# right of the camera, about 3.5 m away; the Vicon says it was *behind* the
+# robot (the error is about 3 rad). The camera read that barcode off
+# something else in front of it. To an EKF without a gate they are four
+# strong measurements of an impossible geometry; it believes them, its pose
+# jumps, and the errors that follow feed on each other. With the gate their NIS is in the thousands and they
+# are rejected. Robot 3 is hard for a second reason: it drives up to 55 s
+# without seeing a landmark, and an overconfident filter coming out of such
+# a stretch rejects the good measurements too (try the one-step calibration,
+# exercise 3). The gate is only as good as the noise model behind it.
+#
+# ## Robot 3, both filters
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
+for ax, name, color in ((axes[0], "EKF, gate 0.999", "tab:blue"), (axes[1], "FastSLAM, gate 0.999", "tab:orange")):
+    est = runs3[name]
+    ax.plot(data3.true_poses[:, 0], data3.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
+    plot_estimate(est, ax=ax, color=color, ellipses_every=200, landmark_observed=data3.landmark_observed)
+    plot_landmarks(data3.true_landmarks, ax, size=60)
+    finish_map(ax, f"robot 3: {name}, ATE {se.metrics.ate(est, data3):.2f} m", legend=ax is axes[0])
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# ## The smoothers on real data
+#
+# **TODO (lead):** Gauss-Newton and both variational families on robot 2 and
+# robot 3, each started from dead reckoning, with the robust loss of
+# `run.model()` (`obs_loss`), trajectories and maps against the Vicon truth,
+# ATE beside the filters', and what the robust loss does with robot 3's
+# misread bearings. This section waits for the honest, robust solvers of
+# issue 11.
+
+# %% [markdown]
+# ## What changes from the simulated worlds
+#
+# - **The noise is unknown**: it is measured against ground truth, robustly,
+#   and the choice of how (one step or a horizon) changes the answer by a
+#   factor of five.
+# - **The noise is not white**: correlated errors make a filter with the
+#   one-step noise overconfident; a longer calibration horizon is a cheap,
+#   honest correction, not a perfect one.
+# - **Outliers exist**: a few misread barcodes can wreck a filter that
+#   believes every measurement; a gate (or, in a smoother, a robust loss)
+#   is part of the model, not an afterthought.
+# - **The data have holes and clocks**: commands are held over gaps,
+#   measurements are assigned to the nearest step, and the ATE, not the raw
+#   error, is the fair score when the map's frame floats.
+#
+# ## Summary
+#
+# - `se.datasets.mrclam(6, robot=2)` gives a binned `Dataset` with Vicon
+#   truth, what binning found (`info`), and a calibrated `model()` with the
+#   robust settings for recorded runs.
+# - Calibrate robustly (MAD), and on the horizon the estimator works over:
+#   one-step spreads are several times too small for a real robot.
+# - On robot 2 both filters stay within a few decimetres of the truth for
+#   fifteen minutes; the EKF's NEES is about 7 (overconfident, but usable),
+#   FastSLAM's cloud has collapsed.
+# - Robot 3 needs the gate: without it four misread bearings send the EKF
+#   metres off.
+#
+# ## Exercises
+#
+# **1. A robust spread.** Write `mad_std(values)`: 1.4826 times the median absolute
+# deviation from the median.
+
+# %%
+from slamedu.exercises import lesson07
+
+
+def mad_std(values):
+    raise NotImplementedError  # your code here
+
+
+lesson07.check_mad_std(mad_std)
+
+# %% [markdown]
+# **2. The alignment behind ATE.** Write `align_rigid(estimated, reference)` returning
+# `(R, t)`, the rotation (never a reflection) and translation minimising
+# $\sum_i \lVert R p_i + t - q_i \rVert^2$. (Hint: centre both point sets, take the SVD
+# $U \Sigma V^\top$ of $\sum_i (q_i - \bar q)(p_i - \bar p)^\top$, and use
+# $R = U\,\mathrm{diag}(1, \det UV^\top)\,V^\top$.)
+
+# %%
+def align_rigid(estimated, reference):
+    raise NotImplementedError  # your code here
+
+
+lesson07.check_align_rigid(align_rigid)
+
+# %% [markdown]
+# **3. The one-step calibration.** Run the EKF on robot 3 with the one-step noise,
+# `run3.model(motion_std=step3.step_motion_std, obs_std=step3.step_obs_std)` where
+# `step3 = se.datasets.calibrate_noise(run3.data, se.VelocityMotion(0.2), horizon=1, obs_horizon=1)`.
+# How many measurements does the gate reject, what is the ATE, and where in the run does
+# the filter lose the robot? Compare with the number of steps without a sighting before it.
+#
+# **4. Your own robot.** Download another MR.CLAM dataset and load it with
+# `se.datasets.load_mrclam(folder, robot)`. Does the calibration of dataset 6 transfer?
