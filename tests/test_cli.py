@@ -154,3 +154,10 @@ def test_quiet_prints_no_warnings(tmp_path):
                              "--quiet"], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
+
+
+def test_compare_on_a_recorded_run(tmp_path, capsys):
+    assert cli.main(["compare", "--dataset", "mrclam6:2", "--methods", "ekf", "--out", str(tmp_path), "--quiet"]) == 0
+    assert "ekf" in capsys.readouterr().out
+    assert "mrclam6:2" in _fails(["compare", "--dataset", "mrclam6:9", "--out", str(tmp_path), "--quiet"], capsys)
+    assert "--matched" in _fails(["compare", "--dataset", "mrclam6:2", "--matched", "--out", str(tmp_path)], capsys)

@@ -27,7 +27,7 @@ from . import bundle
 from .calibration import Calibration, calibrate_noise, choose_obs_loss, robust_std
 from .mrclam import CITATION, bin_run, infer_dataset_number, read_raw
 
-__all__ = ["CITATION", "Calibration", "RecordedRun", "calibrate_noise", "choose_obs_loss", "load_mrclam",
+__all__ = ["CITATION", "Calibration", "RecordedRun", "by_name", "calibrate_noise", "choose_obs_loss", "load_mrclam",
            "mrclam", "robust_std", "BUNDLED"]
 
 #: (dataset, robot) pairs shipped inside the package.
@@ -140,3 +140,19 @@ def mrclam(dataset: int = 6, robot: int = 2, dt: float = 0.2, n_steps: int | Non
         with np.load(handle, allow_pickle=False) as archive:
             raw = bundle.decode(archive, prefix=f"robot{robot}_")
     return _run(raw, dataset, robot, dt, n_steps, **options)
+
+
+def by_name(name: str) -> RecordedRun:
+    """A bundled run by its short name, ``"mrclam6:2"`` (dataset 6, robot 2), as the CLI's ``--dataset`` takes it."""
+    text = str(name).strip().lower()
+    choices = ", ".join(f"mrclam{d}:{r}" for d, r in BUNDLED)
+    if not text.startswith("mrclam") or ":" not in text:
+        raise ValueError(f"unknown recorded run {name!r}; expected one of {choices}")
+    number, robot = text[len("mrclam"):].split(":", 1)
+    try:
+        key = (int(number), int(robot))
+    except ValueError:
+        raise ValueError(f"unknown recorded run {name!r}; expected one of {choices}") from None
+    if key not in BUNDLED:
+        raise ValueError(f"{name!r} is not bundled; expected one of {choices} (others: se.datasets.load_mrclam)")
+    return mrclam(*key)
