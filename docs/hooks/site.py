@@ -49,8 +49,9 @@ API_GROUPS = [
      "The single source of the maths: motion and sensor models with their Jacobians, and the angle helpers.",
      ["slamedu.models", "slamedu.geometry"]),
     ("api/data.md", "Worlds and data",
-     "Scenarios, the simulator, and the validated containers every estimator reads and writes.",
-     ["slamedu.scenarios", "slamedu.simulate", "slamedu.data"]),
+     "Scenarios, the simulator, recorded runs (MR.CLAM) with their calibration, and the validated containers "
+     "every estimator reads and writes.",
+     ["slamedu.scenarios", "slamedu.simulate", "slamedu.datasets", "datasets/*.py", "slamedu.data"]),
     ("api/estimators.md", "Estimators",
      "One module per estimator; each takes a `SlamModel` and returns an `Estimate` from `run(data)`.",
      ["estimators/ekf.py", "estimators/fastslam.py", "estimators/variational*.py", "estimators/gauss_newton*.py"]),

@@ -13,7 +13,7 @@ the nine MR.CLAM datasets (plain or gzipped) after you download them. Cite the d
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -55,7 +55,6 @@ class RecordedRun:
     robot: int
     dt: float
     citation: str = CITATION
-    _cache: dict = field(default_factory=dict, repr=False)
 
     @cached_property
     def calibration(self) -> Calibration:
@@ -110,6 +109,7 @@ def _run(raw, dataset, robot, dt, n_steps, **options) -> RecordedRun:
     data, info = bin_run(raw, robot, dt=dt, n_steps=n_steps, name=label, **options)
     run = RecordedRun(data=data, info=info, dataset=dataset, robot=robot, dt=float(dt))
     info["obs_outliers"] = int(run.calibration.obs_outliers.sum())
+    run.recommended_loss  # noqa: B018 - fills info["obs_loss_scores"]
     return run
 
 
