@@ -431,3 +431,17 @@ def test_gating_rejects_an_outlier_for_every_particle(low_noise, seed_world):
     from_model = se.FastSLAM(model.replace(gate=0.999), progress=False)
     assert from_model.gate_threshold == pytest.approx(13.8155, abs=1e-3)
     assert se.FastSLAM(model, progress=False).gate_threshold is None
+
+
+def test_the_final_particle_set_travels_with_the_estimate(short_circuit):
+    world, data = short_circuit
+    est = se.FastSLAM(world.model(), n_particles=40, seed=3, progress=False).run(data)
+    cloud = est.posterior
+    assert cloud.n_particles == 40 and cloud.weights.sum() == pytest.approx(1.0)
+    assert cloud.landmarks.shape == (40, data.n_landmarks, 2)
+    # the map is the mixture's mean over this set; the last pose its weighted mean (the last step did not
+    # resample here: the set is the one the estimate's last pose was computed from)
+    assert not est.info["resampled"][-1]
+    np.testing.assert_allclose(cloud.weights @ cloud.poses[:, :2], est.poses[-1, :2], atol=1e-9)
+    np.testing.assert_allclose(np.einsum("n,nmk->mk", cloud.weights, cloud.landmarks), est.landmarks, atol=1e-9)
+    assert 1.0 <= cloud.effective_sample_size <= 40

@@ -82,6 +82,7 @@ from . import batched2x2 as m2
 from . import particle_tools
 from .ekf import FROM_MODEL, _gate_threshold
 from .particle_tools import RESAMPLING_METHODS
+from .posteriors import ParticlePosterior
 
 
 class ParticleSet:
@@ -153,6 +154,9 @@ class FastSLAM:
     ``record_particles_at`` (before that step's resampling); ``n_particles``,
     ``resampling``, ``version``, ``seed``; ``gated`` (K,) bool, ``n_gated`` and
     ``gate_threshold`` (NaN without gating); ``n_rounds`` the most rounds one step needed.
+
+    ``Estimate.posterior`` is the particle set after the last step, a
+    :class:`~slamedu.estimators.posteriors.ParticlePosterior` (poses, weights, per-particle maps).
     """
 
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
@@ -265,9 +269,13 @@ class FastSLAM:
             "gate_threshold": float("nan") if self.gate_threshold is None else self.gate_threshold,
             "n_rounds": n_rounds,
         }
+        final_weights = np.exp(particles.log_weights - particles.log_weights.max())
+        posterior = ParticlePosterior(poses=particles.poses.copy(), weights=final_weights / final_weights.sum(),
+                                      landmarks=particles.landmark_means.copy(),
+                                      landmark_covs=particles.landmark_covs.copy())
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks_mean, landmark_covs=landmark_covs,
                         method=f"FastSLAM {self.version}.0 (N={n})", kind="filter",
-                        runtime_s=time.perf_counter() - start, info=info)
+                        runtime_s=time.perf_counter() - start, info=info, posterior=posterior)
 
     # --- the pieces of one step --------------------------------------------------------
     def _predict_measurements(self, poses, particles, known):
