@@ -24,6 +24,25 @@ observation) are wrapped to :math:`[-\pi, \pi)`: a heading of
 not 6.26. The residuals are evaluated in numpy with a sparse Jacobian (for
 Gauss-Newton) and in torch over a batch of samples (for the ELBO), from the
 same model functions.
+
+**Robust observation losses** (``model.obs_loss``, ``model.loss_scale`` = :math:`c` in standard
+deviations). The observation factors' Gaussian term :math:`\tfrac12 e_k^2`, with
+:math:`e_k = \lVert r_k\rVert` the whitened residual norm of observation k, becomes
+:math:`\tfrac12\rho(e_k^2)`:
+
+.. math::
+
+    \rho_\text{huber}(s) = \begin{cases} s & \sqrt s \le c \\ 2c\sqrt s - c^2 & \text{else}\end{cases},
+    \qquad
+    \rho_\text{cauchy}(s) = c^2 \log(1 + s / c^2).
+
+Gauss-Newton works on it by iteratively reweighted least squares: with
+:math:`w_k = \rho'(e_k^2)` (1 inside Huber's quadratic, :math:`c / e_k` outside,
+:math:`1 / (1 + e_k^2/c^2)` for Cauchy), the residual and Jacobian rows of observation k are
+scaled by :math:`\sqrt{w_k}` (:meth:`FactorGraph.linearise`), which gives the exact gradient of the
+robust objective and a positive semi-definite Gauss-Newton matrix. The objective itself
+(:meth:`FactorGraph.objective`, and the torch log joint the variational smoother uses) is the true
+robust one, so step acceptance tests the cost that is minimised. ``"gaussian"`` changes nothing.
 """
 from __future__ import annotations
 
@@ -73,6 +92,44 @@ class FactorGraph:
             + 2 * self.n_landmarks * math.log(self.prior_scale)
         )
         self._pattern = self._jacobian_pattern()
+        self.obs_loss, self.loss_scale = model.obs_loss, model.loss_scale
+        self._obs_rows = slice(3 * self.n_steps, 3 * self.n_steps + 2 * self.n_obs)
+
+    # --- robust observation loss -------------------------------------------------------
+    def obs_loss_terms(self, squared):
+        r"""``(rho, weight)`` of the observation loss at squared whitened norms ``squared`` (numpy or torch):
+        the objective term is ``0.5 * rho`` and ``weight`` = :math:`\rho'` (1 for the Gaussian loss)."""
+        xp = array_namespace(squared)
+        if self.obs_loss == "gaussian":
+            return squared, xp.ones_like(squared)
+        c = self.loss_scale
+        if self.obs_loss == "huber":
+            inside = squared <= c * c
+            # the square root only where it is used: finite torch gradients at a zero residual
+            norm = xp.sqrt(xp.where(inside, xp.ones_like(squared), squared))
+            return xp.where(inside, squared, 2 * c * norm - c * c), xp.where(inside, xp.ones_like(norm), c / norm)
+        return c * c * xp.log1p(squared / (c * c)), 1.0 / (1.0 + squared / (c * c))
+
+    def _robust(self, residuals):
+        """Objective and per-row square-root weights of a whitened residual vector."""
+        obs = residuals[self._obs_rows].reshape(-1, 2)
+        rho, weight = self.obs_loss_terms((obs ** 2).sum(-1))
+        rest = np.concatenate([residuals[: self._obs_rows.start], residuals[self._obs_rows.stop:]])
+        objective = 0.5 * float(rest @ rest) + 0.5 * float(rho.sum())
+        root = np.ones(self.n_residuals)
+        root[self._obs_rows] = np.repeat(np.sqrt(weight), 2)
+        return objective, root
+
+    def linearise(self, x):
+        r"""``(objective, r, J)`` at ``x``: the true (robust) objective and the IRLS-weighted residual
+        and sparse Jacobian, :math:`J^\top r` its gradient and :math:`J^\top J` its Gauss-Newton matrix
+        (plain whitened residual and Jacobian for the Gaussian loss)."""
+        residuals = self.residuals(x)
+        jacobian = self.jacobian(x)
+        if self.obs_loss == "gaussian":
+            return 0.5 * float(residuals @ residuals), residuals, jacobian
+        objective, root = self._robust(residuals)
+        return objective, residuals * root, sparse.diags(root) @ jacobian
 
     # --- packing ---------------------------------------------------------------
     def pack(self, poses, landmarks) -> np.ndarray:
@@ -137,13 +194,26 @@ class FactorGraph:
         ], -1)
 
     def log_posterior_torch(self, x):
-        """Unnormalised log posterior, including the Gaussian constants: (...,) for x (..., n)."""
-        return self.log_normaliser - 0.5 * (self.residuals_torch(x) ** 2).sum(-1)
+        """Unnormalised log posterior, including the Gaussian constants: (...,) for x (..., n).
+
+        Under a robust ``obs_loss`` the observation terms are ``-0.5 * rho`` (same as
+        :meth:`objective`) and the constants stay the Gaussian ones: the log posterior up to a constant."""
+        residuals = self.residuals_torch(x)
+        if self.obs_loss == "gaussian":
+            return self.log_normaliser - 0.5 * (residuals ** 2).sum(-1)
+        start, stop = self._obs_rows.start, self._obs_rows.stop
+        obs = residuals[..., start:stop].reshape(*residuals.shape[:-1], -1, 2)
+        rho, _ = self.obs_loss_terms((obs ** 2).sum(-1))
+        rest = (residuals[..., :start] ** 2).sum(-1) + (residuals[..., stop:] ** 2).sum(-1)
+        return self.log_normaliser - 0.5 * (rest + rho.sum(-1))
 
     def objective(self, x) -> float:
-        r""":math:`\tfrac12 \lVert r(x) \rVert^2`, the negative log posterior up to a constant."""
+        r"""The negative log posterior up to a constant: :math:`\tfrac12 \lVert r(x) \rVert^2` for the
+        Gaussian loss, with the observation terms :math:`\tfrac12\rho(e_k^2)` under a robust one."""
         r = self.residuals(x)
-        return 0.5 * float(r @ r)
+        if self.obs_loss == "gaussian":
+            return 0.5 * float(r @ r)
+        return self._robust(r)[0]
 
     # --- Jacobian ----------------------------------------------------------------
     def _jacobian_pattern(self):
@@ -185,15 +255,17 @@ class FactorGraph:
         return sparse.csr_matrix((values, (rows, cols)), shape=(self.n_residuals, self.n_vars))
 
     def gradient(self, x) -> np.ndarray:
-        r"""Gradient of the objective, :math:`J^\top r` at ``x``."""
-        return self.jacobian(x).T @ self.residuals(x)
+        r"""Gradient of the objective, :math:`J^\top r` at ``x`` (IRLS-weighted under a robust loss)."""
+        _, residuals, jacobian = self.linearise(x)
+        return jacobian.T @ residuals
 
     def information(self, x) -> sparse.csr_matrix:
-        r"""The Gauss-Newton information matrix :math:`\Lambda = J^\top J` at ``x`` (sparse, n_vars square).
+        r"""The Gauss-Newton information matrix :math:`\Lambda = J^\top J` at ``x`` (sparse, n_vars square;
+        IRLS-weighted under a robust loss).
 
         At the MAP, :math:`N(\hat x, \Lambda^{-1})` is the Laplace approximation of the posterior.
         """
-        jacobian = self.jacobian(x)
+        jacobian = self.linearise(x)[2]
         return (jacobian.T @ jacobian).tocsr()
 
     def initial_guess(self) -> np.ndarray:

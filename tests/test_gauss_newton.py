@@ -53,7 +53,13 @@ def test_linear_gaussian_laplace_covariance_is_the_exact_covariance(linear):
     model, data, mean, cov = linear
     smoother = GaussNewtonSmoother(model, progress=False)
     est = smoother.run(data)
-    np.testing.assert_allclose(est.info["x"], mean, atol=1e-6)  # damped: a few steps, same answer
+    # damped: a few steps; converged means the remaining gain f(x) - f(x*) = (x - x*)^T H (x - x*) / 2
+    # (exact for a linear problem, and what info["predicted_decrease"] reports) is below tolerance.
+    gap = est.info["x"] - mean
+    remaining = 0.5 * gap @ np.linalg.solve(cov, gap)
+    assert est.info["converged"]
+    assert remaining <= smoother.tolerance * max(est.info["objective"], 1.0)
+    assert remaining == pytest.approx(est.info["predicted_decrease"], rel=1e-4, abs=1e-15)
     np.testing.assert_allclose(smoother.laplace_covariance(data, est), cov, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(smoother.information_matrix(data, mean).toarray(), np.linalg.inv(cov),
                                rtol=1e-8, atol=1e-8)
@@ -157,12 +163,12 @@ def test_deterministic(seed_world, seed_data):
 
 
 def test_sparse_and_dense_solves_agree(small_circuit, monkeypatch):
-    """The sparse LU path (large problems) and the dense Cholesky path (small ones) give one MAP."""
-    from slamedu.estimators import gauss_newton
+    """The sparse core (large problems) and the dense Cholesky path (small ones) give one MAP."""
+    from slamedu.estimators import sparse_core
 
     world, data = small_circuit
     sparse_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
-    monkeypatch.setattr(gauss_newton, "DENSE_SOLVE_LIMIT", 10 ** 6)
+    monkeypatch.setattr(sparse_core, "DENSE_LIMIT", 10 ** 6)
     dense_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
     assert sparse_est.info["iterations"] == dense_est.info["iterations"]
     np.testing.assert_allclose(sparse_est.info["x"], dense_est.info["x"], atol=1e-7)

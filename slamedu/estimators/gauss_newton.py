@@ -8,34 +8,21 @@ The negative log posterior is a sum of squared whitened residuals
     \hat x = \arg\min_x \tfrac12 \lVert r(x) \rVert^2, \qquad
     x = (s_0, \dots, s_{T-1}, m_0, \dots, m_{M-1}).
 
-Linearising :math:`r(x + \delta) \approx r + J\delta` gives the Gauss-Newton step, damped
-here as Levenberg-Marquardt (Marquardt's scaling :math:`D = \operatorname{diag}(J^\top J)`):
+(under a robust observation loss the observation terms are :math:`\tfrac12\rho(e_k^2)`, minimised by
+iteratively reweighted least squares). Linearising :math:`r(x + \delta) \approx r + J\delta` gives
+the Gauss-Newton step :math:`J^\top J\, \delta = -J^\top r`, globalised by Powell's dogleg trust
+region or by Levenberg-Marquardt damping :math:`(J^\top J + \lambda D)\,\delta = -J^\top r`
+(:mod:`slamedu.estimators.gauss_newton_steps`, which also holds the stopping rule: converged
+only when the scaled gradient and the predicted decrease of a Gauss-Newton step are both small).
 
-.. math::
-
-    (J^\top J + \lambda D)\, \delta = -J^\top r .
-
-:math:`J^\top J` is sparse (a pose touches its neighbours in time and the landmarks it sees),
-so the normal equations are solved with a sparse LU factorisation (``scipy.sparse.linalg.splu``)
-under a fill-reducing ordering that is computed once per run: the sparsity never changes.
-Small problems (up to ``DENSE_SOLVE_LIMIT`` unknowns, e.g. the seed world) use a dense Cholesky.
-A step is taken when the gain ratio
-
-.. math::
-
-    \rho = \frac{f(x) - f(x + \delta)}{\tfrac12\, \delta^\top(\lambda D \delta - J^\top r)}
-
-is positive; then :math:`\lambda \leftarrow \lambda \max(1/c, 1 - (2\rho - 1)^3)`,
-otherwise :math:`\lambda` doubles (and keeps doubling) and the step is retried (Nielsen's rule,
-:math:`c = 3`). On long runs from dead reckoning, a cautious start that is let go quickly
-(``initial_lambda=0.1, max_lambda_decrease=10``) often takes far fewer iterations
-(``benchmarks/bench_smoothers.py`` measures both).
-The iteration stops when the relative decrease of the objective or the relative step is below
-``tolerance``.
+:math:`J^\top J` is sparse (a pose touches its neighbours in time and the landmarks it sees); it is
+factorised by the one solver core every smoother shares (:mod:`slamedu.estimators.sparse_core`:
+banded Cholesky of the pose chain, dense Cholesky of the landmark Schur complement; a dense
+Cholesky for small problems such as the seed world). Its layout is computed once per run.
 
 The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})` with
 :math:`\Lambda = J^\top J` at the MAP. The estimate reports the 3x3 and 2x2 diagonal blocks of
-:math:`\Lambda^{-1}`, computed without forming it (:mod:`slamedu.estimators.laplace`).
+:math:`\Lambda^{-1}`, by selected inversion on the factorisation the last iteration made.
 """
 from __future__ import annotations
 
@@ -43,74 +30,49 @@ import time
 import warnings
 
 import numpy as np
-from scipy import linalg, sparse
-from scipy.sparse import linalg as sparse_linalg
+from scipy import sparse
 from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..factors import FactorGraph
 from ..models import SlamModel
 from ..validation import finite_array, positive_int, positive_scalar
-from .laplace import laplace_marginals
+from .gauss_newton_steps import STRATEGIES, optimise
+from .sparse_core import SlamStructure
 
-DAMPINGS = ("levenberg-marquardt", "none")
-#: Above this damping no step can decrease the objective any more (the gradient is
-#: numerically zero): the iteration stops.
-_MAX_LAMBDA = 1e16
 #: ``laplace_covariance`` builds a dense matrix: only for problems this small.
 DENSE_LIMIT = 4000
-#: Normal equations up to this size are solved dense.
-DENSE_SOLVE_LIMIT = 600
-
-
-class _NormalEquations:
-    """Solves ``H x = b`` for SPD ``H`` with a fixed sparsity pattern, reusing the fill-reducing ordering."""
-
-    def __init__(self):
-        self._order = None
-
-    def solve(self, matrix, rhs):
-        if matrix.shape[0] <= DENSE_SOLVE_LIMIT:
-            # Small problems (the seed world): a dense Cholesky beats sparse bookkeeping.
-            return linalg.cho_solve(linalg.cho_factor(matrix.toarray()), rhs)
-        matrix = sparse.csc_matrix(matrix)
-        options = dict(SymmetricMode=True)
-        if self._order is None or len(self._order) != matrix.shape[0]:
-            # First factorisation: SuperLU's minimum-degree ordering on A + A^T (about 15x less
-            # fill than COLAMD here). It factors Pr A Pc, where A Pc = A[:, argsort(perm_c)] (and
-            # Pr = Pc^T here), so giving A[q][:, q] with q = argsort(perm_c) and NATURAL ordering
-            # later reproduces the same fill without ordering again.
-            lu = sparse_linalg.splu(matrix, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=options)
-            self._order = np.argsort(lu.perm_c)
-            return lu.solve(rhs)
-        order = self._order
-        lu = sparse_linalg.splu(matrix[order][:, order], permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                options=options)
-        solution = np.empty_like(rhs)
-        solution[order] = lu.solve(rhs[order])
-        return solution
 
 
 class GaussNewtonSmoother:
-    r"""MAP smoothing of the whole run by Levenberg-Marquardt, with Laplace marginals.
+    r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
 
     Parameters
     ----------
     model : SlamModel
-        The assumed motion, sensor and noise (the same object the filters take).
+        The assumed motion, sensor and noise (the same object the filters take). Its
+        ``obs_loss`` (``"gaussian"``, ``"huber"``, ``"cauchy"``) and ``loss_scale`` set the
+        observation loss (:mod:`slamedu.factors`), minimised by iteratively reweighted least squares.
     max_iterations : int
-        Outer iterations, each ending with an accepted step (after any rejected LM trials) or a
+        Outer iterations, each ending with an accepted step (after any rejected trials) or a
         stop; not converging within them warns.
     tolerance : float
-        Stop when :math:`(f_{k-1} - f_k) \le \text{tol}\, f_k` on an accepted step, or when
-        :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`.
-    damping : ``"levenberg-marquardt"`` (adaptive :math:`\lambda`, starting at
-        ``initial_lambda``) or ``"none"`` (plain Gauss-Newton: every step is taken; exact in
-        one step on a linear-Gaussian problem).
+        Converged needs the predicted decrease of a full Gauss-Newton step,
+        :math:`\tfrac12 g^\top H^{-1} g`, to be at most ``tolerance`` :math:`\times \max(f, 1)` ...
+    gradient_tolerance : float
+        ... and the scaled gradient :math:`\max_i |g_i|/\sqrt{H_{ii}}` at most this.
+    strategy : ``"levenberg-marquardt"`` (default; adaptive :math:`\lambda` from ``initial_lambda``),
+        ``"dogleg"`` (Powell's trust region: one factorisation per iteration; ``initial_radius``)
+        or ``"none"`` (plain Gauss-Newton: every step is taken; exact in one step on a
+        linear-Gaussian problem). See :mod:`slamedu.estimators.gauss_newton_steps`.
+    damping : the older name of ``strategy`` (kept for compatibility; ``strategy`` wins if both are given).
     initial_lambda : float
         Starting :math:`\lambda` for Levenberg-Marquardt (relative to :math:`\operatorname{diag}(J^\top J)`).
     max_lambda_decrease : float
         The most one good step divides :math:`\lambda` by (>= 1; Nielsen's rule uses 3).
+    initial_radius : float or None
+        Dogleg's first trust radius in the scaled norm :math:`\lVert \operatorname{diag}(H)^{1/2} p\rVert`;
+        None tries the full Gauss-Newton step first.
     initial : ``"dead-reckoning"`` (dead-reckoned poses, landmarks at their first sighting), an
         :class:`~slamedu.Estimate` (e.g. an EKF's, to start from a filter's answer), or an
         array ``x0`` of length 3T + 2M.
@@ -122,32 +84,43 @@ class GaussNewtonSmoother:
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` (``kind="smoother"``) with ``info``:
 
-    - ``iterations``: outer iterations done; ``converged``: bool; ``stop_reason``: str
-    - ``objective_history``: :math:`f = \tfrac12\lVert r\rVert^2` at the start and after every
-      iteration (length ``iterations + 1``); ``lambda_history``: :math:`\lambda` used by each
-      iteration's accepted (or last tried) step; ``n_rejected``: rejected LM trials
-    - ``gradient_norm``: :math:`\lVert J^\top r\rVert_\infty` at the returned MAP
+    - ``iterations``; ``converged``: True only when the stopping rule passed; ``stop_reason``: str
+      (what passed, or what is left: "max_iterations reached ...", "stalled: the damping grew to ...")
+    - ``objective_history``: :math:`f` at the start and after every iteration (length
+      ``iterations + 1``); ``lambda_history``: :math:`\lambda` of each iteration's accepted (or last
+      tried) step (0 for ``"dogleg"`` and ``"none"``); ``radius_history`` (dogleg): the trust radius
+      after each iteration; ``n_rejected``: rejected trials; ``n_factorisations``
+    - ``gradient_norm``: :math:`\lVert g\rVert_\infty`, ``scaled_gradient`` and ``predicted_decrease`` at
+      the returned MAP
     - ``x``: the MAP vector (poses flattened, then landmarks); ``objective``: :math:`f(\hat x)`
     - ``log_posterior``: the unnormalised log posterior at the MAP, including Gaussian constants
+    - ``regularised`` (bool) and ``regularisation`` (str): whether the information matrix at the MAP
+      had to be regularised to be factorised (ill-conditioned problems; the Laplace marginals are
+      then those of the regularised matrix)
     - ``optimise_s``, ``laplace_s``: seconds spent finding the MAP and computing the marginals
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
-                 damping: str = "levenberg-marquardt", initial_lambda: float = 1e-4,
+                 damping: str | None = None, initial_lambda: float = 1e-4,
                  max_lambda_decrease: float = 3.0,
-                 initial="dead-reckoning", wrap_residuals: bool = True, progress: bool = True):
+                 initial="dead-reckoning", wrap_residuals: bool = True, progress: bool = True,
+                 strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(model).__name__}")
         self.model = model
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
-        if damping not in DAMPINGS:
-            raise ValueError(f"damping: unknown value {damping!r}, expected one of {list(DAMPINGS)}")
-        self.damping = damping
+        self.gradient_tolerance = positive_scalar("gradient_tolerance", gradient_tolerance)
+        name = "strategy" if strategy is not None else "damping"
+        strategy = strategy if strategy is not None else (damping if damping is not None else "levenberg-marquardt")
+        if strategy not in STRATEGIES:
+            raise ValueError(f"{name}: unknown value {strategy!r}, expected one of {list(STRATEGIES)}")
+        self.strategy = strategy
         self.initial_lambda = positive_scalar("initial_lambda", initial_lambda)
         self.max_lambda_decrease = positive_scalar("max_lambda_decrease", max_lambda_decrease)
         if self.max_lambda_decrease < 1.0:
             raise ValueError(f"max_lambda_decrease: must be >= 1, got {max_lambda_decrease}")
+        self.initial_radius = None if initial_radius is None else positive_scalar("initial_radius", initial_radius)
         if isinstance(initial, str):
             if initial != "dead-reckoning":
                 raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning', "
@@ -158,6 +131,11 @@ class GaussNewtonSmoother:
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
 
+    @property
+    def damping(self) -> str:
+        """The older name of :attr:`strategy`."""
+        return self.strategy
+
     # --- public -------------------------------------------------------------------
     def run(self, data: Dataset) -> Estimate:
         """The MAP path and map of ``data`` with their Laplace marginal covariances."""
@@ -165,12 +143,21 @@ class GaussNewtonSmoother:
             raise TypeError(f"data: expected a Dataset, got {type(data).__name__}")
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
-        x, info, jacobian = self._optimise(graph, self._initial_x(graph))
+        structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
+        config = dict(strategy=self.strategy, tolerance=self.tolerance, gradient_tolerance=self.gradient_tolerance,
+                      max_iterations=self.max_iterations, initial_lambda=self.initial_lambda,
+                      max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius)
+        point, info = optimise(graph, structure, self._initial_x(graph), config, progress=self.progress)
+        if not info["converged"]:
+            warnings.warn(f"GaussNewtonSmoother: not converged in {info['iterations']} iterations "
+                          f"(objective {info['objective']:.6g}): {info['stop_reason']}", RuntimeWarning, stacklevel=2)
         info["optimise_s"] = time.perf_counter() - start
-        information = (jacobian.T @ jacobian).tocsr()  # the Gauss-Newton information at the MAP
-        pose_covs, landmark_covs = laplace_marginals(information, graph.n_steps, graph.n_landmarks)
+        # The Laplace approximation: the Gauss-Newton information at the MAP, already factorised.
+        pose_covs, landmark_covs = point.factor.marginals()
+        info["regularised"] = bool(point.factor.info["regularised"])
+        info["regularisation"] = point.factor.info["message"].strip()
         info["laplace_s"] = time.perf_counter() - start - info["optimise_s"]
-        poses, landmarks = graph.unpack(x)
+        poses, landmarks = graph.unpack(point.x)
         info["log_posterior"] = graph.log_normaliser - info["objective"]
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
                         method="Gauss-Newton (Laplace)", kind="smoother",
@@ -217,81 +204,3 @@ class GaussNewtonSmoother:
             raise ValueError(f"{name}: expected a vector of 3T + 2M = {graph.n_vars} numbers "
                              f"(T={graph.n_steps}, M={graph.n_landmarks}), got {len(x)}")
         return x
-
-    def _optimise(self, graph: FactorGraph, x: np.ndarray):
-        x = x.copy()
-        residuals = graph.residuals(x)
-        objective = 0.5 * float(residuals @ residuals)
-        _check_finite(objective, "the objective at the initial guess", 0)
-        lam, growth = self.initial_lambda, 2.0
-        lm = self.damping == "levenberg-marquardt"
-        objectives, lambdas = [objective], []
-        n_rejected, converged, reason = 0, False, "max_iterations reached"
-        solver = _NormalEquations()
-        bar = tqdm(range(self.max_iterations), desc="Gauss-Newton", delay=0.5, disable=not self.progress)
-        for iteration in bar:
-            jacobian = graph.jacobian(x)
-            _check_finite(jacobian.data, "the Jacobian", iteration)
-            hessian = (jacobian.T @ jacobian).tocsc()
-            gradient = jacobian.T @ residuals
-            if not np.any(gradient):
-                converged, reason = True, "zero gradient"
-                break
-            scaling = np.maximum(hessian.diagonal(), 1e-12 * hessian.diagonal().max())
-            while True:
-                matrix = hessian + sparse.diags(lam * scaling, format="csc") if lm else hessian
-                step = solver.solve(matrix, -gradient)
-                trial = x + step
-                trial_residuals = graph.residuals(trial)
-                trial_objective = 0.5 * float(trial_residuals @ trial_residuals)
-                if not lm:
-                    _check_finite(trial_objective, "the objective", iteration + 1)
-                    break
-                predicted = 0.5 * float(step @ (lam * scaling * step - gradient))
-                gain = (objective - trial_objective) / predicted if predicted > 0 else -1.0
-                if np.isfinite(trial_objective) and gain > 0:
-                    break
-                n_rejected += 1
-                lam, growth = lam * growth, growth * 2.0
-                if lam > _MAX_LAMBDA:
-                    break
-            lambdas.append(lam if lm else 0.0)
-            if lm and lam > _MAX_LAMBDA:
-                converged, reason = True, "no step decreases the objective (at a minimum to rounding)"
-                objectives.append(objective)
-                break
-            if lm:
-                lam, growth = lam * max(1.0 / self.max_lambda_decrease, 1.0 - (2.0 * gain - 1.0) ** 3), 2.0
-            decrease = objective - trial_objective
-            x, residuals, objective = trial, trial_residuals, trial_objective
-            objectives.append(objective)
-            bar.set_postfix(objective=f"{objective:.6g}", refresh=False)
-            if abs(decrease) <= self.tolerance * objective:
-                converged, reason = True, "relative decrease below tolerance"
-                break
-            if np.linalg.norm(step) <= self.tolerance * (np.linalg.norm(x) + self.tolerance):
-                converged, reason = True, "relative step below tolerance"
-                break
-        bar.close()
-        if not converged:
-            warnings.warn(f"GaussNewtonSmoother: not converged in {self.max_iterations} iterations "
-                          f"(objective {objective:.6g}); raise max_iterations or start from a filter's "
-                          "estimate (initial=EKFSLAM(model).run(data))", RuntimeWarning, stacklevel=3)
-        jacobian = graph.jacobian(x)
-        gradient = jacobian.T @ residuals
-        info = {
-            "iterations": len(objectives) - 1, "converged": converged, "stop_reason": reason,
-            "objective_history": np.array(objectives), "lambda_history": np.array(lambdas),
-            "n_rejected": n_rejected, "gradient_norm": float(np.abs(gradient).max()),
-            "x": x, "objective": objective,
-        }
-        return x, info, jacobian
-
-
-def _check_finite(values, what, iteration):
-    if not np.all(np.isfinite(values)):
-        raise FloatingPointError(
-            f"GaussNewtonSmoother diverged: {what} is not finite at iteration {iteration}. Hint: a "
-            "landmark may sit on top of a pose that sees it (range 0), or the initial guess is far "
-            "off; start from a filter's estimate (initial=EKFSLAM(model).run(data)) and keep "
-            "damping='levenberg-marquardt'")

@@ -1,0 +1,84 @@
+"""The small-problem back end of :mod:`slamedu.estimators.sparse_core`: one dense Cholesky.
+
+Below ``DENSE_LIMIT`` unknowns (the seed world has 148) a dense LAPACK Cholesky beats any
+sparse bookkeeping; :class:`DenseFactor` has the same API as the sparse
+:class:`~slamedu.estimators.sparse_core.SlamFactor` (``solve``, ``logdet``, ``sample``,
+``marginal_blocks``, ``marginals``, ``info``), and the same regularisation when the matrix is
+positive definite in exact arithmetic but not numerically.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import linalg
+
+#: Unknowns (3T + 2M) up to which :meth:`SlamStructure.factorize` uses the dense Cholesky.
+DENSE_LIMIT = 600
+#: Eigenvalues are kept at least this fraction of the largest when the Cholesky fails.
+EIGEN_FLOOR = 1e-12
+
+
+class DenseFactor:
+    """Dense Cholesky ``Lambda = L L^T`` of a small SLAM information matrix."""
+
+    def __init__(self, structure, matrix, name, not_positive_definite):
+        self.structure = structure
+        self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
+        matrix = 0.5 * (matrix + matrix.T)
+        if not np.all(np.isfinite(matrix)):
+            raise ValueError(f"{name}: has non-finite entries")
+        try:
+            self._chol = linalg.cholesky(matrix, lower=True, check_finite=False)
+            return
+        except np.linalg.LinAlgError:
+            pass
+        values, vectors = np.linalg.eigh(matrix)
+        top = values.max()
+        if top <= 0 or values.min() < -1e-6 * top:
+            raise not_positive_definite(f"{name}: not positive definite (eigenvalue {values.min():.3g}, "
+                                        f"largest {top:.3g})")
+        floor = EIGEN_FLOOR * top
+        clipped = int(np.sum(values < floor))
+        self.info.update(regularised=True, schur_clipped=clipped,
+                         message=f"not numerically positive definite (smallest eigenvalue {values.min():.3g}); "
+                                 f"raised {clipped} eigenvalue(s) to {floor:.3g}. ")
+        fixed = (vectors * np.maximum(values, floor)) @ vectors.T
+        self._chol = linalg.cholesky(0.5 * (fixed + fixed.T), lower=True, check_finite=False)
+
+    @property
+    def n_vars(self) -> int:
+        return self.structure.n_vars
+
+    def logdet(self) -> float:
+        return float(2 * np.log(np.diag(self._chol)).sum())
+
+    def solve(self, rhs) -> np.ndarray:
+        return linalg.cho_solve((self._chol, True), np.asarray(rhs, dtype=float), check_finite=False)
+
+    def sample(self, eps) -> np.ndarray:
+        eps = np.asarray(eps, dtype=float)
+        if eps.ndim != 2 or eps.shape[1] != self.n_vars:
+            raise ValueError(f"eps: expected shape (S, {self.n_vars}), got {eps.shape}")
+        return linalg.solve_triangular(self._chol, eps.T, lower=True, trans="T", check_finite=False).T
+
+    def covariance(self) -> np.ndarray:
+        """The full inverse (dense)."""
+        inv_chol = linalg.solve_triangular(self._chol, np.eye(self.n_vars), lower=True, check_finite=False)
+        return inv_chol.T @ inv_chol
+
+    def marginal_blocks(self, pose_landmark: bool = True):
+        from .sparse_core import MarginalBlocks
+
+        s = self.structure
+        T, M = s.n_steps, s.n_landmarks
+        cov = self.covariance()
+        poses = cov[: s.split, : s.split].reshape(T, 3, T, 3)
+        t, j = np.arange(T), np.arange(M)
+        lms = cov[s.split:, s.split:].reshape(M, 2, M, 2)
+        cross = cov[: s.split, s.split:].reshape(T, 3, M, 2)
+        return MarginalBlocks(pose=poses[t, :, t, :], pose_pair=poses[t[:-1], :, t[1:], :],
+                              landmark=lms[j, :, j, :],
+                              pose_landmark=cross[s.obs_step, :, s.obs_landmark, :] if pose_landmark else None)
+
+    def marginals(self):
+        blocks = self.marginal_blocks(pose_landmark=False)
+        return blocks.pose, blocks.landmark

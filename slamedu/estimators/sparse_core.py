@@ -1,0 +1,406 @@
+r"""One sparse solver core for the SLAM information matrix: factorise, solve, log-determinant,
+sample and selected inversion. Gauss-Newton, the Laplace marginals and the structured variational
+family all use it.
+
+The information (precision) matrix of the SLAM posterior, ordered poses first,
+
+.. math::
+
+    \Lambda = \begin{pmatrix} A & B \\ B^\top & C \end{pmatrix},
+
+has a block-tridiagonal pose block :math:`A` (3T x 3T: pose t shares a motion factor only with
+t-1 and t+1), a pose-landmark block :math:`B` (one 3x2 block per observed pair) and a landmark
+block :math:`C` (2M x 2M, block diagonal in a factor graph). Its Cholesky factor is
+
+.. math::
+
+    \Lambda = \begin{pmatrix} L & 0 \\ V^\top & L_S \end{pmatrix}
+              \begin{pmatrix} L^\top & V \\ 0 & L_S^\top \end{pmatrix},\qquad
+    A = L L^\top,\quad V = L^{-1} B,\quad S = C - V^\top V = L_S L_S^\top ,
+
+with :math:`L` banded (half-bandwidth 5) and :math:`S`, the landmark Schur complement, dense. The
+cost is :math:`O(T M^2 + M^3)` time and :math:`O(T M)` memory, linear in the length of the run.
+
+How it is computed (chosen by measurement, ``benchmarks/bench_smoothers.py --factorisations``):
+
+* :math:`A = L L^\top` by LAPACK's banded Cholesky (``dpbtrf``);
+* the sweeps with :math:`L` over the 2M right-hand sides of :math:`B` are done on *super-blocks*
+  of ``block_poses`` poses: :math:`L` is block bidiagonal in them, the diagonal blocks are
+  inverted once (batched) and only a 5x5 corner links neighbouring super-blocks, so a sweep is one
+  batched matrix product plus a short recursion on 5 rows;
+* :math:`S = C - V^\top V` by one BLAS ``syrk`` and its Cholesky by LAPACK.
+
+The API (``n = 3T + 2M``):
+
+``structure = SlamStructure(T, M, obs_step, obs_landmark)``
+    the symbolic part, computed once per dataset (scatter indices, super-block layout);
+``factor = structure.factorize(H, shift=None)``
+    the numeric factorisation of ``H`` (scipy.sparse, n x n), with an optional vector added to the
+    diagonal (Levenberg-Marquardt); a dense Cholesky below ``DENSE_LIMIT`` unknowns (same API). Never raises for a matrix that
+    is merely ill-conditioned: it regularises and says so in ``factor.info``
+    (``"regularised"``: bool, ``"pose_jitter"``: relative diagonal jitter added to A,
+    ``"schur_clipped"``: eigenvalues of S raised to the floor, ``"message"``). A matrix that is
+    not positive semi-definite to rounding raises :class:`NotPositiveDefinite`;
+``factor.solve(b)``, ``factor.logdet()``, ``factor.sample(eps)``
+    :math:`\Lambda^{-1} b` for ``b`` (n,) or (n, k); :math:`\log\det\Lambda`; draws of
+    :math:`N(0, \Lambda^{-1})` from standard normals ``eps`` (S, n);
+``factor.marginal_blocks(pose_landmark=True)`` -> :class:`MarginalBlocks`
+    the blocks of :math:`\Sigma = \Lambda^{-1}` on the factor graph's sparsity: ``pose`` (T,3,3)
+    :math:`\Sigma_{tt}`, ``pose_pair`` (T-1,3,3) :math:`\Sigma_{t,t+1}`, ``landmark`` (M,2,2)
+    :math:`\Sigma_{jj}`, ``pose_landmark`` (K,3,2) :math:`\Sigma_{t_k j_k}` for each observation
+    ``k`` (in the structure's observation order); ``factor.marginals()`` gives ``(pose, landmark)``.
+
+Selected inversion (Takahashi): with :math:`W = A^{-1} B = L^{-\top} V` and :math:`Y = W L_S^{-\top}`,
+
+.. math::
+
+    \Sigma_{mm} = S^{-1},\quad \Sigma_{sm} = -W S^{-1} = -Y L_S^{-1},\quad
+    \Sigma_{ss} = A^{-1} + Y Y^\top ,
+
+and the band of :math:`Z = A^{-1}` comes from the backward recursion
+:math:`Z_{kk} = L_{kk}^{-\top} L_{kk}^{-1} + L_{kk}^{-\top} L_{k+1,k}^\top Z_{k+1,k+1} L_{k+1,k} L_{kk}^{-1}`,
+:math:`Z_{k,k+1} = -L_{kk}^{-\top} L_{k+1,k}^\top Z_{k+1,k+1}` over the super-blocks (the
+information form of the Rauch-Tung-Striebel smoother), never forming :math:`\Lambda^{-1}`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, sparse
+from scipy.linalg import blas, lapack
+
+from .dense_factor import DENSE_LIMIT, DenseFactor
+
+#: Half-bandwidth of the pose block: the last row of pose t+1 reaches the first column of pose t.
+POSE_BANDWIDTH = 5
+#: Poses per super-block in the sweeps (measured best at 5000 x 200 among 8, 16, 32).
+BLOCK_POSES = 16
+#: Relative diagonal jitters tried, in turn, when the pose block's Cholesky fails.
+POSE_JITTERS = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
+#: Eigenvalues of the landmark Schur complement are kept at least this fraction of the largest.
+SCHUR_FLOOR = 1e-12
+
+
+class NotPositiveDefinite(np.linalg.LinAlgError):
+    """The matrix given as an information (precision) matrix is not positive definite."""
+
+
+@dataclass
+class MarginalBlocks:
+    """Blocks of :math:`\\Sigma = \\Lambda^{-1}` on the factor graph's sparsity (see the module docstring)."""
+
+    pose: np.ndarray
+    pose_pair: np.ndarray
+    landmark: np.ndarray
+    pose_landmark: np.ndarray | None
+
+
+class SlamStructure:
+    """The symbolic part of the factorisation of a SLAM information matrix, computed once per dataset.
+
+    ``obs_step`` and ``obs_landmark`` (K,) name the pose and landmark of every observation; they
+    fix where the pose-landmark blocks go. ``block_poses`` is the super-block size of the sweeps.
+    """
+
+    def __init__(self, n_steps: int, n_landmarks: int, obs_step=(), obs_landmark=(),
+                 block_poses: int = BLOCK_POSES):
+        self.n_steps, self.n_landmarks = int(n_steps), int(n_landmarks)
+        if self.n_steps < 1 or self.n_landmarks < 0:
+            raise ValueError(f"n_steps, n_landmarks: need T >= 1 and M >= 0, got {n_steps}, {n_landmarks}")
+        self.obs_step = np.asarray(obs_step, dtype=int).reshape(-1)
+        self.obs_landmark = np.asarray(obs_landmark, dtype=int).reshape(-1)
+        if self.obs_step.shape != self.obs_landmark.shape:
+            raise ValueError("obs_step, obs_landmark: must have the same length")
+        self.split = 3 * self.n_steps
+        self.n_vars = self.split + 2 * self.n_landmarks
+        rows = 3 * max(1, min(int(block_poses), self.n_steps))
+        if rows <= POSE_BANDWIDTH:
+            rows = 3 * 2
+        self.block_rows = rows
+        self.n_blocks = -(-self.split // rows)
+        self.n_padded = self.n_blocks * rows
+        #: numeric factorisations made from this structure (a statistic the solvers report)
+        self.n_factorisations = 0
+
+    # --- numeric -------------------------------------------------------------------------
+    def _from_sparse(self, matrix, name):
+        if matrix.shape != (self.n_vars, self.n_vars):
+            raise ValueError(f"{name}: expected shape {(self.n_vars, self.n_vars)} "
+                             f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
+        csr = sparse.csr_matrix(matrix)
+        csr.sum_duplicates()  # free when already canonical (e.g. J^T J)
+        coo = csr.tocoo()
+        row, col, val = coo.row, coo.col, coo.data
+        split = self.split
+        pose = (row < split) & (col < split)
+        pr, pc, pv = row[pose], col[pose], val[pose]
+        if pr.size and np.abs(pr // 3 - pc // 3).max() > 1:
+            raise ValueError(f"{name}: the pose block is not block-tridiagonal (a pose is tied to a pose "
+                             "other than its neighbours in time)")
+        band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
+        lower = pr >= pc
+        band[pr[lower] - pc[lower], pc[lower]] = pv[lower]
+        width = 2 * self.n_landmarks
+        coupling = np.zeros((self.n_padded, width))
+        cross = (row < split) & (col >= split)
+        coupling[row[cross], col[cross] - split] = val[cross]
+        landmark = np.zeros((width, width))
+        lms = (row >= split) & (col >= split)
+        landmark[row[lms] - split, col[lms] - split] = val[lms]
+        return band, coupling, landmark
+
+    # --- numeric -------------------------------------------------------------------------
+    def factorize(self, information, shift=None, name: str = "information", method: str = "auto"):
+        """The numeric factorisation of ``information`` (+ ``diag(shift)``).
+
+        ``method``: ``"schur"`` (:class:`SlamFactor`), ``"dense"``
+        (:class:`~slamedu.estimators.dense_factor.DenseFactor`) or ``"auto"`` (dense up to
+        ``DENSE_LIMIT`` unknowns). Both have the same API.
+        """
+        if method not in ("auto", "schur", "dense"):
+            raise ValueError(f"method: expected 'auto', 'schur' or 'dense', got {method!r}")
+        self.n_factorisations += 1
+        if method == "dense" or (method == "auto" and self.n_vars <= DENSE_LIMIT):
+            if not (sparse.issparse(information) or isinstance(information, np.ndarray)):
+                raise TypeError(f"{name}: expected a scipy.sparse matrix or an array, "
+                                f"got {type(information).__name__}")
+            matrix = information.toarray() if sparse.issparse(information) else np.array(information, dtype=float)
+            if matrix.shape != (self.n_vars, self.n_vars):
+                raise ValueError(f"{name}: expected shape {(self.n_vars, self.n_vars)} "
+                                 f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
+            if shift is not None:
+                matrix[np.diag_indices_from(matrix)] += np.asarray(shift, dtype=float)
+            return DenseFactor(self, matrix, name, NotPositiveDefinite)
+        if not (sparse.issparse(information) or isinstance(information, np.ndarray)):
+            raise TypeError(f"{name}: expected a scipy.sparse matrix or an array, got {type(information).__name__}")
+        band, coupling, landmark = self._from_sparse(information, name)
+        if shift is not None:
+            shift = np.asarray(shift, dtype=float)
+            band[0, : self.split] += shift[: self.split]
+            landmark[np.diag_indices_from(landmark)] += shift[self.split:]
+        band[0, self.split:] = 1.0  # padding poses: identity, decoupled
+        return SlamFactor(self, band, coupling, landmark, name)
+
+
+class SlamFactor:
+    """The Cholesky factor of one SLAM information matrix (made by :meth:`SlamStructure.factorize`)."""
+
+    def __init__(self, structure: SlamStructure, band, coupling, landmark, name):
+        self.structure = s = structure
+        self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
+        if not (np.all(np.isfinite(band)) and np.all(np.isfinite(coupling)) and np.all(np.isfinite(landmark))):
+            raise ValueError(f"{name}: has non-finite entries")
+        self._band_chol = self._pose_cholesky(band, name)
+        self._blocks()
+        self._v = self.forward(coupling)  # V = L^{-1} B, (n_padded, 2M)
+        width = 2 * s.n_landmarks
+        if width:
+            schur = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark), trans=0, lower=1)
+            schur = np.tril(schur) + np.tril(schur, -1).T
+            self._schur_chol = self._schur_cholesky(schur, name)
+        else:
+            self._schur_chol = np.zeros((0, 0))
+
+    # --- factorisation ----------------------------------------------------------------
+    def _pose_cholesky(self, band, name):
+        chol, info = lapack.dpbtrf(band, lower=1)
+        if info == 0:
+            return chol
+        first = (info - 1) // 3
+        scale = np.abs(band[0, : self.structure.split]).max()
+        for jitter in POSE_JITTERS:
+            shifted = band.copy()
+            shifted[0, : self.structure.split] += jitter * scale
+            chol, retry = lapack.dpbtrf(shifted, lower=1)
+            if retry == 0:
+                self.info.update(regularised=True, pose_jitter=jitter)
+                self.info["message"] += (f"the pose block was not numerically positive definite at pose {first}; "
+                                         f"added {jitter:g} x its largest diagonal entry to its diagonal. ")
+                return chol
+        raise NotPositiveDefinite(f"{name}: not positive definite at pose {first} even with a relative diagonal "
+                                  f"jitter of {POSE_JITTERS[-1]:g}; every pose needs a motion factor")
+
+    def _schur_cholesky(self, schur, name):
+        try:
+            return linalg.cholesky(schur, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            pass
+        values, vectors = np.linalg.eigh(schur)
+        top = max(values.max(), 0.0)
+        if top <= 0:
+            raise NotPositiveDefinite(f"{name}: the landmark Schur complement has no positive eigenvalue")
+        floor = SCHUR_FLOOR * top
+        if values.min() < -1e-6 * top:
+            raise NotPositiveDefinite(f"{name}: the landmark Schur complement is not positive definite "
+                                      f"(eigenvalue {values.min():.3g}, largest {top:.3g})")
+        clipped = int(np.sum(values < floor))
+        self.info.update(regularised=True, schur_clipped=clipped)
+        self.info["message"] += (f"the landmark Schur complement was not numerically positive definite "
+                                 f"(smallest eigenvalue {values.min():.3g}); raised {clipped} eigenvalue(s) "
+                                 f"to {floor:.3g} (a landmark the data barely constrains). ")
+        fixed = (vectors * np.maximum(values, floor)) @ vectors.T
+        return linalg.cholesky(0.5 * (fixed + fixed.T), lower=True, check_finite=False)
+
+    def _blocks(self):
+        """Super-block view of L: inverted diagonal blocks and the 5x5 corners linking neighbours."""
+        s, bw = self.structure, POSE_BANDWIDTH
+        rows, nb = s.block_rows, s.n_blocks
+        diag = np.zeros((nb, rows, rows))
+        corner = np.zeros((max(nb - 1, 0), bw, bw))
+        chol = self._band_chol
+        for d in range(bw + 1):
+            col = np.arange(s.n_padded - d)
+            row = col + d
+            same = row // rows == col // rows
+            diag[col[same] // rows, row[same] % rows, col[same] % rows] = chol[d, col[same]]
+            cross = ~same
+            corner[col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - bw)] = chol[d, col[cross]]
+        self._inv = np.linalg.inv(diag)  # L_kk^{-1}, (nb, rows, rows)
+        self._corner = corner  # L_{k+1,k}[:bw, -bw:]
+
+    # --- sweeps with L ------------------------------------------------------------------
+    def forward(self, rhs):
+        r"""(n_padded, k) :math:`L^{-1} b` for ``b`` (n_padded, k) (pose rows only)."""
+        s, bw = self.structure, POSE_BANDWIDTH
+        rows, nb = s.block_rows, s.n_blocks
+        b = np.array(rhs, dtype=float).reshape(nb, rows, -1)
+        if nb > 1:
+            # L_kk V_k = b_k - C_k V_{k-1}[-bw:]: only the last bw rows of each V_k carry on, so
+            # find them first (a recursion on bw rows), fold them into b, then one batched product.
+            tails_own = self._inv[:, -bw:, :] @ b  # (nb, bw, k)
+            lead = self._inv[1:, -bw:, :bw] @ self._corner  # (nb-1, bw, bw)
+            tails = np.empty_like(tails_own)
+            tails[0] = tails_own[0]
+            for k in range(1, nb):
+                tails[k] = tails_own[k] - lead[k - 1] @ tails[k - 1]
+            b[1:, :bw] -= self._corner @ tails[:-1]
+        return (self._inv @ b).reshape(s.n_padded, -1)
+
+    def backward(self, rhs):
+        r"""(n_padded, k) :math:`L^{-\top} y` for ``y`` (n_padded, k)."""
+        s, bw = self.structure, POSE_BANDWIDTH
+        rows, nb = s.block_rows, s.n_blocks
+        y = np.array(rhs, dtype=float).reshape(nb, rows, -1)
+        inv_t = np.swapaxes(self._inv, 1, 2)
+        if nb > 1:
+            # L_kk^T X_k = y_k - C_{k+1}^T X_{k+1}[:bw]: only the first bw rows carry back.
+            corner_t = np.swapaxes(self._corner, 1, 2)
+            heads_own = inv_t[:, :bw, :] @ y
+            trail = inv_t[:-1, :bw, -bw:] @ corner_t  # (nb-1, bw, bw)
+            heads = np.empty_like(heads_own)
+            heads[-1] = heads_own[-1]
+            for k in range(nb - 2, -1, -1):
+                heads[k] = heads_own[k] - trail[k] @ heads[k + 1]
+            y[:-1, -bw:] -= corner_t @ heads[1:]
+        return (inv_t @ y).reshape(s.n_padded, -1)
+
+    def _pad(self, pose_part):
+        s = self.structure
+        out = np.zeros((s.n_padded,) + pose_part.shape[1:])
+        out[: s.split] = pose_part
+        return out
+
+    # --- public ------------------------------------------------------------------------
+    @property
+    def n_vars(self) -> int:
+        return self.structure.n_vars
+
+    def logdet(self) -> float:
+        r""":math:`\log\det\Lambda` (of the regularised matrix when ``info["regularised"]``)."""
+        s = self.structure
+        return float(2 * np.log(self._band_chol[0, : s.split]).sum() + 2 * np.log(np.diag(self._schur_chol)).sum())
+
+    def solve(self, rhs) -> np.ndarray:
+        r""":math:`\Lambda^{-1} b` for ``b`` of shape (n,) or (n, k)."""
+        s = self.structure
+        b = np.asarray(rhs, dtype=float)
+        vector = b.ndim == 1
+        b = b.reshape(s.n_vars, -1)
+        u_s = self.forward(self._pad(b[: s.split]))
+        x_m = b[s.split:] - self._v.T @ u_s
+        if s.n_landmarks:
+            x_m = linalg.cho_solve((self._schur_chol, True), x_m, check_finite=False)
+        x_s = self.backward(u_s - self._v @ x_m)[: s.split]
+        out = np.concatenate([x_s, x_m], axis=0)
+        return out[:, 0] if vector else out
+
+    def sample(self, eps) -> np.ndarray:
+        r"""``(S, n)`` draws of :math:`N(0, \Lambda^{-1})` from standard normals ``eps`` (S, n):
+        :math:`x_m = L_S^{-\top} e_m`, :math:`x_s = L^{-\top}(e_s - V x_m)`."""
+        s = self.structure
+        eps = np.asarray(eps, dtype=float)
+        if eps.ndim != 2 or eps.shape[1] != s.n_vars:
+            raise ValueError(f"eps: expected shape (S, {s.n_vars}), got {eps.shape}")
+        e = eps.T
+        x_m = linalg.solve_triangular(self._schur_chol, e[s.split:], lower=True, trans="T",
+                                      check_finite=False) if s.n_landmarks else e[s.split:]
+        x_s = self.backward(self._pad(e[: s.split]) - self._v @ x_m)[: s.split]
+        return np.concatenate([x_s, x_m], axis=0).T
+
+    def _chain_inverse_band(self):
+        """Band of :math:`Z = A^{-1}`: the diagonal super-blocks (nb, rows, rows) and the 3x3 blocks
+        linking the last pose of super-block k with the first of k+1 (nb-1, 3, 3)."""
+        s, bw = self.structure, POSE_BANDWIDTH
+        nb = s.n_blocks
+        inv = self._inv
+        z = np.swapaxes(inv, 1, 2) @ inv  # L_kk^{-T} L_kk^{-1}
+        links = np.zeros((max(nb - 1, 0), 3, 3))
+        if nb == 1:
+            return z, links
+        # Z_kk += F_k N_k F_k^T with F_k = (L_kk^{-1}[-bw:, :])^T, N_k = C_{k+1}^T Z_{k+1}[:bw, :bw] C_{k+1};
+        # the recursion needs only the bw x bw corner of Z_{k+1}.
+        f = np.swapaxes(inv[:-1, -bw:, :], 1, 2)  # (nb-1, rows, bw)
+        corner_t = np.swapaxes(self._corner, 1, 2)
+        n = np.empty((nb - 1, bw, bw))
+        head = z[-1, :bw, :bw]
+        heads = np.empty((nb, bw, bw))
+        heads[-1] = head
+        for k in range(nb - 2, -1, -1):
+            n[k] = corner_t[k] @ heads[k + 1] @ self._corner[k]
+            heads[k] = z[k, :bw, :bw] + f[k, :bw] @ n[k] @ f[k, :bw].T
+        z[:-1] += f @ n @ np.swapaxes(f, 1, 2)
+        # Z_{k,k+1}[-3:, :3] = -F_k[-3:] C_{k+1}^T Z_{k+1}[:bw, :3]
+        links = -f[:, -3:] @ corner_t @ z[1:, :bw, :3]
+        return z, links
+
+    def marginal_blocks(self, pose_landmark: bool = True) -> MarginalBlocks:
+        """Blocks of :math:`\\Lambda^{-1}` on the factor graph's sparsity (selected inversion)."""
+        s = self.structure
+        T, M, rows = s.n_steps, s.n_landmarks, s.block_rows
+        z, links = self._chain_inverse_band()
+        per = rows // 3
+        zb = z.reshape(s.n_blocks, per, 3, per, 3)
+        p = np.arange(per)
+        pose = zb[:, p, :, p, :].transpose(1, 0, 2, 3).reshape(-1, 3, 3)[:T]
+        inner = zb[:, p[:-1], :, p[1:], :].transpose(1, 0, 2, 3)  # (nb, per-1, 3, 3)
+        pair = np.concatenate([inner, np.concatenate([links, np.zeros((1, 3, 3))])[:, None]], axis=1)
+        pose_pair = pair.reshape(-1, 3, 3)[: max(T - 1, 0)]
+        landmark = np.zeros((M, 2, 2))
+        pose_lm = np.zeros((len(s.obs_step), 3, 2)) if pose_landmark else None
+        if M:
+            w = self.backward(self._v)[: s.split]  # W = A^{-1} B
+            inv_schur_chol = linalg.solve_triangular(self._schur_chol, np.eye(2 * M), lower=True, check_finite=False)
+            # Y = W L_S^{-T} (BLAS trmm on the transposes: Y^T = L_S^{-1} W^T)
+            y = blas.dtrmm(1.0, inv_schur_chol, w.T, side=0, lower=1).T.reshape(T, 3, 2 * M)
+            pose = pose + np.einsum("tik,tjk->tij", y, y)
+            if T > 1:
+                pose_pair = pose_pair + np.einsum("tik,tjk->tij", y[:-1], y[1:])
+            every = np.arange(M)
+            landmark = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
+            if pose_landmark and len(s.obs_step):
+                # W S^{-1} = Y L_S^{-1}, i.e. its transpose L_S^{-T} Y^T
+                x = blas.dtrmm(1.0, inv_schur_chol, y.reshape(s.split, 2 * M).T, side=0, lower=1,
+                               trans_a=1).T.reshape(T, 3, M, 2)
+                pose_lm = -x[s.obs_step, :, s.obs_landmark, :]
+        return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
+                              pose_landmark=pose_lm)
+
+    def marginals(self):
+        """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``: the block diagonal of :math:`\\Lambda^{-1}`."""
+        blocks = self.marginal_blocks(pose_landmark=False)
+        return blocks.pose, blocks.landmark
+
+
+def _symmetric(covs):
+    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
