@@ -217,7 +217,8 @@ class FactorGraph:
 
     # --- Jacobian ----------------------------------------------------------------
     def _jacobian_pattern(self):
-        """Row and column of every structural non-zero, in the order ``jacobian`` fills them."""
+        """The sparsity of the Jacobian: ``(order, indices, indptr)``, the CSR layout of the values in
+        the order ``jacobian`` computes them."""
         T, data = self.n_steps, self.data
         t = np.arange(T)
         rows3 = 3 * t[:, None] + np.arange(3)  # (T, 3) residual rows of motion factor t
@@ -235,7 +236,10 @@ class FactorGraph:
         prior_cols = 3 * T + np.arange(2 * self.n_landmarks)
         rows = np.concatenate([own_rows.ravel(), prev_rows.ravel(), pose_rows.ravel(), lm_rows.ravel(), prior_rows])
         cols = np.concatenate([own_cols.ravel(), prev_cols.ravel(), pose_cols.ravel(), lm_cols.ravel(), prior_cols])
-        return rows, cols
+        # The CSR layout of this (duplicate-free) pattern, once: each Jacobian is then a gather.
+        order = np.lexsort((cols, rows))
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=self.n_residuals))])
+        return order, cols[order], indptr
 
     def jacobian(self, x) -> sparse.csr_matrix:
         """The sparse Jacobian ``dr/dx`` (n_residuals x n_vars) at ``x``."""
@@ -251,8 +255,8 @@ class FactorGraph:
             (self.obs_whitener @ h_pose).ravel(), (self.obs_whitener @ h_landmark).ravel(),
             np.full(2 * self.n_landmarks, self.prior_scale),
         ])
-        rows, cols = self._pattern
-        return sparse.csr_matrix((values, (rows, cols)), shape=(self.n_residuals, self.n_vars))
+        order, indices, indptr = self._pattern
+        return sparse.csr_matrix((values[order], indices, indptr), shape=(self.n_residuals, self.n_vars))
 
     def gradient(self, x) -> np.ndarray:
         r"""Gradient of the objective, :math:`J^\top r` at ``x`` (IRLS-weighted under a robust loss)."""

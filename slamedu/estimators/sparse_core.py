@@ -75,7 +75,7 @@ from .dense_factor import DENSE_LIMIT, DenseFactor
 #: Half-bandwidth of the pose block: the last row of pose t+1 reaches the first column of pose t.
 POSE_BANDWIDTH = 5
 #: Poses per super-block in the sweeps (measured best at 5000 x 200 among 8, 16, 32).
-BLOCK_POSES = 16
+BLOCK_POSES = 8
 #: Relative diagonal jitters tried, in turn, when the pose block's Cholesky fails.
 POSE_JITTERS = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 #: Eigenvalues of the landmark Schur complement are kept at least this fraction of the largest.
@@ -122,6 +122,17 @@ class SlamStructure:
         self.n_padded = self.n_blocks * rows
         #: numeric factorisations made from this structure (a statistic the solvers report)
         self.n_factorisations = 0
+        # Where each entry of the band storage of L goes in the super-block view (diagonal blocks,
+        # corners linking neighbours): fixed by the layout, so computed once.
+        d, col = np.meshgrid(np.arange(POSE_BANDWIDTH + 1), np.arange(self.n_padded), indexing="ij")
+        row = col + d
+        valid = row < self.n_padded
+        same = valid & (row // rows == col // rows)
+        cross = valid & ~same
+        self._diag_src = (d[same], col[same])
+        self._diag_dst = (col[same] // rows, row[same] % rows, col[same] % rows)
+        self._corner_src = (d[cross], col[cross])
+        self._corner_dst = (col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - POSE_BANDWIDTH))
 
     # --- numeric -------------------------------------------------------------------------
     def _from_sparse(self, matrix, name):
@@ -130,6 +141,8 @@ class SlamStructure:
                              f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
         csr = sparse.csr_matrix(matrix)
         csr.sum_duplicates()  # free when already canonical (e.g. J^T J)
+        if not np.all(np.isfinite(csr.data)):
+            raise ValueError(f"{name}: has non-finite entries")
         coo = csr.tocoo()
         row, col, val = coo.row, coo.col, coo.data
         split = self.split
@@ -189,11 +202,9 @@ class SlamFactor:
     def __init__(self, structure: SlamStructure, band, coupling, landmark, name):
         self.structure = s = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
-        if not (np.all(np.isfinite(band)) and np.all(np.isfinite(coupling)) and np.all(np.isfinite(landmark))):
-            raise ValueError(f"{name}: has non-finite entries")
         self._band_chol = self._pose_cholesky(band, name)
         self._blocks()
-        self._v = self.forward(coupling)  # V = L^{-1} B, (n_padded, 2M)
+        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B, (n_padded, 2M)
         width = 2 * s.n_landmarks
         if width:
             schur = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark), trans=0, lower=1)
@@ -245,26 +256,19 @@ class SlamFactor:
     def _blocks(self):
         """Super-block view of L: inverted diagonal blocks and the 5x5 corners linking neighbours."""
         s, bw = self.structure, POSE_BANDWIDTH
-        rows, nb = s.block_rows, s.n_blocks
-        diag = np.zeros((nb, rows, rows))
-        corner = np.zeros((max(nb - 1, 0), bw, bw))
-        chol = self._band_chol
-        for d in range(bw + 1):
-            col = np.arange(s.n_padded - d)
-            row = col + d
-            same = row // rows == col // rows
-            diag[col[same] // rows, row[same] % rows, col[same] % rows] = chol[d, col[same]]
-            cross = ~same
-            corner[col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - bw)] = chol[d, col[cross]]
+        diag = np.zeros((s.n_blocks, s.block_rows, s.block_rows))
+        diag[s._diag_dst] = self._band_chol[s._diag_src]
+        corner = np.zeros((max(s.n_blocks - 1, 0), bw, bw))
+        corner[s._corner_dst] = self._band_chol[s._corner_src]
         self._inv = np.linalg.inv(diag)  # L_kk^{-1}, (nb, rows, rows)
         self._corner = corner  # L_{k+1,k}[:bw, -bw:]
 
     # --- sweeps with L ------------------------------------------------------------------
-    def forward(self, rhs):
+    def forward(self, rhs, overwrite=False):
         r"""(n_padded, k) :math:`L^{-1} b` for ``b`` (n_padded, k) (pose rows only)."""
         s, bw = self.structure, POSE_BANDWIDTH
         rows, nb = s.block_rows, s.n_blocks
-        b = np.array(rhs, dtype=float).reshape(nb, rows, -1)
+        b = (np.asarray(rhs, dtype=float) if overwrite else np.array(rhs, dtype=float)).reshape(nb, rows, -1)
         if nb > 1:
             # L_kk V_k = b_k - C_k V_{k-1}[-bw:]: only the last bw rows of each V_k carry on, so
             # find them first (a recursion on bw rows), fold them into b, then one batched product.
