@@ -135,7 +135,10 @@ class SlamStructure:
         self._corner_dst = (col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - POSE_BANDWIDTH))
 
     # --- numeric -------------------------------------------------------------------------
-    def _from_sparse(self, matrix, name):
+    def _checked(self, matrix, name):
+        """``matrix`` as canonical CSR, after checking its shape, values and the pose chain's sparsity."""
+        if not (sparse.issparse(matrix) or isinstance(matrix, np.ndarray)):
+            raise TypeError(f"{name}: expected a scipy.sparse matrix or an array, got {type(matrix).__name__}")
         if matrix.shape != (self.n_vars, self.n_vars):
             raise ValueError(f"{name}: expected shape {(self.n_vars, self.n_vars)} "
                              f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
@@ -143,27 +146,13 @@ class SlamStructure:
         csr.sum_duplicates()  # free when already canonical (e.g. J^T J)
         if not np.all(np.isfinite(csr.data)):
             raise ValueError(f"{name}: has non-finite entries")
-        coo = csr.tocoo()
-        row, col, val = coo.row, coo.col, coo.data
-        split = self.split
-        pose = (row < split) & (col < split)
-        pr, pc, pv = row[pose], col[pose], val[pose]
-        if pr.size and np.abs(pr // 3 - pc // 3).max() > 1:
+        pose_rows = np.repeat(np.arange(self.n_vars), np.diff(csr.indptr))
+        pose = (pose_rows < self.split) & (csr.indices < self.split)
+        if np.any(pose) and np.abs(pose_rows[pose] // 3 - csr.indices[pose] // 3).max() > 1:
             raise ValueError(f"{name}: the pose block is not block-tridiagonal (a pose is tied to a pose "
                              "other than its neighbours in time)")
-        band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
-        lower = pr >= pc
-        band[pr[lower] - pc[lower], pc[lower]] = pv[lower]
-        width = 2 * self.n_landmarks
-        coupling = np.zeros((self.n_padded, width))
-        cross = (row < split) & (col >= split)
-        coupling[row[cross], col[cross] - split] = val[cross]
-        landmark = np.zeros((width, width))
-        lms = (row >= split) & (col >= split)
-        landmark[row[lms] - split, col[lms] - split] = val[lms]
-        return band, coupling, landmark
+        return csr, pose_rows
 
-    # --- numeric -------------------------------------------------------------------------
     def factorize(self, information, shift=None, name: str = "information", method: str = "auto"):
         """The numeric factorisation of ``information`` (+ ``diag(shift)``).
 
@@ -173,26 +162,29 @@ class SlamStructure:
         """
         if method not in ("auto", "schur", "dense"):
             raise ValueError(f"method: expected 'auto', 'schur' or 'dense', got {method!r}")
+        csr, row = self._checked(information, name)
         self.n_factorisations += 1
         if method == "dense" or (method == "auto" and self.n_vars <= DENSE_LIMIT):
-            if not (sparse.issparse(information) or isinstance(information, np.ndarray)):
-                raise TypeError(f"{name}: expected a scipy.sparse matrix or an array, "
-                                f"got {type(information).__name__}")
-            matrix = information.toarray() if sparse.issparse(information) else np.array(information, dtype=float)
-            if matrix.shape != (self.n_vars, self.n_vars):
-                raise ValueError(f"{name}: expected shape {(self.n_vars, self.n_vars)} "
-                                 f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
+            matrix = csr.toarray()
             if shift is not None:
                 matrix[np.diag_indices_from(matrix)] += np.asarray(shift, dtype=float)
             return DenseFactor(self, matrix, name, NotPositiveDefinite)
-        if not (sparse.issparse(information) or isinstance(information, np.ndarray)):
-            raise TypeError(f"{name}: expected a scipy.sparse matrix or an array, got {type(information).__name__}")
-        band, coupling, landmark = self._from_sparse(information, name)
+        col, val, split = csr.indices, csr.data, self.split
+        band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
+        lower = (row < split) & (col < split) & (row >= col)
+        band[row[lower] - col[lower], col[lower]] = val[lower]
+        width = 2 * self.n_landmarks
+        coupling = np.zeros((self.n_padded, width))
+        cross = (row < split) & (col >= split)
+        coupling[row[cross], col[cross] - split] = val[cross]
+        landmark = np.zeros((width, width))
+        lms = (row >= split) & (col >= split)
+        landmark[row[lms] - split, col[lms] - split] = val[lms]
         if shift is not None:
             shift = np.asarray(shift, dtype=float)
-            band[0, : self.split] += shift[: self.split]
-            landmark[np.diag_indices_from(landmark)] += shift[self.split:]
-        band[0, self.split:] = 1.0  # padding poses: identity, decoupled
+            band[0, :split] += shift[:split]
+            landmark[np.diag_indices_from(landmark)] += shift[split:]
+        band[0, split:] = 1.0  # padding poses: identity, decoupled
         return SlamFactor(self, band, coupling, landmark, name)
 
 
