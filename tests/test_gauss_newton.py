@@ -247,3 +247,114 @@ def test_divergence_raises_with_a_hint(seed_world, seed_data):
         warnings.simplefilter("ignore", RuntimeWarning)  # numpy's 0/0 warning
         with pytest.raises(FloatingPointError, match="Hint"):
             GaussNewtonSmoother(seed_world.model(), initial=x0, progress=False).run(seed_data)
+
+
+# --- the stopping rule and the strategies (issues 11 and 13) ----------------------------------
+@pytest.mark.filterwarnings("ignore:GaussNewtonSmoother. not converged")
+def test_a_tiny_decrease_is_not_convergence(seed_world, seed_data, seed_map):
+    """The old rule stopped as converged when one heavily damped step barely decreased the objective;
+    the new one says how far from optimal the answer still is."""
+    stuck = GaussNewtonSmoother(seed_world.model(), initial_lambda=1e6, max_lambda_decrease=1.0,
+                                max_iterations=5, progress=False).run(seed_data)
+    history = stuck.info["objective_history"]
+    assert abs(history[-1] - history[-2]) <= 1e-3 * history[-1]  # the old rule would have said converged
+    assert not stuck.info["converged"]
+    assert stuck.info["stop_reason"].startswith("max_iterations reached")
+    assert stuck.info["objective"] > 1.5 * seed_map.info["objective"]
+    assert stuck.info["scaled_gradient"] > 1e3 * 1e-3  # far above the default gradient_tolerance
+
+
+def test_converged_means_the_optimality_test_passed(seed_world, seed_data, seed_map):
+    info = seed_map.info
+    assert info["converged"] and info["stop_reason"].startswith("converged")
+    assert info["scaled_gradient"] <= 1e-3
+    assert info["predicted_decrease"] <= 1e-12 * max(info["objective"], 1.0)
+
+
+@pytest.mark.parametrize("strategy", ["dogleg", "levenberg-marquardt", "none"])
+def test_every_strategy_reaches_the_same_map(small_circuit, strategy):
+    world, data = small_circuit
+    reference = GaussNewtonSmoother(world.model(), tolerance=1e-12, progress=False).run(data)
+    est = GaussNewtonSmoother(world.model(), strategy=strategy, progress=False).run(data)
+    assert est.info["converged"] and est.info["strategy"] == strategy
+    assert abs(est.info["objective"] - reference.info["objective"]) <= 1e-7 * reference.info["objective"]
+    np.testing.assert_allclose(est.poses, reference.poses, atol=1e-3)
+
+
+def test_dogleg_factorises_once_per_iteration(small_circuit):
+    """Rejected dogleg steps only shrink the trust region: no refactorisation (LM refactorises each)."""
+    world, data = small_circuit
+    dogleg = GaussNewtonSmoother(world.model(), strategy="dogleg", progress=False).run(data)
+    assert dogleg.info["n_factorisations"] == dogleg.info["iterations"] + 1  # + the one at the MAP
+    assert len(dogleg.info["radius_history"]) == dogleg.info["iterations"]
+    lm = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    assert lm.info["n_factorisations"] >= lm.info["iterations"] + lm.info["n_rejected"]
+
+
+def test_damping_is_the_old_name_of_strategy(seed_world):
+    assert GaussNewtonSmoother(seed_world.model(), damping="none").strategy == "none"
+    assert GaussNewtonSmoother(seed_world.model(), damping="none", strategy="dogleg").strategy == "dogleg"
+    with pytest.raises(ValueError, match="strategy"):
+        GaussNewtonSmoother(seed_world.model(), strategy="newton")
+
+
+def test_same_optimum_from_dead_reckoning_and_from_the_ekf():
+    """Issue 11: both starts reach one optimum (relative objective difference below 1e-6)."""
+    world = se.scenarios.circuit(600, 40, seed=2)
+    data = se.simulate(world, seed=2)
+    model = world.model()
+    ekf = se.EKFSLAM(model, progress=False).run(data)
+    for strategy in ("dogleg", "levenberg-marquardt"):
+        a = GaussNewtonSmoother(model, strategy=strategy, progress=False).run(data)
+        b = GaussNewtonSmoother(model, strategy=strategy, initial=ekf, progress=False).run(data)
+        assert a.info["converged"] and b.info["converged"]
+        assert abs(a.info["objective"] - b.info["objective"]) < 1e-6 * b.info["objective"]
+
+
+# --- robust observation losses (issue 11) ------------------------------------------------------
+def _robust(model, loss, scale=None):
+    import dataclasses
+
+    return dataclasses.replace(model, obs_loss=loss, obs_loss_scale=scale)
+
+
+@pytest.mark.parametrize("loss", ["huber", "cauchy"])
+def test_robust_objective_torch_numpy_and_gradient_agree(small_circuit, loss):
+    world, data = small_circuit
+    graph = FactorGraph(_robust(world.model(), loss), data)
+    x = graph.initial_guess() + np.random.default_rng(0).normal(0, 0.05, graph.n_vars)
+    xt = torch.tensor(x, requires_grad=True)
+    log_p = graph.log_posterior_torch(xt)
+    assert float(log_p) == pytest.approx(graph.log_normaliser - graph.objective(x), rel=1e-12)
+    (grad,) = torch.autograd.grad(-log_p, xt)
+    np.testing.assert_allclose(graph.gradient(x), grad.numpy(), rtol=1e-8, atol=1e-8)
+    objective, _, _ = graph.linearise(x)
+    assert objective == pytest.approx(graph.objective(x))
+    plain = FactorGraph(world.model(), data)
+    assert graph.objective(x) < plain.objective(x)  # a robust loss is below the quadratic
+
+
+def test_huber_with_a_huge_scale_is_the_gaussian_map(small_circuit):
+    world, data = small_circuit
+    gaussian = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    huber = GaussNewtonSmoother(_robust(world.model(), "huber", 1e6), progress=False).run(data)
+    np.testing.assert_allclose(huber.info["x"], gaussian.info["x"], atol=1e-9)
+    assert huber.info["objective"] == pytest.approx(gaussian.info["objective"], rel=1e-12)
+
+
+@pytest.mark.parametrize("loss", ["huber", "cauchy"])
+def test_a_gross_outlier_moves_the_robust_map_far_less(small_circuit, loss):
+    world, data = small_circuit
+    model = world.model()
+    z = data.obs_z.copy()
+    z[::25, 0] += 10.0  # every 25th range 10 m (hundreds of sd) too long
+    corrupted = se.Dataset(start_pose=data.start_pose, controls=data.controls, obs_step=data.obs_step,
+                           obs_landmark=data.obs_landmark, obs_z=z, true_poses=data.true_poses,
+                           true_landmarks=data.true_landmarks, dead_reckoning=data.dead_reckoning)
+    clean = GaussNewtonSmoother(model, progress=False).run(data)
+    moved = {}
+    for name, m in (("gaussian", model), (loss, _robust(model, loss))):
+        est = GaussNewtonSmoother(m, strategy="dogleg", max_iterations=200, progress=False).run(corrupted)
+        moved[name] = np.sqrt(np.mean(np.sum((est.poses[:, :2] - clean.poses[:, :2]) ** 2, axis=1)))
+    assert moved["gaussian"] > 0.3
+    assert moved[loss] < 0.1 * moved["gaussian"]
