@@ -2,8 +2,16 @@
 
     .venv/bin/python benchmarks/bench_smoothers.py            # everything (a few minutes)
     .venv/bin/python benchmarks/bench_smoothers.py --quick    # smaller long runs
+    .venv/bin/python benchmarks/bench_smoothers.py --solver   # only section 0 (old and new solver)
 
 Sections (each a function returning rows, so other scripts and lessons can import them):
+
+0. ``solver_rows`` / ``factorisation_rows``: the solver before the shared core (``legacy_*.py``,
+   commit b84cd86) and the new one side by side, with issue 13's targets: 5000x200 circuit, matched
+   model, from the EKF estimate (< 0.9 s) and from dead reckoning (< 2 s, same optimum); the seed
+   world (< 5 ms); Laplace marginals at 5000x200 (< 0.3 s); the structured VI's factorisation and
+   marginal blocks at 5000x200 (< 0.3 s); and the candidate factorisations of that matrix
+   (SuperLU, the banded-chain + landmark Schur core, cholespy when importable).
 
 1. ``seed_rows``: Gauss-Newton on the seed world, with the seed's model and the matched one
    (best of ``repeat`` runs; the issue's target is about 20 ms).
@@ -38,9 +46,17 @@ import time  # noqa: E402
 import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
 
 import slamedu as se  # noqa: E402
 from slamedu.bench import PeakMemory  # noqa: E402
+from slamedu.estimators.sparse_core import SlamStructure  # noqa: E402
+from slamedu.factors import FactorGraph  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import legacy_gauss_newton  # noqa: E402
+import legacy_laplace  # noqa: E402
+import legacy_sparse_gaussian  # noqa: E402
 
 #: A cautious start of the damping that is let go quickly: fewer iterations on long runs.
 FAST_DAMPING = dict(initial_lambda=0.1, max_lambda_decrease=10.0)
@@ -153,6 +169,103 @@ def variational_rows(quick: bool = False) -> list[dict]:
     return []
 
 
+def _best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return min(times), out
+
+
+def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20) -> list[str]:
+    """Old and new Gauss-Newton, side by side (lines of text: case, solver, seconds, iterations, objective)."""
+    lines = [f"{'case':<48} {'solver':<34} {'time s':>8} {'iter':>5} {'conv':>5} {'objective':>18}"]
+    world = se.scenarios.seed()
+    data = se.simulate(world, seed=0)
+    model = world.model(matched=True)
+    solvers = {
+        "old LM (SuperLU, b84cd86)": lambda m, **kw: legacy_gauss_newton.GaussNewtonSmoother(m, progress=False, **kw),
+        "new levenberg-marquardt (core)": lambda m, **kw: se.GaussNewtonSmoother(m, progress=False, **kw),
+        "new dogleg (core)": lambda m, **kw: se.GaussNewtonSmoother(m, strategy="dogleg", progress=False, **kw),
+    }
+
+    def line(case, name, est):
+        i = est.info
+        return (f"{case:<48} {name:<34} {est.runtime_s:>8.4f} {i['iterations']:>5} {str(i['converged']):>5} "
+                f"{i['objective']:>18.8f}")
+
+    for name, make in solvers.items():
+        make(model).run(data)  # warm-up
+        seconds, est = _best(lambda: make(model).run(data), seed_repeat)
+        est.runtime_s = seconds
+        lines.append(line(f"seed world, matched (best of {seed_repeat})", name, est))
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
+    data = se.simulate(world, seed=0)
+    model = world.model()
+    ekf = se.EKFSLAM(model, progress=False).run(data)
+    label = f"circuit T={n_steps} M={n_landmarks}, matched"
+    objectives = {}
+    for name, make in solvers.items():
+        for start, initial in (("EKF", ekf), ("dead reckoning", "dead-reckoning")):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                est = make(model, initial=initial).run(data)
+            objectives[name, start] = est.info["objective"]
+            lines.append(line(f"{label}, from {start}", name, est))
+    for name in solvers:
+        a, b = objectives[name, "EKF"], objectives[name, "dead reckoning"]
+        lines.append(f"{name}: relative objective difference, dead reckoning vs EKF start: {abs(a - b) / b:.2e}")
+    return lines
+
+
+def factorisation_rows(n_steps: int = 5000, n_landmarks: int = 200, repeat: int = 3) -> list[str]:
+    """Seconds for each candidate factorisation of one 5000x200 information matrix, and the marginals."""
+    from scipy.sparse import linalg as sparse_linalg
+
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
+    data = se.simulate(world, seed=0)
+    graph = FactorGraph(world.model(), data)
+    information = graph.information(graph.initial_guess()).tocsc()
+    rhs = np.ones(information.shape[0])
+    structure = SlamStructure(data.n_steps, data.n_landmarks, data.obs_step, data.obs_landmark)
+    lines = [f"n = {information.shape[0]}, non-zeros = {information.nnz}; best of {repeat}"]
+    options = dict(SymmetricMode=True)
+    t, lu = _best(lambda: sparse_linalg.splu(information, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                             options=options), repeat)
+    lines.append(f"{'SuperLU, minimum-degree ordering + factorisation':<66} {t:>8.4f} s")
+    order = np.argsort(lu.perm_c)
+    permuted = information[order][:, order].tocsc()
+    t, _ = _best(lambda: sparse_linalg.splu(permuted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                            options=options), repeat)
+    lines.append(f"{'SuperLU, ordering reused (numeric factorisation only)':<66} {t:>8.4f} s")
+    t, factor = _best(lambda: structure.factorize(information, method="schur"), repeat)
+    lines.append(f"{'core: banded pose chain + landmark Schur (factorisation)':<66} {t:>8.4f} s")
+    t, _ = _best(lambda: factor.solve(rhs), repeat)
+    lines.append(f"{'core: one solve':<66} {t:>8.4f} s")
+    try:
+        from cholespy import CholeskySolverD, MatrixType
+
+        coo = information.tocoo()
+        t, _ = _best(lambda: CholeskySolverD(coo.shape[0], coo.row.astype(np.int32), coo.col.astype(np.int32),
+                                             coo.data, MatrixType.COO), repeat)
+        lines.append(f"{'cholespy (analysis + factorisation; no reuse in its API)':<66} {t:>8.4f} s")
+    except ImportError:
+        lines.append("cholespy: not installed (optional; pip install cholespy to include it)")
+    t, _ = _best(lambda: legacy_laplace.laplace_marginals(information, data.n_steps, data.n_landmarks), repeat)
+    lines.append(f"{'Laplace marginals, old (chain recursion, b84cd86)':<66} {t:>8.4f} s")
+    t, _ = _best(lambda: structure.factorize(information, method="schur").marginals(), repeat)
+    lines.append(f"{'Laplace marginals, core (factorisation + selected inversion)':<66} {t:>8.4f} s")
+    t, _ = _best(lambda: factor.marginals(), repeat)
+    lines.append(f"{'Laplace marginals, core, on the factorisation Gauss-Newton made':<66} {t:>8.4f} s")
+    t, _ = _best(lambda: legacy_sparse_gaussian.SlamPrecision(information, data.n_steps, data.n_landmarks).marginals(),
+                 repeat)
+    lines.append(f"{'structured VI per iteration, old: SlamPrecision + marginals':<66} {t:>8.4f} s")
+    t, _ = _best(lambda: structure.factorize(information, method="schur").marginal_blocks(), repeat)
+    lines.append(f"{'structured VI per iteration, core: factorise + all marginal blocks':<66} {t:>8.4f} s")
+    return lines
+
+
 def format_rows(rows) -> str:
     header = (f"{'case':<72} {'time s':>8} {'CPU s':>7} {'MAP s':>7} {'Lapl. s':>7} {'iter':>5} {'conv':>5} "
               f"{'RMSE m':>8} {'DR m':>7} {'peak MB':>8}")
@@ -168,10 +281,24 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="T = 500, 1000, 2000 and a shorter stall run")
     parser.add_argument("--threads", default=None, help="BLAS threads (set before numpy loads)")
+    parser.add_argument("--solver", action="store_true", help="only section 0: old and new solver")
     args = parser.parse_args(argv)
-    steps = (500, 1000, 2000) if args.quick else (1000, 2000, 5000)
+    with threadpool_limits(limits=int(args.threads or 1)):
+        _sections(args)
 
-    print("Gauss-Newton on the seed world (best of 20)")
+
+def _sections(args):
+    steps = (500, 1000, 2000) if args.quick else (1000, 2000, 5000)
+    size = (2000, 100) if args.quick else (5000, 200)
+    print(f"Factorisations of the {size[0]}x{size[1]} circuit's information matrix (one BLAS thread)")
+    print("\n".join(factorisation_rows(*size)))
+    print("\nOld and new Gauss-Newton side by side (issue 13 targets: < 0.9 s from the EKF, < 2 s from dead "
+          "reckoning, seed < 5 ms)")
+    print("\n".join(solver_rows(*size)), flush=True)
+    if args.solver:
+        return
+
+    print("\nGauss-Newton on the seed world (best of 20)")
     print(format_rows(seed_rows()))
     print("\nGauss-Newton on circuits with 200 landmarks, matched model, from dead reckoning")
     rows = scaling_rows(steps)
