@@ -190,16 +190,16 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
         "new dogleg (core)": lambda m, **kw: se.GaussNewtonSmoother(m, strategy="dogleg", progress=False, **kw),
     }
 
-    def line(case, name, est):
+    def line(case, name, est, seconds=None):
         i = est.info
-        return (f"{case:<48} {name:<34} {est.runtime_s:>8.4f} {i['iterations']:>5} {str(i['converged']):>5} "
+        seconds = est.runtime_s if seconds is None else seconds
+        return (f"{case:<48} {name:<34} {seconds:>8.4f} {i['iterations']:>5} {str(i['converged']):>5} "
                 f"{i['objective']:>18.8f}")
 
     for name, make in solvers.items():
         make(model).run(data)  # warm-up
         seconds, est = _best(lambda: make(model).run(data), seed_repeat)
-        est.runtime_s = seconds
-        lines.append(line(f"seed world, matched (best of {seed_repeat})", name, est))
+        lines.append(line(f"seed world, matched (best of {seed_repeat})", name, est, seconds))
     world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
     data = se.simulate(world, seed=0)
     model = world.model()
