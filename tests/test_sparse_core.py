@@ -89,11 +89,13 @@ def _singular_landmark(information, data, j, relative):
 
 
 @pytest.mark.parametrize("method", ["schur", "dense"])
-def test_a_landmark_the_data_barely_constrain_is_regularised_not_a_crash(problem, method):
-    """Issue 11: "the landmark Schur complement is not positive definite" becomes a regularised factor."""
+@pytest.mark.parametrize("relative", [-1e-13, -1e-8])
+def test_a_landmark_the_data_barely_constrain_is_regularised_not_a_crash(problem, method, relative):
+    """Issue 11: "the landmark Schur complement is not positive definite" becomes a regularised factor
+    (the negative eigenvalue is rounding in S = C - V^T V, judged against C's diagonal, not S's size)."""
     data, information, structure = problem
     j = int(data.obs_landmark[0])
-    bad = _singular_landmark(information, data, j=j, relative=-1e-13)
+    bad = _singular_landmark(information, data, j=j, relative=relative)
     factor = structure.factorize(bad, method=method)
     assert factor.info["regularised"] and factor.info["schur_clipped"] >= 1
     assert "eigenvalue" in factor.info["message"]

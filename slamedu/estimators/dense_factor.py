@@ -15,6 +15,8 @@ from scipy import linalg
 DENSE_LIMIT = 600
 #: Eigenvalues are kept at least this fraction of the largest when the Cholesky fails.
 EIGEN_FLOOR = 1e-12
+#: A negative eigenvalue beyond this fraction of the largest diagonal entry is not rounding.
+NEGATIVE_TOLERANCE = 1e-6
 
 
 class DenseFactor:
@@ -33,9 +35,10 @@ class DenseFactor:
             pass
         values, vectors = np.linalg.eigh(matrix)
         top = values.max()
-        if top <= 0 or values.min() < -1e-6 * top:
+        scale = max(np.abs(np.diag(matrix)).max(), 1e-300)
+        if top <= 0 or values.min() < -NEGATIVE_TOLERANCE * scale:
             raise not_positive_definite(f"{name}: not positive definite (eigenvalue {values.min():.3g}, "
-                                        f"largest {top:.3g})")
+                                        f"largest diagonal entry {scale:.3g})")
         floor = EIGEN_FLOOR * top
         clipped = int(np.sum(values < floor))
         self.info.update(regularised=True, schur_clipped=clipped,

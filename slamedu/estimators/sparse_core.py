@@ -80,6 +80,9 @@ BLOCK_POSES = 8
 POSE_JITTERS = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 #: Eigenvalues of the landmark Schur complement are kept at least this fraction of the largest.
 SCHUR_FLOOR = 1e-12
+#: A negative eigenvalue of S beyond this fraction of the landmark block's largest diagonal entry is
+#: not rounding: the matrix is refused (a Gauss-Newton J^T J is positive semi-definite).
+NEGATIVE_TOLERANCE = 1e-6
 
 
 class NotPositiveDefinite(np.linalg.LinAlgError):
@@ -201,7 +204,7 @@ class SlamFactor:
         if width:
             schur = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark), trans=0, lower=1)
             schur = np.tril(schur) + np.tril(schur, -1).T
-            self._schur_chol = self._schur_cholesky(schur, name)
+            self._schur_chol = self._schur_cholesky(schur, landmark, name)
         else:
             self._schur_chol = np.zeros((0, 0))
 
@@ -224,19 +227,19 @@ class SlamFactor:
         raise NotPositiveDefinite(f"{name}: not positive definite at pose {first} even with a relative diagonal "
                                   f"jitter of {POSE_JITTERS[-1]:g}; every pose needs a motion factor")
 
-    def _schur_cholesky(self, schur, name):
+    def _schur_cholesky(self, schur, landmark, name):
         try:
             return linalg.cholesky(schur, lower=True, check_finite=False)
         except np.linalg.LinAlgError:
             pass
         values, vectors = np.linalg.eigh(schur)
-        top = max(values.max(), 0.0)
-        if top <= 0:
-            raise NotPositiveDefinite(f"{name}: the landmark Schur complement has no positive eigenvalue")
-        floor = SCHUR_FLOOR * top
-        if values.min() < -1e-6 * top:
+        # S = C - V^T V is a difference: its rounding error scales with C's diagonal, not with S.
+        scale = max(np.abs(np.diag(landmark)).max(), 1e-300)
+        if values.max() <= 0 or values.min() < -NEGATIVE_TOLERANCE * scale:
             raise NotPositiveDefinite(f"{name}: the landmark Schur complement is not positive definite "
-                                      f"(eigenvalue {values.min():.3g}, largest {top:.3g})")
+                                      f"(eigenvalue {values.min():.3g}, largest diagonal entry of the landmark "
+                                      f"block {scale:.3g})")
+        floor = SCHUR_FLOOR * values.max()
         clipped = int(np.sum(values < floor))
         self.info.update(regularised=True, schur_clipped=clipped)
         self.info["message"] += (f"the landmark Schur complement was not numerically positive definite "
