@@ -188,21 +188,37 @@ class SlamStructure:
             band[0, :split] += shift[:split]
             landmark[np.diag_indices_from(landmark)] += shift[split:]
         band[0, split:] = 1.0  # padding poses: identity, decoupled
-        return SlamFactor(self, band, coupling, landmark, name)
+        # Landmarks no pose is tied to (never observed) go first: their columns of V = L^{-1} B are
+        # zero, so the O(T M^2) products run over the observed landmarks only.
+        coupled = np.any(coupling.reshape(self.n_padded, -1, 2) != 0, axis=(0, 2))
+        order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
+        coords = (2 * order[:, None] + np.arange(2)).ravel()
+        free = 2 * int(np.sum(~coupled))
+        return SlamFactor(self, band, np.ascontiguousarray(coupling[:, coords[free:]]),
+                          landmark[np.ix_(coords, coords)], name, order, free)
 
 
 class SlamFactor:
-    """The Cholesky factor of one SLAM information matrix (made by :meth:`SlamStructure.factorize`)."""
+    """The Cholesky factor of one SLAM information matrix (made by :meth:`SlamStructure.factorize`).
 
-    def __init__(self, structure: SlamStructure, band, coupling, landmark, name):
+    Internally the landmarks are in the order ``landmark_order`` (the ``free`` coordinates of the
+    landmarks no pose is tied to first); ``coupling`` holds B's columns of the others only.
+    """
+
+    def __init__(self, structure: SlamStructure, band, coupling, landmark, name, landmark_order, free):
         self.structure = s = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
+        self._order = landmark_order
+        self._coords = (2 * landmark_order[:, None] + np.arange(2)).ravel()
+        self._free = free
         self._band_chol = self._pose_cholesky(band, name)
         self._blocks()
-        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B, (n_padded, 2M)
-        width = 2 * s.n_landmarks
-        if width:
-            schur = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark), trans=0, lower=1)
+        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B (observed landmarks' columns)
+        if s.n_landmarks:
+            schur = landmark.copy()
+            if self._v.shape[1]:
+                schur[free:, free:] = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark[free:, free:]),
+                                                 trans=0, lower=1)
             schur = np.tril(schur) + np.tril(schur, -1).T
             self._schur_chol = self._schur_cholesky(schur, landmark, name)
         else:
@@ -317,11 +333,13 @@ class SlamFactor:
         vector = b.ndim == 1
         b = b.reshape(s.n_vars, -1)
         u_s = self.forward(self._pad(b[: s.split]))
-        x_m = b[s.split:] - self._v.T @ u_s
+        x_m = b[s.split:][self._coords]
+        x_m[self._free:] -= self._v.T @ u_s
         if s.n_landmarks:
             x_m = linalg.cho_solve((self._schur_chol, True), x_m, check_finite=False)
-        x_s = self.backward(u_s - self._v @ x_m)[: s.split]
-        out = np.concatenate([x_s, x_m], axis=0)
+        x_s = self.backward(u_s - self._v @ x_m[self._free:])[: s.split]
+        out = np.empty_like(b)
+        out[: s.split], out[s.split:][self._coords] = x_s, x_m
         return out[:, 0] if vector else out
 
     def sample(self, eps) -> np.ndarray:
@@ -332,10 +350,12 @@ class SlamFactor:
         if eps.ndim != 2 or eps.shape[1] != s.n_vars:
             raise ValueError(f"eps: expected shape (S, {s.n_vars}), got {eps.shape}")
         e = eps.T
-        x_m = linalg.solve_triangular(self._schur_chol, e[s.split:], lower=True, trans="T",
+        x_m = linalg.solve_triangular(self._schur_chol, e[s.split:][self._coords], lower=True, trans="T",
                                       check_finite=False) if s.n_landmarks else e[s.split:]
-        x_s = self.backward(self._pad(e[: s.split]) - self._v @ x_m)[: s.split]
-        return np.concatenate([x_s, x_m], axis=0).T
+        x_s = self.backward(self._pad(e[: s.split]) - self._v @ x_m[self._free:])[: s.split]
+        out = np.empty_like(e)
+        out[: s.split], out[s.split:][self._coords] = x_s, x_m
+        return out.T
 
     def _chain_inverse_band(self):
         """Band of :math:`Z = A^{-1}`: the diagonal super-blocks (nb, rows, rows) and the 3x3 blocks
@@ -378,20 +398,26 @@ class SlamFactor:
         landmark = np.zeros((M, 2, 2))
         pose_lm = np.zeros((len(s.obs_step), 3, 2)) if pose_landmark else None
         if M:
-            w = self.backward(self._v)[: s.split]  # W = A^{-1} B
+            free = self._free
             inv_schur_chol = linalg.solve_triangular(self._schur_chol, np.eye(2 * M), lower=True, check_finite=False)
-            # Y = W L_S^{-T} (BLAS trmm on the transposes: Y^T = L_S^{-1} W^T)
-            y = blas.dtrmm(1.0, inv_schur_chol, w.T, side=0, lower=1).T.reshape(T, 3, 2 * M)
-            pose = pose + np.einsum("tik,tjk->tij", y, y)
-            if T > 1:
-                pose_pair = pose_pair + np.einsum("tik,tjk->tij", y[:-1], y[1:])
             every = np.arange(M)
-            landmark = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
-            if pose_landmark and len(s.obs_step):
-                # W S^{-1} = Y L_S^{-1}, i.e. its transpose L_S^{-T} Y^T
-                x = blas.dtrmm(1.0, inv_schur_chol, y.reshape(s.split, 2 * M).T, side=0, lower=1,
-                               trans_a=1).T.reshape(T, 3, M, 2)
-                pose_lm = -x[s.obs_step, :, s.obs_landmark, :]
+            landmark = np.empty((M, 2, 2))
+            landmark[self._order] = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
+            if self._v.shape[1]:
+                w = self.backward(self._v)[: s.split]  # W = A^{-1} B, observed landmarks' columns
+                # Y = W L_S^{-T}; W's free columns are zero and L_S^{-1} is lower triangular, so only
+                # the trailing block of L_S^{-1} is needed (BLAS trmm on the transposes).
+                tail = np.asfortranarray(inv_schur_chol[free:, free:])
+                y = blas.dtrmm(1.0, tail, w.T, side=0, lower=1).T  # (3T, observed coordinates)
+                y3 = y.reshape(T, 3, -1)
+                pose = pose + np.einsum("tik,tjk->tij", y3, y3)
+                if T > 1:
+                    pose_pair = pose_pair + np.einsum("tik,tjk->tij", y3[:-1], y3[1:])
+                if pose_landmark and len(s.obs_step):
+                    # W S^{-1} = Y L_S^{-1} (the rows of L_S^{-1} that Y's columns meet)
+                    x = (y @ inv_schur_chol[free:, :]).reshape(T, 3, M, 2)
+                    position = np.argsort(self._order)
+                    pose_lm = -x[s.obs_step, :, position[s.obs_landmark], :]
         return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
                               pose_landmark=pose_lm)
 
