@@ -176,26 +176,28 @@ class SlamStructure:
         band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
         lower = (row < split) & (col < split) & (row >= col)
         band[row[lower] - col[lower], col[lower]] = val[lower]
-        width = 2 * self.n_landmarks
-        coupling = np.zeros((self.n_padded, width))
-        cross = (row < split) & (col >= split)
-        coupling[row[cross], col[cross] - split] = val[cross]
-        landmark = np.zeros((width, width))
-        lms = (row >= split) & (col >= split)
-        landmark[row[lms] - split, col[lms] - split] = val[lms]
-        if shift is not None:
-            shift = np.asarray(shift, dtype=float)
-            band[0, :split] += shift[:split]
-            landmark[np.diag_indices_from(landmark)] += shift[split:]
-        band[0, split:] = 1.0  # padding poses: identity, decoupled
         # Landmarks no pose is tied to (never observed) go first: their columns of V = L^{-1} B are
         # zero, so the O(T M^2) products run over the observed landmarks only.
-        coupled = np.any(coupling.reshape(self.n_padded, -1, 2) != 0, axis=(0, 2))
+        cross = (row < split) & (col >= split)
+        coupled = np.zeros(self.n_landmarks, dtype=bool)
+        coupled[(col[cross] - split) // 2] = True
         order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
         coords = (2 * order[:, None] + np.arange(2)).ravel()
         free = 2 * int(np.sum(~coupled))
-        return SlamFactor(self, band, np.ascontiguousarray(coupling[:, coords[free:]]),
-                          landmark[np.ix_(coords, coords)], name, order, free)
+        place = np.empty(len(coords), dtype=int)
+        place[coords] = np.arange(len(coords))  # coordinate -> position in the new order
+        coupling = np.zeros((self.n_padded, len(coords) - free))
+        coupling[row[cross], place[col[cross] - split] - free] = val[cross]
+        width = 2 * self.n_landmarks
+        landmark = np.zeros((width, width))
+        lms = (row >= split) & (col >= split)
+        landmark[place[row[lms] - split], place[col[lms] - split]] = val[lms]
+        if shift is not None:
+            shift = np.asarray(shift, dtype=float)
+            band[0, :split] += shift[:split]
+            landmark[np.diag_indices_from(landmark)] += shift[split:][coords]
+        band[0, split:] = 1.0  # padding poses: identity, decoupled
+        return SlamFactor(self, band, coupling, landmark, name, order, free)
 
 
 class SlamFactor:
@@ -414,9 +416,10 @@ class SlamFactor:
                 if T > 1:
                     pose_pair = pose_pair + np.einsum("tik,tjk->tij", y3[:-1], y3[1:])
                 if pose_landmark and len(s.obs_step):
-                    # W S^{-1} = Y L_S^{-1} (the rows of L_S^{-1} that Y's columns meet)
-                    x = (y @ inv_schur_chol[free:, :]).reshape(T, 3, M, 2)
-                    position = np.argsort(self._order)
+                    # W S^{-1} = Y L_S^{-1}; an observed landmark is among the trailing (coupled)
+                    # columns, which need only the trailing triangle: Y L_tail^{-1} (trmm).
+                    x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1).T.reshape(T, 3, -1, 2)
+                    position = np.argsort(self._order) - free // 2
                     pose_lm = -x[s.obs_step, :, position[s.obs_landmark], :]
         return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
                               pose_landmark=pose_lm)
