@@ -21,23 +21,32 @@ block :math:`C` (2M x 2M, block diagonal in a factor graph). Its Cholesky factor
 with :math:`L` banded (half-bandwidth 5) and :math:`S`, the landmark Schur complement, dense. The
 cost is :math:`O(T M^2 + M^3)` time and :math:`O(T M)` memory, linear in the length of the run.
 
-How it is computed (chosen by measurement, ``benchmarks/bench_smoothers.py --factorisations``):
+How it is computed (chosen by measurement, ``benchmarks/bench_smoothers.py --solver``: SuperLU
+with its ordering reused is about as fast for one factorisation but gives no marginals; cholespy,
+which has no way to reuse its analysis, is about twice as slow at 5000 x 200):
 
 * :math:`A = L L^\top` by LAPACK's banded Cholesky (``dpbtrf``);
 * the sweeps with :math:`L` over the 2M right-hand sides of :math:`B` are done on *super-blocks*
   of ``block_poses`` poses: :math:`L` is block bidiagonal in them, the diagonal blocks are
   inverted once (batched) and only a 5x5 corner links neighbouring super-blocks, so a sweep is one
   batched matrix product plus a short recursion on 5 rows;
-* :math:`S = C - V^\top V` by one BLAS ``syrk`` and its Cholesky by LAPACK.
+* :math:`S = C - V^\top V` by one BLAS ``syrk`` and its Cholesky by LAPACK; landmarks no pose is
+  tied to (never observed) are ordered first, so these products run over the observed ones only.
+
+The ordering itself is fixed by the problem (poses in time order, then landmarks): no
+fill-reducing analysis is needed, and what *is* symbolic (where the band storage of
+:math:`L` lands in the super-blocks) is computed once per :class:`SlamStructure`.
 
 The API (``n = 3T + 2M``):
 
 ``structure = SlamStructure(T, M, obs_step, obs_landmark)``
-    the symbolic part, computed once per dataset (scatter indices, super-block layout);
-``factor = structure.factorize(H, shift=None)``
+    the symbolic part, computed once per dataset (super-block layout and scatter indices);
+``factor = structure.factorize(H, shift=None, method="auto")``
     the numeric factorisation of ``H`` (scipy.sparse, n x n), with an optional vector added to the
-    diagonal (Levenberg-Marquardt); a dense Cholesky below ``DENSE_LIMIT`` unknowns (same API). Never raises for a matrix that
-    is merely ill-conditioned: it regularises and says so in ``factor.info``
+    diagonal (Levenberg-Marquardt); ``"auto"`` uses a dense Cholesky up to ``DENSE_LIMIT``
+    unknowns (:class:`~slamedu.estimators.dense_factor.DenseFactor`, the same API) and this
+    module's :class:`SlamFactor` beyond. Never raises for a matrix that is merely
+    ill-conditioned: it regularises and says so in ``factor.info``
     (``"regularised"``: bool, ``"pose_jitter"``: relative diagonal jitter added to A,
     ``"schur_clipped"``: eigenvalues of S raised to the floor, ``"message"``). A matrix that is
     not positive semi-definite to rounding raises :class:`NotPositiveDefinite`;
