@@ -31,7 +31,6 @@ import warnings
 
 import numpy as np
 from scipy import sparse
-from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..factors import FactorGraph

@@ -73,13 +73,12 @@ information form of the Rauch-Tung-Striebel smoother), never forming :math:`\Lam
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import linalg, sparse
 from scipy.linalg import blas, lapack
 
 from .dense_factor import DENSE_LIMIT, DenseFactor
+from .selected_inversion import MarginalBlocks, marginal_blocks
 
 #: Half-bandwidth of the pose block: the last row of pose t+1 reaches the first column of pose t.
 POSE_BANDWIDTH = 5
@@ -96,16 +95,6 @@ NEGATIVE_TOLERANCE = 1e-6
 
 class NotPositiveDefinite(np.linalg.LinAlgError):
     """The matrix given as an information (precision) matrix is not positive definite."""
-
-
-@dataclass
-class MarginalBlocks:
-    """Blocks of :math:`\\Sigma = \\Lambda^{-1}` on the factor graph's sparsity (see the module docstring)."""
-
-    pose: np.ndarray
-    pose_pair: np.ndarray
-    landmark: np.ndarray
-    pose_landmark: np.ndarray | None
 
 
 class SlamStructure:
@@ -368,76 +357,12 @@ class SlamFactor:
         out[: s.split], out[s.split:][self._coords] = x_s, x_m
         return out.T
 
-    def _chain_inverse_band(self):
-        """Band of :math:`Z = A^{-1}`: the diagonal super-blocks (nb, rows, rows) and the 3x3 blocks
-        linking the last pose of super-block k with the first of k+1 (nb-1, 3, 3)."""
-        s, bw = self.structure, POSE_BANDWIDTH
-        nb = s.n_blocks
-        inv = self._inv
-        z = np.swapaxes(inv, 1, 2) @ inv  # L_kk^{-T} L_kk^{-1}
-        links = np.zeros((max(nb - 1, 0), 3, 3))
-        if nb == 1:
-            return z, links
-        # Z_kk += F_k N_k F_k^T with F_k = (L_kk^{-1}[-bw:, :])^T, N_k = C_{k+1}^T Z_{k+1}[:bw, :bw] C_{k+1};
-        # the recursion needs only the bw x bw corner of Z_{k+1}.
-        f = np.swapaxes(inv[:-1, -bw:, :], 1, 2)  # (nb-1, rows, bw)
-        corner_t = np.swapaxes(self._corner, 1, 2)
-        n = np.empty((nb - 1, bw, bw))
-        head = z[-1, :bw, :bw]
-        heads = np.empty((nb, bw, bw))
-        heads[-1] = head
-        for k in range(nb - 2, -1, -1):
-            n[k] = corner_t[k] @ heads[k + 1] @ self._corner[k]
-            heads[k] = z[k, :bw, :bw] + f[k, :bw] @ n[k] @ f[k, :bw].T
-        z[:-1] += f @ n @ np.swapaxes(f, 1, 2)
-        # Z_{k,k+1}[-3:, :3] = -F_k[-3:] C_{k+1}^T Z_{k+1}[:bw, :3]
-        links = -f[:, -3:] @ corner_t @ z[1:, :bw, :3]
-        return z, links
-
     def marginal_blocks(self, pose_landmark: bool = True) -> MarginalBlocks:
-        """Blocks of :math:`\\Lambda^{-1}` on the factor graph's sparsity (selected inversion)."""
-        s = self.structure
-        T, M, rows = s.n_steps, s.n_landmarks, s.block_rows
-        z, links = self._chain_inverse_band()
-        per = rows // 3
-        zb = z.reshape(s.n_blocks, per, 3, per, 3)
-        p = np.arange(per)
-        pose = zb[:, p, :, p, :].transpose(1, 0, 2, 3).reshape(-1, 3, 3)[:T]
-        inner = zb[:, p[:-1], :, p[1:], :].transpose(1, 0, 2, 3)  # (nb, per-1, 3, 3)
-        pair = np.concatenate([inner, np.concatenate([links, np.zeros((1, 3, 3))])[:, None]], axis=1)
-        pose_pair = pair.reshape(-1, 3, 3)[: max(T - 1, 0)]
-        landmark = np.zeros((M, 2, 2))
-        pose_lm = np.zeros((len(s.obs_step), 3, 2)) if pose_landmark else None
-        if M:
-            free = self._free
-            inv_schur_chol = linalg.solve_triangular(self._schur_chol, np.eye(2 * M), lower=True, check_finite=False)
-            every = np.arange(M)
-            landmark = np.empty((M, 2, 2))
-            landmark[self._order] = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
-            if self._v.shape[1]:
-                w = self.backward(self._v)[: s.split]  # W = A^{-1} B, observed landmarks' columns
-                # Y = W L_S^{-T}; W's free columns are zero and L_S^{-1} is lower triangular, so only
-                # the trailing block of L_S^{-1} is needed (BLAS trmm on the transposes).
-                tail = np.asfortranarray(inv_schur_chol[free:, free:])
-                y = blas.dtrmm(1.0, tail, w.T, side=0, lower=1).T  # (3T, observed coordinates)
-                y3 = y.reshape(T, 3, -1)
-                pose = pose + np.einsum("tik,tjk->tij", y3, y3)
-                if T > 1:
-                    pose_pair = pose_pair + np.einsum("tik,tjk->tij", y3[:-1], y3[1:])
-                if pose_landmark and len(s.obs_step):
-                    # W S^{-1} = Y L_S^{-1}; an observed landmark is among the trailing (coupled)
-                    # columns, which need only the trailing triangle: Y L_tail^{-1} (trmm).
-                    x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1).T.reshape(T, 3, -1, 2)
-                    position = np.argsort(self._order) - free // 2
-                    pose_lm = -x[s.obs_step, :, position[s.obs_landmark], :]
-        return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
-                              pose_landmark=pose_lm)
+        """Blocks of :math:`\\Lambda^{-1}` on the factor graph's sparsity (selected inversion,
+        :func:`~slamedu.estimators.selected_inversion.marginal_blocks`)."""
+        return marginal_blocks(self, pose_landmark)
 
     def marginals(self):
         """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``: the block diagonal of :math:`\\Lambda^{-1}`."""
         blocks = self.marginal_blocks(pose_landmark=False)
         return blocks.pose, blocks.landmark
-
-
-def _symmetric(covs):
-    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
