@@ -170,31 +170,36 @@ def variational_rows(quick: bool = False) -> list[dict]:
 
 
 def _best(fn, repeat):
-    times = []
+    """``((wall s, CPU s), result)``: the fastest of ``repeat`` calls (CPU: this process only)."""
+    times, cpus = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - start)
-    return min(times), out
+        cpus.append(time.process_time() - cpu)
+    return (min(times), min(cpus)), out
+
+
+def _seconds(label, t):
+    return f"{label:<66} {t[0]:>8.4f} s wall {t[1]:>8.4f} s CPU"
 
 
 def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20) -> list[str]:
     """Old and new Gauss-Newton, side by side (lines of text: case, solver, seconds, iterations, objective)."""
-    lines = [f"{'case':<48} {'solver':<34} {'time s':>8} {'iter':>5} {'conv':>5} {'objective':>18}"]
+    lines = [f"{'case':<50} {'solver':<31} {'wall s':>8} {'CPU s':>7} {'iter':>5} {'conv':>5} {'objective':>16}"]
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
     model = world.model(matched=True)
     solvers = {
         "old LM (SuperLU, b84cd86)": lambda m, **kw: legacy_gauss_newton.GaussNewtonSmoother(m, progress=False, **kw),
-        "new levenberg-marquardt (core)": lambda m, **kw: se.GaussNewtonSmoother(m, progress=False, **kw),
+        "new LM (core)": lambda m, **kw: se.GaussNewtonSmoother(m, progress=False, **kw),
         "new dogleg (core)": lambda m, **kw: se.GaussNewtonSmoother(m, strategy="dogleg", progress=False, **kw),
     }
 
-    def line(case, name, est, seconds=None):
+    def line(case, name, est, seconds):
         i = est.info
-        seconds = est.runtime_s if seconds is None else seconds
-        return (f"{case:<48} {name:<34} {seconds:>8.4f} {i['iterations']:>5} {str(i['converged']):>5} "
-                f"{i['objective']:>18.8f}")
+        return (f"{case:<50} {name:<31} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i['iterations']:>5} "
+                f"{str(i['converged']):>5} {i['objective']:>16.6f}")
 
     for name, make in solvers.items():
         make(model).run(data)  # warm-up
@@ -210,9 +215,9 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
         for start, initial in (("EKF", ekf), ("dead reckoning", "dead-reckoning")):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                est = make(model, initial=initial).run(data)
+                seconds, est = _best(lambda: make(model, initial=initial).run(data), 1)
             objectives[name, start] = est.info["objective"]
-            lines.append(line(f"{label}, from {start}", name, est))
+            lines.append(line(f"{label}, from {start}", name, est, seconds))
     for name in solvers:
         a, b = objectives[name, "EKF"], objectives[name, "dead reckoning"]
         lines.append(f"{name}: relative objective difference, dead reckoning vs EKF start: {abs(a - b) / b:.2e}")
@@ -233,36 +238,36 @@ def factorisation_rows(n_steps: int = 5000, n_landmarks: int = 200, repeat: int 
     options = dict(SymmetricMode=True)
     t, lu = _best(lambda: sparse_linalg.splu(information, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                              options=options), repeat)
-    lines.append(f"{'SuperLU, minimum-degree ordering + factorisation':<66} {t:>8.4f} s")
+    lines.append(_seconds("SuperLU, minimum-degree ordering + factorisation", t))
     order = np.argsort(lu.perm_c)
     permuted = information[order][:, order].tocsc()
     t, _ = _best(lambda: sparse_linalg.splu(permuted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
                                             options=options), repeat)
-    lines.append(f"{'SuperLU, ordering reused (numeric factorisation only)':<66} {t:>8.4f} s")
+    lines.append(_seconds("SuperLU, ordering reused (numeric factorisation only)", t))
     t, factor = _best(lambda: structure.factorize(information, method="schur"), repeat)
-    lines.append(f"{'core: banded pose chain + landmark Schur (factorisation)':<66} {t:>8.4f} s")
+    lines.append(_seconds("core: banded pose chain + landmark Schur (factorisation)", t))
     t, _ = _best(lambda: factor.solve(rhs), repeat)
-    lines.append(f"{'core: one solve':<66} {t:>8.4f} s")
+    lines.append(_seconds("core: one solve", t))
     try:
         from cholespy import CholeskySolverD, MatrixType
 
         coo = information.tocoo()
         t, _ = _best(lambda: CholeskySolverD(coo.shape[0], coo.row.astype(np.int32), coo.col.astype(np.int32),
                                              coo.data, MatrixType.COO), repeat)
-        lines.append(f"{'cholespy (analysis + factorisation; no reuse in its API)':<66} {t:>8.4f} s")
+        lines.append(_seconds("cholespy (analysis + factorisation; no reuse in its API)", t))
     except ImportError:
         lines.append("cholespy: not installed (optional; pip install cholespy to include it)")
     t, _ = _best(lambda: legacy_laplace.laplace_marginals(information, data.n_steps, data.n_landmarks), repeat)
-    lines.append(f"{'Laplace marginals, old (chain recursion, b84cd86)':<66} {t:>8.4f} s")
+    lines.append(_seconds("Laplace marginals, old (chain recursion, b84cd86)", t))
     t, _ = _best(lambda: structure.factorize(information, method="schur").marginals(), repeat)
-    lines.append(f"{'Laplace marginals, core (factorisation + selected inversion)':<66} {t:>8.4f} s")
+    lines.append(_seconds("Laplace marginals, core (factorisation + selected inversion)", t))
     t, _ = _best(lambda: factor.marginals(), repeat)
-    lines.append(f"{'Laplace marginals, core, on the factorisation Gauss-Newton made':<66} {t:>8.4f} s")
+    lines.append(_seconds("Laplace marginals, core, on the factorisation Gauss-Newton made", t))
     t, _ = _best(lambda: legacy_sparse_gaussian.SlamPrecision(information, data.n_steps, data.n_landmarks).marginals(),
                  repeat)
-    lines.append(f"{'structured VI per iteration, old: SlamPrecision + marginals':<66} {t:>8.4f} s")
+    lines.append(_seconds("structured VI per iteration, old: SlamPrecision + marginals", t))
     t, _ = _best(lambda: structure.factorize(information, method="schur").marginal_blocks(), repeat)
-    lines.append(f"{'structured VI per iteration, core: factorise + all marginal blocks':<66} {t:>8.4f} s")
+    lines.append(_seconds("structured VI per iteration, core: factorise + all marginal blocks", t))
     return lines
 
 
