@@ -138,3 +138,17 @@ def test_bad_matrices_are_refused(problem):
         structure.factorize("H")
     with pytest.raises(ValueError, match="method"):
         structure.factorize(information, method="cholmod")
+
+
+def test_strict_mode_refuses_instead_of_regularising(problem):
+    """For an estimated precision whose caller has a fallback (the variational curvature)."""
+    from slamedu.estimators.sparse_gaussian import SlamPrecision
+
+    data, information, structure = problem
+    bad = _singular_landmark(information, data, j=int(data.obs_landmark[0]), relative=-1e-13)
+    for method in ("schur", "dense"):
+        with pytest.raises(NotPositiveDefinite):
+            structure.factorize(bad, method=method, regularise=False)
+    with pytest.raises(NotPositiveDefinite):
+        SlamPrecision(bad, data.n_steps, data.n_landmarks)
+    assert SlamPrecision(bad, data.n_steps, data.n_landmarks, regularise=True).info["regularised"]

@@ -22,7 +22,7 @@ NEGATIVE_TOLERANCE = 1e-6
 class DenseFactor:
     """Dense Cholesky ``Lambda = L L^T`` of a small SLAM information matrix."""
 
-    def __init__(self, structure, matrix, name, not_positive_definite):
+    def __init__(self, structure, matrix, name, not_positive_definite, regularise=True):
         self.structure = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
         matrix = 0.5 * (matrix + matrix.T)
@@ -32,7 +32,8 @@ class DenseFactor:
             self._chol = linalg.cholesky(matrix, lower=True, check_finite=False)
             return
         except np.linalg.LinAlgError:
-            pass
+            if not regularise:
+                raise not_positive_definite(f"{name}: not positive definite") from None
         values, vectors = np.linalg.eigh(matrix)
         top = values.max()
         scale = max(np.abs(np.diag(matrix)).max(), 1e-300)

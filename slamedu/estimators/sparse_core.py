@@ -154,8 +154,12 @@ class SlamStructure:
                              "other than its neighbours in time)")
         return csr, pose_rows
 
-    def factorize(self, information, shift=None, name: str = "information", method: str = "auto"):
+    def factorize(self, information, shift=None, name: str = "information", method: str = "auto",
+                  regularise: bool = True):
         """The numeric factorisation of ``information`` (+ ``diag(shift)``).
+
+        ``regularise=False`` raises :class:`NotPositiveDefinite` as soon as a Cholesky fails
+        (for a matrix that is only an estimate, whose caller has a fallback).
 
         ``method``: ``"schur"`` (:class:`SlamFactor`), ``"dense"``
         (:class:`~slamedu.estimators.dense_factor.DenseFactor`) or ``"auto"`` (dense up to
@@ -169,7 +173,7 @@ class SlamStructure:
             matrix = csr.toarray()
             if shift is not None:
                 matrix[np.diag_indices_from(matrix)] += np.asarray(shift, dtype=float)
-            return DenseFactor(self, matrix, name, NotPositiveDefinite)
+            return DenseFactor(self, matrix, name, NotPositiveDefinite, regularise)
         col, val, split = csr.indices, csr.data, self.split
         band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
         lower = (row < split) & (col < split) & (row >= col)
@@ -195,7 +199,7 @@ class SlamStructure:
             band[0, :split] += shift[:split]
             landmark[np.diag_indices_from(landmark)] += shift[split:][coords]
         band[0, split:] = 1.0  # padding poses: identity, decoupled
-        return SlamFactor(self, band, coupling, landmark, name, order, free)
+        return SlamFactor(self, band, coupling, landmark, name, order, free, regularise)
 
 
 class SlamFactor:
@@ -205,8 +209,10 @@ class SlamFactor:
     landmarks no pose is tied to first); ``coupling`` holds B's columns of the others only.
     """
 
-    def __init__(self, structure: SlamStructure, band, coupling, landmark, name, landmark_order, free):
+    def __init__(self, structure: SlamStructure, band, coupling, landmark, name, landmark_order, free,
+                 regularise=True):
         self.structure = s = structure
+        self._regularise = regularise
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
         self._order = landmark_order
         self._coords = (2 * landmark_order[:, None] + np.arange(2)).ravel()
@@ -230,6 +236,8 @@ class SlamFactor:
         if info == 0:
             return chol
         first = (info - 1) // 3
+        if not self._regularise:
+            raise NotPositiveDefinite(f"{name}: the pose block is not positive definite at pose {first}")
         scale = np.abs(band[0, : self.structure.split]).max()
         for jitter in POSE_JITTERS:
             shifted = band.copy()
@@ -247,7 +255,8 @@ class SlamFactor:
         try:
             return linalg.cholesky(schur, lower=True, check_finite=False)
         except np.linalg.LinAlgError:
-            pass
+            if not self._regularise:
+                raise NotPositiveDefinite(f"{name}: the landmark Schur complement is not positive definite") from None
         values, vectors = np.linalg.eigh(schur)
         # S = C - V^T V is a difference: its rounding error scales with C's diagonal, not with S.
         scale = max(np.abs(np.diag(landmark)).max(), 1e-300)

@@ -18,8 +18,9 @@ time and :math:`O(T M)` memory:
 * the marginal blocks on the factor graph's sparsity (pose, consecutive pose pairs, landmark,
   observed pose-landmark pairs) by selected inversion (:meth:`SlamPrecision.marginal_blocks`).
 
-An ill-conditioned precision (a landmark seen from one place, a prior sd of 100 m against
-bearings good to 0.007 rad) is regularised rather than refused; :attr:`SlamPrecision.info` says so.
+With ``regularise=True`` an ill-conditioned precision (a landmark seen from one place, a prior sd
+of 100 m against bearings good to 0.007 rad) is regularised rather than refused, and
+:attr:`SlamPrecision.info` says so.
 """
 from __future__ import annotations
 
@@ -33,14 +34,18 @@ __all__ = ["NotPositiveDefinite", "POSE_BANDWIDTH", "SlamPrecision"]
 class SlamPrecision:
     """Factorised precision ``Lambda`` (scipy.sparse, n x n) of a Gaussian over x = (poses, landmarks).
 
-    Raises :class:`NotPositiveDefinite` when ``Lambda`` is not positive semi-definite to rounding,
-    and ``ValueError`` when its pose block is not block-tridiagonal (not a SLAM factor graph's
-    sparsity). ``structure`` (a :class:`~slamedu.estimators.sparse_core.SlamStructure` for this
+    Raises :class:`NotPositiveDefinite` when ``Lambda`` is not positive definite (with
+    ``regularise=True``: only when it is not positive semi-definite to rounding; an ill-conditioned
+    matrix is then regularised, as for a Gauss-Newton ``J^T J``, and ``info`` says so), and
+    ``ValueError`` when its pose block is not block-tridiagonal (not a SLAM factor graph's
+    sparsity). The default ``regularise=False`` keeps a caller's fallback for an estimated
+    precision that is not positive definite; pass ``True`` for ``J^T J``. ``structure`` (a :class:`~slamedu.estimators.sparse_core.SlamStructure` for this
     T and M, e.g. with the observations for :meth:`marginal_blocks`) is reused when given.
     ``info``: ``regularised`` (bool), ``message`` and the details of any regularisation.
     """
 
-    def __init__(self, precision, n_steps: int, n_landmarks: int, structure: SlamStructure | None = None):
+    def __init__(self, precision, n_steps: int, n_landmarks: int, structure: SlamStructure | None = None,
+                 regularise: bool = False):
         if structure is None:
             structure = SlamStructure(n_steps, n_landmarks)
         elif (structure.n_steps, structure.n_landmarks) != (int(n_steps), int(n_landmarks)):
@@ -49,7 +54,7 @@ class SlamPrecision:
         self.structure = structure
         self.n_steps, self.n_landmarks = structure.n_steps, structure.n_landmarks
         self.split = structure.split
-        self._factor = structure.factorize(precision, name="precision")
+        self._factor = structure.factorize(precision, name="precision", regularise=regularise)
         self.info = self._factor.info
 
     @property
