@@ -44,6 +44,8 @@ class LaplacePosterior:
     graph: FactorGraph
     mean: np.ndarray
     information: object
+    #: The sparse core's factorisation of ``information`` (samples without a dense matrix), or None.
+    factor: object = None
 
     def covariance(self) -> np.ndarray:
         """The dense joint covariance :math:`\\Lambda^{-1}` (at most ``DENSE_LIMIT`` unknowns)."""
@@ -53,6 +55,8 @@ class LaplacePosterior:
         """``n`` draws of :math:`\\hat x + L^{-\\top} \\varepsilon` (:math:`\\Lambda = L L^\\top`)."""
         n = positive_int("n", n)
         eps = np.random.default_rng(check_seed("seed", seed)).standard_normal((n, len(self.mean)))
+        if self.factor is not None:
+            return unpack_samples(self.graph, self.mean + self.factor.sample(eps))
         upper, _ = self._factor()  # Lambda = U^T U, so U^{-1} eps has covariance Lambda^{-1}
         offsets = linalg.solve_triangular(upper, eps.T, lower=False).T
         return unpack_samples(self.graph, self.mean + offsets)
