@@ -9,6 +9,7 @@ hold them and run every checker against them and against typical wrong answers.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,14 +49,85 @@ def call_student(exercise: str, function, *args):
     """Call the student's function; a crash becomes feedback instead of a traceback.
 
     Returns ``(result, None)`` or ``(None, Feedback)``. Test the second with
-    ``is not None``: a failed Feedback is falsy.
+    ``is not None``: a failed Feedback is falsy. Something that is not a function,
+    and a function that returns ``None`` (a forgotten ``return``), are feedback too.
     """
+    if not callable(function):
+        return None, failed(exercise, f"pass your function itself (its name, without brackets), got "
+                                      f"{describe(function)}")
     try:
-        return function(*args), None
+        result = function(*args)
     except NotImplementedError:
         return None, failed(exercise, "not implemented yet: replace the `raise NotImplementedError` with your code")
     except Exception as error:  # noqa: BLE001 - any error is the student's to see
         return None, failed(exercise, f"your function raised {type(error).__name__}: {error}")
+    if result is None:
+        return None, failed(exercise, "your function returned None: did you forget the `return` line?")
+    return result, None
+
+
+def describe(value) -> str:
+    """A short, plain description of what the student handed in: ``a str``, ``an array of shape (2,)``."""
+    if value is None:
+        return "None"
+    if isinstance(value, (np.ndarray, list, tuple)):
+        try:
+            return f"an array of shape {np.asarray(value, dtype=float).shape}"
+        except (TypeError, ValueError):  # ragged, or not numbers
+            return f"a {type(value).__name__} of {len(value)} items that is not an array of numbers"
+    return f"a {type(value).__name__}"
+
+
+def shape_of(value):
+    """The shape of the student's result as an array of numbers, or ``None`` if it is not one."""
+    try:
+        return np.asarray(value, dtype=float).shape
+    except (TypeError, ValueError):
+        return None
+
+
+def plain(values) -> str:
+    """Numbers as a student writes them: ``(5, 0.157)``, never ``(np.float64(5.0), ...)``."""
+    flat = np.asarray(values, dtype=float)
+    if flat.ndim == 0:
+        return f"{float(flat):g}"
+    return "(" + ", ".join(f"{float(v):g}" for v in flat.ravel()) + ")"
+
+
+def as_number(exercise: str, value, where: str):
+    """One finite number from the student's result: ``(float, None)`` or ``(None, Feedback)``.
+
+    Accepts a Python or numpy scalar and any array holding exactly one number; an
+    array of several numbers (the whole ``np.polyfit`` result, say) gets a hint.
+    """
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return None, failed(exercise, f"{where}: expected one number, got {describe(value)}")
+    if array.size != 1:
+        return None, failed(exercise, f"{where}: expected one number, got {describe(value)} — "
+                                      "if it came from np.polyfit, take the entry you need, e.g. [0] for the slope")
+    number = float(array.reshape(()))
+    if not np.isfinite(number):
+        return None, failed(exercise, f"{where}: expected a finite number, got {number}")
+    return number, None
+
+
+def checker(function):
+    """Decorator for a ``check_*`` function: whatever the student hands in, feedback, never a traceback.
+
+    The checker's own tests catch the cases it foresees; this is the safety net for the rest.
+    """
+    @functools.wraps(function)
+    def guarded(*args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except Exception as error:  # noqa: BLE001 - the student gets a message, not a numpy traceback
+            exercise = function.__name__.removeprefix("check_").replace("_", " ")
+            return failed(exercise, f"could not check your answer ({type(error).__name__}: {error}); "
+                                    "look at what your function returns: the shape and the kind of the result")
+
+    return guarded
 
 
 def compare_array(exercise: str, got, expected, where: str, labels=None, rtol=1e-6, atol=1e-8):
@@ -64,15 +136,18 @@ def compare_array(exercise: str, got, expected, where: str, labels=None, rtol=1e
     ``labels`` maps an index tuple to a readable name of the entry, such as
     ``"d(bearing)/d(heading)"``, so the message points at the wrong entry.
     """
+    if got is None:
+        return failed(exercise, f"{where}: got None, expected an array of numbers")
     try:
         got = np.asarray(got, dtype=float)
     except (TypeError, ValueError):
-        return failed(exercise, f"{where}: expected an array of numbers, got {type(got).__name__}")
+        return failed(exercise, f"{where}: expected an array of numbers, got {describe(got)}")
     expected = np.asarray(expected, dtype=float)
     if got.shape != expected.shape:
         return failed(exercise, f"{where}: expected shape {expected.shape}, got {got.shape}")
     if not np.all(np.isfinite(got)):
-        return failed(exercise, f"{where}: your result contains NaN or inf: {np.round(got, 4).tolist()}")
+        shown = np.round(got, 4).tolist() if got.size <= 12 else f"{int((~np.isfinite(got)).sum())} of {got.size} entries"
+        return failed(exercise, f"{where}: your result contains NaN or inf: {shown}")
     wrong = ~np.isclose(got, expected, rtol=rtol, atol=atol)
     if not wrong.any():
         return None
@@ -85,4 +160,4 @@ def compare_array(exercise: str, got, expected, where: str, labels=None, rtol=1e
     )
 
 
-__all__ = ["Feedback", "call_student", "compare_array", "failed", "passed"]
+__all__ = ["Feedback", "as_number", "call_student", "checker", "compare_array", "describe", "failed", "passed", "plain", "shape_of"]

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..geometry import wrap_angle
 from ..models import CarMotion, RangeBearingSensor
-from . import call_student, compare_array, failed, passed
+from . import as_number, call_student, checker, compare_array, describe, failed, passed, plain
 
 _SENSOR = RangeBearingSensor()
 _OBS_NOISE = np.diag([0.1, 0.02]) ** 2
@@ -48,6 +48,7 @@ def _cases(n_landmarks=3, n_cases=3, seed=2):
         yield mean, cov
 
 
+@checker
 def check_predict_covariance(student_predict):
     """``student_predict(cov, F, Q) -> predicted cov``: the O(M) prediction of the joint covariance.
 
@@ -63,10 +64,12 @@ def check_predict_covariance(student_predict):
         got, error = call_student(name, student_predict, cov.copy(), jacobian.copy(), _MOTION_NOISE.copy())
         if error is not None:
             return error
-        got_array = np.asarray(got, dtype=float) if got is not None else None
+        try:
+            got_array = np.asarray(got, dtype=float)
+        except (TypeError, ValueError):
+            got_array = None
         if got_array is None or got_array.shape != cov.shape:
-            return failed(name, f"return the predicted covariance, shape {cov.shape}, got "
-                                f"{None if got_array is None else got_array.shape}")
+            return failed(name, f"return the predicted covariance, an array of shape {cov.shape}, got {describe(got)}")
         if not np.allclose(got_array[3:, 3:], cov[3:, 3:]):
             return failed(name, "the landmark-landmark block P_mm changed: landmarks do not move, leave it as it is")
         if np.allclose(got_array[:3, :3], expected[:3, :3] - _MOTION_NOISE):
@@ -81,6 +84,7 @@ def check_predict_covariance(student_predict):
     return passed(name, "your prediction equals diag(F, I) P diag(F, I)^T + diag(Q, 0), touching only 3 rows and columns")
 
 
+@checker
 def check_add_landmark(student_add):
     """``student_add(mean, cov, z, R) -> (new_mean, new_cov)``: append a landmark first seen as ``z``.
 
@@ -104,7 +108,7 @@ def check_add_landmark(student_add):
         try:
             new_mean, new_cov = (np.asarray(a, dtype=float) for a in result)
         except (TypeError, ValueError):
-            return failed(name, "return a pair (new_mean, new_cov)")
+            return failed(name, f"return a pair (new_mean, new_cov), got {describe(result)}")
         where = f"with z = ({z[0]:g}, {z[1]:g}) from pose ({mean[0]:.2f}, {mean[1]:.2f}, {mean[2]:.2f})"
         wrong = compare_array(name, new_mean, expected_mean, where, labels=lambda i: f"mean[{i[0]}]")
         if wrong is not None:
@@ -123,6 +127,7 @@ def check_add_landmark(student_add):
     return passed(name, "mean, own block and cross-covariances all match the inverse-model Jacobians")
 
 
+@checker
 def check_nis(student_nis):
     """``student_nis(z, z_predicted, S) -> float``: the NIS :math:`y^\\top S^{-1} y`, bearing of ``y`` wrapped."""
     name = "NIS of an innovation"
@@ -138,11 +143,10 @@ def check_nis(student_nis):
         got, error = call_student(name, student_nis, z.copy(), predicted.copy(), s.copy())
         if error is not None:
             return error
-        try:
-            got = float(np.squeeze(got))
-        except (TypeError, ValueError):
-            return failed(name, f"return one number, got {type(got).__name__}")
-        where = f"for z = {tuple(z)}, predicted {tuple(predicted)}"
+        where = f"for z = {plain(z)}, predicted {plain(predicted)}"
+        got, wrong = as_number(name, got, where)
+        if wrong is not None:
+            return wrong
         if np.isclose(got, expected, rtol=1e-6):
             continue
         raw = z - predicted

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import wrap_angle
-from . import call_student, compare_array, failed, passed
+from . import as_number, call_student, checker, compare_array, describe, failed, passed
 
 _LOG_WEIGHT_CASES = [
     np.log(np.array([0.1, 0.2, 0.3, 0.4])),
@@ -26,6 +26,7 @@ def _normalised(log_w):
     return w / w.sum()
 
 
+@checker
 def check_normalise_log_weights(student_normalise):
     """``student_normalise(log_w) -> (weights, ess)``: weights summing to 1 and ESS = 1 / sum(w^2)."""
     name = "normalise log-weights"
@@ -38,7 +39,10 @@ def check_normalise_log_weights(student_normalise):
             return failed(name, f"return a pair (weights, ess), got {type(result).__name__}")
         weights, ess = result
         expected = _normalised(log_w)
-        got = np.asarray(weights, dtype=float)
+        try:
+            got = np.asarray(weights, dtype=float)
+        except (TypeError, ValueError):
+            return failed(name, f"{where}: the weights should be an array of numbers, got {describe(weights)}")
         if got.shape == expected.shape and not np.all(np.isfinite(got)):
             return failed(name, f"{where}: your weights contain NaN or inf — exp() of large log-weights "
                                 "under- or overflows; subtract the largest log-weight first")
@@ -70,6 +74,7 @@ def _systematic(weights, u, side="right"):
     return np.searchsorted(cumulative, positions, side=side)
 
 
+@checker
 def check_systematic_resample(student_resample):
     """``student_resample(weights, u) -> indices (N,)`` at positions (u + k) / N."""
     name = "systematic resampling"
@@ -80,17 +85,18 @@ def check_systematic_resample(student_resample):
             return error
         expected = _systematic(weights, u)
         try:
-            got = np.asarray(got)
+            got = np.asarray(got, dtype=float)
         except (TypeError, ValueError):
-            return failed(name, f"{where}: expected an array of indices, got {type(got).__name__}")
+            return failed(name, f"{where}: expected an array of indices, got {describe(got)}")
         if got.shape != expected.shape:
             return failed(name, f"{where}: expected {len(expected)} indices, got shape {got.shape}")
-        if got.dtype.kind not in "iu" and not np.all(got == np.round(got)):
-            return failed(name, f"{where}: indices must be integers, got {got.tolist()}")
+        if not np.all(np.isfinite(got)) or not np.all(got == np.round(got)):
+            return failed(name, f"{where}: indices must be whole numbers, got {got.tolist()}")
         if np.any(got < 0) or np.any(got >= len(weights)):
-            return failed(name, f"{where}: index out of range in {got.tolist()} (valid: 0..{len(weights) - 1})")
+            return failed(name, f"{where}: index out of range in {got.astype(int).tolist()} (valid: 0..{len(weights) - 1})")
+        got = got.astype(int)
         if not np.array_equal(got, expected):
-            counts, right = np.bincount(got.astype(int), minlength=len(weights)), np.bincount(expected, minlength=len(weights))
+            counts, right = np.bincount(got, minlength=len(weights)), np.bincount(expected, minlength=len(weights))
             hint = ""
             if np.array_equal(np.sort(got), expected):
                 hint = " — the right particles but out of order; the positions increase, so should the indices"
@@ -111,6 +117,7 @@ _HEADING_CASES = [
 ]
 
 
+@checker
 def check_weighted_mean_heading(student_mean):
     """``student_mean(headings, weights) -> angle``: the weighted mean on the circle, in [-pi, pi)."""
     name = "weighted mean heading"
@@ -121,12 +128,9 @@ def check_weighted_mean_heading(student_mean):
         got, error = call_student(name, student_mean, headings.copy(), weights.copy())
         if error is not None:
             return error
-        try:
-            value = float(np.asarray(got, dtype=float).reshape(()))
-        except (TypeError, ValueError):
-            return failed(name, f"{where}: expected one angle, got {got!r}")
-        if not np.isfinite(value):
-            return failed(name, f"{where}: got {value}")
+        value, wrong = as_number(name, got, where)
+        if wrong is not None:
+            return wrong
         if abs(wrap_angle(value - expected)) < 1e-6:
             if not -np.pi <= value < np.pi:
                 return failed(name, f"{where}: right direction, but wrap the result to [-pi, pi) (got {value:.4f})")

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from . import call_student, compare_array, failed, passed
+from . import call_student, checker, compare_array, failed, passed, shape_of
 
 _LOG_STD_CASES = [np.zeros(1), np.log(np.array([0.01, 0.01, 0.01])), np.array([-2.0, 0.5, 1.0, 3.0])]
 
@@ -20,6 +20,7 @@ def _entropy(log_std):
     return float(np.sum(0.5 * (1.0 + math.log(2 * math.pi)) + log_std))
 
 
+@checker
 def check_diagonal_entropy(student_entropy):
     """``student_entropy(log_std) -> float``: H of N(mu, diag(exp(log_std))^2), in nats."""
     name = "entropy of a diagonal Gaussian"
@@ -54,6 +55,7 @@ def check_diagonal_entropy(student_entropy):
                         "(negative entropy is fine for a narrow density)")
 
 
+@checker
 def check_reparameterised_sample(student_sample):
     """``student_sample(mean, log_std, eps) -> x``: x = mean + exp(log_std) * eps, elementwise, batched."""
     name = "reparameterised sample"
@@ -66,7 +68,7 @@ def check_reparameterised_sample(student_sample):
         if error is not None:
             return error
         expected = mean + np.exp(log_std) * eps
-        got = np.asarray(result, dtype=float) if np.shape(result) == expected.shape else None
+        got = np.asarray(result, dtype=float) if shape_of(result) == expected.shape else None
         if got is not None and np.allclose(got, mean + log_std * eps):
             return failed(name, f"{where}: you scaled eps by log_std; scale it by the standard deviation exp(log_std)")
         if got is not None and np.allclose(got, mean + np.exp(2 * log_std) * eps):
@@ -88,6 +90,7 @@ _PRECISIONS = [
 ]
 
 
+@checker
 def check_mean_field_variance(student_variance):
     """``student_variance(precision) -> (2,)``: the mean-field optimum's variances for N(0, precision^-1)."""
     name = "mean-field variance"
@@ -97,7 +100,7 @@ def check_mean_field_variance(student_variance):
         if error is not None:
             return error
         expected = 1.0 / np.diag(precision)
-        got = np.asarray(result, dtype=float) if np.shape(result) == (2,) else None
+        got = np.asarray(result, dtype=float) if shape_of(result) == (2,) else None
         if got is not None and np.allclose(got, np.diag(np.linalg.inv(precision))) \
                 and not np.allclose(expected, got):
             return failed(name, f"{where}: those are the true marginal variances diag(Lambda^-1); the mean field "

@@ -5,7 +5,7 @@ import numpy as np
 from scipy import stats
 
 from ..geometry import wrap_angle
-from . import call_student, compare_array, failed, passed
+from . import as_number, call_student, checker, compare_array, describe, failed, passed
 
 
 def _cases():
@@ -25,6 +25,7 @@ def reference_nees(estimate, cov, truth):
     return float(error @ np.linalg.solve(cov, error))
 
 
+@checker
 def check_pose_nees(student_nees):
     """``student_nees(estimate (3,), cov (3, 3), truth (3,)) -> float``, with the heading error wrapped."""
     name = "pose NEES"
@@ -32,6 +33,9 @@ def check_pose_nees(student_nees):
         got, error = call_student(name, student_nees, estimate.copy(), cov.copy(), truth.copy())
         if error is not None:
             return error
+        got, wrong = as_number(name, got, f"at truth {np.round(truth, 3).tolist()}")
+        if wrong is not None:
+            return wrong
         expected = reference_nees(estimate, cov, truth)
         raw = estimate - truth
         if np.isclose(got, float(raw @ np.linalg.solve(cov, raw))) and not np.isclose(got, expected):
@@ -45,6 +49,7 @@ def check_pose_nees(student_nees):
     return passed(name, "your NEES matches on five poses, one heading across ±pi")
 
 
+@checker
 def check_nees_band(student_band):
     """``student_band(dof, n_runs, confidence) -> (low, high)`` of the average NEES over ``n_runs``."""
     name = "chi-square band of the average NEES"
@@ -55,7 +60,11 @@ def check_nees_band(student_band):
         alpha = 1 - confidence
         expected = np.array([stats.chi2.ppf(alpha / 2, dof * n_runs), stats.chi2.ppf(1 - alpha / 2, dof * n_runs)]) / n_runs
         unscaled = expected * n_runs
-        if n_runs > 1 and np.shape(got) == (2,) and np.allclose(got, unscaled):
+        try:
+            got = np.asarray(got, dtype=float)
+        except (TypeError, ValueError):
+            return failed(name, f"return the pair (low, high), got {describe(got)}")
+        if n_runs > 1 and got.shape == (2,) and np.allclose(got, unscaled):
             return failed(name, f"for {n_runs} runs the band is for the *average*: divide the chi-square "
                                 f"quantiles of {dof * n_runs} degrees of freedom by {n_runs}")
         wrong = compare_array(name, got, expected, f"for dof={dof}, n_runs={n_runs}, confidence={confidence}",
@@ -103,6 +112,7 @@ def _exact_smoother(z, q, r):
     return cov @ (z / r), np.diag(cov)
 
 
+@checker
 def check_rts_backward_pass(student_backward):
     """``student_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q) -> (means, vars)``.
 

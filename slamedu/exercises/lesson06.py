@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import call_student, compare_array, failed, passed
+from . import as_number, call_student, checker, compare_array, describe, failed, passed, shape_of
 
 
+@checker
 def check_loglog_slope(student_slope):
     """``student_slope(sizes, times) -> b`` with ``times ~ a * sizes**b`` (least squares in log-log)."""
     name = "log-log slope"
@@ -16,6 +17,9 @@ def check_loglog_slope(student_slope):
         got, error = call_student(name, student_slope, sizes.copy(), times.copy())
         if error is not None:
             return error
+        got, wrong = as_number(name, got, f"for times growing like size^{exponent:g}")
+        if wrong is not None:
+            return wrong
         expected = np.polyfit(np.log(sizes), np.log(times), 1)[0]
         linear = np.polyfit(sizes, times, 1)[0]
         if np.isclose(got, linear):
@@ -48,6 +52,7 @@ def _reference_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
     return mask
 
 
+@checker
 def check_information_sparsity(student_pattern):
     """``student_pattern(n_steps, n_landmarks, obs_step, obs_landmark) -> (n, n) bool``: the blocks of J^T J.
 
@@ -60,19 +65,21 @@ def check_information_sparsity(student_pattern):
         if error is not None:
             return error
         expected = _reference_pattern(n_steps, n_landmarks, steps, landmarks)
-        got = np.asarray(got)
-        if got.shape != expected.shape:
-            return failed(name, f"for T={n_steps}, M={n_landmarks} expected shape {expected.shape}, got {got.shape}")
+        if shape_of(got) != expected.shape:
+            return failed(name, f"for T={n_steps}, M={n_landmarks} expected an array of shape {expected.shape}, "
+                                f"got {describe(got)}")
+        got = np.asarray(got, dtype=float)
         got = got.astype(bool)
         if not np.array_equal(got, expected):
             i, j = np.argwhere(got != expected)[0]
-            describe = lambda k: f"pose {k // 3}" if k < 3 * n_steps else f"landmark {(k - 3 * n_steps) // 2}"  # noqa: E731
+            part = lambda k: f"pose {k // 3}" if k < 3 * n_steps else f"landmark {(k - 3 * n_steps) // 2}"  # noqa: E731
             should = "non-zero" if expected[i, j] else "zero"
-            return failed(name, f"for T={n_steps}, M={n_landmarks}: entry ({i}, {j}), linking {describe(i)} and "
-                                f"{describe(j)}, should be {should}")
+            return failed(name, f"for T={n_steps}, M={n_landmarks}: entry ({i}, {j}), linking {part(i)} and "
+                                f"{part(j)}, should be {should}")
     return passed(name, "your pattern is exactly the pose chain plus one block per observation")
 
 
+@checker
 def check_ekf_memory(student_bytes):
     """``student_bytes(n_landmarks) -> bytes`` of the EKF's dense float64 covariance of pose and map."""
     name = "EKF covariance memory"
@@ -80,11 +87,14 @@ def check_ekf_memory(student_bytes):
         got, error = call_student(name, student_bytes, m)
         if error is not None:
             return error
+        got, wrong = as_number(name, got, f"for M={m}")
+        if wrong is not None:
+            return wrong
         expected = 8 * (3 + 2 * m) ** 2
         if np.isclose(got, 8 * (3 + m) ** 2):
             return failed(name, "each landmark adds two numbers (x and y) to the state, not one")
         if np.isclose(8 * got, expected):
-            return failed(name, f"for M={m} you counted {got} numbers; each float64 takes 8 bytes")
+            return failed(name, f"for M={m} you counted {got:g} numbers; each float64 takes 8 bytes")
         wrong = compare_array(name, got, expected, f"for M={m}", labels=lambda i: "byte count")
         if wrong is not None:
             return wrong
