@@ -7,10 +7,13 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
-export MPLBACKEND ?= Agg
 export NO_MKDOCS_2_WARNING := 1
+# Only the jobs that write figures to files draw headless. JupyterLab and its kernels must
+# not inherit MPLBACKEND=Agg: a kernel given Agg shows no figure at all (the kernel picks
+# its inline backend itself when the variable is unset). tests/test_make_lab.py checks it.
+demo bench: export MPLBACKEND = Agg
 
-.PHONY: demo test test-fast docs lessons lab bench browser clean help
+.PHONY: demo test test-fast docs lessons lab lab-env kernel bench browser clean help
 
 help:
 	@echo "make demo   - compare every estimator on the seed world, with the seed's model and the matched one (writes $(OUT)/)"
@@ -19,14 +22,21 @@ help:
 	@echo "make lessons - regenerate lessons/*.ipynb from the .py files (keeps your outputs)"
 	@echo "make lab    - open the lessons in JupyterLab (installs it into .venv once)"
 	@echo "make bench  - the scaling benchmark (slamedu bench)"
+	@echo "make kernel - register the kernel \"Python 3 (slamedu)\" for your own Jupyter (done by the first make)"
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -e '.[dev,docs]'
-	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (slamedu)" > /dev/null
+	$(PY) -m ipykernel install --sys-prefix --name python3 > /dev/null
+	$(MAKE) --no-print-directory kernel > /dev/null
 	touch $@
+
+# The kernel for a Jupyter outside .venv: installed per user, where every Jupyter looks,
+# and started with the venv's python by its absolute path.
+kernel:
+	$(abspath $(PY)) -m ipykernel install --user --name slamedu --display-name "Python 3 (slamedu)"
 
 # The browser check of the site needs Debian's chromium.
 browser:
@@ -50,8 +60,13 @@ lessons: $(STAMP)
 	$(VENV)/bin/jupytext --sync lessons/*.py
 
 lab: $(STAMP)
-	@$(PY) -c "import jupyterlab" 2> /dev/null || $(PY) -m pip install --quiet jupyterlab
+	@$(PY) -c "import jupyterlab, ipywidgets" 2> /dev/null || $(PY) -m pip install --quiet -e '.[lab]'
 	$(VENV)/bin/jupyter lab lessons/
+
+# The environment `make lab` gives JupyterLab and so its kernels (no target-specific variables
+# on either target): tests/test_make_lab.py executes a lesson in it and counts the figures.
+lab-env:
+	@env
 
 bench: $(STAMP)
 	$(VENV)/bin/slamedu bench --out $(OUT)/bench

@@ -102,10 +102,13 @@ plt.show()
 # iterations change from one world to the next (they depend on how far the
 # start is from the optimum), so its total-time slope scatters; its cost
 # *per iteration*, the quantity in the table, is the one to compare with
-# the theory. Against $M$ the EKF is the steepest. At these small sizes
-# fixed costs (Python overhead per step and per call) flatten every slope,
-# and timings on a shared machine are noisy: a slope fitted to three or four
-# points is good to a few tenths.
+# the theory. Against $M$ the theory makes the EKF the steepest, but the
+# table need not show it: at these small sizes fixed costs (Python overhead
+# per step and per call) flatten every slope, and
+# timings on a shared machine are noisy, so a slope fitted to three or four
+# points is good to a few tenths and the order of two close slopes can flip
+# from run to run. The EKF's quadratic cost shows once the fixed cost is
+# taken out, in the next section.
 #
 # ## EKF-SLAM is quadratic in the map
 #

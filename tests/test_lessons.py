@@ -1,14 +1,9 @@
 """Every lesson executes top to bottom (fast mode) and its .ipynb pair is in sync with its .py."""
-import os
-import time
-from pathlib import Path
-
 import jupytext
 import nbformat
 import pytest
-from nbclient import NotebookClient
 
-LESSONS = sorted((Path(__file__).parent.parent / "lessons").glob("[0-9][0-9]_*.py"))
+from lesson_runs import LESSONS, count_figures, errors, executed
 
 
 def test_there_are_lessons():
@@ -17,20 +12,16 @@ def test_there_are_lessons():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", LESSONS, ids=lambda p: p.stem)
-def test_lesson_executes(path, tmp_path, monkeypatch):
-    """SLAMEDU_FAST=1 is the documented fast mode: smaller Monte Carlo loops, same lesson."""
-    monkeypatch.setenv("SLAMEDU_FAST", "1")
-    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
-    notebook = jupytext.read(path)
-    start = time.perf_counter()
-    NotebookClient(notebook, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
-    elapsed = time.perf_counter() - start
-    errors = [out for cell in notebook.cells if cell.cell_type == "code" for out in cell.get("outputs", [])
-              if out.get("output_type") == "error"]
-    assert not errors
-    images = sum("image/png" in out.get("data", {}) for cell in notebook.cells if cell.cell_type == "code"
-                 for out in cell.get("outputs", []))
-    assert images >= 1, f"{path.name} shows no figure"
+def test_lesson_executes(path):
+    """Executed as `make lab` runs it (its environment, see tests/lesson_runs.py), in the fast mode.
+
+    SLAMEDU_FAST=1 is the documented fast mode: smaller Monte Carlo loops, same lesson. The
+    figures must come back as images: a kernel handed MPLBACKEND=Agg shows none.
+    """
+    notebook, elapsed = executed(path)
+    assert not errors(notebook), errors(notebook)
+    images = count_figures(notebook)
+    assert images >= 1, f"{path.name} shows no figure under make lab's environment"
     print(f"{path.name}: {elapsed:.1f} s, {images} figures")
 
 
