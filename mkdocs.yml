@@ -44,6 +44,7 @@ extra_css:
 extra_javascript:
   - javascripts/mathjax-config.js
   - javascripts/mathjax/tex-mml-chtml.js
+  - javascripts/fit-math.js
 
 markdown_extensions:
   - admonition
@@ -79,6 +80,10 @@ plugins:
       cache: false
       kernel_name: python3
       ignore_h1_titles: false
+  # Click a figure to see it full size (GLightbox, served by the site: no network).
+  - glightbox:
+      zoomable: true
+      skip_classes: [off-glb]
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -119,6 +124,7 @@ nav:
       - FastSLAM: theory/fastslam.md
       - Variational inference: theory/variational.md
       - Gauss-Newton and Laplace: theory/gauss_newton.md
+  - Glossary and notation: glossary.md
   # The hook fills this section with the modules that exist.
   - API reference: API
   - For instructors: instructors.md

@@ -27,7 +27,7 @@
 #
 # - the car's motion model and the range-bearing sensor model, as equations and as code;
 # - how `slamedu` simulates a run, reproducing the 2017 seed notebook draw for draw;
-# - why dead reckoning (trusting the controls alone) drifts, with the numbers;
+# - why [dead reckoning](../docs/glossary.md#dead-reckoning) (trusting the controls alone) drifts, with the numbers;
 # - what a single range-bearing measurement does, and does not, tell you.
 
 # %%
@@ -156,6 +156,28 @@ for k in range(5):
 fig, ax = plt.subplots(figsize=(7.5, 6.5))
 plot_world(data, ax, title="The seed world: truth, dead reckoning and every measurement")
 plt.show()
+
+# %% [markdown]
+# **Try it.** In a live notebook (`make lab`) the sliders below re-simulate the seed world with
+# other noise levels: the standard deviation of the motion noise per step (the same for x, y
+# and heading, 0.1 in the seed) and of the sensor noise (0.01 in the seed). Watch how fast the
+# true path leaves dead reckoning as the motion noise grows. On the website the figure above
+# stands for them.
+
+# %%
+from dataclasses import replace
+
+from slamedu.interactive import sliders
+
+
+def draw_world(motion_sd=0.1, sensor_sd=0.01):
+    noisy = replace(world, motion_noise=np.eye(3) * motion_sd**2, obs_noise=np.eye(2) * sensor_sd**2)
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    plot_world(se.simulate(noisy, seed=0), ax, title=f"motion sd {motion_sd:.2f}, sensor sd {sensor_sd:.3f}")
+    plt.show()
+
+
+sliders(draw_world, motion_sd=(0.0, 0.5, 0.1, 0.01), sensor_sd=(0.0, 0.2, 0.01, 0.005))
 
 # %% [markdown]
 # This is the seed notebook's first figure. The car sees only one or two

@@ -26,10 +26,10 @@
 # **What you will learn**
 #
 # - the joint Gaussian over pose and map, and the two steps that move it: prediction and update;
-# - why prediction grows the uncertainty and re-sighting a landmark shrinks it (loop closure);
+# - why prediction grows the uncertainty and re-sighting a landmark shrinks it ([loop closure](../docs/glossary.md#loop-closure));
 # - why the landmarks become correlated with one another, seen in the covariance matrix;
 # - how much better than dead reckoning the filter does on the seed world, with the numbers;
-# - how to tell an honest filter from an overconfident one: NEES and its chi-square band,
+# - how to tell an honest filter from an overconfident one: [NEES](../docs/glossary.md#nees) and its chi-square band,
 #   and where and why the EKF loses consistency even with the right noise.
 
 # %%
@@ -72,7 +72,7 @@ plt.rcParams["figure.dpi"] = 100
 # \qquad P \leftarrow (I - KH) P (I - KH)^\top + K R K^\top.$$
 #
 # $K$ has a row for *every* landmark: seeing one landmark moves all those correlated with
-# the pose. That costs $O(M^2)$ per measurement (the Joseph form above is written so that
+# the pose. That costs $O(M^2)$ per measurement (the [Joseph form](../docs/glossary.md#joseph-form) above is written so that
 # it stays $O(M^2)$ and keeps $P$ symmetric).
 #
 # **A new landmark** enters at its first sighting through the inverse sensor model
@@ -159,6 +159,21 @@ for ax, (estimate, title) in zip(axes, panels):
     finish_map(ax, title + " (2σ ellipses)", legend=False)
 axes[0].legend(loc="lower left", fontsize="x-small")
 plt.show()
+
+# %% [markdown]
+# ### Watch it happen
+#
+# The same run, step by step: press play, or step with the arrows. The pose's 2σ ellipse
+# (blue, at the car) swells through the first lap; each landmark appears with the ellipse
+# of its first sighting, inherited from the pose; the red dashes are the measurements of
+# the step. When the car re-sights the first landmarks, the pose ellipse and the ellipses
+# of the whole map shrink together.
+
+# %%
+from slamedu.animations import ekf_animation, show
+
+stepwise = se.EKFSLAM(loop_world.model(), record_map_at=range(loop_data.n_steps), progress=False).run(loop_data)
+show(ekf_animation(stepwise, loop_data, max_frames=20 if FAST else 30, title="EKF-SLAM on the circuit"))
 
 # %% [markdown]
 # ## Uncertainty ellipses along the path
@@ -372,7 +387,7 @@ def add_landmark(mean, cov, z, R):
 lesson02.check_add_landmark(add_landmark)
 
 # %% [markdown]
-# **3. The NIS of an innovation.** Write `nis(z, z_predicted, S)` that returns
+# **3. The [NIS](../docs/glossary.md#nis) of an innovation.** Write `nis(z, z_predicted, S)` that returns
 # $y^\top S^{-1} y$ for the innovation $y = z - \hat z$, with the bearing wrapped.
 # (A consistent filter's NIS follows $\chi^2_2$: mean 2.)
 

@@ -27,9 +27,9 @@
 #
 # **What you will learn**
 #
-# - how FastSLAM factorises the SLAM posterior (Rao-Blackwellisation) and what one step does;
-# - what the particle weights are, why they are kept as logarithms, and what the effective sample size measures;
-# - when and how resampling happens, and how it makes every particle descend from one ancestor (path degeneracy);
+# - how FastSLAM factorises the SLAM posterior ([Rao-Blackwellisation](../docs/glossary.md#rao-blackwellisation)) and what one step does;
+# - what the particle weights are, why they are kept as logarithms, and what the [effective sample size](../docs/glossary.md#ess) measures;
+# - when and how [resampling](../docs/glossary.md#resampling) happens, and how it makes every particle descend from one ancestor ([path degeneracy](../docs/glossary.md#path-degeneracy));
 # - how the accuracy depends on the number of particles, side by side with EKF-SLAM;
 # - a case where the particles win (large heading noise, where the EKF's linearisation fails) and a case where they lose.
 
@@ -113,6 +113,22 @@ print("particle spread (largest sd of x and y) [cm]:", {t: round(v, 1) for t, v 
 print(f"widest / narrowest: {max(spread.values()) / min(spread.values()):.0f} times")
 miss = np.linalg.norm(est.poses[120, :2] - data.true_poses[120, :2])
 print(f"step 120: the truth is {100 * miss:.0f} cm from the estimate, {miss / (spread[120] / 100):.1f} cloud widths (sd)")
+
+# %% [markdown]
+# ### The cloud through the run
+#
+# The same filter again, keeping the particles of every step: on the left the whole map,
+# on the right a close-up of the cloud, each dot sized by its weight. Play it, or step with
+# the arrows, and watch the cloud stretch along the path while no landmark is in view,
+# snap together at a re-sighting, and the weights concentrate on a few particles before
+# each resampling.
+
+# %%
+from slamedu.animations import particle_animation, show
+
+every_step = se.FastSLAM(model, n_particles=200, record_particles_at=range(data.n_steps), seed=0,
+                         progress=False).run(data)
+show(particle_animation(every_step, data, max_frames=15 if FAST else 25, title="FastSLAM (N = 200) on the circuit"))
 
 # %% [markdown]
 # ## Weights, log-weights and the effective sample size
@@ -215,7 +231,7 @@ print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['la
 # landmark NEES is hundreds or thousands of times the EKF's, which sits near
 # the honest value. More particles do not cure it (try `n_particles=1000`:
 # the NEES stays far above 2). What helps is resampling less often: a
-# better proposal such as FastSLAM 2.0 (below) keeps the weights more even,
+# better [proposal](../docs/glossary.md#proposal) such as FastSLAM 2.0 (below) keeps the weights more even,
 # so it resamples at fewer steps and is less overconfident, though still far
 # from honest (try `version=2`). A smoother, which revisits the whole path,
 # avoids the problem altogether (lesson 5).
@@ -243,6 +259,25 @@ plt.show()
 median = np.median(fast_rmse, axis=0)
 print("median pose RMSE [m] by N:", {n: round(float(m), 2) for n, m in zip(counts, median)},
       f"| EKF-SLAM: {np.median(ekf_rmse):.2f}")
+
+# %% [markdown]
+# **Try it.** In a live notebook (`make lab`) the slider below reruns FastSLAM on the first
+# circuit with another number of particles and draws its path and particles at step 60
+# (the figure above is the static version of this experiment).
+
+# %%
+from slamedu.interactive import sliders
+
+
+def draw_particles(n_particles=200):
+    run = se.FastSLAM(model, n_particles=n_particles, record_particles_at=[60], seed=0, progress=False).run(data)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    plot_particle_cloud(run, data, ax=ax, steps=[60],
+                        title=f"N = {n_particles}: pose RMSE {se.metrics.summary(run, data)['pose_rmse']:.2f} m")
+    plt.show()
+
+
+sliders(draw_particles, n_particles=(10, 1000, 200, 10))
 
 # %% [markdown]
 # Ten particles are clearly worse than a thousand. Beyond a few tens,
@@ -341,6 +376,102 @@ plt.show()
 # and it ends up worse than FastSLAM 2.0: how the particles are proposed
 # matters as much as how many there are.
 #
+# ## Why FastSLAM 1.0 fails on the seed world
+#
+# `slamedu compare` on the seed world, with the seed's model, finds FastSLAM 1.0 no better
+# than dead reckoning. The seed's model says the car's motion noise is 0.01 (m, m, rad) per
+# step; the car really moves with 0.1. Run both versions with that model and look at the
+# effective sample size (ESS) of every step:
+
+# %%
+seed_world = se.scenarios.seed()
+seed_data = se.simulate(seed_world, seed=0)
+seed_model, matched_model = seed_world.model(), seed_world.model(matched=True)
+seed_runs = {v: se.FastSLAM(seed_model, n_particles=100, version=v, seed=0, progress=False).run(seed_data)
+             for v in (1, 2)}
+seed_rmse = {v: se.metrics.summary(run, seed_data)["pose_rmse"] for v, run in seed_runs.items()}
+seed_ess = {v: float(np.median(run.info["ess"])) for v, run in seed_runs.items()}
+print(f"dead reckoning:        pose RMSE {se.metrics.dead_reckoning_summary(seed_data)['pose_rmse']:.2f} m")
+for v in (1, 2):
+    print(f"FastSLAM {v}.0 (N=100): pose RMSE {seed_rmse[v]:.2f} m, median ESS {seed_ess[v]:.1f} of 100")
+
+# %% [markdown]
+# With 1.0 one particle carries all the weight at the median step: the filter is a single
+# guess, moved by the motion model alone. Why? Two effects, and it is worth telling them apart.
+#
+# **The likelihood is far from every particle.** FastSLAM 1.0 proposes each new pose from the
+# motion model. With the seed's model that proposal assumes a step error of 0.01, but the
+# true step errors are several of those standard deviations (printed below), so every
+# particle predicts the measurements badly: the EKF with the same model sees a median
+# normalised innovation (NIS) far above the 2 a consistent filter would show. Far out in a
+# Gaussian's tail, a small difference between two particles' predictions is a large ratio of
+# their likelihoods, and the normalised weights put everything on the least wrong particle.
+#
+# **The proposal is wider than the likelihood.** The textbook reason needs no mismatch. For a
+# Gaussian proposal $N(0, Q)$ and a Gaussian likelihood of information $A = H^\top R^{-1} H$
+# (the step's measurements), the expected ESS of one step, as a fraction of $N$, is
+# $\sqrt{\det(I + 2QA)} / \det(I + QA)$: close to 1 when the measurements add little to what
+# the proposal knows, small when they confine the pose to a region much narrower than the
+# proposal. Evaluate it along the true path for the seed's model and for the matched one
+# (motion 0.1, sensor 0.01), and run FastSLAM with the matched model too:
+
+# %%
+def one_step_ess_fraction(model, data):
+    """Median over steps of E[ESS]/N for proposal N(0, Q) and the step's measurements (true poses and map)."""
+    fractions = []
+    for t in np.unique(data.obs_step):
+        information = np.zeros((3, 3))
+        for j in data.obs_landmark[data.obs_step == t]:
+            h_pose = model.sensor.jacobians(data.true_poses[t], data.true_landmarks[j])[0]
+            information += h_pose.T @ np.linalg.solve(model.obs_noise, h_pose)
+        qa = model.motion_noise @ information
+        fractions.append(np.sqrt(np.linalg.det(np.eye(3) + 2 * qa)) / np.linalg.det(np.eye(3) + qa))
+    return float(np.median(fractions))
+
+
+def true_step_error_in_model_sd(model, data):
+    """Median |true step error| / the model's motion sd, over steps and coordinates."""
+    before = np.vstack([data.start_pose, data.true_poses[:-1]])
+    predicted = np.array([model.motion.f(pose, control) for pose, control in zip(before, data.controls)])
+    error = data.true_poses - predicted
+    error[:, 2] = se.wrap_angle(error[:, 2])
+    return float(np.median(np.abs(error) / np.sqrt(np.diag(model.motion_noise))))
+
+
+proposal_check = {}
+for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
+    nis = se.EKFSLAM(m, progress=False).run(seed_data).info["nis"]
+    runs = {v: se.FastSLAM(m, n_particles=100, version=v, seed=0, progress=False).run(seed_data) for v in (1, 2)}
+    proposal_check[name] = {
+        "step error [model sd]": true_step_error_in_model_sd(m, seed_data),
+        "EKF median NIS": float(np.nanmedian(nis)),
+        "one-step ESS fraction": one_step_ess_fraction(m, seed_data),
+        "median ESS 1.0": float(np.median(runs[1].info["ess"])),
+        "median ESS 2.0": float(np.median(runs[2].info["ess"])),
+        "pose RMSE 1.0 [m]": se.metrics.summary(runs[1], seed_data)["pose_rmse"],
+        "pose RMSE 2.0 [m]": se.metrics.summary(runs[2], seed_data)["pose_rmse"],
+    }
+    print(f"{name:14s}", ", ".join(f"{key} {value:.2f}" for key, value in proposal_check[name].items()))
+
+# %% [markdown]
+# With the seed's model the one-step fraction is not small: the proposal (0.01 per step) is
+# about as narrow as the measurements (0.01 in range and bearing), so the width argument
+# alone would not kill the filter. What kills it is the mismatch: true steps several model
+# standard deviations long and an NIS far above 2. With the matched model it is the other
+# way round: the proposal is honest, but ten times wider than what one step's measurements
+# allow, the one-step fraction is a few per cent, and FastSLAM 1.0's ESS again falls to
+# about one or two of 100.
+#
+# FastSLAM 2.0 keeps many particles alive in both cases, because it does not propose
+# blindly: each particle's pose is drawn from the motion model *combined with the step's
+# measurements*, so every proposed pose already agrees with them. With the seed's model that
+# turns a filter no better than dead reckoning into one with a fraction of its error. Even
+# weights are not the whole story, though: with the matched model, on this 40-step run,
+# FastSLAM 2.0's path is *less* accurate than 1.0's (the two RMSE columns above), a reminder
+# that one short run is one draw. The rule of thumb that holds: a median ESS near 1
+# (`est.info["ess"]`) means the filter has collapsed onto one guess, and FastSLAM 2.0 is the
+# version to use where the measurements are much more precise than the motion.
+#
 # ## Summary
 #
 # - FastSLAM samples paths and, given a path, estimates each landmark by its own 2×2 EKF.
@@ -355,6 +486,10 @@ plt.show()
 #   and FastSLAM 1.0 does not reach the EKF's accuracy.
 # - With large heading uncertainty one linearisation at the mean is not good enough; there
 #   FastSLAM 2.0, whose proposal uses the measurements and linearises per particle, beats the EKF.
+# - On the seed world with the seed's model FastSLAM 1.0 collapses onto one particle (median ESS
+#   1) and is no better than dead reckoning: the true steps lie far outside what the model
+#   allows. With the matched model the textbook reason appears, a proposal much wider than the
+#   likelihood. FastSLAM 2.0, which proposes from the measurements too, keeps its particles alive.
 #
 # ## Exercises
 #

@@ -23,7 +23,7 @@
 #
 # A **filter** (EKF-SLAM, FastSLAM) estimates pose $t$ from the data up to
 # step $t$: $p(s_t, M \mid z_{1:t}, u_{1:t})$. It can run live, on board, but
-# it never revises the past. A **smoother** (Gauss-Newton, the variational
+# it never revises the past. A **[smoother](../docs/glossary.md#smoother)** (Gauss-Newton, the variational
 # smoother) estimates every pose from all the data:
 # $p(s_{1:T}, M \mid z_{1:T}, u_{1:T})$. When the car comes back and
 # recognises a landmark, a smoother fixes the whole loop it just drove.
@@ -33,7 +33,7 @@
 # - how the errors of filters and smoothers compare, step by step, on the same data;
 # - what a loop closure does to past poses, in a smoother and in a filter;
 # - why a smoother still needs a good starting point;
-# - whose uncertainty is honest: NEES against its chi-square band over many runs;
+# - whose uncertainty is honest: [NEES](../docs/glossary.md#nees) against its chi-square band over many runs;
 # - the maps each produces.
 
 # %%
@@ -80,8 +80,8 @@ print(f"mean position error: filters {filter_error:.2f} m, smoothers {smoother_e
 # Every method beats dead reckoning by a wide margin, and every smoother is
 # closer to the truth than either filter. The three smoothers land close
 # together: they describe the same thing, the posterior given all the data,
-# and differ in how they approximate it (a MAP point with a Laplace Gaussian,
-# or a Gaussian fitted by maximising the ELBO, whose mean need not be the MAP).
+# and differ in how they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian,
+# or a Gaussian fitted by maximising the [ELBO](../docs/glossary.md#elbo), whose mean need not be the MAP).
 #
 # ## Error over time
 #
@@ -175,6 +175,27 @@ plt.show()
 # stays as it was. That is the whole difference between the two families,
 # in one figure.
 #
+# ### A smoother at work
+#
+# A smoother does not step through time; it improves the *whole* path at once, iteration by
+# iteration. Here is the structured variational smoother (lesson 4) on the data up to the
+# loop closure, started from dead reckoning: each frame is the mean of $q$ and its 2σ
+# ellipses after one more iteration, beside the objective it climbs, the ELBO. The whole path
+# bends into place together, and within a few iterations the ELBO stops changing.
+
+# %%
+from slamedu.animations import show, variational_animation, variational_snapshots
+
+loop_data = data.truncate(closure + 1)
+snapshots = variational_snapshots(
+    lambda k: se.VariationalSmoother(model, family="structured", max_iterations=k, seed=0, progress=False),
+    loop_data, range(1, 13))
+show(variational_animation(snapshots, loop_data, title="The structured variational fit on the first loop"))
+print("ELBO after each iteration [nats]:", [round(est.info["elbo"]) for _, est in snapshots])
+print("converged after", next((est.info["iterations"] for _, est in snapshots if est.info["converged"]), None),
+      "iterations")
+
+# %% [markdown]
 # ## A smoother needs a starting point
 #
 # Gauss-Newton finds a *local* optimum. Started from dead reckoning, which

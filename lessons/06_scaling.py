@@ -58,7 +58,7 @@ plt.rcParams["figure.dpi"] = 100
 # | EKF-SLAM | $O(M)$ to predict, $O(M^2)$ per observation: $O(k M^2)$ per step | $O(M^2)$: the joint covariance |
 # | FastSLAM | $O(N k)$ per step for the updates, $O(N M)$ per resampling (copying the maps) | $O(N M)$ |
 # | Gauss-Newton | per iteration a sparse factorisation of $J^\top J$: about $O(T + K)$ on a chain with local loops | $O(T + K)$ |
-# | variational, mean-field | per iteration $O(S (T + K))$ for $S$ samples of the ELBO | $O(S\, n)$ |
+# | variational, mean-field | per iteration $O(S (T + K))$ for $S$ samples of the [ELBO](../docs/glossary.md#elbo) | $O(S\, n)$ |
 # | variational, structured | per iteration one sparse factorisation, as Gauss-Newton, plus sampling | $O(T + K)$ |
 #
 # A cost $c = a\, n^b$ is a straight line of slope $b$ on a log-log plot,

@@ -139,3 +139,81 @@ def test_particles_win_under_large_heading_noise():
         assert fast1 > fast2
         heading_ekf, _, heading_fast2 = np.median(headings[runs], axis=0)
         assert heading_ekf > heading_fast2
+
+
+# --------------------------------------------------------------------------- why FastSLAM 1.0 fails on the seed world
+
+
+def _one_step_ess_fraction(model, data):
+    """E[ESS]/N of one step for proposal N(0, Q) and the step's measurements, median over steps (lesson 03)."""
+    fractions = []
+    for t in np.unique(data.obs_step):
+        information = sum(
+            (lambda h: h.T @ np.linalg.solve(model.obs_noise, h))(
+                model.sensor.jacobians(data.true_poses[t], data.true_landmarks[j])[0])
+            for j in data.obs_landmark[data.obs_step == t])
+        qa = model.motion_noise @ information
+        fractions.append(np.sqrt(np.linalg.det(np.eye(3) + 2 * qa)) / np.linalg.det(np.eye(3) + qa))
+    return float(np.median(fractions))
+
+
+def test_one_step_ess_formula_matches_importance_sampling():
+    """The Gaussian formula the lesson uses, against a Monte Carlo importance sampler."""
+    rng = np.random.default_rng(0)
+    q = np.diag([0.3, 0.5, 0.2]) ** 2
+    information = np.diag([20.0, 5.0, 50.0])
+    qa = q @ information
+    formula = np.sqrt(np.linalg.det(np.eye(3) + 2 * qa)) / np.linalg.det(np.eye(3) + qa)
+    draws = rng.multivariate_normal(np.zeros(3), q, size=400_000)
+    weights = np.exp(-0.5 * np.einsum("ni,ij,nj->n", draws, information, draws))
+    monte_carlo = weights.mean() ** 2 / (weights**2).mean()
+    assert abs(monte_carlo - formula) < 0.02 * formula, (monte_carlo, formula)
+
+
+@pytest.fixture(scope="module")
+def seed_world_runs():
+    world = se.scenarios.seed()
+    data = se.simulate(world, seed=0)
+    runs = {}
+    for name, model in (("seed", world.model()), ("matched", world.model(matched=True))):
+        fast = {v: se.FastSLAM(model, n_particles=100, version=v, seed=0, progress=False).run(data) for v in (1, 2)}
+        runs[name] = (model, fast, se.EKFSLAM(model, progress=False).run(data))
+    return data, runs
+
+
+def test_fastslam_1_collapses_on_the_seed_world_and_2_does_not(seed_world_runs):
+    """Lesson 03: with the seed's model FastSLAM 1.0 has median ESS 1 and is 'no better than dead
+    reckoning'; 2.0 'keeps many particles alive' and has 'a fraction of its error'."""
+    data, runs = seed_world_runs
+    _, fast, _ = runs["seed"]
+    dead = se.metrics.dead_reckoning_summary(data)["pose_rmse"]
+    assert np.median(fast[1].info["ess"]) < 1.5
+    assert se.metrics.summary(fast[1], data)["pose_rmse"] > 0.95 * dead
+    assert np.median(fast[2].info["ess"]) > 5
+    assert se.metrics.summary(fast[2], data)["pose_rmse"] < 0.5 * dead
+
+
+def test_with_the_seeds_model_the_cause_is_the_mismatch(seed_world_runs):
+    """Lesson 03: true steps 'several model standard deviations long', an NIS 'far above 2', and a
+    one-step ESS fraction that 'is not small'."""
+    data, runs = seed_world_runs
+    model, _, ekf = runs["seed"]
+    before = np.vstack([data.start_pose, data.true_poses[:-1]])
+    predicted = np.array([model.motion.f(p, u) for p, u in zip(before, data.controls)])
+    error = data.true_poses - predicted
+    error[:, 2] = se.wrap_angle(error[:, 2])
+    assert np.median(np.abs(error) / np.sqrt(np.diag(model.motion_noise))) > 3
+    assert np.nanmedian(ekf.info["nis"]) > 10
+    assert _one_step_ess_fraction(model, data) > 0.5
+
+
+def test_with_the_matched_model_the_proposal_is_wider_than_the_likelihood(seed_world_runs):
+    """Lesson 03: matched model, 'the one-step fraction is a few per cent' and 1.0's ESS falls to
+    'about one or two of 100'; 2.0's ESS stays high, but its path is 'less accurate than 1.0's'."""
+    data, runs = seed_world_runs
+    model, fast, ekf = runs["matched"]
+    assert _one_step_ess_fraction(model, data) < 0.05
+    assert np.nanmedian(ekf.info["nis"]) < 3  # no mismatch: the NIS is about its mean of 2
+    assert np.median(fast[1].info["ess"]) < 3
+    assert np.median(fast[2].info["ess"]) > 50
+    assert se.metrics.summary(fast[2], data)["pose_rmse"] > se.metrics.summary(fast[1], data)["pose_rmse"]

@@ -75,6 +75,25 @@ def test_every_lesson_is_a_page(site):
 
 
 @pytest.mark.slow
+def test_the_site_has_animations_that_work_offline(site):
+    """At least three animations (play, pause, step), embedded in the pages, a few MB in all, no CDN."""
+    players = {}
+    for page in sorted((site / "lessons").glob("*.html")):
+        html = page.read_text()
+        count = html.count('class="slamedu-animation"')
+        if count:
+            players[page.name] = count
+            assert "font-awesome" not in html and "maxcdn" not in html, f"{page.name}: the player loads icons from a CDN"
+            assert "pause_animation()" in html and "next_frame()" in html, f"{page.name}: no pause or step control"
+    assert sum(players.values()) >= 3, f"animations on the site: {players}"
+    # the players' frames are JPEG data URIs (the static figures are PNG): a few MB in all
+    frame_bytes = sum(len(m) for page in (site / "lessons").glob("*.html")
+                      for m in re.findall(r"data:image/jpeg;base64,[A-Za-z0-9+/=\\\n]*", page.read_text()))
+    print(f"animations: {players}, frames {frame_bytes / 1e6:.1f} MB")
+    assert 0 < frame_bytes < 6e6, f"the animations' frames take {frame_bytes / 1e6:.1f} MB"
+
+
+@pytest.mark.slow
 def test_no_page_references_another_host(site):
     """The hook already fails the build on this; check the output independently."""
     external = re.compile(r"""<(?:script|link|img|iframe|source)\b[^>]*?\b(?:src|href)\s*=\s*["']?(?:https?:)?//"""
@@ -252,6 +271,37 @@ _IMAGES_JS = r"""
 """
 
 
+# What a reader meets on the page (issue 15): described images, zoom links, no stderr boxes,
+# nothing wider than the column, and the width of that column.
+_READABILITY_JS = r"""
+(() => {
+  const content = document.querySelector(".md-content");
+  const shown = el => el.getClientRects().length > 0;
+  const images = [...document.querySelectorAll(".md-content img")].filter(shown);
+  const figures = images.filter(img => !img.classList.contains("off-glb") && !img.closest(".slamedu-animation"));
+  const wide = [...document.querySelectorAll(
+      ".md-content pre, .md-content mjx-container[display='true'], .md-content .jp-OutputArea-output")]
+    .filter(el => shown(el) && el.scrollWidth > el.clientWidth + 2)
+    .map(el => el.tagName + ": " + (el.textContent || "").trim().slice(0, 60));
+  return {
+    content_width: content ? Math.round(content.getBoundingClientRect().width) : 0,
+    page_scrolls_sideways: document.documentElement.scrollWidth > window.innerWidth + 1,
+    wide: wide,
+    alts: figures.map(img => img.getAttribute("alt") || ""),
+    unzoomable: figures.filter(img => !img.closest("a.glightbox")).map(img => img.currentSrc.slice(0, 60)),
+    zoom_copies: [...document.querySelectorAll("a.glightbox")].filter(a => a.getAttribute("href") === "#zoom").length,
+    stderr: document.querySelectorAll('[data-mime-type="application/vnd.jupyter.stderr"]').length,
+    animations: [...document.querySelectorAll(".slamedu-animation")].map(box => {
+      const frame = box.querySelector("img");
+      return {buttons: box.querySelectorAll("button").length, loaded: !!frame && frame.complete && frame.naturalWidth > 0,
+              alt: frame ? frame.getAttribute("alt") || "" : ""};
+    }),
+    run_note: !!document.querySelector(".lesson-run"),
+  };
+})()
+"""
+
+
 def _search(tab: DevTools, query: str) -> int:
     """Type ``query`` into material's search box; the number of results (0 if none within 5 s)."""
     tab.evaluate("document.querySelector('input.md-search__input').focus()")
@@ -292,6 +342,7 @@ def _open(chromium: str, page: Path, name: str, search: str | None = None) -> di
             "mathjax_errors": tab.evaluate("document.querySelectorAll('mjx-merror').length"),
             "raw_math": tab.evaluate(_RAW_MATH_JS),
             "images": tab.evaluate(_IMAGES_JS),
+            "readability": tab.evaluate(_READABILITY_JS),
             "title": tab.evaluate("document.title"),
         }
         height = tab.evaluate("document.documentElement.scrollHeight")
@@ -351,5 +402,18 @@ def test_page_in_the_browser(site, chromium, name):
     assert report["mathjax_errors"] == 0, f"{where}: MathJax reported {report['mathjax_errors']} TeX errors"
     assert not report["raw_math"], f"{where}: raw TeX left in the visible text: {report['raw_math'][:5]}"
     assert (ARTIFACTS / f"site-{name}.png").stat().st_size > 10_000
+    readable = report["readability"]
+    assert not readable["page_scrolls_sideways"], f"{where}: the page scrolls sideways at 1280 px"
+    assert not readable["wide"], f"{where}: code or equations wider than the column: {readable['wide'][:5]}"
+    assert not readable["unzoomable"], f"{where}: figures without click-to-zoom: {readable['unzoomable'][:3]}"
+    assert readable["zoom_copies"] == 0, f"{where}: {readable['zoom_copies']} zoom links never got their image"
+    undescribed = [alt for alt in readable["alts"] if not alt.strip() or "No description" in alt]
+    assert not undescribed, f"{where}: {len(undescribed)} figures without alt text"
+    if name.startswith("lesson-"):
+        assert readable["content_width"] >= 900, f"{where}: the content column is {readable['content_width']} px"
+        assert readable["stderr"] == 0, f"{where}: {readable['stderr']} stderr boxes (warnings) on the page"
+        assert readable["run_note"], f"{where}: no 'run this lesson' note"
+    for animation in readable["animations"]:
+        assert animation["buttons"] >= 5 and animation["loaded"] and animation["alt"], f"{where}: {animation}"
     if name == "home":  # the EKF theory page and API mention the Joseph form
         assert report["search_results"] > 0, "search found nothing: the offline search index did not load"

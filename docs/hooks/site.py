@@ -160,10 +160,29 @@ def api_pages() -> list[tuple[str, str, str]]:
     return pages
 
 
+def _site_kernels():
+    """The environment of the kernels that execute the lessons for the site.
+
+    ``SLAMEDU_STATIC=1``: the lessons' sliders stay away (a page cannot run them; the static
+    figure is there). A temporary IPython profile runs ``site_kernel_startup.py`` at kernel
+    start: figures get their title as alt text, and matplotlib's warnings stay off the page.
+    """
+    import shutil
+    import tempfile
+
+    os.environ["SLAMEDU_STATIC"] = "1"
+    profile = Path(tempfile.mkdtemp(prefix="slamedu-site-ipython-"))
+    startup = profile / "profile_default" / "startup"
+    startup.mkdir(parents=True)
+    shutil.copy(ROOT / "docs" / "hooks" / "site_kernel_startup.py", startup / "00-slamedu-site.py")
+    os.environ["IPYTHONDIR"] = str(profile)
+
+
 def on_config(config):
     # The lessons' kernels inherit this process's environment: figures must come back as
-    # inline PNGs (the Makefile exports MPLBACKEND=Agg, which would show none).
+    # inline PNGs (a shell's MPLBACKEND=Agg would show none).
     os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+    _site_kernels()
     _API_PAGES[:] = api_pages()  # once per build, for the nav here and the files below
     nav = []
     for entry in config["nav"]:
@@ -224,15 +243,46 @@ _EXTERNAL = re.compile(
 )
 
 
+def _run_note(notebook: str) -> str:
+    """The two commands that open this lesson on the student's own machine."""
+    return ('<div class="admonition tip lesson-run"><p class="admonition-title">Run this lesson yourself</p>'
+            "<p>In a clone of the repository: <code>make lab</code> opens JupyterLab on <code>lessons/</code> "
+            f"(open <code>{notebook}</code>). With your own Jupyter: <code>make kernel</code>, then open "
+            f"<code>lessons/{notebook}</code> and pick the kernel “Python 3 (slamedu)”.</p></div>")
+
+
+_LIGHTBOX_COPY = re.compile(r'(<a\b[^>]*class="glightbox"[^>]*?)href="data:[^"]*"')
+_LIGHTBOX_INIT = '<script id="init-glightbox">'
+_LIGHTBOX_HREF = ("<script>/* the zoom link takes the image's own data URI (not a second copy in the page) */"
+                  "document.querySelectorAll('a.glightbox[href=\"#zoom\"]').forEach(function (a) {"
+                  "var img = a.querySelector('img'); if (img) { a.setAttribute('href', img.src); } });</script>")
+
+
+def _lightbox_without_copies(output: str) -> str:
+    """glightbox copies each image's src into its link: for data URIs that doubles the page. Link by script."""
+    if _LIGHTBOX_INIT not in output:
+        return output
+    output = _LIGHTBOX_COPY.sub(lambda m: m[1] + 'href="#zoom"', output)
+    return output.replace(_LIGHTBOX_INIT, _LIGHTBOX_HREF + _LIGHTBOX_INIT, 1)
+
+
+def _glossary_links(output: str) -> str:
+    """Lessons link the glossary as ``../docs/glossary.md#term`` (a file Jupyter opens); on the site it is a page."""
+    return output.replace('href="../docs/glossary.md', 'href="../glossary.html')
+
+
+@event_priority(-100)  # after the plugins (glightbox's scripts are in the page by then), so the check sees all
 def on_post_page(output, page, config):
+    output = _lightbox_without_copies(output)
     if page.file.src_uri.startswith("lessons/"):
+        output = _glossary_links(output)
         output = _EMPTY_SCRIPT.sub("", output)
         output = _MATHJAX2_CONFIG.sub("", output)
         output = _MERMAID.sub("", output)
         if page.file.src_uri in _NOTEBOOKS:
             name = Path(page.file.src_uri).with_suffix(".ipynb").name
             link = (f'<p class="lesson-download"><a href="{name}" download>'
-                    f"Download this lesson as a notebook ({name})</a></p>")
+                    f"Download this lesson as a notebook ({name})</a></p>") + _run_note(name)
             # right under the lesson's title (the first heading of the notebook)
             start = output.find('<div class="jupyter-wrapper">')
             end = output.find("</h1>", start)
