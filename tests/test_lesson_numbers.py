@@ -13,7 +13,9 @@ Every number in a lesson's markdown must be one of:
    (an input of the seed document, a hand calculation in the text, a textbook fact).
 
 A sentence that quotes a result its cells do not print fails here, naming the lesson, the
-number and the sentence. Fast mode runs smaller Monte Carlo loops, so a number quoted from a
+number and the sentence. The rule is strongest for decimals and distinctive numbers ("1.17",
+"61 %", "1,879"); a small integer is easily backed by coincidence (some other printed 3),
+and a claim made in words ("the steepest", "more than a third") needs a claims test. Fast mode runs smaller Monte Carlo loops, so a number quoted from a
 full run must also be printed (and hold) in fast mode, or be phrased without the digits.
 """
 from __future__ import annotations
@@ -32,8 +34,6 @@ PENDING = {"04_seed"}
 # (lesson stem, number as written, why the lesson need not print it)
 ALLOWED = {
     ("02_ekf", "1.3"): "the length of circuit(85, 30) in laps (its heading turns 1.27 times round), a set-up",
-    ("02_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
-    ("03_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
     ("05_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
 }
 
