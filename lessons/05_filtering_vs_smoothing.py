@@ -190,10 +190,10 @@ loop_data = data.truncate(closure + 1)
 snapshots = variational_snapshots(
     lambda k: se.VariationalSmoother(model, family="structured", max_iterations=k, seed=0, progress=False),
     loop_data, range(1, 13))
-show(variational_animation(snapshots, loop_data, title="The structured variational fit on the first loop"))
 print("ELBO after each iteration [nats]:", [round(est.info["elbo"]) for _, est in snapshots])
 print("converged after", next((est.info["iterations"] for _, est in snapshots if est.info["converged"]), None),
       "iterations")
+show(variational_animation(snapshots, loop_data, title="The structured variational fit on the first loop"))
 
 # %% [markdown]
 # ## A smoother needs a starting point

@@ -40,5 +40,16 @@ def _figure_html(fig):
     return f'<img alt="{html.escape(_figure_alt(fig), quote=True)}" src="data:image/png;base64,{data}">'
 
 
-get_ipython().display_formatter.formatters["text/html"].for_type_by_name(  # noqa: F821 - IPython's
-    "matplotlib.figure", "Figure", _figure_html)
+def _register(*_):
+    from matplotlib.figure import Figure
+
+    get_ipython().display_formatter.formatters["text/html"].for_type(Figure, _figure_html)  # noqa: F821
+
+
+# The inline backend clears every formatter of Figure when it switches on (at the first pyplot
+# import): switch it on here, then register, and again before each cell in case it switches again.
+import matplotlib.pyplot as _plt  # noqa: E402
+
+_plt.close(_plt.figure())  # the backend is chosen at the first figure, not at the import
+_register()
+get_ipython().events.register("pre_run_cell", _register)  # noqa: F821
