@@ -189,7 +189,7 @@ from slamedu.animations import show, variational_animation, variational_snapshot
 loop_data = data.truncate(closure + 1)
 snapshots = variational_snapshots(
     lambda k: se.VariationalSmoother(model, family="structured", max_iterations=k, seed=0, progress=False),
-    loop_data, range(1, 13))
+    loop_data, range(1, 9 if FAST else 13))
 print("ELBO after each iteration [nats]:", [round(est.info["elbo"]) for _, est in snapshots])
 print("converged after", next((est.info["iterations"] for _, est in snapshots if est.info["converged"]), None),
       "iterations")

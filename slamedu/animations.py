@@ -125,12 +125,14 @@ def particle_animation(estimate: Estimate, data: Dataset, max_frames: int = 40, 
                          "particles are recorded")
     ess = estimate.info.get("ess")
     fig, (ax, ax_zoom) = plt.subplots(1, 2, figsize=figsize, layout="constrained")
-    # one close-up size for the whole run (the largest cloud's), so the frames compare
-    spread = max(float(np.ptp(poses_at[int(t)][:, :2], axis=0).max()) for t in steps)
-    if data.true_poses is not None:
-        spread = max(spread, max(float(np.abs(poses_at[int(t)][:, :2] - data.true_poses[int(t), :2]).max()) * 2
-                                 for t in steps))
-    half = max(0.6 * spread, 0.5)
+    def close_up(t):
+        """Half the width of frame t's close-up: the cloud and the true pose, with a margin."""
+        cloud = poses_at[t][:, :2]
+        centre = cloud.mean(0)
+        half = 0.75 * float(np.ptp(cloud, axis=0).max())
+        if data.true_poses is not None:
+            half = max(half, 1.3 * float(np.abs(data.true_poses[t, :2] - centre).max()))
+        return centre, max(half, 0.25)
 
     def draw_cloud(axis, t, label):
         poses, weights = poses_at[t], weights_at[t]
@@ -159,8 +161,8 @@ def particle_animation(estimate: Estimate, data: Dataset, max_frames: int = 40, 
         ax.legend(loc="upper right", fontsize="x-small")
         _map_limits(ax, data)
         draw_cloud(ax_zoom, t, "particles")
-        centre = poses_at[t][:, :2].mean(0)
-        finish_map(ax_zoom, f"close-up, {2 * half:.2g} m across", legend=False)
+        centre, half = close_up(t)
+        finish_map(ax_zoom, f"close-up, {2 * half:.2g} m across (the scale changes)", legend=False)
         ax_zoom.set_xlim(centre[0] - half, centre[0] + half)
         ax_zoom.set_ylim(centre[1] - half, centre[1] + half)
         ax_zoom.set_aspect("equal", adjustable="box")
@@ -242,10 +244,10 @@ def variational_animation(snapshots, data: Dataset, n_std: float = 2.0, figsize=
 
 
 # matplotlib's player draws its buttons with Font Awesome from a CDN; these characters need nothing
-_ICONS = {
-    "fa fa-minus": "−", "fa fa-fast-backward": "⏮", "fa fa-step-backward": "◀▏",
-    "fa fa-play fa-flip-horizontal": "◀", "fa fa-pause": "⏸", "fa fa-play": "▶",
-    "fa fa-step-forward": "▕▶", "fa fa-fast-forward": "⏭", "fa fa-plus": "+",
+_ICONS = {  # characters every system font has (DejaVu, Liberation, the web-safe fonts)
+    "fa fa-minus": "−", "fa fa-fast-backward": "|◀◀", "fa fa-step-backward": "◀|",
+    "fa fa-play fa-flip-horizontal": "◀", "fa fa-pause": "❚❚", "fa fa-play": "▶",
+    "fa fa-step-forward": "|▶", "fa fa-fast-forward": "▶▶|", "fa fa-plus": "+",
 }
 _CDN_LINK = re.compile(r"<link[^>]*font-awesome[^>]*>\s*", re.IGNORECASE)
 _ICON = re.compile(r'<i class="(fa [^"]+)"></i>')
