@@ -177,7 +177,7 @@ def draw_world(motion_sd=0.1, sensor_sd=0.01):
     plt.show()
 
 
-sliders(draw_world, motion_sd=(0.0, 0.5, 0.1, 0.01), sensor_sd=(0.0, 0.2, 0.01, 0.005))
+sliders(draw_world, motion_sd=(0.01, 0.5, 0.1, 0.01), sensor_sd=(0.001, 0.2, 0.01, 0.001))  # variances must be > 0
 
 # %% [markdown]
 # This is the seed notebook's first figure. The car sees only one or two

@@ -34,6 +34,8 @@ PENDING = {"04_seed"}
 # (lesson stem, number as written, why the lesson need not print it)
 ALLOWED = {
     ("02_ekf", "1.3"): "the length of circuit(85, 30) in laps (its heading turns 1.27 times round), a set-up",
+    ("02_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
+    ("03_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
     ("05_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
 }
 
@@ -151,12 +153,11 @@ def unbacked_numbers(path, used_allowances: set | None = None) -> list[tuple[str
 def test_lesson_text_quotes_only_printed_numbers(path):
     if path.stem in PENDING:
         pytest.xfail("lesson 4's sentences: the variational helper's part of issue 15")
-    used = set()
-    problems = unbacked_numbers(path, used)
+    problems = unbacked_numbers(path)
     assert not problems, f"{path.name}: numbers in the text that no cell prints:\n" + "\n".join(
         f"  {number!r} in: {sentence}" for number, sentence in problems)
-    stale = {key for key in ALLOWED if key[0] == path.stem} - used
-    assert not stale, f"ALLOWED entries that nothing needs any more (remove them): {sorted(stale)}"
+    # (an allowance that a printed number happens to back too is harmless: small integers come
+    # and go with the outputs; test_allowed_entries_are_still_used drops the ones the text lost)
 
 
 def test_the_rule_catches_an_unprinted_number():
