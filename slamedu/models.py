@@ -320,7 +320,7 @@ class SlamModel:
     landmark_prior_mean : (2,) prior mean of every landmark; the origin by default.
     n_landmarks : the size of the map this model is meant for, or None to take it from the data.
     obs_loss : ``"gaussian"`` (default), ``"huber"`` or ``"cauchy"``: the loss the smoothers put on
-        each observation's whitened residual norm :math:`e = \lVert R^{-1/2}(z - h)\rVert`
+        each observation's whitened residual norm :math:`e = \\lVert R^{-1/2}(z - h)\\rVert`
         (robust losses down-weight outliers; the filters ignore it).
     obs_loss_scale : where a robust loss leaves the quadratic, in whitened units (standard
         deviations); None for the loss's default (``DEFAULT_LOSS_SCALE``).
