@@ -58,7 +58,7 @@ plt.rcParams["figure.dpi"] = 100
 # | EKF-SLAM | $O(M)$ to predict, $O(M^2)$ per observation: $O(k M^2)$ per step | $O(M^2)$: the joint covariance |
 # | FastSLAM | $O(N k)$ per step for the updates, $O(N M)$ per resampling (copying the maps) | $O(N M)$ |
 # | Gauss-Newton | per iteration a sparse factorisation of $J^\top J$: about $O(T + K)$ on a chain with local loops | $O(T + K)$ |
-# | variational, mean-field | per iteration $O(S (T + K))$ for $S$ samples of the ELBO | $O(S\, n)$ |
+# | variational, mean-field | per iteration $O(S (T + K))$ for $S$ samples of the [ELBO](../docs/glossary.md#elbo) | $O(S\, n)$ |
 # | variational, structured | per iteration one sparse factorisation, as Gauss-Newton, plus sampling | $O(T + K)$ |
 #
 # A cost $c = a\, n^b$ is a straight line of slope $b$ on a log-log plot,
@@ -102,10 +102,13 @@ plt.show()
 # iterations change from one world to the next (they depend on how far the
 # start is from the optimum), so its total-time slope scatters; its cost
 # *per iteration*, the quantity in the table, is the one to compare with
-# the theory. Against $M$ the EKF is the steepest. At these small sizes
-# fixed costs (Python overhead per step and per call) flatten every slope,
-# and timings on a shared machine are noisy: a slope fitted to three or four
-# points is good to a few tenths.
+# the theory. Against $M$ the theory makes the EKF the steepest, but the
+# table need not show it: at these small sizes fixed costs (Python overhead
+# per step and per call) flatten every slope, and
+# timings on a shared machine are noisy, so a slope fitted to three or four
+# points is good to a few tenths and the order of two close slopes can flip
+# from run to run. The EKF's quadratic cost shows once the fixed cost is
+# taken out, in the next section.
 #
 # ## EKF-SLAM is quadratic in the map
 #
