@@ -170,7 +170,7 @@ plt.show()
 # of the whole map shrink together.
 
 # %%
-from slamedu.animations import ekf_animation, show
+from slamedu.plotting.animation import ekf_animation, show
 
 stepwise = se.EKFSLAM(loop_world.model(), record_map_at=range(loop_data.n_steps), progress=False).run(loop_data)
 show(ekf_animation(stepwise, loop_data, max_frames=20 if FAST else 30, title="EKF-SLAM on the circuit"))

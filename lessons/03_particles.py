@@ -124,7 +124,7 @@ print(f"step 120: the truth is {100 * miss:.0f} cm from the estimate, {miss / (s
 # each resampling.
 
 # %%
-from slamedu.animations import particle_animation, show
+from slamedu.plotting.animation import particle_animation, show
 
 every_step = se.FastSLAM(model, n_particles=200, record_particles_at=range(data.n_steps), seed=0,
                          progress=False).run(data)

@@ -183,7 +183,7 @@ plt.show()
 # bends into place together, and within a few iterations the ELBO stops changing.
 
 # %%
-from slamedu.animations import show, variational_animation, variational_snapshots
+from slamedu.plotting.animation import show, variational_animation, variational_snapshots
 
 loop_data = data.truncate(closure + 1)
 snapshots = variational_snapshots(

@@ -1,4 +1,4 @@
-"""The animations (slamedu.animations) and the lessons' sliders (slamedu.interactive)."""
+"""The animations (slamedu.plotting.animation) and the lessons' sliders (slamedu.interactive)."""
 import sys
 import types
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import slamedu as se
-from slamedu import animations, interactive
+from slamedu import interactive
+from slamedu.plotting import animation as animations
 
 
 @pytest.fixture(scope="module")

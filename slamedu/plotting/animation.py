@@ -20,12 +20,11 @@ import warnings
 
 import numpy as np
 
-from .data import Dataset, Estimate
-from .plotting import DEAD_RECKONING_COLOR, TRUTH_COLOR, covariance_ellipse, finish_map, plot_landmarks
+from ..data import Dataset, Estimate
+from .maps import covariance_ellipse, finish_map, plot_landmarks
+from .style import DEAD_RECKONING_COLOR, ESTIMATE_COLOR, PARTICLE_COLOR, TRUTH_COLOR, VARIATIONAL_COLOR
 
-EKF_COLOR = "tab:blue"
-PARTICLE_COLOR = "tab:orange"
-VARIATIONAL_COLOR = "tab:purple"
+EKF_COLOR = ESTIMATE_COLOR
 
 
 def _frames(n_steps: int, max_frames: int) -> np.ndarray:
