@@ -92,6 +92,8 @@ for run in (run2, run3):
           f"{info['repeated_in_step']} times")
     print(f"  bearings within ±{info['max_abs_bearing']:.2f} rad (the camera's field of view), "
           f"ranges up to {info['max_range']:.1f} m")
+    sighted = np.unique(run.data.obs_step)
+    print(f"  longest stretch without a landmark: {np.diff(sighted).max() * run.dt:.0f} s")
 
 # %% [markdown]
 # ## The ground truth
@@ -213,6 +215,9 @@ print("robot 2, per-measurement std (5 sightings):", cal.obs_std.round(4), " one
 # the smoothers, the one whose density fits the residuals best.
 
 # %%
+sensor = run2.model().sensor
+print(f"the model's sensor: {np.degrees(sensor.max_bearing - sensor.min_bearing):.0f}° field of view, "
+      f"ranges {sensor.min_range:g} to {sensor.max_range:g} m")
 for run in (run2, run3):
     model = run.model()
     scores = run.info["obs_loss_scores"]
@@ -288,8 +293,8 @@ print(f"EKF: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.po
 #
 # The gate rejects a re-sighting whose innovation is too unlikely under the
 # filter's own prediction: NIS above the chi-square(2) quantile 0.999,
-# 13.8. On robot 2 it rejects a few dozen of about 3,200 measurements and
-# changes little. Robot 3 is the run that needs it.
+# 13.8 (printed below). On robot 2 it rejects a few dozen of its 3,239
+# measurements and changes little. Robot 3 is the run that needs it.
 
 # %%
 data3, model3 = run3.data, run3.model()
@@ -301,6 +306,7 @@ variants = {
 }
 runs3 = {name: estimator.run(data3) for name, estimator in variants.items()}
 ekf2_open = se.EKFSLAM(model2, gating=None, progress=False).run(data2)
+print(f"the gate: NIS above {ekf2.info['gate_threshold']:.1f}")
 print(f"robot 2, EKF: ATE {se.metrics.ate(ekf2, data2):.3f} m with the gate, {se.metrics.ate(ekf2_open, data2):.3f} m without")
 for name, est in runs3.items():
     print(f"robot 3, {name:21s}: ATE {se.metrics.ate(est, data3):.3f} m, gated {est.info['n_gated']:4d}, "

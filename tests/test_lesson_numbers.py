@@ -37,6 +37,7 @@ ALLOWED = {
     ("02_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
     ("03_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
     ("05_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
+    ("07_real_data", "1.4826"): "a textbook constant: 1 / Phi^-1(3/4), the MAD of a unit Gaussian (the exercise's)",
 }
 
 _NUMBER = re.compile(r"(?<![\w.,])[-−]?(?:\d{1,3}(?:,\d{3})+|\d+)(?:\.\d+)?(?:\s?%)?(?![\w])")

@@ -31,6 +31,7 @@ import warnings
 
 import numpy as np
 from scipy import sparse
+from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from .. import validation
@@ -75,6 +76,17 @@ class GaussNewtonSmoother:
     initial_radius : float or None
         Dogleg's first trust radius in the scaled norm :math:`\lVert \operatorname{diag}(H)^{1/2} p\rVert`;
         None tries the full Gauss-Newton step first.
+    incremental : int or None
+        Started from dead reckoning (``initial=None``), a run longer than this many steps is
+        solved as growing prefixes: ``incremental`` steps more each time, each prefix started
+        from the previous one's answer with its new poses dead-reckoned from that answer's last
+        pose (new landmarks at their first sighting), ``incremental_iterations`` iterations each;
+        then the whole run is iterated to convergence from there. A single batch solve from raw
+        dead reckoning can end in a wrong local optimum when the heading has drifted far (MR.CLAM
+        robot 3, lesson 7); growing the problem is how incremental smoothers (iSAM) avoid that.
+        None: one batch solve from dead reckoning.
+    incremental_iterations : int
+        Iterations for each prefix but the last.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -97,13 +109,15 @@ class GaussNewtonSmoother:
       had to be regularised to be factorised (ill-conditioned problems; the Laplace marginals are
       then those of the regularised matrix)
     - ``optimise_s``, ``laplace_s``: seconds spent finding the MAP and computing the marginals
+    - ``incremental_stages``: prefixes solved before the whole run (0: one batch solve)
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
                  damping: str | None = None, initial_lambda: float = 1e-4,
                  max_lambda_decrease: float = 3.0,
                  wrap_residuals: bool = True, progress: bool = True,
-                 strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None):
+                 strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None,
+                 incremental: int | None = 400, incremental_iterations: int = 5):
         self.model = validation.model(model)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
@@ -118,6 +132,8 @@ class GaussNewtonSmoother:
         if self.max_lambda_decrease < 1.0:
             raise ValueError(f"max_lambda_decrease: must be >= 1, got {max_lambda_decrease}")
         self.initial_radius = None if initial_radius is None else positive_scalar("initial_radius", initial_radius)
+        self.incremental = None if incremental is None else positive_int("incremental", incremental)
+        self.incremental_iterations = positive_int("incremental_iterations", incremental_iterations)
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
 
@@ -141,7 +157,13 @@ class GaussNewtonSmoother:
         config = dict(strategy=self.strategy, tolerance=self.tolerance, gradient_tolerance=self.gradient_tolerance,
                       max_iterations=self.max_iterations, initial_lambda=self.initial_lambda,
                       max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius)
-        point, info = optimise(graph, structure, initial_vector(graph, initial), config, progress=self.progress)
+        from_dead_reckoning = initial is None or (isinstance(initial, str) and initial == "dead-reckoning")
+        if from_dead_reckoning and self.incremental is not None and data.n_steps > self.incremental:
+            x0, stages = self._grow(data, config)
+        else:
+            x0, stages = initial_vector(graph, initial), 0
+        point, info = optimise(graph, structure, x0, config, progress=self.progress)
+        info["incremental_stages"] = stages
         if not info["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {info['iterations']} iterations "
                           f"(objective {info['objective']:.6g}): {info['stop_reason']}", RuntimeWarning, stacklevel=2)
@@ -157,6 +179,26 @@ class GaussNewtonSmoother:
                         method="Gauss-Newton (Laplace)", kind="smoother",
                         runtime_s=time.perf_counter() - start, info=info,
                         posterior=LaplacePosterior(graph, point.x, point.hessian, factor=point.factor))
+
+    def _grow(self, data: Dataset, config: dict):
+        """The starting point of the whole run from its growing prefixes (see ``incremental``)."""
+        model, stages = self.model, 0
+        poses = landmarks = seen = None
+        config = {**config, "max_iterations": self.incremental_iterations}
+        ends = list(range(self.incremental, data.n_steps, self.incremental))
+        for end in tqdm(ends, desc="Gauss-Newton prefixes", delay=0.5, disable=not self.progress):
+            part = data.truncate(end)
+            graph = FactorGraph(model, part, wrap_residuals=self.wrap_residuals)
+            guess_poses, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
+            if poses is not None:
+                guess_poses, guess_landmarks = _extend(model, part, poses, landmarks, seen, guess_landmarks)
+            structure = SlamStructure(graph.n_steps, graph.n_landmarks, part.obs_step, part.obs_landmark)
+            point, _ = optimise(graph, structure, graph.pack(guess_poses, guess_landmarks), config, progress=False)
+            poses, landmarks = (np.array(a) for a in graph.unpack(point.x))
+            seen, stages = part.landmark_observed.copy(), stages + 1
+        graph = FactorGraph(model, data, wrap_residuals=self.wrap_residuals)
+        _, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
+        return graph.pack(*_extend(model, data, poses, landmarks, seen, guess_landmarks)), stages
 
     def information_matrix(self, data: Dataset, x) -> sparse.csr_matrix:
         r"""The Gauss-Newton information :math:`\Lambda = J^\top J` of ``data`` at ``x`` (sparse)."""
@@ -196,3 +238,17 @@ register(EstimatorSpec(
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
     build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
 ))
+
+
+def _extend(model, data: Dataset, poses, landmarks, seen, guess_landmarks):
+    """A solved prefix (``poses`` of its steps, ``landmarks`` where ``seen``) extended to ``data``: the
+    new poses dead-reckoned from the prefix's last pose, each new landmark at its first sighting."""
+    k = len(poses)
+    new_poses = np.vstack([poses, model.motion.rollout(poses[-1], data.controls[k:])])
+    new_landmarks = np.array(guess_landmarks, copy=True)
+    new_landmarks[seen] = landmarks[seen]
+    first = np.unique(data.obs_landmark, return_index=True)[1]
+    fresh = first[~seen[data.obs_landmark[first]]]
+    if len(fresh):
+        new_landmarks[data.obs_landmark[fresh]] = model.sensor.inverse(new_poses[data.obs_step[fresh]], data.obs_z[fresh])
+    return new_poses, new_landmarks

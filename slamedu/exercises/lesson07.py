@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import call_student, compare_array, failed, passed
+from . import as_number, call_student, checker, compare_array, failed, passed
 
 MAD_TO_STD = 1.482602218505602
 
@@ -13,6 +13,7 @@ def reference_mad_std(values):
     return float(MAD_TO_STD * np.median(np.abs(values - np.median(values))))
 
 
+@checker
 def check_mad_std(student_mad_std):
     """``student_mad_std(values (N,)) -> float``: 1.4826 x the median absolute deviation from the median."""
     name = "robust standard deviation (MAD)"
@@ -22,6 +23,9 @@ def check_mad_std(student_mad_std):
     dirty[::25] += 40.0  # 4 % gross outliers
     for values, where in ((clean, "on Gaussian data (mean 3, sd 0.5)"), (dirty, "with 4 % outliers of +40")):
         got, error = call_student(name, student_mad_std, values.copy())
+        if error is not None:
+            return error
+        got, error = as_number(name, got, where)
         if error is not None:
             return error
         expected = reference_mad_std(values)
@@ -48,6 +52,7 @@ def reference_align(estimated, reference):
     return rotation, qm - rotation @ pm
 
 
+@checker
 def check_align_rigid(student_align):
     """``student_align(estimated (N, 2), reference (N, 2)) -> (R (2, 2), t (2,))`` minimising
     ``sum ||R p_i + t - q_i||^2`` over rotations (no reflection) and translations."""
