@@ -350,3 +350,30 @@ def test_a_gross_outlier_moves_the_robust_map_far_less(small_circuit, loss):
         moved[name] = np.sqrt(np.mean(np.sum((est.poses[:, :2] - clean.poses[:, :2]) ** 2, axis=1)))
     assert moved["gaussian"] > 0.3
     assert moved[loss] < 0.1 * moved["gaussian"]
+
+
+# --- growing prefixes from dead reckoning (issue 11: the same optimum from either start) ----------------
+@pytest.mark.parametrize("robot", [2, 3])
+def test_dead_reckoning_reaches_the_ekf_start_optimum_on_recorded_runs(robot):
+    """MR.CLAM robot 3's dead reckoning keeps its heading over 1 rad off for hundreds of steps: one batch
+    solve from it ends in another local optimum; solving growing prefixes reaches the EKF start's."""
+    run = se.datasets.mrclam(6, robot=robot)
+    model, data = run.model(), run.data
+    from_ekf = GaussNewtonSmoother(model, progress=False).run(data, initial=se.EKFSLAM(model, progress=False).run(data))
+    grown = GaussNewtonSmoother(model, progress=False).run(data)
+    assert grown.info["incremental_stages"] == data.n_steps // 400
+    assert grown.info["converged"] and from_ekf.info["converged"]
+    assert abs(grown.info["objective"] - from_ekf.info["objective"]) < 1e-6 * from_ekf.info["objective"]
+    if robot == 3:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            batch = GaussNewtonSmoother(model, incremental=None, progress=False).run(data)
+        assert batch.info["objective"] > 1.2 * from_ekf.info["objective"]  # the wrong local optimum
+    assert se.metrics.ate(grown, data) < 0.18  # the issue's target, against the Vicon truth
+
+
+def test_growing_prefixes_are_bad_configuration_checked(seed_world):
+    with pytest.raises(ValueError, match="incremental"):
+        GaussNewtonSmoother(seed_world.model(), incremental=0)
+    with pytest.raises(TypeError, match="incremental_iterations"):
+        GaussNewtonSmoother(seed_world.model(), incremental_iterations=1.5)

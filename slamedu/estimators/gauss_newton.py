@@ -117,7 +117,7 @@ class GaussNewtonSmoother:
                  max_lambda_decrease: float = 3.0,
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None,
-                 incremental: int | None = 400, incremental_iterations: int = 5):
+                 incremental: int | None = 400, incremental_iterations: int = 2):
         self.model = validation.model(model)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
