@@ -361,12 +361,67 @@ plt.show()
 # %% [markdown]
 # ## The smoothers on real data
 #
-# **TODO (lead):** Gauss-Newton and both variational families on robot 2 and
-# robot 3, each started from dead reckoning, with the robust loss of
-# `run.model()` (`obs_loss`), trajectories and maps against the Vicon truth,
-# ATE beside the filters', and what the robust loss does with robot 3's
-# misread bearings. This section waits for the honest, robust solvers of
-# issue 11.
+# A smoother uses every measurement for every pose, so the misread bearings
+# cannot be outvoted by the measurements that come later: they are in the
+# same least-squares problem. The model's robust loss
+# (`obs_loss`: Huber for robot 2, Cauchy for robot 3) replaces the square
+# of each whitened observation residual $e$ by a function that grows more
+# slowly,
+#
+# $$\rho_{\text{Huber}}(e) = \begin{cases} \tfrac12 e^2 & |e| \le c \\ c|e| - \tfrac12 c^2 & |e| > c \end{cases},
+# \qquad \rho_{\text{Cauchy}}(e) = \tfrac{c^2}{2}\log\!\left(1 + e^2/c^2\right),$$
+#
+# minimised by iteratively reweighted least squares: a residual far out gets
+# the weight $\rho'(e)/e$, small for Huber, vanishing for Cauchy.
+#
+# Every smoother starts here from **dead reckoning**, not from a filter. On
+# robot 3 that is hard: its dead-reckoned heading is more than a radian off
+# for hundreds of steps, and one batch solve from there ends in a wrong
+# local optimum. `GaussNewtonSmoother` therefore grows the problem (its
+# `incremental` option, 400 steps at a time, each prefix started from the
+# last answer), as incremental smoothers such as iSAM do.
+
+# %%
+options = se.estimators.Options(progress=False)
+filters = {2: {"EKF-SLAM": ekf2, "FastSLAM": fast2},
+           3: {"EKF-SLAM": runs3["EKF, gate 0.999"], "FastSLAM": runs3["FastSLAM, gate 0.999"]}}
+smoothed = {}
+print(f"{'robot':>5}  {'estimator':<24} {'ATE [m]':>8} {'converged':>10} {'time [s]':>9}")
+for run in (run2, run3):
+    for name, est in filters[run.robot].items():
+        print(f"{run.robot:>5}  {name:<24} {se.metrics.ate(est, run.data):8.3f} {'-':>10} {est.runtime_s:9.1f}")
+    for spec in se.estimators.specs("smoother"):
+        est = spec.build(run.model(), options).run(run.data)  # from dead reckoning
+        smoothed[run.robot, spec.name] = est
+        print(f"{run.robot:>5}  {est.method:<24} {se.metrics.ate(est, run.data):8.3f} "
+              f"{str(est.info.get('converged', '-')):>10} {est.runtime_s:9.1f}")
+
+# %%
+gn3 = smoothed[3, "gauss-newton"]
+plain3 = se.GaussNewtonSmoother(model3.replace(obs_loss="gaussian", obs_loss_scale=None), progress=False).run(data3)
+fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
+for ax, est, title in ((axes[0], gn3, f"Gauss-Newton, {model3.obs_loss} loss"), (axes[1], plain3, "Gauss-Newton, Gaussian loss")):
+    ax.plot(data3.true_poses[:, 0], data3.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
+    plot_estimate(est, ax=ax, color="tab:green", ellipses_every=200, landmark_observed=data3.landmark_observed)
+    plot_landmarks(data3.true_landmarks, ax, size=60)
+    finish_map(ax, f"robot 3: {title}, ATE {se.metrics.ate(est, data3):.2f} m", legend=ax is axes[0])
+plt.tight_layout()
+plt.show()
+for est, label in ((gn3, f"{model3.obs_loss} loss"), (plain3, "Gaussian loss")):
+    z_hat = model3.sensor.h(est.poses[data3.obs_step[worst]], est.landmarks[data3.obs_landmark[worst]])
+    left = model3.sensor.residual(data3.obs_z[worst], z_hat)[:, 1]
+    print(f"{label:>14}: ATE {se.metrics.ate(est, data3):.2f} m, converged {est.info['converged']}; "
+          f"the misread bearings' residuals after the fit: {np.round(left, 2)} rad")
+
+# %% [markdown]
+# Read the table against the filters. On robot 2 the smoothers' paths are
+# closer to the Vicon truth than either filter's, and on robot 3, the hard
+# case, they are too, started from dead reckoning. The last figure is what the
+# robust loss is for: with a Gaussian loss the four misread bearings are
+# squared like every other residual, and the solver bends the path to explain
+# them (their residuals after the fit are a fraction of a radian, the path is
+# metres off); with the Cauchy loss the fit leaves them about 3 rad off, as
+# the Vicon says they are, and gives them almost no weight.
 
 # %% [markdown]
 # ## What changes from the simulated worlds
@@ -396,6 +451,10 @@ plt.show()
 #   FastSLAM's cloud has collapsed.
 # - Robot 3 needs the gate: without it four misread bearings send the EKF
 #   metres off.
+# - The smoothers, started from dead reckoning, beat both filters on both
+#   robots; on robot 3 the robust loss is what keeps the misread bearings
+#   from bending the path, and growing the problem is what keeps the solver
+#   out of a wrong local optimum.
 #
 # ## Exercises
 #
