@@ -1,0 +1,117 @@
+r"""The pieces of the fixed-lag smoother: Gaussian factors on a window, the Schur complement, the results.
+
+A factor with whitened residual :math:`r(x)` and Jacobian :math:`J` adds, linearised at
+:math:`x`, the quadratic :math:`\tfrac12\lVert r + J\delta\rVert^2`, that is
+:math:`J^\top J` to the information and :math:`J^\top r` to the gradient of the window's cost
+:math:`c + g^\top\delta + \tfrac12\delta^\top H\delta`. Each factor touches a few variables
+(a motion factor two poses, a measurement a pose and a landmark), so :func:`accumulate` adds
+small blocks into the dense window matrices.
+
+Marginalising variables :math:`a` out of that quadratic (integrating them out of the Gaussian
+it defines) leaves, on the rest :math:`b`,
+
+.. math::
+
+    H' = H_{bb} - H_{ba} H_{aa}^{-1} H_{ab}, \qquad g' = g_b - H_{ba} H_{aa}^{-1} g_a
+
+(:func:`schur_complement`): the information of the marginal, dense on every variable that
+shared a factor with :math:`a` (the fill-in).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+
+def accumulate(information, gradient, residuals, jacobians, columns) -> None:
+    """Add factors into ``information`` (n, n) and ``gradient`` (n,) in place.
+
+    ``residuals`` (k, d) whitened; ``jacobians`` (k, d, c) with respect to the variables at
+    ``columns`` (k, c) of the window vector. Factor i adds :math:`J_i^\\top J_i` and
+    :math:`J_i^\\top r_i`.
+    """
+    if len(residuals) == 0:
+        return
+    blocks = np.einsum("kdc,kde->kce", jacobians, jacobians)
+    np.add.at(information, (columns[:, :, None], columns[:, None, :]), blocks)
+    np.add.at(gradient, columns, np.einsum("kdc,kd->kc", jacobians, residuals))
+
+
+def schur_complement(information, gradient, eliminate):
+    r"""Marginalise the variables ``eliminate`` (indices) out of :math:`(H, g)`: ``(H', g', keep)``.
+
+    :math:`H' = H_{bb} - H_{ba} H_{aa}^{-1} H_{ab}` and :math:`g' = g_b - H_{ba} H_{aa}^{-1} g_a`,
+    with ``keep`` the indices :math:`b` of the other variables, in order. :math:`H_{aa}` must be
+    positive definite (the variables are determined by the factors that touch them).
+    """
+    information = np.asarray(information, dtype=float)
+    n = information.shape[0]
+    eliminate = np.asarray(eliminate, dtype=int)
+    keep = np.setdiff1d(np.arange(n), eliminate)
+    h_aa = information[np.ix_(eliminate, eliminate)]
+    h_ba = information[np.ix_(keep, eliminate)]
+    factor = linalg.cho_factor(h_aa)
+    solved = linalg.cho_solve(factor, np.column_stack([h_ba.T, gradient[eliminate]]))
+    reduced = information[np.ix_(keep, keep)] - h_ba @ solved[:, :-1]
+    return 0.5 * (reduced + reduced.T), gradient[keep] - h_ba @ solved[:, -1], keep
+
+
+@dataclass(frozen=True, eq=False)
+class WindowGaussian:
+    r"""The Gaussian over one window of the fixed-lag smoother, :math:`N(\text{mean}, \text{information}^{-1})`.
+
+    ``steps`` (n_p,): the poses in the window, oldest first; ``landmark_ids`` (n_l,): every
+    landmark seen so far, in the order they were first seen; ``mean``: the window vector, poses
+    (3 each) then landmarks (2 each); ``information``: the dense information matrix there (the
+    marginalisation prior plus every factor in the window).
+    """
+
+    steps: np.ndarray
+    landmark_ids: np.ndarray
+    mean: np.ndarray
+    information: np.ndarray
+
+    @property
+    def poses(self) -> np.ndarray:
+        return self.mean[: 3 * len(self.steps)].reshape(-1, 3)
+
+    @property
+    def landmarks(self) -> np.ndarray:
+        return self.mean[3 * len(self.steps):].reshape(-1, 2)
+
+    def covariance(self) -> np.ndarray:
+        """The dense joint covariance of the window."""
+        return linalg.cho_solve(linalg.cho_factor(self.information), np.eye(len(self.mean)))
+
+    def pose_index(self, step: int) -> np.ndarray:
+        """Indices of pose ``step`` in the window vector (a step outside the window is an error)."""
+        where = np.flatnonzero(self.steps == step)
+        if not len(where):
+            raise ValueError(f"step: {step} is not in this window (steps {self.steps[0]}..{self.steps[-1]})")
+        return 3 * where[0] + np.arange(3)
+
+    def landmark_index(self, landmark: int) -> np.ndarray:
+        """Indices of ``landmark`` in the window vector (an unseen landmark is an error)."""
+        where = np.flatnonzero(self.landmark_ids == landmark)
+        if not len(where):
+            raise ValueError(f"landmark: {landmark} has not been seen by this window")
+        return 3 * len(self.steps) + 2 * where[0] + np.arange(2)
+
+
+@dataclass(frozen=True, eq=False)
+class FixedLagPosterior:
+    """What a :class:`~slamedu.estimators.fixed_lag.FixedLagSmoother` knows beyond its online estimate.
+
+    ``lag``: L. ``lagged_poses`` (T, 3), ``lagged_pose_covs`` (T, 3, 3): pose t given the data up
+    to step min(t + L, T - 1), the classic fixed-lag smoothed estimate (the poses that left the
+    window, at the moment they left, and the final window's poses). ``final``: the
+    :class:`WindowGaussian` of the last window, at the end of the run (its poses and every
+    landmark given all the data; for L >= T - 1 it is the whole path).
+    """
+
+    lag: int
+    lagged_poses: np.ndarray
+    lagged_pose_covs: np.ndarray
+    final: WindowGaussian
