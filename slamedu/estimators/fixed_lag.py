@@ -81,7 +81,9 @@ class FixedLagSmoother:
         The most Gauss-Newton steps per time step (it stops earlier when the step is below
         ``tolerance``).
     tolerance : float
-        Stop a step's iteration when :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`.
+        Stop a step's iteration when the relative decrease of the window's cost
+        :math:`(c_{k-1} - c_k) \le \text{tol}\, c_k` or the step
+        :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})` (as the Gauss-Newton smoother does).
     fej : bool
         First-estimate Jacobians for the variables in the marginalisation prior.
     record_window_at : iterable of int, optional
@@ -102,7 +104,7 @@ class FixedLagSmoother:
 
     method = "fixed-lag smoother"
 
-    def __init__(self, model: SlamModel, lag: int = 10, iterations: int = 5, tolerance: float = 1e-9,
+    def __init__(self, model: SlamModel, lag: int = 10, iterations: int = 5, tolerance: float = 1e-8,
                  fej: bool = False, record_window_at=None, progress: bool = True):
         self.model = validation.model(model)
         self.lag = positive_int("lag", lag, minimum=0)
@@ -227,9 +229,10 @@ class FixedLagSmoother:
                 step = 0.5 * step
             else:  # no step along the Gauss-Newton direction lowers the cost: at a minimum to rounding
                 return information, iteration, True
+            decrease = cost - trial_cost
             (self._poses, self._landmarks), information, gradient, cost = trial, trial_information, trial_gradient, trial_cost
             size = np.linalg.norm(np.concatenate([self._poses.ravel(), self._landmarks.ravel()]))
-            if np.linalg.norm(step) <= self.tolerance * (size + self.tolerance):
+            if decrease <= self.tolerance * cost or np.linalg.norm(step) <= self.tolerance * (size + self.tolerance):
                 return information, iteration + 1, True
         return information, self.iterations, False
 
