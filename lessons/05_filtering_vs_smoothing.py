@@ -69,7 +69,9 @@ print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is
 
 # FastSLAM 1.0 here: on this world the motion model's spread covers the likelihood (lesson 3 shows
 # the seed world, where it does not and FastSLAM 2.0, the default of `se.compare`, is needed).
-estimates, rows = se.compare(data, model, n_particles=200, fastslam_version=1, seed=0, progress=False)
+# The two camps of this lesson (lesson 8 adds the estimators between them).
+METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
+estimates, rows = se.compare(data, model, METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
 print(se.metrics.format_table(rows))
 errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
 filter_error = np.mean([errors["ekf"].mean(), errors["fastslam"].mean()])
@@ -211,10 +213,11 @@ print(f"Gauss-Newton from the EKF:        pose RMSE {se.metrics.summary(from_ekf
 # %%
 mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
 mc_model = mc_world.model()
-nees = {method: [] for method in se.estimators.names()}
+nees = {method: [] for method in METHODS}
 for run in range(N_RUNS):
     run_data = se.simulate(mc_world, seed=100 + run)
-    run_estimates, _ = se.compare(run_data, mc_model, n_particles=200, fastslam_version=1, seed=run, progress=False)
+    run_estimates, _ = se.compare(run_data, mc_model, METHODS, n_particles=200, fastslam_version=1, seed=run,
+                                  progress=False)
     for method, est in run_estimates.items():
         nees[method].append(se.metrics.pose_nees(est, run_data))
 lo, hi = se.metrics.chi2_band(3, N_RUNS)

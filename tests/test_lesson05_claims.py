@@ -5,20 +5,21 @@ import pytest
 import slamedu as se
 
 FILTERS, SMOOTHERS = ("ekf", "fastslam"), ("vi-mean-field", "vi-structured", "gauss-newton")
+METHODS = list(FILTERS + SMOOTHERS)  # the lesson's two camps (lesson 8 has the estimators between them)
 
 
 @pytest.fixture(scope="module")
 def lesson_run():
     world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
     data = se.simulate(world, seed=2)
-    estimates, rows = se.compare(data, world.model(), n_particles=200, fastslam_version=1, seed=0, progress=False)
+    estimates, rows = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
     return world, data, estimates, {r["method"]: r for r in rows}
 
 
 def test_every_smoother_beats_both_filters_and_all_beat_dead_reckoning(lesson_run):
     """Lesson 5: 'every method beats dead reckoning by a wide margin, and every smoother is closer than either filter'."""
     _, _, _, rows = lesson_run
-    for method in se.estimators.names():
+    for method in METHODS:
         assert rows[method]["pose_rmse"] < rows["dead reckoning"]["pose_rmse"] / 4
     assert max(rows[m]["pose_rmse"] for m in SMOOTHERS) < min(rows[m]["pose_rmse"] for m in FILTERS)
 
@@ -86,10 +87,10 @@ def test_whose_uncertainty_is_honest():
     """Lesson 5's Monte Carlo (fast-mode size, 6 runs): Laplace and structured in band, mean-field and FastSLAM far above."""
     world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
     n_runs = 6
-    nees = {m: [] for m in se.estimators.names()}
+    nees = {m: [] for m in METHODS}
     for run in range(n_runs):
         data = se.simulate(world, seed=100 + run)
-        estimates, _ = se.compare(data, world.model(), n_particles=200, fastslam_version=1, seed=run, progress=False)
+        estimates, _ = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=run, progress=False)
         for method, est in estimates.items():
             nees[method].append(se.metrics.pose_nees(est, data))
     lo, hi = se.metrics.chi2_band(3, n_runs)
