@@ -132,7 +132,7 @@ class FixedLagSmoother:
         self._landmarks = np.empty((0, 2))
         self._slot = np.full(n_landmarks, -1)
         self._ids = []
-        self._prior = None  # (H, g, point, landmark slots) on [pose first, those landmarks]
+        self._prior = None  # (H, g, linearisation point) on [pose first, every landmark seen]
         self._fej_pose, self._fej_landmarks = None, np.empty((0, 2))
         self._in_prior = np.zeros(0, dtype=bool)
 
@@ -192,6 +192,9 @@ class FixedLagSmoother:
 
     # --- the window ------------------------------------------------------------------
     def _add_landmark(self, j, position):
+        if self._prior is not None:  # the prior says nothing about it yet: zero rows
+            prior_h, prior_g, point = self._prior
+            self._prior = (np.pad(prior_h, ((0, 2), (0, 2))), np.pad(prior_g, (0, 2)), np.concatenate([point, position]))
         self._slot[j] = len(self._ids)
         self._ids.append(int(j))
         self._landmarks = np.vstack([self._landmarks, position])
@@ -303,13 +306,18 @@ class FixedLagSmoother:
             accumulate(information, gradient, residual, np.broadcast_to(self._prior_w, (len(landmarks), 2, 2)),
                        landmark_cols(np.arange(len(landmarks))))
 
-        if self._prior is not None:
-            prior_h, prior_g, point, slots = self._prior
-            cols = np.concatenate([np.arange(3), landmark_cols(slots).ravel()])
-            offset = np.concatenate([poses[0], landmarks[slots].ravel()]) - point
+        if self._prior is not None:  # on [oldest pose, every landmark]: the window's first 3 and last 2 n_l entries
+            prior_h, prior_g, point = self._prior
+            offset = np.concatenate([poses[0], landmarks.ravel()]) - point
             offset[2] = wrap_angle(offset[2])
-            information[np.ix_(cols, cols)] += prior_h
-            gradient[cols] += prior_g + prior_h @ offset
+            tail = slice(3 * n_poses, n)
+            information[:3, :3] += prior_h[:3, :3]
+            information[:3, tail] += prior_h[:3, 3:]
+            information[tail, :3] += prior_h[3:, :3]
+            information[tail, tail] += prior_h[3:, 3:]
+            prior_gradient = prior_g + prior_h @ offset
+            gradient[:3] += prior_gradient[:3]
+            gradient[tail] += prior_gradient[3:]
             squares += float(offset @ prior_h @ offset + 2.0 * prior_g @ offset)
         return information, gradient, 0.5 * squares
 
@@ -319,17 +327,15 @@ class FixedLagSmoother:
         rows = np.arange(data.obs_offsets[first], data.obs_offsets[first + 1])
         motion_steps = [first, first + 1] if first == 0 else [first + 1]
         information, gradient, _ = self._assemble(self._values(), motion_steps, rows, landmark_priors=False)
-        old_slots = self._prior[3] if self._prior is not None else np.empty(0, dtype=int)
-        slots = np.union1d(old_slots, self._slot[data.obs_landmark[rows]]).astype(int)
         n_poses = len(self._poses)
-        support = np.concatenate([np.arange(3, 6), (3 * n_poses + 2 * slots[:, None] + np.arange(2)).ravel()])
+        support = np.concatenate([np.arange(3, 6), np.arange(3 * n_poses, len(information))])
         reduced, reduced_gradient, keep = schur_complement(information, gradient, np.arange(3))
-        where = np.searchsorted(keep, support)
+        where = support - 3  # keep is every index but the oldest pose's 0, 1, 2
         self._prior = (reduced[np.ix_(where, where)], reduced_gradient[where],
-                       np.concatenate([self._poses[1], self._landmarks[slots].ravel()]), slots)
-        entering = np.setdiff1d(slots, old_slots)
+                       np.concatenate([self._poses[1], self._landmarks.ravel()]))
+        entering = np.setdiff1d(self._slot[data.obs_landmark[rows]], np.flatnonzero(self._in_prior))
         self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
-        self._in_prior[slots] = True
+        self._in_prior[entering] = True
         self._fej_pose = self._poses[1].copy()
         self._poses = self._poses[1:]
         self._first += 1
