@@ -1,0 +1,94 @@
+"""What a lag costs: the fixed-lag smoother's time per step against L, and against the EKF at the same map.
+
+    .venv/bin/python benchmarks/bench_fixed_lag.py            # T = 1000, M = 100, L = 0 .. 50
+    .venv/bin/python benchmarks/bench_fixed_lag.py --quick    # T = 300, fewer lags
+
+The world is a circuit of ``--steps`` steps with ``--landmarks`` landmarks, about 10 in view per
+step (``se.scenarios.circuit(T, M, seed=0)``). For each lag the smoother runs the whole way and
+its time per step is the median of ``info["step_times_s"]`` over the second half of the run (the
+map is complete there, so the window holds 3(L+1) + 2M unknowns). The script prints
+
+- the time per step against L, with the window's size and the Gauss-Newton iterations per step;
+- the slope of the time against L (a least-squares line, ms per unit of lag) and the log-log
+  slope of the time against the window's size (3 for a dense Cholesky, less while the fixed
+  costs of the step dominate);
+- the L = 10 time against the 10 ms target;
+- EKF-SLAM and the iterated EKF on the same data, for the L <= 5 comparison.
+
+Single-threaded (as bench_ekf.py), so the numbers hold on a shared machine.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+import slamedu as se  # noqa: E402
+
+LAGS = (0, 1, 2, 5, 10, 20, 50)
+QUICK_LAGS = (0, 2, 5, 10, 20)
+
+
+def _median_step_ms(estimate) -> float:
+    times = estimate.info["step_times_s"]
+    return 1e3 * float(np.median(times[len(times) // 2:]))
+
+
+def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0) -> dict:
+    """Time the fixed-lag smoother at each lag and the two EKFs on one circuit; a dict of rows."""
+    world = se.scenarios.circuit(n_steps, n_landmarks, seed=seed)
+    data = se.simulate(world, seed=seed)
+    model = world.model()
+    rows = []
+    for lag in lags:
+        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
+        rows.append({
+            "lag": lag, "step_ms": _median_step_ms(est), "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()),
+            "iterations": float(est.info["iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
+        })
+    filters = {}
+    for name, estimator in (("EKF-SLAM", se.EKFSLAM(model, progress=False)),
+                            ("iterated EKF", se.IteratedEKF(model, progress=False))):
+        est = estimator.run(data)
+        step_ms = _median_step_ms(est) if "step_times_s" in est.info else 1e3 * est.runtime_s / n_steps
+        filters[name] = {"step_ms": step_ms, "pose_rmse": se.metrics.summary(est, data)["pose_rmse"]}
+    return {"data": repr(data), "rows": rows, "filters": filters}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--landmarks", type=int, default=100)
+    parser.add_argument("--quick", action="store_true", help="T = 300 and fewer lags")
+    args = parser.parse_args(argv)
+    n_steps, lags = (300, QUICK_LAGS) if args.quick else (args.steps, LAGS)
+    result = benchmark(n_steps, args.landmarks, lags)
+    print(result["data"])
+    print(f"{'L':>4} {'window':>7} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
+    for row in result["rows"]:
+        print(f"{row['lag']:>4} {row['window']:>7} {row['step_ms']:>8.2f} {row['iterations']:>10.2f} {row['pose_rmse']:>9.3f}")
+    lag = np.array([r["lag"] for r in result["rows"]], float)
+    ms = np.array([r["step_ms"] for r in result["rows"]])
+    window = np.array([r["window"] for r in result["rows"]], float)
+    slope, intercept = np.polyfit(lag, ms, 1)
+    loglog = np.polyfit(np.log(window), np.log(ms), 1)[0]
+    print(f"time per step ~ {intercept:.2f} ms + {slope:.3f} ms x L (least squares over L = {lags[0]}..{lags[-1]}); "
+          f"log-log slope against the window's size {loglog:.2f}")
+    for row in result["rows"]:
+        if row["lag"] == 10:
+            verdict = "under" if row["step_ms"] < 10 else "OVER"
+            print(f"L = 10: {row['step_ms']:.2f} ms per step, {verdict} the 10 ms target")
+    for name, row in result["filters"].items():
+        print(f"{name}: {row['step_ms']:.2f} ms per step, pose rmse {row['pose_rmse']:.3f}")
+    ekf = result["filters"]["EKF-SLAM"]["step_ms"]
+    for row in result["rows"]:
+        if row["lag"] <= 5:
+            print(f"L = {row['lag']}: {row['step_ms'] / ekf:.1f} x the EKF's time per step")
+
+
+if __name__ == "__main__":
+    main()
