@@ -1,0 +1,335 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 8 — From filter to smoother
+#
+# Lesson 5 set two camps against each other: filters, which estimate pose $t$ from the data up
+# to $t$ and never look back, and smoothers, which use all the data at once. Between them is a
+# **dial**. A *fixed-lag smoother* keeps the last $L + 1$ poses and every landmark seen so far in
+# a window, re-solves the window by Gauss-Newton with every measurement it touches at each step,
+# and folds the pose that leaves the window into a Gaussian prior on what remains
+# (*marginalisation*). Lag 0 is a filter (an iterated EKF); a lag longer than the run is the
+# batch smoother. Turning the dial, we watch accuracy, consistency and cost change together.
+#
+# **What you will learn**
+#
+# - what a fixed-lag smoother does at each step, and why lag 0 is an (iterated) EKF;
+# - how the error of the online estimate, and of the estimate $L$ steps later, depends on $L$;
+# - what marginalisation does to the information matrix: the *fill-in*;
+# - first-estimate Jacobians (FEJ), a fix for the prior's stale linearisation, on and off;
+# - what a lag costs per step.
+
+# %%
+import dataclasses
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import slamedu as se
+from slamedu.plotting import method_color, plot_nees
+
+FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
+N_RUNS = 4 if FAST else 12
+plt.rcParams["figure.dpi"] = 100
+
+# %% [markdown]
+# ## The two ends of the dial
+#
+# Lesson 5's world: a circuit with 40 landmarks, 300 steps, heading noise 0.02 rad per step, and
+# the simulation's own noise as the model. EKF-SLAM is one end, the Gauss-Newton smoother
+# (started from the EKF, as lesson 5 taught) the other.
+
+# %%
+world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
+data = se.simulate(world, seed=2)
+model = world.model()
+T = data.n_steps
+ekf = se.EKFSLAM(model, progress=False).run(data)
+gauss_newton = se.GaussNewtonSmoother(model, progress=False).run(data, initial=ekf)
+lap = world.route.length / world.route.speed
+ends = {"ekf": se.metrics.summary(ekf, data), "gauss-newton": se.metrics.summary(gauss_newton, data)}
+print(data)
+print(f"one lap is about {lap:.0f} steps")
+for name, row in ends.items():
+    print(f"{name:13s} pose rmse {row['pose_rmse']:.3f} m")
+
+# %% [markdown]
+# ## The fixed-lag smoother, step by step
+#
+# At step $t$ the window holds the poses $s_{t-L}, \dots, s_t$ and every landmark seen so far.
+# Its cost is the sum of the squared whitened residuals of every factor inside it, plus a
+# quadratic prior that stands for everything already folded away:
+#
+# 1. add $s_t = f(s_{t-1}, u_t)$ and its motion factor;
+# 2. if the window holds $L + 2$ poses, **marginalise** the oldest, $s_a$: linearise the factors
+#    that touch it, $\tfrac12 \delta^\top H \delta + g^\top \delta$, and replace them by the
+#    Schur complement on the rest, $H' = H_{bb} - H_{ba} H_{aa}^{-1} H_{ab}$,
+#    $g' = g_b - H_{ba} H_{aa}^{-1} g_a$;
+# 3. add the measurements of step $t$ and run Gauss-Newton on the window.
+#
+# The estimate of $s_t$ right after step $t$ is the **online** estimate, what a filter reports:
+# `Estimate.poses`. The estimate of $s_t$ when it leaves the window uses the data up to $t + L$:
+# `Estimate.posterior.lagged_poses`. With $L = 0$ step 2 is the EKF's prediction (marginalising
+# the previous pose through the motion factor) and step 3 its update, iterated.
+#
+# ## Turning the dial
+#
+# Run it for $L = 0, 1, 2, 5, 10, 20, 50$ and $T$, and record the error of both estimates, the
+# NEES of the online one (lesson 5: it should be $\chi^2_3$, so inside the 95% band
+# $[0.22, 9.35]$ at about 95% of the steps) and the median time per step (the faster of two
+# runs for the short lags: other programs on the machine slow a run down, never speed it up).
+
+# %%
+LAGS = [0, 1, 2, 5, 10, 20, 50, T]
+lo, hi = se.metrics.chi2_band(3)
+dial = {}
+for lag in LAGS:
+    est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
+    lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
+    nees = se.metrics.pose_nees(est, data)
+    if lag < T:
+        again = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
+        step_s = min(np.median(est.info["step_times_s"]), np.median(again.info["step_times_s"]))
+    else:
+        step_s = np.median(est.info["step_times_s"])
+    dial[lag] = {
+        "estimate": est,
+        "online": se.metrics.summary(est, data)["pose_rmse"],
+        "lagged": se.metrics.summary(lagged, data)["pose_rmse"],
+        "nees": nees.mean(), "in_band": np.mean((nees >= lo) & (nees <= hi)),
+        "ms": 1e3 * step_s, "window": est.info["max_window"],
+    }
+print(f"band [{lo:.2f}, {hi:.2f}]")
+print(f"{'L':>4} {'online rmse':>11} {'lagged rmse':>11} {'mean NEES':>9} {'in band':>7} {'ms/step':>7} {'window':>6}")
+for lag, row in dial.items():
+    print(f"{lag:>4} {row['online']:>11.3f} {row['lagged']:>11.3f} {row['nees']:>9.2f} {row['in_band']:>7.0%} "
+          f"{row['ms']:>7.2f} {row['window']:>6}")
+gap = np.abs(dial[T]["estimate"].posterior.lagged_poses[:, :2] - gauss_newton.poses[:, :2]).max()
+print(f"L = T against Gauss-Newton: largest difference in position {gap:.1e} m")
+
+# %%
+fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+x = np.arange(len(LAGS))
+axes[0].plot(x, [dial[lag]["online"] for lag in LAGS], "o-", color=method_color("fixed-lag"), label="online: pose t given data to t")
+axes[0].plot(x, [dial[lag]["lagged"] for lag in LAGS], "s--", color="tab:gray", label="lagged: pose t given data to t + L")
+axes[0].axhline(ends["ekf"]["pose_rmse"], color=method_color("ekf"), ls=":", label="EKF-SLAM")
+axes[0].axhline(ends["gauss-newton"]["pose_rmse"], color=method_color("gauss-newton"), ls=":", label="Gauss-Newton")
+axes[0].set(ylabel="pose rmse [m]", title="Accuracy")
+axes[1].plot(x, [dial[lag]["nees"] for lag in LAGS], "o-", color=method_color("fixed-lag"), label="mean NEES, online")
+axes[1].axhspan(lo, hi, color="0.6", alpha=0.3, label="95% χ²(3) band, one step")
+axes[1].axhline(3, color="0.3", lw=0.8, ls=":")
+axes[1].set(ylabel="NEES", title="Consistency")
+axes[2].plot(x, [dial[lag]["ms"] for lag in LAGS], "o-", color=method_color("fixed-lag"), label="fixed-lag smoother")
+axes[2].axhline(1e3 * np.median(ekf.info["step_times_s"]), color=method_color("ekf"), ls=":", label="EKF-SLAM")
+axes[2].set(ylabel="median time per step [ms]", title="Cost", yscale="log")
+for ax in axes:
+    ax.set_xticks(x, [str(lag) if lag < T else f"T={T}" for lag in LAGS])
+    ax.set_xlabel("lag L")
+    ax.legend(fontsize="small")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Three things to read off the table and the figure.
+#
+# - **Accuracy.** At $L = 10$ the online error lies between the EKF's and Gauss-Newton's. The
+#   lagged error drops within the first few lags and then stays on a plateau: once the window
+#   spans the few steps a landmark stays in view, the older poses share no measurement with the
+#   new ones. It falls again only when the window is longer than a lap, so that it holds the
+#   loop closures.
+# - **The far end is the batch smoother.** With $L = T$ nothing is ever marginalised and the
+#   final window is Gauss-Newton's problem: the smoothed path agrees with it to the solver's
+#   tolerance (the printed difference). The online estimate at $L = T$ is still an online
+#   estimate: pose $t$ given the data up to $t$.
+# - **Cost.** The time per step grows with the window. The window always holds every landmark
+#   seen (here $2 \times 40$ unknowns), so small lags cost about the same; at $L = T$ the window
+#   is the whole problem and each step re-solves it.
+#
+# ## What marginalisation does to the information matrix
+#
+# The batch problem's information matrix $J^\top J$ is sparse: a pose touches its neighbours and
+# the landmarks it sees. Marginalising a pose joins everything it touched: the landmarks it saw
+# and the next pose become directly coupled. After many steps the prior couples every landmark
+# with every other, a dense block, although no single factor ever linked two landmarks.
+
+# %%
+step = 120
+windowed = se.FixedLagSmoother(model, lag=5, record_window_at=[step], progress=False).run(data)
+window = windowed.info["window_at"][step]
+upto = data.truncate(step + 1)
+graph = se.FactorGraph(model, upto)
+full = se.GaussNewtonSmoother(model, progress=False).information_matrix(upto, graph.initial_guess()).toarray()
+seen = window.landmark_ids
+order = np.concatenate([graph.pose_index(np.arange(step + 1)).ravel(), graph.landmark_index(seen).ravel()])
+full = full[np.ix_(order, order)]
+n_window_poses = 3 * len(window.steps)
+full_landmarks = full[3 * (step + 1):, 3 * (step + 1):]
+window_landmarks = window.information[n_window_poses:, n_window_poses:]
+fill = {name: np.mean(np.abs(block) > 1e-12) for name, block in
+        (("batch", full_landmarks), ("window", window_landmarks))}
+print(f"step {step}: batch information {full.shape[0]} unknowns, window {window.information.shape[0]}")
+print(f"landmark-landmark block non-zero: batch {fill['batch']:.0%}, window after marginalisation {fill['window']:.0%}")
+
+fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
+axes[0].spy(np.abs(full) > 1e-12, markersize=0.6, color="tab:blue")
+axes[0].set_title(f"batch information, steps 0..{step} ({full.shape[0]} unknowns)")
+axes[1].spy(np.abs(window.information) > 1e-12, markersize=1.5, color=method_color("fixed-lag"))
+axes[1].set_title(f"fixed-lag window at step {step}, L = 5 ({window.information.shape[0]} unknowns)")
+for ax, boundary in ((axes[0], 3 * (step + 1)), (axes[1], n_window_poses)):
+    ax.axhline(boundary - 0.5, color="0.4", lw=0.8)
+    ax.axvline(boundary - 0.5, color="0.4", lw=0.8)
+    ax.set_xlabel("unknown (poses, then landmarks)")
+    ax.set_ylabel("unknown")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# The lines separate poses (top left) from landmarks (bottom right). In the batch matrix the
+# landmark block is diagonal: landmarks are linked only through the poses. In the window it is
+# dense: the fill-in of marginalisation. This is why the window's linear algebra is dense, and
+# why a fixed-lag smoother over a large map costs like a dense filter: its prior *is* the EKF's
+# information matrix over the map, marginalised pose by pose.
+#
+# ## First-estimate Jacobians
+#
+# The prior was linearised at the estimate its variables had when it was formed. Gauss-Newton
+# later moves those variables and evaluates the new factors' Jacobians elsewhere, so the
+# linearised problem combines two linearisation points. Huang, Mourikis and Roumeliotis showed
+# that this can make the estimator see information that the nonlinear problem does not have
+# (about the global position and heading, which no measurement determines) and become
+# overconfident. Their fix, *first-estimate Jacobians*, evaluates every Jacobian of a variable in
+# the prior at its first estimate (`fej=True`). We compare both over several noise draws on
+# lesson 5's smaller Monte Carlo circuit.
+
+# %%
+mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
+mc_model = mc_world.model()
+FEJ_LAGS = [0, 5]
+fej_nees = {(lag, fej): [] for lag in FEJ_LAGS for fej in (False, True)}
+fej_rmse = {key: [] for key in fej_nees}
+for run in range(N_RUNS):
+    run_data = se.simulate(mc_world, seed=100 + run)
+    for lag, fej in fej_nees:
+        est = se.FixedLagSmoother(mc_model, lag=lag, fej=fej, progress=False).run(run_data)
+        fej_nees[lag, fej].append(se.metrics.pose_nees(est, run_data))
+        fej_rmse[lag, fej].append(se.metrics.summary(est, run_data)["pose_rmse"])
+mc_lo, mc_hi = se.metrics.chi2_band(3, N_RUNS)
+print(f"95% band for the mean of {N_RUNS} runs: [{mc_lo:.2f}, {mc_hi:.2f}]")
+for (lag, fej), values in fej_nees.items():
+    mean = np.mean(values, axis=0)
+    print(f"L = {lag}, fej={fej!s:5}: average NEES {mean.mean():.2f}, steps in band {np.mean((mean >= mc_lo) & (mean <= mc_hi)):.0%}, "
+          f"pose rmse {np.mean(fej_rmse[lag, fej]):.3f} m")
+
+fig, axes = plt.subplots(1, 2, figsize=(13, 4), sharey=True)
+for ax, lag in zip(axes, FEJ_LAGS):
+    plot_nees(ax, np.array(fej_nees[lag, False]), label="Jacobians at the current estimate", color=method_color("fixed-lag"))
+    plot_nees(ax, np.array(fej_nees[lag, True]), label="first-estimate Jacobians", color="tab:purple", band=False)
+    ax.set_title(f"online NEES, L = {lag}, mean of {N_RUNS} runs")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# On this world FEJ does not make the estimate more consistent: its average NEES is, if
+# anything, higher than without it, and at $L = 5$ it leaves the band for a stretch. With
+# landmarks in view at every step and a matched model, the spurious information that FEJ removes
+# is small next to the real information, while FEJ's own price is paid in full: its Jacobians no
+# longer match the residuals (each landmark's Jacobians stay at its first, rough estimate), so
+# Gauss-Newton settles where the *linearised* gradient is zero, not quite at the window's
+# minimum. The inconsistency Huang and colleagues measured grows where the global heading is
+# poorly pinned down for long stretches: sparse landmarks, long runs, large heading noise. A
+# method that fixes a real problem can cost more than it saves on a problem that does not have it.
+#
+# ## The iterated EKF
+#
+# `se.IteratedEKF` is EKF-SLAM whose measurement update is Gauss-Newton (Bell and Cathey 1993):
+# it relinearises the measurement model at each iterate. It is the EKF's code with one method
+# replaced. It matches the fixed-lag smoother at $L = 0$ except where they differ by
+# construction: the EKF places a new landmark from its first sighting alone, the smoother also
+# multiplies in the landmark prior (`tests/test_iekf.py` shows the gap vanish as the prior widens).
+
+# %%
+iekf = se.IteratedEKF(model, progress=False).run(data)
+lag0 = dial[0]["estimate"]
+print(f"EKF-SLAM     pose rmse {ends['ekf']['pose_rmse']:.3f} m")
+print(f"iterated EKF pose rmse {se.metrics.summary(iekf, data)['pose_rmse']:.3f} m")
+print(f"lag 0        pose rmse {dial[0]['online']:.3f} m")
+print(f"largest position difference, iterated EKF against lag 0: {np.abs(iekf.poses[:, :2] - lag0.poses[:, :2]).max():.3f} m")
+
+# %% [markdown]
+# ## The cost of lag
+#
+# Each Gauss-Newton iteration factors the dense window, $3(L + 1) + 2M_\text{seen}$ unknowns, so
+# the cost per step is a curve in the window's size. Fit its log-log slope (lesson 6): 3 would
+# be the Cholesky factorisation alone; at these sizes the fixed costs of a step (building the
+# factors, the Python around them) still weigh. `benchmarks/bench_fixed_lag.py` measures the
+# same curve on a 1000-step circuit with 100 landmarks.
+
+# %%
+sizes = np.array([dial[lag]["window"] for lag in LAGS], dtype=float)
+times = np.array([dial[lag]["ms"] for lag in LAGS])
+slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
+print(f"time per step ~ window size^{slope:.2f}")
+fig, ax = plt.subplots(figsize=(6, 4))
+ax.loglog(sizes, times, "o-", color=method_color("fixed-lag"), label="fixed-lag smoother")
+for lag, size, ms in zip(LAGS, sizes, times):
+    ax.annotate(f"L={lag}", (size, ms), textcoords="offset points", xytext=(4, -10), fontsize="small")
+ax.set(xlabel="unknowns in the window (at its largest)", ylabel="median time per step [ms]",
+       title=f"Cost of lag (log-log slope {slope:.2f})")
+ax.legend()
+plt.show()
+
+# %% [markdown]
+# ## Summary
+#
+# - A fixed-lag smoother is a dial: $L = 0$ is an (iterated) EKF, $L \ge T$ the batch smoother,
+#   and the values between trade accuracy for time.
+# - Marginalisation is the Schur complement of the information matrix; it is exact for a
+#   linear-Gaussian model (`tests/test_fixed_lag.py` checks the Kalman filter and the RTS
+#   smoother) and it fills in: the prior couples every landmark with every other.
+# - More lag helps until the window spans the time a landmark stays in view, and then again
+#   only when it spans a loop.
+# - First-estimate Jacobians keep the prior's linearisation point; on this world, with
+#   landmarks always in view, they do not make the estimate more consistent.
+#
+# ## Exercises
+#
+# **1. Marginalise by hand.** Write `marginal_information(information, keep)` that returns the
+# information matrix of the marginal on the variables `keep` (the Schur complement). Hint:
+# eliminating is not the same as deleting rows and columns.
+
+# %%
+from slamedu.exercises import lesson08
+
+
+def marginal_information(information, keep):
+    raise NotImplementedError  # your code here
+
+
+lesson08.check_schur_complement(marginal_information)
+
+# %% [markdown]
+# **2. Where does the error curve flatten?** Before looking at the dial, predict the lag after
+# which the lagged error stops improving (until the window spans a lap). Hint: look at how many
+# consecutive steps a landmark stays in view (`data.obs_step`, `data.obs_landmark`). The checker
+# uses the first lag within 10% of the best lag shorter than a lap.
+
+# %%
+my_prediction = 0  # your predicted lag here
+
+short = [lag for lag in LAGS if lag < lap]
+lesson08.check_flattening_prediction(my_prediction, short, [dial[lag]["lagged"] for lag in short])
