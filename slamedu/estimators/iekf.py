@@ -196,6 +196,7 @@ def _difference(a, b):
 
 register(EstimatorSpec(
     name="iekf", kind="filter", label="iterated EKF", color="tab:cyan", order=15, public_name="IteratedEKF",
+    theory="theory/fixed_lag.md",
     summary="iterated EKF: EKF-SLAM whose measurement update is Gauss-Newton (Bell and Cathey)",
     build=lambda model, options: IteratedEKF(model, progress=options.progress),
 ))
