@@ -13,7 +13,10 @@ map is complete there, so the window holds 3(L+1) + 2M unknowns). The script pri
   slope of the time against the window's size (3 for a dense Cholesky, less while the fixed
   costs of the step dominate);
 - the L = 10 time against the 10 ms target;
-- EKF-SLAM and the iterated EKF on the same data, for the L <= 5 comparison.
+- EKF-SLAM and the iterated EKF on the same data, for the L <= 5 comparison (the smoother also
+  with a single Gauss-Newton iteration per step, its cheapest setting).
+
+Each configuration runs twice; every step keeps its faster time.
 
 Single-threaded (as bench_ekf.py), so the numbers hold on a shared machine.
 """
@@ -33,28 +36,34 @@ LAGS = (0, 1, 2, 5, 10, 20, 50)
 QUICK_LAGS = (0, 2, 5, 10, 20)
 
 
-def _median_step_ms(estimate) -> float:
-    times = estimate.info["step_times_s"]
-    return 1e3 * float(np.median(times[len(times) // 2:]))
+def _timed(estimator, data, repeat):
+    """``(estimate, ms per step)``: each step's fastest time over ``repeat`` runs, the median over the
+    second half of the run (the estimators without per-step times: the fastest run's mean)."""
+    runs = [estimator.run(data) for _ in range(repeat)]
+    if "step_times_s" in runs[0].info:
+        fastest = np.min([est.info["step_times_s"] for est in runs], axis=0)
+        return runs[0], 1e3 * float(np.median(fastest[len(fastest) // 2:]))
+    return runs[0], 1e3 * min(est.runtime_s for est in runs) / data.n_steps
 
 
-def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0) -> dict:
+def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0, repeat=2) -> dict:
     """Time the fixed-lag smoother at each lag and the two EKFs on one circuit; a dict of rows."""
     world = se.scenarios.circuit(n_steps, n_landmarks, seed=seed)
     data = se.simulate(world, seed=seed)
     model = world.model()
     rows = []
     for lag in lags:
-        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
-        rows.append({
-            "lag": lag, "step_ms": _median_step_ms(est), "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()),
-            "iterations": float(est.info["iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
-        })
+        for iterations in (5, 1) if lag <= 5 else (5,):
+            est, step_ms = _timed(se.FixedLagSmoother(model, lag=lag, iterations=iterations, progress=False), data, repeat)
+            rows.append({
+                "lag": lag, "max_iterations": iterations, "step_ms": step_ms,
+                "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()),
+                "iterations": float(est.info["iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
+            })
     filters = {}
     for name, estimator in (("EKF-SLAM", se.EKFSLAM(model, progress=False)),
                             ("iterated EKF", se.IteratedEKF(model, progress=False))):
-        est = estimator.run(data)
-        step_ms = _median_step_ms(est) if "step_times_s" in est.info else 1e3 * est.runtime_s / n_steps
+        est, step_ms = _timed(estimator, data, repeat)
         filters[name] = {"step_ms": step_ms, "pose_rmse": se.metrics.summary(est, data)["pose_rmse"]}
     return {"data": repr(data), "rows": rows, "filters": filters}
 
@@ -68,17 +77,19 @@ def main(argv=None):
     n_steps, lags = (300, QUICK_LAGS) if args.quick else (args.steps, LAGS)
     result = benchmark(n_steps, args.landmarks, lags)
     print(result["data"])
-    print(f"{'L':>4} {'window':>7} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
+    print(f"{'L':>4} {'max it':>6} {'window':>7} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
     for row in result["rows"]:
-        print(f"{row['lag']:>4} {row['window']:>7} {row['step_ms']:>8.2f} {row['iterations']:>10.2f} {row['pose_rmse']:>9.3f}")
-    lag = np.array([r["lag"] for r in result["rows"]], float)
-    ms = np.array([r["step_ms"] for r in result["rows"]])
-    window = np.array([r["window"] for r in result["rows"]], float)
+        print(f"{row['lag']:>4} {row['max_iterations']:>6} {row['window']:>7} {row['step_ms']:>8.2f} "
+              f"{row['iterations']:>10.2f} {row['pose_rmse']:>9.3f}")
+    default = [r for r in result["rows"] if r["max_iterations"] == 5]
+    lag = np.array([r["lag"] for r in default], float)
+    ms = np.array([r["step_ms"] for r in default])
+    window = np.array([r["window"] for r in default], float)
     slope, intercept = np.polyfit(lag, ms, 1)
     loglog = np.polyfit(np.log(window), np.log(ms), 1)[0]
     print(f"time per step ~ {intercept:.2f} ms + {slope:.3f} ms x L (least squares over L = {lags[0]}..{lags[-1]}); "
           f"log-log slope against the window's size {loglog:.2f}")
-    for row in result["rows"]:
+    for row in default:
         if row["lag"] == 10:
             verdict = "under" if row["step_ms"] < 10 else "OVER"
             print(f"L = 10: {row['step_ms']:.2f} ms per step, {verdict} the 10 ms target")
@@ -87,7 +98,8 @@ def main(argv=None):
     ekf = result["filters"]["EKF-SLAM"]["step_ms"]
     for row in result["rows"]:
         if row["lag"] <= 5:
-            print(f"L = {row['lag']}: {row['step_ms'] / ekf:.1f} x the EKF's time per step")
+            print(f"L = {row['lag']}, at most {row['max_iterations']} iteration(s): "
+                  f"{row['step_ms'] / ekf:.1f} x the EKF's time per step")
 
 
 if __name__ == "__main__":
