@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_fixed_lag.py            # T = 1000, M = 100, L = 0 .. 50
     .venv/bin/python benchmarks/bench_fixed_lag.py --quick    # T = 300, fewer lags
+    .venv/bin/python benchmarks/bench_fixed_lag.py --lags 10  # one lag
 
 The world is a circuit of ``--steps`` steps with ``--landmarks`` landmarks, about 10 in view per
 step (``se.scenarios.circuit(T, M, seed=0)``). For each lag the smoother runs the whole way and
@@ -72,9 +73,12 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--landmarks", type=int, default=100)
+    parser.add_argument("--lags", type=lambda text: [int(v) for v in text.split(",")], default=None,
+                        help="comma-separated lags (default 0,1,2,5,10,20,50)")
     parser.add_argument("--quick", action="store_true", help="T = 300 and fewer lags")
     args = parser.parse_args(argv)
     n_steps, lags = (300, QUICK_LAGS) if args.quick else (args.steps, LAGS)
+    lags = args.lags or lags
     result = benchmark(n_steps, args.landmarks, lags)
     print(result["data"])
     print(f"{'L':>4} {'max it':>6} {'window':>7} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
@@ -85,10 +89,11 @@ def main(argv=None):
     lag = np.array([r["lag"] for r in default], float)
     ms = np.array([r["step_ms"] for r in default])
     window = np.array([r["window"] for r in default], float)
-    slope, intercept = np.polyfit(lag, ms, 1)
-    loglog = np.polyfit(np.log(window), np.log(ms), 1)[0]
-    print(f"time per step ~ {intercept:.2f} ms + {slope:.3f} ms x L (least squares over L = {lags[0]}..{lags[-1]}); "
-          f"log-log slope against the window's size {loglog:.2f}")
+    if len(default) > 1:
+        slope, intercept = np.polyfit(lag, ms, 1)
+        loglog = np.polyfit(np.log(window), np.log(ms), 1)[0]
+        print(f"time per step ~ {intercept:.2f} ms + {slope:.3f} ms x L (least squares over L = {lags[0]}..{lags[-1]}); "
+              f"log-log slope against the window's size {loglog:.2f}")
     for row in default:
         if row["lag"] == 10:
             verdict = "under" if row["step_ms"] < 10 else "OVER"

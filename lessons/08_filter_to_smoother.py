@@ -31,7 +31,8 @@
 # - how the error of the online estimate, and of the estimate $L$ steps later, depends on $L$;
 # - what marginalisation does to the information matrix: the *fill-in*;
 # - first-estimate Jacobians (FEJ), a fix for the prior's stale linearisation, on and off;
-# - what a lag costs per step.
+# - what a lag costs per step;
+# - what the dial does on a recorded run.
 
 # %%
 import dataclasses
@@ -271,6 +272,35 @@ print(f"lag 0        pose rmse {dial[0]['online']:.3f} m")
 print(f"largest position difference, iterated EKF against lag 0: {np.abs(iekf.poses[:, :2] - lag0.poses[:, :2]).max():.3f} m")
 
 # %% [markdown]
+# ## The dial on a recorded run
+#
+# Lesson 7's recorded run, robot 2 of MR.CLAM dataset 6, with its calibrated model: the first
+# 1000 steps (about 200 s of driving). The fixed-lag smoother has no gate and uses every
+# measurement with the Gaussian loss (robot 2 hardly needs a gate, lesson 7); the error is the
+# ATE, after the best rigid alignment.
+
+# %%
+recorded = se.datasets.mrclam(6, robot=2)
+real_data, real_model = recorded.data.truncate(1000), recorded.model()
+real = {"EKF-SLAM": se.EKFSLAM(real_model, gating=None, progress=False).run(real_data)}
+for lag in (0, 10, 50):
+    real[f"L = {lag}"] = se.FixedLagSmoother(real_model, lag=lag, progress=False).run(real_data)
+print(real_data)
+for name, est in real.items():
+    row = se.metrics.summary(est, real_data)
+    line = f"{name:9s} online ATE {se.metrics.ate(est, real_data):.3f} m, NEES in band {row['nees_in_band']:.0%}"
+    if est.posterior is not None:
+        lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
+        line += f", lagged ATE {se.metrics.ate(lagged, real_data):.3f} m"
+    print(line)
+
+# %% [markdown]
+# The lagged estimate improves with the lag here too, and the online one changes little. The
+# NEES is another story: every estimate is inside the band at only about half of the steps,
+# lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
+# that is not the robot's (lesson 7: the real errors have heavier tails than any Gaussian).
+
+# %% [markdown]
 # ## The cost of lag
 #
 # Each Gauss-Newton iteration factors the dense window, $3(L + 1) + 2M_\text{seen}$ unknowns, so
@@ -303,6 +333,8 @@ plt.show()
 #   smoother) and it fills in: the prior couples every landmark with every other.
 # - More lag helps until the window spans the time a landmark stays in view, and then again
 #   only when it spans a loop.
+# - On a recorded run the lagged error falls with the lag as well, but no lag makes an estimate
+#   consistent when the noise model is not the robot's.
 # - First-estimate Jacobians keep the prior's linearisation point; on this world, with
 #   landmarks always in view, they do not make the estimate more consistent.
 #
