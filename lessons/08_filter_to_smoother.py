@@ -296,7 +296,7 @@ for name, est in real.items():
 
 # %% [markdown]
 # The lagged estimate improves with the lag here too, and the online one changes little. The
-# NEES is another story: every estimate is inside the band at only about half of the steps,
+# NEES is another story: every estimate is inside the band at half of the steps or fewer,
 # lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
 # that is not the robot's (lesson 7: the real errors have heavier tails than any Gaussian).
 

@@ -122,3 +122,22 @@ def test_first_estimate_jacobians_do_not_help_on_this_world():
     for lag in (0, 5):
         assert mean[lag, True].mean() >= mean[lag, False].mean()
     assert inside[5, True] < inside[5, False]
+
+
+def test_the_dial_on_the_recorded_run():
+    """Lesson 8, MR.CLAM 6 robot 2, first 1000 steps: the lagged ATE falls with the lag, the online
+    one changes little, and every estimate is in the NEES band at half of the steps or fewer."""
+    recorded = se.datasets.mrclam(6, robot=2)
+    data, model = recorded.data.truncate(1000), recorded.model()
+    ekf = se.EKFSLAM(model, gating=None, progress=False).run(data)
+    online, lagged, in_band = {}, {}, [se.metrics.summary(ekf, data)["nees_in_band"]]
+    for lag in (0, 10, 50):
+        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
+        online[lag] = se.metrics.ate(est, data)
+        smoothed = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
+        lagged[lag] = se.metrics.ate(smoothed, data)
+        in_band.append(se.metrics.summary(est, data)["nees_in_band"])
+    assert lagged[0] > lagged[10] > lagged[50]
+    assert max(online.values()) < 1.15 * min(online.values())
+    assert max(online.values()) - min(online.values()) < lagged[0] - lagged[50]
+    assert max(in_band) <= 0.6
