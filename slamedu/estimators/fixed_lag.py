@@ -36,9 +36,10 @@ nonlinear one does not have (e.g. about the global heading), and the estimate be
 overconfident. With FEJ every Jacobian of a variable in the prior is evaluated at that first
 estimate (residuals still at the current one).
 
-Lag 0 with one iteration is an EKF (the prediction is the marginalisation of the previous
-pose); with more iterations it is the iterated EKF (:class:`~slamedu.estimators.iekf.IteratedEKF`
-says what differs by construction). The window is dense: :math:`3(L+1) + 2M_\text{seen}`
+Lag 0 is the iterated EKF: marginalising the previous pose through its motion factor is the
+EKF's prediction, and Gauss-Newton on the window its update, relinearised at each iterate
+(:class:`~slamedu.estimators.iekf.IteratedEKF` says what differs by construction; one iteration
+gives the EKF's batch-update mean, with the covariance linearised at that mean). The window is dense: :math:`3(L+1) + 2M_\text{seen}`
 unknowns, one Cholesky factorisation per iteration.
 """
 from __future__ import annotations
