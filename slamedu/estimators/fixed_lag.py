@@ -38,8 +38,9 @@ estimate (residuals still at the current one).
 
 Lag 0 is the iterated EKF: marginalising the previous pose through its motion factor is the
 EKF's prediction, and Gauss-Newton on the window its update, relinearised at each iterate
-(:class:`~slamedu.estimators.iekf.IteratedEKF` says what differs by construction; one iteration
-gives the EKF's batch-update mean, with the covariance linearised at that mean). The window is dense: :math:`3(L+1) + 2M_\text{seen}`
+(:class:`~slamedu.estimators.iekf.IteratedEKF` says what differs by construction: among others,
+the smoother linearises each step's measurements once more, at its answer, when it marginalises
+the pose, so even one iteration is not the plain EKF). The window is dense: :math:`3(L+1) + 2M_\text{seen}`
 unknowns, one Cholesky factorisation per iteration.
 """
 from __future__ import annotations
