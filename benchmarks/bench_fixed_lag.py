@@ -52,6 +52,7 @@ def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0, repeat=2) -> dic
     world = se.scenarios.circuit(n_steps, n_landmarks, seed=seed)
     data = se.simulate(world, seed=seed)
     model = world.model()
+    se.FixedLagSmoother(model, lag=2, progress=False).run(data.truncate(50))  # warm up: imports, first calls
     rows = []
     for lag in lags:
         for iterations in (5, 1) if lag <= 5 else (5,):
