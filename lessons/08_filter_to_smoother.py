@@ -245,8 +245,8 @@ plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# On this world FEJ does not make the estimate more consistent: its average NEES is, if
-# anything, higher than without it, and at $L = 5$ it leaves the band for a stretch. With
+# On this world FEJ does not make the estimate more consistent: its average NEES is higher
+# than without it, at both lags, and it leaves the band at more steps. With
 # landmarks in view at every step and a matched model, the spurious information that FEJ removes
 # is small next to the real information, while FEJ's own price is paid in full: its Jacobians no
 # longer match the residuals (each landmark's Jacobians stay at its first, rough estimate), so

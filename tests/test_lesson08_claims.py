@@ -107,8 +107,9 @@ def test_marginalisation_fills_the_landmark_block(lesson_world):
 
 @pytest.mark.slow
 def test_first_estimate_jacobians_do_not_help_on_this_world():
-    """Lesson 8 (fast-mode size, 4 runs): FEJ's average NEES is no lower than without it, and at
-    L = 5 it leaves the band more often."""
+    """Lesson 8 (fast-mode size, 4 runs): FEJ's average NEES is higher than without it at both lags,
+    and it leaves the band at more steps (with the full mode's 12 runs too: 3.92 against 3.37 at
+    L = 0, 3.82 against 3.45 at L = 5; in band 75% against 97%, 83% against 88%)."""
     world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
     model, n_runs = world.model(), 4
     nees = {(lag, fej): [] for lag in (0, 5) for fej in (False, True)}
@@ -120,8 +121,8 @@ def test_first_estimate_jacobians_do_not_help_on_this_world():
     mean = {key: np.mean(values, axis=0) for key, values in nees.items()}
     inside = {key: np.mean((m >= lo) & (m <= hi)) for key, m in mean.items()}
     for lag in (0, 5):
-        assert mean[lag, True].mean() >= mean[lag, False].mean()
-    assert inside[5, True] < inside[5, False]
+        assert mean[lag, True].mean() > mean[lag, False].mean()
+        assert inside[lag, True] < inside[lag, False]
 
 
 def test_the_dial_on_the_recorded_run():
