@@ -61,7 +61,7 @@ data = se.simulate(world, seed=2)
 model = world.model()
 T = data.n_steps
 ekf = se.EKFSLAM(model, progress=False).run(data)
-gauss_newton = se.GaussNewtonSmoother(model, progress=False).run(data, initial=ekf)
+gauss_newton = se.GaussNewtonSmoother(model, tolerance=1e-12, progress=False).run(data, initial=ekf)  # tight: the dial's far end is compared with it
 lap = world.route.length / world.route.speed
 ends = {"ekf": se.metrics.summary(ekf, data), "gauss-newton": se.metrics.summary(gauss_newton, data)}
 print(data)

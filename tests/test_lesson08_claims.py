@@ -18,7 +18,7 @@ def lesson_world():
     data = se.simulate(world, seed=2)
     model = world.model()
     ekf = se.EKFSLAM(model, progress=False).run(data)
-    gauss_newton = se.GaussNewtonSmoother(model, progress=False).run(data, initial=ekf)
+    gauss_newton = se.GaussNewtonSmoother(model, tolerance=1e-12, progress=False).run(data, initial=ekf)
     return world, data, model, ekf, gauss_newton
 
 
