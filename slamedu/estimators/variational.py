@@ -59,6 +59,7 @@ from ..factors import FactorGraph
 from ..geometry import wrap_angle
 from ..models import SlamModel
 from ..validation import choice, positive_int, positive_scalar
+from .gaussian_vi import FactorExpectations, fit_gaussian_vi
 from .variational_families import FAMILIES, GaussianFamily, make_family
 
 OPTIMIZERS = ("natural", "adam")
@@ -66,6 +67,7 @@ DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "natural": (32, 200, 1e-7),
     "adam": (16, 20000, 1e-5),
 }
+METHOD_NAMES = {"mean-field": "mean-field VI", "structured": "structured VI", "full-rank": "full-rank VI"}
 DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
                  "or start from a better initial estimate (initial=a filter's Estimate)")
 
@@ -115,17 +117,13 @@ class VariationalSmoother:
     device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
-    expectation : natural optimizer only. ``"samples"`` (default for the mean field) runs both
-        phases, so the expectations are Monte Carlo averages over q and the mean field reaches
-        its exact optimum. ``"mean"`` (default for ``"full-rank"`` and ``"structured"``) stops
-        after phase 1, where the expectations are taken at the mean: with their Gauss-Newton
-        curvature that is the Laplace-like fixed point (the MAP, precision J^T J there). With
-        ``"samples"`` these two families move the mean to the sampled ELBO's optimum *for the
-        Laplace precision*, which on strongly non-Gaussian posteriors (e.g. the seed world
-        with the matched model, where that precision is far too wide) drifts away from the
-        truth: the precision that would narrow q needs the exact expected Hessian. With
-        ``"mean"`` the reported ``elbo`` is the quadratic model's (the Laplace evidence
-        approximation); :meth:`elbo_terms` gives a sampled estimate.
+    expectation : how the natural optimizer takes the expectations over q. ``"samples"`` (the mean
+        field, its only choice): Monte Carlo averages over fixed antithetic samples, so the mean
+        field reaches its exact optimum. ``"cubature"`` (``"full-rank"`` and ``"structured"``, their
+        only choice): exactly sparse Gaussian VI (:mod:`~slamedu.estimators.gaussian_vi`), each
+        factor's expected gradient and exact Hessian by a fifth-degree cubature rule over the
+        factor's marginal of q, which is the optimum of the ELBO over that family (not the
+        Laplace approximation, which is :class:`GaussNewtonSmoother`'s covariance).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` whose ``info`` holds:
     ``elbo_history`` (np array, one ELBO per iteration, nats), ``elbo`` (the final one),
@@ -161,9 +159,12 @@ class VariationalSmoother:
         self.lr = positive_scalar("lr", lr)
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
-        default_expectation = "samples" if self.family == "mean-field" else "mean"
+        default_expectation = "samples" if self.family == "mean-field" else "cubature"
         self.expectation = choice("expectation", default_expectation if expectation is None else expectation,
-                                  ("samples", "mean"))
+                                  ("samples", "cubature"))
+        if self.expectation != default_expectation:
+            raise ValueError(f"expectation: the {self.family} family takes its expectations by {default_expectation!r}, "
+                             f"got {self.expectation!r}")
         if isinstance(initial, str):
             if initial != "dead-reckoning":
                 raise ValueError(f"initial: unknown value {initial!r}, expected 'dead-reckoning' or an Estimate")
@@ -199,6 +200,7 @@ class VariationalSmoother:
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
+        self._fit_info = {}
         with _threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged = fit(graph, family)
         self.posterior, self.graph = family, graph
@@ -209,9 +211,10 @@ class VariationalSmoother:
             "converged": bool(converged), "family": self.family, "optimizer": self.optimizer,
             "n_samples": self.n_samples, "entropy": family.entropy(),
             "sampled_from": self._sampled_from if self.optimizer == "natural" else 0,
+            **self._fit_info,
         }
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
-                        method=f"variational ({self.family}, {self.optimizer})", kind="smoother",
+                        method=METHOD_NAMES[self.family], kind="smoother",
                         runtime_s=time.perf_counter() - start, info=info)
 
     def sample(self, n: int, seed=None):
@@ -302,17 +305,29 @@ class VariationalSmoother:
         # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
         # fits the sampled (exact) ELBO from there.
         # Phase 1 stops at a looser tolerance when phase 2 moves the mean again anyway.
-        phases_to_run = [(np.zeros((1, graph.n_vars)), self.tolerance)]
+        self._fit_info = {}
         if self.expectation == "samples":
-            phases_to_run = [(phases_to_run[0][0], 100 * self.tolerance), (sampled, self.tolerance)]
+            phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance), (sampled, self.tolerance)]
+        else:  # phase 1 only brings the mean near the optimum; exactly sparse GVI does the rest
+            phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance)]
         for eps, tolerance in phases_to_run:
             done, converged = self._natural_phase(graph, family, eps, history, bar,
                                                   self.max_iterations - iterations, tolerance)
             iterations += done
             phases.append(done)
+        if self.expectation == "cubature":
+            expectations = FactorExpectations(graph, device=self.device, dtype=self.dtype)
+            try:
+                done, converged, self._fit_info = fit_gaussian_vi(
+                    graph, family, expectations, history, self.max_iterations - iterations, self.tolerance, bar)
+            except FloatingPointError as error:
+                bar.close()
+                raise VariationalDiverged(f"{error}; {DIVERGED_HINT}") from None
+            iterations += done
+            phases.append(done)
         bar.close()
         self._phase_iterations = phases
-        # history[:sampled_from] is phase 1, the rest the sampled ELBO
+        # history[:sampled_from] is phase 1 (the quadratic model at the mean), the rest the ELBO itself
         self._sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
         return history, iterations, converged
 

@@ -1,0 +1,348 @@
+r"""Exactly sparse Gaussian variational inference (Barfoot, Forbes and Yoon, IJRR 2020).
+
+The ELBO of a Gaussian :math:`q = N(\mu, \Sigma)`, :math:`\Sigma = \Lambda^{-1}`, over the SLAM
+unknowns is, with :math:`\varphi = -\log p(x, Z \mid U) = \sum_k \varphi_k(x_k)` a sum of
+factors each touching a few unknowns :math:`x_k` (a pose pair, or a pose and a landmark),
+
+.. math::
+
+    \mathrm{ELBO}(\mu, \Sigma) = -\sum_k \mathbb E_{q_k}[\varphi_k(x_k)] + \tfrac12\log\det\Sigma + \text{const},
+
+where :math:`q_k = N(\mu_k, \Sigma_k)` is the marginal of :math:`q` over the factor's
+unknowns. Its stationarity conditions are
+
+.. math::
+
+    \mathbb E_q[\nabla\varphi] = 0, \qquad \Lambda = \mathbb E_q[\nabla^2\varphi]
+      = \sum_k P_k^\top\, \mathbb E_{q_k}[\nabla^2\varphi_k]\, P_k ,
+
+so the optimal precision has exactly the factor graph's sparsity (the structured family
+loses nothing against a dense Gaussian), and the Newton-like iteration
+
+.. math::
+
+    \Lambda \leftarrow \mathbb E_q[\nabla^2\varphi], \qquad
+    \mu \leftarrow \mu - \alpha\,\Lambda^{-1}\, \mathbb E_q[\nabla\varphi]
+
+needs only the marginal blocks :math:`\Sigma_k` (selected inversion of the sparse
+precision: pose, pose-pair, landmark and pose-landmark blocks, :func:`marginal_blocks`) and
+per-factor expectations. These are computed by Gaussian cubature: a fifth-degree
+fully symmetric rule (Stroud's :math:`2d^2 + 1` points, :func:`cubature_rule`) over each
+factor's marginal, with the factor's exact gradient and Hessian (torch autograd) at every
+point, so polynomials up to degree five in the unknowns are integrated exactly. The
+landmark prior is linear-Gaussian and integrated in closed form.
+
+The step :math:`\alpha` is halved from 1 until the (deterministic, cubature) ELBO rises;
+the precision moves along the same path, :math:`\Lambda_\alpha = (1-\alpha)\Lambda + \alpha
+\mathbb E[\nabla^2\varphi]`, which stays positive definite. If the expected Hessian is not
+positive definite (far from the optimum, where a factor's residual curvature can dominate),
+the iteration uses the expected Gauss-Newton matrix :math:`\mathbb E_q[J_k^\top J_k]` instead
+for that step. It stops when both predicted gains in nats, that of the mean step
+:math:`\tfrac12 g^\top \Lambda^{-1} g` and that of the precision update
+:math:`\tfrac12[\operatorname{tr}(H\Sigma) - n - \log\det(H\Sigma)]`, are below the tolerance:
+an optimality test of both conditions, not a count of iterations.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from types import SimpleNamespace
+
+import numpy as np
+import torch
+from scipy import linalg, sparse
+
+from ..geometry import wrap_angle
+from .laplace import _chain_cholesky, _pose_blocks
+from .sparse_gaussian import NotPositiveDefinite
+from .variational_families import FullRank, GaussianFamily, Structured
+
+
+# --- cubature ----------------------------------------------------------------------------------
+@lru_cache(maxsize=None)
+def cubature_rule(dim: int):
+    r"""``(points (P, d), weights (P,))`` of Stroud's degree-5 rule for :math:`N(0, I_d)`, :math:`P = 2d^2 + 1`.
+
+    Centre weight :math:`2/(d+2)`; :math:`\pm\sqrt{d+2}\,e_i` with weight :math:`(4-d)/(2(d+2)^2)`;
+    :math:`\sqrt{(d+2)/2}\,(\pm e_i \pm e_j)`, :math:`i<j`, with weight :math:`1/(d+2)^2`. It
+    integrates every polynomial of degree at most five exactly (the weights sum to one, the
+    second moments are :math:`I`, the fourth :math:`E x_i^4 = 3`, :math:`E x_i^2 x_j^2 = 1`).
+    """
+    eye = np.eye(dim)
+    points = [np.zeros((1, dim)), np.sqrt(dim + 2) * eye, -np.sqrt(dim + 2) * eye]
+    weights = [np.array([2.0 / (dim + 2)]), np.full(2 * dim, (4.0 - dim) / (2.0 * (dim + 2) ** 2))]
+    pairs = [(i, j) for i in range(dim) for j in range(i + 1, dim)]
+    radius = np.sqrt((dim + 2) / 2.0)
+    for si in (1.0, -1.0):
+        for sj in (1.0, -1.0):
+            block = np.zeros((len(pairs), dim))
+            for row, (i, j) in enumerate(pairs):
+                block[row, i], block[row, j] = si * radius, sj * radius
+            points.append(block)
+    weights.append(np.full(4 * len(pairs), 1.0 / (dim + 2) ** 2))
+    return np.vstack(points), np.concatenate(weights)
+
+
+# --- marginal blocks of the covariance ---------------------------------------------------------
+def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark) -> SimpleNamespace:
+    r"""The blocks of :math:`\Sigma = \Lambda^{-1}` the factors need.
+
+    ``pose`` (T, 3, 3) :math:`\Sigma_{tt}`, ``pair`` (T-1, 3, 3) :math:`\Sigma_{t,t+1}`, ``landmark``
+    (M, 2, 2) :math:`\Sigma_{jj}` and ``cross`` (K, 3, 2) :math:`\Sigma_{t_k j_k}` for each observation.
+    Dense inversion for the full-rank family; for the structured family, selected inversion of
+    the sparse precision (block elimination of the pose chain, as in
+    :func:`~slamedu.estimators.laplace.laplace_marginals`, plus the pair and cross blocks).
+    """
+    T, M = family.n_steps, family.n_landmarks
+    split = 3 * T
+    if isinstance(family, FullRank):
+        cov = family.covariance()
+        poses = cov[:split, :split].reshape(T, 3, T, 3)
+        t = np.arange(T)
+        lms = cov[split:, split:].reshape(M, 2, M, 2)[np.arange(M), :, np.arange(M), :]
+        cross = cov[:split, split:].reshape(T, 3, M, 2)[obs_step, :, obs_landmark, :]
+        return SimpleNamespace(pose=poses[t, :, t, :], pair=poses[t[:-1], :, t[1:], :], landmark=lms, cross=cross)
+    if not isinstance(family, Structured):
+        raise TypeError(f"family: marginal blocks need a full-rank or structured family, got {family.name!r}")
+    return _selected_inverse(family.precision, T, M, obs_step, obs_landmark)
+
+
+def _selected_inverse(precision, T, M, obs_step, obs_landmark):
+    """Selected blocks of the inverse of a SLAM-structured sparse precision (see :func:`marginal_blocks`)."""
+    precision = sparse.csr_matrix(precision)
+    split = 3 * T
+    diagonal, upper = _pose_blocks(precision, T)
+    inv_chol, lower = _chain_cholesky(diagonal, upper)
+    coupling = precision[:split, split:].toarray().reshape(T, 3, 2 * M)
+    v = np.empty_like(coupling)  # V = L^{-1} B
+    v[0] = inv_chol[0] @ coupling[0]
+    for t in range(1, T):
+        v[t] = inv_chol[t] @ (coupling[t] - lower[t - 1] @ v[t - 1])
+    v2 = v.reshape(split, 2 * M)
+    schur = precision[split:, split:].toarray() - v2.T @ v2
+    try:
+        schur_chol = linalg.cholesky(0.5 * (schur + schur.T), lower=True)
+    except np.linalg.LinAlgError:
+        raise NotPositiveDefinite("precision: the landmark Schur complement is not positive definite") from None
+    inv_schur_chol = linalg.solve_triangular(schur_chol, np.eye(2 * M), lower=True)
+    landmark_cov = inv_schur_chol.T @ inv_schur_chol  # S^{-1}
+    # W = A^{-1} B by back substitution; Z = A^{-1}: diagonal and super-diagonal blocks (Takahashi).
+    w = np.empty_like(v)
+    w[-1] = inv_chol[-1].T @ v[-1]
+    chain = np.empty((T, 3, 3))
+    chain_pair = np.empty((max(T - 1, 0), 3, 3))
+    chain[-1] = inv_chol[-1].T @ inv_chol[-1]
+    for t in range(T - 2, -1, -1):
+        gain = inv_chol[t].T @ lower[t].T  # K_t = L_tt^{-T} L_{t+1,t}^T
+        w[t] = inv_chol[t].T @ v[t] - gain @ w[t + 1]
+        chain_pair[t] = -gain @ chain[t + 1]
+        chain[t] = inv_chol[t].T @ inv_chol[t] + gain @ chain[t + 1] @ gain.T
+    # Sigma_ss = Z + W S^{-1} W^T, Sigma_sm = -W S^{-1}, Sigma_mm = S^{-1}
+    y = (w.reshape(split, 2 * M) @ inv_schur_chol.T).reshape(T, 3, 2 * M)
+    pose = chain + np.einsum("tik,tjk->tij", y, y)
+    pair = chain_pair + np.einsum("tik,tjk->tij", y[:-1], y[1:])
+    ws = (w.reshape(split, 2 * M) @ landmark_cov).reshape(T, 3, M, 2)
+    every = np.arange(M)
+    return SimpleNamespace(pose=_sym(pose), pair=pair, landmark=_sym(landmark_cov.reshape(M, 2, M, 2)[every, :, every, :]),
+                           cross=-ws[obs_step, :, obs_landmark, :])
+
+
+def _sym(covs):
+    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
+
+
+# --- per-factor expectations -------------------------------------------------------------------
+class FactorExpectations:
+    r"""Cubature expectations of every factor of a :class:`~slamedu.factors.FactorGraph` under q.
+
+    The factors are the motion factor of step 0 (pose 0 against the known start, 3 unknowns),
+    the motion factors of steps 1..T-1 (a pose pair, 6), the observations (a pose and a landmark,
+    5) and the landmark prior (closed form). Evaluated in torch on ``device``.
+    """
+
+    def __init__(self, graph, device="cpu", dtype=torch.float64):
+        self.graph, self.device, self.dtype = graph, torch.device(device), dtype
+        data, T = graph.data, graph.n_steps
+        self.options = dict(dtype=dtype, device=self.device)
+        as_t = lambda a: torch.as_tensor(np.asarray(a, dtype=float), **self.options)  # noqa: E731
+        self.motion_w, self.obs_w = as_t(graph.motion_whitener), as_t(graph.obs_whitener)
+        self.start, self.controls, self.obs_z = as_t(data.start_pose), as_t(data.controls), as_t(data.obs_z)
+        t = np.arange(T)
+        self.first_index = graph.pose_index(0)[None]  # (1, 3)
+        self.pair_index = np.concatenate([graph.pose_index(t[:-1]), graph.pose_index(t[1:])], -1)  # (T-1, 6)
+        self.obs_index = np.concatenate([graph.pose_index(data.obs_step), graph.landmark_index(data.obs_landmark)], -1)
+        self.rules = {d: tuple(torch.as_tensor(a, **self.options) for a in cubature_rule(d)) for d in (3, 5, 6)}
+        self.prior_mean = np.asarray(graph.model.landmark_prior_mean, dtype=float)
+        self.prior_precision = graph.prior_scale ** 2
+
+    # the residuals of one kind of factor, batched over leading dimensions
+    def _motion(self, previous, current, control):
+        error = current - self.graph.model.motion.f(previous, control)
+        if self.graph.wrap_residuals:
+            error = torch.cat([error[..., :2], wrap_angle(error[..., 2:3])], -1)
+        return error @ self.motion_w.T
+
+    def _observation(self, pose, landmark, z):
+        error = self.graph.model.sensor.h(pose, landmark) - z
+        angle = self.graph.obs_angle
+        error = torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
+        return error @ self.obs_w.T
+
+    def _kinds(self, blocks):
+        """(name, unknowns' index (F, d), marginal covariance (F, d, d), residual function of x (F, P, d))."""
+        T = self.graph.n_steps
+        first_cov = blocks.pose[:1]
+        kinds = [("first", self.first_index, first_cov,
+                  lambda x: self._motion(self.start.expand(x.shape[:-1] + (3,)), x, self.controls[0].expand(x.shape[:-1] + (2,))))]
+        if T > 1:
+            pair_cov = np.block([[blocks.pose[:-1], blocks.pair], [np.swapaxes(blocks.pair, 1, 2), blocks.pose[1:]]])
+            controls = self.controls[1:, None, :]
+            kinds.append(("motion", self.pair_index, pair_cov,
+                          lambda x: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)))))
+        if self.graph.n_obs:
+            data = self.graph.data
+            obs_cov = np.block([[blocks.pose[data.obs_step], blocks.cross],
+                                [np.swapaxes(blocks.cross, 1, 2), blocks.landmark[data.obs_landmark]]])
+            z = self.obs_z[:, None, :]
+            kinds.append(("observation", self.obs_index, obs_cov,
+                          lambda x: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)))))
+        return kinds
+
+    def evaluate(self, mean, blocks, derivatives: bool = True) -> SimpleNamespace:
+        r"""``expected_phi`` (float, :math:`\mathbb E_q[\varphi]` without the Gaussian constants) and, with
+        ``derivatives``, ``grad`` (n,) :math:`\mathbb E_q[\nabla\varphi]`, ``hessian`` and ``gauss_newton``
+        (sparse n x n, :math:`\mathbb E_q[\nabla^2\varphi]` and :math:`\mathbb E_q[J^\top J]`) and
+        ``trace`` (:math:`\operatorname{tr}(\mathbb E[\nabla^2\varphi]\,\Sigma)`)."""
+        graph = self.graph
+        n = graph.n_vars
+        total = 0.0
+        grad = np.zeros(n)
+        rows, cols, hess_values, gn_values = [], [], [], []
+        trace = 0.0
+        for _, index, cov, residual in self._kinds(blocks):
+            d = index.shape[1]
+            points, weights = self.rules[d]
+            try:
+                chol = torch.linalg.cholesky(torch.as_tensor(cov, **self.options))
+            except RuntimeError:
+                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite") from None
+            centre = torch.as_tensor(mean[index], **self.options)
+            x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
+            if not derivatives:
+                with torch.no_grad():
+                    r = residual(x)
+                    total += float(0.5 * ((r ** 2).sum(-1) @ weights).sum())
+                continue
+            x.requires_grad_(True)
+            r = residual(x)  # (F, P, m)
+            phi = 0.5 * (r ** 2).sum(-1)
+            (g,) = torch.autograd.grad(phi.sum(), x, create_graph=True)
+            hessian = torch.stack([torch.autograd.grad(g[..., i].sum(), x, retain_graph=True)[0]
+                                   for i in range(d)], -2)  # (F, P, d, d)
+            jac = torch.stack([torch.autograd.grad(r[..., i].sum(), x, retain_graph=True)[0]
+                               for i in range(r.shape[-1])], -2)  # (F, P, m, d)
+            total += float((phi.detach() @ weights).sum())
+            expected_grad = torch.einsum("fpd,p->fd", g.detach(), weights).cpu().numpy()
+            expected_hess = torch.einsum("fpij,p->fij", hessian.detach(), weights).cpu().numpy()
+            expected_gn = torch.einsum("fpki,fpkj,p->fij", jac.detach(), jac.detach(), weights).cpu().numpy()
+            np.add.at(grad, index, expected_grad)
+            rows.append(np.broadcast_to(index[:, :, None], expected_hess.shape).ravel())
+            cols.append(np.broadcast_to(index[:, None, :], expected_hess.shape).ravel())
+            hess_values.append(expected_hess.ravel())
+            gn_values.append(expected_gn.ravel())
+            trace += float(np.einsum("fij,fji->", expected_hess, cov))
+        # landmark prior, linear-Gaussian: exact
+        landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
+        offset = landmarks - self.prior_mean
+        total += 0.5 * self.prior_precision * (float((offset ** 2).sum()) + float(np.trace(blocks.landmark, axis1=1, axis2=2).sum()))
+        if not derivatives:
+            return SimpleNamespace(expected_phi=total)
+        grad[3 * graph.n_steps:] += self.prior_precision * offset.ravel()
+        prior_index = 3 * graph.n_steps + np.arange(2 * graph.n_landmarks)
+        trace += self.prior_precision * float(np.trace(blocks.landmark, axis1=1, axis2=2).sum())
+        rows.append(prior_index)
+        cols.append(prior_index)
+        prior_values = np.full(len(prior_index), self.prior_precision)
+        shape = (n, n)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        hessian = sparse.csr_matrix((np.concatenate(hess_values + [prior_values]), (rows, cols)), shape=shape)
+        gauss_newton = sparse.csr_matrix((np.concatenate(gn_values + [prior_values]), (rows, cols)), shape=shape)
+        return SimpleNamespace(expected_phi=total, grad=grad, hessian=_sym_sparse(hessian),
+                               gauss_newton=_sym_sparse(gauss_newton), trace=trace)
+
+
+def _sym_sparse(matrix):
+    return (0.5 * (matrix + matrix.T)).tocsr()
+
+
+# --- the iteration -----------------------------------------------------------------------------
+def cubature_elbo(graph, family, expectations: FactorExpectations, blocks=None) -> float:
+    """The ELBO (nats) with every factor's expectation by cubature; ``None`` when q is not valid."""
+    try:
+        blocks = marginal_blocks(family, graph.data.obs_step, graph.data.obs_landmark) if blocks is None else blocks
+        value = graph.log_normaliser - expectations.evaluate(family.mean, blocks, derivatives=False).expected_phi
+    except (NotPositiveDefinite, np.linalg.LinAlgError):
+        return None
+    value += family.entropy()
+    return float(value) if np.isfinite(value) else None
+
+
+def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
+                    max_iterations: int, tolerance: float, bar=None):
+    r"""Exactly sparse (structured) or dense (full-rank) Gaussian VI from the family's current (mean, precision).
+
+    Appends the cubature ELBO of every iterate to ``history``; returns ``(iterations, converged, info)``
+    where ``info`` holds the last predicted gains and how often the Gauss-Newton fallback was used.
+    """
+    data = graph.data
+    converged, iteration, fallbacks = False, 0, 0
+    gains = (np.inf, np.inf)
+    for iteration in range(1, max_iterations + 1):
+        blocks = marginal_blocks(family, data.obs_step, data.obs_landmark)
+        stats = expectations.evaluate(family.mean, blocks)
+        elbo = graph.log_normaliser - stats.expected_phi + family.entropy()
+        if not np.isfinite(elbo):
+            raise FloatingPointError("the ELBO is not finite")
+        if iteration == 1:
+            history.append(float(elbo))
+        before, old_logdet = family.snapshot(), family.logdet_precision()
+        target = stats.hessian
+        try:
+            family.set_precision(family.restrict(target))
+        except NotPositiveDefinite:
+            fallbacks += 1
+            target = stats.gauss_newton
+            family.set_precision(family.restrict(target))
+        # predicted gains (nats) of the two stationarity conditions, at the current q
+        direction = family.mean_step(-stats.grad, None)  # Lambda_new^{-1} E[grad log p]
+        mean_gain = 0.5 * float(-stats.grad @ direction)
+        precision_gain = 0.5 * (stats.trace - graph.n_vars - (family.logdet_precision() - old_logdet))
+        gains = (mean_gain, precision_gain)
+        scale = tolerance * (1.0 + abs(elbo))
+        if target is stats.hessian and mean_gain <= scale and abs(precision_gain) <= scale:
+            family.restore(before)
+            converged = True
+            break
+        accepted, alpha = None, 1.0
+        old_precision = before[1][0]  # dense (full-rank) or sparse (structured), as restrict() gives
+        for _ in range(20):
+            try:
+                if alpha < 1.0:
+                    family.set_precision((1 - alpha) * old_precision + alpha * family.restrict(target))
+                family.mean = before[0] + alpha * direction
+                candidate = cubature_elbo(graph, family, expectations)
+            except NotPositiveDefinite:
+                candidate = None
+            if candidate is not None and candidate >= elbo - 1e-12 * abs(elbo):
+                accepted = candidate
+                break
+            alpha *= 0.5
+        if accepted is None:
+            family.restore(before)
+            history.append(float(elbo))
+            break
+        history.append(accepted)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(elbo=f"{accepted:.2f}")
+    return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks}
