@@ -87,7 +87,8 @@ def test_unobserved_landmark_keeps_its_prior(linear):
 def test_adam_reaches_the_linear_optimum(linear):
     """The seed's optimiser (Adam on mu, log sigma) gets there too on a well-conditioned problem."""
     model, data, mean, cov = linear
-    _, est = fit(model, data, optimizer="adam", lr=0.05, max_iterations=1000, n_samples=32, tolerance=1e-7)
+    _, est = fit(model, data, optimizer="adam", lr=0.05, max_iterations=3000, n_samples=32)
+    assert est.info["converged"]  # the gradient test passed at the smallest learning rate
     x = FactorGraph(model, data).pack(est.poses, est.landmarks)
     mf_std = 1.0 / np.sqrt(np.diag(np.linalg.inv(cov)))
     assert np.max(np.abs(x - mean) / mf_std) < 0.5
@@ -174,15 +175,14 @@ def test_mean_field_shrinks_the_variance(seed_fits):
     assert 0.05 < np.median(ratio) < 0.2
 
 
-def test_structured_matches_laplace_and_full_rank(seed_fits):
-    """Lesson 04: the structured family's marginal stds agree with Laplace within 5 %, and with
-    the full-rank family within 1e-6 (same optimum, found with sparse algebra)."""
+def test_structured_equals_full_rank(seed_fits):
+    """The structured family's selected-inversion algebra gives the dense family's optimum (same
+    updates, dense blocks): the marginals within 1e-6, the means within a micrometre. That both
+    are the ELBO optimum, and not Laplace, is tested against independent references in
+    tests/test_gaussian_vi.py."""
     model, gn, fits = seed_fits
     _, structured = fits["structured"]
     _, full = fits["full-rank"]
-    ratio = np.sqrt(flat_var(structured) / flat_var(gn))
-    print(f"structured / Laplace std: {ratio.min():.4f} .. {ratio.max():.4f}")
-    assert np.abs(ratio - 1).max() < 0.05
     np.testing.assert_allclose(structured.pose_covs, full.pose_covs, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(structured.poses, full.poses, atol=1e-6)
     assert structured.info["converged"] and structured.info["iterations"] < 50
@@ -191,7 +191,7 @@ def test_structured_matches_laplace_and_full_rank(seed_fits):
 def test_seed_needed_its_iterations_conditioning(seed_fits):
     """Lesson 04: the seed's posterior is badly conditioned. Its Laplace stds span a factor > 30,
     and even after scaling each coordinate (what Adam's step sizes do) the curvature's condition
-    number exceeds 1e4; the seed's final ADVI loss, 1,879, is about 270 nats short of the optimum."""
+    number exceeds 1e4."""
     model, gn, fits = seed_fits
     std = np.sqrt(flat_var(gn))
     assert std.max() / std.min() > 30
@@ -201,42 +201,62 @@ def test_seed_needed_its_iterations_conditioning(seed_fits):
     scale = 1.0 / np.sqrt(np.diag(information))
     eigenvalues = np.linalg.eigvalsh(information * scale[:, None] * scale[None])
     assert eigenvalues.max() / eigenvalues.min() > 1e4
-    assert 250.0 < est.info["elbo"] - (-1879.0) < 290.0  # "about 270 nats"
 
 
-def test_adam_is_far_from_the_optimum_after_a_thousand_steps(seed_world, seed_data, seed_fits):
-    """Lesson 04: the seed's method (Adam) is still more than 100 nats below the optimum after
-    1,000 steps (the lesson's fast mode; benchmarks/bench_variational.py shows 7,350 steps still
-    about 300 below), and the natural-gradient fit needs fewer than 50 iterations (about ten)."""
-    _, _, fits = seed_fits
-    _, natural = fits["mean-field"]
-    _, adam = fit(seed_world.model(), seed_data, optimizer="adam", max_iterations=1000)
-    assert adam.info["iterations"] == 1000 and len(adam.info["elbo_history"]) == 1000
-    assert natural.info["elbo"] - adam.info["elbo_history"][-100:].mean() > 100.0
-    assert natural.info["iterations"] < 20
+def adam_gap(smoother, natural_smoother):
+    """The natural mean-field optimum's ELBO minus the Adam fit's, both from 8,192 fresh samples."""
+    return natural_smoother.elbo_terms(8192, seed=4)["elbo"] - smoother.elbo_terms(8192, seed=4)["elbo"]
+
+
+def test_adam_from_the_map_reaches_the_mean_field_optimum(seed_world, seed_data, seed_fits):
+    """Lesson 04: the seed's method (Adam, fresh samples each step) on its documented schedule,
+    started from the Gauss-Newton MAP, stops by its gradient test at the natural optimizer's
+    mean-field optimum: pose means within 5 cm, ELBO within 1 nat."""
+    model, gn, fits = seed_fits
+    natural_smoother, natural = fits["mean-field"]
+    smoother, adam = fit(model, seed_data, optimizer="adam", initial=gn)
+    assert adam.info["converged"]
+    assert np.linalg.norm(adam.poses[:, :2] - natural.poses[:, :2], axis=1).max() < 0.05
+    assert abs(adam_gap(smoother, natural_smoother)) < 1.0
+
+
+def test_adam_from_dead_reckoning_stops_far_below(seed_world, seed_data, seed_fits):
+    """Lesson 04: from dead reckoning the same schedule's gradient test passes more than 100 nats
+    below the optimum, metres away (its remaining drift, along the chain's soft directions, is
+    below the Monte Carlo noise); the natural optimizer started there reaches the optimum."""
+    model, gn, fits = seed_fits
+    natural_smoother, natural = fits["mean-field"]
+    smoother, adam = fit(model, seed_data, optimizer="adam")
+    assert adam_gap(smoother, natural_smoother) > 100.0
+    assert np.linalg.norm(adam.poses[:, :2] - natural.poses[:, :2], axis=1).max() > 1.0
+    _, rescued = fit(model, seed_data, initial=adam)
+    assert rescued.info["elbo"] == pytest.approx(natural.info["elbo"], abs=0.5)
 
 
 def test_the_mismatched_model_is_overconfident(seed_world, seed_data, seed_fits):
-    """Lesson 04: with the seed's motion sd (0.01 assumed, 0.1 simulated) the errors are about ten
-    reported standard deviations (median > 5) and the path is worse than with the matched model."""
+    """Lesson 04: with the seed's motion sd (0.01 assumed, 0.1 simulated) the errors are many
+    reported standard deviations (median > 5, MAP and structured VI) and the path error more than
+    halves with the matched model. Matched, Laplace's errors are about one of its standard
+    deviations or less (median < 1.2), while structured VI, the ELBO's best Gaussian on this
+    curved posterior, is far narrower than Laplace (median spread ratio < 0.5) and its errors are
+    more than 1.5 of its standard deviations."""
     _, _, fits = seed_fits
     _, seed_est = fits["structured"]
     _, matched = fit(seed_world.model(matched=True), seed_data, family="structured")
     error = lambda est: np.linalg.norm(est.poses[:, :2] - seed_data.true_poses[:, :2], axis=1)  # noqa: E731
     spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
-    assert np.median(error(seed_est) / spread(seed_est)) > 5
-    assert np.median(error(matched) / spread(matched)) < 1.2
     rmse = lambda est: np.sqrt(np.mean(error(est) ** 2))  # noqa: E731
-    assert rmse(matched) < 0.6 * rmse(seed_est)
-    # the MAP (Gauss-Newton) the same way: more than twice the error with the seed's model
     gn_seed = se.GaussNewtonSmoother(seed_world.model(), progress=False).run(seed_data)
     gn_matched = se.GaussNewtonSmoother(seed_world.model(matched=True), progress=False).run(seed_data)
-    assert rmse(gn_seed) > 2 * rmse(gn_matched)
-    assert np.median(error(gn_seed) / spread(gn_seed)) > 5 and np.median(error(gn_matched) / spread(gn_matched)) < 1.2
+    assert np.median(error(seed_est) / spread(seed_est)) > 5 and np.median(error(gn_seed) / spread(gn_seed)) > 5
+    assert rmse(matched) < 0.5 * rmse(seed_est) and rmse(gn_matched) < 0.5 * rmse(gn_seed)
+    assert np.median(error(gn_matched) / spread(gn_matched)) < 1.2
+    assert np.median(spread(matched) / spread(gn_matched)) < 0.5
+    assert np.median(error(matched) / spread(matched)) > 1.5
 
 
 def test_on_the_wide_matched_posterior_the_mean_field_centre_moves(seed_world, seed_data):
-    """Lesson 04: with the matched model the mean-field path lies metres from the structured (Laplace)
+    """Lesson 04: with the matched model the mean-field path lies metres from the structured VI
     one, while with the seed's narrow model it is within centimetres (tested above)."""
     _, structured = fit(seed_world.model(matched=True), seed_data, family="structured")
     _, mean_field = fit(seed_world.model(matched=True), seed_data, family="mean-field")

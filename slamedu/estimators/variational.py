@@ -38,10 +38,25 @@ second the sampled ELBO. It stops when the ELBO rises by less
 than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
 
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
-ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step,
-``torch.optim.Adam`` and a learning rate halved whenever the ELBO averaged
-over a window of ``window`` steps has not risen for three windows; it stops when that windowed
-ELBO changes by less than ``tolerance * (1 + |ELBO|)`` between windows.
+ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step and
+``torch.optim.Adam``, on a documented schedule:
+
+* initial :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}` at the initial mean (the mean-field
+  optimum of the local Gaussian), so the entropy term starts near its optimum;
+* learning rate ``lr`` (metres and radians per step, about Adam's step in each coordinate),
+  halved whenever ``ADAM_PATIENCE`` (3) consecutive windows of ``window`` steps show no
+  drift (below), down to ``lr * tolerance``;
+* the drift test is a test of the gradient: over the window, each coordinate's mean
+  gradient (scaled by :math:`\sigma_i`) against its own Monte Carlo standard error,
+  :math:`\chi = \tfrac1p\sum_i \bar g_i^2 / (s_i^2 / W)`, which is about 1 when the gradient
+  is pure noise; "no drift" is :math:`\chi < 1 + 4\sqrt{2/p}`;
+* it stops (``converged=True``) when the test passes at the smallest learning rate, and
+  reports the average of the iterates over that last window.
+
+From dead reckoning on the seed world Adam converges this way to a *different* stationary
+point of the ELBO (the gradient test passes there) about 280 nats below the natural
+optimizer's; started from the Gauss-Newton MAP (``initial=`` its estimate) it reaches the
+natural optimum.
 """
 from __future__ import annotations
 
@@ -65,8 +80,10 @@ from .variational_families import FAMILIES, GaussianFamily, make_family
 OPTIMIZERS = ("natural", "adam")
 DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "natural": (32, 200, 1e-7),
-    "adam": (16, 20000, 1e-5),
+    "adam": (16, 40000, 1.0 / 64),
 }
+#: consecutive windows without detectable drift before Adam's learning rate is halved
+ADAM_PATIENCE = 3
 METHOD_NAMES = {"mean-field": "mean-field VI", "structured": "structured VI", "full-rank": "full-rank VI"}
 DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
                  "or start from a better initial estimate (initial=a filter's Estimate)")
@@ -102,11 +119,12 @@ class VariationalSmoother:
     optimizer : ``"natural"`` (second-order, default) or ``"adam"`` (mean field only).
     n_samples : Monte Carlo samples per ELBO evaluation (even for ``"natural"``: antithetic
         pairs). Default 32 for the mean field (natural; 16 with adam), 16 for the other families.
-    max_iterations : default 200 (natural) or 20000 (adam).
+    max_iterations : default 200 (natural) or 40000 (adam).
     lr : Adam's initial learning rate (adam only).
-    tolerance : relative ELBO change that counts as converged (see the module docstring);
-        default 1e-7 (natural) or 1e-5 (adam).
-    window : iterations per smoothing window of the adam criterion and schedule.
+    tolerance : natural: relative ELBO change (and predicted gain) that counts as converged,
+        default 1e-7; adam: the smallest learning rate relative to ``lr``, default 1/64
+        (see the module docstring).
+    window : adam: steps per window of the gradient test.
     initial : ``"dead-reckoning"`` (dead reckoning and each landmark's first sighting) or an
         ``Estimate`` (e.g. a filter's) whose poses and landmarks become the initial mean, as for
         :class:`GaussNewtonSmoother`. The initial
@@ -136,7 +154,7 @@ class VariationalSmoother:
 
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
-                 tolerance: float | None = None, window: int = 50, initial="dead-reckoning", seed: int = 0,
+                 tolerance: float | None = None, window: int = 100, initial="dead-reckoning", seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True,
                  expectation: str | None = None):
         if not isinstance(model, SlamModel):
@@ -380,32 +398,78 @@ class VariationalSmoother:
         mean = torch.tensor(family.mean, **options).requires_grad_(True)
         log_std = torch.tensor(0.5 * -np.log(family.precision), **options).requires_grad_(True)
         optimizer = torch.optim.Adam([mean, log_std], lr=self.lr)
-        schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="max", factor=0.5, patience=2,
-                                                              threshold=0.0)
         generator = torch.Generator(device=self.device).manual_seed(self.seed)
         entropy_constant = 0.5 * n * (1.0 + math.log(2 * math.pi))
-        history, windows, converged = [], [], False
+        threshold = 1.0 + 4.0 * math.sqrt(2.0 / (2 * n))
+        lr, smallest = self.lr, self.lr * min(self.tolerance, 1.0)
+        history, converged, drift, calm = [], False, [], 0
+        window = self._adam_window_state(n, options)
         bar = tqdm(total=self.max_iterations, desc="VI mean-field (adam)", delay=0.5, disable=not self.progress)
         iteration = 0
         for iteration in range(1, self.max_iterations + 1):
             eps = torch.randn(self.n_samples, n, generator=generator, **options)
-            elbo = graph.log_posterior_torch(mean + torch.exp(log_std) * eps).mean() + log_std.sum() + entropy_constant
+            std = torch.exp(log_std)
+            elbo = graph.log_posterior_torch(mean + std * eps).mean() + log_std.sum() + entropy_constant
             if not torch.isfinite(elbo):
                 bar.close()
                 raise VariationalDiverged(f"the ELBO became non-finite at iteration {iteration}; {DIVERGED_HINT}")
             optimizer.zero_grad()
             (-elbo).backward()
+            with torch.no_grad():  # the ascent direction, scaled by sigma: dimensionless, comparable
+                scaled = torch.cat([-mean.grad * std, -log_std.grad])
+                window.add(scaled, mean, log_std)
             optimizer.step()
             history.append(float(elbo.detach()))
             bar.update(1)
             if iteration % self.window == 0:
-                windows.append(float(np.mean(history[-self.window:])))
-                bar.set_postfix(elbo=f"{windows[-1]:.2f}")
-                schedule.step(windows[-1])
-                if len(windows) >= 2 and abs(windows[-1] - windows[-2]) <= self.tolerance * (1 + abs(windows[-1])):
-                    converged = True
-                    break
+                chi = window.chi()
+                drift.append(chi)
+                bar.set_postfix(elbo=f"{np.mean(history[-self.window:]):.2f}", lr=f"{lr:.2g}")
+                calm = calm + 1 if chi < threshold else 0
+                if calm >= ADAM_PATIENCE:  # no drift detectable at this learning rate
+                    calm = 0
+                    if lr <= smallest * (1 + 1e-12):
+                        converged = True
+                        break
+                    lr *= 0.5
+                    for group in optimizer.param_groups:
+                        group["lr"] = lr
+                if iteration < self.max_iterations:
+                    window.reset()
         bar.close()
-        family.mean = mean.detach().cpu().double().numpy()
-        family.set_precision(np.exp(-2.0 * log_std.detach().cpu().double().numpy()))
+        final_mean, final_log_std = window.averages()  # Polyak average over the last (or unfinished) window
+        family.mean = final_mean.cpu().double().numpy()
+        family.set_precision(np.exp(-2.0 * final_log_std.cpu().double().numpy()))
+        self._fit_info = {"learning_rate": lr, "gradient_test": np.asarray(drift), "gradient_test_threshold": threshold}
         return history, iteration, converged
+
+    @staticmethod
+    def _adam_window_state(n, options):
+        """Running sums over one window: the scaled gradient's mean and variance, the iterates' mean."""
+        state = SimpleNamespace()
+
+        def reset():
+            state.count = 0
+            state.total = torch.zeros(2 * n, **options)
+            state.squares = torch.zeros(2 * n, **options)
+            state.mean = torch.zeros(n, **options)
+            state.log_std = torch.zeros(n, **options)
+
+        def add(gradient, mean, log_std):
+            state.count += 1
+            state.total += gradient
+            state.squares += gradient**2
+            state.mean += mean.detach()
+            state.log_std += log_std.detach()
+
+        def chi():
+            k = state.count
+            average = state.total / k
+            variance = (state.squares / k - average**2) * k / max(k - 1, 1)
+            return float((average**2 / (variance.clamp_min(1e-300) / k)).mean())
+
+        def averages():
+            return state.mean / state.count, state.log_std / state.count
+
+        reset()
+        return SimpleNamespace(reset=reset, add=add, chi=chi, averages=averages)
