@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -40,6 +40,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
+from slamedu.estimators.gaussian_vi import laplace_family, sampled_elbo
 from slamedu.plotting import finish_map, plot_estimate, plot_world
 from slamedu.plotting_variational import (plot_elbo, plot_posterior_samples, plot_std_ratio,
                                           plot_uncertainty_comparison)
@@ -76,10 +77,10 @@ for name, est in (("seed's model", map_seed), ("matched model", map_matched)):
 
 # %% [markdown]
 # With the seed's model the best path (the MAP) is more than twice as far from the truth
-# as with the matched model, and it is *overconfident*: its errors are about ten of its own
-# standard deviations. With the matched model the errors are at most about one standard
-# deviation, as they should be. Keep this in mind for the rest of the lesson: we first reproduce the
-# seed faithfully, mistakes included, and fix the model at the end.
+# as with the matched model, and it is *overconfident*: its median error is 9.5 of its own
+# standard deviations. With the matched model the median error is about 0.6 of a standard
+# deviation, as it should be for an honest Gaussian. Keep this in mind for the rest of the
+# lesson: we first reproduce the seed faithfully, mistakes included, and fix the model at the end.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
@@ -125,8 +126,8 @@ print(f"fitted in {est_mf.runtime_s:.2f} s, {est_mf.info['iterations']} iteratio
 # cannot follow the controls *and* the measurements, and every metre of disagreement costs
 # $1/(2 \cdot 0.01^2) = 5000$ nats per squared metre. The entropy is negative: a Gaussian
 # narrower than one unit in every coordinate has negative differential entropy. The seed's
-# final printed loss, 1,879, is the negative of its ELBO; ours is higher by more than 200
-# nats, so the seed's 200,000 iterations ended well short of the mean-field optimum.
+# final printed loss, 1,879, is the negative of its ELBO, but of a slightly different model:
+# the seed left the heading residual unwrapped. We compare the two on the same model below.
 
 # %% [markdown]
 # ## Why the seed needed 200,000 iterations
@@ -160,27 +161,36 @@ print(f"condition number after scaling each coordinate: {eigenvalues.max() / eig
 # $$
 #
 # with $J^\top J$ the sparse Gauss-Newton matrix (the ELBO's curvature in $\mu$) and the
-# second expectation estimated from gradients by Stein's lemma. The figure compares it with
-# Adam, the seed's optimiser, started from the same point.
+# second expectation estimated from gradients by Stein's lemma.
+#
+# Adam, the seed's optimiser, gets a fair schedule here: it starts with each $\sigma_i$ at
+# the mean-field optimum of the local Gaussian, halves its learning rate whenever three
+# windows of 100 steps show no drift of the gradient beyond its Monte Carlo noise, and stops
+# when that test passes at 1/64 of the starting rate. We run it twice on the model with the
+# wrapped residuals: from dead reckoning, where the natural fit starts too, and from the MAP.
 
 # %%
-n_adam = 1000 if FAST else 5000
-adam = se.VariationalSmoother(seed_model, optimizer="adam", max_iterations=n_adam, progress=False).run(data)
-fig, ax = plt.subplots(figsize=(9, 5))
-plot_elbo({f"mean field, natural (second-order): {est_mf.info['iterations']} iterations": est_mf.info["elbo_history"],
-           f"mean field, Adam (the seed's ADVI): {adam.info['iterations']} iterations": adam.info["elbo_history"]},
-          best=est_mf.info["elbo"], ax=ax, smooth=20,
-          reference={"the seed's final ELBO after 200,000 Adam steps (-1,879)": -1879.0})
-plt.show()
-print(f"Adam after {adam.info['iterations']} steps: {adam.info['elbo_history'][-100:].mean():.0f} nats "
-      f"({adam.runtime_s:.1f} s); natural: {est_mf.info['elbo']:.0f} nats ({est_mf.runtime_s:.2f} s)")
+adam_steps = 3000 if FAST else 40000
+adam_smoother = se.VariationalSmoother(seed_model, optimizer="adam", max_iterations=adam_steps, progress=False)
+adam = adam_smoother.run(data)
+adam_map_smoother = se.VariationalSmoother(seed_model, optimizer="adam", initial=map_seed, progress=False)
+adam_map = adam_map_smoother.run(data)
+best = mean_field.elbo_terms(8192, seed=4)["elbo"]
+for name, smoother, est in (("Adam from dead reckoning", adam_smoother, adam), ("Adam from the MAP", adam_map_smoother, adam_map)):
+    shift = np.linalg.norm(est.poses[:, :2] - est_mf.poses[:, :2], axis=1).max()
+    print(f"{name:25s}: {est.info['iterations']:5d} steps ({est.runtime_s:.1f} s), stopped by its test: "
+          f"{est.info['converged']}, {best - smoother.elbo_terms(8192, seed=4)['elbo']:6.1f} nats below the "
+          f"optimum, poses up to {shift:.2f} m from it")
+print(f"natural (second-order): {est_mf.info['iterations']} iterations ({est_mf.runtime_s:.2f} s)")
 
 # %% [markdown]
-# The second-order fit converges in a few dozen iterations at most (here about ten); Adam,
-# after the thousands of steps we gave it, is still more than a hundred nats below, and the
-# seed, after 200,000, still about 270.
-# The first iterations of the natural fit use the quadratic model of the ELBO at the mean
-# (cheap Gauss-Newton steps while the mean is far away), then the sampled ELBO itself.
+# The second-order fit converges in about ten iterations. Adam from the MAP stops by its
+# gradient test at the same optimum (within a small fraction of a nat, poses within a few
+# centimetres). From dead reckoning the same schedule stops hundreds of nats below and metres
+# away: along the chain's soft directions the remaining pull is smaller than the Monte Carlo
+# noise, so no gradient test can see it, and the learning rate decays before the path gets
+# there. (Started from where Adam stopped, the natural fit still reaches the optimum: the
+# problem is the optimiser, not the posterior.)
 #
 # ## Why the heading residual must be wrapped
 #
@@ -188,33 +198,72 @@ print(f"Adam after {adam.info['iterations']} steps: {adam.info['elbo_history'][-
 # motion factor compares the pose's heading with the predicted one; if the difference is
 # not wrapped, a heading of $\pi - 0.01$ against a prediction of $-\pi + 0.01$ is an error of
 # $6.26$ rad instead of $0.02$, with the motion sd of 0.01 that is a penalty of about
-# $2 \cdot 10^5$ nats, and the optimiser bends the path to avoid it.
+# $2 \cdot 10^5$ nats, and the optimiser bends the path to avoid it. This is the model the
+# seed fitted, so it is also where its final ELBO belongs.
 
 # %%
 unwrapped = se.VariationalSmoother(seed_model, progress=False, wrap_residuals=False).run(data)
-print(f"ELBO with the heading residual wrapped {est_mf.info['elbo']:.0f} nats, "
-      f"unwrapped {unwrapped.info['elbo']:.0f} nats")
+unwrapped_at_map = se.VariationalSmoother(seed_model, progress=False, wrap_residuals=False, initial=map_seed).run(data)
+adam_unwrapped = se.VariationalSmoother(seed_model, optimizer="adam", wrap_residuals=False, max_iterations=adam_steps,
+                                        progress=False).run(data)
+print(f"wrapped residuals, natural from dead reckoning:   {est_mf.info['elbo']:10.0f} nats")
+print(f"unwrapped, natural from dead reckoning:           {unwrapped.info['elbo']:10.0f} nats")
+print(f"unwrapped, natural from the MAP:                  {unwrapped_at_map.info['elbo']:10.0f} nats")
+print(f"unwrapped, Adam from dead reckoning:              {np.mean(adam_unwrapped.info['elbo_history'][-100:]):10.0f} nats")
+print(f"the seed (unwrapped, PyMC3 ADVI, 200,000 steps):  {-1879:10.0f} nats, "
+      f"{unwrapped_at_map.info['elbo'] + 1879:.0f} below the unwrapped optimum")
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(15, 5))
+plot_elbo({f"natural: {est_mf.info['iterations']} iterations": est_mf.info["elbo_history"],
+           f"Adam from dead reckoning: {adam.info['iterations']} steps": adam.info["elbo_history"],
+           f"Adam from the MAP: {adam_map.info['iterations']} steps": adam_map.info["elbo_history"]},
+          best=est_mf.info["elbo"], ax=axes[0], smooth=20, title="wrapped residuals (this package's model)")
+plot_elbo({f"natural from dead reckoning: {unwrapped.info['iterations']} iterations": unwrapped.info["elbo_history"],
+           f"natural from the MAP: {unwrapped_at_map.info['iterations']} iterations": unwrapped_at_map.info["elbo_history"],
+           f"Adam from dead reckoning: {adam_unwrapped.info['iterations']} steps": adam_unwrapped.info["elbo_history"]},
+          best=unwrapped_at_map.info["elbo"], ax=axes[1], smooth=20,
+          reference={"the seed's final ELBO after 200,000 Adam steps (-1,879)": -1879.0},
+          title="unwrapped heading residual (the seed's model)")
+plt.show()
 
 # %% [markdown]
-# Without wrapping the fit ends far lower, more than a hundred nats below, at a path that
-# is worse for reasons that have nothing to do with the data. (The Gauss-Newton smoother's
-# tests show the same on longer runs as extra iterations.)
+# On the seed's own (unwrapped) model the optimum is the same as with wrapping, about
+# −1,608 nats, when the fit starts from a path whose headings need no 2π jumps (the MAP).
+# From dead reckoning, whose headings jump by 2π where they cross ±π, the unwrapped fit ends
+# about 450,000 nats lower (−451,829): the 2π penalties dominate everything, and Adam from
+# dead reckoning ends lower still. The seed, after
+# 200,000 steps on that model, ended about 270 nats below its optimum.
 #
-# ## Samples of the path and the map
+# ## Keeping the correlations: exactly sparse Gaussian VI
 #
-# A posterior is more than its mean. Drawing from $q$ shows what each family believes. The
-# *structured* family keeps the correlations: its precision matrix has the sparsity of the
-# factor graph (each pose tied to its neighbours, each landmark to the poses that saw it).
-# Because $-\log p$ is a sum of factors, its expected Hessian is non-zero exactly there, so
-# the best Gaussian of all already has this sparsity: the structured family loses nothing
-# against a dense one and scales linearly in the length of the run. With its default
-# Gauss-Newton curvature, evaluated at the mean, its fixed point is the Laplace
-# approximation, computed with sparse algebra (a Schur complement on the landmarks and a
-# banded Cholesky factor of the pose chain); that also gives its samples.
+# A posterior is more than its mean. The *structured* family keeps the correlations: its
+# precision matrix has the sparsity of the factor graph (each pose tied to its neighbours,
+# each landmark to the poses that saw it). Because $-\log p = \sum_k \varphi_k$ is a sum of
+# factors, the ELBO's optimum satisfies
+#
+# $$
+# \Lambda = \mathbb E_q[\nabla^2 (-\log p)] = \sum_k P_k^\top\, \mathbb E_{q_k}[\nabla^2 \varphi_k]\, P_k ,
+# \qquad \mathbb E_q[\nabla \log p] = 0,
+# $$
+#
+# which is non-zero exactly where two unknowns share a factor: the best Gaussian of all
+# already has this sparsity, so the structured family loses nothing against a dense one
+# (Barfoot, Forbes and Yoon, 2020). Each factor's expectation needs only the marginal of $q$
+# over that factor's unknowns (a pose pair, or a pose and a landmark), which selected
+# inversion of the sparse precision gives without forming the dense covariance; the
+# expectations are taken by a fifth-degree cubature rule over each marginal. This is *not*
+# the Laplace approximation (the MAP with the precision $J^\top J$ there): it is the ELBO's
+# optimum over all Gaussians.
 
 # %%
 structured = se.VariationalSmoother(seed_model, family="structured", progress=False)
 est_st = structured.run(data)
+structured_elbo, _ = sampled_elbo(structured.graph, structured.posterior, n_samples=4096, seed=2)
+laplace_elbo, _ = sampled_elbo(structured.graph, laplace_family(structured.graph, map_seed), n_samples=4096, seed=2)
+print(f"structured VI: {est_st.info['iterations']} iterations, {est_st.runtime_s:.2f} s, converged "
+      f"{est_st.info['converged']}, ELBO {est_st.info['elbo']:.1f} (cubature), {structured_elbo:.1f} (4,096 samples)")
+print(f"the Laplace Gaussian's ELBO (4,096 samples): {laplace_elbo:.1f}, {structured_elbo - laplace_elbo:.1f} nats lower")
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
 for ax, smoother, title in ((axes[0], mean_field, "mean-field samples"), (axes[1], structured, "structured samples")):
     poses, landmarks = smoother.sample(200, seed=1)
@@ -230,7 +279,7 @@ plt.show()
 # ## Mean field against structured against Laplace
 #
 # The Laplace approximation (a Gaussian at the MAP with the Gauss-Newton precision) is
-# the reference. For a Gaussian with precision $\Lambda$ the mean-field optimum has
+# the classical reference. For a Gaussian with precision $\Lambda$ the mean-field optimum has
 # variances $1/\Lambda_{ii}$, while the true marginal variances are $(\Lambda^{-1})_{ii}$,
 # which is never smaller: the mean field *shrinks* the uncertainty wherever coordinates are correlated.
 
@@ -242,7 +291,7 @@ def stds(est):
 
 ratio_mf, ratio_st = stds(est_mf) / laplace_std, stds(est_st) / laplace_std
 print(f"mean-field / Laplace std: median {np.median(ratio_mf):.3f}, largest {ratio_mf.max():.2f}")
-print(f"structured / Laplace std: between {ratio_st.min():.4f} and {ratio_st.max():.4f}")
+print(f"structured / Laplace std: between {ratio_st.min():.2f} and {ratio_st.max():.2f}, median {np.median(ratio_st):.2f}")
 fig, axes = plt.subplots(1, 3, figsize=(16, 5))
 three = {"structured": est_st, "Laplace": map_seed, "mean-field": est_mf}
 plot_uncertainty_comparison(three, ax=axes[0], step=data.n_steps // 2)
@@ -253,32 +302,51 @@ plt.show()
 
 # %% [markdown]
 # Every mean-field standard deviation is below the Laplace one, typically by a factor of
-# about ten; the structured family agrees with Laplace within a few percent. The mean-field
-# means, on the other hand, are within a few centimetres of the MAP: the mean field gets
-# the centre right and the spread wrong.
+# about ten. The structured family is narrower than Laplace too, most standard deviations by
+# a little over a third (median ratio 0.63): with the seed's wrong model the residuals are
+# large, and the expected curvature over $q$'s spread is larger than $J^\top J$ at the single
+# MAP point. Its sampled ELBO is about 2 nats above that of the Laplace Gaussian (printed
+# above), so it is the better Gaussian by the variational criterion. The mean-field means, on the other
+# hand, are within a few centimetres of the MAP: on this narrow posterior the mean field
+# gets the centre right and the spread wrong.
 #
 # ## The matched model
 #
 # Finally, the fix the seed needed: tell the model the truth about the motion noise.
 
 # %%
-matched = se.VariationalSmoother(matched_model, family="structured", progress=False).run(data)
-for name, est in (("seed's model", est_st), ("matched model", matched)):
+matched_smoother = se.VariationalSmoother(matched_model, family="structured", progress=False)
+matched = matched_smoother.run(data)
+rows = (("seed's model", "structured VI", est_st), ("seed's model", "MAP + Laplace", map_seed),
+        ("matched model", "structured VI", matched), ("matched model", "MAP + Laplace", map_matched))
+for name, method, est in rows:
     error = np.linalg.norm(est.poses[:, :2] - data.true_poses[:, :2], axis=1)
     spread = np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))
-    print(f"{name:14s} structured VI: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
+    print(f"{name:14s} {method:14s}: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
           f"median error / std {np.median(error / spread):.1f}")
+spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
+print(f"matched model: structured VI / Laplace position spread, median {np.median(spread(matched) / spread(map_matched)):.2f}")
 fig, ax = plt.subplots(figsize=(7, 6))
 plot_world(data, ax=ax, rays=False, legend=False)
-plot_estimate(matched, ax=ax, ellipses_every=4, label="structured VI, matched model", start_pose=data.start_pose)
-finish_map(ax, "matched model: honest ellipses")
+plot_estimate(map_matched, ax=ax, ellipses_every=4, label="MAP + Laplace, matched model", color="tab:green",
+              start_pose=data.start_pose)
+plot_estimate(matched, ax=ax, ellipses_every=4, label="structured VI, matched model", color="tab:blue")
+finish_map(ax, "matched model: Laplace and structured VI")
 plt.show()
 
 # %% [markdown]
-# With the matched model the path error drops by more than a third and the reported
-# uncertainty is honest: the errors are at most about one standard deviation, not ten.
+# With the matched model the path error drops by more than half (from 2.30 m to 0.89 m) and
+# Laplace's reported uncertainty is honest: the median error is about 0.6 of its standard
+# deviation, not ten. The structured fit's ellipses are about five times narrower than
+# Laplace's, and its median error is about 2.4 of its standard deviations. That is the
+# variational criterion at work: $\mathrm{KL}(q \,\|\, p)$ punishes $q$ for mass where the
+# posterior has little, not the other way round, and this posterior is curved (with 0.01 m
+# range and 0.01 rad bearing, a pose seeing one landmark may still swing around it on an
+# arc). The best Gaussian by the ELBO sits inside the arc, narrow. On the hundred small, less
+# curved worlds below it is calibrated; read its ellipses with care whenever the posterior
+# is wide and curved.
 #
-# One warning before you trust the mean field with it. "The mean field gets the centre
+# One more warning before you trust the mean field with it. "The mean field gets the centre
 # right" held above because the seed's narrow posterior is nearly Gaussian, and for a
 # Gaussian the mean-field mean *is* the posterior mean. The matched posterior is wide
 # (0.1 rad of heading noise per step) and far from Gaussian along the chain.
@@ -288,30 +356,75 @@ matched_mf = se.VariationalSmoother(matched_model, family="mean-field", progress
 shift = np.linalg.norm(matched_mf.poses[:, :2] - matched.poses[:, :2], axis=1)
 mf_error = np.linalg.norm(matched_mf.poses[:, :2] - data.true_poses[:, :2], axis=1)
 print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.2f} m; its path lies up to "
-      f"{shift.max():.1f} m from the structured (Laplace) one")
+      f"{shift.max():.1f} m from the structured VI one")
 
 # %% [markdown]
 # The mean field now sits metres away from the centre. Its ELBO is
-# $\mathbb E_q[\log p] + \sum_i \log \sigma_i + 	ext{const}$, and its best $\sigma_i$ are the
+# $\mathbb E_q[\log p] + \sum_i \log \sigma_i + \text{const}$, and its best $\sigma_i$ are the
 # posterior's *conditional* standard deviations, which depend on where $q$ sits because the
 # model is nonlinear. Moving the whole path can buy more entropy than it costs in
 # log-probability, and on this posterior it does. The structured family, which keeps the
 # correlations, has no such incentive. Read the mean field's centre with care whenever the
 # posterior is wide.
 #
+# ## Calibration over many worlds
+#
+# One world is one draw. Over many small simulated worlds (12 steps, 5 landmarks, the
+# matched model) we count how often the truth falls within one and two reported standard
+# deviations of each coordinate: an honest Gaussian covers about 68 % and 95 %.
+
+# %%
+from slamedu.geometry import wrap_angle
+
+n_worlds = 30 if FAST else 100
+coverage = {"structured": [], "mean-field": []}
+for s in range(n_worlds):
+    small = se.scenarios.circuit(12, 5, seed=s, motion_std=(0.1, 0.1, 0.03), obs_std=(0.2, 0.05), landmarks_in_view=4)
+    small_data = se.simulate(small, seed=s)
+    seen = small_data.landmark_observed
+    for family in coverage:
+        est = se.VariationalSmoother(small.model(), family=family, progress=False, tolerance=1e-6).run(small_data)
+        error = np.concatenate([(est.poses[:, :2] - small_data.true_poses[:, :2]).ravel(),
+                                wrap_angle(est.poses[:, 2] - small_data.true_poses[:, 2]),
+                                (est.landmarks - small_data.true_landmarks)[seen].ravel()])
+        sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
+                                     est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
+        coverage[family].append([np.mean(np.abs(error / sd) < 1), np.mean(np.abs(error / sd) < 2)])
+fig, ax = plt.subplots(figsize=(7, 4.5))
+for offset, (family, values) in zip((-0.15, 0.15), coverage.items()):
+    values = np.asarray(values)
+    ax.bar(np.array([0, 1]) + offset, values.mean(0), width=0.3, label=family,
+           yerr=values.std(0, ddof=1) / np.sqrt(n_worlds), capsize=4)
+    print(f"{family:11s}: 1-sigma coverage {values[:, 0].mean():.0%}, 2-sigma {values[:, 1].mean():.0%}")
+for x, nominal in ((0, 0.6827), (1, 0.9545)):
+    ax.hlines(nominal, x - 0.35, x + 0.35, colors="k", linestyles="--", label="nominal" if x == 0 else None)
+ax.set_xticks([0, 1], ["within 1 sd", "within 2 sd"])
+ax.set_ylabel(f"fraction of coordinates ({n_worlds} worlds)")
+ax.set_title("calibration against the truth, matched model")
+ax.legend(loc="upper left")
+plt.show()
+
+# %% [markdown]
+# The structured family covers the truth about as often as it should (near 68 % and 95 %;
+# tests/test_gaussian_vi.py checks it over 100 worlds with binomial tolerances); the mean
+# field covers it far less often, because it shrinks every variance.
+#
 # ## Summary
 #
 # - The seed's model assumes motion noise ten times smaller than the simulation's; its
 #   estimate is worse and about ten times overconfident. Matching the model fixes both.
 # - The ELBO is the expected log joint (motion, observations, prior) plus the entropy of $q$;
-#   it is a lower bound on the evidence in nats, so runs can be compared by it.
-# - The posterior is badly conditioned along the chain of poses. First-order ADVI crawls
-#   (the seed ended about 270 nats short after 200,000 steps); second-order updates of the
-#   same mean-field family converge in a few dozen iterations, in a fraction of a second.
+#   it is a lower bound on the evidence in nats, so runs on the same model can be compared by it.
+# - The posterior is badly conditioned along the chain of poses. First-order ADVI crawls: on
+#   its own model the seed ended about 270 nats short after 200,000 steps, and Adam from dead
+#   reckoning stops hundreds of nats short; from the MAP it reaches the optimum. Second-order
+#   updates of the same mean-field family converge in about ten iterations, in a fraction of a second.
 # - Angles must be compared modulo $2\pi$: wrap every angle residual.
-# - The mean field shrinks the variances (here by about ten times); a structured Gaussian
-#   with the factor graph's sparsity keeps the correlations and matches Laplace. On a wide,
-#   non-Gaussian posterior (the matched model) the mean field's centre moves too.
+# - The mean field shrinks the variances (here by about ten times). Exactly sparse Gaussian
+#   VI keeps the correlations with the factor graph's sparsity and is the ELBO's best
+#   Gaussian, better than Laplace by that criterion and calibrated on small worlds, but
+#   narrow on a curved posterior. On a wide, non-Gaussian posterior (the matched model) the
+#   mean field's centre moves too.
 #
 # ## Exercises
 #

@@ -346,3 +346,21 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
             bar.update(1)
             bar.set_postfix(elbo=f"{accepted:.2f}")
     return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks}
+
+
+# --- analysis: pure functions of a Gaussian family and the graph -------------------------------
+def laplace_family(graph, estimate) -> Structured:
+    r"""The Laplace Gaussian as a structured family: mean at ``estimate`` (the MAP), precision
+    :math:`J^\top J` there (for comparing its ELBO with a variational fit's)."""
+    family = Structured(graph.n_steps, graph.n_landmarks)
+    family.mean = graph.pack(estimate.poses, estimate.landmarks)
+    family.set_precision(graph.information(family.mean))
+    return family
+
+
+def sampled_elbo(graph, family: GaussianFamily, n_samples: int = 4096, seed: int = 0):
+    """``(ELBO, standard error)`` in nats of ``family`` by plain Monte Carlo over ``n_samples`` draws."""
+    x = torch.as_tensor(family.sample(int(n_samples), seed), dtype=torch.float64)
+    with torch.no_grad():
+        log_p = graph.log_posterior_torch(x).numpy()
+    return float(log_p.mean() + family.entropy()), float(log_p.std() / math.sqrt(len(log_p)))
