@@ -51,9 +51,9 @@ from types import SimpleNamespace
 import numpy as np
 import torch
 from scipy import linalg, sparse
+from scipy.linalg import lapack
 
 from ..geometry import wrap_angle
-from .laplace import _chain_cholesky, _pose_blocks
 from .sparse_gaussian import NotPositiveDefinite
 from .variational_families import FullRank, GaussianFamily, Structured
 
@@ -107,41 +107,63 @@ def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark) -> SimpleNam
     return _selected_inverse(family.precision, T, M, obs_step, obs_landmark)
 
 
+#: half-bandwidth of the pose block (pose t's 3 rows reach pose t+1's 3 columns)
+_BAND = 5
+
+
 def _selected_inverse(precision, T, M, obs_step, obs_landmark):
-    """Selected blocks of the inverse of a SLAM-structured sparse precision (see :func:`marginal_blocks`)."""
+    r"""Selected blocks of the inverse of a SLAM-structured sparse precision (see :func:`marginal_blocks`).
+
+    With :math:`\Lambda = \begin{pmatrix} A & B \\ B^\top & C \end{pmatrix}` (poses first), the pose
+    block :math:`A = L L^\top` is factorised by LAPACK's banded Cholesky; :math:`V = L^{-1}B`,
+    :math:`W = L^{-\top} V = A^{-1} B` by banded triangular solves; :math:`S = C - V^\top V`. Then
+    :math:`\Sigma_{mm} = S^{-1}`, :math:`\Sigma_{sm} = -W S^{-1}`,
+    :math:`\Sigma_{ss} = Z + W S^{-1} W^\top` with :math:`Z = A^{-1}`, whose diagonal and first
+    off-diagonal blocks come from Takahashi's backward recursion on the block-bidiagonal
+    :math:`L`: :math:`Z_{t,t+1} = -K_t Z_{t+1,t+1}`,
+    :math:`Z_{tt} = L_{tt}^{-\top} L_{tt}^{-1} + K_t Z_{t+1,t+1} K_t^\top`,
+    :math:`K_t = L_{tt}^{-\top} L_{t+1,t}^\top`. Cost :math:`O(T M^2 + M^3)`, memory :math:`O(T M)`.
+    """
     precision = sparse.csr_matrix(precision)
     split = 3 * T
-    diagonal, upper = _pose_blocks(precision, T)
-    inv_chol, lower = _chain_cholesky(diagonal, upper)
-    coupling = precision[:split, split:].toarray().reshape(T, 3, 2 * M)
-    v = np.empty_like(coupling)  # V = L^{-1} B
-    v[0] = inv_chol[0] @ coupling[0]
-    for t in range(1, T):
-        v[t] = inv_chol[t] @ (coupling[t] - lower[t - 1] @ v[t - 1])
-    v2 = v.reshape(split, 2 * M)
-    schur = precision[split:, split:].toarray() - v2.T @ v2
+    pose_block = precision[:split, :split]
+    banded = np.zeros((_BAND + 1, split))
+    for k in range(min(_BAND + 1, split)):
+        banded[k, : split - k] = pose_block.diagonal(-k)
+    try:
+        band = linalg.cholesky_banded(banded, lower=True)  # band[k, j] = L[j + k, j]
+    except np.linalg.LinAlgError:
+        raise NotPositiveDefinite("precision: the pose block is not positive definite") from None
+    # the 3x3 blocks of L: L_tt[i, j] = band[i - j, 3t + j], L_{t+1,t}[i, j] = band[3 + i - j, 3t + j]
+    i, j = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+    columns = 3 * np.arange(T)[:, None, None] + j
+    diagonal = np.where(i >= j, band[np.clip(i - j, 0, None), columns], 0.0)
+    lower = band[3 + i - j, columns[:-1]]
+    coupling = precision[:split, split:].toarray()
+    v, info = lapack.dtbtrs(band, coupling, uplo="L")
+    w, info_w = lapack.dtbtrs(band, v, uplo="L", trans="T")
+    if info or info_w:
+        raise np.linalg.LinAlgError(f"banded triangular solve failed (LAPACK info {info or info_w})")
+    schur = precision[split:, split:].toarray() - v.T @ v
     try:
         schur_chol = linalg.cholesky(0.5 * (schur + schur.T), lower=True)
     except np.linalg.LinAlgError:
         raise NotPositiveDefinite("precision: the landmark Schur complement is not positive definite") from None
     inv_schur_chol = linalg.solve_triangular(schur_chol, np.eye(2 * M), lower=True)
     landmark_cov = inv_schur_chol.T @ inv_schur_chol  # S^{-1}
-    # W = A^{-1} B by back substitution; Z = A^{-1}: diagonal and super-diagonal blocks (Takahashi).
-    w = np.empty_like(v)
-    w[-1] = inv_chol[-1].T @ v[-1]
-    chain = np.empty((T, 3, 3))
-    chain_pair = np.empty((max(T - 1, 0), 3, 3))
-    chain[-1] = inv_chol[-1].T @ inv_chol[-1]
+    inv_diagonal = np.linalg.inv(diagonal)
+    base = np.swapaxes(inv_diagonal, 1, 2) @ inv_diagonal
+    gains = np.swapaxes(inv_diagonal[:-1], 1, 2) @ np.swapaxes(lower, 1, 2)  # K_t
+    chain, chain_pair = np.empty((T, 3, 3)), np.empty((max(T - 1, 0), 3, 3))
+    z = chain[-1] = base[-1]
     for t in range(T - 2, -1, -1):
-        gain = inv_chol[t].T @ lower[t].T  # K_t = L_tt^{-T} L_{t+1,t}^T
-        w[t] = inv_chol[t].T @ v[t] - gain @ w[t + 1]
-        chain_pair[t] = -gain @ chain[t + 1]
-        chain[t] = inv_chol[t].T @ inv_chol[t] + gain @ chain[t + 1] @ gain.T
-    # Sigma_ss = Z + W S^{-1} W^T, Sigma_sm = -W S^{-1}, Sigma_mm = S^{-1}
-    y = (w.reshape(split, 2 * M) @ inv_schur_chol.T).reshape(T, 3, 2 * M)
+        kz = gains[t] @ z
+        chain_pair[t] = -kz
+        z = chain[t] = base[t] + kz @ gains[t].T
+    y = (w @ inv_schur_chol.T).reshape(T, 3, 2 * M)
     pose = chain + np.einsum("tik,tjk->tij", y, y)
     pair = chain_pair + np.einsum("tik,tjk->tij", y[:-1], y[1:])
-    ws = (w.reshape(split, 2 * M) @ landmark_cov).reshape(T, 3, M, 2)
+    ws = (w @ landmark_cov).reshape(T, 3, M, 2)
     every = np.arange(M)
     return SimpleNamespace(pose=_sym(pose), pair=pair, landmark=_sym(landmark_cov.reshape(M, 2, M, 2)[every, :, every, :]),
                            cross=-ws[obs_step, :, obs_landmark, :])
@@ -175,76 +197,91 @@ class FactorExpectations:
         self.prior_mean = np.asarray(graph.model.landmark_prior_mean, dtype=float)
         self.prior_precision = graph.prior_scale ** 2
 
-    # the residuals of one kind of factor, batched over leading dimensions
-    def _motion(self, previous, current, control):
-        error = current - self.graph.model.motion.f(previous, control)
+    # residuals and their Jacobians (analytic, from the model) for one kind of factor, batched
+    def _motion(self, previous, current, control, first: bool):
+        """``(r (..., 3), J (..., 3, d))`` of motion factors; ``d`` = 3 (step 0) or 6 (previous, current)."""
+        motion = self.graph.model.motion
+        error = current - motion.f(previous, control)
         if self.graph.wrap_residuals:
             error = torch.cat([error[..., :2], wrap_angle(error[..., 2:3])], -1)
-        return error @ self.motion_w.T
+        residual = error @ self.motion_w.T
+        own = self.motion_w.expand(residual.shape[:-1] + (3, 3))
+        if first:
+            return residual, own
+        return residual, torch.cat([-self.motion_w @ motion.jacobian_state(previous, control), own], -1)
 
     def _observation(self, pose, landmark, z):
-        error = self.graph.model.sensor.h(pose, landmark) - z
+        """``(r (..., 2), J (..., 2, 5))`` of range-bearing observations (pose, then landmark)."""
+        sensor = self.graph.model.sensor
+        error = sensor.h(pose, landmark) - z
         angle = self.graph.obs_angle
         error = torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
-        return error @ self.obs_w.T
+        h_pose, h_landmark = sensor.jacobians(pose, landmark)
+        return error @ self.obs_w.T, self.obs_w @ torch.cat([h_pose, h_landmark], -1)
 
     def _kinds(self, blocks):
-        """(name, unknowns' index (F, d), marginal covariance (F, d, d), residual function of x (F, P, d))."""
+        """(unknowns' index (F, d), marginal covariance (F, d, d), function x (F, P, d) -> (r, J))."""
         T = self.graph.n_steps
-        first_cov = blocks.pose[:1]
-        kinds = [("first", self.first_index, first_cov,
-                  lambda x: self._motion(self.start.expand(x.shape[:-1] + (3,)), x, self.controls[0].expand(x.shape[:-1] + (2,))))]
+        start, first_control = self.start, self.controls[0]
+        kinds = [(self.first_index, blocks.pose[:1],
+                  lambda x: self._motion(start.expand(x.shape[:-1] + (3,)), x,
+                                         first_control.expand(x.shape[:-1] + (2,)), first=True))]
         if T > 1:
             pair_cov = np.block([[blocks.pose[:-1], blocks.pair], [np.swapaxes(blocks.pair, 1, 2), blocks.pose[1:]]])
             controls = self.controls[1:, None, :]
-            kinds.append(("motion", self.pair_index, pair_cov,
-                          lambda x: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)))))
+            kinds.append((self.pair_index, pair_cov,
+                          lambda x: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
+                                                 first=False)))
         if self.graph.n_obs:
             data = self.graph.data
             obs_cov = np.block([[blocks.pose[data.obs_step], blocks.cross],
                                 [np.swapaxes(blocks.cross, 1, 2), blocks.landmark[data.obs_landmark]]])
             z = self.obs_z[:, None, :]
-            kinds.append(("observation", self.obs_index, obs_cov,
+            kinds.append((self.obs_index, obs_cov,
                           lambda x: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)))))
         return kinds
 
+    @torch.no_grad()
     def evaluate(self, mean, blocks, derivatives: bool = True) -> SimpleNamespace:
         r"""``expected_phi`` (float, :math:`\mathbb E_q[\varphi]` without the Gaussian constants) and, with
         ``derivatives``, ``grad`` (n,) :math:`\mathbb E_q[\nabla\varphi]`, ``hessian`` and ``gauss_newton``
         (sparse n x n, :math:`\mathbb E_q[\nabla^2\varphi]` and :math:`\mathbb E_q[J^\top J]`) and
-        ``trace`` (:math:`\operatorname{tr}(\mathbb E[\nabla^2\varphi]\,\Sigma)`)."""
+        ``trace`` (:math:`\operatorname{tr}(\mathbb E[\nabla^2\varphi]\,\Sigma)`).
+
+        The expected Hessian comes from gradients only, by Stein's lemma,
+        :math:`\mathbb E[\nabla^2\varphi] = \Sigma^{-1}\mathbb E[(x-\mu)\nabla\varphi^\top] = L^{-\top}\,
+        \mathbb E[\xi\, \nabla\varphi^\top]` with :math:`x = \mu + L\xi`, the gradient
+        :math:`\nabla\varphi = J^\top r` from the model's analytic Jacobians."""
         graph = self.graph
         n = graph.n_vars
-        total = 0.0
+        total, trace = 0.0, 0.0
         grad = np.zeros(n)
         rows, cols, hess_values, gn_values = [], [], [], []
-        trace = 0.0
-        for _, index, cov, residual in self._kinds(blocks):
+        for index, cov, residual_and_jacobian in self._kinds(blocks):
             d = index.shape[1]
             points, weights = self.rules[d]
-            try:
-                chol = torch.linalg.cholesky(torch.as_tensor(cov, **self.options))
-            except RuntimeError:
-                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite") from None
+            cov_t = torch.as_tensor(cov, **self.options)
+            chol, info = torch.linalg.cholesky_ex(cov_t)
+            if bool(info.any()):
+                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
             centre = torch.as_tensor(mean[index], **self.options)
             x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
+            r, jac = residual_and_jacobian(x)  # (F, P, m), (F, P, m, d)
+            total += float(0.5 * ((r**2).sum(-1) @ weights).sum())
             if not derivatives:
-                with torch.no_grad():
-                    r = residual(x)
-                    total += float(0.5 * ((r ** 2).sum(-1) @ weights).sum())
                 continue
-            x.requires_grad_(True)
-            r = residual(x)  # (F, P, m)
-            phi = 0.5 * (r ** 2).sum(-1)
-            (g,) = torch.autograd.grad(phi.sum(), x, create_graph=True)
-            hessian = torch.stack([torch.autograd.grad(g[..., i].sum(), x, retain_graph=True)[0]
-                                   for i in range(d)], -2)  # (F, P, d, d)
-            jac = torch.stack([torch.autograd.grad(r[..., i].sum(), x, retain_graph=True)[0]
-                               for i in range(r.shape[-1])], -2)  # (F, P, m, d)
-            total += float((phi.detach() @ weights).sum())
-            expected_grad = torch.einsum("fpd,p->fd", g.detach(), weights).cpu().numpy()
-            expected_hess = torch.einsum("fpij,p->fij", hessian.detach(), weights).cpu().numpy()
-            expected_gn = torch.einsum("fpki,fpkj,p->fij", jac.detach(), jac.detach(), weights).cpu().numpy()
+            g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
+            weighted_g = g * weights[None, :, None]
+            expected_grad = weighted_g.sum(1)
+            # Stein: E[xi g^T] then L^{-T} from the left
+            moment = points.T @ weighted_g  # (F, d, d)
+            expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
+            expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
+            flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
+            weighted = (jac * weights[None, :, None, None]).reshape(jac.shape[0], -1, d)
+            expected_gn = weighted.transpose(1, 2) @ flat
+            expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
+                                                         (expected_grad, expected_hess, expected_gn))
             np.add.at(grad, index, expected_grad)
             rows.append(np.broadcast_to(index[:, :, None], expected_hess.shape).ravel())
             cols.append(np.broadcast_to(index[:, None, :], expected_hess.shape).ravel())
@@ -254,19 +291,19 @@ class FactorExpectations:
         # landmark prior, linear-Gaussian: exact
         landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
         offset = landmarks - self.prior_mean
-        total += 0.5 * self.prior_precision * (float((offset ** 2).sum()) + float(np.trace(blocks.landmark, axis1=1, axis2=2).sum()))
+        landmark_trace = float(np.trace(blocks.landmark, axis1=1, axis2=2).sum())
+        total += 0.5 * self.prior_precision * (float((offset**2).sum()) + landmark_trace)
         if not derivatives:
             return SimpleNamespace(expected_phi=total)
         grad[3 * graph.n_steps:] += self.prior_precision * offset.ravel()
+        trace += self.prior_precision * landmark_trace
         prior_index = 3 * graph.n_steps + np.arange(2 * graph.n_landmarks)
-        trace += self.prior_precision * float(np.trace(blocks.landmark, axis1=1, axis2=2).sum())
         rows.append(prior_index)
         cols.append(prior_index)
         prior_values = np.full(len(prior_index), self.prior_precision)
-        shape = (n, n)
         rows, cols = np.concatenate(rows), np.concatenate(cols)
-        hessian = sparse.csr_matrix((np.concatenate(hess_values + [prior_values]), (rows, cols)), shape=shape)
-        gauss_newton = sparse.csr_matrix((np.concatenate(gn_values + [prior_values]), (rows, cols)), shape=shape)
+        hessian = sparse.csr_matrix((np.concatenate(hess_values + [prior_values]), (rows, cols)), shape=(n, n))
+        gauss_newton = sparse.csr_matrix((np.concatenate(gn_values + [prior_values]), (rows, cols)), shape=(n, n))
         return SimpleNamespace(expected_phi=total, grad=grad, hessian=_sym_sparse(hessian),
                                gauss_newton=_sym_sparse(gauss_newton), trace=trace)
 
