@@ -1,8 +1,10 @@
-"""Variational smoother performance: the seed world with the seed's model, a 5,000-step circuit
-with the matched model, and peak memory against the length of the run.
+"""Variational smoother performance: the seed world (both models), the mean field's time against
+T up to 10^5 steps (CPU, and GPU when torch sees one), a 5,000-step circuit with the matched
+model, and peak memory against the length of the run. The issue-12 targets are printed beside
+the measured numbers.
 
-    python benchmarks/bench_variational.py            # the full table (a few minutes)
-    python benchmarks/bench_variational.py --quick    # smaller circuit, fewer memory points
+    python benchmarks/bench_variational.py            # the full table (several minutes)
+    python benchmarks/bench_variational.py --quick    # smaller circuit and T, fewer memory points
 
 Times are wall clock (``time.perf_counter``) and CPU time of this process
 (``time.process_time``; less sensitive to other jobs on a shared machine). BLAS runs on one
@@ -62,6 +64,8 @@ def header(title):
 
 
 def bench_seed(adam_steps):
+    from slamedu.estimators.gaussian_vi import laplace_family, sampled_elbo
+
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
     model = world.model()
@@ -75,15 +79,55 @@ def bench_seed(adam_steps):
     best = results["mean-field"][0].info["elbo"]
     for family, (est, wall, cpu) in results.items():
         row(f"VI {family}, natural", est, wall, cpu, gn, best if family == "mean-field" else None)
-    est, wall, cpu = timed(se.VariationalSmoother(model, optimizer="adam", max_iterations=adam_steps,
-                                                  progress=False), data)
-    row(f"VI mean-field, Adam ({adam_steps} steps)", est, wall, cpu, gn, best)
+    for start, initial in (("dead reckoning", "dead-reckoning"), ("the MAP", gn)):
+        est, wall, cpu = timed(se.VariationalSmoother(model, optimizer="adam", max_iterations=adam_steps,
+                                                      initial=initial, progress=False), data)
+        row(f"VI mean-field, Adam from {start}", est, wall, cpu, gn, best)
     print(f"| {'seed: PyMC3 ADVI (quoted, not run)':38s} | {SEED_ADVI['seconds']:8.0f} | {'':8s} | "
-          f"{SEED_ADVI['iterations']:>6} | {SEED_ADVI['elbo']:12.2f} | {'':8s} | {best - SEED_ADVI['elbo']:9.3g} | "
-          f"{'':9s} |")
-    print("\ngap: best ELBO of the run's last phase minus its final ELBO (structured, full-rank: the quadratic "
-          "model's ELBO at the mean); below opt: the natural mean-field optimum minus this run's ELBO "
-          "(mean-field runs only)")
+          f"{SEED_ADVI['iterations']:>6} | {SEED_ADVI['elbo']:12.2f} | {'':8s} | {'':9s} | {'':9s} |")
+    print("\ngap: best ELBO of the run's last phase minus its final ELBO; below opt: the natural mean-field "
+          "optimum minus this run's ELBO (Adam: its noisy last step; mean-field runs only). The seed's ELBO is "
+          "on the unwrapped model, whose optimum (from the MAP) is the same -1,608.4.")
+    print(f"\ntargets: structured VI (true VI, cubature) under 0.2 s: {results['structured'][1]:.3f} s wall, "
+          f"{results['structured'][2]:.3f} s CPU; mean field under 0.05 s: {results['mean-field'][1]:.3f} s wall, "
+          f"{results['mean-field'][2]:.3f} s CPU")
+
+    print("\n### seed world, matched model: structured VI against the Laplace Gaussian\n")
+    matched = world.model(matched=True)
+    gn_matched = se.GaussNewtonSmoother(matched, progress=False).run(data)
+    smoother = se.VariationalSmoother(matched, family="structured", progress=False)
+    est, wall, cpu = timed(smoother, data)
+    ours, ours_se = sampled_elbo(smoother.graph, smoother.posterior, 20000, seed=1)
+    theirs, theirs_se = sampled_elbo(smoother.graph, laplace_family(smoother.graph, gn_matched), 20000, seed=1)
+    moved = np.linalg.norm(est.poses[:, :2] - gn_matched.poses[:, :2], axis=1)
+    print(f"structured VI: {wall:.3f} s, {est.info['iterations']} iterations, converged {est.info['converged']}; "
+          f"sampled ELBO {ours:.2f} +- {ours_se:.2f} nats, Laplace Gaussian {theirs:.1f} +- {theirs_se:.1f} "
+          f"(target: at least 1 nat above: {ours - theirs:.1f} above)")
+    print(f"its mean moves from the MAP by {moved.max():.3f} m at most, {moved.mean():.3f} m on average (poses)")
+
+
+def bench_mean_field_scaling(lengths, n_landmarks):
+    import torch
+
+    print(f"\n### mean-field VI (natural) against T (circuit, M={n_landmarks}, matched model)\n")
+    print("| T | observations | iterations | CPU wall [s] | CPU time [s] | CPU wall per iteration [s] | GPU wall [s] |")
+    print("|---|---|---|---|---|---|---|")
+    gpu = torch.cuda.is_available()
+    for n_steps in lengths:
+        world = se.scenarios.circuit(n_steps, n_landmarks)
+        data = se.simulate(world, seed=0)
+        model = world.model(matched=True)
+        est, wall, cpu = timed(se.VariationalSmoother(model, family="mean-field", progress=False), data)
+        gpu_wall = "skipped"
+        if gpu:
+            smoother = se.VariationalSmoother(model, family="mean-field", progress=False, device="cuda")
+            smoother.run(data.truncate(min(n_steps, 50)))  # warm up CUDA
+            gpu_wall = f"{timed(smoother, data)[1]:.3f}"
+        iterations = est.info["iterations"]
+        print(f"| {n_steps} | {data.n_obs} | {iterations} | {wall:.3f} | {cpu:.3f} | {wall / iterations:.4f} | "
+              f"{gpu_wall} |", flush=True)
+    if not gpu:
+        print("\nGPU: skipped (torch.cuda.is_available() is False on this machine)")
 
 
 def bench_circuit(n_steps, n_landmarks):
@@ -97,6 +141,8 @@ def bench_circuit(n_steps, n_landmarks):
     for family in ("structured", "mean-field"):
         est, wall, cpu = timed(se.VariationalSmoother(model, family=family, progress=False), data)
         row(f"VI {family}, natural", est, wall, cpu, gn)
+        if family == "structured":
+            print(f"\ntarget: structured VI under 10 s: {wall:.1f} s wall, {cpu:.1f} s CPU\n")
         print(f"|   pose RMSE {se.metrics.summary(est, data)['pose_rmse']:.3f} m "
               f"(MAP {se.metrics.summary(gn, data)['pose_rmse']:.3f} m) | | | | | | | |")
 
@@ -130,6 +176,7 @@ def bench_memory(lengths, n_landmarks):
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="a 1,000-step circuit and fewer memory points")
+    parser.add_argument("--scaling-only", action="store_true", help="only the mean field's time against T")
     parser.add_argument("--memory-child", nargs=3, metavar=("T", "M", "FAMILY"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.memory_child:
@@ -137,7 +184,11 @@ def main():
         return
     print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, torch threads "
           f"{__import__('torch').get_num_threads()}, {os.cpu_count()} CPUs")
-    bench_seed(adam_steps=2000 if args.quick else 10000)
+    if args.scaling_only:
+        bench_mean_field_scaling((1000, 10_000) if args.quick else (1000, 10_000, 100_000), 50)
+        return
+    bench_seed(adam_steps=5000 if args.quick else 40000)
+    bench_mean_field_scaling((1000, 10_000) if args.quick else (1000, 10_000, 100_000), 50)
     bench_circuit(*((1000, 50) if args.quick else (5000, 200)))
     bench_memory((500, 1000) if args.quick else (1000, 2000, 4000), 100 if not args.quick else 50)
 

@@ -328,7 +328,7 @@ spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2
 print(f"matched model: structured VI / Laplace position spread, median {np.median(spread(matched) / spread(map_matched)):.2f}")
 fig, ax = plt.subplots(figsize=(7, 6))
 plot_world(data, ax=ax, rays=False, legend=False)
-plot_estimate(map_matched, ax=ax, ellipses_every=4, label="MAP + Laplace, matched model", color="tab:green",
+plot_estimate(map_matched, ax=ax, ellipses_every=4, label="MAP + Laplace, matched model", color="tab:red",
               start_pose=data.start_pose)
 plot_estimate(matched, ax=ax, ellipses_every=4, label="structured VI, matched model", color="tab:blue")
 finish_map(ax, "matched model: Laplace and structured VI")

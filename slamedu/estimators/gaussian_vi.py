@@ -198,24 +198,28 @@ class FactorExpectations:
         self.prior_precision = graph.prior_scale ** 2
 
     # residuals and their Jacobians (analytic, from the model) for one kind of factor, batched
-    def _motion(self, previous, current, control, first: bool):
+    def _motion(self, previous, current, control, first: bool, jacobian: bool = True):
         """``(r (..., 3), J (..., 3, d))`` of motion factors; ``d`` = 3 (step 0) or 6 (previous, current)."""
         motion = self.graph.model.motion
         error = current - motion.f(previous, control)
         if self.graph.wrap_residuals:
             error = torch.cat([error[..., :2], wrap_angle(error[..., 2:3])], -1)
         residual = error @ self.motion_w.T
+        if not jacobian:
+            return residual, None
         own = self.motion_w.expand(residual.shape[:-1] + (3, 3))
         if first:
             return residual, own
         return residual, torch.cat([-self.motion_w @ motion.jacobian_state(previous, control), own], -1)
 
-    def _observation(self, pose, landmark, z):
+    def _observation(self, pose, landmark, z, jacobian: bool = True):
         """``(r (..., 2), J (..., 2, 5))`` of range-bearing observations (pose, then landmark)."""
         sensor = self.graph.model.sensor
         error = sensor.h(pose, landmark) - z
         angle = self.graph.obs_angle
         error = torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
+        if not jacobian:
+            return error @ self.obs_w.T, None
         h_pose, h_landmark = sensor.jacobians(pose, landmark)
         return error @ self.obs_w.T, self.obs_w @ torch.cat([h_pose, h_landmark], -1)
 
@@ -224,21 +228,21 @@ class FactorExpectations:
         T = self.graph.n_steps
         start, first_control = self.start, self.controls[0]
         kinds = [(self.first_index, blocks.pose[:1],
-                  lambda x: self._motion(start.expand(x.shape[:-1] + (3,)), x,
-                                         first_control.expand(x.shape[:-1] + (2,)), first=True))]
+                  lambda x, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
+                                              first_control.expand(x.shape[:-1] + (2,)), True, jac))]
         if T > 1:
             pair_cov = np.block([[blocks.pose[:-1], blocks.pair], [np.swapaxes(blocks.pair, 1, 2), blocks.pose[1:]]])
             controls = self.controls[1:, None, :]
             kinds.append((self.pair_index, pair_cov,
-                          lambda x: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
-                                                 first=False)))
+                          lambda x, jac: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
+                                                      False, jac)))
         if self.graph.n_obs:
             data = self.graph.data
             obs_cov = np.block([[blocks.pose[data.obs_step], blocks.cross],
                                 [np.swapaxes(blocks.cross, 1, 2), blocks.landmark[data.obs_landmark]]])
             z = self.obs_z[:, None, :]
             kinds.append((self.obs_index, obs_cov,
-                          lambda x: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)))))
+                          lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)), jac)))
         return kinds
 
     @torch.no_grad()
@@ -266,7 +270,7 @@ class FactorExpectations:
                 raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
             centre = torch.as_tensor(mean[index], **self.options)
             x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
-            r, jac = residual_and_jacobian(x)  # (F, P, m), (F, P, m, d)
+            r, jac = residual_and_jacobian(x, derivatives)  # (F, P, m), (F, P, m, d) or None
             total += float(0.5 * ((r**2).sum(-1) @ weights).sum())
             if not derivatives:
                 continue

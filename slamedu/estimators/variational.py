@@ -34,8 +34,14 @@ length :math:`\alpha` is halved from 1 until the step raises the ELBO at the new
 precision, and the fit converges in tens of iterations). The first phase
 evaluates at the mean only (the quadratic model's ELBO; its steps are
 Gauss-Newton steps towards the MAP, cheap while the mean is far away), the
-second the sampled ELBO. It stops when the ELBO rises by less
-than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
+second the ELBO itself: for the mean field by the sampled average (it stops when
+the ELBO rises by less than ``tolerance * (1 + |ELBO|)`` and so does the step's
+predicted gain); for ``"structured"`` and ``"full-rank"`` by exactly sparse
+Gaussian VI (:mod:`~slamedu.estimators.gaussian_vi`: per-factor cubature over
+the factor's marginal of q, which stops when the predicted gains of both the
+mean and the precision update are below ``tolerance * (1 + |ELBO|)``). The
+first phase's Gauss-Newton fixed point (the MAP with precision :math:`J^\top J`,
+the Laplace approximation) is never reported as a variational result.
 
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
 ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step and

@@ -37,13 +37,12 @@ point is the true mean-field optimum of the ELBO (a coordinate whose estimate
 is not positive, far from the optimum, keeps :math:`(J^\top J)_{ii}`).
 
 For ``"full-rank"`` and ``"structured"`` the off-diagonal entries of that
-estimate are too noisy to stay positive definite with affordable sample
-counts, so they use the Gauss-Newton curvature at the mean,
-:math:`\Lambda = J(\mu)^\top J(\mu)` (the Gauss-Newton variant of exactly sparse
-GVI, evaluated at the mean: a Laplace-like fixed point whose mean still solves
-the ELBO's condition :math:`\mathbb E_q[\nabla \log p] = 0` by sampling). It
-drops the residual-curvature term :math:`\sum_k r_k \nabla^2 r_k`, about 1 % of
-the diagonal on the seed world; on a linear model it is exact.
+global estimate are too noisy to stay positive definite with affordable sample
+counts. They are fitted instead by exactly sparse Gaussian VI
+(:mod:`~slamedu.estimators.gaussian_vi`): the same fixed point, with each
+factor's expectations taken by cubature over that factor's own marginal of q.
+:meth:`GaussianFamily.curvature` (the Gauss-Newton curvature :math:`J^\top J`
+at the mean) serves only the first phase, which brings the mean near the optimum.
 """
 from __future__ import annotations
 
