@@ -152,7 +152,6 @@ def test_seed_world_structured_beats_laplace_and_is_stationary(seed_world, seed_
     assert np.all(np.abs(eigenvalues - 1) < 0.2), eigenvalues.min()
 
 
-@pytest.mark.slow
 def test_calibration_over_a_hundred_small_worlds():
     """Coverage of the 1-sigma and 2-sigma intervals against the truth, 100 small simulated worlds
     (matched model): the structured family near 68 % / 95 %, the mean field far below. The
