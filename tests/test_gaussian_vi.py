@@ -202,3 +202,9 @@ def test_method_names_say_what_each_result_is(seed_world, seed_data):
         VariationalSmoother(seed_world.model(), family="structured", expectation="samples")
     with pytest.raises(ValueError, match="expectation"):
         VariationalSmoother(seed_world.model(), family="mean-field", expectation="cubature")
+
+
+def test_a_robust_observation_loss_is_refused(seed_world, seed_data):
+    """Exactly sparse GVI writes the Gaussian likelihood factor by factor; a robust loss is an error, not ignored."""
+    with pytest.raises(ValueError, match="obs_loss"):
+        fit(seed_world.model().replace(obs_loss="huber"), seed_data, family="structured")

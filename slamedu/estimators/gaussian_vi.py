@@ -183,6 +183,9 @@ class FactorExpectations:
     """
 
     def __init__(self, graph, device="cpu", dtype=torch.float64):
+        if graph.model.obs_loss != "gaussian":
+            raise ValueError(f"obs_loss: exactly sparse Gaussian VI takes the Gaussian observation likelihood only, "
+                             f"got {graph.model.obs_loss!r}; use a model with obs_loss='gaussian'")
         self.graph, self.device, self.dtype = graph, torch.device(device), dtype
         data, T = graph.data, graph.n_steps
         self.options = dict(dtype=dtype, device=self.device)
@@ -317,15 +320,15 @@ def _sym_sparse(matrix):
 
 
 # --- the iteration -----------------------------------------------------------------------------
-def cubature_elbo(graph, family, expectations: FactorExpectations, blocks=None) -> float:
-    """The ELBO (nats) with every factor's expectation by cubature; ``None`` when q is not valid."""
+def _evaluate_at(graph, family, expectations):
+    """``(stats, ELBO)`` at the family's current (mean, precision), or ``None`` when q is not valid."""
     try:
-        blocks = marginal_blocks(family, graph.data.obs_step, graph.data.obs_landmark) if blocks is None else blocks
-        value = graph.log_normaliser - expectations.evaluate(family.mean, blocks, derivatives=False).expected_phi
+        blocks = marginal_blocks(family, graph.data.obs_step, graph.data.obs_landmark)
+        stats = expectations.evaluate(family.mean, blocks)
     except (NotPositiveDefinite, np.linalg.LinAlgError):
         return None
-    value += family.entropy()
-    return float(value) if np.isfinite(value) else None
+    elbo = graph.log_normaliser - stats.expected_phi + family.entropy()
+    return (stats, float(elbo)) if np.isfinite(elbo) and np.all(np.isfinite(stats.grad)) else None
 
 
 def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
@@ -334,18 +337,16 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
 
     Appends the cubature ELBO of every iterate to ``history``; returns ``(iterations, converged, info)``
     where ``info`` holds the last predicted gains and how often the Gauss-Newton fallback was used.
+    Each accepted trial point's expectations serve the next iteration (one evaluation per step).
     """
-    data = graph.data
     converged, iteration, fallbacks = False, 0, 0
     gains = (np.inf, np.inf)
+    current = _evaluate_at(graph, family, expectations)
+    if current is None:
+        raise FloatingPointError("the ELBO is not finite at the start of exactly sparse GVI")
+    stats, elbo = current
+    history.append(elbo)
     for iteration in range(1, max_iterations + 1):
-        blocks = marginal_blocks(family, data.obs_step, data.obs_landmark)
-        stats = expectations.evaluate(family.mean, blocks)
-        elbo = graph.log_normaliser - stats.expected_phi + family.entropy()
-        if not np.isfinite(elbo):
-            raise FloatingPointError("the ELBO is not finite")
-        if iteration == 1:
-            history.append(float(elbo))
         before, old_logdet = family.snapshot(), family.logdet_precision()
         target = stats.hessian
         try:
@@ -371,21 +372,22 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
                 if alpha < 1.0:
                     family.set_precision((1 - alpha) * old_precision + alpha * family.restrict(target))
                 family.mean = before[0] + alpha * direction
-                candidate = cubature_elbo(graph, family, expectations)
+                candidate = _evaluate_at(graph, family, expectations)
             except NotPositiveDefinite:
                 candidate = None
-            if candidate is not None and candidate >= elbo - 1e-12 * abs(elbo):
+            if candidate is not None and candidate[1] >= elbo - 1e-12 * abs(elbo):
                 accepted = candidate
                 break
             alpha *= 0.5
         if accepted is None:
             family.restore(before)
-            history.append(float(elbo))
+            history.append(elbo)
             break
-        history.append(accepted)
+        stats, elbo = accepted
+        history.append(elbo)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(elbo=f"{accepted:.2f}")
+            bar.set_postfix(elbo=f"{elbo:.2f}")
     return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks}
 
 
