@@ -80,6 +80,7 @@ from ..factors import FactorGraph
 from ..geometry import wrap_angle
 from ..models import SlamModel
 from ..validation import choice, positive_int, positive_scalar
+from .advi import DIVERGED_HINT, VariationalDiverged, fit_adam
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
 from .variational_families import FAMILIES, GaussianFamily, make_family
 
@@ -88,11 +89,7 @@ DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "natural": (32, 200, 1e-7),
     "adam": (16, 40000, 1.0 / 64),
 }
-#: consecutive windows without detectable drift before Adam's learning rate is halved
-ADAM_PATIENCE = 3
 METHOD_NAMES = {"mean-field": "mean-field VI", "structured": "structured VI", "full-rank": "full-rank VI"}
-DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
-                 "or start from a better initial estimate (initial=a filter's Estimate)")
 
 
 @contextmanager
@@ -108,10 +105,6 @@ def _threads_for(batch_size: int, device):
         yield
     finally:
         torch.set_num_threads(before)
-
-
-class VariationalDiverged(FloatingPointError):
-    """The ELBO became non-finite: the fit diverged."""
 
 
 class VariationalSmoother:
@@ -399,83 +392,8 @@ class VariationalSmoother:
         return iteration, converged
 
     def _fit_adam(self, graph: FactorGraph, family: GaussianFamily):
-        n = graph.n_vars
-        options = dict(dtype=self.dtype, device=self.device)
-        mean = torch.tensor(family.mean, **options).requires_grad_(True)
-        log_std = torch.tensor(0.5 * -np.log(family.precision), **options).requires_grad_(True)
-        optimizer = torch.optim.Adam([mean, log_std], lr=self.lr)
-        generator = torch.Generator(device=self.device).manual_seed(self.seed)
-        entropy_constant = 0.5 * n * (1.0 + math.log(2 * math.pi))
-        threshold = 1.0 + 4.0 * math.sqrt(2.0 / (2 * n))
-        lr, smallest = self.lr, self.lr * min(self.tolerance, 1.0)
-        history, converged, drift, calm = [], False, [], 0
-        window = self._adam_window_state(n, options)
-        bar = tqdm(total=self.max_iterations, desc="VI mean-field (adam)", delay=0.5, disable=not self.progress)
-        iteration = 0
-        for iteration in range(1, self.max_iterations + 1):
-            eps = torch.randn(self.n_samples, n, generator=generator, **options)
-            std = torch.exp(log_std)
-            elbo = graph.log_posterior_torch(mean + std * eps).mean() + log_std.sum() + entropy_constant
-            if not torch.isfinite(elbo):
-                bar.close()
-                raise VariationalDiverged(f"the ELBO became non-finite at iteration {iteration}; {DIVERGED_HINT}")
-            optimizer.zero_grad()
-            (-elbo).backward()
-            with torch.no_grad():  # the ascent direction, scaled by sigma: dimensionless, comparable
-                scaled = torch.cat([-mean.grad * std, -log_std.grad])
-                window.add(scaled, mean, log_std)
-            optimizer.step()
-            history.append(float(elbo.detach()))
-            bar.update(1)
-            if iteration % self.window == 0:
-                chi = window.chi()
-                drift.append(chi)
-                bar.set_postfix(elbo=f"{np.mean(history[-self.window:]):.2f}", lr=f"{lr:.2g}")
-                calm = calm + 1 if chi < threshold else 0
-                if calm >= ADAM_PATIENCE:  # no drift detectable at this learning rate
-                    calm = 0
-                    if lr <= smallest * (1 + 1e-12):
-                        converged = True
-                        break
-                    lr *= 0.5
-                    for group in optimizer.param_groups:
-                        group["lr"] = lr
-                if iteration < self.max_iterations:
-                    window.reset()
-        bar.close()
-        final_mean, final_log_std = window.averages()  # Polyak average over the last (or unfinished) window
-        family.mean = final_mean.cpu().double().numpy()
-        family.set_precision(np.exp(-2.0 * final_log_std.cpu().double().numpy()))
-        self._fit_info = {"learning_rate": lr, "gradient_test": np.asarray(drift), "gradient_test_threshold": threshold}
-        return history, iteration, converged
-
-    @staticmethod
-    def _adam_window_state(n, options):
-        """Running sums over one window: the scaled gradient's mean and variance, the iterates' mean."""
-        state = SimpleNamespace()
-
-        def reset():
-            state.count = 0
-            state.total = torch.zeros(2 * n, **options)
-            state.squares = torch.zeros(2 * n, **options)
-            state.mean = torch.zeros(n, **options)
-            state.log_std = torch.zeros(n, **options)
-
-        def add(gradient, mean, log_std):
-            state.count += 1
-            state.total += gradient
-            state.squares += gradient**2
-            state.mean += mean.detach()
-            state.log_std += log_std.detach()
-
-        def chi():
-            k = state.count
-            average = state.total / k
-            variance = (state.squares / k - average**2) * k / max(k - 1, 1)
-            return float((average**2 / (variance.clamp_min(1e-300) / k)).mean())
-
-        def averages():
-            return state.mean / state.count, state.log_std / state.count
-
-        reset()
-        return SimpleNamespace(reset=reset, add=add, chi=chi, averages=averages)
+        history, iterations, converged, self._fit_info = fit_adam(
+            graph, family, n_samples=self.n_samples, max_iterations=self.max_iterations, lr=self.lr,
+            smallest_lr=self.lr * min(self.tolerance, 1.0), window=self.window, seed=self.seed, device=self.device,
+            dtype=self.dtype, progress=self.progress)
+        return history, iterations, converged
