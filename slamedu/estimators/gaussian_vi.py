@@ -160,10 +160,11 @@ def _selected_inverse(precision, T, M, obs_step, obs_landmark):
         kz = gains[t] @ z
         chain_pair[t] = -kz
         z = chain[t] = base[t] + kz @ gains[t].T
-    y = (w @ inv_schur_chol.T).reshape(T, 3, 2 * M)
-    pose = chain + np.einsum("tik,tjk->tij", y, y)
-    pair = chain_pair + np.einsum("tik,tjk->tij", y[:-1], y[1:])
-    ws = (w @ landmark_cov).reshape(T, 3, M, 2)
+    ws = w @ landmark_cov  # W S^{-1}; then (W S^{-1} W^T)_{t,u} = W_t (W_u S^{-1})^T
+    w3, ws3 = w.reshape(T, 3, 2 * M), ws.reshape(T, 3, 2 * M)
+    pose = chain + np.einsum("tik,tjk->tij", w3, ws3)
+    pair = chain_pair + np.einsum("tik,tjk->tij", w3[:-1], ws3[1:])
+    ws = ws.reshape(T, 3, M, 2)
     every = np.arange(M)
     return SimpleNamespace(pose=_sym(pose), pair=pair, landmark=_sym(landmark_cov.reshape(M, 2, M, 2)[every, :, every, :]),
                            cross=-ws[obs_step, :, obs_landmark, :])
