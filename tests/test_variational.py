@@ -211,23 +211,23 @@ def adam_gap(smoother, natural_smoother):
 def test_adam_from_the_map_reaches_the_mean_field_optimum(seed_world, seed_data, seed_fits):
     """Lesson 04: the seed's method (Adam, fresh samples each step) on its documented schedule,
     started from the Gauss-Newton MAP, stops by its gradient test at the natural optimizer's
-    mean-field optimum: pose means within 5 cm, ELBO within 1 nat."""
+    mean-field optimum: pose means within 5 cm, ELBO within half a nat (the issue asks 1)."""
     model, gn, fits = seed_fits
     natural_smoother, natural = fits["mean-field"]
     smoother, adam = fit(model, seed_data, optimizer="adam", initial=gn)
     assert adam.info["converged"]
     assert np.linalg.norm(adam.poses[:, :2] - natural.poses[:, :2], axis=1).max() < 0.05
-    assert abs(adam_gap(smoother, natural_smoother)) < 1.0
+    assert abs(adam_gap(smoother, natural_smoother)) < 0.5  # the lesson: "a small fraction of a nat"
 
 
 def test_adam_from_dead_reckoning_stops_far_below(seed_world, seed_data, seed_fits):
-    """Lesson 04: from dead reckoning the same schedule's gradient test passes more than 100 nats
+    """Lesson 04: from dead reckoning the same schedule's gradient test passes more than 200 nats
     below the optimum, metres away (its remaining drift, along the chain's soft directions, is
     below the Monte Carlo noise); the natural optimizer started there reaches the optimum."""
     model, gn, fits = seed_fits
     natural_smoother, natural = fits["mean-field"]
     smoother, adam = fit(model, seed_data, optimizer="adam")
-    assert adam_gap(smoother, natural_smoother) > 100.0
+    assert adam_gap(smoother, natural_smoother) > 200.0  # the lesson: "hundreds of nats below"
     assert np.linalg.norm(adam.poses[:, :2] - natural.poses[:, :2], axis=1).max() > 1.0
     _, rescued = fit(model, seed_data, initial=adam)
     assert rescued.info["elbo"] == pytest.approx(natural.info["elbo"], abs=0.5)
