@@ -64,7 +64,7 @@ def header(title):
 
 
 def bench_seed(adam_steps):
-    from slamedu.estimators.gaussian_vi import laplace_family, sampled_elbo
+    from slamedu.estimators.variational_sparse import laplace_family, sampled_elbo
 
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)

@@ -40,7 +40,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.estimators.gaussian_vi import laplace_family, sampled_elbo
+from slamedu.estimators.variational_sparse import laplace_family, sampled_elbo
 from slamedu.plotting import finish_map, plot_estimate, plot_world
 from slamedu.plotting_variational import (plot_elbo, plot_posterior_samples, plot_std_ratio,
                                           plot_uncertainty_comparison)
@@ -406,7 +406,7 @@ plt.show()
 
 # %% [markdown]
 # The structured family covers the truth about as often as it should (near 68 % and 95 %;
-# tests/test_gaussian_vi.py checks it over 100 worlds with binomial tolerances); the mean
+# tests/test_variational_sparse.py checks it over 100 worlds with binomial tolerances); the mean
 # field covers it far less often, because it shrinks every variance.
 #
 # ## Summary

@@ -1,10 +1,10 @@
 """The numbers lesson 04 ("The seed, reproduced and improved") quotes in its text, computed the
-lesson's way (the Adam claims are in tests/test_variational.py, the coverage in tests/test_gaussian_vi.py)."""
+lesson's way (the Adam claims are in tests/test_variational.py, the coverage in tests/test_variational_sparse.py)."""
 import numpy as np
 import pytest
 
 import slamedu as se
-from slamedu.estimators.gaussian_vi import laplace_family, sampled_elbo
+from slamedu.estimators.variational_sparse import laplace_family, sampled_elbo
 
 
 def fit(model, data, **options):

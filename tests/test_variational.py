@@ -179,7 +179,7 @@ def test_structured_equals_full_rank(seed_fits):
     """The structured family's selected-inversion algebra gives the dense family's optimum (same
     updates, dense blocks): the marginals within 1e-6, the means within a micrometre. That both
     are the ELBO optimum, and not Laplace, is tested against independent references in
-    tests/test_gaussian_vi.py."""
+    tests/test_variational_sparse.py."""
     model, gn, fits = seed_fits
     _, structured = fits["structured"]
     _, full = fits["full-rank"]

@@ -37,7 +37,7 @@ Gauss-Newton steps towards the MAP, cheap while the mean is far away), the
 second the ELBO itself: for the mean field by the sampled average (it stops when
 the ELBO rises by less than ``tolerance * (1 + |ELBO|)`` and so does the step's
 predicted gain); for ``"structured"`` and ``"full-rank"`` by exactly sparse
-Gaussian VI (:mod:`~slamedu.estimators.gaussian_vi`: per-factor cubature over
+Gaussian VI (:mod:`~slamedu.estimators.variational_sparse`: per-factor cubature over
 the factor's marginal of q, which stops when the predicted gains of both the
 mean and the precision update are below ``tolerance * (1 + |ELBO|)``). The
 first phase's Gauss-Newton fixed point (the MAP with precision :math:`J^\top J`,
@@ -80,8 +80,8 @@ from ..factors import FactorGraph
 from ..geometry import wrap_angle
 from ..models import SlamModel
 from ..validation import choice, positive_int, positive_scalar
-from .advi import DIVERGED_HINT, VariationalDiverged, fit_adam
-from .gaussian_vi import FactorExpectations, fit_gaussian_vi
+from .variational_adam import DIVERGED_HINT, VariationalDiverged, fit_adam
+from .variational_sparse import FactorExpectations, fit_gaussian_vi
 from .variational_families import FAMILIES, GaussianFamily, make_family
 
 OPTIMIZERS = ("natural", "adam")
@@ -137,7 +137,7 @@ class VariationalSmoother:
     expectation : how the natural optimizer takes the expectations over q. ``"samples"`` (the mean
         field, its only choice): Monte Carlo averages over fixed antithetic samples, so the mean
         field reaches its exact optimum. ``"cubature"`` (``"full-rank"`` and ``"structured"``, their
-        only choice): exactly sparse Gaussian VI (:mod:`~slamedu.estimators.gaussian_vi`), each
+        only choice): exactly sparse Gaussian VI (:mod:`~slamedu.estimators.variational_sparse`), each
         factor's expected gradient and exact Hessian by a fifth-degree cubature rule over the
         factor's marginal of q, which is the optimum of the ELBO over that family (not the
         Laplace approximation, which is :class:`GaussNewtonSmoother`'s covariance).

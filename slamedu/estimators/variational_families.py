@@ -39,7 +39,7 @@ is not positive, far from the optimum, keeps :math:`(J^\top J)_{ii}`).
 For ``"full-rank"`` and ``"structured"`` the off-diagonal entries of that
 global estimate are too noisy to stay positive definite with affordable sample
 counts. They are fitted instead by exactly sparse Gaussian VI
-(:mod:`~slamedu.estimators.gaussian_vi`): the same fixed point, with each
+(:mod:`~slamedu.estimators.variational_sparse`): the same fixed point, with each
 factor's expectations taken by cubature over that factor's own marginal of q.
 :meth:`GaussianFamily.curvature` (the Gauss-Newton curvature :math:`J^\top J`
 at the mean) serves only the first phase, which brings the mean near the optimum.

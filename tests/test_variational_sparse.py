@@ -7,7 +7,7 @@ import torch
 
 import slamedu as se
 from nongaussian_world import banana_world, brute_force_full_rank_vi, random_walk_metropolis, sampled_elbo
-from slamedu.estimators.gaussian_vi import cubature_rule, marginal_blocks
+from slamedu.estimators.variational_sparse import cubature_rule, marginal_blocks
 from slamedu.estimators.variational import VariationalSmoother
 from slamedu.estimators.variational_families import FullRank, Structured
 from slamedu.factors import FactorGraph
