@@ -107,25 +107,28 @@ def bench_seed(adam_steps):
 
 
 def bench_mean_field_scaling(lengths, n_landmarks):
+    """The mean field's cost against T, started from an EKF-SLAM estimate (as ``compare`` does: on long
+    runs a start from dead reckoning costs many more iterations, see lesson 5); the EKF's time is not counted."""
     import torch
 
-    print(f"\n### mean-field VI (natural) against T (circuit, M={n_landmarks}, matched model)\n")
-    print("| T | observations | iterations | CPU wall [s] | CPU time [s] | CPU wall per iteration [s] | GPU wall [s] |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"\n### mean-field VI (natural) against T (circuit, M={n_landmarks}, matched model, from the EKF)\n")
+    print("| T | observations | iterations | converged | CPU wall [s] | CPU time [s] | wall per iteration [s] | "
+          "GPU wall [s] |")
+    print("|---|---|---|---|---|---|---|---|")
     gpu = torch.cuda.is_available()
     for n_steps in lengths:
         world = se.scenarios.circuit(n_steps, n_landmarks)
         data = se.simulate(world, seed=0)
         model = world.model(matched=True)
-        est, wall, cpu = timed(se.VariationalSmoother(model, family="mean-field", progress=False), data)
+        start = se.EKFSLAM(model, progress=False).run(data)
+        est, wall, cpu = timed(se.VariationalSmoother(model, family="mean-field", initial=start, progress=False), data)
         gpu_wall = "skipped"
         if gpu:
-            smoother = se.VariationalSmoother(model, family="mean-field", progress=False, device="cuda")
-            smoother.run(data.truncate(min(n_steps, 50)))  # warm up CUDA
-            gpu_wall = f"{timed(smoother, data)[1]:.3f}"
+            smoother = se.VariationalSmoother(model, family="mean-field", initial=start, progress=False, device="cuda")
+            gpu_wall = f"{timed(smoother, data)[1]:.3f}"  # (the first CUDA call includes its start-up)
         iterations = est.info["iterations"]
-        print(f"| {n_steps} | {data.n_obs} | {iterations} | {wall:.3f} | {cpu:.3f} | {wall / iterations:.4f} | "
-              f"{gpu_wall} |", flush=True)
+        print(f"| {n_steps} | {data.n_obs} | {iterations} | {est.info['converged']} | {wall:.3f} | {cpu:.3f} | "
+              f"{wall / iterations:.4f} | {gpu_wall} |", flush=True)
     if not gpu:
         print("\nGPU: skipped (torch.cuda.is_available() is False on this machine)")
 
