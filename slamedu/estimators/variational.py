@@ -59,10 +59,10 @@ ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step and
 * it stops (``converged=True``) when the test passes at the smallest learning rate, and
   reports the average of the iterates over that last window.
 
-From dead reckoning on the seed world Adam converges this way to a *different* stationary
-point of the ELBO (the gradient test passes there) about 280 nats below the natural
-optimizer's; started from the Gauss-Newton MAP (``initial=`` its estimate) it reaches the
-natural optimum.
+From dead reckoning on the seed world the gradient test passes some 400 nats below the
+natural optimizer's optimum, metres away: the remaining pull along the pose chain's soft
+directions is below the Monte Carlo noise. Started from the Gauss-Newton MAP (``initial=``
+its estimate) it stops at the natural optimum (tests/test_variational.py).
 """
 from __future__ import annotations
 
