@@ -61,12 +61,87 @@ class LaplacePosterior:
         offsets = linalg.solve_triangular(upper, eps.T, lower=False).T
         return unpack_samples(self.graph, self.mean + offsets)
 
+    def sampled_elbo(self, n_samples: int = 4096, seed: int = 0):
+        """``(ELBO, standard error)`` in nats of this Gaussian as an approximation of the posterior
+        (plain Monte Carlo): how it compares with a variational fit of the same data."""
+        from types import SimpleNamespace
+
+        from .variational_sparse import laplace_family, sampled_elbo
+
+        poses, landmarks = self.graph.unpack(self.mean)
+        family = laplace_family(self.graph, SimpleNamespace(poses=poses, landmarks=landmarks))
+        return sampled_elbo(self.graph, family, positive_int("n_samples", n_samples), check_seed("seed", seed))
+
     def _factor(self):
         n = len(self.mean)
         if n > DENSE_LIMIT:
             raise ValueError(f"data: {n} unknowns is too many for a dense covariance (limit {DENSE_LIMIT}); "
                              "use the marginals in Estimate.pose_covs / landmark_covs")
         return linalg.cho_factor(self.information.toarray(), lower=False)
+
+
+@dataclass(frozen=True, eq=False)
+class VariationalPosterior:
+    """The fitted variational family q of a :class:`~slamedu.VariationalSmoother` run.
+
+    ``graph``: the factor graph of the data; ``family``: the fitted Gaussian (mean-field,
+    structured or full-rank; ``family.mean``, ``family.marginals()``, ``family.entropy()``);
+    ``seed``: the default seed of :meth:`sample`; ``device``, ``dtype``: where torch evaluates
+    the log joint for :meth:`elbo_terms`.
+    """
+
+    graph: FactorGraph
+    family: object
+    seed: int = 0
+    device: object = "cpu"
+    dtype: object = None
+
+    @property
+    def mean(self) -> np.ndarray:
+        """The mean of q as one vector (poses flattened, then landmarks)."""
+        return self.family.mean
+
+    def sample(self, n: int, seed: int | None = None):
+        """``(poses (n, T, 3), landmarks (n, M, 2))``: draws from q."""
+        x = self.family.sample(positive_int("n", n), self.seed if seed is None else check_seed("seed", seed))
+        return unpack_samples(self.graph, x)
+
+    def sampled_elbo(self, n_samples: int = 4096, seed: int = 0):
+        """``(ELBO, standard error)`` in nats by plain Monte Carlo over ``n_samples`` draws of q."""
+        from .variational_sparse import sampled_elbo
+
+        return sampled_elbo(self.graph, self.family, positive_int("n_samples", n_samples), check_seed("seed", seed))
+
+    def elbo_terms(self, n_samples: int = 512, seed: int = 0) -> dict:
+        """The ELBO split into its parts (nats), from ``n_samples`` fresh samples of q.
+
+        ``motion``, ``observations``, ``prior``: expected log densities of the motion factors, the
+        range-bearing measurements (under the model's observation loss) and the landmark prior;
+        ``entropy``: H[q]; ``elbo``: their sum.
+        """
+        import math
+
+        import torch
+
+        graph = self.graph
+        x = torch.as_tensor(self.family.sample(positive_int("n_samples", n_samples), check_seed("seed", seed)),
+                            dtype=self.dtype or torch.float64, device=self.device)
+        with torch.no_grad():
+            residuals = graph.residuals_torch(x)
+        T, K, M = graph.n_steps, graph.n_obs, graph.n_landmarks
+        motion = (residuals[:, : 3 * T] ** 2).sum(-1)
+        obs = residuals[:, 3 * T: 3 * T + 2 * K].reshape(len(x), K, 2)
+        rho, _ = graph.obs_loss_terms((obs ** 2).sum(-1))
+        prior = (residuals[:, 3 * T + 2 * K:] ** 2).sum(-1)
+        log_det = lambda w: math.log(abs(np.linalg.det(w)))  # noqa: E731
+        terms = {
+            "motion": T * (log_det(graph.motion_whitener) - 1.5 * math.log(2 * math.pi)) - 0.5 * float(motion.mean()),
+            "observations": K * (log_det(graph.obs_whitener) - math.log(2 * math.pi)) - 0.5 * float(rho.sum(-1).mean()),
+            "prior": 2 * M * (math.log(graph.prior_scale) - 0.5 * math.log(2 * math.pi)) - 0.5 * float(prior.mean()),
+        }
+        terms["entropy"] = float(self.family.entropy())
+        terms["elbo"] = sum(terms.values())
+        return terms
 
 
 @dataclass(frozen=True, eq=False)

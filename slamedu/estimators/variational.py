@@ -34,18 +34,38 @@ length :math:`\alpha` is halved from 1 until the step raises the ELBO at the new
 precision, and the fit converges in tens of iterations). The first phase
 evaluates at the mean only (the quadratic model's ELBO; its steps are
 Gauss-Newton steps towards the MAP, cheap while the mean is far away), the
-second the sampled ELBO. It stops when the ELBO rises by less
-than ``tolerance * (1 + |ELBO|)`` and so does the step's predicted gain.
+second the ELBO itself: for the mean field by the sampled average (it stops when
+the ELBO rises by less than ``tolerance * (1 + |ELBO|)`` and so does the step's
+predicted gain); for ``"structured"`` and ``"full-rank"`` by exactly sparse
+Gaussian VI (:mod:`~slamedu.estimators.variational_sparse`: per-factor cubature over
+the factor's marginal of q, which stops when the predicted gains of both the
+mean and the precision update are below ``tolerance * (1 + |ELBO|)``). The
+first phase's Gauss-Newton fixed point (the MAP with precision :math:`J^\top J`,
+the Laplace approximation) is never reported as a variational result.
 
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
-ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step,
-``torch.optim.Adam`` and a learning rate halved whenever the ELBO averaged
-over a window of ``window`` steps has not risen for three windows; it stops when that windowed
-ELBO changes by less than ``tolerance * (1 + |ELBO|)`` between windows.
+ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step and
+``torch.optim.Adam``, on a documented schedule:
+
+* initial :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}` at the initial mean (the mean-field
+  optimum of the local Gaussian), so the entropy term starts near its optimum;
+* learning rate ``lr`` (metres and radians per step, about Adam's step in each coordinate),
+  halved whenever ``ADAM_PATIENCE`` (3) consecutive windows of ``window`` steps show no
+  drift (below), down to ``lr * tolerance``;
+* the drift test is a test of the gradient: over the window, each coordinate's mean
+  gradient (scaled by :math:`\sigma_i`) against its own Monte Carlo standard error,
+  :math:`\chi = \tfrac1p\sum_i \bar g_i^2 / (s_i^2 / W)`, which is about 1 when the gradient
+  is pure noise; "no drift" is :math:`\chi < 1 + 4\sqrt{2/p}`;
+* it stops (``converged=True``) when the test passes at the smallest learning rate, and
+  reports the average of the iterates over that last window.
+
+From dead reckoning on the seed world the gradient test passes some 400 nats below the
+natural optimizer's optimum, metres away: the remaining pull along the pose chain's soft
+directions is below the Monte Carlo noise. Started from the Gauss-Newton MAP (``initial=``
+its estimate) it stops at the natural optimum (tests/test_variational.py).
 """
 from __future__ import annotations
 
-import math
 import time
 from contextlib import contextmanager
 from types import SimpleNamespace
@@ -56,20 +76,21 @@ from tqdm import tqdm
 
 from ..data import Dataset, Estimate
 from ..factors import FactorGraph, initial_vector
-from ..geometry import wrap_angle
 from ..models import SlamModel
 from .. import validation
 from ..validation import choice, positive_int, positive_scalar
+from .posteriors import VariationalPosterior
 from .registry import EstimatorSpec, register
+from .variational_adam import DIVERGED_HINT, VariationalDiverged, fit_adam
+from .variational_sparse import FactorExpectations, fit_gaussian_vi
 from .variational_families import FAMILIES, GaussianFamily, make_family
 
 OPTIMIZERS = ("natural", "adam")
 DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "natural": (32, 200, 1e-7),
-    "adam": (16, 20000, 1e-5),
+    "adam": (16, 40000, 1.0 / 64),
 }
-DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
-                 "or start from a better initial estimate (run(data, initial=a filter's Estimate))")
+METHOD_NAMES = {"mean-field": "mean-field VI", "structured": "structured VI", "full-rank": "full-rank VI"}
 
 
 @contextmanager
@@ -87,10 +108,6 @@ def _threads_for(batch_size: int, device):
         torch.set_num_threads(before)
 
 
-class VariationalDiverged(FloatingPointError):
-    """The ELBO became non-finite: the fit diverged."""
-
-
 class VariationalSmoother:
     r"""Gaussian variational inference of the whole SLAM posterior (kind ``"smoother"``).
 
@@ -102,13 +119,15 @@ class VariationalSmoother:
     optimizer : ``"natural"`` (second-order, default) or ``"adam"`` (mean field only).
     n_samples : Monte Carlo samples per ELBO evaluation (even for ``"natural"``: antithetic
         pairs). Default 32 for the mean field (natural; 16 with adam), 16 for the other families.
-    max_iterations : default 200 (natural) or 20000 (adam).
+    max_iterations : default 200 (natural) or 40000 (adam).
     lr : Adam's initial learning rate (adam only).
-    tolerance : relative ELBO change that counts as converged (see the module docstring);
-        default 1e-7 (natural) or 1e-5 (adam).
-    window : iterations per smoothing window of the adam criterion and schedule.
+    tolerance : natural: relative ELBO change (and predicted gain) that counts as converged,
+        default 1e-7; adam: the smallest learning rate relative to ``lr``, default 1/64
+        (see the module docstring).
+    window : adam: steps per window of the gradient test.
     ``run(data, initial=None)``: ``initial`` is the initial mean (None: dead reckoning and each
-        landmark's first sighting; or an ``Estimate``, e.g. a filter's). The initial
+    landmark's first sighting; an ``Estimate``, e.g. a filter's; or a vector), as for
+    :class:`GaussNewtonSmoother`. The initial
         precision is the family's part of the Gauss-Newton matrix :math:`J^\top J` there
         (for the mean field :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}`, the mean-field
         optimum of the local Gaussian).
@@ -116,17 +135,13 @@ class VariationalSmoother:
     device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
-    expectation : natural optimizer only. ``"samples"`` (default for the mean field) runs both
-        phases, so the expectations are Monte Carlo averages over q and the mean field reaches
-        its exact optimum. ``"mean"`` (default for ``"full-rank"`` and ``"structured"``) stops
-        after phase 1, where the expectations are taken at the mean: with their Gauss-Newton
-        curvature that is the Laplace-like fixed point (the MAP, precision J^T J there). With
-        ``"samples"`` these two families move the mean to the sampled ELBO's optimum *for the
-        Laplace precision*, which on strongly non-Gaussian posteriors (e.g. the seed world
-        with the matched model, where that precision is far too wide) drifts away from the
-        truth: the precision that would narrow q needs the exact expected Hessian. With
-        ``"mean"`` the reported ``elbo`` is the quadratic model's (the Laplace evidence
-        approximation); :meth:`elbo_terms` gives a sampled estimate.
+    expectation : how the natural optimizer takes the expectations over q. ``"samples"`` (the mean
+        field, its only choice): Monte Carlo averages over fixed antithetic samples, so the mean
+        field reaches its exact optimum. ``"cubature"`` (``"full-rank"`` and ``"structured"``, their
+        only choice): exactly sparse Gaussian VI (:mod:`~slamedu.estimators.variational_sparse`), each
+        factor's expected gradient and exact Hessian by a fifth-degree cubature rule over the
+        factor's marginal of q, which is the optimum of the ELBO over that family (not the
+        Laplace approximation, which is :class:`GaussNewtonSmoother`'s covariance).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` whose ``info`` holds:
     ``elbo_history`` (np array, one ELBO per iteration, nats), ``elbo`` (the final one),
@@ -139,10 +154,12 @@ class VariationalSmoother:
 
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
-                 tolerance: float | None = None, window: int = 50, seed: int = 0,
+                 tolerance: float | None = None, window: int = 100, seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True,
                  expectation: str | None = None):
-        self.model = validation.model(model)
+        if not isinstance(model, SlamModel):
+            raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
+        self.model = model
         self.family = choice("family", family, FAMILIES)
         self.optimizer = choice("optimizer", optimizer, OPTIMIZERS)
         if self.optimizer == "adam" and self.family != "mean-field":
@@ -160,9 +177,12 @@ class VariationalSmoother:
         self.lr = positive_scalar("lr", lr)
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
-        default_expectation = "samples" if self.family == "mean-field" else "mean"
+        default_expectation = "samples" if self.family == "mean-field" else "cubature"
         self.expectation = choice("expectation", default_expectation if expectation is None else expectation,
-                                  ("samples", "mean"))
+                                  ("samples", "cubature"))
+        if self.expectation != default_expectation:
+            raise ValueError(f"expectation: the {self.family} family takes its expectations by {default_expectation!r}, "
+                             f"got {self.expectation!r}")
         self.seed = validation.seed("seed", seed)
         try:
             self.device = torch.device(device)
@@ -175,26 +195,26 @@ class VariationalSmoother:
         self.dtype = dtype
         self.progress = bool(progress)
         self.wrap_residuals = bool(wrap_residuals)
-        self.posterior: GaussianFamily | None = None
-        self.graph: FactorGraph | None = None
 
     # --- the public entry points -----------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
-        """Fit q to the posterior of ``data``; ``initial`` (None or ``"dead-reckoning"``, an
-        Estimate such as a filter's, or a vector) is the initial mean, as for
-        :class:`GaussNewtonSmoother`."""
+        """Fit q to the posterior of ``data``; ``initial`` is the initial mean (see the class docstring).
+
+        The returned estimate's ``posterior`` is a
+        :class:`~slamedu.estimators.posteriors.VariationalPosterior`: samples of q and the ELBO's terms.
+        """
         validation.dataset(data, self.model)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
         x0 = initial_vector(graph, initial)
-        jacobian = graph.jacobian(x0)
+        _, _, jacobian = graph.linearise(x0)  # IRLS-weighted under a robust loss
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
+        self._fit_info = {}
         with _threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged = fit(graph, family)
-        self.posterior, self.graph = family, graph
         poses, landmarks = graph.unpack(family.mean)
         pose_covs, landmark_covs = family.marginals()
         info = {
@@ -202,50 +222,15 @@ class VariationalSmoother:
             "converged": bool(converged), "family": self.family, "optimizer": self.optimizer,
             "n_samples": self.n_samples, "entropy": family.entropy(),
             "sampled_from": self._sampled_from if self.optimizer == "natural" else 0,
+            **self._fit_info,
         }
+        posterior = VariationalPosterior(graph=graph, family=family, seed=self.seed, device=self.device,
+                                         dtype=self.dtype)
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
-                        method=f"variational ({self.family}, {self.optimizer})", kind="smoother",
-                        runtime_s=time.perf_counter() - start, info=info)
-
-    def sample(self, n: int, seed=None):
-        """``(poses (n, T, 3), landmarks (n, M, 2))``: draws from the fitted q (after ``run``)."""
-        self._require_fit()
-        x = self.posterior.sample(positive_int("n", n), self.seed if seed is None else seed)
-        poses, landmarks = self.graph.unpack(x)
-        poses = poses.copy()
-        poses[..., 2] = wrap_angle(poses[..., 2])
-        return poses, landmarks
-
-    def elbo_terms(self, n_samples: int = 512, seed: int = 0) -> dict:
-        """The ELBO split into its parts (nats), from ``n_samples`` fresh samples of q (after ``run``).
-
-        ``motion``, ``observations``, ``prior``: expected log densities of the motion factors,
-        the range-bearing measurements and the landmark prior; ``entropy``: H[q]; ``elbo``:
-        their sum.
-        """
-        self._require_fit()
-        graph, family = self.graph, self.posterior
-        x = torch.as_tensor(family.sample(positive_int("n_samples", n_samples), seed), dtype=self.dtype,
-                            device=self.device)
-        with torch.no_grad():
-            squares = (graph.residuals_torch(x) ** 2).mean(0).cpu().numpy()
-        T, K, M = graph.n_steps, graph.n_obs, graph.n_landmarks
-        log_det = lambda w: math.log(abs(np.linalg.det(w)))  # noqa: E731
-        parts = {
-            "motion": (slice(0, 3 * T), T * (log_det(graph.motion_whitener) - 1.5 * math.log(2 * math.pi))),
-            "observations": (slice(3 * T, 3 * T + 2 * K), K * (log_det(graph.obs_whitener) - math.log(2 * math.pi))),
-            "prior": (slice(3 * T + 2 * K, None), 2 * M * (math.log(graph.prior_scale) - 0.5 * math.log(2 * math.pi))),
-        }
-        terms = {name: float(constant - 0.5 * squares[rows].sum()) for name, (rows, constant) in parts.items()}
-        terms["entropy"] = family.entropy()
-        terms["elbo"] = sum(terms.values())
-        return terms
+                        method=METHOD_NAMES[self.family], kind="smoother",
+                        runtime_s=time.perf_counter() - start, info=info, posterior=posterior)
 
     # --- fitting -------------------------------------------------------------------------------
-    def _require_fit(self):
-        if self.posterior is None:
-            raise RuntimeError("call run(data) first: there is no fitted posterior yet")
-
     def _log_joint_and_grad(self, graph: FactorGraph, x: np.ndarray):
         """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch."""
         batch = torch.as_tensor(x, dtype=self.dtype, device=self.device).requires_grad_(True)
@@ -257,8 +242,11 @@ class VariationalSmoother:
         """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
 
         ``jacobian``, ``jtj``: the Jacobian and Gauss-Newton matrix at this mean, when already known."""
+        at_mean = None
         if jacobian is None:
-            jacobian = graph.jacobian(family.mean)
+            with np.errstate(over="ignore", invalid="ignore"):
+                at_mean = graph.linearise(family.mean)  # (objective, r, J), IRLS-weighted under a robust loss
+            jacobian = at_mean[2]
             jtj = (jacobian.T @ jacobian).tocsr()
         if eps.any():
             delta = family.offsets(eps)
@@ -266,9 +254,9 @@ class VariationalSmoother:
         else:  # phase 1, at the mean: log p and its gradient -J^T r in numpy, no autograd needed
             delta = np.zeros_like(eps)
             with np.errstate(over="ignore", invalid="ignore"):
-                residuals = graph.residuals(family.mean)
-                log_joint = np.array([graph.log_normaliser - 0.5 * float(residuals @ residuals)])
-                grads = -(jacobian.T @ residuals)[None]
+                objective, residuals, weighted = at_mean if at_mean is not None else graph.linearise(family.mean)
+                log_joint = np.array([graph.log_normaliser - objective])
+                grads = -(weighted.T @ residuals)[None]
         if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
             return None
         elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj) + family.entropy()
@@ -287,17 +275,28 @@ class VariationalSmoother:
         # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
         # fits the sampled (exact) ELBO from there.
         # Phase 1 stops at a looser tolerance when phase 2 moves the mean again anyway.
-        phases_to_run = [(np.zeros((1, graph.n_vars)), self.tolerance)]
+        self._fit_info = {}
         if self.expectation == "samples":
-            phases_to_run = [(phases_to_run[0][0], 100 * self.tolerance), (sampled, self.tolerance)]
+            phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance), (sampled, self.tolerance)]
+        else:  # phase 1 only brings the mean near the optimum; exactly sparse GVI does the rest
+            phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance)]
         for eps, tolerance in phases_to_run:
             done, converged = self._natural_phase(graph, family, eps, history, bar,
                                                   self.max_iterations - iterations, tolerance)
             iterations += done
             phases.append(done)
+        if self.expectation == "cubature":
+            expectations = FactorExpectations(graph, device=self.device, dtype=self.dtype)
+            try:
+                done, converged, self._fit_info = fit_gaussian_vi(
+                    graph, family, expectations, history, self.max_iterations - iterations, self.tolerance, bar)
+            except FloatingPointError as error:
+                bar.close()
+                raise VariationalDiverged(f"{error}; {DIVERGED_HINT}") from None
+            iterations += done
+            phases.append(done)
         bar.close()
-        self._phase_iterations = phases
-        # history[:sampled_from] is phase 1, the rest the sampled ELBO
+        # history[:sampled_from] is phase 1 (the quadratic model at the mean), the rest the ELBO itself
         self._sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
         return history, iterations, converged
 
@@ -345,40 +344,11 @@ class VariationalSmoother:
         return iteration, converged
 
     def _fit_adam(self, graph: FactorGraph, family: GaussianFamily):
-        n = graph.n_vars
-        options = dict(dtype=self.dtype, device=self.device)
-        mean = torch.tensor(family.mean, **options).requires_grad_(True)
-        log_std = torch.tensor(0.5 * -np.log(family.precision), **options).requires_grad_(True)
-        optimizer = torch.optim.Adam([mean, log_std], lr=self.lr)
-        schedule = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, mode="max", factor=0.5, patience=2,
-                                                              threshold=0.0)
-        generator = torch.Generator(device=self.device).manual_seed(self.seed)
-        entropy_constant = 0.5 * n * (1.0 + math.log(2 * math.pi))
-        history, windows, converged = [], [], False
-        bar = tqdm(total=self.max_iterations, desc="VI mean-field (adam)", delay=0.5, disable=not self.progress)
-        iteration = 0
-        for iteration in range(1, self.max_iterations + 1):
-            eps = torch.randn(self.n_samples, n, generator=generator, **options)
-            elbo = graph.log_posterior_torch(mean + torch.exp(log_std) * eps).mean() + log_std.sum() + entropy_constant
-            if not torch.isfinite(elbo):
-                bar.close()
-                raise VariationalDiverged(f"the ELBO became non-finite at iteration {iteration}; {DIVERGED_HINT}")
-            optimizer.zero_grad()
-            (-elbo).backward()
-            optimizer.step()
-            history.append(float(elbo.detach()))
-            bar.update(1)
-            if iteration % self.window == 0:
-                windows.append(float(np.mean(history[-self.window:])))
-                bar.set_postfix(elbo=f"{windows[-1]:.2f}")
-                schedule.step(windows[-1])
-                if len(windows) >= 2 and abs(windows[-1] - windows[-2]) <= self.tolerance * (1 + abs(windows[-1])):
-                    converged = True
-                    break
-        bar.close()
-        family.mean = mean.detach().cpu().double().numpy()
-        family.set_precision(np.exp(-2.0 * log_std.detach().cpu().double().numpy()))
-        return history, iteration, converged
+        history, iterations, converged, self._fit_info = fit_adam(
+            graph, family, n_samples=self.n_samples, max_iterations=self.max_iterations, lr=self.lr,
+            smallest_lr=self.lr * min(self.tolerance, 1.0), window=self.window, seed=self.seed, device=self.device,
+            dtype=self.dtype, progress=self.progress)
+        return history, iterations, converged
 
 
 register(EstimatorSpec(
@@ -392,7 +362,7 @@ register(EstimatorSpec(
 register(EstimatorSpec(
     name="vi-structured", kind="smoother", label="structured VI", color="tab:red", order=41,
     theory="theory/variational.md",
-    summary="variational smoother, Gaussian q with the factor graph's sparse precision",
+    summary="exactly sparse Gaussian VI: q with the factor graph's sparse precision, fitted by cubature",
     build=lambda model, options: VariationalSmoother(model, family="structured", seed=options.seed,
                                                      progress=options.progress),
 ))

@@ -1,0 +1,360 @@
+r"""Exactly sparse Gaussian variational inference (Barfoot, Forbes and Yoon, IJRR 2020).
+
+The ELBO of a Gaussian :math:`q = N(\mu, \Sigma)`, :math:`\Sigma = \Lambda^{-1}`, over the SLAM
+unknowns is, with :math:`\varphi = -\log p(x, Z \mid U) = \sum_k \varphi_k(x_k)` a sum of
+factors each touching a few unknowns :math:`x_k` (a pose pair, or a pose and a landmark),
+
+.. math::
+
+    \mathrm{ELBO}(\mu, \Sigma) = -\sum_k \mathbb E_{q_k}[\varphi_k(x_k)] + \tfrac12\log\det\Sigma + \text{const},
+
+where :math:`q_k = N(\mu_k, \Sigma_k)` is the marginal of :math:`q` over the factor's
+unknowns. Its stationarity conditions are
+
+.. math::
+
+    \mathbb E_q[\nabla\varphi] = 0, \qquad \Lambda = \mathbb E_q[\nabla^2\varphi]
+      = \sum_k P_k^\top\, \mathbb E_{q_k}[\nabla^2\varphi_k]\, P_k ,
+
+so the optimal precision has exactly the factor graph's sparsity (the structured family
+loses nothing against a dense Gaussian), and the Newton-like iteration
+
+.. math::
+
+    \Lambda \leftarrow \mathbb E_q[\nabla^2\varphi], \qquad
+    \mu \leftarrow \mu - \alpha\,\Lambda^{-1}\, \mathbb E_q[\nabla\varphi]
+
+needs only the marginal blocks :math:`\Sigma_k` (selected inversion of the sparse
+precision: pose, pose-pair, landmark and pose-landmark blocks, :func:`marginal_blocks`) and
+per-factor expectations. These are computed by Gaussian cubature: a fifth-degree
+fully symmetric rule (Stroud's :math:`2d^2 + 1` points, :func:`cubature_rule`) over each
+factor's marginal, with the factor's exact gradient and Hessian (torch autograd) at every
+point, so polynomials up to degree five in the unknowns are integrated exactly. The
+landmark prior is linear-Gaussian and integrated in closed form.
+
+The step :math:`\alpha` is halved from 1 until the (deterministic, cubature) ELBO rises;
+the precision moves along the same path, :math:`\Lambda_\alpha = (1-\alpha)\Lambda + \alpha
+\mathbb E[\nabla^2\varphi]`, which stays positive definite. If the expected Hessian is not
+positive definite (far from the optimum, where a factor's residual curvature can dominate),
+the iteration uses the expected Gauss-Newton matrix :math:`\mathbb E_q[J_k^\top J_k]` instead
+for that step. It stops when both predicted gains in nats, that of the mean step
+:math:`\tfrac12 g^\top \Lambda^{-1} g` and that of the precision update
+:math:`\tfrac12[\operatorname{tr}(H\Sigma) - n - \log\det(H\Sigma)]`, are below the tolerance:
+an optimality test of both conditions, not a count of iterations.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from types import SimpleNamespace
+
+import numpy as np
+import torch
+from scipy import sparse
+
+from ..geometry import wrap_angle
+from .sparse_core import NotPositiveDefinite, SlamStructure
+from .variational_families import FullRank, GaussianFamily, Structured
+
+
+# --- cubature ----------------------------------------------------------------------------------
+@lru_cache(maxsize=None)
+def cubature_rule(dim: int):
+    r"""``(points (P, d), weights (P,))`` of Stroud's degree-5 rule for :math:`N(0, I_d)`, :math:`P = 2d^2 + 1`.
+
+    Centre weight :math:`2/(d+2)`; :math:`\pm\sqrt{d+2}\,e_i` with weight :math:`(4-d)/(2(d+2)^2)`;
+    :math:`\sqrt{(d+2)/2}\,(\pm e_i \pm e_j)`, :math:`i<j`, with weight :math:`1/(d+2)^2`. It
+    integrates every polynomial of degree at most five exactly (the weights sum to one, the
+    second moments are :math:`I`, the fourth :math:`E x_i^4 = 3`, :math:`E x_i^2 x_j^2 = 1`).
+    """
+    eye = np.eye(dim)
+    points = [np.zeros((1, dim)), np.sqrt(dim + 2) * eye, -np.sqrt(dim + 2) * eye]
+    weights = [np.array([2.0 / (dim + 2)]), np.full(2 * dim, (4.0 - dim) / (2.0 * (dim + 2) ** 2))]
+    pairs = [(i, j) for i in range(dim) for j in range(i + 1, dim)]
+    radius = np.sqrt((dim + 2) / 2.0)
+    for si in (1.0, -1.0):
+        for sj in (1.0, -1.0):
+            block = np.zeros((len(pairs), dim))
+            for row, (i, j) in enumerate(pairs):
+                block[row, i], block[row, j] = si * radius, sj * radius
+            points.append(block)
+    weights.append(np.full(4 * len(pairs), 1.0 / (dim + 2) ** 2))
+    return np.vstack(points), np.concatenate(weights)
+
+
+# --- marginal blocks of the covariance ---------------------------------------------------------
+def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark, structure=None) -> SimpleNamespace:
+    r"""The blocks of :math:`\Sigma = \Lambda^{-1}` the factors need.
+
+    ``pose`` (T, 3, 3) :math:`\Sigma_{tt}`, ``pair`` (T-1, 3, 3) :math:`\Sigma_{t,t+1}`, ``landmark``
+    (M, 2, 2) :math:`\Sigma_{jj}` and ``cross`` (K, 3, 2) :math:`\Sigma_{t_k j_k}` for each observation.
+    Dense inversion for the full-rank family; for the structured family, selected inversion of
+    the sparse precision by the shared solver core (:mod:`slamedu.estimators.sparse_core`, the
+    factorisation Gauss-Newton and the Laplace marginals use), ``structure`` its symbolic part
+    (a :class:`~slamedu.estimators.sparse_core.SlamStructure`, built here when None). A precision
+    that is not positive definite raises :class:`NotPositiveDefinite` (never regularised: the
+    caller's line search rejects that step).
+    """
+    T, M = family.n_steps, family.n_landmarks
+    split = 3 * T
+    if isinstance(family, FullRank):
+        cov = family.covariance()
+        poses = cov[:split, :split].reshape(T, 3, T, 3)
+        t = np.arange(T)
+        lms = cov[split:, split:].reshape(M, 2, M, 2)[np.arange(M), :, np.arange(M), :]
+        cross = cov[:split, split:].reshape(T, 3, M, 2)[obs_step, :, obs_landmark, :]
+        return SimpleNamespace(pose=poses[t, :, t, :], pair=poses[t[:-1], :, t[1:], :], landmark=lms, cross=cross)
+    if not isinstance(family, Structured):
+        raise TypeError(f"family: marginal blocks need a full-rank or structured family, got {family.name!r}")
+    if structure is None:
+        structure = SlamStructure(T, M, obs_step, obs_landmark)
+    blocks = structure.factorize(family.precision, regularise=False).marginal_blocks()
+    return SimpleNamespace(pose=blocks.pose, pair=blocks.pose_pair, landmark=blocks.landmark,
+                           cross=blocks.pose_landmark)
+
+
+def _sym(covs):
+    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
+
+
+# --- per-factor expectations -------------------------------------------------------------------
+class FactorExpectations:
+    r"""Cubature expectations of every factor of a :class:`~slamedu.factors.FactorGraph` under q.
+
+    The factors are the motion factor of step 0 (pose 0 against the known start, 3 unknowns),
+    the motion factors of steps 1..T-1 (a pose pair, 6), the observations (a pose and a landmark,
+    5) and the landmark prior (closed form). Evaluated in torch on ``device``.
+    """
+
+    def __init__(self, graph, device="cpu", dtype=torch.float64):
+        self.graph, self.device, self.dtype = graph, torch.device(device), dtype
+        self.structure = SlamStructure(graph.n_steps, graph.n_landmarks, graph.data.obs_step, graph.data.obs_landmark)
+        data, T = graph.data, graph.n_steps
+        self.options = dict(dtype=dtype, device=self.device)
+        as_t = lambda a: torch.as_tensor(np.asarray(a, dtype=float), **self.options)  # noqa: E731
+        self.motion_w, self.obs_w = as_t(graph.motion_whitener), as_t(graph.obs_whitener)
+        self.start, self.controls, self.obs_z = as_t(data.start_pose), as_t(data.controls), as_t(data.obs_z)
+        t = np.arange(T)
+        self.first_index = graph.pose_index(0)[None]  # (1, 3)
+        self.pair_index = np.concatenate([graph.pose_index(t[:-1]), graph.pose_index(t[1:])], -1)  # (T-1, 6)
+        self.obs_index = np.concatenate([graph.pose_index(data.obs_step), graph.landmark_index(data.obs_landmark)], -1)
+        self.rules = {d: tuple(torch.as_tensor(a, **self.options) for a in cubature_rule(d)) for d in (3, 5, 6)}
+        self.prior_mean = np.asarray(graph.model.landmark_prior_mean, dtype=float)
+        self.prior_precision = graph.prior_scale ** 2
+
+    # residuals and their Jacobians (analytic, from the model) for one kind of factor, batched
+    def _motion(self, previous, current, control, first: bool, jacobian: bool = True):
+        """``(r (..., 3), J (..., 3, d))`` of motion factors; ``d`` = 3 (step 0) or 6 (previous, current)."""
+        motion = self.graph.model.motion
+        error = current - motion.f(previous, control)
+        if self.graph.wrap_residuals:
+            error = torch.cat([error[..., :2], wrap_angle(error[..., 2:3])], -1)
+        residual = error @ self.motion_w.T
+        if not jacobian:
+            return residual, None
+        own = self.motion_w.expand(residual.shape[:-1] + (3, 3))
+        if first:
+            return residual, own
+        return residual, torch.cat([-self.motion_w @ motion.jacobian_state(previous, control), own], -1)
+
+    def _observation(self, pose, landmark, z, jacobian: bool = True):
+        """``(r (..., 2), J (..., 2, 5))`` of range-bearing observations (pose, then landmark)."""
+        sensor = self.graph.model.sensor
+        error = sensor.h(pose, landmark) - z
+        angle = self.graph.obs_angle
+        error = torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
+        if not jacobian:
+            return error @ self.obs_w.T, None
+        h_pose, h_landmark = sensor.jacobians(pose, landmark)
+        return error @ self.obs_w.T, self.obs_w @ torch.cat([h_pose, h_landmark], -1)
+
+    def _kinds(self, blocks):
+        """(unknowns' index (F, d), marginal covariance (F, d, d), is it an observation (robust loss),
+        function x (F, P, d) -> (r, J))."""
+        T = self.graph.n_steps
+        start, first_control = self.start, self.controls[0]
+        kinds = [(self.first_index, blocks.pose[:1], False,
+                  lambda x, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
+                                              first_control.expand(x.shape[:-1] + (2,)), True, jac))]
+        if T > 1:
+            pair_cov = np.block([[blocks.pose[:-1], blocks.pair], [np.swapaxes(blocks.pair, 1, 2), blocks.pose[1:]]])
+            controls = self.controls[1:, None, :]
+            kinds.append((self.pair_index, pair_cov, False,
+                          lambda x, jac: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
+                                                      False, jac)))
+        if self.graph.n_obs:
+            data = self.graph.data
+            obs_cov = np.block([[blocks.pose[data.obs_step], blocks.cross],
+                                [np.swapaxes(blocks.cross, 1, 2), blocks.landmark[data.obs_landmark]]])
+            z = self.obs_z[:, None, :]
+            kinds.append((self.obs_index, obs_cov, True,
+                          lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)), jac)))
+        return kinds
+
+    @torch.no_grad()
+    def evaluate(self, mean, blocks, derivatives: bool = True) -> SimpleNamespace:
+        r"""``expected_phi`` (float, :math:`\mathbb E_q[\varphi]` without the Gaussian constants) and, with
+        ``derivatives``, ``grad`` (n,) :math:`\mathbb E_q[\nabla\varphi]`, ``hessian`` and ``gauss_newton``
+        (sparse n x n, :math:`\mathbb E_q[\nabla^2\varphi]` and :math:`\mathbb E_q[J^\top J]`) and
+        ``trace`` (:math:`\operatorname{tr}(\mathbb E[\nabla^2\varphi]\,\Sigma)`).
+
+        The expected Hessian comes from gradients only, by Stein's lemma,
+        :math:`\mathbb E[\nabla^2\varphi] = \Sigma^{-1}\mathbb E[(x-\mu)\nabla\varphi^\top] = L^{-\top}\,
+        \mathbb E[\xi\, \nabla\varphi^\top]` with :math:`x = \mu + L\xi`, the gradient
+        :math:`\nabla\varphi = J^\top r` from the model's analytic Jacobians."""
+        graph = self.graph
+        n = graph.n_vars
+        total, trace = 0.0, 0.0
+        grad = np.zeros(n)
+        rows, cols, hess_values, gn_values = [], [], [], []
+        for index, cov, observation, residual_and_jacobian in self._kinds(blocks):
+            d = index.shape[1]
+            points, weights = self.rules[d]
+            cov_t = torch.as_tensor(cov, **self.options)
+            chol, info = torch.linalg.cholesky_ex(cov_t)
+            if bool(info.any()):
+                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
+            centre = torch.as_tensor(mean[index], **self.options)
+            x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
+            r, jac = residual_and_jacobian(x, derivatives)  # (F, P, m), (F, P, m, d) or None
+            squared = (r**2).sum(-1)  # (F, P)
+            # a robust observation loss: phi = rho(e^2) / 2, grad phi = rho'(e^2) J^T r (IRLS weight)
+            robust = observation and graph.obs_loss != "gaussian"
+            rho, loss_weight = graph.obs_loss_terms(squared) if robust else (squared, None)
+            total += float(0.5 * (rho @ weights).sum())
+            if not derivatives:
+                continue
+            g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
+            if robust:
+                g = g * loss_weight[..., None]
+            weighted_g = g * weights[None, :, None]
+            expected_grad = weighted_g.sum(1)
+            # Stein: E[xi g^T] then L^{-T} from the left
+            moment = points.T @ weighted_g  # (F, d, d)
+            expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
+            expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
+            flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
+            point_weights = weights[None, :, None, None] if not robust else \
+                (weights[None, :] * loss_weight)[..., None, None]
+            weighted = (jac * point_weights).reshape(jac.shape[0], -1, d)
+            expected_gn = weighted.transpose(1, 2) @ flat
+            expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
+                                                         (expected_grad, expected_hess, expected_gn))
+            np.add.at(grad, index, expected_grad)
+            rows.append(np.broadcast_to(index[:, :, None], expected_hess.shape).ravel())
+            cols.append(np.broadcast_to(index[:, None, :], expected_hess.shape).ravel())
+            hess_values.append(expected_hess.ravel())
+            gn_values.append(expected_gn.ravel())
+            trace += float(np.einsum("fij,fji->", expected_hess, cov))
+        # landmark prior, linear-Gaussian: exact
+        landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
+        offset = landmarks - self.prior_mean
+        landmark_trace = float(np.trace(blocks.landmark, axis1=1, axis2=2).sum())
+        total += 0.5 * self.prior_precision * (float((offset**2).sum()) + landmark_trace)
+        if not derivatives:
+            return SimpleNamespace(expected_phi=total)
+        grad[3 * graph.n_steps:] += self.prior_precision * offset.ravel()
+        trace += self.prior_precision * landmark_trace
+        prior_index = 3 * graph.n_steps + np.arange(2 * graph.n_landmarks)
+        rows.append(prior_index)
+        cols.append(prior_index)
+        prior_values = np.full(len(prior_index), self.prior_precision)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        hessian = sparse.csr_matrix((np.concatenate(hess_values + [prior_values]), (rows, cols)), shape=(n, n))
+        gauss_newton = sparse.csr_matrix((np.concatenate(gn_values + [prior_values]), (rows, cols)), shape=(n, n))
+        return SimpleNamespace(expected_phi=total, grad=grad, hessian=_sym_sparse(hessian),
+                               gauss_newton=_sym_sparse(gauss_newton), trace=trace)
+
+
+def _sym_sparse(matrix):
+    return (0.5 * (matrix + matrix.T)).tocsr()
+
+
+# --- the iteration -----------------------------------------------------------------------------
+def _evaluate_at(graph, family, expectations):
+    """``(stats, ELBO)`` at the family's current (mean, precision), or ``None`` when q is not valid."""
+    try:
+        blocks = marginal_blocks(family, graph.data.obs_step, graph.data.obs_landmark, expectations.structure)
+        stats = expectations.evaluate(family.mean, blocks)
+    except (NotPositiveDefinite, np.linalg.LinAlgError):
+        return None
+    elbo = graph.log_normaliser - stats.expected_phi + family.entropy()
+    return (stats, float(elbo)) if np.isfinite(elbo) and np.all(np.isfinite(stats.grad)) else None
+
+
+def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
+                    max_iterations: int, tolerance: float, bar=None):
+    r"""Exactly sparse (structured) or dense (full-rank) Gaussian VI from the family's current (mean, precision).
+
+    Appends the cubature ELBO of every iterate to ``history``; returns ``(iterations, converged, info)``
+    where ``info`` holds the last predicted gains and how often the Gauss-Newton fallback was used.
+    Each accepted trial point's expectations serve the next iteration (one evaluation per step).
+    """
+    converged, iteration, fallbacks = False, 0, 0
+    gains = (np.inf, np.inf)
+    current = _evaluate_at(graph, family, expectations)
+    if current is None:
+        raise FloatingPointError("the ELBO is not finite at the start of exactly sparse GVI")
+    stats, elbo = current
+    history.append(elbo)
+    for iteration in range(1, max_iterations + 1):
+        before, old_logdet = family.snapshot(), family.logdet_precision()
+        target = stats.hessian
+        try:
+            family.set_precision(family.restrict(target))
+        except NotPositiveDefinite:
+            fallbacks += 1
+            target = stats.gauss_newton
+            family.set_precision(family.restrict(target))
+        # predicted gains (nats) of the two stationarity conditions, at the current q
+        direction = family.mean_step(-stats.grad, None)  # Lambda_new^{-1} E[grad log p]
+        mean_gain = 0.5 * float(-stats.grad @ direction)
+        precision_gain = 0.5 * (stats.trace - graph.n_vars - (family.logdet_precision() - old_logdet))
+        gains = (mean_gain, precision_gain)
+        scale = tolerance * (1.0 + abs(elbo))
+        if target is stats.hessian and mean_gain <= scale and abs(precision_gain) <= scale:
+            family.restore(before)
+            converged = True
+            break
+        accepted, alpha = None, 1.0
+        old_precision = before[1][0]  # dense (full-rank) or sparse (structured), as restrict() gives
+        for _ in range(20):
+            try:
+                if alpha < 1.0:
+                    family.set_precision((1 - alpha) * old_precision + alpha * family.restrict(target))
+                family.mean = before[0] + alpha * direction
+                candidate = _evaluate_at(graph, family, expectations)
+            except NotPositiveDefinite:
+                candidate = None
+            if candidate is not None and candidate[1] >= elbo - 1e-12 * abs(elbo):
+                accepted = candidate
+                break
+            alpha *= 0.5
+        if accepted is None:
+            family.restore(before)
+            history.append(elbo)
+            break
+        stats, elbo = accepted
+        history.append(elbo)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(elbo=f"{elbo:.2f}")
+    return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks}
+
+
+# --- analysis: pure functions of a Gaussian family and the graph -------------------------------
+def laplace_family(graph, estimate) -> Structured:
+    r"""The Laplace Gaussian as a structured family: mean at ``estimate`` (the MAP), precision
+    :math:`J^\top J` there (for comparing its ELBO with a variational fit's)."""
+    family = Structured(graph.n_steps, graph.n_landmarks)
+    family.mean = graph.pack(estimate.poses, estimate.landmarks)
+    family.set_precision(graph.information(family.mean))
+    return family
+
+
+def sampled_elbo(graph, family: GaussianFamily, n_samples: int = 4096, seed: int = 0):
+    """``(ELBO, standard error)`` in nats of ``family`` by plain Monte Carlo over ``n_samples`` draws."""
+    x = torch.as_tensor(family.sample(int(n_samples), seed), dtype=torch.float64)
+    with torch.no_grad():
+        log_p = graph.log_posterior_torch(x).numpy()
+    return float(log_p.mean() + family.entropy()), float(log_p.std() / math.sqrt(len(log_p)))
