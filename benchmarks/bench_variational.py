@@ -64,7 +64,6 @@ def header(title):
 
 
 def bench_seed(adam_steps):
-
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
     model = world.model()

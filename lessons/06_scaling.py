@@ -79,7 +79,9 @@ if FAST:
     sizes = SweepSizes(steps=(150, 300, 600), landmarks=(40, 80, 160), fixed_steps=100, fixed_landmarks=30)
 else:
     sizes = SweepSizes(steps=(250, 500, 1000, 2000), landmarks=(50, 100, 200, 400), fixed_steps=200, fixed_landmarks=50)
-rows = sweep(None, sizes, se.estimators.Options(n_particles=100, progress=False), progress=False)
+# the two camps of lesson 5 (lesson 8 measures the estimators between them, against the lag)
+METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
+rows = sweep(METHODS, sizes, se.estimators.Options(n_particles=100, progress=False), progress=False)
 for row in rows:  # the smoothers' cost per iteration, the quantity the theory table gives
     row["time_per_iteration_s"] = row["time_s"] / row["iterations"] if row["iterations"] else row["time_s"]
 slopes = fit_slopes(rows, "time_s")

@@ -285,7 +285,7 @@ real_data, real_model = recorded.data.truncate(1000), recorded.model()
 real = {"EKF-SLAM": se.EKFSLAM(real_model, gating=None, progress=False).run(real_data)}
 for lag in (0, 10, 50):
     real[f"L = {lag}"] = se.FixedLagSmoother(real_model, lag=lag, progress=False).run(real_data)
-print(real_data)
+print(real_data, f"({real_data.n_steps * recorded.dt:.0f} s of driving)")
 for name, est in real.items():
     row = se.metrics.summary(est, real_data)
     line = f"{name:9s} online ATE {se.metrics.ate(est, real_data):.3f} m, NEES in band {row['nees_in_band']:.0%}"

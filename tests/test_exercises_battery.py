@@ -57,6 +57,11 @@ def _assert_plain_failure(feedback, what):
 
 @pytest.mark.parametrize("name, check", CHECKERS, ids=[name for name, _ in CHECKERS])
 def test_checker_survives_the_battery(name, check):
+    if getattr(check, "takes_value", False):  # a checker of a value (and the lesson's data), not of a function
+        lags, errors = np.array([0, 1, 2, 5, 10]), np.array([1.0, 0.8, 0.5, 0.49, 0.48])
+        for label, value in BAD_VALUES.items():
+            _assert_plain_failure(check(value, lags, errors), f"{name} given {label}")
+        return
     for label, value in BAD_VALUES.items():
         _assert_plain_failure(check(value), f"{name} given {label} instead of a function")
         _assert_plain_failure(check(lambda *args, value=value: value), f"{name} given a function returning {label}")

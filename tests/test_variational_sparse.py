@@ -205,7 +205,24 @@ def test_method_names_say_what_each_result_is(seed_world, seed_data):
         VariationalSmoother(seed_world.model(), family="mean-field", expectation="cubature")
 
 
-def test_a_robust_observation_loss_is_refused(seed_world, seed_data):
-    """Exactly sparse GVI writes the Gaussian likelihood factor by factor; a robust loss is an error, not ignored."""
-    with pytest.raises(ValueError, match="obs_loss"):
-        fit(seed_world.model().replace(obs_loss="huber"), seed_data, family="structured")
+def test_robust_observation_losses(small_circuit):
+    """Exactly sparse GVI under a robust loss: a Huber loss of huge scale is the Gaussian fit; with gross
+    outliers injected, the robust fit stays near the clean one while the Gaussian fit is dragged away."""
+    world, data = small_circuit
+    model = world.model()
+    gaussian = fit(model, data, family="structured")[1]
+    wide = fit(model.replace(obs_loss="huber", obs_loss_scale=1e6), data, family="structured")[1]
+    np.testing.assert_allclose(wide.poses, gaussian.poses, atol=1e-6)
+    np.testing.assert_allclose(wide.pose_covs, gaussian.pose_covs, rtol=1e-5, atol=1e-12)
+    z = data.obs_z.copy()
+    z[::25, 0] += 10.0  # every 25th range 10 m (hundreds of sd) too long
+    corrupted = se.Dataset(start_pose=data.start_pose, controls=data.controls, obs_step=data.obs_step,
+                           obs_landmark=data.obs_landmark, obs_z=z, true_poses=data.true_poses,
+                           true_landmarks=data.true_landmarks, dead_reckoning=data.dead_reckoning)
+    moved = {}
+    for loss in ("gaussian", "cauchy"):
+        est = fit(model.replace(obs_loss=loss), corrupted, family="structured")[1]
+        assert est.info["converged"], loss
+        moved[loss] = np.sqrt(np.mean(np.sum((est.poses[:, :2] - gaussian.poses[:, :2]) ** 2, axis=1)))
+    assert moved["gaussian"] > 0.3
+    assert moved["cauchy"] < 0.1 * moved["gaussian"]

@@ -154,12 +154,10 @@ class GaussNewtonSmoother:
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
-        config = dict(strategy=self.strategy, tolerance=self.tolerance, gradient_tolerance=self.gradient_tolerance,
-                      max_iterations=self.max_iterations, initial_lambda=self.initial_lambda,
-                      max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius)
+        config = self._config()
         from_dead_reckoning = initial is None or (isinstance(initial, str) and initial == "dead-reckoning")
-        if from_dead_reckoning and self.incremental is not None and data.n_steps > self.incremental:
-            x0, stages = self._grow(data, config)
+        if from_dead_reckoning:
+            x0, stages = self.grown_start(data)
         else:
             x0, stages = initial_vector(graph, initial), 0
         point, info = optimise(graph, structure, x0, config, progress=self.progress)
@@ -180,25 +178,20 @@ class GaussNewtonSmoother:
                         runtime_s=time.perf_counter() - start, info=info,
                         posterior=LaplacePosterior(graph, point.x, point.hessian, factor=point.factor))
 
-    def _grow(self, data: Dataset, config: dict):
-        """The starting point of the whole run from its growing prefixes (see ``incremental``)."""
-        model, stages = self.model, 0
-        poses = landmarks = seen = None
-        config = {**config, "max_iterations": self.incremental_iterations}
-        ends = list(range(self.incremental, data.n_steps, self.incremental))
-        for end in tqdm(ends, desc="Gauss-Newton prefixes", delay=0.5, disable=not self.progress):
-            part = data.truncate(end)
-            graph = FactorGraph(model, part, wrap_residuals=self.wrap_residuals)
-            guess_poses, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
-            if poses is not None:
-                guess_poses, guess_landmarks = _extend(model, part, poses, landmarks, seen, guess_landmarks)
-            structure = SlamStructure(graph.n_steps, graph.n_landmarks, part.obs_step, part.obs_landmark)
-            point, _ = optimise(graph, structure, graph.pack(guess_poses, guess_landmarks), config, progress=False)
-            poses, landmarks = (np.array(a) for a in graph.unpack(point.x))
-            seen, stages = part.landmark_observed.copy(), stages + 1
-        graph = FactorGraph(model, data, wrap_residuals=self.wrap_residuals)
-        _, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
-        return graph.pack(*_extend(model, data, poses, landmarks, seen, guess_landmarks)), stages
+    def grown_start(self, data: Dataset):
+        """``(x0, stages)``: where a run from dead reckoning starts, the answer of its growing prefixes
+        (see ``incremental``; dead reckoning itself when the run has at most ``incremental`` steps).
+        The variational smoother starts from it too."""
+        validation.dataset(data, self.model)
+        if self.incremental is None or data.n_steps <= self.incremental:
+            return FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals).initial_guess(), 0
+        config = {**self._config(), "max_iterations": self.incremental_iterations}
+        return grow_from_dead_reckoning(self.model, data, self.incremental, config, self.wrap_residuals, self.progress)
+
+    def _config(self) -> dict:
+        return dict(strategy=self.strategy, tolerance=self.tolerance, gradient_tolerance=self.gradient_tolerance,
+                    max_iterations=self.max_iterations, initial_lambda=self.initial_lambda,
+                    max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius)
 
     def information_matrix(self, data: Dataset, x) -> sparse.csr_matrix:
         r"""The Gauss-Newton information :math:`\Lambda = J^\top J` of ``data`` at ``x`` (sparse)."""
@@ -238,6 +231,35 @@ register(EstimatorSpec(
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
     build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
 ))
+
+
+def grow_from_dead_reckoning(model, data: Dataset, chunk: int, config: dict, wrap_residuals: bool = True,
+                             progress: bool = False):
+    """``(x0, stages)``: a starting point for the whole run from its growing prefixes.
+
+    Each prefix (``chunk`` steps more each time) is started from the previous prefix's answer, its new
+    poses dead-reckoned from that answer's last pose and new landmarks placed at their first sighting,
+    and iterated with ``config`` (:func:`~slamedu.estimators.gauss_newton_steps.optimise`'s settings).
+    The smoothers use it when they start from dead reckoning (their ``incremental`` option).
+    """
+    stages = 0
+    poses = landmarks = seen = None
+    ends = list(range(chunk, data.n_steps, chunk))
+    for end in tqdm(ends, desc="Gauss-Newton prefixes", delay=0.5, disable=not progress):
+        part = data.truncate(end)
+        graph = FactorGraph(model, part, wrap_residuals=wrap_residuals)
+        guess_poses, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
+        if poses is not None:
+            guess_poses, guess_landmarks = _extend(model, part, poses, landmarks, seen, guess_landmarks)
+        structure = SlamStructure(graph.n_steps, graph.n_landmarks, part.obs_step, part.obs_landmark)
+        point, _ = optimise(graph, structure, graph.pack(guess_poses, guess_landmarks), config, progress=False)
+        poses, landmarks = (np.array(a) for a in graph.unpack(point.x))
+        seen, stages = part.landmark_observed.copy(), stages + 1
+    graph = FactorGraph(model, data, wrap_residuals=wrap_residuals)
+    _, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
+    if poses is None:
+        return graph.initial_guess(), 0
+    return graph.pack(*_extend(model, data, poses, landmarks, seen, guess_landmarks)), stages
 
 
 def _extend(model, data: Dataset, poses, landmarks, seen, guess_landmarks):

@@ -79,6 +79,7 @@ from ..factors import FactorGraph, initial_vector
 from ..models import SlamModel
 from .. import validation
 from ..validation import choice, positive_int, positive_scalar
+from .gauss_newton import GaussNewtonSmoother
 from .posteriors import VariationalPosterior
 from .registry import EstimatorSpec, register
 from .variational_adam import DIVERGED_HINT, VariationalDiverged, fit_adam
@@ -135,6 +136,10 @@ class VariationalSmoother:
     device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
+    incremental : started from dead reckoning, a run longer than this many steps takes its initial
+        mean from Gauss-Newton on growing prefixes (:meth:`GaussNewtonSmoother.grown_start`): one
+        fit from raw dead reckoning can end in a wrong local optimum when the heading has drifted far
+        (MR.CLAM robot 3, lesson 7). None: raw dead reckoning.
     expectation : how the natural optimizer takes the expectations over q. ``"samples"`` (the mean
         field, its only choice): Monte Carlo averages over fixed antithetic samples, so the mean
         field reaches its exact optimum. ``"cubature"`` (``"full-rank"`` and ``"structured"``, their
@@ -156,7 +161,7 @@ class VariationalSmoother:
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
                  tolerance: float | None = None, window: int = 100, seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True,
-                 expectation: str | None = None):
+                 expectation: str | None = None, incremental: int | None = 400):
         if not isinstance(model, SlamModel):
             raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
         self.model = model
@@ -195,6 +200,7 @@ class VariationalSmoother:
         self.dtype = dtype
         self.progress = bool(progress)
         self.wrap_residuals = bool(wrap_residuals)
+        self.incremental = None if incremental is None else positive_int("incremental", incremental)
 
     # --- the public entry points -----------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
@@ -207,7 +213,12 @@ class VariationalSmoother:
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
-        x0 = initial_vector(graph, initial)
+        if initial is None or (isinstance(initial, str) and initial == "dead-reckoning"):
+            # long runs: dead reckoning improved by Gauss-Newton on growing prefixes (as the MAP smoother)
+            x0, _ = GaussNewtonSmoother(self.model, incremental=self.incremental, wrap_residuals=self.wrap_residuals,
+                                        progress=self.progress).grown_start(data)
+        else:
+            x0 = initial_vector(graph, initial)
         _, _, jacobian = graph.linearise(x0)  # IRLS-weighted under a robust loss
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))

@@ -282,6 +282,13 @@ def _evaluate_at(graph, family, expectations):
     return (stats, float(elbo)) if np.isfinite(elbo) and np.all(np.isfinite(stats.grad)) else None
 
 
+#: Converged when both predicted gains are below ``tolerance * (1 + |ELBO|)`` or this many nats, whichever
+#: is larger: on long recorded runs under a robust loss (whose kink cubature integrates only
+#: approximately) the relative test asks for less than a thousandth of a nat, which the line search
+#: cannot resolve; a hundredth of a nat is far below any difference the lessons compare.
+GAIN_FLOOR_NATS = 1e-2
+
+
 def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
                     max_iterations: int, tolerance: float, bar=None):
     r"""Exactly sparse (structured) or dense (full-rank) Gaussian VI from the family's current (mean, precision).
@@ -311,14 +318,14 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
         mean_gain = 0.5 * float(-stats.grad @ direction)
         precision_gain = 0.5 * (stats.trace - graph.n_vars - (family.logdet_precision() - old_logdet))
         gains = (mean_gain, precision_gain)
-        scale = tolerance * (1.0 + abs(elbo))
+        scale = max(tolerance * (1.0 + abs(elbo)), GAIN_FLOOR_NATS)
         if target is stats.hessian and mean_gain <= scale and abs(precision_gain) <= scale:
             family.restore(before)
             converged = True
             break
         accepted, alpha = None, 1.0
         old_precision = before[1][0]  # dense (full-rank) or sparse (structured), as restrict() gives
-        for _ in range(20):
+        for _ in range(12):
             try:
                 if alpha < 1.0:
                     family.set_precision((1 - alpha) * old_precision + alpha * family.restrict(target))

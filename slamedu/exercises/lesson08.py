@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import call_student, compare_array, failed, passed
+from . import call_student, checker, compare_array, describe, failed, passed, shape_of
 
 
 def _information_cases():
@@ -21,6 +21,7 @@ def reference_marginal_information(information, keep):
     return information[np.ix_(keep, keep)] - h_ba @ np.linalg.solve(information[np.ix_(eliminate, eliminate)], h_ba.T)
 
 
+@checker
 def check_schur_complement(student_marginal):
     """``student_marginal(information (n, n), keep (k,)) -> (k, k)``: the information of the marginal on ``keep``."""
     name = "Schur complement"
@@ -30,7 +31,7 @@ def check_schur_complement(student_marginal):
             return error
         expected = reference_marginal_information(information, keep)
         where = f"for a {len(information)}x{len(information)} information, keeping {keep.tolist()}"
-        if np.shape(got) == expected.shape:
+        if shape_of(got) == expected.shape:
             block = information[np.ix_(keep, keep)]
             covariance = np.linalg.inv(information)[np.ix_(keep, keep)]
             if np.allclose(got, block):
@@ -52,6 +53,7 @@ def flattening_lag(lags, errors, tolerance: float = 0.1) -> int:
     return int(lags[np.flatnonzero(errors <= (1 + tolerance) * errors.min())[0]])
 
 
+@checker
 def check_flattening_prediction(prediction, lags, errors, tolerance: float = 0.1):
     """Your predicted lag against the measured curve: ``errors[i]`` is the error at ``lags[i]`` (sorted).
 
@@ -61,7 +63,7 @@ def check_flattening_prediction(prediction, lags, errors, tolerance: float = 0.1
     name = "where the error curve flattens"
     lags = np.asarray(lags)
     if isinstance(prediction, bool) or not isinstance(prediction, (int, np.integer)):
-        return failed(name, f"expected your predicted lag as an integer, got {prediction!r}")
+        return failed(name, f"expected your predicted lag as an integer (a number of steps), got {describe(prediction)}")
     answer = flattening_lag(lags, errors, tolerance)
     position = int(np.flatnonzero(lags == answer)[0])
     near = lags[max(position - 1, 0):position + 2]
@@ -74,3 +76,7 @@ def check_flattening_prediction(prediction, lags, errors, tolerance: float = 0.1
                             "a landmark stays in view, older poses share no measurement with the new ones")
     return failed(name, f"the curve keeps falling until L = {answer}: a lag shorter than the time a landmark stays "
                         "in view leaves measurements of the same landmark on both sides of the window's edge")
+
+
+#: This checker takes a value (the predicted lag) and the lesson's measured curve, not a function.
+check_flattening_prediction.takes_value = True

@@ -124,8 +124,11 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed:
         start = time.perf_counter()
         estimate = estimator.run(data, initial=initial)
         elapsed = time.perf_counter() - start
+    iterations = estimate.info.get("iterations", "")
+    if np.ndim(iterations):  # per-step iterations (a fixed-lag window): their total
+        iterations = int(np.sum(iterations))
     return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
-            "iterations": estimate.info.get("iterations", ""), "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
+            "iterations": iterations, "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
             "pose_rmse": rmse(position_errors(estimate, data))}
 
 
