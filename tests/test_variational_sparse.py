@@ -220,9 +220,9 @@ def test_robust_observation_losses(small_circuit):
                            obs_landmark=data.obs_landmark, obs_z=z, true_poses=data.true_poses,
                            true_landmarks=data.true_landmarks, dead_reckoning=data.dead_reckoning)
     moved = {}
-    for loss in ("gaussian", "cauchy"):
+    for loss in ("gaussian", "huber"):  # Huber is convex: the exact VI fixed point is well defined
         est = fit(model.replace(obs_loss=loss), corrupted, family="structured")[1]
         assert est.info["converged"], loss
         moved[loss] = np.sqrt(np.mean(np.sum((est.poses[:, :2] - gaussian.poses[:, :2]) ** 2, axis=1)))
-    assert moved["gaussian"] > 0.3
-    assert moved["cauchy"] < 0.1 * moved["gaussian"]
+    assert moved["gaussian"] > 1.0
+    assert moved["huber"] < 0.1 * moved["gaussian"]

@@ -127,6 +127,9 @@ class FactorExpectations:
     """
 
     def __init__(self, graph, device="cpu", dtype=torch.float64):
+        # A robust obs_loss enters through each observation's rho (and its IRLS weight in the gradient);
+        # under a non-convex loss (Cauchy) E_q[Hessian] can be indefinite far from the optimum, where
+        # fit_gaussian_vi falls back to the IRLS Gauss-Newton curvature, and it says when it did not converge.
         self.graph, self.device, self.dtype = graph, torch.device(device), dtype
         self.structure = SlamStructure(graph.n_steps, graph.n_landmarks, graph.data.obs_step, graph.data.obs_landmark)
         data, T = graph.data, graph.n_steps
@@ -282,11 +285,11 @@ def _evaluate_at(graph, family, expectations):
     return (stats, float(elbo)) if np.isfinite(elbo) and np.all(np.isfinite(stats.grad)) else None
 
 
-#: Converged when both predicted gains are below ``tolerance * (1 + |ELBO|)`` or this many nats, whichever
-#: is larger: on long recorded runs under a robust loss (whose kink cubature integrates only
-#: approximately) the relative test asks for less than a thousandth of a nat, which the line search
-#: cannot resolve; a hundredth of a nat is far below any difference the lessons compare.
-GAIN_FLOOR_NATS = 1e-2
+#: Converged when both predicted gains are below ``tolerance * (1 + |ELBO|)`` or this many nats per
+#: unknown, whichever is larger: on long recorded runs under a robust loss (whose kink cubature
+#: integrates only approximately) the relative test asks for less than a thousandth of a nat over
+#: ten thousand unknowns, which the line search cannot resolve.
+GAIN_FLOOR_NATS = 1e-6
 
 
 def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
@@ -318,7 +321,7 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
         mean_gain = 0.5 * float(-stats.grad @ direction)
         precision_gain = 0.5 * (stats.trace - graph.n_vars - (family.logdet_precision() - old_logdet))
         gains = (mean_gain, precision_gain)
-        scale = max(tolerance * (1.0 + abs(elbo)), GAIN_FLOOR_NATS)
+        scale = max(tolerance * (1.0 + abs(elbo)), GAIN_FLOOR_NATS * graph.n_vars)
         if target is stats.hessian and mean_gain <= scale and abs(precision_gain) <= scale:
             family.restore(before)
             converged = True
