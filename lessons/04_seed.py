@@ -380,7 +380,7 @@ for s in range(n_worlds):
     for family in coverage:
         est = se.VariationalSmoother(small.model(), family=family, progress=False, tolerance=1e-6).run(small_data)
         error = np.concatenate([(est.poses[:, :2] - small_data.true_poses[:, :2]).ravel(),
-                                wrap_angle(est.poses[:, 2] - small_data.true_poses[:, 2]),
+                                se.wrap_angle(est.poses[:, 2] - small_data.true_poses[:, 2]),
                                 (est.landmarks - small_data.true_landmarks)[seen].ravel()])
         sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
                                      est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))

@@ -29,7 +29,7 @@ from lesson_runs import LESSONS, executed, outputs
 
 # Lesson 4's sentences are the variational helper's part of issue 15 (item 3): its list
 # lands with that branch. Remove this entry once lessons/04_seed.py passes.
-PENDING = {"04_seed"}
+PENDING: set[str] = set()
 
 # (lesson stem, number as written, why the lesson need not print it)
 ALLOWED = {
@@ -37,6 +37,11 @@ ALLOWED = {
     ("02_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
     ("03_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
     ("05_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
+    ("04_seed", "64"): "Adam's smallest learning rate, 1/64 of the first: a setting of the estimator (its default)",
+    ("04_seed", "450,000"): "the printed -451,829 of the same sentence, rounded",
+    ("04_seed", "270"): "the printed gap (271) rounded; tests/test_lesson04_claims.py checks it lies in 265..275",
+    ("04_seed", "68"): "the 1-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
+    ("04_seed", "95"): "the 2-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
     ("07_real_data", "1.4826"): "a textbook constant: 1 / Phi^-1(3/4), the MAD of a unit Gaussian (the exercise's)",
 }
 
