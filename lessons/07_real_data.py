@@ -45,6 +45,7 @@
 
 # %%
 import os
+import warnings
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -398,7 +399,9 @@ for run in (run2, run3):
 
 # %%
 gn3 = smoothed[3, "gauss-newton"]
-plain3 = se.GaussNewtonSmoother(model3.replace(obs_loss="gaussian", obs_loss_scale=None), progress=False).run(data3)
+with warnings.catch_warnings():  # it does not converge, and says so below (info["converged"], the stop reason)
+    warnings.simplefilter("ignore", RuntimeWarning)
+    plain3 = se.GaussNewtonSmoother(model3.replace(obs_loss="gaussian", obs_loss_scale=None), progress=False).run(data3)
 fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
 for ax, est, title in ((axes[0], gn3, f"Gauss-Newton, {model3.obs_loss} loss"), (axes[1], plain3, "Gauss-Newton, Gaussian loss")):
     ax.plot(data3.true_poses[:, 0], data3.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
@@ -412,6 +415,7 @@ for est, label in ((gn3, f"{model3.obs_loss} loss"), (plain3, "Gaussian loss")):
     left = model3.sensor.residual(data3.obs_z[worst], z_hat)[:, 1]
     print(f"{label:>14}: ATE {se.metrics.ate(est, data3):.2f} m, converged {est.info['converged']}; "
           f"the misread bearings' residuals after the fit: {np.round(left, 2)} rad")
+print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 
 # %% [markdown]
 # Read the table against the filters. On robot 2 the smoothers' paths are
