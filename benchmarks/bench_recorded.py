@@ -7,7 +7,7 @@ alignment), pose RMSE, mean NEES, whether the smoother's optimality test passed,
 For Gauss-Newton it also prints the objective reached from dead reckoning against the one reached
 from the EKF's estimate (issue 11: the same optimum, relative difference below 1e-6).
 
-    .venv/bin/python benchmarks/bench_recorded.py [--robots 2,3] [--methods ekf,gauss-newton]
+    .venv/bin/python benchmarks/bench_recorded.py [--robots 2,3] [--methods ekf,gauss-newton] [--fastslam-version 2]
 
 Data: Leung, Halpern, Barfoot and Liu, "The UTIAS multi-robot cooperative localization and
 mapping dataset", IJRR 30(8), 2011.
@@ -18,13 +18,15 @@ import argparse
 import time
 import warnings
 
+import numpy as np
+
 import slamedu as se
 
 
-def rows(robot: int, methods=None):
+def rows(robot: int, methods=None, fastslam_version: int = 1):
     run = se.datasets.mrclam(6, robot=robot)
     model, data = run.model(), run.data
-    options = se.estimators.Options(progress=False)
+    options = se.estimators.Options(progress=False, fastslam_version=fastslam_version)
     out = []
     for name in se.estimators.parse_methods(methods):
         spec = se.estimators.get(name)
@@ -36,7 +38,8 @@ def rows(robot: int, methods=None):
         summary = se.metrics.summary(est, data)
         out.append({"robot": robot, "method": name, "label": est.method, "ate": summary["ate"],
                     "pose_rmse": summary["pose_rmse"], "nees": summary["nees"],
-                    "converged": est.info.get("converged", "-"), "seconds": seconds})
+                    "converged": est.info.get("converged", "-") if np.ndim(est.info.get("converged", "-")) == 0 else "-",
+                    "seconds": seconds})
     return out
 
 
@@ -56,11 +59,13 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", default="2,3", help="comma-separated robots of dataset 6 (bundled: 2, 3)")
     parser.add_argument("--methods", default="all", help="comma-separated registry names (default: all)")
+    parser.add_argument("--fastslam-version", type=int, choices=(1, 2), default=1,
+                        help="FastSLAM 1.0 (the class's default; default here) or 2.0 (se.compare's default)")
     args = parser.parse_args(argv)
     print(f"{'robot':>5} {'estimator':<16} {'what it is':<32} {'ATE [m]':>8} {'pose [m]':>9} {'NEES':>10} "
           f"{'conv':>6} {'time [s]':>9}")
     for robot in (int(r) for r in args.robots.split(",")):
-        for row in rows(robot, args.methods):
+        for row in rows(robot, args.methods, args.fastslam_version):
             print(f"{row['robot']:>5} {row['method']:<16} {row['label'][:32]:<32} {row['ate']:8.3f} "
                   f"{row['pose_rmse']:9.3f} {row['nees']:10.3g} {str(row['converged']):>6} {row['seconds']:9.1f}")
     for robot in (int(r) for r in args.robots.split(",")):
