@@ -63,7 +63,7 @@ def plot_comparison(data: Dataset, estimates: dict, n_std: float = 2.0, title: s
                fontsize="small", frameon=False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.tight_layout(rect=(0, 0.05, 1, 0.97 if title else 1))  # room for the title above the panels' own
     return fig
 
 
