@@ -68,6 +68,11 @@ class OffsetSensor(RangeBearingSensor):
 
     angle_mask = (False, False)
 
+    def residual(self, z, predicted):
+        """No angle to wrap: the plain difference."""
+        xp, (z, predicted) = _prepare(z, predicted)
+        return z - predicted
+
     def h(self, pose, landmark):
         xp, (pose, landmark) = _prepare(pose, landmark)
         return landmark - pose[..., :2]

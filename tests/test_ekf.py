@@ -72,6 +72,9 @@ class LinearSensor:
         pose, landmark = np.asarray(pose), np.asarray(landmark)
         return landmark @ self.A.T - pose[..., :2] + pose[..., 2:3] * np.array([1.0, -1.0])
 
+    def residual(self, z, predicted):
+        return np.asarray(z) - np.asarray(predicted)
+
     def jacobians(self, pose, landmark):
         shape = np.broadcast_shapes(np.shape(pose)[:-1], np.shape(landmark)[:-1])
         h_pose = np.broadcast_to(np.array([[-1.0, 0.0, 1.0], [0.0, -1.0, -1.0]]), shape + (2, 3))

@@ -156,7 +156,7 @@ def innovation(mean, cov, j, z, sensor, obs_noise):
     rows = landmark_slice(j)
     pose, landmark = mean[POSE], mean[rows]
     predicted = sensor.h(pose, landmark)
-    y = np.array([z[0] - predicted[0], wrap_angle(z[1] - predicted[1])])
+    y = sensor.residual(z, predicted)
     h_pose, h_landmark = sensor.jacobians(pose, landmark)
     cov_ht = cov[:, POSE] @ h_pose.T + cov[:, rows] @ h_landmark.T  # P H^T, O(M): H is sparse
     s = h_pose @ cov_ht[POSE] + h_landmark @ cov_ht[rows] + obs_noise
@@ -173,8 +173,7 @@ def batch_innovation(mean, cov, landmarks, zs, sensor, obs_noise):
     k = len(landmarks)
     cols = 3 + 2 * np.asarray(landmarks)[:, None] + np.arange(2)  # (k, 2)
     pose, points = mean[POSE], mean[cols]
-    y = zs - sensor.h(pose, points)
-    y[:, 1] = wrap_angle(y[:, 1])
+    y = sensor.residual(zs, sensor.h(pose, points))
     h_pose, h_landmark = sensor.jacobians(pose, points)  # (k, 2, 3), (k, 2, 2)
     p_cols = cov[:, cols]  # (n, k, 2)
     cov_ht = cov[:, POSE] @ h_pose.reshape(2 * k, 3).T  # (n, 2k)

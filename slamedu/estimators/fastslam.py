@@ -299,7 +299,7 @@ class FastSLAM:
             return np.zeros(particles.n_particles)
         means, covs, z_hat, _, h_landmark, innovation_cov = self._predict_measurements(
             particles.poses, particles, known)
-        innovation = _innovation(z, z_hat)
+        innovation = self.model.sensor.residual(z, z_hat)
         cov_inv, cov_det = m2.inv(innovation_cov)
         gain = m2.matmul(m2.matmul(covs, m2.transpose(h_landmark)), cov_inv)
         i_minus_kh = np.eye(2) - m2.matmul(gain, h_landmark)
@@ -314,7 +314,7 @@ class FastSLAM:
         if self.gate_threshold is None or len(rows) == 0:
             return rows
         _, _, z_hat, _, _, innovation_cov = self._predict_measurements(poses, particles, landmarks[rows])
-        innovation = _innovation(z[rows], z_hat)  # (N, K, 2)
+        innovation = self.model.sensor.residual(z[rows], z_hat)  # (N, K, 2)
         mean = np.einsum("n,nki->ki", weights, innovation)
         spread = innovation - mean
         total = (np.einsum("n,nkij->kij", weights, innovation_cov)
@@ -339,7 +339,7 @@ class FastSLAM:
     def _propose_v2(self, particles, predicted, known, z, rng):
         """FastSLAM 2.0's step 1: ``(sampled poses (N, 3), log-likelihood (N,))``."""
         _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(predicted, particles, known)
-        mean, cov, log_likelihood = pose_proposal(predicted, h_pose, _innovation(z, z_hat), innovation_cov,
+        mean, cov, log_likelihood = pose_proposal(predicted, h_pose, self.model.sensor.residual(z, z_hat), innovation_cov,
                                                   self.model.motion_noise)
         noise = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), rng.standard_normal(predicted.shape))
         return _wrap_heading(mean + noise), log_likelihood
@@ -384,13 +384,6 @@ def pose_proposal(predicted, h_pose, innovation, innovation_cov, motion_noise):
     log_det = (np.sum(np.log((2 * np.pi) ** 2 * cov_det), axis=1)
                + np.linalg.slogdet(motion_noise)[1] + np.linalg.slogdet(information)[1])
     return predicted + shift, cov, -0.5 * (mahalanobis + log_det)
-
-
-def _innovation(z, z_hat):
-    """Measurement minus prediction, the bearing difference wrapped to [-pi, pi)."""
-    innovation = z - z_hat
-    innovation[..., 1] = wrap_angle(innovation[..., 1])
-    return innovation
 
 
 def _wrap_heading(poses):
