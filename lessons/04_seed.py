@@ -300,7 +300,7 @@ plt.show()
 # %% [markdown]
 # Every mean-field standard deviation is below the Laplace one, typically by a factor of
 # about ten. The structured family is narrower than Laplace too, most standard deviations by
-# a little over a third (median ratio 0.63): with the seed's wrong model the residuals are
+# a little over a third (median ratio 0.62): with the seed's wrong model the residuals are
 # large, and the expected curvature over $q$'s spread is larger than $J^\top J$ at the single
 # MAP point. Its sampled ELBO is about 2 nats above that of the Laplace Gaussian (printed
 # above), so it is the better Gaussian by the variational criterion. The mean-field means, on the other
@@ -331,7 +331,7 @@ finish_map(ax, "matched model: Laplace and structured VI")
 plt.show()
 
 # %% [markdown]
-# With the matched model the path error drops by more than half (from 2.30 m to 0.89 m) and
+# With the matched model the path error drops by more than half (structured VI, from 2.29 m to 0.89 m) and
 # Laplace's reported uncertainty is honest: the median error is about 0.6 of its standard
 # deviation, not ten. The structured fit's ellipses are about five times narrower than
 # Laplace's, and its median error is about 2.4 of its standard deviations. That is the

@@ -230,6 +230,12 @@ class RangeBearingSensor:
     max_bearing: float = 0.3 * np.pi
     #: Which measurement components are angles (their residuals are wrapped).
     angle_mask = (False, True)
+    #: ``h`` depends on the pose and the landmark only through the landmark's offset
+    #: :math:`m - (x, y)` and the heading: :math:`h(s, m) = h((0, 0, \theta), m - (x, y))`. An
+    #: estimator that integrates an observation factor over a Gaussian (the structured VI's
+    #: cubature) then works in these 3 coordinates instead of 5. A subclass whose ``h`` is not of
+    #: this form must set it to False.
+    translation_invariant = True
 
     def __post_init__(self):
         lo = positive_scalar("min_range", self.min_range, allow_zero=True)

@@ -62,12 +62,12 @@ def test_the_unwrapped_numbers(lesson, seed_data):
 
 
 def test_the_structured_numbers(lesson, seed_data):
-    """Seed's model: structured / Laplace std median 0.63, at least 0.57; its sampled ELBO about
+    """Seed's model: structured / Laplace std median 0.62, at least 0.56; its sampled ELBO about
     2 nats above the Laplace Gaussian's; the mean field's stds about ten times smaller than Laplace's."""
     seed_model, maps, structured = lesson
     smoother, est = structured["seed"]
     ratio = stds(est) / stds(maps["seed"])
-    assert np.median(ratio) == pytest.approx(0.63, abs=0.005) and ratio.min() > 0.56
+    assert np.median(ratio) == pytest.approx(0.62, abs=0.005) and ratio.min() > 0.56
     ours, _ = sampled_elbo(smoother.graph, smoother.family, n_samples=4096, seed=2)
     theirs, _ = sampled_elbo(smoother.graph, laplace_family(smoother.graph, maps["seed"]), n_samples=4096, seed=2)
     assert 1.5 < ours - theirs < 2.5
@@ -76,10 +76,10 @@ def test_the_structured_numbers(lesson, seed_data):
 
 
 def test_the_matched_numbers(lesson, seed_data):
-    """'the path error drops by more than half (from 2.30 m to 0.89 m)'; structured VI's ellipses
+    """'the path error drops by more than half (structured VI, from 2.29 m to 0.89 m)'; structured VI's ellipses
     about five times narrower than Laplace's, its median error about 2.4 of its standard deviations."""
     _, maps, structured = lesson
     seed_est, matched = structured["seed"][1], structured["matched"][1]
-    assert round(rmse(seed_est, seed_data), 2) == 2.30 and round(rmse(matched, seed_data), 2) == 0.89
+    assert round(rmse(seed_est, seed_data), 2) == 2.29 and round(rmse(matched, seed_data), 2) == 0.89
     assert 0.17 < np.median(spread(matched) / spread(maps["matched"])) < 0.25
     assert np.median(error(matched, seed_data) / spread(matched)) == pytest.approx(2.4, abs=0.05)

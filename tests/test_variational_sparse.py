@@ -190,9 +190,10 @@ def test_structured_runs_in_torch_on_the_device_argument(seed_world, seed_data):
     """The cubature expectations run in torch: float32 gives the float64 answer to float32 accuracy."""
     _, est64 = fit(seed_world.model(), seed_data, family="structured")
     _, est32 = fit(seed_world.model(), seed_data, family="structured", dtype=torch.float32,
-                   device=torch.device("cpu"), tolerance=1e-5)
-    assert np.linalg.norm(est32.poses[:, :2] - est64.poses[:, :2], axis=1).max() < 0.02
-    np.testing.assert_allclose(np.sqrt(est32.pose_covs[:, 2, 2]), np.sqrt(est64.pose_covs[:, 2, 2]), rtol=0.05)
+                   device=torch.device("cpu"))
+    assert est32.info["converged"]
+    assert np.linalg.norm(est32.poses[:, :2] - est64.poses[:, :2], axis=1).max() < 1e-3
+    np.testing.assert_allclose(np.sqrt(est32.pose_covs[:, 2, 2]), np.sqrt(est64.pose_covs[:, 2, 2]), rtol=1e-3)
 
 
 def test_method_names_say_what_each_result_is(seed_world, seed_data):

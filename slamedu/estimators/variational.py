@@ -84,7 +84,7 @@ from .posteriors import VariationalPosterior
 from .registry import EstimatorSpec, register
 from .variational_adam import DIVERGED_HINT, VariationalDiverged, fit_adam
 from .variational_sparse import FactorExpectations, fit_gaussian_vi
-from .variational_families import FAMILIES, GaussianFamily, make_family
+from .variational_families import FAMILIES, GaussianFamily, Structured, make_family
 
 OPTIMIZERS = ("natural", "adam")
 DEFAULTS = {  # (n_samples, max_iterations, tolerance)
@@ -298,6 +298,8 @@ class VariationalSmoother:
             phases.append(done)
         if self.expectation == "cubature":
             expectations = FactorExpectations(graph, device=self.device, dtype=self.dtype)
+            if isinstance(family, Structured):
+                family.structure = expectations.structure  # one factorisation per precision, marginals included
             try:
                 done, converged, self._fit_info = fit_gaussian_vi(
                     graph, family, expectations, history, self.max_iterations - iterations, self.tolerance, bar)

@@ -221,7 +221,7 @@ class FullRank(GaussianFamily):
         self.precision, self.chol = precision, chol
 
     def restrict(self, jtj):
-        return jtj.toarray()
+        return jtj.toarray() if sparse.issparse(jtj) else np.asarray(jtj, dtype=float)
 
     def offsets(self, eps):
         return linalg.solve_triangular(self.chol, eps.T, lower=True, trans="T").T
@@ -259,10 +259,13 @@ class Structured(GaussianFamily):
     """
 
     name = "structured"
+    #: The symbolic factorisation (a :class:`~slamedu.estimators.sparse_core.SlamStructure`) to factorise
+    #: the precision on; one with the observations lets the marginal blocks reuse the factor.
+    structure = None
 
     def set_precision(self, precision):
         precision = sparse.csr_matrix(precision)
-        self.factor = SlamPrecision(precision, self.n_steps, self.n_landmarks)
+        self.factor = SlamPrecision(precision, self.n_steps, self.n_landmarks, structure=self.structure)
         self.precision = precision
 
     def restrict(self, jtj):

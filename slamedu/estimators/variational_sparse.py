@@ -106,9 +106,13 @@ def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark, structure=No
         return SimpleNamespace(pose=poses[t, :, t, :], pair=poses[t[:-1], :, t[1:], :], landmark=lms, cross=cross)
     if not isinstance(family, Structured):
         raise TypeError(f"family: marginal blocks need a full-rank or structured family, got {family.name!r}")
-    if structure is None:
-        structure = SlamStructure(T, M, obs_step, obs_landmark)
-    blocks = structure.factorize(family.precision, regularise=False).marginal_blocks()
+    factor = getattr(family, "factor", None)
+    if factor is not None and structure is not None and factor.structure is structure:
+        blocks = factor.marginal_blocks()  # the family's own factorisation (it was made on this structure)
+    else:
+        if structure is None:
+            structure = SlamStructure(T, M, obs_step, obs_landmark)
+        blocks = structure.factorize(family.precision, regularise=False).marginal_blocks()
     return SimpleNamespace(pose=blocks.pose, pair=blocks.pose_pair, landmark=blocks.landmark,
                            cross=blocks.pose_landmark)
 
@@ -144,6 +148,11 @@ class FactorExpectations:
         self.rules = {d: tuple(torch.as_tensor(a, **self.options) for a in cubature_rule(d)) for d in (3, 5, 6)}
         self.prior_mean = np.asarray(graph.model.landmark_prior_mean, dtype=float)
         self.prior_precision = graph.prior_scale ** 2
+        # A translation-invariant sensor sees (pose, landmark) only through u = (m - (x, y), theta) = A x:
+        # the observation factors are integrated over u's 3-d marginal (19 cubature points, not 51), and
+        # E[grad] = A^T E[grad_u], E[Hessian] = A^T E[Hessian_u] A exactly (the same degree-5 rule, in u).
+        self.obs_projection = _OBS_PROJECTION if getattr(graph.model.sensor, "translation_invariant", False) else None
+        self._pattern = None  # the sparsity pattern of the expected Hessian: fixed, made at the first evaluation
 
     # residuals and their Jacobians (analytic, from the model) for one kind of factor, batched
     def _motion(self, previous, current, control, first: bool, jacobian: bool = True):
@@ -163,36 +172,76 @@ class FactorExpectations:
     def _observation(self, pose, landmark, z, jacobian: bool = True):
         """``(r (..., 2), J (..., 2, 5))`` of range-bearing observations (pose, then landmark)."""
         sensor = self.graph.model.sensor
-        error = sensor.h(pose, landmark) - z
-        angle = self.graph.obs_angle
-        error = torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
+        error = self._wrapped(sensor.h(pose, landmark) - z)
         if not jacobian:
             return error @ self.obs_w.T, None
         h_pose, h_landmark = sensor.jacobians(pose, landmark)
         return error @ self.obs_w.T, self.obs_w @ torch.cat([h_pose, h_landmark], -1)
 
+    def _observation_reduced(self, u, z, jacobian: bool = True):
+        """``(r (..., 2), J (..., 2, 3))`` of observations of a translation-invariant sensor in
+        u = (m - (x, y), theta): the sensor's own ``h`` and Jacobians at pose (0, 0, theta), landmark m - (x, y)."""
+        sensor = self.graph.model.sensor
+        pose = torch.nn.functional.pad(u[..., 2:], (2, 0))  # (0, 0, theta)
+        offset = u[..., :2]
+        error = self._wrapped(sensor.h(pose, offset) - z)
+        if not jacobian:
+            return error @ self.obs_w.T, None
+        h_pose, h_landmark = sensor.jacobians(pose, offset)
+        return error @ self.obs_w.T, self.obs_w @ torch.cat([h_landmark, h_pose[..., 2:]], -1)
+
+    def _wrapped(self, error):
+        angle = self.graph.obs_angle
+        if not angle.any():
+            return error
+        return torch.stack([wrap_angle(error[..., i]) if angle[i] else error[..., i] for i in range(2)], -1)
+
     def _kinds(self, blocks):
         """(unknowns' index (F, d), marginal covariance (F, d, d), is it an observation (robust loss),
-        function x (F, P, d) -> (r, J))."""
+        function x (F, P, d') -> (r, J), projection A (d', d) onto the coordinates the factor depends
+        on, or None for x itself)."""
         T = self.graph.n_steps
         start, first_control = self.start, self.controls[0]
         kinds = [(self.first_index, blocks.pose[:1], False,
                   lambda x, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
-                                              first_control.expand(x.shape[:-1] + (2,)), True, jac))]
+                                              first_control.expand(x.shape[:-1] + (2,)), True, jac), None)]
         if T > 1:
-            pair_cov = np.block([[blocks.pose[:-1], blocks.pair], [np.swapaxes(blocks.pair, 1, 2), blocks.pose[1:]]])
+            pair_cov = _block_2x2(blocks.pose[:-1], blocks.pair, blocks.pose[1:])
             controls = self.controls[1:, None, :]
             kinds.append((self.pair_index, pair_cov, False,
                           lambda x, jac: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
-                                                      False, jac)))
+                                                      False, jac), None))
         if self.graph.n_obs:
             data = self.graph.data
-            obs_cov = np.block([[blocks.pose[data.obs_step], blocks.cross],
-                                [np.swapaxes(blocks.cross, 1, 2), blocks.landmark[data.obs_landmark]]])
+            obs_cov = _block_2x2(blocks.pose[data.obs_step], blocks.cross, blocks.landmark[data.obs_landmark])
             z = self.obs_z[:, None, :]
-            kinds.append((self.obs_index, obs_cov, True,
-                          lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)), jac)))
+            if self.obs_projection is not None:
+                kinds.append((self.obs_index, obs_cov, True,
+                              lambda u, jac: self._observation_reduced(u, z.expand(u.shape[:-1] + (2,)), jac),
+                              self.obs_projection))
+            else:
+                kinds.append((self.obs_index, obs_cov, True,
+                              lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)),
+                                                               jac), None))
         return kinds
+
+    def _assembly(self, indices):
+        """The fixed CSR pattern of the expected Hessian (every factor's block and the landmark prior's
+        diagonal) and, for the concatenated values of all blocks, where each one lands in it."""
+        n = self.graph.n_vars
+        prior_index = 3 * self.graph.n_steps + np.arange(2 * self.graph.n_landmarks)
+        rows = np.concatenate([np.repeat(i, i.shape[1], axis=1).ravel() for i in indices] + [prior_index])
+        cols = np.concatenate([np.tile(i, (1, i.shape[1])).ravel() for i in indices] + [prior_index])
+        keys, scatter = np.unique(rows.astype(np.int64) * n + cols, return_inverse=True)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(keys // n, minlength=n))])
+        return SimpleNamespace(scatter=scatter.ravel(), indices=(keys % n).astype(np.int32), indptr=indptr,
+                               nnz=len(keys), prior_values=np.full(len(prior_index), self.prior_precision))
+
+    def _sparse(self, values):
+        """The n x n CSR matrix with the summed block ``values`` on the fixed pattern (canonical, symmetric)."""
+        p, n = self._pattern, self.graph.n_vars
+        data = np.bincount(p.scatter, weights=np.concatenate(values + [p.prior_values]), minlength=p.nnz)
+        return sparse.csr_matrix((data, p.indices, p.indptr), shape=(n, n))
 
     @torch.no_grad()
     def evaluate(self, mean, blocks, derivatives: bool = True) -> SimpleNamespace:
@@ -209,15 +258,21 @@ class FactorExpectations:
         n = graph.n_vars
         total, trace = 0.0, 0.0
         grad = np.zeros(n)
-        rows, cols, hess_values, gn_values = [], [], [], []
-        for index, cov, observation, residual_and_jacobian in self._kinds(blocks):
-            d = index.shape[1]
+        hess_values, gn_values = [], []
+        kinds = self._kinds(blocks)
+        if derivatives and self._pattern is None:
+            self._pattern = self._assembly([kind[0] for kind in kinds])
+        for index, cov, observation, residual_and_jacobian, projection in kinds:
+            centre = mean[index]
+            if projection is not None:  # the factor's own coordinates u = A x: N(A mu, A Sigma A^T)
+                cov, centre = projection @ cov @ projection.T, centre @ projection.T
+            d = cov.shape[-1]
             points, weights = self.rules[d]
             cov_t = torch.as_tensor(cov, **self.options)
             chol, info = torch.linalg.cholesky_ex(cov_t)
             if bool(info.any()):
                 raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
-            centre = torch.as_tensor(mean[index], **self.options)
+            centre = torch.as_tensor(centre, **self.options)
             x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
             r, jac = residual_and_jacobian(x, derivatives)  # (F, P, m), (F, P, m, d) or None
             squared = (r**2).sum(-1)  # (F, P)
@@ -243,12 +298,14 @@ class FactorExpectations:
             expected_gn = weighted.transpose(1, 2) @ flat
             expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
                                                          (expected_grad, expected_hess, expected_gn))
-            np.add.at(grad, index, expected_grad)
-            rows.append(np.broadcast_to(index[:, :, None], expected_hess.shape).ravel())
-            cols.append(np.broadcast_to(index[:, None, :], expected_hess.shape).ravel())
+            trace += float(np.einsum("fij,fji->", expected_hess, cov))  # tr(H_u Sigma_u) = tr(H_x Sigma_x)
+            if projection is not None:
+                expected_grad = expected_grad @ projection
+                expected_hess = projection.T @ expected_hess @ projection
+                expected_gn = projection.T @ expected_gn @ projection
+            grad += np.bincount(index.ravel(), weights=expected_grad.ravel(), minlength=n)
             hess_values.append(expected_hess.ravel())
             gn_values.append(expected_gn.ravel())
-            trace += float(np.einsum("fij,fji->", expected_hess, cov))
         # landmark prior, linear-Gaussian: exact
         landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
         offset = landmarks - self.prior_mean
@@ -258,19 +315,21 @@ class FactorExpectations:
             return SimpleNamespace(expected_phi=total)
         grad[3 * graph.n_steps:] += self.prior_precision * offset.ravel()
         trace += self.prior_precision * landmark_trace
-        prior_index = 3 * graph.n_steps + np.arange(2 * graph.n_landmarks)
-        rows.append(prior_index)
-        cols.append(prior_index)
-        prior_values = np.full(len(prior_index), self.prior_precision)
-        rows, cols = np.concatenate(rows), np.concatenate(cols)
-        hessian = sparse.csr_matrix((np.concatenate(hess_values + [prior_values]), (rows, cols)), shape=(n, n))
-        gauss_newton = sparse.csr_matrix((np.concatenate(gn_values + [prior_values]), (rows, cols)), shape=(n, n))
-        return SimpleNamespace(expected_phi=total, grad=grad, hessian=_sym_sparse(hessian),
-                               gauss_newton=_sym_sparse(gauss_newton), trace=trace)
+        return SimpleNamespace(expected_phi=total, grad=grad, hessian=self._sparse(hess_values),
+                               gauss_newton=self._sparse(gn_values), trace=trace)
 
 
-def _sym_sparse(matrix):
-    return (0.5 * (matrix + matrix.T)).tocsr()
+#: u = A x for an observation's x = (x, y, theta, m_x, m_y): u = (m_x - x, m_y - y, theta).
+_OBS_PROJECTION = np.array([[-1.0, 0, 0, 1, 0], [0, -1, 0, 0, 1], [0, 0, 1, 0, 0]])
+
+
+def _block_2x2(upper_left, upper_right, lower_right):
+    """``(F, a+b, a+b)`` symmetric blocks [[P, C], [C^T, Q]] from (F, a, a), (F, a, b) and (F, b, b)."""
+    a = upper_left.shape[-1]
+    out = np.empty(upper_left.shape[:-2] + (a + lower_right.shape[-1],) * 2)
+    out[..., :a, :a], out[..., :a, a:] = upper_left, upper_right
+    out[..., a:, :a], out[..., a:, a:] = np.swapaxes(upper_right, -1, -2), lower_right
+    return out
 
 
 # --- the iteration -----------------------------------------------------------------------------
@@ -292,15 +351,24 @@ def _evaluate_at(graph, family, expectations):
 GAIN_FLOOR_NATS = 1e-6
 
 
+#: The fraction of the way each precision update goes to :math:`\mathbb E_q[\nabla^2\varphi]` after the first:
+#: :math:`\Lambda \leftarrow (1-\beta)\Lambda + \beta\,\mathbb E_q[\nabla^2\varphi]` (a natural-gradient step of
+#: length :math:`\beta`). The full step (1) oscillates on range-bearing SLAM: a wider q sees more curvature
+#: (the bearing's :math:`1/r^2`), so the next precision overshoots, and the predicted gains fall only by
+#: about 0.6 per iteration. Measured on 2000x100 and 5000x200 circuits (``benchmarks/bench_variational.py``):
+#: 0.6 converges in about half the iterations, to a slightly higher ELBO.
+PRECISION_STEP = 0.6
+
+
 def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectations, history: list,
-                    max_iterations: int, tolerance: float, bar=None):
+                    max_iterations: int, tolerance: float, bar=None, precision_step: float = PRECISION_STEP):
     r"""Exactly sparse (structured) or dense (full-rank) Gaussian VI from the family's current (mean, precision).
 
     Appends the cubature ELBO of every iterate to ``history``; returns ``(iterations, converged, info)``
     where ``info`` holds the last predicted gains and how often the Gauss-Newton fallback was used.
     Each accepted trial point's expectations serve the next iteration (one evaluation per step).
     """
-    converged, iteration, fallbacks = False, 0, 0
+    converged, iteration, fallbacks, lengths, gain_history = False, 0, 0, [], []
     gains = (np.inf, np.inf)
     current = _evaluate_at(graph, family, expectations)
     if current is None:
@@ -321,11 +389,16 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
         mean_gain = 0.5 * float(-stats.grad @ direction)
         precision_gain = 0.5 * (stats.trace - graph.n_vars - (family.logdet_precision() - old_logdet))
         gains = (mean_gain, precision_gain)
+        gain_history.append(gains)
         scale = max(tolerance * (1.0 + abs(elbo)), GAIN_FLOOR_NATS * graph.n_vars)
         if target is stats.hessian and mean_gain <= scale and abs(precision_gain) <= scale:
             family.restore(before)
             converged = True
             break
+        if iteration > 1 and precision_step < 1.0:  # damped natural-gradient step (see PRECISION_STEP)
+            target = (1.0 - precision_step) * before[1][0] + precision_step * family.restrict(target)
+            family.set_precision(family.restrict(target))
+            direction = family.mean_step(-stats.grad, None)
         accepted, alpha = None, 1.0
         old_precision = before[1][0]  # dense (full-rank) or sparse (structured), as restrict() gives
         for _ in range(12):
@@ -346,10 +419,12 @@ def fit_gaussian_vi(graph, family: GaussianFamily, expectations: FactorExpectati
             break
         stats, elbo = accepted
         history.append(elbo)
+        lengths.append(alpha)
         if bar is not None:
             bar.update(1)
             bar.set_postfix(elbo=f"{elbo:.2f}")
-    return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks}
+    return iteration, converged, {"predicted_gains": gains, "gauss_newton_fallbacks": fallbacks,
+                                  "step_lengths": np.asarray(lengths), "gain_history": np.asarray(gain_history)}
 
 
 # --- analysis: pure functions of a Gaussian family and the graph -------------------------------
