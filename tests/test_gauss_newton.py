@@ -246,7 +246,7 @@ def test_divergence_raises_with_a_hint(seed_world, seed_data):
 def test_a_tiny_decrease_is_not_convergence(seed_world, seed_data, seed_map):
     """The old rule stopped as converged when one heavily damped step barely decreased the objective;
     the new one says how far from optimal the answer still is."""
-    stuck = GaussNewtonSmoother(seed_world.model(), initial_lambda=1e6, max_lambda_decrease=1.0,
+    stuck = GaussNewtonSmoother(seed_world.model(), strategy="levenberg-marquardt", initial_lambda=1e6, max_lambda_decrease=1.0,
                                 max_iterations=5, progress=False).run(seed_data)
     history = stuck.info["objective_history"]
     assert abs(history[-1] - history[-2]) <= 1e-3 * history[-1]  # the old rule would have said converged
@@ -279,7 +279,7 @@ def test_dogleg_factorises_once_per_iteration(small_circuit):
     dogleg = GaussNewtonSmoother(world.model(), strategy="dogleg", progress=False).run(data)
     assert dogleg.info["n_factorisations"] == dogleg.info["iterations"] + 1  # + the one at the MAP
     assert len(dogleg.info["radius_history"]) == dogleg.info["iterations"]
-    lm = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    lm = GaussNewtonSmoother(world.model(), strategy="levenberg-marquardt", progress=False).run(data)
     assert lm.info["n_factorisations"] >= lm.info["iterations"] + lm.info["n_rejected"]
 
 
@@ -352,16 +352,17 @@ def test_a_gross_outlier_moves_the_robust_map_far_less(small_circuit, loss):
     assert moved[loss] < 0.1 * moved["gaussian"]
 
 
-# --- growing prefixes from dead reckoning (issue 11: the same optimum from either start) ----------------
+# --- stretch by stretch from dead reckoning (issue 11: the same optimum from either start) ----------------
 @pytest.mark.parametrize("robot", [2, 3])
 def test_dead_reckoning_reaches_the_ekf_start_optimum_on_recorded_runs(robot):
     """MR.CLAM robot 3's dead reckoning keeps its heading over 1 rad off for hundreds of steps: one batch
-    solve from it ends in another local optimum; solving growing prefixes reaches the EKF start's."""
+    solve from it ends in another local optimum; solving it 400 steps at a time, each stretch localised
+    against the map so far, then the whole run, reaches the EKF start's."""
     run = se.datasets.mrclam(6, robot=robot)
     model, data = run.model(), run.data
     from_ekf = GaussNewtonSmoother(model, progress=False).run(data, initial=se.EKFSLAM(model, progress=False).run(data))
     grown = GaussNewtonSmoother(model, progress=False).run(data)
-    assert grown.info["incremental_stages"] == data.n_steps // 400
+    assert grown.info["incremental_stages"] == -(-data.n_steps // 400)  # every stretch, the last partial one too
     assert grown.info["converged"] and from_ekf.info["converged"]
     assert abs(grown.info["objective"] - from_ekf.info["objective"]) < 1e-6 * from_ekf.info["objective"]
     if robot == 3:

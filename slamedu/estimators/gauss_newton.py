@@ -64,8 +64,8 @@ class GaussNewtonSmoother:
         :math:`\tfrac12 g^\top H^{-1} g`, to be at most ``tolerance`` :math:`\times \max(f, 1)` ...
     gradient_tolerance : float
         ... and the scaled gradient :math:`\max_i |g_i|/\sqrt{H_{ii}}` at most this.
-    strategy : ``"levenberg-marquardt"`` (default; adaptive :math:`\lambda` from ``initial_lambda``),
-        ``"dogleg"`` (Powell's trust region: one factorisation per iteration; ``initial_radius``)
+    strategy : ``"dogleg"`` (default; Powell's trust region: one factorisation per iteration;
+        ``initial_radius``), ``"levenberg-marquardt"`` (adaptive :math:`\lambda` from ``initial_lambda``)
         or ``"none"`` (plain Gauss-Newton: every step is taken; exact in one step on a
         linear-Gaussian problem). See :mod:`slamedu.estimators.gauss_newton_steps`.
     damping : the older name of ``strategy`` (kept for compatibility; ``strategy`` wins if both are given).
@@ -77,16 +77,17 @@ class GaussNewtonSmoother:
         Dogleg's first trust radius in the scaled norm :math:`\lVert \operatorname{diag}(H)^{1/2} p\rVert`;
         None tries the full Gauss-Newton step first.
     incremental : int or None
-        Started from dead reckoning (``initial=None``), a run longer than this many steps is
-        solved as growing prefixes: ``incremental`` steps more each time, each prefix started
-        from the previous one's answer with its new poses dead-reckoned from that answer's last
-        pose (new landmarks at their first sighting), ``incremental_iterations`` iterations each;
+        Started from dead reckoning (``initial=None``), a run longer than this many steps is first
+        solved stretch by stretch, ``incremental`` steps at a time: each stretch's poses (dead-reckoned
+        from the last solved pose) and the landmarks it sees first are solved with the landmarks
+        mapped before held where they were solved, so each new stretch is localised against the map
+        so far (which removes its heading drift) at a cost of O(``incremental``), not of the run;
         then the whole run is iterated to convergence from there. A single batch solve from raw
         dead reckoning can end in a wrong local optimum when the heading has drifted far (MR.CLAM
-        robot 3, lesson 7); growing the problem is how incremental smoothers (iSAM) avoid that.
-        None: one batch solve from dead reckoning.
+        robot 3, lesson 7); building the answer up in time is how incremental smoothers (iSAM)
+        avoid that. None: one batch solve from dead reckoning.
     incremental_iterations : int
-        Iterations for each prefix but the last.
+        The most iterations for each stretch (each stops earlier by the stopping rule below).
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -117,13 +118,13 @@ class GaussNewtonSmoother:
                  max_lambda_decrease: float = 3.0,
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None,
-                 incremental: int | None = 400, incremental_iterations: int = 2):
+                 incremental: int | None = 400, incremental_iterations: int = 10):
         self.model = validation.model(model)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
         self.gradient_tolerance = positive_scalar("gradient_tolerance", gradient_tolerance)
         name = "strategy" if strategy is not None else "damping"
-        strategy = strategy if strategy is not None else (damping if damping is not None else "levenberg-marquardt")
+        strategy = strategy if strategy is not None else (damping if damping is not None else "dogleg")
         if strategy not in STRATEGIES:
             raise ValueError(f"{name}: unknown value {strategy!r}, expected one of {list(STRATEGIES)}")
         self.strategy = strategy
@@ -233,44 +234,66 @@ register(EstimatorSpec(
 ))
 
 
+class _Fixed:
+    """``graph`` with the unknowns outside ``free`` held at their values in ``x``: the objective and
+    the linearisation over the free ones (what :func:`optimise` needs of a graph)."""
+
+    def __init__(self, graph, x, free):
+        self.graph, self.x, self.free = graph, np.array(x, dtype=float), free
+
+    def _full(self, x_free):
+        full = self.x.copy()
+        full[self.free] = x_free
+        return full
+
+    def linearise(self, x_free):
+        objective, residuals, jacobian = self.graph.linearise(self._full(x_free))
+        return objective, residuals, jacobian.tocsc()[:, self.free].tocsr()
+
+    def objective(self, x_free):
+        return self.graph.objective(self._full(x_free))
+
+
+def _window(data: Dataset, start_pose, begin: int, end: int) -> Dataset:
+    """Steps ``begin .. end-1`` of ``data`` as a run of their own, started from ``start_pose``."""
+    rows = slice(data.obs_offsets[begin], data.obs_offsets[end])
+    return Dataset(start_pose=np.asarray(start_pose, dtype=float), controls=data.controls[begin:end],
+                   obs_step=data.obs_step[rows] - begin, obs_landmark=data.obs_landmark[rows], obs_z=data.obs_z[rows],
+                   n_landmarks=data.n_landmarks, name=f"{data.name} [{begin}:{end}]")
+
+
 def grow_from_dead_reckoning(model, data: Dataset, chunk: int, config: dict, wrap_residuals: bool = True,
-                             progress: bool = False):
-    """``(x0, stages)``: a starting point for the whole run from its growing prefixes.
-
-    Each prefix (``chunk`` steps more each time) is started from the previous prefix's answer, its new
-    poses dead-reckoned from that answer's last pose and new landmarks placed at their first sighting,
-    and iterated with ``config`` (:func:`~slamedu.estimators.gauss_newton_steps.optimise`'s settings).
-    The smoothers use it when they start from dead reckoning (their ``incremental`` option).
-    """
+                    progress: bool = False):
+    """``(x0, stages)``: a start for the whole run built ``chunk`` steps at a time, each new stretch
+    solved on its own: its poses (dead-reckoned from the last solved pose) and the landmarks it sees
+    first are the unknowns, the landmarks mapped before are held where they were solved (the new
+    stretch is localised against the map so far, which removes its heading drift). Each stage costs
+    O(chunk), not O(prefix)."""
+    T, M = data.n_steps, data.n_landmarks
+    whole = FactorGraph(model, data, wrap_residuals=wrap_residuals)
+    poses = np.empty((T, 3))
+    landmarks = np.array(whole.unpack(whole.initial_guess())[1])  # the never-seen keep the prior mean
+    seen = np.zeros(M, dtype=bool)
     stages = 0
-    poses = landmarks = seen = None
-    ends = list(range(chunk, data.n_steps, chunk))
-    for end in tqdm(ends, desc="Gauss-Newton prefixes", delay=0.5, disable=not progress):
-        part = data.truncate(end)
+    for begin in tqdm(range(0, T, chunk), desc="Gauss-Newton, stretch by stretch", delay=0.5, disable=not progress):
+        end = min(begin + chunk, T)
+        start_pose = data.start_pose if begin == 0 else poses[begin - 1]
+        part = _window(data, start_pose, begin, end)
+        guess = model.motion.rollout(start_pose, part.controls)
+        new = np.zeros(M, dtype=bool)
+        new[part.obs_landmark] = True
+        new &= ~seen
+        first = np.unique(part.obs_landmark, return_index=True)[1]
+        fresh = first[new[part.obs_landmark[first]]]
+        landmarks[part.obs_landmark[fresh]] = model.sensor.inverse(guess[part.obs_step[fresh]], part.obs_z[fresh])
         graph = FactorGraph(model, part, wrap_residuals=wrap_residuals)
-        guess_poses, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
-        if poses is not None:
-            guess_poses, guess_landmarks = _extend(model, part, poses, landmarks, seen, guess_landmarks)
-        structure = SlamStructure(graph.n_steps, graph.n_landmarks, part.obs_step, part.obs_landmark)
-        point, _ = optimise(graph, structure, graph.pack(guess_poses, guess_landmarks), config, progress=False)
-        poses, landmarks = (np.array(a) for a in graph.unpack(point.x))
-        seen, stages = part.landmark_observed.copy(), stages + 1
-    graph = FactorGraph(model, data, wrap_residuals=wrap_residuals)
-    _, guess_landmarks = (np.array(a) for a in graph.unpack(graph.initial_guess()))
-    if poses is None:
-        return graph.initial_guess(), 0
-    return graph.pack(*_extend(model, data, poses, landmarks, seen, guess_landmarks)), stages
-
-
-def _extend(model, data: Dataset, poses, landmarks, seen, guess_landmarks):
-    """A solved prefix (``poses`` of its steps, ``landmarks`` where ``seen``) extended to ``data``: the
-    new poses dead-reckoned from the prefix's last pose, each new landmark at its first sighting."""
-    k = len(poses)
-    new_poses = np.vstack([poses, model.motion.rollout(poses[-1], data.controls[k:])])
-    new_landmarks = np.array(guess_landmarks, copy=True)
-    new_landmarks[seen] = landmarks[seen]
-    first = np.unique(data.obs_landmark, return_index=True)[1]
-    fresh = first[~seen[data.obs_landmark[first]]]
-    if len(fresh):
-        new_landmarks[data.obs_landmark[fresh]] = model.sensor.inverse(new_poses[data.obs_step[fresh]], data.obs_z[fresh])
-    return new_poses, new_landmarks
+        x = graph.pack(guess, landmarks)
+        free = np.concatenate([np.arange(3 * (end - begin)), graph.landmark_index(np.flatnonzero(new)).ravel()])
+        structure = SlamStructure(end - begin, int(new.sum()))
+        point, _ = optimise(_Fixed(graph, x, free), structure, x[free], config, progress=False)
+        x[free] = point.x
+        window_poses, window_landmarks = graph.unpack(x)
+        poses[begin:end], landmarks[new] = window_poses, window_landmarks[new]
+        seen |= new
+        stages += 1
+    return whole.pack(poses, landmarks), stages
