@@ -52,7 +52,7 @@ def same_optimum(robot: int) -> str:
     gap = abs(from_dr.info["objective"] - from_ekf.info["objective"]) / from_ekf.info["objective"]
     return (f"robot {robot}: Gauss-Newton objective from dead reckoning {from_dr.info['objective']:.6f}, "
             f"from the EKF {from_ekf.info['objective']:.6f}, relative difference {gap:.1e} "
-            f"({from_dr.info['incremental_stages']} prefixes grown first)")
+            f"({from_dr.info['incremental_stages']} stretches solved first)")
 
 
 def main(argv=None):

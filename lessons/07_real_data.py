@@ -378,9 +378,10 @@ plt.show()
 # Every smoother starts here from **dead reckoning**, not from a filter. On
 # robot 3 that is hard: its dead-reckoned heading is more than a radian off
 # for hundreds of steps, and one batch solve from there ends in a wrong
-# local optimum. `GaussNewtonSmoother` therefore grows the problem (its
-# `incremental` option, 400 steps at a time, each prefix started from the
-# last answer), as incremental smoothers such as iSAM do.
+# local optimum. `GaussNewtonSmoother` therefore builds the answer up in
+# time (its `incremental` option): 400 steps at a time, each new stretch
+# localised against the map solved so far, then the whole run, as
+# incremental smoothers such as iSAM do.
 
 # %%
 options = se.estimators.Options(progress=False)
@@ -457,8 +458,8 @@ print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 #   metres off.
 # - The smoothers, started from dead reckoning, beat both filters on both
 #   robots; on robot 3 the robust loss is what keeps the misread bearings
-#   from bending the path, and growing the problem is what keeps the solver
-#   out of a wrong local optimum.
+#   from bending the path, and building the answer up stretch by stretch is
+#   what keeps the solver out of a wrong local optimum.
 #
 # ## Exercises
 #

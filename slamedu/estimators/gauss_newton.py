@@ -110,7 +110,7 @@ class GaussNewtonSmoother:
       had to be regularised to be factorised (ill-conditioned problems; the Laplace marginals are
       then those of the regularised matrix)
     - ``optimise_s``, ``laplace_s``: seconds spent finding the MAP and computing the marginals
-    - ``incremental_stages``: prefixes solved before the whole run (0: one batch solve)
+    - ``incremental_stages``: stretches solved before the whole run (0: one batch solve)
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
@@ -180,7 +180,7 @@ class GaussNewtonSmoother:
                         posterior=LaplacePosterior(graph, point.x, point.hessian, factor=point.factor))
 
     def grown_start(self, data: Dataset):
-        """``(x0, stages)``: where a run from dead reckoning starts, the answer of its growing prefixes
+        """``(x0, stages)``: where a run from dead reckoning starts, the answer of its stretch-by-stretch solve
         (see ``incremental``; dead reckoning itself when the run has at most ``incremental`` steps).
         The variational smoother starts from it too."""
         validation.dataset(data, self.model)

@@ -137,7 +137,7 @@ class VariationalSmoother:
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
     incremental : started from dead reckoning, a run longer than this many steps takes its initial
-        mean from Gauss-Newton on growing prefixes (:meth:`GaussNewtonSmoother.grown_start`): one
+        mean from Gauss-Newton stretch by stretch (:meth:`GaussNewtonSmoother.grown_start`): one
         fit from raw dead reckoning can end in a wrong local optimum when the heading has drifted far
         (MR.CLAM robot 3, lesson 7). None: raw dead reckoning.
     expectation : how the natural optimizer takes the expectations over q. ``"samples"`` (the mean
@@ -214,7 +214,7 @@ class VariationalSmoother:
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
         if initial is None or (isinstance(initial, str) and initial == "dead-reckoning"):
-            # long runs: dead reckoning improved by Gauss-Newton on growing prefixes (as the MAP smoother)
+            # long runs: dead reckoning improved by Gauss-Newton stretch by stretch (as the MAP smoother)
             x0, _ = GaussNewtonSmoother(self.model, incremental=self.incremental, wrap_residuals=self.wrap_residuals,
                                         progress=self.progress).grown_start(data)
         else:
