@@ -1,47 +1,62 @@
 r"""The fixed-lag smoother: a dial between the filter (lag 0) and the batch smoother (lag >= T).
 
 At step t the smoother holds a *window*: the last :math:`L + 1` poses
-:math:`s_{t-L}, \dots, s_t` and every landmark seen so far. Its cost is
+:math:`s_a, \dots, s_t` (:math:`a = t - L`) and every landmark seen so far, under a Gaussian
+*prior* :math:`N(\mu, P)` on :math:`y = (s_a, \text{every landmark seen})` that stands for
+everything already folded away (the older poses, their factors, and each landmark's prior
+:math:`N(\mu_0, \Sigma_0)`, multiplied in when the landmark is first seen). Its cost is
 
 .. math::
 
-    \tfrac12 \lVert r_\text{prior}\rVert^2
+    \tfrac12 (y \ominus \mu)^\top P^{-1} (y \ominus \mu)
     + \sum_{\text{motion in window}} \tfrac12\lVert Q^{-1/2} (s_i \ominus f(s_{i-1}, u_i))\rVert^2
-    + \sum_{\text{measurements in window}} \tfrac12\lVert R^{-1/2} (z_k \ominus h(s_{t_k}, m_{j_k}))\rVert^2
-    + \sum_{\text{seen } j} \tfrac12\lVert \Sigma_0^{-1/2}(m_j - \mu_0)\rVert^2 ,
+    + \sum_{\text{measurements in window}} \tfrac12\lVert R^{-1/2} (z_k \ominus h(s_{t_k}, m_{j_k}))\rVert^2 .
 
-minimised by Gauss-Newton (``iterations`` steps at most, from the previous window's answer
-and the predicted new pose). Each step:
+Each step:
 
-1. add the pose :math:`s_t = f(s_{t-1}, u_t)` and its motion factor;
-2. if the window now holds :math:`L + 2` poses, *marginalise* the oldest, :math:`s_a`: linearise
-   the factors that touch it (the prior, its motion factors, its measurements) at the current
-   estimate, :math:`\tfrac12\delta^\top H\delta + g^\top\delta`, and replace them by the Schur
-   complement (:func:`~slamedu.estimators.window.schur_complement`)
-
-   .. math:: H' = H_{bb} - H_{ba}H_{aa}^{-1}H_{ab}, \qquad g' = g_b - H_{ba}H_{aa}^{-1}g_a ,
-
-   a dense Gaussian prior on :math:`s_{a+1}` and every landmark :math:`s_a` saw or the old prior
-   held. This is the exact marginal of the linearised problem: on a linear-Gaussian world the
-   fixed-lag smoother *is* the Kalman filter (online) and the RTS smoother (for L >= T);
+1. add the pose :math:`s_t = f(s_{t-1}, u_t)` and its motion factor (at t = 0 the motion
+   factor from the start pose is the prior :math:`N(f(s_\text{start}, u_0), Q)` on :math:`s_0`);
+2. if the window now holds :math:`L + 2` poses, *marginalise* the oldest, :math:`s_a`: the factors
+   that touch it (its measurements, the motion factor into :math:`s_{a+1}`), linearised at the
+   current estimate, are multiplied into the prior and :math:`s_a` is integrated out. In moment
+   form this is an EKF step: the measurements of step a are a Kalman update of :math:`(\mu, P)`
+   (:func:`~slamedu.estimators.window.condition`, :math:`O(M^2)` like the EKF's update), and the
+   motion factor a prediction that replaces :math:`s_a` by :math:`s_{a+1}` (:math:`O(M)`). It is
+   the exact marginal of the linearised problem, the Schur complement
+   :math:`H' = H_{bb} - H_{ba}H_{aa}^{-1}H_{ab}` of the information form
+   (:func:`~slamedu.estimators.window.schur_complement`), kept as its inverse;
 3. add the measurements of step t (a landmark seen for the first time starts at the inverse
-   sensor model of the predicted pose) and run Gauss-Newton on the window.
+   sensor model of the predicted pose, and enters the prior as :math:`N(\mu_0, \Sigma_0)`) and
+   minimise the window's cost by Gauss-Newton.
 
-Unseen landmarks keep the prior :math:`N(\mu_0, \Sigma_0)` and are not in the window.
+**Only the active variables are solved for.** A landmark not measured inside the window
+(*passive*) enters the cost only through the Gaussian prior, so for any value of the *active*
+variables (the window's poses and the :math:`k` landmarks measured in it) the best passive
+landmarks are the conditional mean :math:`\mu_P + P_{PA} P_{AA}^{-1} (y_A \ominus \mu_A)`, and
+what is left is the same cost over the active variables with the marginal prior
+:math:`N(\mu_A, P_{AA})`. Gauss-Newton therefore works on :math:`3(L+1) + 2k` unknowns
+(:math:`k` is 10 to 30 here, however large the map) and the passive landmarks follow once, at
+the answer. Nothing is approximated: the result is the minimiser of the whole window's cost, its
+Laplace covariance is the whole window's, and on a linear-Gaussian world the fixed-lag smoother
+*is* the Kalman filter (online) and the RTS smoother (for L >= T).
+
+The cost of a step is :math:`O(M^2)` for the prior's update (as the EKF's) and
+:math:`O((3L + 2k)^3)` per Gauss-Newton iteration; a line-search trial evaluates the residuals
+only.
 
 **First-estimate Jacobians** (``fej=True``, Huang, Mourikis and Roumeliotis 2008-2010): the
 prior was linearised at the estimate its variables had when it was formed. Evaluating new
 Jacobians of those variables elsewhere lets the linearised problem see information that the
 nonlinear one does not have (e.g. about the global heading), and the estimate becomes
-overconfident. With FEJ every Jacobian of a variable in the prior is evaluated at that first
+overconfident. With FEJ every Jacobian of a variable that a marginalised factor touched (the
+oldest pose; a landmark once a marginalised pose has measured it) is evaluated at that first
 estimate (residuals still at the current one).
 
 Lag 0 is the iterated EKF: marginalising the previous pose through its motion factor is the
 EKF's prediction, and Gauss-Newton on the window its update, relinearised at each iterate
 (:class:`~slamedu.estimators.iekf.IteratedEKF` says what differs by construction: among others,
 the smoother linearises each step's measurements once more, at its answer, when it marginalises
-the pose, so even one iteration is not the plain EKF). The window is dense: :math:`3(L+1) + 2M_\text{seen}`
-unknowns, one Cholesky factorisation per iteration.
+the pose, so even one iteration is not the plain EKF).
 """
 from __future__ import annotations
 
@@ -57,11 +72,13 @@ from ..models import SlamModel
 from .. import validation
 from ..validation import positive_int, positive_scalar
 from .registry import EstimatorSpec, register
-from .window import FixedLagPosterior, WindowGaussian, accumulate, schur_complement
+from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky, cholesky_solve, condition,
+                     sum_blocks)
 
 
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
 _HALVINGS = 10
+_POSE, _XY = np.arange(3), np.arange(2)
 
 
 def _whitener(cov):
@@ -80,12 +97,14 @@ class FixedLagSmoother:
         L >= 0, the number of past poses re-solved with each new step. ``lag >= T - 1`` never
         marginalises: the final window is the batch MAP of the whole run.
     iterations : int
-        The most Gauss-Newton steps per time step (it stops earlier when the step is below
-        ``tolerance``).
+        The most Gauss-Newton steps per time step (it stops earlier when converged).
     tolerance : float
-        Stop a step's iteration when the relative decrease of the window's cost
-        :math:`(c_{k-1} - c_k) \le \text{tol}\, c_k` or the step
-        :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})` (as the Gauss-Newton smoother does).
+        A step's iteration has converged at :math:`x` when the Gauss-Newton step :math:`\delta`
+        from :math:`x` would lower the window's cost :math:`c` by at most :math:`\text{tol}\, c`
+        (its predicted decrease :math:`-\tfrac12 g^\top\delta`, the Newton decrement) or is itself
+        small, :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`; and when no
+        step along :math:`\delta` lowers the cost (a minimum to rounding). The answer is :math:`x`,
+        where the covariance is linearised.
     fej : bool
         First-estimate Jacobians for the variables in the marginalisation prior.
     record_window_at : iterable of int, optional
@@ -100,8 +119,10 @@ class FixedLagSmoother:
     estimates are in ``Estimate.posterior``, a :class:`~slamedu.estimators.window.FixedLagPosterior`:
     ``lagged_poses[t]`` given the data up to t + L, and ``final``, the last window's Gaussian.
     ``info``: ``iterations`` (T,) Gauss-Newton steps taken at each step, ``converged`` (T,) bool
-    (the step fell below ``tolerance``), ``step_times_s`` (T,), ``max_window`` (the most unknowns
-    a window held), ``lag``, ``fej``, and ``window_at`` with ``record_window_at``.
+    (the convergence test above passed), ``step_times_s`` (T,), ``max_window`` (the most unknowns
+    a window held: its poses and every landmark seen), ``max_active`` (the most unknowns
+    Gauss-Newton solved for: the poses and the landmarks measured in the window), ``lag``,
+    ``fej``, and ``window_at`` with ``record_window_at``.
     """
 
     method = "fixed-lag smoother"
@@ -119,7 +140,6 @@ class FixedLagSmoother:
         self.progress = bool(progress)
         self._motion_w = _whitener(self.model.motion_noise)
         self._obs_w = _whitener(self.model.obs_noise)
-        self._prior_w = _whitener(self.model.landmark_prior_cov)
 
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Smooth ``data`` step by step (see the class docstring); ``initial`` must be None."""
@@ -129,48 +149,49 @@ class FixedLagSmoother:
         snapshot_steps = set(validation.resolve_steps("record_window_at", self.record_window_at, n_steps))
         start = time.perf_counter()
         self._data, offsets = data, data.obs_offsets
-        self._first, self._measured = 0, 0  # oldest pose in the window; obs rows in it end at offsets[_measured]
-        self._poses = np.empty((0, 3))
-        self._landmarks = np.empty((0, 2))
+        self._first = 0  # the oldest pose in the window
+        self._poses = np.empty((n_steps, 3))  # the current estimate of every pose; the window's are [first, t]
+        self._landmarks = np.empty((n_landmarks, 2))  # by slot, in the order first seen
         self._slot = np.full(n_landmarks, -1)
         self._ids = []
-        self._prior = None  # (H, g, linearisation point) on [pose first, every landmark seen]
-        self._fej_pose, self._fej_landmarks = None, np.empty((0, 2))
-        self._in_prior = np.zeros(0, dtype=bool)
+        # the prior N(mean, cov) on [oldest pose, landmarks by slot] (zero rows for slots not yet used)
+        self._mean = np.zeros(3 + 2 * n_landmarks)
+        self._cov = np.zeros((3 + 2 * n_landmarks, 3 + 2 * n_landmarks))
+        self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
+        self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
+        self._window = None  # the last window solved, linearised at its answer
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         iterations, converged = np.zeros(n_steps, dtype=int), np.zeros(n_steps, dtype=bool)
-        step_times, windows, max_window = np.empty(n_steps), {}, 0
+        step_times, windows, max_window, max_active = np.empty(n_steps), {}, 0, 0
         cov_oldest = None
+        motion = self.model.motion
         for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
             tick = time.perf_counter()
-            previous = self._poses[-1] if len(self._poses) else data.start_pose
-            self._poses = np.vstack([self._poses, self.model.motion.f(previous, data.controls[t])])
-            if len(self._poses) > self.lag + 1:
-                lagged[self._first], lagged_covs[self._first] = self._poses[0], cov_oldest
+            self._poses[t] = motion.f(self._poses[t - 1] if t else data.start_pose, data.controls[t])
+            if t == 0:
+                self._mean[:3], self._cov[:3, :3] = self._poses[0], self.model.motion_noise
+            if t - self._first > self.lag:
+                lagged[self._first], lagged_covs[self._first] = self._poses[self._first], cov_oldest
                 self._marginalise_oldest()
             lo, hi = offsets[t], offsets[t + 1]
-            for j, z in zip(data.obs_landmark[lo:hi], data.obs_z[lo:hi]):
-                if self._slot[j] < 0:
-                    self._add_landmark(j, self.model.sensor.inverse(self._poses[-1], z))
-            self._measured = t + 1
-            information, iterations[t], converged[t] = self._solve(t)
-            max_window = max(max_window, len(information))
-            factor = linalg.cho_factor(information)
-            n_poses = len(self._poses)
-            columns = np.zeros((len(information), 6))
-            columns[3 * (n_poses - 1) + np.arange(3), np.arange(3)] = 1.0
-            columns[np.arange(3), 3 + np.arange(3)] = 1.0
-            solved = linalg.cho_solve(factor, columns)
-            poses[t] = self._poses[-1]
-            pose_covs[t] = _symmetric(solved[3 * (n_poses - 1) + np.arange(3), :3])
-            cov_oldest = _symmetric(solved[:3, 3:])
+            if hi > lo and (self._slot[data.obs_landmark[lo:hi]] < 0).any():
+                for j, z in zip(data.obs_landmark[lo:hi], data.obs_z[lo:hi]):
+                    if self._slot[j] < 0:
+                        self._add_landmark(j, self.model.sensor.inverse(self._poses[t], z))
+            window = _Window(self, t)
+            iterations[t], converged[t] = window.solve()
+            self._window = window
+            max_window = max(max_window, 3 * window.n_poses + 2 * len(self._ids))
+            max_active = max(max_active, window.n)
+            poses[t] = self._poses[t]
+            pose_covs[t], cov_oldest = window.end_pose_covariances()
             if t in snapshot_steps:
-                windows[t] = self._window(information)
+                windows[t] = self._window_gaussian()
             step_times[t] = time.perf_counter() - tick
 
-        final = self._window(self._assemble(self._values())[0])
+        final = self._window_gaussian()
         covariance = final.covariance()
         n_window = len(final.steps)
         for i, step in enumerate(final.steps):
@@ -179,12 +200,12 @@ class FixedLagSmoother:
         landmarks = np.tile(self.model.landmark_prior_mean, (n_landmarks, 1))
         landmark_covs = np.tile(self.model.landmark_prior_cov, (n_landmarks, 1, 1))
         for slot, j in enumerate(self._ids):
-            rows = 3 * n_window + 2 * slot + np.arange(2)
+            rows = 3 * n_window + 2 * slot + _XY
             landmarks[j] = final.landmarks[slot]
             landmark_covs[j] = _symmetric(covariance[np.ix_(rows, rows)])
         info = {
             "iterations": iterations, "converged": converged, "step_times_s": step_times,
-            "max_window": max_window, "lag": self.lag, "fej": self.fej,
+            "max_window": max_window, "max_active": max_active, "lag": self.lag, "fej": self.fej,
             **({"window_at": windows} if windows else {}),
         }
         posterior = FixedLagPosterior(lag=self.lag, lagged_poses=lagged, lagged_pose_covs=lagged_covs, final=final)
@@ -192,159 +213,262 @@ class FixedLagSmoother:
                         method=f"{self.method} (L={self.lag})", kind="filter",
                         runtime_s=time.perf_counter() - start, info=info, posterior=posterior)
 
-    # --- the window ------------------------------------------------------------------
+    # --- the prior -------------------------------------------------------------------
     def _add_landmark(self, j, position):
-        if self._prior is not None:  # the prior says nothing about it yet: zero rows
-            prior_h, prior_g, point = self._prior
-            self._prior = (np.pad(prior_h, ((0, 2), (0, 2))), np.pad(prior_g, (0, 2)), np.concatenate([point, position]))
-        self._slot[j] = len(self._ids)
+        """A landmark seen for the first time: its prior N(mu_0, Sigma_0) joins the prior, independent of the rest."""
+        slot = len(self._ids)
+        rows = 3 + 2 * slot + _XY
+        self._mean[rows] = self.model.landmark_prior_mean
+        self._cov[rows[0]:rows[-1] + 1, rows[0]:rows[-1] + 1] = self.model.landmark_prior_cov
+        self._slot[j] = slot
         self._ids.append(int(j))
-        self._landmarks = np.vstack([self._landmarks, position])
-        self._fej_landmarks = np.vstack([self._fej_landmarks, position])
-        self._in_prior = np.append(self._in_prior, False)
-
-    def _values(self):
-        return self._poses, self._landmarks
-
-    def _window(self, information):
-        return WindowGaussian(
-            steps=self._first + np.arange(len(self._poses)), landmark_ids=np.array(self._ids, dtype=int),
-            mean=np.concatenate([self._poses.ravel(), self._landmarks.ravel()]), information=information)
-
-    def _solve(self, t):
-        """Gauss-Newton on the window, in place; ``(information at the answer, steps taken, converged)``.
-
-        A step that raises the cost is halved until it does not (at most ``_HALVINGS`` times).
-        """
-        information, gradient, cost = self._assemble(self._values())
-        for iteration in range(self.iterations):
-            try:
-                step = -linalg.cho_solve(linalg.cho_factor(information), gradient)
-            except linalg.LinAlgError:
-                raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
-                                         f"at step {t}; check the model's noise against the data") from None
-            if not np.all(np.isfinite(step)):
-                raise FloatingPointError(f"FixedLagSmoother diverged at step {t} (non-finite Gauss-Newton step); "
-                                         "check the model's noise (motion_noise, obs_noise) against the data")
-            for _ in range(_HALVINGS + 1):
-                trial = self._moved(step)
-                trial_information, trial_gradient, trial_cost = self._assemble(trial)
-                if trial_cost <= cost:
-                    break
-                step = 0.5 * step
-            else:  # no step along the Gauss-Newton direction lowers the cost: at a minimum to rounding
-                return information, iteration, True
-            decrease = cost - trial_cost
-            (self._poses, self._landmarks), information, gradient, cost = trial, trial_information, trial_gradient, trial_cost
-            size = np.linalg.norm(np.concatenate([self._poses.ravel(), self._landmarks.ravel()]))
-            if decrease <= self.tolerance * cost or np.linalg.norm(step) <= self.tolerance * (size + self.tolerance):
-                return information, iteration + 1, True
-        return information, self.iterations, False
-
-    def _moved(self, step):
-        n_pose = 3 * len(self._poses)
-        poses = self._poses + step[:n_pose].reshape(-1, 3)
-        poses[:, 2] = wrap_angle(poses[:, 2])
-        return poses, self._landmarks + step[n_pose:].reshape(-1, 2)
-
-    def _jacobian_points(self, poses, landmarks):
-        """Where Jacobians are evaluated: the current values, or with FEJ the first estimates of the prior's variables."""
-        if not self.fej or self._prior is None:
-            return poses, landmarks
-        poses, landmarks = poses.copy(), landmarks.copy()
-        poses[0] = self._fej_pose
-        landmarks[self._in_prior] = self._fej_landmarks[self._in_prior]
-        return poses, landmarks
-
-    def _assemble(self, values, motion_steps=None, obs_rows=None, landmark_priors=True):
-        r"""``(H, g, cost)`` of the window linearised at ``values``: :math:`\sum J^\top J`, :math:`\sum J^\top r`, the cost.
-
-        By default every factor in the window; ``motion_steps``, ``obs_rows`` and
-        ``landmark_priors`` choose a subset (the marginal prior is always included).
-        """
-        poses, landmarks = values
-        jac_poses, jac_landmarks = self._jacobian_points(poses, landmarks)
-        data, model, first = self._data, self.model, self._first
-        n_poses = len(poses)
-        n = 3 * n_poses + 2 * len(landmarks)
-        information, gradient = np.zeros((n, n)), np.zeros(n)
-        squares = 0.0  # twice the cost
-        pose_cols = lambda steps: 3 * (np.asarray(steps) - first)[:, None] + np.arange(3)  # noqa: E731
-        landmark_cols = lambda slots: 3 * n_poses + 2 * np.asarray(slots)[:, None] + np.arange(2)  # noqa: E731
-
-        if motion_steps is None:  # the motion factor into the oldest pose is in the prior, unless it is s_0's
-            motion_steps = np.arange(first if first == 0 else first + 1, first + n_poses)
-        motion_steps = np.asarray(motion_steps, dtype=int)
-        for has_previous in (False, True):
-            steps = motion_steps[(motion_steps > first) == has_previous]
-            if not len(steps):
-                continue
-            current, controls = poses[steps - first], data.controls[steps]
-            previous = poses[steps - first - 1] if has_previous else np.broadcast_to(data.start_pose, (len(steps), 3))
-            residual = model.motion.residual(current, model.motion.f(previous, controls)) @ self._motion_w.T
-            squares += float(np.sum(residual**2))
-            w = np.broadcast_to(self._motion_w, (len(steps), 3, 3))
-            if has_previous:
-                jacobian_prev = -self._motion_w @ model.motion.jacobian_state(jac_poses[steps - first - 1], controls)
-                accumulate(information, gradient, residual, np.concatenate([jacobian_prev, w], 2),
-                           np.hstack([pose_cols(steps - 1), pose_cols(steps)]))
-            else:
-                accumulate(information, gradient, residual, w, pose_cols(steps))
-
-        if obs_rows is None:
-            obs_rows = np.arange(data.obs_offsets[first], data.obs_offsets[self._measured])
-        if len(obs_rows):
-            steps, slots = data.obs_step[obs_rows], self._slot[data.obs_landmark[obs_rows]]
-            predicted = model.sensor.h(poses[steps - first], landmarks[slots])
-            residual = model.sensor.residual(data.obs_z[obs_rows], predicted) @ self._obs_w.T
-            squares += float(np.sum(residual**2))
-            h_pose, h_landmark = model.sensor.jacobians(jac_poses[steps - first], jac_landmarks[slots])
-            jacobian = -self._obs_w @ np.concatenate([h_pose, h_landmark], 2)  # residual z - h: minus H
-            accumulate(information, gradient, residual, jacobian, np.hstack([pose_cols(steps), landmark_cols(slots)]))
-
-        if landmark_priors and len(landmarks):
-            residual = (landmarks - model.landmark_prior_mean) @ self._prior_w.T
-            squares += float(np.sum(residual**2))
-            accumulate(information, gradient, residual, np.broadcast_to(self._prior_w, (len(landmarks), 2, 2)),
-                       landmark_cols(np.arange(len(landmarks))))
-
-        if self._prior is not None:  # on [oldest pose, every landmark]: the window's first 3 and last 2 n_l entries
-            prior_h, prior_g, point = self._prior
-            offset = np.concatenate([poses[0], landmarks.ravel()]) - point
-            offset[2] = wrap_angle(offset[2])
-            tail = slice(3 * n_poses, n)
-            information[:3, :3] += prior_h[:3, :3]
-            information[:3, tail] += prior_h[:3, 3:]
-            information[tail, :3] += prior_h[3:, :3]
-            information[tail, tail] += prior_h[3:, 3:]
-            prior_gradient = prior_g + prior_h @ offset
-            gradient[:3] += prior_gradient[:3]
-            gradient[tail] += prior_gradient[3:]
-            squares += float(offset @ prior_h @ offset + 2.0 * prior_g @ offset)
-        return information, gradient, 0.5 * squares
+        self._landmarks[slot] = position
 
     def _marginalise_oldest(self):
-        """Fold the oldest pose and every factor that touches it into the dense prior (Schur complement)."""
-        data, first = self._data, self._first
-        rows = np.arange(data.obs_offsets[first], data.obs_offsets[first + 1])
-        motion_steps = [first, first + 1] if first == 0 else [first + 1]
-        information, gradient, _ = self._assemble(self._values(), motion_steps, rows, landmark_priors=False)
-        n_poses = len(self._poses)
-        support = np.concatenate([np.arange(3, 6), np.arange(3 * n_poses, len(information))])
-        reduced, reduced_gradient, keep = schur_complement(information, gradient, np.arange(3))
-        where = support - 3  # keep is every index but the oldest pose's 0, 1, 2
-        self._prior = (reduced[np.ix_(where, where)], reduced_gradient[where],
-                       np.concatenate([self._poses[1], self._landmarks.ravel()]))
-        entering = np.setdiff1d(self._slot[data.obs_landmark[rows]], np.flatnonzero(self._in_prior))
-        self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
-        self._in_prior[entering] = True
-        self._fej_pose = self._poses[1].copy()
-        self._poses = self._poses[1:]
+        r"""Fold the oldest pose :math:`s_a` and its factors into the prior, integrating :math:`s_a` out.
+
+        The factors are those of the last window, linearised at its answer (the current
+        estimate): step a's measurements, a Kalman update of :math:`(\mu, P)` on
+        :math:`(s_a, \text{their landmarks})`, then the motion factor into :math:`s_{a+1}`,
+        :math:`s_{a+1} \approx \bar s_{a+1} - e + F (s_a \ominus \bar s_a) + w`, :math:`w \sim N(0, Q)`,
+        a prediction: :math:`\mu_s \leftarrow \bar s_{a+1} - e + F(\mu_s \ominus \bar s_a)`,
+        :math:`P_{ss} \leftarrow F P_{ss} F^\top + Q`, :math:`P_{sm} \leftarrow F P_{sm}`.
+        """
+        window, first = self._window, self._first
+        n = 3 + 2 * len(self._ids)
+        mean, cov = self._mean[:n], self._cov[:n, :n]
+        count = window.obs_counts[0]  # the window's measurements are in time order: step a's first
+        if count:
+            slots = window.active[window.obs_local[:count]]
+            touched, local = np.unique(slots, return_inverse=True)
+            index = np.concatenate([_POSE, (3 + 2 * touched[:, None] + _XY).ravel()])
+            jacobian = np.zeros((count, 2, len(index)))
+            jacobian[:, :, :3] = window.obs_jacobian[:count, :, :3]
+            jacobian[np.arange(count)[:, None, None], _XY[:, None], 3 + 2 * local[:, None, None] + _XY] = \
+                window.obs_jacobian[:count, :, 3:]
+            jacobian = jacobian.reshape(2 * count, -1)
+            # the factor r + J (x - xbar), r at the estimate xbar: y = J (xbar - mu) - r
+            estimate = np.concatenate([self._poses[first], self._landmarks[touched].ravel()])
+            offset = estimate - mean[index]
+            offset[2] = wrap_angle(offset[2])
+            condition(mean, cov, index, jacobian, jacobian @ offset - window.obs_residual[:count].ravel())
+            entering = touched[~self._in_prior[touched]]
+            self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
+            self._in_prior[entering] = True
+        if window.n_poses > 1:
+            error, transition = window.motion_error[0], window.motion_transition[0]
+        else:  # lag 0: the motion factor into the new pose (predicted from s_a: zero error) is not in the window
+            error = np.zeros(3)
+            transition = self.model.motion.jacobian_state(self._jacobian_pose(first), self._data.controls[first + 1])
+        offset = mean[:3] - self._poses[first]
+        offset[2] = wrap_angle(offset[2])
+        predicted = self._poses[first + 1] - error + transition @ offset
+        predicted[2] = wrap_angle(predicted[2])
+        rows = transition @ cov[:3, :]
+        mean[:3] = predicted
+        cov[:3, :] = rows
+        cov[:, :3] = rows.T
+        cov[:3, :3] = _symmetric(rows[:, :3] @ transition.T + self.model.motion_noise)
+        self._fej_pose = self._poses[first + 1].copy()
         self._first += 1
+
+    def _jacobian_pose(self, step):
+        """Where Jacobians of pose ``step`` are evaluated: its first estimate if FEJ and it is in the prior."""
+        if self.fej and step == self._first and self._fej_pose is not None:
+            return self._fej_pose
+        return self._poses[step]
+
+    def _window_gaussian(self):
+        """The last window's Gaussian over its poses and every landmark seen, in information form.
+
+        The prior's information :math:`P^{-1}` (dense over the map: :math:`O(M^3)`, so only on
+        request) plus the window's factors, linearised at the answer.
+        """
+        window, n_seen = self._window, len(self._ids)
+        n_pose, n = 3 * window.n_poses, 3 * window.n_poses + 2 * n_seen
+        prior_cols = np.concatenate([_POSE, n_pose + np.arange(2 * n_seen)])
+        prior_cov = self._cov[:3 + 2 * n_seen, :3 + 2 * n_seen]
+        prior_information = cholesky_solve(cholesky(prior_cov), np.eye(len(prior_cov)))
+        columns = window.factor_columns(landmark_cols=n_pose + 2 * window.active[:, None] + _XY)
+        index = np.concatenate([block_indices(prior_cols[None], n)] + [block_indices(c, n) for c in columns])
+        information = sum_blocks(n, index, [prior_information.ravel()] + window.factor_blocks())
+        steps = np.arange(self._first, self._first + window.n_poses)
+        mean = np.concatenate([self._poses[steps].ravel(), self._landmarks[:n_seen].ravel()])
+        return WindowGaussian(steps=steps, landmark_ids=np.array(self._ids, dtype=int), mean=mean,
+                              information=_symmetric(information))
 
     def __repr__(self) -> str:
         return (f"FixedLagSmoother(lag={self.lag}, iterations={self.iterations}, tolerance={self.tolerance}, "
                 f"fej={self.fej})")
+
+
+class _Window:
+    r"""One step's Gauss-Newton problem over the active variables: the window's poses and the landmarks measured in it.
+
+    The unknowns :math:`x` are the poses (3 each, oldest first) then the active landmarks
+    (2 each); the prior on :math:`(s_a, \text{active landmarks})` is the marginal
+    :math:`N(\mu_A, P_{AA})`, its information :math:`P_{AA}^{-1}` formed once per step.
+    """
+
+    def __init__(self, smoother: FixedLagSmoother, t: int):
+        self.smoother = smoother
+        data, first = smoother._data, smoother._first
+        offsets = data.obs_offsets
+        lo, hi = offsets[first], offsets[t + 1]
+        self.first, self.n_poses = first, t - first + 1
+        self.obs_counts = np.diff(offsets[first:t + 2])
+        self.obs_pose = data.obs_step[lo:hi] - first
+        self.z = data.obs_z[lo:hi]
+        self.controls = data.controls[first + 1:t + 1]
+        self.active, self.obs_local = np.unique(smoother._slot[data.obs_landmark[lo:hi]], return_inverse=True)
+        n_pose = 3 * self.n_poses
+        self.n = n = n_pose + 2 * len(self.active)
+        self.prior_rows = np.concatenate([_POSE, (3 + 2 * self.active[:, None] + _XY).ravel()])
+        self.prior_cols = np.concatenate([_POSE, np.arange(n_pose, n)])
+        self.prior_factor = cholesky(smoother._cov[np.ix_(self.prior_rows, self.prior_rows)])
+        self.prior_information = cholesky_solve(self.prior_factor, np.eye(len(self.prior_rows)))
+        self.prior_mean = smoother._mean[self.prior_rows]
+        columns = self.factor_columns(landmark_cols=n_pose + 2 * np.arange(len(self.active))[:, None] + _XY)
+        self.block_index = np.concatenate([block_indices(self.prior_cols[None], n)]
+                                          + [block_indices(c, n) for c in columns])
+        self.gradient_index = np.concatenate([self.prior_cols] + [c.ravel() for c in columns])
+        # the FEJ points of the variables in the prior, where the Jacobians of theirs are evaluated
+        self.fej_pose = smoother._fej_pose if smoother.fej and first > 0 else None
+        fej_landmarks = smoother._in_prior[self.active] if smoother.fej else np.zeros(len(self.active), bool)
+        self.fej_mask = fej_landmarks[:, None] if fej_landmarks.any() else None
+        self.fej_landmarks = smoother._fej_landmarks[self.active]
+        self.x = np.concatenate([smoother._poses[first:t + 1].ravel(), smoother._landmarks[self.active].ravel()])
+        # the passive landmarks are fixed while Gauss-Newton runs: their part of the norm of the window
+        seen = len(smoother._ids)
+        self.passive_norm2 = float(np.sum(smoother._landmarks[:seen] ** 2)) - float(np.sum(self.x[n_pose:] ** 2))
+
+    def factor_columns(self, landmark_cols):
+        """Columns (k, c) of the motion factors and the measurements, given each active landmark's two columns."""
+        motion = 3 * np.arange(self.n_poses - 1)[:, None] + np.arange(6)  # s_{i-1} then s_i: six adjacent columns
+        obs = np.hstack([3 * self.obs_pose[:, None] + _POSE, landmark_cols[self.obs_local]])
+        return motion, obs
+
+    # --- cost and linearisation ------------------------------------------------------
+    def residuals(self, x):
+        """``(cost, parts)`` at ``x``: the whitened residuals only (a line-search trial needs no more)."""
+        model, smoother = self.smoother.model, self.smoother
+        n_pose = 3 * self.n_poses
+        poses, landmarks = x[:n_pose].reshape(-1, 3), x[n_pose:].reshape(-1, 2)
+        offset = x[self.prior_cols] - self.prior_mean
+        offset[2] = wrap_angle(offset[2])
+        prior_gradient = self.prior_information @ offset
+        squares = offset @ prior_gradient
+        motion_error = motion_residual = obs_residual = None
+        if self.n_poses > 1:
+            motion_error = model.motion.residual(poses[1:], model.motion.f(poses[:-1], self.controls))
+            motion_residual = motion_error @ smoother._motion_w.T
+            squares += np.vdot(motion_residual, motion_residual)
+        if len(self.z):
+            predicted = model.sensor.h(poses[self.obs_pose], landmarks[self.obs_local])
+            obs_residual = model.sensor.residual(self.z, predicted) @ smoother._obs_w.T
+            squares += np.vdot(obs_residual, obs_residual)
+        return 0.5 * float(squares), (prior_gradient, motion_error, motion_residual, obs_residual)
+
+    def linearise(self, x, parts):
+        r"""The Gauss-Newton system at ``x`` (``parts`` from :meth:`residuals` there): :math:`(H, g)`.
+
+        Keeps each factor's Jacobian (for :meth:`factor_blocks` and the next marginalisation).
+        """
+        model, smoother = self.smoother.model, self.smoother
+        prior_gradient, self.motion_error, motion_residual, self.obs_residual = parts
+        n_pose = 3 * self.n_poses
+        poses, landmarks = x[:n_pose].reshape(-1, 3), x[n_pose:].reshape(-1, 2)
+        if self.fej_pose is not None:
+            poses = poses.copy()
+            poses[0] = self.fej_pose
+        if self.fej_mask is not None:
+            landmarks = np.where(self.fej_mask, self.fej_landmarks, landmarks)
+        blocks, gradients = [self.prior_information.ravel()], [prior_gradient]
+        self.motion_transition = self.motion_jacobian = self.obs_jacobian = None
+        if self.n_poses > 1:
+            w = smoother._motion_w
+            self.motion_transition = model.motion.jacobian_state(poses[:-1], self.controls)
+            self.motion_jacobian = np.concatenate(
+                [-w @ self.motion_transition, np.broadcast_to(w, (self.n_poses - 1, 3, 3))], 2)
+            gradients.append((motion_residual[:, None, :] @ self.motion_jacobian).ravel())
+        if len(self.z):
+            h_pose, h_landmark = model.sensor.jacobians(poses[self.obs_pose], landmarks[self.obs_local])
+            self.obs_jacobian = -smoother._obs_w @ np.concatenate([h_pose, h_landmark], 2)  # residual z - h: minus H
+            gradients.append((self.obs_residual[:, None, :] @ self.obs_jacobian).ravel())
+        information = sum_blocks(self.n, self.block_index, blocks + self.factor_blocks())
+        gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=self.n)
+        return information, gradient
+
+    def factor_blocks(self):
+        r"""Each factor's :math:`J^\top J`, flattened, in the order of :meth:`factor_columns`."""
+        return [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
+                for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
+
+    def moved(self, step):
+        x = self.x + step
+        x[2:3 * self.n_poses:3] = wrap_angle(x[2:3 * self.n_poses:3])
+        return x
+
+    # --- Gauss-Newton --------------------------------------------------------------------
+    def solve(self):
+        """Gauss-Newton from the current estimate, written back to the smoother; ``(steps taken, converged)``.
+
+        A step that raises the cost is halved until it does not (at most ``_HALVINGS`` times).
+        """
+        smoother, t = self.smoother, self.first + self.n_poses - 1
+        tolerance = smoother.tolerance
+        cost, parts = self.residuals(self.x)
+        taken, converged = 0, False
+        while True:
+            information, gradient = self.linearise(self.x, parts)
+            try:
+                self.factor = cholesky(information)
+            except linalg.LinAlgError:
+                raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
+                                         f"at step {t}; check the model's noise against the data") from None
+            step = -cholesky_solve(self.factor, gradient)
+            if not np.all(np.isfinite(step)):
+                raise FloatingPointError(f"FixedLagSmoother diverged at step {t} (non-finite Gauss-Newton step); "
+                                         "check the model's noise (motion_noise, obs_noise) against the data")
+            size = np.sqrt(self.x @ self.x + self.passive_norm2)
+            if -0.5 * (gradient @ step) <= tolerance * cost or np.linalg.norm(step) <= tolerance * (size + tolerance):
+                converged = True
+                break
+            if taken == smoother.iterations:
+                break
+            for _ in range(_HALVINGS + 1):
+                trial = self.moved(step)
+                trial_cost, trial_parts = self.residuals(trial)
+                if trial_cost <= cost:
+                    break
+                step = 0.5 * step
+            else:  # no step along the Gauss-Newton direction lowers the cost: at a minimum to rounding
+                converged = True
+                break
+            self.x, cost, parts, taken = trial, trial_cost, trial_parts, taken + 1
+        self.offset_information = parts[0]  # P_AA^{-1} (y_A - mu_A) at the answer
+        self._write_back()
+        return taken, converged
+
+    def _write_back(self):
+        """The answer into the smoother's estimates; the passive landmarks to their conditional mean."""
+        smoother, n_pose = self.smoother, 3 * self.n_poses
+        smoother._poses[self.first:self.first + self.n_poses] = self.x[:n_pose].reshape(-1, 3)
+        n_seen = len(smoother._ids)
+        if len(self.active) < n_seen:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)
+            rows = slice(3, 3 + 2 * n_seen)
+            conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ self.offset_information
+            smoother._landmarks[:n_seen] = conditional.reshape(-1, 2)
+        smoother._landmarks[self.active] = self.x[n_pose:].reshape(-1, 2)
+
+    def end_pose_covariances(self):
+        """``(covariance of the newest pose, covariance of the oldest)``, from the factor at the answer."""
+        n_pose = 3 * self.n_poses
+        columns = np.zeros((self.n, 6))
+        columns[n_pose - 3 + _POSE, _POSE] = 1.0
+        columns[_POSE, 3 + _POSE] = 1.0
+        solved = cholesky_solve(self.factor, columns)
+        return _symmetric(solved[n_pose - 3:n_pose, :3]), _symmetric(solved[:3, 3:])
 
 
 def _symmetric(matrix):

@@ -1,11 +1,11 @@
-r"""The pieces of the fixed-lag smoother: Gaussian factors on a window, the Schur complement, the results.
+r"""The pieces of the fixed-lag smoother: Gaussian factors on a window, the prior's two forms, the results.
 
 A factor with whitened residual :math:`r(x)` and Jacobian :math:`J` adds, linearised at
 :math:`x`, the quadratic :math:`\tfrac12\lVert r + J\delta\rVert^2`, that is
 :math:`J^\top J` to the information and :math:`J^\top r` to the gradient of the window's cost
 :math:`c + g^\top\delta + \tfrac12\delta^\top H\delta`. Each factor touches a few variables
-(a motion factor two poses, a measurement a pose and a landmark), so :func:`accumulate` adds
-small blocks into the dense window matrices.
+(a motion factor two poses, a measurement a pose and a landmark), so :func:`sum_blocks` adds
+small blocks into the dense window matrix (at the flat positions :func:`block_indices` gives).
 
 Marginalising variables :math:`a` out of that quadratic (integrating them out of the Gaussian
 it defines) leaves, on the rest :math:`b`,
@@ -15,7 +15,9 @@ it defines) leaves, on the rest :math:`b`,
     H' = H_{bb} - H_{ba} H_{aa}^{-1} H_{ab}, \qquad g' = g_b - H_{ba} H_{aa}^{-1} g_a
 
 (:func:`schur_complement`): the information of the marginal, dense on every variable that
-shared a factor with :math:`a` (the fill-in).
+shared a factor with :math:`a` (the fill-in). The smoother keeps the same Gaussian in moment
+form, :math:`N(\mu, P)` with :math:`P = H'^{-1}`: multiplying a linearised factor into it is a
+Kalman update (:func:`condition`), and integrating a variable out is dropping its rows.
 """
 from __future__ import annotations
 
@@ -23,20 +25,54 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 
 
-def accumulate(information, gradient, residuals, jacobians, columns) -> None:
-    """Add factors into ``information`` (n, n) and ``gradient`` (n,) in place.
+def block_indices(columns, n):
+    """Flat positions in an (n, n) matrix of the (c, c) blocks of factors at ``columns`` (k, c): (k c c,)."""
+    return (columns[:, :, None] * n + columns[:, None, :]).ravel()
 
-    ``residuals`` (k, d) whitened; ``jacobians`` (k, d, c) with respect to the variables at
-    ``columns`` (k, c) of the window vector. Factor i adds :math:`J_i^\\top J_i` and
-    :math:`J_i^\\top r_i`.
+
+def sum_blocks(n, index, blocks):
+    """The (n, n) matrix with the flattened ``blocks`` (a list of arrays) added at the flat positions ``index``."""
+    return np.bincount(index, np.concatenate(blocks), minlength=n * n).reshape(n, n)
+
+
+def cholesky(matrix):
+    """The lower Cholesky factor of a symmetric positive definite ``matrix`` (LAPACK's dpotrf, its lower triangle).
+
+    Raises :class:`scipy.linalg.LinAlgError` when it is not positive definite.
     """
-    if len(residuals) == 0:
-        return
-    blocks = np.einsum("kdc,kde->kce", jacobians, jacobians)
-    np.add.at(information, (columns[:, :, None], columns[:, None, :]), blocks)
-    np.add.at(gradient, columns, np.einsum("kdc,kd->kc", jacobians, residuals))
+    factor, status = lapack.dpotrf(matrix, lower=True, clean=True)
+    if status != 0:
+        raise linalg.LinAlgError(f"the matrix is not positive definite (leading minor {status})")
+    return factor
+
+
+def cholesky_solve(factor, rhs):
+    """:math:`A^{-1} b` from the lower Cholesky ``factor`` of :math:`A` (LAPACK's dpotrs)."""
+    solution, _ = lapack.dpotrs(factor, rhs, lower=True)
+    return solution
+
+
+def condition(mean, cov, index, jacobian, innovation) -> None:
+    r"""Multiply a linear-Gaussian factor on ``x[index]`` into :math:`N(\text{mean}, \text{cov})`, in place.
+
+    The factor :math:`\tfrac12\lVert J x_I - b\rVert^2` is a measurement :math:`b = J x_I + v`,
+    :math:`v \sim N(0, I)`, with ``innovation`` :math:`y = b - J\mu_I`; the Kalman update
+
+    .. math::
+
+        U = P_{:,I} J^\top, \quad S = J U_I + I = L L^\top, \quad V = U L^{-\top}, \qquad
+        \mu \leftarrow \mu + V L^{-1} y, \quad P \leftarrow P - V V^\top
+
+    is the exact product (:math:`O(n^2 m)` for m rows of :math:`J`, the EKF's update).
+    """
+    u = cov[:, index] @ jacobian.T
+    lower = cholesky(jacobian @ u[index] + np.eye(len(jacobian)))
+    v = linalg.solve_triangular(lower, u.T, lower=True, check_finite=False).T
+    mean += v @ linalg.solve_triangular(lower, innovation, lower=True, check_finite=False)
+    cov -= v @ v.T
 
 
 def schur_complement(information, gradient, eliminate):
@@ -65,7 +101,7 @@ class WindowGaussian:
     ``steps`` (n_p,): the poses in the window, oldest first; ``landmark_ids`` (n_l,): every
     landmark seen so far, in the order they were first seen; ``mean``: the window vector, poses
     (3 each) then landmarks (2 each); ``information``: the dense information matrix there (the
-    marginalisation prior plus every factor in the window).
+    marginalisation prior plus every factor in the window, linearised at the mean).
     """
 
     steps: np.ndarray
