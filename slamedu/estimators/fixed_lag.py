@@ -156,7 +156,7 @@ class FixedLagSmoother:
         self._ids = []
         # the prior N(mean, cov) on [oldest pose, landmarks by slot] (zero rows for slots not yet used)
         self._mean = np.zeros(3 + 2 * n_landmarks)
-        self._cov = np.zeros((3 + 2 * n_landmarks, 3 + 2 * n_landmarks))
+        self._cov = np.zeros((3 + 2 * n_landmarks, 3 + 2 * n_landmarks), order="F")  # BLAS updates it in place
         self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
         self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
         self._window = None  # the last window solved, linearised at its answer
@@ -227,42 +227,42 @@ class FixedLagSmoother:
     def _marginalise_oldest(self):
         r"""Fold the oldest pose :math:`s_a` and its factors into the prior, integrating :math:`s_a` out.
 
-        The factors are those of the last window, linearised at its answer (the current
-        estimate): step a's measurements, a Kalman update of :math:`(\mu, P)` on
-        :math:`(s_a, \text{their landmarks})`, then the motion factor into :math:`s_{a+1}`,
+        The factors are the last window's, linearised where its Jacobians were last evaluated:
+        step a's measurements, a Kalman update of :math:`(\mu, P)` on :math:`(s_a, \text{their
+        landmarks})`; then the motion factor into :math:`s_{a+1}`,
         :math:`s_{a+1} \approx \bar s_{a+1} - e + F (s_a \ominus \bar s_a) + w`, :math:`w \sim N(0, Q)`,
         a prediction: :math:`\mu_s \leftarrow \bar s_{a+1} - e + F(\mu_s \ominus \bar s_a)`,
         :math:`P_{ss} \leftarrow F P_{ss} F^\top + Q`, :math:`P_{sm} \leftarrow F P_{sm}`.
         """
-        window, first = self._window, self._first
-        n = 3 + 2 * len(self._ids)
-        mean, cov = self._mean[:n], self._cov[:n, :n]
-        count = window.obs_counts[0]  # the window's measurements are in time order: step a's first
-        if count:
-            slots = window.active[window.obs_local[:count]]
-            touched, local = np.unique(slots, return_inverse=True)
-            index = np.concatenate([_POSE, (3 + 2 * touched[:, None] + _XY).ravel()])
-            jacobian = np.zeros((count, 2, len(index)))
-            jacobian[:, :, :3] = window.obs_jacobian[:count, :, :3]
-            jacobian[np.arange(count)[:, None, None], _XY[:, None], 3 + 2 * local[:, None, None] + _XY] = \
-                window.obs_jacobian[:count, :, 3:]
-            jacobian = jacobian.reshape(2 * count, -1)
-            # the factor r + J (x - xbar), r at the estimate xbar: y = J (xbar - mu) - r
-            estimate = np.concatenate([self._poses[first], self._landmarks[touched].ravel()])
-            offset = estimate - mean[index]
+        window, first, mean, cov = self._window, self._first, self._mean, self._cov
+        count, pose_a = window.first_count, window.pose_at(window.x_lin, 0)
+        if count:  # the window's measurements are in time order: step a's come first
+            local = window.obs_local[:count]
+            # measurement i's Jacobian on [s_a, its own landmark]: block-diagonal in the landmarks
+            # (a landmark measured twice appears twice in index: its columns add up)
+            index = np.concatenate([_POSE, (3 + 2 * window.active[local][:, None] + _XY).ravel()])
+            on_landmarks = np.zeros((count, 2, count, 2))
+            on_landmarks[np.arange(count), :, np.arange(count), :] = window.obs_jacobian[:count, :, 3:]
+            jacobian = np.concatenate([window.obs_jacobian[:count, :, :3].reshape(2 * count, 3),
+                                       on_landmarks.reshape(2 * count, 2 * count)], 1)
+            # the factor r + J (x - xbar) at the linearisation point xbar: innovation J (xbar - mu) - r
+            offset = np.concatenate([pose_a, window.x_lin[2 * local[:, None] + _XY].ravel()]) - mean[index]
             offset[2] = wrap_angle(offset[2])
             condition(mean, cov, index, jacobian, jacobian @ offset - window.obs_residual[:count].ravel())
-            entering = touched[~self._in_prior[touched]]
-            self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
-            self._in_prior[entering] = True
+            if self.fej:
+                touched = window.active[local]
+                entering = touched[~self._in_prior[touched]]
+                self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
+                self._in_prior[entering] = True
         if window.n_poses > 1:
-            error, transition = window.motion_error[0], window.motion_transition[0]
-        else:  # lag 0: the motion factor into the new pose (predicted from s_a: zero error) is not in the window
-            error = np.zeros(3)
-            transition = self.model.motion.jacobian_state(self._jacobian_pose(first), self._data.controls[first + 1])
-        offset = mean[:3] - self._poses[first]
+            error, transition, next_pose = window.motion_error[0], window.motion_transition[0], window.pose_at(window.x_lin, 1)
+        else:  # lag 0: the motion factor into the new pose is not in the window; at the estimate, its error is nil
+            pose_a, next_pose, error = self._poses[first], self._poses[first + 1], 0.0
+            transition = self.model.motion.jacobian_state(
+                self._fej_pose if self.fej and first > 0 else pose_a, self._data.controls[first + 1])
+        offset = mean[:3] - pose_a
         offset[2] = wrap_angle(offset[2])
-        predicted = self._poses[first + 1] - error + transition @ offset
+        predicted = next_pose - error + transition @ offset
         predicted[2] = wrap_angle(predicted[2])
         rows = transition @ cov[:3, :]
         mean[:3] = predicted
@@ -272,25 +272,20 @@ class FixedLagSmoother:
         self._fej_pose = self._poses[first + 1].copy()
         self._first += 1
 
-    def _jacobian_pose(self, step):
-        """Where Jacobians of pose ``step`` are evaluated: its first estimate if FEJ and it is in the prior."""
-        if self.fej and step == self._first and self._fej_pose is not None:
-            return self._fej_pose
-        return self._poses[step]
-
     def _window_gaussian(self):
         """The last window's Gaussian over its poses and every landmark seen, in information form.
 
         The prior's information :math:`P^{-1}` (dense over the map: :math:`O(M^3)`, so only on
-        request) plus the window's factors, linearised at the answer.
+        request) plus the window's factors, with the Jacobians of its last linearisation.
         """
         window, n_seen = self._window, len(self._ids)
         n_pose, n = 3 * window.n_poses, 3 * window.n_poses + 2 * n_seen
-        prior_cols = np.concatenate([_POSE, n_pose + np.arange(2 * n_seen)])
         prior_cov = self._cov[:3 + 2 * n_seen, :3 + 2 * n_seen]
         prior_information = cholesky_solve(cholesky(prior_cov), np.eye(len(prior_cov)))
-        columns = window.factor_columns(landmark_cols=n_pose + 2 * window.active[:, None] + _XY)
-        index = np.concatenate([block_indices(prior_cols[None], n)] + [block_indices(c, n) for c in columns])
+        prior_cols = np.concatenate([_POSE, n_pose + np.arange(2 * n_seen)])  # [s_a, landmarks by slot]
+        motion_cols, obs_cols = window.factor_columns(pose_base=0, landmark_cols=n_pose + 2 * window.active[:, None] + _XY)
+        index = np.concatenate([block_indices(prior_cols[None], n), block_indices(motion_cols, n),
+                                block_indices(obs_cols, n)])
         information = sum_blocks(n, index, [prior_information.ravel()] + window.factor_blocks())
         steps = np.arange(self._first, self._first + window.n_poses)
         mean = np.concatenate([self._poses[steps].ravel(), self._landmarks[:n_seen].ravel()])
@@ -303,11 +298,12 @@ class FixedLagSmoother:
 
 
 class _Window:
-    r"""One step's Gauss-Newton problem over the active variables: the window's poses and the landmarks measured in it.
+    r"""One step's Gauss-Newton problem over the active variables: the landmarks measured in the window, then its poses.
 
-    The unknowns :math:`x` are the poses (3 each, oldest first) then the active landmarks
-    (2 each); the prior on :math:`(s_a, \text{active landmarks})` is the marginal
-    :math:`N(\mu_A, P_{AA})`, its information :math:`P_{AA}^{-1}` formed once per step.
+    The unknowns are :math:`x = (m_{j_1}, \dots, m_{j_k}, s_a, \dots, s_t)` (2 and 3 each), so
+    that the prior's variables, the active landmarks and :math:`s_a`, are the first
+    :math:`2k + 3`; their prior is the marginal :math:`N(\mu_A, P_{AA})`, its information
+    :math:`P_{AA}^{-1}` formed once per step.
     """
 
     def __init__(self, smoother: FixedLagSmoother, t: int):
@@ -316,46 +312,55 @@ class _Window:
         offsets = data.obs_offsets
         lo, hi = offsets[first], offsets[t + 1]
         self.first, self.n_poses = first, t - first + 1
-        self.obs_counts = np.diff(offsets[first:t + 2])
+        self.first_count = offsets[first + 1] - lo
         self.obs_pose = data.obs_step[lo:hi] - first
         self.z = data.obs_z[lo:hi]
         self.controls = data.controls[first + 1:t + 1]
         self.active, self.obs_local = np.unique(smoother._slot[data.obs_landmark[lo:hi]], return_inverse=True)
-        n_pose = 3 * self.n_poses
-        self.n = n = n_pose + 2 * len(self.active)
-        self.prior_rows = np.concatenate([_POSE, (3 + 2 * self.active[:, None] + _XY).ravel()])
-        self.prior_cols = np.concatenate([_POSE, np.arange(n_pose, n)])
-        self.prior_factor = cholesky(smoother._cov[np.ix_(self.prior_rows, self.prior_rows)])
-        self.prior_information = cholesky_solve(self.prior_factor, np.eye(len(self.prior_rows)))
-        self.prior_mean = smoother._mean[self.prior_rows]
-        columns = self.factor_columns(landmark_cols=n_pose + 2 * np.arange(len(self.active))[:, None] + _XY)
-        self.block_index = np.concatenate([block_indices(self.prior_cols[None], n)]
-                                          + [block_indices(c, n) for c in columns])
-        self.gradient_index = np.concatenate([self.prior_cols] + [c.ravel() for c in columns])
-        # the FEJ points of the variables in the prior, where the Jacobians of theirs are evaluated
+        self.n_landmark = n_landmark = 2 * len(self.active)
+        self.n_prior = n_landmark + 3
+        self.n = n = n_landmark + 3 * self.n_poses
+        prior_rows = np.concatenate([(3 + 2 * self.active[:, None] + _XY).ravel(), _POSE])  # in the prior's (mean, cov)
+        self.prior_rows = prior_rows
+        factor = cholesky(smoother._cov[np.ix_(prior_rows, prior_rows)])
+        self.prior_information = cholesky_solve(factor, np.eye(self.n_prior))
+        self.prior_mean = smoother._mean[prior_rows]
+        motion_cols, obs_cols = self.factor_columns(pose_base=n_landmark, landmark_cols=2 * self.obs_local[:, None] + _XY,
+                                                    local=False)
+        self.block_index = np.concatenate([block_indices(motion_cols, n), block_indices(obs_cols, n)])
+        self.gradient_index = np.concatenate([motion_cols.ravel(), obs_cols.ravel()])
+        # where the Jacobians of the variables in the prior are evaluated, with FEJ
         self.fej_pose = smoother._fej_pose if smoother.fej and first > 0 else None
-        fej_landmarks = smoother._in_prior[self.active] if smoother.fej else np.zeros(len(self.active), bool)
-        self.fej_mask = fej_landmarks[:, None] if fej_landmarks.any() else None
-        self.fej_landmarks = smoother._fej_landmarks[self.active]
-        self.x = np.concatenate([smoother._poses[first:t + 1].ravel(), smoother._landmarks[self.active].ravel()])
-        # the passive landmarks are fixed while Gauss-Newton runs: their part of the norm of the window
-        seen = len(smoother._ids)
-        self.passive_norm2 = float(np.sum(smoother._landmarks[:seen] ** 2)) - float(np.sum(self.x[n_pose:] ** 2))
+        self.fej_mask = None
+        if smoother.fej and smoother._in_prior[self.active].any():
+            self.fej_mask = smoother._in_prior[self.active][:, None]
+            self.fej_landmarks = smoother._fej_landmarks[self.active]
+        self.x = np.concatenate([smoother._landmarks[self.active].ravel(), smoother._poses[first:t + 1].ravel()])
+        # the passive landmarks stay put while Gauss-Newton runs: their part of the norm of the window
+        n_seen = len(smoother._ids)
+        self.passive_norm2 = float(np.sum(smoother._landmarks[:n_seen] ** 2)) - float(self.x[:n_landmark] @ self.x[:n_landmark])
 
-    def factor_columns(self, landmark_cols):
-        """Columns (k, c) of the motion factors and the measurements, given each active landmark's two columns."""
-        motion = 3 * np.arange(self.n_poses - 1)[:, None] + np.arange(6)  # s_{i-1} then s_i: six adjacent columns
-        obs = np.hstack([3 * self.obs_pose[:, None] + _POSE, landmark_cols[self.obs_local]])
+    def factor_columns(self, pose_base, landmark_cols, local=True):
+        """Columns (k, 6) of the motion factors and (k, 5) of the measurements, poses from ``pose_base``.
+
+        ``landmark_cols``: each active landmark's two columns (``local``), or each measurement's.
+        """
+        motion = pose_base + 3 * np.arange(self.n_poses - 1)[:, None] + np.arange(6)  # s_{i-1} then s_i: adjacent
+        obs = np.empty((len(self.z), 5), dtype=int)
+        obs[:, :3] = pose_base + 3 * self.obs_pose[:, None] + _POSE
+        obs[:, 3:] = landmark_cols[self.obs_local] if local else landmark_cols
         return motion, obs
+
+    def pose_at(self, x, i):
+        return x[self.n_landmark + 3 * i:self.n_landmark + 3 * i + 3]
 
     # --- cost and linearisation ------------------------------------------------------
     def residuals(self, x):
         """``(cost, parts)`` at ``x``: the whitened residuals only (a line-search trial needs no more)."""
         model, smoother = self.smoother.model, self.smoother
-        n_pose = 3 * self.n_poses
-        poses, landmarks = x[:n_pose].reshape(-1, 3), x[n_pose:].reshape(-1, 2)
-        offset = x[self.prior_cols] - self.prior_mean
-        offset[2] = wrap_angle(offset[2])
+        landmarks, poses = x[:self.n_landmark].reshape(-1, 2), x[self.n_landmark:].reshape(-1, 3)
+        offset = x[:self.n_prior] - self.prior_mean
+        offset[-1] = wrap_angle(offset[-1])
         prior_gradient = self.prior_information @ offset
         squares = offset @ prior_gradient
         motion_error = motion_residual = obs_residual = None
@@ -372,19 +377,20 @@ class _Window:
     def linearise(self, x, parts):
         r"""The Gauss-Newton system at ``x`` (``parts`` from :meth:`residuals` there): :math:`(H, g)`.
 
-        Keeps each factor's Jacobian (for :meth:`factor_blocks` and the next marginalisation).
+        Keeps the point and each factor's residual and Jacobian there (for :meth:`factor_blocks`
+        and the next marginalisation).
         """
         model, smoother = self.smoother.model, self.smoother
         prior_gradient, self.motion_error, motion_residual, self.obs_residual = parts
-        n_pose = 3 * self.n_poses
-        poses, landmarks = x[:n_pose].reshape(-1, 3), x[n_pose:].reshape(-1, 2)
+        self.x_lin = x
+        landmarks, poses = x[:self.n_landmark].reshape(-1, 2), x[self.n_landmark:].reshape(-1, 3)
         if self.fej_pose is not None:
             poses = poses.copy()
             poses[0] = self.fej_pose
         if self.fej_mask is not None:
             landmarks = np.where(self.fej_mask, self.fej_landmarks, landmarks)
-        blocks, gradients = [self.prior_information.ravel()], [prior_gradient]
-        self.motion_transition = self.motion_jacobian = self.obs_jacobian = None
+        gradients = []
+        self.motion_jacobian = self.obs_jacobian = None
         if self.n_poses > 1:
             w = smoother._motion_w
             self.motion_transition = model.motion.jacobian_state(poses[:-1], self.controls)
@@ -393,27 +399,34 @@ class _Window:
             gradients.append((motion_residual[:, None, :] @ self.motion_jacobian).ravel())
         if len(self.z):
             h_pose, h_landmark = model.sensor.jacobians(poses[self.obs_pose], landmarks[self.obs_local])
-            self.obs_jacobian = -smoother._obs_w @ np.concatenate([h_pose, h_landmark], 2)  # residual z - h: minus H
+            # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
+            self.obs_jacobian = -smoother._obs_w @ np.concatenate([h_pose, h_landmark], 2)
             gradients.append((self.obs_residual[:, None, :] @ self.obs_jacobian).ravel())
-        information = sum_blocks(self.n, self.block_index, blocks + self.factor_blocks())
-        gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=self.n)
+        n, m = self.n, self.n_prior
+        information = sum_blocks(n, self.block_index, self.factor_blocks())
+        information[:m, :m] += self.prior_information
+        gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=n) if gradients else np.zeros(n)
+        gradient[:m] += prior_gradient
         return information, gradient
 
     def factor_blocks(self):
-        r"""Each factor's :math:`J^\top J`, flattened, in the order of :meth:`factor_columns`."""
-        return [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
-                for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
+        r"""Each factor's :math:`J^\top J`, flattened: the motion factors', then the measurements'."""
+        blocks = [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
+                  for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
+        return blocks or [np.zeros(0)]
 
-    def moved(self, step):
-        x = self.x + step
-        x[2:3 * self.n_poses:3] = wrap_angle(x[2:3 * self.n_poses:3])
-        return x
+    def moved(self, x, step):
+        moved = x + step
+        headings = slice(self.n_landmark + 2, None, 3)
+        moved[headings] = wrap_angle(moved[headings])
+        return moved
 
     # --- Gauss-Newton --------------------------------------------------------------------
     def solve(self):
         """Gauss-Newton from the current estimate, written back to the smoother; ``(steps taken, converged)``.
 
-        A step that raises the cost is halved until it does not (at most ``_HALVINGS`` times).
+        A step that raises the cost is halved until it does not (at most ``_HALVINGS`` times);
+        the step that passes the convergence test is taken as it is, the last.
         """
         smoother, t = self.smoother, self.first + self.n_poses - 1
         tolerance = smoother.tolerance
@@ -427,17 +440,19 @@ class _Window:
                 raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
                                          f"at step {t}; check the model's noise against the data") from None
             step = -cholesky_solve(self.factor, gradient)
-            if not np.all(np.isfinite(step)):
+            predicted, length = -0.5 * float(gradient @ step), float(np.sqrt(step @ step))
+            if not (np.isfinite(predicted) and np.isfinite(length)):
                 raise FloatingPointError(f"FixedLagSmoother diverged at step {t} (non-finite Gauss-Newton step); "
                                          "check the model's noise (motion_noise, obs_noise) against the data")
-            size = np.sqrt(self.x @ self.x + self.passive_norm2)
-            if -0.5 * (gradient @ step) <= tolerance * cost or np.linalg.norm(step) <= tolerance * (size + tolerance):
-                converged = True
+            size = np.sqrt(float(self.x @ self.x) + self.passive_norm2)
+            if predicted <= tolerance * cost or length <= tolerance * (size + tolerance):
+                self.x, converged = self.moved(self.x, step), True
+                taken += 1
                 break
             if taken == smoother.iterations:
                 break
             for _ in range(_HALVINGS + 1):
-                trial = self.moved(step)
+                trial = self.moved(self.x, step)
                 trial_cost, trial_parts = self.residuals(trial)
                 if trial_cost <= cost:
                     break
@@ -446,29 +461,30 @@ class _Window:
                 converged = True
                 break
             self.x, cost, parts, taken = trial, trial_cost, trial_parts, taken + 1
-        self.offset_information = parts[0]  # P_AA^{-1} (y_A - mu_A) at the answer
         self._write_back()
         return taken, converged
 
     def _write_back(self):
         """The answer into the smoother's estimates; the passive landmarks to their conditional mean."""
-        smoother, n_pose = self.smoother, 3 * self.n_poses
-        smoother._poses[self.first:self.first + self.n_poses] = self.x[:n_pose].reshape(-1, 3)
+        smoother, x, n_landmark = self.smoother, self.x, self.n_landmark
+        smoother._poses[self.first:self.first + self.n_poses] = x[n_landmark:].reshape(-1, 3)
         n_seen = len(smoother._ids)
-        if len(self.active) < n_seen:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)
+        if 2 * n_seen > n_landmark:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)
+            offset = x[:self.n_prior] - self.prior_mean
+            offset[-1] = wrap_angle(offset[-1])
             rows = slice(3, 3 + 2 * n_seen)
-            conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ self.offset_information
+            conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)
             smoother._landmarks[:n_seen] = conditional.reshape(-1, 2)
-        smoother._landmarks[self.active] = self.x[n_pose:].reshape(-1, 2)
+        smoother._landmarks[self.active] = x[:n_landmark].reshape(-1, 2)
 
     def end_pose_covariances(self):
-        """``(covariance of the newest pose, covariance of the oldest)``, from the factor at the answer."""
-        n_pose = 3 * self.n_poses
-        columns = np.zeros((self.n, 6))
-        columns[n_pose - 3 + _POSE, _POSE] = 1.0
-        columns[_POSE, 3 + _POSE] = 1.0
+        """``(covariance of the newest pose, covariance of the oldest)``, from the last factorisation."""
+        n, first = self.n, self.n_landmark
+        columns = np.zeros((n, 6))
+        columns[n - 3 + _POSE, _POSE] = 1.0
+        columns[first + _POSE, 3 + _POSE] = 1.0
         solved = cholesky_solve(self.factor, columns)
-        return _symmetric(solved[n_pose - 3:n_pose, :3]), _symmetric(solved[:3, 3:])
+        return _symmetric(solved[n - 3:, :3]), _symmetric(solved[first:first + 3, 3:])
 
 
 def _symmetric(matrix):

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 
 def block_indices(columns, n):
@@ -66,13 +66,17 @@ def condition(mean, cov, index, jacobian, innovation) -> None:
         U = P_{:,I} J^\top, \quad S = J U_I + I = L L^\top, \quad V = U L^{-\top}, \qquad
         \mu \leftarrow \mu + V L^{-1} y, \quad P \leftarrow P - V V^\top
 
-    is the exact product (:math:`O(n^2 m)` for m rows of :math:`J`, the EKF's update).
+    is the exact product (:math:`O(n^2 m)` for m rows of :math:`J`, the EKF's update). ``index``
+    may repeat a variable (its columns of :math:`J` add up).
     """
     u = cov[:, index] @ jacobian.T
-    lower = cholesky(jacobian @ u[index] + np.eye(len(jacobian)))
-    v = linalg.solve_triangular(lower, u.T, lower=True, check_finite=False).T
-    mean += v @ linalg.solve_triangular(lower, innovation, lower=True, check_finite=False)
-    cov -= v @ v.T
+    inverse_lower = np.linalg.inv(np.linalg.cholesky(jacobian @ u[index] + np.eye(len(jacobian))))
+    v = u @ inverse_lower.T
+    mean += v @ (inverse_lower @ innovation)
+    if cov.flags.f_contiguous:  # in place, one BLAS call
+        blas.dgemm(-1.0, v, v, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+    else:
+        cov -= v @ v.T
 
 
 def schur_complement(information, gradient, eliminate):
