@@ -73,7 +73,7 @@ from .. import validation
 from ..validation import positive_int, positive_scalar
 from .registry import EstimatorSpec, register
 from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky, cholesky_solve, condition,
-                     sum_blocks)
+                     spd_inverse, sum_blocks)
 
 
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
@@ -281,9 +281,9 @@ class FixedLagSmoother:
         window, n_seen = self._window, len(self._ids)
         n_pose, n = 3 * window.n_poses, 3 * window.n_poses + 2 * n_seen
         prior_cov = self._cov[:3 + 2 * n_seen, :3 + 2 * n_seen]
-        prior_information = cholesky_solve(cholesky(prior_cov), np.eye(len(prior_cov)))
+        prior_information = spd_inverse(prior_cov)
         prior_cols = np.concatenate([_POSE, n_pose + np.arange(2 * n_seen)])  # [s_a, landmarks by slot]
-        motion_cols, obs_cols = window.factor_columns(pose_base=0, landmark_cols=n_pose + 2 * window.active[:, None] + _XY)
+        motion_cols, obs_cols = window.factor_columns(0, n_pose + 2 * window.active[:, None] + _XY)
         index = np.concatenate([block_indices(prior_cols[None], n), block_indices(motion_cols, n),
                                 block_indices(obs_cols, n)])
         information = sum_blocks(n, index, [prior_information.ravel()] + window.factor_blocks())
@@ -318,17 +318,16 @@ class _Window:
         self.controls = data.controls[first + 1:t + 1]
         self.active, self.obs_local = np.unique(smoother._slot[data.obs_landmark[lo:hi]], return_inverse=True)
         self.n_landmark = n_landmark = 2 * len(self.active)
-        self.n_prior = n_landmark + 3
+        self.n_prior = m = n_landmark + 3
         self.n = n = n_landmark + 3 * self.n_poses
-        prior_rows = np.concatenate([(3 + 2 * self.active[:, None] + _XY).ravel(), _POSE])  # in the prior's (mean, cov)
-        self.prior_rows = prior_rows
-        factor = cholesky(smoother._cov[np.ix_(prior_rows, prior_rows)])
-        self.prior_information = cholesky_solve(factor, np.eye(self.n_prior))
-        self.prior_mean = smoother._mean[prior_rows]
-        motion_cols, obs_cols = self.factor_columns(pose_base=n_landmark, landmark_cols=2 * self.obs_local[:, None] + _XY,
-                                                    local=False)
+        self.prior_rows = np.concatenate([(3 + 2 * self.active[:, None] + _XY).ravel(), _POSE])  # in (mean, cov)
+        self.prior_information = spd_inverse(smoother._cov[np.ix_(self.prior_rows, self.prior_rows)])
+        self.prior_mean = smoother._mean[self.prior_rows]
+        motion_cols, obs_cols = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
         self.block_index = np.concatenate([block_indices(motion_cols, n), block_indices(obs_cols, n)])
         self.gradient_index = np.concatenate([motion_cols.ravel(), obs_cols.ravel()])
+        self.motion_template = np.empty((self.n_poses - 1, 3, 6))  # W [-F, I]: the right half is W
+        self.motion_template[:, :, 3:] = smoother._motion_w
         # where the Jacobians of the variables in the prior are evaluated, with FEJ
         self.fej_pose = smoother._fej_pose if smoother.fej and first > 0 else None
         self.fej_mask = None
@@ -337,8 +336,9 @@ class _Window:
             self.fej_landmarks = smoother._fej_landmarks[self.active]
         self.x = np.concatenate([smoother._landmarks[self.active].ravel(), smoother._poses[first:t + 1].ravel()])
         # the passive landmarks stay put while Gauss-Newton runs: their part of the norm of the window
-        n_seen = len(smoother._ids)
-        self.passive_norm2 = float(np.sum(smoother._landmarks[:n_seen] ** 2)) - float(self.x[:n_landmark] @ self.x[:n_landmark])
+        landmarks = smoother._landmarks[:len(smoother._ids)].ravel()
+        self.passive_norm2 = float(landmarks @ landmarks) - float(self.x[:n_landmark] @ self.x[:n_landmark])
+        self.motion_jacobian = self.obs_jacobian = None
 
     def factor_columns(self, pose_base, landmark_cols, local=True):
         """Columns (k, 6) of the motion factors and (k, 5) of the measurements, poses from ``pose_base``.
@@ -358,21 +358,21 @@ class _Window:
     def residuals(self, x):
         """``(cost, parts)`` at ``x``: the whitened residuals only (a line-search trial needs no more)."""
         model, smoother = self.smoother.model, self.smoother
-        landmarks, poses = x[:self.n_landmark].reshape(-1, 2), x[self.n_landmark:].reshape(-1, 3)
+        poses = x[self.n_landmark:].reshape(-1, 3)
         offset = x[:self.n_prior] - self.prior_mean
         offset[-1] = wrap_angle(offset[-1])
         prior_gradient = self.prior_information @ offset
         squares = offset @ prior_gradient
-        motion_error = motion_residual = obs_residual = None
+        motion_error = motion_residual = obs_residual = obs_poses = obs_landmarks = None
         if self.n_poses > 1:
             motion_error = model.motion.residual(poses[1:], model.motion.f(poses[:-1], self.controls))
             motion_residual = motion_error @ smoother._motion_w.T
             squares += np.vdot(motion_residual, motion_residual)
         if len(self.z):
-            predicted = model.sensor.h(poses[self.obs_pose], landmarks[self.obs_local])
-            obs_residual = model.sensor.residual(self.z, predicted) @ smoother._obs_w.T
+            obs_poses, obs_landmarks = poses[self.obs_pose], x[:self.n_landmark].reshape(-1, 2)[self.obs_local]
+            obs_residual = model.sensor.residual(self.z, model.sensor.h(obs_poses, obs_landmarks)) @ smoother._obs_w.T
             squares += np.vdot(obs_residual, obs_residual)
-        return 0.5 * float(squares), (prior_gradient, motion_error, motion_residual, obs_residual)
+        return 0.5 * float(squares), (prior_gradient, motion_error, motion_residual, obs_residual, obs_poses, obs_landmarks)
 
     def linearise(self, x, parts):
         r"""The Gauss-Newton system at ``x`` (``parts`` from :meth:`residuals` there): :math:`(H, g)`.
@@ -381,45 +381,40 @@ class _Window:
         and the next marginalisation).
         """
         model, smoother = self.smoother.model, self.smoother
-        prior_gradient, self.motion_error, motion_residual, self.obs_residual = parts
+        prior_gradient, self.motion_error, motion_residual, self.obs_residual, obs_poses, obs_landmarks = parts
         self.x_lin = x
-        landmarks, poses = x[:self.n_landmark].reshape(-1, 2), x[self.n_landmark:].reshape(-1, 3)
-        if self.fej_pose is not None:
-            poses = poses.copy()
-            poses[0] = self.fej_pose
-        if self.fej_mask is not None:
-            landmarks = np.where(self.fej_mask, self.fej_landmarks, landmarks)
-        gradients = []
-        self.motion_jacobian = self.obs_jacobian = None
-        if self.n_poses > 1:
-            w = smoother._motion_w
-            self.motion_transition = model.motion.jacobian_state(poses[:-1], self.controls)
-            self.motion_jacobian = np.concatenate(
-                [-w @ self.motion_transition, np.broadcast_to(w, (self.n_poses - 1, 3, 3))], 2)
-            gradients.append((motion_residual[:, None, :] @ self.motion_jacobian).ravel())
-        if len(self.z):
-            h_pose, h_landmark = model.sensor.jacobians(poses[self.obs_pose], landmarks[self.obs_local])
-            # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
-            self.obs_jacobian = -smoother._obs_w @ np.concatenate([h_pose, h_landmark], 2)
-            gradients.append((self.obs_residual[:, None, :] @ self.obs_jacobian).ravel())
         n, m = self.n, self.n_prior
-        information = sum_blocks(n, self.block_index, self.factor_blocks())
+        gradients = []
+        if self.n_poses > 1:  # J = W [-F, I] on [s_{i-1}, s_i]
+            previous = x[self.n_landmark:-3].reshape(-1, 3)
+            if self.fej_pose is not None:
+                previous = np.concatenate([self.fej_pose[None], previous[1:]])
+            self.motion_transition = model.motion.jacobian_state(previous, self.controls)
+            self.motion_jacobian = self.motion_template.copy()
+            np.matmul(-smoother._motion_w, self.motion_transition, out=self.motion_jacobian[:, :, :3])
+            gradients.append(np.einsum("kd,kdc->kc", motion_residual, self.motion_jacobian).ravel())
+        if len(self.z):  # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
+            if self.fej_pose is not None:
+                obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
+            if self.fej_mask is not None:
+                obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, x[:self.n_landmark].reshape(-1, 2))[self.obs_local]
+            h_pose, h_landmark = model.sensor.jacobians(obs_poses, obs_landmarks)
+            self.obs_jacobian = np.concatenate([h_pose, h_landmark], 2)
+            np.matmul(-smoother._obs_w, self.obs_jacobian, out=self.obs_jacobian)
+            gradients.append(np.einsum("kd,kdc->kc", self.obs_residual, self.obs_jacobian).ravel())
+        if gradients:
+            information = sum_blocks(n, self.block_index, self.factor_blocks())
+            gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=n)
+        else:
+            information, gradient = np.zeros((n, n)), np.zeros(n)
         information[:m, :m] += self.prior_information
-        gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=n) if gradients else np.zeros(n)
         gradient[:m] += prior_gradient
         return information, gradient
 
     def factor_blocks(self):
         r"""Each factor's :math:`J^\top J`, flattened: the motion factors', then the measurements'."""
-        blocks = [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
-                  for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
-        return blocks or [np.zeros(0)]
-
-    def moved(self, x, step):
-        moved = x + step
-        headings = slice(self.n_landmark + 2, None, 3)
-        moved[headings] = wrap_angle(moved[headings])
-        return moved
+        return [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
+                for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
 
     # --- Gauss-Newton --------------------------------------------------------------------
     def solve(self):
@@ -439,20 +434,19 @@ class _Window:
             except linalg.LinAlgError:
                 raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
                                          f"at step {t}; check the model's noise against the data") from None
-            step = -cholesky_solve(self.factor, gradient)
-            predicted, length = -0.5 * float(gradient @ step), float(np.sqrt(step @ step))
-            if not (np.isfinite(predicted) and np.isfinite(length)):
+            step = cholesky_solve(self.factor, -gradient)
+            predicted, length2 = -0.5 * float(gradient @ step), float(step @ step)
+            if not (np.isfinite(predicted) and np.isfinite(length2)):
                 raise FloatingPointError(f"FixedLagSmoother diverged at step {t} (non-finite Gauss-Newton step); "
                                          "check the model's noise (motion_noise, obs_noise) against the data")
             size = np.sqrt(float(self.x @ self.x) + self.passive_norm2)
-            if predicted <= tolerance * cost or length <= tolerance * (size + tolerance):
-                self.x, converged = self.moved(self.x, step), True
-                taken += 1
+            if predicted <= tolerance * cost or np.sqrt(length2) <= tolerance * (size + tolerance):
+                self.x, converged, taken = self.x + step, True, taken + 1
                 break
             if taken == smoother.iterations:
                 break
             for _ in range(_HALVINGS + 1):
-                trial = self.moved(self.x, step)
+                trial = self.x + step  # headings are wrapped once, at the answer: every residual wraps its own
                 trial_cost, trial_parts = self.residuals(trial)
                 if trial_cost <= cost:
                     break
@@ -467,6 +461,7 @@ class _Window:
     def _write_back(self):
         """The answer into the smoother's estimates; the passive landmarks to their conditional mean."""
         smoother, x, n_landmark = self.smoother, self.x, self.n_landmark
+        x[n_landmark + 2::3] = wrap_angle(x[n_landmark + 2::3])
         smoother._poses[self.first:self.first + self.n_poses] = x[n_landmark:].reshape(-1, 3)
         n_seen = len(smoother._ids)
         if 2 * n_seen > n_landmark:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)

@@ -55,6 +55,15 @@ def cholesky_solve(factor, rhs):
     return solution
 
 
+def spd_inverse(matrix):
+    """The inverse of a symmetric positive definite ``matrix``, from its Cholesky factor (LAPACK's dpotri)."""
+    inverse, status = lapack.dpotri(cholesky(matrix), lower=True)
+    if status != 0:
+        raise linalg.LinAlgError("the matrix is singular")
+    lower = np.tril(inverse)
+    return lower + np.tril(inverse, -1).T
+
+
 def condition(mean, cov, index, jacobian, innovation) -> None:
     r"""Multiply a linear-Gaussian factor on ``x[index]`` into :math:`N(\text{mean}, \text{cov})`, in place.
 
@@ -70,7 +79,7 @@ def condition(mean, cov, index, jacobian, innovation) -> None:
     may repeat a variable (its columns of :math:`J` add up).
     """
     u = cov[:, index] @ jacobian.T
-    inverse_lower = np.linalg.inv(np.linalg.cholesky(jacobian @ u[index] + np.eye(len(jacobian))))
+    inverse_lower, _ = lapack.dtrtri(cholesky(jacobian @ u[index] + np.eye(len(jacobian))), lower=True)
     v = u @ inverse_lower.T
     mean += v @ (inverse_lower @ innovation)
     if cov.flags.f_contiguous:  # in place, one BLAS call
