@@ -140,6 +140,7 @@ class FixedLagSmoother:
         self.progress = bool(progress)
         self._motion_w = _whitener(self.model.motion_noise)
         self._obs_w = _whitener(self.model.obs_noise)
+        self._minus_motion_w, self._minus_obs_w = -self._motion_w, -self._obs_w
 
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Smooth ``data`` step by step (see the class docstring); ``initial`` must be None."""
@@ -322,10 +323,15 @@ class _Window:
         self.n = n = n_landmark + 3 * self.n_poses
         self.prior_rows = np.concatenate([(3 + 2 * self.active[:, None] + _XY).ravel(), _POSE])  # in (mean, cov)
         self.prior_information = spd_inverse(smoother._cov[np.ix_(self.prior_rows, self.prior_rows)])
+        self.x = np.concatenate([smoother._landmarks[self.active].ravel(), smoother._poses[first:t + 1].ravel()])
+        # the prior's heading within pi of the estimate's: x - mu needs no wrapping while Gauss-Newton runs
         self.prior_mean = smoother._mean[self.prior_rows]
+        self.prior_mean[-1] = self.x[n_landmark + 2] - wrap_angle(self.x[n_landmark + 2] - self.prior_mean[-1])
         motion_cols, obs_cols = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
-        self.block_index = np.concatenate([block_indices(motion_cols, n), block_indices(obs_cols, n)])
-        self.gradient_index = np.concatenate([motion_cols.ravel(), obs_cols.ravel()])
+        prior_cols = np.arange(m)
+        self.block_index = np.concatenate([block_indices(prior_cols[None], n), block_indices(motion_cols, n),
+                                           block_indices(obs_cols, n)])
+        self.gradient_index = np.concatenate([prior_cols, motion_cols.ravel(), obs_cols.ravel()])
         self.motion_template = np.empty((self.n_poses - 1, 3, 6))  # W [-F, I]: the right half is W
         self.motion_template[:, :, 3:] = smoother._motion_w
         # where the Jacobians of the variables in the prior are evaluated, with FEJ
@@ -334,7 +340,6 @@ class _Window:
         if smoother.fej and smoother._in_prior[self.active].any():
             self.fej_mask = smoother._in_prior[self.active][:, None]
             self.fej_landmarks = smoother._fej_landmarks[self.active]
-        self.x = np.concatenate([smoother._landmarks[self.active].ravel(), smoother._poses[first:t + 1].ravel()])
         # the passive landmarks stay put while Gauss-Newton runs: their part of the norm of the window
         landmarks = smoother._landmarks[:len(smoother._ids)].ravel()
         self.passive_norm2 = float(landmarks @ landmarks) - float(self.x[:n_landmark] @ self.x[:n_landmark])
@@ -360,7 +365,6 @@ class _Window:
         model, smoother = self.smoother.model, self.smoother
         poses = x[self.n_landmark:].reshape(-1, 3)
         offset = x[:self.n_prior] - self.prior_mean
-        offset[-1] = wrap_angle(offset[-1])
         prior_gradient = self.prior_information @ offset
         squares = offset @ prior_gradient
         motion_error = motion_residual = obs_residual = obs_poses = obs_landmarks = None
@@ -391,8 +395,8 @@ class _Window:
                 previous = np.concatenate([self.fej_pose[None], previous[1:]])
             self.motion_transition = model.motion.jacobian_state(previous, self.controls)
             self.motion_jacobian = self.motion_template.copy()
-            np.matmul(-smoother._motion_w, self.motion_transition, out=self.motion_jacobian[:, :, :3])
-            gradients.append(np.einsum("kd,kdc->kc", motion_residual, self.motion_jacobian).ravel())
+            np.matmul(smoother._minus_motion_w, self.motion_transition, out=self.motion_jacobian[:, :, :3])
+            gradients.append((motion_residual[:, None, :] @ self.motion_jacobian).ravel())
         if len(self.z):  # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
@@ -400,15 +404,10 @@ class _Window:
                 obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, x[:self.n_landmark].reshape(-1, 2))[self.obs_local]
             h_pose, h_landmark = model.sensor.jacobians(obs_poses, obs_landmarks)
             self.obs_jacobian = np.concatenate([h_pose, h_landmark], 2)
-            np.matmul(-smoother._obs_w, self.obs_jacobian, out=self.obs_jacobian)
-            gradients.append(np.einsum("kd,kdc->kc", self.obs_residual, self.obs_jacobian).ravel())
-        if gradients:
-            information = sum_blocks(n, self.block_index, self.factor_blocks())
-            gradient = np.bincount(self.gradient_index, np.concatenate(gradients), minlength=n)
-        else:
-            information, gradient = np.zeros((n, n)), np.zeros(n)
-        information[:m, :m] += self.prior_information
-        gradient[:m] += prior_gradient
+            np.matmul(smoother._minus_obs_w, self.obs_jacobian, out=self.obs_jacobian)
+            gradients.append((self.obs_residual[:, None, :] @ self.obs_jacobian).ravel())
+        information = sum_blocks(n, self.block_index, [self.prior_information.ravel()] + self.factor_blocks())
+        gradient = np.bincount(self.gradient_index, np.concatenate([prior_gradient] + gradients), minlength=n)
         return information, gradient
 
     def factor_blocks(self):
@@ -461,16 +460,15 @@ class _Window:
     def _write_back(self):
         """The answer into the smoother's estimates; the passive landmarks to their conditional mean."""
         smoother, x, n_landmark = self.smoother, self.x, self.n_landmark
-        x[n_landmark + 2::3] = wrap_angle(x[n_landmark + 2::3])
-        smoother._poses[self.first:self.first + self.n_poses] = x[n_landmark:].reshape(-1, 3)
         n_seen = len(smoother._ids)
         if 2 * n_seen > n_landmark:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)
             offset = x[:self.n_prior] - self.prior_mean
-            offset[-1] = wrap_angle(offset[-1])
             rows = slice(3, 3 + 2 * n_seen)
             conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)
             smoother._landmarks[:n_seen] = conditional.reshape(-1, 2)
         smoother._landmarks[self.active] = x[:n_landmark].reshape(-1, 2)
+        x[n_landmark + 2::3] = wrap_angle(x[n_landmark + 2::3])
+        smoother._poses[self.first:self.first + self.n_poses] = x[n_landmark:].reshape(-1, 3)
 
     def end_pose_covariances(self):
         """``(covariance of the newest pose, covariance of the oldest)``, from the last factorisation."""

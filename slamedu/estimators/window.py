@@ -60,8 +60,7 @@ def spd_inverse(matrix):
     inverse, status = lapack.dpotri(cholesky(matrix), lower=True)
     if status != 0:
         raise linalg.LinAlgError("the matrix is singular")
-    lower = np.tril(inverse)
-    return lower + np.tril(inverse, -1).T
+    return inverse + np.tril(inverse, -1).T  # dpotri fills the lower triangle; the factor's upper one is zero
 
 
 def condition(mean, cov, index, jacobian, innovation) -> None:
