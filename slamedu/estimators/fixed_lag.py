@@ -317,12 +317,18 @@ class _Window:
         self.obs_pose = data.obs_step[lo:hi] - first
         self.z = data.obs_z[lo:hi]
         self.controls = data.controls[first + 1:t + 1]
-        self.active, self.obs_local = np.unique(smoother._slot[data.obs_landmark[lo:hi]], return_inverse=True)
+        slots = smoother._slot[data.obs_landmark[lo:hi]]
+        measured = np.zeros(len(smoother._slot), dtype=bool)
+        measured[slots] = True
+        self.active = np.flatnonzero(measured)  # the slots measured in the window, in order
+        local = np.empty(len(smoother._slot), dtype=int)
+        local[self.active] = np.arange(len(self.active))
+        self.obs_local = local[slots]
         self.n_landmark = n_landmark = 2 * len(self.active)
         self.n_prior = m = n_landmark + 3
         self.n = n = n_landmark + 3 * self.n_poses
         self.prior_rows = np.concatenate([(3 + 2 * self.active[:, None] + _XY).ravel(), _POSE])  # in (mean, cov)
-        self.prior_information = spd_inverse(smoother._cov[np.ix_(self.prior_rows, self.prior_rows)])
+        self.prior_information = spd_inverse(smoother._cov[:, self.prior_rows][self.prior_rows])
         self.x = np.concatenate([smoother._landmarks[self.active].ravel(), smoother._poses[first:t + 1].ravel()])
         # the prior's heading within pi of the estimate's: x - mu needs no wrapping while Gauss-Newton runs
         self.prior_mean = smoother._mean[self.prior_rows]

@@ -60,7 +60,9 @@ def spd_inverse(matrix):
     inverse, status = lapack.dpotri(cholesky(matrix), lower=True)
     if status != 0:
         raise linalg.LinAlgError("the matrix is singular")
-    return inverse + np.tril(inverse, -1).T  # dpotri fills the lower triangle; the factor's upper one is zero
+    full = inverse + inverse.T  # dpotri fills the lower triangle; the factor's upper one is zero
+    full.flat[::len(full) + 1] *= 0.5
+    return full
 
 
 def condition(mean, cov, index, jacobian, innovation) -> None:
