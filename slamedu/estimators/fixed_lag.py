@@ -79,6 +79,7 @@ from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky,
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
 _HALVINGS = 10
 _POSE, _XY = np.arange(3), np.arange(2)
+_NO_MOTION = np.zeros((0, 3))  # the residuals of a window without motion factors
 
 
 def _whitener(cov):
@@ -166,7 +167,7 @@ class FixedLagSmoother:
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         iterations, converged = np.zeros(n_steps, dtype=int), np.zeros(n_steps, dtype=bool)
         step_times, windows, max_window, max_active = np.empty(n_steps), {}, 0, 0
-        cov_oldest = None
+        pose_oldest = cov_oldest = None
         motion = self.model.motion
         for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
             tick = time.perf_counter()
@@ -174,19 +175,19 @@ class FixedLagSmoother:
             if t == 0:
                 self._mean[:3], self._cov[:3, :3] = self._poses[0], self.model.motion_noise
             if t - self._first > self.lag:
-                lagged[self._first], lagged_covs[self._first] = self._poses[self._first], cov_oldest
+                lagged[self._first], lagged_covs[self._first] = pose_oldest, cov_oldest
                 self._marginalise_oldest()
             lo, hi = offsets[t], offsets[t + 1]
             if hi > lo and (self._slot[data.obs_landmark[lo:hi]] < 0).any():
                 for j, z in zip(data.obs_landmark[lo:hi], data.obs_z[lo:hi]):
                     if self._slot[j] < 0:
                         self._add_landmark(j, self.model.sensor.inverse(self._poses[t], z))
-            window = _Window(self, t)
+            window = _Window(self, t, previous=self._window)
             iterations[t], converged[t] = window.solve()
             self._window = window
             max_window = max(max_window, 3 * window.n_poses + 2 * len(self._ids))
             max_active = max(max_active, window.n)
-            poses[t] = self._poses[t]
+            poses[t], pose_oldest = window.answer_pose(-1), window.answer_pose(0)
             pose_covs[t], cov_oldest = window.end_pose_covariances()
             if t in snapshot_steps:
                 windows[t] = self._window_gaussian()
@@ -289,7 +290,8 @@ class FixedLagSmoother:
                                 block_indices(obs_cols, n)])
         information = sum_blocks(n, index, [prior_information.ravel()] + window.factor_blocks())
         steps = np.arange(self._first, self._first + window.n_poses)
-        mean = np.concatenate([self._poses[steps].ravel(), self._landmarks[:n_seen].ravel()])
+        poses, landmarks = window.answer()
+        mean = np.concatenate([poses.ravel(), landmarks.ravel()])
         return WindowGaussian(steps=steps, landmark_ids=np.array(self._ids, dtype=int), mean=mean,
                               information=_symmetric(information))
 
@@ -307,7 +309,7 @@ class _Window:
     :math:`P_{AA}^{-1}` formed once per step.
     """
 
-    def __init__(self, smoother: FixedLagSmoother, t: int):
+    def __init__(self, smoother: FixedLagSmoother, t: int, previous=None):
         self.smoother = smoother
         data, first = smoother._data, smoother._first
         offsets = data.obs_offsets
@@ -349,7 +351,9 @@ class _Window:
         # the passive landmarks stay put while Gauss-Newton runs: their part of the norm of the window
         landmarks = smoother._landmarks[:len(smoother._ids)].ravel()
         self.passive_norm2 = float(landmarks @ landmarks) - float(self.x[:n_landmark] @ self.x[:n_landmark])
-        self.motion_jacobian = self.obs_jacobian = None
+        self.motion_transition, self.motion_jacobian, self.obs_jacobian = np.zeros((0, 3, 3)), np.zeros((0, 3, 6)), None
+        # the previous window's motion factors, linearised where this window starts (the new one's error is nil)
+        self.previous = previous if previous is not None and self.n_poses > 1 else None
 
     def factor_columns(self, pose_base, landmark_cols, local=True):
         """Columns (k, 6) of the motion factors and (k, 5) of the measurements, poses from ``pose_base``.
@@ -373,8 +377,14 @@ class _Window:
         offset = x[:self.n_prior] - self.prior_mean
         prior_gradient = self.prior_information @ offset
         squares = offset @ prior_gradient
-        motion_error = motion_residual = obs_residual = obs_poses = obs_landmarks = None
-        if self.n_poses > 1:
+        motion_error = motion_residual = _NO_MOTION
+        obs_residual = obs_poses = obs_landmarks = None
+        if self.previous is not None and x is self.x_start:  # the motion factors from the previous window
+            kept = slice(self.first - self.previous.first, None)
+            motion_error = _append_zero(self.previous.motion_error, kept)
+            motion_residual = _append_zero(self.previous.motion_residual, kept)
+            squares += np.vdot(motion_residual, motion_residual)
+        elif self.n_poses > 1:
             motion_error = model.motion.residual(poses[1:], model.motion.f(poses[:-1], self.controls))
             motion_residual = motion_error @ smoother._motion_w.T
             squares += np.vdot(motion_residual, motion_residual)
@@ -391,18 +401,27 @@ class _Window:
         and the next marginalisation).
         """
         model, smoother = self.smoother.model, self.smoother
-        prior_gradient, self.motion_error, motion_residual, self.obs_residual, obs_poses, obs_landmarks = parts
+        prior_gradient, self.motion_error, self.motion_residual, self.obs_residual, obs_poses, obs_landmarks = parts
         self.x_lin = x
         n, m = self.n, self.n_prior
         gradients = []
         if self.n_poses > 1:  # J = W [-F, I] on [s_{i-1}, s_i]
-            previous = x[self.n_landmark:-3].reshape(-1, 3)
-            if self.fej_pose is not None:
-                previous = np.concatenate([self.fej_pose[None], previous[1:]])
-            self.motion_transition = model.motion.jacobian_state(previous, self.controls)
-            self.motion_jacobian = self.motion_template.copy()
-            np.matmul(smoother._minus_motion_w, self.motion_transition, out=self.motion_jacobian[:, :, :3])
-            gradients.append((motion_residual[:, None, :] @ self.motion_jacobian).ravel())
+            if self.previous is not None and x is self.x_start:  # only the new factor, from s_{t-1}
+                previous = x[-6:-3][None] if self.fej_pose is None or self.n_poses > 2 else self.fej_pose[None]
+                transition = model.motion.jacobian_state(previous, self.controls[-1:])
+            else:
+                previous = x[self.n_landmark:-3].reshape(-1, 3)
+                if self.fej_pose is not None:
+                    previous = np.concatenate([self.fej_pose[None], previous[1:]])
+                transition = model.motion.jacobian_state(previous, self.controls)
+            jacobian = self.motion_template[-len(transition):].copy()
+            np.matmul(smoother._minus_motion_w, transition, out=jacobian[:, :, :3])
+            if len(transition) < self.n_poses - 1:
+                kept = slice(self.first - self.previous.first, None)
+                transition = np.concatenate([self.previous.motion_transition[kept], transition])
+                jacobian = np.concatenate([self.previous.motion_jacobian[kept], jacobian])
+            self.motion_transition, self.motion_jacobian = transition, jacobian
+            gradients.append((self.motion_residual[:, None, :] @ self.motion_jacobian).ravel())
         if len(self.z):  # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
@@ -430,6 +449,8 @@ class _Window:
         """
         smoother, t = self.smoother, self.first + self.n_poses - 1
         tolerance = smoother.tolerance
+        self.last_step = 0.0
+        self.x_start = self.x
         cost, parts = self.residuals(self.x)
         taken, converged = 0, False
         while True:
@@ -446,7 +467,7 @@ class _Window:
                                          "check the model's noise (motion_noise, obs_noise) against the data")
             size = np.sqrt(float(self.x @ self.x) + self.passive_norm2)
             if predicted <= tolerance * cost or np.sqrt(length2) <= tolerance * (size + tolerance):
-                self.x, converged, taken = self.x + step, True, taken + 1
+                self.last_step, converged, taken = step, True, taken + 1
                 break
             if taken == smoother.iterations:
                 break
@@ -464,17 +485,43 @@ class _Window:
         return taken, converged
 
     def _write_back(self):
-        """The answer into the smoother's estimates; the passive landmarks to their conditional mean."""
+        """The last linearisation point into the smoother's estimates; the passive landmarks to their conditional mean.
+
+        The next window starts there (its motion factors are linearised there already); the
+        reported estimates add the last step (:meth:`answer_pose`, :meth:`answer`).
+        """
         smoother, x, n_landmark = self.smoother, self.x, self.n_landmark
         n_seen = len(smoother._ids)
-        if 2 * n_seen > n_landmark:  # mu_P + P_PA P_AA^{-1} (y_A - mu_A), for all seen (the active are x)
-            offset = x[:self.n_prior] - self.prior_mean
-            rows = slice(3, 3 + 2 * n_seen)
-            conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)
-            smoother._landmarks[:n_seen] = conditional.reshape(-1, 2)
+        if 2 * n_seen > n_landmark:
+            smoother._landmarks[:n_seen] = self.conditional_landmarks(x)
         smoother._landmarks[self.active] = x[:n_landmark].reshape(-1, 2)
-        x[n_landmark + 2::3] = wrap_angle(x[n_landmark + 2::3])
         smoother._poses[self.first:self.first + self.n_poses] = x[n_landmark:].reshape(-1, 3)
+
+    def conditional_landmarks(self, x):
+        r"""Every seen landmark at its conditional mean given the active variables ``x``: (n_seen, 2).
+
+        :math:`\mu_P + P_{PA} P_{AA}^{-1} (y_A - \mu_A)`, which for the active landmarks is ``x``'s own.
+        """
+        smoother = self.smoother
+        rows = slice(3, 3 + 2 * len(smoother._ids))
+        offset = x[:self.n_prior] - self.prior_mean
+        return (smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)).reshape(-1, 2)
+
+    def answer(self):
+        """``(poses (n_p, 3), every seen landmark (n_seen, 2))``: the answer, the last step added, headings wrapped."""
+        x = self.x + self.last_step
+        landmarks = self.conditional_landmarks(x)
+        landmarks[self.active] = x[:self.n_landmark].reshape(-1, 2)
+        poses = x[self.n_landmark:].reshape(-1, 3)
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        return poses, landmarks
+
+    def answer_pose(self, i):
+        """Pose ``i`` of the window (negative from the newest) in the answer, the last step added."""
+        start = self.n_landmark + 3 * (i % self.n_poses)
+        pose = self.x[start:start + 3] + (self.last_step[start:start + 3] if np.ndim(self.last_step) else 0.0)
+        pose[2] = wrap_angle(pose[2])
+        return pose
 
     def end_pose_covariances(self):
         """``(covariance of the newest pose, covariance of the oldest)``, from the last factorisation."""
@@ -484,6 +531,11 @@ class _Window:
         columns[first + _POSE, 3 + _POSE] = 1.0
         solved = cholesky_solve(self.factor, columns)
         return _symmetric(solved[n - 3:, :3]), _symmetric(solved[first:first + 3, 3:])
+
+
+def _append_zero(rows, kept):
+    """``rows[kept]`` (k, 3) with a row of zeros after it."""
+    return np.concatenate([rows[kept], np.zeros((1, 3))])
 
 
 def _symmetric(matrix):
