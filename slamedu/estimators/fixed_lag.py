@@ -60,6 +60,7 @@ the pose, so even one iteration is not the plain EKF).
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -79,7 +80,8 @@ from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky,
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
 _HALVINGS = 10
 _POSE, _XY = np.arange(3), np.arange(2)
-_NO_MOTION = np.zeros((0, 3))  # the residuals of a window without motion factors
+_NO_MOTION = np.zeros((0, 3))  # the motion errors of a window without motion factors
+_NO_MOTION_ERROR = np.zeros((1, 3))  # the error of a motion factor at s_t = f(s_{t-1}, u_t)
 
 
 def _whitener(cov):
@@ -243,14 +245,14 @@ class FixedLagSmoother:
             # measurement i's Jacobian on [s_a, its own landmark]: block-diagonal in the landmarks
             # (a landmark measured twice appears twice in index: its columns add up)
             index = np.concatenate([_POSE, (3 + 2 * window.active[local][:, None] + _XY).ravel()])
+            rows, residual = window.obs_rows(count)
             on_landmarks = np.zeros((count, 2, count, 2))
-            on_landmarks[np.arange(count), :, np.arange(count), :] = window.obs_jacobian[:count, :, 3:]
-            jacobian = np.concatenate([window.obs_jacobian[:count, :, :3].reshape(2 * count, 3),
-                                       on_landmarks.reshape(2 * count, 2 * count)], 1)
+            on_landmarks[np.arange(count), :, np.arange(count), :] = rows[:, :, 3:]
+            jacobian = np.concatenate([rows[:, :, :3].reshape(2 * count, 3), on_landmarks.reshape(2 * count, 2 * count)], 1)
             # the factor r + J (x - xbar) at the linearisation point xbar: innovation J (xbar - mu) - r
             offset = np.concatenate([pose_a, window.x_lin[2 * local[:, None] + _XY].ravel()]) - mean[index]
             offset[2] = wrap_angle(offset[2])
-            condition(mean, cov, index, jacobian, jacobian @ offset - window.obs_residual[:count].ravel())
+            condition(mean, cov, index, jacobian, jacobian @ offset - residual.ravel())
             if self.fej:
                 touched = window.active[local]
                 entering = touched[~self._in_prior[touched]]
@@ -285,10 +287,9 @@ class FixedLagSmoother:
         prior_cov = self._cov[:3 + 2 * n_seen, :3 + 2 * n_seen]
         prior_information = spd_inverse(prior_cov)
         prior_cols = np.concatenate([_POSE, n_pose + np.arange(2 * n_seen)])  # [s_a, landmarks by slot]
-        motion_cols, obs_cols = window.factor_columns(0, n_pose + 2 * window.active[:, None] + _XY)
-        index = np.concatenate([block_indices(prior_cols[None], n), block_indices(motion_cols, n),
-                                block_indices(obs_cols, n)])
-        information = sum_blocks(n, index, [prior_information.ravel()] + window.factor_blocks())
+        columns = window.factor_columns(0, n_pose + 2 * window.active[:, None] + _XY)
+        index = np.concatenate([block_indices(prior_cols[None], n), block_indices(columns, n)])
+        information = sum_blocks(n, index, [prior_information.ravel(), window.factor_blocks()])
         steps = np.arange(self._first, self._first + window.n_poses)
         poses, landmarks = window.answer()
         mean = np.concatenate([poses.ravel(), landmarks.ravel()])
@@ -306,7 +307,9 @@ class _Window:
     The unknowns are :math:`x = (m_{j_1}, \dots, m_{j_k}, s_a, \dots, s_t)` (2 and 3 each), so
     that the prior's variables, the active landmarks and :math:`s_a`, are the first
     :math:`2k + 3`; their prior is the marginal :math:`N(\mu_A, P_{AA})`, its information
-    :math:`P_{AA}^{-1}` formed once per step.
+    :math:`P_{AA}^{-1}` formed once per step. The factors, the motion factors (3 rows, on
+    :math:`[s_{i-1}, s_i]`) then the measurements (2 rows, on [pose, landmark]), are held alike
+    as 3 x 6 blocks, a measurement's padded with zeros, so that each operation on them is one.
     """
 
     def __init__(self, smoother: FixedLagSmoother, t: int, previous=None):
@@ -315,6 +318,7 @@ class _Window:
         offsets = data.obs_offsets
         lo, hi = offsets[first], offsets[t + 1]
         self.first, self.n_poses = first, t - first + 1
+        self.n_motion = n_motion = t - first
         self.first_count = offsets[first + 1] - lo
         self.obs_pose = data.obs_step[lo:hi] - first
         self.z = data.obs_z[lo:hi]
@@ -335,13 +339,14 @@ class _Window:
         # the prior's heading within pi of the estimate's: x - mu needs no wrapping while Gauss-Newton runs
         self.prior_mean = smoother._mean[self.prior_rows]
         self.prior_mean[-1] = self.x[n_landmark + 2] - wrap_angle(self.x[n_landmark + 2] - self.prior_mean[-1])
-        motion_cols, obs_cols = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
+        columns = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
         prior_cols = np.arange(m)
-        self.block_index = np.concatenate([block_indices(prior_cols[None], n), block_indices(motion_cols, n),
-                                           block_indices(obs_cols, n)])
-        self.gradient_index = np.concatenate([prior_cols, motion_cols.ravel(), obs_cols.ravel()])
-        self.motion_template = np.empty((self.n_poses - 1, 3, 6))  # W [-F, I]: the right half is W
-        self.motion_template[:, :, 3:] = smoother._motion_w
+        # one scatter builds both: the information's n x n entries, then the gradient's n
+        self.system_index = np.concatenate([block_indices(prior_cols[None], n), block_indices(columns, n),
+                                            n * n + prior_cols, n * n + columns.ravel()])
+        self.template = np.zeros((n_motion + len(self.z), 3, 6))  # J = W [-F, I] for a motion factor
+        self.template[:n_motion, :, 3:] = smoother._motion_w
+        self.motion_transition = np.zeros((0, 3, 3))
         # where the Jacobians of the variables in the prior are evaluated, with FEJ
         self.fej_pose = smoother._fej_pose if smoother.fej and first > 0 else None
         self.fej_mask = None
@@ -351,20 +356,20 @@ class _Window:
         # the passive landmarks stay put while Gauss-Newton runs: their part of the norm of the window
         landmarks = smoother._landmarks[:len(smoother._ids)].ravel()
         self.passive_norm2 = float(landmarks @ landmarks) - float(self.x[:n_landmark] @ self.x[:n_landmark])
-        self.motion_transition, self.motion_jacobian, self.obs_jacobian = np.zeros((0, 3, 3)), np.zeros((0, 3, 6)), None
-        # the previous window's motion factors, linearised where this window starts (the new one's error is nil)
-        self.previous = previous if previous is not None and self.n_poses > 1 else None
+        # the previous window's motion factors are linearised where this one starts (the new one's error is nil)
+        self.previous = previous if previous is not None and n_motion > 0 else None
 
     def factor_columns(self, pose_base, landmark_cols, local=True):
-        """Columns (k, 6) of the motion factors and (k, 5) of the measurements, poses from ``pose_base``.
+        """The window columns (K, 6) of each factor's six Jacobian columns, poses from ``pose_base``.
 
         ``landmark_cols``: each active landmark's two columns (``local``), or each measurement's.
+        A measurement's sixth column is zero: it points at column 0.
         """
-        motion = pose_base + 3 * np.arange(self.n_poses - 1)[:, None] + np.arange(6)  # s_{i-1} then s_i: adjacent
-        obs = np.empty((len(self.z), 5), dtype=int)
-        obs[:, :3] = pose_base + 3 * self.obs_pose[:, None] + _POSE
-        obs[:, 3:] = landmark_cols[self.obs_local] if local else landmark_cols
-        return motion, obs
+        columns = np.zeros((self.n_motion + len(self.z), 6), dtype=int)
+        columns[:self.n_motion] = pose_base + 3 * np.arange(self.n_motion)[:, None] + np.arange(6)  # s_{i-1}, s_i
+        columns[self.n_motion:, :3] = pose_base + 3 * self.obs_pose[:, None] + _POSE
+        columns[self.n_motion:, 3:5] = landmark_cols[self.obs_local] if local else landmark_cols
+        return columns
 
     def pose_at(self, x, i):
         return x[self.n_landmark + 3 * i:self.n_landmark + 3 * i + 3]
@@ -372,27 +377,26 @@ class _Window:
     # --- cost and linearisation ------------------------------------------------------
     def residuals(self, x):
         """``(cost, parts)`` at ``x``: the whitened residuals only (a line-search trial needs no more)."""
-        model, smoother = self.smoother.model, self.smoother
+        model, smoother, n_motion = self.smoother.model, self.smoother, self.n_motion
         poses = x[self.n_landmark:].reshape(-1, 3)
         offset = x[:self.n_prior] - self.prior_mean
         prior_gradient = self.prior_information @ offset
-        squares = offset @ prior_gradient
-        motion_error = motion_residual = _NO_MOTION
-        obs_residual = obs_poses = obs_landmarks = None
-        if self.previous is not None and x is self.x_start:  # the motion factors from the previous window
-            kept = slice(self.first - self.previous.first, None)
-            motion_error = _append_zero(self.previous.motion_error, kept)
-            motion_residual = _append_zero(self.previous.motion_residual, kept)
-            squares += np.vdot(motion_residual, motion_residual)
-        elif self.n_poses > 1:
+        residual = np.zeros((n_motion + len(self.z), 3))  # whitened; a measurement's third row is zero
+        motion_error = _NO_MOTION
+        if self.previous is not None and x is self.x_start:  # the previous window's motion factors, and a nil one
+            kept = self.first - self.previous.first
+            motion_error = np.concatenate([self.previous.motion_error[kept:], _NO_MOTION_ERROR])
+            residual[:n_motion - 1] = self.previous.residual[kept:self.previous.n_motion]
+        elif n_motion:
             motion_error = model.motion.residual(poses[1:], model.motion.f(poses[:-1], self.controls))
-            motion_residual = motion_error @ smoother._motion_w.T
-            squares += np.vdot(motion_residual, motion_residual)
+            np.matmul(motion_error, smoother._motion_w.T, out=residual[:n_motion])
+        obs_poses = obs_landmarks = None
         if len(self.z):
             obs_poses, obs_landmarks = poses[self.obs_pose], x[:self.n_landmark].reshape(-1, 2)[self.obs_local]
-            obs_residual = model.sensor.residual(self.z, model.sensor.h(obs_poses, obs_landmarks)) @ smoother._obs_w.T
-            squares += np.vdot(obs_residual, obs_residual)
-        return 0.5 * float(squares), (prior_gradient, motion_error, motion_residual, obs_residual, obs_poses, obs_landmarks)
+            np.matmul(model.sensor.residual(self.z, model.sensor.h(obs_poses, obs_landmarks)), smoother._obs_w.T,
+                      out=residual[n_motion:, :2])
+        squares = offset @ prior_gradient + np.vdot(residual, residual)
+        return 0.5 * float(squares), (prior_gradient, motion_error, residual, obs_poses, obs_landmarks)
 
     def linearise(self, x, parts):
         r"""The Gauss-Newton system at ``x`` (``parts`` from :meth:`residuals` there): :math:`(H, g)`.
@@ -400,45 +404,48 @@ class _Window:
         Keeps the point and each factor's residual and Jacobian there (for :meth:`factor_blocks`
         and the next marginalisation).
         """
-        model, smoother = self.smoother.model, self.smoother
-        prior_gradient, self.motion_error, self.motion_residual, self.obs_residual, obs_poses, obs_landmarks = parts
+        model, smoother, n, n_motion = self.smoother.model, self.smoother, self.n, self.n_motion
+        prior_gradient, self.motion_error, self.residual, obs_poses, obs_landmarks = parts
         self.x_lin = x
-        n, m = self.n, self.n_prior
-        gradients = []
-        if self.n_poses > 1:  # J = W [-F, I] on [s_{i-1}, s_i]
-            if self.previous is not None and x is self.x_start:  # only the new factor, from s_{t-1}
-                previous = x[-6:-3][None] if self.fej_pose is None or self.n_poses > 2 else self.fej_pose[None]
-                transition = model.motion.jacobian_state(previous, self.controls[-1:])
+        self.jacobian = jacobian = self.template.copy()
+        if n_motion:
+            reuse = self.previous is not None and x is self.x_start
+            if reuse:  # only the new factor's, from s_{t-1}
+                previous = x[-6:-3][None] if self.fej_pose is None or n_motion > 1 else self.fej_pose[None]
+                controls = self.controls[-1:]
             else:
                 previous = x[self.n_landmark:-3].reshape(-1, 3)
                 if self.fej_pose is not None:
                     previous = np.concatenate([self.fej_pose[None], previous[1:]])
-                transition = model.motion.jacobian_state(previous, self.controls)
-            jacobian = self.motion_template[-len(transition):].copy()
-            np.matmul(smoother._minus_motion_w, transition, out=jacobian[:, :, :3])
-            if len(transition) < self.n_poses - 1:
-                kept = slice(self.first - self.previous.first, None)
-                transition = np.concatenate([self.previous.motion_transition[kept], transition])
-                jacobian = np.concatenate([self.previous.motion_jacobian[kept], jacobian])
-            self.motion_transition, self.motion_jacobian = transition, jacobian
-            gradients.append((self.motion_residual[:, None, :] @ self.motion_jacobian).ravel())
+                controls = self.controls
+            transition = model.motion.jacobian_state(previous, controls)
+            np.matmul(smoother._minus_motion_w, transition, out=jacobian[n_motion - len(transition):n_motion, :, :3])
+            if reuse:
+                kept = self.first - self.previous.first
+                transition = np.concatenate([self.previous.motion_transition[kept:], transition])
+                jacobian[:n_motion - 1] = self.previous.jacobian[kept:self.previous.n_motion]
+            self.motion_transition = transition
         if len(self.z):  # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
             if self.fej_mask is not None:
                 obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, x[:self.n_landmark].reshape(-1, 2))[self.obs_local]
             h_pose, h_landmark = model.sensor.jacobians(obs_poses, obs_landmarks)
-            self.obs_jacobian = np.concatenate([h_pose, h_landmark], 2)
-            np.matmul(smoother._minus_obs_w, self.obs_jacobian, out=self.obs_jacobian)
-            gradients.append((self.obs_residual[:, None, :] @ self.obs_jacobian).ravel())
-        information = sum_blocks(n, self.block_index, [self.prior_information.ravel()] + self.factor_blocks())
-        gradient = np.bincount(self.gradient_index, np.concatenate([prior_gradient] + gradients), minlength=n)
-        return information, gradient
+            np.matmul(smoother._minus_obs_w, h_pose, out=jacobian[n_motion:, :2, :3])
+            np.matmul(smoother._minus_obs_w, h_landmark, out=jacobian[n_motion:, :2, 3:5])
+        system = np.bincount(self.system_index, np.concatenate([
+            self.prior_information.ravel(), self.factor_blocks(), prior_gradient,
+            (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
+        return system[:n * n].reshape(n, n), system[n * n:]
 
     def factor_blocks(self):
-        r"""Each factor's :math:`J^\top J`, flattened: the motion factors', then the measurements'."""
-        return [(jacobian.transpose(0, 2, 1) @ jacobian).ravel()
-                for jacobian in (self.motion_jacobian, self.obs_jacobian) if jacobian is not None]
+        r"""Each factor's :math:`J^\top J` (6 x 6), flattened, in the order of :meth:`factor_columns`."""
+        return (self.jacobian.transpose(0, 2, 1) @ self.jacobian).ravel()
+
+    def obs_rows(self, count):
+        """The Jacobians (count, 2, 5) and residuals (count, 2) of the window's first ``count`` measurements."""
+        return (self.jacobian[self.n_motion:self.n_motion + count, :2, :5],
+                self.residual[self.n_motion:self.n_motion + count, :2])
 
     # --- Gauss-Newton --------------------------------------------------------------------
     def solve(self):
@@ -460,13 +467,13 @@ class _Window:
             except linalg.LinAlgError:
                 raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
                                          f"at step {t}; check the model's noise against the data") from None
-            step = cholesky_solve(self.factor, -gradient)
+            step = -cholesky_solve(self.factor, gradient)
             predicted, length2 = -0.5 * float(gradient @ step), float(step @ step)
-            if not (np.isfinite(predicted) and np.isfinite(length2)):
+            if not (math.isfinite(predicted) and math.isfinite(length2)):
                 raise FloatingPointError(f"FixedLagSmoother diverged at step {t} (non-finite Gauss-Newton step); "
                                          "check the model's noise (motion_noise, obs_noise) against the data")
-            size = np.sqrt(float(self.x @ self.x) + self.passive_norm2)
-            if predicted <= tolerance * cost or np.sqrt(length2) <= tolerance * (size + tolerance):
+            size = math.sqrt(float(self.x @ self.x) + self.passive_norm2)
+            if predicted <= tolerance * cost or math.sqrt(length2) <= tolerance * (size + tolerance):
                 self.last_step, converged, taken = step, True, taken + 1
                 break
             if taken == smoother.iterations:
@@ -531,11 +538,6 @@ class _Window:
         columns[first + _POSE, 3 + _POSE] = 1.0
         solved = cholesky_solve(self.factor, columns)
         return _symmetric(solved[n - 3:, :3]), _symmetric(solved[first:first + 3, 3:])
-
-
-def _append_zero(rows, kept):
-    """``rows[kept]`` (k, 3) with a row of zeros after it."""
-    return np.concatenate([rows[kept], np.zeros((1, 3))])
 
 
 def _symmetric(matrix):
