@@ -173,7 +173,7 @@ class FixedLagSmoother:
         motion = self.model.motion
         for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
             tick = time.perf_counter()
-            self._poses[t] = motion.f(self._poses[t - 1] if t else data.start_pose, data.controls[t])
+            self._poses[t] = self._window.ahead()[0] if t else motion.f(data.start_pose, data.controls[0])
             if t == 0:
                 self._mean[:3], self._cov[:3, :3] = self._poses[0], self.model.motion_noise
             if t - self._first > self.lag:
@@ -262,8 +262,7 @@ class FixedLagSmoother:
             error, transition, next_pose = window.motion_error[0], window.motion_transition[0], window.pose_at(window.x_lin, 1)
         else:  # lag 0: the motion factor into the new pose is not in the window; at the estimate, its error is nil
             pose_a, next_pose, error = self._poses[first], self._poses[first + 1], 0.0
-            transition = self.model.motion.jacobian_state(
-                self._fej_pose if self.fej and first > 0 else pose_a, self._data.controls[first + 1])
+            transition = window.ahead()[1]
         offset = mean[:3] - pose_a
         offset[2] = wrap_angle(offset[2])
         predicted = next_pose - error + transition @ offset
@@ -322,7 +321,8 @@ class _Window:
         self.first_count = offsets[first + 1] - lo
         self.obs_pose = data.obs_step[lo:hi] - first
         self.z = data.obs_z[lo:hi]
-        self.controls = data.controls[first + 1:t + 1]
+        # the motion factors' controls, and u_{t+1}: the next step's prediction rides along in the same calls
+        self.controls_ahead = data.controls[first + 1:t + 2]
         slots = smoother._slot[data.obs_landmark[lo:hi]]
         measured = np.zeros(len(smoother._slot), dtype=bool)
         measured[slots] = True
@@ -374,6 +374,18 @@ class _Window:
     def pose_at(self, x, i):
         return x[self.n_landmark + 3 * i:self.n_landmark + 3 * i + 3]
 
+    def ahead(self):
+        r"""``(f(s_t, u_{t+1}), F there)`` at the last linearisation point: the next step's predicted pose and the
+        Jacobian of its motion factor (at :math:`s_t`'s first estimate if FEJ holds it), from the window's own
+        motion-model calls where it has motion factors."""
+        if self.ahead_pose is None or self.ahead_transition is None:
+            pose, control = self.pose_at(self.x_lin, self.n_poses - 1), self.controls_ahead[-1]
+            motion = self.smoother.model.motion
+            self.ahead_pose = motion.f(pose, control)
+            self.ahead_transition = motion.jacobian_state(
+                self.fej_pose if self.fej_pose is not None and self.n_poses == 1 else pose, control)
+        return self.ahead_pose, self.ahead_transition
+
     # --- cost and linearisation ------------------------------------------------------
     def residuals(self, x):
         """``(cost, parts)`` at ``x``: the whitened residuals only (a line-search trial needs no more)."""
@@ -382,21 +394,23 @@ class _Window:
         offset = x[:self.n_prior] - self.prior_mean
         prior_gradient = self.prior_information @ offset
         residual = np.zeros((n_motion + len(self.z), 3))  # whitened; a measurement's third row is zero
-        motion_error = _NO_MOTION
+        motion_error, ahead = _NO_MOTION, None
         if self.previous is not None and x is self.x_start:  # the previous window's motion factors, and a nil one
             kept = self.first - self.previous.first
             motion_error = np.concatenate([self.previous.motion_error[kept:], _NO_MOTION_ERROR])
             residual[:n_motion - 1] = self.previous.residual[kept:self.previous.n_motion]
         elif n_motion:
-            motion_error = model.motion.residual(poses[1:], model.motion.f(poses[:-1], self.controls))
+            predicted = model.motion.f(poses[:len(self.controls_ahead)], self.controls_ahead)
+            motion_error = model.motion.residual(poses[1:], predicted[:n_motion])
             np.matmul(motion_error, smoother._motion_w.T, out=residual[:n_motion])
+            ahead = predicted[n_motion] if len(predicted) > n_motion else None
         obs_poses = obs_landmarks = None
         if len(self.z):
             obs_poses, obs_landmarks = poses[self.obs_pose], x[:self.n_landmark].reshape(-1, 2)[self.obs_local]
             np.matmul(model.sensor.residual(self.z, model.sensor.h(obs_poses, obs_landmarks)), smoother._obs_w.T,
                       out=residual[n_motion:, :2])
         squares = offset @ prior_gradient + np.vdot(residual, residual)
-        return 0.5 * float(squares), (prior_gradient, motion_error, residual, obs_poses, obs_landmarks)
+        return 0.5 * float(squares), (prior_gradient, motion_error, residual, obs_poses, obs_landmarks, ahead)
 
     def linearise(self, x, parts):
         r"""The Gauss-Newton system at ``x`` (``parts`` from :meth:`residuals` there): :math:`(H, g)`.
@@ -405,26 +419,25 @@ class _Window:
         and the next marginalisation).
         """
         model, smoother, n, n_motion = self.smoother.model, self.smoother, self.n, self.n_motion
-        prior_gradient, self.motion_error, self.residual, obs_poses, obs_landmarks = parts
+        prior_gradient, self.motion_error, self.residual, obs_poses, obs_landmarks, self.ahead_pose = parts
         self.x_lin = x
         self.jacobian = jacobian = self.template.copy()
-        if n_motion:
-            reuse = self.previous is not None and x is self.x_start
-            if reuse:  # only the new factor's, from s_{t-1}
-                previous = x[-6:-3][None] if self.fej_pose is None or n_motion > 1 else self.fej_pose[None]
-                controls = self.controls[-1:]
-            else:
-                previous = x[self.n_landmark:-3].reshape(-1, 3)
-                if self.fej_pose is not None:
-                    previous = np.concatenate([self.fej_pose[None], previous[1:]])
-                controls = self.controls
-            transition = model.motion.jacobian_state(previous, controls)
-            np.matmul(smoother._minus_motion_w, transition, out=jacobian[n_motion - len(transition):n_motion, :, :3])
-            if reuse:
-                kept = self.first - self.previous.first
-                transition = np.concatenate([self.previous.motion_transition[kept:], transition])
-                jacobian[:n_motion - 1] = self.previous.jacobian[kept:self.previous.n_motion]
-            self.motion_transition = transition
+        self.ahead_transition = None
+        if n_motion and self.previous is not None and x is self.x_start:  # the previous window's, and its look-ahead
+            kept = self.first - self.previous.first
+            self.motion_transition = np.concatenate([self.previous.motion_transition[kept:],
+                                                     self.previous.ahead()[1][None]])
+            np.matmul(smoother._minus_motion_w, self.motion_transition[-1], out=jacobian[n_motion - 1, :, :3])
+            jacobian[:n_motion - 1] = self.previous.jacobian[kept:self.previous.n_motion]
+        elif n_motion:
+            previous = x[self.n_landmark:self.n_landmark + 3 * len(self.controls_ahead)].reshape(-1, 3)
+            if self.fej_pose is not None:
+                previous = np.concatenate([self.fej_pose[None], previous[1:]])
+            transition = model.motion.jacobian_state(previous, self.controls_ahead)
+            self.motion_transition = transition[:n_motion]
+            if len(transition) > n_motion:
+                self.ahead_transition = transition[n_motion]
+            np.matmul(smoother._minus_motion_w, self.motion_transition, out=jacobian[:n_motion, :, :3])
         if len(self.z):  # the residual is z - h: its Jacobian is minus H, whitened; columns [pose, landmark]
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
