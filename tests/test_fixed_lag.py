@@ -174,3 +174,132 @@ def test_record_window_outside_the_run(linear):
     model, data = linear
     with pytest.raises(ValueError, match="record_window_at"):
         se.FixedLagSmoother(model, record_window_at=[data.n_steps], progress=False).run(data)
+
+
+def dense_fixed_lag(model, data, lag, fej=False, sweeps=40):
+    """A reference fixed-lag smoother written the direct way, as the package first did it: Gauss-Newton on the
+    whole window (its poses and *every* landmark seen so far, each landmark prior a factor), and the
+    marginalisation prior kept dense in information form, the Schur complement of the linearised factors
+    that touch the pose leaving the window. ``(online poses, online covs, lagged poses, final landmarks)``."""
+    motion, sensor = model.motion, model.sensor
+    w_motion, w_obs, w_prior = (np.linalg.inv(np.linalg.cholesky(c))
+                                for c in (model.motion_noise, model.obs_noise, model.landmark_prior_cov))
+    n_steps, offsets = data.n_steps, data.obs_offsets
+    poses, landmarks, slots = np.empty((0, 3)), np.empty((0, 2)), {}
+    first, prior = 0, None  # prior: (H, g, point) on [oldest pose, landmarks by slot]
+    fej_pose, fej_landmarks, in_prior = None, {}, set()
+    online, online_covs, lagged = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3)), np.empty((n_steps, 3))
+
+    def linearised(motion_steps, obs_rows, landmark_priors=True):
+        """Whitened residuals and their dense Jacobian over [window poses, landmarks], with the prior's (H, g)."""
+        n_poses, n = len(poses), 3 * len(poses) + 2 * len(landmarks)
+        jac_poses, jac_landmarks = poses.copy(), landmarks.copy()
+        if fej and prior is not None:  # the prior's variables at their first estimates
+            jac_poses[0] = fej_pose
+            for s in in_prior:
+                jac_landmarks[s] = fej_landmarks[s]
+        rows, residuals = [], []
+        for step in motion_steps:
+            i = step - first
+            row = np.zeros((3, n))
+            row[:, 3 * i:3 * i + 3] = w_motion
+            before = data.start_pose if step == 0 else poses[i - 1]
+            if step > 0:
+                row[:, 3 * i - 3:3 * i] = -w_motion @ motion.jacobian_state(jac_poses[i - 1], data.controls[step])
+            residuals.append(w_motion @ motion.residual(poses[i], motion.f(before, data.controls[step])))
+            rows.append(row)
+        for k in obs_rows:
+            i, s = data.obs_step[k] - first, slots[data.obs_landmark[k]]
+            row = np.zeros((2, n))
+            h_pose, h_landmark = sensor.jacobians(jac_poses[i], jac_landmarks[s])
+            row[:, 3 * i:3 * i + 3] = -w_obs @ h_pose
+            row[:, 3 * n_poses + 2 * s:3 * n_poses + 2 * s + 2] = -w_obs @ h_landmark
+            residuals.append(w_obs @ sensor.residual(data.obs_z[k], sensor.h(poses[i], landmarks[s])))
+            rows.append(row)
+        if landmark_priors:
+            for s in range(len(landmarks)):
+                row = np.zeros((2, n))
+                row[:, 3 * n_poses + 2 * s:3 * n_poses + 2 * s + 2] = w_prior
+                residuals.append(w_prior @ (landmarks[s] - model.landmark_prior_mean))
+                rows.append(row)
+        jacobian, residual = np.vstack(rows), np.concatenate(residuals)
+        information, gradient, cost = jacobian.T @ jacobian, jacobian.T @ residual, 0.5 * residual @ residual
+        if prior is not None:
+            prior_h, prior_g, point = prior
+            k = len(point)  # landmarks first seen after the prior was formed have no rows in it
+            where = np.concatenate([np.arange(3), 3 * n_poses + np.arange(k - 3)])
+            offset = np.concatenate([poses[0], landmarks.ravel()])[:k] - point
+            offset[2] = se.wrap_angle(offset[2])
+            information[np.ix_(where, where)] += prior_h
+            gradient[where] += prior_g + prior_h @ offset
+            cost += 0.5 * offset @ prior_h @ offset + prior_g @ offset
+        return information, gradient, cost
+
+    def window_factors():
+        motion_steps = range(first if prior is None else first + 1, first + len(poses))
+        return linearised(motion_steps, range(offsets[first], offsets[first + len(poses)]))
+
+    for t in range(n_steps):
+        previous = poses[-1] if len(poses) else data.start_pose
+        poses = np.vstack([poses, motion.f(previous, data.controls[t])])
+        if len(poses) > lag + 1:  # marginalise the oldest pose: the Schur complement of its factors
+            lagged[first] = poses[0]
+            rows = range(offsets[first], offsets[first + 1])
+            information, gradient, _ = linearised([first, first + 1] if prior is None else [first + 1], rows,
+                                                  landmark_priors=False)
+            reduced, reduced_gradient, _ = schur_complement(information, gradient, np.arange(3))
+            keep = np.concatenate([np.arange(3), 3 * (len(poses) - 1) + np.arange(2 * len(landmarks))])
+            prior = (reduced[np.ix_(keep, keep)], reduced_gradient[keep],
+                     np.concatenate([poses[1], landmarks.ravel()]))
+            for k in rows:
+                s = slots[data.obs_landmark[k]]
+                if s not in in_prior:
+                    in_prior.add(s)
+                    fej_landmarks[s] = landmarks[s].copy()
+            fej_pose, poses, first = poses[1].copy(), poses[1:], first + 1
+        for j, z in zip(*data.observations_at(t)):
+            if j not in slots:
+                slots[j] = len(landmarks)
+                landmarks = np.vstack([landmarks, sensor.inverse(poses[-1], z)])
+        information, gradient, cost = window_factors()
+        for _ in range(sweeps):  # Gauss-Newton, a step that raises the cost halved (as the smoother does)
+            step, start = -np.linalg.solve(information, gradient), (poses, landmarks)
+            for _ in range(11):
+                poses = start[0] + step[:3 * len(poses)].reshape(-1, 3)
+                poses[:, 2] = se.wrap_angle(poses[:, 2])
+                landmarks = start[1] + step[3 * len(poses):].reshape(-1, 2)
+                trial = window_factors()
+                if trial[2] <= cost:
+                    break
+                step = 0.5 * step
+            else:  # no decrease along the step: at the minimum to rounding
+                poses, landmarks = start
+                break
+            information, gradient, cost = trial
+            if np.abs(step).max() < 1e-12:
+                break
+        information, _, _ = window_factors()
+        last = slice(3 * len(poses) - 3, 3 * len(poses))
+        online[t], online_covs[t] = poses[-1], np.linalg.inv(information)[last, last]
+    lagged[first:] = poses
+    final = np.tile(model.landmark_prior_mean, (data.n_landmarks, 1))
+    for j, s in slots.items():
+        final[j] = landmarks[s]
+    return online, online_covs, lagged, final
+
+
+@pytest.mark.parametrize("lag, fej", [(0, False), (3, False), (3, True)])
+def test_the_active_set_solve_is_the_dense_window_solve(lag, fej, circuit):
+    """Gauss-Newton over the active variables with the prior in moment form (the passive landmarks at their
+    conditional mean) gives what Gauss-Newton over the whole window with a dense information prior does, on a
+    nonlinear world, with and without FEJ: the same estimates up to where each stops iterating (the two
+    linearise the factors they marginalise a converged step apart)."""
+    model, data = circuit
+    est = se.FixedLagSmoother(model, lag=lag, fej=fej, iterations=40, tolerance=1e-14, progress=False).run(data)
+    online, online_covs, lagged, final = dense_fixed_lag(model, data, lag, fej=fej)
+    assert est.info["max_active"] < est.info["max_window"]  # some landmarks were passive
+    np.testing.assert_allclose(est.poses[:, :2], online[:, :2], atol=1e-6)
+    np.testing.assert_allclose(se.wrap_angle(est.poses[:, 2] - online[:, 2]), 0, atol=1e-6)
+    np.testing.assert_allclose(est.pose_covs, online_covs, atol=1e-7)
+    np.testing.assert_allclose(est.posterior.lagged_poses[:, :2], lagged[:, :2], atol=1e-6)
+    np.testing.assert_allclose(est.landmarks, final, atol=1e-6)
