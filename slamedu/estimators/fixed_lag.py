@@ -171,6 +171,8 @@ class FixedLagSmoother:
         step_times, windows, max_window, max_active = np.empty(n_steps), {}, 0, 0
         pose_oldest = cov_oldest = None
         motion = self.model.motion
+        _, first_rows = np.unique(data.obs_landmark, return_index=True)  # each landmark's first sighting
+        first_sightings = np.split(np.sort(first_rows), np.searchsorted(np.sort(first_rows), offsets[1:-1]))
         for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
             tick = time.perf_counter()
             self._poses[t] = self._window.ahead()[0] if t else motion.f(data.start_pose, data.controls[0])
@@ -179,18 +181,14 @@ class FixedLagSmoother:
             if t - self._first > self.lag:
                 lagged[self._first], lagged_covs[self._first] = pose_oldest, cov_oldest
                 self._marginalise_oldest()
-            lo, hi = offsets[t], offsets[t + 1]
-            if hi > lo and (self._slot[data.obs_landmark[lo:hi]] < 0).any():
-                for j, z in zip(data.obs_landmark[lo:hi], data.obs_z[lo:hi]):
-                    if self._slot[j] < 0:
-                        self._add_landmark(j, self.model.sensor.inverse(self._poses[t], z))
+            for row in first_sightings[t]:
+                self._add_landmark(data.obs_landmark[row], self.model.sensor.inverse(self._poses[t], data.obs_z[row]))
             window = _Window(self, t, previous=self._window)
             iterations[t], converged[t] = window.solve()
             self._window = window
             max_window = max(max_window, 3 * window.n_poses + 2 * len(self._ids))
             max_active = max(max_active, window.n)
-            poses[t], pose_oldest = window.answer_pose(-1), window.answer_pose(0)
-            pose_covs[t], cov_oldest = window.end_pose_covariances()
+            poses[t], pose_covs[t], pose_oldest, cov_oldest = window.end_poses()
             if t in snapshot_steps:
                 windows[t] = self._window_gaussian()
             step_times[t] = time.perf_counter() - tick
@@ -508,7 +506,7 @@ class _Window:
         """The last linearisation point into the smoother's estimates; the passive landmarks to their conditional mean.
 
         The next window starts there (its motion factors are linearised there already); the
-        reported estimates add the last step (:meth:`answer_pose`, :meth:`answer`).
+        reported estimates add the last step (:meth:`end_poses`, :meth:`answer`).
         """
         smoother, x, n_landmark = self.smoother, self.x, self.n_landmark
         n_seen = len(smoother._ids)
@@ -536,21 +534,18 @@ class _Window:
         poses[:, 2] = wrap_angle(poses[:, 2])
         return poses, landmarks
 
-    def answer_pose(self, i):
-        """Pose ``i`` of the window (negative from the newest) in the answer, the last step added."""
-        start = self.n_landmark + 3 * (i % self.n_poses)
-        pose = self.x[start:start + 3] + (self.last_step[start:start + 3] if np.ndim(self.last_step) else 0.0)
-        pose[2] = wrap_angle(pose[2])
-        return pose
-
-    def end_pose_covariances(self):
-        """``(covariance of the newest pose, covariance of the oldest)``, from the last factorisation."""
+    def end_poses(self):
+        """``(newest pose, its covariance, oldest pose, its covariance)``: the answer (the last step added, headings
+        wrapped) and the covariances of the last linearisation."""
         n, first = self.n, self.n_landmark
+        answer = self.x + self.last_step
         columns = np.zeros((n, 6))
         columns[n - 3 + _POSE, _POSE] = 1.0
         columns[first + _POSE, 3 + _POSE] = 1.0
         solved = cholesky_solve(self.factor, columns)
-        return _symmetric(solved[n - 3:, :3]), _symmetric(solved[first:first + 3, 3:])
+        newest, oldest = answer[n - 3:], answer[first:first + 3]
+        newest[2], oldest[2] = wrap_angle(newest[2]), wrap_angle(oldest[2])
+        return newest, _symmetric(solved[n - 3:, :3]), oldest, _symmetric(solved[first:first + 3, 3:])
 
 
 def _symmetric(matrix):
