@@ -18,7 +18,8 @@ Each step:
    factor from the start pose is the prior :math:`N(f(s_\text{start}, u_0), Q)` on :math:`s_0`);
 2. if the window now holds :math:`L + 2` poses, *marginalise* the oldest, :math:`s_a`: the factors
    that touch it (its measurements, the motion factor into :math:`s_{a+1}`), linearised at the
-   current estimate, are multiplied into the prior and :math:`s_a` is integrated out. In moment
+   estimate (where the last window's Gauss-Newton linearised them last), are multiplied into the
+   prior and :math:`s_a` is integrated out. In moment
    form this is an EKF step: the measurements of step a are a Kalman update of :math:`(\mu, P)`
    (:func:`~slamedu.estimators.window.condition`, :math:`O(M^2)` like the EKF's update), and the
    motion factor a prediction that replaces :math:`s_a` by :math:`s_{a+1}` (:math:`O(M)`). It is
@@ -40,9 +41,20 @@ the answer. Nothing is approximated: the result is the minimiser of the whole wi
 Laplace covariance is the whole window's, and on a linear-Gaussian world the fixed-lag smoother
 *is* the Kalman filter (online) and the RTS smoother (for L >= T).
 
+**Gauss-Newton** (``iterations`` steps at most, from the previous window's estimate and the
+predicted new pose) stops at the iterate :math:`x` whose step :math:`\delta` would lower the cost
+by at most ``tolerance`` times the cost (its predicted decrease :math:`-\tfrac12 g^\top\delta`, the
+rule of :class:`~slamedu.estimators.gauss_newton.GaussNewtonSmoother`). That last step is added to
+the estimates the smoother reports; the window itself stays at :math:`x`, its last linearisation,
+where the covariances are evaluated and the next marginalisation linearises, and where the next
+window starts: its motion factors are linearised there already, so the next window's first
+iteration evaluates the motion model only through the calls that predicted its new pose (made
+with this window's own, one control further).
+
 The cost of a step is :math:`O(M^2)` for the prior's update (as the EKF's) and
 :math:`O((3L + 2k)^3)` per Gauss-Newton iteration; a line-search trial evaluates the residuals
-only.
+only. At small lags the time is that of the motion and sensor models' calls, about as many as
+the EKF's (``benchmarks/bench_fixed_lag.py``).
 
 **First-estimate Jacobians** (``fej=True``, Huang, Mourikis and Roumeliotis 2008-2010): the
 prior was linearised at the estimate its variables had when it was formed. Evaluating new
@@ -105,9 +117,9 @@ class FixedLagSmoother:
         A step's iteration has converged at :math:`x` when the Gauss-Newton step :math:`\delta`
         from :math:`x` would lower the window's cost :math:`c` by at most :math:`\text{tol}\, c`
         (its predicted decrease :math:`-\tfrac12 g^\top\delta`, the Newton decrement) or is itself
-        small, :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`; and when no
-        step along :math:`\delta` lowers the cost (a minimum to rounding). The answer is :math:`x`,
-        where the covariance is linearised.
+        small, :math:`\lVert\delta\rVert \le \text{tol}\,(\lVert x\rVert + \text{tol})`; that step is
+        then added to the reported estimate (module docstring). Also converged: no step along
+        :math:`\delta` lowers the cost (a minimum to rounding).
     fej : bool
         First-estimate Jacobians for the variables in the marginalisation prior.
     record_window_at : iterable of int, optional
@@ -120,8 +132,10 @@ class FixedLagSmoother:
     ``pose_covs[t]`` are the *online* estimate, pose t given the data up to step t (the last pose
     of the window at step t); the map is the final window's (given all the data). The smoothed
     estimates are in ``Estimate.posterior``, a :class:`~slamedu.estimators.window.FixedLagPosterior`:
-    ``lagged_poses[t]`` given the data up to t + L, and ``final``, the last window's Gaussian.
-    ``info``: ``iterations`` (T,) Gauss-Newton steps taken at each step, ``converged`` (T,) bool
+    ``lagged_poses[t]`` given the data up to t + L, and ``final``, the last window's Gaussian (its
+    dense information, over the map too, is formed once, at the end; so are those of
+    ``record_window_at``). ``info``: ``iterations`` (T,) Gauss-Newton steps taken at each step (the
+    converged last one included), ``converged`` (T,) bool
     (the convergence test above passed), ``step_times_s`` (T,), ``max_window`` (the most unknowns
     a window held: its poses and every landmark seen), ``max_active`` (the most unknowns
     Gauss-Newton solved for: the poses and the landmarks measured in the window), ``lag``,

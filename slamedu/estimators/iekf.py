@@ -24,9 +24,10 @@ Equal to ``FixedLagSmoother(model, lag=0, iterations=k)`` except for what differ
   landmark prior :math:`N(\mu_0, \Sigma_0)` (an :math:`O(\sigma_R^2/\sigma_0^2)` difference,
   nil as the prior widens);
 - the smoother halves a step that raises its cost (the iterated EKF always takes the full step),
-  and stops on the cost's relative decrease too (the iterated EKF only on the step's size);
-- the smoother relinearises the measurements of step t when it marginalises pose t, at its answer
-  of that step, which is where the iterated EKF's covariance is linearised as well.
+  and stops on the predicted decrease of its next step too (the iterated EKF only on the step's
+  size);
+- the smoother relinearises the measurements of step t when it marginalises pose t, at its last
+  iterate of that step, which is where the iterated EKF's covariance is linearised as well.
 
 So with a wide landmark prior and iterations that converge the two agree to rounding
 (tests/test_iekf.py).
