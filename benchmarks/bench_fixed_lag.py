@@ -7,15 +7,19 @@
 The world is a circuit of ``--steps`` steps with ``--landmarks`` landmarks, about 10 in view per
 step (``se.scenarios.circuit(T, M, seed=0)``). For each lag the smoother runs the whole way and
 its time per step is the median of ``info["step_times_s"]`` over the second half of the run (the
-map is complete there, so the window holds 3(L+1) + 2M unknowns). The script prints
+map is complete there: the window holds 3(L+1) + 2M unknowns, of which Gauss-Newton solves the
+3(L+1) + 2k "active" ones, the poses and the k landmarks measured in the window; the others
+follow in closed form, and the prior over the whole map is updated in O(M^2) per step, as the
+EKF's covariance). The script prints
 
-- the time per step against L, with the window's size and the Gauss-Newton iterations per step;
+- the time per step against L, with the window's size, the most active unknowns, and the
+  Gauss-Newton iterations per step (the converged last step included);
 - the slope of the time against L (a least-squares line, ms per unit of lag) and the log-log
-  slope of the time against the window's size (3 for a dense Cholesky, less while the fixed
-  costs of the step dominate);
+  slope of the time against the active unknowns (3 for a dense Cholesky, less while the fixed
+  costs of the step, the model calls and the O(M^2) prior update, dominate);
 - the L = 10 time against the 10 ms target;
-- EKF-SLAM and the iterated EKF on the same data, for the L <= 5 comparison (the smoother also
-  with a single Gauss-Newton iteration per step, its cheapest setting).
+- EKF-SLAM and the iterated EKF on the same data, for the L <= 5 comparison (the smoother at
+  its default settings, at most 5 Gauss-Newton iterations per step, and with a single one).
 
 Each configuration runs twice; every step keeps its faster time.
 
@@ -59,7 +63,7 @@ def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0, repeat=2) -> dic
             est, step_ms = _timed(se.FixedLagSmoother(model, lag=lag, iterations=iterations, progress=False), data, repeat)
             rows.append({
                 "lag": lag, "max_iterations": iterations, "step_ms": step_ms,
-                "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()),
+                "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()), "active": est.info["max_active"],
                 "iterations": float(est.info["iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
             })
     filters = {}
@@ -82,19 +86,19 @@ def main(argv=None):
     lags = args.lags or lags
     result = benchmark(n_steps, args.landmarks, lags)
     print(result["data"])
-    print(f"{'L':>4} {'max it':>6} {'window':>7} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
+    print(f"{'L':>4} {'max it':>6} {'window':>7} {'active':>6} {'ms/step':>8} {'GN it/step':>10} {'pose rmse':>9}")
     for row in result["rows"]:
-        print(f"{row['lag']:>4} {row['max_iterations']:>6} {row['window']:>7} {row['step_ms']:>8.2f} "
+        print(f"{row['lag']:>4} {row['max_iterations']:>6} {row['window']:>7} {row['active']:>6} {row['step_ms']:>8.2f} "
               f"{row['iterations']:>10.2f} {row['pose_rmse']:>9.3f}")
     default = [r for r in result["rows"] if r["max_iterations"] == 5]
     lag = np.array([r["lag"] for r in default], float)
     ms = np.array([r["step_ms"] for r in default])
-    window = np.array([r["window"] for r in default], float)
+    active = np.array([r["active"] for r in default], float)
     if len(default) > 1:
         slope, intercept = np.polyfit(lag, ms, 1)
-        loglog = np.polyfit(np.log(window), np.log(ms), 1)[0]
+        loglog = np.polyfit(np.log(active), np.log(ms), 1)[0]
         print(f"time per step ~ {intercept:.2f} ms + {slope:.3f} ms x L (least squares over L = {lags[0]}..{lags[-1]}); "
-              f"log-log slope against the window's size {loglog:.2f}")
+              f"log-log slope against the active unknowns {loglog:.2f}")
     for row in default:
         if row["lag"] == 10:
             verdict = "under" if row["step_ms"] < 10 else "OVER"
@@ -104,8 +108,9 @@ def main(argv=None):
     ekf = result["filters"]["EKF-SLAM"]["step_ms"]
     for row in result["rows"]:
         if row["lag"] <= 5:
+            verdict = "at or below" if row["step_ms"] <= ekf else "ABOVE"
             print(f"L = {row['lag']}, at most {row['max_iterations']} iteration(s): "
-                  f"{row['step_ms'] / ekf:.1f} x the EKF's time per step")
+                  f"{row['step_ms'] / ekf:.2f} x the EKF's time per step, {verdict} it")
 
 
 if __name__ == "__main__":

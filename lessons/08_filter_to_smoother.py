@@ -83,6 +83,12 @@ for name, row in ends.items():
 #    $g' = g_b - H_{ba} H_{aa}^{-1} g_a$;
 # 3. add the measurements of step $t$ and run Gauss-Newton on the window.
 #
+# Gauss-Newton need not solve for every landmark: one that no pose of the window measures enters
+# the cost only through the Gaussian prior, so its best value follows from the others in closed
+# form (the Gaussian's conditional mean). Each iteration solves for the window's poses and the
+# landmarks they measure, the *active* unknowns, and the prior over the whole map is kept as a
+# mean and a covariance, updated at each marginalisation as an EKF updates its own.
+#
 # The estimate of $s_t$ right after step $t$ is the **online** estimate, what a filter reports:
 # `Estimate.poses`. The estimate of $s_t$ when it leaves the window uses the data up to $t + L$:
 # `Estimate.posterior.lagged_poses`. With $L = 0$ step 2 is the EKF's prediction (marginalising
@@ -113,13 +119,14 @@ for lag in LAGS:
         "online": se.metrics.summary(est, data)["pose_rmse"],
         "lagged": se.metrics.summary(lagged, data)["pose_rmse"],
         "nees": nees.mean(), "in_band": np.mean((nees >= lo) & (nees <= hi)),
-        "ms": 1e3 * step_s, "window": est.info["max_window"],
+        "ms": 1e3 * step_s, "window": est.info["max_window"], "active": est.info["max_active"],
     }
 print(f"band [{lo:.2f}, {hi:.2f}]")
-print(f"{'L':>4} {'online rmse':>11} {'lagged rmse':>11} {'mean NEES':>9} {'in band':>7} {'ms/step':>7} {'window':>6}")
+print(f"{'L':>4} {'online rmse':>11} {'lagged rmse':>11} {'mean NEES':>9} {'in band':>7} {'ms/step':>7} {'window':>6} {'active':>6}")
 for lag, row in dial.items():
     print(f"{lag:>4} {row['online']:>11.3f} {row['lagged']:>11.3f} {row['nees']:>9.2f} {row['in_band']:>7.0%} "
-          f"{row['ms']:>7.2f} {row['window']:>6}")
+          f"{row['ms']:>7.2f} {row['window']:>6} {row['active']:>6}")
+print(f"EKF-SLAM: {1e3 * np.median(ekf.info['step_times_s']):.2f} ms per step")
 gap = np.abs(dial[T]["estimate"].posterior.lagged_poses[:, :2] - gauss_newton.poses[:, :2]).max()
 print(f"L = T against Gauss-Newton: largest difference in position {gap:.1e} m")
 
@@ -157,9 +164,15 @@ plt.show()
 #   final window is Gauss-Newton's problem: the smoothed path agrees with it to the solver's
 #   tolerance (the printed difference). The online estimate at $L = T$ is still an online
 #   estimate: pose $t$ given the data up to $t$.
-# - **Cost.** The time per step grows with the window. The window always holds every landmark
-#   seen (here $2 \times 40$ unknowns), so small lags cost about the same; at $L = T$ the window
-#   is the whole problem and each step re-solves it.
+# - **Cost.** The window holds every landmark seen (the `window` column), but Gauss-Newton solves
+#   only for the active unknowns (the `active` column): the window's poses and the landmarks they
+#   measure. The time grows with them, and at $L = T$ the window is the whole problem and each
+#   step re-solves it. Against the EKF (its time is printed under the table) a small lag pays for
+#   its Gauss-Newton iterations, each of which evaluates the motion and sensor models on the whole
+#   window, where the EKF evaluates them once per measurement. With few landmarks in view and a
+#   small map, as here, the EKF is the cheaper; on the benchmark's larger map, with more in view
+#   and a larger covariance to update, the smoother at $L \le 5$ costs no more than the EKF
+#   (`benchmarks/bench_fixed_lag.py`).
 #
 # ## What marginalisation does to the information matrix
 #
@@ -202,9 +215,10 @@ plt.show()
 # %% [markdown]
 # The lines separate poses (top left) from landmarks (bottom right). In the batch matrix the
 # landmark block is diagonal: landmarks are linked only through the poses. In the window it is
-# dense: the fill-in of marginalisation. This is why the window's linear algebra is dense, and
-# why a fixed-lag smoother over a large map costs like a dense filter: its prior *is* the EKF's
-# information matrix over the map, marginalised pose by pose.
+# dense: the fill-in of marginalisation. A fixed-lag smoother's prior *is* the EKF's Gaussian
+# over the map, marginalised pose by pose, so it keeps it as the EKF does, a mean and a dense
+# covariance, and pays the EKF's price for it: each marginalisation updates that covariance in
+# time quadratic in the map's size. The matrix drawn here is formed only on request.
 #
 # ## First-estimate Jacobians
 #
@@ -303,22 +317,23 @@ for name, est in real.items():
 # %% [markdown]
 # ## The cost of lag
 #
-# Each Gauss-Newton iteration factors the dense window, $3(L + 1) + 2M_\text{seen}$ unknowns, so
-# the cost per step is a curve in the window's size. Fit its log-log slope (lesson 6): 3 would
-# be the Cholesky factorisation alone; at these sizes the fixed costs of a step (building the
-# factors, the Python around them) still weigh. `benchmarks/bench_fixed_lag.py` measures the
-# same curve on a 1000-step circuit with 100 landmarks.
+# Each Gauss-Newton iteration factors the active unknowns, $3(L + 1) + 2k$ with $k$ the landmarks
+# measured in the window, so the cost per step is a curve in that size. Fit its log-log slope
+# (lesson 6): 3 would be the Cholesky factorisation alone; at these sizes the fixed costs of a
+# step (the calls of the motion and sensor models, the prior's update, the Python around them)
+# still weigh. `benchmarks/bench_fixed_lag.py` measures the same curve on a 1000-step circuit
+# with 100 landmarks, and compares the small lags with EKF-SLAM.
 
 # %%
-sizes = np.array([dial[lag]["window"] for lag in LAGS], dtype=float)
+sizes = np.array([dial[lag]["active"] for lag in LAGS], dtype=float)
 times = np.array([dial[lag]["ms"] for lag in LAGS])
 slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
-print(f"time per step ~ window size^{slope:.2f}")
+print(f"time per step ~ (active unknowns)^{slope:.2f}")
 fig, ax = plt.subplots(figsize=(6, 4))
 ax.loglog(sizes, times, "o-", color=method_color("fixed-lag"), label="fixed-lag smoother")
 for lag, size, ms in zip(LAGS, sizes, times):
     ax.annotate(f"L={lag}", (size, ms), textcoords="offset points", xytext=(4, -10), fontsize="small")
-ax.set(xlabel="unknowns in the window (at its largest)", ylabel="median time per step [ms]",
+ax.set(xlabel="active unknowns in the window (at their most)", ylabel="median time per step [ms]",
        title=f"Cost of lag (log-log slope {slope:.2f})")
 ax.legend()
 plt.show()
