@@ -92,6 +92,7 @@ from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky,
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
 _HALVINGS = 10
 _POSE, _XY = np.arange(3), np.arange(2)
+_MOTION_COLUMNS = 3 * np.arange(64)[:, None] + np.arange(6)  # motion factor i's columns, [s_{i-1}, s_i]
 _NO_MOTION = np.zeros((0, 3))  # the motion errors of a window without motion factors
 _NO_MOTION_ERROR = np.zeros((1, 3))  # the error of a motion factor at s_t = f(s_{t-1}, u_t)
 
@@ -178,6 +179,7 @@ class FixedLagSmoother:
         self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
         self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
         self._window = None  # the last window solved, linearised at its answer
+        self._prior_indices = {}
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
@@ -287,6 +289,14 @@ class FixedLagSmoother:
         self._fej_pose = self._poses[first + 1].copy()
         self._first += 1
 
+    def _prior_index(self, m, n):
+        """Where the prior's m x m block and its gradient go in an n-unknown window's scatter (kept: few differ)."""
+        key = (m, n)
+        if key not in self._prior_indices:
+            cols = np.arange(m)
+            self._prior_indices[key] = np.concatenate([block_indices(cols[None], n), n * n + cols])
+        return self._prior_indices[key]
+
     def _window_gaussian(self):
         """The last window's Gaussian over its poses and every landmark seen, in information form.
 
@@ -352,10 +362,9 @@ class _Window:
         self.prior_mean = smoother._mean[self.prior_rows]
         self.prior_mean[-1] = self.x[n_landmark + 2] - wrap_angle(self.x[n_landmark + 2] - self.prior_mean[-1])
         columns = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
-        prior_cols = np.arange(m)
         # one scatter builds both: the information's n x n entries, then the gradient's n
-        self.system_index = np.concatenate([block_indices(prior_cols[None], n), block_indices(columns, n),
-                                            n * n + prior_cols, n * n + columns.ravel()])
+        self.system_index = np.concatenate([smoother._prior_index(m, n), block_indices(columns, n),
+                                            n * n + columns.ravel()])
         self.template = np.zeros((n_motion + len(self.z), 3, 6))  # J = W [-F, I] for a motion factor
         self.template[:n_motion, :, 3:] = smoother._motion_w
         self.motion_transition = np.zeros((0, 3, 3))
@@ -378,7 +387,8 @@ class _Window:
         A measurement's sixth column is zero: it points at column 0.
         """
         columns = np.zeros((self.n_motion + len(self.z), 6), dtype=int)
-        columns[:self.n_motion] = pose_base + 3 * np.arange(self.n_motion)[:, None] + np.arange(6)  # s_{i-1}, s_i
+        columns[:self.n_motion] = pose_base + _MOTION_COLUMNS[:self.n_motion] if self.n_motion <= len(_MOTION_COLUMNS) \
+            else pose_base + 3 * np.arange(self.n_motion)[:, None] + np.arange(6)  # s_{i-1}, s_i
         columns[self.n_motion:, :3] = pose_base + 3 * self.obs_pose[:, None] + _POSE
         columns[self.n_motion:, 3:5] = landmark_cols[self.obs_local] if local else landmark_cols
         return columns
@@ -459,7 +469,7 @@ class _Window:
             np.matmul(smoother._minus_obs_w, h_pose, out=jacobian[n_motion:, :2, :3])
             np.matmul(smoother._minus_obs_w, h_landmark, out=jacobian[n_motion:, :2, 3:5])
         system = np.bincount(self.system_index, np.concatenate([
-            self.prior_information.ravel(), self.factor_blocks(), prior_gradient,
+            self.prior_information.ravel(), prior_gradient, self.factor_blocks(),
             (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
         return system[:n * n].reshape(n, n), system[n * n:]
 
@@ -488,7 +498,7 @@ class _Window:
         while True:
             information, gradient = self.linearise(self.x, parts)
             try:
-                self.factor = cholesky(information)
+                self.factor = cholesky(information.T, overwrite=True)  # symmetric: its transpose is Fortran-ordered
             except linalg.LinAlgError:
                 raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
                                          f"at step {t}; check the model's noise against the data") from None

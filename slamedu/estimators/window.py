@@ -38,12 +38,13 @@ def sum_blocks(n, index, blocks):
     return np.bincount(index, np.concatenate(blocks), minlength=n * n).reshape(n, n)
 
 
-def cholesky(matrix):
-    """The lower Cholesky factor of a symmetric positive definite ``matrix`` (LAPACK's dpotrf, its lower triangle).
+def cholesky(matrix, overwrite=False):
+    """The lower Cholesky factor of a symmetric positive definite ``matrix`` (LAPACK's dpotrf, its lower triangle;
+    the upper one is zero). ``overwrite``: factor a Fortran-ordered ``matrix`` in place.
 
     Raises :class:`scipy.linalg.LinAlgError` when it is not positive definite.
     """
-    factor, status = lapack.dpotrf(matrix, lower=True, clean=True)
+    factor, status = lapack.dpotrf(matrix, lower=True, clean=True, overwrite_a=overwrite)
     if status != 0:
         raise linalg.LinAlgError(f"the matrix is not positive definite (leading minor {status})")
     return factor
