@@ -178,7 +178,7 @@ class FixedLagSmoother:
         self._cov = np.zeros((3 + 2 * n_landmarks, 3 + 2 * n_landmarks), order="F")  # BLAS updates it in place
         self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
         self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
-        self._window = None  # the last window solved, linearised at its answer
+        self._window = None  # the last window solved, linearised at its last iterate
         self._prior_indices = {}
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
@@ -262,7 +262,8 @@ class FixedLagSmoother:
             rows, residual = window.obs_rows(count)
             on_landmarks = np.zeros((count, 2, count, 2))
             on_landmarks[np.arange(count), :, np.arange(count), :] = rows[:, :, 3:]
-            jacobian = np.concatenate([rows[:, :, :3].reshape(2 * count, 3), on_landmarks.reshape(2 * count, 2 * count)], 1)
+            jacobian = np.concatenate([rows[:, :, :3].reshape(2 * count, 3),
+                                       on_landmarks.reshape(2 * count, 2 * count)], 1)
             # the factor r + J (x - xbar) at the linearisation point xbar: innovation J (xbar - mu) - r
             offset = np.concatenate([pose_a, window.x_lin[2 * local[:, None] + _XY].ravel()]) - mean[index]
             offset[2] = wrap_angle(offset[2])
@@ -273,7 +274,8 @@ class FixedLagSmoother:
                 self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
                 self._in_prior[entering] = True
         if window.n_poses > 1:
-            error, transition, next_pose = window.motion_error[0], window.motion_transition[0], window.pose_at(window.x_lin, 1)
+            error, transition = window.motion_error[0], window.motion_transition[0]
+            next_pose = window.pose_at(window.x_lin, 1)
         else:  # lag 0: the motion factor into the new pose is not in the window; at the estimate, its error is nil
             pose_a, next_pose, error = self._poses[first], self._poses[first + 1], 0.0
             transition = window.ahead()[1]
@@ -464,7 +466,8 @@ class _Window:
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
             if self.fej_mask is not None:
-                obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, x[:self.n_landmark].reshape(-1, 2))[self.obs_local]
+                estimates = x[:self.n_landmark].reshape(-1, 2)
+                obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, estimates)[self.obs_local]
             h_pose, h_landmark = model.sensor.jacobians(obs_poses, obs_landmarks)
             np.matmul(smoother._minus_obs_w, h_pose, out=jacobian[n_motion:, :2, :3])
             np.matmul(smoother._minus_obs_w, h_landmark, out=jacobian[n_motion:, :2, 3:5])
@@ -547,7 +550,8 @@ class _Window:
         smoother = self.smoother
         rows = slice(3, 3 + 2 * len(smoother._ids))
         offset = x[:self.n_prior] - self.prior_mean
-        return (smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)).reshape(-1, 2)
+        conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)
+        return conditional.reshape(-1, 2)
 
     def answer(self):
         """``(poses (n_p, 3), every seen landmark (n_seen, 2))``: the answer, the last step added, headings wrapped."""
