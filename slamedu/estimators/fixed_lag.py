@@ -77,6 +77,7 @@ import time
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 from tqdm import tqdm
 
 from ..data import Dataset, Estimate
@@ -179,7 +180,6 @@ class FixedLagSmoother:
         self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
         self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
         self._window = None  # the last window solved, linearised at its last iterate
-        self._prior_indices = {}
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
@@ -291,14 +291,6 @@ class FixedLagSmoother:
         self._fej_pose = self._poses[first + 1].copy()
         self._first += 1
 
-    def _prior_index(self, m, n):
-        """Where the prior's m x m block and its gradient go in an n-unknown window's scatter (kept: few differ)."""
-        key = (m, n)
-        if key not in self._prior_indices:
-            cols = np.arange(m)
-            self._prior_indices[key] = np.concatenate([block_indices(cols[None], n), n * n + cols])
-        return self._prior_indices[key]
-
     def _window_gaussian(self):
         """The last window's Gaussian over its poses and every landmark seen, in information form.
 
@@ -364,9 +356,8 @@ class _Window:
         self.prior_mean = smoother._mean[self.prior_rows]
         self.prior_mean[-1] = self.x[n_landmark + 2] - wrap_angle(self.x[n_landmark + 2] - self.prior_mean[-1])
         columns = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
-        # one scatter builds both: the information's n x n entries, then the gradient's n
-        self.system_index = np.concatenate([smoother._prior_index(m, n), block_indices(columns, n),
-                                            n * n + columns.ravel()])
+        # one scatter builds both: the factors' part of the information's n x n entries, then the gradient's n
+        self.system_index = np.concatenate([n * n + np.arange(m), block_indices(columns, n), n * n + columns.ravel()])
         self.template = np.zeros((n_motion + len(self.z), 3, 6))  # J = W [-F, I] for a motion factor
         self.template[:n_motion, :, 3:] = smoother._motion_w
         self.motion_transition = np.zeros((0, 3, 3))
@@ -472,9 +463,10 @@ class _Window:
             np.matmul(smoother._minus_obs_w, h_pose, out=jacobian[n_motion:, :2, :3])
             np.matmul(smoother._minus_obs_w, h_landmark, out=jacobian[n_motion:, :2, 3:5])
         system = np.bincount(self.system_index, np.concatenate([
-            self.prior_information.ravel(), prior_gradient, self.factor_blocks(),
-            (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
-        return system[:n * n].reshape(n, n), system[n * n:]
+            prior_gradient, self.factor_blocks(), (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
+        information = system[:n * n].reshape(n, n)
+        information[:self.n_prior, :self.n_prior] += self.prior_information
+        return information, system[n * n:]
 
     def factor_blocks(self):
         r"""Each factor's :math:`J^\top J` (6 x 6), flattened, in the order of :meth:`factor_columns`."""
@@ -564,16 +556,16 @@ class _Window:
 
     def end_poses(self):
         """``(newest pose, its covariance, oldest pose, its covariance)``: the answer (the last step added, headings
-        wrapped) and the covariances of the last linearisation."""
+        wrapped) and the covariances of the last linearisation, :math:`E^\\top H^{-1} E = (L^{-1}E)^\\top (L^{-1}E)`."""
         n, first = self.n, self.n_landmark
         answer = self.x + self.last_step
         columns = np.zeros((n, 6))
         columns[n - 3 + _POSE, _POSE] = 1.0
         columns[first + _POSE, 3 + _POSE] = 1.0
-        solved = cholesky_solve(self.factor, columns)
+        solved, _ = lapack.dtrtrs(self.factor, columns, lower=True)  # L^{-1} E
         newest, oldest = answer[n - 3:], answer[first:first + 3]
         newest[2], oldest[2] = wrap_angle(newest[2]), wrap_angle(oldest[2])
-        return newest, _symmetric(solved[n - 3:, :3]), oldest, _symmetric(solved[first:first + 3, 3:])
+        return newest, solved[:, :3].T @ solved[:, :3], oldest, solved[:, 3:].T @ solved[:, 3:]
 
 
 def _symmetric(matrix):
