@@ -171,8 +171,8 @@ plt.show()
 #   its Gauss-Newton iterations, each of which evaluates the motion and sensor models on the whole
 #   window, where the EKF evaluates them once per measurement. With few landmarks in view and a
 #   small map, as here, the EKF is the cheaper; on the benchmark's larger map, with more in view
-#   and a larger covariance to update, the smoother at $L \le 5$ costs no more than the EKF
-#   (`benchmarks/bench_fixed_lag.py`).
+#   and a larger covariance to update, the smoother at $L \le 5$ costs about what the EKF costs,
+#   and less at the shortest lags (`benchmarks/bench_fixed_lag.py`).
 #
 # ## What marginalisation does to the information matrix
 #
