@@ -77,6 +77,7 @@ import time
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 from tqdm import tqdm
 
 from ..data import Dataset, Estimate
@@ -92,6 +93,7 @@ from .window import (FixedLagPosterior, WindowGaussian, block_indices, cholesky,
 #: The most times a Gauss-Newton step that raises the window's cost is halved.
 _HALVINGS = 10
 _POSE, _XY = np.arange(3), np.arange(2)
+_MOTION_COLUMNS = 3 * np.arange(64)[:, None] + np.arange(6)  # motion factor i's columns, [s_{i-1}, s_i]
 _NO_MOTION = np.zeros((0, 3))  # the motion errors of a window without motion factors
 _NO_MOTION_ERROR = np.zeros((1, 3))  # the error of a motion factor at s_t = f(s_{t-1}, u_t)
 
@@ -177,7 +179,7 @@ class FixedLagSmoother:
         self._cov = np.zeros((3 + 2 * n_landmarks, 3 + 2 * n_landmarks), order="F")  # BLAS updates it in place
         self._fej_pose, self._fej_landmarks = None, np.empty((n_landmarks, 2))
         self._in_prior = np.zeros(n_landmarks, dtype=bool)  # measured by a marginalised pose
-        self._window = None  # the last window solved, linearised at its answer
+        self._window = None  # the last window solved, linearised at its last iterate
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
@@ -260,7 +262,8 @@ class FixedLagSmoother:
             rows, residual = window.obs_rows(count)
             on_landmarks = np.zeros((count, 2, count, 2))
             on_landmarks[np.arange(count), :, np.arange(count), :] = rows[:, :, 3:]
-            jacobian = np.concatenate([rows[:, :, :3].reshape(2 * count, 3), on_landmarks.reshape(2 * count, 2 * count)], 1)
+            jacobian = np.concatenate([rows[:, :, :3].reshape(2 * count, 3),
+                                       on_landmarks.reshape(2 * count, 2 * count)], 1)
             # the factor r + J (x - xbar) at the linearisation point xbar: innovation J (xbar - mu) - r
             offset = np.concatenate([pose_a, window.x_lin[2 * local[:, None] + _XY].ravel()]) - mean[index]
             offset[2] = wrap_angle(offset[2])
@@ -271,7 +274,8 @@ class FixedLagSmoother:
                 self._fej_landmarks[entering] = self._landmarks[entering]  # their first estimates
                 self._in_prior[entering] = True
         if window.n_poses > 1:
-            error, transition, next_pose = window.motion_error[0], window.motion_transition[0], window.pose_at(window.x_lin, 1)
+            error, transition = window.motion_error[0], window.motion_transition[0]
+            next_pose = window.pose_at(window.x_lin, 1)
         else:  # lag 0: the motion factor into the new pose is not in the window; at the estimate, its error is nil
             pose_a, next_pose, error = self._poses[first], self._poses[first + 1], 0.0
             transition = window.ahead()[1]
@@ -352,10 +356,8 @@ class _Window:
         self.prior_mean = smoother._mean[self.prior_rows]
         self.prior_mean[-1] = self.x[n_landmark + 2] - wrap_angle(self.x[n_landmark + 2] - self.prior_mean[-1])
         columns = self.factor_columns(n_landmark, 2 * self.obs_local[:, None] + _XY, local=False)
-        prior_cols = np.arange(m)
-        # one scatter builds both: the information's n x n entries, then the gradient's n
-        self.system_index = np.concatenate([block_indices(prior_cols[None], n), block_indices(columns, n),
-                                            n * n + prior_cols, n * n + columns.ravel()])
+        # one scatter builds both: the factors' part of the information's n x n entries, then the gradient's n
+        self.system_index = np.concatenate([n * n + np.arange(m), block_indices(columns, n), n * n + columns.ravel()])
         self.template = np.zeros((n_motion + len(self.z), 3, 6))  # J = W [-F, I] for a motion factor
         self.template[:n_motion, :, 3:] = smoother._motion_w
         self.motion_transition = np.zeros((0, 3, 3))
@@ -378,7 +380,8 @@ class _Window:
         A measurement's sixth column is zero: it points at column 0.
         """
         columns = np.zeros((self.n_motion + len(self.z), 6), dtype=int)
-        columns[:self.n_motion] = pose_base + 3 * np.arange(self.n_motion)[:, None] + np.arange(6)  # s_{i-1}, s_i
+        columns[:self.n_motion] = pose_base + _MOTION_COLUMNS[:self.n_motion] if self.n_motion <= len(_MOTION_COLUMNS) \
+            else pose_base + 3 * np.arange(self.n_motion)[:, None] + np.arange(6)  # s_{i-1}, s_i
         columns[self.n_motion:, :3] = pose_base + 3 * self.obs_pose[:, None] + _POSE
         columns[self.n_motion:, 3:5] = landmark_cols[self.obs_local] if local else landmark_cols
         return columns
@@ -454,14 +457,16 @@ class _Window:
             if self.fej_pose is not None:
                 obs_poses = np.where((self.obs_pose == 0)[:, None], self.fej_pose, obs_poses)
             if self.fej_mask is not None:
-                obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, x[:self.n_landmark].reshape(-1, 2))[self.obs_local]
+                estimates = x[:self.n_landmark].reshape(-1, 2)
+                obs_landmarks = np.where(self.fej_mask, self.fej_landmarks, estimates)[self.obs_local]
             h_pose, h_landmark = model.sensor.jacobians(obs_poses, obs_landmarks)
             np.matmul(smoother._minus_obs_w, h_pose, out=jacobian[n_motion:, :2, :3])
             np.matmul(smoother._minus_obs_w, h_landmark, out=jacobian[n_motion:, :2, 3:5])
         system = np.bincount(self.system_index, np.concatenate([
-            self.prior_information.ravel(), self.factor_blocks(), prior_gradient,
-            (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
-        return system[:n * n].reshape(n, n), system[n * n:]
+            prior_gradient, self.factor_blocks(), (self.residual[:, None, :] @ jacobian).ravel()]), minlength=n * (n + 1))
+        information = system[:n * n].reshape(n, n)
+        information[:self.n_prior, :self.n_prior] += self.prior_information
+        return information, system[n * n:]
 
     def factor_blocks(self):
         r"""Each factor's :math:`J^\top J` (6 x 6), flattened, in the order of :meth:`factor_columns`."""
@@ -488,7 +493,7 @@ class _Window:
         while True:
             information, gradient = self.linearise(self.x, parts)
             try:
-                self.factor = cholesky(information)
+                self.factor = cholesky(information.T, overwrite=True)  # symmetric: its transpose is Fortran-ordered
             except linalg.LinAlgError:
                 raise FloatingPointError(f"FixedLagSmoother: the window's information is not positive definite "
                                          f"at step {t}; check the model's noise against the data") from None
@@ -537,7 +542,8 @@ class _Window:
         smoother = self.smoother
         rows = slice(3, 3 + 2 * len(smoother._ids))
         offset = x[:self.n_prior] - self.prior_mean
-        return (smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)).reshape(-1, 2)
+        conditional = smoother._mean[rows] + smoother._cov[rows, self.prior_rows] @ (self.prior_information @ offset)
+        return conditional.reshape(-1, 2)
 
     def answer(self):
         """``(poses (n_p, 3), every seen landmark (n_seen, 2))``: the answer, the last step added, headings wrapped."""
@@ -550,16 +556,16 @@ class _Window:
 
     def end_poses(self):
         """``(newest pose, its covariance, oldest pose, its covariance)``: the answer (the last step added, headings
-        wrapped) and the covariances of the last linearisation."""
+        wrapped) and the covariances of the last linearisation, :math:`E^\\top H^{-1} E = (L^{-1}E)^\\top (L^{-1}E)`."""
         n, first = self.n, self.n_landmark
         answer = self.x + self.last_step
         columns = np.zeros((n, 6))
         columns[n - 3 + _POSE, _POSE] = 1.0
         columns[first + _POSE, 3 + _POSE] = 1.0
-        solved = cholesky_solve(self.factor, columns)
+        solved, _ = lapack.dtrtrs(self.factor, columns, lower=True)  # L^{-1} E
         newest, oldest = answer[n - 3:], answer[first:first + 3]
         newest[2], oldest[2] = wrap_angle(newest[2]), wrap_angle(oldest[2])
-        return newest, _symmetric(solved[n - 3:, :3]), oldest, _symmetric(solved[first:first + 3, 3:])
+        return newest, solved[:, :3].T @ solved[:, :3], oldest, solved[:, 3:].T @ solved[:, 3:]
 
 
 def _symmetric(matrix):
