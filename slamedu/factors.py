@@ -47,6 +47,7 @@ robust one, so step acceptance tests the cost that is minimised. ``"gaussian"`` 
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 from scipy import sparse
@@ -92,7 +93,6 @@ class FactorGraph:
             + self.n_obs * np.log(np.abs(np.linalg.det(self.obs_whitener)))
             + 2 * self.n_landmarks * math.log(self.prior_scale)
         )
-        self._pattern = self._jacobian_pattern()
         self.obs_loss, self.loss_scale = model.obs_loss, model.loss_scale
         self._obs_rows = slice(3 * self.n_steps, 3 * self.n_steps + 2 * self.n_obs)
 
@@ -121,16 +121,65 @@ class FactorGraph:
         root[self._obs_rows] = np.repeat(np.sqrt(weight), 2)
         return objective, root
 
-    def linearise(self, x):
+    def linearise(self, x, residuals=None):
         r"""``(objective, r, J)`` at ``x``: the true (robust) objective and the IRLS-weighted residual
         and sparse Jacobian, :math:`J^\top r` its gradient and :math:`J^\top J` its Gauss-Newton matrix
-        (plain whitened residual and Jacobian for the Gaussian loss)."""
-        residuals = self.residuals(x)
+        (plain whitened residual and Jacobian for the Gaussian loss). ``residuals``: :meth:`residuals`
+        at ``x`` if already known."""
+        residuals = self.residuals(x) if residuals is None else residuals
         jacobian = self.jacobian(x)
         if self.obs_loss == "gaussian":
             return 0.5 * float(residuals @ residuals), residuals, jacobian
         objective, root = self._robust(residuals)
         return objective, residuals * root, sparse.diags(root) @ jacobian
+
+    def normal_equations(self, x, residuals=None):
+        r"""``(objective, r, g, H)`` at ``x`` with :math:`H = J^\top J` a dense array, summed factor by
+        factor (each adds :math:`J_f^\top J_f` on its few variables; IRLS-weighted under a robust
+        loss): for small problems, where forming the sparse J costs more than the arithmetic."""
+        residuals = self.residuals(x) if residuals is None else residuals
+        if self.obs_loss == "gaussian":
+            objective, root = 0.5 * float(residuals @ residuals), None
+        else:
+            objective, root = self._robust(residuals)
+            residuals = residuals * root
+        own, prev, h_pose, h_landmark = self._jacobian_blocks(x)
+        T, K, n = self.n_steps, self.n_obs, self.n_vars
+        motion = np.zeros((T, 3, 6))  # [d r_t / d s_{t-1} | d r_t / d s_t]; no s_{-1} for t = 0
+        motion[1:, :, :3], motion[:, :, 3:] = prev, own
+        obs = np.concatenate([h_pose, h_landmark], -1)  # (K, 2, 5)
+        if root is not None:
+            obs = obs * root[self._obs_rows].reshape(K, 2, 1)
+        r_motion = residuals[: 3 * T].reshape(T, 3)
+        r_obs = residuals[self._obs_rows].reshape(K, 2)
+        r_prior = residuals[self._obs_rows.stop:]
+        columns, blocks = self._normal_pattern
+        hessian = np.bincount(blocks, np.concatenate([
+            np.einsum("tia,tib->tab", motion, motion).ravel(), np.einsum("kia,kib->kab", obs, obs).ravel(),
+            np.full(2 * self.n_landmarks, self.prior_scale ** 2)]), minlength=n * n).reshape(n, n)
+        gradient = np.bincount(columns, np.concatenate([
+            np.einsum("tia,ti->ta", motion, r_motion).ravel(), np.einsum("kia,ki->ka", obs, r_obs).ravel(),
+            self.prior_scale * r_prior]), minlength=n)
+        return objective, residuals, gradient, hessian
+
+    @cached_property
+    def _normal_pattern(self):
+        """Where :meth:`normal_equations` adds each factor's gradient and information entries."""
+        T, data = self.n_steps, self.data
+        t = np.arange(T)
+        motion = np.concatenate([self.pose_index(np.maximum(t - 1, 0)), self.pose_index(t)], -1)  # (T, 6)
+        obs = np.concatenate([self.pose_index(data.obs_step), self.landmark_index(data.obs_landmark)], -1)
+        prior = self.landmark_index(np.arange(self.n_landmarks)).reshape(-1)
+        n = self.n_vars
+        blocks = np.concatenate([(motion[:, :, None] * n + motion[:, None, :]).ravel(),
+                                 (obs[:, :, None] * n + obs[:, None, :]).ravel(), prior * n + prior])
+        return np.concatenate([motion.ravel(), obs.ravel(), prior]), blocks
+
+    def objective_of(self, residuals) -> float:
+        """:meth:`objective` from the residual vector :meth:`residuals` gives."""
+        if self.obs_loss == "gaussian":
+            return 0.5 * float(residuals @ residuals)
+        return self._robust(residuals)[0]
 
     # --- packing ---------------------------------------------------------------
     def pack(self, poses, landmarks) -> np.ndarray:
@@ -211,12 +260,10 @@ class FactorGraph:
     def objective(self, x) -> float:
         r"""The negative log posterior up to a constant: :math:`\tfrac12 \lVert r(x) \rVert^2` for the
         Gaussian loss, with the observation terms :math:`\tfrac12\rho(e_k^2)` under a robust one."""
-        r = self.residuals(x)
-        if self.obs_loss == "gaussian":
-            return 0.5 * float(r @ r)
-        return self._robust(r)[0]
+        return self.objective_of(self.residuals(x))
 
     # --- Jacobian ----------------------------------------------------------------
+    @cached_property
     def _jacobian_pattern(self):
         """The sparsity of the Jacobian: ``(order, indices, indptr)``, the CSR layout of the values in
         the order ``jacobian`` computes them."""
@@ -242,21 +289,25 @@ class FactorGraph:
         indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=self.n_residuals))])
         return order, cols[order], indptr
 
-    def jacobian(self, x) -> sparse.csr_matrix:
-        """The sparse Jacobian ``dr/dx`` (n_residuals x n_vars) at ``x``."""
+    def _jacobian_blocks(self, x):
+        """The whitened Jacobian blocks at ``x``: of motion factor t on s_t (T, 3, 3) and on s_{t-1}
+        (T-1, 3, 3, for t >= 1), of each observation on its pose (K, 2, 3) and landmark (K, 2, 2)."""
         poses, landmarks = self.unpack(np.asarray(x, dtype=float))
         model, data = self.model, self.data
-        previous = np.vstack([data.start_pose, poses[:-1]])
-        motion_jac = model.motion.jacobian_state(previous[1:], data.controls[1:])  # (T-1, 3, 3)
+        motion_jac = model.motion.jacobian_state(poses[:-1], data.controls[1:])  # (T-1, 3, 3)
         own = np.broadcast_to(self.motion_whitener, (self.n_steps, 3, 3))
         prev = -self.motion_whitener @ motion_jac
         h_pose, h_landmark = model.sensor.jacobians(poses[data.obs_step], landmarks[data.obs_landmark])
+        return own, prev, self.obs_whitener @ h_pose, self.obs_whitener @ h_landmark
+
+    def jacobian(self, x) -> sparse.csr_matrix:
+        """The sparse Jacobian ``dr/dx`` (n_residuals x n_vars) at ``x``."""
+        own, prev, h_pose, h_landmark = self._jacobian_blocks(x)
         values = np.concatenate([
-            own.ravel(), prev.ravel(),
-            (self.obs_whitener @ h_pose).ravel(), (self.obs_whitener @ h_landmark).ravel(),
+            own.ravel(), prev.ravel(), h_pose.ravel(), h_landmark.ravel(),
             np.full(2 * self.n_landmarks, self.prior_scale),
         ])
-        order, indices, indptr = self._pattern
+        order, indices, indptr = self._jacobian_pattern
         return sparse.csr_matrix((values[order], indices, indptr), shape=(self.n_residuals, self.n_vars))
 
     def gradient(self, x) -> np.ndarray:

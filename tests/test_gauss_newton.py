@@ -276,11 +276,47 @@ def test_every_strategy_reaches_the_same_map(small_circuit, strategy):
 def test_dogleg_factorises_once_per_iteration(small_circuit):
     """Rejected dogleg steps only shrink the trust region: no refactorisation (LM refactorises each)."""
     world, data = small_circuit
-    dogleg = GaussNewtonSmoother(world.model(), strategy="dogleg", progress=False).run(data)
+    dogleg = GaussNewtonSmoother(world.model(), strategy="dogleg", progress=False,
+                                 reuse_factorisation=False).run(data)
     assert dogleg.info["n_factorisations"] == dogleg.info["iterations"] + 1  # + the one at the MAP
+    assert dogleg.info["n_cg_steps"] == 0
     assert len(dogleg.info["radius_history"]) == dogleg.info["iterations"]
     lm = GaussNewtonSmoother(world.model(), strategy="levenberg-marquardt", progress=False).run(data)
     assert lm.info["n_factorisations"] >= lm.info["iterations"] + lm.info["n_rejected"]
+
+
+@pytest.mark.parametrize("strategy", ["dogleg", "none"])
+def test_reusing_the_factorisation_reaches_the_same_map_with_fewer_factorisations(small_circuit, strategy):
+    """Steps by conjugate gradients preconditioned with the last factorisation: the same optimum,
+    confirmed on a fresh factorisation at the MAP."""
+    world, data = small_circuit
+    model = world.model()
+    fresh = GaussNewtonSmoother(model, strategy=strategy, reuse_factorisation=False, progress=False).run(data)
+    reused = GaussNewtonSmoother(model, strategy=strategy, progress=False).run(data)
+    assert reused.info["converged"] and fresh.info["converged"]
+    assert reused.info["n_cg_steps"] >= 1 and reused.info["cg_iterations"] >= reused.info["n_cg_steps"]
+    assert reused.info["n_factorisations"] + reused.info["n_cg_steps"] == reused.info["iterations"] + 1
+    assert reused.info["n_factorisations"] < fresh.info["n_factorisations"]
+    assert abs(reused.info["objective"] - fresh.info["objective"]) <= 1e-8 * fresh.info["objective"]
+    # both within the stopping rule's slack of the optimum (a flat direction moves ~0.5 mm at 1e-8)
+    np.testing.assert_allclose(reused.poses, fresh.poses, atol=1e-3)
+    np.testing.assert_allclose(reused.pose_covs, fresh.pose_covs, rtol=1e-2, atol=1e-3 * np.abs(fresh.pose_covs).max())
+    assert reused.info["predicted_decrease"] <= 1e-8 * reused.info["objective"]  # judged on the fresh factor
+
+
+def test_preconditioned_conjugate_gradients():
+    from slamedu.estimators.gauss_newton_steps import _pcg
+
+    rng = np.random.default_rng(0)
+    root = rng.standard_normal((40, 40))
+    matrix = root @ root.T + 40 * np.eye(40)
+    near = matrix + 0.5 * np.diag(rng.random(40))  # a nearby matrix's inverse as the preconditioner
+    rhs = rng.standard_normal(40)
+    x, iterations, ok = _pcg(lambda v: matrix @ v, rhs, lambda v: np.linalg.solve(near, v), 1e-10, 40)
+    assert ok and 0 < iterations < 40
+    np.testing.assert_allclose(x, np.linalg.solve(matrix, rhs), rtol=1e-8)
+    _, iterations, ok = _pcg(lambda v: matrix @ v, rhs, lambda v: v / 40.0, 1e-12, 2)
+    assert not ok and iterations == 2  # a poor preconditioner and too few iterations: says so
 
 
 def test_damping_is_the_old_name_of_strategy(seed_world):
@@ -324,6 +360,21 @@ def test_robust_objective_torch_numpy_and_gradient_agree(small_circuit, loss):
     assert objective == pytest.approx(graph.objective(x))
     plain = FactorGraph(world.model(), data)
     assert graph.objective(x) < plain.objective(x)  # a robust loss is below the quadratic
+
+
+@pytest.mark.parametrize("loss", ["gaussian", "huber", "cauchy"])
+def test_normal_equations_summed_by_factor_are_the_sparse_ones(seed_world, seed_data, loss):
+    """The small-problem path (H summed factor by factor, dense) equals J^T J and J^T r."""
+    graph = FactorGraph(_robust(seed_world.model(), loss) if loss != "gaussian" else seed_world.model(), seed_data)
+    x = graph.initial_guess() + np.random.default_rng(1).normal(0, 0.05, graph.n_vars)
+    objective, residuals, jacobian = graph.linearise(x)
+    dense_objective, dense_residuals, gradient, hessian = graph.normal_equations(x)
+    assert dense_objective == objective == pytest.approx(graph.objective(x), rel=1e-14)
+    np.testing.assert_allclose(dense_residuals, residuals, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(gradient, jacobian.T @ residuals, rtol=1e-10, atol=1e-9)
+    np.testing.assert_allclose(hessian, (jacobian.T @ jacobian).toarray(), rtol=1e-10, atol=1e-9)
+    np.testing.assert_array_equal(hessian, hessian.T)
+    assert graph.objective_of(graph.residuals(x)) == objective
 
 
 def test_huber_with_a_huge_scale_is_the_gaussian_map(small_circuit):

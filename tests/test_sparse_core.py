@@ -37,9 +37,10 @@ def test_factor_matches_dense_algebra(problem, method):
     cov = np.linalg.inv(dense)
     assert not factor.info["regularised"]
     assert factor.logdet() == pytest.approx(np.linalg.slogdet(dense)[1], rel=1e-10)
-    rhs = np.random.default_rng(0).standard_normal((structure.n_vars, 3))
-    np.testing.assert_allclose(factor.solve(rhs), cov @ rhs, rtol=1e-7, atol=1e-10)
-    np.testing.assert_allclose(factor.solve(rhs[:, 0]), cov @ rhs[:, 0], rtol=1e-7, atol=1e-10)
+    rhs = np.random.default_rng(0).standard_normal((structure.n_vars, 8))
+    # a few right-hand sides (the sparse B and banded solves) and many (the sweeps over V = L^{-1} B)
+    for columns in (rhs[:, 0], rhs[:, :3], rhs):
+        np.testing.assert_allclose(factor.solve(columns), cov @ columns, rtol=1e-7, atol=1e-10)
     root = factor.sample(np.eye(structure.n_vars)).T  # D D^T = Sigma for D = samples of the identity
     np.testing.assert_allclose(root @ root.T, cov, rtol=1e-6, atol=1e-10)
     blocks = factor.marginal_blocks()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import linalg
+from scipy.linalg import lapack
 
 #: Unknowns (3T + 2M) up to which :meth:`SlamStructure.factorize` uses the dense Cholesky.
 DENSE_LIMIT = 600
@@ -28,12 +29,13 @@ class DenseFactor:
         matrix = 0.5 * (matrix + matrix.T)
         if not np.all(np.isfinite(matrix)):
             raise ValueError(f"{name}: has non-finite entries")
-        try:
-            self._chol = linalg.cholesky(matrix, lower=True, check_finite=False)
+        # LAPACK's dpotrf on the transpose: the same symmetric matrix, already in Fortran order.
+        chol, status = lapack.dpotrf(matrix.T, lower=1, clean=1)
+        if status == 0:
+            self._chol = chol
             return
-        except np.linalg.LinAlgError:
-            if not regularise:
-                raise not_positive_definite(f"{name}: not positive definite") from None
+        if not regularise:
+            raise not_positive_definite(f"{name}: not positive definite")
         values, vectors = np.linalg.eigh(matrix)
         top = values.max()
         scale = max(np.abs(np.diag(matrix)).max(), 1e-300)
@@ -56,7 +58,7 @@ class DenseFactor:
         return float(2 * np.log(np.diag(self._chol)).sum())
 
     def solve(self, rhs) -> np.ndarray:
-        return linalg.cho_solve((self._chol, True), np.asarray(rhs, dtype=float), check_finite=False)
+        return lapack.dpotrs(self._chol, np.asarray(rhs, dtype=float), lower=1)[0]
 
     def sample(self, eps) -> np.ndarray:
         eps = np.asarray(eps, dtype=float)

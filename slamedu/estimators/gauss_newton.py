@@ -88,6 +88,14 @@ class GaussNewtonSmoother:
         avoid that. None: one batch solve from dead reckoning.
     incremental_iterations : int
         The most iterations for each stretch (each stops earlier by the stopping rule below).
+    reuse_factorisation : bool
+        Between factorisations, find the Gauss-Newton step by conjugate gradients preconditioned
+        with the last factorisation (``"dogleg"`` and ``"none"``, on problems too large for the
+        dense Cholesky); :math:`H` is factorised afresh when they do not converge within
+        ``MAX_CG_ITERATIONS`` (:mod:`slamedu.estimators.gauss_newton_steps`). A CG iteration costs
+        two sparse products and two banded solves, a factorisation the :math:`O(TM^2)` Schur
+        complement; convergence is always confirmed on a fresh factorisation. False: factorise at
+        every iteration.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -101,7 +109,8 @@ class GaussNewtonSmoother:
     - ``objective_history``: :math:`f` at the start and after every iteration (length
       ``iterations + 1``); ``lambda_history``: :math:`\lambda` of each iteration's accepted (or last
       tried) step (0 for ``"dogleg"`` and ``"none"``); ``radius_history`` (dogleg): the trust radius
-      after each iteration; ``n_rejected``: rejected trials; ``n_factorisations``
+      after each iteration; ``n_rejected``: rejected trials; ``n_factorisations``; ``n_cg_steps``:
+      steps found by preconditioned conjugate gradients, ``cg_iterations``: their iterations
     - ``gradient_norm``: :math:`\lVert g\rVert_\infty`, ``scaled_gradient`` and ``predicted_decrease`` at
       the returned MAP
     - ``x``: the MAP vector (poses flattened, then landmarks); ``objective``: :math:`f(\hat x)`
@@ -118,7 +127,8 @@ class GaussNewtonSmoother:
                  max_lambda_decrease: float = 3.0,
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None,
-                 incremental: int | None = 400, incremental_iterations: int = 10):
+                 incremental: int | None = 400, incremental_iterations: int = 10,
+                 reuse_factorisation: bool = True):
         self.model = validation.model(model)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
@@ -137,6 +147,7 @@ class GaussNewtonSmoother:
         self.incremental_iterations = positive_int("incremental_iterations", incremental_iterations)
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
+        self.reuse_factorisation = bool(reuse_factorisation)
 
     @property
     def damping(self) -> str:
@@ -192,7 +203,8 @@ class GaussNewtonSmoother:
     def _config(self) -> dict:
         return dict(strategy=self.strategy, tolerance=self.tolerance, gradient_tolerance=self.gradient_tolerance,
                     max_iterations=self.max_iterations, initial_lambda=self.initial_lambda,
-                    max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius)
+                    max_lambda_decrease=self.max_lambda_decrease, initial_radius=self.initial_radius,
+                    reuse_factorisation=self.reuse_factorisation)
 
     def information_matrix(self, data: Dataset, x) -> sparse.csr_matrix:
         r"""The Gauss-Newton information :math:`\Lambda = J^\top J` of ``data`` at ``x`` (sparse)."""
@@ -246,12 +258,19 @@ class _Fixed:
         full[self.free] = x_free
         return full
 
-    def linearise(self, x_free):
-        objective, residuals, jacobian = self.graph.linearise(self._full(x_free))
+    def linearise(self, x_free, residuals=None):
+        objective, residuals, jacobian = self.graph.linearise(self._full(x_free), residuals)
         return objective, residuals, jacobian.tocsc()[:, self.free].tocsr()
 
-    def objective(self, x_free):
-        return self.graph.objective(self._full(x_free))
+    def normal_equations(self, x_free, residuals=None):
+        objective, residuals, gradient, hessian = self.graph.normal_equations(self._full(x_free), residuals)
+        return objective, residuals, gradient[self.free], hessian[np.ix_(self.free, self.free)]
+
+    def residuals(self, x_free):
+        return self.graph.residuals(self._full(x_free))
+
+    def objective_of(self, residuals):
+        return self.graph.objective_of(residuals)
 
 
 def _window(data: Dataset, start_pose, begin: int, end: int) -> Dataset:

@@ -29,17 +29,39 @@ Anything else ends with ``converged=False`` and a ``stop_reason`` saying what is
   :math:`\lambda \leftarrow \lambda \max(1/c, 1 - (2\rho - 1)^3)` (Nielsen,
   :math:`c` = ``max_lambda_decrease``), else :math:`\lambda` grows (2, 4, 8, ... times).
 * ``"none"``: plain Gauss-Newton, every step taken (exact in one step on a linear-Gaussian problem).
+
+**Reusing a factorisation** (``reuse_factorisation``, dogleg and plain Gauss-Newton, problems above
+the dense limit). Factorising :math:`H` costs the :math:`O(TM^2)` landmark Schur complement; from
+one iteration to the next :math:`H` changes little once the steps are small. So the step
+:math:`H p = -g` is first sought by conjugate gradients preconditioned with the last
+factorisation :math:`\tilde H`: each iteration is one product :math:`J^\top (J v)` and one solve
+with :math:`\tilde H` (banded, :math:`O(T + K)`), and they converge in a few iterations when
+:math:`\tilde H^{-1} H \approx I`. They stop when the residual's :math:`\tilde H^{-1}`-norm is
+``CG_TOLERANCE`` times the right-hand side's (the step is then exact to about that fraction in
+the energy norm, which changes the predicted decrease by its square); if they do not within
+``MAX_CG_ITERATIONS``, :math:`H` is factorised and the step is exact. This is inexact
+Gauss-Newton: the iterates are those of exact Gauss-Newton up to the CG error. The stopping rule
+is never judged on a CG step: a point that passes it on one is factorised and tested again, so
+the returned MAP always has its own factorisation (which the Laplace step uses).
 """
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 from tqdm import tqdm
+
+from .dense_factor import DENSE_LIMIT
 
 STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 #: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
 MAX_LAMBDA = 1e16
 #: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
 MIN_RADIUS = 1e-12
+#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
+#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
+CG_TOLERANCE = 1e-3
+#: ... within this many iterations; otherwise H is factorised afresh.
+MAX_CG_ITERATIONS = 8
 
 
 def diverged(what, iteration):
@@ -51,43 +73,121 @@ def diverged(what, iteration):
 
 
 class _Point:
-    """Everything the iteration needs at one x: objective, gradient, Gauss-Newton matrix, factor."""
+    """Everything the iteration needs at one x: objective, gradient, the Gauss-Newton step."""
 
-    def __init__(self, graph, structure, x, iteration):
+    def __init__(self, graph, structure, x, iteration, residuals=None):
         self.x = x
-        self.objective, self.residuals, self.jacobian = graph.linearise(x)
+        # Small problems (the seed world) in dense numpy, H summed factor by factor: forming the
+        # sparse J and J^T J would cost more than the arithmetic.
+        self.dense = structure.n_vars <= DENSE_LIMIT
+        if self.dense:
+            self.objective, self.residuals, self.gradient, self._hessian = graph.normal_equations(x, residuals)
+            self.jacobian, values, diagonal = None, self._hessian, np.diagonal(self._hessian)
+        else:
+            self.objective, self.residuals, self.jacobian = graph.linearise(x, residuals)
+            self._hessian, values = None, self.jacobian.data
         if not np.isfinite(self.objective):
             raise diverged("the objective", iteration)
-        if not np.all(np.isfinite(self.jacobian.data)):
+        if not np.all(np.isfinite(values)):
             raise diverged("the Jacobian", iteration)
-        self.gradient = self.jacobian.T @ self.residuals
-        self.hessian = (self.jacobian.T @ self.jacobian).tocsr()
-        diagonal = self.hessian.diagonal()
-        self.scale = np.sqrt(np.maximum(diagonal, 1e-12 * max(diagonal.max(), 1e-300)))
+        if not self.dense:
+            self.gradient = self.jacobian.T @ self.residuals
+            # diag(J^T J) without forming J^T J: the column sums of J's squares.
+            diagonal = np.bincount(self.jacobian.indices, weights=values ** 2, minlength=len(x))
+        self.scale = np.sqrt(np.maximum(diagonal, 1e-12 * max(diagonal.max(), 1e-300))) if len(x) else diagonal
         self.scaled_gradient = float(np.abs(self.gradient / self.scale).max()) if len(x) else 0.0
         self.structure = structure
         self.factor = None
         self.gn_step = None
         self.predicted = np.inf
+        self.cg_iterations = 0
 
-    def newton(self):
-        """Factorise H and take the Gauss-Newton step (once)."""
-        if self.factor is None:
-            self.factor = self.structure.factorize(self.hessian)
-            self.gn_step = -self.factor.solve(self.gradient)
-            self.predicted = 0.5 * float(-self.gradient @ self.gn_step)
+    def curvature(self, v):
+        """:math:`\\lVert J v\\rVert^2 = v^\\top H v`."""
+        if self.dense:
+            return float(v @ self._hessian @ v)
+        jv = self.jacobian @ v
+        return float(jv @ jv)
+
+    @property
+    def hessian(self):
+        """The Gauss-Newton matrix :math:`H = J^\\top J` (sparse CSR), formed when first needed."""
+        if self.dense:
+            return sparse.csr_matrix(self._hessian)
+        if self._hessian is None:
+            self._hessian = (self.jacobian.T @ self.jacobian).tocsr()
+        return self._hessian
+
+    def newton(self, preconditioner=None):
+        """The Gauss-Newton step :math:`-H^{-1} g` (once). With ``preconditioner`` (an earlier point's
+        factor) it is first sought by preconditioned conjugate gradients; if they do not reach
+        ``CG_TOLERANCE`` in ``MAX_CG_ITERATIONS``, H is factorised here."""
+        if self.gn_step is None and preconditioner is not None:
+            jac = self.jacobian
+            step, iterations, ok = _pcg((lambda v: self._hessian @ v) if self.dense else (lambda v: jac.T @ (jac @ v)),
+                                        -self.gradient, preconditioner.solve,
+                                        CG_TOLERANCE, MAX_CG_ITERATIONS)
+            self.cg_iterations = iterations
+            if ok:
+                self.gn_step = step
+                self.predicted = 0.5 * float(-self.gradient @ step)
+        if self.gn_step is None:
+            self.factorise()
         return self.gn_step
 
-    def model_decrease(self, step):
-        jp = self.jacobian @ step
-        return -float(self.gradient @ step) - 0.5 * float(jp @ jp)
+    def factorise(self):
+        """Factorise H at this point and take the exact Gauss-Newton step (replacing a CG one)."""
+        if self.factor is None:
+            if self.dense:  # straight to the dense Cholesky: H = J^T J is ours, no checks needed
+                self.factor = self.structure.factorize_dense(self._hessian)
+            else:
+                self.factor = self.structure.factorize(self.hessian)
+            self.gn_step = -self.factor.solve(self.gradient)
+            self.predicted = 0.5 * float(-self.gradient @ self.gn_step)
+        return self.factor
 
-    def converged(self, tolerance, gradient_tolerance, need_newton=True):
+    def model_decrease(self, step):
+        return -float(self.gradient @ step) - 0.5 * self.curvature(step)
+
+    def converged(self, tolerance, gradient_tolerance, preconditioner=None):
         if self.scaled_gradient > gradient_tolerance:
             return False
-        if need_newton:
-            self.newton()
-        return self.predicted <= tolerance * max(self.objective, 1.0)
+        self.newton(preconditioner)
+        passed = self.predicted <= tolerance * max(self.objective, 1.0)
+        if passed and self.factor is None:
+            # Only an exact step may say "converged" (and the Laplace step needs H factorised here).
+            self.factorise()
+            passed = self.predicted <= tolerance * max(self.objective, 1.0)
+        return passed
+
+
+def _pcg(matvec, rhs, precondition, tolerance, max_iterations):
+    """``(x, iterations, ok)``: conjugate gradients for ``H x = rhs`` preconditioned by ``precondition``
+    (:math:`\\approx H^{-1}`), started from ``precondition(rhs)``; ``ok`` when the residual's
+    preconditioned norm fell to ``tolerance`` times the right-hand side's."""
+    x = precondition(rhs)
+    target = tolerance ** 2 * max(float(rhs @ x), 0.0)
+    r = rhs - matvec(x)
+    z = precondition(r)
+    rz = float(r @ z)
+    if rz <= target:
+        return x, 0, True
+    p = z
+    for iteration in range(1, max_iterations + 1):
+        q = matvec(p)
+        curvature = float(p @ q)
+        if not curvature > 0:
+            return x, iteration, False
+        alpha = rz / curvature
+        x += alpha * p
+        r -= alpha * q
+        z = precondition(r)
+        rz_next = float(r @ z)
+        if rz_next <= target:
+            return x, iteration, True
+        p = z + (rz_next / rz) * p
+        rz = rz_next
+    return x, max_iterations, False
 
 
 def optimise(graph, structure, x, config, progress=True):
@@ -97,13 +197,18 @@ def optimise(graph, structure, x, config, progress=True):
     max_iterations = config["max_iterations"]
     lam, growth = config["initial_lambda"], 2.0
     radius = config["initial_radius"]
+    # Reuse the last factorisation as a preconditioner (dogleg and plain Gauss-Newton; LM's shifted
+    # systems are refactorised; small problems are cheaper to refactorise than to iterate on).
+    reuse = (config.get("reuse_factorisation", True) and strategy != "levenberg-marquardt"
+             and structure.n_vars > DENSE_LIMIT)
+    last_factor, cg_steps, cg_iterations = None, 0, 0
     point = _Point(graph, structure, np.array(x, dtype=float), 0)
     objectives, lambdas, radii = [point.objective], [], []
     n_rejected, first_count = 0, structure.n_factorisations
     converged, reason = False, ""
     bar = tqdm(total=max_iterations, desc="Gauss-Newton", delay=0.5, disable=not progress)
     for iteration in range(max_iterations + 1):
-        if point.converged(tol, gtol):
+        if point.converged(tol, gtol, last_factor):
             converged = True
             reason = (f"converged: scaled gradient {point.scaled_gradient:.2g} <= {gtol:g} and predicted "
                       f"decrease {point.predicted:.2g} <= {tol:g} x max(objective, 1)")
@@ -115,28 +220,29 @@ def optimise(graph, structure, x, config, progress=True):
             break
         stalled = False
         if strategy == "none":
-            step = point.newton()
+            step = point.newton(last_factor)
             trial_x = point.x + step
-            trial_objective = graph.objective(trial_x)
+            trial_residuals = graph.residuals(trial_x)
+            trial_objective = graph.objective_of(trial_residuals)
             if not np.isfinite(trial_objective):
                 raise diverged("the objective", iteration + 1)
             lambdas.append(0.0)
         elif strategy == "dogleg":
-            gn = point.newton()
+            gn = point.newton(last_factor)
             d = point.scale
             q_gn = np.linalg.norm(d * gn)
             if radius is None:
                 radius = q_gn  # first try the full Gauss-Newton step
             g_scaled = point.gradient / d
-            jg = point.jacobian @ (g_scaled / d)
-            alpha = float(g_scaled @ g_scaled) / max(float(jg @ jg), 1e-300)
+            alpha = float(g_scaled @ g_scaled) / max(point.curvature(g_scaled / d), 1e-300)
             q_sd = -alpha * g_scaled
             while True:
                 step = _dogleg(d * gn, q_gn, q_sd, g_scaled, radius) / d if q_gn > radius else gn
                 size = min(q_gn, radius)
                 predicted = point.model_decrease(step)
                 trial_x = point.x + step
-                trial_objective = graph.objective(trial_x)
+                trial_residuals = graph.residuals(trial_x)
+                trial_objective = graph.objective_of(trial_residuals)
                 gain = (point.objective - trial_objective) / predicted if predicted > 0 else -1.0
                 if not np.isfinite(gain):
                     gain = -1.0
@@ -161,7 +267,8 @@ def optimise(graph, structure, x, config, progress=True):
                 step = -factor.solve(point.gradient)
                 predicted = point.model_decrease(step)
                 trial_x = point.x + step
-                trial_objective = graph.objective(trial_x)
+                trial_residuals = graph.residuals(trial_x)
+                trial_objective = graph.objective_of(trial_residuals)
                 gain = (point.objective - trial_objective) / predicted if predicted > 0 else -1.0
                 if np.isfinite(gain) and gain > 0:
                     break
@@ -179,17 +286,23 @@ def optimise(graph, structure, x, config, progress=True):
         if stalled:
             objectives.append(point.objective)
             break
-        point = _Point(graph, structure, trial_x, iteration + 1)
+        if point.factor is not None:
+            last_factor = point.factor if reuse else None
+        else:
+            cg_steps += 1
+        cg_iterations += point.cg_iterations
+        point = _Point(graph, structure, trial_x, iteration + 1, trial_residuals)
         objectives.append(point.objective)
         bar.update()
         bar.set_postfix(objective=f"{point.objective:.6g}", refresh=False)
     bar.close()
-    if point.factor is None:
-        point.newton()  # the Laplace approximation needs H factorised at the answer
+    point.factorise()  # the Laplace approximation needs H factorised at the answer
+    cg_iterations += point.cg_iterations
     info = {
         "iterations": len(objectives) - 1, "converged": converged, "stop_reason": reason,
         "strategy": strategy, "objective_history": np.array(objectives), "lambda_history": np.array(lambdas),
         "n_rejected": n_rejected, "n_factorisations": structure.n_factorisations - first_count,
+        "n_cg_steps": cg_steps, "cg_iterations": cg_iterations,
         "gradient_norm": float(np.abs(point.gradient).max()) if len(point.x) else 0.0,
         "scaled_gradient": point.scaled_gradient, "predicted_decrease": point.predicted,
         "x": point.x, "objective": point.objective,

@@ -84,6 +84,9 @@ from .selected_inversion import MarginalBlocks, marginal_blocks
 POSE_BANDWIDTH = 5
 #: Poses per super-block in the sweeps (measured best at 5000 x 200 among 8, 16, 32).
 BLOCK_POSES = 8
+#: Up to this many right-hand sides a solve uses the sparse B and banded LAPACK solves (memory-bound
+#: passes over the dense V = L^{-1} B cost more); beyond, the batched sweeps with V.
+FEW_RHS = 4
 #: Relative diagonal jitters tried, in turn, when the pose block's Cholesky fails.
 POSE_JITTERS = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 #: Eigenvalues of the landmark Schur complement are kept at least this fraction of the largest.
@@ -154,6 +157,12 @@ class SlamStructure:
                              "other than its neighbours in time)")
         return csr, pose_rows
 
+    def factorize_dense(self, matrix, name: str = "information", regularise: bool = True):
+        """The dense Cholesky of a dense, symmetric ``matrix`` the caller built (no checks of its
+        shape or sparsity: for the solvers' own small matrices, e.g. Gauss-Newton's J^T J)."""
+        self.n_factorisations += 1
+        return DenseFactor(self, np.asarray(matrix, dtype=float), name, NotPositiveDefinite, regularise)
+
     def factorize(self, information, shift=None, name: str = "information", method: str = "auto",
                   regularise: bool = True):
         """The numeric factorisation of ``information`` (+ ``diag(shift)``).
@@ -189,7 +198,12 @@ class SlamStructure:
         place = np.empty(len(coords), dtype=int)
         place[coords] = np.arange(len(coords))  # coordinate -> position in the new order
         coupling = np.zeros((self.n_padded, len(coords) - free))
-        coupling[row[cross], place[col[cross] - split] - free] = val[cross]
+        coupling_cols = place[col[cross] - split] - free
+        coupling[row[cross], coupling_cols] = val[cross]
+        # B again, sparse (CSR: the rows stay in order), for the solves with few right-hand sides.
+        coupling_indptr = np.concatenate([[0], np.cumsum(np.bincount(row[cross], minlength=split))])
+        sparse_coupling = sparse.csr_matrix((val[cross], coupling_cols, coupling_indptr),
+                                            shape=(split, len(coords) - free))
         width = 2 * self.n_landmarks
         landmark = np.zeros((width, width))
         lms = (row >= split) & (col >= split)
@@ -199,7 +213,7 @@ class SlamStructure:
             band[0, :split] += shift[:split]
             landmark[np.diag_indices_from(landmark)] += shift[split:][coords]
         band[0, split:] = 1.0  # padding poses: identity, decoupled
-        return SlamFactor(self, band, coupling, landmark, name, order, free, regularise)
+        return SlamFactor(self, band, coupling, landmark, name, order, free, regularise, sparse_coupling)
 
 
 class SlamFactor:
@@ -210,7 +224,7 @@ class SlamFactor:
     """
 
     def __init__(self, structure: SlamStructure, band, coupling, landmark, name, landmark_order, free,
-                 regularise=True):
+                 regularise=True, sparse_coupling=None):
         self.structure = s = structure
         self._regularise = regularise
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
@@ -218,6 +232,8 @@ class SlamFactor:
         self._coords = (2 * landmark_order[:, None] + np.arange(2)).ravel()
         self._free = free
         self._band_chol = self._pose_cholesky(band, name)
+        self._pose_band = np.asfortranarray(self._band_chol[:, : s.split])  # L without the padding
+        self._coupling = sparse.csr_matrix(coupling[: s.split]) if sparse_coupling is None else sparse_coupling
         self._blocks()
         self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B (observed landmarks' columns)
         if s.n_landmarks:
@@ -341,6 +357,9 @@ class SlamFactor:
         b = np.asarray(rhs, dtype=float)
         vector = b.ndim == 1
         b = b.reshape(s.n_vars, -1)
+        if b.shape[1] <= FEW_RHS:
+            out = self._solve_few(b)
+            return out[:, 0] if vector else out
         u_s = self.forward(self._pad(b[: s.split]))
         x_m = b[s.split:][self._coords]
         x_m[self._free:] -= self._v.T @ u_s
@@ -350,6 +369,23 @@ class SlamFactor:
         out = np.empty_like(b)
         out[: s.split], out[s.split:][self._coords] = x_s, x_m
         return out[:, 0] if vector else out
+
+    def _solve_few(self, b):
+        r"""The solve for a few right-hand sides, by block elimination with the sparse B (no pass over V):
+        :math:`x_m = S^{-1}(b_m - B^\top A^{-1} b_s)`, :math:`x_s = A^{-1}(b_s - B x_m)`, each
+        :math:`A^{-1}` two banded triangular solves (LAPACK ``dpbtrs``)."""
+        s, free = self.structure, self._free
+        x_m = b[s.split:][self._coords]
+        if x_m.shape[0] > free:
+            w, _ = lapack.dpbtrs(self._pose_band, b[: s.split], lower=1)
+            x_m[free:] -= self._coupling.T @ w
+        if s.n_landmarks:
+            x_m = linalg.cho_solve((self._schur_chol, True), x_m, check_finite=False)
+        rhs = b[: s.split] - self._coupling @ x_m[free:] if x_m.shape[0] > free else b[: s.split]
+        x_s, _ = lapack.dpbtrs(self._pose_band, rhs, lower=1)
+        out = np.empty_like(b)
+        out[: s.split], out[s.split:][self._coords] = x_s, x_m
+        return out
 
     def sample(self, eps) -> np.ndarray:
         r"""``(S, n)`` draws of :math:`N(0, \Lambda^{-1})` from standard normals ``eps`` (S, n):
