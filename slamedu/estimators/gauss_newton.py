@@ -110,7 +110,8 @@ class GaussNewtonSmoother:
       ``iterations + 1``); ``lambda_history``: :math:`\lambda` of each iteration's accepted (or last
       tried) step (0 for ``"dogleg"`` and ``"none"``); ``radius_history`` (dogleg): the trust radius
       after each iteration; ``n_rejected``: rejected trials; ``n_factorisations``; ``n_cg_steps``:
-      steps found by preconditioned conjugate gradients, ``cg_iterations``: their iterations
+      steps found by preconditioned conjugate gradients, ``cg_iterations``: all their iterations
+      (with those of attempts that fell back to a factorisation)
     - ``gradient_norm``: :math:`\lVert g\rVert_\infty`, ``scaled_gradient`` and ``predicted_decrease`` at
       the returned MAP
     - ``x``: the MAP vector (poses flattened, then landmarks); ``objective``: :math:`f(\hat x)`
@@ -123,8 +124,8 @@ class GaussNewtonSmoother:
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
-                 damping: str | None = None, initial_lambda: float = 1e-4,
-                 max_lambda_decrease: float = 3.0,
+                 damping: str | None = None, initial_lambda: float = 1e-6,
+                 max_lambda_decrease: float = 10.0,
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str | None = None, gradient_tolerance: float = 1e-3, initial_radius=None,
                  incremental: int | None = 400, incremental_iterations: int = 10,

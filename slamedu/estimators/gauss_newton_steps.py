@@ -101,6 +101,7 @@ class _Point:
         self.gn_step = None
         self.predicted = np.inf
         self.cg_iterations = 0
+        self.by_cg = False  # the step in gn_step came from conjugate gradients
 
     def curvature(self, v):
         """:math:`\\lVert J v\\rVert^2 = v^\\top H v`."""
@@ -129,7 +130,7 @@ class _Point:
                                         CG_TOLERANCE, MAX_CG_ITERATIONS)
             self.cg_iterations = iterations
             if ok:
-                self.gn_step = step
+                self.gn_step, self.by_cg = step, True
                 self.predicted = 0.5 * float(-self.gradient @ step)
         if self.gn_step is None:
             self.factorise()
@@ -142,7 +143,7 @@ class _Point:
                 self.factor = self.structure.factorize_dense(self._hessian)
             else:
                 self.factor = self.structure.factorize(self.hessian)
-            self.gn_step = -self.factor.solve(self.gradient)
+            self.gn_step, self.by_cg = -self.factor.solve(self.gradient), False
             self.predicted = 0.5 * float(-self.gradient @ self.gn_step)
         return self.factor
 
@@ -286,10 +287,9 @@ def optimise(graph, structure, x, config, progress=True):
         if stalled:
             objectives.append(point.objective)
             break
-        if point.factor is not None:
-            last_factor = point.factor if reuse else None
-        else:
-            cg_steps += 1
+        if point.factor is not None and reuse:
+            last_factor = point.factor
+        cg_steps += point.by_cg
         cg_iterations += point.cg_iterations
         point = _Point(graph, structure, trial_x, iteration + 1, trial_residuals)
         objectives.append(point.objective)
