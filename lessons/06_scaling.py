@@ -261,6 +261,120 @@ print(f"iterations of the second-order mean-field fit in the sweep above: {natur
 # thousands of steps a matter of seconds.
 
 # %% [markdown]
+# ## One Gauss-Newton step, three ways to trust it
+#
+# "About ten iterations" hides a choice. Near the current guess $x$, Gauss-Newton replaces the
+# objective by its quadratic model
+#
+# $$ m(p) = f(x) + g^\top p + \tfrac12\, p^\top H p, \qquad g = J^\top r, \quad H = J^\top J, $$
+#
+# and its step $p_{GN} = -H^{-1} g$ is the model's minimum. Far from the optimum the model is
+# wrong, and the full step can *raise* the objective. How far to trust the model is judged by the
+# gain ratio $\rho = \dfrac{f(x) - f(x + p)}{m(0) - m(p)}$, the actual decrease over the predicted
+# one. `GaussNewtonSmoother(strategy=...)` offers three answers:
+#
+# - `"none"`: plain Gauss-Newton. Every step is taken.
+# - `"levenberg-marquardt"`: solve $(H + \lambda D)\,p = -g$ with $D = \operatorname{diag}(H)$.
+#   A large $\lambda$ gives a short step along the scaled gradient, a small one the Gauss-Newton
+#   step. $\lambda$ falls after a good step and grows after a rejected one; each new $\lambda$ is
+#   a new factorisation.
+# - `"dogleg"` (the default, as in GTSAM and Ceres): a trust region
+#   $\lVert D^{1/2} p\rVert \le \Delta$. The step is $p_{GN}$ if it fits; otherwise it is where
+#   the path from the steepest-descent minimiser to $p_{GN}$ leaves the region. One factorisation
+#   per iteration: a rejected step only shrinks $\Delta$.
+#
+# The seed world with the matched model, started from dead reckoning, shows the difference.
+
+# %%
+seed_world = se.scenarios.seed()
+seed_data = se.simulate(seed_world, seed=0)
+matched = seed_world.model(matched=True)
+strategies = {}
+for strategy in ("none", "levenberg-marquardt", "dogleg"):
+    strategies[strategy] = se.GaussNewtonSmoother(matched, strategy=strategy, progress=False).run(seed_data)
+optimum = min(est.info["objective"] for est in strategies.values())
+print(f"{'strategy':20s} {'iterations':>10s} {'rejected':>9s} {'factorisations':>15s} {'objective':>10s}   objective rose at")
+for strategy, est in strategies.items():
+    history = est.info["objective_history"]
+    rises = [int(i) for i in np.flatnonzero(np.diff(history) > 0) + 1]
+    print(f"{strategy:20s} {est.info['iterations']:10d} {est.info['n_rejected']:9d} "
+          f"{est.info['n_factorisations']:15d} {est.info['objective']:10.4f}   {rises if rises else 'never'}")
+
+fig, ax = plt.subplots(figsize=(7, 4))
+for (strategy, est), style in zip(strategies.items(), ("o-", "s-", "^-")):
+    gap = est.info["objective_history"] - optimum
+    label = f"{strategy} ({est.info['iterations']} iterations, {est.info['n_rejected']} rejected)"
+    ax.semilogy(np.arange(len(gap)), np.maximum(gap, 1e-9), style, ms=4, label=label)
+ax.set(xlabel="iteration", ylabel="objective above the optimum (nats, floored at 1e-9)",
+       title="Seed world, matched model, from dead reckoning")
+ax.legend()
+plt.show()
+
+# %% [markdown]
+# What to notice:
+#
+# - **Plain Gauss-Newton goes up.** Its objective rises at the iterations the table lists: a full
+#   step overshot, and the next steps have to undo it.
+# - **Levenberg-Marquardt and dogleg never go up.** A step that would raise the objective is
+#   refused: Levenberg-Marquardt raises $\lambda$ and refactorises, dogleg shrinks $\Delta$ and
+#   tries again on the same factorisation.
+# - **Safety has a price.** After its rejected step, dogleg's trust region is smaller than the
+#   steps it could take, and it creeps for a few iterations until the region has grown again.
+# - **The answer is the same.** All three end at one objective: the strategy changes the path,
+#   not the optimum. Near the optimum each curve falls by a roughly constant factor per
+#   iteration. Gauss-Newton leaves out the curvature of the residuals themselves, so it converges
+#   linearly there, not quadratically; the stopping rule (the docs' *When is it converged?*)
+#   decides when the curve is low enough.
+#
+# ## What an iteration costs
+#
+# On a long run one factorisation of $H$ dominates an iteration. Eliminating the poses leaves the
+# landmark Schur complement, a dense $2M \times 2M$ matrix that costs $O(TM^2)$ to form. Near the
+# optimum $H$ changes little from one iteration to the next, so the smoother reuses the last
+# factorisation $\tilde H$ as a *preconditioner*. It finds the step by conjugate gradients (CG)
+# on $H p = -g$; each CG iteration is one product $J^\top (J v)$ and one solve with $\tilde H$,
+# $O(T + K)$. When $\tilde H^{-1} H \approx I$, a few CG iterations give the exact step; when they
+# do not, $H$ is factorised afresh. The point where it stops is always factorised anew, to confirm
+# convergence and for the Laplace covariances.
+#
+# Here are the strategies on a longer circuit, each started from EKF-SLAM's estimate.
+
+# %%
+circuit_steps, circuit_landmarks = (1000, 60) if FAST else (2000, 100)
+circuit = se.scenarios.circuit(circuit_steps, circuit_landmarks, seed=0)
+circuit_data = se.simulate(circuit, seed=0)
+circuit_model = circuit.model()
+ekf_start = se.EKFSLAM(circuit_model, progress=False).run(circuit_data)
+variants = {
+    "dogleg": dict(),
+    "dogleg, refactorised every step": dict(reuse_factorisation=False),
+    "levenberg-marquardt": dict(strategy="levenberg-marquardt"),
+    "none": dict(strategy="none"),
+}
+print(f"T = {circuit_steps}, M = {circuit_landmarks}, from EKF-SLAM's estimate")
+print(f"{'strategy':32s} {'iterations':>10s} {'factorisations':>15s} {'CG steps':>9s} {'CG iterations':>14s} "
+      f"{'seconds':>8s} {'objective':>12s}")
+at_scale = {}
+for label, options in variants.items():
+    est = se.GaussNewtonSmoother(circuit_model, progress=False, **options).run(circuit_data, initial=ekf_start)
+    at_scale[label] = est
+    print(f"{label:32s} {est.info['iterations']:10d} {est.info['n_factorisations']:15d} {est.info['n_cg_steps']:9d} "
+          f"{est.info['cg_iterations']:14d} {est.info['optimise_s']:8.3f} {est.info['objective']:12.4f}")
+
+# %% [markdown]
+# Read the table:
+#
+# - All four reach the same objective.
+# - From a filter's estimate every full step is accepted, so dogleg and plain Gauss-Newton take
+#   the same steps. Dogleg's trust region costs nothing when it is not needed, and it saves the
+#   run when it is (the seed world above).
+# - Reusing the factorisation replaces most factorisations by a handful of CG iterations each.
+#   With this map a factorisation is still cheap, so the seconds column barely moves (and it is a
+#   noisy measurement). The Schur complement grows like $M^2$: on the longest circuit of
+#   `benchmarks/bench_smoothers.py` it is most of an iteration's cost, and the benchmark measures
+#   what reusing it saves.
+
+# %% [markdown]
 # ## Summary
 #
 # - Measure cost on a log-log plot: the slope is the exponent. Fixed costs
@@ -271,6 +385,9 @@ print(f"iterations of the second-order mean-field fit in the sweep above: {natur
 # - The smoothers: linear in $T$ thanks to the sparsity of $J^\top J$; they
 #   break on bad starting points, and a first-order fit breaks on the
 #   conditioning of long chains, which second-order updates sidestep.
+# - A Gauss-Newton step needs a rule for when to trust it: dogleg and Levenberg-Marquardt never let
+#   the objective rise, plain Gauss-Newton can. On long runs the factorisation is the cost of an
+#   iteration, and reusing it as a preconditioner saves most of them.
 #
 # ## Exercises
 #

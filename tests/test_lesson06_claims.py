@@ -74,3 +74,39 @@ def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
                                                                fixed_steps=100, fixed_landmarks=30),
                  Options(progress=False), progress=False)
     assert all(r["iterations"] <= 20 for r in rows)
+
+
+def test_plain_gauss_newton_rises_where_dogleg_and_levenberg_marquardt_do_not():
+    """Lesson 6: on the seed world (matched model, from dead reckoning) plain Gauss-Newton's objective
+    rises at some iterations, dogleg's and Levenberg-Marquardt's never do, dogleg rejects a step, and
+    all three reach one optimum."""
+    world = se.scenarios.seed()
+    data = se.simulate(world, seed=0)
+    runs = {strategy: se.GaussNewtonSmoother(world.model(matched=True), strategy=strategy, progress=False).run(data)
+            for strategy in ("none", "levenberg-marquardt", "dogleg")}
+    rises = {s: np.diff(est.info["objective_history"]) > 0 for s, est in runs.items()}
+    assert rises["none"].any()
+    assert not rises["levenberg-marquardt"].any() and not rises["dogleg"].any()
+    assert runs["dogleg"].info["n_rejected"] >= 1
+    objectives = [est.info["objective"] for est in runs.values()]
+    assert all(est.info["converged"] for est in runs.values())
+    assert max(objectives) - min(objectives) <= 1e-6 * min(objectives)
+
+
+def test_reusing_the_factorisation_on_the_lessons_circuit():
+    """Lesson 6 (fast mode's circuit, from EKF-SLAM): every strategy reaches one objective, dogleg and
+    plain Gauss-Newton take the same steps, and reusing the factorisation factorises less."""
+    world = se.scenarios.circuit(1000, 60, seed=0)
+    data = se.simulate(world, seed=0)
+    model = world.model()
+    start = se.EKFSLAM(model, progress=False).run(data)
+    runs = {label: se.GaussNewtonSmoother(model, progress=False, **options).run(data, initial=start)
+            for label, options in [("dogleg", {}), ("refactorised", dict(reuse_factorisation=False)),
+                                   ("lm", dict(strategy="levenberg-marquardt")), ("none", dict(strategy="none"))]}
+    objectives = [est.info["objective"] for est in runs.values()]
+    assert max(objectives) - min(objectives) <= 1e-7 * min(objectives)
+    np.testing.assert_allclose(runs["dogleg"].info["objective_history"], runs["none"].info["objective_history"])
+    assert runs["dogleg"].info["n_rejected"] == 0
+    assert runs["dogleg"].info["n_cg_steps"] >= 1
+    assert runs["dogleg"].info["n_factorisations"] < runs["refactorised"].info["n_factorisations"]
+    assert runs["refactorised"].info["n_cg_steps"] == 0

@@ -1,6 +1,6 @@
 """The small-problem back end of :mod:`slamedu.estimators.sparse_core`: one dense Cholesky.
 
-Below ``DENSE_LIMIT`` unknowns (the seed world has 148) a dense LAPACK Cholesky beats any
+Up to ``DENSE_LIMIT`` unknowns (the seed world has 128) a dense LAPACK Cholesky beats any
 sparse bookkeeping; :class:`DenseFactor` has the same API as the sparse
 :class:`~slamedu.estimators.sparse_core.SlamFactor` (``solve``, ``logdet``, ``sample``,
 ``marginal_blocks``, ``marginals``, ``info``), and the same regularisation when the matrix is
@@ -12,8 +12,10 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
-#: Unknowns (3T + 2M) up to which :meth:`SlamStructure.factorize` uses the dense Cholesky.
-DENSE_LIMIT = 600
+#: Unknowns (3T + 2M) up to which :meth:`SlamStructure.factorize` uses the dense Cholesky (and
+#: Gauss-Newton its dense normal equations). Measured crossover, one BLAS thread: dense wins at
+#: 128-210 unknowns, the banded Schur path at 340 and beyond (Gauss-Newton and the structured VI).
+DENSE_LIMIT = 250
 #: Eigenvalues are kept at least this fraction of the largest when the Cholesky fails.
 EIGEN_FLOOR = 1e-12
 #: A negative eigenvalue beyond this fraction of the largest diagonal entry is not rounding.
