@@ -187,7 +187,8 @@ def _seconds(label, t):
 
 def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20) -> list[str]:
     """Old and new Gauss-Newton, side by side (lines of text: case, solver, seconds, iterations, objective)."""
-    lines = [f"{'case':<50} {'solver':<31} {'wall s':>8} {'CPU s':>7} {'iter':>5} {'conv':>5} {'objective':>16}"]
+    lines = [f"{'case':<50} {'solver':<40} {'wall s':>8} {'CPU s':>7} {'MAP s':>7} {'iter':>5} {'fact':>5} "
+             f"{'CG':>4} {'conv':>5} {'objective':>16}"]
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
     model = world.model(matched=True)
@@ -195,14 +196,18 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
         # each: (model, data, initial) -> Estimate; the old solver took initial= in its constructor
         "old LM (SuperLU, b84cd86)": lambda m, d, initial=None: legacy_gauss_newton.GaussNewtonSmoother(
             m, progress=False, **({} if initial is None else {"initial": initial})).run(d),
-        "new LM (core)": lambda m, d, initial=None: se.GaussNewtonSmoother(m, progress=False).run(d, initial=initial),
-        "new dogleg (core)": lambda m, d, initial=None: se.GaussNewtonSmoother(m, strategy="dogleg",
-                                                                               progress=False).run(d, initial=initial),
+        "new LM (core)": lambda m, d, initial=None: se.GaussNewtonSmoother(
+            m, strategy="levenberg-marquardt", progress=False).run(d, initial=initial),
+        "new dogleg, factorised every iteration": lambda m, d, initial=None: se.GaussNewtonSmoother(
+            m, reuse_factorisation=False, progress=False).run(d, initial=initial),
+        "new dogleg (default: CG on last factor)": lambda m, d, initial=None: se.GaussNewtonSmoother(
+            m, progress=False).run(d, initial=initial),
     }
 
     def line(case, name, est, seconds):
-        i = est.info
-        return (f"{case:<50} {name:<31} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i['iterations']:>5} "
+        i = est.info  # MAP s: the optimisation alone (the rest is the Laplace marginals)
+        return (f"{case:<50} {name:<40} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i.get('optimise_s', np.nan):>7.3f} "
+                f"{i['iterations']:>5} {i.get('n_factorisations', '-'):>5} {i.get('n_cg_steps', '-'):>4} "
                 f"{str(i['converged']):>5} {i['objective']:>16.6f}")
 
     for name, make in solvers.items():
