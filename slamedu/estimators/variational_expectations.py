@@ -88,10 +88,6 @@ def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark, structure=No
                            cross=blocks.pose_landmark)
 
 
-def _sym(covs):
-    return 0.5 * (covs + np.swapaxes(covs, -1, -2))
-
-
 # --- per-factor expectations -------------------------------------------------------------------
 class FactorExpectations:
     r"""Cubature expectations of every factor of a :class:`~slamedu.factors.FactorGraph` under q.
