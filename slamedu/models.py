@@ -42,6 +42,14 @@ def _prepare(*arrays):
 
 def _matrix(rows, xp):
     """Stack a nested list of arrays into ``(..., n_rows, n_cols)``, broadcasting entries."""
+    if xp is np:  # one allocation, filled in place: the filters call this once per measurement
+        entries = [np.asarray(entry) for row in rows for entry in row]
+        out = np.empty(np.broadcast_shapes(*(e.shape for e in entries)) + (len(rows), len(rows[0])),
+                       dtype=np.result_type(*entries))
+        for i, row in enumerate(rows):
+            for j, entry in enumerate(row):
+                out[..., i, j] = entry
+        return out
     flat = [entry for row in rows for entry in row]
     flat = list(np.broadcast_arrays(*flat)) if xp is np else list(xp.broadcast_tensors(*flat))
     n_cols = len(rows[0])

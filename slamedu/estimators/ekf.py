@@ -44,14 +44,22 @@ With ``update="batch"`` the k re-sightings of one step are one joint
 update: :math:`y`, :math:`H` and :math:`R` stack the k measurements
 (:math:`2k` rows, :math:`R` block-diagonal), :math:`S` is :math:`2k \times 2k`,
 and the covariance update is one rank-2k product (:func:`batch_innovation`,
-:func:`batch_update`): one ``O(k M^2)`` BLAS call per step instead of k, a third
-of the flops of k rank-6 Joseph products, and the models evaluated once,
-vectorised, instead of k times in Python. For a
+:func:`batch_update`), and the models are evaluated once, vectorised, instead of k
+times in Python. For a
 linear sensor this is exactly the k sequential updates; for range and bearing
 the only difference is the linearisation point: the batch linearises every
 measurement at the predicted mean, the sequential filter (``update="sequential"``,
 the default: the textbook form that filterpy's ``ExtendedKalmanFilter``
-reproduces) each one at the mean the previous one left. Where the filter is
+reproduces) each one at the mean the previous one left.
+
+The sequential filter defers its covariance (:func:`sequential_updates`): after i
+updates :math:`P_i = P_0 - W_i W_i^\top` with :math:`W_i` the i columns pairs
+:math:`K_l L_l`, so each next cross term :math:`P_i H^\top` costs :math:`O(n)`, and
+the covariance is written once per step, one ``O(k M^2)`` rank-2k BLAS product instead
+of k rank-6 Joseph products (a third of the flops). The means, gains and gates are
+exactly the one-after-another filter's; the covariance drops the Joseph form's
+gain-rounding terms, as :func:`batch_update` does (tests/test_ekf.py: the same numbers
+to 1e-9). Where the filter is
 consistent the two agree far inside the reported uncertainty (tests/test_ekf.py);
 where the pose is uncertain against distant landmarks the relinearisation
 matters and they differ. Several measurements of one landmark in
@@ -230,6 +238,48 @@ def joseph_update(mean, cov, y, s, cov_ht) -> None:
     blas.dgemm(1.0, factors * signs, factors, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
 
 
+def sequential_updates(mean, cov, landmarks, zs, sensor, obs_noise, threshold=None):
+    r"""The sequential updates of one step's measurements ``zs`` (k, 2) of active ``landmarks`` (k,),
+    in place, with one covariance product at the end: ``(nis (k,), gated (k,) bool)``.
+
+    Each measurement is linearised at the mean the previous ones left, gated on its own NIS there,
+    and moves the mean at once, exactly as k updates one after another. Only the covariance is
+    deferred: after i updates it is :math:`P_i = P_0 - W_i W_i^\top`, :math:`W_i = [w_1, \dots, w_i]`,
+    :math:`w_l = K_l L_l` (:math:`S_l = L_l L_l^\top`), so the next cross term is
+    :math:`P_i H^\top = P_0 H^\top - W_i (W_i^\top H^\top)`: :math:`O(n)` for H's five non-zero
+    columns. The covariance is written once, :math:`P \leftarrow P_0 - W W^\top`, one rank-2k
+    product (the form of :func:`batch_update`) instead of k rank-6 ones.
+    """
+    k = len(landmarks)
+    nis, gated = np.zeros(k), np.zeros(k, dtype=bool)
+    columns = np.empty((cov.shape[0], 2 * k), order="F")
+    used = 0
+    for i in range(k):
+        rows = landmark_slice(int(landmarks[i]))
+        pose, landmark = mean[POSE], mean[rows]
+        y = sensor.residual(zs[i], sensor.h(pose, landmark))
+        h_pose, h_landmark = sensor.jacobians(pose, landmark)
+        cov_ht = cov[:, POSE] @ h_pose.T + cov[:, rows] @ h_landmark.T
+        if used:
+            w = columns[:, :used]
+            cov_ht -= w @ (h_pose @ w[POSE] + h_landmark @ w[rows]).T
+        s = h_pose @ cov_ht[POSE] + h_landmark @ cov_ht[rows] + obs_noise
+        s = 0.5 * (s + s.T)
+        nis[i] = y @ np.linalg.solve(s, y)
+        if threshold is not None and nis[i] > threshold:
+            gated[i] = True
+            continue
+        gain = cov_ht @ np.linalg.inv(s)
+        mean += gain @ y
+        mean[2] = wrap_angle(mean[2])
+        columns[:, used:used + 2] = gain @ np.linalg.cholesky(s)
+        used += 2
+    if used:
+        w = columns[:, :used]
+        blas.dgemm(-1.0, w, w, beta=1.0, c=cov, trans_b=True, overwrite_c=True)
+    return nis, gated
+
+
 UPDATES = ("batch", "sequential")
 #: ``gating=`` default: take the gate from ``model.gate``.
 FROM_MODEL = "model"
@@ -260,13 +310,14 @@ class EKFSLAM:
         (0, 1), e.g. 0.999: reject a re-sighting whose NIS exceeds that chi-square(2)
         quantile. A number > 1: the NIS threshold itself.
     update : ``"sequential"`` (default) or ``"batch"``
-        One measurement after another, each relinearised (the textbook form, equal to filterpy's
-        dense EKF), or one joint update of a step's re-sightings, about 4 times faster per step
-        at M = 400 with ~8 in view (``benchmarks/bench_ekf.py``); see the module docstring.
-        Sequential stays the default because lessons 2, 3 and 5 quote its numbers: on their
-        strongly nonlinear circuits (pose sd 0.3 m or more, landmarks 20 m away) the two differ
-        by more than sampling noise, either way (lesson 5's world: batch 0.90 m RMSE, sequential
-        1.11 m).
+        One measurement after another, each relinearised at the mean the previous one left (the
+        textbook form, equal to filterpy's dense EKF), with the covariance written once per step
+        (:func:`sequential_updates`); or one joint update of a step's re-sightings, all linearised
+        at the predicted mean, with the models evaluated once, vectorised. Both cost one rank-2k
+        covariance product per step; the batch saves the per-measurement Python
+        (``benchmarks/bench_ekf.py`` times both). On strongly nonlinear circuits (pose sd 0.3 m
+        or more, landmarks 20 m away) the two linearisations differ by more than sampling noise,
+        either way (lesson 5's world: batch 0.90 m RMSE, sequential 1.11 m).
     record_map_at : iterable of int, optional
         Steps (negative counts from the end) at which to keep the map and the joint covariance.
     progress : bool
@@ -381,13 +432,8 @@ class EKFSLAM:
             return
         sensor, r, threshold = self.model.sensor, self.model.obs_noise, self.gate_threshold
         if self.update == "sequential":
-            for i in rows:
-                y, s, cov_ht = innovation(mean, cov, data.obs_landmark[i], data.obs_z[i], sensor, r)
-                nis[i] = y @ np.linalg.solve(s, y)
-                if threshold is not None and nis[i] > threshold:
-                    gated[i] = True
-                    continue
-                joseph_update(mean, cov, y, s, cov_ht)
+            nis[rows], gated[rows] = sequential_updates(mean, cov, data.obs_landmark[rows], data.obs_z[rows],
+                                                        sensor, r, threshold)
             return
         y, s, cov_ht, blocks = batch_innovation(mean, cov, data.obs_landmark[rows], data.obs_z[rows], sensor, r)
         nis[rows] = np.einsum("ki,ki->k", y, np.linalg.solve(blocks, y[..., None])[..., 0])
