@@ -106,6 +106,36 @@ def test_batch_update_is_exactly_the_sequential_updates_of_a_linear_sensor(rng):
     assert np.array_equal(c1, c1.T)  # symmetric by construction
 
 
+@pytest.mark.parametrize("threshold", [None, 3.0])
+def test_deferred_sequential_updates_are_the_joseph_updates_one_after_another(rng, threshold):
+    """The sequential filter's covariance written once per step: the same means, gates and covariance as
+    k range-bearing Joseph updates one after another (each relinearised), to rounding."""
+    from slamedu.estimators.ekf import innovation, joseph_update, sequential_updates
+
+    dim = 3 + 2 * 4
+    a = rng.normal(size=(dim, dim))
+    cov = np.asfortranarray(a @ a.T * 0.02 + np.eye(dim) * 0.01)
+    mean = np.concatenate([[0.0, 0.0, 0.3], rng.uniform(3.0, 8.0, size=8)])
+    landmarks = np.array([0, 2, 2, 3, 1])
+    sensor = se.RangeBearingSensor()
+    r = np.diag([0.2, 0.05]) ** 2
+    zs = sensor.h(mean[:3], mean[3:].reshape(4, 2)[landmarks]) + rng.normal(size=(5, 2)) * [0.5, 0.2]
+    m1, c1 = mean.copy(), cov.copy(order="F")
+    nis, gated = sequential_updates(m1, c1, landmarks, zs, sensor, r, threshold)
+    m2, c2 = mean.copy(), cov.copy(order="F")
+    for i, (j, z) in enumerate(zip(landmarks, zs)):
+        y, s, cov_ht = innovation(m2, c2, j, z, sensor, r)
+        assert nis[i] == pytest.approx(y @ np.linalg.solve(s, y), rel=1e-9)
+        assert gated[i] == (threshold is not None and nis[i] > threshold)
+        if not gated[i]:
+            joseph_update(m2, c2, y, s, cov_ht)
+    if threshold is not None:
+        assert 0 < gated.sum() < len(landmarks)  # the gate acted on some, not all
+    np.testing.assert_allclose(m1, m2, atol=1e-12)
+    np.testing.assert_allclose(c1, c2, atol=1e-12)
+    assert np.array_equal(c1, c1.T)
+
+
 def test_batch_and_sequential_differ_only_by_the_linearisation_point():
     """On a range-bearing world where the filter is consistent the two forms agree far inside the reported
     uncertainty. (With this circuit's full noise the pose sd reaches 0.25 m against landmarks 20 m away, the
