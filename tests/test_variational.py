@@ -308,6 +308,22 @@ def test_deterministic_under_seed(seed_world, seed_data):
     assert not np.array_equal(runs[0].poses, runs[2].poses)
 
 
+def test_sample_batch_in_chunks_changes_only_rounding(seed_world, seed_data, seed_fits, monkeypatch):
+    """On the CPU a long run's samples go through torch a few at a time (here 3 at a time, the last
+    chunk short): the fit is the whole batch's up to rounding."""
+    from slamedu.estimators import variational
+
+    _, _, fits = seed_fits
+    _, whole = fits["mean-field"]
+    graph = FactorGraph(seed_world.model(), seed_data)
+    assert 32 * graph.n_residuals <= variational.CPU_CHUNK_RESIDUALS  # the seed world's batch is whole
+    monkeypatch.setattr(variational, "CPU_CHUNK_RESIDUALS", 3 * graph.n_residuals)
+    _, chunked = fit(seed_world.model(), seed_data)
+    np.testing.assert_allclose(chunked.info["elbo_history"], whole.info["elbo_history"], rtol=1e-12)
+    for name in ("poses", "pose_covs", "landmarks", "landmark_covs"):
+        np.testing.assert_allclose(getattr(chunked, name), getattr(whole, name), rtol=1e-9, atol=1e-14)
+
+
 def test_init_from_an_estimate(seed_world, seed_data, seed_fits):
     """Starting from a good estimate (here the MAP) converges to the same optimum, faster."""
     _, gn, fits = seed_fits

@@ -92,6 +92,12 @@ DEFAULTS = {  # (n_samples, max_iterations, tolerance)
     "adam": (16, 40000, 1.0 / 64),
 }
 METHOD_NAMES = {"mean-field": "mean-field VI", "structured": "structured VI", "full-rank": "full-rank VI"}
+#: Residuals (samples x ``n_residuals``) per torch evaluation of the log joint on the CPU. Some 30
+#: arrays of the batch's size pass through memory per evaluation; the whole batch of a long run
+#: (32 samples at T = 40,000: 80 MB each, freshly mapped pages past glibc's 32 MB threshold) streams
+#: from main memory, a batch this size (1 MB each) stays in cache. Measured per step and sample at
+#: T = 5,000, 10,000, 40,000: 421, 431, 514 ns in batches this size, 646, 735, 816 ns whole.
+CPU_CHUNK_RESIDUALS = 2**17
 
 
 @contextmanager
@@ -243,11 +249,21 @@ class VariationalSmoother:
 
     # --- fitting -------------------------------------------------------------------------------
     def _log_joint_and_grad(self, graph: FactorGraph, x: np.ndarray):
-        """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch."""
-        batch = torch.as_tensor(x, dtype=self.dtype, device=self.device).requires_grad_(True)
-        log_joint = graph.log_posterior_torch(batch)
-        (grad,) = torch.autograd.grad(log_joint.sum(), batch)
-        return log_joint.detach().cpu().double().numpy(), grad.cpu().double().numpy()
+        """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch.
+
+        On the CPU the samples go through a few at a time (:data:`CPU_CHUNK_RESIDUALS`): each
+        sample's log joint and gradient are independent of the others, so only the memory the
+        intermediates stream through changes (and the numbers by rounding at most)."""
+        x = np.asarray(x, dtype=float)
+        chunk = len(x) if self.device.type != "cpu" else max(1, CPU_CHUNK_RESIDUALS // graph.n_residuals)
+        log_joint, grad = np.empty(len(x)), np.empty(x.shape)
+        for start in range(0, len(x), chunk):
+            rows = slice(start, start + chunk)
+            batch = torch.as_tensor(x[rows], dtype=self.dtype, device=self.device).requires_grad_(True)
+            value = graph.log_posterior_torch(batch)
+            (gradient,) = torch.autograd.grad(value.sum(), batch)
+            log_joint[rows], grad[rows] = value.detach().cpu().double().numpy(), gradient.cpu().double().numpy()
+        return log_joint, grad
 
     def _evaluate(self, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jacobian=None, jtj=None):
         """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
