@@ -133,10 +133,10 @@ class FactorGraph:
         objective, root = self._robust(residuals)
         return objective, residuals * root, sparse.diags(root) @ jacobian
 
-    def normal_equations(self, x, residuals=None):
-        r"""``(objective, r, g, H)`` at ``x`` with :math:`H = J^\top J` a dense array, summed factor by
-        factor (each adds :math:`J_f^\top J_f` on its few variables; IRLS-weighted under a robust
-        loss): for small problems, where forming the sparse J costs more than the arithmetic."""
+    def _weighted_blocks(self, x, residuals):
+        """``(objective, r, motion (T, 3, 6), obs (K, 2, 5))``: the (IRLS-weighted) residual and each
+        factor's Jacobian block, motion factor t on (s_{t-1}, s_t) (zero on s_{-1} for t = 0),
+        observation k on (s_{t_k}, m_{j_k})."""
         residuals = self.residuals(x) if residuals is None else residuals
         if self.obs_loss == "gaussian":
             objective, root = 0.5 * float(residuals @ residuals), None
@@ -144,12 +144,29 @@ class FactorGraph:
             objective, root = self._robust(residuals)
             residuals = residuals * root
         own, prev, h_pose, h_landmark = self._jacobian_blocks(x)
-        T, K, n = self.n_steps, self.n_obs, self.n_vars
+        T, K = self.n_steps, self.n_obs
         motion = np.zeros((T, 3, 6))  # [d r_t / d s_{t-1} | d r_t / d s_t]; no s_{-1} for t = 0
         motion[1:, :, :3], motion[:, :, 3:] = prev, own
         obs = np.concatenate([h_pose, h_landmark], -1)  # (K, 2, 5)
         if root is not None:
             obs = obs * root[self._obs_rows].reshape(K, 2, 1)
+        return objective, residuals, motion, obs
+
+    def information_blocks(self, x, residuals=None):
+        """``(motion (T, 6, 6), obs (K, 5, 5))``: each factor's :math:`J_f^\\top J_f` on its variables
+        (the order of :meth:`_weighted_blocks`; the landmark prior adds ``prior_scale**2`` to each
+        landmark coordinate). ``residuals``: :meth:`residuals` at ``x`` if already known (a robust
+        loss weights the observations by them)."""
+        _, _, motion, obs = self._weighted_blocks(x, residuals)
+        return (np.matmul(np.ascontiguousarray(np.swapaxes(motion, 1, 2)), motion),
+                np.matmul(np.ascontiguousarray(np.swapaxes(obs, 1, 2)), obs))
+
+    def normal_equations(self, x, residuals=None):
+        r"""``(objective, r, g, H)`` at ``x`` with :math:`H = J^\top J` a dense array, summed factor by
+        factor (each adds :math:`J_f^\top J_f` on its few variables; IRLS-weighted under a robust
+        loss): for small problems, where forming the sparse J costs more than the arithmetic."""
+        objective, residuals, motion, obs = self._weighted_blocks(x, residuals)
+        T, K, n = self.n_steps, self.n_obs, self.n_vars
         r_motion = residuals[: 3 * T].reshape(T, 3)
         r_obs = residuals[self._obs_rows].reshape(K, 2)
         r_prior = residuals[self._obs_rows.stop:]

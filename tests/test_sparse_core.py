@@ -153,3 +153,32 @@ def test_strict_mode_refuses_instead_of_regularising(problem):
     with pytest.raises(NotPositiveDefinite):
         SlamPrecision(bad, data.n_steps, data.n_landmarks)
     assert SlamPrecision(bad, data.n_steps, data.n_landmarks, regularise=True).info["regularised"]
+
+
+@pytest.mark.parametrize("loss", ["gaussian", "cauchy"])
+def test_blocks_assembled_into_the_factor_are_the_sparse_matrix(loss):
+    """Gauss-Newton's path: J^T J summed factor by factor straight into the factorisation's storage
+    equals factorising the sparse J^T J, with a landmark measured twice from one pose (the entries
+    summed) and landmarks never observed (the prior only)."""
+    import dataclasses
+
+    world = se.scenarios.circuit(60, 9, seed=3)
+    data = se.simulate(world, seed=3)
+    fields = {k: getattr(data, k) for k in ("start_pose", "controls", "obs_step", "obs_landmark", "obs_z", "n_landmarks")}
+    twice = np.sort(np.concatenate([np.arange(data.n_obs), [0, 5]]))  # observations 0 and 5 measured twice
+    fields.update(obs_step=data.obs_step[twice], obs_landmark=data.obs_landmark[twice], obs_z=data.obs_z[twice],
+                  n_landmarks=data.n_landmarks + 2)  # and two landmarks nobody sees
+    data = se.Dataset(**fields)
+    assert data.obs_repeat.max() >= 1
+    model = dataclasses.replace(world.model(), obs_loss=loss, n_landmarks=data.n_landmarks)
+    graph = FactorGraph(model, data)
+    x = graph.initial_guess() + np.random.default_rng(2).normal(0, 0.05, graph.n_vars)
+    structure = SlamStructure(data.n_steps, data.n_landmarks, data.obs_step, data.obs_landmark, block_poses=4)
+    _, residuals, jacobian = graph.linearise(x)
+    reference = structure.factorize((jacobian.T @ jacobian).tocsr(), method="schur")
+    assembled = structure.factorize_blocks(*graph.information_blocks(x), graph.prior_scale ** 2)
+    rhs = np.random.default_rng(0).standard_normal((structure.n_vars, 6))
+    for columns in (rhs[:, 0], rhs):
+        np.testing.assert_allclose(assembled.solve(columns), reference.solve(columns), rtol=1e-9, atol=1e-12)
+    assert assembled.logdet() == pytest.approx(reference.logdet(), rel=1e-12)
+    np.testing.assert_allclose(assembled.marginals()[0], reference.marginals()[0], rtol=1e-9, atol=1e-14)

@@ -84,7 +84,8 @@ class _Point:
             self.objective, self.residuals, self.gradient, self._hessian = graph.normal_equations(x, residuals)
             self.jacobian, values, diagonal = None, self._hessian, np.diagonal(self._hessian)
         else:
-            self.objective, self.residuals, self.jacobian = graph.linearise(x, residuals)
+            self._raw_residuals = graph.residuals(x) if residuals is None else residuals
+            self.objective, self.residuals, self.jacobian = graph.linearise(x, self._raw_residuals)
             self._hessian, values = None, self.jacobian.data
         if not np.isfinite(self.objective):
             raise diverged("the objective", iteration)
@@ -96,7 +97,7 @@ class _Point:
             diagonal = np.bincount(self.jacobian.indices, weights=values ** 2, minlength=len(x))
         self.scale = np.sqrt(np.maximum(diagonal, 1e-12 * max(diagonal.max(), 1e-300))) if len(x) else diagonal
         self.scaled_gradient = float(np.abs(self.gradient / self.scale).max()) if len(x) else 0.0
-        self.structure = structure
+        self.structure, self.graph = structure, graph
         self.factor = None
         self.gn_step = None
         self.predicted = np.inf
@@ -141,6 +142,9 @@ class _Point:
         if self.factor is None:
             if self.dense:  # straight to the dense Cholesky: H = J^T J is ours, no checks needed
                 self.factor = self.structure.factorize_dense(self._hessian)
+            elif hasattr(self.graph, "information_blocks"):  # summed factor by factor into the factor's storage
+                motion, obs = self.graph.information_blocks(self.x, self._raw_residuals)
+                self.factor = self.structure.factorize_blocks(motion, obs, self.graph.prior_scale ** 2)
             else:
                 self.factor = self.structure.factorize(self.hessian)
             self.gn_step, self.by_cg = -self.factor.solve(self.gradient), False

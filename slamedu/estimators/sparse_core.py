@@ -50,6 +50,10 @@ The API (``n = 3T + 2M``):
     (``"regularised"``: bool, ``"pose_jitter"``: relative diagonal jitter added to A,
     ``"schur_clipped"``: eigenvalues of S raised to the floor, ``"message"``). A matrix that is
     not positive semi-definite to rounding raises :class:`NotPositiveDefinite`;
+``factor = structure.factorize_blocks(motion, obs, prior)``
+    the same for an information matrix given as its factors' blocks (Gauss-Newton's
+    :math:`J^\top J`), summed straight into the factorisation's storage
+    (:mod:`~slamedu.estimators.block_assembly`), with no ``scipy.sparse`` matrix formed;
 ``factor.solve(b)``, ``factor.logdet()``, ``factor.sample(eps)``
     :math:`\Lambda^{-1} b` for ``b`` (n,) or (n, k); :math:`\log\det\Lambda`; draws of
     :math:`N(0, \Lambda^{-1})` from standard normals ``eps`` (S, n);
@@ -77,6 +81,7 @@ import numpy as np
 from scipy import linalg, sparse
 from scipy.linalg import blas, lapack
 
+from .block_assembly import BlockAssembly
 from .dense_factor import DENSE_LIMIT, DenseFactor
 from .selected_inversion import MarginalBlocks, marginal_blocks
 
@@ -126,6 +131,7 @@ class SlamStructure:
         self.n_padded = self.n_blocks * rows
         #: numeric factorisations made from this structure (a statistic the solvers report)
         self.n_factorisations = 0
+        self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
         # Where each entry of the band storage of L goes in the super-block view (diagonal blocks,
         # corners linking neighbours): fixed by the layout, so computed once.
         d, col = np.meshgrid(np.arange(POSE_BANDWIDTH + 1), np.arange(self.n_padded), indexing="ij")
@@ -162,6 +168,17 @@ class SlamStructure:
         shape or sparsity: for the solvers' own small matrices, e.g. Gauss-Newton's J^T J)."""
         self.n_factorisations += 1
         return DenseFactor(self, np.asarray(matrix, dtype=float), name, NotPositiveDefinite, regularise)
+
+    def factorize_blocks(self, motion, obs, prior, name: str = "information", regularise: bool = True):
+        """The factorisation of the information matrix summed from its factors' blocks (Gauss-Newton's
+        J^T J: ``motion`` (T, 6, 6), ``obs`` (K, 5, 5), the prior's diagonal ``prior``), assembled
+        straight into the factorisation's storage (:mod:`~slamedu.estimators.block_assembly`)."""
+        if self._assembly is None:
+            self._assembly = BlockAssembly(self, POSE_BANDWIDTH)
+        a = self._assembly
+        band, coupling, sparse_coupling, landmark = a.arrays(motion, obs, prior)
+        self.n_factorisations += 1
+        return SlamFactor(self, band, coupling, landmark, name, a.order, a.free, regularise, sparse_coupling)
 
     def factorize(self, information, shift=None, name: str = "information", method: str = "auto",
                   regularise: bool = True):
