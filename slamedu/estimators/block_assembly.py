@@ -59,14 +59,15 @@ class BlockAssembly:
         self.lm_dst = place[rows[lms] - split] * (2 * M) + place[cols[lms] - split]
         self.padded, self.split, self.n_landmarks = padded, split, M
 
-    def arrays(self, motion, obs, prior):
+    def arrays(self, motion, obs, prior, coupling=None):
         """``(band, coupling, sparse_coupling, landmark)`` for the blocks ``motion`` (T, 6, 6),
-        ``obs`` (K, 5, 5) and the prior's diagonal ``prior`` (a number, or (2M,) in landmark order)."""
+        ``obs`` (K, 5, 5) and the prior's diagonal ``prior`` (a number, or (2M,) in landmark order).
+        ``coupling``: a zeroed (n_padded, n_coupled) array to write B into."""
         values = np.concatenate([motion.reshape(-1), obs.reshape(-1)])
         band = np.bincount(self.band_dst, values[self.band_src], minlength=self.band_size).reshape(-1, self.padded)
         band[0, self.split:] = 1.0  # padding poses: identity, decoupled
         cross = np.bincount(self.cross_slot, values[self.cross_src], minlength=len(self.cross_positions))
-        coupling = np.zeros((self.padded, self.n_coupled))
+        coupling = np.zeros((self.padded, self.n_coupled)) if coupling is None else coupling
         coupling.reshape(-1)[self.cross_positions] = cross
         sparse_coupling = sparse.csr_matrix((cross, self.cross_cols, self.cross_indptr),
                                             shape=(self.split, self.n_coupled))

@@ -77,11 +77,15 @@ def marginal_blocks(factor, pose_landmark: bool = True) -> MarginalBlocks:
         landmark = np.empty((M, 2, 2))
         landmark[factor._order] = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
         if factor._v.shape[1]:
-            w = factor.backward(factor._v)[: s.split]  # W = A^{-1} B, observed landmarks' columns
+            # W = A^{-1} B (observed landmarks' columns), then Y and W S^{-1} below, all in one
+            # reused buffer (tens of MB on a long run: fresh memory would cost a page fault a page).
+            buffer = s.coupling_buffer(factor._v.shape[1], zero=False)
+            np.copyto(buffer, factor._v)
+            w = factor.backward(buffer, overwrite=True)[: s.split]
             # Y = W L_S^{-T}; W's free columns are zero and L_S^{-1} is lower triangular, so only
-            # the trailing block of L_S^{-1} is needed (BLAS trmm on the transposes).
+            # the trailing block of L_S^{-1} is needed (BLAS trmm on the transposes, in place).
             tail = np.asfortranarray(inv_schur_chol[free:, free:])
-            y = blas.dtrmm(1.0, tail, w.T, side=0, lower=1).T  # (3T, observed coordinates)
+            y = blas.dtrmm(1.0, tail, w.T, side=0, lower=1, overwrite_b=1).T  # (3T, observed coordinates)
             y3 = y.reshape(T, 3, -1)
             pose = pose + np.einsum("tik,tjk->tij", y3, y3)
             if T > 1:
@@ -89,9 +93,10 @@ def marginal_blocks(factor, pose_landmark: bool = True) -> MarginalBlocks:
             if pose_landmark and len(s.obs_step):
                 # W S^{-1} = Y L_S^{-1}; an observed landmark is among the trailing (coupled)
                 # columns, which need only the trailing triangle: Y L_tail^{-1} (trmm).
-                x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1).T.reshape(T, 3, -1, 2)
+                x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1, overwrite_b=1).T.reshape(T, 3, -1, 2)
                 position = np.argsort(factor._order) - free // 2
                 pose_lm = -x[s.obs_step, :, position[s.obs_landmark], :]
+            s.release(buffer)  # every result above is a new array, none a view of it
     return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
                           pose_landmark=pose_lm)
 

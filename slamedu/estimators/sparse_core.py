@@ -77,6 +77,8 @@ information form of the Rauch-Tung-Striebel smoother), never forming :math:`\Lam
 """
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from scipy import linalg, sparse
 from scipy.linalg import blas, lapack
@@ -92,6 +94,10 @@ BLOCK_POSES = 8
 #: Up to this many right-hand sides a solve uses the sparse B and banded LAPACK solves (memory-bound
 #: passes over the dense V = L^{-1} B cost more); beyond, the batched sweeps with V.
 FEW_RHS = 4
+#: V = L^{-1} B is computed in place, this many bytes of its rows at a time.
+CHUNK_BYTES = 4 << 20
+#: Buffers for V kept by a structure for its next factorisations.
+SPARE_BUFFERS = 2
 #: Relative diagonal jitters tried, in turn, when the pose block's Cholesky fails.
 POSE_JITTERS = (1e-12, 1e-10, 1e-8, 1e-6, 1e-4)
 #: Eigenvalues of the landmark Schur complement are kept at least this fraction of the largest.
@@ -132,6 +138,8 @@ class SlamStructure:
         #: numeric factorisations made from this structure (a statistic the solvers report)
         self.n_factorisations = 0
         self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
+        self._spare = []  # V buffers of factorisations no longer referenced, for the next ones
+
         # Where each entry of the band storage of L goes in the super-block view (diagonal blocks,
         # corners linking neighbours): fixed by the layout, so computed once.
         d, col = np.meshgrid(np.arange(POSE_BANDWIDTH + 1), np.arange(self.n_padded), indexing="ij")
@@ -143,6 +151,24 @@ class SlamStructure:
         self._diag_dst = (col[same] // rows, row[same] % rows, col[same] % rows)
         self._corner_src = (d[cross], col[cross])
         self._corner_dst = (col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - POSE_BANDWIDTH))
+
+    def coupling_buffer(self, columns: int, zero: bool = True) -> np.ndarray:
+        """A zeroed (n_padded, columns) array for B, which the factorisation turns into V = L^{-1} B in
+        place. It reuses the V of a factorisation nobody holds any more: on a long run this is tens of
+        MB, and fresh memory costs a page fault per page (on some virtual machines more than the
+        arithmetic that fills it)."""
+        for i, spare in enumerate(self._spare):
+            if spare.shape == (self.n_padded, columns):
+                del self._spare[i]
+                if zero:
+                    spare.fill(0.0)
+                return spare
+        return np.zeros((self.n_padded, columns))
+
+    def release(self, buffer) -> None:
+        """Hand back a :meth:`coupling_buffer` array no result refers to."""
+        if len(self._spare) < SPARE_BUFFERS:
+            self._spare.append(buffer)
 
     # --- numeric -------------------------------------------------------------------------
     def _checked(self, matrix, name):
@@ -176,7 +202,7 @@ class SlamStructure:
         if self._assembly is None:
             self._assembly = BlockAssembly(self, POSE_BANDWIDTH)
         a = self._assembly
-        band, coupling, sparse_coupling, landmark = a.arrays(motion, obs, prior)
+        band, coupling, sparse_coupling, landmark = a.arrays(motion, obs, prior, self.coupling_buffer(a.n_coupled))
         self.n_factorisations += 1
         return SlamFactor(self, band, coupling, landmark, name, a.order, a.free, regularise, sparse_coupling)
 
@@ -214,7 +240,7 @@ class SlamStructure:
         free = 2 * int(np.sum(~coupled))
         place = np.empty(len(coords), dtype=int)
         place[coords] = np.arange(len(coords))  # coordinate -> position in the new order
-        coupling = np.zeros((self.n_padded, len(coords) - free))
+        coupling = self.coupling_buffer(len(coords) - free)
         coupling_cols = place[col[cross] - split] - free
         coupling[row[cross], coupling_cols] = val[cross]
         # B again, sparse (CSR: the rows stay in order), for the solves with few right-hand sides.
@@ -252,7 +278,8 @@ class SlamFactor:
         self._pose_band = np.asfortranarray(self._band_chol[:, : s.split])  # L without the padding
         self._coupling = sparse.csr_matrix(coupling[: s.split]) if sparse_coupling is None else sparse_coupling
         self._blocks()
-        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B (observed landmarks' columns)
+        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B (observed landmarks' columns), in place
+        weakref.finalize(self, s.release, self._v)  # back to the structure when this factor is dropped
         if s.n_landmarks:
             schur = landmark.copy()
             if self._v.shape[1]:
@@ -332,13 +359,19 @@ class SlamFactor:
             for k in range(1, nb):
                 tails[k] = tails_own[k] - lead[k - 1] @ tails[k - 1]
             b[1:, :bw] -= self._corner @ tails[:-1]
-        return (self._inv @ b).reshape(s.n_padded, -1)
+        if not overwrite:
+            return (self._inv @ b).reshape(s.n_padded, -1)
+        chunk = max(1, CHUNK_BYTES // max(b[0].nbytes, 1))  # in place, a few blocks at a time
+        for lo in range(0, nb, chunk):
+            b[lo:lo + chunk] = self._inv[lo:lo + chunk] @ b[lo:lo + chunk]
+        return b.reshape(s.n_padded, -1)
 
-    def backward(self, rhs):
-        r"""(n_padded, k) :math:`L^{-\top} y` for ``y`` (n_padded, k)."""
+    def backward(self, rhs, overwrite=False):
+        r"""(n_padded, k) :math:`L^{-\top} y` for ``y`` (n_padded, k) (in place in ``rhs``, a C-ordered
+        float array, with ``overwrite``)."""
         s, bw = self.structure, POSE_BANDWIDTH
         rows, nb = s.block_rows, s.n_blocks
-        y = np.array(rhs, dtype=float).reshape(nb, rows, -1)
+        y = (np.asarray(rhs, dtype=float) if overwrite else np.array(rhs, dtype=float)).reshape(nb, rows, -1)
         inv_t = np.swapaxes(self._inv, 1, 2)
         if nb > 1:
             # L_kk^T X_k = y_k - C_{k+1}^T X_{k+1}[:bw]: only the first bw rows carry back.
@@ -350,7 +383,12 @@ class SlamFactor:
             for k in range(nb - 2, -1, -1):
                 heads[k] = heads_own[k] - trail[k] @ heads[k + 1]
             y[:-1, -bw:] -= corner_t @ heads[1:]
-        return (inv_t @ y).reshape(s.n_padded, -1)
+        if not overwrite:
+            return (inv_t @ y).reshape(s.n_padded, -1)
+        chunk = max(1, CHUNK_BYTES // max(y[0].nbytes, 1))
+        for lo in range(0, nb, chunk):
+            y[lo:lo + chunk] = inv_t[lo:lo + chunk] @ y[lo:lo + chunk]
+        return y.reshape(s.n_padded, -1)
 
     def _pad(self, pose_part):
         s = self.structure
