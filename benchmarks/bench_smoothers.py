@@ -171,23 +171,23 @@ def variational_rows(quick: bool = False) -> list[dict]:
 
 
 def _best(fn, repeat):
-    """``((wall s, CPU s), result)``: the fastest of ``repeat`` calls (CPU: this process only)."""
-    times, cpus = [], []
+    """``((wall s, CPU s), result)``: the fastest of ``repeat`` calls and its result (CPU: this process only)."""
+    runs = []
     for _ in range(repeat):
         start, cpu = time.perf_counter(), time.process_time()
         out = fn()
-        times.append(time.perf_counter() - start)
-        cpus.append(time.process_time() - cpu)
-    return (min(times), min(cpus)), out
+        runs.append((time.perf_counter() - start, time.process_time() - cpu, out))
+    wall, cpu, out = min(runs, key=lambda run: run[0])
+    return (wall, cpu), out
 
 
 def _seconds(label, t):
     return f"{label:<66} {t[0]:>8.4f} s wall {t[1]:>8.4f} s CPU"
 
 
-def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20) -> list[str]:
+def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20, repeat: int = 3) -> list[str]:
     """Old and new Gauss-Newton, side by side (lines of text: case, solver, seconds, iterations, objective)."""
-    lines = [f"{'case':<50} {'solver':<40} {'wall s':>8} {'CPU s':>7} {'MAP s':>7} {'iter':>5} {'fact':>5} "
+    lines = [f"{'case':<54} {'solver':<40} {'wall s':>8} {'CPU s':>7} {'MAP s':>7} {'iter':>5} {'fact':>5} "
              f"{'CG':>4} {'conv':>5} {'objective':>16}"]
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
@@ -206,7 +206,7 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
 
     def line(case, name, est, seconds):
         i = est.info  # MAP s: the optimisation alone (the rest is the Laplace marginals)
-        return (f"{case:<50} {name:<40} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i.get('optimise_s', np.nan):>7.3f} "
+        return (f"{case:<54} {name:<40} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i.get('optimise_s', np.nan):>7.3f} "
                 f"{i['iterations']:>5} {i.get('n_factorisations', '-'):>5} {i.get('n_cg_steps', '-'):>4} "
                 f"{str(i['converged']):>5} {i['objective']:>16.6f}")
 
@@ -218,13 +218,15 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
     data = se.simulate(world, seed=0)
     model = world.model()
     ekf = se.EKFSLAM(model, progress=False).run(data)
-    label = f"circuit T={n_steps} M={n_landmarks}, matched"
+    # Best of ``repeat``: on a virtual machine the first run in a process can pay more for the first
+    # touch of its memory (kernel time, page faults) than for its arithmetic.
+    label = f"circuit T={n_steps} M={n_landmarks} (best of {repeat})"
     objectives = {}
     for name, make in solvers.items():
         for start, initial in (("EKF", ekf), ("dead reckoning", "dead-reckoning")):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                seconds, est = _best(lambda: make(model, data, initial), 1)
+                seconds, est = _best(lambda: make(model, data, initial), repeat)
             objectives[name, start] = est.info["objective"]
             lines.append(line(f"{label}, from {start}", name, est, seconds))
     for name in solvers:
