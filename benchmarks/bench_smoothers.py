@@ -172,13 +172,14 @@ def variational_rows(quick: bool = False) -> list[dict]:
 
 def _best(fn, repeat):
     """``((wall s, CPU s), result)``: the fastest of ``repeat`` calls and its result (CPU: this process only)."""
-    runs = []
+    best = None
     for _ in range(repeat):
         start, cpu = time.perf_counter(), time.process_time()
         out = fn()
-        runs.append((time.perf_counter() - start, time.process_time() - cpu, out))
-    wall, cpu, out = min(runs, key=lambda run: run[0])
-    return (wall, cpu), out
+        run = (time.perf_counter() - start, time.process_time() - cpu, out)
+        best = run if best is None or run[0] < best[0] else best
+        del out, run  # only the fastest result is kept: the others' memory is free for the next run
+    return best[:2], best[2]
 
 
 def _seconds(label, t):
