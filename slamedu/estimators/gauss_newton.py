@@ -169,7 +169,9 @@ class GaussNewtonSmoother:
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
         config = self._config()
         from_dead_reckoning = initial is None or (isinstance(initial, str) and initial == "dead-reckoning")
-        if from_dead_reckoning:
+        if from_dead_reckoning and (self.incremental is None or data.n_steps <= self.incremental):
+            x0, stages = graph.initial_guess(), 0  # what grown_start gives, without a second graph
+        elif from_dead_reckoning:
             x0, stages = self.grown_start(data)
         else:
             x0, stages = initial_vector(graph, initial), 0

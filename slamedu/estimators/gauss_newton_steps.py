@@ -114,8 +114,10 @@ class _Point:
     @property
     def hessian(self):
         """The Gauss-Newton matrix :math:`H = J^\\top J` (sparse CSR), formed when first needed."""
-        if self.dense:
-            return sparse.csr_matrix(self._hessian)
+        if self.dense:  # row-major non-zeros are CSR's order: built directly (scipy's converter is slower)
+            rows, cols = np.nonzero(self._hessian)
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(self.x)))])
+            return sparse.csr_matrix((self._hessian[rows, cols], cols, indptr), shape=self._hessian.shape)
         if self._hessian is None:
             self._hessian = (self.jacobian.T @ self.jacobian).tocsr()
         return self._hessian
