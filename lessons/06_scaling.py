@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.experiments.bench import SweepSizes, fit_slope, fit_slopes, sweep, time_per_observation
+from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, fit_slopes, sweep
 from slamedu.plotting import plot_scaling
 
 
@@ -118,17 +118,19 @@ plt.show()
 # $K = P H^\top S^{-1}$ has a row for every state, and
 # $P \leftarrow P - K S K^\top$ touches all $(3 + 2M)^2$ entries. That is
 # $O(M^2)$ per observation whatever $k$ is. To see the exponent, time the
-# update alone: subtract the fixed cost per measurement (measured on a
-# tiny map), which is Python overhead the algorithm does not need.
+# update alone: one step's ten re-sightings on a state of $M$ landmarks
+# (`ekf_update_time`: no prediction, no loop over steps). Then subtract the
+# same update on a tiny map: the fixed cost of ten model evaluations in
+# Python, which the algorithm does not need.
 
 # %%
-ekf_sizes = np.array([200, 400, 800, 1600])
-floor = time_per_observation("ekf", 10, min_radius=3)  # a tiny map, on a small route so that as many landmarks are in view
-per_update = np.array([time_per_observation("ekf", m) for m in ekf_sizes])  # best of 3, one BLAS thread
-ekf_slope = fit_slope(ekf_sizes, per_update - floor)
-for m, t in zip(ekf_sizes, per_update):
-    print(f"M = {m:5d}: {1e3 * t:7.3f} ms per update")
-print(f"fixed cost per measurement (M = 10): {1e3 * floor:.3f} ms;  slope of the rest: {ekf_slope:.2f}")
+ekf_sizes = np.array([400, 800, 1600])
+floor = ekf_update_time(10)  # ten re-sightings on a map of ten: the fixed cost
+per_step = np.array([ekf_update_time(m) for m in ekf_sizes])  # best of 5, one BLAS thread
+ekf_slope = fit_slope(ekf_sizes, per_step - floor)
+for m, t in zip(ekf_sizes, per_step):
+    print(f"M = {m:5d}: {1e3 * t:7.3f} ms for ten updates")
+print(f"fixed cost of ten updates (M = 10): {1e3 * floor:.3f} ms;  slope of the rest: {ekf_slope:.2f}")
 
 # %% [markdown]
 # The slope of the update's own cost is about 2: double the map, four times

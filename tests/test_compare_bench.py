@@ -104,3 +104,13 @@ def test_sweep_sizes_are_validated():
         SweepSizes(steps=(10, 0))
     with pytest.raises(ValueError, match="landmarks"):
         SweepSizes(landmarks=())
+
+
+def test_ekf_update_time_times_the_update_and_checks_its_input():
+    from slamedu.experiments.bench import ekf_update_time
+
+    assert 0 < ekf_update_time(20, in_view=5, repeats=2) < 1.0
+    with pytest.raises(ValueError, match="in_view"):
+        ekf_update_time(4, in_view=10)
+    with pytest.raises(ValueError, match="n_landmarks"):
+        ekf_update_time(0)

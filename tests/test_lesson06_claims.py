@@ -7,15 +7,15 @@ from threadpoolctl import threadpool_limits
 
 import slamedu as se
 from slamedu.estimators import Options
-from slamedu.experiments.bench import SweepSizes, fit_slope, sweep, time_per_observation
+from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, sweep
 from slamedu.factors import FactorGraph
 
 
 def test_ekf_update_is_quadratic_in_the_map():
-    """Lesson 6: the fitted slope of the EKF update's own cost against M is about 2."""
-    floor = time_per_observation("ekf", 10, min_radius=3)
-    sizes = [200, 400, 800, 1600]
-    slope = fit_slope(sizes, [time_per_observation("ekf", m) - floor for m in sizes])
+    """Lesson 6: the fitted slope of the EKF update's own cost (above the same update on a tiny map) against M is about 2."""
+    floor = ekf_update_time(10)
+    sizes = [400, 800, 1600]
+    slope = fit_slope(sizes, [ekf_update_time(m) - floor for m in sizes])
     assert 1.6 < slope < 2.6, slope
 
 

@@ -360,7 +360,8 @@ class EKFSLAM:
         dim = 3 + 2 * n_landmarks
         mean = np.zeros(dim)
         mean[POSE] = data.start_pose
-        cov = np.zeros((dim, dim), order="F")  # Fortran order: BLAS updates it in place
+        cov = np.empty((dim, dim), order="F")  # Fortran order: BLAS updates it in place
+        cov.fill(0.0)  # touched here, in the set-up: the first update would pay the page faults of O(M^2) memory
         seen = np.zeros(n_landmarks, dtype=bool)
         motion, sensor, q, r = model.motion, model.sensor, model.motion_noise, model.obs_noise
 

@@ -176,6 +176,39 @@ def time_per_observation(method: str, n_landmarks: int, n_steps: int = 40, repea
     return best
 
 
+def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed: int = 0) -> float:
+    """Best-of-``repeats`` seconds of EKF-SLAM's update alone: one step's ``in_view`` re-sightings on a
+    state of ``n_landmarks`` landmarks (a random consistent covariance, landmarks 5-15 m ahead), by
+    :func:`~slamedu.estimators.ekf.sequential_updates`, with no prediction and no loop over steps.
+    Its cost is the O(k M^2) covariance product plus the k model evaluations. One BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    from ..estimators.ekf import sequential_updates
+    from ..models import RangeBearingSensor
+
+    n_landmarks, in_view = positive_int("n_landmarks", n_landmarks), positive_int("in_view", in_view)
+    if in_view > n_landmarks:
+        raise ValueError(f"in_view: at most n_landmarks ({n_landmarks}), got {in_view}")
+    rng = np.random.default_rng(seed)
+    dim = 3 + 2 * n_landmarks
+    ranges, bearings = rng.uniform(5.0, 15.0, n_landmarks), rng.uniform(-1.0, 1.0, n_landmarks)
+    mean = np.concatenate([[0.0, 0.0, 0.0], np.column_stack([ranges * np.cos(bearings),
+                                                             ranges * np.sin(bearings)]).ravel()])
+    root = rng.normal(size=(dim, 8)) * 0.05
+    cov = np.asfortranarray(root @ root.T + 0.01 * np.eye(dim))  # correlated, like a filter's
+    sensor, noise = RangeBearingSensor(), np.diag([0.1, 0.02]) ** 2
+    landmarks = rng.choice(n_landmarks, in_view, replace=False)
+    zs = sensor.h(mean[:3], mean[3:].reshape(-1, 2)[landmarks]) + rng.normal(size=(in_view, 2)) * [0.1, 0.02]
+    best = float("inf")
+    with threadpool_limits(limits=1):
+        for _ in range(positive_int("repeats", repeats)):
+            m, c = mean.copy(), cov.copy(order="F")  # the update is in place: a fresh state each time
+            start = time.perf_counter()
+            sequential_updates(m, c, landmarks, zs, sensor, noise)
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
 def fit_slope(sizes, values) -> float:
     """Exponent b of ``value ~ a size^b``, by least squares on log-log (NaN with fewer than 2 points)."""
     sizes, values = np.asarray(sizes, float), np.asarray(values, float)
