@@ -159,9 +159,12 @@ def test_sparse_and_dense_solves_agree(small_circuit, monkeypatch):
     from slamedu.estimators import sparse_core
 
     world, data = small_circuit
-    sparse_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    # exact steps on both sides (the dense path never reuses a factorisation)
+    sparse_est = GaussNewtonSmoother(world.model(), reuse_factorisation=False, progress=False).run(data)
     monkeypatch.setattr(sparse_core, "DENSE_LIMIT", 10 ** 6)
     dense_est = GaussNewtonSmoother(world.model(), progress=False).run(data)
+    assert dense_est.posterior.factor.__class__.__name__ == "DenseFactor"
+    assert sparse_est.posterior.factor.__class__.__name__ == "SlamFactor"
     assert sparse_est.info["iterations"] == dense_est.info["iterations"]
     np.testing.assert_allclose(sparse_est.info["x"], dense_est.info["x"], atol=1e-7)
 

@@ -40,7 +40,7 @@ def test_fastslam_cost_per_extra_particle_is_roughly_constant():
     with threadpool_limits(limits=1):
         for n in counts:
             times.append(min(se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data).runtime_s
-                             for _ in range(2)))
+                             for _ in range(3)))
     marginal = np.diff(times) / np.diff(counts)
     assert np.all(marginal > 0)
     assert 0.4 < marginal[1] / marginal[0] < 2.5

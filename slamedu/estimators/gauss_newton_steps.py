@@ -50,7 +50,6 @@ import numpy as np
 from scipy import sparse
 from tqdm import tqdm
 
-from .dense_factor import DENSE_LIMIT
 
 STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 #: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
@@ -79,7 +78,7 @@ class _Point:
         self.x = x
         # Small problems (the seed world) in dense numpy, H summed factor by factor: forming the
         # sparse J and J^T J would cost more than the arithmetic.
-        self.dense = structure.n_vars <= DENSE_LIMIT
+        self.dense = structure.uses_dense()
         if self.dense:
             self.objective, self.residuals, self.gradient, self._hessian = graph.normal_equations(x, residuals)
             self.jacobian, values, diagonal = None, self._hessian, np.diagonal(self._hessian)
@@ -207,7 +206,7 @@ def optimise(graph, structure, x, config, progress=True):
     # Reuse the last factorisation as a preconditioner (dogleg and plain Gauss-Newton; LM's shifted
     # systems are refactorised; small problems are cheaper to refactorise than to iterate on).
     reuse = (config.get("reuse_factorisation", True) and strategy != "levenberg-marquardt"
-             and structure.n_vars > DENSE_LIMIT)
+             and not structure.uses_dense())
     last_factor, cg_steps, cg_iterations = None, 0, 0
     point = _Point(graph, structure, np.array(x, dtype=float), 0)
     objectives, lambdas, radii = [point.objective], [], []
