@@ -77,6 +77,8 @@ information form of the Rauch-Tung-Striebel smoother), never forming :math:`\Lam
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 from scipy import sparse
 
@@ -122,6 +124,7 @@ class SlamStructure:
         self.n_factorisations = 0
         self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
         self._spare = []  # V buffers of factorisations no longer referenced, for the next ones
+        self._csr_plan = None  # where a CSR matrix's entries go (factorize), for the last pattern seen
 
         # Where each entry of the band storage of L goes in the super-block view (diagonal blocks,
         # corners linking neighbours): fixed by the layout, so computed once.
@@ -156,6 +159,36 @@ class SlamStructure:
         """Hand back a :meth:`coupling_buffer` array no result refers to."""
         if len(self._spare) < SPARE_BUFFERS:
             self._spare.append(buffer)
+
+    def _plan(self, csr, row):
+        """Where each stored entry of a canonical CSR matrix goes in the factorisation's arrays, computed once
+        per sparsity pattern (a solver that refactorises the same pattern, e.g. the structured VI, reuses it)."""
+        cached = self._csr_plan
+        if cached is not None and np.array_equal(cached.indptr, csr.indptr) and np.array_equal(cached.indices, csr.indices):
+            return cached
+        col, split = csr.indices, self.split
+        lower = (row < split) & (col < split) & (row >= col)
+        # Landmarks no pose is tied to (never observed) go first: their columns of V = L^{-1} B are
+        # zero, so the O(T M^2) products run over the observed landmarks only.
+        cross = (row < split) & (col >= split)
+        coupled = np.zeros(self.n_landmarks, dtype=bool)
+        coupled[(col[cross] - split) // 2] = True
+        order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
+        coords = (2 * order[:, None] + np.arange(2)).ravel()
+        free = 2 * int(np.sum(~coupled))
+        place = np.empty(len(coords), dtype=int)
+        place[coords] = np.arange(len(coords))  # coordinate -> position in the new order
+        cross_cols = place[col[cross] - split] - free
+        lms = (row >= split) & (col >= split)
+        width = 2 * self.n_landmarks
+        self._csr_plan = SimpleNamespace(
+            indptr=csr.indptr.copy(), indices=csr.indices.copy(), order=order, coords=coords, free=free,
+            band_src=np.flatnonzero(lower), band_flat=(row[lower] - col[lower]) * self.n_padded + col[lower],
+            cross_src=np.flatnonzero(cross), cross_cols=cross_cols,
+            cross_flat=row[cross] * (len(coords) - free) + cross_cols,
+            cross_indptr=np.concatenate([[0], np.cumsum(np.bincount(row[cross], minlength=split))]),
+            lm_src=np.flatnonzero(lms), lm_flat=place[row[lms] - split] * width + place[col[lms] - split])
+        return self._csr_plan
 
     # --- numeric -------------------------------------------------------------------------
     def _checked(self, matrix, name):
@@ -213,31 +246,21 @@ class SlamStructure:
             if shift is not None:
                 matrix[np.diag_indices_from(matrix)] += np.asarray(shift, dtype=float)
             return DenseFactor(self, matrix, name, NotPositiveDefinite, regularise)
-        col, val, split = csr.indices, csr.data, self.split
-        band = np.zeros((POSE_BANDWIDTH + 1, self.n_padded))
-        lower = (row < split) & (col < split) & (row >= col)
-        band[row[lower] - col[lower], col[lower]] = val[lower]
-        # Landmarks no pose is tied to (never observed) go first: their columns of V = L^{-1} B are
-        # zero, so the O(T M^2) products run over the observed landmarks only.
-        cross = (row < split) & (col >= split)
-        coupled = np.zeros(self.n_landmarks, dtype=bool)
-        coupled[(col[cross] - split) // 2] = True
-        order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
-        coords = (2 * order[:, None] + np.arange(2)).ravel()
-        free = 2 * int(np.sum(~coupled))
-        place = np.empty(len(coords), dtype=int)
-        place[coords] = np.arange(len(coords))  # coordinate -> position in the new order
+        plan = self._plan(csr, row)
+        val, split = csr.data, self.split
+        band = np.zeros((POSE_BANDWIDTH + 1) * self.n_padded)
+        band[plan.band_flat] = val[plan.band_src]
+        band = band.reshape(POSE_BANDWIDTH + 1, self.n_padded)
+        order, free, coords = plan.order, plan.free, plan.coords
         coupling = self.coupling_buffer(len(coords) - free)
-        coupling_cols = place[col[cross] - split] - free
-        coupling[row[cross], coupling_cols] = val[cross]
+        cross = val[plan.cross_src]
+        coupling.reshape(-1)[plan.cross_flat] = cross
         # B again, sparse (CSR: the rows stay in order), for the solves with few right-hand sides.
-        coupling_indptr = np.concatenate([[0], np.cumsum(np.bincount(row[cross], minlength=split))])
-        sparse_coupling = sparse.csr_matrix((val[cross], coupling_cols, coupling_indptr),
-                                            shape=(split, len(coords) - free))
+        sparse_coupling = sparse.csr_matrix((cross, plan.cross_cols, plan.cross_indptr), shape=(split, len(coords) - free))
         width = 2 * self.n_landmarks
-        landmark = np.zeros((width, width))
-        lms = (row >= split) & (col >= split)
-        landmark[place[row[lms] - split], place[col[lms] - split]] = val[lms]
+        landmark = np.zeros(width * width)
+        landmark[plan.lm_flat] = val[plan.lm_src]
+        landmark = landmark.reshape(width, width)
         if shift is not None:
             shift = np.asarray(shift, dtype=float)
             band[0, :split] += shift[:split]
