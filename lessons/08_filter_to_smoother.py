@@ -331,8 +331,9 @@ slope = np.polyfit(np.log(sizes), np.log(times), 1)[0]
 print(f"time per step ~ (active unknowns)^{slope:.2f}")
 fig, ax = plt.subplots(figsize=(6, 4))
 ax.loglog(sizes, times, "o-", color=method_color("fixed-lag"), label="fixed-lag smoother")
-for lag, size, ms in zip(LAGS, sizes, times):
-    ax.annotate(f"L={lag}", (size, ms), textcoords="offset points", xytext=(4, -10), fontsize="small")
+for i, (lag, size, ms) in enumerate(zip(LAGS, sizes, times)):  # labels below and above in turn: neighbours are close
+    ax.annotate(f"L={lag}", (size, ms), textcoords="offset points", xytext=(4, -10 if i % 2 == 0 else 6),
+                fontsize="small")
 ax.set(xlabel="active unknowns in the window (at their most)", ylabel="median time per step [ms]",
        title=f"Cost of lag (log-log slope {slope:.2f})")
 ax.legend()
