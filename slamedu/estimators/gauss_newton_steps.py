@@ -126,9 +126,8 @@ class _Point:
         factor) it is first sought by preconditioned conjugate gradients; if they do not reach
         ``CG_TOLERANCE`` in ``MAX_CG_ITERATIONS``, H is factorised here."""
         if self.gn_step is None and preconditioner is not None:
-            jac = self.jacobian
-            step, iterations, ok = _pcg((lambda v: self._hessian @ v) if self.dense else (lambda v: jac.T @ (jac @ v)),
-                                        -self.gradient, preconditioner.solve,
+            jac = self.jacobian  # (a factorisation is reused only above the dense limit: J is sparse here)
+            step, iterations, ok = _pcg(lambda v: jac.T @ (jac @ v), -self.gradient, preconditioner.solve,
                                         CG_TOLERANCE, MAX_CG_ITERATIONS)
             self.cg_iterations = iterations
             if ok:
