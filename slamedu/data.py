@@ -255,7 +255,13 @@ def _check_covs(name, covs, method):
     if asym > 1e-8 * max(scale, 1.0):
         raise ValueError(f"{name}: covariances from {method} are not symmetric (max asymmetry {asym:.3g})")
     if len(covs):
-        smallest = np.linalg.eigvalsh(0.5 * (covs + np.swapaxes(covs, 1, 2))).min()
+        symmetric = 0.5 * (covs + np.swapaxes(covs, 1, 2))
+        try:  # positive definite (the usual case) is shown by a Cholesky, faster than eigenvalues
+            np.linalg.cholesky(symmetric)
+            return covs
+        except np.linalg.LinAlgError:
+            pass
+        smallest = np.linalg.eigvalsh(symmetric).min()
         if smallest < -1e-9 * max(scale, 1.0):
             raise ValueError(
                 f"{name}: covariances from {method} are not positive semi-definite "

@@ -158,8 +158,7 @@ class FactorGraph:
         landmark coordinate). ``residuals``: :meth:`residuals` at ``x`` if already known (a robust
         loss weights the observations by them)."""
         _, _, motion, obs = self._weighted_blocks(x, residuals)
-        return (np.matmul(np.ascontiguousarray(np.swapaxes(motion, 1, 2)), motion),
-                np.matmul(np.ascontiguousarray(np.swapaxes(obs, 1, 2)), obs))
+        return _transposed(motion) @ motion, _transposed(obs) @ obs
 
     def normal_equations(self, x, residuals=None):
         r"""``(objective, r, g, H)`` at ``x`` with :math:`H = J^\top J` a dense array, summed factor by
@@ -171,11 +170,12 @@ class FactorGraph:
         r_obs = residuals[self._obs_rows].reshape(K, 2)
         r_prior = residuals[self._obs_rows.stop:]
         columns, blocks = self._normal_pattern
+        motion_t, obs_t = _transposed(motion), _transposed(obs)
         hessian = np.bincount(blocks, np.concatenate([
-            np.einsum("tia,tib->tab", motion, motion).ravel(), np.einsum("kia,kib->kab", obs, obs).ravel(),
+            (motion_t @ motion).ravel(), (obs_t @ obs).ravel(),
             np.full(2 * self.n_landmarks, self.prior_scale ** 2)]), minlength=n * n).reshape(n, n)
         gradient = np.bincount(columns, np.concatenate([
-            np.einsum("tia,ti->ta", motion, r_motion).ravel(), np.einsum("kia,ki->ka", obs, r_obs).ravel(),
+            (motion_t @ r_motion[:, :, None]).ravel(), (obs_t @ r_obs[:, :, None]).ravel(),
             self.prior_scale * r_prior]), minlength=n)
         return objective, residuals, gradient, hessian
 
@@ -222,7 +222,9 @@ class FactorGraph:
         """Unwhitened errors of every factor: motion (..., T, 3), observation (..., K, 2), prior (..., M, 2)."""
         model, data = self.model, self.data
         xp = array_namespace(poses)
-        concat = np.concatenate if xp is np else xp.cat
+        if xp is np:
+            return self._errors_numpy(poses, landmarks)
+        concat = xp.cat
         start = _like(data.start_pose, poses)
         previous = concat([start.expand(*poses.shape[:-2], 1, 3) if xp is not np
                            else np.broadcast_to(start, poses.shape[:-2] + (1, 3)), poses[..., :-1, :]], -2)
@@ -234,6 +236,23 @@ class FactorGraph:
         observed = xp.stack([wrap_angle(observed[..., i]) if angle else observed[..., i]
                              for i, angle in enumerate(self.obs_angle)], -1)
         return motion, observed, landmarks - _like(model.landmark_prior_mean, poses)
+
+    def _errors_numpy(self, poses, landmarks):
+        """:meth:`_errors` for numpy arrays, the same formulas with the wraps done in place (the
+        smoothers of small problems call it every iteration, where numpy's per-call cost is the time)."""
+        model, data = self.model, self.data
+        previous = np.empty(poses.shape)
+        previous[..., 0, :] = data.start_pose
+        previous[..., 1:, :] = poses[..., :-1, :]
+        motion = poses - model.motion.f(previous, data.controls)
+        if self.wrap_residuals:
+            motion[..., 2] = wrap_angle(motion[..., 2])
+        observed = model.sensor.h(poses[..., data.obs_step, :], landmarks[..., data.obs_landmark, :])
+        observed -= data.obs_z
+        for i, angle in enumerate(self.obs_angle):
+            if angle:
+                observed[..., i] = wrap_angle(observed[..., i])
+        return motion, observed, landmarks - model.landmark_prior_mean
 
     def residuals(self, x) -> np.ndarray:
         """Whitened residual vector ``r(x)`` (numpy), motion then observations then prior."""
@@ -350,6 +369,12 @@ class FactorGraph:
         js = data.obs_landmark[first]
         landmarks[js] = model.sensor.inverse(poses[data.obs_step[first]], data.obs_z[first])
         return self.pack(poses, landmarks)
+
+
+def _transposed(blocks):
+    """Each block of a stack (n, p, q) transposed, contiguous: (n, q, p) (numpy's batched matmul
+    is fastest on contiguous operands)."""
+    return np.ascontiguousarray(np.swapaxes(blocks, 1, 2))
 
 
 def initial_vector(graph: FactorGraph, initial) -> np.ndarray:

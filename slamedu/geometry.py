@@ -53,8 +53,15 @@ def wrap_angle(angle):
         wrapped -= math.pi
         return -math.pi if wrapped >= math.pi else wrapped
     angle = np.asarray(angle, dtype=float)
-    wrapped = np.remainder(angle + math.pi, TWO_PI) - math.pi
-    return np.where(wrapped >= math.pi, wrapped - TWO_PI, wrapped)
+    if angle.ndim == 0:
+        wrapped = np.remainder(angle + math.pi, TWO_PI) - math.pi
+        return np.where(wrapped >= math.pi, wrapped - TWO_PI, wrapped)
+    wrapped = np.remainder(angle + math.pi, TWO_PI)
+    wrapped -= math.pi
+    high = wrapped >= math.pi
+    if high.any():
+        wrapped[high] -= TWO_PI
+    return wrapped
 
 
 def circular_mean(angles, weights=None, axis=-1):

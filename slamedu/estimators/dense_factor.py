@@ -25,19 +25,25 @@ NEGATIVE_TOLERANCE = 1e-6
 class DenseFactor:
     """Dense Cholesky ``Lambda = L L^T`` of a small SLAM information matrix."""
 
-    def __init__(self, structure, matrix, name, not_positive_definite, regularise=True):
+    def __init__(self, structure, matrix, name, not_positive_definite, regularise=True, symmetric=False):
+        """``symmetric``: ``matrix`` is exactly symmetric (the solvers' own sums of J_f^T J_f), so
+        it is factorised as it is; otherwise its symmetric part is."""
         self.structure = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
-        matrix = 0.5 * (matrix + matrix.T)
-        if not np.all(np.isfinite(matrix)):
+        if not symmetric:
+            matrix = 0.5 * (matrix + matrix.T)
+        if not np.isfinite(matrix.sum()) and not np.all(np.isfinite(matrix)):
             raise ValueError(f"{name}: has non-finite entries")
         # LAPACK's dpotrf on the transpose: the same symmetric matrix, already in Fortran order.
-        chol, status = lapack.dpotrf(matrix.T, lower=1, clean=1)
+        # Only the lower triangle of the result is L (clean=0 leaves the input above it): every
+        # use below reads the lower triangle only.
+        chol, status = lapack.dpotrf(matrix.T, lower=1, clean=0)
         if status == 0:
             self._chol = chol
             return
         if not regularise:
             raise not_positive_definite(f"{name}: not positive definite")
+        matrix = 0.5 * (matrix + matrix.T)
         values, vectors = np.linalg.eigh(matrix)
         top = values.max()
         scale = max(np.abs(np.diag(matrix)).max(), 1e-300)
@@ -51,6 +57,13 @@ class DenseFactor:
                                  f"raised {clipped} eigenvalue(s) to {floor:.3g}. ")
         fixed = (vectors * np.maximum(values, floor)) @ vectors.T
         self._chol = linalg.cholesky(0.5 * (fixed + fixed.T), lower=True, check_finite=False)
+
+    def _inverse_factor(self) -> np.ndarray:
+        r""":math:`W = L^{-1}` (lower triangular), so that :math:`\Lambda^{-1} = W^\top W`."""
+        inverse, status = lapack.dtrtri(self._chol, lower=1)
+        if status != 0:  # a zero pivot: impossible after a successful Cholesky
+            raise np.linalg.LinAlgError(f"dtrtri failed (status {status})")
+        return np.tril(inverse)
 
     @property
     def n_vars(self) -> int:
@@ -70,22 +83,28 @@ class DenseFactor:
 
     def covariance(self) -> np.ndarray:
         """The full inverse (dense)."""
-        inv_chol = linalg.solve_triangular(self._chol, np.eye(self.n_vars), lower=True, check_finite=False)
-        return inv_chol.T @ inv_chol
+        inverse = self._inverse_factor()
+        return inverse.T @ inverse
 
     def marginal_blocks(self, pose_landmark: bool = True):
+        r"""The blocks of :math:`\Lambda^{-1} = W^\top W` (:math:`W = L^{-1}`) that are asked for, each
+        from the columns of W of its variables: no full inverse is formed."""
         from .sparse_core import MarginalBlocks
 
         s = self.structure
         T, M = s.n_steps, s.n_landmarks
-        cov = self.covariance()
-        poses = cov[: s.split, : s.split].reshape(T, 3, T, 3)
-        t, j = np.arange(T), np.arange(M)
-        lms = cov[s.split:, s.split:].reshape(M, 2, M, 2)
-        cross = cov[: s.split, s.split:].reshape(T, 3, M, 2)
-        return MarginalBlocks(pose=poses[t, :, t, :], pose_pair=poses[t[:-1], :, t[1:], :],
-                              landmark=lms[j, :, j, :],
-                              pose_landmark=cross[s.obs_step, :, s.obs_landmark, :] if pose_landmark else None)
+        columns = self._inverse_factor().T  # row i: column i of W
+        poses = columns[: s.split].reshape(T, 3, -1)
+        lms = columns[s.split:].reshape(M, 2, -1)
+        blocks = lambda a, b: np.matmul(a, np.swapaxes(b, 1, 2))  # noqa: E731  (n, p, q) blocks a_i b_i^T
+
+        def symmetric(a):
+            product = blocks(a, a)
+            return 0.5 * (product + np.swapaxes(product, 1, 2))
+
+        return MarginalBlocks(pose=symmetric(poses), pose_pair=blocks(poses[:-1], poses[1:]),
+                              landmark=symmetric(lms),
+                              pose_landmark=blocks(poses[s.obs_step], lms[s.obs_landmark]) if pose_landmark else None)
 
     def marginals(self):
         blocks = self.marginal_blocks(pose_landmark=False)

@@ -191,7 +191,7 @@ class GaussNewtonSmoother:
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
                         method="Gauss-Newton (Laplace)", kind="smoother",
                         runtime_s=time.perf_counter() - start, info=info,
-                        posterior=LaplacePosterior(graph, point.x, point.hessian, factor=point.factor))
+                        posterior=LaplacePosterior(graph, point.x, lambda: point.hessian, factor=point.factor))
 
     def grown_start(self, data: Dataset):
         """``(x0, stages)``: where a run from dead reckoning starts, the answer of its stretch-by-stretch solve

@@ -151,6 +151,14 @@ class _Point:
             self.predicted = 0.5 * float(-self.gradient @ self.gn_step)
         return self.factor
 
+    def shifted(self, shift):
+        """The factorisation of :math:`H + \\mathrm{diag}(\\text{shift})` (Levenberg-Marquardt's system)."""
+        if self.dense:
+            matrix = self._hessian.copy()
+            matrix[np.diag_indices_from(matrix)] += shift
+            return self.structure.factorize_dense(matrix)
+        return self.structure.factorize(self.hessian, shift=shift)
+
     def model_decrease(self, step):
         return -float(self.gradient @ step) - 0.5 * self.curvature(step)
 
@@ -268,7 +276,7 @@ def optimise(graph, structure, x, config, progress=True):
             radii.append(radius)
         else:  # Levenberg-Marquardt
             while True:
-                factor = structure.factorize(point.hessian, shift=lam * point.scale ** 2)
+                factor = point.shifted(lam * point.scale ** 2)
                 step = -factor.solve(point.gradient)
                 predicted = point.model_decrease(step)
                 trial_x = point.x + step
@@ -297,8 +305,9 @@ def optimise(graph, structure, x, config, progress=True):
         cg_iterations += point.cg_iterations
         point = _Point(graph, structure, trial_x, iteration + 1, trial_residuals)
         objectives.append(point.objective)
-        bar.update()
-        bar.set_postfix(objective=f"{point.objective:.6g}", refresh=False)
+        if progress:
+            bar.update()
+            bar.set_postfix(objective=f"{point.objective:.6g}", refresh=False)
     bar.close()
     point.factorise()  # the Laplace approximation needs H factorised at the answer
     cg_iterations += point.cg_iterations

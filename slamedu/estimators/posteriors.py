@@ -13,6 +13,7 @@ as ``(poses (n, T, 3), landmarks (n, M, 2))`` with headings wrapped to [-pi, pi)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import linalg
@@ -38,14 +39,21 @@ class LaplacePosterior:
     """The Laplace approximation :math:`N(\\hat x, \\Lambda^{-1})` at the MAP ``mean``.
 
     ``graph``: the factor graph of the data; ``mean``: the MAP vector (poses, then landmarks);
-    ``information``: the sparse Gauss-Newton information :math:`J^\\top J` there.
+    ``information_source``: the sparse Gauss-Newton information :math:`J^\\top J` there, or a
+    function of no arguments that forms it (called once, when :attr:`information` is first read).
     """
 
     graph: FactorGraph
     mean: np.ndarray
-    information: object
+    information_source: object
     #: The sparse core's factorisation of ``information`` (samples without a dense matrix), or None.
     factor: object = None
+
+    @cached_property
+    def information(self):
+        """The sparse Gauss-Newton information :math:`J^\\top J` at the MAP."""
+        source = self.information_source
+        return source() if callable(source) else source
 
     def covariance(self) -> np.ndarray:
         """The dense joint covariance :math:`\\Lambda^{-1}` (at most ``DENSE_LIMIT`` unknowns)."""

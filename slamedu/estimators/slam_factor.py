@@ -110,10 +110,11 @@ class SlamFactor:
     def _blocks(self):
         """Super-block view of L: inverted diagonal blocks and the 5x5 corners linking neighbours."""
         s, bw = self.structure, POSE_BANDWIDTH
+        diag_src, diag_dst, corner_src, corner_dst = s.band_layout()
         diag = np.zeros((s.n_blocks, s.block_rows, s.block_rows))
-        diag[s._diag_dst] = self._band_chol[s._diag_src]
+        diag[diag_dst] = self._band_chol[diag_src]
         corner = np.zeros((max(s.n_blocks - 1, 0), bw, bw))
-        corner[s._corner_dst] = self._band_chol[s._corner_src]
+        corner[corner_dst] = self._band_chol[corner_src]
         self._inv = np.linalg.inv(diag)  # L_kk^{-1}, (nb, rows, rows)
         self._corner = corner  # L_{k+1,k}[:bw, -bw:]
 

@@ -125,18 +125,23 @@ class SlamStructure:
         self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
         self._spare = []  # V buffers of factorisations no longer referenced, for the next ones
         self._csr_plan = None  # where a CSR matrix's entries go (factorize), for the last pattern seen
+        self._band_layout = None  # where the band storage's entries go in the super-blocks (band_layout)
 
-        # Where each entry of the band storage of L goes in the super-block view (diagonal blocks,
-        # corners linking neighbours): fixed by the layout, so computed once.
-        d, col = np.meshgrid(np.arange(POSE_BANDWIDTH + 1), np.arange(self.n_padded), indexing="ij")
-        row = col + d
-        valid = row < self.n_padded
-        same = valid & (row // rows == col // rows)
-        cross = valid & ~same
-        self._diag_src = (d[same], col[same])
-        self._diag_dst = (col[same] // rows, row[same] % rows, col[same] % rows)
-        self._corner_src = (d[cross], col[cross])
-        self._corner_dst = (col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - POSE_BANDWIDTH))
+    def band_layout(self):
+        """``(diag_src, diag_dst, corner_src, corner_dst)``: where each entry of the band storage of L goes
+        in the super-block view (diagonal blocks, corners linking neighbours). Fixed by the layout, so
+        computed once, when the banded path first needs it."""
+        if self._band_layout is None:
+            rows = self.block_rows
+            d, col = np.meshgrid(np.arange(POSE_BANDWIDTH + 1), np.arange(self.n_padded), indexing="ij")
+            row = col + d
+            valid = row < self.n_padded
+            same = valid & (row // rows == col // rows)
+            cross = valid & ~same
+            self._band_layout = ((d[same], col[same]), (col[same] // rows, row[same] % rows, col[same] % rows),
+                                 (d[cross], col[cross]),
+                                 (col[cross] // rows, row[cross] % rows, col[cross] % rows - (rows - POSE_BANDWIDTH)))
+        return self._band_layout
 
     def uses_dense(self) -> bool:
         """Whether ``factorize(method="auto")`` (and Gauss-Newton) take the dense path: at most ``DENSE_LIMIT`` unknowns."""
@@ -210,10 +215,12 @@ class SlamStructure:
         return csr, pose_rows
 
     def factorize_dense(self, matrix, name: str = "information", regularise: bool = True):
-        """The dense Cholesky of a dense, symmetric ``matrix`` the caller built (no checks of its
-        shape or sparsity: for the solvers' own small matrices, e.g. Gauss-Newton's J^T J)."""
+        """The dense Cholesky of a dense, exactly symmetric ``matrix`` the caller built (no checks of
+        its shape, symmetry or sparsity: for the solvers' own small matrices, e.g. Gauss-Newton's
+        J^T J summed factor by factor)."""
         self.n_factorisations += 1
-        return DenseFactor(self, np.asarray(matrix, dtype=float), name, NotPositiveDefinite, regularise)
+        return DenseFactor(self, np.asarray(matrix, dtype=float), name, NotPositiveDefinite, regularise,
+                           symmetric=True)
 
     def factorize_blocks(self, motion, obs, prior, name: str = "information", regularise: bool = True):
         """The factorisation of the information matrix summed from its factors' blocks (Gauss-Newton's
