@@ -186,13 +186,13 @@ def _seconds(label, t):
     return f"{label:<66} {t[0]:>8.4f} s wall {t[1]:>8.4f} s CPU"
 
 
-def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 20, repeat: int = 3) -> list[str]:
+def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 40, repeat: int = 3) -> list[str]:
     """Old and new Gauss-Newton, side by side (lines of text: case, solver, seconds, iterations, objective)."""
     lines = [f"{'case':<54} {'solver':<40} {'wall s':>8} {'CPU s':>7} {'MAP s':>7} {'iter':>5} {'fact':>5} "
              f"{'CG':>4} {'conv':>5} {'objective':>16}"]
     world = se.scenarios.seed()
     data = se.simulate(world, seed=0)
-    model = world.model(matched=True)
+    seed_models = (("seed's model", world.model()), ("matched", world.model(matched=True)))
     solvers = {
         # each: (model, data, initial) -> Estimate; the old solver took initial= in its constructor
         "old LM (SuperLU, b84cd86)": lambda m, d, initial=None: legacy_gauss_newton.GaussNewtonSmoother(
@@ -207,14 +207,15 @@ def solver_rows(n_steps: int = 5000, n_landmarks: int = 200, seed_repeat: int = 
 
     def line(case, name, est, seconds):
         i = est.info  # MAP s: the optimisation alone (the rest is the Laplace marginals)
-        return (f"{case:<54} {name:<40} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i.get('optimise_s', np.nan):>7.3f} "
+        return (f"{case:<54} {name:<40} {seconds[0]:>8.4f} {seconds[1]:>7.3f} {i.get('optimise_s', np.nan):>7.4f} "
                 f"{i['iterations']:>5} {i.get('n_factorisations', '-'):>5} {i.get('n_cg_steps', '-'):>4} "
                 f"{str(i['converged']):>5} {i['objective']:>16.6f}")
 
-    for name, make in solvers.items():
-        make(model, data)  # warm-up
-        seconds, est = _best(lambda: make(model, data), seed_repeat)
-        lines.append(line(f"seed world, matched (best of {seed_repeat})", name, est, seconds))
+    for case, model in seed_models:
+        for name, make in solvers.items():
+            make(model, data)  # warm-up
+            seconds, est = _best(lambda: make(model, data), seed_repeat)
+            lines.append(line(f"seed world, {case} (best of {seed_repeat})", name, est, seconds))
     world = se.scenarios.circuit(n_steps, n_landmarks, seed=0)
     data = se.simulate(world, seed=0)
     model = world.model()

@@ -43,9 +43,11 @@ def _prepare(*arrays):
 def _matrix(rows, xp):
     """Stack a nested list of arrays into ``(..., n_rows, n_cols)``, broadcasting entries."""
     if xp is np:  # one allocation, filled in place: the filters call this once per measurement
-        entries = [np.asarray(entry) for row in rows for entry in row]
-        out = np.empty(np.broadcast_shapes(*(e.shape for e in entries)) + (len(rows), len(rows[0])),
-                       dtype=np.result_type(*entries))
+        entries = [entry if type(entry) is np.ndarray else np.asarray(entry) for row in rows for entry in row]
+        shapes, dtypes = {e.shape for e in entries}, {e.dtype for e in entries}
+        shape = shapes.pop() if len(shapes) == 1 else np.broadcast_shapes(*(e.shape for e in entries))
+        dtype = dtypes.pop() if len(dtypes) == 1 else np.result_type(*entries)
+        out = np.empty(shape + (len(rows), len(rows[0])), dtype=dtype)
         for i, row in enumerate(rows):
             for j, entry in enumerate(row):
                 out[..., i, j] = entry

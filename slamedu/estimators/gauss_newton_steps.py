@@ -88,7 +88,7 @@ class _Point:
             self._hessian, values = None, self.jacobian.data
         if not np.isfinite(self.objective):
             raise diverged("the objective", iteration)
-        if not np.all(np.isfinite(values)):
+        if not np.isfinite(values.sum()) and not np.all(np.isfinite(values)):  # (a finite sum: all finite)
             raise diverged("the Jacobian", iteration)
         if not self.dense:
             self.gradient = self.jacobian.T @ self.residuals
