@@ -51,6 +51,8 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 import slamedu as se  # noqa: E402
 from slamedu.experiments.bench import PeakMemory  # noqa: E402
 from slamedu.estimators.sparse_core import SlamStructure  # noqa: E402
+from slamedu.estimators.variational_expectations import marginal_blocks as vi_marginal_blocks  # noqa: E402
+from slamedu.estimators.variational_families import make_family  # noqa: E402
 from slamedu.factors import FactorGraph  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -279,8 +281,19 @@ def factorisation_rows(n_steps: int = 5000, n_landmarks: int = 200, repeat: int 
     t, _ = _best(lambda: legacy_sparse_gaussian.SlamPrecision(information, data.n_steps, data.n_landmarks).marginals(),
                  repeat)
     lines.append(_seconds("structured VI per iteration, old: SlamPrecision + marginals", t))
-    t, _ = _best(lambda: structure.factorize(information, method="schur").marginal_blocks(), repeat)
-    lines.append(_seconds("structured VI per iteration, core: factorise + all marginal blocks", t))
+    # What one structured-VI iteration does with its new precision (CSR, as the family keeps it):
+    # the family factorises it, and the expectations take every marginal block from that factor.
+    family = make_family("structured", data.n_steps, data.n_landmarks)
+    family.structure = structure
+    precision = information.tocsr()
+
+    def vi_iteration():
+        family.set_precision(precision)
+        return vi_marginal_blocks(family, data.obs_step, data.obs_landmark, structure)
+
+    vi_iteration()  # warm-up: the first call also computes where the CSR pattern's entries go
+    t, _ = _best(vi_iteration, max(repeat, 5))
+    lines.append(_seconds(f"structured VI per iteration, core: factorise + all blocks (best of {max(repeat, 5)})", t))
     return lines
 
 

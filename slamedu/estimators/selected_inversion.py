@@ -93,9 +93,12 @@ def marginal_blocks(factor, pose_landmark: bool = True) -> MarginalBlocks:
             if pose_landmark and len(s.obs_step):
                 # W S^{-1} = Y L_S^{-1}; an observed landmark is among the trailing (coupled)
                 # columns, which need only the trailing triangle: Y L_tail^{-1} (trmm).
-                x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1, overwrite_b=1).T.reshape(T, 3, -1, 2)
+                x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1, overwrite_b=1).T
+                # Each observation's 3x2 block, gathered by flat index (faster than a 4-D fancy index).
                 position = np.argsort(factor._order) - free // 2
-                pose_lm = -x[s.obs_step, :, position[s.obs_landmark], :]
+                rows = 3 * s.obs_step[:, None, None] + np.arange(3)[:, None]
+                cols = 2 * position[s.obs_landmark][:, None, None] + np.arange(2)
+                pose_lm = -np.take(x.reshape(-1), rows * x.shape[1] + cols)
             s.release(buffer)  # every result above is a new array, none a view of it
     return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
                           pose_landmark=pose_lm)

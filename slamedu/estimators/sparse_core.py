@@ -165,12 +165,14 @@ class SlamStructure:
         if len(self._spare) < SPARE_BUFFERS:
             self._spare.append(buffer)
 
-    def _plan(self, csr, row):
+    def _plan(self, csr, name):
         """Where each stored entry of a canonical CSR matrix goes in the factorisation's arrays, computed once
-        per sparsity pattern (a solver that refactorises the same pattern, e.g. the structured VI, reuses it)."""
+        per sparsity pattern (a solver that refactorises the same pattern, e.g. the structured VI, reuses it);
+        a new pattern is checked first (:meth:`_pattern_rows`)."""
         cached = self._csr_plan
         if cached is not None and np.array_equal(cached.indptr, csr.indptr) and np.array_equal(cached.indices, csr.indices):
             return cached
+        row = self._pattern_rows(csr, name)
         col, split = csr.indices, self.split
         lower = (row < split) & (col < split) & (row >= col)
         # Landmarks no pose is tied to (never observed) go first: their columns of V = L^{-1} B are
@@ -205,14 +207,18 @@ class SlamStructure:
                              f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
         csr = sparse.csr_matrix(matrix)
         csr.sum_duplicates()  # free when already canonical (e.g. J^T J)
-        if not np.all(np.isfinite(csr.data)):
+        if not np.isfinite(csr.data.sum()) and not np.all(np.isfinite(csr.data)):  # (a finite sum: all finite)
             raise ValueError(f"{name}: has non-finite entries")
+        return csr
+
+    def _pattern_rows(self, csr, name):
+        """The row of each stored entry of ``csr``, after checking that its pose block is block-tridiagonal."""
         pose_rows = np.repeat(np.arange(self.n_vars), np.diff(csr.indptr))
         pose = (pose_rows < self.split) & (csr.indices < self.split)
         if np.any(pose) and np.abs(pose_rows[pose] // 3 - csr.indices[pose] // 3).max() > 1:
             raise ValueError(f"{name}: the pose block is not block-tridiagonal (a pose is tied to a pose "
                              "other than its neighbours in time)")
-        return csr, pose_rows
+        return pose_rows
 
     def factorize_dense(self, matrix, name: str = "information", regularise: bool = True):
         """The dense Cholesky of a dense, exactly symmetric ``matrix`` the caller built (no checks of
@@ -246,14 +252,15 @@ class SlamStructure:
         """
         if method not in ("auto", "schur", "dense"):
             raise ValueError(f"method: expected 'auto', 'schur' or 'dense', got {method!r}")
-        csr, row = self._checked(information, name)
+        csr = self._checked(information, name)
         self.n_factorisations += 1
         if method == "dense" or (method == "auto" and self.uses_dense()):
+            self._pattern_rows(csr, name)
             matrix = csr.toarray()
             if shift is not None:
                 matrix[np.diag_indices_from(matrix)] += np.asarray(shift, dtype=float)
             return DenseFactor(self, matrix, name, NotPositiveDefinite, regularise)
-        plan = self._plan(csr, row)
+        plan = self._plan(csr, name)
         val, split = csr.data, self.split
         band = np.zeros((POSE_BANDWIDTH + 1) * self.n_padded)
         band[plan.band_flat] = val[plan.band_src]
