@@ -301,29 +301,19 @@ class FactorGraph:
     # --- Jacobian ----------------------------------------------------------------
     @cached_property
     def _jacobian_pattern(self):
-        """The sparsity of the Jacobian: ``(order, indices, indptr)``, the CSR layout of the values in
-        the order ``jacobian`` computes them."""
-        T, data = self.n_steps, self.data
-        t = np.arange(T)
-        rows3 = 3 * t[:, None] + np.arange(3)  # (T, 3) residual rows of motion factor t
-        # d r_t / d s_t: 3x3 block (the whitener); d r_t / d s_{t-1}: 3x3 block, t >= 1.
-        own_rows = np.repeat(rows3, 3, axis=1).reshape(T, 3, 3)
-        own_cols = np.broadcast_to(self.pose_index(t)[:, None, :], (T, 3, 3))
-        prev_rows, prev_cols = own_rows[1:], np.broadcast_to(self.pose_index(t[:-1])[:, None, :], (T - 1, 3, 3))
-        k = np.arange(self.n_obs)
-        obs_rows = 3 * T + 2 * k[:, None] + np.arange(2)  # (K, 2)
-        pose_rows = np.repeat(obs_rows, 3, axis=1).reshape(-1, 2, 3)
-        pose_cols = np.broadcast_to(self.pose_index(data.obs_step)[:, None, :], (self.n_obs, 2, 3))
-        lm_rows = np.repeat(obs_rows, 2, axis=1).reshape(-1, 2, 2)
-        lm_cols = np.broadcast_to(self.landmark_index(data.obs_landmark)[:, None, :], (self.n_obs, 2, 2))
-        prior_rows = 3 * T + 2 * self.n_obs + np.arange(2 * self.n_landmarks)
-        prior_cols = 3 * T + np.arange(2 * self.n_landmarks)
-        rows = np.concatenate([own_rows.ravel(), prev_rows.ravel(), pose_rows.ravel(), lm_rows.ravel(), prior_rows])
-        cols = np.concatenate([own_cols.ravel(), prev_cols.ravel(), pose_cols.ravel(), lm_cols.ravel(), prior_cols])
-        # The CSR layout of this (duplicate-free) pattern, once: each Jacobian is then a gather.
-        order = np.lexsort((cols, rows))
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=self.n_residuals))])
-        return order, cols[order], indptr
+        """The CSR layout of the Jacobian, ``(indices, indptr)``, in the order :meth:`jacobian` lays out
+        its values, row by row with the columns increasing: the motion rows of step 0 (its own pose), of
+        steps t >= 1 (pose t-1, then pose t), the observation rows (the pose, then the landmark), the
+        prior rows. No sort: the factor graph's order is already CSR's."""
+        T, K, data = self.n_steps, self.n_obs, self.data
+        own = self.pose_index(np.arange(T))  # (T, 3)
+        motion = np.concatenate([own[:-1], own[1:]], -1)  # (T-1, 6): step t >= 1 on (s_{t-1}, s_t)
+        obs = np.concatenate([self.pose_index(data.obs_step), self.landmark_index(data.obs_landmark)], -1)  # (K, 5)
+        indices = np.concatenate([np.tile(own[0], 3), np.repeat(motion, 3, axis=0).ravel(),
+                                  np.repeat(obs, 2, axis=0).ravel(), 3 * T + np.arange(2 * self.n_landmarks)])
+        counts = np.concatenate([np.full(3, 3), np.full(3 * (T - 1), 6), np.full(2 * K, 5),
+                                 np.ones(2 * self.n_landmarks, dtype=int)])
+        return indices, np.concatenate([[0], np.cumsum(counts)])
 
     def _jacobian_blocks(self, x):
         """The whitened Jacobian blocks at ``x``: of motion factor t on s_t (T, 3, 3) and on s_{t-1}
@@ -340,11 +330,11 @@ class FactorGraph:
         """The sparse Jacobian ``dr/dx`` (n_residuals x n_vars) at ``x``."""
         own, prev, h_pose, h_landmark = self._jacobian_blocks(x)
         values = np.concatenate([
-            own.ravel(), prev.ravel(), h_pose.ravel(), h_landmark.ravel(),
-            np.full(2 * self.n_landmarks, self.prior_scale),
+            own[0].ravel(), np.concatenate([prev, own[1:]], -1).ravel(),
+            np.concatenate([h_pose, h_landmark], -1).ravel(), np.full(2 * self.n_landmarks, self.prior_scale),
         ])
-        order, indices, indptr = self._jacobian_pattern
-        return sparse.csr_matrix((values[order], indices, indptr), shape=(self.n_residuals, self.n_vars))
+        indices, indptr = self._jacobian_pattern
+        return sparse.csr_matrix((values, indices, indptr), shape=(self.n_residuals, self.n_vars))
 
     def gradient(self, x) -> np.ndarray:
         r"""Gradient of the objective, :math:`J^\top r` at ``x`` (IRLS-weighted under a robust loss)."""
