@@ -39,6 +39,7 @@ import numpy as np  # noqa: E402
 
 import slamedu as se  # noqa: E402
 from slamedu.estimators.ekf_reference import dense_filterpy_ekf  # noqa: E402
+from slamedu.experiments.bench import ekf_update_time  # noqa: E402
 
 SIZES = (50, 100, 200, 400, 800)
 
@@ -147,12 +148,13 @@ def main(argv=None):
           f"{loglog_slope(rows, min_landmarks=200):.2f} for M >= 200 (O(M^2) per update: 2)")
     print(f"log-log slope of the time per update (step time / observations): {loglog_slope(rows, 'update_ms'):.2f} "
           f"over all sizes, {loglog_slope(rows, 'update_ms', min_landmarks=200):.2f} for M >= 200")
-    floor = min(rows, key=lambda r: r["n_landmarks"])
-    above = [dict(r, marginal_ms=r["update_ms"] - floor["update_ms"]) for r in rows if r is not floor]
-    above = [r for r in above if r["marginal_ms"] > 0]
-    print(f"... of the time per update above the M = {floor['n_landmarks']} floor (the fixed Python cost of "
-          f"one measurement, {floor['update_ms']:.3f} ms): {loglog_slope(above, 'marginal_ms', min_landmarks=200):.2f} "
-          "for M >= 200")
+    # The update alone, as lesson 6 measures it: one step's ten re-sightings on a map of M, minus the
+    # same on a map of ten (the fixed cost of ten model evaluations and gates).
+    floor = ekf_update_time(10)
+    update = [dict(n_landmarks=m, marginal_ms=1e3 * (ekf_update_time(m) - floor)) for m in (400, 800, 1600)]
+    print(f"... of one step's ten updates alone (ekf_update_time) above their fixed cost ({1e3 * floor:.3f} ms), "
+          f"M = 400, 800, 1600: " + ", ".join(f"{r['marginal_ms']:.2f}" for r in update) +
+          f" ms, slope {loglog_slope(update, 'marginal_ms'):.2f}")
     print(f"log-log slope of filterpy's dense step: {loglog_slope(rows, 'dense_ms'):.2f} (O(M^3): 3)")
     for r in rows:
         if r["n_landmarks"] == 400 and np.isfinite(r["speedup"]):
