@@ -227,3 +227,25 @@ def test_robust_observation_losses(small_circuit):
         moved[loss] = np.sqrt(np.mean(np.sum((est.poses[:, :2] - gaussian.poses[:, :2]) ** 2, axis=1)))
     assert moved["gaussian"] > 1.0
     assert moved["huber"] < 0.1 * moved["gaussian"]
+
+
+def test_sampled_elbo_in_chunks_uses_the_same_draws(small_circuit, monkeypatch):
+    """The ELBO is evaluated a chunk of draws at a time (long runs would hold gigabytes at once):
+    the draws are family.sample's, and the answer is the one-batch answer."""
+    from types import SimpleNamespace
+
+    from slamedu.estimators import variational_sparse as vs
+
+    world, data = small_circuit
+    estimate = se.GaussNewtonSmoother(world.model(), progress=False).run(data)
+    graph = FactorGraph(world.model(), data)
+    poses, landmarks = graph.unpack(estimate.info["x"])
+    family = vs.laplace_family(graph, SimpleNamespace(poses=poses, landmarks=landmarks))
+    x = torch.as_tensor(family.sample(300, 7), dtype=torch.float64)
+    with torch.no_grad():
+        log_p = graph.log_posterior_torch(x).numpy()
+    one_batch = (float(log_p.mean() + family.entropy()), float(log_p.std() / np.sqrt(len(log_p))))
+    monkeypatch.setattr(vs, "ELBO_CHUNK_ELEMENTS", 64 * family.n_vars)  # 64 draws a chunk: 5 chunks
+    chunked = vs.sampled_elbo(graph, family, n_samples=300, seed=7)
+    assert chunked == pytest.approx(one_batch, rel=1e-12, abs=1e-12)
+    assert chunked[0] == pytest.approx(estimate.posterior.sampled_elbo(n_samples=300, seed=7)[0], rel=1e-12)

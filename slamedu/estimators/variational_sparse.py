@@ -54,6 +54,9 @@ from .sparse_core import NotPositiveDefinite
 from .variational_expectations import FactorExpectations, cubature_rule, marginal_blocks  # noqa: F401
 from .variational_families import GaussianFamily, Structured
 
+#: :func:`sampled_elbo` evaluates its draws this many numbers (samples x unknowns) at a time.
+ELBO_CHUNK_ELEMENTS = 1 << 22
+
 
 # --- the iteration -----------------------------------------------------------------------------
 def _evaluate_at(graph, family, expectations):
@@ -161,8 +164,18 @@ def laplace_family(graph, estimate) -> Structured:
 
 
 def sampled_elbo(graph, family: GaussianFamily, n_samples: int = 4096, seed: int = 0):
-    """``(ELBO, standard error)`` in nats of ``family`` by plain Monte Carlo over ``n_samples`` draws."""
-    x = torch.as_tensor(family.sample(int(n_samples), seed), dtype=torch.float64)
+    """``(ELBO, standard error)`` in nats of ``family`` by plain Monte Carlo over ``n_samples`` draws.
+
+    The draws are those of ``family.sample(n_samples, seed)``, made and evaluated a chunk of
+    ``ELBO_CHUNK_ELEMENTS // n_vars`` at a time: on a long run all 4096 at once would hold gigabytes."""
+    rng = np.random.default_rng(seed)
+    chunk = max(1, ELBO_CHUNK_ELEMENTS // max(family.n_vars, 1))
+    log_p = []
     with torch.no_grad():
-        log_p = graph.log_posterior_torch(x).numpy()
+        for start in range(0, int(n_samples), chunk):
+            # consecutive draws from one generator: the same numbers as one (n_samples, n_vars) draw
+            eps = rng.standard_normal((min(chunk, int(n_samples) - start), family.n_vars))
+            x = torch.as_tensor(family.mean + family.offsets(eps), dtype=torch.float64)
+            log_p.append(graph.log_posterior_torch(x).numpy())
+    log_p = np.concatenate(log_p)
     return float(log_p.mean() + family.entropy()), float(log_p.std() / math.sqrt(len(log_p)))
