@@ -116,6 +116,23 @@ def test_seed_laplace_marginals_equal_the_dense_inverse(seed_world, seed_data, s
     np.testing.assert_allclose(seed_map.landmark_covs, lm_cov, rtol=1e-7, atol=1e-12)
 
 
+def test_laplace_posterior_information_is_j_transpose_j_at_the_map(seed_world, seed_data, seed_map):
+    """Formed only when read (the dense path never needs it): the information at the MAP, and the
+    dense factor's pose-pair and pose-landmark blocks are those of its inverse."""
+    posterior = seed_map.posterior
+    assert callable(posterior.information_source)
+    expected = FactorGraph(seed_world.model(), seed_data).information(seed_map.info["x"])
+    np.testing.assert_allclose(posterior.information.toarray(), expected.toarray(), rtol=1e-12, atol=1e-12)
+    assert posterior.information is posterior.information  # formed once
+    cov = np.linalg.inv(expected.toarray())
+    T, s = seed_data.n_steps, posterior.factor.structure
+    blocks = posterior.factor.marginal_blocks()
+    poses = cov[: 3 * T, : 3 * T].reshape(T, 3, T, 3)
+    np.testing.assert_allclose(blocks.pose_pair, poses[np.arange(T - 1), :, np.arange(1, T), :], rtol=1e-7, atol=1e-12)
+    cross = cov[: 3 * T, 3 * T:].reshape(T, 3, -1, 2)[s.obs_step, :, s.obs_landmark, :]
+    np.testing.assert_allclose(blocks.pose_landmark, cross, rtol=1e-7, atol=1e-12)
+
+
 def test_marginals_on_a_circuit_equal_the_dense_inverse(small_circuit):
     world, data = small_circuit
     graph = FactorGraph(world.model(), data)
