@@ -224,10 +224,9 @@ class FactorGraph:
         xp = array_namespace(poses)
         if xp is np:
             return self._errors_numpy(poses, landmarks)
-        concat = xp.cat
+        concat = xp.cat  # torch from here on
         start = _like(data.start_pose, poses)
-        previous = concat([start.expand(*poses.shape[:-2], 1, 3) if xp is not np
-                           else np.broadcast_to(start, poses.shape[:-2] + (1, 3)), poses[..., :-1, :]], -2)
+        previous = concat([start.expand(*poses.shape[:-2], 1, 3), poses[..., :-1, :]], -2)
         motion = poses - model.motion.f(previous, _like(data.controls, poses))
         if self.wrap_residuals:
             motion = concat([motion[..., :2], wrap_angle(motion[..., 2:3])], -1)

@@ -10,6 +10,12 @@ import math
 import numpy as np
 
 
+def all_finite(array) -> bool:
+    """Whether every entry of ``array`` is finite, through one sum: a finite sum means every term is
+    finite; only a sum that is not finite (a NaN, an inf, or an overflow) looks at each entry."""
+    return bool(np.isfinite(array.sum()) or np.all(np.isfinite(array)))
+
+
 def finite_array(name: str, value, shape=None, dtype=float) -> np.ndarray:
     """``value`` as a numpy array of ``dtype``, checked for shape and finiteness.
 

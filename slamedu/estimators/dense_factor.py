@@ -12,6 +12,8 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
+from ..validation import all_finite
+
 #: Unknowns (3T + 2M) up to which :meth:`SlamStructure.factorize` uses the dense Cholesky (and
 #: Gauss-Newton its dense normal equations). Measured crossover, one BLAS thread: dense wins at
 #: 128-210 unknowns, the banded Schur path at 340 and beyond (Gauss-Newton and the structured VI).
@@ -32,7 +34,7 @@ class DenseFactor:
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
         if not symmetric:
             matrix = 0.5 * (matrix + matrix.T)
-        if not np.isfinite(matrix.sum()) and not np.all(np.isfinite(matrix)):
+        if not all_finite(matrix):
             raise ValueError(f"{name}: has non-finite entries")
         # LAPACK's dpotrf on the transpose: the same symmetric matrix, already in Fortran order.
         # Only the lower triangle of the result is L (clean=0 leaves the input above it): every

@@ -50,6 +50,8 @@ import numpy as np
 from scipy import sparse
 from tqdm import tqdm
 
+from ..validation import all_finite
+
 
 STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 #: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
@@ -88,7 +90,7 @@ class _Point:
             self._hessian, values = None, self.jacobian.data
         if not np.isfinite(self.objective):
             raise diverged("the objective", iteration)
-        if not np.isfinite(values.sum()) and not np.all(np.isfinite(values)):  # (a finite sum: all finite)
+        if not all_finite(values):
             raise diverged("the Jacobian", iteration)
         if not self.dense:
             self.gradient = self.jacobian.T @ self.residuals

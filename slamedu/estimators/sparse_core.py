@@ -82,6 +82,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy import sparse
 
+from ..validation import all_finite
 from .block_assembly import BlockAssembly
 from .dense_factor import DENSE_LIMIT, DenseFactor
 from .selected_inversion import MarginalBlocks  # noqa: F401 (re-exported: the blocks' type)
@@ -207,7 +208,7 @@ class SlamStructure:
                              f"(T={self.n_steps}, M={self.n_landmarks}), got {matrix.shape}")
         csr = sparse.csr_matrix(matrix)
         csr.sum_duplicates()  # free when already canonical (e.g. J^T J)
-        if not np.isfinite(csr.data.sum()) and not np.all(np.isfinite(csr.data)):  # (a finite sum: all finite)
+        if not all_finite(csr.data):
             raise ValueError(f"{name}: has non-finite entries")
         return csr
 

@@ -123,8 +123,15 @@ class GaussianFamily:
 
     def sample(self, n: int, seed=None) -> np.ndarray:
         """``n`` draws of x from q, ``(n, n_vars)``."""
-        eps = np.random.default_rng(seed).standard_normal((int(n), self.n_vars))
-        return self.mean + self.offsets(eps)
+        return next(self.sample_chunks(n, seed, max(int(n), 1)), np.empty((0, self.n_vars)))
+
+    def sample_chunks(self, n: int, seed, chunk: int):
+        """The ``n`` draws of :meth:`sample` (the same numbers), ``chunk`` at a time: an iterator of
+        ``(<= chunk, n_vars)`` arrays, for sample sizes that would not fit in memory at once."""
+        rng, n = np.random.default_rng(seed), int(n)
+        for start in range(0, n, chunk):  # consecutive draws from one generator: one (n, n_vars) draw
+            eps = rng.standard_normal((min(chunk, n - start), self.n_vars))
+            yield self.mean + self.offsets(eps)
 
     def snapshot(self):
         return self.mean.copy(), self._precision_state()

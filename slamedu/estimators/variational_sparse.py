@@ -168,14 +168,8 @@ def sampled_elbo(graph, family: GaussianFamily, n_samples: int = 4096, seed: int
 
     The draws are those of ``family.sample(n_samples, seed)``, made and evaluated a chunk of
     ``ELBO_CHUNK_ELEMENTS // n_vars`` at a time: on a long run all 4096 at once would hold gigabytes."""
-    rng = np.random.default_rng(seed)
     chunk = max(1, ELBO_CHUNK_ELEMENTS // max(family.n_vars, 1))
-    log_p = []
     with torch.no_grad():
-        for start in range(0, int(n_samples), chunk):
-            # consecutive draws from one generator: the same numbers as one (n_samples, n_vars) draw
-            eps = rng.standard_normal((min(chunk, int(n_samples) - start), family.n_vars))
-            x = torch.as_tensor(family.mean + family.offsets(eps), dtype=torch.float64)
-            log_p.append(graph.log_posterior_torch(x).numpy())
-    log_p = np.concatenate(log_p)
+        log_p = np.concatenate([graph.log_posterior_torch(torch.as_tensor(x, dtype=torch.float64)).numpy()
+                                for x in family.sample_chunks(n_samples, seed, chunk)])
     return float(log_p.mean() + family.entropy()), float(log_p.std() / math.sqrt(len(log_p)))
