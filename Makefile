@@ -10,7 +10,7 @@ OUT ?= out
 export NO_MKDOCS_2_WARNING := 1
 # Only the jobs that write figures to files draw headless. JupyterLab and its kernels must
 # not inherit MPLBACKEND=Agg: a kernel given Agg shows no figure at all (the kernel picks
-# its inline backend itself when the variable is unset). tests/test_make_lab.py checks it.
+# its inline backend itself when the variable is unset). tests/lessons/test_make_lab.py checks it.
 demo bench: export MPLBACKEND = Agg
 
 .PHONY: demo test test-fast docs lessons lab lab-env kernel bench browser clean help
@@ -64,7 +64,7 @@ lab: $(STAMP)
 	$(VENV)/bin/jupyter lab lessons/
 
 # The environment `make lab` gives JupyterLab and so its kernels (no target-specific variables
-# on either target): tests/test_make_lab.py executes a lesson in it and counts the figures.
+# on either target): tests/lessons/test_make_lab.py executes a lesson in it and counts the figures.
 lab-env:
 	@env
 

@@ -122,4 +122,5 @@ nav:
   - Glossary and notation: glossary.md
   # The hook fills this section with the modules that exist.
   - API reference: API
+  - The house (layout): layout.md
   - For instructors: instructors.md

@@ -11,7 +11,7 @@ the script also prints the time per update (step time / observations). ``EKFSLAM
 whole way (three times, keeping each step's fastest time); its step time is the
 median over the last 20 steps (map complete).
 The dense filterpy ``ExtendedKalmanFilter`` EKF-SLAM
-(:mod:`slamedu.estimators.ekf_reference`) is started from the EKF's joint state
+(:mod:`slamedu.estimators.filters.ekf_reference`) is started from the EKF's joint state
 at the same step and runs a few steps on the same data (it is slow: that is
 the point); the script checks that both reach the same poses.
 
@@ -38,7 +38,7 @@ if __name__ == "__main__":
 import numpy as np  # noqa: E402
 
 import slamedu as se  # noqa: E402
-from slamedu.estimators.ekf_reference import dense_filterpy_ekf  # noqa: E402
+from slamedu.estimators.filters.ekf_reference import dense_filterpy_ekf  # noqa: E402
 from slamedu.experiments.bench import ekf_update_time  # noqa: E402
 
 SIZES = (50, 100, 200, 400, 800)

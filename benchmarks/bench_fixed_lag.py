@@ -64,7 +64,7 @@ def benchmark(n_steps=1000, n_landmarks=100, lags=LAGS, seed=0, repeat=2) -> dic
             rows.append({
                 "lag": lag, "max_iterations": iterations, "step_ms": step_ms,
                 "window": 3 * (lag + 1) + 2 * int(data.landmark_observed.sum()), "active": est.info["max_active"],
-                "iterations": float(est.info["iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
+                "iterations": float(est.info["step_iterations"].mean()), "pose_rmse": se.metrics.summary(est, data)["pose_rmse"],
             })
     filters = {}
     for name, estimator in (("EKF-SLAM", se.EKFSLAM(model, progress=False)),

@@ -50,9 +50,9 @@ from threadpoolctl import threadpool_limits  # noqa: E402
 
 import slamedu as se  # noqa: E402
 from slamedu.experiments.bench import PeakMemory  # noqa: E402
-from slamedu.estimators.sparse_core import SlamStructure  # noqa: E402
-from slamedu.estimators.variational_expectations import marginal_blocks as vi_marginal_blocks  # noqa: E402
-from slamedu.estimators.variational_families import make_family  # noqa: E402
+from slamedu.linalg import SlamStructure  # noqa: E402
+from slamedu.estimators.variational.expectations import marginal_blocks as vi_marginal_blocks  # noqa: E402
+from slamedu.estimators.variational.families import make_family  # noqa: E402
 from slamedu.factors import FactorGraph  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

@@ -37,7 +37,7 @@ The iteration stops when the relative decrease of the objective or the relative 
 
 The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})` with
 :math:`\Lambda = J^\top J` at the MAP. The estimate reports the 3x3 and 2x2 diagonal blocks of
-:math:`\Lambda^{-1}`, computed without forming it (:mod:`slamedu.estimators.laplace`).
+:math:`\Lambda^{-1}`, computed without forming it (:mod:`slamedu.estimators.smoothers.laplace`).
 """
 from __future__ import annotations
 

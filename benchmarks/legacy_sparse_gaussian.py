@@ -27,7 +27,7 @@ gives everything in :math:`O(T\,M^2 + M^3)` time and :math:`O(T\,M)` memory:
 * marginals: :math:`\Sigma_{mm} = S^{-1}` and the pose blocks
   :math:`\Sigma_{tt} = (A^{-1})_{tt} + (W S^{-1} W^\top)_{tt}` with
   :math:`W = A^{-1} B`, by the Gauss-Newton smoother's
-  :func:`~slamedu.estimators.laplace.laplace_marginals` (the same elimination).
+  :func:`~slamedu.estimators.smoothers.laplace.laplace_marginals` (the same elimination).
 
 :math:`A` is banded (half-bandwidth 5), so it is factorised with LAPACK's banded
 Cholesky (``scipy.linalg.cholesky_banded``) in :math:`O(T)`.
@@ -129,7 +129,7 @@ class SlamPrecision:
 
     def marginals(self):
         """``(pose_covs (T, 3, 3), landmark_covs (M, 2, 2))``: the block diagonal of ``Lambda^{-1}``
-        (the Gauss-Newton smoother's selected inversion, :func:`~slamedu.estimators.laplace.laplace_marginals`)."""
+        (the Gauss-Newton smoother's selected inversion, :func:`~slamedu.estimators.smoothers.laplace.laplace_marginals`)."""
         return laplace_marginals(self._precision, self.n_steps, self.n_landmarks)
 
     def dense_covariance(self) -> np.ndarray:

@@ -62,10 +62,24 @@ def hero() -> Figure:
     return fig
 
 
+def layout() -> Figure:
+    """The package's rooms and their imports (the page "The house"), read from the code now."""
+    return _local_module(Path(__file__).resolve().parent.parent / "tools" / "layout.py").draw()
+
+
+def _local_module(path: Path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def figures() -> dict[str, bytes]:
     """``{site path: PNG bytes}`` for every generated figure."""
     out = {}
-    for name, make in (("assets/figures/hero.png", hero),):
+    for name, make in (("assets/figures/hero.png", hero), ("assets/figures/layout.png", layout)):
         buffer = io.BytesIO()
         make().savefig(buffer, format="png")
         out[name] = buffer.getvalue()

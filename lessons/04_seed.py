@@ -401,7 +401,7 @@ plt.show()
 
 # %% [markdown]
 # The structured family covers the truth about as often as it should (near 68 % and 95 %;
-# tests/test_variational_sparse.py checks it over 100 worlds with binomial tolerances); the mean
+# tests/estimators/variational/test_gaussian_vi.py checks it over 100 worlds with binomial tolerances); the mean
 # field covers it far less often, because it shrinks every variance.
 #
 # ## Summary

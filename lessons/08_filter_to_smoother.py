@@ -275,7 +275,7 @@ plt.show()
 # it relinearises the measurement model at each iterate. It is the EKF's code with one method
 # replaced. It matches the fixed-lag smoother at $L = 0$ except where they differ by
 # construction: the EKF places a new landmark from its first sighting alone, the smoother also
-# multiplies in the landmark prior (`tests/test_iekf.py` shows the gap vanish as the prior widens).
+# multiplies in the landmark prior (`tests/estimators/filters/test_iekf.py` shows the gap vanish as the prior widens).
 
 # %%
 iekf = se.IteratedEKF(model, progress=False).run(data)
@@ -345,7 +345,7 @@ plt.show()
 # - A fixed-lag smoother is a dial: $L = 0$ is an (iterated) EKF, $L \ge T$ the batch smoother,
 #   and the values between trade accuracy for time.
 # - Marginalisation is the Schur complement of the information matrix; it is exact for a
-#   linear-Gaussian model (`tests/test_fixed_lag.py` checks the Kalman filter and the RTS
+#   linear-Gaussian model (`tests/estimators/smoothers/test_fixed_lag.py` checks the Kalman filter and the RTS
 #   smoother) and it fills in: the prior couples every landmark with every other.
 # - More lag helps until the window spans the time a landmark stays in view, and then again
 #   only when it spans a loop.

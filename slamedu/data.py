@@ -5,6 +5,7 @@ save to / load from ``.npz`` losslessly.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -294,7 +295,7 @@ class Estimate:
     method: str
     kind: str
     runtime_s: float = 0.0
-    info: dict = field(default_factory=dict)
+    info: Mapping = field(default_factory=dict)
     posterior: object = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -311,8 +312,8 @@ class Estimate:
         choice("kind", self.kind, KINDS)
         setf("method", str(self.method))
         setf("runtime_s", float(self.runtime_s))
-        if not isinstance(self.info, dict):
-            raise TypeError(f"info: expected a dict, got {type(self.info).__name__}")
+        if not isinstance(self.info, Mapping):
+            raise TypeError(f"info: expected a dict (or an estimator's info record), got {type(self.info).__name__}")
 
     @property
     def n_steps(self) -> int:

@@ -292,6 +292,18 @@ class FactorGraph:
         rest = (residuals[..., :start] ** 2).sum(-1) + (residuals[..., stop:] ** 2).sum(-1)
         return self.log_normaliser - 0.5 * (rest + rho.sum(-1))
 
+    def sampled_elbo(self, draws, entropy: float):
+        r"""``(ELBO, standard error)`` in nats of a Gaussian q by plain Monte Carlo:
+        :math:`\mathbb E_q[\log p(x, Z)] + H[q]`, the mean over ``draws`` (an iterable of (S, n)
+        sample arrays, e.g. a few at a time so that a long run's samples need not all fit in memory)
+        plus q's ``entropy``. Any Gaussian: a variational fit's, or the Laplace approximation's."""
+        import torch
+
+        with torch.no_grad():
+            log_p = np.concatenate([self.log_posterior_torch(torch.as_tensor(x, dtype=torch.float64)).numpy()
+                                    for x in draws])
+        return float(log_p.mean() + entropy), float(log_p.std() / math.sqrt(len(log_p)))
+
     def objective(self, x) -> float:
         r"""The negative log posterior up to a constant: :math:`\tfrac12 \lVert r(x) \rVert^2` for the
         Gaussian loss, with the observation terms :math:`\tfrac12\rho(e_k^2)` under a robust one."""

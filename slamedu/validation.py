@@ -1,4 +1,7 @@
-"""Checks at the boundary: every public constructor validates its inputs here.
+"""Checks at the boundary: every public constructor validates its fields here.
+
+These depend on numpy only (the model and data containers use them); the estimators' own
+boundary, which checks a model and a dataset, is :mod:`slamedu.estimators.base`.
 
 Each helper raises ``ValueError`` (or ``TypeError``) with a message that names the
 field, says what was expected and what was received, so a student sees the fix.
@@ -108,34 +111,13 @@ def choice(name: str, value, options) -> str:
     return value
 
 
-# --- the estimators' boundary: the same checks, and the same messages, for every estimator ----------
+# --- seeds and step numbers -----------------------------------------------------------------------
 
 def seed(name: str, value) -> int:
     """A non-negative integer seed (``True`` is not a seed)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ValueError(f"{name}: expected a non-negative integer, got {value!r}")
     return int(value)
-
-
-def model(value):
-    """A :class:`~slamedu.SlamModel` (what every estimator's constructor takes first)."""
-    from .models import SlamModel
-
-    if not isinstance(value, SlamModel):
-        raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(value).__name__}")
-    return value
-
-
-def dataset(value, model=None):
-    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain."""
-    from .data import Dataset
-
-    if not isinstance(value, Dataset):
-        raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
-                        f"got {type(value).__name__}")
-    if model is not None:
-        model.check_dataset(value)
-    return value
 
 
 def steps(name: str, value) -> tuple:
@@ -166,10 +148,3 @@ def resolve_steps(name: str, values: tuple, n_steps: int) -> tuple:
                              f"(negative steps count from the end)")
         resolved.add(step % n_steps)
     return tuple(sorted(resolved))
-
-
-def filter_initial(initial, who: str) -> None:
-    """Filters start from the dataset's start pose and the landmark prior: ``initial`` must be None."""
-    if initial is not None:
-        raise ValueError(f"initial: {who} is a filter and starts from the dataset's start_pose; "
-                         "initial= is a warm start for the smoothers")

@@ -57,8 +57,15 @@ API_GROUPS = [
      "`Estimate` from `run(data, initial=None)`.",
      ["REGISTRY"]),
     ("api/building_blocks.md", "Building blocks",
-     "The registry, the factor graph the smoothers share, and the helpers and references behind the estimators.",
-     ["slamedu.estimators", "slamedu.factors", "estimators/*.py"]),
+     "The registry, the shared boundary and typed results, the factor graph the smoothers share, and each "
+     "family's helpers and references, room by room (filters, smoothers, variational).",
+     ["slamedu.estimators", "slamedu.factors", "estimators/*.py", "slamedu.estimators.filters", "estimators/filters/*.py",
+      "slamedu.estimators.smoothers", "estimators/smoothers/*.py", "slamedu.estimators.variational",
+      "estimators/variational/*.py"]),
+    ("api/linalg.md", "The solver core",
+     "The SLAM information matrix's structure, its Cholesky factors and selected inversion: the linear algebra "
+     "under Gauss-Newton, the Laplace marginals and the structured variational family (it imports no estimator).",
+     ["slamedu.linalg", "linalg/*.py"]),
     ("api/metrics.md", "Metrics and plotting", "Errors, consistency (NEES) and the figures of the lessons.",
      ["slamedu.metrics", "slamedu.plotting", "plotting/*.py"]),
     ("api/exercises.md", "Exercise checkers", "The feedback the lessons' exercises give.",

@@ -12,6 +12,7 @@ as ``(poses (n, T, 3), landmarks (n, M, 2))`` with headings wrapped to [-pi, pi)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -22,8 +23,11 @@ from ..factors import FactorGraph
 from ..geometry import wrap_angle
 from ..validation import positive_int, seed as check_seed
 
+#: :meth:`sampled_elbo` evaluates its draws this many numbers (samples x unknowns) at a time: on a
+#: long run 4096 draws at once would hold gigabytes.
+ELBO_CHUNK_ELEMENTS = 1 << 22
 #: ``LaplacePosterior.covariance`` and ``sample`` build a dense matrix: only for problems this small.
-DENSE_LIMIT = 4000
+DENSE_COVARIANCE_LIMIT = 4000
 
 
 def unpack_samples(graph: FactorGraph, x: np.ndarray):
@@ -56,34 +60,41 @@ class LaplacePosterior:
         return source() if callable(source) else source
 
     def covariance(self) -> np.ndarray:
-        """The dense joint covariance :math:`\\Lambda^{-1}` (at most ``DENSE_LIMIT`` unknowns)."""
+        """The dense joint covariance :math:`\\Lambda^{-1}` (at most ``DENSE_COVARIANCE_LIMIT`` unknowns)."""
         return linalg.cho_solve(self._factor(), np.eye(len(self.mean)))
 
     def sample(self, n: int, seed: int = 0):
         """``n`` draws of :math:`\\hat x + L^{-\\top} \\varepsilon` (:math:`\\Lambda = L L^\\top`)."""
         n = positive_int("n", n)
         eps = np.random.default_rng(check_seed("seed", seed)).standard_normal((n, len(self.mean)))
-        if self.factor is not None:
-            return unpack_samples(self.graph, self.mean + self.factor.sample(eps))
-        upper, _ = self._factor()  # Lambda = U^T U, so U^{-1} eps has covariance Lambda^{-1}
-        offsets = linalg.solve_triangular(upper, eps.T, lower=False).T
-        return unpack_samples(self.graph, self.mean + offsets)
+        return unpack_samples(self.graph, self._draws(eps))
+
+    def entropy(self) -> float:
+        r""":math:`H = \tfrac n2 (1 + \log 2\pi) - \tfrac12 \log\det\Lambda` (nats)."""
+        n = len(self.mean)
+        logdet = self.factor.logdet() if self.factor is not None else 2 * float(np.log(np.diag(self._factor()[0])).sum())
+        return 0.5 * n * (1.0 + math.log(2 * math.pi)) - 0.5 * logdet
 
     def sampled_elbo(self, n_samples: int = 4096, seed: int = 0):
         """``(ELBO, standard error)`` in nats of this Gaussian as an approximation of the posterior
-        (plain Monte Carlo): how it compares with a variational fit of the same data."""
-        from types import SimpleNamespace
+        (plain Monte Carlo, :meth:`FactorGraph.sampled_elbo`): how it compares with a variational fit
+        of the same data. The draws are those of :meth:`sample`, made a chunk at a time."""
+        n, rng = positive_int("n_samples", n_samples), np.random.default_rng(check_seed("seed", seed))
+        chunk = max(1, ELBO_CHUNK_ELEMENTS // max(len(self.mean), 1))
+        draws = (self._draws(rng.standard_normal((min(chunk, n - start), len(self.mean))))
+                 for start in range(0, n, chunk))
+        return self.graph.sampled_elbo(draws, self.entropy())
 
-        from .variational_sparse import laplace_family, sampled_elbo
-
-        poses, landmarks = self.graph.unpack(self.mean)
-        family = laplace_family(self.graph, SimpleNamespace(poses=poses, landmarks=landmarks))
-        return sampled_elbo(self.graph, family, positive_int("n_samples", n_samples), check_seed("seed", seed))
+    def _draws(self, eps):
+        if self.factor is not None:
+            return self.mean + self.factor.sample(eps)
+        upper, _ = self._factor()  # Lambda = U^T U, so U^{-1} eps has covariance Lambda^{-1}
+        return self.mean + linalg.solve_triangular(upper, eps.T, lower=False).T
 
     def _factor(self):
         n = len(self.mean)
-        if n > DENSE_LIMIT:
-            raise ValueError(f"data: {n} unknowns is too many for a dense covariance (limit {DENSE_LIMIT}); "
+        if n > DENSE_COVARIANCE_LIMIT:
+            raise ValueError(f"data: {n} unknowns is too many for a dense covariance (limit {DENSE_COVARIANCE_LIMIT}); "
                              "use the marginals in Estimate.pose_covs / landmark_covs")
         return linalg.cho_factor(self.information.toarray(), lower=False)
 
@@ -115,10 +126,12 @@ class VariationalPosterior:
         return unpack_samples(self.graph, x)
 
     def sampled_elbo(self, n_samples: int = 4096, seed: int = 0):
-        """``(ELBO, standard error)`` in nats by plain Monte Carlo over ``n_samples`` draws of q."""
-        from .variational_sparse import sampled_elbo
-
-        return sampled_elbo(self.graph, self.family, positive_int("n_samples", n_samples), check_seed("seed", seed))
+        """``(ELBO, standard error)`` in nats by plain Monte Carlo over ``n_samples`` draws of q (those of
+        :meth:`sample`, made a chunk at a time: :meth:`FactorGraph.sampled_elbo`)."""
+        n = positive_int("n_samples", n_samples)
+        chunk = max(1, ELBO_CHUNK_ELEMENTS // max(self.family.n_vars, 1))
+        return self.graph.sampled_elbo(self.family.sample_chunks(n, check_seed("seed", seed), chunk),
+                                       self.family.entropy())
 
     def elbo_terms(self, n_samples: int = 512, seed: int = 0) -> dict:
         """The ELBO split into its parts (nats), from ``n_samples`` fresh samples of q.
@@ -127,8 +140,6 @@ class VariationalPosterior:
         range-bearing measurements (under the model's observation loss) and the landmark prior;
         ``entropy``: H[q]; ``elbo``: their sum.
         """
-        import math
-
         import torch
 
         graph = self.graph

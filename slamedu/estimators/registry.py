@@ -13,8 +13,9 @@ and everything that lists estimators iterates over :func:`specs`: ``se.compare``
 docs' API pages and the home page's table. Adding an estimator is one module (plus its
 theory page and its test file); nothing else names it.
 
-Modules are found by walking the :mod:`slamedu.estimators` package, so the first call
-of :func:`specs` imports every estimator (and so torch, for the variational smoother).
+Modules are found by walking the :mod:`slamedu.estimators` package and its rooms
+(``filters/``, ``smoothers/``, ``variational/``), so the first call of :func:`specs` imports
+every estimator (and so torch, for the variational smoother).
 """
 from __future__ import annotations
 
@@ -137,9 +138,9 @@ def _discover() -> None:
         return
     _DISCOVERED = True
     package = import_module("slamedu.estimators")
-    for info in pkgutil.iter_modules(package.__path__):
-        if not info.name.startswith("_") and info.name != "registry":
-            import_module(f"slamedu.estimators.{info.name}")
+    for info in pkgutil.walk_packages(package.__path__, prefix="slamedu.estimators."):
+        if not info.name.rsplit(".", 1)[-1].startswith("_"):
+            import_module(info.name)
 
 
 def specs(kind: str | None = None) -> list[EstimatorSpec]:

@@ -179,11 +179,11 @@ def time_per_observation(method: str, n_landmarks: int, n_steps: int = 40, repea
 def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed: int = 0) -> float:
     """Best-of-``repeats`` seconds of EKF-SLAM's update alone: one step's ``in_view`` re-sightings on a
     state of ``n_landmarks`` landmarks (a random consistent covariance, landmarks 5-15 m ahead), by
-    :func:`~slamedu.estimators.ekf.sequential_updates`, with no prediction and no loop over steps.
+    :func:`~slamedu.estimators.filters.ekf.sequential_updates`, with no prediction and no loop over steps.
     Its cost is the O(k M^2) covariance product plus the k model evaluations. One BLAS thread."""
     from threadpoolctl import threadpool_limits
 
-    from ..estimators.ekf import sequential_updates
+    from ..estimators.filters.ekf import sequential_updates
     from ..models import RangeBearingSensor
 
     n_landmarks, in_view = positive_int("n_landmarks", n_landmarks), positive_int("in_view", in_view)

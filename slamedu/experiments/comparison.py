@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .. import metrics, validation
+from .. import metrics
+from ..estimators import base
 from ..data import Dataset
 from ..estimators import registry
 from ..estimators.registry import Options
@@ -45,7 +46,7 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
         options = Options(**settings)
     elif settings:
         options = replace(options, **settings)
-    validation.dataset(data, validation.model(model))
+    base.dataset(data, base.model(model))
     specs = [registry.get(name) for name in registry.parse_methods(methods)]
     estimates, rows = {}, []
     if data.has_truth:

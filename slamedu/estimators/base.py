@@ -1,0 +1,59 @@
+"""What every estimator shares at its boundary: the model and the data it is given, the gate.
+
+Every estimator's constructor checks its model with :func:`model`, and ``run`` its data with
+:func:`dataset`, so the messages are the same everywhere; a filter refuses a warm start with
+:func:`filter_initial`. :func:`gate_threshold` turns the ``gating=`` option of the filters into
+an NIS threshold.
+"""
+from __future__ import annotations
+
+from scipy import stats
+
+from ..data import Dataset
+from ..models import SlamModel
+from ..validation import finite_array
+
+#: ``gating=`` default of the filters: take the gate from ``model.gate``.
+FROM_MODEL = "model"
+
+
+def model(value) -> SlamModel:
+    """A :class:`~slamedu.SlamModel` (what every estimator's constructor takes first)."""
+    if not isinstance(value, SlamModel):
+        raise TypeError(f"model: expected a SlamModel (e.g. scenario.model()), got {type(value).__name__}")
+    return value
+
+
+def dataset(value, model: SlamModel | None = None) -> Dataset:
+    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain."""
+    if not isinstance(value, Dataset):
+        raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
+                        f"got {type(value).__name__}")
+    if model is not None:
+        model.check_dataset(value)
+    return value
+
+
+def filter_initial(initial, who: str) -> None:
+    """Filters start from the dataset's start pose and the landmark prior: ``initial`` must be None."""
+    if initial is not None:
+        raise ValueError(f"initial: {who} is a filter and starts from the dataset's start_pose; "
+                         "initial= is a warm start for the smoothers")
+
+
+def gating_option(gating, model: SlamModel):
+    """The ``gating=`` option as given, with ``"model"`` replaced by the model's own gate."""
+    return model.gate if isinstance(gating, str) and gating == FROM_MODEL else gating
+
+
+def gate_threshold(gating) -> float | None:
+    r"""The NIS threshold of a ``gating=`` option: None (no gate), a probability in (0, 1) (its
+    :math:`\chi^2_2` quantile: 0.999 gives 13.8) or the threshold itself (a number > 1)."""
+    if gating is None:
+        return None
+    value = float(finite_array("gating", gating, shape=()))
+    if value <= 0 or value == 1:
+        raise ValueError(
+            f"gating: expected None, a probability in (0, 1) or an NIS threshold > 1, got {gating!r}"
+        )
+    return float(stats.chi2.ppf(value, 2)) if value < 1 else value
