@@ -47,11 +47,12 @@ demo: $(STAMP)
 	$(VENV)/bin/slamedu compare --scenario seed --out $(OUT)/seed_model
 	$(VENV)/bin/slamedu compare --scenario seed --matched --out $(OUT)/matched_model
 
+# Two workers, one BLAS thread each (the machine's two cores); tests of one module stay on one worker.
 test: $(STAMP) browser
-	$(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadscope
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadscope -m "not slow"
 
 docs: $(STAMP)
 	$(VENV)/bin/mkdocs build --strict

@@ -4,7 +4,7 @@ site_name: slamedu
 site_description: Filtering versus smoothing, taught through 2-D landmark SLAM.
 docs_dir: docs
 site_dir: site
-# Plain file links (lessons/01_world.html), so the site works from file:// without a web server.
+# Plain file links (lessons/02_world.html), so the site works from file:// without a web server.
 use_directory_urls: false
 strict: true
 # `mkdocs serve` rebuilds when a lesson or the package changes, not only docs/

@@ -148,7 +148,7 @@ def main(argv=None):
           f"{loglog_slope(rows, min_landmarks=200):.2f} for M >= 200 (O(M^2) per update: 2)")
     print(f"log-log slope of the time per update (step time / observations): {loglog_slope(rows, 'update_ms'):.2f} "
           f"over all sizes, {loglog_slope(rows, 'update_ms', min_landmarks=200):.2f} for M >= 200")
-    # The update alone, as lesson 6 measures it: one step's ten re-sightings on a map of M, minus the
+    # The update alone, as lesson 7 measures it: one step's ten re-sightings on a map of M, minus the
     # same on a map of ten (the fixed cost of ten model evaluations and gates).
     floor = ekf_update_time(10)
     update = [dict(n_landmarks=m, marginal_ms=1e3 * (ekf_update_time(m) - floor)) for m in (400, 800, 1600)]

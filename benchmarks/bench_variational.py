@@ -105,7 +105,7 @@ def bench_seed(adam_steps):
 
 def bench_mean_field_scaling(lengths, n_landmarks):
     """The mean field's cost against T, started from an EKF-SLAM estimate (as ``compare`` does: on long
-    runs a start from dead reckoning costs many more iterations, see lesson 5); the EKF's time is not counted."""
+    runs a start from dead reckoning costs many more iterations, see lesson 6); the EKF's time is not counted."""
     import torch
 
     print(f"\n### mean-field VI (natural) against T (circuit, M={n_landmarks}, matched model, from the EKF)\n")

@@ -1,4 +1,4 @@
-"""Named worlds: the seed notebook's, and generated closed circuits of any size.
+"""Named worlds: the linear world of lesson 1, the seed notebook's, and generated closed circuits of any size.
 
 A ``Scenario`` is everything the simulator needs (map, start, controls or a
 route to follow, the simulation's noise) plus what an estimator is told to
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import wrap_angle
-from .models import CarMotion, MotionModel, RangeBearingSensor, SlamModel, VelocityMotion
+from .models import CarMotion, LinearMotion, MotionModel, OffsetSensor, RangeBearingSensor, SlamModel, VelocityMotion
 from .validation import choice, covariance, finite_array, positive_int, positive_scalar
 
 NOISE_ORDERS = ("interleaved", "batched")
@@ -241,10 +241,53 @@ def circuit(
     )
 
 
-SCENARIOS = {"seed": seed, "circuit": circuit}
+def linear(n_steps: int = 40, n_landmarks: int = 6, seed: int = 0, speed: float = 1.0,
+           motion_std=(0.2, 0.1, 0.01), obs_std=(0.3, 0.3), sensor_range: float = 8.0) -> Scenario:
+    r"""The linear-Gaussian world of lesson 1: a car on a straight road, every factor linear.
+
+    The car translates by its control, :math:`s_t = s_{t-1} + (u_x, u_y, 0) + w_t`
+    (:class:`~slamedu.models.LinearMotion`: ``speed`` metres a step along the road, a gentle weave
+    across it), and measures each landmark's offset :math:`z = m - (x, y) + v`
+    (:class:`~slamedu.models.OffsetSensor`) while it is between 0 and ``sensor_range`` metres ahead
+    and within 3 m to either side. The ``n_landmarks`` landmarks stand evenly along the road, 1 to
+    2.5 m off it (``seed`` fixes where). The posterior is exactly Gaussian: EKF-SLAM is the Kalman
+    filter here, Gauss-Newton's first step the exact smoother, and both equal filterpy's
+    ``KalmanFilter`` and ``rts_smoother`` (``tests/test_scenarios.py``).
+    """
+    n_steps = positive_int("n_steps", n_steps)
+    n_landmarks = positive_int("n_landmarks", n_landmarks)
+    speed = positive_scalar("speed", speed)
+    sensor_range = positive_scalar("sensor_range", sensor_range)
+    motion_std, obs_std = finite_array("motion_std", motion_std, (3,)), finite_array("obs_std", obs_std, (2,))
+    for key, value in (("motion_std", motion_std), ("obs_std", obs_std)):
+        if np.any(value <= 0):
+            raise ValueError(f"{key}: standard deviations must be > 0, got {value.tolist()}")
+    rng = np.random.default_rng(seed)
+    road = speed * n_steps
+    along = (np.arange(n_landmarks) + 0.5) * road / n_landmarks + sensor_range / 2
+    side = rng.choice([-1.0, 1.0], n_landmarks) * rng.uniform(1.0, 2.5, n_landmarks)
+    controls = np.column_stack([np.full(n_steps, speed), 0.2 * speed * np.cos(np.arange(n_steps) / 4.0)])
+    motion_cov, obs_cov = np.diag(motion_std ** 2), np.diag(obs_std ** 2)
+    return Scenario(
+        name=f"linear-T{n_steps}-M{n_landmarks}",
+        landmarks=np.column_stack([along, side]),
+        start_pose=np.zeros(3),
+        controls=controls,
+        motion=LinearMotion(),
+        sensor=OffsetSensor(0.0, sensor_range, -3.0, 3.0),
+        motion_noise=motion_cov,
+        obs_noise=obs_cov,
+        assumed_motion_noise=motion_cov,
+        assumed_obs_noise=obs_cov,
+        landmark_prior_std=100.0,
+        noise_order="batched",
+    )
+
+
+SCENARIOS = {"linear": linear, "seed": seed, "circuit": circuit}
 
 
 def get(name: str, **kwargs) -> Scenario:
-    """A scenario by name (``"seed"`` or ``"circuit"``), with keyword arguments for generated ones."""
+    """A scenario by name (``"linear"``, ``"seed"`` or ``"circuit"``), with keyword arguments for generated ones."""
     choice("scenario", name, SCENARIOS)
     return SCENARIOS[name](**kwargs)

@@ -1,8 +1,9 @@
 r"""A linear-Gaussian SLAM world whose posterior is known exactly (shared by the smoother tests).
 
 The motion model moves the car by its control, :math:`s_t = s_{t-1} + (u_0, u_1, 0)`
-(:math:`F = I`), and the "sensor" measures the landmark's offset from the car,
-:math:`z = m - (x, y)`, with no angle component. Every factor is then linear in
+(:math:`F = I`, :class:`slamedu.models.LinearMotion`), and the "sensor" measures the landmark's
+offset from the car, :math:`z = m - (x, y)`, with no angle component
+(:class:`slamedu.models.OffsetSensor`); ``se.scenarios.linear()`` is the public world built on them. Every factor is then linear in
 the unknowns, the posterior is exactly Gaussian, and its mean and covariance
 follow from one dense least-squares problem built here *without* the package's
 factor graph:
@@ -22,88 +23,10 @@ Import with ``from linear_world import linear_world, exact_posterior`` (pytest p
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 import slamedu as se
-from slamedu.models import MotionModel, RangeBearingSensor, _prepare
-
-
-@dataclass(frozen=True)
-class LinearMotion(MotionModel):
-    """:math:`f(s, u) = s + (u_0, u_1, 0)`: the car translates by its control, heading unchanged."""
-
-    control_names = ("dx", "dy")
-
-    def f(self, state, control):
-        xp, (state, control) = _prepare(state, control)
-        zero = xp.zeros_like(control[..., :1])
-        concat = np.concatenate if xp is np else xp.cat
-        return state + concat([control, zero], -1)
-
-    def jacobian_state(self, state, control):
-        xp, (state, control) = _prepare(state, control)
-        shape = np.broadcast_shapes(tuple(state.shape[:-1]), tuple(control.shape[:-1]))
-        eye = np.broadcast_to(np.eye(3), shape + (3, 3)).copy()
-        return eye if xp is np else xp.as_tensor(eye, dtype=state.dtype, device=state.device)
-
-    def jacobian_control(self, state, control):
-        xp, (state, control) = _prepare(state, control)
-        shape = np.broadcast_shapes(tuple(state.shape[:-1]), tuple(control.shape[:-1]))
-        g = np.broadcast_to(np.eye(3, 2), shape + (3, 2)).copy()
-        return g if xp is np else xp.as_tensor(g, dtype=state.dtype, device=state.device)
-
-    def rollout(self, start_pose, controls, noise=None):
-        controls = np.asarray(controls, dtype=float)
-        steps = np.column_stack([controls, np.zeros(len(controls))])
-        if noise is not None:
-            steps = steps + np.asarray(noise, dtype=float)
-        return np.asarray(start_pose, dtype=float) + np.cumsum(steps, axis=0)
-
-
-@dataclass(frozen=True)
-class OffsetSensor(RangeBearingSensor):
-    """:math:`h(s, m) = m - (x, y)`: linear, with constant Jacobians; no angle component."""
-
-    angle_mask = (False, False)
-
-    def residual(self, z, predicted):
-        """No angle to wrap: the plain difference."""
-        xp, (z, predicted) = _prepare(z, predicted)
-        return z - predicted
-
-    def h(self, pose, landmark):
-        xp, (pose, landmark) = _prepare(pose, landmark)
-        return landmark - pose[..., :2]
-
-    def visible(self, pose, landmark):
-        z = self.h(pose, landmark)
-        return z[..., 0] > 0
-
-    def jacobians(self, pose, landmark):
-        xp, (pose, landmark) = _prepare(pose, landmark)
-        shape = np.broadcast_shapes(tuple(pose.shape[:-1]), tuple(landmark.shape[:-1]))
-        h_pose = np.broadcast_to(-np.eye(2, 3), shape + (2, 3)).copy()
-        h_landmark = np.broadcast_to(np.eye(2), shape + (2, 2)).copy()
-        if xp is np:
-            return h_pose, h_landmark
-        as_t = lambda a: xp.as_tensor(a, dtype=pose.dtype, device=pose.device)  # noqa: E731
-        return as_t(h_pose), as_t(h_landmark)
-
-    def inverse(self, pose, z):
-        xp, (pose, z) = _prepare(pose, z)
-        return pose[..., :2] + z
-
-    def inverse_jacobians(self, pose, z):
-        xp, (pose, z) = _prepare(pose, z)
-        shape = np.broadcast_shapes(tuple(pose.shape[:-1]), tuple(z.shape[:-1]))
-        g_pose = np.broadcast_to(np.eye(2, 3), shape + (2, 3)).copy()
-        g_z = np.broadcast_to(np.eye(2), shape + (2, 2)).copy()
-        if xp is np:
-            return g_pose, g_z
-        as_t = lambda a: xp.as_tensor(a, dtype=pose.dtype, device=pose.device)  # noqa: E731
-        return as_t(g_pose), as_t(g_z)
+from slamedu.models import LinearMotion, OffsetSensor
 
 
 def linear_world(n_steps: int = 8, n_landmarks: int = 3, seed: int = 0, unobserved: int = 0):

@@ -1,9 +1,8 @@
 """Execute a lesson and save every figure it shows as PNG, to look at them.
 
-    .venv/bin/python tools/lesson_figures.py lessons/01_world.py /tmp/figures [--fast]
+    .venv/bin/python tools/lesson_figures.py lessons/02_world.py /tmp/figures
 """
 import base64
-import os
 import sys
 from pathlib import Path
 
@@ -11,9 +10,7 @@ import jupytext
 from nbclient import NotebookClient
 
 
-def main(lesson: str, out: str, fast: bool) -> None:
-    if fast:
-        os.environ["SLAMEDU_FAST"] = "1"
+def main(lesson: str, out: str) -> None:
     path = Path(lesson)
     notebook = jupytext.read(path)
     NotebookClient(notebook, timeout=1200, kernel_name="python3",
@@ -34,4 +31,4 @@ def main(lesson: str, out: str, fast: bool) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], "--fast" in sys.argv)
+    main(sys.argv[1], sys.argv[2])

@@ -38,7 +38,7 @@ class Options:
     n_particles : FastSLAM's number of particles.
     fastslam_version : 1 (proposal from the motion model) or 2 (the proposal that uses the
         step's measurements; the default, since 1.0 degenerates when the motion noise is much
-        wider than the measurements, as on the seed world: lesson 3).
+        wider than the measurements, as on the seed world: lesson 4).
     seed : the seed of every random choice.
     progress : tqdm progress bars.
     initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its

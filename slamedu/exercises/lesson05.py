@@ -1,142 +1,114 @@
-"""Exercises of lesson 5, "Filtering versus smoothing": NEES, its band, and a smoother's backward pass."""
+"""Exercises of lesson 5, "The seed, reproduced and improved": the entropy of a diagonal
+Gaussian, the reparameterised sample, and the mean-field variance of a correlated Gaussian.
+
+Each checker calls the student's function on cases with a known answer and names the
+typical slip: a missing 1/2, standard deviations where variances belong, the diagonal of
+the covariance where the diagonal of the precision belongs.
+"""
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy import stats
 
-from ..geometry import wrap_angle
-from . import as_number, call_student, checker, compare_array, describe, failed, passed
+from . import call_student, checker, compare_array, failed, passed, shape_of
 
-
-def _cases():
-    rng = np.random.default_rng(5)
-    for _ in range(5):
-        a = rng.normal(size=(3, 3))
-        cov = a @ a.T + 0.1 * np.eye(3)
-        truth = rng.normal(size=3) * [5, 5, 3]
-        estimate = truth + rng.multivariate_normal(np.zeros(3), cov)
-        estimate[2] = wrap_angle(estimate[2] + 2 * np.pi * rng.integers(-1, 2))  # a heading across the seam
-        yield estimate, cov, truth
+_LOG_STD_CASES = [np.zeros(1), np.log(np.array([0.01, 0.01, 0.01])), np.array([-2.0, 0.5, 1.0, 3.0])]
 
 
-def reference_nees(estimate, cov, truth):
-    error = np.asarray(estimate, float) - truth
-    error[2] = wrap_angle(error[2])
-    return float(error @ np.linalg.solve(cov, error))
+def _entropy(log_std):
+    return float(np.sum(0.5 * (1.0 + math.log(2 * math.pi)) + log_std))
 
 
 @checker
-def check_pose_nees(student_nees):
-    """``student_nees(estimate (3,), cov (3, 3), truth (3,)) -> float``, with the heading error wrapped."""
-    name = "pose NEES"
-    for estimate, cov, truth in _cases():
-        got, error = call_student(name, student_nees, estimate.copy(), cov.copy(), truth.copy())
+def check_diagonal_entropy(student_entropy):
+    """``student_entropy(log_std) -> float``: H of N(mu, diag(exp(log_std))^2), in nats."""
+    name = "entropy of a diagonal Gaussian"
+    for log_std in _LOG_STD_CASES:
+        where = f"for log_std = {np.round(log_std, 3).tolist()}"
+        result, error = call_student(name, student_entropy, log_std.copy())
         if error is not None:
             return error
-        got, wrong = as_number(name, got, f"at truth {np.round(truth, 3).tolist()}")
-        if wrong is not None:
-            return wrong
-        expected = reference_nees(estimate, cov, truth)
-        raw = estimate - truth
-        if np.isclose(got, float(raw @ np.linalg.solve(cov, raw))) and not np.isclose(got, expected):
-            return failed(name, f"at truth {np.round(truth, 3).tolist()} the heading error is {raw[2]:.3f} rad: "
-                                "wrap it to [-pi, pi) before using it")
-        if np.isclose(got, float(raw @ cov @ raw)) and not np.isclose(got, expected):
-            return failed(name, "you multiplied by the covariance; NEES uses its inverse, e^T P^-1 e")
-        wrong = compare_array(name, got, expected, f"at truth {np.round(truth, 3).tolist()}", labels=lambda i: "NEES")
-        if wrong is not None:
-            return wrong
-    return passed(name, "your NEES matches on five poses, one heading across ±pi")
-
-
-@checker
-def check_nees_band(student_band):
-    """``student_band(dof, n_runs, confidence) -> (low, high)`` of the average NEES over ``n_runs``."""
-    name = "chi-square band of the average NEES"
-    for dof, n_runs, confidence in ((3, 1, 0.95), (3, 50, 0.95), (2, 20, 0.99)):
-        got, error = call_student(name, student_band, dof, n_runs, confidence)
-        if error is not None:
-            return error
-        alpha = 1 - confidence
-        expected = np.array([stats.chi2.ppf(alpha / 2, dof * n_runs), stats.chi2.ppf(1 - alpha / 2, dof * n_runs)]) / n_runs
-        unscaled = expected * n_runs
         try:
-            got = np.asarray(got, dtype=float)
+            got = float(np.asarray(result, dtype=float))
         except (TypeError, ValueError):
-            return failed(name, f"return the pair (low, high), got {describe(got)}")
-        if n_runs > 1 and got.shape == (2,) and np.allclose(got, unscaled):
-            return failed(name, f"for {n_runs} runs the band is for the *average*: divide the chi-square "
-                                f"quantiles of {dof * n_runs} degrees of freedom by {n_runs}")
-        wrong = compare_array(name, got, expected, f"for dof={dof}, n_runs={n_runs}, confidence={confidence}",
-                              labels=lambda i: ("low", "high")[i[0]] + " end", rtol=1e-4)
-        if wrong is not None:
-            return wrong
-    return passed(name, "your band matches scipy's chi-square quantiles for three cases")
-
-
-def random_walk_problem(n_steps: int = 12, seed: int = 0):
-    """A 1-D random walk x_t = x_{t-1} + w_t, measured z_t = x_t + v_t, with x_0 ~ N(0, 1).
-
-    Returns ``(z, q, r)``: measurements (T,), process variance, measurement variance.
-    """
-    rng = np.random.default_rng(seed)
-    q, r = 0.5, 2.0
-    x = np.cumsum(rng.normal(0, np.sqrt(q), n_steps)) + rng.normal()
-    return x + rng.normal(0, np.sqrt(r), n_steps), q, r
-
-
-def kalman_filter_1d(z, q, r):
-    """The forward pass: filtered means and variances, predicted means and variances."""
-    mean, var = 0.0, 1.0
-    filtered_mean, filtered_var, predicted_mean, predicted_var = [], [], [], []
-    for t, zt in enumerate(z):
-        if t > 0:
-            var = var + q
-        predicted_mean.append(mean)
-        predicted_var.append(var)
-        gain = var / (var + r)
-        mean, var = mean + gain * (zt - mean), (1 - gain) * var
-        filtered_mean.append(mean)
-        filtered_var.append(var)
-    return tuple(np.array(a) for a in (filtered_mean, filtered_var, predicted_mean, predicted_var))
-
-
-def _exact_smoother(z, q, r):
-    """The smoothed posterior by dense linear algebra: the reference."""
-    n = len(z)
-    precision = np.diag(np.full(n, 1 / r))
-    precision[0, 0] += 1.0
-    for t in range(1, n):
-        precision[t - 1:t + 1, t - 1:t + 1] += np.array([[1, -1], [-1, 1]]) / q
-    cov = np.linalg.inv(precision)
-    return cov @ (z / r), np.diag(cov)
+            return failed(name, f"{where}: return one number (the total entropy), got {type(result).__name__}")
+        expected = _entropy(log_std)
+        if np.isclose(got, expected, rtol=1e-9, atol=1e-9):
+            continue
+        n = len(log_std)
+        hints = [
+            (float(np.sum(0.5 * math.log(2 * math.pi * math.e) + 2 * log_std)),
+             "you used log(sigma^2) where log(sigma) belongs: H = sum_i (1/2 log(2 pi e) + log sigma_i)"),
+            (float(np.sum(log_std)) + 0.5 * math.log(2 * math.pi * math.e),
+             "the constant 1/2 log(2 pi e) is paid once per coordinate, not once in all"),
+            (float(np.sum(log_std)), "you left out the constant 1/2 log(2 pi e) per coordinate"),
+            (float(np.sum(0.5 * math.log(2 * math.pi) + log_std)), "the constant is 1/2 (1 + log 2 pi): the +1/2 per "
+                                                                  "coordinate is E[eps^2]/2"),
+        ]
+        for value, hint in hints:
+            if np.isclose(got, value, rtol=1e-9, atol=1e-9):
+                return failed(name, f"{where}: expected {expected:.6g}, got {got:.6g} — {hint}")
+        return failed(name, f"{where}: expected {expected:.6g}, got {got:.6g} (n = {n} coordinates; "
+                            "H = sum_i (1/2 (1 + log 2 pi) + log sigma_i))")
+    return passed(name, "right for one and several coordinates, including the seed's sigma = 0.01 "
+                        "(negative entropy is fine for a narrow density)")
 
 
 @checker
-def check_rts_backward_pass(student_backward):
-    """``student_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q) -> (means, vars)``.
-
-    The Rauch-Tung-Striebel pass from the last step back: with gain
-    ``C_t = filtered_var[t] / predicted_var[t+1]``, ``m_t = f_t + C_t (m_{t+1} - p_{t+1})`` and
-    ``P_t = F_t + C_t^2 (P_{t+1} - Pp_{t+1})``.
-    """
-    name = "RTS backward pass"
-    for seed in (0, 1):
-        z, q, r = random_walk_problem(seed=seed)
-        forward = kalman_filter_1d(z, q, r)
-        got, error = call_student(name, student_backward, *[a.copy() for a in forward], q)
+def check_reparameterised_sample(student_sample):
+    """``student_sample(mean, log_std, eps) -> x``: x = mean + exp(log_std) * eps, elementwise, batched."""
+    name = "reparameterised sample"
+    rng = np.random.default_rng(4)
+    mean = np.array([1.0, -2.0, 0.5])
+    log_std = np.log(np.array([0.1, 2.0, 0.01]))
+    for eps in (np.array([1.0, 1.0, 1.0]), rng.standard_normal((5, 3))):
+        where = f"for mean {mean.tolist()}, std {np.exp(log_std).round(3).tolist()} and eps of shape {eps.shape}"
+        result, error = call_student(name, student_sample, mean.copy(), log_std.copy(), eps.copy())
         if error is not None:
             return error
-        if not (isinstance(got, (tuple, list)) and len(got) == 2):
-            return failed(name, "return two arrays: the smoothed means and the smoothed variances")
-        means, variances = _exact_smoother(z, q, r)
-        wrong = compare_array(name, got[0], means, f"(random walk, seed {seed})", labels=lambda i: f"smoothed mean of step {i[0]}")
-        if wrong is None:
-            wrong = compare_array(name, got[1], variances, f"(random walk, seed {seed})",
-                                  labels=lambda i: f"smoothed variance of step {i[0]}")
+        expected = mean + np.exp(log_std) * eps
+        got = np.asarray(result, dtype=float) if shape_of(result) == expected.shape else None
+        if got is not None and np.allclose(got, mean + log_std * eps):
+            return failed(name, f"{where}: you scaled eps by log_std; scale it by the standard deviation exp(log_std)")
+        if got is not None and np.allclose(got, mean + np.exp(2 * log_std) * eps):
+            return failed(name, f"{where}: you scaled eps by the variance; scale it by the standard deviation")
+        if got is not None and np.allclose(got, np.exp(log_std) * eps):
+            return failed(name, f"{where}: add the mean: x = mean + sigma * eps")
+        wrong = compare_array(name, result, expected, where,
+                              labels=lambda i: f"sample {i[0]}, coordinate {i[-1]}" if len(i) > 1 else f"coordinate {i[0]}")
         if wrong is not None:
-            if np.allclose(np.asarray(got[0], float)[-1:], means[-1:]) and not np.allclose(got[0], means):
-                wrong = failed(name, wrong.message + " — the last step is right (it equals the filter), so look at "
-                                                     "the recursion, which runs backwards from it")
             return wrong
-    return passed(name, "your smoother equals the exact posterior of the random walk (dense linear algebra)")
+    return passed(name, "x = mu + sigma * eps, for one eps and for a batch: the randomness is all in eps, so "
+                        "gradients flow to mu and log sigma")
+
+
+_PRECISIONS = [
+    np.array([[2.0, 0.0], [0.0, 0.5]]),
+    np.array([[4.0, 1.0], [1.0, 1.0]]),
+    np.array([[101.0, -99.0], [-99.0, 101.0]]),  # strongly correlated: the seed's situation
+]
+
+
+@checker
+def check_mean_field_variance(student_variance):
+    """``student_variance(precision) -> (2,)``: the mean-field optimum's variances for N(0, precision^-1)."""
+    name = "mean-field variance"
+    for precision in _PRECISIONS:
+        where = f"for the precision matrix {precision.tolist()}"
+        result, error = call_student(name, student_variance, precision.copy())
+        if error is not None:
+            return error
+        expected = 1.0 / np.diag(precision)
+        got = np.asarray(result, dtype=float) if shape_of(result) == (2,) else None
+        if got is not None and np.allclose(got, np.diag(np.linalg.inv(precision))) \
+                and not np.allclose(expected, got):
+            return failed(name, f"{where}: those are the true marginal variances diag(Lambda^-1); the mean field "
+                                "gets 1 / diag(Lambda), smaller when the coordinates are correlated")
+        if got is not None and np.allclose(got, np.sqrt(expected)) and not np.allclose(expected, got):
+            return failed(name, f"{where}: those are standard deviations; return variances 1 / Lambda_ii")
+        wrong = compare_array(name, result, expected, where, labels=lambda i: f"variance of x_{i[0] + 1}")
+        if wrong is not None:
+            return wrong
+    return passed(name, "1 / Lambda_ii: with correlation 0.98 the mean field reports a variance about 50 times "
+                        "smaller than the truth, the shrinkage lesson 5 measures on the seed world")

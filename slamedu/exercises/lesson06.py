@@ -1,101 +1,142 @@
-"""Exercises of lesson 6, "Scaling": fit an exponent, the sparsity of the smoother, the EKF's memory."""
+"""Exercises of lesson 6, "Filtering versus smoothing": NEES, its band, and a smoother's backward pass."""
 from __future__ import annotations
 
 import numpy as np
+from scipy import stats
 
-from . import as_number, call_student, checker, compare_array, describe, failed, passed, shape_of
+from ..geometry import wrap_angle
+from . import as_number, call_student, checker, compare_array, describe, failed, passed
+
+
+def _cases():
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        a = rng.normal(size=(3, 3))
+        cov = a @ a.T + 0.1 * np.eye(3)
+        truth = rng.normal(size=3) * [5, 5, 3]
+        estimate = truth + rng.multivariate_normal(np.zeros(3), cov)
+        estimate[2] = wrap_angle(estimate[2] + 2 * np.pi * rng.integers(-1, 2))  # a heading across the seam
+        yield estimate, cov, truth
+
+
+def reference_nees(estimate, cov, truth):
+    error = np.asarray(estimate, float) - truth
+    error[2] = wrap_angle(error[2])
+    return float(error @ np.linalg.solve(cov, error))
 
 
 @checker
-def check_loglog_slope(student_slope):
-    """``student_slope(sizes, times) -> b`` with ``times ~ a * sizes**b`` (least squares in log-log)."""
-    name = "log-log slope"
-    rng = np.random.default_rng(6)
-    for exponent in (1.0, 2.0, 0.5):
-        sizes = np.array([50, 100, 200, 400, 800])
-        times = 1e-4 * sizes**exponent * np.exp(rng.normal(0, 0.05, sizes.size))
-        got, error = call_student(name, student_slope, sizes.copy(), times.copy())
+def check_pose_nees(student_nees):
+    """``student_nees(estimate (3,), cov (3, 3), truth (3,)) -> float``, with the heading error wrapped."""
+    name = "pose NEES"
+    for estimate, cov, truth in _cases():
+        got, error = call_student(name, student_nees, estimate.copy(), cov.copy(), truth.copy())
         if error is not None:
             return error
-        got, wrong = as_number(name, got, f"for times growing like size^{exponent:g}")
+        got, wrong = as_number(name, got, f"at truth {np.round(truth, 3).tolist()}")
         if wrong is not None:
             return wrong
-        expected = np.polyfit(np.log(sizes), np.log(times), 1)[0]
-        linear = np.polyfit(sizes, times, 1)[0]
-        if np.isclose(got, linear):
-            return failed(name, "you fitted a straight line to the raw numbers; fit log(time) against log(size)")
-        wrong = compare_array(name, got, expected, f"for times growing like size^{exponent:g}", labels=lambda i: "slope",
-                              rtol=1e-3)
+        expected = reference_nees(estimate, cov, truth)
+        raw = estimate - truth
+        if np.isclose(got, float(raw @ np.linalg.solve(cov, raw))) and not np.isclose(got, expected):
+            return failed(name, f"at truth {np.round(truth, 3).tolist()} the heading error is {raw[2]:.3f} rad: "
+                                "wrap it to [-pi, pi) before using it")
+        if np.isclose(got, float(raw @ cov @ raw)) and not np.isclose(got, expected):
+            return failed(name, "you multiplied by the covariance; NEES uses its inverse, e^T P^-1 e")
+        wrong = compare_array(name, got, expected, f"at truth {np.round(truth, 3).tolist()}", labels=lambda i: "NEES")
         if wrong is not None:
             return wrong
-    return passed(name, "your slopes recover exponents 1, 2 and 0.5 from noisy timings")
-
-
-def _reference_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
-    n = 3 * n_steps + 2 * n_landmarks
-    mask = np.zeros((n, n), bool)
-
-    def connect(a, b):
-        mask[np.ix_(a, b)] = True
-        mask[np.ix_(b, a)] = True
-
-    poses = [np.arange(3 * t, 3 * t + 3) for t in range(n_steps)]
-    for t in range(n_steps):
-        connect(poses[t], poses[t])
-        if t:
-            connect(poses[t - 1], poses[t])
-    for j in range(n_landmarks):
-        block = 3 * n_steps + np.arange(2 * j, 2 * j + 2)
-        connect(block, block)
-    for t, j in zip(obs_step, obs_landmark):
-        connect(poses[t], 3 * n_steps + np.arange(2 * j, 2 * j + 2))
-    return mask
+    return passed(name, "your NEES matches on five poses, one heading across ±pi")
 
 
 @checker
-def check_information_sparsity(student_pattern):
-    """``student_pattern(n_steps, n_landmarks, obs_step, obs_landmark) -> (n, n) bool``: the blocks of J^T J.
+def check_nees_band(student_band):
+    """``student_band(dof, n_runs, confidence) -> (low, high)`` of the average NEES over ``n_runs``."""
+    name = "chi-square band of the average NEES"
+    for dof, n_runs, confidence in ((3, 1, 0.95), (3, 50, 0.95), (2, 20, 0.99)):
+        got, error = call_student(name, student_band, dof, n_runs, confidence)
+        if error is not None:
+            return error
+        alpha = 1 - confidence
+        expected = np.array([stats.chi2.ppf(alpha / 2, dof * n_runs), stats.chi2.ppf(1 - alpha / 2, dof * n_runs)]) / n_runs
+        unscaled = expected * n_runs
+        try:
+            got = np.asarray(got, dtype=float)
+        except (TypeError, ValueError):
+            return failed(name, f"return the pair (low, high), got {describe(got)}")
+        if n_runs > 1 and got.shape == (2,) and np.allclose(got, unscaled):
+            return failed(name, f"for {n_runs} runs the band is for the *average*: divide the chi-square "
+                                f"quantiles of {dof * n_runs} degrees of freedom by {n_runs}")
+        wrong = compare_array(name, got, expected, f"for dof={dof}, n_runs={n_runs}, confidence={confidence}",
+                              labels=lambda i: ("low", "high")[i[0]] + " end", rtol=1e-4)
+        if wrong is not None:
+            return wrong
+    return passed(name, "your band matches scipy's chi-square quantiles for three cases")
 
-    Block level: a 3x3 block per pose pair and a 2x2 (or 3x2) block per landmark pair that a factor links.
+
+def random_walk_problem(n_steps: int = 12, seed: int = 0):
+    """A 1-D random walk x_t = x_{t-1} + w_t, measured z_t = x_t + v_t, with x_0 ~ N(0, 1).
+
+    Returns ``(z, q, r)``: measurements (T,), process variance, measurement variance.
     """
-    name = "sparsity of the information matrix"
-    cases = [(4, 2, [0, 1, 3], [0, 0, 1]), (6, 3, [0, 2, 2, 5], [0, 1, 2, 0])]
-    for n_steps, n_landmarks, steps, landmarks in cases:
-        got, error = call_student(name, student_pattern, n_steps, n_landmarks, list(steps), list(landmarks))
-        if error is not None:
-            return error
-        expected = _reference_pattern(n_steps, n_landmarks, steps, landmarks)
-        if shape_of(got) != expected.shape:
-            return failed(name, f"for T={n_steps}, M={n_landmarks} expected an array of shape {expected.shape}, "
-                                f"got {describe(got)}")
-        got = np.asarray(got, dtype=float)
-        got = got.astype(bool)
-        if not np.array_equal(got, expected):
-            i, j = np.argwhere(got != expected)[0]
-            part = lambda k: f"pose {k // 3}" if k < 3 * n_steps else f"landmark {(k - 3 * n_steps) // 2}"  # noqa: E731
-            should = "non-zero" if expected[i, j] else "zero"
-            return failed(name, f"for T={n_steps}, M={n_landmarks}: entry ({i}, {j}), linking {part(i)} and "
-                                f"{part(j)}, should be {should}")
-    return passed(name, "your pattern is exactly the pose chain plus one block per observation")
+    rng = np.random.default_rng(seed)
+    q, r = 0.5, 2.0
+    x = np.cumsum(rng.normal(0, np.sqrt(q), n_steps)) + rng.normal()
+    return x + rng.normal(0, np.sqrt(r), n_steps), q, r
+
+
+def kalman_filter_1d(z, q, r):
+    """The forward pass: filtered means and variances, predicted means and variances."""
+    mean, var = 0.0, 1.0
+    filtered_mean, filtered_var, predicted_mean, predicted_var = [], [], [], []
+    for t, zt in enumerate(z):
+        if t > 0:
+            var = var + q
+        predicted_mean.append(mean)
+        predicted_var.append(var)
+        gain = var / (var + r)
+        mean, var = mean + gain * (zt - mean), (1 - gain) * var
+        filtered_mean.append(mean)
+        filtered_var.append(var)
+    return tuple(np.array(a) for a in (filtered_mean, filtered_var, predicted_mean, predicted_var))
+
+
+def _exact_smoother(z, q, r):
+    """The smoothed posterior by dense linear algebra: the reference."""
+    n = len(z)
+    precision = np.diag(np.full(n, 1 / r))
+    precision[0, 0] += 1.0
+    for t in range(1, n):
+        precision[t - 1:t + 1, t - 1:t + 1] += np.array([[1, -1], [-1, 1]]) / q
+    cov = np.linalg.inv(precision)
+    return cov @ (z / r), np.diag(cov)
 
 
 @checker
-def check_ekf_memory(student_bytes):
-    """``student_bytes(n_landmarks) -> bytes`` of the EKF's dense float64 covariance of pose and map."""
-    name = "EKF covariance memory"
-    for m in (1, 10, 1000):
-        got, error = call_student(name, student_bytes, m)
+def check_rts_backward_pass(student_backward):
+    """``student_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q) -> (means, vars)``.
+
+    The Rauch-Tung-Striebel pass from the last step back: with gain
+    ``C_t = filtered_var[t] / predicted_var[t+1]``, ``m_t = f_t + C_t (m_{t+1} - p_{t+1})`` and
+    ``P_t = F_t + C_t^2 (P_{t+1} - Pp_{t+1})``.
+    """
+    name = "RTS backward pass"
+    for seed in (0, 1):
+        z, q, r = random_walk_problem(seed=seed)
+        forward = kalman_filter_1d(z, q, r)
+        got, error = call_student(name, student_backward, *[a.copy() for a in forward], q)
         if error is not None:
             return error
-        got, wrong = as_number(name, got, f"for M={m}")
+        if not (isinstance(got, (tuple, list)) and len(got) == 2):
+            return failed(name, "return two arrays: the smoothed means and the smoothed variances")
+        means, variances = _exact_smoother(z, q, r)
+        wrong = compare_array(name, got[0], means, f"(random walk, seed {seed})", labels=lambda i: f"smoothed mean of step {i[0]}")
+        if wrong is None:
+            wrong = compare_array(name, got[1], variances, f"(random walk, seed {seed})",
+                                  labels=lambda i: f"smoothed variance of step {i[0]}")
         if wrong is not None:
+            if np.allclose(np.asarray(got[0], float)[-1:], means[-1:]) and not np.allclose(got[0], means):
+                wrong = failed(name, wrong.message + " — the last step is right (it equals the filter), so look at "
+                                                     "the recursion, which runs backwards from it")
             return wrong
-        expected = 8 * (3 + 2 * m) ** 2
-        if np.isclose(got, 8 * (3 + m) ** 2):
-            return failed(name, "each landmark adds two numbers (x and y) to the state, not one")
-        if np.isclose(8 * got, expected):
-            return failed(name, f"for M={m} you counted {got:g} numbers; each float64 takes 8 bytes")
-        wrong = compare_array(name, got, expected, f"for M={m}", labels=lambda i: "byte count")
-        if wrong is not None:
-            return wrong
-    return passed(name, f"right: at M = 10,000 the covariance alone takes {8 * 20003**2 / 2**30:.1f} GiB")
+    return passed(name, "your smoother equals the exact posterior of the random walk (dense linear algebra)")

@@ -1,92 +1,101 @@
-"""Exercises of lesson 7, "Real data": a robust spread, and the rigid alignment behind ATE."""
+"""Exercises of lesson 7, "Scaling": fit an exponent, the sparsity of the smoother, the EKF's memory."""
 from __future__ import annotations
 
 import numpy as np
 
-from . import as_number, call_student, checker, compare_array, failed, passed
-
-MAD_TO_STD = 1.482602218505602
-
-
-def reference_mad_std(values):
-    values = np.asarray(values, dtype=float)
-    return float(MAD_TO_STD * np.median(np.abs(values - np.median(values))))
+from . import as_number, call_student, checker, compare_array, describe, failed, passed, shape_of
 
 
 @checker
-def check_mad_std(student_mad_std):
-    """``student_mad_std(values (N,)) -> float``: 1.4826 x the median absolute deviation from the median."""
-    name = "robust standard deviation (MAD)"
-    rng = np.random.default_rng(7)
-    clean = rng.normal(3.0, 0.5, 2001)
-    dirty = clean.copy()
-    dirty[::25] += 40.0  # 4 % gross outliers
-    for values, where in ((clean, "on Gaussian data (mean 3, sd 0.5)"), (dirty, "with 4 % outliers of +40")):
-        got, error = call_student(name, student_mad_std, values.copy())
+def check_loglog_slope(student_slope):
+    """``student_slope(sizes, times) -> b`` with ``times ~ a * sizes**b`` (least squares in log-log)."""
+    name = "log-log slope"
+    rng = np.random.default_rng(6)
+    for exponent in (1.0, 2.0, 0.5):
+        sizes = np.array([50, 100, 200, 400, 800])
+        times = 1e-4 * sizes**exponent * np.exp(rng.normal(0, 0.05, sizes.size))
+        got, error = call_student(name, student_slope, sizes.copy(), times.copy())
         if error is not None:
             return error
-        got, error = as_number(name, got, where)
-        if error is not None:
-            return error
-        expected = reference_mad_std(values)
-        raw_mad = expected / MAD_TO_STD
-        if np.isclose(got, raw_mad, rtol=1e-6):
-            return failed(name, f"{where} you returned the MAD itself ({got:.4f}); multiply by 1.4826 so that it "
-                                "equals the standard deviation for Gaussian noise")
-        if np.isclose(got, np.std(values), rtol=1e-3):
-            return failed(name, f"{where} you returned the plain standard deviation ({got:.3f}): the outliers "
-                                "move it; use the median of the absolute deviations from the median")
-        if np.isclose(got, MAD_TO_STD * np.median(np.abs(values)), rtol=1e-6) and not np.isclose(got, expected):
-            return failed(name, f"{where}: take the deviations from the median, not from zero")
-        wrong = compare_array(name, got, expected, where, labels=lambda i: "robust sd", rtol=1e-4)
+        got, wrong = as_number(name, got, f"for times growing like size^{exponent:g}")
         if wrong is not None:
             return wrong
-    return passed(name, f"your spread is {expected:.3f} with the outliers, where the plain sd is {np.std(dirty):.2f}")
+        expected = np.polyfit(np.log(sizes), np.log(times), 1)[0]
+        linear = np.polyfit(sizes, times, 1)[0]
+        if np.isclose(got, linear):
+            return failed(name, "you fitted a straight line to the raw numbers; fit log(time) against log(size)")
+        wrong = compare_array(name, got, expected, f"for times growing like size^{exponent:g}", labels=lambda i: "slope",
+                              rtol=1e-3)
+        if wrong is not None:
+            return wrong
+    return passed(name, "your slopes recover exponents 1, 2 and 0.5 from noisy timings")
 
 
-def reference_align(estimated, reference):
-    p, q = np.asarray(estimated, float), np.asarray(reference, float)
-    pm, qm = p.mean(0), q.mean(0)
-    u, _, vt = np.linalg.svd((q - qm).T @ (p - pm))
-    rotation = u @ np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0]) @ vt
-    return rotation, qm - rotation @ pm
+def _reference_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
+    n = 3 * n_steps + 2 * n_landmarks
+    mask = np.zeros((n, n), bool)
+
+    def connect(a, b):
+        mask[np.ix_(a, b)] = True
+        mask[np.ix_(b, a)] = True
+
+    poses = [np.arange(3 * t, 3 * t + 3) for t in range(n_steps)]
+    for t in range(n_steps):
+        connect(poses[t], poses[t])
+        if t:
+            connect(poses[t - 1], poses[t])
+    for j in range(n_landmarks):
+        block = 3 * n_steps + np.arange(2 * j, 2 * j + 2)
+        connect(block, block)
+    for t, j in zip(obs_step, obs_landmark):
+        connect(poses[t], 3 * n_steps + np.arange(2 * j, 2 * j + 2))
+    return mask
 
 
 @checker
-def check_align_rigid(student_align):
-    """``student_align(estimated (N, 2), reference (N, 2)) -> (R (2, 2), t (2,))`` minimising
-    ``sum ||R p_i + t - q_i||^2`` over rotations (no reflection) and translations."""
-    name = "rigid alignment (Horn / Umeyama)"
-    rng = np.random.default_rng(11)
-    for case in range(3):
-        q = rng.normal(size=(50, 2)) * [5, 2]
-        angle = rng.uniform(-np.pi, np.pi)
-        rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
-        p = (q - [1.0, -2.0]) @ rot + rng.normal(size=q.shape) * 0.05
-        if case == 2:
-            p[:, 0] *= -1  # a mirrored trajectory: the best *rotation* is not the reflection
-        result, error = call_student(name, student_align, p.copy(), q.copy())
+def check_information_sparsity(student_pattern):
+    """``student_pattern(n_steps, n_landmarks, obs_step, obs_landmark) -> (n, n) bool``: the blocks of J^T J.
+
+    Block level: a 3x3 block per pose pair and a 2x2 (or 3x2) block per landmark pair that a factor links.
+    """
+    name = "sparsity of the information matrix"
+    cases = [(4, 2, [0, 1, 3], [0, 0, 1]), (6, 3, [0, 2, 2, 5], [0, 1, 2, 0])]
+    for n_steps, n_landmarks, steps, landmarks in cases:
+        got, error = call_student(name, student_pattern, n_steps, n_landmarks, list(steps), list(landmarks))
         if error is not None:
             return error
-        try:
-            rotation, translation = (np.asarray(a, float) for a in result)
-        except (TypeError, ValueError):
-            return failed(name, "return a pair (R, t): a 2x2 rotation and a translation of length 2")
-        if rotation.shape != (2, 2) or translation.shape != (2,):
-            return failed(name, f"expected R (2, 2) and t (2,), got shapes {rotation.shape} and {translation.shape}")
-        if np.linalg.det(rotation) < 0:
-            return failed(name, "your R is a reflection (determinant -1): flip the sign of the last singular "
-                                "direction, diag(1, det(U V^T))")
-        expected_r, expected_t = reference_align(p, q)
-        wrong = compare_array(name, rotation, expected_r, f"case {case + 1}", rtol=1e-6, atol=1e-8)
-        if wrong is None:
-            wrong = compare_array(name, translation, expected_t, f"case {case + 1} (translation)", rtol=1e-6, atol=1e-8)
+        expected = _reference_pattern(n_steps, n_landmarks, steps, landmarks)
+        if shape_of(got) != expected.shape:
+            return failed(name, f"for T={n_steps}, M={n_landmarks} expected an array of shape {expected.shape}, "
+                                f"got {describe(got)}")
+        got = np.asarray(got, dtype=float)
+        got = got.astype(bool)
+        if not np.array_equal(got, expected):
+            i, j = np.argwhere(got != expected)[0]
+            part = lambda k: f"pose {k // 3}" if k < 3 * n_steps else f"landmark {(k - 3 * n_steps) // 2}"  # noqa: E731
+            should = "non-zero" if expected[i, j] else "zero"
+            return failed(name, f"for T={n_steps}, M={n_landmarks}: entry ({i}, {j}), linking {part(i)} and "
+                                f"{part(j)}, should be {should}")
+    return passed(name, "your pattern is exactly the pose chain plus one block per observation")
+
+
+@checker
+def check_ekf_memory(student_bytes):
+    """``student_bytes(n_landmarks) -> bytes`` of the EKF's dense float64 covariance of pose and map."""
+    name = "EKF covariance memory"
+    for m in (1, 10, 1000):
+        got, error = call_student(name, student_bytes, m)
+        if error is not None:
+            return error
+        got, wrong = as_number(name, got, f"for M={m}")
         if wrong is not None:
-            if np.allclose(rotation, expected_r.T, atol=1e-8):
-                return failed(name, f"case {case + 1}: your R is the transpose of the best one: the cross-covariance "
-                                    "is sum (q - q_mean)(p - p_mean)^T, reference times estimated")
             return wrong
-    return passed(name, "rotation and translation match on three trajectories, one of them mirrored")
-
-
-__all__ = ["check_align_rigid", "check_mad_std"]
+        expected = 8 * (3 + 2 * m) ** 2
+        if np.isclose(got, 8 * (3 + m) ** 2):
+            return failed(name, "each landmark adds two numbers (x and y) to the state, not one")
+        if np.isclose(8 * got, expected):
+            return failed(name, f"for M={m} you counted {got:g} numbers; each float64 takes 8 bytes")
+        wrong = compare_array(name, got, expected, f"for M={m}", labels=lambda i: "byte count")
+        if wrong is not None:
+            return wrong
+    return passed(name, f"right: at M = 10,000 the covariance alone takes {8 * 20003**2 / 2**30:.1f} GiB")

@@ -40,7 +40,7 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
     ``progress``, ``initial``): the shared settings. The smoothers start from an EKF-SLAM estimate
     of the same data by default (its run time not counted in theirs), or from dead reckoning and
     first sightings with ``initial="dead-reckoning"``: on long runs with heading noise, a solve
-    from dead reckoning can end in a wrong local optimum (lesson 5).
+    from dead reckoning can end in a wrong local optimum (lesson 6).
     """
     if options is None:
         options = Options(**settings)

@@ -1,32 +1,22 @@
 """Reference solutions of lesson 2's exercises (kept out of the package and the lesson)."""
 import numpy as np
 
-from slamedu import RangeBearingSensor
+
+def car_step(state, control, dt, wheelbase):
+    x, y, theta = state
+    v, steer = control
+    heading = theta + v * dt / wheelbase * np.sin(steer)
+    return np.array([x + v * dt * np.cos(theta + steer), y + v * dt * np.sin(theta + steer),
+                     (heading + np.pi) % (2 * np.pi) - np.pi])
 
 
-def predict_covariance(cov, F, Q):
-    cov = cov.copy()
-    cross = F @ cov[:3, 3:]
-    cov[:3, :3] = F @ cov[:3, :3] @ F.T + Q
-    cov[:3, 3:] = cross
-    cov[3:, :3] = cross.T
-    return cov
+def bearing_jacobian(pose, landmark):
+    dx, dy = landmark[0] - pose[0], landmark[1] - pose[1]
+    q = dx * dx + dy * dy
+    r = np.sqrt(q)
+    return np.array([[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]])
 
 
-def add_landmark(mean, cov, z, R):
-    sensor = RangeBearingSensor()
-    pose = mean[:3]
-    g_pose, g_z = sensor.inverse_jacobians(pose, z)
-    dim = len(mean)
-    new_cov = np.zeros((dim + 2, dim + 2))
-    new_cov[:dim, :dim] = cov
-    new_cov[dim:, :dim] = g_pose @ cov[:3, :]
-    new_cov[:dim, dim:] = new_cov[dim:, :dim].T
-    new_cov[dim:, dim:] = g_pose @ cov[:3, :3] @ g_pose.T + g_z @ R @ g_z.T
-    return np.concatenate([mean, sensor.inverse(pose, z)]), new_cov
-
-
-def nis(z, z_predicted, S):
-    y = z - z_predicted
-    y[1] = (y[1] + np.pi) % (2 * np.pi) - np.pi
-    return float(y @ np.linalg.solve(S, y))
+def inverse_model(pose, z):
+    r, bearing = z
+    return np.array([pose[0] + r * np.cos(pose[2] + bearing), pose[1] + r * np.sin(pose[2] + bearing)])

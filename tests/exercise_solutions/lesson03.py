@@ -1,20 +1,32 @@
 """Reference solutions of lesson 3's exercises (kept out of the package and the lesson)."""
 import numpy as np
 
-
-def normalise_log_weights(log_w):
-    shifted = np.exp(log_w - np.max(log_w))
-    weights = shifted / shifted.sum()
-    return weights, 1.0 / np.sum(weights**2)
+from slamedu import RangeBearingSensor
 
 
-def systematic_resample(weights, u):
-    n = len(weights)
-    cumulative = np.cumsum(weights)
-    cumulative[-1] = 1.0
-    return np.searchsorted(cumulative, (u + np.arange(n)) / n, side="right")
+def predict_covariance(cov, F, Q):
+    cov = cov.copy()
+    cross = F @ cov[:3, 3:]
+    cov[:3, :3] = F @ cov[:3, :3] @ F.T + Q
+    cov[:3, 3:] = cross
+    cov[3:, :3] = cross.T
+    return cov
 
 
-def weighted_mean_heading(headings, weights):
-    angle = np.arctan2(np.sum(weights * np.sin(headings)), np.sum(weights * np.cos(headings)))
-    return (angle + np.pi) % (2 * np.pi) - np.pi
+def add_landmark(mean, cov, z, R):
+    sensor = RangeBearingSensor()
+    pose = mean[:3]
+    g_pose, g_z = sensor.inverse_jacobians(pose, z)
+    dim = len(mean)
+    new_cov = np.zeros((dim + 2, dim + 2))
+    new_cov[:dim, :dim] = cov
+    new_cov[dim:, :dim] = g_pose @ cov[:3, :]
+    new_cov[:dim, dim:] = new_cov[dim:, :dim].T
+    new_cov[dim:, dim:] = g_pose @ cov[:3, :3] @ g_pose.T + g_z @ R @ g_z.T
+    return np.concatenate([mean, sensor.inverse(pose, z)]), new_cov
+
+
+def nis(z, z_predicted, S):
+    y = z - z_predicted
+    y[1] = (y[1] + np.pi) % (2 * np.pi) - np.pi
+    return float(y @ np.linalg.solve(S, y))

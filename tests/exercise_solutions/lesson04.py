@@ -1,16 +1,20 @@
 """Reference solutions of lesson 4's exercises (kept out of the package and the lesson)."""
-import math
-
 import numpy as np
 
 
-def diagonal_entropy(log_std):
-    return float(np.sum(0.5 * (1.0 + math.log(2 * math.pi)) + np.asarray(log_std)))
+def normalise_log_weights(log_w):
+    shifted = np.exp(log_w - np.max(log_w))
+    weights = shifted / shifted.sum()
+    return weights, 1.0 / np.sum(weights**2)
 
 
-def reparameterised_sample(mean, log_std, eps):
-    return mean + np.exp(log_std) * eps
+def systematic_resample(weights, u):
+    n = len(weights)
+    cumulative = np.cumsum(weights)
+    cumulative[-1] = 1.0
+    return np.searchsorted(cumulative, (u + np.arange(n)) / n, side="right")
 
 
-def mean_field_variance(precision):
-    return 1.0 / np.diag(precision)
+def weighted_mean_heading(headings, weights):
+    angle = np.arctan2(np.sum(weights * np.sin(headings)), np.sum(weights * np.cos(headings)))
+    return (angle + np.pi) % (2 * np.pi) - np.pi

@@ -1,23 +1,16 @@
-"""Reference solutions of lesson 5's exercises."""
+"""Reference solutions of lesson 5's exercises (kept out of the package and the lesson)."""
+import math
+
 import numpy as np
-from scipy import stats
 
 
-def pose_nees(estimate, cov, truth):
-    error = estimate - truth
-    error[2] = (error[2] + np.pi) % (2 * np.pi) - np.pi
-    return float(error @ np.linalg.solve(cov, error))
+def diagonal_entropy(log_std):
+    return float(np.sum(0.5 * (1.0 + math.log(2 * math.pi)) + np.asarray(log_std)))
 
 
-def nees_band(dof, n_runs, confidence):
-    alpha = 1 - confidence
-    return (stats.chi2.ppf(alpha / 2, dof * n_runs) / n_runs, stats.chi2.ppf(1 - alpha / 2, dof * n_runs) / n_runs)
+def reparameterised_sample(mean, log_std, eps):
+    return mean + np.exp(log_std) * eps
 
 
-def rts_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q):
-    means, variances = filtered_mean.copy(), filtered_var.copy()
-    for t in range(len(means) - 2, -1, -1):
-        gain = filtered_var[t] / predicted_var[t + 1]
-        means[t] = filtered_mean[t] + gain * (means[t + 1] - predicted_mean[t + 1])
-        variances[t] = filtered_var[t] + gain**2 * (variances[t + 1] - predicted_var[t + 1])
-    return means, variances
+def mean_field_variance(precision):
+    return 1.0 / np.diag(precision)

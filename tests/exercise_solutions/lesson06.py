@@ -1,27 +1,23 @@
 """Reference solutions of lesson 6's exercises."""
 import numpy as np
+from scipy import stats
 
 
-def loglog_slope(sizes, times):
-    return float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
+def pose_nees(estimate, cov, truth):
+    error = estimate - truth
+    error[2] = (error[2] + np.pi) % (2 * np.pi) - np.pi
+    return float(error @ np.linalg.solve(cov, error))
 
 
-def information_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
-    n = 3 * n_steps + 2 * n_landmarks
-    jac = np.zeros((3 * n_steps + 2 * len(obs_step) + 2 * n_landmarks, n), bool)
-    for t in range(n_steps):
-        jac[3 * t:3 * t + 3, 3 * t:3 * t + 3] = True
-        if t:
-            jac[3 * t:3 * t + 3, 3 * t - 3:3 * t] = True
-    for k, (t, j) in enumerate(zip(obs_step, obs_landmark)):
-        row = 3 * n_steps + 2 * k
-        jac[row:row + 2, 3 * t:3 * t + 3] = True
-        jac[row:row + 2, 3 * n_steps + 2 * j:3 * n_steps + 2 * j + 2] = True
-    prior = 3 * n_steps + 2 * len(obs_step)
-    for j in range(n_landmarks):  # the prior factor of each landmark: one 2x2 block
-        jac[prior + 2 * j:prior + 2 * j + 2, 3 * n_steps + 2 * j:3 * n_steps + 2 * j + 2] = True
-    return (jac.T.astype(int) @ jac.astype(int)) > 0
+def nees_band(dof, n_runs, confidence):
+    alpha = 1 - confidence
+    return (stats.chi2.ppf(alpha / 2, dof * n_runs) / n_runs, stats.chi2.ppf(1 - alpha / 2, dof * n_runs) / n_runs)
 
 
-def ekf_memory(n_landmarks):
-    return 8 * (3 + 2 * n_landmarks) ** 2
+def rts_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q):
+    means, variances = filtered_mean.copy(), filtered_var.copy()
+    for t in range(len(means) - 2, -1, -1):
+        gain = filtered_var[t] / predicted_var[t + 1]
+        means[t] = filtered_mean[t] + gain * (means[t + 1] - predicted_mean[t + 1])
+        variances[t] = filtered_var[t] + gain**2 * (variances[t + 1] - predicted_var[t + 1])
+    return means, variances

@@ -1,15 +1,27 @@
-"""Reference solutions of lesson 7's exercises (instructors only)."""
+"""Reference solutions of lesson 7's exercises."""
 import numpy as np
 
 
-def mad_std(values):
-    values = np.asarray(values, dtype=float)
-    return 1.4826 * np.median(np.abs(values - np.median(values)))
+def loglog_slope(sizes, times):
+    return float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
 
 
-def align_rigid(estimated, reference):
-    p, q = np.asarray(estimated, float), np.asarray(reference, float)
-    p_mean, q_mean = p.mean(axis=0), q.mean(axis=0)
-    u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
-    rotation = u @ np.diag([1.0, np.linalg.det(u @ vt)]) @ vt
-    return rotation, q_mean - rotation @ p_mean
+def information_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
+    n = 3 * n_steps + 2 * n_landmarks
+    jac = np.zeros((3 * n_steps + 2 * len(obs_step) + 2 * n_landmarks, n), bool)
+    for t in range(n_steps):
+        jac[3 * t:3 * t + 3, 3 * t:3 * t + 3] = True
+        if t:
+            jac[3 * t:3 * t + 3, 3 * t - 3:3 * t] = True
+    for k, (t, j) in enumerate(zip(obs_step, obs_landmark)):
+        row = 3 * n_steps + 2 * k
+        jac[row:row + 2, 3 * t:3 * t + 3] = True
+        jac[row:row + 2, 3 * n_steps + 2 * j:3 * n_steps + 2 * j + 2] = True
+    prior = 3 * n_steps + 2 * len(obs_step)
+    for j in range(n_landmarks):  # the prior factor of each landmark: one 2x2 block
+        jac[prior + 2 * j:prior + 2 * j + 2, 3 * n_steps + 2 * j:3 * n_steps + 2 * j + 2] = True
+    return (jac.T.astype(int) @ jac.astype(int)) > 0
+
+
+def ekf_memory(n_landmarks):
+    return 8 * (3 + 2 * n_landmarks) ** 2

@@ -1,21 +1,15 @@
-"""Reference solutions of lesson 8's exercises."""
+"""Reference solutions of lesson 8's exercises (instructors only)."""
 import numpy as np
 
 
-def marginal_information(information, keep):
-    eliminate = np.setdiff1d(np.arange(len(information)), keep)
-    h_aa = information[np.ix_(eliminate, eliminate)]
-    h_ba = information[np.ix_(keep, eliminate)]
-    return information[np.ix_(keep, keep)] - h_ba @ np.linalg.inv(h_aa) @ h_ba.T
+def mad_std(values):
+    values = np.asarray(values, dtype=float)
+    return 1.4826 * np.median(np.abs(values - np.median(values)))
 
 
-def predicted_flattening_lag(data, lags):
-    """How long a landmark stays in view (the median run of consecutive steps that see it), on the grid."""
-    lengths = []
-    for j in range(data.n_landmarks):
-        steps = np.unique(data.obs_step[data.obs_landmark == j])
-        if len(steps):
-            runs = np.split(steps, np.flatnonzero(np.diff(steps) > 1) + 1)
-            lengths += [run[-1] - run[0] + 1 for run in runs]
-    lags = np.asarray(lags)
-    return int(lags[np.argmin(np.abs(lags - np.median(lengths)))])
+def align_rigid(estimated, reference):
+    p, q = np.asarray(estimated, float), np.asarray(reference, float)
+    p_mean, q_mean = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
+    rotation = u @ np.diag([1.0, np.linalg.det(u @ vt)]) @ vt
+    return rotation, q_mean - rotation @ p_mean

@@ -78,16 +78,16 @@ def test_checker_survives_the_battery(name, check):
 
 def test_messages_print_plain_numbers():
     """A numpy scalar in a where-clause once printed as np.float64(5.0)."""
-    from slamedu.exercises import lesson01, lesson02
+    from slamedu.exercises import lesson02, lesson03
 
-    feedback = lesson01.check_car_step(lambda state, control, dt, wheelbase: np.zeros(3))
+    feedback = lesson02.check_car_step(lambda state, control, dt, wheelbase: np.zeros(3))
     assert "with control (5, 0.15708)" in feedback.message, feedback.message
-    feedback = lesson02.check_nis(lambda z, predicted, s: 123.0)
+    feedback = lesson03.check_nis(lambda z, predicted, s: 123.0)
     assert "for z = (10, 0.5), predicted (9.8, 0.45)" in feedback.message, feedback.message
 
 
 def test_a_scalar_checker_explains_the_polyfit_array():
-    from slamedu.exercises import lesson06
+    from slamedu.exercises import lesson07
 
-    feedback = lesson06.check_loglog_slope(lambda sizes, times: np.polyfit(np.log(sizes), np.log(times), 1))
+    feedback = lesson07.check_loglog_slope(lambda sizes, times: np.polyfit(np.log(sizes), np.log(times), 1))
     assert "expected one number" in feedback.message and "[0]" in feedback.message, feedback.message

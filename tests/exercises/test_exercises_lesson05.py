@@ -1,4 +1,6 @@
-"""Lesson 5's checkers: the references pass, typical mistakes fail with a useful message."""
+"""Lesson 5's checkers pass the reference solutions and catch typical mistakes with a useful message."""
+import math
+
 import numpy as np
 
 from slamedu.exercises import lesson05
@@ -7,43 +9,49 @@ from exercise_solutions import lesson05 as solution
 
 
 def test_reference_solutions_pass():
-    assert lesson05.check_pose_nees(solution.pose_nees)
-    assert lesson05.check_nees_band(solution.nees_band)
-    assert lesson05.check_rts_backward_pass(solution.rts_backward)
+    assert lesson05.check_diagonal_entropy(solution.diagonal_entropy)
+    assert lesson05.check_reparameterised_sample(solution.reparameterised_sample)
+    assert lesson05.check_mean_field_variance(solution.mean_field_variance)
 
 
-def test_unwrapped_heading_and_covariance_instead_of_inverse():
-    unwrapped = lambda e, p, t: float((e - t) @ np.linalg.solve(p, e - t))  # noqa: E731
-    assert "wrap it" in lesson05.check_pose_nees(unwrapped).message
-    times_cov = lambda e, p, t: float(_wrapped(e - t) @ p @ _wrapped(e - t))  # noqa: E731
-    assert "inverse" in lesson05.check_pose_nees(times_cov).message
+def test_unfilled_stubs_give_feedback():
+    def stub(*args):
+        raise NotImplementedError
+
+    for check in (lesson05.check_diagonal_entropy, lesson05.check_reparameterised_sample,
+                  lesson05.check_mean_field_variance):
+        feedback = check(stub)
+        assert not feedback and "not implemented yet" in feedback.message
 
 
-def _wrapped(error):
-    error = error.copy()
-    error[2] = (error[2] + np.pi) % (2 * np.pi) - np.pi
-    return error
+def test_entropy_mistakes_are_named():
+    def variance_not_std(log_std):
+        return float(np.sum(0.5 * math.log(2 * math.pi * math.e) + 2 * log_std))
+
+    def constant_once(log_std):
+        return float(np.sum(log_std)) + 0.5 * math.log(2 * math.pi * math.e)
+
+    def no_half(log_std):
+        return float(np.sum(0.5 * math.log(2 * math.pi) + log_std))
+
+    assert "log(sigma^2)" in lesson05.check_diagonal_entropy(variance_not_std).message
+    assert "once per coordinate" in lesson05.check_diagonal_entropy(constant_once).message
+    assert "E[eps^2]/2" in lesson05.check_diagonal_entropy(no_half).message
+    assert "got" in lesson05.check_diagonal_entropy(lambda log_std: 0.0).message
 
 
-def test_band_not_divided_by_runs():
-    from scipy import stats
+def test_sample_mistakes_are_named():
+    assert "exp(log_std)" in lesson05.check_reparameterised_sample(lambda m, s, e: m + s * e).message
+    assert "variance" in lesson05.check_reparameterised_sample(lambda m, s, e: m + np.exp(2 * s) * e).message
+    assert "add the mean" in lesson05.check_reparameterised_sample(lambda m, s, e: np.exp(s) * e).message
+    feedback = lesson05.check_reparameterised_sample(lambda m, s, e: m + np.exp(s) * e[..., ::-1])
+    assert not feedback and "coordinate" in feedback.message
 
-    total = lambda dof, n, c: (stats.chi2.ppf((1 - c) / 2, dof * n), stats.chi2.ppf(1 - (1 - c) / 2, dof * n))  # noqa: E731
-    feedback = lesson05.check_nees_band(total)
-    assert not feedback and "divide" in feedback.message
 
-
-def test_smoother_mistakes():
-    def forward_only(fm, fv, pm, pv, q):
-        return fm, fv
-
-    feedback = lesson05.check_rts_backward_pass(forward_only)
-    assert not feedback and "smoothed mean of step" in feedback.message and "backwards" in feedback.message
-
-    def wrong_variance(fm, fv, pm, pv, q):
-        means, variances = solution.rts_backward(fm, fv, pm, pv, q)
-        return means, fv
-
-    feedback = lesson05.check_rts_backward_pass(wrong_variance)
-    assert not feedback and "smoothed variance of step 0" in feedback.message
-    assert "not implemented" in lesson05.check_rts_backward_pass(lambda *a: (_ for _ in ()).throw(NotImplementedError())).message
+def test_mean_field_variance_mistakes_are_named():
+    feedback = lesson05.check_mean_field_variance(lambda p: np.diag(np.linalg.inv(p)))
+    assert not feedback and "diag(Lambda^-1)" in feedback.message
+    feedback = lesson05.check_mean_field_variance(lambda p: 1.0 / np.sqrt(np.diag(p)))
+    assert not feedback and "standard deviations" in feedback.message
+    feedback = lesson05.check_mean_field_variance(lambda p: np.diag(p))
+    assert not feedback and "variance of x_" in feedback.message

@@ -7,38 +7,43 @@ from exercise_solutions import lesson06 as solution
 
 
 def test_reference_solutions_pass():
-    assert lesson06.check_loglog_slope(solution.loglog_slope)
-    assert lesson06.check_information_sparsity(solution.information_pattern)
-    assert lesson06.check_ekf_memory(solution.ekf_memory)
+    assert lesson06.check_pose_nees(solution.pose_nees)
+    assert lesson06.check_nees_band(solution.nees_band)
+    assert lesson06.check_rts_backward_pass(solution.rts_backward)
 
 
-def test_reference_pattern_matches_the_factor_graph():
-    """The exercise's reference is what slamedu.factors really builds."""
-    import slamedu as se
-    from slamedu.factors import FactorGraph
-
-    data = se.simulate(se.scenarios.circuit(30, 6, seed=2), seed=2)
-    graph = FactorGraph(se.scenarios.circuit(30, 6, seed=2).model(), data)
-    jac = graph.jacobian(graph.initial_guess())
-    jac.data[:] = 1.0  # structure, not values: some Jacobian entries are zero at this point
-    nonzero = (jac.T @ jac).toarray() > 0
-    block = np.concatenate([np.repeat(np.arange(30), 3), 30 + np.repeat(np.arange(6), 2)])
-    blocks = np.zeros((36, 36), bool)
-    blocks[block[np.nonzero(nonzero)[0]], block[np.nonzero(nonzero)[1]]] = True
-    assert np.array_equal(blocks[block][:, block], solution.information_pattern(30, 6, data.obs_step, data.obs_landmark))
+def test_unwrapped_heading_and_covariance_instead_of_inverse():
+    unwrapped = lambda e, p, t: float((e - t) @ np.linalg.solve(p, e - t))  # noqa: E731
+    assert "wrap it" in lesson06.check_pose_nees(unwrapped).message
+    times_cov = lambda e, p, t: float(_wrapped(e - t) @ p @ _wrapped(e - t))  # noqa: E731
+    assert "inverse" in lesson06.check_pose_nees(times_cov).message
 
 
-def test_typical_mistakes():
-    raw = lambda s, t: float(np.polyfit(s, t, 1)[0])  # noqa: E731
-    assert "log(time)" in lesson06.check_loglog_slope(raw).message
+def _wrapped(error):
+    error = error.copy()
+    error[2] = (error[2] + np.pi) % (2 * np.pi) - np.pi
+    return error
 
-    def no_chain(n_steps, n_landmarks, steps, landmarks):
-        mask = solution.information_pattern(n_steps, n_landmarks, steps, landmarks)
-        mask[0:3, 3:6] = mask[3:6, 0:3] = False
-        return mask
 
-    feedback = lesson06.check_information_sparsity(no_chain)
-    assert not feedback and "linking pose 0 and pose 1" in feedback.message and "non-zero" in feedback.message
-    assert "two numbers" in lesson06.check_ekf_memory(lambda m: 8 * (3 + m) ** 2).message
-    assert "8 bytes" in lesson06.check_ekf_memory(lambda m: (3 + 2 * m) ** 2).message
-    assert "expected 200, got 201" in lesson06.check_ekf_memory(lambda m: 8 * (3 + 2 * m) ** 2 + 1).message
+def test_band_not_divided_by_runs():
+    from scipy import stats
+
+    total = lambda dof, n, c: (stats.chi2.ppf((1 - c) / 2, dof * n), stats.chi2.ppf(1 - (1 - c) / 2, dof * n))  # noqa: E731
+    feedback = lesson06.check_nees_band(total)
+    assert not feedback and "divide" in feedback.message
+
+
+def test_smoother_mistakes():
+    def forward_only(fm, fv, pm, pv, q):
+        return fm, fv
+
+    feedback = lesson06.check_rts_backward_pass(forward_only)
+    assert not feedback and "smoothed mean of step" in feedback.message and "backwards" in feedback.message
+
+    def wrong_variance(fm, fv, pm, pv, q):
+        means, variances = solution.rts_backward(fm, fv, pm, pv, q)
+        return means, fv
+
+    feedback = lesson06.check_rts_backward_pass(wrong_variance)
+    assert not feedback and "smoothed variance of step 0" in feedback.message
+    assert "not implemented" in lesson06.check_rts_backward_pass(lambda *a: (_ for _ in ()).throw(NotImplementedError())).message

@@ -7,32 +7,38 @@ from exercise_solutions import lesson07 as solution
 
 
 def test_reference_solutions_pass():
-    assert lesson07.check_mad_std(solution.mad_std)
-    assert lesson07.check_align_rigid(solution.align_rigid)
+    assert lesson07.check_loglog_slope(solution.loglog_slope)
+    assert lesson07.check_information_sparsity(solution.information_pattern)
+    assert lesson07.check_ekf_memory(solution.ekf_memory)
 
 
-def test_mad_mistakes():
-    assert "1.4826" in lesson07.check_mad_std(lambda v: np.median(np.abs(v - np.median(v)))).message
-    assert "plain standard deviation" in lesson07.check_mad_std(np.std).message
-    assert "from the median" in lesson07.check_mad_std(lambda v: 1.482602218505602 * np.median(np.abs(v))).message
-    assert "not implemented" in lesson07.check_mad_std(_todo).message
+def test_reference_pattern_matches_the_factor_graph():
+    """The exercise's reference is what slamedu.factors really builds."""
+    import slamedu as se
+    from slamedu.factors import FactorGraph
+
+    data = se.simulate(se.scenarios.circuit(30, 6, seed=2), seed=2)
+    graph = FactorGraph(se.scenarios.circuit(30, 6, seed=2).model(), data)
+    jac = graph.jacobian(graph.initial_guess())
+    jac.data[:] = 1.0  # structure, not values: some Jacobian entries are zero at this point
+    nonzero = (jac.T @ jac).toarray() > 0
+    block = np.concatenate([np.repeat(np.arange(30), 3), 30 + np.repeat(np.arange(6), 2)])
+    blocks = np.zeros((36, 36), bool)
+    blocks[block[np.nonzero(nonzero)[0]], block[np.nonzero(nonzero)[1]]] = True
+    assert np.array_equal(blocks[block][:, block], solution.information_pattern(30, 6, data.obs_step, data.obs_landmark))
 
 
-def test_alignment_mistakes():
-    def reflection(p, q):
-        p_mean, q_mean = p.mean(0), q.mean(0)
-        u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
-        return u @ vt, q_mean - u @ vt @ p_mean
+def test_typical_mistakes():
+    raw = lambda s, t: float(np.polyfit(s, t, 1)[0])  # noqa: E731
+    assert "log(time)" in lesson07.check_loglog_slope(raw).message
 
-    assert "reflection" in lesson07.check_align_rigid(reflection).message
+    def no_chain(n_steps, n_landmarks, steps, landmarks):
+        mask = solution.information_pattern(n_steps, n_landmarks, steps, landmarks)
+        mask[0:3, 3:6] = mask[3:6, 0:3] = False
+        return mask
 
-    def transposed(p, q):
-        r, _ = solution.align_rigid(p, q)
-        return r.T, q.mean(0) - r.T @ p.mean(0)
-
-    assert not lesson07.check_align_rigid(transposed)
-    assert "(R, t)" in lesson07.check_align_rigid(lambda p, q: 3).message
-
-
-def _todo(*args):
-    raise NotImplementedError
+    feedback = lesson07.check_information_sparsity(no_chain)
+    assert not feedback and "linking pose 0 and pose 1" in feedback.message and "non-zero" in feedback.message
+    assert "two numbers" in lesson07.check_ekf_memory(lambda m: 8 * (3 + m) ** 2).message
+    assert "8 bytes" in lesson07.check_ekf_memory(lambda m: (3 + 2 * m) ** 2).message
+    assert "expected 200, got 201" in lesson07.check_ekf_memory(lambda m: 8 * (3 + 2 * m) ** 2 + 1).message

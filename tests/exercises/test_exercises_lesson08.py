@@ -1,54 +1,38 @@
 """Lesson 8's checkers: the references pass, typical mistakes fail with a useful message."""
 import numpy as np
 
-import slamedu as se
 from slamedu.exercises import lesson08
-from slamedu.estimators.smoothers.window import schur_complement
 
 from exercise_solutions import lesson08 as solution
 
 
 def test_reference_solutions_pass():
-    assert lesson08.check_schur_complement(solution.marginal_information)
-    assert lesson08.check_flattening_prediction(2, [0, 1, 2, 5, 10], [1.2, 1.0, 0.9, 0.88, 0.87])
+    assert lesson08.check_mad_std(solution.mad_std)
+    assert lesson08.check_align_rigid(solution.align_rigid)
 
 
-def test_the_checker_agrees_with_the_smoother_s_schur_complement():
-    for information, keep in lesson08._information_cases():
-        reduced, _, kept = schur_complement(information, np.zeros(len(information)),
-                                            np.setdiff1d(np.arange(len(information)), keep))
-        np.testing.assert_array_equal(kept, keep)
-        np.testing.assert_allclose(lesson08.reference_marginal_information(information, keep), reduced, atol=1e-10)
+def test_mad_mistakes():
+    assert "1.4826" in lesson08.check_mad_std(lambda v: np.median(np.abs(v - np.median(v)))).message
+    assert "plain standard deviation" in lesson08.check_mad_std(np.std).message
+    assert "from the median" in lesson08.check_mad_std(lambda v: 1.482602218505602 * np.median(np.abs(v))).message
+    assert "not implemented" in lesson08.check_mad_std(_todo).message
 
 
-def test_schur_mistakes():
-    conditioning = lambda h, keep: h[np.ix_(keep, keep)]  # noqa: E731
-    assert "conditioning" in lesson08.check_schur_complement(conditioning).message
-    covariance = lambda h, keep: np.linalg.inv(h)[np.ix_(keep, keep)]  # noqa: E731
-    assert "covariance" in lesson08.check_schur_complement(covariance).message
+def test_alignment_mistakes():
+    def reflection(p, q):
+        p_mean, q_mean = p.mean(0), q.mean(0)
+        u, _, vt = np.linalg.svd((q - q_mean).T @ (p - p_mean))
+        return u @ vt, q_mean - u @ vt @ p_mean
 
-    def plus(h, keep):
-        return 2 * h[np.ix_(keep, keep)] - solution.marginal_information(h, keep)
+    assert "reflection" in lesson08.check_align_rigid(reflection).message
 
-    assert "sign" in lesson08.check_schur_complement(plus).message
-    assert "not implemented" in lesson08.check_schur_complement(lambda h, k: (_ for _ in ()).throw(NotImplementedError())).message
-    assert "shape" in lesson08.check_schur_complement(lambda h, k: h).message
+    def transposed(p, q):
+        r, _ = solution.align_rigid(p, q)
+        return r.T, q.mean(0) - r.T @ p.mean(0)
 
-
-def test_flattening_rule_and_predictions():
-    lags, errors = [0, 1, 2, 5, 10, 20, 50], [1.2, 1.3, 0.93, 0.95, 0.96, 0.94, 1.0]
-    assert lesson08.flattening_lag(lags, errors) == 2
-    assert lesson08.flattening_lag(lags, errors, tolerance=0.0) == 2
-    assert lesson08.flattening_lag([0, 5, 10], [3.0, 2.0, 1.0]) == 10
-    assert lesson08.check_flattening_prediction(5, lags, errors)  # a neighbour on the grid
-    late = lesson08.check_flattening_prediction(50, lags, errors)
-    assert not late and "earlier" in late.message
-    early = lesson08.check_flattening_prediction(0, [0, 1, 2, 5, 10, 20], [3, 2.5, 2, 1.5, 1.0, 0.99])
-    assert not early and "keeps falling" in early.message
-    assert "integer" in lesson08.check_flattening_prediction("five", lags, errors).message
+    assert not lesson08.check_align_rigid(transposed)
+    assert "(R, t)" in lesson08.check_align_rigid(lambda p, q: 3).message
 
 
-def test_the_reference_prediction_from_the_data():
-    world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
-    data = se.simulate(world, seed=2)
-    assert solution.predicted_flattening_lag(data, [0, 1, 2, 5, 10, 20, 50]) == 5
+def _todo(*args):
+    raise NotImplementedError

@@ -1,112 +1,111 @@
-"""The claims lesson 6 (scaling) makes, computed. Timing-based checks use one thread and best-of-n
-timings, with wide bounds: they check exponents, not speeds."""
-import tracemalloc
-
+"""The claims lesson 6 (filtering versus smoothing) makes, computed on the lesson's own worlds."""
 import numpy as np
-from threadpoolctl import threadpool_limits
+import pytest
 
 import slamedu as se
-from slamedu.estimators import Options
-from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, sweep
-from slamedu.factors import FactorGraph
+
+FILTERS, SMOOTHERS = ("ekf", "fastslam"), ("vi-mean-field", "vi-structured", "gauss-newton")
+METHODS = list(FILTERS + SMOOTHERS)  # the lesson's two camps (lesson 9 has the estimators between them)
 
 
-def test_ekf_update_is_quadratic_in_the_map():
-    """Lesson 6: the fitted slope of the EKF update's own cost (above the same update on a tiny map) against M is about 2."""
-    floor = ekf_update_time(10)
-    sizes = [400, 800, 1600]
-    slope = fit_slope(sizes, [ekf_update_time(m) - floor for m in sizes])
-    assert 1.6 < slope < 2.6, slope
+@pytest.fixture(scope="module")
+def lesson_run():
+    world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
+    data = se.simulate(world, seed=2)
+    estimates, rows = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
+    return world, data, estimates, {r["method"]: r for r in rows}
 
 
-def test_ekf_memory_is_the_covariance():
-    """Lesson 6: the peak memory allocated at M = 800 is 8 (3 + 2M)^2 bytes, the covariance, and little more."""
-    world = se.scenarios.circuit(20, 800, seed=1)
-    data = se.simulate(world, seed=1)
-    tracemalloc.start()
-    se.EKFSLAM(world.model(), progress=False).run(data)
-    peak = tracemalloc.get_traced_memory()[1] / 2**20
-    tracemalloc.stop()
-    formula = 8 * 1603**2 / 2**20
-    assert formula < peak < 1.5 * formula, (peak, formula)
+def test_every_smoother_beats_both_filters_and_all_beat_dead_reckoning(lesson_run):
+    """Lesson 6: 'every method beats dead reckoning by a wide margin, and every smoother is closer than either filter'."""
+    _, _, _, rows = lesson_run
+    for method in METHODS:
+        assert rows[method]["pose_rmse"] < rows["dead reckoning"]["pose_rmse"] / 4
+    assert max(rows[m]["pose_rmse"] for m in SMOOTHERS) < min(rows[m]["pose_rmse"] for m in FILTERS)
 
 
-def test_fastslam_cost_per_extra_particle_is_roughly_constant():
-    """Lesson 6: beyond a fixed cost per step, FastSLAM's time is linear in N."""
-    world = se.scenarios.circuit(100, 100, seed=1)
-    data = se.simulate(world, seed=1)
-    counts = np.array([100, 400, 1600])
-    times = []
-    with threadpool_limits(limits=1):
-        for n in counts:
-            times.append(min(se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data).runtime_s
-                             for _ in range(3)))
-    marginal = np.diff(times) / np.diff(counts)
-    assert np.all(marginal > 0)
-    assert 0.4 < marginal[1] / marginal[0] < 2.5
-    assert times[-1] > times[0]
+def test_smoothing_error_is_below_filtering_error_on_past_poses(lesson_run):
+    """Lesson 6: the smoothers' errors are lower, most clearly early in the run."""
+    _, data, estimates, _ = lesson_run
+    errors = {m: se.metrics.position_errors(e, data) for m, e in estimates.items()}
+    half = data.n_steps // 2
+    for smoother in SMOOTHERS:
+        for filt in FILTERS:
+            assert errors[smoother][:half].mean() < errors[filt][:half].mean()
+    assert errors["gauss-newton"][-1] < errors["ekf"][-1]
 
 
-def test_information_matrix_nonzeros_grow_linearly_in_t():
-    """Lesson 6: the non-zeros of J^T J grow like T^1 while the dense matrix grows like T^2."""
-    sizes, nonzeros = [250, 500, 1000, 2000], []
-    for n_steps in sizes:
-        world = se.scenarios.circuit(n_steps, 50, seed=1)
-        graph = FactorGraph(world.model(), se.simulate(world, seed=1))
-        nonzeros.append(graph.information(graph.initial_guess()).nnz)
-    assert 0.95 < fit_slope(sizes, nonzeros) < 1.05
+def test_a_filter_never_revises_its_past(lesson_run):
+    """Lesson 6: 'its estimate of step 30 was reported at step 30 and is never revisited'."""
+    world, data, estimates, _ = lesson_run
+    early = se.EKFSLAM(world.model(), progress=False).run(data.truncate(100))
+    assert np.allclose(early.poses, estimates["ekf"].poses[:100])
+    assert np.allclose(early.pose_covs, estimates["ekf"].pose_covs[:100])
 
 
-def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
-    """Lesson 6: the scaled condition number grows with T; second-order fits take about ten iterations."""
-    condition = []
-    for n_steps in (50, 100, 200, 400):
-        world = se.scenarios.circuit(n_steps, 20, seed=1)
-        data = se.simulate(world, seed=1)
-        model = world.model()
-        best = se.GaussNewtonSmoother(model, progress=False).run(data, initial=se.EKFSLAM(model, progress=False).run(data))
-        curvature = se.FactorGraph(model, data).information(best.info["x"]).toarray()
-        scale = 1 / np.sqrt(np.diag(curvature))
-        eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
-        condition.append(eigenvalues.max() / eigenvalues.min())
-    assert np.all(np.diff(condition) > 0) and condition[0] > 1e4
-    rows = sweep(["vi-mean-field", "gauss-newton"], SweepSizes(steps=(150, 300, 600), landmarks=(40,),
-                                                               fixed_steps=100, fixed_landmarks=30),
-                 Options(progress=False), progress=False)
-    assert all(r["iterations"] <= 20 for r in rows)
+def _first_loop_closure(data, gap=40):
+    first = {}
+    for t, j in zip(data.obs_step, data.obs_landmark):
+        if j in first and t - first[j] >= gap:
+            return int(t)
+        first.setdefault(j, t)
+    raise AssertionError("no loop closure")
 
 
-def test_plain_gauss_newton_rises_where_dogleg_and_levenberg_marquardt_do_not():
-    """Lesson 6: on the seed world (matched model, from dead reckoning) plain Gauss-Newton's objective
-    rises at some iterations, dogleg's and Levenberg-Marquardt's never do, dogleg rejects a step, and
-    all three reach one optimum."""
-    world = se.scenarios.seed()
-    data = se.simulate(world, seed=0)
-    runs = {strategy: se.GaussNewtonSmoother(world.model(matched=True), strategy=strategy, progress=False).run(data)
-            for strategy in ("none", "levenberg-marquardt", "dogleg")}
-    rises = {s: np.diff(est.info["objective_history"]) > 0 for s, est in runs.items()}
-    assert rises["none"].any()
-    assert not rises["levenberg-marquardt"].any() and not rises["dogleg"].any()
-    assert runs["dogleg"].info["n_rejected"] >= 1
-    objectives = [est.info["objective"] for est in runs.values()]
-    assert all(est.info["converged"] for est in runs.values())
-    assert max(objectives) - min(objectives) <= 1e-6 * min(objectives)
-
-
-def test_reusing_the_factorisation_on_the_lessons_circuit():
-    """Lesson 6 (fast mode's circuit, from EKF-SLAM): every strategy reaches one objective, dogleg and
-    plain Gauss-Newton take the same steps, and reusing the factorisation factorises less."""
-    world = se.scenarios.circuit(1000, 60, seed=0)
-    data = se.simulate(world, seed=0)
+def test_loop_closure_moves_the_past_path_in_a_smoother(lesson_run):
+    """Lesson 6: one more step of data moves past poses by up to metres; the pose sd collapses."""
+    world, data, _, _ = lesson_run
     model = world.model()
-    start = se.EKFSLAM(model, progress=False).run(data)
-    runs = {label: se.GaussNewtonSmoother(model, progress=False, **options).run(data, initial=start)
-            for label, options in [("dogleg", {}), ("refactorised", dict(reuse_factorisation=False)),
-                                   ("lm", dict(strategy="levenberg-marquardt")), ("none", dict(strategy="none"))]}
-    objectives = [est.info["objective"] for est in runs.values()]
-    assert max(objectives) - min(objectives) <= 1e-7 * min(objectives)
-    np.testing.assert_allclose(runs["dogleg"].info["objective_history"], runs["none"].info["objective_history"])
-    assert runs["dogleg"].info["n_rejected"] == 0
-    assert runs["dogleg"].info["n_cg_steps"] >= 1
-    assert runs["dogleg"].info["n_factorisations"] < runs["refactorised"].info["n_factorisations"]
-    assert runs["refactorised"].info["n_cg_steps"] == 0
+    closure = _first_loop_closure(data)
+
+    def smooth(upto):
+        part = data.truncate(upto)
+        return se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
+
+    before, after = smooth(closure), smooth(closure + 1)
+    moved = np.linalg.norm(after.poses[:closure, :2] - before.poses[:closure, :2], axis=1)
+    assert moved.max() > 1.0
+    sd_before = np.sqrt(np.trace(before.pose_covs[closure - 1, :2, :2]))
+    sd_after = np.sqrt(np.trace(after.pose_covs[closure - 1, :2, :2]))
+    assert sd_after < sd_before / 2.5
+    truth = data.true_poses[:closure, :2]
+    assert np.linalg.norm(after.poses[:closure, :2] - truth, axis=1).mean() < \
+        np.linalg.norm(before.poses[:closure, :2] - truth, axis=1).mean()
+
+
+def test_gauss_newton_from_dead_reckoning_stalls(lesson_run):
+    """Lesson 6: from dead reckoning Gauss-Newton settles in a wrong optimum; from the EKF it converges fast."""
+    world, data, estimates, _ = lesson_run
+    stalled = se.GaussNewtonSmoother(world.model(), max_iterations=300, progress=False).run(data)
+    good = estimates["gauss-newton"]
+    assert se.metrics.summary(stalled, data)["pose_rmse"] > 3 * se.metrics.summary(good, data)["pose_rmse"]
+    assert good.info["iterations"] < 20
+
+
+@pytest.mark.slow
+def test_whose_uncertainty_is_honest():
+    """Lesson 6's Monte Carlo (fast-mode size, 6 runs): Laplace and structured in band, mean-field and FastSLAM far above."""
+    world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
+    n_runs = 6
+    nees = {m: [] for m in METHODS}
+    for run in range(n_runs):
+        data = se.simulate(world, seed=100 + run)
+        estimates, _ = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=run, progress=False)
+        for method, est in estimates.items():
+            nees[method].append(se.metrics.pose_nees(est, data))
+    lo, hi = se.metrics.chi2_band(3, n_runs)
+    mean = {m: np.mean(v, axis=0) for m, v in nees.items()}
+    inside = {m: np.mean((v >= lo) & (v <= hi)) for m, v in mean.items()}
+    assert inside["gauss-newton"] > 0.85 and inside["vi-structured"] > 0.85
+    assert mean["ekf"].mean() < hi
+    assert mean["vi-mean-field"].mean() > 10 * hi
+    assert mean["fastslam"].mean() > 10 * hi
+
+
+def test_a_wrong_model_makes_the_ekf_overconfident(seed_world, seed_data):
+    """Lesson 6: with the seed's model the EKF's NEES is far above the single-run band; matched, inside it."""
+    lo, hi = se.metrics.chi2_band(3)
+    wrong = se.EKFSLAM(seed_world.model(), progress=False).run(seed_data)
+    right = se.EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
+    assert se.metrics.summary(wrong, seed_data)["nees"] > 10 * hi
+    assert lo < se.metrics.summary(right, seed_data)["nees"] < hi

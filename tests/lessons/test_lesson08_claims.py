@@ -1,144 +1,128 @@
-"""The claims lesson 8 (from filter to smoother) makes, computed on the lesson's own worlds."""
-import dataclasses
-
+"""The claims lesson 8 (real data) makes, computed on the lesson's own bundled runs."""
 import numpy as np
 import pytest
 
 import slamedu as se
-from slamedu.exercises import lesson08
-
-from exercise_solutions import lesson08 as solution
-
-LAGS = [0, 1, 2, 5, 10, 20, 50]  # and T
+from slamedu.datasets.calibration import grouped_obs_std, windowed_std
 
 
 @pytest.fixture(scope="module")
-def lesson_world():
-    world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
-    data = se.simulate(world, seed=2)
-    model = world.model()
-    ekf = se.EKFSLAM(model, progress=False).run(data)
-    gauss_newton = se.GaussNewtonSmoother(model, tolerance=1e-12, progress=False).run(data, initial=ekf)
-    return world, data, model, ekf, gauss_newton
+def runs():
+    return se.datasets.mrclam(6, robot=2), se.datasets.mrclam(6, robot=3)
 
 
 @pytest.fixture(scope="module")
-def dial(lesson_world):
-    _, data, model, _, _ = lesson_world
-    rows = {}
-    for lag in LAGS + [data.n_steps]:
-        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
-        lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
-        nees = se.metrics.pose_nees(est, data)
-        lo, hi = se.metrics.chi2_band(3)
-        rows[lag] = {"estimate": est, "online": se.metrics.summary(est, data)["pose_rmse"],
-                     "lagged": se.metrics.summary(lagged, data)["pose_rmse"],
-                     "in_band": np.mean((nees >= lo) & (nees <= hi)), "window": est.info["max_window"]}
-    return rows
+def robot2_filters(runs):
+    run = runs[0]
+    model = run.model()
+    return (se.EKFSLAM(model, progress=False).run(run.data),
+            se.FastSLAM(model, n_particles=100, seed=0, progress=False).run(run.data),
+            se.EKFSLAM(model, gating=None, progress=False).run(run.data))
 
 
-def test_lag_ten_lies_between_the_ekf_and_gauss_newton(lesson_world, dial):
-    """Lesson 8: 'at L = 10 the online error lies between the EKF's and Gauss-Newton's'."""
-    _, data, _, ekf, gauss_newton = lesson_world
-    ekf_rmse = se.metrics.summary(ekf, data)["pose_rmse"]
-    gn_rmse = se.metrics.summary(gauss_newton, data)["pose_rmse"]
-    assert gn_rmse < dial[10]["online"] < ekf_rmse
+@pytest.fixture(scope="module")
+def robot3_ekf(runs):
+    run = runs[1]
+    return (se.EKFSLAM(run.model(), progress=False).run(run.data),
+            se.EKFSLAM(run.model(), gating=None, progress=False).run(run.data))
 
 
-def test_the_far_end_is_the_batch_smoother(lesson_world, dial):
-    """Lesson 8: with L = T the smoothed path agrees with Gauss-Newton to the solver's tolerance
-    (a fraction of a millimetre); its online estimate is still an online one."""
-    _, data, _, _, gauss_newton = lesson_world
-    far = dial[data.n_steps]["estimate"]
-    assert np.abs(far.posterior.lagged_poses[:, :2] - gauss_newton.poses[:, :2]).max() < 1e-3
-    assert abs(dial[data.n_steps]["lagged"] - se.metrics.summary(gauss_newton, data)["pose_rmse"]) < 1e-3
-    assert dial[data.n_steps]["online"] > 1.2 * dial[data.n_steps]["lagged"]
+def test_loading_reports_gaps_held_commands_and_dropped_barcodes(runs):
+    """Lesson 8: gaps of up to a second, found and reported; the Vicon motion over them agrees with the held command;
+    other robots' barcodes dropped; bearings within the camera's field of view, ranges up to 8 m."""
+    for run in runs:
+        assert 0.9 < run.info["gaps"][:, 1].max() < 1.1 and len(run.info["gap_steps"]) > 100
+        assert 0.85 < run.info["gap_check"] < 1.15
+        assert run.info["dropped_robot_barcodes"] > 500
+        assert run.info["max_abs_bearing"] < 0.6 and run.info["max_range"] < 8
+        assert run.model().sensor.max_range == 8
 
 
-def test_the_lagged_error_flattens_early_and_falls_again_past_a_lap(lesson_world, dial):
-    """Lesson 8: the lagged error drops within the first few lags, then a plateau, then falls again
-    only when the window is longer than a lap. Exercise 2: the curve flattens at L = 2; the
-    reference prediction (how long a landmark stays in view) is on its neighbour."""
-    world, data, _, _, gauss_newton = lesson_world
-    lap = world.route.length / world.route.speed
-    short = [lag for lag in LAGS if lag < lap]
-    assert short == LAGS
-    errors = [dial[lag]["lagged"] for lag in short]
-    assert lesson08.flattening_lag(short, errors) == 2
-    assert max(errors[2:]) < 1.15 * min(errors) < errors[0]  # the plateau, below lag 0
-    assert dial[data.n_steps]["lagged"] < 0.8 * min(errors)  # a window that spans the loops
-    assert lesson08.check_flattening_prediction(solution.predicted_flattening_lag(data, short), short, errors)
+def test_dead_reckoning_is_metres_off(runs):
+    """Lesson 8: 'dead reckoning is metres off within minutes'."""
+    for run in runs:
+        assert se.metrics.dead_reckoning_summary(run.data)["ate"] > 2.0
 
 
-def test_the_online_estimate_is_consistent_at_every_lag(dial):
-    """Lesson 8's table: the online NEES stays in the one-step band at most steps, for every lag."""
-    for row in dial.values():
-        assert row["in_band"] > 0.9
+def test_plain_spread_is_pulled_out_by_the_tails(runs):
+    """Lesson 8: the heading's plain sd is several times the core's; the centre is close to Gaussian."""
+    for run in runs:
+        step = se.datasets.calibrate_noise(run.data, se.VelocityMotion(0.2), horizon=1, obs_horizon=1)
+        assert step.plain_motion_std[2] > 2.5 * step.step_motion_std[2]
+        assert step.plain_obs_std[1] > 1.4 * step.step_obs_std[1]
+        core = np.abs(step.motion_residuals[:, 2] - np.median(step.motion_residuals[:, 2])) < step.step_motion_std[2]
+        assert 0.6 < core.mean() < 0.76  # a Gaussian puts 68 % within one sd
 
 
-def test_the_window_grows_with_the_lag_and_holds_every_landmark(lesson_world, dial):
-    _, data, _, _, _ = lesson_world
-    seen = int(data.landmark_observed.sum())
-    for lag, row in dial.items():
-        assert row["window"] == 3 * (min(lag, data.n_steps - 1) + 1) + 2 * seen
+def test_the_noise_is_not_white(runs):
+    """Lesson 8: over 100 steps the position drifts as if the per-step noise were about five times the one-step
+    spread; five sightings average out far less than five independent ones."""
+    for run in runs:
+        w = run.calibration.motion_residuals
+        ratio = windowed_std(w, 100) / windowed_std(w, 1)
+        assert 4 < ratio[0] < 7.5 and ratio[2] > 1.5
+        v = run.calibration.obs_residuals
+        obs = grouped_obs_std(v, run.data.obs_landmark, 5) / grouped_obs_std(v, run.data.obs_landmark, 1)
+        assert np.all(obs > 1.5)
+        np.testing.assert_allclose(run.calibration.motion_std, windowed_std(w, 100))
 
 
-def test_marginalisation_fills_the_landmark_block(lesson_world):
-    """Lesson 8: the batch matrix's landmark block is nearly empty (diagonal), the window's dense."""
-    _, data, model, _, _ = lesson_world
-    step = 120
-    est = se.FixedLagSmoother(model, lag=5, record_window_at=[step], progress=False).run(data)
-    window = est.info["window_at"][step]
-    upto = data.truncate(step + 1)
-    graph = se.FactorGraph(model, upto)
-    full = graph.information(graph.initial_guess()).toarray()
-    rows = graph.landmark_index(window.landmark_ids).ravel()
-    batch_block = full[np.ix_(rows, rows)]
-    tail = 3 * len(window.steps)
-    window_block = window.information[tail:, tail:]
-    assert np.mean(np.abs(batch_block) > 1e-12) < 0.1
-    assert np.mean(np.abs(window_block) > 1e-12) > 0.9
-    # and the batch block is block-diagonal: no factor links two landmarks
-    off = batch_block.copy()
-    for k in range(len(window.landmark_ids)):
-        off[2 * k:2 * k + 2, 2 * k:2 * k + 2] = 0
-    assert not off.any()
+def test_the_loss_is_picked_by_the_residuals(runs):
+    """Lesson 8: Huber fits robot 2's residuals best, Cauchy robot 3's."""
+    assert runs[0].model().obs_loss == "huber" and runs[1].model().obs_loss == "cauchy"
+    for run in runs:
+        scores = run.info["obs_loss_scores"]
+        assert scores["gaussian"] < min(scores["huber"], scores["cauchy"])
 
 
-@pytest.mark.slow
-def test_first_estimate_jacobians_do_not_help_on_this_world():
-    """Lesson 8 (fast-mode size, 4 runs): FEJ's average NEES is higher than without it at both lags,
-    and it leaves the band at more steps (with the full mode's 12 runs too: 3.92 against 3.37 at
-    L = 0, 3.82 against 3.45 at L = 5; in band 75% against 97%, 83% against 88%)."""
-    world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
-    model, n_runs = world.model(), 4
-    nees = {(lag, fej): [] for lag in (0, 5) for fej in (False, True)}
-    for run in range(n_runs):
-        data = se.simulate(world, seed=100 + run)
-        for lag, fej in nees:
-            nees[lag, fej].append(se.metrics.pose_nees(se.FixedLagSmoother(model, lag=lag, fej=fej, progress=False).run(data), data))
-    lo, hi = se.metrics.chi2_band(3, n_runs)
-    mean = {key: np.mean(values, axis=0) for key, values in nees.items()}
-    inside = {key: np.mean((m >= lo) & (m <= hi)) for key, m in mean.items()}
-    for lag in (0, 5):
-        assert mean[lag, True].mean() > mean[lag, False].mean()
-        assert inside[lag, True] < inside[lag, False]
+def test_both_filters_stay_within_decimetres_on_robot_2(runs, robot2_filters):
+    """Lesson 8 and issue 11's targets: EKF ATE <= 0.25 m, FastSLAM <= 0.35 m, ten times better than dead
+    reckoning, each under 10 s."""
+    data = runs[0].data
+    ekf, fast, _ = robot2_filters
+    dead = se.metrics.dead_reckoning_summary(data)["ate"]
+    assert se.metrics.ate(ekf, data) <= 0.25 and se.metrics.ate(fast, data) <= 0.35
+    assert max(se.metrics.ate(ekf, data), se.metrics.ate(fast, data)) < dead / 5
+    assert ekf.runtime_s < 10 and fast.runtime_s < 10
 
 
-def test_the_dial_on_the_recorded_run():
-    """Lesson 8, MR.CLAM 6 robot 2, first 1000 steps: the lagged ATE falls with the lag, the online
-    one changes little, and every estimate is in the NEES band at half of the steps or fewer."""
-    recorded = se.datasets.mrclam(6, robot=2)
-    data, model = recorded.data.truncate(1000), recorded.model()
-    ekf = se.EKFSLAM(model, gating=None, progress=False).run(data)
-    online, lagged, in_band = {}, {}, [se.metrics.summary(ekf, data)["nees_in_band"]]
-    for lag in (0, 10, 50):
-        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(data)
-        online[lag] = se.metrics.ate(est, data)
-        smoothed = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
-        lagged[lag] = se.metrics.ate(smoothed, data)
-        in_band.append(se.metrics.summary(est, data)["nees_in_band"])
-    assert lagged[0] > lagged[10] > lagged[50]
-    assert max(online.values()) < 1.15 * min(online.values())
-    assert max(online.values()) - min(online.values()) < lagged[0] - lagged[50]
-    assert max(in_band) <= 0.6
+def test_nees_ekf_overconfident_by_about_two_and_a_half_fastslam_collapsed(runs, robot2_filters):
+    """Lesson 8: the EKF's NEES is about 7 (overconfident by ~2.5); FastSLAM's is astronomical, one ancestor left."""
+    data = runs[0].data
+    ekf, fast, _ = robot2_filters
+    nees = se.metrics.pose_nees(ekf, data).mean()
+    assert 5 < nees < 11
+    assert se.metrics.pose_nees(fast, data).mean() > 1e4
+    assert fast.info["distinct_ancestors"][0] == 1
+
+
+def test_gate_changes_little_on_robot_2(runs, robot2_filters):
+    """Lesson 8: on robot 2 the gate rejects a few dozen of about 3,200 measurements and changes little."""
+    data = runs[0].data
+    ekf, _, open_ekf = robot2_filters
+    assert 10 < ekf.info["n_gated"] < 100 and data.n_obs > 3000
+    assert abs(se.metrics.ate(ekf, data) - se.metrics.ate(open_ekf, data)) < 0.02
+
+
+def test_robot_3_needs_the_gate(runs, robot3_ekf):
+    """Lesson 8: without the gate four misread bearings send the EKF metres off; with it, decimetres."""
+    data = runs[1].data
+    gated, open_ekf = robot3_ekf
+    assert se.metrics.ate(gated, data) < 0.3 and se.metrics.ate(open_ekf, data) > 1.0
+    residual = runs[1].calibration.obs_residuals
+    worst = np.flatnonzero(np.abs(residual[:, 1]) > 1.0)
+    assert len(worst) == 4 and len(set(data.obs_landmark[worst])) == 1
+    assert np.all(np.abs(np.abs(residual[worst, 1]) - 3.0) < 0.1)
+    assert np.all(gated.info["gated"][worst]) and np.all(gated.info["nis"][worst] > 1000)
+    assert np.ptp(data.obs_step[worst]) <= 5  # a second apart
+
+
+def test_robot_3_drives_long_stretches_blind_and_one_step_noise_locks_out(runs):
+    """Lesson 8: robot 3 drives up to 55 s without a sighting; with the one-step noise the gated filter
+    rejects the good measurements too (exercise 3)."""
+    run = runs[1]
+    steps = np.unique(run.data.obs_step)
+    assert 50 < np.diff(np.r_[-1, steps, run.data.n_steps]).max() * run.dt < 60
+    step = se.datasets.calibrate_noise(run.data, se.VelocityMotion(0.2), horizon=1, obs_horizon=1)
+    locked = se.EKFSLAM(run.model(motion_std=step.step_motion_std, obs_std=step.step_obs_std), progress=False).run(run.data)
+    assert locked.info["n_gated"] > run.data.n_obs / 3 and se.metrics.ate(locked, run.data) > 1.0

@@ -2,21 +2,20 @@
 
 Every number in a lesson's markdown must be one of:
 
-1. **printed**: some output of the executed lesson (fast mode, ``SLAMEDU_FAST=1``) shows it,
+1. **printed**: some output of the executed lesson (the student's run) shows it,
    at the precision the text quotes it (text "1.17" matches a printed 1.1734; "61 %" matches a
    printed 0.61 or 61.2 %; "1,879" matches 1879.4);
 2. **set up** by the lesson: it appears as a literal in the lesson's code (``n_particles=200``,
    ``circuit(150, 40)``), so the text restates a choice rather than a result;
 3. **structural**: the lesson's number in its title, exercise and list numbers ("**2.", "1. **move**"),
-   shapes and dimensions ("2×2", "2-D", "(N, M, 2)"), years, "FastSLAM 1.0 / 2.0", "lesson 3";
+   shapes and dimensions ("2×2", "2-D", "(N, M, 2)"), years, "FastSLAM 1.0 / 2.0", "lesson 4";
 4. on the short list ``ALLOWED`` below, each with the reason it needs no printed output
    (an input of the seed document, a hand calculation in the text, a textbook fact).
 
 A sentence that quotes a result its cells do not print fails here, naming the lesson, the
 number and the sentence. The rule is strongest for decimals and distinctive numbers ("1.17",
 "61 %", "1,879"); a small integer is easily backed by coincidence (some other printed 3),
-and a claim made in words ("the steepest", "more than a third") needs a claims test. Fast mode runs smaller Monte Carlo loops, so a number quoted from a
-full run must also be printed (and hold) in fast mode, or be phrased without the digits.
+and a claim made in words ("the steepest", "more than a third") needs a claims test.
 """
 from __future__ import annotations
 
@@ -27,22 +26,22 @@ import pytest
 
 from lesson_runs import LESSONS, executed, outputs
 
-# Lesson 4's sentences are the variational helper's part of issue 15 (item 3): its list
-# lands with that branch. Remove this entry once lessons/04_seed.py passes.
+# Lesson 5's sentences are the variational helper's part of issue 15 (item 3): its list
+# lands with that branch. Remove this entry once lessons/05_seed.py passes.
 PENDING: set[str] = set()
 
 # (lesson stem, number as written, why the lesson need not print it)
 ALLOWED = {
-    ("02_ekf", "1.3"): "the length of circuit(85, 30) in laps (its heading turns 1.27 times round), a set-up",
-    ("02_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
-    ("03_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
-    ("05_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
-    ("04_seed", "64"): "Adam's smallest learning rate, 1/64 of the first: a setting of the estimator (its default)",
-    ("04_seed", "450,000"): "the printed -451,829 of the same sentence, rounded",
-    ("04_seed", "270"): "the printed gap (271) rounded; tests/lessons/test_lesson04_claims.py checks it lies in 265..275",
-    ("04_seed", "68"): "the 1-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
-    ("04_seed", "95"): "the 2-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
-    ("07_real_data", "1.4826"): "a textbook constant: 1 / Phi^-1(3/4), the MAD of a unit Gaussian (the exercise's)",
+    ("03_ekf", "1.3"): "the length of circuit(85, 30) in laps (its heading turns 1.27 times round), a set-up",
+    ("03_ekf", "20"): "a hand calculation: a landmark 20 m away, times 0.1 rad",
+    ("04_particles", "500"): "a benchmark's map size (benchmarks/bench_fastslam.py measures it, not the lesson)",
+    ("06_filtering_vs_smoothing", "30"): "an example step of the explanation (any past step would do)",
+    ("05_seed", "64"): "Adam's smallest learning rate, 1/64 of the first: a setting of the estimator (its default)",
+    ("05_seed", "450,000"): "the printed -451,829 of the same sentence, rounded",
+    ("05_seed", "270"): "the printed gap (271) rounded; tests/lessons/test_lesson05_claims.py checks it lies in 265..275",
+    ("05_seed", "68"): "the 1-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
+    ("05_seed", "95"): "the 2-sigma coverage of a Gaussian, a textbook fact the coverage figure is read against",
+    ("08_real_data", "1.4826"): "a textbook constant: 1 / Phi^-1(3/4), the MAD of a unit Gaussian (the exercise's)",
 }
 
 _NUMBER = re.compile(r"(?<![\w.,])[-−]?(?:\d{1,3}(?:,\d{3})+|\d+)(?:\.\d+)?(?:\s?%)?(?![\w])")
@@ -56,7 +55,7 @@ _STRUCTURAL = [
         r"\((?:N|T|M|K)(?:,\s*(?:N|T|M|K|\d+))*,\s*(\d+)(?:,\s*(\d+))?\)",  # array shapes (N, M, 2, 2)
         r"\b((?:19|20)\d\d)\b",                # years
         r"FastSLAM\s+(\d\.\d)",                # FastSLAM 1.0 and 2.0
-        r"[Ll]essons?\s+(\d)(?:\s*(?:and|,|to)\s*(\d))?",  # lesson 3, lessons 4 and 5
+        r"[Ll]essons?\s+(\d)(?:\s*(?:and|,|to)\s*(\d))?",  # lesson 4, lessons 5 and 6
     )
 ]
 
@@ -158,7 +157,7 @@ def unbacked_numbers(path, used_allowances: set | None = None) -> list[tuple[str
 @pytest.mark.parametrize("path", LESSONS, ids=lambda p: p.stem)
 def test_lesson_text_quotes_only_printed_numbers(path):
     if path.stem in PENDING:
-        pytest.xfail("lesson 4's sentences: the variational helper's part of issue 15")
+        pytest.xfail("lesson 5's sentences: the variational helper's part of issue 15")
     problems = unbacked_numbers(path)
     assert not problems, f"{path.name}: numbers in the text that no cell prints:\n" + "\n".join(
         f"  {number!r} in: {sentence}" for number, sentence in problems)
@@ -174,7 +173,7 @@ def test_the_rule_catches_an_unprinted_number():
     assert _matches(*_value("-451,829"), [-451829.2]) and not _matches(*_value("61"), [0.612])
     prose = _prose("the EKF is $x = 3.5$ wide, `n=7`, see [here](a/9.html), 2.30 m")
     assert _NUMBER.findall(prose) == ["2.30"]
-    line = "# Lesson 6 — a 2×2 block, FastSLAM 2.0, lesson 3, in 2017"
+    line = "# Lesson 7 — a 2×2 block, FastSLAM 2.0, lesson 4, in 2017"
     found = {n for pattern in _STRUCTURAL for m in pattern.finditer(line) for n in m.groups() if n}
     assert {"6", "2", "2.0", "3", "2017"} <= found
 

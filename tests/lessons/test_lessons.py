@@ -1,4 +1,4 @@
-"""Every lesson executes top to bottom (fast mode) and its .ipynb pair is in sync with its .py."""
+"""Every lesson executes top to bottom, as a student runs it, and its .ipynb pair is in sync with its .py."""
 import jupytext
 import nbformat
 import pytest
@@ -13,10 +13,9 @@ def test_there_are_lessons():
 @pytest.mark.slow
 @pytest.mark.parametrize("path", LESSONS, ids=lambda p: p.stem)
 def test_lesson_executes(path):
-    """Executed as `make lab` runs it (its environment, see tests/lesson_runs.py), in the fast mode.
-
-    SLAMEDU_FAST=1 is the documented fast mode: smaller Monte Carlo loops, same lesson. The
-    figures must come back as images: a kernel handed MPLBACKEND=Agg shows none.
+    """Executed as `make lab` runs it (its environment, see tests/lesson_runs.py): the student's run,
+    the one every claims test reads. The figures must come back as images: a kernel handed
+    MPLBACKEND=Agg shows none.
     """
     notebook, elapsed = executed(path)
     assert not errors(notebook), errors(notebook)

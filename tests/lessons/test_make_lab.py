@@ -39,7 +39,7 @@ def test_headless_jobs_still_draw_headless():
 def test_the_figure_count_has_teeth():
     """The first lesson under MPLBACKEND=Agg (what `make lab` used to export) shows no figure."""
     notebook = jupytext.read(LESSONS[0])
-    env = dict(lab_environment(), MPLBACKEND="Agg", SLAMEDU_FAST="1")
+    env = dict(lab_environment(), MPLBACKEND="Agg")
     NotebookClient(notebook, timeout=600, kernel_name="python3", allow_errors=True,
                    resources={"metadata": {"path": str(LESSONS[0].parent)}}).execute(env=env)
     assert count_figures(notebook) == 0

@@ -1,7 +1,7 @@
 """The docs site builds offline with --strict and reads correctly in a real browser.
 
-The site is built once per session into a temp dir (lessons in their fast mode,
-``SLAMEDU_FAST=1``), then headless Chromium opens the home page, every lesson
+The site is built once per session into a temp dir (every lesson executed as a student
+runs it), then headless Chromium opens the home page, every lesson
 and the API page of the models from ``file://``. Chromium is driven
 through the DevTools protocol (websocket-client). On each page: every image
 loads, MathJax typeset the math and no raw ``$`` or ``\\(`` is left in the
@@ -49,9 +49,9 @@ import griffe_math  # noqa: E402
 
 @pytest.fixture(scope="session")
 def site(tmp_path_factory) -> Path:
-    """``mkdocs build --strict`` into a temp dir, as ``make docs`` does, with fast lessons."""
+    """``mkdocs build --strict`` into a temp dir, as ``make docs`` does."""
     out = tmp_path_factory.mktemp("site")
-    env = dict(os.environ, SLAMEDU_FAST="1", NO_MKDOCS_2_WARNING="1")
+    env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
     start = time.perf_counter()
     result = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(out)],
                             cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)

@@ -149,7 +149,7 @@ class EKFSLAM:
         covariance product per step; the batch saves the per-measurement Python
         (``benchmarks/bench_ekf.py`` times both). On strongly nonlinear circuits (pose sd 0.3 m
         or more, landmarks 20 m away) the two linearisations differ by more than sampling noise,
-        either way (lesson 5's world: batch 0.90 m RMSE, sequential 1.11 m).
+        either way (lesson 6's world: batch 0.90 m RMSE, sequential 1.11 m).
     record_map_at : iterable of int, optional
         Steps (negative counts from the end) at which to keep the map and the joint covariance.
     progress : bool

@@ -83,7 +83,7 @@ class GaussNewtonSmoother:
         so far (which removes its heading drift) at a cost of O(``incremental``), not of the run;
         then the whole run is iterated to convergence from there. A single batch solve from raw
         dead reckoning can end in a wrong local optimum when the heading has drifted far (MR.CLAM
-        robot 3, lesson 7); building the answer up in time is how incremental smoothers (iSAM)
+        robot 3, lesson 8); building the answer up in time is how incremental smoothers (iSAM)
         avoid that (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`). None: one batch
         solve from dead reckoning.
     incremental_iterations : int

@@ -1,7 +1,7 @@
 r"""Where a smoother starts from dead reckoning on a long run: the answer built up stretch by stretch.
 
 A single batch solve from raw dead reckoning can end in a wrong local optimum when the heading
-has drifted far (MR.CLAM robot 3, lesson 7). :func:`grown_start` solves the run ``chunk`` steps at
+has drifted far (MR.CLAM robot 3, lesson 8). :func:`grown_start` solves the run ``chunk`` steps at
 a time instead: each stretch's poses (dead-reckoned from the last solved pose) and the landmarks it
 sees first are the unknowns, the landmarks mapped before are held where they were solved, so each
 new stretch is localised against the map so far (which removes its heading drift) at a cost of

@@ -147,7 +147,7 @@ class VariationalSmoother:
     incremental : started from dead reckoning, a run longer than this many steps takes its initial
         mean from Gauss-Newton stretch by stretch (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`): one
         fit from raw dead reckoning can end in a wrong local optimum when the heading has drifted far
-        (MR.CLAM robot 3, lesson 7). None: raw dead reckoning.
+        (MR.CLAM robot 3, lesson 8). None: raw dead reckoning.
     How the natural optimizer takes the expectations over q follows from the family: the mean field by
     Monte Carlo averages over fixed antithetic samples, so that it reaches its exact optimum; the
     structured and full-rank families by exactly sparse Gaussian VI

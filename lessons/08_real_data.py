@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 7 — Real data
+# # Lesson 8 — Real data
 #
 # Six lessons ran on worlds the package simulates: the noise was Gaussian,
 # white, and exactly what the model said (or wrong in a way we chose). Here
@@ -44,7 +44,6 @@
 # - what changes from the simulated worlds.
 
 # %%
-import os
 import warnings
 
 import matplotlib.pyplot as plt
@@ -54,8 +53,7 @@ import slamedu as se
 from slamedu.datasets.calibration import grouped_obs_std, windowed_std
 from slamedu.plotting import finish_map, plot_estimate, plot_landmarks, plot_world
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer particles
-N_PARTICLES = 50 if FAST else 100
+N_PARTICLES = 100
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -285,7 +283,7 @@ print(f"EKF: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.po
 # and a half in standard deviation): far better than with the one-step
 # noise, not perfect; the errors of real data are correlated in ways a
 # per-step Gaussian cannot express. FastSLAM's NEES is astronomical: after
-# fifteen minutes every particle descends from one ancestor (lesson 3's path
+# fifteen minutes every particle descends from one ancestor (lesson 4's path
 # degeneracy), the cloud has collapsed to a point, and its covariance says
 # "certain" while the path is decimetres off. Its *path* is good; its
 # uncertainty is not usable.
@@ -467,14 +465,14 @@ print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 # deviation from the median.
 
 # %%
-from slamedu.exercises import lesson07
+from slamedu.exercises import lesson08
 
 
 def mad_std(values):
     raise NotImplementedError  # your code here
 
 
-lesson07.check_mad_std(mad_std)
+lesson08.check_mad_std(mad_std)
 
 # %% [markdown]
 # **2. The alignment behind ATE.** Write `align_rigid(estimated, reference)` returning
@@ -488,7 +486,7 @@ def align_rigid(estimated, reference):
     raise NotImplementedError  # your code here
 
 
-lesson07.check_align_rigid(align_rigid)
+lesson08.check_align_rigid(align_rigid)
 
 # %% [markdown]
 # **3. The one-step calibration.** Run the EKF on robot 3 with the one-step noise,

@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 3 — Particles
+# # Lesson 4 — Particles
 #
 # EKF-SLAM keeps one Gaussian over the pose and the whole map. FastSLAM keeps
 # many guesses of the *path*, called particles, and for each guess a small
@@ -44,7 +44,6 @@ from slamedu.plotting import covariance_ellipse, finish_map
 from slamedu.plotting import (plot_accuracy_vs_particles, plot_ancestors, plot_ess,
                                         plot_particle_cloud, plot_weights)
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -128,7 +127,7 @@ from slamedu.plotting.animation import particle_animation, show
 
 every_step = se.FastSLAM(model, n_particles=200, record_particles_at=range(data.n_steps), seed=0,
                          progress=False).run(data)
-show(particle_animation(every_step, data, max_frames=15 if FAST else 25, title="FastSLAM (N = 200) on the circuit"))
+show(particle_animation(every_step, data, max_frames=25, title="FastSLAM (N = 200) on the circuit"))
 
 # %% [markdown]
 # ## Weights, log-weights and the effective sample size
@@ -234,7 +233,7 @@ print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['la
 # better [proposal](../docs/glossary.md#proposal) such as FastSLAM 2.0 (below) keeps the weights more even,
 # so it resamples at fewer steps and is less overconfident, though still far
 # from honest (try `version=2`). A smoother, which revisits the whole path,
-# avoids the problem altogether (lesson 5).
+# avoids the problem altogether (lesson 6).
 #
 # ## How many particles?
 #
@@ -243,8 +242,8 @@ print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['la
 # beside EKF-SLAM on the same data.
 
 # %%
-counts = [10, 100, 1000] if FAST else [10, 30, 100, 300, 1000]
-run_seeds = range(2) if FAST else range(5)
+counts = [10, 30, 100, 300, 1000]
+run_seeds = range(5)
 fast_rmse, ekf_rmse = [], []
 for s in run_seeds:
     w = se.scenarios.circuit(150, 40, seed=s)
@@ -329,7 +328,7 @@ def dark_loop_runs(seed):
 after_return = slice(85, 100)  # the last 15 steps, after the car has passed the start landmarks again
 loop_names = ["EKF-SLAM", "FastSLAM 1.0 (N=1000)", "FastSLAM 2.0 (N=1000)"]
 loop_errors, loop_headings = [], []
-for s in range(3) if FAST else range(8):
+for s in range(8):
     d, runs = dark_loop_runs(s)
     loop_errors.append([se.metrics.rmse(se.metrics.position_errors(r, d)[after_return]) for r in runs])
     loop_headings.append([se.metrics.rmse(se.metrics.pose_errors(r, d)[after_return, 2]) for r in runs])
@@ -501,14 +500,14 @@ for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
 # when every log-weight is around $-10^4$.
 
 # %%
-from slamedu.exercises import lesson03
+from slamedu.exercises import lesson04
 
 
 def normalise_log_weights(log_w):
     raise NotImplementedError  # your code here: return (weights, ess)
 
 
-lesson03.check_normalise_log_weights(normalise_log_weights)
+lesson04.check_normalise_log_weights(normalise_log_weights)
 
 # %% [markdown]
 # **2. Systematic resampling.** Write `systematic_resample(weights, u)` that returns the $N$
@@ -520,7 +519,7 @@ def systematic_resample(weights, u):
     raise NotImplementedError  # your code here
 
 
-lesson03.check_systematic_resample(systematic_resample)
+lesson04.check_systematic_resample(systematic_resample)
 
 # %% [markdown]
 # **3. The mean heading.** Write `weighted_mean_heading(headings, weights)` returning the weighted
@@ -531,4 +530,4 @@ def weighted_mean_heading(headings, weights):
     raise NotImplementedError  # your code here
 
 
-lesson03.check_weighted_mean_heading(weighted_mean_heading)
+lesson04.check_weighted_mean_heading(weighted_mean_heading)

@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,9 +15,9 @@
 # ---
 
 # %% [markdown]
-# # Lesson 8 — From filter to smoother
+# # Lesson 9 — From filter to smoother
 #
-# Lesson 5 set two camps against each other: filters, which estimate pose $t$ from the data up
+# Lesson 6 set two camps against each other: filters, which estimate pose $t$ from the data up
 # to $t$ and never look back, and smoothers, which use all the data at once. Between them is a
 # **dial**. A *fixed-lag smoother* keeps the last $L + 1$ poses and every landmark seen so far in
 # a window, re-solves the window by Gauss-Newton with every measurement it touches at each step,
@@ -44,16 +44,15 @@ import numpy as np
 import slamedu as se
 from slamedu.plotting import method_color, plot_nees
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
-N_RUNS = 4 if FAST else 12
+N_RUNS = 12
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
 # ## The two ends of the dial
 #
-# Lesson 5's world: a circuit with 40 landmarks, 300 steps, heading noise 0.02 rad per step, and
+# Lesson 6's world: a circuit with 40 landmarks, 300 steps, heading noise 0.02 rad per step, and
 # the simulation's own noise as the model. EKF-SLAM is one end, the Gauss-Newton smoother
-# (started from the EKF, as lesson 5 taught) the other.
+# (started from the EKF, as lesson 6 taught) the other.
 
 # %%
 world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
@@ -97,7 +96,7 @@ for name, row in ends.items():
 # ## Turning the dial
 #
 # Run it for $L = 0, 1, 2, 5, 10, 20, 50$ and $T$, and record the error of both estimates, the
-# NEES of the online one (lesson 5: it should be $\chi^2_3$, so inside the 95% band
+# NEES of the online one (lesson 6: it should be $\chi^2_3$, so inside the 95% band
 # $[0.22, 9.35]$ at about 95% of the steps) and the median time per step (the faster of two
 # runs for the short lags: other programs on the machine slow a run down, never speed it up).
 
@@ -229,7 +228,7 @@ plt.show()
 # (about the global position and heading, which no measurement determines) and become
 # overconfident. Their fix, *first-estimate Jacobians*, evaluates every Jacobian of a variable in
 # the prior at its first estimate (`fej=True`). We compare both over several noise draws on
-# lesson 5's smaller Monte Carlo circuit.
+# lesson 6's smaller Monte Carlo circuit.
 
 # %%
 mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
@@ -288,9 +287,9 @@ print(f"largest position difference, iterated EKF against lag 0: {np.abs(iekf.po
 # %% [markdown]
 # ## The dial on a recorded run
 #
-# Lesson 7's recorded run, robot 2 of MR.CLAM dataset 6, with its calibrated model: the first
+# Lesson 8's recorded run, robot 2 of MR.CLAM dataset 6, with its calibrated model: the first
 # 1000 steps (about 200 s of driving). The fixed-lag smoother has no gate and uses every
-# measurement with the Gaussian loss (robot 2 hardly needs a gate, lesson 7); the error is the
+# measurement with the Gaussian loss (robot 2 hardly needs a gate, lesson 8); the error is the
 # ATE, after the best rigid alignment.
 
 # %%
@@ -312,14 +311,14 @@ for name, est in real.items():
 # The lagged estimate improves with the lag here too, and the online one changes little. The
 # NEES is another story: every estimate is inside the band at half of the steps or fewer,
 # lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
-# that is not the robot's (lesson 7: the real errors have heavier tails than any Gaussian).
+# that is not the robot's (lesson 8: the real errors have heavier tails than any Gaussian).
 
 # %% [markdown]
 # ## The cost of lag
 #
 # Each Gauss-Newton iteration factors the active unknowns, $3(L + 1) + 2k$ with $k$ the landmarks
 # measured in the window, so the cost per step is a curve in that size. Fit its log-log slope
-# (lesson 6): 3 would be the Cholesky factorisation alone; at these sizes the fixed costs of a
+# (lesson 7): 3 would be the Cholesky factorisation alone; at these sizes the fixed costs of a
 # step (the calls of the motion and sensor models, the prior's update, the Python around them)
 # still weigh. `benchmarks/bench_fixed_lag.py` measures the same curve on a 1000-step circuit
 # with 100 landmarks, and compares the small lags with EKF-SLAM.
@@ -361,14 +360,14 @@ plt.show()
 # eliminating is not the same as deleting rows and columns.
 
 # %%
-from slamedu.exercises import lesson08
+from slamedu.exercises import lesson09
 
 
 def marginal_information(information, keep):
     raise NotImplementedError  # your code here
 
 
-lesson08.check_schur_complement(marginal_information)
+lesson09.check_schur_complement(marginal_information)
 
 # %% [markdown]
 # **2. Where does the error curve flatten?** Before looking at the dial, predict the lag after
@@ -380,4 +379,4 @@ lesson08.check_schur_complement(marginal_information)
 my_prediction = 0  # your predicted lag here
 
 short = [lag for lag in LAGS if lag < lap]
-lesson08.check_flattening_prediction(my_prediction, short, [dial[lag]["lagged"] for lag in short])
+lesson09.check_flattening_prediction(my_prediction, short, [dial[lag]["lagged"] for lag in short])

@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 5 — Filtering versus smoothing
+# # Lesson 6 — Filtering versus smoothing
 #
 # Four lessons built four estimators. Here they meet on *one* dataset, with
 # *one* model, and we ask the question this course is named after: what does
@@ -45,8 +45,7 @@ import numpy as np
 import slamedu as se
 from slamedu.plotting import finish_map, method_color, plot_comparison, plot_landmarks, plot_nees
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
-N_RUNS = 6 if FAST else 25
+N_RUNS = 25
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -67,9 +66,9 @@ print(data)
 print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
       f"{world.route.length / world.route.speed:.0f} steps")
 
-# FastSLAM 1.0 here: on this world the motion model's spread covers the likelihood (lesson 3 shows
+# FastSLAM 1.0 here: on this world the motion model's spread covers the likelihood (lesson 4 shows
 # the seed world, where it does not and FastSLAM 2.0, the default of `se.compare`, is needed).
-# The two camps of this lesson (lesson 8 adds the estimators between them).
+# The two camps of this lesson (lesson 9 adds the estimators between them).
 METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 estimates, rows = se.compare(data, model, METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
 print(se.metrics.format_table(rows))
@@ -179,7 +178,7 @@ plt.show()
 # ### A smoother at work
 #
 # A smoother does not step through time; it improves the *whole* path at once, iteration by
-# iteration. Here is the structured variational smoother (lesson 4) on the data up to the
+# iteration. Here is the structured variational smoother (lesson 5) on the data up to the
 # loop closure, started from dead reckoning: each frame is the mean of $q$ and its 2σ
 # ellipses after one more iteration, beside the objective it climbs, the ELBO. The whole path
 # bends into place together, and within a few iterations the ELBO stops changing.
@@ -190,7 +189,7 @@ from slamedu.plotting.animation import show, variational_animation, variational_
 loop_data = data.truncate(closure + 1)
 snapshots = variational_snapshots(
     lambda k: se.VariationalSmoother(model, family="structured", max_iterations=k, seed=0, progress=False),
-    loop_data, range(1, 9 if FAST else 13))
+    loop_data, range(1, 13))
 print("ELBO after each iteration [nats]:", [round(est.info["elbo"]) for _, est in snapshots])
 print("converged after", next((est.info["iterations"] for _, est in snapshots if est.info["converged"]), None),
       "iterations")
@@ -269,7 +268,7 @@ plt.show()
 #   Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches the
 #   *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than its
 #   marginal variances when poses are strongly correlated, as along a chain
-#   (lesson 4). FastSLAM's particles collapse onto few ancestors (lesson 3),
+#   (lesson 5). FastSLAM's particles collapse onto few ancestors (lesson 4),
 #   and its covariance is the spread of a cloud that has lost its diversity.
 #
 # The seed world shows what a *wrong* model does: with the seed's assumed
@@ -317,14 +316,14 @@ plt.show()
 # **1. NEES.** Write `pose_nees(estimate, cov, truth)` for one pose. Mind the heading.
 
 # %%
-from slamedu.exercises import lesson05
+from slamedu.exercises import lesson06
 
 
 def pose_nees(estimate, cov, truth):
     raise NotImplementedError  # your code here
 
 
-lesson05.check_pose_nees(pose_nees)
+lesson06.check_pose_nees(pose_nees)
 
 # %% [markdown]
 # **2. The band.** Write `nees_band(dof, n_runs, confidence)` returning the two-sided band
@@ -336,12 +335,12 @@ def nees_band(dof, n_runs, confidence):
     raise NotImplementedError  # your code here
 
 
-lesson05.check_nees_band(nees_band)
+lesson06.check_nees_band(nees_band)
 
 # %% [markdown]
 # **3. Smoothing by hand.** For a 1-D random walk $x_t = x_{t-1} + w_t$ measured as
 # $z_t = x_t + v_t$, the Kalman filter gives filtered and predicted means and variances
-# (`lesson05.kalman_filter_1d`). Write the Rauch-Tung-Striebel backward pass that turns them
+# (`lesson06.kalman_filter_1d`). Write the Rauch-Tung-Striebel backward pass that turns them
 # into smoothed ones: from the last step back, with $C_t = P_{t|t} / P_{t+1|t}$,
 # $m_t = m_{t|t} + C_t (m_{t+1} - m_{t+1|t})$ and $P_t = P_{t|t} + C_t^2 (P_{t+1} - P_{t+1|t})$.
 # The checker compares your result with the exact posterior.
@@ -351,4 +350,4 @@ def rts_backward(filtered_mean, filtered_var, predicted_mean, predicted_var, q):
     raise NotImplementedError  # your code here
 
 
-lesson05.check_rts_backward_pass(rts_backward)
+lesson06.check_rts_backward_pass(rts_backward)

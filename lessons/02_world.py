@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 1 — The world
+# # Lesson 2 — The world
 #
 # A car drives among a few landmarks. It knows what it commanded (speed and
 # steering) and it measures the range and bearing of the landmarks it can see.
@@ -39,7 +39,6 @@ import numpy as np
 import slamedu as se
 from slamedu.plotting import covariance_ellipse, finish_map, plot_landmarks, plot_world
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: fewer Monte Carlo runs
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -203,7 +202,7 @@ print(f"this run: dead reckoning is {drift[9]:.1f} m off after 10 steps, {drift.
       f"(step {drift.argmax()}), {drift[-1]:.1f} m at the end")
 print(f"RMS position error over the run: {se.metrics.dead_reckoning_summary(data)['pose_rmse']:.2f} m")
 
-n_runs = 60 if FAST else 300
+n_runs = 300
 runs = [se.simulate(world, seed=s) for s in range(n_runs)]
 head_rms = np.sqrt(np.mean([se.wrap_angle(r.dead_reckoning[:, 2] - r.true_poses[:, 2]) ** 2 for r in runs], axis=0))
 pos_rms = np.sqrt(np.mean([np.sum((r.dead_reckoning[:, :2] - r.true_poses[:, :2]) ** 2, 1) for r in runs], axis=0))
@@ -329,14 +328,14 @@ print(f"the 2σ ellipse should hold 86% of the samples; it holds {inside.mean():
 # pose from the equations above, with the heading wrapped to $[-\pi, \pi)$.
 
 # %%
-from slamedu.exercises import lesson01
+from slamedu.exercises import lesson02
 
 
 def car_step(state, control, dt, wheelbase):
     raise NotImplementedError  # your code here
 
 
-lesson01.check_car_step(car_step)
+lesson02.check_car_step(car_step)
 
 # %% [markdown]
 # **2. The sensor Jacobian.** Derive $\partial(r, \beta) / \partial(x, y, \theta)$ by hand and
@@ -347,7 +346,7 @@ def bearing_jacobian(pose, landmark):
     raise NotImplementedError  # your code here
 
 
-lesson01.check_bearing_jacobian(bearing_jacobian)
+lesson02.check_bearing_jacobian(bearing_jacobian)
 
 # %% [markdown]
 # **3. The inverse model.** Write `inverse_model(pose, z)` that returns the landmark position
@@ -358,4 +357,4 @@ def inverse_model(pose, z):
     raise NotImplementedError  # your code here
 
 
-lesson01.check_inverse_model(inverse_model)
+lesson02.check_inverse_model(inverse_model)

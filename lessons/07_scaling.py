@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 6 — Scaling
+# # Lesson 7 — Scaling
 #
 # An estimator that is right but too slow is no use on a robot. This lesson
 # measures how the cost of each estimator grows with the length of the run
@@ -43,7 +43,6 @@ from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, fi
 from slamedu.plotting import plot_scaling
 
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: smaller sizes, same lesson
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -75,11 +74,8 @@ plt.rcParams["figure.dpi"] = 100
 # sweep from the shell and writes a CSV.)
 
 # %%
-if FAST:
-    sizes = SweepSizes(steps=(150, 300, 600), landmarks=(40, 80, 160), fixed_steps=100, fixed_landmarks=30)
-else:
-    sizes = SweepSizes(steps=(250, 500, 1000, 2000), landmarks=(50, 100, 200, 400), fixed_steps=200, fixed_landmarks=50)
-# the two camps of lesson 5 (lesson 8 measures the estimators between them, against the lag)
+sizes = SweepSizes(steps=(250, 500, 1000, 2000), landmarks=(50, 100, 200, 400), fixed_steps=200, fixed_landmarks=50)
+# the two camps of lesson 6 (lesson 9 measures the estimators between them, against the lag)
 METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 rows = sweep(METHODS, sizes, se.estimators.Options(n_particles=100, progress=False), progress=False)
 for row in rows:  # the smoothers' cost per iteration, the quantity the theory table gives
@@ -162,7 +158,7 @@ print(f"measured at M = 800: peak {peak_mib:.1f} MiB allocated, formula {8 * 160
 # %%
 world = se.scenarios.circuit(100, 100, seed=1)
 data = se.simulate(world, seed=1)
-particle_counts = np.array([50, 100, 200, 400] if FAST else [50, 100, 200, 400, 800, 1600])
+particle_counts = np.array([50, 100, 200, 400, 800, 1600])
 particle_times = []
 for n in particle_counts:
     est = se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data)
@@ -180,7 +176,7 @@ print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,0
 # (the Python loop over time, the same for any $N$) the time is linear in
 # $N$. At these small $N$ that fixed cost is a large share, which flattens
 # the fitted slope below 1; it approaches 1 as $N$ grows. FastSLAM does
-# not break on cost: it breaks on accuracy. Lesson 3 showed the path
+# not break on cost: it breaks on accuracy. Lesson 4 showed the path
 # degeneracy: however many particles, after enough steps they all descend
 # from one, and the uncertainty they report collapses. More steps need more
 # particles, and the number needed grows with the length of the run.
@@ -228,7 +224,7 @@ print(f"non-zeros grow like T^{nnz_slope:.2f}")
 # steps takes seconds, and why graph SLAM replaced EKF-SLAM for large maps.
 #
 # The smoothers break elsewhere. Gauss-Newton needs a good starting point
-# (lesson 5: from dead reckoning it can settle in a wrong optimum). And a
+# (lesson 6: from dead reckoning it can settle in a wrong optimum). And a
 # smoother's cost is its cost per iteration *times its number of
 # iterations*, which depends on the *conditioning* of the posterior. A chain
 # of poses is badly conditioned, and more so the longer it is: the
@@ -256,7 +252,7 @@ print(f"iterations of the second-order mean-field fit in the sweep above: {natur
 # %% [markdown]
 # A first-order method such as the seed's ADVI takes steps limited by the
 # stiffest direction, so the number of steps it needs grows with the
-# condition number: hundreds of thousands on the seed world (lesson 4), more
+# condition number: hundreds of thousands on the seed world (lesson 5), more
 # on longer runs. The second-order updates of the variational smoother and
 # Gauss-Newton's steps use the curvature itself, and their iteration counts
 # stay at about ten however long the run. That is what makes smoothing
@@ -342,7 +338,7 @@ plt.show()
 # Here are the strategies on a longer circuit, each started from EKF-SLAM's estimate.
 
 # %%
-circuit_steps, circuit_landmarks = (1000, 60) if FAST else (2000, 100)
+circuit_steps, circuit_landmarks = (2000, 100)
 circuit = se.scenarios.circuit(circuit_steps, circuit_landmarks, seed=0)
 circuit_data = se.simulate(circuit, seed=0)
 circuit_model = circuit.model()
@@ -396,14 +392,14 @@ for label, options in variants.items():
 # **1. Fit an exponent.** Write `loglog_slope(sizes, times)` returning $b$ in $t \approx a\, n^b$.
 
 # %%
-from slamedu.exercises import lesson06
+from slamedu.exercises import lesson07
 
 
 def loglog_slope(sizes, times):
     raise NotImplementedError  # your code here
 
 
-lesson06.check_loglog_slope(loglog_slope)
+lesson07.check_loglog_slope(loglog_slope)
 
 # %% [markdown]
 # **2. The sparsity pattern.** Write `information_pattern(n_steps, n_landmarks, obs_step, obs_landmark)`
@@ -416,7 +412,7 @@ def information_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
     raise NotImplementedError  # your code here
 
 
-lesson06.check_information_sparsity(information_pattern)
+lesson07.check_information_sparsity(information_pattern)
 
 # %% [markdown]
 # **3. EKF memory.** Write `ekf_memory(n_landmarks)` returning the bytes of EKF-SLAM's dense
@@ -427,4 +423,4 @@ def ekf_memory(n_landmarks):
     raise NotImplementedError  # your code here
 
 
-lesson06.check_ekf_memory(ekf_memory)
+lesson07.check_ekf_memory(ekf_memory)

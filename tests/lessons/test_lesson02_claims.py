@@ -1,23 +1,23 @@
-"""The claims lesson 1 makes, computed."""
+"""The claims lesson 2 makes, computed."""
 import numpy as np
 
 import slamedu as se
 
 
 def test_from_the_start_only_the_landmark_ahead_is_visible(seed_world):
-    """Lesson 1: 'From the start only the landmark at (20, 0) is in view'."""
+    """Lesson 2: 'From the start only the landmark at (20, 0) is in view'."""
     seen = seed_world.sensor.visible(seed_world.start_pose, seed_world.landmarks)
     assert seen.tolist() == [False, True, False, False]
 
 
 def test_the_seed_sees_nothing_at_step_6_and_at_most_two_landmarks(seed_data):
-    """Lesson 1: 'one or two landmarks at a time, and at step 6 none at all'."""
+    """Lesson 2: 'one or two landmarks at a time, and at step 6 none at all'."""
     counts = np.bincount(seed_data.obs_step, minlength=seed_data.n_steps)
     assert counts[6] == 0 and counts.max() == 2 and np.sum(counts == 0) == 1
 
 
 def test_heading_error_of_dead_reckoning_is_a_random_walk(seed_world):
-    """Lesson 1: heading error RMS follows 0.1 sqrt(t)."""
+    """Lesson 2: heading error RMS follows 0.1 sqrt(t)."""
     runs = [se.simulate(seed_world, seed=s) for s in range(300)]
     rms = np.sqrt(np.mean([se.wrap_angle(r.dead_reckoning[:, 2] - r.true_poses[:, 2]) ** 2 for r in runs], axis=0))
     theory = 0.1 * np.sqrt(np.arange(1, 41))
@@ -25,7 +25,7 @@ def test_heading_error_of_dead_reckoning_is_a_random_walk(seed_world):
 
 
 def test_dead_reckoning_is_metres_off_within_ten_steps(seed_world, seed_data):
-    """Lesson 1: 'within ten steps it is already several metres' and 'off by metres within ten steps'."""
+    """Lesson 2: 'within ten steps it is already several metres' and 'off by metres within ten steps'."""
     drift = np.linalg.norm(seed_data.dead_reckoning[:, :2] - seed_data.true_poses[:, :2], axis=1)
     assert drift[9] > 2.0
     runs = [se.simulate(seed_world, seed=s) for s in range(100)]
@@ -34,7 +34,7 @@ def test_dead_reckoning_is_metres_off_within_ten_steps(seed_world, seed_data):
 
 
 def test_one_measurement_leaves_a_circle_of_poses(seed_world, seed_data):
-    """Lesson 1: with the landmark known, every pose on the circle (heading from the bearing) explains z."""
+    """Lesson 2: with the landmark known, every pose on the circle (heading from the bearing) explains z."""
     sensor, landmark, pose = seed_world.sensor, seed_world.landmarks[1], seed_data.true_poses[0]
     r, bearing = sensor.h(pose, landmark)
     around = np.linspace(-np.pi, np.pi, 24, endpoint=False)
@@ -45,7 +45,7 @@ def test_one_measurement_leaves_a_circle_of_poses(seed_world, seed_data):
 
 
 def test_landmark_uncertainty_is_wider_across_the_ray(seed_world, seed_data):
-    """Lesson 1: with the pose known, the landmark is r sigma_beta / sigma_r times wider across the ray."""
+    """Lesson 2: with the pose known, the landmark is r sigma_beta / sigma_r times wider across the ray."""
     sensor, pose, landmark = seed_world.sensor, seed_data.true_poses[0], seed_world.landmarks[1]
     z = sensor.h(pose, landmark)
     _, g_z = sensor.inverse_jacobians(pose, z)
@@ -56,7 +56,7 @@ def test_landmark_uncertainty_is_wider_across_the_ray(seed_world, seed_data):
 
 
 def test_linearised_ellipse_misses_the_banana(seed_world, seed_data):
-    """Lesson 1: with 0.3 rad heading uncertainty the 2-sigma ellipse holds far fewer than 86% of the samples."""
+    """Lesson 2: with 0.3 rad heading uncertainty the 2-sigma ellipse holds far fewer than 86% of the samples."""
     sensor, pose, landmark = seed_world.sensor, seed_data.true_poses[0], seed_world.landmarks[1]
     rng = np.random.default_rng(0)
     z = sensor.h(pose, landmark)

@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 4 — The seed, reproduced and improved
+# # Lesson 5 — The seed, reproduced and improved
 #
 # This course grew out of a 2017 notebook that solved this exact SLAM problem
 # with PyMC3's automatic variational inference (ADVI): a mean-field Gaussian
@@ -44,7 +44,6 @@ from slamedu.plotting import finish_map, plot_estimate, plot_world
 from slamedu.plotting import (plot_elbo, plot_posterior_samples, plot_std_ratio,
                                           plot_uncertainty_comparison)
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode: a shorter Adam run
 plt.rcParams["figure.dpi"] = 100
 
 world = se.scenarios.seed()
@@ -169,7 +168,7 @@ print(f"condition number after scaling each coordinate: {eigenvalues.max() / eig
 # wrapped residuals: from dead reckoning, where the natural fit starts too, and from the MAP.
 
 # %%
-adam_steps = 3000 if FAST else 40000
+adam_steps = 40000
 adam = se.VariationalSmoother(seed_model, optimizer="adam", max_iterations=adam_steps, progress=False).run(data)
 adam_map = se.VariationalSmoother(seed_model, optimizer="adam", progress=False).run(data, initial=map_seed)
 best = mean_field.elbo_terms(8192, seed=4)["elbo"]
@@ -371,7 +370,7 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 
 # %%
 
-n_worlds = 30 if FAST else 100
+n_worlds = 100
 coverage = {"structured": [], "mean-field": []}
 for s in range(n_worlds):
     small = se.scenarios.circuit(12, 5, seed=s, motion_std=(0.1, 0.1, 0.03), obs_std=(0.2, 0.05), landmarks_in_view=4)
@@ -430,14 +429,14 @@ plt.show()
 # $H[q]$ in nats for $q = \prod_i N(\mu_i, \sigma_i^2)$, $\sigma_i = e^{\text{log\_std}_i}$.
 
 # %%
-from slamedu.exercises import lesson04
+from slamedu.exercises import lesson05
 
 
 def diagonal_entropy(log_std):
     raise NotImplementedError  # your code here
 
 
-lesson04.check_diagonal_entropy(diagonal_entropy)
+lesson05.check_diagonal_entropy(diagonal_entropy)
 
 # %% [markdown]
 # **2. The reparameterised sample.** Write `reparameterised_sample(mean, log_std, eps)`
@@ -448,7 +447,7 @@ def reparameterised_sample(mean, log_std, eps):
     raise NotImplementedError  # your code here
 
 
-lesson04.check_reparameterised_sample(reparameterised_sample)
+lesson05.check_reparameterised_sample(reparameterised_sample)
 
 # %% [markdown]
 # **3. The mean-field variance.** For a 2-D Gaussian with precision matrix $\Lambda$, write
@@ -460,4 +459,4 @@ def mean_field_variance(precision):
     raise NotImplementedError  # your code here
 
 
-lesson04.check_mean_field_variance(mean_field_variance)
+lesson05.check_mean_field_variance(mean_field_variance)

@@ -7,7 +7,7 @@
 #       extension: .py
 #       format_name: percent
 #       format_version: '1.3'
-#       jupytext_version: 1.19.7
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -15,7 +15,7 @@
 # ---
 
 # %% [markdown]
-# # Lesson 2 — EKF-SLAM
+# # Lesson 3 — EKF-SLAM
 #
 # The first estimator of the course is the oldest: the extended Kalman filter.
 # It keeps one Gaussian over *everything* it does not know (the pose of the car
@@ -42,8 +42,7 @@ import slamedu as se
 from slamedu.plotting import finish_map, plot_estimate, plot_world
 from slamedu.plotting import correlation_matrix, plot_covariance_image, plot_nees, plot_position_std
 
-FAST = os.environ.get("SLAMEDU_FAST") == "1"  # the test suite's fast mode (this lesson is quick either way)
-N_RUNS = 50  # Monte Carlo runs for NEES; cheap on the seed world, so the same in fast mode
+N_RUNS = 50  # Monte Carlo runs for NEES (cheap on the seed world)
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -173,7 +172,7 @@ plt.show()
 from slamedu.plotting.animation import ekf_animation, show
 
 stepwise = se.EKFSLAM(loop_world.model(), record_map_at=range(loop_data.n_steps), progress=False).run(loop_data)
-show(ekf_animation(stepwise, loop_data, max_frames=20 if FAST else 30, title="EKF-SLAM on the circuit"))
+show(ekf_animation(stepwise, loop_data, max_frames=30, title="EKF-SLAM on the circuit"))
 
 # %% [markdown]
 # ## Uncertainty ellipses along the path
@@ -229,7 +228,7 @@ plt.show()
 # %% [markdown]
 # ## Against dead reckoning
 #
-# Dead reckoning integrates the controls and ignores the sensor; lesson 1 showed it drifting
+# Dead reckoning integrates the controls and ignores the sensor; lesson 2 showed it drifting
 # by metres. The filter uses the same controls plus the range-bearing measurements. On the
 # seed run its position error is about five times smaller:
 
@@ -364,14 +363,14 @@ print(f"seed world: {1e3 * np.median(est.info['step_times_s']):.2f} ms per step 
 # predicted joint covariance, touching only the pose rows and columns (no dense Jacobian).
 
 # %%
-from slamedu.exercises import lesson02
+from slamedu.exercises import lesson03
 
 
 def predict_covariance(cov, F, Q):
     raise NotImplementedError  # your code here
 
 
-lesson02.check_predict_covariance(predict_covariance)
+lesson03.check_predict_covariance(predict_covariance)
 
 # %% [markdown]
 # **2. Adding a landmark.** Write `add_landmark(mean, cov, z, R)` that appends the landmark
@@ -384,7 +383,7 @@ def add_landmark(mean, cov, z, R):
     raise NotImplementedError  # your code here
 
 
-lesson02.check_add_landmark(add_landmark)
+lesson03.check_add_landmark(add_landmark)
 
 # %% [markdown]
 # **3. The [NIS](../docs/glossary.md#nis) of an innovation.** Write `nis(z, z_predicted, S)` that returns
@@ -396,4 +395,4 @@ def nis(z, z_predicted, S):
     raise NotImplementedError  # your code here
 
 
-lesson02.check_nis(nis)
+lesson03.check_nis(nis)
