@@ -152,19 +152,21 @@ def dead_reckoning_summary(data: Dataset) -> dict:
 
 
 #: (key, title, width, number format) of each column of the comparison table.
-_COLUMNS = (("method", "method", -24, ""), ("kind", "kind", -9, ""), ("pose_rmse", "pose [m]", 9, ".3f"),
+_COLUMNS = (("label", "method", -26, ""), ("kind", "kind", -9, ""), ("pose_rmse", "pose [m]", 9, ".3f"),
             ("ate", "ATE [m]", 8, ".3f"), ("heading_rmse", "head [rad]", 10, ".4f"), ("landmark_rmse", "map [m]", 9, ".3f"),
             ("nees", "NEES (3)", 10, ".4g"), ("runtime_s", "time [s]", 10, ".3f"))
 
 
 def format_table(rows) -> str:
-    """A plain-text table of ``summary`` rows; missing entries stay blank."""
+    """A plain-text table of ``summary`` rows; missing entries stay blank. The method column shows each
+    row's ``label`` (what the estimate is, the name figures use too), else its ``method``."""
     def cell(text, width):
         return f"{text:<{-width}}" if width < 0 else f"{text:>{width}}"
 
     header = "  ".join(cell(title, width) for _, title, width, _ in _COLUMNS)
     lines = [header, "-" * len(header)]
     for row in rows:
+        row = {"label": row.get("method", ""), **row}
         lines.append("  ".join(cell(format(row[key], spec) if key in row else "", width)
                                for key, _, width, spec in _COLUMNS))
     return "\n".join(lines)

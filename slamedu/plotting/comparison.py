@@ -6,7 +6,7 @@ import numpy as np
 from .. import metrics
 from ..data import Dataset
 from .maps import finish_map, plot_estimate, plot_landmarks
-from .style import DEAD_RECKONING_COLOR, DEAD_RECKONING_LINESTYLE, TRUTH_COLOR, method_color
+from .style import DEAD_RECKONING_COLOR, DEAD_RECKONING_LINESTYLE, TRUTH_COLOR, method_color, method_label
 
 
 def plot_comparison(data: Dataset, estimates: dict, n_std: float = 2.0, title: str | None = None):
@@ -85,7 +85,7 @@ def plot_scaling(rows, memory: bool = True):
                 y = [max(r[quantity], 1e-3) for r in chosen]
                 slope = slopes[(method, axis)]
                 shown = f"slope {slope:.2f}" if np.isfinite(slope) else "too small to fit"
-                ax.loglog(x, y, "o-", color=method_color(method), label=f"{method} ({shown})")
+                ax.loglog(x, y, "o-", color=method_color(method), label=f"{method_label(method)} ({shown})")
             other = [r for r in rows if r["sweep"] == axis]
             fixed = other[0]["n_landmarks"] if axis == "T" else other[0]["n_steps"]
             ax.set(xlabel=label, ylabel=ylabel,

@@ -32,6 +32,17 @@ def method_color(name: str, fallback: str = "tab:blue") -> str:
         return fallback
 
 
+def method_label(name: str) -> str:
+    """What estimator ``name`` (a registry key such as ``ekf``) is called in tables and figures: its
+    registered label (``"EKF-SLAM"``); a name the registry does not know is shown as it is."""
+    from ..estimators import registry
+
+    try:
+        return registry.get(name).label
+    except ValueError:
+        return name
+
+
 def axes(ax, figsize=(7, 6)):
     """``ax``, or a new one when it is None."""
     if ax is None:

@@ -327,7 +327,7 @@ def _symmetric(matrix):
 
 
 register(EstimatorSpec(
-    name="fixed-lag", kind="filter", label="fixed-lag smoother (L=10)", color="tab:olive", order=30,
+    name="fixed-lag", kind="filter", label="fixed-lag smoother (L=10)", color="tab:brown", order=30,
     public_name="FixedLagSmoother", theory="theory/fixed_lag.md",
     summary="fixed-lag smoother: Gauss-Newton over the last L+1 poses, older ones marginalised into a prior",
     build=lambda model, options: FixedLagSmoother(model, lag=10, progress=options.progress),
