@@ -9,7 +9,7 @@ The estimator classes (``se.EKFSLAM``, ``se.FastSLAM``, ...) are the ones regist
 :mod:`slamedu.estimators.registry`; they are imported on first use, so ``import slamedu``
 stays quick and torch is loaded only when an estimator is asked for.
 """
-from . import datasets, estimators, experiments, interactive, metrics, plotting, scenarios
+from . import datasets, estimators, exercises, experiments, interactive, metrics, plotting, scenarios, textbook
 from .data import Dataset, Estimate
 from .factors import FactorGraph
 from .experiments import bench, compare
@@ -22,8 +22,8 @@ __version__ = "0.1.0"
 
 _BASE_NAMES = [
     "CarMotion", "Dataset", "Estimate", "FactorGraph", "RangeBearingSensor", "Scenario", "SlamModel", "VelocityMotion",
-    "bench", "circular_mean", "compare", "datasets", "estimators", "experiments", "interactive", "metrics", "plotting",
-    "scenarios",
+    "bench", "circular_mean", "compare", "datasets", "estimators", "exercises", "experiments", "interactive", "metrics", "plotting",
+    "scenarios", "textbook",
     "simulate", "wrap_angle",
 ]
 

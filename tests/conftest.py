@@ -48,7 +48,7 @@ def rng():
     return np.random.default_rng(12345)
 
 
-# Reference solutions of the exercises live in tests/exercise_solutions (not in the package).
+# The tests import their helpers (lesson_runs, linear_world, ...) from this folder.
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 

@@ -116,7 +116,7 @@ def test_compare_reads_a_saved_dataset_with_its_model(tmp_path, capsys):
     assert cli.main(["compare", "--data", str(world_file), "--methods", "ekf,gauss-newton", "--out",
                      str(tmp_path / "out"), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "gauss-newton" in printed and "fastslam" not in printed
+    assert "Gauss-Newton" in printed and "FastSLAM" not in printed
 
 
 @pytest.mark.parametrize("content, message", [
@@ -158,6 +158,6 @@ def test_quiet_prints_no_warnings(tmp_path):
 
 def test_compare_on_a_recorded_run(tmp_path, capsys):
     assert cli.main(["compare", "--dataset", "mrclam6:2", "--methods", "ekf", "--out", str(tmp_path), "--quiet"]) == 0
-    assert "ekf" in capsys.readouterr().out
+    assert "EKF-SLAM" in capsys.readouterr().out
     assert "mrclam6:2" in _fails(["compare", "--dataset", "mrclam6:9", "--out", str(tmp_path), "--quiet"], capsys)
     assert "--matched" in _fails(["compare", "--dataset", "mrclam6:2", "--matched", "--out", str(tmp_path)], capsys)

@@ -7,9 +7,6 @@ model of :mod:`slamedu.models`; each fast estimator's docstring says which textb
 equals and what it does differently to be fast.
 
 - :mod:`.kalman`: the linear Kalman filter, the RTS smoother and the same smoother as one
-  least-squares solve (lesson 1);
-- :mod:`.ekf`: EKF-SLAM's predict, update (Joseph form) and new landmark (lesson 3);
-- :mod:`.fastslam`: one FastSLAM step (lesson 4);
-- :mod:`.gauss_newton`: the plain Gauss-Newton loop of the smoother (lessons 2 and 5);
-- :mod:`.mean_field`: one natural-gradient step of the mean field (lesson 5).
+  least-squares solve (lesson 1).
 """
+from . import kalman  # noqa: E402,F401

@@ -3,7 +3,7 @@ import numpy as np
 
 from slamedu.exercises import lesson02
 
-from exercise_solutions import lesson02 as solution
+from slamedu.exercises.solutions import lesson02 as solution
 
 
 def test_reference_solutions_pass():

@@ -4,7 +4,7 @@ import numpy as np
 from slamedu import RangeBearingSensor
 from slamedu.exercises import lesson03
 
-from exercise_solutions import lesson03 as solution
+from slamedu.exercises.solutions import lesson03 as solution
 
 
 def test_reference_solutions_pass():

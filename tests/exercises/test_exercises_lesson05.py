@@ -5,7 +5,7 @@ import numpy as np
 
 from slamedu.exercises import lesson05
 
-from exercise_solutions import lesson05 as solution
+from slamedu.exercises.solutions import lesson05 as solution
 
 
 def test_reference_solutions_pass():

@@ -3,7 +3,7 @@ import numpy as np
 
 from slamedu.exercises import lesson06
 
-from exercise_solutions import lesson06 as solution
+from slamedu.exercises.solutions import lesson06 as solution
 
 
 def test_reference_solutions_pass():

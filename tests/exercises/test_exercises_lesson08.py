@@ -3,7 +3,7 @@ import numpy as np
 
 from slamedu.exercises import lesson08
 
-from exercise_solutions import lesson08 as solution
+from slamedu.exercises.solutions import lesson08 as solution
 
 
 def test_reference_solutions_pass():

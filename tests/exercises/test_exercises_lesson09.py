@@ -5,7 +5,7 @@ import slamedu as se
 from slamedu.exercises import lesson09
 from slamedu.estimators.smoothers.window import schur_complement
 
-from exercise_solutions import lesson09 as solution
+from slamedu.exercises.solutions import lesson09 as solution
 
 
 def test_reference_solutions_pass():

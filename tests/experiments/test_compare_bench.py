@@ -37,7 +37,7 @@ def test_compare_on_a_circuit_subset(tmp_path, capsys):
     assert cli.main(["compare", "--scenario", "circuit", "--steps", "60", "--landmarks", "8", "--methods",
                      "ekf,gauss-newton", "--out", str(tmp_path), "--quiet"]) == 0
     printed = capsys.readouterr().out
-    assert "ekf" in printed and "gauss-newton" in printed and "fastslam" not in printed
+    assert "EKF-SLAM" in printed and "Gauss-Newton" in printed and "FastSLAM" not in printed
 
 
 @pytest.mark.parametrize("argv, message", [

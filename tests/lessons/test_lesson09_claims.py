@@ -7,7 +7,7 @@ import pytest
 import slamedu as se
 from slamedu.exercises import lesson09
 
-from exercise_solutions import lesson09 as solution
+from slamedu.exercises.solutions import lesson09 as solution
 
 LAGS = [0, 1, 2, 5, 10, 20, 50]  # and T
 

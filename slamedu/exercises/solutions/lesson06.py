@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 6's exercises."""
+"""Worked solutions of lesson 6's exercises (shown by `slamedu.exercises.solution(6, name)`)."""
 import numpy as np
 from scipy import stats
 

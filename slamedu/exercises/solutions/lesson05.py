@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 5's exercises (kept out of the package and the lesson)."""
+"""Worked solutions of lesson 5's exercises (shown by `slamedu.exercises.solution(5, name)`)."""
 import math
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 7's exercises."""
+"""Worked solutions of lesson 7's exercises (shown by `slamedu.exercises.solution(7, name)`)."""
 import numpy as np
 
 

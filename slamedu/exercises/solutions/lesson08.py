@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 8's exercises (instructors only)."""
+"""Worked solutions of lesson 8's exercises (shown by `slamedu.exercises.solution(8, name)`)."""
 import numpy as np
 
 

@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 3's exercises (kept out of the package and the lesson)."""
+"""Worked solutions of lesson 3's exercises (shown by `slamedu.exercises.solution(3, name)`)."""
 import numpy as np
 
 from slamedu import RangeBearingSensor

@@ -1,4 +1,4 @@
-"""Reference solutions of lesson 9's exercises."""
+"""Worked solutions of lesson 9's exercises (shown by `slamedu.exercises.solution(9, name)`)."""
 import numpy as np
 
 
