@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, fit_slopes, sweep
+from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, sweep
 from slamedu.plotting import plot_scaling
 
 
@@ -129,9 +129,19 @@ for m, t in zip(ekf_sizes, per_step):
 print(f"fixed cost of ten updates (M = 10): {1e3 * floor:.3f} ms;  slope of the rest: {ekf_slope:.2f}")
 
 # %% [markdown]
-# The slope of the update's own cost is about 2: double the map, four times
-# the work. The memory is the same story: the covariance holds
-# $(3 + 2M)^2$ numbers of 8 bytes.
+# The clock says the exponent to a few tenths (on a quiet machine the slope
+# above comes out near 2; a busy one moves it). The count says it exactly.
+# Run one update and count the covariance entries it changes:
+
+# %%
+for m in (100, 200, 400, 800):
+    changed = ekf_update_entries(m)  # one re-sighting, entries of P that changed
+    print(f"M = {m:4d}: one update changes {changed:9,d} entries; (3 + 2M)^2 = {(3 + 2 * m) ** 2:9,d}")
+
+# %% [markdown]
+# Every entry changes, so every entry must be computed: double the map,
+# four times the work, whatever machine runs it. The memory is the same
+# story: the covariance holds $(3 + 2M)^2$ numbers of 8 bytes.
 
 # %%
 for m in (100, 1_000, 10_000, 100_000):
@@ -172,10 +182,30 @@ print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,0
       f"{1000 * 10_000 * 6 * 8 / 2**30:.1f} GiB")
 
 # %% [markdown]
-# Each extra particle costs about the same, so beyond a fixed cost per step
-# (the Python loop over time, the same for any $N$) the time is linear in
+# Beyond a fixed cost per step (the Python loop over time, the same for any
+# $N$) each extra particle costs about the same, so the time is linear in
 # $N$. At these small $N$ that fixed cost is a large share, which flattens
-# the fitted slope below 1; it approaches 1 as $N$ grows. FastSLAM does
+# the fitted slope below 1; it approaches 1 as $N$ grows. Timings on a
+# shared machine scatter, so count instead: the memory the run allocates
+# at its peak, against $N$.
+
+# %%
+se.FastSLAM(world.model(), n_particles=50, seed=0, progress=False).run(data)  # first run: warm caches
+particle_peaks = []
+for n in (100, 400, 1600):
+    tracemalloc.start()
+    se.FastSLAM(world.model(), n_particles=n, seed=0, progress=False).run(data)
+    particle_peaks.append(tracemalloc.get_traced_memory()[1] / 2**20)
+    tracemalloc.stop()
+maps_mib = 1600 * world.n_landmarks * 6 * 8 / 2**20  # N maps of M means (2) and covariances (4)
+print("peak MiB at N = 100, 400, 1600:", np.round(particle_peaks, 2).tolist())
+print(f"memory grows like N^{fit_slope([100, 400, 1600], particle_peaks):.2f};  "
+      f"the maps of 1600 particles: {maps_mib:.1f} MiB")
+
+# %% [markdown]
+# The peak is linear in $N$ and about twice the particles' maps: resampling
+# builds the new set of maps beside the old one before it lets the old go.
+# FastSLAM does
 # not break on cost: it breaks on accuracy. Lesson 4 showed the path
 # degeneracy: however many particles, after enough steps they all descend
 # from one, and the uncertainty they report collapses. More steps need more

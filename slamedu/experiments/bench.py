@@ -176,14 +176,9 @@ def time_per_observation(method: str, n_landmarks: int, n_steps: int = 40, repea
     return best
 
 
-def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed: int = 0) -> float:
-    """Best-of-``repeats`` seconds of EKF-SLAM's update alone: one step's ``in_view`` re-sightings on a
-    state of ``n_landmarks`` landmarks (a random consistent covariance, landmarks 5-15 m ahead), by
-    :func:`~slamedu.estimators.filters.ekf.sequential_updates`, with no prediction and no loop over steps.
-    Its cost is the O(k M^2) covariance product plus the k model evaluations. One BLAS thread."""
-    from threadpoolctl import threadpool_limits
-
-    from ..estimators.filters.ekf import sequential_updates
+def _ekf_update_problem(n_landmarks: int, in_view: int, seed: int):
+    """One step's ``in_view`` re-sightings on a state of ``n_landmarks`` landmarks: a random consistent
+    covariance (correlated, like a filter's), landmarks 5-15 m ahead, noisy range-bearing measurements."""
     from ..models import RangeBearingSensor
 
     n_landmarks, in_view = positive_int("n_landmarks", n_landmarks), positive_int("in_view", in_view)
@@ -195,10 +190,23 @@ def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed:
     mean = np.concatenate([[0.0, 0.0, 0.0], np.column_stack([ranges * np.cos(bearings),
                                                              ranges * np.sin(bearings)]).ravel()])
     root = rng.normal(size=(dim, 8)) * 0.05
-    cov = np.asfortranarray(root @ root.T + 0.01 * np.eye(dim))  # correlated, like a filter's
+    cov = np.asfortranarray(root @ root.T + 0.01 * np.eye(dim))
     sensor, noise = RangeBearingSensor(), np.diag([0.1, 0.02]) ** 2
     landmarks = rng.choice(n_landmarks, in_view, replace=False)
     zs = sensor.h(mean[:3], mean[3:].reshape(-1, 2)[landmarks]) + rng.normal(size=(in_view, 2)) * [0.1, 0.02]
+    return mean, cov, landmarks, zs, sensor, noise
+
+
+def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed: int = 0) -> float:
+    """Best-of-``repeats`` seconds of EKF-SLAM's update alone: one step's ``in_view`` re-sightings on a
+    state of ``n_landmarks`` landmarks (a random consistent covariance, landmarks 5-15 m ahead), by
+    :func:`~slamedu.estimators.filters.ekf.sequential_updates`, with no prediction and no loop over steps.
+    Its cost is the O(k M^2) covariance product plus the k model evaluations. One BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    from ..estimators.filters.ekf import sequential_updates
+
+    mean, cov, landmarks, zs, sensor, noise = _ekf_update_problem(n_landmarks, in_view, seed)
     best = float("inf")
     with threadpool_limits(limits=1):
         for _ in range(positive_int("repeats", repeats)):
@@ -207,6 +215,18 @@ def ekf_update_time(n_landmarks: int, in_view: int = 10, repeats: int = 5, seed:
             sequential_updates(m, c, landmarks, zs, sensor, noise)
             best = min(best, time.perf_counter() - start)
     return best
+
+
+def ekf_update_entries(n_landmarks: int, in_view: int = 1, seed: int = 0) -> int:
+    """How many entries of the joint covariance EKF-SLAM's update changes: the same problem as
+    :func:`ekf_update_time`, counted instead of timed. Every entry changes, (3 + 2M)^2 of them, which is
+    why the update's cost is O(M^2) per observation: the exponent without a clock."""
+    from ..estimators.filters.ekf import sequential_updates
+
+    mean, cov, landmarks, zs, sensor, noise = _ekf_update_problem(n_landmarks, in_view, seed)
+    before = cov.copy()
+    sequential_updates(mean, cov, landmarks, zs, sensor, noise)
+    return int(np.count_nonzero(cov != before))
 
 
 def fit_slope(sizes, values) -> float:

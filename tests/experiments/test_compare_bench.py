@@ -22,8 +22,8 @@ def test_compare_runs_every_method_and_writes_outputs(tmp_path, capsys):
     # each row says what its estimate is, by the estimator's own label
     assert [r["label"] for r in rows][1:] == [se.Estimate.load(out / f"estimate_{m}.npz").method for m in METHODS]
     printed = capsys.readouterr().out
-    for method in METHODS:
-        assert method in printed
+    for method, row in zip(METHODS, rows[1:]):
+        assert row["label"] in printed
         assert (out / f"estimate_{method}.npz").exists()
     assert (out / "compare.png").stat().st_size > 20_000
     assert se.Dataset.load(out / "dataset.npz").n_steps == 40

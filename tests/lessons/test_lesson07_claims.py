@@ -1,22 +1,30 @@
-"""The claims lesson 7 (scaling) makes, computed. Timing-based checks use one thread and best-of-n
-timings, with wide bounds: they check exponents, not speeds."""
+"""The claims lesson 7 (scaling) makes: read from the lesson's own run where it prints them, computed
+here where they are structure. No test times anything: exponents are counted (entries changed, bytes
+allocated, non-zeros), never clocked."""
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 import slamedu as se
 from slamedu.estimators import Options
-from slamedu.experiments.bench import SweepSizes, ekf_update_time, fit_slope, sweep
+from slamedu.experiments.bench import SweepSizes, ekf_update_entries, fit_slope, sweep
 from slamedu.factors import FactorGraph
 
+from lesson_runs import executed, number
 
-def test_ekf_update_is_quadratic_in_the_map():
-    """Lesson 7: the fitted slope of the EKF update's own cost (above the same update on a tiny map) against M is about 2."""
-    floor = ekf_update_time(10)
-    sizes = [400, 800, 1600]
-    slope = fit_slope(sizes, [ekf_update_time(m) - floor for m in sizes])
-    assert 1.6 < slope < 2.6, slope
+LESSON = Path(__file__).parents[2] / "lessons" / "07_scaling.py"
+
+
+def test_ekf_update_changes_every_entry_of_the_covariance():
+    """Lesson 7: one update changes all (3 + 2M)^2 entries of P, so its cost is O(M^2) per observation
+    (the exponent counted, not timed), in the lesson's own run and here."""
+    nb, _ = executed(LESSON)
+    for m in (100, 200, 400, 800):
+        changed = number(nb, rf"M = +{m}: one update changes +([\d,]+) entries", 1)
+        assert changed == (3 + 2 * m) ** 2, (m, changed)
+    sizes = [50, 100, 200]
+    assert 1.9 < fit_slope(sizes, [ekf_update_entries(m) for m in sizes]) < 2.0
 
 
 def test_ekf_memory_is_the_covariance():
@@ -31,20 +39,14 @@ def test_ekf_memory_is_the_covariance():
     assert formula < peak < 1.5 * formula, (peak, formula)
 
 
-def test_fastslam_cost_per_extra_particle_is_roughly_constant():
-    """Lesson 7: beyond a fixed cost per step, FastSLAM's time is linear in N."""
-    world = se.scenarios.circuit(100, 100, seed=1)
-    data = se.simulate(world, seed=1)
-    counts = np.array([100, 400, 1600])
-    times = []
-    with threadpool_limits(limits=1):
-        for n in counts:
-            times.append(min(se.FastSLAM(world.model(), n_particles=int(n), seed=0, progress=False).run(data).runtime_s
-                             for _ in range(3)))
-    marginal = np.diff(times) / np.diff(counts)
-    assert np.all(marginal > 0)
-    assert 0.4 < marginal[1] / marginal[0] < 2.5
-    assert times[-1] > times[0]
+def test_fastslam_memory_is_linear_in_the_particles():
+    """Lesson 7: FastSLAM's peak memory grows like N (printed slope), and at N = 1600 it is about twice the
+    particles' maps (resampling builds the new set beside the old)."""
+    nb, _ = executed(LESSON)
+    assert 0.9 < number(nb, r"memory grows like N\^([\d.]+)") < 1.1
+    peaks = number(nb, r"peak MiB at N = 100, 400, 1600: \[[\d.]+, [\d.]+, ([\d.]+)\]")
+    maps = number(nb, r"the maps of 1600 particles: ([\d.]+) MiB")
+    assert 1.5 * maps < peaks < 3 * maps, (peaks, maps)
 
 
 def test_information_matrix_nonzeros_grow_linearly_in_t():

@@ -175,7 +175,7 @@ def test_the_rule_catches_an_unprinted_number():
     assert _NUMBER.findall(prose) == ["2.30"]
     line = "# Lesson 7 — a 2×2 block, FastSLAM 2.0, lesson 4, in 2017"
     found = {n for pattern in _STRUCTURAL for m in pattern.finditer(line) for n in m.groups() if n}
-    assert {"6", "2", "2.0", "3", "2017"} <= found
+    assert {"7", "2", "2.0", "4", "2017"} <= found
 
 
 def test_allowed_entries_are_still_used():

@@ -1,7 +1,7 @@
 """Worked solutions of lesson 3's exercises (shown by `slamedu.exercises.solution(3, name)`)."""
 import numpy as np
 
-from slamedu import RangeBearingSensor
+from ...models import RangeBearingSensor
 
 
 def predict_covariance(cov, F, Q):
