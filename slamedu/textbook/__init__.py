@@ -8,5 +8,9 @@ equals and what it does differently to be fast.
 
 - :mod:`.kalman`: the linear Kalman filter, the RTS smoother and the same smoother as one
   least-squares solve (lesson 1).
+- :mod:`.ekf`: EKF-SLAM, dense: predict, update (Joseph form), add a landmark, the whole run;
+  equal to :class:`slamedu.EKFSLAM`.
+- :mod:`.gauss_newton`: plain Gauss-Newton on the whole path and map, residuals and Jacobian
+  built densely; the optimum of :class:`slamedu.GaussNewtonSmoother`.
 """
-from . import kalman  # noqa: E402,F401
+from . import ekf, gauss_newton, kalman  # noqa: E402,F401

@@ -20,6 +20,11 @@ factorised by the one solver core every smoother shares (:mod:`slamedu.linalg.st
 banded Cholesky of the pose chain, dense Cholesky of the landmark Schur complement; a dense
 Cholesky for small problems such as the seed world). Its layout is computed once per run.
 
+The textbook version is :func:`slamedu.textbook.gauss_newton.gauss_newton` (a dense Jacobian
+built factor by factor, every Gauss-Newton step taken): this smoother reaches its optimum
+(tests/textbook/test_gauss_newton.py), and is fast by building :math:`J` sparse, factorising
+:math:`J^\top J` on its structure, and safe from far starts by its trust region.
+
 The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})` with
 :math:`\Lambda = J^\top J` at the MAP. The estimate reports the 3x3 and 2x2 diagonal blocks of
 :math:`\Lambda^{-1}`, by selected inversion on the factorisation the last iteration made.
