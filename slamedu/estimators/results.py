@@ -80,8 +80,8 @@ class FilterInfo(RunInfo):
     ``n_initialised``, ``n_gated``: counts; ``gate_threshold`` (NaN without gating);
     ``step_times_s`` (T,): wall time of each step; ``map_at``, ``map_covs_at``, ``state_cov_at``
     (only with ``record_map_at``): dicts step -> (M, 2) means, (M, 2, 2) covariances and the joint
-    covariance after that step; ``update_iterations`` (iterated EKF): the Gauss-Newton iterations
-    of every update, in order.
+    covariance after that step; ``update_iterations``, ``update_halvings`` (iterated EKF): the
+    Gauss-Newton iterations of every update, in order, and how often each halved a step.
     """
 
     nis: np.ndarray = None
@@ -95,6 +95,7 @@ class FilterInfo(RunInfo):
     map_covs_at: dict = None
     state_cov_at: dict = None
     update_iterations: np.ndarray = None
+    update_halvings: np.ndarray = None
 
 
 @dataclass(eq=False, repr=False)
