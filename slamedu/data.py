@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -16,6 +16,10 @@ from .geometry import wrap_angle
 from .validation import choice, finite_array, index_array, positive_int
 
 KINDS = ("filter", "smoother")
+#: ``obs_landmark`` of a measurement whose landmark is not known.
+UNKNOWN = -1
+#: ``true_obs_landmark`` of a spurious return (clutter): it is of no landmark.
+CLUTTER = -1
 
 
 def _optional(name, value, shape):
@@ -46,15 +50,21 @@ class Dataset:
     start_pose : (3,) the known pose before step 0.
     controls : (T, 2) the control applied at each step.
     obs_step : (K,) int, 0..T-1, non-decreasing.
-    obs_landmark : (K,) int, 0..M-1: which landmark (known data association). One landmark
-        may be measured several times in one step (a real sensor does that, and binning a
-        log to fixed steps makes it common); every estimator uses each measurement.
+    obs_landmark : (K,) int, 0..M-1: which landmark (known data association), or
+        :data:`UNKNOWN` (-1) where the measurement's landmark is not known (a dataset without
+        identities, :meth:`without_identities`, or a spurious return, whose landmark is none).
+        One landmark may be measured several times in one step (a real sensor does that, and
+        binning a log to fixed steps makes it common); every estimator uses each measurement.
     obs_z : (K, 2) range (metres, > 0) and bearing (radians, in [-pi, pi]).
     true_poses : (T, 3) or None; true_landmarks : (M, 2) or None;
     dead_reckoning : (T, 3) or None, the noise-free integration of the controls.
     n_landmarks : M; taken from ``true_landmarks`` when given, else required
-        (or inferred from the largest observed index).
+        (or inferred from the largest index of ``obs_landmark`` and ``true_obs_landmark``).
+        0 only when nothing says how many landmarks there are (every identity unknown, no truth).
     name : a label for tables and plots.
+    true_obs_landmark : (K,) int or None: the true landmark of each measurement, -1 for a spurious
+        return (clutter), where the simulator or the recording knows it and ``obs_landmark`` does
+        not say it. For metrics only: no estimator reads it (:mod:`slamedu.association_metrics`).
 
     Headings in ``start_pose``, ``true_poses`` and ``dead_reckoning`` are stored
     wrapped to [-pi, pi).
@@ -70,6 +80,7 @@ class Dataset:
     dead_reckoning: np.ndarray | None = None
     n_landmarks: int | None = None
     name: str = ""
+    true_obs_landmark: np.ndarray | None = None
 
     def __post_init__(self):
         setf = lambda key, value: object.__setattr__(self, key, value)  # noqa: E731
@@ -97,13 +108,19 @@ class Dataset:
         elif self.n_landmarks is not None:
             n_landmarks = positive_int("n_landmarks", self.n_landmarks)
         else:
-            n_landmarks = int(np.max(self.obs_landmark)) + 1 if n_obs else 0
-        if n_landmarks == 0:
+            largest = [np.max(a) for a in map(np.asarray, (self.obs_landmark, self.true_obs_landmark))
+                       if a.ndim == 1 and a.size and a.dtype.kind in "iuf"]
+            n_landmarks = int(max(largest, default=-1)) + 1
+        obs_landmark = index_array("obs_landmark", self.obs_landmark, n_landmarks, n_obs, unknown=UNKNOWN)
+        if n_landmarks == 0 and (n_obs == 0 or self.true_obs_landmark is not None):
             raise ValueError("n_landmarks: a dataset needs at least one landmark (pass n_landmarks=)")
         setf("n_landmarks", int(n_landmarks))
+        true_obs = self.true_obs_landmark
+        if true_obs is not None:
+            true_obs = index_array("true_obs_landmark", true_obs, n_landmarks, n_obs, unknown=CLUTTER)
+        setf("true_obs_landmark", true_obs)
 
         obs_step = index_array("obs_step", self.obs_step, n_steps, n_obs)
-        obs_landmark = index_array("obs_landmark", self.obs_landmark, n_landmarks, n_obs)
         if n_obs and np.any(np.diff(obs_step) < 0):
             i = int(np.argmax(np.diff(obs_step) < 0)) + 1
             raise ValueError(
@@ -139,6 +156,43 @@ class Dataset:
     def has_truth(self) -> bool:
         return self.true_poses is not None and self.true_landmarks is not None
 
+    @property
+    def has_identities(self) -> bool:
+        """Whether every measurement says which landmark it is of (``obs_landmark`` >= 0): what the
+        estimators with known association (``association="known"``) need."""
+        return bool(np.all(self.obs_landmark >= 0))
+
+    @property
+    def n_unidentified(self) -> int:
+        """How many measurements have no identity (``obs_landmark`` == -1)."""
+        return int(np.count_nonzero(self.obs_landmark < 0))
+
+    @property
+    def true_association(self) -> np.ndarray | None:
+        """(K,) the true landmark of every measurement (-1: clutter), or None where nothing knows it:
+        ``true_obs_landmark`` when given, else ``obs_landmark`` when every identity is known."""
+        if self.true_obs_landmark is not None:
+            return self.true_obs_landmark
+        return self.obs_landmark if self.has_identities else None
+
+    def without_identities(self) -> "Dataset":
+        """The same measurements with every identity withheld (``obs_landmark`` all -1), the true
+        association kept in ``true_obs_landmark`` for the metrics (a recorded run's barcodes, a
+        simulation's landmark indices)."""
+        truth = self.true_association  # None when some identities were unknown already: no record to keep
+        return replace(self, obs_landmark=np.full(self.n_obs, UNKNOWN, dtype=np.int64), true_obs_landmark=truth)
+
+    def with_true_identities(self) -> "Dataset":
+        """The oracle's dataset: every measurement of a landmark with its true identity, the spurious
+        returns dropped: what a known-association estimator is compared against."""
+        truth = self.true_association
+        if truth is None:
+            raise ValueError("true_obs_landmark: this dataset does not know the true association of its "
+                             f"{self.n_unidentified} unidentified measurements")
+        keep = truth >= 0
+        return replace(self, obs_step=self.obs_step[keep], obs_landmark=truth[keep], obs_z=self.obs_z[keep],
+                       true_obs_landmark=None)
+
     @cached_property
     def obs_offsets(self) -> np.ndarray:
         """(T+1,) offsets: the observations of step t are ``slice(offsets[t], offsets[t+1])``."""
@@ -153,11 +207,14 @@ class Dataset:
     def obs_repeat(self) -> np.ndarray:
         """(K,) int: 0 for the first measurement of its landmark in its step, 1 for the second, ...
 
-        All zeros when no landmark is measured twice in a step (every simulated world).
+        All zeros when no landmark is measured twice in a step (every simulated world); 0 for a
+        measurement without identity (its landmark is not known).
         """
         repeat = np.zeros(self.n_obs, dtype=int)
         if self.n_obs:
-            pair = self.obs_step.astype(np.int64) * self.n_landmarks + self.obs_landmark
+            # an unidentified measurement is a pair of its own (ids above every landmark's)
+            landmark = np.where(self.obs_landmark >= 0, self.obs_landmark, self.n_landmarks + np.arange(self.n_obs))
+            pair = self.obs_step.astype(np.int64) * (self.n_landmarks + self.n_obs) + landmark
             order = np.lexsort((np.arange(self.n_obs), pair))  # by pair, then dataset order
             sorted_pair = pair[order]
             first = np.r_[0, np.flatnonzero(np.diff(sorted_pair)) + 1]
@@ -167,9 +224,12 @@ class Dataset:
 
     @cached_property
     def landmark_observed(self) -> np.ndarray:
-        """(M,) bool: was landmark j observed at least once?"""
+        """(M,) bool: was landmark j observed at least once? (By the true association where the
+        identities are withheld.)"""
         seen = np.zeros(self.n_landmarks, dtype=bool)
-        seen[self.obs_landmark] = True
+        truth = self.true_association
+        identities = self.obs_landmark if truth is None else truth
+        seen[identities[identities >= 0]] = True
         return seen
 
     def truncate(self, n_steps: int) -> "Dataset":
@@ -184,11 +244,12 @@ class Dataset:
             obs_step=self.obs_step[keep], obs_landmark=self.obs_landmark[keep], obs_z=self.obs_z[keep],
             true_poses=cut(self.true_poses), true_landmarks=self.true_landmarks,
             dead_reckoning=cut(self.dead_reckoning), n_landmarks=self.n_landmarks, name=self.name,
+            true_obs_landmark=None if self.true_obs_landmark is None else self.true_obs_landmark[keep],
         )
 
     # --- save / load ---------------------------------------------------------------
     _ARRAYS = ("start_pose", "controls", "obs_step", "obs_landmark", "obs_z",
-               "true_poses", "true_landmarks", "dead_reckoning")
+               "true_poses", "true_landmarks", "dead_reckoning", "true_obs_landmark")
 
     def save(self, path, model=None) -> Path:
         """Write every field to ``path`` (.npz); ``Dataset.load`` gives back an equal dataset.
@@ -243,8 +304,11 @@ class Dataset:
 
     def __repr__(self) -> str:
         truth = "with truth" if self.has_truth else "no truth"
+        unknown = self.n_unidentified
+        identities = "" if not unknown else \
+            (", identities withheld" if unknown == self.n_obs else f", {unknown} without identity")
         return (f"Dataset({self.name or 'unnamed'}: T={self.n_steps} steps, M={self.n_landmarks} "
-                f"landmarks, K={self.n_obs} observations, {truth})")
+                f"landmarks, K={self.n_obs} observations, {truth}{identities})")
 
 
 def _check_covs(name, covs, method):

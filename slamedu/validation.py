@@ -44,8 +44,8 @@ def finite_array(name: str, value, shape=None, dtype=float) -> np.ndarray:
     return array
 
 
-def index_array(name: str, value, upper: int, length: int | None = None) -> np.ndarray:
-    """An int array of indices in ``0..upper-1``."""
+def index_array(name: str, value, upper: int, length: int | None = None, unknown: int | None = None) -> np.ndarray:
+    """An int array of indices in ``0..upper-1`` (or equal to ``unknown``, e.g. -1, where that is allowed)."""
     array = np.asarray(value)
     if array.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D array of indices, got shape {array.shape}")
@@ -58,8 +58,13 @@ def index_array(name: str, value, upper: int, length: int | None = None) -> np.n
     if length is not None and array.shape[0] != length:
         raise ValueError(f"{name}: expected {length} entries, got {array.shape[0]}")
     if array.size and (array.min() < 0 or array.max() >= upper):
-        bad = int(array[(array < 0) | (array >= upper)][0])
-        raise ValueError(f"{name}: index {bad} is out of range, expected 0..{upper - 1}")
+        bad = (array < 0) | (array >= upper)
+        if unknown is not None:
+            bad &= array != unknown
+        if bad.any():
+            also = f" or {unknown} (unknown)" if unknown is not None else ""
+            expected = f"0..{upper - 1}" if upper else "no index (the number of landmarks is not known)"
+            raise ValueError(f"{name}: index {int(array[bad][0])} is out of range, expected {expected}{also}")
     return array
 
 

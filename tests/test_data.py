@@ -64,7 +64,9 @@ def test_per_step_access(seed_data):
     (dict(obs_step=np.arange(48)[::-1] % 40), "obs_step", "time order"),
     (dict(obs_step=np.full(48, 40)), "obs_step", "out of range"),
     (dict(obs_landmark=np.full(48, 7)), "obs_landmark", "index 7 is out of range"),
-    (dict(obs_landmark=np.full(48, -1)), "obs_landmark", "out of range"),
+    (dict(obs_landmark=np.full(48, -2)), "obs_landmark", "out of range.*or -1 \\(unknown\\)"),
+    (dict(true_obs_landmark=np.full(48, 4)), "true_obs_landmark", "index 4 is out of range"),
+    (dict(true_obs_landmark=np.zeros(47, int)), "true_obs_landmark", "expected 48 entries"),
     (dict(obs_landmark=np.full(48, 0.5)), "obs_landmark", "integer"),
     (dict(obs_step=np.zeros(47, int)), "obs_step", "expected 48 entries"),
 ])
@@ -148,3 +150,28 @@ def test_metrics_of_the_truth_and_of_dead_reckoning(seed_data):
     assert lo < 3 < hi and hi - lo < 1.5
     table = se.metrics.format_table([row])
     assert "truth" in table and "pose [m]" in table
+
+
+def test_a_dataset_without_identities_keeps_the_truth_for_the_metrics_only(seed_data, tmp_path):
+    """obs_landmark -1 is "unknown"; the true association travels in true_obs_landmark, through
+    save/load and truncate, and the oracle's dataset gives the identities back."""
+    blind = seed_data.without_identities()
+    assert not blind.has_identities and blind.n_unidentified == blind.n_obs and seed_data.has_identities
+    assert np.all(blind.obs_landmark == -1)
+    assert np.array_equal(blind.true_obs_landmark, seed_data.obs_landmark)
+    assert np.array_equal(blind.landmark_observed, seed_data.landmark_observed)
+    assert "identities withheld" in repr(blind)
+    loaded = se.Dataset.load(blind.save(tmp_path / "blind.npz"))
+    assert np.array_equal(loaded.obs_landmark, blind.obs_landmark)
+    assert np.array_equal(loaded.true_obs_landmark, blind.true_obs_landmark)
+    assert np.array_equal(blind.truncate(10).true_obs_landmark, seed_data.obs_landmark[seed_data.obs_step < 10])
+    oracle = blind.with_true_identities()
+    assert oracle.has_identities and oracle.true_obs_landmark is None
+    assert np.array_equal(oracle.obs_landmark, seed_data.obs_landmark)
+    # no truth and no identities: the number of landmarks is not known (0), and there is no oracle
+    unknown = se.Dataset(start_pose=seed_data.start_pose, controls=seed_data.controls, obs_step=seed_data.obs_step,
+                         obs_landmark=np.full(seed_data.n_obs, -1), obs_z=seed_data.obs_z)
+    assert unknown.n_landmarks == 0 and unknown.true_association is None
+    with pytest.raises(ValueError, match="true_obs_landmark"):
+        unknown.with_true_identities()
+    assert np.all(unknown.obs_repeat == 0)

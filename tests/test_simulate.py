@@ -154,3 +154,45 @@ def test_scenario_rejects_bad_fields(seed_world):
         se.Scenario(**{**base, "controls": np.zeros((3, 3))})
     with pytest.raises(ValueError, match="noise_order"):
         se.Scenario(**{**base, "noise_order": "random"})
+
+
+def test_missed_detections_clutter_and_withheld_identities():
+    """By option: missed detections, clutter uniform in the field of view, identities withheld (kept for the
+    metrics); deterministic per seed, and the detected measurements are those of the plain run."""
+    world = se.scenarios.circuit(200, 20, seed=3)
+    plain = se.simulate(world, seed=4)
+    data = se.simulate(world, seed=4, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    again = se.simulate(world, seed=4, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    for name in ("obs_step", "obs_landmark", "obs_z", "true_obs_landmark"):
+        assert np.array_equal(getattr(data, name), getattr(again, name))
+    np.testing.assert_array_equal(data.true_poses, plain.true_poses)
+    truth = data.true_obs_landmark
+    assert np.all(data.obs_landmark == -1) and not data.has_identities
+    clutter = truth == -1
+    assert 0.4 < clutter.sum() / data.n_steps < 0.6
+    assert 0.85 < (~clutter).sum() / plain.n_obs < 0.95
+    sensor = world.sensor
+    spurious = data.obs_z[clutter]
+    assert np.all((spurious[:, 0] >= sensor.min_range) & (spurious[:, 0] <= sensor.max_range))
+    assert np.all((spurious[:, 1] >= sensor.min_bearing) & (spurious[:, 1] <= sensor.max_bearing))
+    # each detection is the plain run's measurement of that landmark at that step
+    plain_keys = {(s, j): z for s, j, z in zip(plain.obs_step, plain.obs_landmark, map(tuple, plain.obs_z))}
+    assert all(plain_keys[(s, j)] == tuple(z) for s, j, z in zip(data.obs_step[~clutter], truth[~clutter],
+                                                                  data.obs_z[~clutter]))
+    # with identities: clutter is -1 (of no landmark), the rest known; the oracle drops the clutter
+    known = se.simulate(world, seed=4, detection_probability=0.9, clutter_rate=0.5)
+    assert known.n_unidentified == clutter.sum() and known.with_true_identities().n_obs == (~clutter).sum()
+    with pytest.raises(ValueError, match="detection_probability"):
+        se.simulate(world, detection_probability=1.5)
+    with pytest.raises(ValueError, match="clutter_rate"):
+        se.simulate(world, clutter_rate=-1)
+    with pytest.raises(ValueError, match="clutter_rate"):
+        se.simulate(se.scenarios.linear(), clutter_rate=0.5)
+
+
+def test_the_seed_world_with_identities_withheld_keeps_the_notebook_draws(seed_world):
+    plain = se.simulate(seed_world, seed=0)
+    blind = se.simulate(seed_world, seed=0, identities=False)
+    assert blind.n_obs == plain.n_obs and not blind.has_identities
+    order = np.lexsort((blind.true_obs_landmark, blind.obs_step))
+    np.testing.assert_array_equal(blind.obs_z[order], plain.obs_z)

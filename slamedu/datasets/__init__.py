@@ -104,9 +104,13 @@ class RecordedRun:
                 f"{len(self.info['gaps'])} odometry gaps)")
 
 
-def _run(raw, dataset, robot, dt, n_steps, **options) -> RecordedRun:
+def _run(raw, dataset, robot, dt, n_steps, identities=True, **options) -> RecordedRun:
     label = f"MR.CLAM {dataset} robot {robot}" if dataset else f"MR.CLAM robot {robot}"
     data, info = bin_run(raw, robot, dt=dt, n_steps=n_steps, name=label, **options)
+    if not isinstance(identities, bool):
+        raise TypeError(f"identities: expected True or False, got {identities!r}")
+    if not identities:
+        data = data.without_identities()
     run = RecordedRun(data=data, info=info, dataset=dataset, robot=robot, dt=float(dt))
     info["obs_outliers"] = int(run.calibration.obs_outliers.sum())
     run.recommended_loss  # noqa: B018 - fills info["obs_loss_scores"]
@@ -114,23 +118,28 @@ def _run(raw, dataset, robot, dt, n_steps, **options) -> RecordedRun:
 
 
 def load_mrclam(folder, robot: int, dataset: int | None = None, dt: float = 0.2, n_steps: int | None = None,
-                **options) -> RecordedRun:
+                identities: bool = True, **options) -> RecordedRun:
     """Read and bin the published files of one robot of an MR.CLAM dataset in ``folder``.
 
     ``folder`` holds ``RobotN_Odometry.dat``, ``RobotN_Measurement.dat``,
     ``RobotN_Groundtruth.dat``, ``Landmark_Groundtruth.dat`` and ``Barcodes.dat``, each plain or
     gzipped (``.dat.gz``), as downloaded. ``dataset`` (1-9) labels the run; by default it is read
     from a folder name such as ``MRCLAM_Dataset6``. ``dt``: the step (seconds); ``n_steps``: keep
-    a prefix. ``options`` go to :func:`slamedu.datasets.mrclam.bin_run` (``gap_s``, ``max_hold_s``).
+    a prefix. ``identities=False`` withholds the barcodes: ``obs_landmark`` is -1 (unknown) and the
+    true landmark of each measurement is kept in ``true_obs_landmark``, for the metrics and the
+    noise calibration only (the same as ``run.data.without_identities()``). ``options`` go to
+    :func:`slamedu.datasets.mrclam.bin_run` (``gap_s``, ``max_hold_s``).
     """
     dataset = infer_dataset_number(folder) if dataset is None else positive_int("dataset", dataset)
-    return _run(read_raw(Path(folder), robot), dataset, robot, dt, n_steps, **options)
+    return _run(read_raw(Path(folder), robot), dataset, robot, dt, n_steps, identities, **options)
 
 
-def mrclam(dataset: int = 6, robot: int = 2, dt: float = 0.2, n_steps: int | None = None, **options) -> RecordedRun:
+def mrclam(dataset: int = 6, robot: int = 2, dt: float = 0.2, n_steps: int | None = None, identities: bool = True,
+           **options) -> RecordedRun:
     """A bundled MR.CLAM run: dataset 6, robot 2 (the easier one) or 3 (the hard case).
 
-    The whole run is bundled (about 886 s, 4430 steps of 0.2 s); ``n_steps`` keeps a prefix.
+    The whole run is bundled (about 886 s, 4430 steps of 0.2 s); ``n_steps`` keeps a prefix;
+    ``identities=False`` withholds the barcodes (as for :func:`load_mrclam`).
     Other datasets and robots: download them and use :func:`load_mrclam`.
     """
     if (dataset, robot) not in BUNDLED:
@@ -139,7 +148,7 @@ def mrclam(dataset: int = 6, robot: int = 2, dt: float = 0.2, n_steps: int | Non
     with resources.files(__package__).joinpath(f"mrclam{dataset}.npz").open("rb") as handle:
         with np.load(handle, allow_pickle=False) as archive:
             raw = bundle.decode(archive, prefix=f"robot{robot}_")
-    return _run(raw, dataset, robot, dt, n_steps, **options)
+    return _run(raw, dataset, robot, dt, n_steps, identities, **options)
 
 
 def by_name(name: str) -> RecordedRun:

@@ -121,14 +121,24 @@ def motion_residuals(data: Dataset, motion: MotionModel) -> np.ndarray:
 
 
 def obs_residuals(data: Dataset, sensor: RangeBearingSensor | None = None) -> np.ndarray:
-    """(K, 2) ``obs_z - h(true pose, true landmark)``, bearing wrapped."""
+    """(K, 2) ``obs_z - h(true pose, true landmark)``, bearing wrapped (the true landmark from
+    ``data.true_association``, so a run whose identities are withheld calibrates the same)."""
     if not data.has_truth:
         raise ValueError("data: calibration needs true_poses and true_landmarks; this dataset has no ground truth")
+    truth = _true_landmarks_of_measurements(data)
     sensor = RangeBearingSensor() if sensor is None else sensor
-    predicted = sensor.h(data.true_poses[data.obs_step], data.true_landmarks[data.obs_landmark])
+    predicted = sensor.h(data.true_poses[data.obs_step], data.true_landmarks[truth])
     residuals = data.obs_z - predicted
     residuals[:, 1] = wrap_angle(residuals[:, 1])
     return residuals
+
+
+def _true_landmarks_of_measurements(data: Dataset) -> np.ndarray:
+    truth = data.true_association
+    if truth is None or np.any(truth < 0):
+        raise ValueError("obs_landmark: calibration needs the true landmark of every measurement (no clutter, "
+                         "identities known or kept in true_obs_landmark)")
+    return truth
 
 
 def windowed_std(residuals, horizon: int, method: str = "mad") -> np.ndarray:
@@ -178,7 +188,7 @@ def calibrate_noise(data: Dataset, motion: MotionModel, sensor: RangeBearingSens
     v = obs_residuals(data, sensor)
     motion_std = windowed_std(w, horizon, method)
     step_std = windowed_std(w, 1, method)
-    obs_std = grouped_obs_std(v, data.obs_landmark, obs_horizon, method) if len(v) else np.full(2, np.nan)
+    obs_std = grouped_obs_std(v, _true_landmarks_of_measurements(data), obs_horizon, method) if len(v) else np.full(2, np.nan)
     step_obs_std = robust_std(v, method) if len(v) else np.full(2, np.nan)
 
     def outliers(residuals, std):
