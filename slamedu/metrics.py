@@ -10,7 +10,7 @@ so its mean is 3; the average of N independent runs, times N, is
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, stats
 
 from .data import Dataset, Estimate
 from .geometry import wrap_angle
@@ -30,9 +30,17 @@ def _check_sizes(est: Estimate, data: Dataset):
         )
 
 
+def _check_steps(est: Estimate, data: Dataset):
+    """Pose metrics need the same steps only: an estimate with a map of its own (unknown association)
+    has its own number of landmarks."""
+    _require_truth(data)
+    if est.n_steps != data.n_steps:
+        raise ValueError(f"est: estimate has T={est.n_steps} steps but the dataset has T={data.n_steps}")
+
+
 def pose_errors(est: Estimate, data: Dataset) -> np.ndarray:
     """(T, 3) estimate minus truth, heading wrapped."""
-    _check_sizes(est, data)
+    _check_steps(est, data)
     error = est.poses - data.true_poses
     error[:, 2] = wrap_angle(error[:, 2])
     return error
@@ -43,11 +51,29 @@ def position_errors(est: Estimate, data: Dataset) -> np.ndarray:
     return np.linalg.norm(pose_errors(est, data)[:, :2], axis=1)
 
 
+def _map_on_truth(est: Estimate, data: Dataset):
+    """``(landmarks (M, 2), covs (M, 2, 2), matched (M,) bool)``: the estimate's map in the true
+    landmarks' order. With known association that is the map itself (matched where observed); an
+    estimate with its own map (``info["association"]``) is matched by :func:`matched_landmarks`."""
+    if "association" not in est.info:
+        _check_sizes(est, data)
+        return est.landmarks, est.landmark_covs, data.landmark_observed
+    _require_truth(data)
+    label = matched_landmarks(est, data)
+    landmarks = np.zeros((data.n_landmarks, 2))
+    covs = np.tile(np.eye(2), (data.n_landmarks, 1, 1))
+    matched = np.zeros(data.n_landmarks, dtype=bool)
+    mine = np.flatnonzero(label >= 0)
+    landmarks[label[mine]], covs[label[mine]], matched[label[mine]] = est.landmarks[mine], est.landmark_covs[mine], True
+    return landmarks, covs, matched
+
+
 def landmark_errors(est: Estimate, data: Dataset) -> np.ndarray:
-    """(M,) distance between estimated and true landmark; NaN for landmarks never observed."""
-    _check_sizes(est, data)
-    errors = np.linalg.norm(est.landmarks - data.true_landmarks, axis=1)
-    return np.where(data.landmark_observed, errors, np.nan)
+    """(M,) distance between estimated and true landmark; NaN for landmarks never observed (or, for an
+    estimate with its own map, not matched to one of its landmarks)."""
+    landmarks, _, matched = _map_on_truth(est, data)
+    errors = np.linalg.norm(landmarks - data.true_landmarks, axis=1)
+    return np.where(matched, errors, np.nan)
 
 
 def pose_nees(est: Estimate, data: Dataset) -> np.ndarray:
@@ -57,11 +83,76 @@ def pose_nees(est: Estimate, data: Dataset) -> np.ndarray:
 
 
 def landmark_nees(est: Estimate, data: Dataset) -> np.ndarray:
-    """(M,) NEES of each observed landmark (2 degrees of freedom); NaN for unobserved ones."""
-    _check_sizes(est, data)
-    error = est.landmarks - data.true_landmarks
-    nees = np.einsum("mi,mi->m", error, np.linalg.solve(est.landmark_covs, error[..., None])[..., 0])
-    return np.where(data.landmark_observed, nees, np.nan)
+    """(M,) NEES of each observed landmark (2 degrees of freedom); NaN for unobserved (unmatched) ones."""
+    landmarks, covs, matched = _map_on_truth(est, data)
+    error = landmarks - data.true_landmarks
+    nees = np.einsum("mi,mi->m", error, np.linalg.solve(covs, error[..., None])[..., 0])
+    return np.where(matched, nees, np.nan)
+
+
+def _true_association(data: Dataset) -> np.ndarray:
+    truth = data.true_association
+    if truth is None:
+        raise ValueError("true_obs_landmark: association metrics need the true association (a simulated "
+                         "dataset, or a recorded run whose identities were withheld)")
+    return truth
+
+
+def _estimated_association(est: Estimate, data: Dataset) -> np.ndarray:
+    association = est.info.get("association")
+    if association is None:  # known association: the dataset's identities, the map in the truth's order
+        return np.asarray(data.obs_landmark)
+    association = np.asarray(association)
+    if association.shape != (data.n_obs,):
+        raise ValueError(f"est: info['association'] has shape {association.shape}, the dataset {data.n_obs} "
+                         "measurements")
+    return association
+
+
+def matched_landmarks(est: Estimate, data: Dataset) -> np.ndarray:
+    r"""(N,) the true landmark each of the estimate's N landmarks is matched to, -1 for none (spurious).
+
+    The matching is one-to-one and shares the most measurements: with :math:`C_{ej}` the number of
+    measurements the estimate gave its landmark e and the truth gives landmark j, it maximises
+    :math:`\sum_e C_{e, \pi(e)}` (the Hungarian algorithm); a landmark sharing no measurement with
+    its match is left unmatched. A twin (two estimated landmarks for one true) matches once.
+    """
+    truth, mine = _true_association(data), _estimated_association(est, data)
+    both = (truth >= 0) & (mine >= 0)
+    counts = np.zeros((est.n_landmarks, data.n_landmarks))
+    np.add.at(counts, (mine[both], truth[both]), 1)
+    rows, cols = optimize.linear_sum_assignment(counts, maximize=True)
+    label = np.full(est.n_landmarks, -1)
+    shared = counts[rows, cols] > 0
+    label[rows[shared]] = cols[shared]
+    return label
+
+
+def association_scores(est: Estimate, data: Dataset) -> dict:
+    r"""How right the estimate's association is, against the truth (``data.true_association``).
+
+    A measurement is **correctly** associated when its landmark in the estimate is matched
+    (:func:`matched_landmarks`) to its true landmark. ``precision`` = correct / associated (of the
+    measurements the estimate gave a landmark, how many it gave the right one); ``recall`` =
+    correct / measurements of real landmarks (clutter excluded: how many of them it used rightly).
+    ``n_mapped``: the estimate's landmarks; ``n_spurious``: those matched to no true landmark (clutter
+    kept, twins); ``n_missed``: true landmarks measured but matched to none of the estimate's.
+    """
+    truth, mine = _true_association(data), _estimated_association(est, data)
+    label = matched_landmarks(est, data)
+    associated = mine >= 0
+    correct = associated & (truth >= 0) & (label[np.where(associated, mine, 0)] == truth)
+    measured = np.zeros(data.n_landmarks, dtype=bool)
+    measured[truth[truth >= 0]] = True
+    matched = np.zeros(data.n_landmarks, dtype=bool)
+    matched[label[label >= 0]] = True
+    n_associated, n_real = int(associated.sum()), int((truth >= 0).sum())
+    return {
+        "precision": float(correct.sum() / n_associated) if n_associated else float("nan"),
+        "recall": float(correct.sum() / n_real) if n_real else float("nan"),
+        "n_mapped": est.n_landmarks, "n_spurious": int(np.sum(label < 0)),
+        "n_missed": int(np.sum(measured & ~matched)),
+    }
 
 
 def align_rigid(estimated, reference):
@@ -92,7 +183,7 @@ def ate(est: Estimate, data: Dataset) -> float:
     map's frame is anchored) does not count; the usual metric for recorded runs (Sturm et al.,
     2012). ``pose_rmse`` is the same RMSE without the alignment, so ``ate <= pose_rmse``.
     """
-    _check_sizes(est, data)
+    _check_steps(est, data)
     rotation, translation = align_rigid(est.poses[:, :2], data.true_poses[:, :2])
     aligned = est.poses[:, :2] @ rotation.T + translation
     return rmse(np.linalg.norm(aligned - data.true_poses[:, :2], axis=1))
@@ -119,10 +210,16 @@ def summary(est: Estimate, data: Dataset) -> dict:
     after the best rigid alignment of the whole trajectory (:func:`ate`); ``landmark_rmse``
     (m) over observed landmarks; ``nees`` the mean pose NEES (3 if honest) and
     ``nees_in_band`` the fraction of steps whose NEES lies in the single-run
-    95% chi-square band; ``landmark_nees`` the mean over observed landmarks.
+    95% chi-square band; ``landmark_nees`` the mean over observed landmarks. An estimate with its own
+    map (unknown association) is matched to the truth first (:func:`matched_landmarks`), and its row
+    adds :func:`association_scores` (``association_precision``, ``association_recall``, ``n_mapped``,
+    ``n_spurious``, ``n_missed``).
     """
     nees = pose_nees(est, data)
     lo, hi = chi2_band(3)
+    extra = {}
+    if "association" in est.info:
+        extra = {k if k.startswith("n_") else f"association_{k}": v for k, v in association_scores(est, data).items()}
     return {
         "method": est.method,
         "kind": est.kind,
@@ -134,6 +231,7 @@ def summary(est: Estimate, data: Dataset) -> dict:
         "nees_in_band": float(np.mean((nees >= lo) & (nees <= hi))),
         "landmark_nees": float(np.nanmean(landmark_nees(est, data))),
         "runtime_s": est.runtime_s,
+        **extra,
     }
 
 

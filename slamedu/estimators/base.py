@@ -24,13 +24,19 @@ def model(value) -> SlamModel:
     return value
 
 
-def dataset(value, model: SlamModel | None = None) -> Dataset:
-    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain."""
+def dataset(value, model: SlamModel | None = None, identities: bool = True) -> Dataset:
+    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain; with ``identities`` (what an
+    estimator with known association needs), one whose every measurement says its landmark."""
     if not isinstance(value, Dataset):
         raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
                         f"got {type(value).__name__}")
     if model is not None:
         model.check_dataset(value)
+    if identities and not value.has_identities:
+        raise ValueError(
+            f"obs_landmark: {value.n_unidentified} of the dataset's {value.n_obs} measurements have no identity "
+            "(-1: unknown or clutter) and this estimator uses known association; use "
+            "EKFSLAM(model, association='jcbb') (or 'nn'), or data.with_true_identities() for the oracle's dataset")
     return value
 
 

@@ -82,6 +82,11 @@ class FilterInfo(RunInfo):
     (only with ``record_map_at``): dicts step -> (M, 2) means, (M, 2, 2) covariances and the joint
     covariance after that step; ``update_iterations``, ``update_halvings`` (iterated EKF): the
     Gauss-Newton iterations of every update, in order, and how often each halved a step.
+    With unknown association (``association="nn"`` or ``"jcbb"``,
+    :mod:`slamedu.estimators.filters.ekf_association`): ``association`` (K,) each measurement's
+    landmark in the estimate's map (-1: none), ``association_strategy``, ``n_started``,
+    ``n_deleted``, ``n_tentative`` (landmarks started, deleted, tentative at the end) and
+    ``jcbb_nodes`` (T,) the branch-and-bound nodes of each step (JCBB).
     """
 
     nis: np.ndarray = None
@@ -96,6 +101,12 @@ class FilterInfo(RunInfo):
     state_cov_at: dict = None
     update_iterations: np.ndarray = None
     update_halvings: np.ndarray = None
+    association: np.ndarray = None
+    association_strategy: str = None
+    n_started: int = None
+    n_deleted: int = None
+    n_tentative: int = None
+    jcbb_nodes: np.ndarray = None
 
 
 @dataclass(eq=False, repr=False)

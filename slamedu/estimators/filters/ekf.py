@@ -6,7 +6,9 @@ every landmark seen so far (known data association: the dataset says which
 landmark each measurement is of). Landmark ``j`` lives at rows
 ``3 + 2j, 3 + 2j + 1`` of a state preallocated for all M landmarks; a landmark
 not seen yet has zero rows and columns in ``P`` (it is not part of the
-Gaussian), so inserting it is writing two rows, never reallocating.
+Gaussian), so inserting it is writing two rows, never reallocating. With ``association="nn"`` or
+``"jcbb"`` the filter is not told who is who and keeps a map of its own
+(:mod:`slamedu.estimators.filters.ekf_association`).
 
 The textbook version is :mod:`slamedu.textbook.ekf` (dense matrices, one screen a function): with
 its defaults (``update="sequential"``, the model's gate) this filter gives its numbers to 1e-9
@@ -128,6 +130,9 @@ from .. import base
 from ..base import FROM_MODEL
 from ..registry import EstimatorSpec, register
 from ..results import FilterInfo
+from ...association import STRATEGIES, LifeCycle
+from ...association.compatibility import gate_probability
+from .ekf_association import run_associating
 from .ekf_updates import POSE, add_landmark, batch_innovation, batch_update, joseph_update, predict_covariance, \
     sequential_updates
 
@@ -135,7 +140,7 @@ UPDATES = ("batch", "sequential")
 
 
 class EKFSLAM:
-    r"""Extended Kalman filter SLAM with known data association (see the module docstring for the equations).
+    r"""Extended Kalman filter SLAM, with known data association or its own (see the module docstring for the equations).
 
     Parameters
     ----------
@@ -160,6 +165,18 @@ class EKFSLAM:
         Steps (negative counts from the end) at which to keep the map and the joint covariance.
     progress : bool
         Show a tqdm bar on long runs.
+    association : ``"known"`` (default), ``"nn"`` or ``"jcbb"``
+        ``"known"``: ``data.obs_landmark`` says who is who (a dataset with unidentified measurements is
+        refused). ``"nn"`` (nearest neighbour) or ``"jcbb"`` (joint compatibility): the filter decides,
+        starts and deletes its own landmarks, and its map is its own
+        (:mod:`slamedu.estimators.filters.ekf_association`; ``gating`` is replaced by the association's
+        gate, ``record_map_at`` is not kept).
+    association_gate : float
+        The association's gate probability :math:`\alpha` (individual :math:`\chi^2_2(\alpha)`, joint
+        :math:`\chi^2_{2p}(\alpha)`), 0.99 by default.
+    landmark_life : LifeCycle, optional
+        The new-landmark rule and the life cycle (:class:`slamedu.association.LifeCycle`; its
+        defaults when None).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]``,
     ``pose_covs[t]`` after the measurements of step t; the map at the last step. ``info`` keys:
@@ -176,8 +193,14 @@ class EKFSLAM:
     method = "EKF-SLAM"
 
     def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "sequential",
-                 progress: bool = True):
+                 progress: bool = True, association: str = "known", association_gate: float = 0.99,
+                 landmark_life: LifeCycle | None = None):
         self.model = base.model(model)
+        self.association = choice("association", association, STRATEGIES)
+        self.association_gate = gate_probability("association_gate", association_gate)
+        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
+        if not isinstance(self.landmark_life, LifeCycle):
+            raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
         self.gating = base.gating_option(gating, self.model)
         self.update = choice("update", update, UPDATES)
         self.gate_threshold = base.gate_threshold(self.gating)
@@ -188,7 +211,9 @@ class EKFSLAM:
         """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "EKFSLAM")
         model = self.model
-        base.dataset(data, model)
+        base.dataset(data, model, identities=self.association == "known")
+        if self.association != "known":
+            return run_associating(self, data)
         n_steps, n_landmarks = data.n_steps, data.n_landmarks
         snapshot_steps = set(validation.resolve_steps("record_map_at", self.record_map_at, n_steps))
 
@@ -307,7 +332,9 @@ class EKFSLAM:
         return landmarks, landmark_covs
 
     def __repr__(self) -> str:
-        return f"EKFSLAM(gating={self.gating!r}, update={self.update!r}, record_map_at={self.record_map_at!r})"
+        shown = f", association={self.association!r}" if self.association != "known" else ""
+        return (f"EKFSLAM(gating={self.gating!r}, update={self.update!r}, record_map_at={self.record_map_at!r}"
+                f"{shown})")
 
 
 register(EstimatorSpec(
