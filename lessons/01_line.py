@@ -367,7 +367,7 @@ plt.show()
 # band should, and their average NEES is 2, the number of degrees of freedom, at either noise
 # level: with a linear model and the true noise, the Kalman filter's covariance *is* the
 # distribution of its error, however large the noise. This is the yardstick for the rest of the
-# course. A range-bearing sensor is not linear, and lesson 3 shows EKF-SLAM leaving this band.
+# course. A range-bearing sensor is not linear, and lessons 3 and 6 show EKF-SLAM leaving this band.
 #
 # ## What each method costs
 #
@@ -406,13 +406,18 @@ for name, times in timings.items():
     slopes[name] = np.polyfit(np.log(T_values), np.log(times), 1)[0]
     print(f"{name:22s} T = {T_values.tolist()}: " + "  ".join(f"{t:.4f} s" for t in times)
           + f"   time ~ T^{slopes[name]:.2f}")
+# a million steps, scaled from the longest run by the theory's exponent (1 for the chain, 3 dense)
+million = {name: times[-1] * (1e6 / lengths["dense" if "dense" in name else "linear"][-1])
+           ** (3 if "dense" in name else 1) for name, times in timings.items()}
+print("at a million steps: " + ",  ".join(f"{name} about {t / 86400:.3g} days" if t > 86400 else
+                                          f"{name} about {t:.0f} s" for name, t in million.items()))
 
 # %% [markdown]
 # Read the exponents the cell printed (timings vary from machine to machine; the exponents much
 # less). The filter, the RTS pass and the sparse least-squares solve grow about linearly in $T$,
 # exponents near 1; the dense solve's exponent is near 3: twice the steps, eight times the time.
-# At a million steps it would take days where the others take seconds. A
-# smoother is not necessarily slow: the structure of $\Lambda$, one factor tying two neighbours,
+# Scaled to a million steps, the last line printed, the dense solve would take years where
+# the others take about a minute or less. A smoother is not necessarily slow: the structure of $\Lambda$, one factor tying two neighbours,
 # is what makes it fast, and lesson 7 measures the same on SLAM.
 #
 # ## From the rail to the plane: the package on a linear world

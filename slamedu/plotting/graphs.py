@@ -12,6 +12,8 @@ from .style import axes
 
 #: Factor kinds and their colours.
 FACTOR_COLORS = {"prior": "0.35", "motion": "tab:blue", "measurement": "tab:red"}
+#: Where a factor of one unknown sits, from its unknown: a prior to the left, a measurement below.
+_BESIDE = {"prior": np.array([-0.9, 0.0]), "measurement": np.array([0.0, -0.7])}
 
 
 def plot_factor_graph(variables: dict, factors: list, ax=None, title: str | None = None):
@@ -22,11 +24,16 @@ def plot_factor_graph(variables: dict, factors: list, ax=None, title: str | None
     beside it, below; of two or more, at their centroid). Returns the axes.
     """
     ax = axes(ax, figsize=(9, 3))
+    drawn = [np.asarray(p, dtype=float) for p in variables.values()]
     for kind, names in factors:
         if kind not in FACTOR_COLORS:
             raise ValueError(f"factors: unknown kind {kind!r}, expected one of {sorted(FACTOR_COLORS)}")
+        missing = [n for n in names if n not in variables]
+        if missing:
+            raise ValueError(f"factors: {kind} factor names unknowns not in variables: {missing}")
         points = np.array([variables[n] for n in names], dtype=float)
-        where = points.mean(0) + (np.array([0.0, -0.55]) if len(points) == 1 else 0.0)
+        where = points.mean(0) + (_BESIDE.get(kind, _BESIDE["measurement"]) if len(points) == 1 else 0.0)
+        drawn.append(where)
         for point in points:
             ax.plot([where[0], point[0]], [where[1], point[1]], "-", color="0.6", lw=0.8, zorder=1)
         ax.plot(*where, "s", ms=7, color=FACTOR_COLORS[kind], zorder=3)
@@ -39,6 +46,9 @@ def plot_factor_graph(variables: dict, factors: list, ax=None, title: str | None
     ax.plot([], [], "o", mfc="white", mec="0.2", label="unknown")
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small", frameon=False)
     ax.set_aspect("equal")
+    drawn = np.array(drawn)
+    ax.set_xlim(drawn[:, 0].min() - 0.8, drawn[:, 0].max() + 0.8)  # room for the circles' radius
+    ax.set_ylim(drawn[:, 1].min() - 0.6, drawn[:, 1].max() + 0.6)
     ax.axis("off")
     if title:
         ax.set_title(title)
