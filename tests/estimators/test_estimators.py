@@ -57,7 +57,8 @@ def test_same_options_same_numbers(spec, world_and_data, results):
     world, data = world_and_data
     again = spec.build(world.model(), OPTIONS).run(data)
     for field in ("poses", "pose_covs", "landmarks", "landmark_covs"):
-        np.testing.assert_array_equal(getattr(again, field), getattr(results[spec.name], field))
+        # the same numbers, to rounding (BLAS may take another kernel for another memory alignment)
+        np.testing.assert_allclose(getattr(again, field), getattr(results[spec.name], field), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
@@ -113,8 +114,8 @@ def test_a_run_keeps_no_state(spec, world_and_data, results):
     assert all(vars(estimator)[key] is value for key, value in before.items())
     fresh = spec.build(world.model(), OPTIONS).run(other)
     for name in ("poses", "pose_covs", "landmarks", "landmark_covs"):
-        np.testing.assert_array_equal(getattr(first, name), getattr(results[spec.name], name))
-        np.testing.assert_array_equal(getattr(second, name), getattr(fresh, name))
+        np.testing.assert_allclose(getattr(first, name), getattr(results[spec.name], name), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(getattr(second, name), getattr(fresh, name), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)

@@ -228,8 +228,8 @@ def test_deterministic_given_seed(short_circuit):
     b = se.FastSLAM(world.model(), n_particles=40, seed=3, progress=False).run(data)
     c = se.FastSLAM(world.model(), n_particles=40, seed=4, progress=False).run(data)
     for key in ("poses", "pose_covs", "landmarks", "landmark_covs"):
-        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
-    np.testing.assert_array_equal(a.info["ess"], b.info["ess"])
+        np.testing.assert_allclose(getattr(a, key), getattr(b, key), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.info["ess"], b.info["ess"], rtol=1e-12)
     assert not np.array_equal(a.poses, c.poses)
 
 

@@ -392,7 +392,7 @@ def test_normal_equations_summed_by_factor_are_the_sparse_ones(seed_world, seed_
     np.testing.assert_allclose(dense_residuals, residuals, rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(gradient, jacobian.T @ residuals, rtol=1e-10, atol=1e-9)
     np.testing.assert_allclose(hessian, (jacobian.T @ jacobian).toarray(), rtol=1e-10, atol=1e-9)
-    np.testing.assert_array_equal(hessian, hessian.T)
+    np.testing.assert_allclose(hessian, hessian.T, rtol=1e-14, atol=1e-14)  # symmetric to rounding
     assert graph.objective_of(graph.residuals(x)) == objective
 
 

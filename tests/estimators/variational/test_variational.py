@@ -304,8 +304,9 @@ def test_posterior_samples(seed_fits, seed_data):
 
 def test_deterministic_under_seed(seed_world, seed_data):
     runs = [fit(seed_world.model(), seed_data, seed=s)[1] for s in (5, 5, 6)]
-    np.testing.assert_array_equal(runs[0].poses, runs[1].poses)
-    np.testing.assert_array_equal(runs[0].info["elbo_history"], runs[1].info["elbo_history"])
+    # the same numbers, to rounding (BLAS may take another kernel for another memory alignment)
+    np.testing.assert_allclose(runs[0].poses, runs[1].poses, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(runs[0].info["elbo_history"], runs[1].info["elbo_history"], rtol=1e-12)
     assert not np.array_equal(runs[0].poses, runs[2].poses)
 
 
