@@ -63,6 +63,8 @@ NEVER = [
     ("slamedu.estimators.posteriors", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
                                        "slamedu.estimators.variational"]),
     ("slamedu.simulate", ["slamedu.estimators"]),
+    ("slamedu.association", ["slamedu.estimators", "slamedu.data", "slamedu.simulate", "slamedu.scenarios",
+                             "slamedu.metrics", "slamedu.experiments", "slamedu.plotting", "slamedu.cli"]),
 ]
 
 
