@@ -76,6 +76,10 @@ class FactorGraph:
 
     def __init__(self, model: SlamModel, data: Dataset, wrap_residuals: bool = True):
         model.check_dataset(data)
+        if not data.has_identities:
+            raise ValueError(f"obs_landmark: {data.n_unidentified} measurements have no identity (-1); the factor "
+                             "graph needs each measurement's landmark (data.with_true_identities(), or an "
+                             "association's)")
         self.model, self.data = model, data
         self.wrap_residuals = bool(wrap_residuals)
         self.n_steps, self.n_landmarks, self.n_obs = data.n_steps, data.n_landmarks, data.n_obs

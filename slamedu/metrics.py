@@ -135,8 +135,9 @@ def association_scores(est: Estimate, data: Dataset) -> dict:
     (:func:`matched_landmarks`) to its true landmark. ``precision`` = correct / associated (of the
     measurements the estimate gave a landmark, how many it gave the right one); ``recall`` =
     correct / measurements of real landmarks (clutter excluded: how many of them it used rightly).
-    ``n_mapped``: the estimate's landmarks; ``n_spurious``: those matched to no true landmark (clutter
-    kept, twins); ``n_missed``: true landmarks measured but matched to none of the estimate's.
+    ``n_mapped``: the estimate's landmarks that took a measurement (a known-association map's slots
+    never seen are not mapped); ``n_spurious``: those matched to no true landmark (clutter kept,
+    twins); ``n_missed``: true landmarks measured but matched to none of the estimate's.
     """
     truth, mine = _true_association(data), _estimated_association(est, data)
     label = matched_landmarks(est, data)
@@ -146,11 +147,13 @@ def association_scores(est: Estimate, data: Dataset) -> dict:
     measured[truth[truth >= 0]] = True
     matched = np.zeros(data.n_landmarks, dtype=bool)
     matched[label[label >= 0]] = True
+    used = np.zeros(est.n_landmarks, dtype=bool)
+    used[mine[associated]] = True
     n_associated, n_real = int(associated.sum()), int((truth >= 0).sum())
     return {
         "precision": float(correct.sum() / n_associated) if n_associated else float("nan"),
         "recall": float(correct.sum() / n_real) if n_real else float("nan"),
-        "n_mapped": est.n_landmarks, "n_spurious": int(np.sum(label < 0)),
+        "n_mapped": int(used.sum()), "n_spurious": int(np.sum(used & (label < 0))),
         "n_missed": int(np.sum(measured & ~matched)),
     }
 

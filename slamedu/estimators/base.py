@@ -24,9 +24,10 @@ def model(value) -> SlamModel:
     return value
 
 
-def dataset(value, model: SlamModel | None = None, identities: bool = True) -> Dataset:
+def dataset(value, model: SlamModel | None = None, identities: bool = True, who: str = "this estimator") -> Dataset:
     """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain; with ``identities`` (what an
-    estimator with known association needs), one whose every measurement says its landmark."""
+    estimator with known association needs), one whose every measurement says its landmark (``who``
+    names the estimator in the error)."""
     if not isinstance(value, Dataset):
         raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
                         f"got {type(value).__name__}")
@@ -35,8 +36,9 @@ def dataset(value, model: SlamModel | None = None, identities: bool = True) -> D
     if identities and not value.has_identities:
         raise ValueError(
             f"obs_landmark: {value.n_unidentified} of the dataset's {value.n_obs} measurements have no identity "
-            "(-1: unknown or clutter) and this estimator uses known association; use "
-            "EKFSLAM(model, association='jcbb') (or 'nn'), or data.with_true_identities() for the oracle's dataset")
+            f"(-1: unknown or clutter) and {who} uses known association; use "
+            "EKFSLAM(model, association='jcbb') (or 'nn'), which associates on its own, or "
+            "data.with_true_identities() for the oracle's dataset")
     return value
 
 

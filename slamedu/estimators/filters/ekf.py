@@ -211,7 +211,7 @@ class EKFSLAM:
         """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "EKFSLAM")
         model = self.model
-        base.dataset(data, model, identities=self.association == "known")
+        base.dataset(data, model, identities=self.association == "known", who="EKFSLAM(association='known')")
         if self.association != "known":
             return run_associating(self, data)
         n_steps, n_landmarks = data.n_steps, data.n_landmarks

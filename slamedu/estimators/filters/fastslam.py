@@ -192,7 +192,7 @@ class FastSLAM:
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "FastSLAM")
-        base.dataset(data, self.model)
+        base.dataset(data, self.model, who=type(self).__name__)
         for name in ("controls", "obs_z", "start_pose"):
             if not np.all(np.isfinite(getattr(data, name))):
                 raise ValueError(f"{name}: the dataset holds NaN or inf (was it modified after construction?)")

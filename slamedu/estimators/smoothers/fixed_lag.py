@@ -151,7 +151,7 @@ class FixedLagSmoother:
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Smooth ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "FixedLagSmoother")
-        base.dataset(data, self.model)
+        base.dataset(data, self.model, who=type(self).__name__)
         n_steps, n_landmarks = data.n_steps, data.n_landmarks
         snapshot_steps = set(validation.resolve_steps("record_window_at", self.record_window_at, n_steps))
         start = time.perf_counter()

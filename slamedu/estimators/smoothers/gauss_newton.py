@@ -145,7 +145,7 @@ class GaussNewtonSmoother:
         poses, landmarks at their first sighting), an :class:`~slamedu.Estimate` (e.g. an EKF's,
         to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
         """
-        base.dataset(data, self.model)
+        base.dataset(data, self.model, who=type(self).__name__)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)

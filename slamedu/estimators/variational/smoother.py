@@ -208,7 +208,7 @@ class VariationalSmoother:
         The returned estimate's ``posterior`` is a
         :class:`~slamedu.estimators.posteriors.VariationalPosterior`: samples of q and the ELBO's terms.
         """
-        base.dataset(data, self.model)
+        base.dataset(data, self.model, who=type(self).__name__)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)

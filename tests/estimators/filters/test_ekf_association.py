@@ -1,0 +1,84 @@
+"""EKF-SLAM that is not told who is who: nearest neighbour and JCBB on a world with clutter and
+missed detections; the estimators with known association refuse such data, naming the field."""
+import numpy as np
+import pytest
+
+import slamedu as se
+from slamedu import metrics
+
+
+@pytest.fixture(scope="module")
+def world():
+    scenario = se.scenarios.circuit(200, 20, seed=2)
+    data = se.simulate(scenario, seed=2, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    return scenario.model(), data
+
+
+@pytest.fixture(scope="module")
+def runs(world):
+    model, data = world
+    known = se.EKFSLAM(model, progress=False).run(data.with_true_identities())
+    return {"known": known, **{a: se.EKFSLAM(model, progress=False, association=a).run(data) for a in ("nn", "jcbb")}}
+
+
+def test_jcbb_finds_who_is_who_and_keeps_the_known_filters_path(world, runs):
+    model, data = world
+    assert data.n_unidentified == data.n_obs and np.any(data.true_association < 0)  # no identities, some clutter
+    scores = metrics.association_scores(runs["jcbb"], data)
+    assert scores["precision"] >= 0.99 and scores["recall"] >= 0.95
+    assert scores["n_spurious"] == 0 and scores["n_missed"] == 0  # the clutter did not grow the map
+    assert metrics.ate(runs["jcbb"], data) <= 1.15 * metrics.ate(runs["known"], data)
+    nn = metrics.association_scores(runs["nn"], data)
+    assert nn["precision"] < scores["precision"] and nn["n_spurious"] > 0
+
+
+def test_the_estimate_carries_its_own_map_and_association(world, runs):
+    model, data = world
+    est = runs["jcbb"]
+    info = est.info
+    assert info.association.shape == (data.n_obs,) and info.association.max() < est.n_landmarks
+    assert info.n_started == info.n_deleted + info.n_tentative + est.n_landmarks
+    assert info.jcbb_nodes.shape == (data.n_steps,) and info.jcbb_nodes.max() > 0
+    assert runs["nn"].info.jcbb_nodes is None
+    # the map matched to the true landmarks before its error is measured
+    errors = metrics.landmark_errors(est, data)
+    assert errors.shape == (data.n_landmarks,) and np.nanmax(errors) < 2.0
+    assert np.count_nonzero(np.isfinite(errors)) == est.n_landmarks
+    row = metrics.summary(est, data)
+    assert row["association_precision"] == pytest.approx(metrics.association_scores(est, data)["precision"])
+    assert "association_precision" not in metrics.summary(runs["known"], data.with_true_identities())
+
+
+def test_the_known_filters_association_scores_are_perfect(world, runs):
+    _, data = world
+    known = data.with_true_identities()
+    scores = metrics.association_scores(runs["known"], known)
+    assert scores["precision"] == 1.0 and scores["recall"] == 1.0 and scores["n_spurious"] == 0
+
+
+def test_batch_updates_associate_too(world, runs):
+    model, data = world
+    batch = se.EKFSLAM(model, progress=False, association="jcbb", update="batch").run(data)
+    assert metrics.association_scores(batch, data)["precision"] >= 0.99
+    assert metrics.ate(batch, data) == pytest.approx(metrics.ate(runs["jcbb"], data), rel=0.1)
+
+
+@pytest.mark.parametrize("make", [
+    lambda m: se.EKFSLAM(m, progress=False),
+    lambda m: se.FastSLAM(m, n_particles=5, progress=False),
+    lambda m: se.GaussNewtonSmoother(m, progress=False),
+], ids=["ekf", "fastslam", "gauss-newton"])
+def test_known_association_refuses_data_without_identities(world, make):
+    model, data = world
+    with pytest.raises(ValueError, match=r"obs_landmark.*association='jcbb'"):
+        make(model).run(data)
+
+
+def test_bad_association_options_name_their_field(world):
+    model, _ = world
+    with pytest.raises(ValueError, match="association"):
+        se.EKFSLAM(model, association="greedy")
+    with pytest.raises(ValueError, match="association_gate"):
+        se.EKFSLAM(model, association="jcbb", association_gate=1.0)
+    with pytest.raises(TypeError, match="landmark_life"):
+        se.EKFSLAM(model, association="jcbb", landmark_life={"confirm_after": 2})
