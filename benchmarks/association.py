@@ -1,0 +1,158 @@
+"""Who is who, measured: JCBB's cost on one step, and the EKF with unknown association on a
+cluttered circuit (issue 23's targets).
+
+    .venv/bin/python benchmarks/association.py            # both parts (about a minute, one core)
+    .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
+
+**One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
+(``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the
+sensor ever sees; the map is the first 100 seen) is filtered with known association until all 100
+are in the EKF's joint state; at each later step the filter's
+state after step t - 1 is predicted to step t and step t's measurements (pD = 0.9, 0.5 clutter per
+step, identities withheld) are associated against all 100 landmarks: the individual distances of
+every pairing (:class:`slamedu.association.StepProblem`, 10 x 100), then JCBB. The script prints the
+time of the steps with exactly 10 measurements (median and worst of 20 repeats each, the best
+repeat of each step) and the branch-and-bound nodes visited, against the :math:`11^{10}` hypotheses
+of the full tree, and the number of measurements in a step against the nodes (linear, not
+exponential, on these worlds).
+
+**The 1000-step circuit, 50 landmarks, pD = 0.9, 0.5 clutter per step** (the same draws without
+identities): EKF-SLAM with JCBB and with nearest neighbour against the same filter told the true
+association (on the same measurements, the clutter dropped): association precision and recall
+(:func:`slamedu.metrics.association_scores`), mapped, spurious and missed landmarks, ATE, and the
+ratio of the ATE to the known-association filter's.
+
+One BLAS thread (set before numpy loads), one process.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+if __name__ == "__main__":
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_var] = "1"
+
+import numpy as np  # noqa: E402
+
+import slamedu as se  # noqa: E402
+from slamedu import metrics  # noqa: E402
+from slamedu.association import StepProblem, jcbb  # noqa: E402
+from slamedu.estimators.filters.ekf_updates import predict_covariance  # noqa: E402
+
+COMMAND = "python benchmarks/association.py"
+
+
+def jcbb_step_timing(n_landmarks: int = 100, n_measurements: int = 10, repeats: int = 20) -> dict:
+    """JCBB against the whole map on every step (after the map is complete) with ``n_measurements``
+    measurements; see the module docstring."""
+    # 125 landmarks scattered along the route, of which the sensor (forward, 120 degrees) sees 101: the
+    # map is the first 100 seen (a measurement of the last one is, to it, a landmark not yet mapped)
+    scenario = se.scenarios.circuit(400, 125, seed=0, landmarks_in_view=10)
+    data = se.simulate(scenario, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    model = scenario.model()
+    known = data.with_true_identities()
+    first_seen = np.full(scenario.n_landmarks, data.n_steps)
+    np.minimum.at(first_seen, known.obs_landmark, known.obs_step)
+    mapped = np.sort(np.argsort(first_seen, kind="stable")[:n_landmarks])
+    complete = int(first_seen[mapped].max()) + 1  # every step from here on sees the whole map in the state
+    rows = np.concatenate([np.arange(3), (3 + 2 * mapped[:, None] + np.arange(2)).ravel()])
+    est = se.EKFSLAM(model, progress=False, record_map_at=list(range(complete, data.n_steps - 1))).run(known)
+    steps, times, nodes, pairings, by_k = [], [], [], [], {}
+    for t in range(complete + 1, data.n_steps):
+        z = data.obs_z[data.obs_offsets[t]: data.obs_offsets[t + 1]]
+        if len(z) == 0:
+            continue
+        pose, cov = est.poses[t - 1], np.asfortranarray(est.info.state_cov_at[t - 1][np.ix_(rows, rows)])
+        landmarks = est.info.map_at[t - 1][mapped]
+        jacobian = model.motion.jacobian_state(pose, data.controls[t])
+        pose = model.motion.f(pose, data.controls[t])
+        predict_covariance(cov, jacobian, model.motion_noise)
+        best = np.inf
+        for _ in range(repeats if len(z) == n_measurements else 1):
+            tick = time.perf_counter()
+            problem = StepProblem.linearise(model.sensor, pose, landmarks, cov, z, model.obs_noise)
+            _, stats = jcbb(problem)
+            best = min(best, time.perf_counter() - tick)
+        by_k.setdefault(len(z), []).append(stats["nodes"])
+        if len(z) == n_measurements:
+            steps.append(t)
+            times.append(best)
+            nodes.append(stats["nodes"])
+            pairings.append(stats["pairings"])
+    return {"steps": steps, "times_s": np.array(times), "nodes": np.array(nodes), "pairings": np.array(pairings),
+            "nodes_by_k": {k: (len(v), float(np.mean(v)), int(np.max(v))) for k, v in sorted(by_k.items())},
+            "n_landmarks": n_landmarks, "n_measurements": n_measurements}
+
+
+def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_probability: float = 0.9,
+                        clutter_rate: float = 0.5, seed: int = 0) -> list[dict]:
+    """EKF-SLAM known / JCBB / nearest neighbour on one cluttered circuit; one row each."""
+    scenario = se.scenarios.circuit(n_steps, n_landmarks, seed=seed)
+    data = se.simulate(scenario, seed=seed, identities=False, detection_probability=detection_probability,
+                       clutter_rate=clutter_rate)
+    known = data.with_true_identities()
+    model = scenario.model()
+    rows = []
+    reference = se.EKFSLAM(model, progress=False).run(known)
+    ate_known = metrics.ate(reference, known)
+    rows.append({"association": "known", "ate": ate_known, "runtime_s": reference.runtime_s,
+                 **metrics.association_scores(reference, known), "n_obs": known.n_obs})
+    for strategy in ("jcbb", "nn"):
+        est = se.EKFSLAM(model, progress=False, association=strategy).run(data)
+        row = {"association": strategy, "ate": metrics.ate(est, data), "runtime_s": est.runtime_s,
+               **metrics.association_scores(est, data), "n_obs": data.n_obs}
+        if est.info.jcbb_nodes is not None:
+            row["max_nodes"] = int(est.info.jcbb_nodes.max())
+        rows.append(row)
+    for row in rows:
+        row["ate_ratio"] = row["ate"] / ate_known
+    return rows, data
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="a 300-step circuit instead of 1000 steps")
+    args = parser.parse_args(argv)
+    command = COMMAND + (" --quick" if args.quick else "")
+
+    print(f"$ {command}\n")
+    step = jcbb_step_timing()
+    print(f"JCBB on one step: 10 measurements against {step['n_landmarks']} mapped landmarks (EKF joint state, "
+          "1 thread)")
+    times_ms = 1e3 * step["times_s"]
+    print(f"  steps with 10 measurements: {len(step['steps'])}; time per step (individual distances of the "
+          f"10 x {step['n_landmarks']} pairings + JCBB): median {np.median(times_ms):.2f} ms, worst {times_ms.max():.2f} ms "
+          f"(target < 5 ms)")
+    print(f"  branch-and-bound nodes visited: median {np.median(step['nodes']):.0f}, worst {step['nodes'].max()} "
+          f"(the full tree: 11^10 = {11 ** 10:.2e} leaves); pairings found: median {np.median(step['pairings']):.0f}")
+    print("  nodes against the measurements in a step (every step after the map is complete):")
+    print("    k  steps  mean nodes  worst")
+    for k, (count, mean, worst) in step["nodes_by_k"].items():
+        print(f"   {k:2d}  {count:5d}  {mean:10.1f}  {worst:5d}")
+
+    n_steps = 300 if args.quick else 1000
+    print(f"\nEKF-SLAM on the {n_steps}-step circuit, 50 landmarks, detection probability 0.9, "
+          "0.5 clutter per step (seed 0)")
+    rows, data = circuit_association(n_steps=n_steps)
+    print(f"  {data.n_obs} measurements, {int(np.sum(data.true_association < 0))} of them clutter; "
+          f"{int(data.landmark_observed.sum())} landmarks seen")
+    print("  association  precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
+    for row in rows:
+        print(f"  {row['association']:11s}  {100 * row['precision']:8.2f}%  {100 * row['recall']:5.2f}%  "
+              f"{row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  {row['ate']:8.3f}  "
+              f"{row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
+    jc = next(r for r in rows if r["association"] == "jcbb")
+    print(f"\n  targets: JCBB precision >= 99 %: {100 * jc['precision']:.2f} % "
+          f"({'met' if jc['precision'] >= 0.99 else 'NOT met'}); recall >= 95 %: {100 * jc['recall']:.2f} % "
+          f"({'met' if jc['recall'] >= 0.95 else 'NOT met'}); EKF ATE within 15 % of known: "
+          f"{100 * (jc['ate_ratio'] - 1):+.1f} % ({'met' if jc['ate_ratio'] <= 1.15 else 'NOT met'})")
+    print(f"  JCBB step with 10 measurements, 100 landmarks < 5 ms: median {np.median(times_ms):.2f} ms "
+          f"({'met' if np.median(times_ms) < 5 else 'NOT met'}), worst {times_ms.max():.2f} ms")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
