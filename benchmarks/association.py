@@ -20,7 +20,10 @@ exponential, on these worlds).
 identities): EKF-SLAM with JCBB and with nearest neighbour against the same filter told the true
 association (on the same measurements, the clutter dropped): association precision and recall
 (:func:`slamedu.metrics.association_scores`), mapped, spurious and missed landmarks, ATE, and the
-ratio of the ATE to the known-association filter's.
+ratio of the ATE to the known-association filter's; each also with ``drop_ambiguous=False`` (the
+pairings whose landmark has a second return in its gate kept). ``--other-draws N`` repeats the
+circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
+far they hold.
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -100,9 +103,10 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
     ate_known = metrics.ate(reference, known)
     rows.append({"association": "known", "ate": ate_known, "runtime_s": reference.runtime_s,
                  **metrics.association_scores(reference, known), "n_obs": known.n_obs})
-    for strategy in ("jcbb", "nn"):
-        est = se.EKFSLAM(model, progress=False, association=strategy).run(data)
-        row = {"association": strategy, "ate": metrics.ate(est, data), "runtime_s": est.runtime_s,
+    for strategy, drop in (("jcbb", True), ("nn", True), ("jcbb", False), ("nn", False)):
+        est = se.EKFSLAM(model, progress=False, association=strategy, drop_ambiguous=drop).run(data)
+        label = strategy if drop else f"{strategy}, ambiguous kept"
+        row = {"association": label, "ate": metrics.ate(est, data), "runtime_s": est.runtime_s,
                **metrics.association_scores(est, data), "n_obs": data.n_obs}
         if est.info.jcbb_nodes is not None:
             row["max_nodes"] = int(est.info.jcbb_nodes.max())
@@ -115,8 +119,11 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a 300-step circuit instead of 1000 steps")
+    parser.add_argument("--other-draws", type=int, default=4,
+                        help="also run the circuit with seeds 1..N (landmarks and noise), one line each (default 4)")
     args = parser.parse_args(argv)
-    command = COMMAND + (" --quick" if args.quick else "")
+    command = COMMAND + (" --quick" if args.quick else "") + \
+        (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "")
 
     print(f"$ {command}\n")
     step = jcbb_step_timing()
@@ -139,9 +146,9 @@ def main(argv=None) -> None:
     rows, data = circuit_association(n_steps=n_steps)
     print(f"  {data.n_obs} measurements, {int(np.sum(data.true_association < 0))} of them clutter; "
           f"{int(data.landmark_observed.sum())} landmarks seen")
-    print("  association  precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
+    print("  association             precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
     for row in rows:
-        print(f"  {row['association']:11s}  {100 * row['precision']:8.2f}%  {100 * row['recall']:5.2f}%  "
+        print(f"  {row['association']:22s}  {100 * row['precision']:8.2f}%  {100 * row['recall']:5.2f}%  "
               f"{row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  {row['ate']:8.3f}  "
               f"{row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
     jc = next(r for r in rows if r["association"] == "jcbb")
@@ -151,6 +158,15 @@ def main(argv=None) -> None:
           f"{100 * (jc['ate_ratio'] - 1):+.1f} % ({'met' if jc['ate_ratio'] <= 1.15 else 'NOT met'})")
     print(f"  JCBB step with 10 measurements, 100 landmarks < 5 ms: median {np.median(times_ms):.2f} ms "
           f"({'met' if np.median(times_ms) < 5 else 'NOT met'}), worst {times_ms.max():.2f} ms")
+    if args.other_draws:
+        print(f"\n  other draws of the same circuit (seed s: its landmarks and its noise): JCBB | NN, defaults")
+        print("  seed  JCBB precision  recall  spurious  ATE / known  |  NN precision  recall  spurious  ATE / known")
+        for seed in range(1, args.other_draws + 1):
+            other, _ = circuit_association(n_steps=n_steps, seed=seed)
+            j, n = (next(r for r in other if r["association"] == name) for name in ("jcbb", "nn"))
+            print(f"  {seed:4d}  {100 * j['precision']:13.2f}%  {100 * j['recall']:5.2f}%  {j['n_spurious']:8d}  "
+                  f"{j['ate_ratio']:11.3f}  |  {100 * n['precision']:11.2f}%  {100 * n['recall']:5.2f}%  "
+                  f"{n['n_spurious']:8d}  {n['ate_ratio']:11.3f}")
     sys.stdout.flush()
 
 

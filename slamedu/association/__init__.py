@@ -2,8 +2,8 @@
 
 - :mod:`.compatibility`: a step's innovations against the belief, individual compatibility (the
   Mahalanobis distance against a :math:`\\chi^2_2` gate) and joint compatibility of a hypothesis;
-- :mod:`.search`: nearest neighbour and JCBB (Neira and Tardós 2001), and the brute force that
-  checks JCBB;
+- :mod:`.search`: nearest neighbour and JCBB (Neira and Tardós 2001), the brute force that
+  checks JCBB, and the rule that drops ambiguous pairings;
 - :mod:`.lifecycle`: the new-landmark rule and the life of a landmark (tentative, confirmed,
   deleted).
 
@@ -11,11 +11,12 @@ It imports no estimator: the filters and smoothers call it with their own belief
 """
 from .compatibility import StepProblem, chi2_threshold, joint_nis
 from .lifecycle import LifeCycle, Tracks, expected_in_view, new_landmarks
-from .search import NONE, best_by_enumeration, jcbb, jointly_compatible, nearest_neighbour, pairs_of
+from .search import NONE, best_by_enumeration, jcbb, jointly_compatible, nearest_neighbour, pairs_of, \
+    unambiguous
 
 #: The strategies an estimator's ``association=`` option takes.
 STRATEGIES = ("known", "nn", "jcbb")
 
 __all__ = ["LifeCycle", "NONE", "STRATEGIES", "StepProblem", "Tracks", "best_by_enumeration", "chi2_threshold",
            "expected_in_view", "jcbb", "joint_nis", "jointly_compatible", "nearest_neighbour", "new_landmarks",
-           "pairs_of"]
+           "pairs_of", "unambiguous"]

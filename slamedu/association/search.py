@@ -133,3 +133,40 @@ def best_by_enumeration(problem: StepProblem, gate: float = 0.99) -> np.ndarray:
         if key > best_key:
             best, best_key = np.array(choice), key
     return best
+
+
+def unambiguous(assignment, d2, threshold: float, landmark_threshold: float | None = None) -> np.ndarray:
+    r"""The assignment without its **ambiguous** pairings. A pairing :math:`(i, j)` is dropped when
+
+    - a measurement :math:`i'` the assignment leaves unpaired could be :math:`j` as well,
+      :math:`D^2_{i'j} <` ``threshold`` (the new-landmark gate :math:`\chi^2_2(\alpha_{\text{new}})`
+      in the estimators: a return too close to :math:`j` to start a landmark of its own), or
+    - (with ``landmark_threshold``, the association gate :math:`\chi^2_2(\alpha)`) :math:`i` could be
+      a landmark :math:`j'` that took no measurement, :math:`D^2_{ij'} <` ``landmark_threshold``.
+
+    Two returns in one landmark's gate (a clutter return beside the real one, a landmark not yet
+    mapped beside a mapped one) leave one of them unexplained, and the search may have paired the
+    wrong one; with one landmark in view joint compatibility has nothing to tell them apart, and a
+    tie in the number of pairings is broken by :math:`D^2_{\mathcal H}` alone. The rule uses
+    neither: a step later the landmark is usually seen alone. Dropped measurements do not start
+    landmarks either (they lie inside a landmark's gate). A filter needs this most at a loop closure,
+    where the gates are widest and a wrong pairing cannot be taken back.
+    """
+    assignment = np.array(assignment, dtype=int)
+    d2 = np.asarray(d2, dtype=float)
+    paired = np.flatnonzero(assignment != NONE)
+    if len(paired) == 0:
+        return assignment
+    free_measurements = assignment == NONE
+    taken = np.zeros(d2.shape[1], dtype=bool)
+    taken[assignment[paired]] = True
+    drop = []
+    for i in paired:
+        j = assignment[i]
+        rival = np.any(free_measurements & (d2[:, j] < threshold))
+        if landmark_threshold is not None:
+            rival = rival or np.any(~taken & (d2[i] < landmark_threshold))
+        if rival:
+            drop.append(i)
+    assignment[drop] = NONE
+    return assignment

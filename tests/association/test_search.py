@@ -101,3 +101,19 @@ def test_no_landmark_and_no_measurement():
     np.testing.assert_array_equal(nearest_neighbour(problem), [-1])
     with pytest.raises(ValueError, match="gate"):
         jcbb(problem, gate=1.5)
+
+
+def test_ambiguous_pairings_are_dropped():
+    """Landmark 0 has two returns in its new-landmark gate and took one: neither is trusted. Measurement 2
+    could be landmark 1 (paired) or landmark 2 (left without a measurement): dropped with the
+    association gate given, kept without it."""
+    from slamedu.association import unambiguous
+    d2 = np.array([[1.0, 80.0, 90.0],
+                   [11.0, 70.0, 60.0],   # unpaired, but inside landmark 0's new-landmark gate (13.8)
+                   [50.0, 2.0, 8.0],     # paired with 1, but landmark 2 (free) is inside the gate (9.2)
+                   [60.0, 40.0, 30.0]])  # far from all: unpaired, no rival
+    assignment = np.array([0, -1, 1, -1])
+    np.testing.assert_array_equal(unambiguous(assignment, d2, 13.8), [-1, -1, 1, -1])
+    np.testing.assert_array_equal(unambiguous(assignment, d2, 13.8, 9.2), [-1, -1, -1, -1])
+    clear = np.array([[1.0, 80.0], [60.0, 40.0], [50.0, 2.0]])  # no rival anywhere: all kept
+    np.testing.assert_array_equal(unambiguous([0, -1, 1], clear, 13.8, 9.2), [0, -1, 1])

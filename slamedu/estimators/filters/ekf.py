@@ -177,6 +177,9 @@ class EKFSLAM:
     landmark_life : LifeCycle, optional
         The new-landmark rule and the life cycle (:class:`slamedu.association.LifeCycle`; its
         defaults when None).
+    drop_ambiguous : bool
+        With unknown association, drop a pairing whose landmark has a second, unexplained return
+        inside its new-landmark gate (:func:`slamedu.association.unambiguous`; True by default).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]``,
     ``pose_covs[t]`` after the measurements of step t; the map at the last step. ``info`` keys:
@@ -194,13 +197,16 @@ class EKFSLAM:
 
     def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "sequential",
                  progress: bool = True, association: str = "known", association_gate: float = 0.99,
-                 landmark_life: LifeCycle | None = None):
+                 landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True):
         self.model = base.model(model)
         self.association = choice("association", association, STRATEGIES)
         self.association_gate = gate_probability("association_gate", association_gate)
         self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
         if not isinstance(self.landmark_life, LifeCycle):
             raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
+        if not isinstance(drop_ambiguous, (bool, np.bool_)):
+            raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
+        self.drop_ambiguous = bool(drop_ambiguous)
         self.gating = base.gating_option(gating, self.model)
         self.update = choice("update", update, UPDATES)
         self.gate_threshold = base.gate_threshold(self.gating)

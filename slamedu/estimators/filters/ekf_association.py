@@ -10,7 +10,12 @@ columns set to zero: marginalised out). Each step:
    sensor's range): the innovations :math:`y_{ij}`, their covariances :math:`S_{ij}` and the
    :math:`D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}` (:class:`~slamedu.association.StepProblem`);
 3. **associate**: nearest neighbour or JCBB on the landmarks with a measurement inside the gate
-   :math:`\chi^2_2(\alpha)` (:mod:`slamedu.association.search`);
+   :math:`\chi^2_2(\alpha)` (:mod:`slamedu.association.search`); with ``drop_ambiguous`` (the
+   default) the ambiguous pairings are then dropped (:func:`slamedu.association.unambiguous`: a
+   landmark with a second, unexplained return inside its new-landmark gate), since a wrong
+   pairing, above all at a loop closure, is what a filter cannot take back (the rule's other half,
+   a measurement inside the gate of a landmark left unpaired, is not used: two mapped landmarks close
+   together would never be updated while one of them is missed);
 4. **update** with the associated pairs (the filter's own ``update=``, sequential or batch), then
    start a landmark from each measurement far from every landmark (the new-landmark rule), placed
    from the updated pose as in the known-association filter; the rest (ambiguous) are not used;
@@ -31,7 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ...association import StepProblem, Tracks, chi2_threshold, expected_in_view, jcbb, \
-    nearest_neighbour, new_landmarks
+    nearest_neighbour, new_landmarks, unambiguous
 from ...data import Estimate
 from ..results import FilterInfo
 from .ekf_updates import POSE, add_landmark, batch_innovation, batch_update, joseph_update, predict_covariance, \
@@ -122,6 +127,8 @@ def run_associating(ekf, data) -> Estimate:
                     nodes[t] = stats["nodes"]
                 else:
                     chosen = nearest_neighbour(sub, gate, d2[:, candidates])
+                if ekf.drop_ambiguous:
+                    chosen = unambiguous(chosen, d2[:, candidates], chi2_threshold(rules.new_landmark_gate, 2))
                 paired = chosen >= 0
                 assignment[paired] = near[candidates[chosen[paired]]]
             rows = np.flatnonzero(assignment >= 0)

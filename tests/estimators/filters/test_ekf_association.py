@@ -18,7 +18,9 @@ def world():
 def runs(world):
     model, data = world
     known = se.EKFSLAM(model, progress=False).run(data.with_true_identities())
-    return {"known": known, **{a: se.EKFSLAM(model, progress=False, association=a).run(data) for a in ("nn", "jcbb")}}
+    runs = {"known": known, **{a: se.EKFSLAM(model, progress=False, association=a).run(data) for a in ("nn", "jcbb")}}
+    runs["nn-ambiguous"] = se.EKFSLAM(model, progress=False, association="nn", drop_ambiguous=False).run(data)
+    return runs
 
 
 def test_jcbb_finds_who_is_who_and_keeps_the_known_filters_path(world, runs):
@@ -28,8 +30,9 @@ def test_jcbb_finds_who_is_who_and_keeps_the_known_filters_path(world, runs):
     assert scores["precision"] >= 0.99 and scores["recall"] >= 0.95
     assert scores["n_spurious"] == 0 and scores["n_missed"] == 0  # the clutter did not grow the map
     assert metrics.ate(runs["jcbb"], data) <= 1.15 * metrics.ate(runs["known"], data)
-    nn = metrics.association_scores(runs["nn"], data)
-    assert nn["precision"] < scores["precision"] and nn["n_spurious"] > 0
+    # nearest neighbour, keeping the pairings whose landmark has a second return in its gate, grows twins
+    nn = metrics.association_scores(runs["nn-ambiguous"], data)
+    assert nn["precision"] < scores["precision"] - 0.05 and nn["n_spurious"] > 0
 
 
 def test_the_estimate_carries_its_own_map_and_association(world, runs):
@@ -82,3 +85,5 @@ def test_bad_association_options_name_their_field(world):
         se.EKFSLAM(model, association="jcbb", association_gate=1.0)
     with pytest.raises(TypeError, match="landmark_life"):
         se.EKFSLAM(model, association="jcbb", landmark_life={"confirm_after": 2})
+    with pytest.raises(TypeError, match="drop_ambiguous"):
+        se.EKFSLAM(model, association="jcbb", drop_ambiguous="yes")
