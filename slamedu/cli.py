@@ -15,6 +15,7 @@ from pathlib import Path
 
 from . import __version__, scenarios
 from .estimators import registry
+from .association import STRATEGIES
 from .estimators.registry import FASTSLAM_VERSIONS, INITIALS, Options
 
 CIRCUIT_ONLY = ("steps", "landmarks", "motion", "world_seed")
@@ -143,17 +144,32 @@ def _compare(args) -> int:
             raise CliError("--scenario, --steps, --landmarks, --motion, --world-seed, --matched: only for simulated "
                            "worlds, not with --data or --dataset")
         data, model, title = _recorded(args)
+        if args.detection is not None or args.clutter is not None:
+            raise CliError("--detection, --clutter: only for simulated worlds, not with --data or --dataset")
+        if args.association != "known" and data.has_identities:
+            data = data.without_identities()  # the run's own identities withheld, kept for the metrics
     else:
         world = _scenario(args)
-        data, model = simulate(world, seed=args.seed), world.model(matched=args.matched)
+        data = simulate(world, seed=args.seed, identities=args.association == "known",
+                        detection_probability=1.0 if args.detection is None else args.detection,
+                        clutter_rate=0.0 if args.clutter is None else args.clutter)
+        if args.association == "known" and not data.has_identities:
+            raise CliError("--clutter: clutter returns have no landmark; give --association nn or jcbb with it")
+        model = world.model(matched=args.matched)
         title = f"{data.name}, {'matched' if args.matched else 'assumed'} model"
     out = _output_folder(args.out)
     json_path = _output_file(args.json, "--json")
     options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, seed=args.seed,
-                      progress=not args.quiet, initial=args.initial)
+                      progress=not args.quiet, initial=args.initial, association=args.association)
     if not args.quiet:
         print(f"{data}\nmodel: {model!r}")
-    estimates, rows = compare(data, model, methods, options=options)
+    try:
+        estimates, rows = compare(data, model, None if args.methods == "all" and args.association != "known"
+                                  else methods, options=options)
+    except ValueError as error:
+        if str(error).startswith("association:"):
+            raise CliError("--association, --methods: " + str(error).removeprefix("association: ")) from None
+        raise
     print(metrics.format_table(rows))
     fig = plot_comparison(data, estimates, title=title)
     fig.savefig(out / "compare.png", dpi=110, bbox_inches="tight")
@@ -264,6 +280,13 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--initial", choices=INITIALS, default=Options().initial,
                          help=f"where the smoothers start: a filter's estimate or dead reckoning (default "
                               f"{Options().initial})")
+    compare.add_argument("--association", choices=STRATEGIES, default="known",
+                         help="known: the data say who is who (default); nn (nearest neighbour) or jcbb (joint "
+                              "compatibility): the identities are withheld and the estimators that associate on "
+                              f"their own run ({', '.join(registry.names_for('jcbb'))})")
+    compare.add_argument("--detection", type=float, help="simulated worlds: detection probability in (0, 1] (default 1)")
+    compare.add_argument("--clutter", type=float,
+                         help="simulated worlds: spurious returns per step (default 0; needs --association nn or jcbb)")
     compare.add_argument("--out", default="out", help="folder for the figure and the estimates (default out/)")
     compare.add_argument("--json", help="also write the table as JSON here")
     compare.add_argument("--quiet", action="store_true", help="no progress bars, warnings or chatter; the table only")

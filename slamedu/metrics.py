@@ -256,18 +256,25 @@ def dead_reckoning_summary(data: Dataset) -> dict:
 _COLUMNS = (("label", "method", -26, ""), ("kind", "kind", -9, ""), ("pose_rmse", "pose [m]", 9, ".3f"),
             ("ate", "ATE [m]", 8, ".3f"), ("heading_rmse", "head [rad]", 10, ".4f"), ("landmark_rmse", "map [m]", 9, ".3f"),
             ("nees", "NEES (3)", 10, ".4g"), ("runtime_s", "time [s]", 10, ".3f"))
+#: shown only when some row has them (an estimate that associated on its own)
+_ASSOCIATION_COLUMNS = (("association_precision", "precision", 9, ".3f"), ("association_recall", "recall", 7, ".3f"),
+                        ("n_mapped", "mapped", 6, "d"), ("n_spurious", "spurious", 8, "d"))
 
 
 def format_table(rows) -> str:
     """A plain-text table of ``summary`` rows; missing entries stay blank. The method column shows each
-    row's ``label`` (what the estimate is, the name figures use too), else its ``method``."""
+    row's ``label`` (what the estimate is, the name figures use too), else its ``method``. Rows of
+    estimates that associated on their own add the association's precision and recall and the
+    mapped and spurious landmarks (:func:`association_scores`)."""
     def cell(text, width):
         return f"{text:<{-width}}" if width < 0 else f"{text:>{width}}"
 
-    header = "  ".join(cell(title, width) for _, title, width, _ in _COLUMNS)
+    rows = list(rows)
+    columns = _COLUMNS + (_ASSOCIATION_COLUMNS if any("association_precision" in row for row in rows) else ())
+    header = "  ".join(cell(title, width) for _, title, width, _ in columns)
     lines = [header, "-" * len(header)]
     for row in rows:
         row = {"label": row.get("method", ""), **row}
         lines.append("  ".join(cell(format(row[key], spec) if key in row else "", width)
-                               for key, _, width, spec in _COLUMNS))
+                               for key, _, width, spec in columns))
     return "\n".join(lines)

@@ -161,3 +161,17 @@ def test_compare_on_a_recorded_run(tmp_path, capsys):
     assert "EKF-SLAM" in capsys.readouterr().out
     assert "mrclam6:2" in _fails(["compare", "--dataset", "mrclam6:9", "--out", str(tmp_path), "--quiet"], capsys)
     assert "--matched" in _fails(["compare", "--dataset", "mrclam6:2", "--matched", "--out", str(tmp_path)], capsys)
+
+
+def test_compare_with_unknown_association(tmp_path, capsys):
+    """--association jcbb withholds the identities; the table adds the association's columns."""
+    argv = ["compare", "--scenario", "circuit", "--steps", "120", "--landmarks", "20", "--world-seed", "2",
+            "--association", "jcbb", "--detection", "0.9", "--clutter", "0.5", "--out", str(tmp_path), "--quiet"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "EKF-SLAM" in out and "precision" in out and "spurious" in out and "FastSLAM" not in out
+    assert "clutter" in _fails(["compare", "--scenario", "circuit", "--steps", "50", "--clutter", "0.5",
+                                "--out", str(tmp_path), "--quiet"], capsys)
+    err = _fails(["compare", "--association", "nn", "--methods", "ekf,gauss-newton", "--out", str(tmp_path),
+                  "--quiet"], capsys)
+    assert "--association" in err and "gauss-newton" in err and "use ekf" in err

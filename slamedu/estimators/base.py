@@ -36,9 +36,10 @@ def dataset(value, model: SlamModel | None = None, identities: bool = True, who:
     if identities and not value.has_identities:
         raise ValueError(
             f"obs_landmark: {value.n_unidentified} of the dataset's {value.n_obs} measurements have no identity "
-            f"(-1: unknown or clutter) and {who} uses known association; use "
-            "EKFSLAM(model, association='jcbb') (or 'nn'), which associates on its own, or "
-            "data.with_true_identities() for the oracle's dataset")
+            f"(-1: unknown or clutter) and {who} uses known association; use association='jcbb' (or 'nn'), "
+            "which decides who is who on its own: EKFSLAM(model, association='jcbb'), "
+            "se.compare(data, model, association='jcbb'), slamedu compare --association jcbb; "
+            "or data.with_true_identities() for the oracle's dataset")
     return value
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Callable
 
+from ..association import STRATEGIES
 from ..validation import choice, positive_int
 
 KINDS = ("filter", "smoother")
@@ -43,6 +44,8 @@ class Options:
     progress : tqdm progress bars.
     initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its
         time not counted) or ``"dead-reckoning"``.
+    association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
+        decides who is who: only the estimators whose spec lists it in ``associations``).
     """
 
     n_particles: int = 200
@@ -50,6 +53,7 @@ class Options:
     seed: int = 0
     progress: bool = True
     initial: str = "ekf"
+    association: str = "known"
 
     def __post_init__(self):
         positive_int("n_particles", self.n_particles)
@@ -57,6 +61,7 @@ class Options:
             raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
         choice("fastslam_version", self.fastslam_version, FASTSLAM_VERSIONS)
         choice("initial", self.initial, INITIALS)
+        choice("association", self.association, STRATEGIES)
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,8 @@ class EstimatorSpec:
     build : ``build(model, options) -> estimator``; the estimator has ``run(data, initial=None)``.
     summary : one line for the CLI's help and the home page's table.
     order : where it stands in tables (filters first, the reference smoother last).
+    associations : the ``Options.association`` strategies it takes (``("known",)``: it needs the
+        dataset's identities).
     public_name : the class exported as ``se.<public_name>`` (None: not exported, e.g. a
         second configuration of a class already exported).
     theory : its page on the site, relative to ``docs/`` (``"theory/ekf.md"``), listed under Theory.
@@ -86,11 +93,14 @@ class EstimatorSpec:
     public_name: str | None = None
     theory: str | None = None
     module: str = ""
+    associations: tuple = ("known",)
 
     def __post_init__(self):
         if not self.name or self.name != self.name.strip().lower() or " " in self.name or "," in self.name:
             raise ValueError(f"name: expected a lower-case key without spaces or commas, got {self.name!r}")
         choice("kind", self.kind, KINDS)
+        for strategy in self.associations:
+            choice("associations", strategy, STRATEGIES)
         if not callable(self.build):
             raise TypeError(f"build: expected a callable build(model, options), got {type(self.build).__name__}")
 
@@ -194,4 +204,19 @@ def build(name: str, model, options: Options = Options()):
     """The estimator registered as ``name``, configured from ``options``."""
     if not isinstance(options, Options):
         raise TypeError(f"options: expected registry.Options, got {type(options).__name__}")
-    return get(name).build(model, options)
+    spec = get(name)
+    check_association(spec, options.association)
+    return spec.build(model, options)
+
+
+def names_for(association: str) -> list[str]:
+    """The registered names (table order) of the estimators that take ``association``."""
+    choice("association", association, STRATEGIES)
+    return [s.name for s in specs() if association in s.associations]
+
+
+def check_association(spec: EstimatorSpec, association: str) -> None:
+    """Raise, naming the option and the estimators that take it, if ``spec`` does not take ``association``."""
+    if association not in spec.associations:
+        raise ValueError(f"association: {spec.name} ({spec.label}) needs known association, not {association!r}; "
+                         f"with association={association!r} use {', '.join(names_for(association))}")

@@ -37,7 +37,10 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
 
     ``methods``: a list or a comma-separated string of registry names (default: all).
     ``options`` (or its fields as keywords: ``n_particles``, ``fastslam_version``, ``seed``,
-    ``progress``, ``initial``): the shared settings. The smoothers start from an EKF-SLAM estimate
+    ``progress``, ``initial``, ``association``): the shared settings. With ``association="nn"`` or
+    ``"jcbb"`` (data without identities: ``obs_landmark`` -1) the default methods are those that
+    associate on their own (:func:`slamedu.estimators.registry.names_for`), and their rows add the
+    association metrics against ``data.true_association`` when it is known. The smoothers start from an EKF-SLAM estimate
     of the same data by default (its run time not counted in theirs), or from dead reckoning and
     first sightings with ``initial="dead-reckoning"``: on long runs with heading noise, a solve
     from dead reckoning can end in a wrong local optimum (lesson 6).
@@ -46,8 +49,13 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
         options = Options(**settings)
     elif settings:
         options = replace(options, **settings)
-    base.dataset(data, base.model(model))
+    known = options.association == "known"
+    base.dataset(data, base.model(model), identities=known, who="compare(association='known')")
+    if methods is None and not known:
+        methods = registry.names_for(options.association)
     specs = [registry.get(name) for name in registry.parse_methods(methods)]
+    for spec in specs:
+        registry.check_association(spec, options.association)
     estimates, rows = {}, []
     if data.has_truth:
         rows.append({**metrics.dead_reckoning_summary(data), "label": "dead reckoning", "kind": "-"})

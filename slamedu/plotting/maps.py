@@ -111,7 +111,8 @@ def plot_estimate(est: Estimate, ax=None, color: str = "tab:blue", ellipses_ever
     ``ellipses_every`` draws a pose ellipse every so many steps (default: about
     twenty along the path). ``landmark_observed`` (M,) bool, e.g.
     ``data.landmark_observed``, leaves out landmarks never seen: their estimate
-    is the prior, whose ellipse would dwarf the map.
+    is the prior, whose ellipse would dwarf the map; it is ignored for an estimate with a map of its
+    own (unknown association: every landmark it kept was seen, and it need not have M of them).
     """
     ax = _axes(ax)
     label = label or est.method
@@ -120,7 +121,9 @@ def plot_estimate(est: Estimate, ax=None, color: str = "tab:blue", ellipses_ever
     every = ellipses_every or max(1, est.n_steps // 20)
     for t in range(every - 1, est.n_steps, every):
         covariance_ellipse(ax, est.poses[t], est.pose_covs[t], n_std, color=color, lw=0.8, alpha=0.7)
-    shown = np.ones(est.n_landmarks, bool) if landmark_observed is None else np.asarray(landmark_observed, bool)
+    own_map = "association" in est.info
+    shown = (np.ones(est.n_landmarks, bool) if landmark_observed is None or own_map
+             else np.asarray(landmark_observed, bool))
     ax.scatter(est.landmarks[shown, 0], est.landmarks[shown, 1], marker="D", s=25, color=color, zorder=6,
                label=f"{label}: landmarks ({n_std:g}σ ellipses)")
     if landmark_ellipses:

@@ -345,7 +345,7 @@ class EKFSLAM:
 
 register(EstimatorSpec(
     name="ekf", kind="filter", label="EKF-SLAM", color="tab:blue", order=10, public_name="EKFSLAM",
-    theory="theory/ekf.md",
+    theory="theory/ekf.md", associations=STRATEGIES,
     summary="EKF-SLAM: one joint Gaussian over the pose and the map, updated step by step",
-    build=lambda model, options: EKFSLAM(model, progress=options.progress),
+    build=lambda model, options: EKFSLAM(model, progress=options.progress, association=options.association),
 ))

@@ -87,3 +87,16 @@ def test_bad_association_options_name_their_field(world):
         se.EKFSLAM(model, association="jcbb", landmark_life={"confirm_after": 2})
     with pytest.raises(TypeError, match="drop_ambiguous"):
         se.EKFSLAM(model, association="jcbb", drop_ambiguous="yes")
+
+
+def test_compare_takes_the_association_option(world):
+    model, data = world
+    estimates, rows = se.compare(data, model, association="jcbb", progress=False)
+    assert list(estimates) == se.estimators.registry.names_for("jcbb") == ["ekf"]
+    assert rows[-1]["association_precision"] >= 0.99 and rows[-1]["label"] == "EKF-SLAM"
+    with pytest.raises(ValueError, match=r"obs_landmark.*association='jcbb'"):
+        se.compare(data, model, methods="ekf", progress=False)
+    with pytest.raises(ValueError, match="association: fastslam"):
+        se.compare(data, model, methods="ekf,fastslam", association="nn", progress=False)
+    with pytest.raises(ValueError, match="association"):
+        se.estimators.registry.Options(association="oracle")
