@@ -62,6 +62,10 @@ API_GROUPS = [
      ["slamedu.estimators", "slamedu.factors", "estimators/*.py", "slamedu.estimators.filters", "estimators/filters/*.py",
       "slamedu.estimators.smoothers", "estimators/smoothers/*.py", "slamedu.estimators.variational",
       "estimators/variational/*.py"]),
+    ("api/association.md", "Data association",
+     "Who is who: individual and joint compatibility, nearest neighbour, JCBB with the brute force that checks "
+     "it, the new-landmark rule and the landmarks' life cycle (it imports no estimator).",
+     ["slamedu.association", "association/*.py"]),
     ("api/linalg.md", "The solver core",
      "The SLAM information matrix's structure, its Cholesky factors and selected inversion: the linear algebra "
      "under Gauss-Newton, the Laplace marginals and the structured variational family (it imports no estimator).",
