@@ -63,6 +63,16 @@ def test_jcbb_finds_the_brute_forces_hypothesis(case):
     assert stats["nodes"] <= (problem.n_landmarks + 1) ** problem.n_measurements * 2
 
 
+@pytest.mark.parametrize("case", range(6))
+def test_jcbb_and_the_brute_force_agree_on_larger_steps(case):
+    """Five landmarks, four measurements (6^4 = 1296 hypotheses), landmarks packed closer."""
+    rng = np.random.default_rng(500 + case)
+    problem = random_problem(rng, n_landmarks=5, n_measurements=4, spread=1.0)
+    found, stats = jcbb(problem)
+    np.testing.assert_array_equal(found, best_by_enumeration(problem))
+    assert stats["nodes"] < 6 ** 4
+
+
 def test_the_cases_are_not_trivial():
     """The random cases include steps where nearest neighbour and JCBB disagree, and steps with
     measurements left unpaired (else the comparison above would prove little)."""
