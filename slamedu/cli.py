@@ -1,8 +1,9 @@
-"""The ``slamedu`` command: ``simulate``, ``compare`` and ``bench``.
+"""The ``slamedu`` command: ``simulate``, ``compare``, ``study`` and ``bench``.
 
 ``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare`` runs every
 registered estimator on one world (simulated, a saved ``.npz`` or a recorded run) and prints
-the table (``make demo``); ``slamedu bench`` measures how their cost scales. Every error is
+the table (``make demo``); ``slamedu study`` runs them over many simulated worlds, on every core
+(``--jobs``) or on a dask cluster (``--scheduler``); ``slamedu bench`` measures how their cost scales. Every error is
 one line on stderr and exit status 2, before any long computation starts.
 """
 from __future__ import annotations
@@ -167,6 +168,58 @@ def _compare(args) -> int:
     return 0
 
 
+STUDY_QUANTITIES = ("pose_rmse", "ate", "landmark_rmse", "nees", "nees_in_band")
+
+
+def _study(args) -> int:
+    import json
+
+    from .experiments.montecarlo import study, table
+
+    methods = _methods(args.methods)
+    world = _scenario(args)
+    model = world.model(matched=args.matched)
+    json_path = _output_file(args.json, "--json")
+    client = None
+    if args.scheduler:
+        if args.jobs != 1:
+            raise CliError("--jobs, --scheduler: give one of them (the cluster decides how many workers)")
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise CliError("--scheduler: needs dask.distributed (pip install 'slamedu[cluster]')") from None
+        try:
+            client = Client(args.scheduler, timeout="20s")
+        except (OSError, TimeoutError) as error:
+            raise CliError(f"--scheduler: cannot reach the dask scheduler at {args.scheduler} ({error})") from None
+    options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False,
+                      initial=args.initial)
+    try:
+        results = study(world, methods, args.worlds, seed=args.seed, model=model, options=options,
+                        n_jobs=args.jobs, client=client, progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
+    tables = {q: table(results, q) for q in STUDY_QUANTITIES}
+    labels = {row["method"]: row.get("label", row["method"]) for row in results[0].rows}
+    print(f"{args.worlds} worlds of {world.name} ({'matched' if args.matched else 'assumed'} model), "
+          f"seed {args.seed}: median [10th, 90th percentile]")
+    print(f"{'method':<28}" + "".join(f"{q:>24}" for q in STUDY_QUANTITIES))
+    for method, label in labels.items():
+        cells = []
+        for q in STUDY_QUANTITIES:
+            t = tables[q][method]
+            cells.append(f"{t['median']:.3f} [{t['p10']:.3f}, {t['p90']:.3f}]")
+        print(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
+    if json_path:
+        json_path.write_text(json.dumps({"worlds": [{"index": r.index, "data_seed": r.data_seed,
+                                                     "estimator_seed": r.estimator_seed, "rows": r.rows}
+                                                    for r in results], "summary": tables}, indent=2))
+        if not args.quiet:
+            print(f"wrote {json_path}")
+    return 0
+
+
 def _bench(args) -> int:
     import matplotlib
 
@@ -268,6 +321,26 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--json", help="also write the table as JSON here")
     compare.add_argument("--quiet", action="store_true", help="no progress bars, warnings or chatter; the table only")
     compare.set_defaults(run=_compare, positive=("steps", "landmarks", "particles"))
+
+    study = sub.add_parser("study", help="every estimator over many simulated worlds, on every core or a cluster",
+                           description="Simulate --worlds noise draws of one scenario (per-world seeds from --seed, "
+                                       "the same whatever the engine), run the estimators on each, and print the "
+                                       "median and 10-90th percentiles of their errors and NEES.",
+                           epilog=_methods_help(), formatter_class=formatter)
+    add_scenario_arguments(study)
+    _add_estimator_arguments(study, particles=100)
+    study.add_argument("--worlds", type=int, default=20, help="number of simulated worlds (default 20)")
+    study.add_argument("--jobs", type=int, default=1,
+                       help="processes on this machine (default 1; -1: every core), one BLAS thread each")
+    study.add_argument("--scheduler", help="address of a dask scheduler (e.g. tcp://10.0.0.5:8786): run the worlds "
+                                           "on that cluster instead (needs slamedu[cluster])")
+    study.add_argument("--matched", action="store_true",
+                       help="assume the simulation's own noise (default: the scenario's assumed model)")
+    study.add_argument("--initial", choices=INITIALS, default=Options().initial,
+                       help=f"where the smoothers start (default {Options().initial})")
+    study.add_argument("--json", help="also write every world's rows and the summary as JSON here")
+    study.add_argument("--quiet", action="store_true", help="no progress bar or warnings; the table only")
+    study.set_defaults(run=_study, positive=("steps", "landmarks", "particles", "worlds"))
 
     bench = sub.add_parser("bench", help="time and memory of each estimator against T and M",
                            description="Sweep the number of steps T and of landmarks M on circuit worlds; write "

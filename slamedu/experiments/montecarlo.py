@@ -21,7 +21,8 @@ from functools import partial
 
 import numpy as np
 
-from .. import metrics, simulate
+from .. import metrics
+from ..simulate import simulate
 from ..estimators.registry import Options, parse_methods
 from ..validation import positive_int
 from .comparison import compare
@@ -103,10 +104,11 @@ def study(world, methods=None, n_worlds: int = 20, *, seed: int = 0, model=None,
           n_jobs: int = 1, client=None, progress: bool = True) -> list[WorldResult]:
     """Every estimator in ``methods`` (registry names; default all) on ``n_worlds`` simulations of
     ``world`` (a :class:`~slamedu.scenarios.Scenario`), with ``model`` (default the world's matched
-    model) and the shared ``options``. Returns one :class:`WorldResult` per world, in world order,
-    the same whatever ``n_jobs`` or ``client``."""
+    model, ``world.model(matched=True)``: a consistency study asks whether the estimators are right
+    about the noise they are told) and the shared ``options``. Returns one :class:`WorldResult` per
+    world, in world order, the same whatever ``n_jobs`` or ``client`` (run times aside)."""
     methods = parse_methods(methods)
-    model = world.model() if model is None else model
+    model = world.model(matched=True) if model is None else model
     options = Options(progress=False) if options is None else options
     seeds = world_seeds(seed, n_worlds)
     task = partial(_study_world, world=world, model=model, methods=methods, options=options)
