@@ -208,8 +208,8 @@ def _study(args) -> int:
     for method, label in labels.items():
         cells = []
         for q in STUDY_QUANTITIES:
-            t = tables[q][method]
-            cells.append(f"{t['median']:.3f} [{t['p10']:.3f}, {t['p90']:.3f}]")
+            t = tables[q].get(method)
+            cells.append("-" if t is None else f"{t['median']:.3f} [{t['p10']:.3f}, {t['p90']:.3f}]")
         print(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
     if json_path:
         json_path.write_text(json.dumps({"worlds": [{"index": r.index, "data_seed": r.data_seed,

@@ -117,15 +117,19 @@ def study(world, methods=None, n_worlds: int = 20, *, seed: int = 0, model=None,
 
 
 def table(results: list[WorldResult], quantity: str = "pose_rmse") -> dict:
-    """Per method (the rows' ``method``): the median, 10th and 90th percentile of ``quantity`` over the
-    worlds, and the number of worlds."""
+    """Per method (the rows' ``method``) that reports ``quantity``: the median, 10th and 90th percentile
+    over the worlds, and the number of worlds. Rows without it (dead reckoning has no map, no NEES)
+    are left out."""
     if not results:
         raise ValueError("results: an empty study")
     values: dict = {}
+    columns: set = set()
     for result in results:
         for row in result.rows:
-            if quantity not in row:
-                raise ValueError(f"quantity: {quantity!r} is not a column of the rows ({sorted(row)})")
-            values.setdefault(row["method"], []).append(row[quantity])
+            columns.update(row)
+            if quantity in row:
+                values.setdefault(row["method"], []).append(row[quantity])
+    if not values:
+        raise ValueError(f"quantity: {quantity!r} is not a column of the rows ({sorted(columns)})")
     return {m: {"median": float(np.median(v)), "p10": float(np.percentile(v, 10)),
                 "p90": float(np.percentile(v, 90)), "worlds": len(v)} for m, v in values.items()}
