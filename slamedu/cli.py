@@ -1,9 +1,10 @@
-"""The ``slamedu`` command: ``simulate``, ``compare`` and ``bench``.
+"""The ``slamedu`` command: ``simulate``, ``compare``, ``bench`` and ``lessons``.
 
 ``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare`` runs every
 registered estimator on one world (simulated, a saved ``.npz`` or a recorded run) and prints
-the table (``make demo``); ``slamedu bench`` measures how their cost scales. Every error is
-one line on stderr and exit status 2, before any long computation starts.
+the table (``make demo``); ``slamedu bench`` measures how their cost scales; ``slamedu lessons
+DIR`` copies the lessons and their worked solutions into a folder of the student's. Every error
+is one line on stderr and exit status 2, before any long computation starts.
 """
 from __future__ import annotations
 
@@ -194,6 +195,27 @@ def _bench(args) -> int:
     return 0
 
 
+def _lessons(args) -> int:
+    from . import course
+
+    folder = _output_folder(args.dir, "DIR")
+    try:
+        written = course.copy_lessons(folder, force=args.force)
+    except course.LessonsExistError as error:
+        raise CliError(f"DIR: {folder} already holds {error.shown}; give --force to overwrite them") from None
+    except course.LessonsMissingError as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"DIR: cannot write the lessons into {folder} ({error})") from None
+    for path in written:
+        print(f"wrote {path}")
+    n_solutions = sum(path.parent.name == "solutions" for path in written)
+    first = min(path for path in written if path.suffix == ".ipynb")
+    print(f"{len(written) - n_solutions} lesson files and {n_solutions} worked solutions in {folder}/; "
+          f"open {first} in Jupyter to begin")
+    return 0
+
+
 def _methods(text: str) -> list[str]:
     try:
         return registry.parse_methods(text)
@@ -280,6 +302,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
     bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)
+
+    lessons = sub.add_parser("lessons", help="copy the lessons (notebooks) and their worked solutions into a folder",
+                             description="Copy the lessons (each a jupytext .py file and its .ipynb notebook) into "
+                                         "DIR and the exercises' worked solutions into DIR/solutions/. Files that "
+                                         "exist already are not overwritten unless --force is given.")
+    lessons.add_argument("dir", metavar="DIR", help="the folder to copy into (made if missing)")
+    lessons.add_argument("--force", action="store_true", help="overwrite files that exist already in DIR")
+    lessons.set_defaults(run=_lessons)
     return parser
 
 
