@@ -202,7 +202,8 @@ def _lessons(args) -> int:
     try:
         written = course.copy_lessons(folder, force=args.force)
     except course.LessonsExistError as error:
-        raise CliError(f"DIR: {folder} already holds {error.shown}; give --force to overwrite them") from None
+        raise CliError(f"DIR: {folder} already holds other versions of {error.shown} (edited?); "
+                       "give --force to overwrite them") from None
     except course.LessonsMissingError as error:
         raise CliError(str(error)) from None
     except OSError as error:
@@ -210,9 +211,11 @@ def _lessons(args) -> int:
     for path in written:
         print(f"wrote {path}")
     n_solutions = sum(path.parent.name == "solutions" for path in written)
-    first = min(path for path in written if path.suffix == ".ipynb")
-    print(f"{len(written) - n_solutions} lesson files and {n_solutions} worked solutions in {folder}/; "
-          f"open {first} in Jupyter to begin")
+    names = course.course_files()
+    first = folder / min(name for name in names if name.endswith(".ipynb"))
+    same = f" ({len(names) - len(written)} there already, unchanged)" if len(written) < len(names) else ""
+    print(f"{len(written) - n_solutions} lesson files and {n_solutions} worked solutions written in {folder}/"
+          f"{same}; open {first} in Jupyter to begin")
     return 0
 
 

@@ -40,7 +40,7 @@ def test_every_lesson_and_solution_is_copied_byte_for_byte(tmp_path, capsys):
     assert sorted(p.name for p in (folder / "solutions").iterdir()) == SOLUTIONS
     for name in SOLUTIONS:
         assert f"wrote {folder / 'solutions' / name}\n" in out
-    assert f"{len(LESSONS) + 1} lesson files and {len(SOLUTIONS)} worked solutions" in out
+    assert f"{len(LESSONS) + 1} lesson files and {len(SOLUTIONS)} worked solutions written in {folder}/;" in out
     assert f"open {folder / min(n for n in LESSONS if n.endswith('.ipynb'))} in Jupyter" in out
 
 
@@ -72,13 +72,32 @@ def test_existing_files_are_not_overwritten_and_nothing_is_written(tmp_path, cap
     assert sorted(p.name for p in tmp_path.iterdir()) == ["02_world.py"], "refused, yet wrote some files"
 
 
-def test_force_overwrites(tmp_path, capsys):
+def test_a_second_run_keeps_identical_files_and_names_only_the_edited_ones(tmp_path, capsys):
     assert cli.main(["lessons", str(tmp_path)]) == 0
-    (tmp_path / "solutions" / SOLUTIONS[0]).write_text("edited\n")
+    capsys.readouterr()
+    assert cli.main(["lessons", str(tmp_path)]) == 0, "unchanged copies are no conflict"
+    out = capsys.readouterr().out
+    assert "wrote" not in out and f"0 lesson files and 0 worked solutions written in {tmp_path}/ (" in out
+
+    edited, removed = tmp_path / "solutions" / SOLUTIONS[0], tmp_path / LESSONS[-1]
+    edited.write_text("edited\n")
+    removed.unlink()
     err = _fails(["lessons", str(tmp_path)], capsys)
-    assert f"and {len(LESSONS) + len(SOLUTIONS) + 1 - 3} more" in err
+    assert f"already holds other versions of solutions/{SOLUTIONS[0]} (edited?)" in err and " more" not in err
+    assert not removed.exists(), "refused, yet wrote the missing lesson"
+
+
+def test_force_overwrites_only_what_differs(tmp_path, capsys):
+    assert cli.main(["lessons", str(tmp_path)]) == 0
+    for name in LESSONS[:4]:
+        (tmp_path / name).write_text("edited\n")
+    err = _fails(["lessons", str(tmp_path)], capsys)
+    assert f"{', '.join(LESSONS[:3])} and 1 more" in err
     assert cli.main(["lessons", str(tmp_path), "--force"]) == 0
-    assert (tmp_path / "solutions" / SOLUTIONS[0]).read_text() != "edited\n"
+    out = capsys.readouterr().out
+    assert out.count("wrote ") == 4 and f"({len(LESSONS) + len(SOLUTIONS) + 1 - 4} there already, unchanged)" in out
+    for name in LESSONS[:4]:
+        assert (tmp_path / name).read_bytes() == (REPO / "lessons" / name).read_bytes()
 
 
 def test_a_file_for_dir_fails_clearly(tmp_path, capsys):
@@ -121,8 +140,22 @@ def test_the_python_function_refuses_with_the_names(tmp_path):
 
 
 def test_a_package_without_lessons_says_so(tmp_path, capsys, monkeypatch):
-    """A wheel built without setup.py's step has neither slamedu/course/lessons/ nor a checkout beside it."""
+    """A wheel built without the lessons package has neither slamedu/course/lessons/ nor a checkout beside it."""
     monkeypatch.setattr(course, "__file__", str(tmp_path / "site-packages" / "slamedu" / "course" / "__init__.py"))
     err = _fails(["lessons", str(tmp_path / "out")], capsys)
     assert "no lessons found" in err and "built without them" in err
     assert not any((tmp_path / "out").iterdir())
+
+
+def test_pyproject_lists_every_package_and_maps_the_lessons():
+    """pyproject.toml lists the packages (it cannot find one outside slamedu/): a new subpackage
+    of slamedu/ left off the list would be missing from the wheel."""
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+
+    from setuptools import find_packages
+
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    found = find_packages(str(REPO), include=["slamedu", "slamedu.*"])
+    assert sorted(config["packages"]) == sorted(found + ["slamedu.course.lessons"])
+    assert config["package-dir"] == {"slamedu.course.lessons": "lessons"}
+    assert set(config["package-data"]["slamedu.course.lessons"]) | {"*.py"} == set(course.LESSON_PATTERNS)

@@ -3,17 +3,20 @@
 A student who clones the repository has ``lessons/``; one who installs the package (``pip install
 slamedu-*.whl``) has only what the wheel holds. So the wheel carries the lessons (the jupytext
 ``.py`` files, their paired ``.ipynb`` notebooks and ``jupytext.toml``, which keeps each pair in
-sync), put into ``slamedu/course/lessons/`` by the build step in ``setup.py``, and
+sync) as the package ``slamedu.course.lessons``: pyproject.toml maps that package to the repository's
+``lessons/`` folder, so the wheel and the sdist carry the one copy of the lessons there is. And
 ``slamedu lessons DIR`` (:func:`copy_lessons`) writes them into a folder of the student's, with the
 worked solutions of the exercises in ``DIR/solutions/``::
 
     DIR/01_line.py, DIR/01_line.ipynb, ..., DIR/jupytext.toml
     DIR/solutions/lesson01.py, ...
 
-In a checkout (``pip install -e .``) nothing is copied at build time: :func:`lessons_folder` finds
-the repository's own ``lessons/`` folder, so the command copies what the repository holds now.
+In a checkout (``pip install -e .``, or the repository on ``PYTHONPATH``) :func:`lessons_folder`
+finds the repository's own ``lessons/`` folder, so the command copies what the repository holds now.
 
-Nothing is overwritten unless asked (``force=True``): a student's edited notebook is their work.
+Nothing is overwritten unless asked (``force=True``): a student's edited notebook is their work. A
+file already there with the same contents is no conflict (it is left as it is), so running the
+command again after an upgrade adds the new lessons and names the ones the student changed.
 """
 from __future__ import annotations
 
@@ -22,24 +25,25 @@ import re
 from importlib import resources
 from pathlib import Path
 
-#: The files of ``lessons/`` that make the course (the build step in setup.py copies the same).
+#: The files of ``lessons/`` that make the course (pyproject.toml's package data ships the same).
 LESSON_PATTERNS = ("*.py", "*.ipynb", "jupytext.toml")
 #: The package the worked solutions live in (``se.exercises.solution(lesson, name)`` shows one).
 SOLUTIONS_PACKAGE = "slamedu.exercises.solutions"
 
 
 class LessonsExistError(FileExistsError):
-    """Copying would overwrite files already in the folder; ``existing`` names them."""
+    """Copying would overwrite files in the folder whose contents differ; ``existing`` names them."""
 
     def __init__(self, folder: Path, existing: list[str]):
         self.folder, self.existing = folder, existing
         #: the first few of them, for a one-line message
         self.shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
-        super().__init__(f"folder: {folder} already holds {self.shown}; pass force=True to overwrite them")
+        super().__init__(f"folder: {folder} already holds other versions of {self.shown}; "
+                         "pass force=True to overwrite them")
 
 
 class LessonsMissingError(FileNotFoundError):
-    """The installed package holds no lessons (a wheel built without setup.py's build step)."""
+    """The installed package holds no lessons (a wheel built without pyproject.toml's lessons package)."""
 
 
 def lessons_folder() -> Path:
@@ -86,8 +90,9 @@ def course_files() -> dict[str, bytes]:
 def copy_lessons(folder: str | os.PathLike, *, force: bool = False) -> list[Path]:
     """Write the lessons and the worked solutions into ``folder`` (made if missing); the paths written.
 
-    Refuses, before writing anything, when a file it would write exists already
-    (:class:`LessonsExistError`), unless ``force=True``.
+    A file already in ``folder`` with the same contents is left alone (and not among the paths
+    returned). One with other contents (the student's edits, or an older version) makes it refuse,
+    before writing anything (:class:`LessonsExistError`), unless ``force=True``.
     """
     if not isinstance(folder, (str, os.PathLike)):
         raise TypeError(f"folder: expected a path (str or Path), got {type(folder).__name__}")
@@ -97,11 +102,15 @@ def copy_lessons(folder: str | os.PathLike, *, force: bool = False) -> list[Path
     if folder.exists() and not folder.is_dir():
         raise NotADirectoryError(f"folder: {folder} exists and is a file; give a folder")
     files = course_files()
-    existing = [name for name in files if (folder / name).exists()]
-    if existing and not force:
-        raise LessonsExistError(folder, existing)
+    unchanged = {name for name, content in files.items()
+                 if (folder / name).is_file() and (folder / name).read_bytes() == content}
+    differing = [name for name in files if name not in unchanged and (folder / name).exists()]
+    if differing and not force:
+        raise LessonsExistError(folder, differing)
     written = []
     for name, content in files.items():
+        if name in unchanged:
+            continue
         target = folder / name
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(content)
