@@ -1,10 +1,11 @@
-"""The ``slamedu`` command: ``simulate``, ``compare``, ``study`` and ``bench``.
+"""The ``slamedu`` command: ``simulate``, ``compare``, ``study``, ``bench`` and ``lessons``.
 
 ``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare`` runs every
 registered estimator on one world (simulated, a saved ``.npz`` or a recorded run) and prints
 the table (``make demo``); ``slamedu study`` runs them over many simulated worlds, on every core
-(``--jobs``) or on a dask cluster (``--scheduler``); ``slamedu bench`` measures how their cost scales. Every error is
-one line on stderr and exit status 2, before any long computation starts.
+(``--jobs``) or on a dask cluster (``--scheduler``); ``slamedu bench`` measures how their cost
+scales; ``slamedu lessons DIR`` copies the lessons and their worked solutions into a folder of the
+student's. Every error is one line on stderr and exit status 2, before any long computation starts.
 """
 from __future__ import annotations
 
@@ -168,18 +169,17 @@ def _compare(args) -> int:
     return 0
 
 
-STUDY_QUANTITIES = ("pose_rmse", "ate", "landmark_rmse", "nees", "nees_in_band")
-
-
 def _study(args) -> int:
     import json
 
-    from .experiments.montecarlo import study, table
+    from .experiments.montecarlo import SUMMARY, format_summary, study, table
 
     methods = _methods(args.methods)
     world = _scenario(args)
     model = world.model(matched=args.matched)
     json_path = _output_file(args.json, "--json")
+    if args.jobs == 0 or args.jobs < -1:
+        raise CliError(f"--jobs: a positive number of processes or -1 for every core, got {args.jobs}")
     client = None
     if args.scheduler:
         if args.jobs != 1:
@@ -200,21 +200,13 @@ def _study(args) -> int:
     finally:
         if client is not None:
             client.close()
-    tables = {q: table(results, q) for q in STUDY_QUANTITIES}
-    labels = {row["method"]: row.get("label", row["method"]) for row in results[0].rows}
     print(f"{args.worlds} worlds of {world.name} ({'matched' if args.matched else 'assumed'} model), "
           f"seed {args.seed}: median [10th, 90th percentile]")
-    print(f"{'method':<28}" + "".join(f"{q:>24}" for q in STUDY_QUANTITIES))
-    for method, label in labels.items():
-        cells = []
-        for q in STUDY_QUANTITIES:
-            t = tables[q].get(method)
-            cells.append("-" if t is None else f"{t['median']:.3f} [{t['p10']:.3f}, {t['p90']:.3f}]")
-        print(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
+    print(format_summary(results))
     if json_path:
         json_path.write_text(json.dumps({"worlds": [{"index": r.index, "data_seed": r.data_seed,
                                                      "estimator_seed": r.estimator_seed, "rows": r.rows}
-                                                    for r in results], "summary": tables}, indent=2))
+                                                    for r in results], "summary": {q: table(results, q) for q in SUMMARY}}, indent=2))
         if not args.quiet:
             print(f"wrote {json_path}")
     return 0
@@ -244,6 +236,30 @@ def _bench(args) -> int:
         print(f"{method:<15} {time_slopes[(method, 'T')]:>8.2f} {time_slopes[(method, 'M')]:>8.2f} "
               f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f}")
     print(f"wrote {out / 'bench.csv'} and {out / 'bench.png'}")
+    return 0
+
+
+def _lessons(args) -> int:
+    from . import course
+
+    folder = _output_folder(args.dir, "DIR")
+    try:
+        written = course.copy_lessons(folder, force=args.force)
+    except course.LessonsExistError as error:
+        raise CliError(f"DIR: {folder} already holds other versions of {error.shown} (edited?); "
+                       "give --force to overwrite them") from None
+    except course.LessonsMissingError as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"DIR: cannot write the lessons into {folder} ({error})") from None
+    for path in written:
+        print(f"wrote {path}")
+    n_solutions = sum(path.parent.name == "solutions" for path in written)
+    names = course.course_files()
+    first = folder / min(name for name in names if name.endswith(".ipynb"))
+    same = f" ({len(names) - len(written)} there already, unchanged)" if len(written) < len(names) else ""
+    print(f"{len(written) - n_solutions} lesson files and {n_solutions} worked solutions written in {folder}/"
+          f"{same}; open {first} in Jupyter to begin")
     return 0
 
 
@@ -353,6 +369,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
     bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)
+
+    lessons = sub.add_parser("lessons", help="copy the lessons (notebooks) and their worked solutions into a folder",
+                             description="Copy the lessons (each a jupytext .py file and its .ipynb notebook) into "
+                                         "DIR and the exercises' worked solutions into DIR/solutions/. Files that "
+                                         "exist already are not overwritten unless --force is given.")
+    lessons.add_argument("dir", metavar="DIR", help="the folder to copy into (made if missing)")
+    lessons.add_argument("--force", action="store_true", help="overwrite files that exist already in DIR")
+    lessons.set_defaults(run=_lessons)
     return parser
 
 

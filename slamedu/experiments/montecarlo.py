@@ -133,3 +133,19 @@ def table(results: list[WorldResult], quantity: str = "pose_rmse") -> dict:
         raise ValueError(f"quantity: {quantity!r} is not a column of the rows ({sorted(columns)})")
     return {m: {"median": float(np.median(v)), "p10": float(np.percentile(v, 10)),
                 "p90": float(np.percentile(v, 90)), "worlds": len(v)} for m, v in values.items()}
+
+
+SUMMARY = ("pose_rmse", "ate", "landmark_rmse", "nees", "nees_in_band")
+
+
+def format_summary(results: list[WorldResult], quantities=SUMMARY) -> str:
+    """A text table, a row per method (its label) and a column per quantity: "median [p10, p90]"."""
+    tables = {q: table(results, q) for q in quantities}
+    labels = {row["method"]: row.get("label", row["method"]) for row in results[0].rows}
+    lines = [f"{'method':<28}" + "".join(f"{q:>24}" for q in quantities)]
+    for method, label in labels.items():
+        cells = [("-" if method not in tables[q] else
+                  f"{tables[q][method]['median']:.3f} [{tables[q][method]['p10']:.3f}, {tables[q][method]['p90']:.3f}]")
+                 for q in quantities]
+        lines.append(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
+    return "\n".join(lines)
