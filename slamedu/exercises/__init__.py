@@ -5,7 +5,8 @@ the student's function or value, tries it on cases where the answer is known,
 and returns a :class:`Feedback` that says exactly what is wrong, e.g.
 ``the d(bearing)/d(heading) entry is wrong at pose (1, 2, 0.5): expected -1, got 1``.
 Worked solutions ship with the package, in ``slamedu.exercises.solutions.lessonNN``:
-``solution(3, "car_step")`` shows one when a student is stuck. The tests run every checker
+``solution(3, "car_step")`` shows one when a student is stuck. The capstone (EKF-SLAM end to
+end, :mod:`slamedu.exercises.capstone`) has its own, ``solution("capstone", "ekf_slam")``. The tests run every checker
 against them and against typical wrong answers.
 """
 from __future__ import annotations
@@ -168,7 +169,7 @@ def compare_array(exercise: str, got, expected, where: str, labels=None, rtol=1e
 class Solution:
     """A worked solution: ``code`` is its source; Jupyter shows it as a code block, ``print`` as text."""
 
-    lesson: int
+    lesson: int | str
     name: str
     code: str
 
@@ -176,25 +177,32 @@ class Solution:
         return self.code
 
     def _repr_markdown_(self) -> str:
-        return f"**Lesson {self.lesson}, `{self.name}`** (a worked solution):\n\n```python\n{self.code}```"
+        where = "The capstone" if self.lesson == "capstone" else f"Lesson {self.lesson}"
+        return f"**{where}, `{self.name}`** (a worked solution):\n\n```python\n{self.code}```"
 
     __repr__ = __str__
 
 
-def solution(lesson: int, name: str) -> Solution:
-    """The worked solution of the exercise ``name`` of lesson ``lesson`` (e.g. ``solution(1, "update_1d")``)."""
+def solution(lesson, name: str) -> Solution:
+    """The worked solution of the exercise ``name`` of lesson ``lesson`` (e.g. ``solution(1, "update_1d")``),
+    or of the capstone (``solution("capstone", "ekf_slam")``)."""
     from . import solutions
 
     lessons = sorted(int(m.name.removeprefix("lesson")) for m in pkgutil.iter_modules(solutions.__path__)
                      if m.name.startswith("lesson"))
-    if isinstance(lesson, bool) or not isinstance(lesson, (int, np.integer)) or int(lesson) not in lessons:
-        raise ValueError(f"lesson: no exercises for lesson {lesson!r}; lessons with exercises: {lessons}")
-    module = importlib.import_module(f"{solutions.__name__}.lesson{int(lesson):02d}")
+    if isinstance(lesson, str) and lesson == "capstone":
+        module, where = importlib.import_module(f"{solutions.__name__}.capstone"), "the capstone"
+    elif isinstance(lesson, bool) or not isinstance(lesson, (int, np.integer)) or int(lesson) not in lessons:
+        raise ValueError(f"lesson: no exercises for lesson {lesson!r}; lessons with exercises: {lessons} "
+                         "and \"capstone\"")
+    else:
+        lesson = int(lesson)
+        module, where = importlib.import_module(f"{solutions.__name__}.lesson{lesson:02d}"), f"lesson {lesson}"
     names = sorted(n for n, f in vars(module).items()
                    if inspect.isfunction(f) and f.__module__ == module.__name__ and not n.startswith("_"))
     if name not in names:
-        raise ValueError(f"name: lesson {int(lesson)} has no exercise {name!r}; its exercises: {', '.join(names)}")
-    return Solution(int(lesson), name, inspect.getsource(getattr(module, name)))
+        raise ValueError(f"name: {where} has no exercise {name!r}; its exercises: {', '.join(names)}")
+    return Solution(lesson, name, inspect.getsource(getattr(module, name)))
 
 
 __all__ = ["Feedback", "Solution", "solution", "as_number", "call_student", "checker", "compare_array", "describe", "failed", "passed", "plain", "shape_of"]
