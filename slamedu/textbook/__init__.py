@@ -12,5 +12,9 @@ equals and what it does differently to be fast.
   equal to :class:`slamedu.EKFSLAM`.
 - :mod:`.gauss_newton`: plain Gauss-Newton on the whole path and map, residuals and Jacobian
   built densely; the optimum of :class:`slamedu.GaussNewtonSmoother`.
+- :mod:`.fastslam`: FastSLAM 1.0, particle by particle; equal to :class:`slamedu.FastSLAM` with
+  ``version=1`` on the same seed.
+- :mod:`.mean_field`: one natural-gradient (coordinate-ascent) step of the mean-field Gaussian and its
+  iteration; the optimum of :class:`slamedu.VariationalSmoother` (``family="mean-field"``).
 """
-from . import ekf, gauss_newton, kalman  # noqa: E402,F401
+from . import ekf, fastslam, gauss_newton, kalman, mean_field  # noqa: E402,F401

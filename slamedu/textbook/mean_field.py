@@ -36,9 +36,13 @@ and one **natural-gradient step** (:func:`natural_step`) moves towards both:
 The samples :math:`\varepsilon_s` are drawn once and kept (antithetic pairs :math:`\pm\varepsilon`), so the
 objective is one deterministic function and the iteration has an exact fixed point. Everything is dense:
 for lesson-sized worlds. :class:`slamedu.VariationalSmoother` with ``family="mean-field"`` is the fast
-version: with the same seed and number of samples it draws the same :math:`\varepsilon_s`, takes this step
-(its gradients by torch autograd, :math:`J^\top J` sparse, :math:`\alpha` halved until the ELBO rises),
-and ``tests/textbook/test_mean_field.py`` proves one step equal (to 1e-9) and the optimum the same.
+version: with the same seed and number of samples it draws the same :math:`\varepsilon_s` and takes this
+step, with its gradients by torch autograd over a batch of samples, :math:`J^\top J` sparse and solved on
+the SLAM structure, a first phase at the mean only (Gauss-Newton steps to the MAP, the start used here),
+and :math:`\alpha` halved from 1 until its sampled ELBO rises. ``tests/textbook/test_mean_field.py`` proves
+one step from the same (mean, precision) equal to 1e-9 and the two optima within 1% of the mean field's
+own standard deviation in every coordinate (its ELBO carries a zero-mean control variate whose slope in
+the mean the step ignores, so its line search stops a little short of this fixed point).
 """
 from __future__ import annotations
 

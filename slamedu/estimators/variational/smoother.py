@@ -43,6 +43,13 @@ mean and the precision update are below ``tolerance * (1 + |ELBO|)``). The
 first phase's Gauss-Newton fixed point (the MAP with precision :math:`J^\top J`,
 the Laplace approximation) is never reported as a variational result.
 
+The textbook version of the mean field's natural step is :func:`slamedu.textbook.mean_field.natural_step`
+(dense :math:`J^\top J`, one sample's gradient at a time, every full step taken from the MAP): from the same
+(mean, precision) and seed this smoother's step is the same to 1e-9, and the optima agree within 1% of the
+mean field's standard deviation (tests/textbook/test_mean_field.py). This one is fast by torch autograd
+over a batch of samples, :math:`J^\top J` sparse and solved on the SLAM structure, and phase 1's Gauss-Newton
+steps to the MAP, and safe from far starts by halving the step length until the ELBO rises.
+
 ``optimizer="adam"`` (mean field only): the seed's ADVI, stochastic gradient
 ascent on :math:`(\mu, \log\sigma)` with fresh samples at every step and
 ``torch.optim.Adam``, on a documented schedule:
@@ -296,8 +303,7 @@ class VariationalSmoother:
         bar = tqdm(total=self.max_iterations, desc=f"VI {self.family}", delay=0.5, disable=not self.progress)
         # Phase 1 evaluates at the mean only (one zero "sample"): the ELBO of the local quadratic
         # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
-        # fits the sampled (exact) ELBO from there.
-        # Phase 1 stops at a looser tolerance when phase 2 moves the mean again anyway.
+        # fits the sampled (exact) ELBO from there; phase 1 stops at a looser tolerance, as phase 2 moves the mean.
         fit_info = {}
         if self.family == "mean-field":  # its expectations by samples
             phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance), (sampled, self.tolerance)]
