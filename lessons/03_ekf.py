@@ -30,7 +30,9 @@
 # - why the landmarks become correlated with one another, seen in the covariance matrix;
 # - how much better than dead reckoning the filter does on the seed world, with the numbers;
 # - how to tell an honest filter from an overconfident one: [NEES](../docs/glossary.md#nees) and its chi-square band,
-#   and where and why the EKF loses consistency even with the right noise.
+#   and where and why the EKF loses consistency even with the right noise;
+# - where the textbook filter lives in the package, and that the fast one gives its numbers;
+#   in the capstone exercise you write the whole filter yourself.
 
 # %%
 import os
@@ -79,16 +81,60 @@ plt.rcParams["figure.dpi"] = 100
 # $P_{m x} = G_s P_{s x}$ for every block $x$ already there, so it is correlated with the
 # pose, and through it with the map, from the start.
 #
-# We run it on the seed world with the *matched* model, the noise the simulation really used.
+# ## The textbook version, and the fast one
+#
+# These three steps, written as above with dense matrices, are
+# [`slamedu/textbook/ekf.py`](../slamedu/textbook/ekf.py): each function is the formula of this
+# section, with a check of its input and, in `update`, an optional gate on the NIS (exercise 3)
+# that rejects a measurement too far from its prediction (here without the docstrings, which
+# repeat the formulas):
+
+# %%
+import inspect
+import re
+
+from slamedu.textbook import ekf as textbook_ekf
+
+
+def code(function):
+    """The source of ``function`` without its docstring."""
+    return re.sub(r'\n\s+r?"""[\s\S]*?"""\n', "\n", inspect.getsource(function), count=1)
+
+
+for step in (textbook_ekf.predict, textbook_ekf.update, textbook_ekf.add_landmark):
+    print(code(step))
+
+# %% [markdown]
+# `textbook_ekf.ekf_slam(data, model)` loops over the steps: predict, update with each
+# landmark seen before, place each new one. `se.EKFSLAM`, the estimator the rest of the course
+# runs, computes the same numbers faster: it writes only the blocks of $P$ that a step changes
+# (the pose rows in prediction, one low-rank correction per update) where the dense products
+# above cost $O(M^3)$ each. `tests/textbook/test_ekf.py` checks that the two agree to $10^{-9}$
+# on circuits and on the seed world; the second cell below does the same here. (The dense
+# EKF written with filterpy's `ExtendedKalmanFilter`,
+# [`ekf_reference.py`](../slamedu/estimators/filters/ekf_reference.py), is a third version of the
+# same filter, tested equal as well.)
+#
+# We run it on the seed world with the *matched* model, the noise the simulation really used:
+# the motion and sensor standard deviations below.
 
 # %%
 world = se.scenarios.seed()
 data = se.simulate(world, seed=0)
 matched = world.model(matched=True)
+print("matched model: motion sd (x, y, heading)", np.sqrt(np.diag(matched.motion_noise)),
+      "| sensor sd (range, bearing)", np.sqrt(np.diag(matched.obs_noise)))
 est = se.EKFSLAM(matched, record_map_at=[0, 13, 39]).run(data)
 print(est)
 print("state size 3 + 2M =", 3 + 2 * data.n_landmarks, "| updates:", est.info["n_updates"],
       "| landmarks placed:", est.info["n_initialised"])
+
+# %%
+tb_poses, tb_pose_covs, tb_landmarks, tb_landmark_covs = textbook_ekf.ekf_slam(data, matched)
+largest = max(np.abs(tb_poses - est.poses).max(), np.abs(tb_pose_covs - est.pose_covs).max(),
+              np.abs(tb_landmarks - est.landmarks).max(), np.abs(tb_landmark_covs - est.landmark_covs).max())
+print(f"textbook EKF vs se.EKFSLAM on the seed run: largest difference {largest:.1e} "
+      "(poses, landmarks and their covariances, every step)")
 
 # %% [markdown]
 # ## Prediction grows the uncertainty, re-sighting shrinks it
@@ -99,12 +145,15 @@ print("state size 3 + 2M =", 3 + 2 * data.n_landmarks, "| updates:", est.info["n
 # they cannot pin the car down, and the uncertainty grows past 3 m. At step 14 the car has
 # come round and sees landmark 1 again, whose position was fixed while the car was still
 # sure of itself. That one measurement cuts the position uncertainty roughly in half, and
-# landmark 3 at step 17 does the rest. This is *loop closure*.
+# landmark 3 at step 17 brings it below 0.5 m. This is *loop closure*.
 
 # %%
+turns = np.unwrap(data.true_poses[:, 2]) - data.true_poses[0, 2]
+print(f"the true heading has turned a full circle by step {int(np.argmax(np.abs(turns) >= 2 * np.pi - 1e-9))}")
 position_std = np.sqrt(est.pose_covs[:, 0, 0] + est.pose_covs[:, 1, 1])
-for t in (0, 5, 10, 13, 14, 17):
+for t in range(18):
     print(f"step {t:2d}: landmarks seen {data.observations_at(t)[0].tolist()!s:8} position sd {position_std[t]:.2f} m")
+print(f"step 14 / step 13: {position_std[14] / position_std[13]:.2f}")
 
 fig, ax = plt.subplots(figsize=(7, 3.5))
 plot_position_std(ax, est, label="EKF-SLAM, seed world (matched model)")
@@ -147,16 +196,16 @@ seen_end = loop_data.landmark_observed
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
 panels = [
     (seen_part(loop.poses[: before + 1], loop.pose_covs[: before + 1], loop.info["map_at"][before],
-               loop.info["map_covs_at"][before], np.isin(np.arange(30), seen_before), f"EKF at step {before}"),
+               loop.info["map_covs_at"][before], np.isin(np.arange(30), seen_before), "EKF-SLAM"),
      f"Step {before}: the loop is about to close"),
-    (seen_part(loop.poses, loop.pose_covs, loop.landmarks, loop.landmark_covs, seen_end, "EKF at the end"),
+    (seen_part(loop.poses, loop.pose_covs, loop.landmarks, loop.landmark_covs, seen_end, "EKF-SLAM"),
      "After the loop closure"),
 ]
 for ax, (estimate, title) in zip(axes, panels):
     plot_world(loop_data, ax=ax, rays=False, dead_reckoning=False, legend=False)
     plot_estimate(estimate, ax=ax, ellipses_every=6)
     finish_map(ax, title + " (2σ ellipses)", legend=False)
-axes[0].legend(loc="lower left", fontsize="x-small")
+axes[0].legend(loc="upper center", bbox_to_anchor=(1.1, -0.12), ncol=5, fontsize="small")  # below the maps
 plt.show()
 
 # %% [markdown]
@@ -210,7 +259,7 @@ plt.show()
 # %% [markdown]
 # On the 30-landmark circuit the picture is bigger and the effect stronger: after the loop
 # closure the landmarks' $x$ coordinates are clearly correlated with one another: about one
-# half in absolute value on average, between landmarks that may be 50 m apart. (The
+# half in absolute value on average, between landmarks up to 70 m apart (printed below). (The
 # checkerboard comes from the alternating $x$ and $y$ entries.)
 
 # %%
@@ -219,6 +268,8 @@ x_rows = 3 + 2 * np.flatnonzero(loop_data.landmark_observed)
 off_diagonal = ~np.eye(len(x_rows), dtype=bool)
 print(f"mean |correlation| between landmark x coordinates after the loop: "
       f"{np.abs(corr[np.ix_(x_rows, x_rows)][off_diagonal]).mean():.2f}")
+seen_xy = loop_world.landmarks[loop_data.landmark_observed]
+print(f"the farthest two of these landmarks are {np.linalg.norm(seen_xy[:, None] - seen_xy[None], axis=2).max():.0f} m apart")
 fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
 plot_covariance_image(axes[0], loop.info["state_cov_at"][before], title=f"circuit, step {before}", colorbar=False)
 plot_covariance_image(axes[1], loop.info["state_cov_at"][loop_data.n_steps - 1], title="circuit, end")
@@ -289,6 +340,16 @@ for label, curve in nees.items():
     inside = (curve >= lo) & (curve <= hi)
     print(f"{label:48s} mean NEES {curve.mean():8.1f}   steps in band {inside.sum():2d}/40   "
           f"first 5 in band: {inside[:5].all()}")
+seed_curve, matched_curve = nees["seed model (motion sd 0.01 assumed, 0.1 true)"], nees["matched model"]
+print(f"seed model: smallest NEES {seed_curve.min():.0f}, {seed_curve.min() / hi:.0f} times the band's top")
+seed_run = se.EKFSLAM(world.model(), progress=False).run(data)
+print(f"seed model, first run: position sd at most {np.sqrt(seed_run.pose_covs[:, 0, 0] + seed_run.pose_covs[:, 1, 1]).max():.2f} m, "
+      f"position error up to {se.metrics.position_errors(seed_run, data).max():.1f} m")
+outside = np.flatnonzero((matched_curve < lo) | (matched_curve > hi))
+print(f"matched model: first step outside the band {outside[0]}, first NEES above 10 at step "
+      f"{np.flatnonzero(matched_curve > 10)[0]}, mean NEES over steps 10 to 39 {matched_curve[10:].mean():.1f}")
+print(f"matched model, heading sd of the first run: at most {np.sqrt(est.pose_covs[:14, 2, 2]).max():.2f} rad "
+      f"over steps 0 to 13 (prediction alone adds 0.1 rad per step in quadrature: 0.2 rad after 4 steps)")
 
 fig, ax = plt.subplots(figsize=(11, 4.5))
 for k, (label, curve) in enumerate(nees.items()):
@@ -302,22 +363,25 @@ plt.show()
 # What to notice:
 #
 # - **The seed's model is wildly overconfident**: its NEES is more than fifty times the top
-#   of the band at every step. It believes its pose to within centimetres while it is off
-#   by metres, so every measurement looks like a shock and is trusted too little
-#   against an imagined certainty. Getting $Q$ right matters more than any algorithm.
-# - **The matched model is consistent for the first five steps, then it is not**: from
-#   about step 5 its NEES climbs into the tens, above 10 on average over steps 10 to 39.
+#   of the band at every step. On the first run it believes its position to within half a
+#   metre while it is off by more than 3 m, so every measurement looks like a shock and is
+#   trusted too little against an imagined certainty. Getting $Q$ right matters more than
+#   any algorithm.
+# - **The matched model is consistent for the first five steps, then it is not**: it leaves
+#   the band at step 5, passes 10 at step 11, and averages 46.6 over steps 10 to 39.
 #   The noise is right; the *linearisation* is what breaks. The seed's heading noise is
-#   0.1 rad per step, so within a few steps the heading is uncertain by 0.2 rad or more,
-#   and $h$, $f$ and $g$ are visibly curved over that range. The Jacobians are taken at the
-#   estimate, not the truth, while the sensor (1 cm, 0.01 rad) is so precise that those
-#   linearisation errors are many times $R$. The filter then shrinks $P$ more than the data
-#   justify.
+#   0.1 rad per step, so the heading's sd would reach 0.2 rad after four steps of prediction
+#   alone, and the filter's own heading sd reaches 0.18 rad in the first lap: $h$, $f$ and $g$
+#   are visibly curved over that range. The Jacobians are taken at the estimate, not the
+#   truth, and the sensor is precise (1 cm, 0.01 rad), so the filter trusts each linearised
+#   measurement almost fully and its linearisation error is in no term of its model. It then
+#   shrinks $P$ more than the data justify.
 # - **The proof that it is linearisation**: with every noise ten times smaller (the same
 #   ratios), the matched filter stays inside the band at all 40 steps; making only the
 #   motion noise ten times smaller (the sensor unchanged) keeps it in band on at least 90%
-#   of the steps. A linear Kalman filter would be consistent at any noise level; an EKF is
-#   consistent only while the uncertainty is small compared with the curvature of its models.
+#   of the steps (39 of 40). Lesson 1's linear Kalman filter sat inside its band at both of its noise
+#   levels; an EKF is consistent only while the uncertainty is small compared with the
+#   curvature of its models.
 #
 # This is the EKF's known weakness, and the reason later lessons turn to particles (which
 # do not linearise the pose) and to smoothers (which relinearise the whole path at the end).
@@ -325,8 +389,9 @@ plt.show()
 # ## What it costs
 #
 # Prediction is $O(M)$ and an update $O(M^2)$, so a step with $k$ measurements costs
-# $O(kM^2)$, and that is why EKF-SLAM stops at a few thousand landmarks. Written densely
-# (filterpy's `ExtendedKalmanFilter` with the full Jacobians), each step costs $O(M^3)$.
+# $O(kM^2)$: the cost grows with the square of the map (lesson 7 counts it). Written densely
+# (the textbook version above, or filterpy's `ExtendedKalmanFilter` with the full Jacobians),
+# each step costs $O(M^3)$.
 # `benchmarks/bench_ekf.py` times both side by side; the step times of this run are in
 # `est.info["step_times_s"]`:
 
@@ -352,12 +417,16 @@ print(f"seed world: {1e3 * np.median(est.info['step_times_s']):.2f} ms per step 
 #   seed's assumed noise is far outside; even matched noise is inside only for the first
 #   five steps, because large heading noise breaks the linearisation; ten times less noise
 #   and it stays inside throughout.
+# - `slamedu/textbook/ekf.py` is the filter as written on the board; `se.EKFSLAM` gives its
+#   numbers (the largest difference on the seed run is printed above) by touching only the
+#   blocks of $P$ that change.
 #
 # ## Exercises
 #
 # Each exercise has a checker: run it after writing your function and it tells you what is
-# right and what is wrong. The state is ordered as in the lesson: pose $(x, y, \theta)$
-# first, then two entries per landmark.
+# right and what is wrong. `se.exercises.solution(3, "nis")` (and the other names) shows a
+# worked solution when you are stuck. The state is ordered as in the lesson: pose
+# $(x, y, \theta)$ first, then two entries per landmark.
 #
 # **1. The O(M) prediction.** Write `predict_covariance(cov, F, Q)` that returns the
 # predicted joint covariance, touching only the pose rows and columns (no dense Jacobian).
@@ -396,3 +465,30 @@ def nis(z, z_predicted, S):
 
 
 lesson03.check_nis(nis)
+
+# %% [markdown]
+# **4. Capstone: EKF-SLAM end to end.** Write the whole filter, `ekf_slam(data, model)`: start
+# from `data.start_pose` with zero covariance and a state with room for every landmark
+# (`3 + 2 * data.n_landmarks` entries, landmark $j$ at rows $3 + 2j$ and $3 + 2j + 1$); at each
+# step $t$ predict with `data.controls[t]`, update with every measurement
+# (`data.observations_at(t)`) of a landmark seen before this step, then place each landmark new
+# in this step from its first measurement and update with its other measurements of the step.
+# Return the belief `(mu, P)` after every step, a list of $T$ pairs. Use the model's pieces:
+# `model.motion.f`, `model.motion.jacobian_state`, `model.motion_noise`, `model.sensor.h`,
+# `.jacobians`, `.residual` (the innovation with the bearing wrapped), `.inverse`,
+# `.inverse_jacobians` and `model.obs_noise`. Write it yourself rather than calling
+# `slamedu.textbook.ekf`. The checker runs it on a small world (25 steps, 8 landmarks, a
+# sensor that sees all round) and compares every step with `se.EKFSLAM`; at the first step
+# that differs it names the part (the prediction, which re-sighting, placing which landmark)
+# and the quantity. `se.exercises.solution("capstone", "ekf_slam")` shows a worked loop.
+
+# %%
+from slamedu.exercises import capstone
+
+
+def ekf_slam(data, model):
+    raise NotImplementedError  # your code here
+
+
+print("the capstone's world:", capstone.capstone_world()[0])
+capstone.check_ekf_slam(ekf_slam)
