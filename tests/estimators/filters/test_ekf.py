@@ -229,7 +229,7 @@ def test_new_landmark_gets_jacobian_covariances(rng):
 # --- consistency ----------------------------------------------------------------------------
 
 def test_lesson03_low_noise_world_consistent_all_40_steps():
-    """Lesson 02: on the seed world with every noise sd ten times smaller, the matched EKF's average
+    """Lesson 03: on the seed world with every noise sd ten times smaller, the matched EKF's average
     NEES over 50 runs lies inside the 95% chi-square band at all 40 steps."""
     world = low_noise_seed(0.1)
     nees = monte_carlo_nees(world, world.model(matched=True)).mean(0)
@@ -238,7 +238,7 @@ def test_lesson03_low_noise_world_consistent_all_40_steps():
 
 
 def test_lesson03_matched_seed_consistent_first_five_steps_then_lost(seed_world):
-    """Lesson 02: with the seed's own noise (matched), the NEES is in band for the first 5 steps, then the
+    """Lesson 03: with the seed's own noise (matched), the NEES is in band for the first 5 steps, then the
     linearisation error makes the EKF overconfident: mean NEES over steps 10..39 above 10 (band top ~3.7)."""
     nees = monte_carlo_nees(seed_world, seed_world.model(matched=True)).mean(0)
     lo, hi = se.metrics.chi2_band(3, N_RUNS)
@@ -247,7 +247,7 @@ def test_lesson03_matched_seed_consistent_first_five_steps_then_lost(seed_world)
 
 
 def test_lesson03_overconfident_seed_model_far_outside_band(seed_world):
-    """Lesson 02: the seed notebook's assumed motion sd 0.01 (truth 0.1) gives NEES over 50 times the band's
+    """Lesson 03: the seed notebook's assumed motion sd 0.01 (truth 0.1) gives NEES over 50 times the band's
     top at every step."""
     nees = monte_carlo_nees(seed_world, seed_world.model()).mean(0)
     _, hi = se.metrics.chi2_band(3, N_RUNS)
@@ -255,7 +255,7 @@ def test_lesson03_overconfident_seed_model_far_outside_band(seed_world):
 
 
 def test_lesson03_heading_noise_is_the_culprit():
-    """Lesson 02: the seed world with only the motion noise ten times smaller (sensor unchanged) stays
+    """Lesson 03: the seed world with only the motion noise ten times smaller (sensor unchanged) stays
     in band at least 90% of the 40 steps: the large heading noise breaks the linearisation."""
     world = se.scenarios.seed()
     world = dataclasses.replace(world, motion_noise=world.motion_noise * 0.01)
@@ -277,7 +277,7 @@ def test_nis_is_chi2_2_on_low_noise_world():
 # --- accuracy and the lesson's numbers ------------------------------------------------------
 
 def test_lesson03_beats_dead_reckoning_about_five_times(seed_run, seed_data):
-    """Lesson 02: on the seed world with the matched model, the EKF's position RMSE is about five times
+    """Lesson 03: on the seed world with the matched model, the EKF's position RMSE is about five times
     (between 4 and 7 times) smaller than dead reckoning's."""
     ekf = se.metrics.summary(seed_run, seed_data)["pose_rmse"]
     dead = se.metrics.dead_reckoning_summary(seed_data)["pose_rmse"]
@@ -285,7 +285,7 @@ def test_lesson03_beats_dead_reckoning_about_five_times(seed_run, seed_data):
 
 
 def test_lesson03_seed_uncertainty_grows_then_shrinks(seed_run):
-    """Lesson 02: on the seed world the position sd grows above 3 m by step 13; re-sighting landmark 1 at
+    """Lesson 03: on the seed world the position sd grows above 3 m by step 13; re-sighting landmark 1 at
     step 14 roughly halves it, and landmark 3 at step 17 brings it below 0.5 m."""
     std = np.sqrt(seed_run.pose_covs[:, 0, 0] + seed_run.pose_covs[:, 1, 1])
     assert std[0] < 0.2
@@ -296,13 +296,13 @@ def test_lesson03_seed_uncertainty_grows_then_shrinks(seed_run):
 
 
 def test_lesson03_first_landmark_correlated_with_heading(seed_run):
-    """Lesson 02: at step 0 landmark 1 is correlated with the heading above 0.9 in absolute value."""
+    """Lesson 03: at step 0 landmark 1 is correlated with the heading above 0.9 in absolute value."""
     corr = correlation_matrix(seed_run.info["state_cov_at"][0])
     assert np.abs(corr[5:7, 2]).max() > 0.9
 
 
 def test_lesson03_loop_closure_shrinks_pose_and_map(loop_world):
-    """Lesson 02: on a 1.3-lap circuit the position sd grows through the lap and drops more than five-fold
+    """Lesson 03: on a 1.3-lap circuit the position sd grows through the lap and drops more than five-fold
     within 5 steps of re-sighting the first landmarks; the map's mean sd shrinks more than two-fold."""
     world, data = loop_world
     before = 60
@@ -319,7 +319,7 @@ def test_lesson03_loop_closure_shrinks_pose_and_map(loop_world):
 
 
 def test_lesson03_landmarks_become_correlated(loop_world):
-    """Lesson 02: after the loop closure the landmark x coordinates are correlated with one another,
+    """Lesson 03: after the loop closure the landmark x coordinates are correlated with one another,
     "about one half" in absolute value on average (between 0.4 and 0.6)."""
     world, data = loop_world
     est = EKFSLAM(world.model(), record_map_at=[-1], progress=False).run(data)
