@@ -85,12 +85,12 @@ def ekf_animation(estimate: Estimate, data: Dataset, max_frames: int = 40, n_std
         if data.true_landmarks is not None:
             plot_landmarks(data.true_landmarks, ax, size=90)
         estimated = np.vstack([data.start_pose, estimate.poses[:t + 1]])
-        ax.plot(estimated[:, 0], estimated[:, 1], "-", color=EKF_COLOR, lw=1.5, label="EKF path")
+        ax.plot(estimated[:, 0], estimated[:, 1], "-", color=EKF_COLOR, lw=1.5, label="EKF-SLAM path")
         covariance_ellipse(ax, estimate.poses[t], estimate.pose_covs[t], n_std, color=EKF_COLOR, lw=1.5)
         seen = first <= t
         means, covs = recorded[t], estimate.info["map_covs_at"][t]
         ax.scatter(means[seen, 0], means[seen, 1], marker="D", s=18, color=EKF_COLOR, zorder=6,
-                   label="EKF landmarks")
+                   label="EKF-SLAM landmarks")
         for j in np.flatnonzero(seen):
             covariance_ellipse(ax, means[j], covs[j], n_std, color=EKF_COLOR, lw=0.8, alpha=0.8)
         looked = data.obs_landmark[data.obs_step == t]
