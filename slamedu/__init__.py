@@ -14,7 +14,7 @@ from .data import Dataset, Estimate
 from .factors import FactorGraph
 from .experiments import bench, compare
 from .geometry import circular_mean, wrap_angle
-from .models import CarMotion, RangeBearingSensor, SlamModel, VelocityMotion
+from .models import CarMotion, RangeBearingSensor, SlamModel, VelocityMotion, check_jacobian
 from .scenarios import Scenario
 from .simulate import simulate
 
@@ -22,8 +22,8 @@ __version__ = "0.1.0"
 
 _BASE_NAMES = [
     "CarMotion", "Dataset", "Estimate", "FactorGraph", "RangeBearingSensor", "Scenario", "SlamModel", "VelocityMotion",
-    "bench", "circular_mean", "compare", "datasets", "estimators", "exercises", "experiments", "interactive", "metrics", "plotting",
-    "scenarios", "textbook",
+    "bench", "check_jacobian", "circular_mean", "compare", "datasets", "estimators", "exercises", "experiments",
+    "interactive", "metrics", "plotting", "scenarios", "textbook",
     "simulate", "wrap_angle",
 ]
 

@@ -1,4 +1,5 @@
-"""Every analytic Jacobian against torch.autograd, numpy against torch, and bad parameters."""
+"""Every analytic Jacobian against torch.autograd and against finite differences (se.check_jacobian, angle
+outputs wrapped), numpy against torch, and bad parameters."""
 import math
 
 import numpy as np
@@ -39,6 +40,8 @@ def test_motion_jacobians_match_autograd(motion, rng):
     assert jac_state.shape == (N_POINTS, 3, 3) and jac_control.shape == (N_POINTS, 3, 2)
     assert np.allclose(jac_state, autograd_jacobian(lambda s, u: motion.f(s, u), states, controls), atol=1e-10)
     assert np.allclose(jac_control, autograd_jacobian(lambda u, s: motion.f(s, u), controls, states), atol=1e-10)
+    assert se.check_jacobian(lambda s: motion.f(s, controls), states, jac_state, angle_outputs=(2,))
+    assert se.check_jacobian(lambda u: motion.f(states, u), controls, jac_control, angle_outputs=(2,))
 
 
 def test_sensor_jacobians_match_autograd(rng):
@@ -49,6 +52,8 @@ def test_sensor_jacobians_match_autograd(rng):
     h_pose, h_landmark = sensor.jacobians(poses, landmarks)
     assert np.allclose(h_pose, autograd_jacobian(lambda p, m: sensor.h(p, m), poses, landmarks), atol=1e-10)
     assert np.allclose(h_landmark, autograd_jacobian(lambda m, p: sensor.h(p, m), landmarks, poses), atol=1e-10)
+    assert se.check_jacobian(lambda p: sensor.h(p, landmarks), poses, h_pose, angle_outputs=(1,))
+    assert se.check_jacobian(lambda m: sensor.h(poses, m), landmarks, h_landmark, angle_outputs=(1,))
 
 
 def test_inverse_model_and_its_jacobians(rng):
@@ -60,6 +65,8 @@ def test_inverse_model_and_its_jacobians(rng):
     g_pose, g_z = sensor.inverse_jacobians(poses, z)
     assert np.allclose(g_pose, autograd_jacobian(lambda p, zz: sensor.inverse(p, zz), poses, z), atol=1e-10)
     assert np.allclose(g_z, autograd_jacobian(lambda zz, p: sensor.inverse(p, zz), z, poses), atol=1e-10)
+    assert se.check_jacobian(lambda p: sensor.inverse(p, z), poses, g_pose)
+    assert se.check_jacobian(lambda zz: sensor.inverse(poses, zz), z, g_z)
 
 
 def test_numpy_and_torch_evaluate_the_same_formulas(rng):

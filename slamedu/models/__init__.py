@@ -13,11 +13,13 @@ and bearing.
 - :mod:`.motion`: :class:`CarMotion` (velocity and steering, the seed's car),
   :class:`VelocityMotion`, :class:`LinearMotion` (the linear world's);
 - :mod:`.sensors`: :class:`RangeBearingSensor` and the linear :class:`OffsetSensor`;
-- :mod:`.slam_model`: :class:`SlamModel`, what an estimator assumes.
+- :mod:`.slam_model`: :class:`SlamModel`, what an estimator assumes;
+- :mod:`.jacobian_check`: :func:`check_jacobian`, any Jacobian against finite differences.
 """
+from .jacobian_check import JacobianCheck, check_jacobian, numeric_jacobian
 from .motion import CarMotion, LinearMotion, MotionModel, VelocityMotion
 from .sensors import OffsetSensor, RangeBearingSensor
 from .slam_model import DEFAULT_LOSS_SCALE, OBS_LOSSES, SlamModel
 
-__all__ = ["CarMotion", "DEFAULT_LOSS_SCALE", "LinearMotion", "MotionModel", "OBS_LOSSES", "OffsetSensor",
-           "RangeBearingSensor", "SlamModel", "VelocityMotion"]
+__all__ = ["CarMotion", "DEFAULT_LOSS_SCALE", "JacobianCheck", "LinearMotion", "MotionModel", "OBS_LOSSES", "OffsetSensor",
+           "RangeBearingSensor", "SlamModel", "VelocityMotion", "check_jacobian", "numeric_jacobian"]
