@@ -1,6 +1,8 @@
 """Worked solutions of lesson 2's exercises (shown by `slamedu.exercises.solution(2, name)`)."""
 import numpy as np
 
+from ...models import RangeBearingSensor, check_jacobian
+
 
 def car_step(state, control, dt, wheelbase):
     x, y, theta = state
@@ -15,6 +17,12 @@ def bearing_jacobian(pose, landmark):
     q = dx * dx + dy * dy
     r = np.sqrt(q)
     return np.array([[-dx / r, -dy / r, 0.0], [dy / q, -dx / q, -1.0]])
+
+
+def jacobian_error(jacobian, pose, landmark):
+    sensor = RangeBearingSensor()
+    check = check_jacobian(lambda p: sensor.h(p, landmark), pose, jacobian(pose, landmark), angle_outputs=(1,))
+    return check.max_error
 
 
 def inverse_model(pose, z):
