@@ -28,16 +28,23 @@
 # - the car's motion model and the range-bearing sensor model, as equations and as code;
 # - how `slamedu` simulates a run, reproducing the 2017 seed notebook draw for draw;
 # - why [dead reckoning](../docs/glossary.md#dead-reckoning) (trusting the controls alone) drifts, with the numbers;
-# - what a single range-bearing measurement does, and does not, tell you.
+# - what a single range-bearing measurement does, and does not, tell you;
+# - least squares and the Gauss-Newton step, derived on a small problem: the negative log posterior as a
+#   sum of squared residuals, the normal equations, the Laplace covariance, the factor graph;
+# - how to check a Jacobian by finite differences (`se.check_jacobian`);
+# - how an estimated path is scored: pose RMSE and the absolute trajectory error (ATE).
 
 # %%
-import os
+import inspect
 
 import matplotlib.pyplot as plt
 import numpy as np
+from scipy import stats
 
 import slamedu as se
-from slamedu.plotting import covariance_ellipse, finish_map, plot_landmarks, plot_world
+from slamedu.plotting import (covariance_ellipse, finish_map, landmark_colors, plot_factor_graph, plot_landmarks,
+                              plot_world, slam_graph)
+from slamedu.textbook import gauss_newton
 
 plt.rcParams["figure.dpi"] = 100
 
@@ -86,11 +93,13 @@ u0 = world.controls[0]
 s1 = motion.f(s0, u0)
 print("one step from the start:", s1.round(4))
 turn_per_step = u0[0] / motion.wheelbase * np.sin(u0[1])
-print(f"turn per step: {turn_per_step:.4f} rad, so a full circle takes {2 * np.pi / turn_per_step:.1f} steps")
+lap = 2 * np.pi / turn_per_step
+print(f"turn per step: {turn_per_step:.4f} rad, so a full circle takes {lap:.1f} steps; "
+      f"{len(world.controls)} steps are {len(world.controls) / lap:.1f} laps")
 
 # %% [markdown]
 # With constant controls the noise-free car drives a circle, one lap every
-# sixteen steps or so. Forty steps is about two and a half laps.
+# 16.1 steps. The forty steps of the run are about two and a half laps (2.5).
 #
 # ## What the sensor sees
 #
@@ -146,14 +155,17 @@ plt.show()
 # %%
 data = se.simulate(world, seed=0)
 print(data)
-print("observations per step:", np.bincount(data.obs_step, minlength=data.n_steps))
+per_step = np.bincount(data.obs_step, minlength=data.n_steps)
+print("observations per step:", per_step)
+print(f"at most {per_step.max()} landmarks in one step; no landmark at steps {np.flatnonzero(per_step == 0).tolist()}")
 print("first five observations (step, landmark, range, bearing):")
 for k in range(5):
     print(f"  {data.obs_step[k]:2d}  {data.obs_landmark[k]}  {data.obs_z[k, 0]:7.3f}  {data.obs_z[k, 1]:+.4f}")
 
 # %%
-fig, ax = plt.subplots(figsize=(7.5, 6.5))
-plot_world(data, ax, title="The seed world: truth, dead reckoning and every measurement")
+fig, ax = plt.subplots(figsize=(9, 6.5))
+plot_world(data, ax, title="The seed world: truth, dead reckoning and every measurement", legend=False)
+ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small", frameon=False)
 plt.show()
 
 # %% [markdown]
@@ -180,7 +192,7 @@ sliders(draw_world, motion_sd=(0.01, 0.5, 0.1, 0.01), sensor_sd=(0.001, 0.2, 0.0
 
 # %% [markdown]
 # This is the seed notebook's first figure. The car sees only one or two
-# landmarks at a time, and at step 6 none at all. The green dead-reckoning path goes
+# landmarks at a time, and at step 6 none at all. The grey dead-reckoning path goes
 # round the same circle again and again; the true path (black) spirals
 # away from it.
 #
@@ -198,9 +210,11 @@ sliders(draw_world, motion_sd=(0.01, 0.5, 0.1, 0.01), sensor_sd=(0.001, 0.2, 0.0
 # %%
 drift = np.linalg.norm(data.dead_reckoning[:, :2] - data.true_poses[:, :2], axis=1)
 heading_error = se.wrap_angle(data.dead_reckoning[:, 2] - data.true_poses[:, 2])
-print(f"this run: dead reckoning is {drift[9]:.1f} m off after 10 steps, {drift.max():.1f} m at worst "
-      f"(step {drift.argmax()}), {drift[-1]:.1f} m at the end")
-print(f"RMS position error over the run: {se.metrics.dead_reckoning_summary(data)['pose_rmse']:.2f} m")
+worst = drift.argmax()
+later_best = worst + drift[worst:].argmin()
+print(f"this run: dead reckoning is {drift[9]:.1f} m off after 10 steps, {drift[worst]:.1f} m at worst "
+      f"(after {worst + 1} steps), back to {drift[later_best]:.1f} m after {later_best + 1} steps, "
+      f"{drift[-1]:.1f} m at the end")
 
 n_runs = 300
 runs = [se.simulate(world, seed=s) for s in range(n_runs)]
@@ -208,30 +222,43 @@ head_rms = np.sqrt(np.mean([se.wrap_angle(r.dead_reckoning[:, 2] - r.true_poses[
 pos_rms = np.sqrt(np.mean([np.sum((r.dead_reckoning[:, :2] - r.true_poses[:, :2]) ** 2, 1) for r in runs], axis=0))
 steps = np.arange(1, data.n_steps + 1)
 theory = np.sqrt(world.motion_noise[2, 2] * steps)
-print(f"over {n_runs} runs: heading error RMS at step 40 is {head_rms[-1]:.3f} rad; the random walk predicts "
+print(f"over {n_runs} runs: heading error RMS after 40 steps is {head_rms[-1]:.3f} rad; the random walk predicts "
       f"0.1 * sqrt(40) = {theory[-1]:.3f} rad")
+print(f"heading error RMS after 10 steps: {head_rms[9]:.3f} rad; largest departure from 0.1 sqrt(t) "
+      f"over the 40 steps: {np.max(np.abs(head_rms / theory - 1)):.0%}")
+print(f"position error RMS after 10 steps: {pos_rms[9]:.1f} m; the position noise alone (a random walk) "
+      f"would leave sqrt(2 * 0.01 * 10) = {np.sqrt(2 * world.motion_noise[0, 0] * 10):.2f} m")
+print(f"position error RMS after 10, 20, 30, 40 steps: {np.round(pos_rms[[9, 19, 29, 39]], 1).tolist()} m; "
+      f"it changes by {pos_rms[18] - pos_rms[12]:+.2f} m from 13 to 19 steps and by "
+      f"{pos_rms[34] - pos_rms[28]:+.2f} m from 29 to 35")
 
 # %%
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
 ax1.plot(steps, head_rms, "o-", ms=3, label=f"RMS over {n_runs} runs")
 ax1.plot(steps, theory, "k--", label=r"random walk $0.1\sqrt{t}$")
-ax1.set(xlabel="step t", ylabel="heading error [rad]", title="Heading error of dead reckoning")
+ax1.set(xlabel="steps driven t", ylabel="heading error [rad]", title="Heading error of dead reckoning")
 ax1.legend()
 ax2.plot(steps, pos_rms, "o-", ms=3, color="tab:green", label=f"RMS over {n_runs} runs")
 ax2.plot(steps, drift, "-", color="0.5", label="this run (seed 0)")
-ax2.set(xlabel="step t", ylabel="position error [m]", title="Position error of dead reckoning")
+ax2.set(xlabel="steps driven t", ylabel="position error [m]", title="Position error of dead reckoning")
 ax2.legend()
 fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# The heading error grows as the random walk predicts. The position
-# error grows faster than a random walk at first: within ten steps it is
-# already several metres. It does not grow for ever on this circular route,
-# because a heading error rotates the circle the car drives about its
-# current point, so the error swings back and forth as the laps go by, but
-# it never returns to zero. No amount of care in integrating the controls
-# fixes this: only measurements of something fixed in the world can.
+# The heading error grows as the random walk predicts: over the 300 runs its RMS stays within
+# 8 % of $0.1\sqrt{t}$ at every step (0.679 against 0.632 rad after forty steps). The position
+# error grows much faster than a random walk at first: the position noise alone would leave
+# 0.45 m after ten steps, and the RMS over the runs is already 6.2 m. That is the heading
+# error's doing.
+#
+# On the seed run (grey) the error does not simply grow: it reaches 18.3 m after 26 steps and
+# falls back to 3.5 m after 38, because a heading error rotates the circle the car drives about
+# its current point, so the error swings back and forth as the laps go by. Averaged over the runs
+# (green) the swings fall at different times, and the RMS grows in stages: it barely moves
+# between 13 and 19 steps (+0.03 m) and between 29 and 35 (−0.08 m), once a lap, and reaches
+# 11.8 m after forty steps. It never returns to zero. No amount of care in integrating the
+# controls fixes this: only measurements of something fixed in the world can.
 #
 # ## What one measurement tells you
 #
@@ -245,20 +272,31 @@ plt.show()
 # whole circle of poses remains.
 
 # %%
-landmark = world.landmarks[1]
+j = 1                                   # landmark 1, at (20, 0)
+landmark = world.landmarks[j]
+
+
+def plot_one_landmark(ax, label):
+    """Landmark j as a star in its colour of the world map, numbered as there."""
+    ax.scatter(*landmark, marker="*", s=180, color=landmark_colors(world.n_landmarks)[j], edgecolors="k",
+               linewidths=0.5, zorder=5, label=label)
+    ax.annotate(str(j), landmark, xytext=(5, 5), textcoords="offset points", fontsize=8, zorder=7)
+
+
 true_pose = data.true_poses[0]
 r, bearing = sensor.h(true_pose, landmark)
 around = np.linspace(-np.pi, np.pi, 24, endpoint=False)
 positions = landmark + r * np.column_stack([np.cos(around), np.sin(around)])
 headings = np.arctan2(landmark[1] - positions[:, 1], landmark[0] - positions[:, 0]) - bearing
 
-fig, ax = plt.subplots(figsize=(6, 6))
+fig, ax = plt.subplots(figsize=(8.5, 6))
 ax.quiver(positions[:, 0], positions[:, 1], np.cos(headings), np.sin(headings), angles="xy", color="tab:blue",
           scale=0.4, scale_units="xy", width=0.004, label="poses that explain the measurement")
 ax.quiver(*true_pose[:2], np.cos(true_pose[2]), np.sin(true_pose[2]), angles="xy", color="k", scale=0.4,
           scale_units="xy", width=0.006, label="true pose")
-plot_landmarks(landmark[None], ax, label="the known landmark")
-finish_map(ax, f"One measurement: r = {r:.2f} m, bearing = {np.degrees(bearing):.1f}°")
+plot_one_landmark(ax, "the known landmark")
+finish_map(ax, f"One measurement: r = {r:.2f} m, bearing = {np.degrees(bearing):.1f}°", legend=False)
+ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="small", frameon=False)
 plt.show()
 
 # %% [markdown]
@@ -296,14 +334,284 @@ fig, ax = plt.subplots(figsize=(6.5, 6))
 ax.scatter(samples[:, 0], samples[:, 1], s=2, alpha=0.3, color="tab:purple", label="landmark samples (exact)")
 covariance_ellipse(ax, sensor.inverse(true_pose, z_true), linearised, 2.0, color="k", lw=1.5)
 ax.plot([], [], "k-", label="2σ ellipse of the linearisation")
-plot_landmarks(landmark[None], ax, label="true landmark")
+plot_one_landmark(ax, "true landmark")
 ax.plot(*true_pose[:2], "ks", label="true pose")
 finish_map(ax, "Where is the landmark, if the pose is uncertain?")
 plt.show()
 inside = np.einsum("ni,ij,nj->n", samples - landmark, np.linalg.inv(linearised), samples - landmark) <= 4.0
-print(f"the 2σ ellipse should hold 86% of the samples; it holds {inside.mean():.0%}")
+print(f"the 2σ ellipse of a Gaussian holds 1 - exp(-2) = {1 - np.exp(-2):.0%} of its samples; "
+      f"this one holds {inside.mean():.0%}")
 
 # %% [markdown]
+# The ellipse holds 68 % of the samples where a Gaussian's 2σ ellipse holds 86 %: the
+# linearisation is too narrow along the arc and too wide across it.
+#
+# ## Many measurements: least squares
+#
+# One measurement leaves a circle of poses. Suppose instead that the car stops after ten steps
+# and turns its sensor to each of the four landmarks in turn, whose positions we know. That is
+# eight numbers about three unknowns: now the pose is over-determined, and because of the noise
+# no pose explains all eight exactly. Which pose is best?
+#
+# Bayes answers. With a flat prior on the pose $s$, the posterior is the likelihood of the
+# measurements, $p(s \mid z) \propto \prod_k N\big(z_k;\ h(s, m_k),\ R\big)$, and its negative
+# logarithm is, up to a constant, half a sum of squares:
+#
+# $$
+# -\log p(s \mid z) = \tfrac12 \sum_k \big(h(s, m_k) - z_k\big)^\top R^{-1} \big(h(s, m_k) - z_k\big)
+# = \tfrac12 \lVert r(s) \rVert^2, \qquad r_k(s) = L^{-1}\big(h(s, m_k) - z_k\big),\quad LL^\top = R,
+# $$
+#
+# with the bearing difference wrapped. Each $r_k$ is a **whitened residual**, an error in units
+# of its own standard deviation (lesson 1), and the most probable pose minimises the sum of their
+# squares: a **least-squares** problem, weighted by the inverse noise. In lesson 1 the residuals
+# were linear in the unknowns and one linear solve found the minimum. Here $h$ bends (a square
+# root, an atan2), so we **linearise** at the current guess $s$,
+#
+# $$
+# r(s + \delta) \approx r(s) + J\,\delta, \qquad J = \frac{\partial r}{\partial s}
+# = \begin{pmatrix} L^{-1} H_1 \\ \vdots \\ L^{-1} H_4 \end{pmatrix}, \quad H_k = \frac{\partial h(s, m_k)}{\partial s},
+# $$
+#
+# and minimise the quadratic $\tfrac12 \lVert r + J\delta \rVert^2$ over the step $\delta$. Its
+# gradient $J^\top (r + J\delta)$ vanishes where
+#
+# $$
+# J^\top J\, \delta = -J^\top r \qquad \text{(the normal equations)},
+# $$
+#
+# then $s \leftarrow s + \delta$, and repeat. That is **Gauss-Newton**: one linear least-squares
+# solve per iteration, at a new point each time. Here are the residuals and their Jacobian:
+
+# %%
+stop = 9                                                # the pose after ten steps
+true_stop = data.true_poses[stop]
+rng = np.random.default_rng(1)
+z_all = sensor.h(true_stop, world.landmarks) + rng.multivariate_normal(np.zeros(2), world.obs_noise, world.n_landmarks)
+whiten = np.linalg.inv(np.linalg.cholesky(world.obs_noise))   # L^-1
+
+
+def errors(pose):
+    """h(s, m_k) - z_k for the four landmarks, stacked (8,): bearings wrapped."""
+    return -sensor.residual(z_all, sensor.h(pose, world.landmarks)).ravel()
+
+
+def error_jacobian(pose):
+    """d errors / d pose (8, 3): the sensor's pose Jacobians H_k, stacked."""
+    return sensor.jacobians(pose, world.landmarks)[0].reshape(-1, 3)
+
+
+def residuals_and_jacobian(pose):
+    """The whitened residuals r (8,) and J = dr/ds (8, 3)."""
+    r = errors(pose).reshape(-1, 2) @ whiten.T
+    J = np.einsum("ij,kjl->kil", whiten, sensor.jacobians(pose, world.landmarks)[0])
+    return r.ravel(), J.reshape(-1, 3)
+
+
+# %% [markdown]
+# ### Check the Jacobian before you trust it
+#
+# A sign slip in a hand-derived Jacobian does not crash anything: Gauss-Newton (or an EKF) just
+# converges slowly, to the wrong place, or not at all. So check every Jacobian against finite
+# differences first. `se.check_jacobian(f, x, jacobian)` compares it, column by column, with the
+# central difference $\big(f(x + \varepsilon e_i) - f(x - \varepsilon e_i)\big) / 2\varepsilon$
+# and names the largest difference. The bearings are angles: near $\pm\pi$ a step of
+# $\varepsilon$ can read as a jump of $2\pi$, so their differences are wrapped (`angle_outputs`,
+# the outputs 1, 3, 5, 7 here). We check the errors' Jacobian, before whitening, since a whitened
+# bearing is no longer an angle. A right Jacobian agrees to rounding; one with the classic slip,
+# $\partial\beta/\partial\theta = +1$ instead of $-1$, is caught and located:
+
+# %%
+start = data.dead_reckoning[stop]
+bearings = (1, 3, 5, 7)
+print(se.check_jacobian(errors, start, error_jacobian, angle_outputs=bearings))
+slipped = error_jacobian(start)
+slipped[bearings, 2] = 1.0
+print(se.check_jacobian(errors, start, slipped, angle_outputs=bearings))
+
+# %% [markdown]
+# ### Gauss-Newton, iteration by iteration
+#
+# We start from where dead reckoning puts the car after ten steps, 4.1 m from the truth
+# (printed above), and iterate:
+
+# %%
+pose = start.copy()
+print(f"start: {np.round(pose, 3)}, {np.linalg.norm(pose[:2] - true_stop[:2]):.2f} m from the truth")
+costs = []
+for iteration in range(1, 8):
+    r, J = residuals_and_jacobian(pose)
+    step = np.linalg.solve(J.T @ J, -J.T @ r)            # the normal equations
+    costs.append(0.5 * r @ r)
+    print(f"iteration {iteration}: cost ½‖r‖² = {costs[-1]:14,.4f}, step {np.abs(step).max():.1e}")
+    pose = pose + step
+    pose[2] = se.wrap_angle(pose[2])
+    if np.abs(step).max() < 1e-9:
+        break
+r, J = residuals_and_jacobian(pose)
+print(f"minimum: {np.round(pose, 3)}, cost {0.5 * r @ r:.4f}, {np.linalg.norm(pose[:2] - true_stop[:2]):.3f} m "
+      f"from the truth")
+low, high = 0.5 * stats.chi2.ppf([0.05, 0.95], 8 - 3)
+print(f"noise alone leaves a minimum cost of ½χ² with 8 - 3 = 5 degrees of freedom: mean 2.5, "
+      f"90 % of draws between {low:.2f} and {high:.2f}")
+
+# %% [markdown]
+# The cost falls from 158,195 to 1.445 after two steps and to 1.444 after three, and then stops
+# changing. The steps shrink from 3.9 m to 0.19, $2.6\times10^{-4}$ and $1.9\times10^{-8}$: each
+# about the square of the one before or smaller, until rounding stops it near $10^{-12}$. That is
+# how Gauss-Newton behaves near a minimum where the linearisation is good and the residuals are
+# small. The minimum is not zero,
+# nor should it be: eight noisy numbers fitted with three unknowns leave five degrees of freedom
+# of noise, and 1.444 is well inside the range (0.57 to 5.54) that noise alone leaves.
+#
+# ### How sure: the Laplace covariance
+#
+# Near the minimum $\hat s$ the negative log posterior is the quadratic
+# $\tfrac12 \lVert r(\hat s) \rVert^2 + \tfrac12 \delta^\top J^\top J\, \delta$ (the gradient
+# vanishes there): the exponent of a Gaussian with covariance
+#
+# $$
+# \Sigma = (J^\top J)^{-1},
+# $$
+#
+# $J$ taken at the minimum. This is the **Laplace approximation**, and $J^\top J$ is the
+# **information matrix** of lesson 1. Is it right here? We repeat the experiment with 500 fresh
+# draws of the noise, solve each, and compare the spread of the answers with $\Sigma$:
+
+# %%
+laplace_sd = np.sqrt(np.diag(np.linalg.inv(J.T @ J)))
+solutions = []
+for _ in range(500):
+    z_all = sensor.h(true_stop, world.landmarks) + rng.multivariate_normal(np.zeros(2), world.obs_noise,
+                                                                           world.n_landmarks)
+    guess = true_stop.copy()
+    for _ in range(6):
+        r_k, J_k = residuals_and_jacobian(guess)
+        guess = guess + np.linalg.solve(J_k.T @ J_k, -J_k.T @ r_k)
+    solutions.append(guess)
+spread = np.array(solutions) - true_stop
+spread[:, 2] = se.wrap_angle(spread[:, 2])
+print("sd of x [m], y [m], heading [rad]")
+print(f"  Laplace (JᵀJ)⁻¹:           {np.round(laplace_sd, 4)}")
+print(f"  spread over 500 solutions: {np.round(spread.std(axis=0), 4)}")
+print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}; a sd from 500 draws is itself uncertain "
+      f"by about 1/sqrt(2 × 499) = {1 / np.sqrt(2 * 499):.0%}")
+
+# %% [markdown]
+# The two agree to 4 % or better, about what 500 draws can resolve (a standard deviation
+# estimated from them is itself uncertain by 3 %): with four landmarks all round and centimetre
+# noise the problem is nearly linear over
+# the spread of its answers, and the Laplace Gaussian describes it. Compare the banana above,
+# where a 0.3 rad heading uncertainty bent the problem far beyond its linearisation.
+#
+# ## The whole run: a factor graph, and the textbook loop
+#
+# SLAM is the same problem with every pose and every landmark unknown. The negative log posterior
+# has one squared term per **factor**: a motion factor
+# $\lVert s_t - f(s_{t-1}, u_t) \rVert^2_Q$ between consecutive poses, a measurement factor
+# $\lVert h(s_{t_k}, m_{j_k}) - z_k \rVert^2_R$ for each observation, and a weak prior on each
+# landmark:
+#
+# $$
+# -\log p(S, M \mid Z, U) = \tfrac12 \sum_t \lVert s_t - f(s_{t-1}, u_t) \rVert^2_Q
+# + \tfrac12 \sum_k \lVert h(s_{t_k}, m_{j_k}) - z_k \rVert^2_R
+# + \tfrac12 \sum_j \lVert m_j - \mu_0 \rVert^2_{\sigma_0^2 I} + \text{const}.
+# $$
+#
+# Still half a sum of squared whitened residuals, and still solved by the normal equations, now
+# with one column of $J$ per unknown. The **factor graph** draws which unknowns each term ties: on
+# the left the pose we just found (a known landmark is an unknown with a prior so tight it does
+# not move), on the right the first eight steps of the seed run.
+
+# %%
+ring = {"$s$": (0.0, 0.0)} | {f"$m_{{{k}}}$": (3.0 * k - 4.5, 2.6) for k in range(world.n_landmarks)}
+one_pose = [("measurement", ["$s$", f"$m_{{{k}}}$"]) for k in range(world.n_landmarks)]
+one_pose += [("prior", [f"$m_{{{k}}}$"]) for k in range(world.n_landmarks)]
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 3.2), gridspec_kw={"width_ratios": [1, 2.2]})
+plot_factor_graph(ring, one_pose, ax=ax1, title="one pose, four known landmarks")
+plot_factor_graph(*slam_graph(data, n_steps=8), ax=ax2, title="SLAM: the first eight steps of the seed run")
+ax1.get_legend().remove()
+fig.tight_layout()
+plt.show()
+n_unknowns = 3 * data.n_steps + 2 * data.n_landmarks
+print(f"the seed run: {n_unknowns} unknowns (3 × {data.n_steps} pose numbers, 2 × {data.n_landmarks} landmark "
+      f"numbers), {3 * data.n_steps + 2 * data.n_obs + 2 * data.n_landmarks} whitened residuals")
+
+# %% [markdown]
+# A pose touches only its neighbours and the landmarks it sees, so most entries of $J$ and of
+# $J^\top J$ are zero: the sparsity that lessons 5 to 7 exploit. `slamedu.textbook.gauss_newton`
+# is the loop above on the whole run, written as on the board: the residuals and $J$ built factor
+# by factor into dense arrays, the normal equations solved, the full step taken.
+
+# %%
+print(inspect.getsource(gauss_newton.gauss_newton))
+
+# %%
+model = world.model(matched=True)            # the simulation's own noise: the model is right
+poses, landmarks_hat, iterations = gauss_newton.gauss_newton(data, model)
+fast = se.GaussNewtonSmoother(model, tolerance=1e-13, gradient_tolerance=1e-7, progress=False).run(data)
+print(f"textbook Gauss-Newton: {iterations} iterations, converged")
+print(f"GaussNewtonSmoother:   {fast.info['iterations']} iterations, converged: {fast.info['converged']}")
+print(f"largest difference: {np.abs(poses[:, :2] - fast.poses[:, :2]).max():.1e} m in the poses, "
+      f"{np.abs(landmarks_hat - fast.landmarks).max():.1e} m in the landmarks")
+
+# %% [markdown]
+# The textbook loop took 40 iterations, every one a full step. `se.GaussNewtonSmoother`, the fast
+# version (lesson 1 ran it on the linear world; lessons 5 to 9 run it on SLAM), minimises the same
+# objective: it builds $J$ sparse, factorises $J^\top J$ on its structure, and controls each step
+# with a trust region, so that it also converges from a far start; here it took 26 iterations. It
+# reaches the same optimum, here to about a micrometre (the printed differences), and
+# `tests/textbook/test_gauss_newton.py` proves it on another world. When a later lesson calls
+# the Gauss-Newton smoother "the MAP", this is what it means: the minimum of this sum of
+# squares; its Laplace covariance is $(J^\top J)^{-1}$ at that minimum.
+#
+# ## How far off? Pose RMSE and ATE
+#
+# The comparison tables of the later lessons score each estimated path with two numbers.
+#
+# - **Pose RMSE**: the root mean square, over the steps, of the distance between the estimated and
+#   the true position, $\sqrt{\tfrac1T \sum_t \lVert \hat p_t - p_t \rVert^2}$.
+# - **ATE**, the absolute trajectory error (Sturm et al., 2012): the same RMSE after the best
+#   rigid alignment of the whole path, $\min_{R, t} \sqrt{\tfrac1T \sum_t \lVert R\hat p_t + t - p_t
+#   \rVert^2}$ over rotations $R$ and translations $t$ (no scaling); `se.metrics.ate`.
+#
+# Why both? The data tie the map and the path to each other, and to the world only through the
+# start: turn the whole estimate, path and map together, about the start, and every measurement
+# factor is unchanged; only the first motion factor objects. So an estimate can have the right
+# shape in a slightly turned frame. The ATE scores the shape; the pose RMSE scores the shape and
+# the frame. The ATE is never larger. First, the truth itself turned by 2° about the start:
+
+# %%
+def ate(xy, truth):
+    """Position RMSE after the best rotation and translation of xy onto truth (no scale)."""
+    rotation, shift = se.metrics.align_rigid(xy, truth)
+    return np.sqrt(np.mean(np.sum((xy @ rotation.T + shift - truth) ** 2, axis=1)))
+
+
+def pose_rmse(xy, truth):
+    return np.sqrt(np.mean(np.sum((xy - truth) ** 2, axis=1)))
+
+
+truth_xy = data.true_poses[:, :2]
+turn = np.radians(2.0)
+turned = (truth_xy - data.start_pose[:2]) @ np.array([[np.cos(turn), np.sin(turn)],
+                                                       [-np.sin(turn), np.cos(turn)]]) + data.start_pose[:2]
+print(f"the truth turned by 2°:  pose RMSE {pose_rmse(turned, truth_xy):.3f} m, ATE {ate(turned, truth_xy):.1e} m")
+for name, xy in (("dead reckoning", data.dead_reckoning[:, :2]), ("Gauss-Newton", fast.poses[:, :2])):
+    print(f"{name:23s} pose RMSE {pose_rmse(xy, truth_xy):.3f} m, ATE {ate(xy, truth_xy):.3f} m")
+row = se.metrics.summary(fast, data)
+print(f"se.metrics.summary of Gauss-Newton: pose_rmse {row['pose_rmse']:.3f} m, ate {row['ate']:.3f} m; "
+      f"the alignment removes {1 - (row['ate'] / row['pose_rmse']) ** 2:.0%} of its squared error")
+
+# %% [markdown]
+# Turning the truth by 2° costs 0.593 m of pose RMSE and nothing of ATE (rounding). Gauss-Newton's
+# pose RMSE is 0.904 m but its ATE 0.135 m: the alignment removes 98 % of its squared error, so
+# almost all of it is one rigid motion of the whole run (its frame, tied to the world only through
+# the first motion factor, is a little off), and its shape is right to 0.135 m RMS. Dead
+# reckoning's ATE is still 6.699 m: its shape is wrong (a circle driven again and again where the
+# car spiralled), and no rigid motion fixes that. Read a table's pose column as "where, in the world's frame" and its ATE
+# column as "what shape".
+#
 # ## Summary
 #
 # - The car's pose follows $s_t = f(s_{t-1}, u_t) + w_t$; the sensor reports
@@ -316,19 +624,28 @@ print(f"the 2σ ellipse should hold 86% of the samples; it holds {inside.mean():
 #   On the seed run it is off by metres within ten steps.
 # - One measurement gives two numbers about five unknowns. With the landmark
 #   known it leaves a circle of poses; with the pose known it places the
-#   landmark, uncertain mostly *across* the ray. With both unknown, only many
-#   measurements together, in a filter or a smoother, can sort it out. That is SLAM.
+#   landmark, uncertain mostly *across* the ray.
+# - Many measurements together: the negative log posterior is half a sum of squared whitened
+#   residuals. Gauss-Newton linearises, $r(x + \delta) \approx r + J\delta$, solves the normal
+#   equations $J^\top J\,\delta = -J^\top r$, and repeats; $(J^\top J)^{-1}$ at the minimum is the
+#   Laplace covariance. With every pose and landmark unknown, over the whole run, that is SLAM as
+#   a smoother sees it, drawn as a factor graph.
+# - Check every Jacobian by finite differences (`se.check_jacobian`, angles wrapped) before
+#   trusting it.
+# - Pose RMSE scores an estimate in the world's frame; ATE scores its shape, after the best rigid
+#   alignment, and is never larger.
 #
 # ## Exercises
 #
-# Each exercise has a checker: run it after writing your function and it tells
-# you what is right and what is wrong.
+# Each exercise has a checker: run it after writing your function and it tells you what is right
+# and what is wrong. `se.exercises.solution(2, "car_step")` (and the other names) shows a worked
+# solution when you are stuck.
 #
 # **1. The car step.** Write `car_step(state, control, dt, wheelbase)` that returns the next
 # pose from the equations above, with the heading wrapped to $[-\pi, \pi)$.
 
 # %%
-from slamedu.exercises import lesson02
+from slamedu.exercises import lesson02  # noqa: E402
 
 
 def car_step(state, control, dt, wheelbase):
@@ -349,7 +666,22 @@ def bearing_jacobian(pose, landmark):
 lesson02.check_bearing_jacobian(bearing_jacobian)
 
 # %% [markdown]
-# **3. The inverse model.** Write `inverse_model(pose, z)` that returns the landmark position
+# **3. Check it yourself.** The checker above knows the answer; on your own problems nobody does.
+# Write `jacobian_error(jacobian, pose, landmark)` that returns the largest difference between
+# `jacobian(pose, landmark)` and the finite differences of `sensor.h` over the pose, using
+# `se.check_jacobian` (mind the bearing). The checker tries it on the right Jacobian, on one with a
+# sign slip, and on a landmark straight behind the car, where the bearing is $-\pi$. Then run it on
+# your `bearing_jacobian` from exercise 2.
+
+# %%
+def jacobian_error(jacobian, pose, landmark):
+    raise NotImplementedError  # your code here
+
+
+lesson02.check_jacobian_error(jacobian_error)
+
+# %% [markdown]
+# **4. The inverse model.** Write `inverse_model(pose, z)` that returns the landmark position
 # that produces measurement `z = (range, bearing)` from `pose`.
 
 # %%

@@ -135,7 +135,7 @@ def check_jacobian_error(student_error):
         if error is not None:
             return error
         expected = jacobian_check.check_jacobian(lambda p: sensor.h(p, landmark), pose, jacobian(pose, landmark),
-                                  angle_outputs=(1,)).max_error
+                                                 angle_outputs=(1,)).max_error
         if expected < 1e-6:                      # a right Jacobian: rounding only
             if got > 1e3 and what.endswith("behind"):
                 return failed(name, f"{where}: expected about 0, got {got:.3g} — the bearing is -pi here and "
