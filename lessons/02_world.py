@@ -55,7 +55,7 @@ plt.rcParams["figure.dpi"] = 100
 # with PyMC3. Its world is `se.scenarios.seed()`: four landmarks, a start pose,
 # and forty identical controls. A `Scenario` holds everything the simulator
 # needs, plus the model an estimator will be *told* to assume, which need not
-# be the truth. We come back to that difference in lesson 4.
+# be the truth. We come back to that difference in lesson 5.
 
 # %%
 world = se.scenarios.seed()
@@ -230,7 +230,8 @@ print(f"position error RMS after 10 steps: {pos_rms[9]:.1f} m; the position nois
       f"would leave sqrt(2 * 0.01 * 10) = {np.sqrt(2 * world.motion_noise[0, 0] * 10):.2f} m")
 print(f"position error RMS after 10, 20, 30, 40 steps: {np.round(pos_rms[[9, 19, 29, 39]], 1).tolist()} m; "
       f"it changes by {pos_rms[18] - pos_rms[12]:+.2f} m from 13 to 19 steps and by "
-      f"{pos_rms[34] - pos_rms[28]:+.2f} m from 29 to 35")
+      f"{pos_rms[34] - pos_rms[28]:+.2f} m from 29 to 35; its smallest value after the first lap (16 steps) "
+      f"is {pos_rms[15:].min():.1f} m")
 
 # %%
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
@@ -257,8 +258,8 @@ plt.show()
 # its current point, so the error swings back and forth as the laps go by. Averaged over the runs
 # (green) the swings fall at different times, and the RMS grows in stages: it barely moves
 # between 13 and 19 steps (+0.03 m) and between 29 and 35 (−0.08 m), once a lap, and reaches
-# 11.8 m after forty steps. It never returns to zero. No amount of care in integrating the
-# controls fixes this: only measurements of something fixed in the world can.
+# 11.8 m after forty steps. After the first lap it never falls below 7.1 m. No amount of care in
+# integrating the controls fixes this: only measurements of something fixed in the world can.
 #
 # ## What one measurement tells you
 #
@@ -341,10 +342,19 @@ plt.show()
 inside = np.einsum("ni,ij,nj->n", samples - landmark, np.linalg.inv(linearised), samples - landmark) <= 4.0
 print(f"the 2σ ellipse of a Gaussian holds 1 - exp(-2) = {1 - np.exp(-2):.0%} of its samples; "
       f"this one holds {inside.mean():.0%}")
+axis_sd, axes_ = np.linalg.eigh(linearised)                # minor axis first, then major
+offsets = (samples - landmark) @ axes_ / np.sqrt(axis_sd)  # in units of the ellipse's own sd
+towards_car = (samples - landmark) @ (true_pose[:2] - landmark) > 0
+print(f"spread of the samples in units of the ellipse's sd: {offsets[:, 1].std():.2f} along its long axis, "
+      f"{offsets[:, 0].std():.2f} across it; of the samples outside it, {towards_car[~inside].mean():.0%} "
+      f"lie on the car's side")
 
 # %% [markdown]
-# The ellipse holds 68 % of the samples where a Gaussian's 2σ ellipse holds 86 %: the
-# linearisation is too narrow along the arc and too wide across it.
+# The ellipse holds 68 % of the samples where a Gaussian's 2σ ellipse holds 86 %. Along the arc
+# the linearisation has the spread right (0.96 of its own sd); what it misses is the bend. The
+# heading swings the ray about the car, so the samples lie on an arc of radius $r$ around it, and
+# the ellipse is only that arc's tangent: across the ellipse the samples spread 2.11 times wider
+# than it says, and 97 % of those that fall outside it lie on the car's side, where the arc curves.
 #
 # ## Many measurements: least squares
 #
@@ -494,14 +504,14 @@ spread[:, 2] = se.wrap_angle(spread[:, 2])
 print("sd of x [m], y [m], heading [rad]")
 print(f"  Laplace (JᵀJ)⁻¹:           {np.round(laplace_sd, 4)}")
 print(f"  spread over 500 solutions: {np.round(spread.std(axis=0), 4)}")
-print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}; a sd from 500 draws is itself uncertain "
-      f"by about 1/sqrt(2 × 499) = {1 / np.sqrt(2 * 499):.0%}")
+print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}, largest disagreement "
+      f"{np.abs(laplace_sd / spread.std(axis=0) - 1).max():.1%}; a sd from 500 draws is itself uncertain "
+      f"by about 1/sqrt(2 × 499) = {1 / np.sqrt(2 * 499):.1%}")
 
 # %% [markdown]
-# The two agree to 4 % or better, about what 500 draws can resolve (a standard deviation
-# estimated from them is itself uncertain by 3 %): with four landmarks all round and centimetre
-# noise the problem is nearly linear over
-# the spread of its answers, and the Laplace Gaussian describes it. Compare the banana above,
+# The two agree to within 3.9 %, about what 500 draws can resolve (a standard deviation
+# estimated from them is itself uncertain by 3.2 %): with four landmarks all round and
+# centimetre noise the problem is nearly linear over the spread of its answers, and the Laplace Gaussian describes it. Compare the banana above,
 # where a 0.3 rad heading uncertainty bent the problem far beyond its linearisation.
 #
 # ## The whole run: a factor graph, and the textbook loop
@@ -510,7 +520,7 @@ print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}; a sd from 500 d
 # has one squared term per **factor**: a motion factor
 # $\lVert s_t - f(s_{t-1}, u_t) \rVert^2_Q$ between consecutive poses, a measurement factor
 # $\lVert h(s_{t_k}, m_{j_k}) - z_k \rVert^2_R$ for each observation, and a weak prior on each
-# landmark:
+# landmark ($s_{-1}$ is the known start pose, so the first motion factor acts as a prior on $s_0$):
 #
 # $$
 # -\log p(S, M \mid Z, U) = \tfrac12 \sum_t \lVert s_t - f(s_{t-1}, u_t) \rVert^2_Q
@@ -521,7 +531,7 @@ print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}; a sd from 500 d
 # Still half a sum of squared whitened residuals, and still solved by the normal equations, now
 # with one column of $J$ per unknown. The **factor graph** draws which unknowns each term ties: on
 # the left the pose we just found (a known landmark is an unknown with a prior so tight it does
-# not move), on the right the first eight steps of the seed run.
+# not move), on the right the first eight steps of the seed run, with the landmarks they see.
 
 # %%
 ring = {"$s$": (0.0, 0.0)} | {f"$m_{{{k}}}$": (3.0 * k - 4.5, 2.6) for k in range(world.n_landmarks)}
@@ -529,17 +539,23 @@ one_pose = [("measurement", ["$s$", f"$m_{{{k}}}$"]) for k in range(world.n_land
 one_pose += [("prior", [f"$m_{{{k}}}$"]) for k in range(world.n_landmarks)]
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 3.2), gridspec_kw={"width_ratios": [1, 2.2]})
 plot_factor_graph(ring, one_pose, ax=ax1, title="one pose, four known landmarks")
-plot_factor_graph(*slam_graph(data, n_steps=8), ax=ax2, title="SLAM: the first eight steps of the seed run")
+variables, factors = slam_graph(data, n_steps=8)
+factors += [("prior", [name]) for name in variables if name.startswith("$m")]   # the weak landmark priors
+plot_factor_graph(variables, factors, ax=ax2, title="SLAM: the first eight steps of the seed run")
 ax1.get_legend().remove()
 fig.tight_layout()
 plt.show()
 n_unknowns = 3 * data.n_steps + 2 * data.n_landmarks
 print(f"the seed run: {n_unknowns} unknowns (3 × {data.n_steps} pose numbers, 2 × {data.n_landmarks} landmark "
       f"numbers), {3 * data.n_steps + 2 * data.n_obs + 2 * data.n_landmarks} whitened residuals")
+model = world.model(matched=True)            # the simulation's own noise: the model is right
+_, J_run = gauss_newton.residuals_and_jacobian(gauss_newton.initial_guess(data, model), data, model)
+print(f"J is {J_run.shape[0]} × {J_run.shape[1]}: {np.mean(J_run != 0):.1%} of its entries are non-zero, "
+      f"{np.mean(J_run.T @ J_run != 0):.1%} of those of JᵀJ")
 
 # %% [markdown]
-# A pose touches only its neighbours and the landmarks it sees, so most entries of $J$ and of
-# $J^\top J$ are zero: the sparsity that lessons 5 to 7 exploit. `slamedu.textbook.gauss_newton`
+# A pose touches only its neighbours and the landmarks it sees, so almost every entry of $J$ and of
+# $J^\top J$ is zero (2.6 % and 8.2 % are not): the sparsity that lessons 5 to 7 exploit. `slamedu.textbook.gauss_newton`
 # is the loop above on the whole run, written as on the board: the residuals and $J$ built factor
 # by factor into dense arrays, the normal equations solved, the full step taken.
 
@@ -547,7 +563,6 @@ print(f"the seed run: {n_unknowns} unknowns (3 × {data.n_steps} pose numbers, 2
 print(inspect.getsource(gauss_newton.gauss_newton))
 
 # %%
-model = world.model(matched=True)            # the simulation's own noise: the model is right
 poses, landmarks_hat, iterations = gauss_newton.gauss_newton(data, model)
 fast = se.GaussNewtonSmoother(model, tolerance=1e-13, gradient_tolerance=1e-7, progress=False).run(data)
 print(f"textbook Gauss-Newton: {iterations} iterations, converged")
@@ -576,8 +591,9 @@ print(f"largest difference: {np.abs(poses[:, :2] - fast.poses[:, :2]).max():.1e}
 #   \rVert^2}$ over rotations $R$ and translations $t$ (no scaling); `se.metrics.ate`.
 #
 # Why both? The data tie the map and the path to each other, and to the world only through the
-# start: turn the whole estimate, path and map together, about the start, and every measurement
-# factor is unchanged; only the first motion factor objects. So an estimate can have the right
+# start: turn the whole estimate, path and map together, about the start, and the measurement
+# factors and every motion factor but the first are unchanged; only that first one, and barely the
+# weak landmark priors, object. So an estimate can have the right
 # shape in a slightly turned frame. The ATE scores the shape; the pose RMSE scores the shape and
 # the frame. The ATE is never larger. First, the truth itself turned by 2° about the start:
 
@@ -602,15 +618,17 @@ for name, xy in (("dead reckoning", data.dead_reckoning[:, :2]), ("Gauss-Newton"
 row = se.metrics.summary(fast, data)
 print(f"se.metrics.summary of Gauss-Newton: pose_rmse {row['pose_rmse']:.3f} m, ate {row['ate']:.3f} m; "
       f"the alignment removes {1 - (row['ate'] / row['pose_rmse']) ** 2:.0%} of its squared error")
+rotation, _ = se.metrics.align_rigid(fast.poses[:, :2], truth_xy)
+print(f"the best alignment turns Gauss-Newton's path by {np.degrees(np.arctan2(rotation[1, 0], rotation[0, 0])):.1f}°")
 
 # %% [markdown]
 # Turning the truth by 2° costs 0.593 m of pose RMSE and nothing of ATE (rounding). Gauss-Newton's
 # pose RMSE is 0.904 m but its ATE 0.135 m: the alignment removes 98 % of its squared error, so
-# almost all of it is one rigid motion of the whole run (its frame, tied to the world only through
-# the first motion factor, is a little off), and its shape is right to 0.135 m RMS. Dead
+# almost all of it is one rigid motion of the whole run: its frame, tied to the world only through
+# the first motion factor, is turned by 3.0°, and its shape is right to 0.135 m RMS. Dead
 # reckoning's ATE is still 6.699 m: its shape is wrong (a circle driven again and again where the
-# car spiralled), and no rigid motion fixes that. Read a table's pose column as "where, in the world's frame" and its ATE
-# column as "what shape".
+# car spiralled), and no rigid motion fixes that. Read a table's pose column as "where, in the
+# world's frame" and its ATE column as "what shape".
 #
 # ## Summary
 #
