@@ -450,7 +450,7 @@ print(se.check_jacobian(errors, start, slipped, angle_outputs=bearings))
 # %%
 pose = start.copy()
 print(f"start: {np.round(pose, 3)}, {np.linalg.norm(pose[:2] - true_stop[:2]):.2f} m from the truth")
-costs = []
+costs, path = [], [pose.copy()]
 for iteration in range(1, 8):
     r, J = residuals_and_jacobian(pose)
     step = np.linalg.solve(J.T @ J, -J.T @ r)            # the normal equations
@@ -458,6 +458,7 @@ for iteration in range(1, 8):
     print(f"iteration {iteration}: cost ½‖r‖² = {costs[-1]:14,.4f}, step {np.abs(step).max():.1e}")
     pose = pose + step
     pose[2] = se.wrap_angle(pose[2])
+    path.append(pose.copy())
     if np.abs(step).max() < 1e-9:
         break
 r, J = residuals_and_jacobian(pose)
@@ -467,8 +468,38 @@ low, high = 0.5 * stats.chi2.ppf([0.05, 0.95], 8 - 3)
 print(f"noise alone leaves a minimum cost of ½χ² with 8 - 3 = 5 degrees of freedom: mean 2.5, "
       f"90 % of draws between {low:.2f} and {high:.2f}")
 
+path = np.array(path)
+circle = np.linspace(-np.pi, np.pi, 400)
+fig, axs = plt.subplots(1, 2, figsize=(12, 5.2))
+for ax, half_width in zip(axs, (None, 3.0)):
+    for k, (m_k, z_k) in enumerate(zip(world.landmarks, z_all)):   # each range: "the car is on this circle"
+        ax.plot(m_k[0] + z_k[0] * np.cos(circle), m_k[1] + z_k[0] * np.sin(circle), "--", lw=0.8,
+                color=landmark_colors(world.n_landmarks)[k])
+    ax.plot(*true_stop[:2], "s", ms=11, mfc="none", mec="k", mew=1.5, label="true pose")
+    ax.plot(path[:, 0], path[:, 1], "o-", color="tab:blue", ms=5, zorder=3, label="Gauss-Newton iterates")
+    ax.plot(*path[0, :2], "o", color="0.5", ms=8, zorder=3, label="start (dead reckoning)")
+    if half_width is None:
+        plot_landmarks(world.landmarks, ax)
+        finish_map(ax, "Four measured ranges: four circles", legend=False)
+    else:
+        for i, point in enumerate(path[:3]):
+            ax.annotate(f"{i}", point[:2], xytext=(6, 4), textcoords="offset points", fontsize=9)
+        centre = (path[0, :2] + true_stop[:2]) / 2
+        ax.set(xlim=(centre[0] - half_width, centre[0] + half_width),
+               ylim=(centre[1] - half_width, centre[1] + half_width))
+        finish_map(ax, "Zoomed: the start (0) and the first two steps", legend=False)
+axs[0].plot([], [], "k--", lw=0.8, label="measured range about each landmark")
+axs[0].legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize="small", frameon=False, ncol=2)
+fig.tight_layout()
+plt.show()
+print(f"after the first step the car is {np.linalg.norm(path[1, :2] - true_stop[:2]):.2f} m from the truth, "
+      f"after the second {np.linalg.norm(path[2, :2] - true_stop[:2]):.3f} m")
+
 # %% [markdown]
-# The cost falls from 158,195 to 1.445 after two steps and to 1.444 after three, and then stops
+# Each measured range puts the car on a circle about its landmark, and the four circles cross near
+# the true pose: that crossing is what the least-squares minimum finds (the bearings fix the
+# heading). The first step, one linear solve, already jumps from 4.14 m off to 0.25 m; the second
+# to 0.008 m. The cost falls from 158,195 to 1.445 after two steps and to 1.444 after three, and then stops
 # changing. The steps shrink from 3.9 m to 0.19, $2.6\times10^{-4}$ and $1.9\times10^{-8}$: each
 # about the square of the one before or smaller, until rounding stops it near $10^{-12}$. That is
 # how Gauss-Newton behaves near a minimum where the linearisation is good and the residuals are

@@ -180,3 +180,10 @@ def test_one_measurement_leaves_a_circle_of_poses():
     headings = np.arctan2(landmark[1] - positions[:, 1], landmark[0] - positions[:, 0]) - bearing
     z = sensor.h(np.column_stack([positions, headings]), landmark)
     assert np.allclose(z[:, 0], r) and np.allclose(se.wrap_angle(z[:, 1] - bearing), 0, atol=1e-12)
+
+
+def test_the_first_gauss_newton_step_jumps_most_of_the_way(run):
+    """'already jumps from 4.14 m off to 0.25 m; the second to 0.008 m'."""
+    assert number(run, r"start: .*, ([\d.]+) m from the truth") == 4.14
+    assert number(run, r"after the first step the car is ([\d.]+) m from the truth") == 0.25
+    assert number(run, r"after the second ([\d.]+) m") == 0.008
