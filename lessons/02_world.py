@@ -587,9 +587,9 @@ print(f"J is {J_run.shape[0]} × {J_run.shape[1]}: {np.mean(J_run != 0):.1%} of 
       f"{np.mean(J_run.T @ J_run != 0):.1%} of those of JᵀJ")
 
 # %% [markdown]
-# A pose touches only its neighbours and the landmarks it sees, so almost every entry of $J$ and of
-# $J^\top J$ is zero (2.6 % and 8.2 % are not): the sparsity that lessons 5 to 7 exploit. `slamedu.textbook.gauss_newton`
-# is the loop above on the whole run, written as on the board: the residuals and $J$ built factor
+# A pose touches only its neighbours and the landmarks it sees, so most entries of $J$ and of
+# $J^\top J$ are zero (only 2.6 % and 8.2 % are not): the sparsity that lessons 5 to 7 exploit.
+# `slamedu.textbook.gauss_newton` is the loop above on the whole run, written as on the board: the residuals and $J$ built factor
 # by factor into dense arrays, the normal equations solved, the full step taken.
 
 # %%
@@ -612,6 +612,59 @@ print(f"largest difference: {np.abs(poses[:, :2] - fast.poses[:, :2]).max():.1e}
 # `tests/textbook/test_gauss_newton.py` proves it on another world. When a later lesson calls
 # the Gauss-Newton smoother "the MAP", this is what it means: the minimum of this sum of
 # squares; its Laplace covariance is $(J^\top J)^{-1}$ at that minimum.
+#
+# Why forty iterations, when one pose took five? Watch the cost and the step, and look at the
+# direction in which $J^\top J$ is weakest (its eigenvector of the smallest eigenvalue), against
+# the whole estimate, path and map, turned about the start:
+
+# %%
+x, sizes = gauss_newton.initial_guess(data, model), []
+for iteration in range(1, iterations + 1):
+    r, J = gauss_newton.residuals_and_jacobian(x, data, model)
+    step = np.linalg.solve(J.T @ J, -J.T @ r)
+    sizes.append(np.abs(step).max())
+    if iteration in (1, 5, 10, 20, 30, iterations):
+        print(f"iteration {iteration:2d}: cost {0.5 * r @ r:14,.4f}, step {sizes[-1]:.1e}")
+    x = x + step
+print(f"from iteration 20 to 40 each step is {(sizes[-1] / sizes[19]) ** (1 / (iterations - 20)):.2f} times the one before")
+eigenvalues, eigenvectors = np.linalg.eigh(J.T @ J)
+points = np.vstack([poses[:, :2], landmarks_hat]) - data.start_pose[:2]
+turn = np.column_stack([-points[:, 1], points[:, 0]])             # d(point)/d(angle) of a turn about the start
+turn = np.concatenate([np.column_stack([turn[:data.n_steps], np.ones(data.n_steps)]).ravel(),
+                       turn[data.n_steps:].ravel()])
+print(f"eigenvalues of JᵀJ: smallest {eigenvalues[0]:.4f}, largest {eigenvalues[-1]:,.0f}; "
+      f"|cos| between the weakest direction and a turn about the start: "
+      f"{abs(eigenvectors[:, 0] @ turn) / np.linalg.norm(turn):.2f}")
+
+
+def gradient(x):
+    r, J = gauss_newton.residuals_and_jacobian(x, data, model)
+    return J.T @ r
+
+
+eps = 1e-5                                  # the true Hessian: central differences of the gradient Jᵀr
+hessian = np.column_stack([(gradient(x + eps * e) - gradient(x - eps * e)) / (2 * eps) for e in np.eye(x.size)])
+hessian = (hessian + hessian.T) / 2
+rate = np.abs(np.linalg.eigvals(np.linalg.solve(J.T @ J, hessian - J.T @ J))).max()
+print(f"smallest eigenvalue: JᵀJ {eigenvalues[0]:.4f}, the true Hessian {np.linalg.eigvalsh(hessian)[0]:.4f}; "
+      f"the rate this predicts, the largest |eigenvalue| of (JᵀJ)⁻¹(Hessian − JᵀJ): {rate:.2f}")
+
+# %% [markdown]
+# The cost has stopped changing by iteration 10 (44.5164, then 44.5163); the last thirty
+# iterations only polish the estimate, by steps that shrink by a constant factor, 0.52 each time,
+# instead of squaring: **linear** convergence, where the one-pose problem converged
+# quadratically. Two things meet here. The problem has a nearly flat direction: $J^\top J$'s
+# smallest eigenvalue is 0.0083 against a largest of 145,003, and its direction is nearly
+# (|cos| 0.95) the whole estimate, path and map, turned about the start, which changes no
+# measurement and no motion step but the first. And Gauss-Newton's $J^\top J$ is not the whole
+# curvature of the cost: it drops the residuals' second derivatives, weighted by the residuals,
+# which are not zero here (the cost is 44.5, against 1.444 for the one pose). The dropped part is
+# small, but along the flat direction so is everything: there the true Hessian $H$ (the cost's
+# second derivatives, by central differences of its gradient $J^\top r$) has its smallest
+# eigenvalue 0.0067 where $J^\top J$ says 0.0083, and each step misses by a fixed fraction.
+# Theory predicts the fraction, the largest eigenvalue of $(J^\top J)^{-1}(H - J^\top J)$ in
+# size: 0.52, as measured. The same flat direction is why the next section needs two error
+# measures.
 #
 # ## How far off? Pose RMSE and ATE
 #

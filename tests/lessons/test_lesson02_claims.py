@@ -187,3 +187,25 @@ def test_the_first_gauss_newton_step_jumps_most_of_the_way(run):
     assert number(run, r"start: .*, ([\d.]+) m from the truth") == 4.14
     assert number(run, r"after the first step the car is ([\d.]+) m from the truth") == 0.25
     assert number(run, r"after the second ([\d.]+) m") == 0.008
+
+
+def test_the_textbook_loop_converges_linearly_along_the_turn_about_the_start(run):
+    """'stopped changing by iteration 10 (44.5164, then 44.5163)'; steps shrink by '0.52 each time' instead of
+    squaring; 'smallest eigenvalue is 0.0083 against a largest of 145,003', '|cos| 0.95' with the turn about
+    the start; the cost '44.5, against 1.444'; 'the true Hessian ... 0.0067 where JᵀJ says 0.0083'; theory
+    predicts '0.52, as measured'."""
+    text = printed(run)
+    costs = {int(i): float(c.replace(",", "")) for i, c in re.findall(r"iteration +(\d+): cost +([\d,.]+), step", text)}
+    steps = {int(i): float(s) for i, s in re.findall(r"iteration +(\d+): cost +[\d,.]+, step ([\d.e+-]+)", text)}
+    assert costs[10] == 44.5164 and all(costs[i] == 44.5163 for i in (20, 30, 40))
+    measured = number(run, r"each step is ([\d.]+) times the one before")
+    assert measured == 0.52
+    for before, after in ((20, 30), (30, 40)):              # linear: a constant factor each iteration
+        assert steps[after] / steps[before] == pytest.approx(measured ** 10, rel=0.5)
+    assert measured > 1000 * steps[20]                     # squaring would shrink 3e-5 by 3e-5 in one step
+    assert number(run, r"eigenvalues of JᵀJ: smallest ([\d.]+)") == 0.0083
+    assert number(run, r"largest ([\d,]+); \|cos\|") == 145003
+    assert number(run, r"a turn about the start: ([\d.]+)") == 0.95
+    assert number(run, r"the true Hessian ([\d.]+);") == 0.0067
+    assert number(run, r"smallest eigenvalue: JᵀJ ([\d.]+),") == 0.0083
+    assert number(run, r"\(Hessian − JᵀJ\): ([\d.]+)") == measured
