@@ -392,7 +392,7 @@ print(f"spread of the samples in units of the ellipse's sd: {offsets[:, 1].std()
 # J^\top J\, \delta = -J^\top r \qquad \text{(the normal equations)},
 # $$
 #
-# then $s \leftarrow s + \delta$, and repeat. That is **Gauss-Newton**: one linear least-squares
+# then $s \leftarrow s + \delta$, and repeat. That is **[Gauss-Newton](../docs/glossary.md#gauss-newton)**: one linear least-squares
 # solve per iteration, at a new point each time. Here are the residuals and their Jacobian:
 
 # %%
@@ -517,7 +517,7 @@ print(f"after the first step the car is {np.linalg.norm(path[1, :2] - true_stop[
 # \Sigma = (J^\top J)^{-1},
 # $$
 #
-# $J$ taken at the minimum. This is the **Laplace approximation**, and $J^\top J$ is the
+# $J$ taken at the minimum. This is the **[Laplace approximation](../docs/glossary.md#laplace)**, and $J^\top J$ is the
 # **information matrix** of lesson 1. Is it right here? We repeat the experiment with 500 fresh
 # draws of the noise, solve each, and compare the spread of the answers with $\Sigma$:
 
@@ -562,7 +562,7 @@ print(f"  ratio: {np.round(laplace_sd / spread.std(axis=0), 2)}, largest disagre
 # $$
 #
 # Still half a sum of squared whitened residuals, and still solved by the normal equations, now
-# with one column of $J$ per unknown. The **factor graph** draws which unknowns each term ties: on
+# with one column of $J$ per unknown. The **[factor graph](../docs/glossary.md#factor-graph)** draws which unknowns each term ties: on
 # the left the pose we just found (a known landmark is an unknown with a prior so tight it does
 # not move), on the right the first eight steps of the seed run, with the landmarks they see.
 
@@ -610,7 +610,7 @@ print(f"largest difference: {np.abs(poses[:, :2] - fast.poses[:, :2]).max():.1e}
 # with a trust region, so that it also converges from a far start; here it took 26 iterations. It
 # reaches the same optimum, here to about a micrometre (the printed differences), and
 # `tests/textbook/test_gauss_newton.py` proves it on another world. When a later lesson calls
-# the Gauss-Newton smoother "the MAP", this is what it means: the minimum of this sum of
+# the Gauss-Newton smoother "the [MAP](../docs/glossary.md#map-estimate)", this is what it means: the minimum of this sum of
 # squares; its Laplace covariance is $(J^\top J)^{-1}$ at that minimum.
 #
 # Why forty iterations, when one pose took five? Watch the cost and the step, and look at the
@@ -672,7 +672,7 @@ print(f"smallest eigenvalue: JᵀJ {eigenvalues[0]:.4f}, the true Hessian {np.li
 #
 # - **Pose RMSE**: the root mean square, over the steps, of the distance between the estimated and
 #   the true position, $\sqrt{\tfrac1T \sum_t \lVert \hat p_t - p_t \rVert^2}$.
-# - **ATE**, the absolute trajectory error (Sturm et al., 2012): the same RMSE after the best
+# - **[ATE](../docs/glossary.md#ate)**, the absolute trajectory error (Sturm et al., 2012): the same RMSE after the best
 #   rigid alignment of the whole path, $\min_{R, t} \sqrt{\tfrac1T \sum_t \lVert R\hat p_t + t - p_t
 #   \rVert^2}$ over rotations $R$ and translations $t$ (no scaling); `se.metrics.ate`.
 #
