@@ -352,9 +352,8 @@ print(f"spread of the samples in units of the ellipse's sd: {offsets[:, 1].std()
 # %% [markdown]
 # With the pose known the landmark's sd is 0.155 m across the ray and 0.010 m along it, 15 times
 # narrower. With the pose uncertain, the ellipse holds 68 % of the samples where a Gaussian's 2σ
-# ellipse holds 86 %. Along the arc
-# the linearisation has the spread right (0.96 of its own sd); what it misses is the bend. The
-# heading swings the ray about the car, so the samples lie on an arc of radius $r$ around it, and
+# ellipse holds 86 %. Along the arc the linearisation has the spread right (0.96 of its own sd);
+# what it misses is the bend. The heading swings the ray about the car, so the samples lie on an arc of radius $r$ around it, and
 # the ellipse is only that arc's tangent: across the ellipse the samples spread 2.11 times wider
 # than it says, and 97 % of those that fall outside it lie on the car's side, where the arc curves.
 #
