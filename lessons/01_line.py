@@ -266,7 +266,7 @@ plt.show()
 # $$
 #
 # where $J$ is the Jacobian of the whitened residuals and $\Lambda$ the **information matrix** of
-# the whole run (the inverse of its covariance). The **factor graph** draws the problem: a circle
+# the whole run (the inverse of its covariance). The **[factor graph](../docs/glossary.md#factor-graph)** draws the problem: a circle
 # for each unknown, a square for each factor, a line from a factor to each unknown it involves.
 
 # %%
