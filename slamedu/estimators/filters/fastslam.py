@@ -62,7 +62,10 @@ exceeds the chi-square(2) threshold: with each particle's prediction
 :math:`\hat z_i` and :math:`S_i`, the innovation is :math:`z - \sum_i w_i \hat z_i`
 and its covariance :math:`\sum_i w_i (S_i + (\hat z_i - \bar z)(\hat z_i - \bar z)^\top)`,
 the spread of the particles standing in for the EKF's pose uncertainty. One
-decision for all particles keeps their weights comparable. Rejections are counted in
+decision for all particles keeps their weights comparable. FastSLAM 2.0 gates before its
+proposal, at the predicted poses, whose spread still lacks the step's motion noise: there each
+:math:`S_i` gets :math:`H_s Q H_s^\top` added (without it the gate rejected half the true
+measurements of a sensor much more precise than the motion). Rejections are counted in
 ``info["n_gated"]``.
 """
 from __future__ import annotations
@@ -134,6 +137,9 @@ class FastSLAM:
         the step's measurements).
     gating : ``"model"`` (default: ``model.gate``), None (off), a probability in (0, 1) or an
         NIS threshold > 1, as for :class:`~slamedu.EKFSLAM` (see the module docstring).
+    proposal_iterations : FastSLAM 2.0 only: how many times the proposal is linearised, first at
+        the predicted pose, then at the previous proposal's mean (Gauss-Newton on each particle's
+        pose). 1 (default) is Montemerlo et al.'s proposal.
     record_particles_at : step indices whose particle set is kept in ``info`` for figures.
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
@@ -163,7 +169,7 @@ class FastSLAM:
 
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
-                 seed: int = 0, gating=FROM_MODEL, progress: bool = True):
+                 seed: int = 0, gating=FROM_MODEL, proposal_iterations: int = 1, progress: bool = True):
         self.model = base.model(model)
         self.gating = base.gating_option(gating, self.model)
         self.gate_threshold = base.gate_threshold(self.gating)
@@ -179,6 +185,7 @@ class FastSLAM:
         if isinstance(version, bool) or not isinstance(version, (int, np.integer)):
             raise TypeError(f"version: expected 1 or 2, got {version!r}")
         self.version = int(choice("version", version, (1, 2)))
+        self.proposal_iterations = positive_int("proposal_iterations", proposal_iterations)
         self.record_particles_at = validation.steps("record_particles_at", record_particles_at)
         self.seed = validation.seed("seed", seed)
         self.progress = bool(progress)
@@ -186,7 +193,7 @@ class FastSLAM:
     def __repr__(self) -> str:
         return (f"FastSLAM(n_particles={self.n_particles}, resampling={self.resampling!r}, "
                 f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed}, "
-                f"gating={self.gating!r})")
+                f"gating={self.gating!r}, proposal_iterations={self.proposal_iterations})")
 
     # --- the filter ------------------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
@@ -226,9 +233,10 @@ class FastSLAM:
                 if r == 0:
                     predicted = self.model.motion.f(particles.poses, data.controls[t])
                     if self.version == 2 and len(known_rows):
-                        # FastSLAM 2.0's proposal needs landmarks already in the map; gate before it
+                        # FastSLAM 2.0's proposal needs landmarks already in the map; gate before it, against
+                        # the predictive distribution of the predicted poses (the motion noise not yet drawn)
                         known_rows = self._gate(particles, predicted, landmarks, z, known_rows, prior_weights,
-                                                gated, lo)
+                                                gated, lo, motion_noise=self.model.motion_noise)
                     if self.version == 2 and len(known_rows):
                         known, z_known = landmarks[known_rows], z[known_rows]
                         particles.poses, log_likelihood = self._propose_v2(particles, predicted, known, z_known, rng)
@@ -311,11 +319,18 @@ class FastSLAM:
         log_likelihood = m2.quadratic_form(innovation, cov_inv) + np.log((2 * np.pi) ** 2 * cov_det)
         return -0.5 * np.sum(log_likelihood, axis=1)
 
-    def _gate(self, particles, poses, landmarks, z, rows, weights, gated, offset):
-        """The rows (of the step's measurements) that pass the gate; marks the others in ``gated``."""
+    def _gate(self, particles, poses, landmarks, z, rows, weights, gated, offset, motion_noise=None):
+        """The rows (of the step's measurements) that pass the gate; marks the others in ``gated``.
+
+        ``motion_noise`` Q, for poses not yet perturbed (FastSLAM 2.0 gates at the predicted poses,
+        before its proposal): each particle's predictive covariance is then
+        :math:`H_s Q H_s^\top + S`, as FastSLAM 1.0's sampled poses carry that spread among them.
+        """
         if self.gate_threshold is None or len(rows) == 0:
             return rows
-        _, _, z_hat, _, _, innovation_cov = self._predict_measurements(poses, particles, landmarks[rows])
+        _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(poses, particles, landmarks[rows])
+        if motion_noise is not None:
+            innovation_cov = innovation_cov + h_pose @ motion_noise @ np.swapaxes(h_pose, -1, -2)
         innovation = self.model.sensor.residual(z[rows], z_hat)  # (N, K, 2)
         mean = np.einsum("n,nki->ki", weights, innovation)
         spread = innovation - mean
@@ -339,10 +354,24 @@ class FastSLAM:
         particles.seen[new] = True
 
     def _propose_v2(self, particles, predicted, known, z, rng):
-        """FastSLAM 2.0's step 1: ``(sampled poses (N, 3), log-likelihood (N,))``."""
-        _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(predicted, particles, known)
-        mean, cov, log_likelihood = pose_proposal(predicted, h_pose, self.model.sensor.residual(z, z_hat), innovation_cov,
-                                                  self.model.motion_noise)
+        """FastSLAM 2.0's step 1: ``(sampled poses (N, 3), log-likelihood (N,))``.
+
+        With ``proposal_iterations`` > 1 the measurement model is relinearised at the proposal's
+        mean and the proposal formed again (Gauss-Newton on each particle's pose, as the iterated
+        EKF does): at a linearisation point :math:`s^k` the linearised model is
+        :math:`z \approx h(s^k) + H_s (s - s^k)`, so the innovation measured from the predicted
+        pose is :math:`\nu = z - h(s^k) + H_s (s^k - \bar s)`. One iteration is the textbook's.
+        """
+        point = predicted
+        for _ in range(self.proposal_iterations):
+            _, _, z_hat, h_pose, _, innovation_cov = self._predict_measurements(point, particles, known)
+            innovation = self.model.sensor.residual(z, z_hat)
+            if point is not predicted:
+                innovation = innovation + np.einsum("nkij,nj->nki", h_pose,
+                                                    self.model.motion.residual(point, predicted))
+            mean, cov, log_likelihood = pose_proposal(predicted, h_pose, innovation, innovation_cov,
+                                                      self.model.motion_noise)
+            point = _wrap_heading(mean.copy())
         noise = np.einsum("nij,nj->ni", np.linalg.cholesky(cov), rng.standard_normal(predicted.shape))
         return _wrap_heading(mean + noise), log_likelihood
 

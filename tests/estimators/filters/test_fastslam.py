@@ -445,3 +445,60 @@ def test_the_final_particle_set_travels_with_the_estimate(short_circuit):
     np.testing.assert_allclose(cloud.weights @ cloud.poses[:, :2], est.poses[-1, :2], atol=1e-9)
     np.testing.assert_allclose(np.einsum("n,nmk->mk", cloud.weights, cloud.landmarks), est.landmarks, atol=1e-9)
     assert 1.0 <= cloud.effective_sample_size <= 40
+
+
+# --- FastSLAM 2.0: the gate before the proposal, the iterated proposal --------------------------
+def test_fastslam2_gates_against_the_predictive_spread():
+    """2.0 gates at the predicted poses, before the motion noise is drawn: the gate must add
+    H_s Q H_sᵀ, or it sees a cloud narrower than 1.0's sampled one and rejects good measurements.
+    On a sensor more precise than the motion (sd 0.2 m, 0.05 rad against 0.05 m, 0.005 rad) and a
+    0.99 gate, 2.0 without that term rejected 31 of 64 true measurements; with it, as 1.0, about 1 %."""
+    world = se.scenarios.circuit(60, 20, seed=0, motion_std=(0.2, 0.2, 0.05), obs_std=(0.05, 0.005))
+    data = se.simulate(world, seed=0)
+    for version in (1, 2):
+        est = se.FastSLAM(world.model(), n_particles=100, version=version, gating=0.99, seed=0,
+                          progress=False).run(data)
+        assert est.info["n_gated"] <= 3, (version, est.info["n_gated"], data.n_obs)
+
+
+class _NoNoise:
+    """Stands in for the generator: draws the proposal's mean."""
+
+    @staticmethod
+    def standard_normal(shape):
+        return np.zeros(shape)
+
+
+def _proposal_cost_gradient(fast, particles, pose, predicted, known, z):
+    """Gradient of ½‖s − s̄‖²_{Q⁻¹} + ½Σ_j‖z_j − h(s, μ_j)‖²_{S_j⁻¹} at s = ``pose`` (S_j held at s)."""
+    _, _, z_hat, h_pose, _, cov = fast._predict_measurements(pose, particles, known)
+    residual = fast.model.sensor.residual(z, z_hat)
+    step = fast.model.motion.residual(pose, predicted)
+    gradient = np.linalg.solve(fast.model.motion_noise, step[0])
+    for j in range(len(known)):
+        gradient -= h_pose[0, j].T @ np.linalg.solve(cov[0, j], residual[0, j])
+    return gradient
+
+
+def test_iterated_proposal_converges_to_the_pose_map():
+    """proposal_iterations > 1 relinearises h at the last proposal mean (Gauss-Newton): after enough
+    iterations the mean is the MAP of the pose given the particle's map (the cost's gradient is 0),
+    where the single linearisation at the predicted pose (Montemerlo's proposal) leaves a gradient."""
+    model = se.scenarios.seed().model(matched=True).replace(motion_noise=np.diag([0.5, 0.5, 0.3]) ** 2)
+    truth = np.array([[0.0, 0.0, 0.0]])
+    known = np.array([0, 1])
+    particles = ParticleSet(model, 1, 2, truth[0])
+    particles.landmark_means[0] = [[6.0, 2.0], [3.0, -4.0]]
+    particles.landmark_covs[0] = 0.01 * np.eye(2)
+    particles.seen[:] = True
+    z = model.sensor.h(truth[:, None, :], particles.landmark_means[:, known])[0]
+    predicted = np.array([[0.4, -0.3, 0.35]])
+    gradients = {}
+    for iterations in (1, 20):
+        fast = se.FastSLAM(model, n_particles=1, version=2, proposal_iterations=iterations, progress=False)
+        mean, log_likelihood = fast._propose_v2(particles, predicted.copy(), known, z, _NoNoise())
+        assert np.isfinite(log_likelihood).all()
+        gradients[iterations] = np.linalg.norm(_proposal_cost_gradient(fast, particles, mean, predicted, known, z))
+    assert gradients[20] < 1e-6 * gradients[1], gradients
+    with pytest.raises(ValueError, match="proposal_iterations"):
+        se.FastSLAM(model, proposal_iterations=0)
