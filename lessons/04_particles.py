@@ -223,16 +223,20 @@ for row in long_rows:
     print(f"{row['method']:<24} landmark NEES {row['landmark_nees']:10.1f} (honest: about 2)")
 print("distinct ancestors at step 0, 200, 390:", long_fast.info["distinct_ancestors"][[0, 200, 390]])
 print(f"FastSLAM's map NEES is {long_rows[0]['landmark_nees'] / long_rows[1]['landmark_nees']:.0f} times the EKF's")
+long_fast2 = se.FastSLAM(long_world.model(), n_particles=100, version=2, seed=0, progress=False).run(long_data)
+for run in (long_fast, long_fast2):
+    print(f"{run.method:<24} resampled at {run.info['resampled'].mean():.0%} of the steps, "
+          f"landmark NEES {se.metrics.summary(run, long_data)['landmark_nees']:.1f}")
 
 # %% [markdown]
 # The errors of the two filters are of the same size (compare the pose and
 # map columns), but FastSLAM claims far more certainty than it has: its
 # landmark NEES is hundreds or thousands of times the EKF's, which sits near
-# the honest value. More particles do not cure it (try `n_particles=1000`:
-# the NEES stays far above 2). What helps is resampling less often: a
+# the honest value. Do more particles cure it? Try `n_particles=1000` and
+# look at the NEES. What helps is resampling less often: a
 # better [proposal](../docs/glossary.md#proposal) such as FastSLAM 2.0 (below) keeps the weights more even,
 # so it resamples at fewer steps and is less overconfident, though still far
-# from honest (try `version=2`). A smoother, which revisits the whole path,
+# from honest (the last two lines above). A smoother, which revisits the whole path,
 # avoids the problem altogether (lesson 6).
 #
 # ## How many particles?
@@ -343,7 +347,7 @@ print(f"the EKF's position error is {loop_median[0] / loop_median[2]:.1f} times 
 # landmarks with a worse heading, and every step in the dark after that
 # inherits it. The figure shows the first of these runs. On the left, step 60,
 # just before the landmarks come back into view: the particles are spread
-# over tens of metres, and the EKF describes the same belief with one ellipse
+# over tens of metres (their sd, below the figure), and the EKF describes the same belief with one ellipse
 # and linearises at one point, its mean. On the right, each filter's error
 # along the run; the shaded steps are those with landmarks in view.
 
@@ -367,9 +371,11 @@ axes[1].set_title("error along the run (grey: landmarks in view)")
 axes[1].legend(fontsize="small")
 fig.tight_layout()
 plt.show()
+loop_spread = {run.method: float(run.info["particle_poses"][60][:, :2].std(axis=0).max()) for run in (loop_fast1, loop_fast2)}
+print("step 60, particle spread (largest sd of x and y) [m]:", {k: round(v, 1) for k, v in loop_spread.items()})
 
 # %% [markdown]
-# FastSLAM 1.0 holds a similar cloud, but its particles were drawn without
+# FastSLAM 1.0 holds a cloud of a similar width, but its particles were drawn without
 # looking at the measurements. With precise measurements only the few that
 # happen to sit in the narrow region the measurements allow keep any weight,
 # and it ends up worse than FastSLAM 2.0: how the particles are proposed
@@ -466,10 +472,114 @@ for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
 # measurements*, so every proposed pose already agrees with them. With the seed's model that
 # turns a filter no better than dead reckoning into one with a fraction of its error. Even
 # weights are not the whole story, though: with the matched model, on this 40-step run,
-# FastSLAM 2.0's path is *less* accurate than 1.0's (the two RMSE columns above), a reminder
-# that one short run is one draw. The rule of thumb that holds: a median ESS near 1
-# (`est.info["ess"]`) means the filter has collapsed onto one guess, and FastSLAM 2.0 is the
-# version to use where the measurements are much more precise than the motion.
+# FastSLAM 2.0's path is *less* accurate than 1.0's (the two RMSE columns above). One run
+# is one draw of the noise, and it cannot say which version is better.
+#
+# ## Which version? The regimes side by side
+#
+# To decide, we run both versions and EKF-SLAM on 20 simulated worlds of each of four
+# regimes and look at the spread of the results. A **regime** is a kind of world: how wide
+# the motion noise is against what one step's measurements pin down.
+#
+# - *seed, seed's model*: the seed world with the model `slamedu compare` uses (motion sd
+#   0.01 assumed, 0.1 true): draw k is `se.simulate(seed_world, seed=k)`;
+# - *seed, matched model*: the same draws with the true noise (motion 0.1, sensor 0.01);
+# - *this lesson's circuit*: `circuit(150, 40, seed=k)`, motion sd (0.05, 0.05, 0.01) against a
+#   sensor of (0.1, 0.01): the motion is about as precise as what the sensor can add;
+# - *accurate sensor*: the regime of Montemerlo et al.'s FastSLAM 2.0 paper (IJCAI 2003),
+#   circuits of 300 steps and 30 landmarks, motion sd (0.2, 0.2, 0.05), sensor sd (0.05, 0.005).
+#
+# Every FastSLAM has $N$ = 100 particles and seed k; every model but the first row's is
+# the simulation's own. `se.experiments.run_worlds` runs the worlds (one after another here;
+# `n_jobs=2` spreads them over two processes, with the same numbers). The table gives the
+# median pose RMSE over the 20 worlds and, in brackets, its 10th and 90th percentiles
+# (two worlds in 20 lie below the first, two above the second); the median over the worlds
+# of each run's median ESS; and in how many of the 20 worlds FastSLAM 2.0's error is below
+# 1.0's. It takes a minute or less.
+
+# %%
+from scipy.stats import binom
+
+from slamedu.experiments import run_worlds
+from slamedu.plotting import method_color
+
+REGIMES = {
+    "seed, seed's model": lambda k: (se.scenarios.seed(), False),
+    "seed, matched model": lambda k: (se.scenarios.seed(), True),
+    "this lesson's circuit": lambda k: (se.scenarios.circuit(150, 40, seed=k), True),
+    "accurate sensor": lambda k: (se.scenarios.circuit(300, 30, seed=k, motion_std=(0.2, 0.2, 0.05),
+                                                      obs_std=(0.05, 0.005)), True),
+}
+FILTERS = ["EKF-SLAM", "FastSLAM 1.0", "FastSLAM 2.0"]
+N_WORLDS = 20
+
+
+def regime_world(item):
+    """[(pose RMSE, median ESS)] of EKF-SLAM, FastSLAM 1.0 and 2.0 (N = 100) on world k of a regime."""
+    regime, k = item
+    world, matched = REGIMES[regime](k)
+    data_k, model_k = se.simulate(world, seed=k), world.model(matched=matched)
+    runs = [se.EKFSLAM(model_k, progress=False).run(data_k)] + [
+        se.FastSLAM(model_k, n_particles=100, version=v, seed=k, progress=False).run(data_k) for v in (1, 2)]
+    return [(se.metrics.summary(r, data_k)["pose_rmse"], float(np.median(r.info["ess"])) if "ess" in r.info else np.nan)
+            for r in runs]
+
+
+regime_results = {regime: np.array(run_worlds(regime_world, [(regime, k) for k in range(N_WORLDS)], progress=False))
+                  for regime in REGIMES}  # each (worlds, filters, [pose RMSE, median ESS])
+print(f"pose RMSE [m] over {N_WORLDS} worlds per regime: median (10th-90th percentile)")
+print(f"{'regime':<22}" + "".join(f"{name:>20}" for name in FILTERS) + f"{'ESS 1.0':>9}{'ESS 2.0':>9}"
+      f"{'2.0 < 1.0':>11}{'coin':>8}")
+for regime, result in regime_results.items():
+    rmse = result[:, :, 0]
+    cells = "".join(f"{np.median(r):8.2f} ({np.percentile(r, 10):.2f}-{np.percentile(r, 90):.2f})"
+                    for r in rmse.T)
+    wins = int(np.sum(rmse[:, 2] < rmse[:, 1]))
+    coin = binom.sf(wins - 1, N_WORLDS, 0.5)  # chance of at least this many wins for a fair coin
+    print(f"{regime:<22}{cells}{np.median(result[:, 1, 1]):9.1f}{np.median(result[:, 2, 1]):9.1f}"
+          f"{wins:>8}/{N_WORLDS}{coin:8.3f}")
+
+fig, axes = plt.subplots(1, len(REGIMES), figsize=(16, 4))
+for ax, (regime, result) in zip(axes, regime_results.items()):
+    for i, (name, color) in enumerate(zip(FILTERS, (method_color("ekf"), "tab:green", method_color("fastslam")))):
+        values = result[:, i, 0]
+        ax.plot(np.full(N_WORLDS, i) + np.linspace(-0.15, 0.15, N_WORLDS), values, "o", ms=4, alpha=0.6,
+                color=color)
+        ax.plot([i - 0.3, i + 0.3], [np.median(values)] * 2, color="black", lw=2)
+    ax.set_xticks(range(len(FILTERS)), [name.replace("FastSLAM ", "FastSLAM\n") for name in FILTERS])
+    ax.set_ylim(0, None)
+    ax.set_title(regime)
+axes[0].set_ylabel("pose RMSE [m] (black: median)")
+fig.suptitle(f"{N_WORLDS} worlds per regime, one dot per world")
+fig.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Read the table row by row.
+#
+# - Where FastSLAM 1.0's median ESS is near one particle (both seed rows and the accurate
+#   sensor), FastSLAM 2.0 keeps tens of particles alive, its median error is well below
+#   1.0's, and it has the smaller error in most of the 20 worlds.
+# - On this lesson's circuit, where 1.0 keeps tens of particles alive on its own, the two
+#   medians are within a tenth of each other and the win count is close to 10 of 20: a tie.
+# - EKF-SLAM has the smallest median in every row; on the accurate sensor FastSLAM 2.0's
+#   median is within a tenth of it.
+#
+# What depends on the number of worlds? The 10-90 % ranges of the two versions overlap in
+# every row, so one world (such as the matched seed run above) can point either way. The
+# column "coin" is the chance that a fair coin, tossed 20 times, comes up heads at least as
+# often as 2.0 won: below 0.01 for the seed's model and the accurate sensor, so those wins
+# would survive another 20 worlds; near a half on this lesson's circuit, so there another 20
+# worlds could as well favour 1.0. With more worlds the medians move less, but the ranges do
+# not shrink: they are the spread between worlds, not an uncertainty of the estimate.
+#
+# **The advice.** Look at FastSLAM 1.0's ESS (`est.info["ess"]`). A median near one means
+# the step's measurements pin the pose far more tightly than the motion model proposes (or
+# the model's noise is wrong): use FastSLAM 2.0. Where 1.0 keeps tens of particles alive,
+# the versions tie. This is why `se.compare` and `slamedu compare` run FastSLAM 2.0 unless
+# told otherwise (`fastslam_version=1`, `--fastslam-version 1`): in none of these regimes is
+# it clearly behind. (`benchmarks/fastslam_versions.py` repeats the study with more regimes
+# and the iterated proposal, and on the recorded run of lesson 8.)
 #
 # ## Summary
 #
@@ -489,6 +599,10 @@ for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
 #   1) and is no better than dead reckoning: the true steps lie far outside what the model
 #   allows. With the matched model the textbook reason appears, a proposal much wider than the
 #   likelihood. FastSLAM 2.0, which proposes from the measurements too, keeps its particles alive.
+# - One run cannot rank the versions; 20 worlds per regime can. Where 1.0's ESS collapses
+#   (a sensor much more precise than the motion, or a wrong motion model), 2.0 wins in most
+#   worlds; where 1.0 keeps tens of particles alive, they tie. EKF-SLAM, on these worlds
+#   with small errors, has the smallest median of the three.
 #
 # ## Exercises
 #

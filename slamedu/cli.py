@@ -233,7 +233,8 @@ def _add_estimator_arguments(parser, particles: int) -> None:
     parser.add_argument("--particles", type=int, default=particles, help=f"FastSLAM particles (default {particles})")
     parser.add_argument("--fastslam-version", type=int, choices=FASTSLAM_VERSIONS, default=Options().fastslam_version,
                         help="FastSLAM 1.0 (motion-model proposal) or 2.0 (proposal that uses the measurements; "
-                             "default: 1.0 degenerates when the motion noise is much wider than the measurements)")
+                             "default: ahead of 1.0 where 1.0's particles collapse, e.g. the seed world and a "
+                             "sensor much more precise than the motion, and tied elsewhere; lesson 4)")
 
 
 def build_parser() -> argparse.ArgumentParser:

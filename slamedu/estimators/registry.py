@@ -37,8 +37,12 @@ class Options:
 
     n_particles : FastSLAM's number of particles.
     fastslam_version : 1 (proposal from the motion model) or 2 (the proposal that uses the
-        step's measurements; the default, since 1.0 degenerates when the motion noise is much
-        wider than the measurements, as on the seed world: lesson 4).
+        step's measurements; the default). Over 20 worlds of each regime the lessons use
+        (``benchmarks/fastslam_versions.py``, lesson 4), 2.0's median pose error is well below
+        1.0's where 1.0's ESS collapses (the seed world, with its own model or the matched one;
+        a sensor much more precise than the motion; lesson 6's circuit; the default circuit) and
+        the two tie on lesson 4's circuit, where 1.0 keeps tens of particles alive; on MR.CLAM 6,
+        robot 2, 2.0 is ahead too. Nowhere is 2.0 clearly behind, so it is the default.
     seed : the seed of every random choice.
     progress : tqdm progress bars.
     initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its
