@@ -102,10 +102,14 @@ print(se.metrics.format_table(rows))
 
 # %%
 fig, axes = plt.subplots(1, 4, figsize=(17, 4.6), gridspec_kw={"width_ratios": [2, 1, 1, 1]})
-plot_particle_cloud(est, data, ax=axes[0], steps=cloud_steps, title="FastSLAM (N = 200) on the circuit")
+plot_particle_cloud(est, data, ax=axes[0], steps=cloud_steps, legend=False, title="FastSLAM (N = 200) on the circuit")
 for ax, t in zip(axes[1:], cloud_steps):
-    plot_particle_cloud(est, data, ax=ax, steps=[t], zoom=True, legend=(t == cloud_steps[0]), title=f"step {t}, close up")
-fig.tight_layout()
+    plot_particle_cloud(est, data, ax=ax, steps=[t], zoom=True, legend=False, title=f"step {t}, close up")
+handles = {}
+for ax in axes[:2]:
+    handles.update(zip(*ax.get_legend_handles_labels()[::-1]))
+fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=len(handles), fontsize="small")
+fig.tight_layout(rect=(0, 0.08, 1, 1))
 plt.show()
 spread = {t: 100 * float(est.info["particle_poses"][t][:, :2].std(axis=0).max()) for t in cloud_steps}
 print("particle spread (largest sd of x and y) [cm]:", {t: round(v, 1) for t, v in spread.items()})
@@ -161,6 +165,7 @@ fig, axes = plt.subplots(1, 2, figsize=(13, 4))
 plot_weights(est.info["particle_weights"][60], ax=axes[0],
              title=f"weights at step 60: ESS = {est.info['ess'][60]:.1f} of N = 200")
 plot_ess(est, ax=axes[1], title="effective sample size over the run")
+axes[1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3, fontsize="small")
 fig.tight_layout()
 plt.show()
 weights60 = est.info["particle_weights"][60]
@@ -359,7 +364,7 @@ covariance_ellipse(axes[0], loop_ekf.poses[60], loop_ekf.pose_covs[60], 2.0, col
                    label="EKF-SLAM at step 60: 2σ ellipse")
 axes[0].plot(*loop_ekf.poses[60, :2], "P", color="tab:purple", ms=10, label="EKF-SLAM mean at step 60")
 finish_map(axes[0], "step 60: FastSLAM 2.0's particles and the EKF's ellipse")
-axes[0].legend(fontsize="small", loc="upper left")
+axes[0].legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2)
 in_view = np.bincount(d.obs_step, minlength=d.n_steps) > 0
 for t in np.flatnonzero(in_view):
     axes[1].axvspan(t - 0.5, t + 0.5, color="0.9", lw=0)
@@ -368,7 +373,7 @@ for run, color in zip((loop_ekf, loop_fast1, loop_fast2), ("tab:purple", "tab:gr
 axes[1].set_xlabel("step")
 axes[1].set_ylabel("position error [m]")
 axes[1].set_title("error along the run (grey: landmarks in view)")
-axes[1].legend(fontsize="small")
+axes[1].legend(fontsize="small", loc="upper left")
 fig.tight_layout()
 plt.show()
 loop_spread = {run.method: float(run.info["particle_poses"][60][:, :2].std(axis=0).max()) for run in (loop_fast1, loop_fast2)}
@@ -495,7 +500,7 @@ for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
 # median pose RMSE over the 20 worlds and, in brackets, its 10th and 90th percentiles
 # (two worlds in 20 lie below the first, two above the second); the median over the worlds
 # of each run's median ESS; and in how many of the 20 worlds FastSLAM 2.0's error is below
-# 1.0's. It takes a minute or less.
+# 1.0's.
 
 # %%
 from scipy.stats import binom
@@ -558,20 +563,22 @@ plt.show()
 # Read the table row by row.
 #
 # - Where FastSLAM 1.0's median ESS is near one particle (both seed rows and the accurate
-#   sensor), FastSLAM 2.0 keeps tens of particles alive, its median error is well below
-#   1.0's, and it has the smaller error in most of the 20 worlds.
+#   sensor), FastSLAM 2.0 keeps more than ten times as many particles alive, its median
+#   error is well below 1.0's, and it has the smaller error in most of the 20 worlds.
 # - On this lesson's circuit, where 1.0 keeps tens of particles alive on its own, the two
 #   medians are within a tenth of each other and the win count is close to 10 of 20: a tie.
-# - EKF-SLAM has the smallest median in every row; on the accurate sensor FastSLAM 2.0's
-#   median is within a tenth of it.
+# - No FastSLAM median is below EKF-SLAM's in any row; on the accurate sensor FastSLAM 2.0's
+#   median is within a tenth of the EKF's.
 #
 # What depends on the number of worlds? The 10-90 % ranges of the two versions overlap in
-# every row, so one world (such as the matched seed run above) can point either way. The
-# column "coin" is the chance that a fair coin, tossed 20 times, comes up heads at least as
-# often as 2.0 won: below 0.01 for the seed's model and the accurate sensor, so those wins
-# would survive another 20 worlds; near a half on this lesson's circuit, so there another 20
-# worlds could as well favour 1.0. With more worlds the medians move less, but the ranges do
-# not shrink: they are the spread between worlds, not an uncertainty of the estimate.
+# every row but the accurate sensor's, so there one world (such as the matched seed run
+# above) can point either way. The column "coin" is the chance that a fair coin, tossed 20
+# times, comes up heads at least as often as 2.0 won: below 0.01 for the seed's model and
+# the accurate sensor, so those wins are no accident of these 20 worlds; a few in a hundred
+# for the matched seed, suggestive but not conclusive; near a half on this lesson's
+# circuit, where another 20 worlds could as well favour 1.0. With more worlds the medians
+# move less, but the ranges do not shrink: they are the spread between worlds, not an
+# uncertainty of the median.
 #
 # **The advice.** Look at FastSLAM 1.0's ESS (`est.info["ess"]`). A median near one means
 # the step's measurements pin the pose far more tightly than the motion model proposes (or

@@ -54,7 +54,10 @@ def run_worlds(task, items, *, n_jobs: int = 1, client=None, progress: bool = Tr
     """``[task(item) for item in items]``, in order, serially, on ``n_jobs`` processes or on a dask
     ``client``. ``task`` must be picklable (a module-level function or a ``functools.partial`` of one)
     when it runs elsewhere. Shows a progress bar unless ``progress=False``."""
-    from tqdm.auto import tqdm
+    if progress:
+        from tqdm.auto import tqdm
+    else:  # tqdm.auto warns in a notebook without ipywidgets, even for a bar that is never shown
+        from tqdm import tqdm
 
     items = list(items)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs == 0 or n_jobs < -1:
