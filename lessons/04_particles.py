@@ -31,7 +31,8 @@
 # - what the particle weights are, why they are kept as logarithms, and what the [effective sample size](../docs/glossary.md#ess) measures;
 # - when and how [resampling](../docs/glossary.md#resampling) happens, and how it makes every particle descend from one ancestor ([path degeneracy](../docs/glossary.md#path-degeneracy));
 # - how the accuracy depends on the number of particles, side by side with EKF-SLAM;
-# - a case where the particles win (large heading noise, where the EKF's linearisation fails) and a case where they lose.
+# - a case where the particles win (large heading noise, where the EKF's linearisation fails) and a case where they lose;
+# - which version, FastSLAM 1.0 or 2.0, to use, from 20 simulated worlds of each of four regimes.
 
 # %%
 import os
@@ -490,7 +491,7 @@ for name, m in (("seed's model", seed_model), ("matched model", matched_model)):
 #   0.01 assumed, 0.1 true): draw k is `se.simulate(seed_world, seed=k)`;
 # - *seed, matched model*: the same draws with the true noise (motion 0.1, sensor 0.01);
 # - *this lesson's circuit*: `circuit(150, 40, seed=k)`, motion sd (0.05, 0.05, 0.01) against a
-#   sensor of (0.1, 0.01): the motion is about as precise as what the sensor can add;
+#   sensor of (0.1, 0.01);
 # - *accurate sensor*: the regime of Montemerlo et al.'s FastSLAM 2.0 paper (IJCAI 2003),
 #   circuits of 300 steps and 30 landmarks, motion sd (0.2, 0.2, 0.05), sensor sd (0.05, 0.005).
 #
@@ -608,8 +609,8 @@ plt.show()
 #   likelihood. FastSLAM 2.0, which proposes from the measurements too, keeps its particles alive.
 # - One run cannot rank the versions; 20 worlds per regime can. Where 1.0's ESS collapses
 #   (a sensor much more precise than the motion, or a wrong motion model), 2.0 wins in most
-#   worlds; where 1.0 keeps tens of particles alive, they tie. EKF-SLAM, on these worlds
-#   with small errors, has the smallest median of the three.
+#   worlds; where 1.0 keeps tens of particles alive, they tie. No FastSLAM median is below
+#   EKF-SLAM's on these worlds.
 #
 # ## Exercises
 #
