@@ -427,7 +427,7 @@ print("at a million steps: " + ",  ".join(f"{name} about {t / 86400:.3g} days" i
 # $z = m - (x, y) + v$ while it is a few metres ahead. Every factor is linear, the posterior is
 # exactly Gaussian, and the package's estimators are the algorithms above: EKF-SLAM is the
 # Kalman filter on the stacked state (pose and landmarks), and one step of the Gauss-Newton
-# smoother solves the least-squares problem exactly. (`tests/textbook/test_kalman.py` checks
+# smoother solves the least-squares problem exactly. (`tests/textbook/test_textbook_kalman.py` checks
 # both against filterpy on the same world, to 1e-6 and 1e-8.)
 
 # %%

@@ -608,7 +608,7 @@ print(f"largest difference: {np.abs(poses[:, :2] - fast.poses[:, :2]).max():.1e}
 # objective: it builds $J$ sparse, factorises $J^\top J$ on its structure, and controls each step
 # with a trust region, so that it also converges from a far start; here it took 26 iterations. It
 # reaches the same optimum, here to about a micrometre (the printed differences), and
-# `tests/textbook/test_gauss_newton.py` proves it on another world. When a later lesson calls
+# `tests/textbook/test_textbook_gauss_newton.py` proves it on another world. When a later lesson calls
 # the Gauss-Newton smoother "the [MAP](../docs/glossary.md#map-estimate)", this is what it means: the minimum of this sum of
 # squares; its Laplace covariance is $(J^\top J)^{-1}$ at that minimum.
 #

@@ -109,7 +109,7 @@ for step in (textbook_ekf.predict, textbook_ekf.update, textbook_ekf.add_landmar
 # landmark seen before, place each new one. `se.EKFSLAM`, the estimator the rest of the course
 # runs, computes the same numbers faster: it writes only the blocks of $P$ that a step changes
 # (the pose rows in prediction, one low-rank correction per update) where the dense products
-# above cost $O(M^3)$ each. `tests/textbook/test_ekf.py` checks that the two agree to $10^{-9}$
+# above cost $O(M^3)$ each. `tests/textbook/test_textbook_ekf.py` checks that the two agree to $10^{-9}$
 # on circuits and on the seed world; the second cell below does the same here. (The dense
 # EKF written with filterpy's `ExtendedKalmanFilter`,
 # [`ekf_reference.py`](../slamedu/estimators/filters/ekf_reference.py), is a third version of the

@@ -103,3 +103,12 @@ def test_the_layout_page_describes_exactly_the_rooms_of_the_tree():
     described = {name.rstrip("/").removesuffix(".py") for name in re.findall(r"^\*\*`([^`]+)`\*\*", page, re.M)}
     assert described == set(rooms), (f"rooms without a paragraph: {sorted(set(rooms) - described)}; "
                                      f"paragraphs without a room: {sorted(described - set(rooms))}")
+
+
+def test_every_test_file_has_a_name_of_its_own():
+    """The test tree mirrors the package, but pytest imports test files by their base name (the
+    tests are not a package): two ``test_ekf.py`` in two folders stop the collection of the second."""
+    names = {}
+    for path in sorted((PACKAGE.parent / "tests").rglob("test_*.py")):
+        names.setdefault(path.name, []).append(str(path.relative_to(PACKAGE.parent)))
+    assert {name: paths for name, paths in names.items() if len(paths) > 1} == {}

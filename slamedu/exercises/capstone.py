@@ -43,7 +43,7 @@ def reference_states(data, model):
     """The belief ``(mu, P)`` after every step, landmark j at rows ``3 + 2j`` (zeros until it is seen),
     in the order the fast filter takes: predict, the re-sightings, then each new landmark placed from
     its first sighting and updated with its others. These are :class:`slamedu.EKFSLAM`'s numbers
-    (``tests/textbook/test_ekf.py``); the model's gate is not applied (the capstone's has none)."""
+    (``tests/textbook/test_textbook_ekf.py``); the model's gate is not applied (the capstone's has none)."""
     M = data.n_landmarks
     mu, P = np.zeros(3 + 2 * M), np.zeros((3 + 2 * M, 3 + 2 * M))
     mu[:3] = data.start_pose

@@ -14,7 +14,7 @@ One step of the filter, in the order the fast filter takes (:func:`ekf_slam`):
 4. :func:`update` with that new landmark's other measurements of the step, if any.
 
 Everything is dense numpy: each prediction and update costs :math:`O(M^3)`, which is what makes it
-readable. :class:`slamedu.EKFSLAM` is the fast version: ``tests/textbook/test_ekf.py`` proves it
+readable. :class:`slamedu.EKFSLAM` is the fast version: ``tests/textbook/test_textbook_ekf.py`` proves it
 gives these numbers (to 1e-9) with its defaults, the gate included, while touching only the blocks
 of :math:`P` the algebra changes (:math:`O(M)` prediction, :math:`O(M^2)` update).
 """

@@ -25,7 +25,7 @@ Gaussian :math:`N(\mu_{ij}, P_{ij})` (Montemerlo et al., 2002; Thrun, Burgard an
    half of N, **resample** by the low-variance (systematic) sampler, :func:`low_variance_resample`.
 
 Everything is a Python loop over particles and measurements. :class:`slamedu.FastSLAM` with
-``version=1`` is the fast version: ``tests/textbook/test_fastslam.py`` proves it gives these
+``version=1`` is the fast version: ``tests/textbook/test_textbook_fastslam.py`` proves it gives these
 numbers (to 1e-9) from the same seed, since both draw the same random numbers in the same order
 (the N x 3 motion noises of each step, then one uniform per resampling), while it moves all N
 particles and all a step's landmarks at once as arrays.

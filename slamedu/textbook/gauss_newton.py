@@ -21,7 +21,7 @@ dense arrays (:func:`residuals_and_jacobian`) and the normal equations solved de
 for :math:`n = 3T + 2M` unknowns, for lesson-sized worlds.
 
 :class:`slamedu.GaussNewtonSmoother` is the fast version of the same objective
-(:class:`slamedu.factors.FactorGraph`, the Gaussian loss): ``tests/textbook/test_gauss_newton.py``
+(:class:`slamedu.factors.FactorGraph`, the Gaussian loss): ``tests/textbook/test_textbook_gauss_newton.py``
 proves the two reach the same optimum. It builds :math:`J` sparse, factorises :math:`J^\top J`
 on its structure (the banded pose chain, the landmark Schur complement), and globalises each step
 with a trust region, so that it also converges from a far start.

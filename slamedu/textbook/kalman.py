@@ -9,7 +9,7 @@ The world of lesson 1 is linear and Gaussian,
 
 and a step without a measurement has a row of NaN in ``zs``. Each function is written as on
 the board (mean ``m``, covariance ``P``, gain ``K``, smoother gain ``G``); nothing is optimised.
-``tests/textbook/test_kalman.py`` proves them equal to filterpy's ``KalmanFilter`` and
+``tests/textbook/test_textbook_kalman.py`` proves them equal to filterpy's ``KalmanFilter`` and
 ``rts_smoother``, and to the package's EKF-SLAM and Gauss-Newton smoother on the linear world.
 """
 from __future__ import annotations

@@ -39,7 +39,7 @@ for lesson-sized worlds. :class:`slamedu.VariationalSmoother` with ``family="mea
 version: with the same seed and number of samples it draws the same :math:`\varepsilon_s` and takes this
 step, with its gradients by torch autograd over a batch of samples, :math:`J^\top J` sparse and solved on
 the SLAM structure, a first phase at the mean only (Gauss-Newton steps to the MAP, the start used here),
-and :math:`\alpha` halved from 1 until its sampled ELBO rises. ``tests/textbook/test_mean_field.py`` proves
+and :math:`\alpha` halved from 1 until its sampled ELBO rises. ``tests/textbook/test_textbook_mean_field.py`` proves
 one step from the same (mean, precision) equal to 1e-9 and the two optima within 1% of the mean field's
 own standard deviation in every coordinate (its ELBO carries a zero-mean control variate whose slope in
 the mean the step ignores, so its line search stops a little short of this fixed point).

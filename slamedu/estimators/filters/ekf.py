@@ -10,7 +10,7 @@ Gaussian), so inserting it is writing two rows, never reallocating.
 
 The textbook version is :mod:`slamedu.textbook.ekf` (dense matrices, one screen a function): with
 its defaults (``update="sequential"``, the model's gate) this filter gives its numbers to 1e-9
-(tests/textbook/test_ekf.py), and is fast by touching only the blocks of ``P`` the algebra
+(tests/textbook/test_textbook_ekf.py), and is fast by touching only the blocks of ``P`` the algebra
 changes (``O(M)`` prediction, ``O(M^2)`` update, one BLAS covariance product per step) where the
 textbook pays ``O(M^3)`` for every dense product.
 

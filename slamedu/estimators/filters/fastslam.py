@@ -45,7 +45,7 @@ and 2x2 matrices are inverted.
 
 With ``version=1``, no gate and the defaults' resampling this filter is the textbook's
 (:func:`slamedu.textbook.fastslam.fastslam`, particle by particle, measurement by measurement):
-from the same seed the two draw the same numbers and agree to 1e-9 (``tests/textbook/test_fastslam.py``).
+from the same seed the two draw the same numbers and agree to 1e-9 (``tests/textbook/test_textbook_fastslam.py``).
 Everything is vectorised over particles and over the measurements of a step:
 given the pose, measurements of distinct landmarks update independent EKFs.
 When one landmark is measured more than once in a step (real sensors do, and

@@ -22,7 +22,7 @@ Cholesky for small problems such as the seed world). Its layout is computed once
 
 The textbook version is :func:`slamedu.textbook.gauss_newton.gauss_newton` (a dense Jacobian
 built factor by factor, every Gauss-Newton step taken): this smoother reaches its optimum
-(tests/textbook/test_gauss_newton.py), and is fast by building :math:`J` sparse, factorising
+(tests/textbook/test_textbook_gauss_newton.py), and is fast by building :math:`J` sparse, factorising
 :math:`J^\top J` on its structure, and safe from far starts by its trust region.
 
 The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})` with

@@ -46,7 +46,7 @@ the Laplace approximation) is never reported as a variational result.
 The textbook version of the mean field's natural step is :func:`slamedu.textbook.mean_field.natural_step`
 (dense :math:`J^\top J`, one sample's gradient at a time, every full step taken from the MAP): from the same
 (mean, precision) and seed this smoother's step is the same to 1e-9, and the optima agree within 1% of the
-mean field's standard deviation (tests/textbook/test_mean_field.py). This one is fast by torch autograd
+mean field's standard deviation (tests/textbook/test_textbook_mean_field.py). This one is fast by torch autograd
 over a batch of samples, :math:`J^\top J` sparse and solved on the SLAM structure, and phase 1's Gauss-Newton
 steps to the MAP, and safe from far starts by halving the step length until the ELBO rises.
 
