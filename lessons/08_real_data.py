@@ -44,8 +44,6 @@
 # - what changes from the simulated worlds.
 
 # %%
-import warnings
-
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -55,6 +53,12 @@ from slamedu.plotting import finish_map, plot_estimate, plot_landmarks, plot_wor
 
 N_PARTICLES = 100
 plt.rcParams["figure.dpi"] = 100
+
+
+def legend_below(fig, ax, ncol=5):
+    """One legend for a row of maps, below them, where it covers no landmark."""
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=ncol, fontsize="small", frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
 
 # %% [markdown]
 # ## Loading a recorded run
@@ -104,16 +108,18 @@ for run in (run2, run3):
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(14, 6))
 for ax, run in zip(axes, (run2, run3)):
-    plot_world(run.data, ax=ax, max_rays=300, legend=ax is axes[0],
+    plot_world(run.data, ax=ax, max_rays=300, legend=False,
                title=f"MR.CLAM 6, robot {run.robot}: {run.data.n_steps * run.dt / 60:.0f} minutes")
     dr = se.metrics.dead_reckoning_summary(run.data)
     ax.text(0.02, 0.02, f"dead reckoning: ATE {dr['ate']:.2f} m", transform=ax.transAxes)
-plt.tight_layout()
+legend_below(fig, axes[0])
 plt.show()
+for run in (run2, run3):
+    print(f"robot {run.robot}, dead reckoning: ATE {se.metrics.dead_reckoning_summary(run.data)['ate']:.2f} m")
 
 # %% [markdown]
-# Dead reckoning is metres off within minutes: the odometry is a command, not
-# a measurement of the motion. We will score trajectories by the **absolute
+# Dead reckoning is metres off (ATE 2.08 m for robot 2, 3.17 m for robot 3):
+# the odometry is a command, not a measurement of the motion. We will score trajectories by the **absolute
 # trajectory error** (ATE, `se.metrics.ate`): the position RMSE after the best
 # rotation and translation of the whole path onto the truth. SLAM fixes the
 # map only up to where its frame is anchored; a small rotation of everything
@@ -147,7 +153,7 @@ for ax, (title, values, robust, plain) in zip(axes, panels):
     for sd, style, name in ((robust, "-", "robust (MAD)"), (plain, "--", "plain sd")):
         ax.plot(grid, np.exp(-0.5 * ((grid - centre) / sd) ** 2) / (sd * np.sqrt(2 * np.pi)), style, label=f"{name} {sd:.3g}")
     ax.set_yscale("log")
-    ax.set_ylim(1e-3 / robust, 2 / robust)
+    ax.set_ylim(1e-3 / robust, 40 / robust)  # headroom: the legend sits above the histogram
     ax.set_title(title)
     ax.legend(fontsize="x-small")
 fig.suptitle("Robot 2: one-step residuals against the truth (values beyond 8 robust sd piled at the edges)")
@@ -246,19 +252,20 @@ for ax, est, color in ((axes[0], ekf2, "tab:blue"), (axes[1], fast2, "tab:orange
     ax.plot(data2.true_poses[:, 0], data2.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
     plot_estimate(est, ax=ax, color=color, ellipses_every=200, landmark_observed=data2.landmark_observed)
     plot_landmarks(data2.true_landmarks, ax, size=60)
-    finish_map(ax, f"robot 2: {est.method}, ATE {se.metrics.ate(est, data2):.2f} m", legend=ax is axes[0])
+    finish_map(ax, f"robot 2: {est.method}, ATE {se.metrics.ate(est, data2):.2f} m", legend=False)
 time_s = np.arange(1, data2.n_steps + 1) * run2.dt
 for est, color in ((ekf2, "tab:blue"), (fast2, "tab:orange")):
     axes[2].plot(time_s, se.metrics.position_errors(est, data2), color=color, label=est.method)
 axes[2].set(xlabel="time [s]", ylabel="position error [m] (not aligned)", title="error over time")
-axes[2].legend()
-plt.tight_layout()
+axes[2].legend(loc="upper center")
+legend_below(fig, axes[0])
 plt.show()
 
 # %% [markdown]
-# Both filters keep robot 2 within a few decimetres of the Vicon truth for
-# fifteen minutes, where dead reckoning is off by metres. Is the reported
-# uncertainty honest? On one run the NEES is a noisy per-step number; its
+# Both filters keep robot 2's ATE at about two decimetres over fifteen minutes
+# (0.213 m and 0.224 m, against dead reckoning's 2.08 m); the error over time
+# peaks near a metre in the first two minutes, before the first landmarks have
+# been seen often. Is the reported uncertainty honest? On one run the NEES is a noisy per-step number; its
 # running average should sit near 3, inside the band.
 
 # %%
@@ -271,44 +278,47 @@ for est, color in ((ekf2, "tab:blue"), (fast2, "tab:orange")):
 ax.axhspan(lo, hi, color="0.85", label="95% band of one step's NEES")
 ax.axhline(3, color="k", lw=0.8)
 ax.set(xlabel="time [s]", ylabel="pose NEES (10 s running mean)", title="robot 2: honest uncertainty would sit at 3")
-ax.legend(fontsize="small")
+ax.legend(fontsize="small", loc="upper left")
 plt.tight_layout()
 plt.show()
+ekf2_nees = se.metrics.pose_nees(ekf2, data2).mean()
+print(f"EKF: mean NEES {ekf2_nees:.2f}, {ekf2_nees / 3:.1f} times the honest 3 ({np.sqrt(ekf2_nees / 3):.1f} times in "
+      "standard deviation)")
 print(f"EKF: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.pose_nees(ekf2, data2) <= hi)):.0%} "
       f"of steps inside the band; FastSLAM ancestors of the final particles at step 0: "
       f"{fast2.info['distinct_ancestors'][0]}")
 
 # %% [markdown]
-# The EKF is overconfident by a factor of about two and a half in NEES (one
-# and a half in standard deviation): far better than with the one-step
-# noise, not perfect; the errors of real data are correlated in ways a
+# The EKF is overconfident by a factor of 2.6 in NEES (1.6 in standard
+# deviation), inside the band at 73% of the steps: not perfect; the errors of real data are correlated in ways a
 # per-step Gaussian cannot express. FastSLAM's NEES is astronomical: after
 # fifteen minutes every particle descends from one ancestor (lesson 4's path
 # degeneracy), the cloud has collapsed to a point, and its covariance says
-# "certain" while the path is decimetres off. Its *path* is good; its
+# "certain" while the path is decimetres off (ATE 0.224 m). Its *path* is good; its
 # uncertainty is not usable.
 #
 # ## Gating, on and off
 #
 # The gate rejects a re-sighting whose innovation is too unlikely under the
 # filter's own prediction: NIS above the chi-square(2) quantile 0.999,
-# 13.8 (printed below). On robot 2 it rejects a few dozen of its 3,239
-# measurements and changes little. Robot 3 is the run that needs it.
+# 13.8 (printed below). On robot 2 it rejects 35 of its 3,239 measurements
+# and changes little (ATE 0.213 m with it, 0.209 m without). Robot 3 is the
+# run that needs it.
 
 # %%
 data3, model3 = run3.data, run3.model()
 variants = {
-    "EKF, gate 0.999": se.EKFSLAM(model3, progress=False),
-    "EKF, no gate": se.EKFSLAM(model3, gating=None, progress=False),
-    "FastSLAM, gate 0.999": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, progress=False),
-    "FastSLAM, no gate": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, gating=None, progress=False),
+    "EKF-SLAM, gate 0.999": se.EKFSLAM(model3, progress=False),
+    "EKF-SLAM, no gate": se.EKFSLAM(model3, gating=None, progress=False),
+    "FastSLAM 1.0, gate 0.999": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, progress=False),
+    "FastSLAM 1.0, no gate": se.FastSLAM(model3, n_particles=N_PARTICLES, seed=0, gating=None, progress=False),
 }
 runs3 = {name: estimator.run(data3) for name, estimator in variants.items()}
 ekf2_open = se.EKFSLAM(model2, gating=None, progress=False).run(data2)
 print(f"the gate: NIS above {ekf2.info['gate_threshold']:.1f}")
 print(f"robot 2, EKF: ATE {se.metrics.ate(ekf2, data2):.3f} m with the gate, {se.metrics.ate(ekf2_open, data2):.3f} m without")
 for name, est in runs3.items():
-    print(f"robot 3, {name:21s}: ATE {se.metrics.ate(est, data3):.3f} m, gated {est.info['n_gated']:4d}, "
+    print(f"robot 3, {name:24s}: ATE {se.metrics.ate(est, data3):.3f} m, gated {est.info['n_gated']:4d}, "
           f"mean NEES {se.metrics.summary(est, data3)['nees']:.3g}")
 
 # %%
@@ -318,43 +328,50 @@ print("robot 3's worst measurements (bearing error > 1 rad):")
 for k in worst:
     subject = run3.info["landmark_subjects"][data3.obs_landmark[k]]
     print(f"  step {data3.obs_step[k]} ({data3.obs_step[k] * run3.dt:.0f} s), landmark subject {subject}: "
-          f"bearing {data3.obs_z[k, 1]:+.3f} rad, off by {residual[k, 1]:+.2f} rad")
+          f"range {data3.obs_z[k, 0]:.2f} m, bearing {data3.obs_z[k, 1]:+.3f} rad, off by {residual[k, 1]:+.2f} rad; "
+          f"NIS {runs3['EKF-SLAM, gate 0.999'].info['nis'][k]:,.0f}, gated: {runs3['EKF-SLAM, gate 0.999'].info['gated'][k]}")
 fig, ax = plt.subplots(figsize=(12, 4))
 time3 = np.arange(1, data3.n_steps + 1) * run3.dt
 for (name, est), style in zip(runs3.items(), ("-", "--", "-", "--")):
-    color = "tab:blue" if name.startswith("EKF") else "tab:orange"
+    color = "tab:blue" if name.startswith("EKF") else "tab:orange"  # EKF-SLAM's and FastSLAM's colours
     ax.plot(time3, se.metrics.position_errors(est, data3), style, color=color, label=name)
 for k in worst:
     ax.axvline(data3.obs_step[k] * run3.dt, color="tab:red", lw=0.6)
 ax.set(xlabel="time [s]", ylabel="position error [m]", yscale="log",
        title="robot 3: red lines, bearings misread by about 3 rad")
-ax.legend(fontsize="small")
+ax.legend(fontsize="small", loc="lower left", ncol=2)
 plt.tight_layout()
 plt.show()
+after = np.arange(data3.n_steps) > data3.obs_step[worst].max()
+open_error = se.metrics.position_errors(runs3["EKF-SLAM, no gate"], data3)
+print(f"EKF-SLAM, no gate: position error above 1 m for {np.sum(open_error[after] > 1) * run3.dt:.0f} s of the "
+      f"{after.sum() * run3.dt:.0f} s after the misread bearings (largest {open_error.max():.2f} m)")
 
 # %% [markdown]
-# Four readings of landmark 20, a second apart, say it is 0.4 rad to the
-# right of the camera, about 3.5 m away; the Vicon says it was *behind* the
-# robot (the error is about 3 rad). The camera read that barcode off
-# something else in front of it. To an EKF without a gate they are four
-# strong measurements of an impossible geometry; it believes them, its pose
-# jumps, and the errors that follow feed on each other. With the gate their NIS is in the thousands and they
-# are rejected. Robot 3 is hard for a second reason: it drives up to 55 s
-# without seeing a landmark, and an overconfident filter coming out of such
-# a stretch rejects the good measurements too (try the one-step calibration,
-# exercise 3). The gate is only as good as the noise model behind it.
+# Four readings of landmark 20, within one second (steps 1274 to 1278), say
+# it is 0.4 rad to the right of the camera, about 3.5 m away; the Vicon says
+# it was *behind* the robot (the error is about 3 rad). The camera read that
+# barcode off something else in front of it. To an EKF without a gate they
+# are four strong measurements of an impossible geometry; it believes them,
+# its pose jumps at 255 s, and it stays more than a metre off for most of
+# the next ten minutes (the dashed blue line, and the time printed above;
+# its ATE is 1.532 m against the gated filter's 0.211 m). With the gate their NIS is in the thousands (about 5,300,
+# against the threshold 13.8) and they are rejected. FastSLAM, with or without
+# the gate, is hardly moved by them (ATE 0.217 m and 0.215 m). The gate is only as good as the noise model
+# behind it: with noise that is too small it rejects good measurements too
+# (exercise 3).
 #
 # ## Robot 3, both filters
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
-for ax, name, color in ((axes[0], "EKF, gate 0.999", "tab:blue"), (axes[1], "FastSLAM, gate 0.999", "tab:orange")):
+for ax, name, color in ((axes[0], "EKF-SLAM, gate 0.999", "tab:blue"), (axes[1], "FastSLAM 1.0, gate 0.999", "tab:orange")):
     est = runs3[name]
     ax.plot(data3.true_poses[:, 0], data3.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
     plot_estimate(est, ax=ax, color=color, ellipses_every=200, landmark_observed=data3.landmark_observed)
     plot_landmarks(data3.true_landmarks, ax, size=60)
-    finish_map(ax, f"robot 3: {name}, ATE {se.metrics.ate(est, data3):.2f} m", legend=ax is axes[0])
-plt.tight_layout()
+    finish_map(ax, f"robot 3: {name}, ATE {se.metrics.ate(est, data3):.2f} m", legend=False)
+legend_below(fig, axes[0])
 plt.show()
 
 # %% [markdown]
@@ -375,56 +392,65 @@ plt.show()
 #
 # Every smoother starts here from **dead reckoning**, not from a filter. On
 # robot 3 that is hard: its dead-reckoned heading is more than a radian off
-# for hundreds of steps, and one batch solve from there ends in a wrong
-# local optimum. `GaussNewtonSmoother` therefore builds the answer up in
-# time (its `incremental` option): 400 steps at a time, each new stretch
-# localised against the map solved so far, then the whole run, as
-# incremental smoothers such as iSAM do.
+# at 3,257 of its 4,436 steps, and one batch solve from there converges to a
+# wrong local optimum (printed below the table: ATE 0.92 m, at a higher cost
+# than the answer the table shows). `GaussNewtonSmoother` therefore builds
+# the answer up in time (its `incremental` option): 400 steps at a time,
+# each new stretch localised against the map solved so far, then the whole
+# run, as incremental smoothers such as iSAM do.
 
 # %%
 options = se.estimators.Options(progress=False)
-filters = {2: {"EKF-SLAM": ekf2, "FastSLAM": fast2},
-           3: {"EKF-SLAM": runs3["EKF, gate 0.999"], "FastSLAM": runs3["FastSLAM, gate 0.999"]}}
+filters = {2: [ekf2, fast2], 3: [runs3["EKF-SLAM, gate 0.999"], runs3["FastSLAM 1.0, gate 0.999"]]}
 smoothed = {}
 print(f"{'robot':>5}  {'estimator':<24} {'ATE [m]':>8} {'converged':>10} {'time [s]':>9}")
 for run in (run2, run3):
-    for name, est in filters[run.robot].items():
-        print(f"{run.robot:>5}  {name:<24} {se.metrics.ate(est, run.data):8.3f} {'-':>10} {est.runtime_s:9.1f}")
+    for est in filters[run.robot]:
+        print(f"{run.robot:>5}  {est.method:<24} {se.metrics.ate(est, run.data):8.3f} {'-':>10} {est.runtime_s:9.1f}")
     for spec in se.estimators.specs("smoother"):
         est = spec.build(run.model(), options).run(run.data)  # from dead reckoning
         smoothed[run.robot, spec.name] = est
         print(f"{run.robot:>5}  {est.method:<24} {se.metrics.ate(est, run.data):8.3f} "
               f"{str(est.info.get('converged', '-')):>10} {est.runtime_s:9.1f}")
+heading_off = np.abs(se.geometry.wrap_angle(data3.dead_reckoning[:, 2] - data3.true_poses[:, 2])) > 1
+print(f"\nrobot 3, dead reckoning: heading more than 1 rad off at {heading_off.sum():,} of {data3.n_steps:,} steps")
+batch3 = se.GaussNewtonSmoother(model3, incremental=None, progress=False).run(data3)  # one batch solve from dead reckoning
+grown3 = smoothed[3, "gauss-newton"]
+for est, how in ((batch3, "one batch solve"), (grown3, "built up in time")):
+    print(f"robot 3, Gauss-Newton from dead reckoning, {how:16s}: ATE {se.metrics.ate(est, data3):.2f} m, "
+          f"converged {est.info['converged']}, cost {est.info['objective']:,.0f}")
 
 # %%
 gn3 = smoothed[3, "gauss-newton"]
-with warnings.catch_warnings():  # it does not converge, and says so below (info["converged"], the stop reason)
-    warnings.simplefilter("ignore", RuntimeWarning)
-    plain3 = se.GaussNewtonSmoother(model3.replace(obs_loss="gaussian", obs_loss_scale=None), progress=False).run(data3)
+gaussian3 = model3.replace(obs_loss="gaussian", obs_loss_scale=None)
+plain3 = se.GaussNewtonSmoother(gaussian3, strategy="levenberg-marquardt", progress=False).run(data3)
 fig, axes = plt.subplots(1, 2, figsize=(14, 5.5))
-for ax, est, title in ((axes[0], gn3, f"Gauss-Newton, {model3.obs_loss} loss"), (axes[1], plain3, "Gauss-Newton, Gaussian loss")):
+for ax, est, title in ((axes[0], gn3, f"{model3.obs_loss} loss"), (axes[1], plain3, "Gaussian loss")):
     ax.plot(data3.true_poses[:, 0], data3.true_poses[:, 1], color="k", lw=0.8, label="true path (Vicon)")
     plot_estimate(est, ax=ax, color="tab:green", ellipses_every=200, landmark_observed=data3.landmark_observed)
     plot_landmarks(data3.true_landmarks, ax, size=60)
-    finish_map(ax, f"robot 3: {title}, ATE {se.metrics.ate(est, data3):.2f} m", legend=ax is axes[0])
-plt.tight_layout()
+    finish_map(ax, f"robot 3: {est.method}, {title}, ATE {se.metrics.ate(est, data3):.2f} m", legend=False)
+legend_below(fig, axes[0])
 plt.show()
 for est, label in ((gn3, f"{model3.obs_loss} loss"), (plain3, "Gaussian loss")):
     z_hat = model3.sensor.h(est.poses[data3.obs_step[worst]], est.landmarks[data3.obs_landmark[worst]])
     left = model3.sensor.residual(data3.obs_z[worst], z_hat)[:, 1]
-    print(f"{label:>14}: ATE {se.metrics.ate(est, data3):.2f} m, converged {est.info['converged']}; "
+    print(f"{label:>14}: ATE {se.metrics.ate(est, data3):.2f} m, converged {est.info['converged']} "
+          f"({est.info['strategy']}, {est.info['iterations']} iterations); "
           f"the misread bearings' residuals after the fit: {np.round(left, 2)} rad")
 print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 
 # %% [markdown]
 # Read the table against the filters. On robot 2 the smoothers' paths are
-# closer to the Vicon truth than either filter's, and on robot 3, the hard
-# case, they are too, started from dead reckoning. The last figure is what the
-# robust loss is for: with a Gaussian loss the four misread bearings are
-# squared like every other residual, and the solver bends the path to explain
-# them (their residuals after the fit are a fraction of a radian, the path is
-# metres off); with the Cauchy loss the fit leaves them about 3 rad off, as
-# the Vicon says they are, and gives them almost no weight.
+# closer to the Vicon truth than either filter's (ATE 0.112 m against 0.213 m
+# and 0.224 m), and on robot 3, the hard case, they are too, started from
+# dead reckoning. The last figure is what the robust loss is for. With a
+# Gaussian loss the four misread bearings are squared like every other
+# residual, and the solver bends the path and the map to explain them: at its
+# optimum (converged, by Levenberg-Marquardt) their residuals are zero to the
+# printed precision and the ATE is 0.78 m, seven times the robust fit's 0.11 m.
+# With the Cauchy loss the fit leaves them about 3 rad off, as the Vicon says
+# they are, and gives them almost no weight.
 
 # %% [markdown]
 # ## What changes from the simulated worlds
@@ -449,11 +475,11 @@ print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 #   robust settings for recorded runs.
 # - Calibrate robustly (MAD), and on the horizon the estimator works over:
 #   one-step spreads are several times too small for a real robot.
-# - On robot 2 both filters stay within a few decimetres of the truth for
-#   fifteen minutes; the EKF's NEES is about 7 (overconfident, but usable),
+# - On robot 2 both filters keep the ATE at about two decimetres for fifteen
+#   minutes; the EKF's mean NEES is 7.69 (overconfident, but usable),
 #   FastSLAM's cloud has collapsed.
-# - Robot 3 needs the gate: without it four misread bearings send the EKF
-#   metres off.
+# - Robot 3 needs the gate in the EKF: without it four misread bearings send
+#   the EKF metres off.
 # - The smoothers, started from dead reckoning, beat both filters on both
 #   robots; on robot 3 the robust loss is what keeps the misread bearings
 #   from bending the path, and building the answer up stretch by stretch is
