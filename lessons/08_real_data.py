@@ -161,6 +161,8 @@ plt.tight_layout()
 plt.show()
 print(f"heading residual: plain sd {step.plain_motion_std[2]:.4f} rad, robust {step.step_motion_std[2]:.4f} rad; "
       f"bearing: plain {step.plain_obs_std[1]:.4f}, robust {step.step_obs_std[1]:.4f}")
+core = np.abs(step.motion_residuals[:, 2] - np.median(step.motion_residuals[:, 2])) <= step.step_motion_std[2]
+print(f"heading residuals within one robust sd of the median: {core.mean():.0%} (a Gaussian: 68%)")
 print(f"observations beyond 5 robust sd: robot 2 {run2.info['obs_outliers']}, robot 3 {run3.info['obs_outliers']}")
 
 # %% [markdown]
@@ -260,6 +262,12 @@ axes[2].set(xlabel="time [s]", ylabel="position error [m] (not aligned)", title=
 axes[2].legend(loc="upper center")
 legend_below(fig, axes[0])
 plt.show()
+for est in (ekf2, fast2):
+    errors = se.metrics.position_errors(est, data2)
+    print(f"{est.method}: largest position error {errors.max():.2f} m, at {time_s[errors.argmax()]:.0f} s; "
+          f"after 120 s at most {errors[time_s > 120].max():.2f} m")
+first_seen = np.array([data2.obs_step[data2.obs_landmark == j].min() for j in np.unique(data2.obs_landmark)])
+print(f"landmarks first seen by 120 s: {np.sum(first_seen * run2.dt <= 120)} of {len(first_seen)}")
 
 # %% [markdown]
 # Both filters keep robot 2's ATE at about two decimetres over fifteen minutes
@@ -358,8 +366,7 @@ print(f"EKF-SLAM, no gate: position error above 1 m for {np.sum(open_error[after
 # its ATE is 1.532 m against the gated filter's 0.211 m). With the gate their NIS is in the thousands (about 5,300,
 # against the threshold 13.8) and they are rejected. FastSLAM, with or without
 # the gate, is hardly moved by them (ATE 0.217 m and 0.215 m). The gate is only as good as the noise model
-# behind it: with noise that is too small it rejects good measurements too
-# (exercise 3).
+# behind it: exercise 3 runs the EKF on robot 3 with the one-step noise.
 #
 # ## Robot 3, both filters
 
@@ -439,6 +446,10 @@ for est, label in ((gn3, f"{model3.obs_loss} loss"), (plain3, "Gaussian loss")):
           f"({est.info['strategy']}, {est.info['iterations']} iterations); "
           f"the misread bearings' residuals after the fit: {np.round(left, 2)} rad")
 print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
+plain3_warm = se.GaussNewtonSmoother(gaussian3, strategy="levenberg-marquardt", progress=False).run(data3, initial=gn3)
+for est, start in ((plain3, "dead reckoning"), (plain3_warm, f"the {model3.obs_loss} fit")):
+    print(f"Gaussian loss from {start:15s}: ATE {se.metrics.ate(est, data3):.2f} m, converged {est.info['converged']}, "
+          f"cost {est.info['objective']:,.0f}")
 
 # %% [markdown]
 # Read the table against the filters. On robot 2 the smoothers' paths are
@@ -478,8 +489,9 @@ print(f"Gaussian loss, why it stopped: {plain3.info['stop_reason']}")
 # - On robot 2 both filters keep the ATE at about two decimetres for fifteen
 #   minutes; the EKF's mean NEES is 7.69 (overconfident, but usable),
 #   FastSLAM's cloud has collapsed.
-# - Robot 3 needs the gate in the EKF: without it four misread bearings send
-#   the EKF metres off.
+# - Robot 3 needs the gate in the EKF: without it four misread bearings keep
+#   the EKF more than a metre off for most of the rest of the run (ATE 1.532 m
+#   against 0.211 m with the gate).
 # - The smoothers, started from dead reckoning, beat both filters on both
 #   robots; on robot 3 the robust loss is what keeps the misread bearings
 #   from bending the path, and building the answer up stretch by stretch is
@@ -515,11 +527,32 @@ def align_rigid(estimated, reference):
 lesson08.check_align_rigid(align_rigid)
 
 # %% [markdown]
-# **3. The one-step calibration.** Run the EKF on robot 3 with the one-step noise,
-# `run3.model(motion_std=step3.step_motion_std, obs_std=step3.step_obs_std)` where
-# `step3 = se.datasets.calibrate_noise(run3.data, se.VelocityMotion(0.2), horizon=1, obs_horizon=1)`.
-# How many measurements does the gate reject, what is the ATE, and where in the run does
-# the filter lose the robot? Compare with the number of steps without a sighting before it.
-#
-# **4. Your own robot.** Download another MR.CLAM dataset and load it with
-# `se.datasets.load_mrclam(folder, robot)`. Does the calibration of dataset 6 transfer?
+# **3. The one-step calibration.** Write `one_step_model(run)`: the run's model with the robust
+# one-step noise instead of the lesson's calibration,
+# `run.model(motion_std=step.step_motion_std, obs_std=step.step_obs_std)` where
+# `step = se.datasets.calibrate_noise(run.data, se.VelocityMotion(run.dt), run.sensor, horizon=1, obs_horizon=1)`.
+# The checker runs the EKF on robot 3 with it and prints how many measurements the gate rejects,
+# the ATE, and when the error first passes 1 m. Where in the run does the filter lose the robot?
+# Compare with the longest stretch without a landmark (printed at the top of the lesson).
+
+# %%
+def one_step_model(run):
+    raise NotImplementedError  # your code here
+
+
+lesson08.check_one_step_model(one_step_model)
+
+# %% [markdown]
+# **4. Does a calibration transfer?** Write `transferred_model(source, target)`: the target
+# robot's model (`target.model(...)`, its gate and loss) with the noise calibrated on the source
+# robot (`source.calibration.motion_std` and `obs_std`). The checker runs the EKF on robot 3
+# with robot 2's calibration and on robot 2 with robot 3's, and prints their ATE and NEES next
+# to each robot's own. Would you calibrate each robot, or the fleet once? (Another MR.CLAM
+# dataset, downloaded, loads the same way: `se.datasets.load_mrclam(folder, robot)`.)
+
+# %%
+def transferred_model(source, target):
+    raise NotImplementedError  # your code here
+
+
+lesson08.check_transferred_model(transferred_model)

@@ -42,7 +42,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.plotting import method_color, plot_nees
+from slamedu.exercises import lesson09
+from slamedu.plotting import method_color, method_label, plot_nees
 
 N_RUNS = 12
 plt.rcParams["figure.dpi"] = 100
@@ -66,7 +67,7 @@ ends = {"ekf": se.metrics.summary(ekf, data), "gauss-newton": se.metrics.summary
 print(data)
 print(f"one lap is about {lap:.0f} steps")
 for name, row in ends.items():
-    print(f"{name:13s} pose rmse {row['pose_rmse']:.3f} m")
+    print(f"{method_label(name):22s} pose rmse {row['pose_rmse']:.3f} m")
 
 # %% [markdown]
 # ## The fixed-lag smoother, step by step
@@ -99,6 +100,17 @@ for name, row in ends.items():
 # NEES of the online one (lesson 6: it should be $\chi^2_3$, so inside the 95% band
 # $[0.22, 9.35]$ at about 95% of the steps) and the median time per step (the faster of two
 # runs for the short lags: other programs on the machine slow a run down, never speed it up).
+#
+# **Predict before looking (exercise 2).** The *lagged* estimate of pose $t$ uses the
+# measurements up to $t + L$. Before the next cell runs, predict the lag after which the lagged
+# error stops falling fast (the window still shorter than a lap). Hint: a measurement of a
+# landmark helps the poses that saw the same landmark; how many consecutive steps does a landmark
+# stay in view (`data.obs_step`, `data.obs_landmark`)? Your prediction is checked after the dial
+# has run on several draws of the noise, against the first lag whose mean lagged error is within
+# 20% of the best lag shorter than a lap.
+
+# %%
+my_prediction = None  # your predicted lag (an integer number of steps), before the dial runs
 
 # %%
 LAGS = [0, 1, 2, 5, 10, 20, 50, T]
@@ -130,12 +142,12 @@ gap = np.abs(dial[T]["estimate"].posterior.lagged_poses[:, :2] - gauss_newton.po
 print(f"L = T against Gauss-Newton: largest difference in position {gap:.1e} m")
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+fig, axes = plt.subplots(1, 3, figsize=(15, 5))
 x = np.arange(len(LAGS))
 axes[0].plot(x, [dial[lag]["online"] for lag in LAGS], "o-", color=method_color("fixed-lag"), label="online: pose t given data to t")
-axes[0].plot(x, [dial[lag]["lagged"] for lag in LAGS], "s--", color="tab:gray", label="lagged: pose t given data to t + L")
+axes[0].plot(x, [dial[lag]["lagged"] for lag in LAGS], "s--", color="k", label="lagged: pose t given data to t + L")
 axes[0].axhline(ends["ekf"]["pose_rmse"], color=method_color("ekf"), ls=":", label="EKF-SLAM")
-axes[0].axhline(ends["gauss-newton"]["pose_rmse"], color=method_color("gauss-newton"), ls=":", label="Gauss-Newton")
+axes[0].axhline(ends["gauss-newton"]["pose_rmse"], color=method_color("gauss-newton"), ls=":", label=method_label("gauss-newton"))
 axes[0].set(ylabel="pose rmse [m]", title="Accuracy")
 axes[1].plot(x, [dial[lag]["nees"] for lag in LAGS], "o-", color=method_color("fixed-lag"), label="mean NEES, online")
 axes[1].axhspan(lo, hi, color="0.6", alpha=0.3, label="95% χ²(3) band, one step")
@@ -147,18 +159,56 @@ axes[2].set(ylabel="median time per step [ms]", title="Cost", yscale="log")
 for ax in axes:
     ax.set_xticks(x, [str(lag) if lag < T else f"T={T}" for lag in LAGS])
     ax.set_xlabel("lag L")
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)  # below: off the data
 plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Three things to read off the table and the figure.
+# ### One draw, or many
 #
-# - **Accuracy.** At $L = 10$ the online error lies between the EKF's and Gauss-Newton's. The
-#   lagged error drops within the first few lags and then stays on a plateau: once the window
-#   spans the few steps a landmark stays in view, the older poses share no measurement with the
-#   new ones. It falls again only when the window is longer than a lap, so that it holds the
-#   loop closures.
+# On this draw of the noise $L = 1$ is *worse* than $L = 0$ and than the EKF (the table's first
+# two rows), although it uses more data. Is that what a lag of 1 does, or what this draw does?
+# The error of one run is dominated by a few large errors that the whole path shares (a heading
+# error early on turns everything after it), so one run cannot tell. Run the short lags, the EKF
+# and the iterated EKF again on 12 draws of the noise (this draw among them).
+
+# %%
+SHORT = [lag for lag in LAGS if lag < lap]
+draws = {"ekf": [], "iekf": [], **{lag: [] for lag in SHORT}}
+for draw_seed in range(2, 2 + N_RUNS):
+    draw = se.simulate(world, seed=draw_seed)
+    draws["ekf"].append(se.metrics.summary(se.EKFSLAM(model, progress=False).run(draw), draw)["pose_rmse"])
+    draws["iekf"].append(se.metrics.summary(se.IteratedEKF(model, progress=False).run(draw), draw)["pose_rmse"])
+    for lag in SHORT:
+        est = se.FixedLagSmoother(model, lag=lag, progress=False).run(draw)
+        lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
+        draws[lag].append(se.metrics.summary(lagged, draw)["pose_rmse"])
+draws = {key: np.array(values) for key, values in draws.items()}
+print(f"lagged pose rmse over {N_RUNS} draws (simulation seeds 2..{1 + N_RUNS}; this lesson's draw is seed 2)")
+print(f"{'':>27} {'mean':>6} {'median':>6}")
+for key, values in draws.items():
+    name = method_label(key) if isinstance(key, str) else f"fixed-lag smoother (L={key})"
+    print(f"{name:>27} {values.mean():6.3f} {np.median(values):6.3f}")
+print(f"L = 1 worse than L = 0 on {np.sum(draws[1] > draws[0])} of {N_RUNS} draws; "
+      f"L = 2 worse than L = 1 on {np.sum(draws[2] > draws[1])} of {N_RUNS}")
+runs_in_view = []  # how many consecutive steps a landmark stays in view, on this lesson's draw
+for j in range(data.n_landmarks):
+    seen_at = np.unique(data.obs_step[data.obs_landmark == j])
+    runs_in_view += [len(run) for run in np.split(seen_at, np.flatnonzero(np.diff(seen_at) > 1) + 1) if len(run)]
+print(f"a landmark stays in view for {np.median(runs_in_view):.0f} consecutive steps (median over its passes)")
+mean_lagged = [draws[lag].mean() for lag in SHORT]
+lesson09.check_flattening_prediction(my_prediction, SHORT, mean_lagged, tolerance=0.2)
+
+# %% [markdown]
+# Three things to read off the tables and the figure.
+#
+# - **Accuracy.** The dip at $L = 1$ is this draw's: over the 12 draws $L = 1$ is worse than
+#   $L = 0$ on only 3, and the mean lagged error falls with every lag. It falls fast over the
+#   first five lags (from 1.234 m to 0.985 m), about the time a landmark stays in view, and
+#   slowly after that (0.848 m at $L = 50$): once the window spans the steps that see the same
+#   landmarks, the older poses share few measurements with the new ones. On this draw the lagged
+#   error falls again when the window is longer than a lap, so that it holds the loop closures
+#   (the row $L = T$).
 # - **The far end is the batch smoother.** With $L = T$ nothing is ever marginalised and the
 #   final window is Gauss-Newton's problem: the smoothed path agrees with it to the solver's
 #   tolerance (the printed difference). The online estimate at $L = T$ is still an online
@@ -169,9 +219,8 @@ plt.show()
 #   step re-solves it. Against the EKF (its time is printed under the table) a small lag pays for
 #   its Gauss-Newton iterations, each of which evaluates the motion and sensor models on the whole
 #   window, where the EKF evaluates them once per measurement. With few landmarks in view and a
-#   small map, as here, the EKF is the cheaper; on the benchmark's larger map, with more in view
-#   and a larger covariance to update, the smoother at $L \le 5$ costs about what the EKF costs,
-#   and less at the shortest lags (`benchmarks/bench_fixed_lag.py`).
+#   small map, as here, the EKF is the cheaper; `benchmarks/bench_fixed_lag.py` makes the same
+#   comparison on a larger map, with more landmarks in view and a larger covariance to update.
 #
 # ## What marginalisation does to the information matrix
 #
@@ -271,20 +320,40 @@ plt.show()
 # ## The iterated EKF
 #
 # `se.IteratedEKF` is EKF-SLAM whose measurement update is Gauss-Newton (Bell and Cathey 1993):
-# it relinearises the measurement model at each iterate. It is the EKF's code with one method
-# replaced. It matches the fixed-lag smoother at $L = 0$ except where they differ by
-# construction: the EKF places a new landmark from its first sighting alone, the smoother also
-# multiplies in the landmark prior (`tests/estimators/filters/test_iekf.py` shows the gap vanish as the prior widens).
+# it relinearises the measurement model at each iterate, at most 5 times by default. It is the
+# EKF's code with one method replaced. Its step is controlled as the smoothers' are: a
+# Gauss-Newton step that would raise the update's cost
+# $\tfrac12 \lVert x - \mu \rVert^2_{P^{-1}} + \tfrac12 \lVert z - h(x) \rVert^2_{R^{-1}}$ is
+# halved until it does not (far from the answer a full step can overshoot), and the update stops
+# when the next step would lower the cost by almost nothing. It matches the fixed-lag smoother at
+# $L = 0$ except where they differ by construction: the EKF places a new landmark from its first
+# sighting alone, the smoother also multiplies in the landmark prior
+# (`tests/estimators/filters/test_iekf.py` shows the gap vanish as the prior widens).
 
 # %%
 iekf = se.IteratedEKF(model, progress=False).run(data)
+iekf_long = se.IteratedEKF(model, iterations=50, progress=False).run(data)
 lag0 = dial[0]["estimate"]
-print(f"EKF-SLAM     pose rmse {ends['ekf']['pose_rmse']:.3f} m")
-print(f"iterated EKF pose rmse {se.metrics.summary(iekf, data)['pose_rmse']:.3f} m")
-print(f"lag 0        pose rmse {dial[0]['online']:.3f} m")
-print(f"largest position difference, iterated EKF against lag 0: {np.abs(iekf.poses[:, :2] - lag0.poses[:, :2]).max():.3f} m")
+steps_taken = np.array(iekf.info["update_iterations"])
+print(f"EKF-SLAM                    pose rmse {ends['ekf']['pose_rmse']:.3f} m")
+print(f"iterated EKF, 5 iterations  pose rmse {se.metrics.summary(iekf, data)['pose_rmse']:.3f} m")
+print(f"iterated EKF, 50 iterations pose rmse {se.metrics.summary(iekf_long, data)['pose_rmse']:.3f} m")
+print(f"fixed-lag smoother (L=0)    pose rmse {dial[0]['online']:.3f} m")
+print(f"iterated EKF (5): {len(steps_taken)} updates, {np.mean(steps_taken >= iekf.iterations):.0%} stopped at the "
+      f"iteration limit, {int(np.sum(iekf.info['update_halvings']))} step halvings; with 50 iterations "
+      f"{np.mean(np.array(iekf_long.info['update_iterations']) >= 50):.0%} at the limit")
+print(f"largest position difference, iterated EKF against the fixed-lag smoother at L = 0: {np.abs(iekf.poses[:, :2] - lag0.poses[:, :2]).max():.3f} m")
 
 # %% [markdown]
+# On this draw the iterated EKF is a little behind the EKF (1.147 m against 1.113 m), and so is
+# the fixed-lag smoother at $L = 0$ (1.165 m), which it follows closely (the printed largest
+# difference). The step control did not act here: no step was halved, every full Gauss-Newton
+# step lowered its update's cost. About half of the updates (49%) stopped at the 5-iteration
+# limit, but iterating until every update has converged (50 iterations, none at the limit)
+# changes the error little (1.151 m): each update then reaches its own optimum, which on one draw
+# need not be nearer the truth. Over the 12 draws of the table above the iterated EKF is the
+# better (mean 1.200 m against EKF-SLAM's 1.502 m, median 1.235 m against 1.276 m).
+#
 # ## The dial on a recorded run
 #
 # Lesson 8's recorded run, robot 2 of MR.CLAM dataset 6, with its calibrated model: the first
@@ -297,20 +366,23 @@ recorded = se.datasets.mrclam(6, robot=2)
 real_data, real_model = recorded.data.truncate(1000), recorded.model()
 real = {"EKF-SLAM": se.EKFSLAM(real_model, gating=None, progress=False).run(real_data)}
 for lag in (0, 10, 50):
-    real[f"L = {lag}"] = se.FixedLagSmoother(real_model, lag=lag, progress=False).run(real_data)
+    real[f"fixed-lag smoother (L={lag})"] = se.FixedLagSmoother(real_model, lag=lag, progress=False).run(real_data)
 print(real_data, f"({real_data.n_steps * recorded.dt:.0f} s of driving)")
 for name, est in real.items():
     row = se.metrics.summary(est, real_data)
-    line = f"{name:9s} online ATE {se.metrics.ate(est, real_data):.3f} m, NEES in band {row['nees_in_band']:.0%}"
+    line = (f"{name:26s} online ATE {se.metrics.ate(est, real_data):.3f} m, mean NEES {row['nees']:.1f}, "
+            f"NEES in band {row['nees_in_band']:.0%}")
     if est.posterior is not None:
         lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
         line += f", lagged ATE {se.metrics.ate(lagged, real_data):.3f} m"
     print(line)
 
 # %% [markdown]
-# The lagged estimate improves with the lag here too, and the online one changes little. The
-# NEES is another story: every estimate is inside the band at half of the steps or fewer,
-# lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
+# The lagged estimate improves with the lag here too (its ATE 0.260 m at $L = 0$, 0.247 m at
+# $L = 10$, 0.211 m at $L = 50$), and the online one changes little (0.234 m to 0.260 m, EKF-SLAM
+# 0.240 m). The NEES is another story: its mean is 10.1 to 13.0 where an honest estimate's is 3,
+# and the estimates are inside the band at 41% to 56% of the steps (EKF-SLAM 56%, the fixed-lag
+# smoother 41% to 45%) where an honest one is at 95%, lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
 # that is not the robot's (lesson 8: the real errors have heavier tails than any Gaussian).
 
 # %% [markdown]
@@ -360,9 +432,6 @@ plt.show()
 # eliminating is not the same as deleting rows and columns.
 
 # %%
-from slamedu.exercises import lesson09
-
-
 def marginal_information(information, keep):
     raise NotImplementedError  # your code here
 
@@ -370,13 +439,5 @@ def marginal_information(information, keep):
 lesson09.check_schur_complement(marginal_information)
 
 # %% [markdown]
-# **2. Where does the error curve flatten?** Before looking at the dial, predict the lag after
-# which the lagged error stops improving (until the window spans a lap). Hint: look at how many
-# consecutive steps a landmark stays in view (`data.obs_step`, `data.obs_landmark`). The checker
-# uses the first lag within 10% of the best lag shorter than a lap.
-
-# %%
-my_prediction = 0  # your predicted lag here
-
-short = [lag for lag in LAGS if lag < lap]
-lesson09.check_flattening_prediction(my_prediction, short, [dial[lag]["lagged"] for lag in short])
+# **2. Where does the error curve flatten?** You predicted it before the dial ran
+# (`my_prediction`, in "Turning the dial"), and the checker under the 12 draws' table judged it.

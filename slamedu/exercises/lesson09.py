@@ -57,25 +57,35 @@ def flattening_lag(lags, errors, tolerance: float = 0.1) -> int:
 def check_flattening_prediction(prediction, lags, errors, tolerance: float = 0.1):
     """Your predicted lag against the measured curve: ``errors[i]`` is the error at ``lags[i]`` (sorted).
 
-    The curve flattens at :func:`flattening_lag` (the first lag within ``tolerance`` of the best);
-    a prediction passes when it is that lag or one of its neighbours on the grid ``lags``.
+    The curve flattens at :func:`flattening_lag` (the first lag within ``tolerance`` of the best).
+    A prediction passes when it is that lag or the next lag of the grid ``lags`` (taken to the
+    nearest grid lag first); an earlier one is where the curve still falls, a later one is past
+    the bend.
     """
     name = "where the error curve flattens"
     lags = np.asarray(lags)
+    if prediction is None:
+        return failed(name, "no prediction yet: set my_prediction to the lag you expect, before the dial runs")
     if isinstance(prediction, bool) or not isinstance(prediction, (int, np.integer)):
         return failed(name, f"expected your predicted lag as an integer (a number of steps), got {describe(prediction)}")
+    if prediction < 0:
+        return failed(name, f"a lag is a number of steps, 0 or more; got {prediction}")
     answer = flattening_lag(lags, errors, tolerance)
     position = int(np.flatnonzero(lags == answer)[0])
-    near = lags[max(position - 1, 0):position + 2]
+    accepted = lags[position:position + 2]
     closest = int(lags[np.argmin(np.abs(lags - prediction))])
-    if closest in near:
+    best = float(np.min(errors))
+    if closest in accepted:
         return passed(name, f"the curve flattens at L = {answer} here (the first lag within {tolerance:.0%} of the "
-                            f"best), and you predicted {prediction}")
-    if prediction > answer:
-        return failed(name, f"the curve flattens much earlier, at L = {answer}: once the window spans the few steps "
+                            f"best, {best:.3f} m), and you predicted {prediction}")
+    at = float(np.asarray(errors, dtype=float)[lags == closest][0])
+    if closest > answer:
+        return failed(name, f"the curve flattens earlier, at L = {answer}: once the window spans the few steps "
                             "a landmark stays in view, older poses share no measurement with the new ones")
-    return failed(name, f"the curve keeps falling until L = {answer}: a lag shorter than the time a landmark stays "
-                        "in view leaves measurements of the same landmark on both sides of the window's edge")
+    return failed(name, f"at L = {closest} the error ({at:.3f} m) is still more than {tolerance:.0%} above the best "
+                        f"({best:.3f} m); the curve keeps falling until L = {answer}: a lag shorter than the time a "
+                        "landmark stays in view leaves measurements of the same landmark on both sides of the "
+                        "window's edge")
 
 
 #: This checker takes a value (the predicted lag) and the lesson's measured curve, not a function.
