@@ -166,7 +166,9 @@ print(f"heading residuals within one robust sd of the median: {core.mean():.0%} 
 print(f"observations beyond 5 robust sd: robot 2 {run2.info['obs_outliers']}, robot 3 {run3.info['obs_outliers']}")
 
 # %% [markdown]
-# The centre of each histogram is close to Gaussian; the tails are not. A
+# The centre of each histogram is close to Gaussian (63% of the heading
+# residuals lie within one robust sd of the median, where a Gaussian puts 68%);
+# the tails are not. A
 # plain standard deviation is pulled out by the tails (the heading's is
 # several times the core's): an estimator told that noise would trust every
 # measurement too little.
@@ -271,9 +273,11 @@ print(f"landmarks first seen by 120 s: {np.sum(first_seen * run2.dt <= 120)} of 
 
 # %% [markdown]
 # Both filters keep robot 2's ATE at about two decimetres over fifteen minutes
-# (0.213 m and 0.224 m, against dead reckoning's 2.08 m); the error over time
-# peaks near a metre in the first two minutes, before the first landmarks have
-# been seen often. Is the reported uncertainty honest? On one run the NEES is a noisy per-step number; its
+# (0.213 m and 0.224 m, against dead reckoning's 2.08 m). The error over time
+# is largest in the first two minutes, while the robot is still meeting the
+# landmarks (all 15 have been seen by 120 s): 0.95 m at 58 s for EKF-SLAM,
+# 1.23 m at 74 s for FastSLAM, and at most 0.86 m and 0.92 m after that. Is the
+# reported uncertainty honest? On one run the NEES is a noisy per-step number; its
 # running average should sit near 3, inside the band.
 
 # %%
@@ -290,9 +294,9 @@ ax.legend(fontsize="small", loc="upper left")
 plt.tight_layout()
 plt.show()
 ekf2_nees = se.metrics.pose_nees(ekf2, data2).mean()
-print(f"EKF: mean NEES {ekf2_nees:.2f}, {ekf2_nees / 3:.1f} times the honest 3 ({np.sqrt(ekf2_nees / 3):.1f} times in "
+print(f"EKF-SLAM: mean NEES {ekf2_nees:.2f}, {ekf2_nees / 3:.1f} times the honest 3 ({np.sqrt(ekf2_nees / 3):.1f} times in "
       "standard deviation)")
-print(f"EKF: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.pose_nees(ekf2, data2) <= hi)):.0%} "
+print(f"EKF-SLAM: {np.mean((se.metrics.pose_nees(ekf2, data2) >= lo) & (se.metrics.pose_nees(ekf2, data2) <= hi)):.0%} "
       f"of steps inside the band; FastSLAM ancestors of the final particles at step 0: "
       f"{fast2.info['distinct_ancestors'][0]}")
 
@@ -324,7 +328,7 @@ variants = {
 runs3 = {name: estimator.run(data3) for name, estimator in variants.items()}
 ekf2_open = se.EKFSLAM(model2, gating=None, progress=False).run(data2)
 print(f"the gate: NIS above {ekf2.info['gate_threshold']:.1f}")
-print(f"robot 2, EKF: ATE {se.metrics.ate(ekf2, data2):.3f} m with the gate, {se.metrics.ate(ekf2_open, data2):.3f} m without")
+print(f"robot 2, EKF-SLAM: ATE {se.metrics.ate(ekf2, data2):.3f} m with the gate, {se.metrics.ate(ekf2_open, data2):.3f} m without")
 for name, est in runs3.items():
     print(f"robot 3, {name:24s}: ATE {se.metrics.ate(est, data3):.3f} m, gated {est.info['n_gated']:4d}, "
           f"mean NEES {se.metrics.summary(est, data3)['nees']:.3g}")
@@ -460,8 +464,11 @@ for est, start in ((plain3, "dead reckoning"), (plain3_warm, f"the {model3.obs_l
 # residual, and the solver bends the path and the map to explain them: at its
 # optimum (converged, by Levenberg-Marquardt) their residuals are zero to the
 # printed precision and the ATE is 0.78 m, seven times the robust fit's 0.11 m.
-# With the Cauchy loss the fit leaves them about 3 rad off, as the Vicon says
-# they are, and gives them almost no weight.
+# That is the Gaussian loss's answer, not a bad start: started from the Cauchy
+# fit instead, Levenberg-Marquardt converges too, at a higher cost (6,366
+# against 5,892 from dead reckoning) and ATE 0.75 m. With the Cauchy loss the
+# fit leaves them about 3 rad off, as the Vicon says they are, and gives them
+# almost no weight.
 
 # %% [markdown]
 # ## What changes from the simulated worlds

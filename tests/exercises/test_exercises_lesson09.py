@@ -40,12 +40,32 @@ def test_flattening_rule_and_predictions():
     assert lesson09.flattening_lag(lags, errors) == 2
     assert lesson09.flattening_lag(lags, errors, tolerance=0.0) == 2
     assert lesson09.flattening_lag([0, 5, 10], [3.0, 2.0, 1.0]) == 10
-    assert lesson09.check_flattening_prediction(5, lags, errors)  # a neighbour on the grid
+    assert lesson09.check_flattening_prediction(5, lags, errors)  # the next lag of the grid
+    assert not lesson09.check_flattening_prediction(1, lags, errors)  # where the curve still falls
     late = lesson09.check_flattening_prediction(50, lags, errors)
     assert not late and "earlier" in late.message
     early = lesson09.check_flattening_prediction(0, [0, 1, 2, 5, 10, 20], [3, 2.5, 2, 1.5, 1.0, 0.99])
     assert not early and "keeps falling" in early.message
     assert "integer" in lesson09.check_flattening_prediction("five", lags, errors).message
+
+
+def test_the_prediction_before_the_dial_is_judged_against_the_bend():
+    """Lesson 9's curve (the mean lagged error over 12 draws) bends at L = 5 with 20 %: 5 and the next grid lag
+    pass; L = 0, 1 and 2 are where it still falls; 20 and 50 past the bend; no prediction yet is not a pass."""
+    lags = [0, 1, 2, 5, 10, 20, 50]
+    errors = [1.234, 1.116, 1.032, 0.985, 0.959, 0.870, 0.848]
+    assert lesson09.flattening_lag(lags, errors, tolerance=0.2) == 5
+    for good in (5, 6, 10):
+        assert lesson09.check_flattening_prediction(good, lags, errors, tolerance=0.2), good
+    for early in (0, 1, 2, 3):
+        feedback = lesson09.check_flattening_prediction(early, lags, errors, tolerance=0.2)
+        assert not feedback and "keeps falling" in feedback.message and "earlier" not in feedback.message, early
+    for late in (20, 50):
+        feedback = lesson09.check_flattening_prediction(late, lags, errors, tolerance=0.2)
+        assert not feedback and "earlier" in feedback.message and "keeps falling" not in feedback.message, late
+    none = lesson09.check_flattening_prediction(None, lags, errors, tolerance=0.2)
+    assert not none and "no prediction yet" in none.message
+    assert "0 or more" in lesson09.check_flattening_prediction(-3, lags, errors, tolerance=0.2).message
 
 
 def test_the_reference_prediction_from_the_data():
