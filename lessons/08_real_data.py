@@ -55,10 +55,14 @@ N_PARTICLES = 100
 plt.rcParams["figure.dpi"] = 100
 
 
-def legend_below(fig, ax, ncol=5):
-    """One legend for a row of maps, below them, where it covers no landmark."""
-    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=ncol, fontsize="small", frameon=False)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+def legend_below(fig, axes, ncol=5):
+    """One legend for a row of maps (every label once), below them, where it covers no landmark."""
+    entries = {}
+    for ax in np.atleast_1d(axes):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    fig.legend(entries.values(), entries.keys(), loc="lower center", ncol=ncol, fontsize="small", frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
 
 # %% [markdown]
 # ## Loading a recorded run
@@ -262,7 +266,7 @@ for est, color in ((ekf2, "tab:blue"), (fast2, "tab:orange")):
     axes[2].plot(time_s, se.metrics.position_errors(est, data2), color=color, label=est.method)
 axes[2].set(xlabel="time [s]", ylabel="position error [m] (not aligned)", title="error over time")
 axes[2].legend(loc="upper center")
-legend_below(fig, axes[0])
+legend_below(fig, axes[:2], ncol=4)
 plt.show()
 for est in (ekf2, fast2):
     errors = se.metrics.position_errors(est, data2)
@@ -339,7 +343,8 @@ worst = np.flatnonzero(np.abs(residual[:, 1]) > 1.0)
 print("robot 3's worst measurements (bearing error > 1 rad):")
 for k in worst:
     subject = run3.info["landmark_subjects"][data3.obs_landmark[k]]
-    print(f"  step {data3.obs_step[k]} ({data3.obs_step[k] * run3.dt:.0f} s), landmark subject {subject}: "
+    print(f"  step {data3.obs_step[k]} ({data3.obs_step[k] * run3.dt:.0f} s), landmark subject {subject} "
+          f"(number {data3.obs_landmark[k]} in the maps): "
           f"range {data3.obs_z[k, 0]:.2f} m, bearing {data3.obs_z[k, 1]:+.3f} rad, off by {residual[k, 1]:+.2f} rad; "
           f"NIS {runs3['EKF-SLAM, gate 0.999'].info['nis'][k]:,.0f}, gated: {runs3['EKF-SLAM, gate 0.999'].info['gated'][k]}")
 fig, ax = plt.subplots(figsize=(12, 4))
@@ -351,7 +356,7 @@ for k in worst:
     ax.axvline(data3.obs_step[k] * run3.dt, color="tab:red", lw=0.6)
 ax.set(xlabel="time [s]", ylabel="position error [m]", yscale="log",
        title="robot 3: red lines, bearings misread by about 3 rad")
-ax.legend(fontsize="small", loc="lower left", ncol=2)
+ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1))  # outside: off the data
 plt.tight_layout()
 plt.show()
 after = np.arange(data3.n_steps) > data3.obs_step[worst].max()
@@ -360,14 +365,14 @@ print(f"EKF-SLAM, no gate: position error above 1 m for {np.sum(open_error[after
       f"{after.sum() * run3.dt:.0f} s after the misread bearings (largest {open_error.max():.2f} m)")
 
 # %% [markdown]
-# Four readings of landmark 20, within one second (steps 1274 to 1278), say
+# Four readings of landmark 14 (MR.CLAM subject 20), within one second (steps 1274 to 1278), say
 # it is 0.4 rad to the right of the camera, about 3.5 m away; the Vicon says
 # it was *behind* the robot (the error is about 3 rad). The camera read that
 # barcode off something else in front of it. To an EKF without a gate they
 # are four strong measurements of an impossible geometry; it believes them,
 # its pose jumps at 255 s, and it stays more than a metre off for most of
 # the next ten minutes (the dashed blue line, and the time printed above;
-# its ATE is 1.532 m against the gated filter's 0.211 m). With the gate their NIS is in the thousands (about 5,300,
+# its ATE is 1.532 m against the gated filter's 0.211 m). With the gate their NIS is in the thousands (5,324 to 5,359,
 # against the threshold 13.8) and they are rejected. FastSLAM, with or without
 # the gate, is hardly moved by them (ATE 0.217 m and 0.215 m). The gate is only as good as the noise model
 # behind it: exercise 3 runs the EKF on robot 3 with the one-step noise.
@@ -382,7 +387,7 @@ for ax, name, color in ((axes[0], "EKF-SLAM, gate 0.999", "tab:blue"), (axes[1],
     plot_estimate(est, ax=ax, color=color, ellipses_every=200, landmark_observed=data3.landmark_observed)
     plot_landmarks(data3.true_landmarks, ax, size=60)
     finish_map(ax, f"robot 3: {name}, ATE {se.metrics.ate(est, data3):.2f} m", legend=False)
-legend_below(fig, axes[0])
+legend_below(fig, axes, ncol=4)
 plt.show()
 
 # %% [markdown]

@@ -184,7 +184,8 @@ for draw_seed in range(2, 2 + N_RUNS):
         lagged = dataclasses.replace(est, poses=est.posterior.lagged_poses, pose_covs=est.posterior.lagged_pose_covs)
         draws[lag].append(se.metrics.summary(lagged, draw)["pose_rmse"])
 draws = {key: np.array(values) for key, values in draws.items()}
-print(f"lagged pose rmse over {N_RUNS} draws (simulation seeds 2..{1 + N_RUNS}; this lesson's draw is seed 2)")
+print(f"pose rmse over {N_RUNS} draws (simulation seeds 2..{1 + N_RUNS}; this lesson's draw is seed 2), "
+      "the fixed-lag smoother's lagged estimate")
 print(f"{'':>27} {'mean':>6} {'median':>6}")
 for key, values in draws.items():
     name = method_label(key) if isinstance(key, str) else f"fixed-lag smoother (L={key})"
@@ -215,12 +216,13 @@ lesson09.check_flattening_prediction(my_prediction, SHORT, mean_lagged, toleranc
 #   estimate: pose $t$ given the data up to $t$.
 # - **Cost.** The window holds every landmark seen (the `window` column), but Gauss-Newton solves
 #   only for the active unknowns (the `active` column): the window's poses and the landmarks they
-#   measure. The time grows with them, and at $L = T$ the window is the whole problem and each
-#   step re-solves it. Against the EKF (its time is printed under the table) a small lag pays for
-#   its Gauss-Newton iterations, each of which evaluates the motion and sensor models on the whole
-#   window, where the EKF evaluates them once per measurement. With few landmarks in view and a
-#   small map, as here, the EKF is the cheaper; `benchmarks/bench_fixed_lag.py` makes the same
-#   comparison on a larger map, with more landmarks in view and a larger covariance to update.
+#   measure. They grow with the lag, and at $L = T$ the window is the whole problem and each step
+#   re-solves it. The time per step (`ms/step`, measured on this machine, so it varies from run
+#   to run) follows them. A small lag pays for its Gauss-Newton iterations, each of which
+#   evaluates the motion and sensor models on the whole window, where the EKF evaluates them once
+#   per measurement (its time is printed under the table); `benchmarks/bench_fixed_lag.py` makes
+#   the same comparison on a larger map, with more landmarks in view and a larger covariance to
+#   update.
 #
 # ## What marginalisation does to the information matrix
 #
@@ -331,7 +333,8 @@ plt.show()
 # (`tests/estimators/filters/test_iekf.py` shows the gap vanish as the prior widens).
 
 # %%
-iekf = se.IteratedEKF(model, progress=False).run(data)
+iterated = se.IteratedEKF(model, progress=False)  # the default: at most 5 iterations per update
+iekf = iterated.run(data)
 iekf_long = se.IteratedEKF(model, iterations=50, progress=False).run(data)
 lag0 = dial[0]["estimate"]
 steps_taken = np.array(iekf.info["update_iterations"])
@@ -339,7 +342,7 @@ print(f"EKF-SLAM                    pose rmse {ends['ekf']['pose_rmse']:.3f} m")
 print(f"iterated EKF, 5 iterations  pose rmse {se.metrics.summary(iekf, data)['pose_rmse']:.3f} m")
 print(f"iterated EKF, 50 iterations pose rmse {se.metrics.summary(iekf_long, data)['pose_rmse']:.3f} m")
 print(f"fixed-lag smoother (L=0)    pose rmse {dial[0]['online']:.3f} m")
-print(f"iterated EKF (5): {len(steps_taken)} updates, {np.mean(steps_taken >= iekf.iterations):.0%} stopped at the "
+print(f"iterated EKF ({iterated.iterations}): {len(steps_taken)} updates, {np.mean(steps_taken >= iterated.iterations):.0%} stopped at the "
       f"iteration limit, {int(np.sum(iekf.info['update_halvings']))} step halvings; with 50 iterations "
       f"{np.mean(np.array(iekf_long.info['update_iterations']) >= 50):.0%} at the limit")
 print(f"largest position difference, iterated EKF against the fixed-lag smoother at L = 0: {np.abs(iekf.poses[:, :2] - lag0.poses[:, :2]).max():.3f} m")
@@ -380,7 +383,7 @@ for name, est in real.items():
 # %% [markdown]
 # The lagged estimate improves with the lag here too (its ATE 0.260 m at $L = 0$, 0.247 m at
 # $L = 10$, 0.211 m at $L = 50$), and the online one changes little (0.234 m to 0.260 m, EKF-SLAM
-# 0.240 m). The NEES is another story: its mean is 10.1 to 13.0 where an honest estimate's is 3,
+# 0.240 m). The NEES is another story: its mean is 10.0 to 13.0 where an honest estimate's is 3,
 # and the estimates are inside the band at 41% to 56% of the steps (EKF-SLAM 56%, the fixed-lag
 # smoother 41% to 45%) where an honest one is at 95%, lag or no lag. The dial trades linearisation error for time; it cannot repair a noise model
 # that is not the robot's (lesson 8: the real errors have heavier tails than any Gaussian).

@@ -17,7 +17,7 @@ def run():
 
 def _robot(run, robot: int, pattern: str) -> float:
     """A number of the loading cell's paragraph about ``robot``."""
-    block = printed(run).split(f"MR.CLAM 6 robot {robot}: ")[1]
+    block = printed(run).split(f"RecordedRun(MR.CLAM 6 robot {robot}: ")[1].split("RecordedRun(")[0]
     found = re.search(pattern, block)
     assert found, pattern
     return float(found.group(1).replace(",", ""))
@@ -118,15 +118,15 @@ def test_robot_3_needs_the_gate_and_fastslam_is_hardly_moved(run):
 
 
 def test_the_misread_bearings(run):
-    """Four readings of landmark 20, within one second (steps 1274 to 1278), 0.4 rad to the right, about 3.5 m
+    """Four readings of landmark 14 (MR.CLAM subject 20), within one second (steps 1274 to 1278), 0.4 rad to the right, about 3.5 m
     away, about 3 rad off; NIS about 5,300, all gated."""
-    lines = re.findall(r"step (\d+) \((\d+) s\), landmark subject (\d+): range ([\d.]+) m, bearing ([-+\d.]+) rad, "
+    lines = re.findall(r"step (\d+) \((\d+) s\), landmark subject (\d+) \(number (\d+) in the maps\): range ([\d.]+) m, bearing ([-+\d.]+) rad, "
                        r"off by ([-+\d.]+) rad; NIS ([\d,]+), gated: (\w+)", printed(run))
     assert len(lines) == 4
     steps = [int(line[0]) for line in lines]
     assert steps[0] == 1274 and steps[-1] == 1278
-    for _, seconds, subject, rng, bearing, off, nis, gated in lines:
-        assert subject == "20" and int(seconds) in (255, 256)
+    for _, seconds, subject, index, rng, bearing, off, nis, gated in lines:
+        assert subject == "20" and index == "14" and int(seconds) in (255, 256)
         assert abs(float(rng) - 3.5) < 0.1 and -0.45 < float(bearing) < -0.35
         assert abs(abs(float(off)) - 3.0) < 0.1
         assert abs(float(nis.replace(",", "")) - 5300) < 150 and gated == "True"
