@@ -305,6 +305,7 @@ for ax, lag in zip(axes, FEJ_LAGS):
     plot_nees(ax, np.array(fej_nees[lag, False]), label="Jacobians at the current estimate", color=method_color("fixed-lag"))
     plot_nees(ax, np.array(fej_nees[lag, True]), label="first-estimate Jacobians", color="tab:purple", band=False)
     ax.set_title(f"online NEES, L = {lag}, mean of {N_RUNS} runs")
+    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)  # off the data
 plt.tight_layout()
 plt.show()
 
