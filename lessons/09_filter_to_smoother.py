@@ -305,8 +305,9 @@ for ax, lag in zip(axes, FEJ_LAGS):
     plot_nees(ax, np.array(fej_nees[lag, False]), label="Jacobians at the current estimate", color=method_color("fixed-lag"))
     plot_nees(ax, np.array(fej_nees[lag, True]), label="first-estimate Jacobians", color="tab:purple", band=False)
     ax.set_title(f"online NEES, L = {lag}, mean of {N_RUNS} runs")
-    ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)  # off the data
-plt.tight_layout()
+    ax.get_legend().remove()  # one legend for both, below them
+fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small", frameon=False)
+fig.tight_layout(rect=(0, 0.08, 1, 1))  # the legend below both panels, off the data
 plt.show()
 
 # %% [markdown]
@@ -350,8 +351,8 @@ print(f"largest position difference, iterated EKF against the fixed-lag smoother
 
 # %% [markdown]
 # On this draw the iterated EKF is a little behind the EKF (1.147 m against 1.113 m), and so is
-# the fixed-lag smoother at $L = 0$ (1.165 m), which it follows closely (the printed largest
-# difference). The step control did not act here: no step was halved, every full Gauss-Newton
+# the fixed-lag smoother at $L = 0$ (1.165 m), whose positions stay within 0.107 m of its own at
+# every step (they differ by construction, above). The step control did not act here: no step was halved, every full Gauss-Newton
 # step lowered its update's cost. About half of the updates (49%) stopped at the 5-iteration
 # limit, but iterating until every update has converged (50 iterations, none at the limit)
 # changes the error little (1.151 m): each update then reaches its own optimum, which on one draw

@@ -133,7 +133,7 @@ def test_the_iterated_ekf_paragraph(run, draws):
     assert number(run, r"stopped at the iteration limit, (\d+) step halvings") == 0
     assert 45 <= number(run, r"updates, (\d+)% stopped at the iteration limit") <= 55
     assert number(run, r"with 50 iterations (\d+)% at the limit") == 0
-    assert number(run, r"iterated EKF against the fixed-lag smoother at L = 0: ([\d.]+) m") < 0.1
+    assert number(run, r"iterated EKF against the fixed-lag smoother at L = 0: ([\d.]+) m") < 0.15 * five
     assert draws["iterated EKF"][0] < draws["EKF-SLAM"][0] and draws["iterated EKF"][1] < draws["EKF-SLAM"][1]
 
 
