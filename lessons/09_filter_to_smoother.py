@@ -423,8 +423,11 @@ plt.show()
 # - Marginalisation is the Schur complement of the information matrix; it is exact for a
 #   linear-Gaussian model (`tests/estimators/smoothers/test_fixed_lag.py` checks the Kalman filter and the RTS
 #   smoother) and it fills in: the prior couples every landmark with every other.
-# - More lag helps until the window spans the time a landmark stays in view, and then again
-#   only when it spans a loop.
+# - Averaged over draws of the noise, the lagged error falls fast until the window spans the
+#   steps a landmark stays in view, and slowly after; one draw can break the pattern ($L = 1$
+#   here), so a lag is judged on many.
+# - The iterated EKF, whose Gauss-Newton update halves a step that would raise its cost, is lag
+#   0 but for the landmark prior; here it loses to the EKF on one draw and wins on average.
 # - On a recorded run the lagged error falls with the lag as well, but no lag makes an estimate
 #   consistent when the noise model is not the robot's.
 # - First-estimate Jacobians keep the prior's linearisation point; on this world, with
