@@ -1,9 +1,11 @@
-"""The ``slamedu`` command: ``simulate``, ``compare`` and ``bench``.
+"""The ``slamedu`` command: ``simulate``, ``compare``, ``study``, ``bench`` and ``lessons``.
 
 ``slamedu simulate`` writes a world to .npz (and a figure); ``slamedu compare`` runs every
 registered estimator on one world (simulated, a saved ``.npz`` or a recorded run) and prints
-the table (``make demo``); ``slamedu bench`` measures how their cost scales. Every error is
-one line on stderr and exit status 2, before any long computation starts.
+the table (``make demo``); ``slamedu study`` runs them over many simulated worlds, on every core
+(``--jobs``) or on a dask cluster (``--scheduler``); ``slamedu bench`` measures how their cost
+scales; ``slamedu lessons DIR`` copies the lessons and their worked solutions into a folder of the
+student's. Every error is one line on stderr and exit status 2, before any long computation starts.
 """
 from __future__ import annotations
 
@@ -183,6 +185,49 @@ def _compare(args) -> int:
     return 0
 
 
+def _study(args) -> int:
+    import json
+
+    from .experiments.montecarlo import SUMMARY, format_summary, study, table
+
+    methods = _methods(args.methods)
+    world = _scenario(args)
+    model = world.model(matched=args.matched)
+    json_path = _output_file(args.json, "--json")
+    if args.jobs == 0 or args.jobs < -1:
+        raise CliError(f"--jobs: a positive number of processes or -1 for every core, got {args.jobs}")
+    client = None
+    if args.scheduler:
+        if args.jobs != 1:
+            raise CliError("--jobs, --scheduler: give one of them (the cluster decides how many workers)")
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise CliError("--scheduler: needs dask.distributed (pip install 'slamedu[cluster]')") from None
+        try:
+            client = Client(args.scheduler, timeout="20s")
+        except (OSError, TimeoutError) as error:
+            raise CliError(f"--scheduler: cannot reach the dask scheduler at {args.scheduler} ({error})") from None
+    options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False,
+                      initial=args.initial)
+    try:
+        results = study(world, methods, args.worlds, seed=args.seed, model=model, options=options,
+                        n_jobs=args.jobs, client=client, progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
+    print(f"{args.worlds} worlds of {world.name} ({'matched' if args.matched else 'assumed'} model), "
+          f"seed {args.seed}: median [10th, 90th percentile]")
+    print(format_summary(results))
+    if json_path:
+        json_path.write_text(json.dumps({"worlds": [{"index": r.index, "data_seed": r.data_seed,
+                                                     "estimator_seed": r.estimator_seed, "rows": r.rows}
+                                                    for r in results], "summary": {q: table(results, q) for q in SUMMARY}}, indent=2))
+        if not args.quiet:
+            print(f"wrote {json_path}")
+    return 0
+
+
 def _bench(args) -> int:
     import matplotlib
 
@@ -207,6 +252,30 @@ def _bench(args) -> int:
         print(f"{method:<15} {time_slopes[(method, 'T')]:>8.2f} {time_slopes[(method, 'M')]:>8.2f} "
               f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f}")
     print(f"wrote {out / 'bench.csv'} and {out / 'bench.png'}")
+    return 0
+
+
+def _lessons(args) -> int:
+    from . import course
+
+    folder = _output_folder(args.dir, "DIR")
+    try:
+        written = course.copy_lessons(folder, force=args.force)
+    except course.LessonsExistError as error:
+        raise CliError(f"DIR: {folder} already holds other versions of {error.shown} (edited?); "
+                       "give --force to overwrite them") from None
+    except course.LessonsMissingError as error:
+        raise CliError(str(error)) from None
+    except OSError as error:
+        raise CliError(f"DIR: cannot write the lessons into {folder} ({error})") from None
+    for path in written:
+        print(f"wrote {path}")
+    n_solutions = sum(path.parent.name == "solutions" for path in written)
+    names = course.course_files()
+    first = folder / min(name for name in names if name.endswith(".ipynb"))
+    same = f" ({len(names) - len(written)} there already, unchanged)" if len(written) < len(names) else ""
+    print(f"{len(written) - n_solutions} lesson files and {n_solutions} worked solutions written in {folder}/"
+          f"{same}; open {first} in Jupyter to begin")
     return 0
 
 
@@ -249,7 +318,8 @@ def _add_estimator_arguments(parser, particles: int) -> None:
     parser.add_argument("--particles", type=int, default=particles, help=f"FastSLAM particles (default {particles})")
     parser.add_argument("--fastslam-version", type=int, choices=FASTSLAM_VERSIONS, default=Options().fastslam_version,
                         help="FastSLAM 1.0 (motion-model proposal) or 2.0 (proposal that uses the measurements; "
-                             "default: 1.0 degenerates when the motion noise is much wider than the measurements)")
+                             "default: ahead of 1.0 where 1.0's particles collapse, e.g. the seed world and a "
+                             "sensor much more precise than the motion, and tied elsewhere; lesson 4)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -292,6 +362,26 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--quiet", action="store_true", help="no progress bars, warnings or chatter; the table only")
     compare.set_defaults(run=_compare, positive=("steps", "landmarks", "particles"))
 
+    study = sub.add_parser("study", help="every estimator over many simulated worlds, on every core or a cluster",
+                           description="Simulate --worlds noise draws of one scenario (per-world seeds from --seed, "
+                                       "the same whatever the engine), run the estimators on each, and print the "
+                                       "median and 10-90th percentiles of their errors and NEES.",
+                           epilog=_methods_help(), formatter_class=formatter)
+    add_scenario_arguments(study)
+    _add_estimator_arguments(study, particles=100)
+    study.add_argument("--worlds", type=int, default=20, help="number of simulated worlds (default 20)")
+    study.add_argument("--jobs", type=int, default=1,
+                       help="processes on this machine (default 1; -1: every core), one BLAS thread each")
+    study.add_argument("--scheduler", help="address of a dask scheduler (e.g. tcp://10.0.0.5:8786): run the worlds "
+                                           "on that cluster instead (needs slamedu[cluster])")
+    study.add_argument("--matched", action="store_true",
+                       help="assume the simulation's own noise (default: the scenario's assumed model)")
+    study.add_argument("--initial", choices=INITIALS, default=Options().initial,
+                       help=f"where the smoothers start (default {Options().initial})")
+    study.add_argument("--json", help="also write every world's rows and the summary as JSON here")
+    study.add_argument("--quiet", action="store_true", help="no progress bar or warnings; the table only")
+    study.set_defaults(run=_study, positive=("steps", "landmarks", "particles", "worlds"))
+
     bench = sub.add_parser("bench", help="time and memory of each estimator against T and M",
                            description="Sweep the number of steps T and of landmarks M on circuit worlds; write "
                                        "bench.csv and a log-log figure with fitted slopes into --out.",
@@ -303,6 +393,14 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
     bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)
+
+    lessons = sub.add_parser("lessons", help="copy the lessons (notebooks) and their worked solutions into a folder",
+                             description="Copy the lessons (each a jupytext .py file and its .ipynb notebook) into "
+                                         "DIR and the exercises' worked solutions into DIR/solutions/. Files that "
+                                         "exist already are not overwritten unless --force is given.")
+    lessons.add_argument("dir", metavar="DIR", help="the folder to copy into (made if missing)")
+    lessons.add_argument("--force", action="store_true", help="overwrite files that exist already in DIR")
+    lessons.set_defaults(run=_lessons)
     return parser
 
 

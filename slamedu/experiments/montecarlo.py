@@ -21,7 +21,8 @@ from functools import partial
 
 import numpy as np
 
-from .. import metrics, simulate
+from .. import metrics
+from ..simulate import simulate
 from ..estimators.registry import Options, parse_methods
 from ..validation import positive_int
 from .comparison import compare
@@ -54,7 +55,10 @@ def run_worlds(task, items, *, n_jobs: int = 1, client=None, progress: bool = Tr
     """``[task(item) for item in items]``, in order, serially, on ``n_jobs`` processes or on a dask
     ``client``. ``task`` must be picklable (a module-level function or a ``functools.partial`` of one)
     when it runs elsewhere. Shows a progress bar unless ``progress=False``."""
-    from tqdm.auto import tqdm
+    if progress:
+        from tqdm.auto import tqdm
+    else:  # tqdm.auto warns in a notebook without ipywidgets, even for a bar that is never shown
+        from tqdm import tqdm
 
     items = list(items)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs == 0 or n_jobs < -1:
@@ -103,10 +107,11 @@ def study(world, methods=None, n_worlds: int = 20, *, seed: int = 0, model=None,
           n_jobs: int = 1, client=None, progress: bool = True) -> list[WorldResult]:
     """Every estimator in ``methods`` (registry names; default all) on ``n_worlds`` simulations of
     ``world`` (a :class:`~slamedu.scenarios.Scenario`), with ``model`` (default the world's matched
-    model) and the shared ``options``. Returns one :class:`WorldResult` per world, in world order,
-    the same whatever ``n_jobs`` or ``client``."""
+    model, ``world.model(matched=True)``: a consistency study asks whether the estimators are right
+    about the noise they are told) and the shared ``options``. Returns one :class:`WorldResult` per
+    world, in world order, the same whatever ``n_jobs`` or ``client`` (run times aside)."""
     methods = parse_methods(methods)
-    model = world.model() if model is None else model
+    model = world.model(matched=True) if model is None else model
     options = Options(progress=False) if options is None else options
     seeds = world_seeds(seed, n_worlds)
     task = partial(_study_world, world=world, model=model, methods=methods, options=options)
@@ -115,15 +120,35 @@ def study(world, methods=None, n_worlds: int = 20, *, seed: int = 0, model=None,
 
 
 def table(results: list[WorldResult], quantity: str = "pose_rmse") -> dict:
-    """Per method (the rows' ``method``): the median, 10th and 90th percentile of ``quantity`` over the
-    worlds, and the number of worlds."""
+    """Per method (the rows' ``method``) that reports ``quantity``: the median, 10th and 90th percentile
+    over the worlds, and the number of worlds. Rows without it (dead reckoning has no map, no NEES)
+    are left out."""
     if not results:
         raise ValueError("results: an empty study")
     values: dict = {}
+    columns: set = set()
     for result in results:
         for row in result.rows:
-            if quantity not in row:
-                raise ValueError(f"quantity: {quantity!r} is not a column of the rows ({sorted(row)})")
-            values.setdefault(row["method"], []).append(row[quantity])
+            columns.update(row)
+            if quantity in row:
+                values.setdefault(row["method"], []).append(row[quantity])
+    if not values:
+        raise ValueError(f"quantity: {quantity!r} is not a column of the rows ({sorted(columns)})")
     return {m: {"median": float(np.median(v)), "p10": float(np.percentile(v, 10)),
                 "p90": float(np.percentile(v, 90)), "worlds": len(v)} for m, v in values.items()}
+
+
+SUMMARY = ("pose_rmse", "ate", "landmark_rmse", "nees", "nees_in_band")
+
+
+def format_summary(results: list[WorldResult], quantities=SUMMARY) -> str:
+    """A text table, a row per method (its label) and a column per quantity: "median [p10, p90]"."""
+    tables = {q: table(results, q) for q in quantities}
+    labels = {row["method"]: row.get("label", row["method"]) for row in results[0].rows}
+    lines = [f"{'method':<28}" + "".join(f"{q:>24}" for q in quantities)]
+    for method, label in labels.items():
+        cells = [("-" if method not in tables[q] else
+                  f"{tables[q][method]['median']:.3f} [{tables[q][method]['p10']:.3f}, {tables[q][method]['p90']:.3f}]")
+                 for q in quantities]
+        lines.append(f"{label:<28}" + "".join(f"{c:>24}" for c in cells))
+    return "\n".join(lines)
