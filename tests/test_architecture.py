@@ -52,10 +52,14 @@ NEVER = [
     ("slamedu.linalg", ["slamedu.estimators", "slamedu.models", "slamedu.data", "slamedu.factors"]),
     ("slamedu.estimators", ["slamedu.plotting", "slamedu.experiments", "slamedu.cli", "slamedu.exercises",
                             "slamedu.interactive"]),
-    ("slamedu.estimators.filters", ["slamedu.estimators.smoothers", "slamedu.estimators.variational"]),
-    ("slamedu.estimators.smoothers", ["slamedu.estimators.filters", "slamedu.estimators.variational"]),
+    ("slamedu.estimators.filters", ["slamedu.estimators.smoothers", "slamedu.estimators.variational",
+                                    "slamedu.estimators.sampling"]),
+    ("slamedu.estimators.smoothers", ["slamedu.estimators.filters", "slamedu.estimators.variational",
+                                      "slamedu.estimators.sampling"]),
     ("slamedu.estimators.variational", ["slamedu.estimators.filters", "slamedu.estimators.smoothers.gauss_newton",
-                                        "slamedu.estimators.smoothers.fixed_lag"]),
+                                        "slamedu.estimators.smoothers.fixed_lag", "slamedu.estimators.sampling"]),
+    ("slamedu.estimators.sampling", ["slamedu.estimators.filters", "slamedu.estimators.variational",
+                                     "slamedu.estimators.smoothers.fixed_lag"]),
     ("slamedu.estimators.base", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
                                  "slamedu.estimators.variational"]),
     ("slamedu.estimators.results", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
@@ -88,7 +92,7 @@ def test_each_room_is_a_folder_of_its_own():
     loose = sorted(p.name for p in estimators.glob("*.py"))
     assert loose == ["__init__.py", "base.py", "posteriors.py", "registry.py", "results.py"]
     assert {p.name for p in estimators.iterdir() if p.is_dir() and not p.name.startswith("__")} == \
-        {"filters", "smoothers", "variational"}
+        {"filters", "smoothers", "variational", "sampling"}
     assert (PACKAGE / "linalg" / "structure.py").exists()
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "slamedu"
 #: Sub-packages drawn as one room each (the rest of a package's files are the package's own room).
-ROOM_FOLDERS = ("estimators/filters", "estimators/smoothers", "estimators/variational")
+ROOM_FOLDERS = ("estimators/filters", "estimators/smoothers", "estimators/variational", "estimators/sampling")
 
 
 def module_name(path: Path) -> str:
@@ -133,7 +133,7 @@ def draw(path=None):
         for i, room in enumerate(names):
             place[room] = ((i + 0.5) * width / len(names), level)
     family = {"estimators": "#c6dbef", "estimators/filters": "#9ecae1", "estimators/smoothers": "#a1d99b",
-              "estimators/variational": "#fdae6b", "linalg": "#dadaeb"}
+              "estimators/variational": "#fdae6b", "estimators/sampling": "#fdd0a2", "linalg": "#dadaeb"}
     for source, targets in reduced(graph).items():
         for target in targets:
             (x0, y0), (x1, y1) = place[source], place[target]

@@ -1,0 +1,401 @@
+r"""A reference posterior: Hamiltonian Monte Carlo over the whole path and map, many chains at once.
+
+Every approximation in this package (Laplace, the variational families, the filters' Gaussians)
+is measured against something; on a nonlinear world the only thing that is not an approximation
+is the posterior itself. :class:`HMC` draws from it,
+
+.. math::
+
+    p(x \mid Z, U) \propto \exp\big(\log p(x, Z \mid U)\big), \qquad x = (S, M),
+
+with :meth:`FactorGraph.log_posterior_torch <slamedu.FactorGraph.log_posterior_torch>` and its torch
+gradient, the same log joint every estimator works on. It is a *reference*, not an estimator in
+``compare``: slower, exact in the limit, and it says whether it got there.
+
+**Where it moves.** Three choices make HMC work on SLAM posteriors:
+
+1. *coordinates relative to pose 0* (:mod:`~slamedu.estimators.sampling.frames`): the global
+   rotation about pose 0, held only by the first motion factor, is a curved direction in the
+   world's coordinates and one straight coordinate in these;
+2. *a mass matrix from the Laplace approximation*: with :math:`H_y = A^\top J^\top J A` the
+   Gauss-Newton information at the MAP in those coordinates (:math:`A = \partial x/\partial y`)
+   and :math:`H_y = L L^\top`, the chains move in :math:`z` with :math:`y = \hat y + L^{-\top} z`,
+   where a Gaussian posterior would be the standard normal (HMC with mass matrix :math:`H_y`);
+   where the posterior is not Gaussian, HMC is still exact, only slower;
+3. *many chains in lockstep*: every gradient is one torch evaluation over a ``(n_chains, n)``
+   batch; each chain has its own step size (a chain in a more curved part of the posterior needs a
+   smaller one) and its own number of leapfrog steps, and stands still once its trajectory is done.
+
+**One iteration** (for every chain at once): draw a momentum :math:`p \sim N(0, I)`, take
+:math:`L = \lceil \ell / \epsilon \rceil` leapfrog steps of size :math:`\epsilon` (jittered by
+±10 % each iteration, so no trajectory length resonates) with the potential
+:math:`U(z) = -\log p(x(z), Z)`, and accept the end point with probability
+:math:`\min(1, e^{H_0 - H_1})`, :math:`H = U + \tfrac12\lVert p\rVert^2`. A trajectory whose
+energy error exceeds 1000 nats, or leaves the region where the log joint is finite, is
+*divergent* and rejected. The warm-up (``n_warmup`` iterations, from starts spread ``dispersion``
+times wider than the Laplace approximation) adapts each chain's :math:`\epsilon` by dual averaging
+(Hoffman and Gelman, 2014) to an average acceptance of ``target_accept``; its draws are discarded.
+The step sizes are then fixed, so each chain is an exact sampler of the posterior.
+
+**The verdict.** ``converged`` is True only when the diagnostics pass
+(:mod:`~slamedu.estimators.sampling.diagnostics`): split-:math:`\hat R` at most
+``rhat_threshold`` and bulk and tail ESS at least ``min_ess`` for every coordinate (the poses
+in the world's coordinates, headings continuous about the MAP's, and the landmarks), and no
+divergent trajectory. A run that fails says which coordinate failed (``stop_reason``) and warns.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy import linalg
+from tqdm import tqdm
+
+from ... import validation
+from ...data import Dataset, Estimate
+from ...factors import FactorGraph
+from ...geometry import wrap_angle
+from ...models import SlamModel
+from ...validation import choice, positive_int, positive_scalar
+from .. import base
+from ..posteriors import LaplacePosterior, unpack_samples
+from ..results import RunInfo
+from ..smoothers.gauss_newton import GaussNewtonSmoother
+from .diagnostics import MIN_ESS, RHAT_THRESHOLD, summary
+from .frames import FRAMES, make_frame
+
+#: The sampler's mass matrix is a dense n x n Cholesky factor: for problems this small (3T + 2M unknowns).
+MAX_VARS = 2500
+#: An energy error above this many nats marks a trajectory as divergent.
+DIVERGENCE_NATS = 1000.0
+METHOD = "HMC (reference)"
+
+
+@dataclass(eq=False, repr=False)
+class SamplerInfo(RunInfo):
+    """What :class:`HMC` reports (``Estimate.info``); ``iterations`` counts warm-up and draws per chain.
+
+    ``n_chains``, ``n_warmup``, ``n_draws``, ``frame``; ``step_size`` (n_chains,): each chain's, after
+    warm-up, and ``n_leapfrog`` (n_chains,): its steps per trajectory at that size; ``acceptance``: the mean acceptance
+    probability of the kept iterations; ``divergences``: divergent trajectories among them;
+    ``gradient_evaluations``: of the batch, warm-up included; ``rhat``, ``ess_bulk``, ``ess_tail``
+    (n,): per coordinate, in the order of :meth:`FactorGraph.pack`; ``max_rhat``, ``min_ess_bulk``,
+    ``min_ess_tail``: the worst of each; ``rhat_threshold``, ``min_ess``: the tests they passed or failed.
+    """
+
+    n_chains: int = 0
+    n_warmup: int = 0
+    n_draws: int = 0
+    frame: str = ""
+    step_size: np.ndarray = None
+    n_leapfrog: np.ndarray = None
+    acceptance: float = float("nan")
+    divergences: int = 0
+    gradient_evaluations: int = 0
+    rhat: np.ndarray = None
+    ess_bulk: np.ndarray = None
+    ess_tail: np.ndarray = None
+    max_rhat: float = float("nan")
+    min_ess_bulk: float = float("nan")
+    min_ess_tail: float = float("nan")
+    rhat_threshold: float = RHAT_THRESHOLD
+    min_ess: float = MIN_ESS
+
+
+@dataclass(frozen=True, eq=False)
+class SamplePosterior:
+    """The draws of an :class:`HMC` run: ``draws`` (chains, draws per chain, n), world coordinates in
+    the order of :meth:`FactorGraph.pack` (headings continuous about the MAP's, not wrapped)."""
+
+    graph: FactorGraph
+    draws: np.ndarray
+
+    @property
+    def n_draws(self) -> int:
+        return self.draws.shape[0] * self.draws.shape[1]
+
+    def sample(self, n: int | None = None, seed: int = 0):
+        """``(poses (n, T, 3), landmarks (n, M, 2))``: ``n`` of the draws, chosen at random without
+        replacement (all of them, chain after chain, when ``n`` is None), headings wrapped."""
+        pooled = self.draws.reshape(-1, self.draws.shape[-1])
+        if n is not None:
+            n = positive_int("n", n)
+            if n > len(pooled):
+                raise ValueError(f"n: the run kept {len(pooled)} draws, asked for {n}")
+            pooled = pooled[np.random.default_rng(validation.seed("seed", seed)).choice(len(pooled), n, replace=False)]
+        return unpack_samples(self.graph, pooled)
+
+
+@contextmanager
+def _one_thread():
+    """Small batches run fastest on one thread (hand-offs cost more than they save); restored after."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+class HMC:
+    r"""Hamiltonian Monte Carlo of the SLAM posterior, a reference for the approximations (module docstring).
+
+    Parameters
+    ----------
+    model : SlamModel, the posterior to sample is this model's given the data.
+    n_chains : chains run side by side (one torch batch), at least 2. Default 64.
+    n_draws : kept draws per chain, at least 8. Default 400.
+    n_warmup : warm-up iterations per chain (step-size adaptation; discarded). Default 200.
+    path_length : integration time of a trajectory in whitened coordinates (about a quarter of the
+        period of a unit Gaussian, :math:`\pi/2`, by default).
+    target_accept : the mean acceptance probability the warm-up aims for, in (0, 1). Default 0.8.
+    dispersion : the chains start at :math:`\hat y + \text{dispersion}\cdot L^{-\top} \varepsilon`,
+        more spread than the Laplace approximation, so R-hat can see chains that did not mix. Default 2.
+    frame : ``"first-pose"`` (default; see :mod:`~slamedu.estimators.sampling.frames`) or ``"world"``.
+    rhat_threshold, min_ess : the convergence tests (1.01 and 400).
+    seed : every random choice (starts, momenta, jitter, acceptance) comes from it.
+    progress : a tqdm bar (quiet for runs under half a second); False is silent.
+    device, dtype : where torch evaluates the log joint; float64 by default.
+
+    ``run(data, initial=None)`` returns an :class:`~slamedu.Estimate` (method ``"HMC (reference)"``,
+    kind ``"smoother"``): the posterior mean and marginal covariances of the draws, ``info`` a
+    :class:`SamplerInfo` (the diagnostics and the verdict), ``posterior`` a :class:`SamplePosterior`
+    (the draws). ``initial``: the :class:`~slamedu.GaussNewtonSmoother` estimate of the same data and
+    model (its MAP and Laplace information centre and precondition the chains); None runs it.
+    """
+
+    def __init__(self, model: SlamModel, n_chains: int = 64, n_draws: int = 400, n_warmup: int = 200,
+                 path_length: float = math.pi / 2, target_accept: float = 0.8, dispersion: float = 2.0,
+                 frame: str = "first-pose", rhat_threshold: float = RHAT_THRESHOLD, min_ess: int = MIN_ESS,
+                 seed: int = 0, progress: bool = True, device="cpu", dtype=torch.float64):
+        self.model = base.model(model)
+        self.n_chains = positive_int("n_chains", n_chains, minimum=2)
+        self.n_draws = positive_int("n_draws", n_draws, minimum=8)
+        self.n_warmup = positive_int("n_warmup", n_warmup, minimum=0)
+        self.path_length = positive_scalar("path_length", path_length)
+        self.target_accept = positive_scalar("target_accept", target_accept)
+        if not self.target_accept < 1:
+            raise ValueError(f"target_accept: a probability in (0, 1), got {target_accept}")
+        self.dispersion = positive_scalar("dispersion", dispersion)
+        self.frame = choice("frame", frame, FRAMES)
+        self.rhat_threshold = positive_scalar("rhat_threshold", rhat_threshold)
+        if self.rhat_threshold < 1:
+            raise ValueError(f"rhat_threshold: R-hat is at least 1; give a threshold >= 1, got {rhat_threshold}")
+        self.min_ess = positive_int("min_ess", min_ess)
+        self.seed = validation.seed("seed", seed)
+        self.progress = bool(progress)
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError) as error:
+            raise ValueError(f"device: {device!r} is not a torch device ({error})") from None
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError("device: 'cuda' was asked for but torch sees no CUDA device here; use device='cpu'")
+        if dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
+        self.dtype = dtype
+
+    # --- the public entry point -----------------------------------------------------------------
+    def run(self, data: Dataset, initial: Estimate | None = None) -> Estimate:
+        """Draw from the posterior of ``data``; ``initial``: its Gauss-Newton estimate (class docstring)."""
+        base.dataset(data, self.model)
+        start = time.perf_counter()
+        graph = FactorGraph(self.model, data)
+        if graph.n_vars > MAX_VARS:
+            raise ValueError(f"data: the sampler's mass matrix is a dense {graph.n_vars}x{graph.n_vars} matrix; it is "
+                             f"limited to {MAX_VARS} unknowns (3T + 2M, here T={graph.n_steps}, M={graph.n_landmarks}): "
+                             "sample a shorter run")
+        laplace = self._laplace(data, initial)
+        laplace_s = time.perf_counter() - start
+        frame = make_frame(self.frame, graph)
+        options = dict(dtype=self.dtype, device=self.device)
+        centre = torch.as_tensor(frame.from_world(laplace.mean), **options)
+        whitening = torch.as_tensor(self._whitening(graph, frame, laplace, centre), **options)
+
+        def to_world(z):  # z (C, n) -> x (C, n): y = centre + L^{-T} z, then the frame's map
+            return frame.to_world(centre + z @ whitening.T)
+
+        with _one_thread():
+            draws, record = self._sample(graph, to_world, options)
+        # headings continuous about the MAP's (the chains' own are unwrapped reals)
+        reference = frame.to_world(centre[None]).cpu().numpy()[0]
+        heading = np.arange(graph.n_steps) * 3 + 2
+        draws[..., heading] = reference[heading] + wrap_angle(draws[..., heading] - reference[heading])
+        diagnostics = summary(draws, self.rhat_threshold, self.min_ess)
+        converged = diagnostics.converged and record["divergences"] == 0
+        reason = diagnostics.verdict(coordinate_names(graph))
+        if diagnostics.converged and not converged:
+            reason = (f"not converged: {record['divergences']} divergent trajectories (the posterior has regions the "
+                      "step size cannot follow) — lower the step size by raising target_accept")
+        if not converged:
+            warnings.warn(f"HMC: {reason}", RuntimeWarning, stacklevel=2)
+        poses, pose_covs, landmarks, landmark_covs = _moments(graph, draws)
+        runtime = time.perf_counter() - start
+        info = SamplerInfo(
+            iterations=self.n_warmup + self.n_draws, converged=converged, stop_reason=reason,
+            timings={"total_s": runtime, "laplace_s": laplace_s, "warmup_s": record["warmup_s"],
+                     "sampling_s": record["sampling_s"]},
+            n_chains=self.n_chains, n_warmup=self.n_warmup, n_draws=self.n_draws, frame=self.frame,
+            step_size=record["step_size"], n_leapfrog=record["n_leapfrog"], acceptance=record["acceptance"],
+            divergences=record["divergences"], gradient_evaluations=record["gradient_evaluations"],
+            rhat=diagnostics.rhat, ess_bulk=diagnostics.ess_bulk, ess_tail=diagnostics.ess_tail,
+            max_rhat=diagnostics.max_rhat, min_ess_bulk=diagnostics.min_ess_bulk,
+            min_ess_tail=diagnostics.min_ess_tail, rhat_threshold=self.rhat_threshold, min_ess=self.min_ess)
+        return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
+                        method=METHOD, kind="smoother", runtime_s=runtime, info=info,
+                        posterior=SamplePosterior(graph=graph, draws=draws))
+
+    # --- set-up -----------------------------------------------------------------------------------
+    def _laplace(self, data, initial) -> LaplacePosterior:
+        if initial is None:
+            initial = GaussNewtonSmoother(self.model, progress=self.progress).run(data)
+        if not isinstance(initial, Estimate) or not isinstance(initial.posterior, LaplacePosterior):
+            raise TypeError("initial: expected the GaussNewtonSmoother estimate of this data (its MAP and Laplace "
+                            f"information precondition the chains), or None to run it; got {type(initial).__name__}")
+        made = initial.posterior.graph
+        same_data = made.data is data or (made.n_vars == 3 * data.n_steps + 2 * data.n_landmarks
+                                          and np.array_equal(made.data.obs_z, data.obs_z))
+        same_model = all(np.array_equal(getattr(made.model, key), getattr(self.model, key))
+                         for key in ("motion_noise", "obs_noise", "landmark_prior_mean"))
+        if not (same_data and same_model):
+            raise ValueError("initial: that Gauss-Newton estimate was made from other data or another model; "
+                             "run GaussNewtonSmoother(model).run(data) on the data and model given here")
+        return initial.posterior
+
+    def _whitening(self, graph, frame, laplace, centre) -> np.ndarray:
+        r""":math:`L^{-\top}` with :math:`L L^\top = A^\top (J^\top J) A`, the Laplace information in the frame."""
+        jacobian = torch.func.jacrev(frame.to_world)(centre.detach().to(torch.float64).cpu()).numpy()  # A = dx/dy
+        information = jacobian.T @ (laplace.information @ jacobian)
+        try:
+            chol = linalg.cholesky(0.5 * (information + information.T), lower=True)
+        except np.linalg.LinAlgError:
+            raise ValueError("initial: the Laplace information at the MAP is not positive definite (an unknown "
+                             "that no factor holds?); check the model's landmark prior") from None
+        return linalg.solve_triangular(chol, np.eye(graph.n_vars), lower=True, trans="T")
+
+    # --- the chains ---------------------------------------------------------------------------------
+    def _sample(self, graph, to_world, options):
+        rng = np.random.default_rng(self.seed)
+        C, n = self.n_chains, graph.n_vars
+        normal = lambda: torch.as_tensor(rng.standard_normal((C, n)), **options)  # noqa: E731
+        evaluations = 0
+
+        def potential(z):
+            """``(U (C,), grad U (C, n))`` at ``z``; non-finite where the log joint is."""
+            nonlocal evaluations
+            evaluations += 1
+            z = z.detach().requires_grad_(True)
+            log_p = graph.log_posterior_torch(to_world(z))
+            (grad,) = torch.autograd.grad(log_p.sum(), z)
+            return -log_p.detach(), -grad
+
+        z = self.dispersion * normal()
+        u, grad = potential(z)
+        if not bool(torch.isfinite(u).all() and torch.isfinite(grad).all()):
+            raise ValueError("initial: the log posterior is not finite at the chains' starts; lower dispersion= "
+                             "or check that the Gauss-Newton estimate converged")
+        adaptation = _DualAveraging(step_size=np.full(C, 0.5), target=self.target_accept)
+        step = adaptation.step_size
+        draws = np.empty((C, self.n_draws, n))
+        total = self.n_warmup + self.n_draws
+        acceptance, divergences = [], 0
+        bar = tqdm(total=total, desc="HMC", delay=0.5, disable=not self.progress)
+        began = time.perf_counter()
+        warmup_s = 0.0
+        for iteration in range(total):
+            warming = iteration < self.n_warmup
+            if iteration == self.n_warmup:
+                step, warmup_s = adaptation.final_step_size, time.perf_counter() - began
+            size = step * rng.uniform(0.9, 1.1, C)  # each chain its own step (adapted to where it is)
+            n_steps = np.maximum(1, np.ceil(self.path_length / size)).astype(int)
+            size_t = torch.as_tensor(size, **options)[:, None]
+            momentum = normal()
+            energy = u + 0.5 * (momentum**2).sum(-1)
+            z_new, p_new, u_new, grad_new = z, momentum - 0.5 * size_t * grad, u, grad
+            for leap in range(int(n_steps.max())):  # a chain whose trajectory has ended stands still
+                active = torch.as_tensor(leap < n_steps, device=z.device)
+                z_try = z_new + size_t * p_new
+                u_try, grad_try = potential(z_try)
+                half = torch.as_tensor(np.where(leap == n_steps - 1, 0.5, 1.0), **options)[:, None]
+                p_try = p_new - half * size_t * grad_try
+                z_new = torch.where(active[:, None], z_try, z_new)
+                p_new = torch.where(active[:, None], p_try, p_new)
+                u_new = torch.where(active, u_try, u_new)
+                grad_new = torch.where(active[:, None], grad_try, grad_new)
+            energy_new = u_new + 0.5 * (p_new**2).sum(-1)
+            error = (energy_new - energy).cpu().numpy()
+            finite = np.isfinite(error) & torch.isfinite(grad_new).all(-1).cpu().numpy()
+            error = np.where(finite, error, np.inf)
+            probability = np.exp(np.minimum(0.0, -error))
+            accept = rng.uniform(size=C) < probability
+            divergent = ~(error < DIVERGENCE_NATS)
+            keep = torch.as_tensor(accept, device=z.device)
+            z = torch.where(keep[:, None], z_new, z)
+            u = torch.where(keep, u_new, u)
+            grad = torch.where(keep[:, None], grad_new, grad)
+            if warming:
+                step = adaptation.update(probability)
+            else:
+                draws[:, iteration - self.n_warmup] = to_world(z).detach().cpu().double().numpy()
+                acceptance.append(float(probability.mean()))
+                divergences += int(divergent.sum())
+            bar.update(1)
+            if iteration % 20 == 0:
+                bar.set_postfix(step=f"{np.median(size):.3g}", accept=f"{probability.mean():.2f}")
+        bar.close()
+        if self.n_warmup == 0:
+            warmup_s = 0.0
+        record = {"step_size": step, "n_leapfrog": np.maximum(1, np.ceil(self.path_length / step)).astype(int),
+                  "acceptance": float(np.mean(acceptance)), "divergences": divergences,
+                  "gradient_evaluations": evaluations, "warmup_s": warmup_s,
+                  "sampling_s": time.perf_counter() - began - warmup_s}
+        return draws, record
+
+
+class _DualAveraging:
+    r"""Nesterov's dual averaging of :math:`\log\epsilon` (Hoffman and Gelman, 2014, section 3.2):
+    :math:`\log\epsilon_m = \mu - \tfrac{\sqrt m}{\gamma}\bar H_m`,
+    :math:`\bar H_m = (1 - \tfrac1{m+t_0})\bar H_{m-1} + \tfrac1{m+t_0}(\delta - \alpha_m)`,
+    and the final step size the average :math:`\log\bar\epsilon_m = m^{-\kappa}\log\epsilon_m + (1-m^{-\kappa})\log\bar\epsilon_{m-1}`."""
+
+    def __init__(self, step_size, target: float, gamma: float = 0.05, t0: float = 10.0, kappa: float = 0.75):
+        step_size = np.asarray(step_size, dtype=float)  # one per chain: each chain adapts its own
+        self.mu, self.target, self.gamma, self.t0, self.kappa = np.log(10 * step_size), target, gamma, t0, kappa
+        self.step_size, self.h_bar, self.log_bar, self.m = step_size, np.zeros_like(step_size), np.log(step_size), 0
+
+    def update(self, acceptance) -> np.ndarray:
+        self.m += 1
+        m = self.m
+        self.h_bar = self.h_bar + (self.target - np.asarray(acceptance) - self.h_bar) / (m + self.t0)
+        log_step = self.mu - math.sqrt(m) / self.gamma * self.h_bar
+        weight = m ** -self.kappa
+        self.log_bar = weight * log_step + (1 - weight) * self.log_bar
+        self.step_size = np.exp(log_step)
+        return self.step_size
+
+    @property
+    def final_step_size(self) -> np.ndarray:
+        return np.exp(self.log_bar)
+
+
+def _moments(graph: FactorGraph, draws: np.ndarray):
+    """``(poses, pose_covs, landmarks, landmark_covs)``: the draws' means and marginal covariances."""
+    pooled = draws.reshape(-1, draws.shape[-1])
+    mean = pooled.mean(0)
+    centred = pooled - mean
+    poses_c, landmarks_c = graph.unpack(centred)
+    scale = 1.0 / (len(pooled) - 1)
+    pose_covs = np.einsum("sti,stj->tij", poses_c, poses_c) * scale
+    landmark_covs = np.einsum("smi,smj->mij", landmarks_c, landmarks_c) * scale
+    poses, landmarks = graph.unpack(mean)
+    return poses, pose_covs, landmarks, landmark_covs
+
+
+def coordinate_names(graph: FactorGraph) -> list[str]:
+    """What each coordinate of :meth:`FactorGraph.pack`'s vector is: ``"pose 3 heading"``, ``"landmark 0 y"``."""
+    return ([f"pose {t} {c}" for t in range(graph.n_steps) for c in ("x", "y", "heading")]
+            + [f"landmark {j} {c}" for j in range(graph.n_landmarks) for c in ("x", "y")])
