@@ -23,8 +23,8 @@ gradient, the same log joint every estimator works on. It is a *reference*, not 
    where a Gaussian posterior would be the standard normal (HMC with mass matrix :math:`H_y`);
    where the posterior is not Gaussian, HMC is still exact, only slower;
 3. *many chains in lockstep*: every gradient is one torch evaluation over a ``(n_chains, n)``
-   batch; each chain has its own step size (a chain in a more curved part of the posterior needs a
-   smaller one) and its own number of leapfrog steps, and stands still once its trajectory is done.
+   batch; all chains share one step size (adapted on their mean acceptance), jittered per chain, so
+   they take about the same number of leapfrog steps and none waits long for the slowest.
 
 **One iteration** (for every chain at once): draw a momentum :math:`p \sim N(0, I)`, take
 :math:`L = \lceil \ell / \epsilon \rceil` leapfrog steps of size :math:`\epsilon` (jittered by
@@ -33,9 +33,9 @@ gradient, the same log joint every estimator works on. It is a *reference*, not 
 :math:`\min(1, e^{H_0 - H_1})`, :math:`H = U + \tfrac12\lVert p\rVert^2`. A trajectory whose
 energy error exceeds 1000 nats, or leaves the region where the log joint is finite, is
 *divergent* and rejected. The warm-up (``n_warmup`` iterations, from starts spread ``dispersion``
-times wider than the Laplace approximation) adapts each chain's :math:`\epsilon` by dual averaging
+times wider than the Laplace approximation) adapts the chains' common :math:`\epsilon` by dual averaging
 (Hoffman and Gelman, 2014) to an average acceptance of ``target_accept``; its draws are discarded.
-The step sizes are then fixed, so each chain is an exact sampler of the posterior.
+The step size is then fixed, so each chain is an exact sampler of the posterior.
 
 **The verdict.** ``converged`` is True only when the diagnostics pass
 (:mod:`~slamedu.estimators.sampling.diagnostics`): split-:math:`\hat R` at most
@@ -80,8 +80,8 @@ METHOD = "HMC (reference)"
 class SamplerInfo(RunInfo):
     """What :class:`HMC` reports (``Estimate.info``); ``iterations`` counts warm-up and draws per chain.
 
-    ``n_chains``, ``n_warmup``, ``n_draws``, ``frame``; ``step_size`` (n_chains,): each chain's, after
-    warm-up, and ``n_leapfrog`` (n_chains,): its steps per trajectory at that size; ``acceptance``: the mean acceptance
+    ``n_chains``, ``n_warmup``, ``n_draws``, ``frame``; ``step_size``: the chains' common one after
+    warm-up (each iteration jitters it by ±10 % per chain), and ``n_leapfrog``: the steps per trajectory at that size; ``acceptance``: the mean acceptance
     probability of the kept iterations; ``divergences``: divergent trajectories among them;
     ``gradient_evaluations``: of the batch, warm-up included; ``rhat``, ``ess_bulk``, ``ess_tail``
     (n,): per coordinate, in the order of :meth:`FactorGraph.pack`; ``max_rhat``, ``min_ess_bulk``,
@@ -92,8 +92,8 @@ class SamplerInfo(RunInfo):
     n_warmup: int = 0
     n_draws: int = 0
     frame: str = ""
-    step_size: np.ndarray = None
-    n_leapfrog: np.ndarray = None
+    step_size: float = float("nan")
+    n_leapfrog: int = 0
     acceptance: float = float("nan")
     divergences: int = 0
     gradient_evaluations: int = 0
@@ -298,7 +298,7 @@ class HMC:
         if not bool(torch.isfinite(u).all() and torch.isfinite(grad).all()):
             raise ValueError("initial: the log posterior is not finite at the chains' starts; lower dispersion= "
                              "or check that the Gauss-Newton estimate converged")
-        adaptation = _DualAveraging(step_size=np.full(C, 0.5), target=self.target_accept)
+        adaptation = _DualAveraging(step_size=0.5, target=self.target_accept)
         step = adaptation.step_size
         draws = np.empty((C, self.n_draws, n))
         total = self.n_warmup + self.n_draws
@@ -310,7 +310,7 @@ class HMC:
             warming = iteration < self.n_warmup
             if iteration == self.n_warmup:
                 step, warmup_s = adaptation.final_step_size, time.perf_counter() - began
-            size = step * rng.uniform(0.9, 1.1, C)  # each chain its own step (adapted to where it is)
+            size = step * rng.uniform(0.9, 1.1, C)  # the common step, jittered per chain
             n_steps = np.maximum(1, np.ceil(self.path_length / size)).astype(int)
             size_t = torch.as_tensor(size, **options)[:, None]
             momentum = normal()
@@ -338,7 +338,7 @@ class HMC:
             u = torch.where(keep, u_new, u)
             grad = torch.where(keep[:, None], grad_new, grad)
             if warming:
-                step = adaptation.update(probability)
+                step = adaptation.update(probability.mean())
             else:
                 draws[:, iteration - self.n_warmup] = to_world(z).detach().cpu().double().numpy()
                 acceptance.append(float(probability.mean()))
@@ -349,7 +349,7 @@ class HMC:
         bar.close()
         if self.n_warmup == 0:
             warmup_s = 0.0
-        record = {"step_size": step, "n_leapfrog": np.maximum(1, np.ceil(self.path_length / step)).astype(int),
+        record = {"step_size": float(step), "n_leapfrog": int(max(1, math.ceil(self.path_length / step))),
                   "acceptance": float(np.mean(acceptance)), "divergences": divergences,
                   "gradient_evaluations": evaluations, "warmup_s": warmup_s,
                   "sampling_s": time.perf_counter() - began - warmup_s}
@@ -363,14 +363,14 @@ class _DualAveraging:
     and the final step size the average :math:`\log\bar\epsilon_m = m^{-\kappa}\log\epsilon_m + (1-m^{-\kappa})\log\bar\epsilon_{m-1}`."""
 
     def __init__(self, step_size, target: float, gamma: float = 0.05, t0: float = 10.0, kappa: float = 0.75):
-        step_size = np.asarray(step_size, dtype=float)  # one per chain: each chain adapts its own
+        step_size = float(step_size)  # one for all chains, adapted on their mean acceptance
         self.mu, self.target, self.gamma, self.t0, self.kappa = np.log(10 * step_size), target, gamma, t0, kappa
-        self.step_size, self.h_bar, self.log_bar, self.m = step_size, np.zeros_like(step_size), np.log(step_size), 0
+        self.step_size, self.h_bar, self.log_bar, self.m = step_size, 0.0, math.log(step_size), 0
 
     def update(self, acceptance) -> np.ndarray:
         self.m += 1
         m = self.m
-        self.h_bar = self.h_bar + (self.target - np.asarray(acceptance) - self.h_bar) / (m + self.t0)
+        self.h_bar = self.h_bar + (self.target - float(acceptance) - self.h_bar) / (m + self.t0)
         log_step = self.mu - math.sqrt(m) / self.gamma * self.h_bar
         weight = m ** -self.kappa
         self.log_bar = weight * log_step + (1 - weight) * self.log_bar
