@@ -22,7 +22,7 @@
 # fitted by stochastic gradient ascent, 200,000 iterations, seven minutes. Here
 # we fit the same posterior with the same family, explain what the notebook's
 # objective (the ELBO) measures, see why it needed so many iterations, and do
-# it in a fraction of a second. Then we keep the correlations the mean field
+# it in about ten iterations. Then we keep the correlations the mean field
 # throws away, and fix the model the notebook got wrong.
 #
 # **What you will learn**
@@ -32,6 +32,7 @@
 # - why plain ADVI needs hundreds of thousands of steps here (conditioning) and how second-order updates need tens;
 # - why the heading residual has to be wrapped;
 # - how much uncertainty the mean-field family hides, against a structured (sparse) Gaussian and the Laplace approximation.
+# - how a reference posterior (Hamiltonian Monte Carlo, checked by split-R-hat) shows which error bars are honest: a higher ELBO does not mean calibrated.
 
 # %%
 import os
@@ -178,15 +179,31 @@ for name, est in (("Adam from dead reckoning", adam), ("Adam from the MAP", adam
           f"{est.info['converged']}, {best - est.posterior.elbo_terms(8192, seed=4)['elbo']:6.1f} nats below the "
           f"optimum, poses up to {shift:.2f} m from it")
 print(f"natural (second-order): {est_mf.info['iterations']} iterations ({est_mf.runtime_s:.2f} s)")
+adam_elbo = adam.posterior.elbo_terms(8192, seed=4)["elbo"]
+pymc5_loss = 1882  # PyMC 5's ADVI on the seed's notebook: its loss after 200,000 steps (measured with PyMC 5, not run here)
+print(f"Adam from dead reckoning ends at ELBO {adam_elbo:.0f} nats, {-pymc5_loss - adam_elbo:.0f} below PyMC 5's "
+      f"-{pymc5_loss} (200,000 steps); {adam.info['n_samples']} samples per step")
+print(f"  its last learning rate {adam.info['learning_rate']:.5f} ({0.05 / adam.info['learning_rate']:.0f} times "
+      f"below the first); gradient test of its last 3 windows: "
+      f"{', '.join(f'{chi:.2f}' for chi in adam.info['gradient_test'][-3:])}, threshold "
+      f"{adam.info['gradient_test_threshold']:.2f}")
+rescue = se.VariationalSmoother(seed_model, progress=False).run(data, initial=adam)
+print(f"  the natural fit started where Adam stopped: {rescue.info['iterations']} iterations to ELBO "
+      f"{rescue.info['elbo']:.0f}, poses up to "
+      f"{np.linalg.norm(rescue.poses[:, :2] - est_mf.poses[:, :2], axis=1).max():.2f} m from the optimum's")
 
 # %% [markdown]
 # The second-order fit converges in about ten iterations. Adam from the MAP stops by its
 # gradient test at the same optimum (within a small fraction of a nat, poses within a few
 # centimetres). From dead reckoning the same schedule stops hundreds of nats below and metres
-# away: along the chain's soft directions the remaining pull is smaller than the Monte Carlo
-# noise, so no gradient test can see it, and the learning rate decays before the path gets
-# there. (Started from where Adam stopped, the natural fit still reaches the optimum: the
-# problem is the optimiser, not the posterior.)
+# away, and below the loss PyMC 5's ADVI reaches on the seed's notebook in 200,000 steps (1,882,
+# measured with PyMC 5 outside this lesson, which does not run it). Why it stops there is printed
+# above: its gradient test compares each coordinate's mean gradient over a window of steps with
+# its Monte Carlo noise (about 1 for pure noise), and in the last three windows it read below the
+# threshold at a learning rate 64 times below the first. Along the chain's soft directions the
+# remaining pull is smaller than the noise of the 16 samples per step, so no test on these
+# gradients can see it. The pull is there: started where Adam stopped, the natural fit climbs back to the optimum (printed
+# above). The problem is the optimiser, not the posterior.
 #
 # ## Why the heading residual must be wrapped
 #
@@ -288,6 +305,8 @@ def stds(est):
 ratio_mf, ratio_st = stds(est_mf) / laplace_std, stds(est_st) / laplace_std
 print(f"mean-field / Laplace std: median {np.median(ratio_mf):.3f}, largest {ratio_mf.max():.2f}")
 print(f"structured / Laplace std: between {ratio_st.min():.2f} and {ratio_st.max():.2f}, median {np.median(ratio_st):.2f}")
+print(f"mean-field means: poses up to {np.linalg.norm(est_mf.poses[:, :2] - map_seed.poses[:, :2], axis=1).max():.3f} m "
+      f"from the MAP's")
 fig, axes = plt.subplots(1, 3, figsize=(16, 5))
 three = {"structured": est_st, "Laplace": map_seed, "mean-field": est_mf}
 plot_uncertainty_comparison(three, ax=axes[0], step=data.n_steps // 2)
@@ -333,13 +352,13 @@ plt.show()
 # With the matched model the path error drops by more than half (structured VI, from 2.29 m to 0.89 m) and
 # Laplace's reported uncertainty is honest: the median error is about 0.6 of its standard
 # deviation, not ten. The structured fit's ellipses are about five times narrower than
-# Laplace's, and its median error is about 2.4 of its standard deviations. That is the
-# variational criterion at work: $\mathrm{KL}(q \,\|\, p)$ punishes $q$ for mass where the
-# posterior has little, not the other way round, and this posterior is curved (with 0.01 m
-# range and 0.01 rad bearing, a pose seeing one landmark may still swing around it on an
-# arc). The best Gaussian by the ELBO sits inside the arc, narrow. On the hundred small, less
-# curved worlds below it is calibrated; read its ellipses with care whenever the posterior
-# is wide and curved.
+# Laplace's, and its median error is about 2.4 of its standard deviations: that is not
+# precision, it is overconfidence. It is the variational criterion at work:
+# $\mathrm{KL}(q \,\|\, p)$ punishes $q$ for mass where the posterior has little, not the other
+# way round, and this posterior is curved (with 0.01 m range and 0.01 rad bearing, a pose
+# seeing one landmark may still swing around it on an arc). The best Gaussian by the ELBO sits
+# inside the arc, narrow. A higher ELBO means a smaller $\mathrm{KL}(q \,\|\, p)$, not honest
+# error bars. Which spread is right is a question for the posterior itself, below.
 #
 # One more warning before you trust the mean field with it. "The mean field gets the centre
 # right" held above because the seed's narrow posterior is nearly Gaussian, and for a
@@ -361,6 +380,81 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # log-probability, and on this posterior it does. The structured family, which keeps the
 # correlations, has no such incentive. Read the mean field's centre with care whenever the
 # posterior is wide.
+#
+# ## The reference posterior: Hamiltonian Monte Carlo
+#
+# Every spread above is an approximation. To know which is right we need draws from the
+# posterior itself. *Hamiltonian Monte Carlo* (HMC) gives them: it treats $-\log p(x \mid Z, U)$
+# as a landscape, gives the unknowns a random momentum, follows the frictionless motion for a
+# while with the gradient (leapfrog steps), and accepts the end point with the probability that
+# makes the chain's draws, in the long run, draws from the posterior. It is exact in the limit,
+# and it says whether it got there: *split-$\hat R$* compares the spread between chains (and
+# between the halves of each chain) with the spread within them, and is 1 when all chains sample
+# the same distribution (above 1.1 they clearly do not; Vehtari et al., 2021, recommend at most 1.01).
+#
+# Two choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
+# rotate about pose 0, held only by the first motion factor (sd 0.1 rad): in the world's
+# coordinates that is a curved direction (each landmark moves on an arc about pose 0), and plain HMC does
+# not converge along it. Written relative to pose 0 it is one straight coordinate, pose 0's
+# heading. And the chains move in the coordinates where the Laplace approximation is a standard
+# normal, so where the posterior is nearly Gaussian they move freely. We run fewer draws than a
+# careful study would, to keep the run within about a minute, and print how far that got.
+
+# %%
+from slamedu.estimators.sampling import HMC
+
+reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95, progress=False,
+                seed=0).run(data, initial=map_matched)
+info = reference.info
+print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
+      f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")
+print(f"split R-hat at most {info.max_rhat:.3f}; bulk ESS at least {info.min_ess_bulk:.0f}; "
+      f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws}")
+
+
+def sd_groups(est):
+    """Marginal standard deviations: pose x and y, headings, landmark x and y."""
+    poses = np.sqrt(np.diagonal(est.pose_covs, axis1=1, axis2=2))
+    return {"pose xy": poses[:, :2].ravel(), "heading": poses[:, 2],
+            "landmarks": np.sqrt(np.diagonal(est.landmark_covs, axis1=1, axis2=2)).ravel()}
+
+
+exact = sd_groups(reference)
+print(f"\nmarginal sd / HMC's, median [min, max]  {'pose xy':>19s} {'heading':>19s} {'landmarks':>19s}")
+sd_ratios = {}
+for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_matched), ("mean-field VI", matched_mf)):
+    sd_ratios[name] = {group: sd / exact[group] for group, sd in sd_groups(est).items()}
+    cells = [f"{np.median(r):.2f} [{r.min():.2f}, {r.max():.2f}]" for r in sd_ratios[name].values()]
+    print(f"{name:38s} " + " ".join(f"{c:>19s}" for c in cells))
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(14, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+names = list(sd_ratios)
+for k, name in enumerate(names):
+    for g, group in enumerate(exact):
+        r = sd_ratios[name][group]
+        axes[0].scatter(np.full(len(r), g + (k - 1) * 0.25), r, s=10, alpha=0.6,
+                        color=("tab:red", "tab:green", "tab:purple")[k], label=name if g == 0 else None)
+axes[0].axhline(1.0, color="k", linestyle="--", linewidth=1, label="HMC (reference)")
+axes[0].set_yscale("log")
+axes[0].set_xticks(range(len(exact)), list(exact))
+axes[0].set_ylabel("marginal sd / HMC's (log scale)")
+axes[0].set_title("matched model: each coordinate's spread against the posterior's")
+axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+poses, landmarks = reference.posterior.sample(400, seed=1)
+plot_posterior_samples(data, poses, landmarks, ax=axes[1], n_paths=40, title="HMC draws, matched model")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Against the posterior itself the Laplace approximation is close: its spreads are a little
+# narrower than HMC's, with a median ratio near 0.9 for every kind of coordinate. Structured VI,
+# the family with the higher ELBO, is several times too narrow on this world (median ratios
+# printed above, the smallest a tenth), and the mean field is narrower still, by a factor of ten
+# or more. So on the matched seed world, whose posterior bends around landmarks that most steps
+# see one at a time, the Laplace approximation is the calibrated one and structured VI is not;
+# on the small worlds below, where each step sees several landmarks and the posterior is nearly
+# Gaussian, structured VI is calibrated too.
 #
 # ## Calibration over many worlds
 #
@@ -412,13 +506,14 @@ plt.show()
 # - The posterior is badly conditioned along the chain of poses. First-order ADVI crawls: on
 #   its own model the seed ended about 270 nats short after 200,000 steps, and Adam from dead
 #   reckoning stops hundreds of nats short; from the MAP it reaches the optimum. Second-order
-#   updates of the same mean-field family converge in about ten iterations, in a fraction of a second.
+#   updates of the same mean-field family converge in about ten iterations.
 # - Angles must be compared modulo $2\pi$: wrap every angle residual.
 # - The mean field shrinks the variances (here by about ten times). Exactly sparse Gaussian
 #   VI keeps the correlations with the factor graph's sparsity and is the ELBO's best
 #   Gaussian, better than Laplace by that criterion and calibrated on small worlds, but
-#   narrow on a curved posterior. On a wide, non-Gaussian posterior (the matched model) the
-#   mean field's centre moves too.
+#   narrow on a curved posterior: against HMC's reference posterior on the matched seed world
+#   it is several times too narrow, and the Laplace approximation is the calibrated one there.
+#   On a wide, non-Gaussian posterior (the matched model) the mean field's centre moves too.
 #
 # ## Exercises
 #
