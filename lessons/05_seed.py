@@ -403,13 +403,15 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # %%
 from slamedu.estimators.sampling import HMC
 
-reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95, progress=False,
-                seed=0).run(data, initial=map_matched)
+reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95, rhat_threshold=1.1,
+                progress=False, seed=0).run(data, initial=map_matched)
 info = reference.info
 print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
       f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")
 print(f"split R-hat at most {info.max_rhat:.3f}; bulk ESS at least {info.min_ess_bulk:.0f}; "
-      f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws}")
+      f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws} "
+      f"({100 * info.divergences / (info.n_chains * info.n_draws):.1f} %)")
+print(f"so each sd below is known to about {100 / np.sqrt(2 * info.min_ess_bulk):.0f} % (one Monte Carlo standard error)")
 
 
 def sd_groups(est):
@@ -426,6 +428,14 @@ for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_mat
     sd_ratios[name] = {group: sd / exact[group] for group, sd in sd_groups(est).items()}
     cells = [f"{np.median(r):.2f} [{r.min():.2f}, {r.max():.2f}]" for r in sd_ratios[name].values()]
     print(f"{name:38s} " + " ".join(f"{c:>19s}" for c in cells))
+
+# %% [markdown]
+# The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01,
+# because we ran 64 chains of 1,000 draws rather than the thousands per chain a careful study
+# would. A few trajectories diverged (their energy error blew up where the posterior bends more
+# sharply than the step size can follow), so HMC's own verdict, printed as a warning, is still "not
+# converged": read the ratios below as good to the few per cent printed, enough to tell 0.9 from
+# 0.25, not as the last word.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(14, 5), gridspec_kw={"width_ratios": [1.2, 1]})
@@ -450,8 +460,8 @@ plt.show()
 # Against the posterior itself the Laplace approximation is close: its spreads are a little
 # narrower than HMC's, with a median ratio near 0.9 for every kind of coordinate. Structured VI,
 # the family with the higher ELBO, is several times too narrow on this world (median ratios
-# printed above, the smallest a tenth), and the mean field is narrower still, by a factor of ten
-# or more. So on the matched seed world, whose posterior bends around landmarks that most steps
+# printed above, the smallest about a tenth), and the mean field is narrower still (median
+# ratios of 0.1 or less). So on the matched seed world, whose posterior bends around landmarks that most steps
 # see one at a time, the Laplace approximation is the calibrated one and structured VI is not;
 # on the small worlds below, where each step sees several landmarks and the posterior is nearly
 # Gaussian, structured VI is calibrated too.
