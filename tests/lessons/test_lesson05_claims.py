@@ -1,86 +1,148 @@
-"""The numbers lesson 04 ("The seed, reproduced and improved") quotes in its text, computed the
-lesson's way (the Adam claims are in tests/estimators/variational/test_variational.py, the coverage in tests/estimators/variational/test_gaussian_vi.py)."""
-import numpy as np
+"""The claims lesson 5 ("The seed, reproduced and improved") makes, read from the lesson's own run: the
+numbers a student sees (the Adam schedule's own tests are in tests/estimators/variational/test_variational.py,
+the coverage's binomial test in tests/estimators/variational/test_gaussian_vi.py, the sampler's in
+tests/estimators/sampling/)."""
+import re
+from pathlib import Path
+
 import pytest
 
-import slamedu as se
-from slamedu.estimators.variational.gaussian_vi import laplace_family
+from lesson_runs import errors, executed, number, printed
 
-
-def fit(model, data, initial=None, **options):
-    """``(q, estimate)``: the fitted posterior object (``estimate.posterior``) and the estimate."""
-    est = se.VariationalSmoother(model, progress=False, **options).run(data, initial=initial)
-    return est.posterior, est
-
-
-def error(est, data):
-    return np.linalg.norm(est.poses[:, :2] - data.true_poses[:, :2], axis=1)
-
-
-def spread(est):
-    return np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))
-
-
-def rmse(est, data):
-    return float(np.sqrt(np.mean(error(est, data) ** 2)))
-
-
-def stds(est):
-    return np.sqrt(np.concatenate([np.diagonal(est.pose_covs, axis1=1, axis2=2).ravel(),
-                                   np.diagonal(est.landmark_covs, axis1=1, axis2=2).ravel()]))
+LESSON = Path(__file__).parents[2] / "lessons" / "05_seed.py"
+F = r"(-?[\d.]+)"  # a printed number
 
 
 @pytest.fixture(scope="module")
-def lesson(seed_world, seed_data):
-    seed_model, matched_model = seed_world.model(), seed_world.model(matched=True)
-    maps = {name: se.GaussNewtonSmoother(model, progress=False).run(seed_data)
-            for name, model in (("seed", seed_model), ("matched", matched_model))}
-    structured = {name: fit(model, seed_data, family="structured")
-                  for name, model in (("seed", seed_model), ("matched", matched_model))}
-    return seed_model, maps, structured
+def run():
+    notebook, _ = executed(LESSON)
+    return notebook
 
 
-def test_the_map_numbers(lesson, seed_data):
-    """'its median error is 9.5 of its own standard deviations'; matched 'about 0.6'."""
-    _, maps, _ = lesson
-    assert np.median(error(maps["seed"], seed_data) / spread(maps["seed"])) == pytest.approx(9.5, abs=0.05)
-    assert np.median(error(maps["matched"], seed_data) / spread(maps["matched"])) == pytest.approx(0.6, abs=0.05)
+def test_the_lesson_runs(run):
+    assert not errors(run)
 
 
-def test_the_unwrapped_numbers(lesson, seed_data):
-    """Unwrapped: from dead reckoning about 450,000 nats lower (-451,829); from the MAP the optimum is
-    the wrapped one (-1,608); the seed's -1,879 is about 270 below it; Adam from dead reckoning lower still."""
-    seed_model, maps, _ = lesson
-    _, wrapped = fit(seed_model, seed_data)
-    _, from_dr = fit(seed_model, seed_data, wrap_residuals=False)
-    _, from_map = fit(seed_model, seed_data, wrap_residuals=False, initial=maps["seed"])
-    assert round(from_dr.info["elbo"]) == -451829
-    assert round(wrapped.info["elbo"]) == round(from_map.info["elbo"]) == -1608
-    assert 265 < from_map.info["elbo"] + 1879 < 275
-    _, adam = fit(seed_model, seed_data, optimizer="adam", wrap_residuals=False, max_iterations=3000)
-    assert np.mean(adam.info["elbo_history"][-100:]) < from_dr.info["elbo"]
+def test_the_seeds_model_is_worse_and_overconfident(run):
+    """Motion sd ten times too small; the MAP more than twice as far from the truth; median error 9.5 of its
+    own sds ('about ten times overconfident'), matched 'about 0.6'."""
+    assert number(run, r"matched model\s+motion sd \[" + F) == pytest.approx(10 * number(run, r"seed's model\s+motion sd \[" + F))
+    seed = number(run, r"seed's model\s+MAP path RMSE " + F)
+    matched = number(run, r"matched model\s+MAP path RMSE " + F)
+    assert seed > 2 * matched
+    assert number(run, r"seed's model\s+MAP path RMSE [\d.]+ m, median error / reported std " + F) == 9.5
+    assert number(run, r"matched model\s+MAP path RMSE [\d.]+ m, median error / reported std " + F) == 0.6
 
 
-def test_the_structured_numbers(lesson, seed_data):
-    """Seed's model: structured / Laplace std median 0.62, at least 0.56; its sampled ELBO about
-    2 nats above the Laplace Gaussian's; the mean field's stds about ten times smaller than Laplace's."""
-    seed_model, maps, structured = lesson
-    smoother, est = structured["seed"]
-    ratio = stds(est) / stds(maps["seed"])
-    assert np.median(ratio) == pytest.approx(0.62, abs=0.005) and ratio.min() > 0.56
-    ours, _ = smoother.sampled_elbo(n_samples=4096, seed=2)
-    laplace = laplace_family(smoother.graph, maps["seed"])
-    theirs, _ = smoother.graph.sampled_elbo(laplace.sample_chunks(4096, 2, 4096), laplace.entropy())
-    assert 1.5 < ours - theirs < 2.5
-    _, mean_field = fit(seed_model, seed_data)
-    assert 0.07 < np.median(stds(mean_field) / stds(maps["seed"])) < 0.11
+def test_the_elbo_terms(run):
+    """'The motion term is the most negative part'; 'The entropy is negative'."""
+    terms = {name: number(run, rf"^{name}\s+{F} nats") for name in ("motion", "observations", "prior", "entropy")}
+    assert min(terms, key=terms.get) == "motion"
+    assert terms["entropy"] < 0
 
 
-def test_the_matched_numbers(lesson, seed_data):
-    """'the path error drops by more than half (structured VI, from 2.29 m to 0.89 m)'; structured VI's ellipses
-    about five times narrower than Laplace's, its median error about 2.4 of its standard deviations."""
-    _, maps, structured = lesson
-    seed_est, matched = structured["seed"][1], structured["matched"][1]
-    assert round(rmse(seed_est, seed_data), 2) == 2.29 and round(rmse(matched, seed_data), 2) == 0.89
-    assert 0.17 < np.median(spread(matched) / spread(maps["matched"])) < 0.25
-    assert np.median(error(matched, seed_data) / spread(matched)) == pytest.approx(2.4, abs=0.05)
+def test_the_conditioning(run):
+    """'the curvature still has a condition number above 10^4'."""
+    assert number(run, r"condition number after scaling each coordinate: ([\d.e+]+)") > 1e4
+
+
+def test_the_second_order_fit_and_adam(run):
+    """Natural: about ten iterations. Adam from the MAP: stopped by its test at the optimum (a small fraction of
+    a nat, poses within a few centimetres); from dead reckoning: hundreds of nats below, metres away, below
+    PyMC 5's -1,882; the test read below its threshold in the last three windows at 1/64 of the first rate;
+    the natural fit from Adam's stop reaches the optimum."""
+    assert 5 <= number(run, r"natural \(second-order\): (\d+) iterations") <= 15
+    assert number(run, r"fitted in [\d.]+ s, (\d+) iterations") <= 15
+    line = r"Adam from the MAP\s*: +\d+ steps \([\d.]+ s\), stopped by its test: (\w+), +" + F + r" nats below the optimum, poses up to " + F
+    found = re.search(line, printed(run))
+    assert found and found.group(1) == "True"
+    assert abs(float(found.group(2))) < 0.5 and float(found.group(3)) < 0.05
+    line = line.replace("the MAP", "dead reckoning")
+    found = re.search(line, printed(run))
+    assert found and found.group(1) == "True"
+    assert 100 <= float(found.group(2)) < 1000 and float(found.group(3)) >= 1.0
+    assert number(run, r"Adam from dead reckoning ends at ELBO " + F) < -1882
+    assert number(run, r"\(" + F + r" times below the first\)") == 64
+    chis = re.search(r"gradient test of its last 3 windows: ([\d., ]+), threshold " + F, printed(run))
+    assert chis
+    threshold = float(chis.group(2))
+    assert all(float(c) < threshold for c in chis.group(1).strip(" ,").split(", "))
+    assert number(run, r"natural fit started where Adam stopped: \d+ iterations to ELBO " + F) == \
+        number(run, r"wrapped residuals, natural from dead reckoning:\s+" + F)
+    assert number(run, r"natural fit started where Adam stopped: .*?poses up to " + F) < 0.05
+
+
+def test_the_unwrapped_numbers(run):
+    """Unwrapped: from the MAP the wrapped optimum (about -1,608); from dead reckoning -451,829 (about 450,000
+    lower); Adam from dead reckoning lower still; the seed's -1,879 about 270 below the optimum."""
+    wrapped = number(run, r"wrapped residuals, natural from dead reckoning:\s+" + F)
+    from_map = number(run, r"unwrapped, natural from the MAP:\s+" + F)
+    from_dr = number(run, r"unwrapped, natural from dead reckoning:\s+" + F)
+    assert wrapped == from_map == -1608
+    assert from_dr == -451829
+    assert number(run, r"unwrapped, Adam from dead reckoning:\s+" + F) < from_dr
+    assert 265 <= number(run, r"-1879 nats, (\d+) below the unwrapped optimum") <= 275
+
+
+def test_the_structured_and_mean_field_numbers(run):
+    """Seed's model: structured / Laplace std median 0.62 ('a little over a third' narrower); its sampled ELBO
+    about 2 nats above the Laplace Gaussian's; every mean-field std below Laplace's, median about a tenth; the
+    mean-field means within a few centimetres of the MAP."""
+    assert number(run, r"structured / Laplace std: between [\d.]+ and [\d.]+, median " + F) == 0.62
+    assert number(run, r"structured / Laplace std: between [\d.]+ and " + F) <= 1.0
+    assert 1.5 <= number(run, r"Laplace Gaussian's ELBO \(4,096 samples\): [-\d.]+, " + F + " nats lower") <= 2.5
+    assert number(run, r"mean-field / Laplace std: median [\d.]+, largest " + F) < 1.0
+    assert 0.07 <= number(run, r"mean-field / Laplace std: median " + F) <= 0.14
+    assert number(run, r"mean-field means: poses up to " + F) < 0.05
+
+
+def test_the_matched_numbers(run):
+    """'the path error drops by more than half (structured VI, from 2.29 m to 0.89 m)'; Laplace's median error
+    about 0.6 of its sd; structured VI's ellipses about five times narrower, its median error about 2.4 sds;
+    the matched mean field metres away from the structured VI path."""
+    seed = number(run, r"seed's model\s+structured VI\s*: path RMSE " + F)
+    matched = number(run, r"matched model\s+structured VI\s*: path RMSE " + F)
+    assert (seed, matched) == (2.29, 0.89) and matched < seed / 2
+    assert number(run, r"matched model\s+MAP \+ Laplace\s*: path RMSE [\d.]+ m, median error / std " + F) == 0.6
+    assert number(run, r"matched model\s+structured VI\s*: path RMSE [\d.]+ m, median error / std " + F) == 2.4
+    assert 0.17 <= number(run, r"structured VI / Laplace position spread, median " + F) <= 0.25
+    assert number(run, r"its path lies up to " + F + " m from the structured VI one") >= 1.0
+
+
+def ratios(run, name):
+    """``{group: (median, min, max)}`` of the printed table of sd ratios to HMC."""
+    line = re.search(re.escape(name) + r" +(.*)", printed(run))
+    assert line, name
+    cells = re.findall(r"([\d.]+) \[([\d.]+), ([\d.]+)\]", line.group(1))
+    assert len(cells) == 3, line.group(0)
+    return dict(zip(("pose xy", "heading", "landmarks"), [tuple(map(float, c)) for c in cells]))
+
+
+def test_the_reference_posterior(run):
+    """HMC: split R-hat below 1.1 (above 1.01), a few divergent trajectories (so its verdict 'not converged'
+    is printed as a warning), the sds known to a few per cent. Laplace close (median near 0.9 in every group,
+    'a little narrower'); structured VI several times too narrow (medians at most a third, the smallest about
+    a tenth); the mean field narrower still (medians 0.1 or less)."""
+    rhat = number(run, r"split R-hat at most " + F)
+    assert 1.01 < rhat < 1.1
+    assert 0 < number(run, r"\d+ divergent trajectories of \d+ \(" + F + " %\\)") < 1
+    assert "not converged" in printed(run) or any("not converged" in str(o.get("text", ""))
+                                                  for c in run.cells for o in c.get("outputs", []))
+    assert number(run, r"known to about (\d+) %") <= 5
+    laplace, structured, mean_field = (ratios(run, n) for n in ("Gauss-Newton (Laplace)", "structured VI",
+                                                                "mean-field VI"))
+    for group in laplace:
+        assert 0.85 <= laplace[group][0] < 1.0, group
+        assert structured[group][0] <= 1 / 3, group
+        assert mean_field[group][0] <= 0.1 and mean_field[group][0] < structured[group][0], group
+    assert 0.05 <= min(s[1] for s in structured.values()) <= 0.15
+
+
+def test_the_coverage(run):
+    """Structured VI near 68 % / 95 % over the small worlds; the mean field far less often."""
+    st1 = number(run, r"structured : 1-sigma coverage (\d+)%")
+    st2 = number(run, r"structured : 1-sigma coverage \d+%, 2-sigma (\d+)%")
+    mf1 = number(run, r"mean-field : 1-sigma coverage (\d+)%")
+    mf2 = number(run, r"mean-field : 1-sigma coverage \d+%, 2-sigma (\d+)%")
+    assert abs(st1 - 68) <= 5 and abs(st2 - 95) <= 3
+    assert mf1 < st1 - 15 and mf2 < st2 - 15

@@ -347,8 +347,6 @@ class HMC:
             if iteration % 20 == 0:
                 bar.set_postfix(step=f"{np.median(size):.3g}", accept=f"{probability.mean():.2f}")
         bar.close()
-        if self.n_warmup == 0:
-            warmup_s = 0.0
         record = {"step_size": float(step), "n_leapfrog": int(max(1, math.ceil(self.path_length / step))),
                   "acceptance": float(np.mean(acceptance)), "divergences": divergences,
                   "gradient_evaluations": evaluations, "warmup_s": warmup_s,

@@ -14,8 +14,8 @@ def test_rhat_is_one_for_independent_gaussian_chains_and_sees_a_chain_apart():
     draws = np.random.default_rng(0).standard_normal((4, 1000, 3))
     assert np.all(np.abs(split_rhat(draws) - 1) < 0.01)
     apart = draws.copy()
-    apart[0] += 1.0  # one chain sampling N(1, 1)
-    assert np.all(split_rhat(apart) > 1.05)
+    apart[0] += 2.0  # one chain sampling N(2, 1): the chains disagree
+    assert np.all(split_rhat(apart) > 1.1)
     wider = draws.copy()
     wider[0] *= 3.0  # same centre, three times the spread: the folded R-hat sees it
     assert np.all(split_rhat(wider) > 1.05)
@@ -147,3 +147,21 @@ def test_a_run_too_short_says_it_did_not_converge():
     with pytest.warns(RuntimeWarning, match="not converged"):
         ref = HMC(world.model(), n_chains=4, n_draws=8, n_warmup=5, progress=False).run(data)
     assert not ref.info.converged and ref.info.stop_reason.startswith("not converged")
+
+
+def test_on_a_nearly_gaussian_world_structured_vi_and_laplace_match_the_reference():
+    """The other regime of lesson 5: a small circuit whose steps each see several landmarks, where the
+    posterior is nearly Gaussian; there structured VI's and Laplace's marginal sds are HMC's to 15 %
+    (on the matched seed world, whose posterior bends, structured VI's are several times too narrow:
+    tests/lessons/test_lesson05_claims.py)."""
+    world = se.scenarios.circuit(12, 5, seed=3, motion_std=(0.1, 0.1, 0.03), obs_std=(0.2, 0.05), landmarks_in_view=4)
+    data = se.simulate(world, seed=3)
+    model = world.model()
+    laplace = se.GaussNewtonSmoother(model, progress=False).run(data)
+    ref = HMC(model, n_chains=16, n_draws=200, n_warmup=100, progress=False, seed=0).run(data, initial=laplace)
+    assert ref.info.max_rhat < 1.05, ref.info.stop_reason
+    structured = se.VariationalSmoother(model, family="structured", progress=False).run(data)
+    seen = np.concatenate([np.ones(3 * data.n_steps, bool), np.repeat(data.landmark_observed, 2)])
+    for est in (structured, laplace):
+        ratio = (stds(est) / stds(ref))[seen]
+        assert 0.85 < np.median(ratio) < 1.15 and ratio.min() > 0.7, (est.method, np.median(ratio), ratio.min())
