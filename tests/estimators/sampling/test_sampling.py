@@ -101,7 +101,8 @@ def linear_run():
     data = se.simulate(world, seed=0)
     model = world.model()
     laplace = se.GaussNewtonSmoother(model, progress=False).run(data)
-    ref = HMC(model, n_chains=16, n_draws=200, n_warmup=100, progress=False, seed=0).run(data, initial=laplace)
+    ref = HMC(model, n_chains=16, n_draws=200, n_warmup=100, rhat_threshold=1.05, progress=False,
+              seed=0).run(data, initial=laplace)
     return laplace, ref
 
 
@@ -158,8 +159,9 @@ def test_on_a_nearly_gaussian_world_structured_vi_and_laplace_match_the_referenc
     data = se.simulate(world, seed=3)
     model = world.model()
     laplace = se.GaussNewtonSmoother(model, progress=False).run(data)
-    ref = HMC(model, n_chains=16, n_draws=200, n_warmup=100, progress=False, seed=0).run(data, initial=laplace)
-    assert ref.info.max_rhat < 1.05, ref.info.stop_reason
+    ref = HMC(model, n_chains=16, n_draws=200, n_warmup=100, rhat_threshold=1.05, progress=False,
+              seed=0).run(data, initial=laplace)
+    assert ref.info.converged and ref.info.max_rhat < 1.05, ref.info.stop_reason
     structured = se.VariationalSmoother(model, family="structured", progress=False).run(data)
     seen = np.concatenate([np.ones(3 * data.n_steps, bool), np.repeat(data.landmark_observed, 2)])
     for est in (structured, laplace):
