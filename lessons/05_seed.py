@@ -434,8 +434,8 @@ for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_mat
 # because we ran 64 chains of 1,000 draws rather than the thousands per chain a careful study
 # would. A few trajectories diverged (their energy error blew up where the posterior bends more
 # sharply than the step size can follow), so HMC's own verdict, printed as a warning, is still "not
-# converged": read the ratios below as good to the few per cent printed, enough to tell 0.9 from
-# 0.25, not as the last word.
+# converged": read the ratios below as good to the few per cent printed, enough to tell Laplace's
+# 0.90 from structured VI's 0.26, not as the last word.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(14, 5), gridspec_kw={"width_ratios": [1.2, 1]})
@@ -464,7 +464,8 @@ plt.show()
 # ratios of 0.1 or less). So on the matched seed world, whose posterior bends around landmarks that most steps
 # see one at a time, the Laplace approximation is the calibrated one and structured VI is not;
 # on the small worlds below, where each step sees several landmarks and the posterior is nearly
-# Gaussian, structured VI is calibrated too.
+# Gaussian, structured VI is calibrated too (tests/estimators/sampling/test_sampling.py checks one
+# such world against HMC).
 #
 # ## Calibration over many worlds
 #

@@ -36,7 +36,7 @@ def test_the_seeds_model_is_worse_and_overconfident(run):
 
 def test_the_elbo_terms(run):
     """'The motion term is the most negative part'; 'The entropy is negative'."""
-    terms = {name: number(run, rf"^{name}\s+{F} nats") for name in ("motion", "observations", "prior", "entropy")}
+    terms = {name: number(run, rf"(?m)^{name}\s+{F} nats") for name in ("motion", "observations", "prior", "entropy")}
     assert min(terms, key=terms.get) == "motion"
     assert terms["entropy"] < 0
 
@@ -111,7 +111,7 @@ def test_the_matched_numbers(run):
 
 def ratios(run, name):
     """``{group: (median, min, max)}`` of the printed table of sd ratios to HMC."""
-    line = re.search(re.escape(name) + r" +(.*)", printed(run))
+    line = re.search(r"^" + re.escape(name) + r" +(\d.*)$", printed(run), re.M)
     assert line, name
     cells = re.findall(r"([\d.]+) \[([\d.]+), ([\d.]+)\]", line.group(1))
     assert len(cells) == 3, line.group(0)
