@@ -82,12 +82,14 @@ for name, est in (("seed's model", map_seed), ("matched model", map_matched)):
 # lesson: we first reproduce the seed faithfully, mistakes included, and fix the model at the end.
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+fig, axes = plt.subplots(1, 2, figsize=(13, 6.5))
 for ax, est, title in ((axes[0], map_seed, "seed's model (motion sd 0.01)"),
                        (axes[1], map_matched, "matched model (motion sd 0.1)")):
     plot_world(data, ax=ax, rays=False, legend=False)
     plot_estimate(est, ax=ax, ellipses_every=4, label="MAP", start_pose=data.start_pose)
-    finish_map(ax, title)
+    finish_map(ax, title, legend=False)
+fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
+fig.subplots_adjust(bottom=0.22)
 plt.show()
 
 # %% [markdown]
@@ -278,9 +280,12 @@ print(f"structured VI: {est_st.info['iterations']} iterations, {est_st.runtime_s
       f"{est_st.info['converged']}, ELBO {est_st.info['elbo']:.1f} (cubature), {structured_elbo:.1f} (4,096 samples)")
 print(f"the Laplace Gaussian's ELBO (4,096 samples): {laplace_elbo:.1f}, {structured_elbo - laplace_elbo:.1f} nats lower")
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
-for ax, smoother, title in ((axes[0], mean_field, "mean-field samples"), (axes[1], structured, "structured samples")):
+for ax, smoother, title in ((axes[0], mean_field, "mean-field VI samples"), (axes[1], structured, "structured VI samples")):
     poses, landmarks = smoother.sample(200, seed=1)
     plot_posterior_samples(data, poses, landmarks, ax=ax, n_paths=40, title=title)
+    ax.get_legend().remove()
+fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=4, fontsize="small")
+fig.subplots_adjust(bottom=0.18)
 plt.show()
 
 # %% [markdown]
@@ -308,10 +313,10 @@ print(f"structured / Laplace std: between {ratio_st.min():.2f} and {ratio_st.max
 print(f"mean-field means: poses up to {np.linalg.norm(est_mf.poses[:, :2] - map_seed.poses[:, :2], axis=1).max():.3f} m "
       f"from the MAP's")
 fig, axes = plt.subplots(1, 3, figsize=(16, 5))
-three = {"structured": est_st, "Laplace": map_seed, "mean-field": est_mf}
+three = {"structured VI": est_st, "Gauss-Newton (Laplace)": map_seed, "mean-field VI": est_mf}
 plot_uncertainty_comparison(three, ax=axes[0], step=data.n_steps // 2)
 plot_uncertainty_comparison(three, ax=axes[1], landmark=3)
-plot_std_ratio({"mean-field / Laplace": ratio_mf, "structured / Laplace": ratio_st}, ax=axes[2],
+plot_std_ratio({"mean-field VI / Laplace": ratio_mf, "structured VI / Laplace": ratio_st}, ax=axes[2],
                title="per-coordinate standard deviation ratio")
 plt.show()
 
@@ -331,21 +336,23 @@ plt.show()
 
 # %%
 matched = se.VariationalSmoother(matched_model, family="structured", progress=False).run(data)
-rows = (("seed's model", "structured VI", est_st), ("seed's model", "MAP + Laplace", map_seed),
-        ("matched model", "structured VI", matched), ("matched model", "MAP + Laplace", map_matched))
+rows = (("seed's model", "structured VI", est_st), ("seed's model", "Gauss-Newton (Laplace)", map_seed),
+        ("matched model", "structured VI", matched), ("matched model", "Gauss-Newton (Laplace)", map_matched))
 for name, method, est in rows:
     error = np.linalg.norm(est.poses[:, :2] - data.true_poses[:, :2], axis=1)
     spread = np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))
-    print(f"{name:14s} {method:14s}: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
+    print(f"{name:14s} {method:22s}: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
           f"median error / std {np.median(error / spread):.1f}")
 spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
 print(f"matched model: structured VI / Laplace position spread, median {np.median(spread(matched) / spread(map_matched)):.2f}")
-fig, ax = plt.subplots(figsize=(7, 6))
+fig, ax = plt.subplots(figsize=(10.5, 6))
 plot_world(data, ax=ax, rays=False, legend=False)
-plot_estimate(map_matched, ax=ax, ellipses_every=4, label="MAP + Laplace, matched model", color="tab:red",
+plot_estimate(map_matched, ax=ax, ellipses_every=4, label="Gauss-Newton (Laplace), matched model", color="tab:red",
               start_pose=data.start_pose)
 plot_estimate(matched, ax=ax, ellipses_every=4, label="structured VI, matched model", color="tab:blue")
-finish_map(ax, "matched model: Laplace and structured VI")
+finish_map(ax, "matched model: Laplace and structured VI", legend=False)
+ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
+plt.tight_layout()
 plt.show()
 
 # %% [markdown]
@@ -394,11 +401,12 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 #
 # Two choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
 # rotate about pose 0, held only by the first motion factor (sd 0.1 rad): in the world's
-# coordinates that is a curved direction (each landmark moves on an arc about pose 0), and plain HMC does
-# not converge along it. Written relative to pose 0 it is one straight coordinate, pose 0's
-# heading. And the chains move in the coordinates where the Laplace approximation is a standard
-# normal, so where the posterior is nearly Gaussian they move freely. We run fewer draws than a
-# careful study would, to keep the run within about a minute, and print how far that got.
+# coordinates that is a curved direction (each landmark moves on an arc about pose 0), which HMC,
+# whose leapfrog steps are straight, can follow only with small steps. Written relative to pose 0
+# it is one straight coordinate, pose 0's heading. And the chains move in the coordinates where the
+# Laplace approximation is a standard normal, so where the posterior is nearly Gaussian they move
+# freely. We run fewer draws than a careful study would, to keep the run short (its time is
+# printed), and print how far that got.
 
 # %%
 from slamedu.estimators.sampling import HMC
@@ -428,17 +436,19 @@ for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_mat
     sd_ratios[name] = {group: sd / exact[group] for group, sd in sd_groups(est).items()}
     cells = [f"{np.median(r):.2f} [{r.min():.2f}, {r.max():.2f}]" for r in sd_ratios[name].values()]
     print(f"{name:38s} " + " ".join(f"{c:>19s}" for c in cells))
+elbos = {name: est.posterior.sampled_elbo(n_samples=4096, seed=2)[0] for name, est in
+         (("structured VI", matched), ("Gauss-Newton (Laplace)", map_matched))}
+print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}" for name, value in elbos.items()))
 
 # %% [markdown]
-# The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01,
-# because we ran 64 chains of 1,000 draws rather than the thousands per chain a careful study
-# would. A few trajectories diverged (their energy error blew up where the posterior bends more
+# The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01:
+# 64 chains of 1,000 draws is a short run, and a careful study would run longer. A few trajectories diverged (their energy error blew up where the posterior bends more
 # sharply than the step size can follow), so HMC's own verdict, printed as a warning, is still "not
 # converged": read the ratios below as good to the few per cent printed, enough to tell Laplace's
 # 0.90 from structured VI's 0.26, not as the last word.
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(14, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+fig, axes = plt.subplots(1, 2, figsize=(16, 5), gridspec_kw={"width_ratios": [1.2, 1]})
 names = list(sd_ratios)
 for k, name in enumerate(names):
     for g, group in enumerate(exact):
@@ -453,6 +463,7 @@ axes[0].set_title("matched model: each coordinate's spread against the posterior
 axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
 poses, landmarks = reference.posterior.sample(400, seed=1)
 plot_posterior_samples(data, poses, landmarks, ax=axes[1], n_paths=40, title="HMC draws, matched model")
+axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
 plt.tight_layout()
 plt.show()
 
@@ -492,9 +503,9 @@ for s in range(n_worlds):
 fig, ax = plt.subplots(figsize=(7, 4.5))
 for offset, (family, values) in zip((-0.15, 0.15), coverage.items()):
     values = np.asarray(values)
-    ax.bar(np.array([0, 1]) + offset, values.mean(0), width=0.3, label=family,
+    ax.bar(np.array([0, 1]) + offset, values.mean(0), width=0.3, label=f"{family} VI",
            yerr=values.std(0, ddof=1) / np.sqrt(n_worlds), capsize=4)
-    print(f"{family:11s}: 1-sigma coverage {values[:, 0].mean():.0%}, 2-sigma {values[:, 1].mean():.0%}")
+    print(f"{family + ' VI':14s}: 1-sigma coverage {values[:, 0].mean():.0%}, 2-sigma {values[:, 1].mean():.0%}")
 for x, nominal in ((0, 0.6827), (1, 0.9545)):
     ax.hlines(nominal, x - 0.35, x + 0.35, colors="k", linestyles="--", label="nominal" if x == 0 else None)
 ax.set_xticks([0, 1], ["within 1 sd", "within 2 sd"])

@@ -103,7 +103,7 @@ def test_the_matched_numbers(run):
     seed = number(run, r"seed's model\s+structured VI\s*: path RMSE " + F)
     matched = number(run, r"matched model\s+structured VI\s*: path RMSE " + F)
     assert (seed, matched) == (2.29, 0.89) and matched < seed / 2
-    assert number(run, r"matched model\s+MAP \+ Laplace\s*: path RMSE [\d.]+ m, median error / std " + F) == 0.6
+    assert number(run, r"matched model\s+Gauss-Newton \(Laplace\)\s*: path RMSE [\d.]+ m, median error / std " + F) == 0.6
     assert number(run, r"matched model\s+structured VI\s*: path RMSE [\d.]+ m, median error / std " + F) == 2.4
     assert 0.17 <= number(run, r"structured VI / Laplace position spread, median " + F) <= 0.25
     assert number(run, r"its path lies up to " + F + " m from the structured VI one") >= 1.0
@@ -136,13 +136,16 @@ def test_the_reference_posterior(run):
         assert structured[group][0] <= 1 / 3, group
         assert mean_field[group][0] <= 0.1 and mean_field[group][0] < structured[group][0], group
     assert 0.05 <= min(s[1] for s in structured.values()) <= 0.15
+    # 'Structured VI, the family with the higher ELBO'
+    assert number(run, r"matched model, ELBO \(4,096 samples\): structured VI " + F) > \
+        number(run, r"matched model, ELBO .*?Gauss-Newton \(Laplace\) " + F)
 
 
 def test_the_coverage(run):
     """Structured VI near 68 % / 95 % over the small worlds; the mean field far less often."""
-    st1 = number(run, r"structured : 1-sigma coverage (\d+)%")
-    st2 = number(run, r"structured : 1-sigma coverage \d+%, 2-sigma (\d+)%")
-    mf1 = number(run, r"mean-field : 1-sigma coverage (\d+)%")
-    mf2 = number(run, r"mean-field : 1-sigma coverage \d+%, 2-sigma (\d+)%")
+    st1 = number(run, r"structured VI\s*: 1-sigma coverage (\d+)%")
+    st2 = number(run, r"structured VI\s*: 1-sigma coverage \d+%, 2-sigma (\d+)%")
+    mf1 = number(run, r"mean-field VI\s*: 1-sigma coverage (\d+)%")
+    mf2 = number(run, r"mean-field VI\s*: 1-sigma coverage \d+%, 2-sigma (\d+)%")
     assert abs(st1 - 68) <= 5 and abs(st2 - 95) <= 3
     assert mf1 < st1 - 15 and mf2 < st2 - 15
