@@ -419,6 +419,9 @@ print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup}
 print(f"split R-hat at most {info.max_rhat:.3f}; bulk ESS at least {info.min_ess_bulk:.0f}; "
       f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws} "
       f"({100 * info.divergences / (info.n_chains * info.n_draws):.1f} %)")
+sightings = np.bincount(data.obs_step, minlength=data.n_steps)
+print(f"steps that see no landmark: {np.sum(sightings == 0)}, one: {np.sum(sightings == 1)}, "
+      f"two or more: {np.sum(sightings >= 2)} (of {data.n_steps})")
 print(f"so each sd below is known to about {100 / np.sqrt(2 * info.min_ess_bulk):.0f} % (one Monte Carlo standard error)")
 
 
@@ -438,7 +441,8 @@ for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_mat
     print(f"{name:38s} " + " ".join(f"{c:>19s}" for c in cells))
 elbos = {name: est.posterior.sampled_elbo(n_samples=4096, seed=2)[0] for name, est in
          (("structured VI", matched), ("Gauss-Newton (Laplace)", map_matched))}
-print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}" for name, value in elbos.items()))
+print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}" for name, value in elbos.items())
+      + f"; structured VI higher by {elbos['structured VI'] - elbos['Gauss-Newton (Laplace)']:,.0f} nats")
 
 # %% [markdown]
 # The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01:
@@ -472,11 +476,17 @@ plt.show()
 # narrower than HMC's, with a median ratio near 0.9 for every kind of coordinate. Structured VI,
 # the family with the higher ELBO, is several times too narrow on this world (median ratios
 # printed above, the smallest about a tenth), and the mean field is narrower still (median
-# ratios of 0.1 or less). So on the matched seed world, whose posterior bends around landmarks that most steps
-# see one at a time, the Laplace approximation is the calibrated one and structured VI is not;
-# on the small worlds below, where each step sees several landmarks and the posterior is nearly
-# Gaussian, structured VI is calibrated too (tests/estimators/sampling/test_sampling.py checks one
-# such world against HMC).
+# ratios of 0.1 or less). So on the matched seed world, whose posterior bends around landmarks
+# that most steps see one at a time (printed above), the Laplace approximation is nearly
+# calibrated (about a tenth too narrow) and structured VI is not.
+#
+# By the ELBO the verdict is the other way round: the structured fit is higher by 6,315 nats
+# (printed above). $\mathrm{KL}(q \,\|\, p)$ weighs the log ratio by $q$: the Laplace Gaussian
+# puts mass where the bent posterior has almost none, and pays for it heavily, while the posterior
+# mass the narrow fit leaves out costs it next to nothing. A higher ELBO picked the overconfident
+# Gaussian. On the small worlds below, where each step sees several landmarks and the posterior is
+# nearly Gaussian, structured VI is calibrated too (tests/estimators/sampling/test_sampling.py
+# checks one such world against HMC).
 #
 # ## Calibration over many worlds
 #

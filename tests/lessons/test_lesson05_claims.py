@@ -136,7 +136,10 @@ def test_the_reference_posterior(run):
         assert structured[group][0] <= 1 / 3, group
         assert mean_field[group][0] <= 0.1 and mean_field[group][0] < structured[group][0], group
     assert 0.05 <= min(s[1] for s in structured.values()) <= 0.15
-    # 'Structured VI, the family with the higher ELBO'
+    # 'Structured VI, the family with the higher ELBO', 'higher by 6,315 nats'; 'most steps see one at a time'
+    assert number(run, r"structured VI higher by ([\d,]+) nats") == 6315
+    steps = number(run, r"two or more: \d+ \(of (\d+)\)")
+    assert number(run, r"steps that see no landmark: \d+, one: (\d+)") > steps / 2
     assert number(run, r"matched model, ELBO \(4,096 samples\): structured VI " + F) > \
         number(run, r"matched model, ELBO .*?Gauss-Newton \(Laplace\) " + F)
 
