@@ -534,7 +534,8 @@ plt.show()
 # - The seed's model assumes motion noise ten times smaller than the simulation's; its
 #   estimate is worse and about ten times overconfident. Matching the model fixes both.
 # - The ELBO is the expected log joint (motion, observations, prior) plus the entropy of $q$;
-#   it is a lower bound on the evidence in nats, so runs on the same model can be compared by it.
+#   it is a lower bound on the evidence in nats, so fits on the same model can be compared by it,
+#   as approximations in $\mathrm{KL}(q \,\|\, p)$: not as error bars.
 # - The posterior is badly conditioned along the chain of poses. First-order ADVI crawls: on
 #   its own model the seed ended about 270 nats short after 200,000 steps, and Adam from dead
 #   reckoning stops hundreds of nats short; from the MAP it reaches the optimum. Second-order
@@ -544,7 +545,10 @@ plt.show()
 #   VI keeps the correlations with the factor graph's sparsity and is the ELBO's best
 #   Gaussian, better than Laplace by that criterion and calibrated on small worlds, but
 #   narrow on a curved posterior: against HMC's reference posterior on the matched seed world
-#   it is several times too narrow, and the Laplace approximation is the calibrated one there.
+#   it is several times too narrow although its ELBO is thousands of nats higher, and the Laplace
+#   approximation is nearly calibrated there. Which one to trust depends on the regime: structured
+#   VI where the posterior is nearly Gaussian (several landmarks per step), Laplace where it bends
+#   (one landmark per step); a reference posterior (HMC, checked by split-$\hat R$) tells which.
 #   On a wide, non-Gaussian posterior (the matched model) the mean field's centre moves too.
 #
 # ## Exercises
