@@ -416,7 +416,8 @@ reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_a
 info = reference.info
 print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
       f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")
-print(f"split R-hat at most {info.max_rhat:.3f}; bulk ESS at least {info.min_ess_bulk:.0f}; "
+print(f"split R-hat at most {info.max_rhat:.3f} (chains clearly disagree above 1.1; the strict threshold is 1.01); "
+      f"bulk ESS at least {info.min_ess_bulk:.0f}; "
       f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws} "
       f"({100 * info.divergences / (info.n_chains * info.n_draws):.1f} %)")
 sightings = np.bincount(data.obs_step, minlength=data.n_steps)
@@ -446,8 +447,9 @@ print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}
 
 # %% [markdown]
 # The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01:
-# 64 chains of 1,000 draws is a short run, and a careful study would run longer. A few trajectories diverged (their energy error blew up where the posterior bends more
-# sharply than the step size can follow), so HMC's own verdict, printed as a warning, is still "not
+# 64 chains of 1,000 draws is a short run, and a careful study would run longer. A few trajectories
+# diverged (their energy error blew up where the posterior bends more sharply than the step size can
+# follow), so HMC's own verdict, printed as a warning, is still "not
 # converged": read the ratios below as good to the few per cent printed, enough to tell Laplace's
 # 0.90 from structured VI's 0.26, not as the last word.
 
