@@ -1,0 +1,425 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     notebook_metadata_filter: kernelspec,jupytext
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 10 — Who is who
+#
+# Every lesson so far told the estimators which landmark each measurement is of
+# (`Dataset.obs_landmark`). That is the easy half of SLAM. A real sensor returns a range and a
+# bearing and nothing else: some landmarks in view are not detected (*missed detections*),
+# some returns come from no landmark at all (*clutter*), and which landmark each return is of,
+# the **data association**, is the estimator's to decide. A filter decides at once and cannot
+# take it back.
+#
+# **What you will learn**
+#
+# - what a dataset without identities holds, with missed detections and clutter;
+# - individual compatibility: the innovation's Mahalanobis distance against a $\chi^2$ gate;
+# - why nearest neighbour fails where landmarks stand close together, and how joint
+#   compatibility branch and bound (JCBB, Neira and Tardós 2001) fixes it, and at what cost;
+# - how to score an association: precision, recall, mapped and spurious landmarks, ATE;
+# - what one wrong association at a loop closure does to a filter;
+# - why association fails on the recorded MR.CLAM run once its barcodes are withheld.
+
+# %%
+import dataclasses
+import inspect
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import slamedu as se
+from slamedu.association import StepProblem, chi2_threshold, jcbb, joint_nis, nearest_neighbour
+from slamedu.exercises import lesson10
+from slamedu.plotting import method_color, method_label
+
+plt.rcParams["figure.dpi"] = 100
+EKF = method_label("ekf")
+
+# %% [markdown]
+# ## Data without identities
+#
+# A circuit of 20 landmarks, each with a **twin** 1.0 m away in a random direction: 40
+# landmarks in close pairs, the hard case for association. The heading noise is 0.015 rad per
+# step, so after a lap the pose is uncertain by more than a twin's distance. `simulate` takes
+# the association's three options: `identities=False` withholds which landmark each return is of
+# (`obs_landmark` is -1; the truth is kept in `true_obs_landmark`, for the metrics only),
+# `detection_probability` $p_D$ keeps each detection with that probability, and `clutter_rate`
+# $\lambda$ adds Poisson($\lambda$) spurious returns a step, uniform in the sensor's field of view.
+
+# %%
+SEPARATION = 1.0
+base = se.scenarios.circuit(300, 20, seed=0, motion_std=(0.1, 0.1, 0.015))
+direction = np.random.default_rng(1).uniform(0, 2 * np.pi, base.n_landmarks)
+twins = base.landmarks + SEPARATION * np.c_[np.cos(direction), np.sin(direction)]
+world = dataclasses.replace(base, landmarks=np.r_[base.landmarks, twins], name="twin circuit")
+model = world.model()
+data = se.simulate(world, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
+every_detection = se.simulate(world, seed=0)  # the same draw, p_D = 1, no clutter, identities kept
+known = data.with_true_identities()  # the same returns, clutter dropped, identities given back
+truth = data.true_association
+print(data)
+print(f"{data.n_obs} returns: {np.sum(truth >= 0)} of landmarks, {np.sum(truth < 0)} clutter; "
+      f"{every_detection.n_obs - np.sum(truth >= 0)} of the {every_detection.n_obs} detections missed")
+print(f"obs_landmark of the first returns: {data.obs_landmark[:6]}, their truth: {truth[:6]}")
+
+# %%
+fig, ax = plt.subplots(figsize=(7.5, 6.5))
+ends = data.true_poses[data.obs_step]
+rng, bearing = data.obs_z[:, 0], data.obs_z[:, 1]
+points = ends[:, :2] + rng[:, None] * np.c_[np.cos(ends[:, 2] + bearing), np.sin(ends[:, 2] + bearing)]
+ax.plot(data.true_poses[:, 0], data.true_poses[:, 1], color="k", lw=0.8, label="true path")
+ax.scatter(*points[truth >= 0].T, s=4, color="tab:blue", alpha=0.4, label="returns of landmarks")
+ax.scatter(*points[truth < 0].T, s=10, marker="x", color="tab:red", lw=0.8, label="clutter")
+ax.scatter(*world.landmarks.T, s=40, facecolor="none", edgecolor="k", label="true landmarks (in twins)")
+ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal", title="What the sensor returns, drawn from the true poses")
+ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# ## Individual compatibility and the $\chi^2$ gate
+#
+# Could return $z_i$ be landmark $m_j$? From the belief $N(\mu, P)$ over the pose $s$ and the
+# landmarks, the pairing predicts $\hat z = h(\mu_s, \mu_j)$. Its **innovation** and the
+# innovation's covariance are
+#
+# $$y_{ij} = z_i \ominus h(\mu_s, \mu_j), \qquad S_{ij} = H_{ij} P H_{ij}^\top + R,$$
+#
+# with $H_{ij}$ the Jacobian of $h$ in the pose and in landmark $j$, and $\ominus$ the
+# difference with the bearing wrapped. If the pairing is right, $y_{ij}$ is Gaussian with
+# covariance $S_{ij}$, so its squared **Mahalanobis distance**
+# $D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}$ is $\chi^2$ with 2 degrees of freedom. The pairing is
+# **individually compatible** when $D^2_{ij} < \chi^2_2(\alpha)$, the **gate**: a right pairing
+# fails it with probability $1 - \alpha$. The package computes every $D^2_{ij}$ of a step at once
+# (`slamedu/association/compatibility.py`, the 2×2 inverse written out):
+
+# %%
+print(inspect.getsource(StepProblem.individual))
+print(f"the gate chi2_2(0.99) = {chi2_threshold(0.99, 2):.2f}")
+
+# %% [markdown]
+# ## Nearest neighbour, and where it fails
+#
+# **Nearest neighbour** takes the compatible pairings in increasing $D^2_{ij}$, each while its
+# return and its landmark are free. Each pairing is judged alone. Here is one step, built by hand:
+# the pose is believed to be at the origin, heading 0, with a heading standard deviation of
+# 0.1 rad. Landmark A is 8 m ahead, its twin B 1 m to the left of A, and C further to the right.
+# The robot's true heading is 0.09 rad to the right of the belief, so every landmark appears
+# 0.09 rad further to the left than predicted. Two returns: one of A, one of C.
+
+# %%
+sensor = model.sensor
+belief_pose = np.zeros(3)
+landmarks_abc = np.array([[8.0, 0.0], [8.0, 1.0], [8.0, -3.0]])  # A, B (A's twin), C
+cov = np.diag([0.01, 0.01, 0.1**2] + [0.01] * 6)
+true_pose = np.array([0.0, 0.0, -0.09])
+z_step = sensor.h(true_pose, landmarks_abc[[0, 2]])  # noise-free returns of A and C
+problem = StepProblem.linearise(sensor, belief_pose, landmarks_abc, cov, z_step, model.obs_noise)
+d2 = problem.individual()
+names = np.array(["A", "B", "C"])
+print("D^2 of each pairing (rows: the return of A, the return of C; columns: A, B, C)")
+print(np.round(d2, 2))
+nn_assignment = nearest_neighbour(problem)
+jcbb_assignment, jcbb_stats = jcbb(problem)
+for label, assignment in (("nearest neighbour", nn_assignment), ("JCBB", jcbb_assignment)):
+    pairs = np.stack([np.arange(2), assignment], 1)
+    nis = joint_nis(problem, pairs)
+    print(f"{label:>17}: return of A -> {names[assignment[0]]}, return of C -> {names[assignment[1]]}; "
+          f"joint D^2 = {nis:.1f} against the gate chi2_4(0.99) = {chi2_threshold(0.99, 4):.2f}")
+print(f"JCBB visited {jcbb_stats['nodes']} nodes of the search tree")
+
+# %% [markdown]
+# The return of A lies closer to B's prediction than to A's ($D^2$ 0.24 against 0.78: the heading
+# error moved it to the left), so nearest neighbour pairs it with B. The return of C goes to C. Each pairing passes its
+# gate. Together they are impossible: the first says the heading is a little left of the belief,
+# the second that it is well to the right, and both errors come from one heading. Their
+# innovations are correlated through the pose, and the **joint** distance sees it: 31.1, far
+# outside its gate. JCBB finds the hypothesis that is jointly compatible, A with A and C with C,
+# in 5 nodes.
+#
+# ## Joint compatibility branch and bound
+#
+# A **hypothesis** $\mathcal H$ pairs $p$ returns with distinct landmarks. Stacking its
+# innovations, $y_{\mathcal H}$ has covariance $S_{\mathcal H} = H_{\mathcal H} P H_{\mathcal H}^\top
+# + I_p \otimes R$, whose off-diagonal blocks are the correlations through the pose, and the
+# hypothesis is **jointly compatible** when
+#
+# $$D^2_{\mathcal H} = y_{\mathcal H}^\top S_{\mathcal H}^{-1} y_{\mathcal H} < \chi^2_{2p}(\alpha).$$
+#
+# **JCBB** (`slamedu/association/search.py`) searches the tree whose level $i$ decides return $i$:
+# one of its individually compatible landmarks, nearest first, or none (the *star* branch, a new
+# landmark or clutter). A branch is followed only while its hypothesis stays jointly compatible,
+# and only while it can still reach the best hypothesis found so far: with $p$ pairings after
+# deciding $i$ of $k$ returns, at most $p + (k - i)$ pairings are possible (the **bound**,
+# exercise 2). The answer has the most pairings and, among those, the lowest $D^2_{\mathcal H}$.
+# The tree grows exponentially with the returns of a step; the joint gate and the bound cut it
+# down, and the filter below prints how many nodes each step visited.
+
+# %%
+print(inspect.getsource(jcbb))
+
+# %% [markdown]
+# ## The filter with unknown association
+#
+# `se.EKFSLAM(model, association="nn")` or `"jcbb"` decides each step's association before its
+# update. A return far from every landmark (outside the gate $\chi^2_2(0.999)$ of all) starts a
+# **tentative** landmark, confirmed after 3 sightings, deleted if missed twice while expected in
+# view, so that clutter does not grow the map. Returns between the two gates are used for
+# nothing. We score each run against the truth (`se.metrics.association_scores`): its landmarks
+# are matched one-to-one to the true ones sharing the most returns; **precision** is the fraction
+# of the returns it associated that went to the right landmark, **recall** the fraction of the
+# returns of real landmarks it associated rightly, **mapped** the landmarks it kept that took a
+# return, **spurious** those matched to no true landmark (clutter kept, or a twin mapped twice).
+# ATE (lesson 6) is the position error after the best rigid alignment. The known-association
+# filter runs on the same returns with the clutter dropped.
+
+# %%
+def scores(est, d):
+    s = se.metrics.association_scores(est, d)
+    return {**s, "ate": se.metrics.ate(est, d)}
+
+
+runs = {"known": se.EKFSLAM(model, progress=False).run(known)}
+for strategy in ("nn", "jcbb"):
+    runs[strategy] = se.EKFSLAM(model, progress=False, association=strategy).run(data)
+table = {key: scores(est, known if key == "known" else data) for key, est in runs.items()}
+print(f"{EKF}, twin circuit, p_D = 0.9, 0.5 clutter returns a step ({world.n_landmarks} true landmarks)")
+print(f"{'association':>12} {'precision':>9} {'recall':>6} {'mapped':>6} {'spurious':>8} {'ATE [m]':>7}")
+for key, row in table.items():
+    print(f"{key:>12} {row['precision']:9.3f} {row['recall']:6.3f} {row['n_mapped']:6d} {row['n_spurious']:8d} "
+          f"{row['ate']:7.3f}")
+nodes = runs["jcbb"].info.jcbb_nodes
+per_step = np.bincount(data.obs_step, minlength=data.n_steps)
+print(f"JCBB's nodes per step: median {np.median(nodes):.0f}, largest {nodes.max()} "
+      f"(that step had {per_step[np.argmax(nodes)]} returns; the most in any step: {per_step.max()})")
+
+# %% [markdown]
+# Nearest neighbour associates fewer than half of its returns rightly (precision 0.397), keeps
+# 80 landmarks for the 40 true ones, 52 of them spurious, and its ATE is 4.619 m against 1.840 m
+# with the association known. JCBB, on the same returns, reaches precision 0.954 with 33 landmarks, 3 spurious, and an
+# ATE of 1.814 m, as good as the known association on this draw. Its search visited a median of
+# 3 nodes a step and at most 63 (a step of 9 returns), nowhere near the full tree.
+
+# %%
+fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), sharex=True, sharey=True)
+for ax, key in zip(axes, ("known", "nn", "jcbb")):
+    est = runs[key]
+    ax.plot(data.true_poses[:, 0], data.true_poses[:, 1], color="k", lw=0.8, label="true path")
+    ax.plot(est.poses[:, 0], est.poses[:, 1], color=method_color("ekf"), lw=1.0, label=f"{EKF} path")
+    ax.scatter(*world.landmarks.T, s=40, facecolor="none", edgecolor="k", label="true landmarks")
+    ax.scatter(*est.landmarks.T, s=14, marker="+", color="tab:red", label=f"{EKF} map")
+    ax.set(xlabel="x [m]", aspect="equal", title=f"association: {key} (ATE {table[key]['ate']:.2f} m)")
+axes[0].set_ylabel("y [m]")
+axes[1].legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# One draw can flatter or wrong a method. The same world, five more draws of the noise, the
+# detections and the clutter:
+
+# %%
+draw_rows = []
+for draw_seed in range(1, 6):
+    draw = se.simulate(world, seed=draw_seed, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    row = {"known": se.metrics.ate(se.EKFSLAM(model, progress=False).run(draw.with_true_identities()),
+                                   draw.with_true_identities())}
+    for strategy in ("nn", "jcbb"):
+        est = se.EKFSLAM(model, progress=False, association=strategy).run(draw)
+        row[strategy], row[f"{strategy}_precision"] = se.metrics.ate(est, draw), \
+            se.metrics.association_scores(est, draw)["precision"]
+    draw_rows.append(row)
+    print(f"seed {draw_seed}: ATE known {row['known']:.2f} m, nn {row['nn']:.2f} m (precision {row['nn_precision']:.2f}), "
+          f"jcbb {row['jcbb']:.2f} m (precision {row['jcbb_precision']:.2f})")
+jcbb_better = sum(r["jcbb_precision"] > r["nn_precision"] for r in draw_rows)
+jcbb_close = sum(r["jcbb"] <= 1.25 * r["known"] for r in draw_rows)
+nn_close = sum(r["nn"] <= 1.25 * r["known"] for r in draw_rows)
+print(f"JCBB more precise than nearest neighbour on {jcbb_better} of {len(draw_rows)} draws; "
+      f"ATE within 25 % of known association: JCBB on {jcbb_close}, nearest neighbour on {nn_close}")
+
+# %% [markdown]
+# The first draw flattered JCBB. Over five more, it is more precise than nearest neighbour on 4 of
+# 5, but its ATE comes within 25 % of the known association's on only 1 of them (nearest
+# neighbour on none), and on seed 1 it does worse than nearest neighbour (9.01 m against 3.32 m).
+# JCBB makes fewer wrong pairings, not none; where the pose is uncertain by more than the twins'
+# distance, some hypotheses that pair a return with the twin are jointly compatible too, and a
+# filter keeps every pairing it makes. The next section shows what one of them does.
+
+# %% [markdown]
+# ## One wrong association at a loop closure
+#
+# The moment that matters most is the **loop closure**: the first time, after a lap, that the
+# filter sees again a landmark it mapped at the start. Take the known-association filter and
+# change one thing: at that moment, its return is paired with the landmark's twin (also mapped at
+# the start), the mistake a search among twins can make. Everything else is the same data.
+
+# %%
+lap = world.route.length / world.route.speed
+first_seen = np.array([known.obs_step[known.obs_landmark == j].min() if np.any(known.obs_landmark == j)
+                       else known.n_steps for j in range(world.n_landmarks)])
+closing = next(i for i in np.argsort(known.obs_step, kind="stable")
+               if known.obs_step[i] > lap and first_seen[known.obs_landmark[i]] < 15)
+t_close, landmark = int(known.obs_step[closing]), int(known.obs_landmark[closing])
+twin = (landmark + base.n_landmarks) % world.n_landmarks
+mislabelled = known.obs_landmark.copy()
+mislabelled[closing] = twin
+wrong_data = dataclasses.replace(known, obs_landmark=mislabelled)
+right = runs["known"]
+wrong = se.EKFSLAM(model, progress=False).run(wrong_data)
+gap = np.linalg.norm(wrong.poses[:, :2] - right.poses[:, :2], axis=1)
+print(f"one lap is about {lap:.0f} steps; at step {t_close} landmark {landmark} (first seen at step "
+      f"{first_seen[landmark]}) is paired with its twin {twin} (first seen at step {first_seen[twin]})")
+print(f"the two filters' positions: equal before step {t_close} (largest gap {gap[:t_close].max():.1e} m), "
+      f"{gap[t_close]:.3f} m apart after it, {gap[-1]:.3f} m apart at the end; "
+      f"smallest gap after step {t_close + 10}: {gap[t_close + 10:].min():.3f} m")
+print(f"ATE: the right pairing {se.metrics.ate(right, known):.3f} m, the one wrong pairing "
+      f"{se.metrics.ate(wrong, known):.3f} m")
+
+# %%
+fig, ax = plt.subplots(figsize=(9, 4.5))
+ax.plot(gap, color="tab:red", label="| wrong - right | position")
+ax.plot(se.metrics.position_errors(right, known), color=method_color("ekf"), lw=0.8, label=f"{EKF} position error (right pairing)")
+ax.axvline(t_close, color="0.4", ls=":", label=f"the wrong pairing (step {t_close})")
+ax.set(xlabel="step", ylabel="metres", yscale="log", ylim=(1e-4, None),
+       title="One wrong pairing: the filter never returns to the path it would have had")
+ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Before the wrong pairing the two filters are the same filter. The update at the loop closure
+# moves the pose, the twin and, through their correlations, every landmark in the state: the two
+# positions are 0.267 m apart right after it. Later returns pull the two filters closer, but
+# never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The filter
+# keeps only its latest mean and covariance, and the wrong update is folded into them; no later
+# measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and
+# 1.849 m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good,
+# and the wrong pairings of the association runs above add up.
+#
+# ## A recorded run without its barcodes
+#
+# Lesson 8's MR.CLAM dataset 6, robot 2, with the barcodes withheld
+# (`se.datasets.mrclam(6, robot=2, identities=False)`): the same returns, which landmark each is
+# of kept for the metrics only.
+
+# %%
+run2 = se.datasets.mrclam(6, robot=2, identities=False)
+data2, model2 = run2.data, run2.model()
+known2 = data2.with_true_identities()
+real = {"known": se.EKFSLAM(model2, progress=False).run(known2)}
+for strategy in ("nn", "jcbb"):
+    real[strategy] = se.EKFSLAM(model2, progress=False, association=strategy).run(data2)
+real_table = {key: scores(est, known2 if key == "known" else data2) for key, est in real.items()}
+print(data2)
+print(f"{EKF}, MR.CLAM 6 robot 2 ({data2.n_landmarks} true landmarks)")
+print(f"{'association':>12} {'precision':>9} {'recall':>6} {'mapped':>6} {'spurious':>8} {'ATE [m]':>7}")
+for key, row in real_table.items():
+    print(f"{key:>12} {row['precision']:9.3f} {row['recall']:6.3f} {row['n_mapped']:6d} {row['n_spurious']:8d} "
+          f"{row['ate']:7.3f}")
+
+# %% [markdown]
+# JCBB more than doubles the error of the known-association filter here (ATE 0.507 m against
+# 0.213 m): it keeps 27 landmarks for the 15 true ones, 13 of them matched to no true landmark,
+# and gives fewer than half of the returns it associates to the right landmark (precision
+# 0.458). Nearest neighbour does worse still (0.645 m). The reason is in the landmarks and the
+# sensor. Measure how far each landmark stands from its nearest neighbour, and
+# compare with the range noise of the calibrated model:
+
+# %%
+spacing = np.linalg.norm(data2.true_landmarks[:, None] - data2.true_landmarks[None], axis=-1)
+np.fill_diagonal(spacing, np.inf)
+nearest = spacing.min(axis=1)
+range_sd, bearing_sd = np.sqrt(np.diag(model2.obs_noise))
+print(f"nearest other landmark: {nearest.min():.2f} to {nearest.max():.2f} m; "
+      f"range noise sd {range_sd:.3f} m, bearing noise sd {bearing_sd:.4f} rad")
+# from the TRUE pose, with the TRUE landmarks and only the sensor's noise R: is the measured
+# landmark's nearest neighbour inside the 99 % gate too?
+gate = chi2_threshold(0.99, 2)
+poses = data2.true_poses[data2.obs_step]
+inside_too = np.zeros(data2.n_obs, dtype=bool)
+for k in range(data2.n_obs):
+    j = data2.true_association[k]
+    other = int(np.argmin(spacing[j]))
+    y = model2.sensor.residual(data2.obs_z[k], model2.sensor.h(poses[k], data2.true_landmarks[[other]])[0])
+    inside_too[k] = y @ np.linalg.solve(model2.obs_noise, y) < gate
+print(f"returns whose landmark's nearest neighbour also passes the gate, from the true pose: "
+      f"{inside_too.mean():.0%} of {data2.n_obs}")
+
+# %% [markdown]
+# The landmarks stand in close clusters, each 0.18 to 0.25 m from its nearest neighbour, less
+# than one standard deviation of the range noise (about 0.35 m). Even from the true pose, with
+# the true landmarks, most returns fit the neighbour of their landmark inside the gate as well as
+# their own (68 % of the returns). A search over the returns of one step cannot tell such
+# landmarks apart, joint compatibility included: whichever member of a cluster a return is
+# paired with, its innovation passes the gate. Each wrong pairing is then kept, as the loop
+# closure showed. The barcodes were doing work that no gate can do at this spacing.
+#
+# ## What comes next
+#
+# A filter commits to an association at each step. Two other families need not. FastSLAM can
+# give each particle its own association, so that particles holding different hypotheses about
+# a landmark compete, and the resampling of later steps chooses between them. A smoother can
+# re-associate every return at its current estimate of the whole path and solve again, until
+# the associations stop changing, so that a loop closure can repair what the filter got wrong.
+# Both are being built for this package; this lesson will show their numbers on the same data
+# once they exist, and until then makes no claim about them.
+#
+# ## Summary
+#
+# - Without identities, an estimator sees returns: some of landmarks, some clutter, and some
+#   landmarks in view not returned at all.
+# - A pairing is individually compatible when its innovation's squared Mahalanobis distance
+#   $y^\top S^{-1} y$ lies inside the $\chi^2_2$ gate.
+# - Nearest neighbour judges each pairing alone and fails where landmarks stand close together
+#   and the pose is uncertain; JCBB judges the hypothesis as a whole, through the correlations
+#   of the innovations. It is more precise than nearest neighbour on most draws of the twin
+#   circuit, but it still makes wrong pairings, and then the filter's error grows.
+# - A filter cannot take back an association: one wrong pairing at a loop closure changes the
+#   estimate for the rest of the run.
+# - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), no per-step search
+#   can tell them apart.
+#
+# ## Exercises
+#
+# **1. The gate.** Write `passes_gate(innovation, S, probability)`, returning whether a pairing
+# with innovation `innovation` (2,) and innovation covariance `S` (2×2) passes the gate
+# $\chi^2_2(\alpha)$ at `probability` $\alpha$ (`scipy.stats.chi2.ppf`).
+
+# %%
+def passes_gate(innovation, S, probability=0.99):
+    raise NotImplementedError  # your code here
+
+
+lesson10.check_gate(passes_gate)
+
+# %% [markdown]
+# **2. JCBB's bound.** Write `can_prune(paired, decided, n_measurements, best_paired)`: a partial
+# hypothesis with `paired` pairings has decided the first `decided` of `n_measurements` returns;
+# the best complete hypothesis found so far has `best_paired` pairings. Return True when no
+# completion of this hypothesis can be the answer (JCBB drops the branch), False when it must be
+# searched. Remember what JCBB does with a tie in the number of pairings.
+
+# %%
+def can_prune(paired, decided, n_measurements, best_paired):
+    raise NotImplementedError  # your code here
+
+
+lesson10.check_can_prune(can_prune)
+
+# %% [markdown]
+# Stuck? `se.exercises.solution(10, "passes_gate")` and `se.exercises.solution(10, "can_prune")`
+# show worked solutions.
