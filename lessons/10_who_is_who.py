@@ -54,7 +54,7 @@ EKF = method_label("ekf")
 #
 # A circuit of 20 landmarks, each with a **twin** 1.0 m away in a random direction: 40
 # landmarks in close pairs, the hard case for association. The heading noise is 0.015 rad per
-# step, so after a lap the pose is uncertain by more than a twin's distance. `simulate` takes
+# step. `simulate` takes
 # the association's three options: `identities=False` withholds which landmark each return is of
 # (`obs_landmark` is -1; the truth is kept in `true_obs_landmark`, for the metrics only),
 # `detection_probability` $p_D$ keeps each detection with that probability, and `clutter_rate`
@@ -212,7 +212,7 @@ print(f"JCBB's nodes per step: median {np.median(nodes):.0f}, largest {nodes.max
 # 80 landmarks for the 40 true ones, 52 of them spurious, and its ATE is 4.619 m against 1.840 m
 # with the association known. JCBB, on the same returns, reaches precision 0.954 with 33 landmarks, 3 spurious, and an
 # ATE of 1.814 m, as good as the known association on this draw. Its search visited a median of
-# 3 nodes a step and at most 63 (a step of 9 returns), nowhere near the full tree.
+# 3 nodes a step and at most 63 (in a step of 9 returns).
 
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), sharex=True, sharey=True)
@@ -281,6 +281,11 @@ wrong_data = dataclasses.replace(known, obs_landmark=mislabelled)
 right = runs["known"]
 wrong = se.EKFSLAM(model, progress=False).run(wrong_data)
 gap = np.linalg.norm(wrong.poses[:, :2] - right.poses[:, :2], axis=1)
+right_error = se.metrics.position_errors(right, known)
+worst = int(np.argmax(right_error[:t_close]))
+print(f"the first lap's largest position error: {right_error[worst]:.2f} m at step {worst}, where the filter's "
+      f"own position sd is {np.sqrt(np.trace(right.pose_covs[worst, :2, :2])):.2f} m; the twins stand "
+      f"{SEPARATION} m apart")
 print(f"one lap is about {lap:.0f} steps; at step {t_close} landmark {landmark} (first seen at step "
       f"{first_seen[landmark]}) is paired with its twin {twin} (first seen at step {first_seen[twin]})")
 print(f"the two filters' positions: equal before step {t_close} (largest gap {gap[:t_close].max():.1e} m), "
@@ -292,7 +297,7 @@ print(f"ATE: the right pairing {se.metrics.ate(right, known):.3f} m, the one wro
 # %%
 fig, ax = plt.subplots(figsize=(9, 4.5))
 ax.plot(gap, color="tab:red", label="| wrong - right | position")
-ax.plot(se.metrics.position_errors(right, known), color=method_color("ekf"), lw=0.8, label=f"{EKF} position error (right pairing)")
+ax.plot(right_error, color=method_color("ekf"), lw=0.8, label=f"{EKF} position error (right pairing)")
 ax.axvline(t_close, color="0.4", ls=":", label=f"the wrong pairing (step {t_close})")
 ax.set(xlabel="step", ylabel="metres", yscale="log", ylim=(1e-4, None),
        title="One wrong pairing: the filter never returns to the path it would have had")
@@ -301,7 +306,10 @@ plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Before the wrong pairing the two filters are the same filter. The update at the loop closure
+# Near the end of the first lap the filter's position error reaches 7.62 m (step 59), and its
+# own position sd is 3.05 m, three times the distance between twins: at the loop closure the
+# filter's gates are wide enough for a landmark and its twin alike. Before the wrong pairing the
+# two filters are the same filter. The update at the loop closure
 # moves the pose, the twin and, through their correlations, every landmark in the state: the two
 # positions are 0.267 m apart right after it. Later returns pull the two filters closer, but
 # never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The filter
@@ -387,11 +395,12 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 # - Nearest neighbour judges each pairing alone and fails where landmarks stand close together
 #   and the pose is uncertain; JCBB judges the hypothesis as a whole, through the correlations
 #   of the innovations. It is more precise than nearest neighbour on most draws of the twin
-#   circuit, but it still makes wrong pairings, and then the filter's error grows.
+#   circuit, but it still makes wrong pairings, and on most draws the filter's error stays well
+#   above the known association's.
 # - A filter cannot take back an association: one wrong pairing at a loop closure changes the
 #   estimate for the rest of the run.
-# - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), no per-step search
-#   can tell them apart.
+# - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), neither nearest
+#   neighbour nor JCBB tells them apart: the filter's error more than doubles.
 #
 # ## Exercises
 #
