@@ -19,9 +19,9 @@
 #
 # Every lesson so far told the estimators which landmark each measurement is of
 # (`Dataset.obs_landmark`). That is the easy half of SLAM. A real sensor returns a range and a
-# bearing and nothing else: some landmarks in view are not detected (*missed detections*),
-# some returns come from no landmark at all (*clutter*), and which landmark each return is of,
-# the **data association**, is the estimator's to decide. A filter decides at once and cannot
+# bearing and nothing else: some landmarks in view are not detected (*[missed detections](../docs/glossary.md#missed-detection)*),
+# some returns come from no landmark at all (*[clutter](../docs/glossary.md#clutter)*), and which landmark each return is of,
+# the **[data association](../docs/glossary.md#data-association)**, is the estimator's to decide. A filter decides at once and cannot
 # take it back.
 #
 # **What you will learn**
@@ -103,7 +103,7 @@ plt.show()
 # difference with the bearing wrapped. If the pairing is right, $y_{ij}$ is Gaussian with
 # covariance $S_{ij}$, so its squared **Mahalanobis distance**
 # $D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}$ is $\chi^2$ with 2 degrees of freedom. The pairing is
-# **individually compatible** when $D^2_{ij} < \chi^2_2(\alpha)$, the **gate**: a right pairing
+# **[individually compatible](../docs/glossary.md#gate)** when $D^2_{ij} < \chi^2_2(\alpha)$, the **gate**: a right pairing
 # fails it with probability $1 - \alpha$. The package computes every $D^2_{ij}$ of a step at once
 # (`slamedu/association/compatibility.py`, the 2×2 inverse written out):
 
@@ -114,7 +114,7 @@ print(f"the gate chi2_2(0.99) = {chi2_threshold(0.99, 2):.2f}")
 # %% [markdown]
 # ## Nearest neighbour, and where it fails
 #
-# **Nearest neighbour** takes the compatible pairings in increasing $D^2_{ij}$, each while its
+# **[Nearest neighbour](../docs/glossary.md#nearest-neighbour)** takes the compatible pairings in increasing $D^2_{ij}$, each while its
 # return and its landmark are free. Each pairing is judged alone. Here is one step, built by hand:
 # the pose is believed to be at the origin, heading 0, with a heading standard deviation of
 # 0.1 rad. Landmark A is 8 m ahead, its twin B 1 m to the left of A, and C further to the right.
@@ -160,7 +160,7 @@ print(f"JCBB visited {jcbb_stats['nodes']} nodes of the search tree")
 #
 # $$D^2_{\mathcal H} = y_{\mathcal H}^\top S_{\mathcal H}^{-1} y_{\mathcal H} < \chi^2_{2p}(\alpha).$$
 #
-# **JCBB** (`slamedu/association/search.py`) searches the tree whose level $i$ decides return $i$:
+# **[JCBB](../docs/glossary.md#jcbb)** (`slamedu/association/search.py`) searches the tree whose level $i$ decides return $i$:
 # one of its individually compatible landmarks, nearest first, or none (the *star* branch, a new
 # landmark or clutter). A branch is followed only while its hypothesis stays jointly compatible,
 # and only while it can still reach the best hypothesis found so far: with $p$ pairings after
@@ -184,7 +184,7 @@ print(inspect.getsource(jcbb))
 # of the returns it associated that went to the right landmark, **recall** the fraction of the
 # returns of real landmarks it associated rightly, **mapped** the landmarks it kept that took a
 # return, **spurious** those matched to no true landmark (clutter kept, or a twin mapped twice).
-# ATE (lesson 6) is the position error after the best rigid alignment. The known-association
+# [ATE](../docs/glossary.md#ate) (lesson 6) is the position error after the best rigid alignment. The known-association
 # filter runs on the same returns with the clutter dropped.
 
 # %%
@@ -262,7 +262,7 @@ print(f"JCBB more precise than nearest neighbour on {jcbb_better} of {len(draw_r
 # %% [markdown]
 # ## One wrong association at a loop closure
 #
-# The moment that matters most is the **loop closure**: the first time, after a lap, that the
+# The moment that matters most is the **[loop closure](../docs/glossary.md#loop-closure)**: the first time, after a lap, that the
 # filter sees again a landmark it mapped at the start. Take the known-association filter and
 # change one thing: at that moment, its return is paired with the landmark's twin (also mapped at
 # the start), the mistake a search among twins can make. Everything else is the same data.
@@ -307,9 +307,8 @@ plt.show()
 
 # %% [markdown]
 # Near the end of the first lap the filter's position error reaches 7.62 m (step 59), and its
-# own position sd is 3.05 m, three times the distance between twins: at the loop closure the
-# filter's gates are wide enough for a landmark and its twin alike. Before the wrong pairing the
-# two filters are the same filter. The update at the loop closure
+# own position sd is 3.05 m, three times the distance between twins: this is where an
+# association has twins to confuse. Before the wrong pairing the two filters are the same filter. The update at the loop closure
 # moves the pose, the twin and, through their correlations, every landmark in the state: the two
 # positions are 0.267 m apart right after it. Later returns pull the two filters closer, but
 # never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The filter

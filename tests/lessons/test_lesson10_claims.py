@@ -1,0 +1,132 @@
+"""The claims lesson 10 (who is who) makes, read from the lesson's own run: the numbers a student sees."""
+from pathlib import Path
+
+import pytest
+
+from lesson_runs import errors, executed, number, printed
+
+LESSON = Path(__file__).parents[2] / "lessons" / "10_who_is_who.py"
+NUM = r"([\d.]+)"
+
+
+@pytest.fixture(scope="module")
+def run():
+    notebook, _ = executed(LESSON)
+    assert not errors(notebook), errors(notebook)
+    return notebook
+
+
+def row(run, key, table=0):
+    """(precision, recall, mapped, spurious, ATE) of one association's row; table 0: the twin circuit, 1: MR.CLAM."""
+    import re
+    rows = re.findall(rf"^\s+{key}\s+{NUM}\s+{NUM}\s+(\d+)\s+(\d+)\s+{NUM}\s*$", printed(run), flags=re.M)
+    assert len(rows) == 2, rows
+    return tuple(float(v) for v in rows[table])
+
+
+def test_the_data_has_clutter_and_missed_detections(run):
+    """'some landmarks in view are not detected, some returns come from no landmark at all'; 'obs_landmark is -1'."""
+    assert number(run, r"of landmarks, (\d+) clutter") > 0
+    assert number(run, r"clutter; (\d+) of the \d+ detections missed") > 0
+    assert "obs_landmark of the first returns: [-1 -1 -1 -1 -1 -1]" in printed(run)
+    assert number(run, r"the gate chi2_2\(0.99\) = ([\d.]+)") == pytest.approx(9.21)
+
+
+def test_nearest_neighbour_pairs_the_return_of_a_with_b_and_jcbb_does_not(run):
+    """'The return of A lies closer to B's prediction than to A's (D^2 0.24 against 0.78) ... Each pairing
+    passes its gate. Together they are impossible ... 31.1, far outside its gate. JCBB finds A with A and C
+    with C, in 5 nodes.'"""
+    import re
+    text = printed(run)
+    matrix = re.search(r"\[\[\s*([\d.]+)\s+([\d.]+)\s+([\d.]+)\]\s*\n\s*\[\s*([\d.]+)\s+([\d.]+)\s+([\d.]+)\]\]", text)
+    a_a, a_b, _, _, _, c_c = (float(v) for v in matrix.groups())
+    assert (a_b, a_a) == (0.24, 0.78) and a_b < a_a
+    gate = number(run, r"the gate chi2_2\(0.99\) = ([\d.]+)")
+    assert a_b < gate and c_c < gate
+    assert "nearest neighbour: return of A -> B, return of C -> C" in text
+    assert "JCBB: return of A -> A, return of C -> C" in text
+    nn_joint = number(run, r"nearest neighbour: .*?joint D\^2 = ([\d.]+)")
+    jcbb_joint = number(run, r"JCBB: .*?joint D\^2 = ([\d.]+)")
+    gate4 = number(run, r"nearest neighbour: .*?chi2_4\(0.99\) = ([\d.]+)")
+    assert nn_joint == 31.1 and nn_joint > 2 * gate4 and jcbb_joint < gate4
+    assert number(run, r"JCBB visited (\d+) nodes of the search tree") == 5
+
+
+def test_jcbb_fixes_nearest_neighbour_on_the_twin_circuit(run):
+    """'Nearest neighbour associates fewer than half of its returns rightly (precision 0.397), keeps 80
+    landmarks for the 40 true ones, 52 of them spurious, and its ATE is 4.619 m against 1.840 m ...
+    JCBB ... precision 0.954 with 33 landmarks, 3 spurious, and an ATE of 1.814 m, as good as the known
+    association on this draw. ... a median of 3 nodes a step and at most 63 (in a step of 9 returns).'"""
+    known, nn, jc = row(run, "known"), row(run, "nn"), row(run, "jcbb")
+    assert nn[0] == 0.397 and nn[0] < 0.5
+    assert nn[2:4] == (80, 52) and nn[4] == 4.619 and known[4] == 1.840 and nn[4] > 2 * known[4]
+    assert jc[0] == 0.954 and jc[2:4] == (33, 3) and jc[4] == 1.814
+    assert jc[4] <= 1.05 * known[4]  # as good as the known association, on this draw
+    assert known[0] == known[1] == 1.0
+    assert number(run, r"JCBB's nodes per step: median (\d+)") == 3
+    assert number(run, r"largest (\d+) \(that step") == 63
+    assert number(run, r"that step had (\d+) returns") == 9
+
+
+def test_the_other_draws_show_jcbb_more_precise_but_not_as_good_as_known(run):
+    """'more precise than nearest neighbour on 4 of 5, but its ATE comes within 25 % of the known association's
+    on only 1 of them (nearest neighbour on none), and on seed 1 it does worse than nearest neighbour (9.01 m
+    against 3.32 m)'; 'The first draw flattered JCBB'; the summary's 'more precise on most draws ... on most
+    draws the filter's error stays well above the known association's'."""
+    assert number(run, r"JCBB more precise than nearest neighbour on (\d+) of 5 draws") == 4
+    assert number(run, r"known association: JCBB on (\d+),") == 1
+    assert number(run, r"JCBB on \d+, nearest neighbour on (\d+)") == 0
+    assert number(run, r"seed 1: .*?nn ([\d.]+) m") == 3.32 and number(run, r"seed 1: .*?jcbb ([\d.]+) m") == 9.01
+    known, jc = row(run, "known"), row(run, "jcbb")
+    assert jc[4] <= 1.25 * known[4]  # the first draw: within 25 %, as only 1 of the 5 others
+    assert jc[0] < 1.0  # 'it still makes wrong pairings'
+
+
+def test_one_wrong_pairing_is_never_taken_back(run):
+    """'7.62 m (step 59), and its own position sd is 3.05 m, three times the distance between twins';
+    'the same filter' before; '0.267 m apart right after it ... the smallest gap after step 76 is 0.013 m,
+    and 0.061 m at the end'; 'its ATE hardly changes (1.840 m and 1.849 m)'; 'one lap is about 65 steps';
+    the twin 'also mapped at the start'."""
+    assert number(run, r"largest position error: ([\d.]+) m at step") == 7.62
+    assert number(run, r"at step (\d+), where the filter's") == 59
+    sd = number(run, r"own position sd is ([\d.]+) m")
+    assert sd == 3.05 and sd >= 3 * number(run, r"the twins stand ([\d.]+) m apart")
+    assert number(run, r"one lap is about (\d+) steps") == 65
+    assert number(run, r"is paired with its twin \d+ \(first seen at step (\d+)\)") < 15
+    assert number(run, r"equal before step \d+ \(largest gap ([\d.e+-]+) m\)") == 0.0
+    after = number(run, r"\), ([\d.]+) m apart after it")
+    smallest = number(run, r"smallest gap after step \d+: ([\d.]+) m")
+    end = number(run, r"([\d.]+) m apart at the end")
+    assert (after, smallest, end) == (0.267, 0.013, 0.061)
+    assert smallest > 0.001 and after > 10 * smallest
+    assert number(run, r"smallest gap after step (\d+)") == 76
+    right = number(run, r"ATE: the right pairing ([\d.]+) m")
+    wrong = number(run, r"the one wrong pairing ([\d.]+) m")
+    assert (right, wrong) == (1.840, 1.849) and abs(wrong - right) < 0.02 * right
+
+
+def test_mrclam_without_barcodes_defeats_per_step_association(run):
+    """'JCBB more than doubles the error of the known-association filter here (ATE 0.507 m against 0.213 m):
+    it keeps 27 landmarks for the 15 true ones, 13 of them matched to no true landmark, ... (precision 0.458).
+    Nearest neighbour does worse still (0.645 m).' The summary: 'neither nearest neighbour nor JCBB tells them
+    apart: the filter's error more than doubles'."""
+    known, nn, jc = row(run, "known", 1), row(run, "nn", 1), row(run, "jcbb", 1)
+    assert (jc[4], known[4]) == (0.507, 0.213) and jc[4] > 2 * known[4]
+    assert jc[2:4] == (27, 13) and jc[0] == 0.458 and jc[0] < 0.5
+    assert nn[4] == 0.645 and nn[4] > jc[4]
+    assert known[2] == 15 and "(15 true landmarks)" in printed(run)
+
+
+def test_the_mrclam_landmarks_stand_closer_than_the_range_noise(run):
+    """'each 0.18 to 0.25 m from its nearest neighbour, less than one standard deviation of the range noise
+    (about 0.35 m). Even from the true pose ... most returns fit the neighbour ... (68 % of the returns)'."""
+    low = number(run, r"nearest other landmark: ([\d.]+) to")
+    high = number(run, r"nearest other landmark: [\d.]+ to ([\d.]+) m")
+    sd = number(run, r"range noise sd ([\d.]+) m")
+    assert (low, high) == (0.18, 0.25) and high < sd and sd == pytest.approx(0.35, abs=0.01)
+    assert number(run, r"also passes the gate, from the true pose: (\d+)%") == 68
+
+
+def test_the_exercises_start_unsolved(run):
+    """The student's stubs raise NotImplementedError: the checkers say so instead of a traceback."""
+    assert printed(run).count("not implemented") >= 2 or printed(run).count("not yet") >= 2
