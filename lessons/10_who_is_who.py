@@ -184,7 +184,7 @@ print(inspect.getsource(jcbb))
 # of the returns it associated that went to the right landmark, **recall** the fraction of the
 # returns of real landmarks it associated rightly, **mapped** the landmarks it kept that took a
 # return, **spurious** those matched to no true landmark (clutter kept, or a twin mapped twice).
-# [ATE](../docs/glossary.md#ate) (lesson 6) is the position error after the best rigid alignment. The known-association
+# [ATE](../docs/glossary.md#ate) (lesson 2) is the position error after the best rigid alignment. The known-association
 # filter runs on the same returns with the clutter dropped.
 
 # %%
