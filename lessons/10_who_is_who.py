@@ -255,9 +255,8 @@ print(f"JCBB more precise than nearest neighbour on {jcbb_better} of {len(draw_r
 # The first draw flattered JCBB. Over five more, it is more precise than nearest neighbour on 4 of
 # 5, but its ATE comes within 25 % of the known association's on only 1 of them (nearest
 # neighbour on none), and on seed 1 it does worse than nearest neighbour (9.01 m against 3.32 m).
-# JCBB makes fewer wrong pairings, not none; where the pose is uncertain by more than the twins'
-# distance, some hypotheses that pair a return with the twin are jointly compatible too, and a
-# filter keeps every pairing it makes. The next section shows what one of them does.
+# JCBB makes fewer wrong pairings, not none, and a filter keeps every pairing it makes. The next
+# section shows what one of them does.
 
 # %% [markdown]
 # ## One wrong association at a loop closure
@@ -314,8 +313,7 @@ plt.show()
 # never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The filter
 # keeps only its latest mean and covariance, and the wrong update is folded into them; no later
 # measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and
-# 1.849 m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good,
-# and the wrong pairings of the association runs above add up.
+# 1.849 m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good.
 #
 # ## A recorded run without its barcodes
 #
@@ -369,11 +367,11 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 # %% [markdown]
 # The landmarks stand in close clusters, each 0.18 to 0.25 m from its nearest neighbour, less
 # than one standard deviation of the range noise (about 0.35 m). Even from the true pose, with
-# the true landmarks, most returns fit the neighbour of their landmark inside the gate as well as
-# their own (68 % of the returns). A search over the returns of one step cannot tell such
-# landmarks apart, joint compatibility included: whichever member of a cluster a return is
-# paired with, its innovation passes the gate. Each wrong pairing is then kept, as the loop
-# closure showed. The barcodes were doing work that no gate can do at this spacing.
+# the true landmarks, most returns (68 %) would pass the gate of their landmark's nearest
+# neighbour too. For those returns the gate cannot tell a landmark from its neighbour with the
+# pose known, and joint compatibility adds only the correlations through an uncertain pose.
+# Each wrong pairing is then kept, as the loop closure showed. The barcodes were doing work that
+# the gate cannot do at this spacing.
 #
 # ## What comes next
 #

@@ -113,13 +113,14 @@ def test_mrclam_without_barcodes_defeats_per_step_association(run):
     known, nn, jc = row(run, "known", 1), row(run, "nn", 1), row(run, "jcbb", 1)
     assert (jc[4], known[4]) == (0.507, 0.213) and jc[4] > 2 * known[4]
     assert jc[2:4] == (27, 13) and jc[0] == 0.458 and jc[0] < 0.5
-    assert nn[4] == 0.645 and nn[4] > jc[4]
+    assert nn[4] == 0.645 and nn[4] > jc[4] and nn[4] > 2 * known[4]
     assert known[2] == 15 and "(15 true landmarks)" in printed(run)
 
 
 def test_the_mrclam_landmarks_stand_closer_than_the_range_noise(run):
     """'each 0.18 to 0.25 m from its nearest neighbour, less than one standard deviation of the range noise
-    (about 0.35 m). Even from the true pose ... most returns fit the neighbour ... (68 % of the returns)'."""
+    (about 0.35 m). Even from the true pose, with the true landmarks, most returns (68 %) would pass the gate
+    of their landmark's nearest neighbour too'."""
     low = number(run, r"nearest other landmark: ([\d.]+) to")
     high = number(run, r"nearest other landmark: [\d.]+ to ([\d.]+) m")
     sd = number(run, r"range noise sd ([\d.]+) m")
