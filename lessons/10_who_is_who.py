@@ -255,8 +255,29 @@ print(f"JCBB more precise than nearest neighbour on {jcbb_better} of {len(draw_r
 # The first draw flattered JCBB. Over five more, it is more precise than nearest neighbour on 4 of
 # 5, but its ATE comes within 25 % of the known association's on only 1 of them (nearest
 # neighbour on none), and on seed 1 it does worse than nearest neighbour (9.01 m against 3.32 m).
-# JCBB makes fewer wrong pairings, not none, and a filter keeps every pairing it makes. The next
-# section shows what one of them does.
+# JCBB makes fewer wrong pairings, not none, and a filter keeps every pairing it makes.
+#
+# Denser clutter is harder still. The first draw again, with 2.0 spurious returns a step instead
+# of 0.5:
+
+# %%
+dense = se.simulate(world, seed=0, identities=False, detection_probability=0.9, clutter_rate=2.0)
+dense_known = dense.with_true_identities()
+print(f"{dense.n_obs} returns, {np.sum(dense.true_association < 0)} of them clutter")
+dense_rows = {"known": scores(se.EKFSLAM(model, progress=False).run(dense_known), dense_known)}
+for strategy in ("nn", "jcbb"):
+    dense_rows[strategy] = scores(se.EKFSLAM(model, progress=False, association=strategy).run(dense), dense)
+for key, row in dense_rows.items():
+    print(f"2.0 clutter a step, {key:>5}: precision {row['precision']:.3f}, spurious {row['n_spurious']}, "
+          f"ATE {row['ate']:.3f} m")
+
+# %% [markdown]
+# Neither search holds: nearest neighbour's precision falls to 0.308 and JCBB's to 0.324, they
+# keep 71 and 76 spurious landmarks, and their ATEs (4.291 m and 5.858 m) are far above the
+# known association's 2.443 m. A clutter return that falls inside a landmark's gate passes it just
+# as the landmark's own return does, and one that falls outside every gate starts a tentative
+# landmark, deleted only once it has been missed. The next
+# section shows what one wrong pairing does to a filter.
 
 # %% [markdown]
 # ## One wrong association at a loop closure

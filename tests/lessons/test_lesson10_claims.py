@@ -82,6 +82,18 @@ def test_the_other_draws_show_jcbb_more_precise_but_not_as_good_as_known(run):
     assert jc[0] < 1.0  # 'it still makes wrong pairings'
 
 
+def test_neither_search_holds_in_dense_clutter(run):
+    """'nearest neighbour's precision falls to 0.308 and JCBB's to 0.324, both keep 71 and 76 spurious
+    landmarks, and their ATEs (4.291 m and 5.858 m) are far above the known association's 2.443 m'."""
+    value = lambda key, field: number(run, rf"2.0 clutter a step, +{key}: .*?{field} ([\d.]+)")  # noqa: E731
+    assert value("nn", "precision") == 0.308 and value("jcbb", "precision") == 0.324
+    assert (value("nn", "spurious"), value("jcbb", "spurious")) == (71, 76)
+    known = value("known", "ATE")
+    assert (value("nn", "ATE"), value("jcbb", "ATE"), known) == (4.291, 5.858, 2.443)
+    assert min(value("nn", "ATE"), value("jcbb", "ATE")) > 1.5 * known
+    assert value("nn", "precision") < row(run, "nn")[0] and value("jcbb", "precision") < row(run, "jcbb")[0]  # 'falls'
+
+
 def test_one_wrong_pairing_is_never_taken_back(run):
     """'7.62 m (step 59), and its own position sd is 3.05 m, three times the distance between twins';
     'the same filter' before; '0.267 m apart right after it ... the smallest gap after step 76 is 0.013 m,
