@@ -82,9 +82,9 @@ ends = data.true_poses[data.obs_step]
 rng, bearing = data.obs_z[:, 0], data.obs_z[:, 1]
 points = ends[:, :2] + rng[:, None] * np.c_[np.cos(ends[:, 2] + bearing), np.sin(ends[:, 2] + bearing)]
 ax.plot(data.true_poses[:, 0], data.true_poses[:, 1], color="k", lw=0.8, label="true path")
-ax.scatter(*points[truth >= 0].T, s=4, color="tab:blue", alpha=0.4, label="returns of landmarks")
-ax.scatter(*points[truth < 0].T, s=10, marker="x", color="tab:red", lw=0.8, label="clutter")
-ax.scatter(*world.landmarks.T, s=40, facecolor="none", edgecolor="k", label="true landmarks (in twins)")
+ax.scatter(*world.landmarks.T, s=70, facecolor="none", edgecolor="0.5", lw=0.8, label="true landmarks (in twins)")
+ax.scatter(*points[truth >= 0].T, s=3, color="tab:blue", alpha=0.5, zorder=3, label="returns of landmarks")
+ax.scatter(*points[truth < 0].T, s=10, marker="x", color="tab:red", lw=0.8, zorder=3, label="clutter")
 ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal", title="What the sensor returns, drawn from the true poses")
 ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
 plt.tight_layout()
@@ -414,7 +414,7 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 #   and the pose is uncertain; JCBB judges the hypothesis as a whole, through the correlations
 #   of the innovations. It is more precise than nearest neighbour on most draws of the twin
 #   circuit, but it still makes wrong pairings, and on most draws the filter's error stays well
-#   above the known association's.
+#   above the known association's; in dense clutter neither search holds.
 # - A filter cannot take back an association: one wrong pairing at a loop closure changes the
 #   estimate for the rest of the run.
 # - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), neither nearest
