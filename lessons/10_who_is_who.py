@@ -19,10 +19,11 @@
 #
 # Every lesson so far told the estimators which landmark each measurement is of
 # (`Dataset.obs_landmark`). That is the easy half of SLAM. A real sensor returns a range and a
-# bearing and nothing else: some landmarks in view are not detected (*[missed detections](../docs/glossary.md#missed-detection)*),
-# some returns come from no landmark at all (*[clutter](../docs/glossary.md#clutter)*), and which landmark each return is of,
-# the **[data association](../docs/glossary.md#data-association)**, is the estimator's to decide. A filter decides at once and cannot
-# take it back.
+# bearing and nothing else: some landmarks in view are not detected (*[missed
+# detections](../docs/glossary.md#missed-detection)*), some returns come from no landmark at all
+# (*[clutter](../docs/glossary.md#clutter)*), and which landmark each return is of, the **[data
+# association](../docs/glossary.md#data-association)**, is the estimator's to decide. A filter
+# decides at once and cannot take it back.
 #
 # **What you will learn**
 #
@@ -99,12 +100,12 @@ plt.show()
 #
 # $$y_{ij} = z_i \ominus h(\mu_s, \mu_j), \qquad S_{ij} = H_{ij} P H_{ij}^\top + R,$$
 #
-# with $H_{ij}$ the Jacobian of $h$ in the pose and in landmark $j$, and $\ominus$ the
-# difference with the bearing wrapped. If the pairing is right, $y_{ij}$ is Gaussian with
-# covariance $S_{ij}$, so its squared **Mahalanobis distance**
-# $D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}$ is $\chi^2$ with 2 degrees of freedom. The pairing is
-# **[individually compatible](../docs/glossary.md#gate)** when $D^2_{ij} < \chi^2_2(\alpha)$, the **gate**: a right pairing
-# fails it with probability $1 - \alpha$. The package computes every $D^2_{ij}$ of a step at once
+# with $H_{ij}$ the Jacobian of $h$ in the pose and in landmark $j$, and $\ominus$ the difference
+# with the bearing wrapped. If the pairing is right, $y_{ij}$ is Gaussian with covariance $S_{ij}$,
+# so its squared **Mahalanobis distance** $D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}$ is $\chi^2$
+# with 2 degrees of freedom. The pairing is **[individually compatible](../docs/glossary.md#gate)**
+# when $D^2_{ij} < \chi^2_2(\alpha)$, the **gate**: a right pairing fails it with probability
+# $1 - \alpha$. The package computes every $D^2_{ij}$ of a step at once
 # (`slamedu/association/compatibility.py`, the 2×2 inverse written out):
 
 # %%
@@ -114,12 +115,13 @@ print(f"the gate chi2_2(0.99) = {chi2_threshold(0.99, 2):.2f}")
 # %% [markdown]
 # ## Nearest neighbour, and where it fails
 #
-# **[Nearest neighbour](../docs/glossary.md#nearest-neighbour)** takes the compatible pairings in increasing $D^2_{ij}$, each while its
-# return and its landmark are free. Each pairing is judged alone. Here is one step, built by hand:
-# the pose is believed to be at the origin, heading 0, with a heading standard deviation of
-# 0.1 rad. Landmark A is 8 m ahead, its twin B 1 m to the left of A, and C further to the right.
-# The robot's true heading is 0.09 rad to the right of the belief, so every landmark appears
-# 0.09 rad further to the left than predicted. Two returns: one of A, one of C.
+# **[Nearest neighbour](../docs/glossary.md#nearest-neighbour)** takes the compatible pairings in
+# increasing $D^2_{ij}$, each while its return and its landmark are free. Each pairing is judged
+# alone. Here is one step, built by hand: the pose is believed to be at the origin, heading 0, with
+# a heading standard deviation of 0.1 rad. Landmark A is 8 m ahead, its twin B 1 m to the left of A,
+# and C further to the right. The robot's true heading is 0.09 rad to the right of the belief, so
+# every landmark appears 0.09 rad further to the left than predicted. Two returns: one of A, one of
+# C.
 
 # %%
 sensor = model.sensor
@@ -144,30 +146,30 @@ print(f"JCBB visited {jcbb_stats['nodes']} nodes of the search tree")
 
 # %% [markdown]
 # The return of A lies closer to B's prediction than to A's ($D^2$ 0.24 against 0.78: the heading
-# error moved it to the left), so nearest neighbour pairs it with B. The return of C goes to C. Each pairing passes its
-# gate. Together they are impossible: the first says the heading is a little left of the belief,
-# the second that it is well to the right, and both errors come from one heading. Their
-# innovations are correlated through the pose, and the **joint** distance sees it: 31.1, far
-# outside its gate. JCBB finds the hypothesis that is jointly compatible, A with A and C with C,
-# in 5 nodes.
+# error moved it to the left), so nearest neighbour pairs it with B. The return of C goes to C. Each
+# pairing passes its gate. Together they are impossible: the first says the heading is a little left
+# of the belief, the second that it is well to the right, and both errors come from one heading.
+# Their innovations are correlated through the pose, and the **joint** distance sees it: 31.1, far
+# outside its gate. JCBB finds the hypothesis that is jointly compatible, A with A and C with C, in
+# 5 nodes.
 #
 # ## Joint compatibility branch and bound
 #
-# A **hypothesis** $\mathcal H$ pairs $p$ returns with distinct landmarks. Stacking its
-# innovations, $y_{\mathcal H}$ has covariance $S_{\mathcal H} = H_{\mathcal H} P H_{\mathcal H}^\top
-# + I_p \otimes R$, whose off-diagonal blocks are the correlations through the pose, and the
-# hypothesis is **jointly compatible** when
+# A **hypothesis** $\mathcal H$ pairs $p$ returns with distinct landmarks. Stacking its innovations,
+# $y_{\mathcal H}$ has covariance
+# $S_{\mathcal H} = H_{\mathcal H} P H_{\mathcal H}^\top + I_p \otimes R$, whose off-diagonal
+# blocks are the correlations through the pose, and the hypothesis is **jointly compatible** when
 #
 # $$D^2_{\mathcal H} = y_{\mathcal H}^\top S_{\mathcal H}^{-1} y_{\mathcal H} < \chi^2_{2p}(\alpha).$$
 #
-# **[JCBB](../docs/glossary.md#jcbb)** (`slamedu/association/search.py`) searches the tree whose level $i$ decides return $i$:
-# one of its individually compatible landmarks, nearest first, or none (the *star* branch, a new
-# landmark or clutter). A branch is followed only while its hypothesis stays jointly compatible,
-# and only while it can still reach the best hypothesis found so far: with $p$ pairings after
-# deciding $i$ of $k$ returns, at most $p + (k - i)$ pairings are possible (the **bound**,
-# exercise 2). The answer has the most pairings and, among those, the lowest $D^2_{\mathcal H}$.
-# The tree grows exponentially with the returns of a step; the joint gate and the bound cut it
-# down, and the filter below prints how many nodes each step visited.
+# **[JCBB](../docs/glossary.md#jcbb)** (`slamedu/association/search.py`) searches the tree whose
+# level $i$ decides return $i$: one of its individually compatible landmarks, nearest first, or none
+# (the *star* branch, a new landmark or clutter). A branch is followed only while its hypothesis
+# stays jointly compatible, and only while it can still reach the best hypothesis found so far: with
+# $p$ pairings after deciding $i$ of $k$ returns, at most $p + (k - i)$ pairings are possible (the
+# **bound**, exercise 2). The answer has the most pairings and, among those, the lowest
+# $D^2_{\mathcal H}$. The tree grows exponentially with the returns of a step; the joint gate and
+# the bound cut it down, and the filter below prints how many nodes each step visited.
 
 # %%
 print(inspect.getsource(jcbb))
@@ -178,14 +180,14 @@ print(inspect.getsource(jcbb))
 # `se.EKFSLAM(model, association="nn")` or `"jcbb"` decides each step's association before its
 # update. A return far from every landmark (outside the gate $\chi^2_2(0.999)$ of all) starts a
 # **tentative** landmark, confirmed after 3 sightings, deleted if missed twice while expected in
-# view, so that clutter does not grow the map. Returns between the two gates are used for
-# nothing. We score each run against the truth (`se.metrics.association_scores`): its landmarks
-# are matched one-to-one to the true ones sharing the most returns; **precision** is the fraction
-# of the returns it associated that went to the right landmark, **recall** the fraction of the
-# returns of real landmarks it associated rightly, **mapped** the landmarks it kept that took a
-# return, **spurious** those matched to no true landmark (clutter kept, or a twin mapped twice).
-# [ATE](../docs/glossary.md#ate) (lesson 2) is the position error after the best rigid alignment. The known-association
-# filter runs on the same returns with the clutter dropped.
+# view, so that clutter does not grow the map. Returns between the two gates are used for nothing.
+# We score each run against the truth (`se.metrics.association_scores`): its landmarks are matched
+# one-to-one to the true ones sharing the most returns; **precision** is the fraction of the returns
+# it associated that went to the right landmark, **recall** the fraction of the returns of real
+# landmarks it associated rightly, **mapped** the landmarks it kept that took a return, **spurious**
+# those matched to no true landmark (clutter kept, or a twin mapped twice).
+# [ATE](../docs/glossary.md#ate) (lesson 2) is the position error after the best rigid alignment.
+# The known-association filter runs on the same returns with the clutter dropped.
 
 # %%
 def scores(est, d):
@@ -208,11 +210,11 @@ print(f"JCBB's nodes per step: median {np.median(nodes):.0f}, largest {nodes.max
       f"(that step had {per_step[np.argmax(nodes)]} returns; the most in any step: {per_step.max()})")
 
 # %% [markdown]
-# Nearest neighbour associates fewer than half of its returns rightly (precision 0.397), keeps
-# 80 landmarks for the 40 true ones, 52 of them spurious, and its ATE is 4.619 m against 1.840 m
-# with the association known. JCBB, on the same returns, reaches precision 0.954 with 33 landmarks, 3 spurious, and an
-# ATE of 1.814 m, as good as the known association on this draw. Its search visited a median of
-# 3 nodes a step and at most 63 (in a step of 9 returns).
+# Nearest neighbour associates fewer than half of its returns rightly (precision 0.397), keeps 80
+# landmarks for the 40 true ones, 52 of them spurious, and its ATE is 4.619 m against 1.840 m with
+# the association known. JCBB, on the same returns, reaches precision 0.954 with 33 landmarks, 3
+# spurious, and an ATE of 1.814 m, as good as the known association on this draw. Its search visited
+# a median of 3 nodes a step and at most 63 (in a step of 9 returns).
 
 # %%
 fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), sharex=True, sharey=True)
@@ -243,7 +245,8 @@ for draw_seed in range(1, 6):
         row[strategy], row[f"{strategy}_precision"] = se.metrics.ate(est, draw), \
             se.metrics.association_scores(est, draw)["precision"]
     draw_rows.append(row)
-    print(f"seed {draw_seed}: ATE known {row['known']:.2f} m, nn {row['nn']:.2f} m (precision {row['nn_precision']:.2f}), "
+    print(f"seed {draw_seed}: ATE known {row['known']:.2f} m, nn {row['nn']:.2f} m "
+          f"(precision {row['nn_precision']:.2f}), "
           f"jcbb {row['jcbb']:.2f} m (precision {row['jcbb_precision']:.2f})")
 jcbb_better = sum(r["jcbb_precision"] > r["nn_precision"] for r in draw_rows)
 jcbb_close = sum(r["jcbb"] <= 1.25 * r["known"] for r in draw_rows)
@@ -282,10 +285,11 @@ for key, row in dense_rows.items():
 # %% [markdown]
 # ## One wrong association at a loop closure
 #
-# The moment that matters most is the **[loop closure](../docs/glossary.md#loop-closure)**: the first time, after a lap, that the
-# filter sees again a landmark it mapped at the start. Take the known-association filter and
-# change one thing: at that moment, its return is paired with the landmark's twin (also mapped at
-# the start), the mistake a search among twins can make. Everything else is the same data.
+# The moment that matters most is the **[loop closure](../docs/glossary.md#loop-closure)**: the
+# first time, after a lap, that the filter sees again a landmark it mapped at the start. Take the
+# known-association filter and change one thing: at that moment, its return is paired with the
+# landmark's twin (also mapped at the start), the mistake a search among twins can make. Everything
+# else is the same data.
 
 # %%
 lap = world.route.length / world.route.speed
@@ -326,15 +330,15 @@ plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Near the end of the first lap the filter's position error reaches 7.62 m (step 59), and its
-# own position sd is 3.05 m, three times the distance between twins: this is where an
-# association has twins to confuse. Before the wrong pairing the two filters are the same filter. The update at the loop closure
-# moves the pose, the twin and, through their correlations, every landmark in the state: the two
-# positions are 0.267 m apart right after it. Later returns pull the two filters closer, but
-# never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The filter
-# keeps only its latest mean and covariance, and the wrong update is folded into them; no later
-# measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and
-# 1.849 m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good.
+# Near the end of the first lap the filter's position error reaches 7.62 m (step 59), and its own
+# position sd is 3.05 m, three times the distance between twins: this is where an association has
+# twins to confuse. Before the wrong pairing the two filters are the same filter. The update at the
+# loop closure moves the pose, the twin and, through their correlations, every landmark in the
+# state: the two positions are 0.267 m apart right after it. Later returns pull the two filters
+# closer, but never together: the smallest gap after step 76 is 0.013 m, and 0.061 m at the end. The
+# filter keeps only its latest mean and covariance, and the wrong update is folded into them; no
+# later measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and 1.849
+# m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good.
 #
 # ## A recorded run without its barcodes
 #

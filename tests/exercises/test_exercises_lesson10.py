@@ -41,7 +41,9 @@ def test_each_gate_mistake_gets_its_hint():
 
 def test_the_gate_checker_guards_its_input():
     assert "True or False" in lesson10.check_gate(lambda y, s, p=0.99: 3.0).message
-    assert "not implemented" in lesson10.check_gate(lambda y, s, p=0.99: (_ for _ in ()).throw(NotImplementedError())).message
+    def unsolved(y, s, p=0.99):
+        raise NotImplementedError
+    assert "not implemented" in lesson10.check_gate(unsolved).message
 
 
 def test_each_pruning_mistake_gets_its_hint():
