@@ -73,16 +73,26 @@ METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 estimates, rows = se.compare(data, model, METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
 print(se.metrics.format_table(rows))
 errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
+LABEL = {method: est.method for method, est in estimates.items()}  # the tables' names, used by every figure
 filter_error = np.mean([errors["ekf"].mean(), errors["fastslam"].mean()])
-smoother_error = np.mean([errors[m].mean() for m in ("gauss-newton", "vi-structured", "vi-mean-field")])
+SMOOTHERS = ["vi-mean-field", "vi-structured", "gauss-newton"]
+smoother_error = np.mean([errors[m].mean() for m in SMOOTHERS])
 print(f"mean position error: filters {filter_error:.2f} m, smoothers {smoother_error:.2f} m")
+print(f"largest gap between structured VI's and Gauss-Newton's position errors: "
+      f"{np.abs(errors['vi-structured'] - errors['gauss-newton']).max():.3f} m")
 
 # %% [markdown]
-# Every method beats dead reckoning by a wide margin, and every smoother is
-# closer to the truth than either filter. The three smoothers land close
-# together: they describe the same thing, the posterior given all the data,
-# and differ in how they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian,
-# or a Gaussian fitted by maximising the [ELBO](../docs/glossary.md#elbo), whose mean need not be the MAP).
+# Every method beats dead reckoning by a wide margin, and every smoother's
+# path is closer to the truth than either filter's, by pose error and by
+# [ATE](../docs/glossary.md#ate) (the error left once the whole path is aligned to the truth). The smoothers
+# describe the same thing, the posterior given all the data, and differ in how
+# they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian, or a Gaussian
+# fitted by maximising the [ELBO](../docs/glossary.md#elbo), whose mean need not be the MAP).
+# Gauss-Newton and structured VI end on the same path: their position errors
+# never differ by more than a centimetre. Mean-field VI has the same ATE, so
+# the same shape, but a larger pose error: its path is that shape shifted and
+# turned a little, the directions a long chain pins down least well. Its map
+# is no better than FastSLAM's.
 #
 # ## Error over time
 #
@@ -95,27 +105,70 @@ steps = np.arange(data.n_steps)
 fig, ax = plt.subplots(figsize=(10, 4))
 for method, error in errors.items():
     style = "-" if estimates[method].kind == "smoother" else "--"
-    ax.plot(steps, error, style, color=method_color(method), lw=1.2, label=f"{method} ({estimates[method].kind})")
+    ax.plot(steps, error, style, color=method_color(method), lw=1.2,
+            label=f"{LABEL[method]} ({estimates[method].kind})")
 ax.set(xlabel="step t", ylabel="position error [m]", title="Position error of each estimate of pose t")
 ax.set_yscale("log")
-ax.legend(ncol=3, fontsize="small")
+ax.legend(ncol=3, fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.18), frameon=False)
 plt.show()
 
-half = data.n_steps // 2
-print(f"first half of the run: EKF {errors['ekf'][:half].mean():.2f} m, Gauss-Newton {errors['gauss-newton'][:half].mean():.2f} m")
+quarter = data.n_steps // 4
+print(f"{'mean position error [m]':24s}" + "".join(f"  steps {q * quarter:3d}-{(q + 1) * quarter - 1:3d}" for q in range(4)))
+for method in METHODS:
+    print(f"{LABEL[method]:24s}" + "".join(f"  {errors[method][q * quarter:(q + 1) * quarter].mean():13.2f}"
+                                               for q in range(4)))
+ratios = [errors["ekf"][q * quarter:(q + 1) * quarter].mean() / errors["gauss-newton"][q * quarter:(q + 1) * quarter].mean()
+          for q in range(4)]
+print(f"{'EKF / Gauss-Newton':24s}" + "".join(f"  {r:13.2f}" for r in ratios))
+for method in SMOOTHERS:
+    print(f"{LABEL[method]} below EKF-SLAM at {np.mean(errors[method] < errors['ekf']):.0%} of the steps, "
+          f"below FastSLAM at {np.mean(errors[method] < errors['fastslam']):.0%}")
 print(f"last step: EKF {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
 
 # %% [markdown]
-# The smoothers' curves (solid) lie below the filters' (dashed) almost
-# everywhere, and most clearly early in the run: the first laps are
-# estimated by the filters from little data, by the smoothers from
-# everything that came after.
+# Structured VI's curve hides under Gauss-Newton's. Those two smoothers
+# (solid) are below EKF-SLAM at most steps and below FastSLAM at about
+# seven steps in ten, and their mean error is below both filters' in every
+# quarter of the run. Mean-field VI is the weak smoother: in the first quarter
+# it is no better than the EKF.
 #
-# At the very last step a filter and a smoother use exactly the same data, so
-# in a linear Gaussian world their estimates would coincide there. They do not
-# quite here, because the EKF linearised each step once, at the estimate it had
-# then, and cannot take those linearisations back. A smoother relinearises
-# everything at every iteration.
+# Read the last row of the table: the smoother's lead over the EKF does not
+# shrink as the run goes on, it grows, and it is largest at the end. That is
+# not what "the smoother sees the future" alone predicts: at the last step a
+# filter and a smoother use exactly the same data, and in a linear Gaussian
+# world their estimates would coincide there. Here the EKF's error at the last
+# step is more than twice Gauss-Newton's. The EKF linearised each step once,
+# at the estimate it had then, and cannot take those linearisations back; their
+# errors pile up along the run. A smoother relinearises everything at every
+# iteration.
+#
+# So a smoother wins twice: it uses the data that came after, and it
+# relinearises. The two can be told apart. Run Gauss-Newton on the data up to
+# step $t$ only and keep its estimate of pose $t$: that is a filter that
+# relinearises (it sees no future). Compare it with the EKF at $t$ (the gain of
+# relinearising) and with the smoother on all the data at $t$ (the gain of the
+# future).
+
+# %%
+checkpoints = np.arange(25, data.n_steps + 1, 25)
+relinearised = []
+for t in checkpoints:
+    part = data.truncate(int(t))
+    last = se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
+    relinearised.append(np.linalg.norm(last.poses[-1, :2] - data.true_poses[t - 1, :2]))
+relinearised = np.array(relinearised)
+print(f"{'step t':>6s} {'EKF-SLAM':>9s} {'GN, data to t':>14s} {'GN, all data':>13s}   (position error of pose t [m])")
+for t, mid in zip(checkpoints, relinearised):
+    print(f"{t - 1:6d} {errors['ekf'][t - 1]:9.2f} {mid:14.2f} {errors['gauss-newton'][t - 1]:13.2f}")
+print(f"mean over the {len(checkpoints)} steps: EKF-SLAM {errors['ekf'][checkpoints - 1].mean():.2f} m, "
+      f"GN on the data to t {relinearised.mean():.2f} m, GN on all the data {errors['gauss-newton'][checkpoints - 1].mean():.2f} m")
+
+# %% [markdown]
+# On average both gains are real: relinearising alone lowers the EKF's error,
+# and the data that came after lower it again (not at every step: at a few
+# steps the relinearising filter is no better than the EKF). At the last step the two
+# Gauss-Newton columns are the same estimate, and the whole gap to the EKF
+# there is the linearisation.
 #
 # ## What a loop closure does
 #
@@ -181,7 +234,8 @@ plt.show()
 # iteration. Here is the structured variational smoother (lesson 5) on the data up to the
 # loop closure, started from dead reckoning: each frame is the mean of $q$ and its 2σ
 # ellipses after one more iteration, beside the objective it climbs, the ELBO. The whole path
-# bends into place together, and within a few iterations the ELBO stops changing.
+# bends into place together: after the first iteration the ELBO is already within a few nats
+# of where it ends, and the later iterations only polish.
 
 # %%
 from slamedu.plotting.animation import show, variational_animation, variational_snapshots
@@ -242,27 +296,41 @@ for run in range(N_RUNS):
         nees[method].append(se.metrics.pose_nees(est, run_data))
 lo, hi = se.metrics.chi2_band(3, N_RUNS)
 print(f"95% band for the mean of {N_RUNS} runs: [{lo:.2f}, {hi:.2f}]")
+print(f"{'method':24s} {'average NEES':>12s}   steps inside the band / above it / below it")
 for method, values in nees.items():
     mean = np.mean(values, axis=0)
-    print(f"{method:15s} average NEES {mean.mean():12.4g}   steps inside the band: {np.mean((mean >= lo) & (mean <= hi)):.0%}")
+    print(f"{LABEL[method]:24s} {mean.mean():12.4g}   {np.mean((mean >= lo) & (mean <= hi)):6.0%} "
+          f"{np.mean(mean > hi):6.0%} {np.mean(mean < lo):6.0%}")
 
 # %%
-fig, ax = plt.subplots(figsize=(10, 4.5))
-for i, (method, values) in enumerate(nees.items()):
-    plot_nees(ax, np.array(values), dof=3, label=method, color=method_color(method), band=(i == 0))
-ax.set_title(f"Pose NEES, mean of {N_RUNS} runs (log scale)")
-ax.legend(ncol=3, fontsize="small")
+# Two panels, one per regime: a linear axis where the consistent estimates can be read against the
+# band, a log axis for the overconfident ones, whose NEES spans many orders of magnitude.
+HONEST, OVERCONFIDENT = ["ekf", "vi-structured", "gauss-newton"], ["vi-mean-field", "fastslam"]
+fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+for group, ax, log in ((HONEST, top, False), (OVERCONFIDENT, bottom, True)):
+    for i, method in enumerate(group):
+        plot_nees(ax, np.array(nees[method]), dof=3, label=LABEL[method], color=method_color(method),
+                  band=(i == 0), log=log)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize="small")
+top.set_ylim(0, 10)
+top.set(xlabel="", title=f"Pose NEES, mean of {N_RUNS} runs: the estimates near the band (linear axis)")
+bottom.set_title("the overconfident estimates (log axis; the band is the grey strip at the bottom)")
+fig.tight_layout()
 plt.show()
 
 # %% [markdown]
 # Three groups appear.
 #
-# - **Gauss-Newton's Laplace covariance and the structured variational
-#   family** stay in the band nearly everywhere: they keep the correlations
-#   between consecutive poses, and their Gaussian describes this posterior well.
-# - **EKF-SLAM** is close to honest but drifts above the band at times: each
-#   linearisation error it makes is never undone, and it does not know about
-#   them.
+# - **Gauss-Newton's Laplace covariance** stays in the band at nine steps in
+#   ten: it keeps the correlations between consecutive poses, and its Gaussian
+#   describes this posterior well.
+# - **EKF-SLAM and structured VI** are close to honest: their NEES averaged
+#   over the whole run lies inside the band, but at about a third of the steps
+#   the curve is above it, and almost never below. Both claim a little more
+#   certainty than they have. The EKF's linearisation errors are never undone
+#   and it does not know about them; structured VI maximises the ELBO, which
+#   means minimising $\mathrm{KL}(q \,\|\, p)$, and that divergence prefers a $q$
+#   narrower than the posterior (lesson 5 shows the same on the seed world).
 # - **Mean-field** variational inference and **FastSLAM** are overconfident,
 #   by orders of magnitude. Mean-field is a known effect: a factorised
 #   Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches the
@@ -290,9 +358,11 @@ for matched in (False, True):
 # Finally, the map and path of every estimate over the truth, with 2σ
 # ellipses (landmarks never observed are left out: their estimate is just the
 # prior). The filters' laps fan out around the true path, the EKF's most,
-# and their landmarks sit further from the stars; the smoothers' laps lie on
-# top of one another and of the truth. FastSLAM's landmark ellipses are
-# mostly too small to see: the overconfidence of the NEES plot, drawn on the map.
+# and the EKF's landmarks sit furthest from the stars (its map error in the
+# first table is more than twice that of Gauss-Newton and structured VI); the
+# smoothers' laps lie on top of one another and of the truth. FastSLAM's
+# landmark ellipses are mostly too small to see: the overconfidence of the
+# NEES plot, drawn on the map.
 
 # %%
 fig = plot_comparison(data, estimates, title="Every estimate of the same run (matched model)")
@@ -302,13 +372,16 @@ plt.show()
 # ## Summary
 #
 # - A filter's estimate of step $t$ uses the data up to $t$; a smoother's uses
-#   all of it. On past poses the smoothers' errors are clearly lower.
+#   all of it. The smoothers' errors are lower, and their lead over the EKF
+#   grows along the run: a smoother uses the data that came after *and*
+#   relinearises, and at the last step only the second is left.
 # - A loop closure moves the whole past path in a smoother; a filter keeps
 #   only its current pose, so its past estimates never improve.
 # - Gauss-Newton finds a local optimum: start it from a filter's estimate.
-# - Gauss-Newton's Laplace covariance and the structured variational family
-#   are consistent here; EKF-SLAM nearly so; mean-field VI and FastSLAM are
-#   overconfident, each for a reason we can name. With a wrong noise model,
+# - Gauss-Newton's Laplace covariance is consistent here; EKF-SLAM and
+#   structured VI nearly so (a little overconfident at a third of the steps);
+#   mean-field VI and FastSLAM are overconfident by orders of magnitude, each
+#   for a reason we can name. With a wrong noise model,
 #   every estimator is overconfident.
 #
 # ## Exercises

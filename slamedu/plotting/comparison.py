@@ -49,13 +49,17 @@ def plot_comparison(data: Dataset, estimates: dict, n_std: float = 2.0, title: s
         steps = np.arange(data.n_steps)
         dead = np.linalg.norm(data.dead_reckoning[:, :2] - data.true_poses[:, :2], axis=1)
         ax.plot(steps, dead, DEAD_RECKONING_LINESTYLE, color=DEAD_RECKONING_COLOR, lw=1.0, label="dead reckoning")
+        curves = [dead]
         for method, est in estimates.items():
-            ax.plot(steps, metrics.position_errors(est, data), "-", color=method_color(method), lw=1.2,
-                    label=f"{est.method} ({est.kind})")
+            curves.append(metrics.position_errors(est, data))
+            ax.plot(steps, curves[-1], "-", color=method_color(method), lw=1.2, label=f"{est.method} ({est.kind})")
         ax.set(xlabel="step t", ylabel="position error [m]", title="position error against the step")
         ax.set_yscale("log")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="x-small", loc="lower right", framealpha=0.8)
+        values = np.concatenate(curves)
+        low, high = values[values > 0].min(), values.max()
+        ax.set_ylim(low / 1.5, high * (high / low) ** 0.7)  # the top of the log axis left free for the legend
+        ax.legend(fontsize="x-small", loc="upper center", ncol=2, framealpha=0.8)
     for ax in flat[n_panels:]:
         fig.delaxes(ax)
     handles, labels = flat[0].get_legend_handles_labels()
