@@ -120,10 +120,15 @@ for method in METHODS:
 ratios = [errors["ekf"][q * quarter:(q + 1) * quarter].mean() / errors["gauss-newton"][q * quarter:(q + 1) * quarter].mean()
           for q in range(4)]
 print(f"{'EKF / Gauss-Newton':24s}" + "".join(f"  {r:13.2f}" for r in ratios))
+half = data.n_steps // 2
+segments = {"first half": slice(0, half), "second half": slice(half, None), "last quarter": slice(3 * quarter, None)}
+print("EKF-SLAM / Gauss-Newton mean position error: " + ", ".join(
+    f"{name} (steps {range(data.n_steps)[part][0]}-{range(data.n_steps)[part][-1]}) "
+    f"{errors['ekf'][part].mean() / errors['gauss-newton'][part].mean():.2f}" for name, part in segments.items()))
 for method in SMOOTHERS:
     print(f"{LABEL[method]} below EKF-SLAM at {np.mean(errors[method] < errors['ekf']):.0%} of the steps, "
           f"below FastSLAM at {np.mean(errors[method] < errors['fastslam']):.0%}")
-print(f"last step: EKF {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
+print(f"last step: EKF-SLAM {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
 
 # %% [markdown]
 # Structured VI's curve hides under Gauss-Newton's. Those two smoothers
@@ -286,35 +291,38 @@ print(f"Gauss-Newton from the EKF:        pose RMSE {se.metrics.summary(from_ekf
 
 # %%
 mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
-mc_model = mc_world.model()
-nees = {method: [] for method in METHODS}
-for run in range(N_RUNS):
-    run_data = se.simulate(mc_world, seed=100 + run)
-    run_estimates, _ = se.compare(run_data, mc_model, METHODS, n_particles=200, fastslam_version=1, seed=run,
-                                  progress=False)
-    for method, est in run_estimates.items():
-        nees[method].append(se.metrics.pose_nees(est, run_data))
+# N_RUNS noise draws of the same world, every estimator on each; n_jobs=-1 would use every core
+# (the numbers are the same whatever n_jobs: each world has its own seeds).
+study = se.experiments.study(mc_world, METHODS, N_RUNS, seed=100, n_jobs=1, progress=False,
+                             options=se.estimators.Options(n_particles=200, fastslam_version=1, progress=False))
+nees = {method: np.array([world_result.pose_nees[method] for world_result in study]) for method in METHODS}
 lo, hi = se.metrics.chi2_band(3, N_RUNS)
 print(f"95% band for the mean of {N_RUNS} runs: [{lo:.2f}, {hi:.2f}]")
-print(f"{'method':24s} {'average NEES':>12s}   steps inside the band / above it / below it")
+print(f"{'method':24s} {'average NEES':>12s} {'median step':>12s}   steps inside the band / above it / below it")
+inside = {}
 for method, values in nees.items():
-    mean = np.mean(values, axis=0)
-    print(f"{LABEL[method]:24s} {mean.mean():12.4g}   {np.mean((mean >= lo) & (mean <= hi)):6.0%} "
+    mean = values.mean(axis=0)
+    inside[method] = np.mean((mean >= lo) & (mean <= hi))
+    print(f"{LABEL[method]:24s} {mean.mean():12.4g} {np.median(mean):12.4g}   {inside[method]:6.0%} "
           f"{np.mean(mean > hi):6.0%} {np.mean(mean < lo):6.0%}")
 
 # %%
-# Two panels, one per regime: a linear axis where the consistent estimates can be read against the
-# band, a log axis for the overconfident ones, whose NEES spans many orders of magnitude.
-HONEST, OVERCONFIDENT = ["ekf", "vi-structured", "gauss-newton"], ["vi-mean-field", "fastslam"]
-fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-for group, ax, log in ((HONEST, top, False), (OVERCONFIDENT, bottom, True)):
-    for i, method in enumerate(group):
-        plot_nees(ax, np.array(nees[method]), dof=3, label=LABEL[method], color=method_color(method),
-                  band=(i == 0), log=log)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1), fontsize="small")
-top.set_ylim(0, 10)
-top.set(xlabel="", title=f"Pose NEES, mean of {N_RUNS} runs: the estimates near the band (linear axis)")
-bottom.set_title("the overconfident estimates (log axis; the band is the grey strip at the bottom)")
+# One panel per method, each with its own axis: linear where the curve stays within a few times the
+# band, logarithmic where it spans orders of magnitude. The grey strip is the band in every panel.
+fig, axes = plt.subplots(len(METHODS), 1, figsize=(10, 2.1 * len(METHODS)), sharex=True)
+for ax, method in zip(axes, METHODS):
+    mean = nees[method].mean(axis=0)
+    log = mean.max() > 10 * hi
+    plot_nees(ax, nees[method], dof=3, label="mean NEES", color=method_color(method), log=log)
+    ax.get_legend().remove()
+    ax.set(xlabel="", ylabel="NEES" + (" (log)" if log else ""))
+    if not log:
+        ax.set_ylim(0, max(2 * hi, 1.1 * mean.max()))
+    ax.set_title(f"{LABEL[method]}: {inside[method]:.0%} of the steps in the band", fontsize="medium", loc="left")
+axes[-1].set_xlabel("step")
+handles, labels = axes[0].get_legend_handles_labels()
+fig.legend(handles, labels, loc="upper center", ncol=3, frameon=False, bbox_to_anchor=(0.5, 1.0))
+fig.suptitle(f"Pose NEES, mean of {N_RUNS} runs, against its 95% band", y=1.03)
 fig.tight_layout()
 plt.show()
 

@@ -21,7 +21,8 @@ from functools import partial
 
 import numpy as np
 
-from .. import metrics, simulate
+from .. import metrics
+from ..simulate import simulate
 from ..estimators.registry import Options, parse_methods
 from ..validation import positive_int
 from .comparison import compare
