@@ -48,8 +48,8 @@ plt.rcParams["figure.dpi"] = 100
 # %% [markdown]
 # ## The theory
 #
-# Write $k$ for the number of landmarks seen per step (about ten in the
-# worlds below), $K = kT$ for the number of observations, $N$ for the number
+# Write $k$ for the number of landmarks seen per step (the sweep below
+# prints it for its worlds), $K = kT$ for the number of observations, $N$ for the number
 # of particles and $n = 3T + 2M$ for the number of unknowns of a smoother.
 #
 # | estimator | cost | memory |
@@ -69,8 +69,7 @@ plt.rcParams["figure.dpi"] = 100
 # ## Measured: every estimator against T and against M
 #
 # `se.bench.sweep` runs each estimator on circuit worlds of growing length
-# (map fixed) and growing map (length fixed), about ten landmarks in view per
-# step, and records run time and peak memory. (`slamedu bench` runs the same
+# (map fixed) and growing map (length fixed), and records run time and peak memory. (`slamedu bench` runs the same
 # sweep from the shell and writes a CSV.)
 
 # %%
@@ -88,6 +87,9 @@ for method in dict.fromkeys(r["method"] for r in rows):
     smoother = method in se.estimators.names("smoother")
     print(f"{method:15s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
           f"{per_iteration[(method, 'T')] if smoother else float('nan'):20.2f}  {iterations if smoother else ''}")
+in_view = {axis: [r["n_obs"] / r["n_steps"] for r in rows if r["method"] == "ekf" and r["sweep"] == axis] for axis in "TM"}
+print(f"observations per step k: {min(in_view['T']):.1f} to {max(in_view['T']):.1f} in the T sweep, "
+      f"{min(in_view['M']):.1f} to {max(in_view['M']):.1f} in the M sweep")
 
 # %%
 fig = plot_scaling(rows, memory=False)  # memory: below, where it matters
@@ -107,6 +109,45 @@ plt.show()
 # points is good to a few tenths and the order of two close slopes can flip
 # from run to run. The EKF's quadratic cost shows once the fixed cost is
 # taken out, in the next section.
+#
+# ### The mean field's slope against its theory
+#
+# The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
+# the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
+# number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
+# The table's per-iteration slope for `vi-mean-field` is that exponent fitted to the raw times.
+# Take it apart. First count, with no clock: how $T + K$ grows in the sweep's worlds. Then fit the
+# per-iteration time with a straight line in $T + K$,
+#
+# $$ t_{\text{iteration}} \approx a + b\,(T + K), $$
+#
+# where $b$ is the cost per factor, the term the theory is about, and $a$ is what an iteration
+# costs whatever $T$ is: the Python and numpy calls an iteration makes the same number of times
+# at any length, and the work on the map, which this sweep keeps at 50 landmarks.
+
+# %%
+mean_field = [r for r in rows if r["method"] == "vi-mean-field" and r["sweep"] == "T"]
+lengths = np.array([r["n_steps"] for r in mean_field])
+factors = lengths + np.array([r["n_obs"] for r in mean_field])  # T + K, counted
+iteration_s = np.array([r["time_per_iteration_s"] for r in mean_field])
+b, a = np.polyfit(factors, iteration_s, 1)
+print(f"T + K grows like T^{fit_slope(lengths, factors):.2f} (counted)")
+print(f"fitted line: time per iteration = {1e3 * a:.1f} ms + {1e6 * b:.2f} µs × (T + K)")
+print(f"{'T':>6s} {'T + K':>7s} {'measured [ms]':>14s} {'line [ms]':>10s} {'fixed part a':>13s}")
+for n_steps, n_factors, measured in zip(lengths, factors, iteration_s):
+    line = a + b * n_factors
+    print(f"{n_steps:6d} {n_factors:7d} {1e3 * measured:14.1f} {1e3 * line:10.1f} {a / line:13.0%}")
+print(f"slope against T: of the measured times {fit_slope(lengths, iteration_s):.2f}, "
+      f"of the fitted line's growing part b (T + K) {fit_slope(lengths, b * factors):.2f}")
+
+# %% [markdown]
+# The count says what the theory needs: $T + K$ grows like $T$ to the power printed first, close
+# to 1. The clock is read through the line. A fixed part $a$ that is a large share of an
+# iteration at the shortest run flattens the log-log line through the raw times, so their slope
+# comes out below 1 although the part that grows is linear; that share falls as $T$ grows (the
+# last column), and by the line the raw slope would rise toward 1 over longer runs. Timings on a shared machine
+# scatter, so how well four points fit a line, and the share itself, move from run to run; run
+# the cell again, or `slamedu bench` over longer runs, to see how much.
 #
 # ## EKF-SLAM is quadratic in the map
 #
