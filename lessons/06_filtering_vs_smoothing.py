@@ -137,12 +137,14 @@ print(f"last step: EKF-SLAM {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gau
 # quarter of the run. Mean-field VI is the weak smoother: in the first quarter
 # it is no better than the EKF.
 #
-# Read the last row of the table: the smoother's lead over the EKF does not
-# shrink as the run goes on, it grows, and it is largest at the end. That is
+# Read the last rows of the table: the smoother's lead over the EKF does not
+# shrink as the run goes on, it grows, and it is largest at the end. The EKF's mean
+# error is 1.47 times Gauss-Newton's over the first half, 1.82 times over the second
+# half and 1.96 times over the last quarter. That is
 # not what "the smoother sees the future" alone predicts: at the last step a
 # filter and a smoother use exactly the same data, and in a linear Gaussian
 # world their estimates would coincide there. Here the EKF's error at the last
-# step is more than twice Gauss-Newton's. The EKF linearised each step once,
+# step, 2.21 m, is more than twice Gauss-Newton's, 0.88 m. The EKF linearised each step once,
 # at the estimate it had then, and cannot take those linearisations back; their
 # errors pile up along the run. A smoother relinearises everything at every
 # iteration.
@@ -239,8 +241,8 @@ plt.show()
 # iteration. Here is the structured variational smoother (lesson 5) on the data up to the
 # loop closure, started from dead reckoning: each frame is the mean of $q$ and its 2σ
 # ellipses after one more iteration, beside the objective it climbs, the ELBO. The whole path
-# bends into place together: after the first iteration the ELBO is already within a few nats
-# of where it ends, and the later iterations only polish.
+# bends into place together: the first iteration leaves the ELBO far below its end (printed
+# below), the second brings it within a few nats of it, and the later iterations only polish.
 
 # %%
 from slamedu.plotting.animation import show, variational_animation, variational_snapshots
@@ -305,6 +307,34 @@ for method, values in nees.items():
     inside[method] = np.mean((mean >= lo) & (mean <= hi))
     print(f"{LABEL[method]:24s} {mean.mean():12.4g} {np.median(mean):12.4g}   {inside[method]:6.0%} "
           f"{np.mean(mean > hi):6.0%} {np.mean(mean < lo):6.0%}")
+# A mean over runs is pulled by a few bad runs: each world's own average NEES
+print(f"\n{'method':24s} {'median world':>12s} {'worst world':>12s}   (a world's NEES averaged over its steps)")
+for method, values in nees.items():
+    per_world = values.mean(axis=1)
+    print(f"{LABEL[method]:24s} {np.median(per_world):12.4g} {per_world.max():12.4g}")
+
+
+def first_closure(run_data, gap=40):
+    """The first step that sees again a landmark first seen at least `gap` steps earlier (as below)."""
+    seen = {}
+    for t, j in zip(run_data.obs_step, run_data.obs_landmark):
+        if j in seen and t - seen[j] >= gap:
+            return int(t)
+        seen.setdefault(j, t)
+
+
+closures = [first_closure(se.simulate(mc_world, seed=world_result.data_seed)) for world_result in study]
+c = min(closures)
+ekf_mean = nees["ekf"].mean(axis=0)
+in_band = (ekf_mean >= lo) & (ekf_mean <= hi)
+print(f"\nfirst loop closure of the {N_RUNS} worlds: step {min(closures)} to {max(closures)}")
+print(f"EKF-SLAM's mean NEES in the band: {in_band[:c].mean():.0%} of steps 0-{c - 1}, "
+      f"{in_band[c:].mean():.0%} of steps {c}-{len(ekf_mean) - 1}")
+ekf_world = nees["ekf"].mean(axis=1)
+before = np.array([world_result.pose_errors["ekf"][:c].max() for world_result in study])
+for i in np.argsort(ekf_world)[::-1][:2]:
+    print(f"EKF-SLAM world {i}: average NEES {ekf_world[i]:.1f}, largest position error before step {c}: {before[i]:.1f} m")
+print(f"EKF-SLAM, median over the worlds of the largest position error before step {c}: {np.median(before):.1f} m")
 
 # %%
 # One panel per method, each with its own axis: linear where the curve stays within a few times the
@@ -327,25 +357,32 @@ fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Three groups appear.
+# No estimate stays in the band throughout, and none is below it: with 25 runs the band is
+# narrow, and every estimate claims at least a little more certainty than it has. Read each
+# panel with the printed numbers.
 #
-# - **Gauss-Newton's Laplace covariance** stays in the band at nine steps in
-#   ten: it keeps the correlations between consecutive poses, and its Gaussian
-#   describes this posterior well.
-# - **EKF-SLAM and structured VI** are close to honest: their NEES averaged
-#   over the whole run lies inside the band, but at about a third of the steps
-#   the curve is above it, and almost never below. Both claim a little more
-#   certainty than they have. The EKF's linearisation errors are never undone
-#   and it does not know about them; structured VI maximises the ELBO, which
-#   means minimising $\mathrm{KL}(q \,\|\, p)$, and that divergence prefers a $q$
-#   narrower than the posterior (lesson 5 shows the same on the seed world).
-# - **Mean-field** variational inference and **FastSLAM** are overconfident,
-#   by orders of magnitude. Mean-field is a known effect: a factorised
-#   Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches the
-#   *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than its
-#   marginal variances when poses are strongly correlated, as along a chain
-#   (lesson 5). FastSLAM's particles collapse onto few ancestors (lesson 4),
-#   and its covariance is the spread of a cloud that has lost its diversity.
+# - **Gauss-Newton's Laplace covariance** comes closest: its mean NEES is in the band at 31%
+#   of the steps and just above it at the rest (4.219 on average, against the band's top
+#   at 4.03; its median world averages 3.455). The Laplace Gaussian is fitted at the MAP to
+#   the curvature there; the posterior of a nonlinear model is a little wider than that.
+# - **EKF-SLAM** is in the band at 97% of the steps before the first loop closure (step 62
+#   in every world) and at none after it. Two worlds do it: there the EKF reaches the
+#   closure 11.0 m and 6.7 m off (the median world's largest error before the closure is
+#   4.2 m), the re-sighting of an old landmark shrinks its covariance at once, more than its
+#   single linearised update corrects the estimate, and those two worlds average NEES 299.8
+#   and 35.2, against 4.281 for the median world. A mean over runs is that sensitive to a
+#   few bad runs, and an EKF that goes wrong at a loop closure does not know it.
+# - **Structured VI** is above the band at 99% of the steps, by about a factor of two
+#   (5.863 on average): its covariance is too small. It maximises the ELBO, which means
+#   minimising $\mathrm{KL}(q \,\|\, p)$, and that divergence prefers a $q$ narrower than
+#   the posterior (lesson 5 shows the same on the seed world).
+# - **Mean-field** variational inference and **FastSLAM** are overconfident by orders of
+#   magnitude (906.6 and 6.494e+11 on average, log axes in their panels). Mean-field is a
+#   known effect: a factorised Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches
+#   the *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than
+#   its marginal variances when poses are strongly correlated, as along a chain (lesson 5).
+#   FastSLAM's particles collapse onto few ancestors (lesson 4), and its covariance is the
+#   spread of a cloud that has lost its diversity.
 #
 # The seed world shows what a *wrong* model does: with the seed's assumed
 # motion noise, ten times too small, the EKF's NEES is far above even the
@@ -386,11 +423,12 @@ plt.show()
 # - A loop closure moves the whole past path in a smoother; a filter keeps
 #   only its current pose, so its past estimates never improve.
 # - Gauss-Newton finds a local optimum: start it from a filter's estimate.
-# - Gauss-Newton's Laplace covariance is consistent here; EKF-SLAM and
-#   structured VI nearly so (a little overconfident at a third of the steps);
-#   mean-field VI and FastSLAM are overconfident by orders of magnitude, each
-#   for a reason we can name. With a wrong noise model,
-#   every estimator is overconfident.
+# - No estimate is consistent at every step over 25 runs. Gauss-Newton's Laplace covariance
+#   comes closest (just above the band); EKF-SLAM is in the band until its first loop closure,
+#   where it goes wrong in two worlds that pull the mean far above; structured VI is too
+#   narrow by about a factor of two in NEES; mean-field VI and FastSLAM are overconfident by
+#   orders of magnitude, each for a reason we can name. With a wrong noise model, the EKF is
+#   overconfident too.
 #
 # ## Exercises
 #
