@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, sweep
+from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, measure, sweep
 from slamedu.plotting import plot_scaling
 
 
@@ -115,21 +115,26 @@ plt.show()
 # The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
 # the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
 # number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
-# The table's per-iteration slope for `vi-mean-field` is that exponent fitted to the raw times.
-# Take it apart. First count, with no clock: how $T + K$ grows in the sweep's worlds. Then fit the
+# The table's per-iteration slope for `vi-mean-field` is that exponent fitted to the raw times of
+# single runs. Take it apart, on a longer range of $T$ (to 4000 steps, map fixed at 50 landmarks,
+# the best of 3 runs at each length). First count, with no clock: how $T + K$ grows. Then fit the
 # per-iteration time with a straight line in $T + K$,
 #
 # $$ t_{\text{iteration}} \approx a + b\,(T + K), $$
 #
 # where $b$ is the cost per factor, the term the theory is about, and $a$ is what an iteration
-# costs whatever $T$ is: the Python and numpy calls an iteration makes the same number of times
-# at any length, and the work on the map, which this sweep keeps at 50 landmarks.
+# costs whatever $T$ is: the Python, numpy and torch calls an iteration makes the same number of
+# times at any length, and the work on the map, which stays at 50 landmarks.
 
 # %%
-mean_field = [r for r in rows if r["method"] == "vi-mean-field" and r["sweep"] == "T"]
-lengths = np.array([r["n_steps"] for r in mean_field])
-factors = lengths + np.array([r["n_obs"] for r in mean_field])  # T + K, counted
-iteration_s = np.array([r["time_per_iteration_s"] for r in mean_field])
+options = se.estimators.Options(n_particles=100, progress=False)
+lengths = np.array([250, 500, 1000, 2000, 4000])
+factors, iteration_s = [], []
+for n_steps in lengths:
+    runs = [measure("vi-mean-field", int(n_steps), 50, options) for _ in range(3)]  # the best of 3
+    factors.append(runs[0]["n_steps"] + runs[0]["n_obs"])  # T + K, counted
+    iteration_s.append(min(r["time_s"] / r["iterations"] for r in runs))
+factors, iteration_s = np.array(factors), np.array(iteration_s)
 b, a = np.polyfit(factors, iteration_s, 1)
 print(f"T + K grows like T^{fit_slope(lengths, factors):.2f} (counted)")
 print(f"fitted line: time per iteration = {1e3 * a:.1f} ms + {1e6 * b:.2f} µs × (T + K)")
@@ -137,17 +142,22 @@ print(f"{'T':>6s} {'T + K':>7s} {'measured [ms]':>14s} {'line [ms]':>10s} {'fixe
 for n_steps, n_factors, measured in zip(lengths, factors, iteration_s):
     line = a + b * n_factors
     print(f"{n_steps:6d} {n_factors:7d} {1e3 * measured:14.1f} {1e3 * line:10.1f} {a / line:13.0%}")
-print(f"slope against T: of the measured times {fit_slope(lengths, iteration_s):.2f}, "
-      f"of the fitted line's growing part b (T + K) {fit_slope(lengths, b * factors):.2f}")
+local = [fit_slope(lengths[i:i + 2], iteration_s[i:i + 2]) for i in range(len(lengths) - 1)]
+print("slope of the measured times between neighbouring T: "
+      + ", ".join(f"{lengths[i]}-{lengths[i + 1]}: {s:.2f}" for i, s in enumerate(local)))
+print(f"slope against T over the whole range: of the measured times {fit_slope(lengths, iteration_s):.2f}, "
+      f"of the line's growing part b (T + K) {fit_slope(lengths, b * factors):.2f}")
 
 # %% [markdown]
 # The count says what the theory needs: $T + K$ grows like $T$ to the power printed first, close
-# to 1. The clock is read through the line. A fixed part $a$ that is a large share of an
-# iteration at the shortest run flattens the log-log line through the raw times, so their slope
-# comes out below 1 although the part that grows is linear; that share falls as $T$ grows (the
-# last column), and by the line the raw slope would rise toward 1 over longer runs. Timings on a shared machine
-# scatter, so how well four points fit a line, and the share itself, move from run to run; run
-# the cell again, or `slamedu bench` over longer runs, to see how much.
+# to 1. The clock is read through the line. Where the fixed part $a$ is a large share of an
+# iteration (the last column), it flattens the log-log line through the raw times, so their slope
+# comes out below 1 although the part that grows is linear; the share falls as $T$ grows, and the
+# slope between neighbouring lengths rises toward 1 with it. That is the reconciliation: the
+# theory counts the factors, the clock adds a cost per iteration that no factor pays. Timings on a
+# shared machine scatter, so the fitted line, the shares and the local slopes move from run to run
+# (the two slopes printed last agree only as well as four or five points fit a line); run the
+# cell again, or `slamedu bench` over longer runs, to see how much.
 #
 # ## EKF-SLAM is quadratic in the map
 #
