@@ -361,9 +361,9 @@ plt.show()
 # narrow, and every estimate claims at least a little more certainty than it has. Read each
 # panel with the printed numbers.
 #
-# - **Gauss-Newton's Laplace covariance** comes closest: its mean NEES is in the band at 31%
-#   of the steps and just above it at the rest (4.219 on average, against the band's top
-#   at 4.03; its median world averages 3.455). The Laplace Gaussian is fitted at the MAP to
+# - **Gauss-Newton's Laplace covariance** is the closest on average: 4.219, against the
+#   band's top at 4.03 (its median world averages 3.455). Its mean NEES is in the band at 31%
+#   of the steps and just above it at the rest. The Laplace Gaussian is fitted at the MAP to
 #   the curvature there; the posterior of a nonlinear model is a little wider than that.
 # - **EKF-SLAM** is in the band at 97% of the steps before the first loop closure (step 62
 #   in every world) and at none after it. Two worlds do it: there the EKF reaches the
@@ -424,11 +424,11 @@ plt.show()
 #   only its current pose, so its past estimates never improve.
 # - Gauss-Newton finds a local optimum: start it from a filter's estimate.
 # - No estimate is consistent at every step over 25 runs. Gauss-Newton's Laplace covariance
-#   comes closest (just above the band); EKF-SLAM is in the band until its first loop closure,
-#   where it goes wrong in two worlds that pull the mean far above; structured VI is too
-#   narrow by about a factor of two in NEES; mean-field VI and FastSLAM are overconfident by
-#   orders of magnitude, each for a reason we can name. With a wrong noise model, the EKF is
-#   overconfident too.
+#   is the closest on average (just above the band); EKF-SLAM is in the band until its first
+#   loop closure, where it goes wrong in two worlds that pull the mean far above; structured VI
+#   is too narrow by about a factor of two in NEES; mean-field VI and FastSLAM are
+#   overconfident by orders of magnitude, each for a reason we can name. With a wrong noise
+#   model, the EKF is overconfident too.
 #
 # ## Exercises
 #

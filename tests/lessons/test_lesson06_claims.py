@@ -1,111 +1,190 @@
-"""The claims lesson 6 (filtering versus smoothing) makes, computed on the lesson's own worlds."""
+"""The claims lesson 6 (filtering versus smoothing) makes, read from the lesson's own run: the numbers a
+student sees. Each test names the sentence it checks."""
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import slamedu as se
 
-FILTERS, SMOOTHERS = ("ekf", "fastslam"), ("vi-mean-field", "vi-structured", "gauss-newton")
-METHODS = list(FILTERS + SMOOTHERS)  # the lesson's two camps (lesson 9 has the estimators between them)
+from lesson_runs import errors, executed, number, printed
+
+LESSON = Path(__file__).parents[2] / "lessons" / "06_filtering_vs_smoothing.py"
+FILTERS = ("EKF-SLAM", "FastSLAM 1.0 (N=200)")
+SMOOTHERS = ("mean-field VI", "structured VI", "Gauss-Newton (Laplace)")
+FLOAT = r"(-?[\d.]+(?:e[+-]?\d+)?)"
 
 
 @pytest.fixture(scope="module")
-def lesson_run():
+def run():
+    notebook, _ = executed(LESSON)
+    assert not errors(notebook), errors(notebook)
+    return notebook
+
+
+def _row(run, label, title):
+    """The numbers of the row ``label`` in the printed table that starts with ``title``."""
+    text = printed(run)
+    table = text[text.index(title):]
+    line = next(line for line in table.splitlines()[1:] if line.startswith(label))
+    return [float(v.rstrip("%")) for v in re.findall(r"-?[\d.]+(?:e[+-]?\d+)?%?", line[len(label):])]
+
+
+def _summary(run, label):
+    """pose, ATE, heading, map, NEES of ``label`` in the first table (dead reckoning: pose, ATE, heading)."""
+    return _row(run, label, "method                      kind")
+
+
+def test_smoothers_beat_filters_and_everyone_beats_dead_reckoning(run):
+    """'Every method beats dead reckoning by a wide margin, and every smoother's path is closer to the truth
+    than either filter's, by pose error and by ATE'; 'Mean-field VI has the same ATE [...] but a larger pose
+    error'; 'Its map is no better than FastSLAM's'."""
+    dead = _summary(run, "dead reckoning")
+    rows = {m: _summary(run, m) for m in FILTERS + SMOOTHERS}
+    for values in rows.values():
+        assert values[0] < dead[0] / 4 and values[1] < dead[1] / 4
+    for column in (0, 1):  # pose error, ATE
+        assert max(rows[m][column] for m in SMOOTHERS) < min(rows[m][column] for m in FILTERS)
+    assert rows["mean-field VI"][1] == rows["Gauss-Newton (Laplace)"][1] == rows["structured VI"][1]
+    assert rows["mean-field VI"][0] > rows["Gauss-Newton (Laplace)"][0]
+    assert rows["mean-field VI"][3] >= rows["FastSLAM 1.0 (N=200)"][3]
+    assert number(run, r"largest gap between structured VI's and Gauss-Newton's position errors: ([\d.]+) m") <= 0.01
+
+
+def test_the_maps(run):
+    """'the EKF's landmarks sit furthest from the stars (its map error in the first table is more than twice
+    that of Gauss-Newton and structured VI)'."""
+    maps = {m: _summary(run, m)[3] for m in FILTERS + SMOOTHERS}
+    assert maps["EKF-SLAM"] == max(maps.values())
+    assert maps["EKF-SLAM"] > 2 * maps["Gauss-Newton (Laplace)"] and maps["EKF-SLAM"] > 2 * maps["structured VI"]
+
+
+def test_error_over_time(run):
+    """'below EKF-SLAM at most steps and below FastSLAM at about seven steps in ten'; 'their mean error is below
+    both filters' in every quarter'; 'Mean-field VI [...] in the first quarter it is no better than the EKF'."""
+    for smoother in ("structured VI", "Gauss-Newton (Laplace)"):
+        below_ekf = number(run, rf"{re.escape(smoother)} below EKF-SLAM at (\d+)%") / 100
+        below_fast = number(run, rf"{re.escape(smoother)} below EKF-SLAM at \d+% of the steps, below FastSLAM at (\d+)%") / 100
+        assert below_ekf > 0.5 and 0.65 <= below_fast <= 0.75
+        quarters = _row(run, smoother, "mean position error [m]")
+        for filt in FILTERS:
+            assert all(s < f for s, f in zip(quarters, _row(run, filt, "mean position error [m]")))
+    mean_field = _row(run, "mean-field VI", "mean position error [m]")
+    assert mean_field[0] >= _row(run, "EKF-SLAM", "mean position error [m]")[0]
+
+
+def test_the_smoothers_lead_grows_and_is_largest_at_the_end(run):
+    """'the smoother's lead over the EKF does not shrink as the run goes on, it grows, and it is largest at the
+    end' with the ratios 1.47 (first half), 1.82 (second half), 1.96 (last quarter); the last step 2.21 m
+    against 0.88 m, 'more than twice'."""
+    ratios = _row(run, "EKF / Gauss-Newton", "mean position error [m]")
+    assert all(np.diff(ratios) > 0)
+    first = number(run, r"first half \(steps 0-\d+\) ([\d.]+)")
+    second = number(run, r"second half \(steps \d+-\d+\) ([\d.]+)")
+    last = number(run, r"last quarter \(steps \d+-\d+\) ([\d.]+)")
+    assert 1 < first < second < last
+    ekf, gn = number(run, r"last step: EKF-SLAM ([\d.]+) m"), number(run, r"last step: EKF-SLAM [\d.]+ m, Gauss-Newton ([\d.]+) m")
+    assert ekf > 2 * gn
+
+
+def test_relinearising_and_the_future_each_help_on_average(run):
+    """'relinearising alone lowers the EKF's error, and the data that came after lower it again (not at every
+    step: at a few steps the relinearising filter is no better than the EKF)'; 'At the last step the two
+    Gauss-Newton columns are the same estimate'."""
+    ekf = number(run, r"mean over the \d+ steps: EKF-SLAM ([\d.]+) m")
+    to_t = number(run, r"GN on the data to t ([\d.]+) m")
+    all_data = number(run, r"GN on all the data ([\d.]+) m")
+    assert all_data < to_t < ekf
+    text = printed(run)
+    table = text[text.index("step t  EKF-SLAM"):text.index("mean over the")]
+    rows = [[float(v) for v in line.split()] for line in table.splitlines()[1:] if line.strip()]
+    no_better = [r for r in rows if r[2] >= r[1]]
+    assert 1 <= len(no_better) <= len(rows) // 3
+    assert rows[-1][2] == rows[-1][3]
+
+
+def test_loop_closure(run):
+    """'One measurement of a known landmark pulls the end of the loop onto it [...] The uncertainty of the pose
+    just before the closure collapses'; the past poses move and get closer to the truth."""
+    assert number(run, r"moves past poses by up to ([\d.]+) m") > 1.0
+    before = number(run, r"position sd of pose \d+: ([\d.]+) m before")
+    after = number(run, r"position sd of pose \d+: [\d.]+ m before, ([\d.]+) m after")
+    assert after < before / 2.5
+    assert number(run, r"mean error of poses 0..\d+: [\d.]+ m before, ([\d.]+) m after") < \
+        number(run, r"mean error of poses 0..\d+: ([\d.]+) m before")
+
+
+def test_the_structured_fit_climbs_in_two_iterations(run):
+    """'the first iteration leaves the ELBO far below its end, the second brings it within a few nats of it'."""
+    elbo = [float(v) for v in re.search(r"ELBO after each iteration \[nats\]: \[([^\]]*)\]", printed(run)).group(1).split(",")]
+    assert elbo[0] < elbo[-1] - 100
+    assert 0 <= elbo[-1] - elbo[1] <= 5
+
+
+def test_gauss_newton_from_dead_reckoning_stalls(run):
+    """'Started from the filter, the smoother converges in a handful of iterations to a much better answer'."""
+    dead = number(run, r"Gauss-Newton from dead reckoning: pose RMSE ([\d.]+) m")
+    good = number(run, r"Gauss-Newton from the EKF: +pose RMSE ([\d.]+) m")
+    assert dead > 3 * good
+    assert number(run, r"Gauss-Newton from the EKF: +pose RMSE [\d.]+ m after (\d+) iterations") <= 10
+
+
+def _consistency(run):
+    lo, hi = number(run, r"band for the mean of \d+ runs: \[([\d.]+),"), number(run, r"band for the mean of \d+ runs: \[[\d.]+, ([\d.]+)\]")
+    title = "average NEES"
+    return lo, hi, {m: _row(run, m, title) for m in FILTERS + SMOOTHERS}
+
+
+def test_the_consistency_verdict(run):
+    """'No estimate stays in the band throughout, and none is below it'; Gauss-Newton 'is the closest on average [...] in
+    the band at 31% of the steps and just above it at the rest (4.219 on average, against the band's top at
+    4.03)'; structured VI 'above the band at 99% of the steps, by about a factor of two'; mean-field VI and
+    FastSLAM 'overconfident by orders of magnitude'. (Closest: the lowest average NEES.)"""
+    lo, hi, rows = _consistency(run)
+    # columns: average NEES, median step, % inside, % above, % below
+    for values in rows.values():
+        assert values[2] < 100 and values[4] == 0
+    gn = rows["Gauss-Newton (Laplace)"]
+    assert gn[0] == min(v[0] for v in rows.values())
+    assert abs(gn[2] + gn[3] - 100) <= 1 and hi < gn[0] < 1.1 * hi
+    structured = rows["structured VI"]
+    assert structured[3] >= 95 and 1.5 < structured[0] / 3 < 2.5
+    for method in ("mean-field VI", "FastSLAM 1.0 (N=200)"):
+        assert rows[method][0] > 100 * hi and rows[method][3] >= 95
+
+
+def test_the_ekf_goes_wrong_at_the_first_loop_closure_in_two_worlds(run):
+    """'EKF-SLAM is in the band at 97% of the steps before the first loop closure (step 62 in every world) and at
+    none after it. Two worlds do it: there the EKF reaches the closure 11.0 m and 6.7 m off (the median world's
+    largest error before the closure is 4.2 m) [...] average NEES 299.8 and 35.2, against 4.281 for the median
+    world'."""
+    assert number(run, r"EKF-SLAM's mean NEES in the band: (\d+)% of steps 0-") >= 90
+    assert number(run, r"EKF-SLAM's mean NEES in the band: \d+% of steps 0-\d+, (\d+)% of steps") == 0
+    first, last = number(run, r"first loop closure of the \d+ worlds: step (\d+) to"), number(run, r"first loop closure of the \d+ worlds: step \d+ to (\d+)")
+    assert last - first <= 1
+    worst = [float(v) for v in re.findall(r"EKF-SLAM world \d+: average NEES ([\d.]+)", printed(run))]
+    errors_before = [float(v) for v in re.findall(r"EKF-SLAM world \d+: average NEES [\d.]+, largest position error before step \d+: ([\d.]+) m", printed(run))]
+    median_error = number(run, r"median over the worlds of the largest position error before step \d+: ([\d.]+) m")
+    median_world = _row(run, "EKF-SLAM", "median world")[0]
+    _, hi, _ = _consistency(run)
+    assert len(worst) == 2 and min(worst) > 5 * hi and median_world < 1.5 * hi
+    assert min(errors_before) > 1.5 * median_error
+
+
+def test_a_wrong_model_makes_the_ekf_overconfident(run):
+    """'with the seed's assumed motion noise [...] the EKF's NEES is far above even the wide band of a single
+    run, while with the matched model it sits inside it'."""
+    lo, hi = number(run, r"band for one run: \[([\d.]+),"), number(run, r"band for one run: \[[\d.]+, ([\d.]+)\]")
+    assert number(run, r"seed model: average NEES ([\d.]+)") > 10 * hi
+    assert lo < number(run, r"matched model: average NEES ([\d.]+)") < hi
+
+
+def test_a_filter_never_revises_its_past():
+    """'its estimate of step 30 was reported at step 30 and is never revisited' (structure, on the lesson's world)."""
     world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
     data = se.simulate(world, seed=2)
-    estimates, rows = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
-    return world, data, estimates, {r["method"]: r for r in rows}
-
-
-def test_every_smoother_beats_both_filters_and_all_beat_dead_reckoning(lesson_run):
-    """Lesson 6: 'every method beats dead reckoning by a wide margin, and every smoother is closer than either filter'."""
-    _, _, _, rows = lesson_run
-    for method in METHODS:
-        assert rows[method]["pose_rmse"] < rows["dead reckoning"]["pose_rmse"] / 4
-    assert max(rows[m]["pose_rmse"] for m in SMOOTHERS) < min(rows[m]["pose_rmse"] for m in FILTERS)
-
-
-def test_smoothing_error_is_below_filtering_error_on_past_poses(lesson_run):
-    """Lesson 6: the smoothers' errors are lower, most clearly early in the run."""
-    _, data, estimates, _ = lesson_run
-    errors = {m: se.metrics.position_errors(e, data) for m, e in estimates.items()}
-    half = data.n_steps // 2
-    for smoother in SMOOTHERS:
-        for filt in FILTERS:
-            assert errors[smoother][:half].mean() < errors[filt][:half].mean()
-    assert errors["gauss-newton"][-1] < errors["ekf"][-1]
-
-
-def test_a_filter_never_revises_its_past(lesson_run):
-    """Lesson 6: 'its estimate of step 30 was reported at step 30 and is never revisited'."""
-    world, data, estimates, _ = lesson_run
+    full = se.EKFSLAM(world.model(), progress=False).run(data)
     early = se.EKFSLAM(world.model(), progress=False).run(data.truncate(100))
-    assert np.allclose(early.poses, estimates["ekf"].poses[:100])
-    assert np.allclose(early.pose_covs, estimates["ekf"].pose_covs[:100])
-
-
-def _first_loop_closure(data, gap=40):
-    first = {}
-    for t, j in zip(data.obs_step, data.obs_landmark):
-        if j in first and t - first[j] >= gap:
-            return int(t)
-        first.setdefault(j, t)
-    raise AssertionError("no loop closure")
-
-
-def test_loop_closure_moves_the_past_path_in_a_smoother(lesson_run):
-    """Lesson 6: one more step of data moves past poses by up to metres; the pose sd collapses."""
-    world, data, _, _ = lesson_run
-    model = world.model()
-    closure = _first_loop_closure(data)
-
-    def smooth(upto):
-        part = data.truncate(upto)
-        return se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
-
-    before, after = smooth(closure), smooth(closure + 1)
-    moved = np.linalg.norm(after.poses[:closure, :2] - before.poses[:closure, :2], axis=1)
-    assert moved.max() > 1.0
-    sd_before = np.sqrt(np.trace(before.pose_covs[closure - 1, :2, :2]))
-    sd_after = np.sqrt(np.trace(after.pose_covs[closure - 1, :2, :2]))
-    assert sd_after < sd_before / 2.5
-    truth = data.true_poses[:closure, :2]
-    assert np.linalg.norm(after.poses[:closure, :2] - truth, axis=1).mean() < \
-        np.linalg.norm(before.poses[:closure, :2] - truth, axis=1).mean()
-
-
-def test_gauss_newton_from_dead_reckoning_stalls(lesson_run):
-    """Lesson 6: from dead reckoning Gauss-Newton settles in a wrong optimum; from the EKF it converges fast."""
-    world, data, estimates, _ = lesson_run
-    stalled = se.GaussNewtonSmoother(world.model(), max_iterations=300, progress=False).run(data)
-    good = estimates["gauss-newton"]
-    assert se.metrics.summary(stalled, data)["pose_rmse"] > 3 * se.metrics.summary(good, data)["pose_rmse"]
-    assert good.info["iterations"] < 20
-
-
-@pytest.mark.slow
-def test_whose_uncertainty_is_honest():
-    """Lesson 6's Monte Carlo (fast-mode size, 6 runs): Laplace and structured in band, mean-field and FastSLAM far above."""
-    world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
-    n_runs = 6
-    nees = {m: [] for m in METHODS}
-    for run in range(n_runs):
-        data = se.simulate(world, seed=100 + run)
-        estimates, _ = se.compare(data, world.model(), METHODS, n_particles=200, fastslam_version=1, seed=run, progress=False)
-        for method, est in estimates.items():
-            nees[method].append(se.metrics.pose_nees(est, data))
-    lo, hi = se.metrics.chi2_band(3, n_runs)
-    mean = {m: np.mean(v, axis=0) for m, v in nees.items()}
-    inside = {m: np.mean((v >= lo) & (v <= hi)) for m, v in mean.items()}
-    assert inside["gauss-newton"] > 0.85 and inside["vi-structured"] > 0.85
-    assert mean["ekf"].mean() < hi
-    assert mean["vi-mean-field"].mean() > 10 * hi
-    assert mean["fastslam"].mean() > 10 * hi
-
-
-def test_a_wrong_model_makes_the_ekf_overconfident(seed_world, seed_data):
-    """Lesson 6: with the seed's model the EKF's NEES is far above the single-run band; matched, inside it."""
-    lo, hi = se.metrics.chi2_band(3)
-    wrong = se.EKFSLAM(seed_world.model(), progress=False).run(seed_data)
-    right = se.EKFSLAM(seed_world.model(matched=True), progress=False).run(seed_data)
-    assert se.metrics.summary(wrong, seed_data)["nees"] > 10 * hi
-    assert lo < se.metrics.summary(right, seed_data)["nees"] < hi
+    np.testing.assert_allclose(early.poses, full.poses[:100], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(early.pose_covs, full.pose_covs[:100], rtol=0, atol=1e-12)
