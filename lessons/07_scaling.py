@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import slamedu as se
-from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, measure, sweep
+from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, sweep
 from slamedu.plotting import plot_scaling
 
 
@@ -115,49 +115,90 @@ plt.show()
 # The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
 # the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
 # number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
-# The table's per-iteration slope for `vi-mean-field` is that exponent fitted to the raw times of
-# single runs. Take it apart, on a longer range of $T$ (to 4000 steps, map fixed at 50 landmarks,
-# the best of 3 runs at each length). First count, with no clock: how $T + K$ grows. Then fit the
-# per-iteration time with a straight line in $T + K$,
+# The table's per-iteration slope for `vi-mean-field` is below that. Take an iteration apart.
 #
-# $$ t_{\text{iteration}} \approx a + b\,(T + K), $$
-#
-# where $b$ is the cost per factor, the term the theory is about, and $a$ is what an iteration
-# costs whatever $T$ is: the Python, numpy and torch calls an iteration makes the same number of
-# times at any length, and the work on the map, which stays at 50 landmarks.
+# "An iteration" is not one unit of work. The mean field fits in two phases: it first moves the
+# mean with the ELBO's quadratic model evaluated *at the mean* (one point, in numpy, Gauss-Newton
+# steps), then fits the sampled ELBO with its $S$ samples (torch, with gradients). Every iteration
+# evaluates its objective at least twice (at the new precision, then at the trial mean), and more
+# when the line search halves the step. Only the sampled evaluations cost $O(S(T + K))$. Count
+# them, on circuits of growing length with the map fixed at 50 landmarks (`info["evaluations"]`:
+# per phase), and clock each fit by the process's CPU time (one torch and one BLAS thread), so
+# that other programs on the machine count less.
 
 # %%
-options = se.estimators.Options(n_particles=100, progress=False)
+import time
+
+import torch
+from threadpoolctl import threadpool_limits
+
+torch.set_num_threads(1)  # one thread, so that CPU time is the work done
 lengths = np.array([250, 500, 1000, 2000, 4000])
-factors, iteration_s = [], []
+print(f"{'':14s} {'iterations':>19s} {'evaluations':>19s} {'sampled evaluations':>20s}")
+print(f"{'T':>6s} {'T + K':>7s} {'at the mean':>12s} {'sampled':>8s} {'at the mean':>12s} {'sampled':>8s} "
+      f"{'per sampled iteration':>22s} {'CPU per iteration [ms]':>23s}")
+fits, iteration_cpu, per_sampled_iteration = [], [], []
 for n_steps in lengths:
-    runs = [measure("vi-mean-field", int(n_steps), 50, options) for _ in range(3)]  # the best of 3
-    factors.append(runs[0]["n_steps"] + runs[0]["n_obs"])  # T + K, counted
-    iteration_s.append(min(r["time_s"] / r["iterations"] for r in runs))
-factors, iteration_s = np.array(factors), np.array(iteration_s)
-b, a = np.polyfit(factors, iteration_s, 1)
-print(f"T + K grows like T^{fit_slope(lengths, factors):.2f} (counted)")
-print(f"fitted line: time per iteration = {1e3 * a:.1f} ms + {1e6 * b:.2f} µs × (T + K)")
-print(f"{'T':>6s} {'T + K':>7s} {'measured [ms]':>14s} {'line [ms]':>10s} {'fixed part a':>13s}")
-for n_steps, n_factors, measured in zip(lengths, factors, iteration_s):
-    line = a + b * n_factors
-    print(f"{n_steps:6d} {n_factors:7d} {1e3 * measured:14.1f} {1e3 * line:10.1f} {a / line:13.0%}")
-local = [fit_slope(lengths[i:i + 2], iteration_s[i:i + 2]) for i in range(len(lengths) - 1)]
-print("slope of the measured times between neighbouring T: "
-      + ", ".join(f"{lengths[i]}-{lengths[i + 1]}: {s:.2f}" for i, s in enumerate(local)))
-print(f"slope against T over the whole range: of the measured times {fit_slope(lengths, iteration_s):.2f}, "
-      f"of the line's growing part b (T + K) {fit_slope(lengths, b * factors):.2f}")
+    chain_world = se.scenarios.circuit(int(n_steps), 50, seed=0)
+    chain_data = se.simulate(chain_world, seed=0)
+    chain_model = chain_world.model()
+    ekf_estimate = se.EKFSLAM(chain_model, progress=False).run(chain_data)
+    with threadpool_limits(limits=1):
+        start = time.process_time()
+        fit = se.VariationalSmoother(chain_model, family="mean-field", progress=False).run(chain_data, initial=ekf_estimate)
+        cpu = time.process_time() - start
+    at_mean = fit.info["sampled_from"] - 1  # the ELBO history's first entries are the phase at the mean
+    sampled = fit.info["iterations"] - at_mean
+    mean_evaluations, sampled_evaluations = fit.info["evaluations"]
+    fits.append((chain_model, chain_data, fit))
+    iteration_cpu.append(cpu / fit.info["iterations"])
+    per_sampled_iteration.append(sampled_evaluations / sampled)
+    print(f"{n_steps:6d} {chain_data.n_steps + chain_data.n_obs:7d} {at_mean:12d} {sampled:8d} {mean_evaluations:12d} "
+          f"{sampled_evaluations:8d} {per_sampled_iteration[-1]:22.1f} {1e3 * iteration_cpu[-1]:23.1f}")
+n_samples = fits[0][2].info["n_samples"]
+print(f"samples S of a sampled evaluation: {n_samples}")
+print(f"slope against T of the CPU per iteration: {fit_slope(lengths, iteration_cpu):.2f}")
 
 # %% [markdown]
-# The count says what the theory needs: $T + K$ grows like $T$ to the power printed first, close
-# to 1. The clock is read through the line. Where the fixed part $a$ is a large share of an
-# iteration (the last column), it flattens the log-log line through the raw times, so their slope
-# comes out below 1 although the part that grows is linear; the share falls as $T$ grows, and the
-# slope between neighbouring lengths rises toward 1 with it. That is the reconciliation: the
-# theory counts the factors, the clock adds a cost per iteration that no factor pays. Timings on a
-# shared machine scatter, so the fitted line, the shares and the local slopes move from run to run
-# (the two slopes printed last agree only as well as four or five points fit a line); run the
-# cell again, or `slamedu bench` over longer runs, to see how much.
+# Now the work the theory counts. Time the kernel of a sampled evaluation alone: the log joint of
+# $S$ samples around the fitted mean, $S(T + K)$ factor evaluations (`FactorGraph.sampled_elbo`;
+# the gradient costs a fixed multiple more), the best of 5 by CPU time. If it is linear, its cost
+# per factor evaluation is the same at every $T$.
+
+# %%
+rng = np.random.default_rng(0)
+evaluations, kernel_s = [], []
+for chain_model, chain_data, fit in fits:
+    graph = se.FactorGraph(chain_model, chain_data)
+    samples = graph.pack(fit.poses, fit.landmarks) + 0.01 * rng.standard_normal((n_samples, graph.n_vars))
+    best = np.inf
+    for _ in range(5):
+        start = time.process_time()
+        graph.sampled_elbo([samples], 0.0)
+        best = min(best, time.process_time() - start)
+    evaluations.append(n_samples * (chain_data.n_steps + chain_data.n_obs))
+    kernel_s.append(best)
+evaluations, kernel_s = np.array(evaluations), np.array(kernel_s)
+print(f"{'T':>6s} {'S(T + K)':>9s} {'kernel CPU [ms]':>16s} {'per factor evaluation [ns]':>27s}")
+for n_steps, n_evaluations, measured in zip(lengths, evaluations, kernel_s):
+    print(f"{n_steps:6d} {n_evaluations:9d} {1e3 * measured:16.2f} {1e9 * measured / n_evaluations:27.0f}")
+print(f"S(T + K) grows like T^{fit_slope(lengths, evaluations):.2f} (counted)")
+print(f"slope against T: the kernel {fit_slope(lengths, kernel_s):.2f}, the whole iteration (CPU, above) "
+      f"{fit_slope(lengths, iteration_cpu):.2f}, the sweep's per-iteration wall time {per_iteration[('vi-mean-field', 'T')]:.2f}")
+
+# %% [markdown]
+# Read them together. The count says what the theory needs: $S(T + K)$ grows like $T$ to the
+# power printed, close to 1. The kernel's cost per factor evaluation is the theory's constant:
+# where it stays level across the lengths, one sampled evaluation is linear in $T$. What is not
+# linear is how many of them an iteration makes: the shortest circuits' line searches halve the
+# step again and again (the "per sampled iteration" column falls from 10.0 at the shortest to 2.5
+# at the longest), so their iterations cost several kernels each, and the longer runs' only a
+# few. Time per iteration is then a linear cost times a count that falls with $T$, and its slope
+# comes out below 1. So the theory's $O(S(T + K))$ is the cost of *one evaluation*, and it
+# is linear; "time per iteration" also counts the line search. The sweep's per-iteration slope
+# adds one more thing, a wall-clock time of single runs, which counts whatever else the machine
+# was doing. Timings scatter, so the CPU times and slopes move from run to run (the counts do
+# not); run the cells again, or `slamedu bench` over longer runs, to see how much.
 #
 # ## EKF-SLAM is quadratic in the map
 #

@@ -169,7 +169,9 @@ class VariationalInfo(RunInfo):
     ``elbo_history``: one ELBO per iteration (nats); ``elbo``: the final one; ``family``,
     ``optimizer``, ``n_samples``, ``entropy``; ``sampled_from`` (natural optimizer):
     ``elbo_history[:sampled_from]`` are the first phase's values of the quadratic model, the rest
-    the ELBO itself; structured and full-rank fits add ``predicted_gains``, ``gain_history``,
+    the ELBO itself; ``evaluations`` (natural optimizer): per phase, how many times the objective
+    and its gradient were evaluated (line search included; the second phase of the mean field is
+    the sampled one, each evaluation costing O(S(T + K))); structured and full-rank fits add ``predicted_gains``, ``gain_history``,
     ``step_lengths`` and ``gauss_newton_fallbacks`` (:func:`~slamedu.estimators.variational.gaussian_vi.fit_gaussian_vi`);
     Adam adds ``learning_rate``, ``gradient_test`` and ``gradient_test_threshold``
     (:func:`~slamedu.estimators.variational.adam.fit_adam`).
@@ -182,6 +184,7 @@ class VariationalInfo(RunInfo):
     n_samples: int = 0
     entropy: float = float("nan")
     sampled_from: int = 0
+    evaluations: tuple = ()
     predicted_gains: tuple = None
     gain_history: np.ndarray = None
     step_lengths: np.ndarray = None

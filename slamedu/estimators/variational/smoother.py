@@ -298,16 +298,17 @@ class VariationalSmoother:
         # model, whose steps are Gauss-Newton steps, cheap while the mean is far away. Phase 2 then
         # fits the sampled (exact) ELBO from there.
         # Phase 1 stops at a looser tolerance when phase 2 moves the mean again anyway.
-        fit_info = {}
+        fit_info, evaluations = {}, []
         if self.family == "mean-field":  # its expectations by samples
             phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance), (sampled, self.tolerance)]
         else:  # phase 1 only brings the mean near the optimum; exactly sparse GVI does the rest
             phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance)]
         for eps, tolerance in phases_to_run:
-            done, converged = self._natural_phase(graph, family, eps, history, bar,
-                                                  self.max_iterations - iterations, tolerance)
+            done, converged, evaluated = self._natural_phase(graph, family, eps, history, bar,
+                                                             self.max_iterations - iterations, tolerance)
             iterations += done
             phases.append(done)
+            evaluations.append(evaluated)
         if self.family != "mean-field":  # exactly sparse (or dense) Gaussian VI, by cubature
             expectations = FactorExpectations(graph, device=self.device, dtype=self.dtype)
             if isinstance(family, Structured):
@@ -323,10 +324,10 @@ class VariationalSmoother:
         bar.close()
         # history[:sampled_from] is phase 1 (the quadratic model at the mean), the rest the ELBO itself
         sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
-        return history, iterations, converged, fit_info, sampled_from
+        return history, iterations, converged, {"evaluations": tuple(evaluations), **fit_info}, sampled_from
 
     def _natural_phase(self, graph, family, eps, history, bar, budget, tolerance):
-        current = self._evaluate(graph, family, eps)
+        current, evaluated = self._evaluate(graph, family, eps), 1  # evaluated: calls of _evaluate
         if current is None:
             raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
         history.append(current.elbo)
@@ -337,6 +338,7 @@ class VariationalSmoother:
             # The mean step is judged against the ELBO at the *new* precision and the old mean, so
             # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
             reference = self._evaluate(graph, family, eps, jacobian=current.jacobian, jtj=current.jtj)
+            evaluated += 1
             if reference is None:
                 family.restore(before)
                 reference = current
@@ -346,7 +348,7 @@ class VariationalSmoother:
             accepted, length = None, 1.0
             for _ in range(30):
                 family.mean = before[0] + length * direction
-                candidate = self._evaluate(graph, family, eps)
+                candidate, evaluated = self._evaluate(graph, family, eps), evaluated + 1
                 if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
                     accepted = candidate
                     break
@@ -366,7 +368,7 @@ class VariationalSmoother:
             if abs(gain) <= scale and abs(predicted) <= scale:
                 converged = True
                 break
-        return iteration, converged
+        return iteration, converged, evaluated
 
     def _fit_adam(self, graph: FactorGraph, family: GaussianFamily):
         history, iterations, converged, fit_info = fit_adam(
