@@ -409,3 +409,17 @@ def test_bad_device_is_a_clear_error(seed_world):
         _, cpu = fit(seed_world.model(), data)
         _, gpu = fit(seed_world.model(), data, device="cuda")
         np.testing.assert_allclose(gpu.poses, cpu.poses, atol=1e-6)
+
+
+def test_the_natural_optimizer_counts_its_evaluations(small_circuit):
+    """info["evaluations"]: per phase, at least one evaluation to start and two per iteration (the new
+    precision, then the trial mean), more when the line search halves the step."""
+    world, data = small_circuit
+    model = world.model()
+    est = se.VariationalSmoother(model, family="mean-field", progress=False).run(
+        data, initial=se.EKFSLAM(model, progress=False).run(data))
+    at_mean = est.info["sampled_from"] - 1
+    phases = (at_mean, est.info["iterations"] - at_mean)
+    assert len(est.info["evaluations"]) == 2
+    for evaluated, iterations in zip(est.info["evaluations"], phases):
+        assert evaluated >= 1 + 2 * iterations
