@@ -97,10 +97,10 @@ plt.show()
 
 # %% [markdown]
 # Read the slopes against the table. The filters do the same work at each
-# step, so their time grows about linearly in $T$. A smoother's total time
+# step, so the theory makes their time linear in $T$. A smoother's total time
 # is its cost per iteration times its number of iterations, and the
-# iterations change from one world to the next (they depend on how far the
-# start is from the optimum), so its total-time slope scatters; its cost
+# iterations can change from one world to the next (they depend on how far the
+# start is from the optimum: the last column), so its total-time slope scatters; its cost
 # *per iteration*, the quantity in the table, is the one to compare with
 # the theory. Against $M$ the theory makes the EKF the steepest, but the
 # table need not show it: at these small sizes fixed costs (Python overhead
@@ -275,11 +275,11 @@ print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,0
 
 # %% [markdown]
 # Beyond a fixed cost per step (the Python loop over time, the same for any
-# $N$) each extra particle costs about the same, so the time is linear in
-# $N$. At these small $N$ that fixed cost is a large share, which flattens
-# the fitted slope below 1; it approaches 1 as $N$ grows. Timings on a
-# shared machine scatter, so count instead: the memory the run allocates
-# at its peak, against $N$.
+# $N$) the algorithm does the same work for each extra particle, so the time
+# should be linear in $N$, with that fixed cost flattening the fitted slope
+# where it is a large share of a run. The clock's marginal costs above are
+# timings of single runs on a shared machine, and they scatter, so count
+# instead: the memory the run allocates at its peak, against $N$.
 
 # %%
 se.FastSLAM(world.model(), n_particles=50, seed=0, progress=False).run(data)  # first run: warm caches
@@ -488,9 +488,10 @@ for label, options in variants.items():
 # - From a filter's estimate every full step is accepted, so dogleg and plain Gauss-Newton take
 #   the same steps. Dogleg's trust region costs nothing when it is not needed, and it saves the
 #   run when it is (the seed world above).
-# - Reusing the factorisation replaces most factorisations by a handful of CG iterations each.
-#   With this map a factorisation is still cheap, so the seconds column barely moves (and it is a
-#   noisy measurement). The Schur complement grows like $M^2$: on the longest circuit of
+# - Reusing the factorisation replaces factorisations by CG steps: dogleg factorises 4 times and
+#   takes 3 CG steps, where refactorising every step takes 7 factorisations. The seconds column is
+#   a noisy measurement on a shared machine, and with this map a factorisation is still cheap.
+#   The Schur complement grows like $M^2$: on the longest circuit of
 #   `benchmarks/bench_smoothers.py` it is most of an iteration's cost, and the benchmark measures
 #   what reusing it saves.
 
@@ -507,7 +508,7 @@ for label, options in variants.items():
 #   conditioning of long chains, which second-order updates sidestep.
 # - A Gauss-Newton step needs a rule for when to trust it: dogleg and Levenberg-Marquardt never let
 #   the objective rise, plain Gauss-Newton can. On long runs the factorisation is the cost of an
-#   iteration, and reusing it as a preconditioner saves most of them.
+#   iteration, and reusing it as a preconditioner saves some of them.
 #
 # ## Exercises
 #
