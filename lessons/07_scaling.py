@@ -547,3 +547,15 @@ def ekf_memory(n_landmarks):
 
 
 lesson07.check_ekf_memory(ekf_memory)
+
+# %% [markdown]
+# **4. What a fixed cost does to a slope.** An iteration costs $t(T) = a + bT$: a fixed part $a$
+# and a part that grows linearly. Write `apparent_slope(a, b, sizes)` returning the log-log slope
+# that a fit to these times at `sizes` gives (the number the sweep's table would print).
+
+# %%
+def apparent_slope(a, b, sizes):
+    raise NotImplementedError  # your code here
+
+
+lesson07.check_apparent_slope(apparent_slope)

@@ -99,3 +99,35 @@ def check_ekf_memory(student_bytes):
         if wrong is not None:
             return wrong
     return passed(name, f"right: at M = 10,000 the covariance alone takes {8 * 20003**2 / 2**30:.1f} GiB")
+
+
+@checker
+def check_apparent_slope(student_slope):
+    """``student_slope(a, b, sizes) -> s``: the log-log slope fitted to times ``a + b * sizes`` (a fixed
+    part ``a`` per iteration and a linear part)."""
+    name = "apparent slope"
+    for a, b in ((0.0, 1e-3), (0.2, 1e-4), (0.05, 1e-5)):
+        sizes = np.array([250, 500, 1000, 2000, 4000], dtype=float)
+        got, error = call_student(name, student_slope, a, b, sizes.copy())
+        if error is not None:
+            return error
+        got, wrong = as_number(name, got, f"for a={a:g}, b={b:g}")
+        if wrong is not None:
+            return wrong
+        times = a + b * sizes
+        expected = float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
+        if np.isclose(got, expected, rtol=1e-6, atol=1e-9):
+            continue
+        if np.isclose(got, 1.0):
+            return failed(name, f"for a={a:g} you gave 1, the slope of the growing part b*T alone; "
+                                "the fixed part a is in every time the clock measures")
+        local = b * sizes / times  # d log t / d log T at each size
+        if np.any(np.isclose(got, local, rtol=1e-6)):
+            return failed(name, "that is the local slope d log t / d log T at one size; fit one line through "
+                                "all the sizes")
+        if np.isclose(got, np.polyfit(sizes, times, 1)[0]):
+            return failed(name, "you fitted a straight line to the raw numbers; fit log(time) against log(size)")
+        wrong = compare_array(name, got, expected, f"for a={a:g}, b={b:g}", labels=lambda i: "slope", rtol=1e-6)
+        if wrong is not None:
+            return wrong
+    return passed(name, "right: a fixed part flattens the log-log slope below 1 though the cost that grows is linear")

@@ -42,3 +42,18 @@ def test_typical_mistakes():
     assert "two numbers" in lesson07.check_ekf_memory(lambda m: 8 * (3 + m) ** 2).message
     assert "8 bytes" in lesson07.check_ekf_memory(lambda m: (3 + 2 * m) ** 2).message
     assert "expected 200, got 201" in lesson07.check_ekf_memory(lambda m: 8 * (3 + 2 * m) ** 2 + 1).message
+
+
+def test_apparent_slope_checker():
+    """The reference passes; each hint fires on its own mistake only."""
+    assert lesson07.check_apparent_slope(solution.apparent_slope)
+    assert "growing part b*T alone" in lesson07.check_apparent_slope(lambda a, b, s: 1.0).message
+    local = lambda a, b, s: float(b * s[-1] / (a + b * s[-1]))  # noqa: E731
+    message = lesson07.check_apparent_slope(local).message
+    assert "local slope" in message and "growing part" not in message
+    raw = lambda a, b, s: float(np.polyfit(s, a + b * np.asarray(s), 1)[0])  # noqa: E731
+    message = lesson07.check_apparent_slope(raw).message
+    assert "log(time)" in message and "local slope" not in message
+    off = lambda a, b, s: solution.apparent_slope(a, b, s) + 0.1  # noqa: E731
+    message = lesson07.check_apparent_slope(off).message
+    assert "log(time)" not in message and "local slope" not in message and "growing part" not in message

@@ -1,114 +1,136 @@
-"""The claims lesson 7 (scaling) makes: read from the lesson's own run where it prints them, computed
-here where they are structure. No test times anything: exponents are counted (entries changed, bytes
-allocated, non-zeros), never clocked."""
-import tracemalloc
+"""The claims lesson 7 (scaling) makes, read from the lesson's own run: the numbers a student sees.
+No test times anything: the lesson's exponents that the text asserts are counted (entries changed,
+bytes allocated, non-zeros, factor evaluations, iterations), never clocked; where the text reads a
+timing it says that it scatters, and nothing here checks one."""
+import re
 from pathlib import Path
 
-import numpy as np
+import pytest
 
-import slamedu as se
-from slamedu.estimators import Options
-from slamedu.experiments.bench import SweepSizes, ekf_update_entries, fit_slope, sweep
-from slamedu.factors import FactorGraph
-
-from lesson_runs import executed, number
+from lesson_runs import errors, executed, number, printed
 
 LESSON = Path(__file__).parents[2] / "lessons" / "07_scaling.py"
+SMOOTHERS = ("vi-mean-field", "vi-structured", "gauss-newton")
 
 
-def test_ekf_update_changes_every_entry_of_the_covariance():
-    """Lesson 7: one update changes all (3 + 2M)^2 entries of P, so its cost is O(M^2) per observation
-    (the exponent counted, not timed), in the lesson's own run and here."""
-    nb, _ = executed(LESSON)
+@pytest.fixture(scope="module")
+def run():
+    notebook, _ = executed(LESSON)
+    assert not errors(notebook), errors(notebook)
+    return notebook
+
+
+def _table(run, title, stop):
+    """The rows (lists of numbers) of the printed table between ``title`` and ``stop``."""
+    text = printed(run)
+    start = text.index(title)
+    block = text[start:text.index(stop, start)]
+    return [[float(v.replace(",", "")) for v in re.findall(r"-?\d[\d,]*(?:\.\d+)?", line)]
+            for line in block.splitlines()[1:] if line.strip()]
+
+
+def test_the_sweep_prints_k_and_the_smoothers_iterations(run):
+    """'Write k for the number of landmarks seen per step (the sweep below prints it)'; 'the iterations can
+    change from one world to the next (the last column)'; second-order fits 'stay at about ten however long
+    the run'."""
+    assert number(run, r"observations per step k: ([\d.]+) to") > 1
+    iterations = {m: [int(v) for v in re.search(rf"^{m} .*\[([\d, ]+)\]", printed(run), re.M).group(1).split(",")]
+                  for m in SMOOTHERS}
+    assert any(len(set(v)) > 1 for v in iterations.values())
+    assert all(i <= 12 for v in iterations.values() for i in v)
+
+
+def _mean_field_rows(run):
+    rows = _table(run, "T   T + K  at the mean", "samples S of a sampled evaluation")
+    return [r for r in rows if len(r) == 8]  # T, T + K, iterations (2), evaluations (2), per sampled iteration, CPU
+
+
+def test_the_mean_field_iteration_taken_apart(run):
+    """'Every iteration evaluates its objective at least twice [...] and more when the line search halves
+    the step'; 'the "per sampled iteration" column falls from 10.0 at the shortest to 2.5 at the longest';
+    'S(T + K) grows like T to the power printed, close to 1' (counted)."""
+    rows = _mean_field_rows(run)
+    assert [int(r[0]) for r in rows] == [250, 500, 1000, 2000, 4000]
+    for T, factors, at_mean, sampled, mean_evaluations, sampled_evaluations, per_iteration, _ in rows:
+        assert factors > T
+        assert mean_evaluations >= 1 + 2 * at_mean and sampled_evaluations >= 1 + 2 * sampled
+        assert per_iteration == pytest.approx(sampled_evaluations / sampled, abs=0.05)
+    assert rows[0][6] == 10.0 and rows[-1][6] == 2.5
+    assert rows[0][6] > 3 * rows[-1][6]
+    assert 0.95 < number(run, r"S\(T \+ K\) grows like T\^([\d.]+) \(counted\)") < 1.05
+    assert number(run, r"samples S of a sampled evaluation: (\d+)") > 1
+
+
+def test_ekf_update_changes_every_entry_of_the_covariance(run):
+    """'Every entry changes, so every entry must be computed': one update changes all (3 + 2M)^2 entries."""
     for m in (100, 200, 400, 800):
-        changed = number(nb, rf"M = +{m}: one update changes +([\d,]+) entries", 1)
+        changed = number(run, rf"M = +{m}: one update changes +([\d,]+) entries")
         assert changed == (3 + 2 * m) ** 2, (m, changed)
-    sizes = [50, 100, 200]
-    assert 1.9 < fit_slope(sizes, [ekf_update_entries(m) for m in sizes]) < 2.0
 
 
-def test_ekf_memory_is_the_covariance():
-    """Lesson 7: the peak memory allocated at M = 800 is 8 (3 + 2M)^2 bytes, the covariance, and little more."""
-    world = se.scenarios.circuit(20, 800, seed=1)
-    data = se.simulate(world, seed=1)
-    tracemalloc.start()
-    se.EKFSLAM(world.model(), progress=False).run(data)
-    peak = tracemalloc.get_traced_memory()[1] / 2**20
-    tracemalloc.stop()
-    formula = 8 * 1603**2 / 2**20
-    assert formula < peak < 1.5 * formula, (peak, formula)
+def test_ekf_memory_is_the_covariance(run):
+    """'the covariance holds (3 + 2M)^2 numbers of 8 bytes'; 'At ten thousand landmarks the covariance alone is
+    3 GiB'; the peak measured at M = 800 is that and little more."""
+    assert 3000 < number(run, r"M = +10,000: the covariance takes +([\d,.]+) MiB") < 3100
+    peak = number(run, r"measured at M = 800: peak ([\d.]+) MiB")
+    formula = number(run, r"measured at M = 800: peak [\d.]+ MiB allocated, formula ([\d.]+) MiB")
+    assert formula == pytest.approx(8 * 1603**2 / 2**20, abs=0.05)
+    assert formula < peak < 1.5 * formula
 
 
-def test_fastslam_memory_is_linear_in_the_particles():
-    """Lesson 7: FastSLAM's peak memory grows like N (printed slope), and at N = 1600 it is about twice the
-    particles' maps (resampling builds the new set beside the old)."""
-    nb, _ = executed(LESSON)
-    assert 0.9 < number(nb, r"memory grows like N\^([\d.]+)") < 1.1
-    peaks = number(nb, r"peak MiB at N = 100, 400, 1600: \[[\d.]+, [\d.]+, ([\d.]+)\]")
-    maps = number(nb, r"the maps of 1600 particles: ([\d.]+) MiB")
+def test_fastslam_memory_is_linear_in_the_particles(run):
+    """'The peak is linear in N and about twice the particles' maps'."""
+    assert 0.9 < number(run, r"memory grows like N\^([\d.]+)") < 1.1
+    peaks = number(run, r"peak MiB at N = 100, 400, 1600: \[[\d.]+, [\d.]+, ([\d.]+)\]")
+    maps = number(run, r"the maps of 1600 particles: ([\d.]+) MiB")
     assert 1.5 * maps < peaks < 3 * maps, (peaks, maps)
 
 
-def test_information_matrix_nonzeros_grow_linearly_in_t():
-    """Lesson 7: the non-zeros of J^T J grow like T^1 while the dense matrix grows like T^2."""
-    sizes, nonzeros = [250, 500, 1000, 2000], []
-    for n_steps in sizes:
-        world = se.scenarios.circuit(n_steps, 50, seed=1)
-        graph = FactorGraph(world.model(), se.simulate(world, seed=1))
-        nonzeros.append(graph.information(graph.initial_guess()).nnz)
-    assert 0.95 < fit_slope(sizes, nonzeros) < 1.05
+def test_information_matrix_nonzeros_grow_linearly_in_t(run):
+    """'The non-zeros grow linearly in T while the dense matrix grows quadratically'."""
+    assert 0.95 < number(run, r"non-zeros grow like T\^([\d.]+)") < 1.05
+    shares = [float(v) for v in re.findall(r"non-zeros \(([\d.]+)% of the dense matrix\)", printed(run))]
+    assert len(shares) == 4 and all(b < 0.6 * a for a, b in zip(shares, shares[1:]))
 
 
-def test_chains_get_worse_conditioned_but_second_order_iterations_stay_flat():
-    """Lesson 7: the scaled condition number grows with T; second-order fits take about ten iterations."""
-    condition = []
-    for n_steps in (50, 100, 200, 400):
-        world = se.scenarios.circuit(n_steps, 20, seed=1)
-        data = se.simulate(world, seed=1)
-        model = world.model()
-        best = se.GaussNewtonSmoother(model, progress=False).run(data, initial=se.EKFSLAM(model, progress=False).run(data))
-        curvature = se.FactorGraph(model, data).information(best.info["x"]).toarray()
-        scale = 1 / np.sqrt(np.diag(curvature))
-        eigenvalues = np.linalg.eigvalsh(curvature * scale[:, None] * scale[None])
-        condition.append(eigenvalues.max() / eigenvalues.min())
-    assert np.all(np.diff(condition) > 0) and condition[0] > 1e4
-    rows = sweep(["vi-mean-field", "gauss-newton"], SweepSizes(steps=(150, 300, 600), landmarks=(40,),
-                                                               fixed_steps=100, fixed_landmarks=30),
-                 Options(progress=False), progress=False)
-    assert all(r["iterations"] <= 20 for r in rows)
+def test_chains_get_worse_conditioned(run):
+    """'A chain of poses is badly conditioned, and more so the longer it is [...] differs by orders of
+    magnitude'."""
+    condition = [float(v) for v in re.findall(r"condition number of the scaled curvature ([\d.e+]+)", printed(run))]
+    assert len(condition) == 4 and condition[0] > 1e4
+    assert all(b > a for a, b in zip(condition, condition[1:]))
 
 
-def test_plain_gauss_newton_rises_where_dogleg_and_levenberg_marquardt_do_not():
-    """Lesson 7: on the seed world (matched model, from dead reckoning) plain Gauss-Newton's objective
-    rises at some iterations, dogleg's and Levenberg-Marquardt's never do, dogleg rejects a step, and
-    all three reach one optimum."""
-    world = se.scenarios.seed()
-    data = se.simulate(world, seed=0)
-    runs = {strategy: se.GaussNewtonSmoother(world.model(matched=True), strategy=strategy, progress=False).run(data)
-            for strategy in ("none", "levenberg-marquardt", "dogleg")}
-    rises = {s: np.diff(est.info["objective_history"]) > 0 for s, est in runs.items()}
-    assert rises["none"].any()
-    assert not rises["levenberg-marquardt"].any() and not rises["dogleg"].any()
-    assert runs["dogleg"].info["n_rejected"] >= 1
-    objectives = [est.info["objective"] for est in runs.values()]
-    assert all(est.info["converged"] for est in runs.values())
-    assert max(objectives) - min(objectives) <= 1e-6 * min(objectives)
+def _strategies(run, title, stop):
+    text = printed(run)
+    start = text.rindex("\n", 0, text.index(title)) + 1  # the header line that holds the title
+    block = text[start:text.index(stop, start)]
+    return {line.split()[0] if not line.startswith("dogleg, refactorised") else "refactorised": line
+            for line in block.splitlines()[1:] if line.strip()}
 
 
-def test_reusing_the_factorisation_on_the_lessons_circuit():
-    """Lesson 7 (fast mode's circuit, from EKF-SLAM): every strategy reaches one objective, dogleg and
-    plain Gauss-Newton take the same steps, and reusing the factorisation factorises less."""
-    world = se.scenarios.circuit(1000, 60, seed=0)
-    data = se.simulate(world, seed=0)
-    model = world.model()
-    start = se.EKFSLAM(model, progress=False).run(data)
-    runs = {label: se.GaussNewtonSmoother(model, progress=False, **options).run(data, initial=start)
-            for label, options in [("dogleg", {}), ("refactorised", dict(reuse_factorisation=False)),
-                                   ("lm", dict(strategy="levenberg-marquardt")), ("none", dict(strategy="none"))]}
-    objectives = [est.info["objective"] for est in runs.values()]
-    assert max(objectives) - min(objectives) <= 1e-7 * min(objectives)
-    np.testing.assert_allclose(runs["dogleg"].info["objective_history"], runs["none"].info["objective_history"])
-    assert runs["dogleg"].info["n_rejected"] == 0
-    assert runs["dogleg"].info["n_cg_steps"] >= 1
-    assert runs["dogleg"].info["n_factorisations"] < runs["refactorised"].info["n_factorisations"]
-    assert runs["refactorised"].info["n_cg_steps"] == 0
+def test_plain_gauss_newton_rises_where_dogleg_and_levenberg_marquardt_do_not(run):
+    """'Plain Gauss-Newton goes up' at the iterations the table lists; 'Levenberg-Marquardt and dogleg never go
+    up'; dogleg, after its rejected step, takes more iterations; 'All three end at one objective'."""
+    lines = _strategies(run, "objective rose at", "T = 2000")
+    assert re.search(r"\[\d+(, \d+)*\]$", lines["none"].strip())
+    assert lines["levenberg-marquardt"].strip().endswith("never") and lines["dogleg"].strip().endswith("never")
+    numbers = {s: [float(v) for v in re.findall(r"\d+\.?\d*", line.split(maxsplit=1)[1])] for s, line in lines.items()
+               if s in ("none", "levenberg-marquardt", "dogleg")}
+    assert numbers["dogleg"][1] >= 1  # rejected
+    assert numbers["dogleg"][0] > max(numbers["none"][0], numbers["levenberg-marquardt"][0])
+    objectives = [numbers[s][3] for s in numbers]
+    assert max(objectives) - min(objectives) <= 1e-4
+
+
+def test_reusing_the_factorisation_on_the_lessons_circuit(run):
+    """'All four reach the same objective'; dogleg and plain Gauss-Newton 'take the same steps'; 'dogleg
+    factorises 4 times and takes 3 CG steps, where refactorising every step takes 7 factorisations'."""
+    lines = _strategies(run, "CG iterations", "[log-log slope]")
+    values = {s: [float(v) for v in re.findall(r"\d+\.?\d*", line[32:])] for s, line in lines.items()}
+    # iterations, factorisations, CG steps, CG iterations, seconds, objective
+    objectives = [v[5] for v in values.values()]
+    assert max(objectives) - min(objectives) <= 1e-7 * min(objectives) + 1e-4
+    assert values["dogleg"][:4] == values["none"][:4]
+    assert values["dogleg"][1] == 4 and values["dogleg"][2] == 3
+    assert values["refactorised"][1] == 7 and values["refactorised"][2] == 0

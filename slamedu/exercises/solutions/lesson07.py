@@ -25,3 +25,8 @@ def information_pattern(n_steps, n_landmarks, obs_step, obs_landmark):
 
 def ekf_memory(n_landmarks):
     return 8 * (3 + 2 * n_landmarks) ** 2
+
+
+def apparent_slope(a, b, sizes):
+    sizes = np.asarray(sizes, dtype=float)
+    return float(np.polyfit(np.log(sizes), np.log(a + b * sizes), 1)[0])
