@@ -315,7 +315,7 @@ for method, values in nees.items():
 
 
 def first_closure(run_data, gap=40):
-    """The first step that sees again a landmark first seen at least `gap` steps earlier (as below)."""
+    """The first step that sees again a landmark first seen at least `gap` steps earlier (as in the loop closure above)."""
     seen = {}
     for t, j in zip(run_data.obs_step, run_data.obs_landmark):
         if j in seen and t - seen[j] >= gap:
