@@ -366,7 +366,7 @@ plt.show()
 #   of the steps and just above it at the rest. The Laplace Gaussian is fitted at the MAP to
 #   the curvature there; the posterior of a nonlinear model is a little wider than that.
 # - **EKF-SLAM** is in the band at 97% of the steps before the first loop closure (step 62
-#   in every world) and at none after it. Two worlds do it: there the EKF reaches the
+#   or 63 in every world) and at none after it. Two worlds do it: there the EKF reaches the
 #   closure 11.0 m and 6.7 m off (the median world's largest error before the closure is
 #   4.2 m), the re-sighting of an old landmark shrinks its covariance at once, more than its
 #   single linearised update corrects the estimate, and those two worlds average NEES 299.8

@@ -155,16 +155,17 @@ def test_the_consistency_verdict(run):
 
 
 def test_the_ekf_goes_wrong_at_the_first_loop_closure_in_two_worlds(run):
-    """'EKF-SLAM is in the band at 97% of the steps before the first loop closure (step 62 in every world) and at
+    """'EKF-SLAM is in the band at 97% of the steps before the first loop closure (step 62 or 63 in every world) and at
     none after it. Two worlds do it: there the EKF reaches the closure 11.0 m and 6.7 m off (the median world's
     largest error before the closure is 4.2 m) [...] average NEES 299.8 and 35.2, against 4.281 for the median
     world'."""
     assert number(run, r"EKF-SLAM's mean NEES in the band: (\d+)% of steps 0-") >= 90
     assert number(run, r"EKF-SLAM's mean NEES in the band: \d+% of steps 0-\d+, (\d+)% of steps") == 0
-    first, last = number(run, r"first loop closure of the \d+ worlds: step (\d+) to"), number(run, r"first loop closure of the \d+ worlds: step \d+ to (\d+)")
-    assert last - first <= 1
+    first = number(run, r"first loop closure of the \d+ worlds: step (\d+) to")
+    assert (first, number(run, r"first loop closure of the \d+ worlds: step \d+ to (\d+)")) == (62, 63)
     worst = [float(v) for v in re.findall(r"EKF-SLAM world \d+: average NEES ([\d.]+)", printed(run))]
-    errors_before = [float(v) for v in re.findall(r"EKF-SLAM world \d+: average NEES [\d.]+, largest position error before step \d+: ([\d.]+) m", printed(run))]
+    errors_before = [float(v) for v in re.findall(
+        r"EKF-SLAM world \d+: average NEES [\d.]+, largest position error before step \d+: ([\d.]+) m", printed(run))]
     median_error = number(run, r"median over the worlds of the largest position error before step \d+: ([\d.]+) m")
     median_world = _row(run, "EKF-SLAM", "median world")[0]
     _, hi, _ = _consistency(run)
