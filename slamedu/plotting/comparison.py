@@ -78,7 +78,7 @@ def plot_scaling(rows, memory: bool = True):
     from ..experiments.bench import fit_slopes
 
     quantities = (("time_s", "run time [s]"), ("peak_mb", "peak memory [MB]"))[: 2 if memory else 1]
-    fig, axes = plt.subplots(len(quantities), 2, figsize=(11, 4.25 * len(quantities)), squeeze=False)
+    fig, axes = plt.subplots(len(quantities), 2, figsize=(11, 5.5 * len(quantities)), squeeze=False)
     for col, (axis, size, label) in enumerate((("T", "n_steps", "steps T"), ("M", "n_landmarks", "landmarks M"))):
         for row, (quantity, ylabel) in enumerate(quantities):
             ax = axes[row, col]
@@ -98,6 +98,7 @@ def plot_scaling(rows, memory: bool = True):
             ax.set_xticks(sizes, [str(v) for v in sizes])
             ax.xaxis.set_minor_formatter(plt.NullFormatter())
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize="small")
+            # below the panel, off the curves (the slopes are the legend's point)
+            ax.legend(fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     fig.tight_layout()
     return fig
