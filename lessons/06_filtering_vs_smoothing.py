@@ -45,7 +45,8 @@ import numpy as np
 import slamedu as se
 from slamedu.plotting import finish_map, method_color, plot_comparison, plot_landmarks, plot_nees
 
-N_RUNS = 25
+N_RUNS = 100  # the Monte Carlo's worlds
+DRAW = 25  # ... and the size of the smaller studies it is split into
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -307,11 +308,18 @@ for method, values in nees.items():
     inside[method] = np.mean((mean >= lo) & (mean <= hi))
     print(f"{LABEL[method]:24s} {mean.mean():12.4g} {np.median(mean):12.4g}   {inside[method]:6.0%} "
           f"{np.mean(mean > hi):6.0%} {np.mean(mean < lo):6.0%}")
+# How much a smaller study would have said: the same worlds split into draws of DRAW, each against its own band
+lo_draw, hi_draw = se.metrics.chi2_band(3, DRAW)
+print(f"\nsteps in the band [{lo_draw:.2f}, {hi_draw:.2f}] of the mean of {DRAW} runs, in each draw of {DRAW} worlds:")
+for method, values in nees.items():
+    draws = [values[k:k + DRAW].mean(axis=0) for k in range(0, N_RUNS, DRAW)]
+    print(f"{LABEL[method]:24s} " + "  ".join(f"{np.mean((d >= lo_draw) & (d <= hi_draw)):4.0%}" for d in draws))
+
 # A mean over runs is pulled by a few bad runs: each world's own average NEES
-print(f"\n{'method':24s} {'median world':>12s} {'worst world':>12s}   (a world's NEES averaged over its steps)")
+print(f"\n{'method':24s} {'median world':>12s} {'worst world':>12s}  worlds averaging above 10  (a world's NEES averaged over its steps)")
 for method, values in nees.items():
     per_world = values.mean(axis=1)
-    print(f"{LABEL[method]:24s} {np.median(per_world):12.4g} {per_world.max():12.4g}")
+    print(f"{LABEL[method]:24s} {np.median(per_world):12.4g} {per_world.max():12.4g}  {np.sum(per_world > 10):4d} of {N_RUNS}")
 
 
 def first_closure(run_data, gap=40):
@@ -330,11 +338,10 @@ in_band = (ekf_mean >= lo) & (ekf_mean <= hi)
 print(f"\nfirst loop closure of the {N_RUNS} worlds: step {min(closures)} to {max(closures)}")
 print(f"EKF-SLAM's mean NEES in the band: {in_band[:c].mean():.0%} of steps 0-{c - 1}, "
       f"{in_band[c:].mean():.0%} of steps {c}-{len(ekf_mean) - 1}")
-ekf_world = nees["ekf"].mean(axis=1)
+bad = nees["ekf"].mean(axis=1) > 10
 before = np.array([world_result.pose_errors["ekf"][:c].max() for world_result in study])
-for i in np.argsort(ekf_world)[::-1][:2]:
-    print(f"EKF-SLAM world {i}: average NEES {ekf_world[i]:.1f}, largest position error before step {c}: {before[i]:.1f} m")
-print(f"EKF-SLAM, median over the worlds of the largest position error before step {c}: {np.median(before):.1f} m")
+print(f"EKF-SLAM's largest position error before step {c}: median {np.median(before[bad]):.1f} m in the {bad.sum()} "
+      f"worlds averaging above 10, {np.median(before[~bad]):.1f} m in the others")
 
 # %%
 # One panel per method, each with its own axis: linear where the curve stays within a few times the
