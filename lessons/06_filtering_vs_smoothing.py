@@ -364,32 +364,38 @@ fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# No estimate stays in the band throughout, and none is below it: with 25 runs the band is
-# narrow, and every estimate claims at least a little more certainty than it has. Read each
-# panel with the printed numbers.
+# With 100 runs the band is narrow, and no estimate is below it. Read each panel with the
+# printed numbers.
 #
-# - **Gauss-Newton's Laplace covariance** is the closest on average: 4.219, against the
-#   band's top at 4.03 (its median world averages 3.455). Its mean NEES is in the band at 31%
-#   of the steps and just above it at the rest. The Laplace Gaussian is fitted at the MAP to
-#   the curvature there; the posterior of a nonlinear model is a little wider than that.
-# - **EKF-SLAM** is in the band at 97% of the steps before the first loop closure (step 62
-#   or 63 in every world) and at none after it. Two worlds do it: there the EKF reaches the
-#   closure 11.0 m and 6.7 m off (the median world's largest error before the closure is
-#   4.2 m), the re-sighting of an old landmark shrinks its covariance at once, more than its
-#   single linearised update corrects the estimate, and those two worlds average NEES 299.8
-#   and 35.2, against 4.281 for the median world. A mean over runs is that sensitive to a
-#   few bad runs, and an EKF that goes wrong at a loop closure does not know it.
-# - **Structured VI** is above the band at 99% of the steps, by about a factor of two
-#   (5.863 on average): its covariance is too small. It maximises the ELBO, which means
-#   minimising $\mathrm{KL}(q \,\|\, p)$, and that divergence prefers a $q$ narrower than
-#   the posterior (lesson 5 shows the same on the seed world).
+# - **Gauss-Newton's Laplace covariance** is consistent: its mean NEES is in the band at 99%
+#   of the steps (3.095 on average). It keeps the correlations between consecutive poses, and
+#   its Gaussian describes this posterior well.
+# - **Structured VI** is a little overconfident: 4.126 on average, above the band at 92% of
+#   the steps. It maximises the ELBO, which means minimising $\mathrm{KL}(q \,\|\, p)$, and
+#   that divergence prefers a $q$ narrower than the posterior (lesson 5 shows the same on the
+#   seed world).
+# - **EKF-SLAM** is in the band at 100% of the steps before the first loop closure (step 62
+#   or 63 in every world) and at none after it. A few worlds do it: in 6 of the 100 its NEES
+#   averages above 10 over the run (the worst 299.8, against 3.238 for the median world). In
+#   those worlds the EKF reaches the closure far off (its largest position error before the
+#   closure has a median of 8.0 m there, 3.6 m in the others); the re-sighting of an old
+#   landmark shrinks its covariance at once, more than its single linearised update corrects
+#   the estimate. A mean over runs is that sensitive to a few bad runs, and an EKF that goes
+#   wrong at a loop closure does not know it.
 # - **Mean-field** variational inference and **FastSLAM** are overconfident by orders of
-#   magnitude (906.6 and 6.494e+11 on average, log axes in their panels). Mean-field is a
+#   magnitude (530.8 and 4.543e+11 on average, log axes in their panels). Mean-field is a
 #   known effect: a factorised Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches
 #   the *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than
 #   its marginal variances when poses are strongly correlated, as along a chain (lesson 5).
 #   FastSLAM's particles collapse onto few ancestors (lesson 4), and its covariance is the
 #   spread of a cloud that has lost its diversity.
+#
+# **How many runs?** Split the same 100 worlds into four draws of 25, each read against the
+# wider band of 25 runs: Gauss-Newton is in the band at 31%, 100%, 89% and 98% of the steps,
+# structured VI at 1%, 67%, 97% and 75%. A verdict from 25 runs depends on which 25 worlds
+# were drawn. More worlds cost only time, and `se.experiments.study(..., n_jobs=-1)` spreads
+# them over every core, with the same numbers whatever the number of processes (each world has
+# its own seeds).
 #
 # The seed world shows what a *wrong* model does: with the seed's assumed
 # motion noise, ten times too small, the EKF's NEES is far above even the
@@ -430,12 +436,12 @@ plt.show()
 # - A loop closure moves the whole past path in a smoother; a filter keeps
 #   only its current pose, so its past estimates never improve.
 # - Gauss-Newton finds a local optimum: start it from a filter's estimate.
-# - No estimate is consistent at every step over 25 runs. Gauss-Newton's Laplace covariance
-#   is the closest on average (just above the band); EKF-SLAM is in the band until its first
-#   loop closure, where it goes wrong in two worlds that pull the mean far above; structured VI
-#   is too narrow by about a factor of two in NEES; mean-field VI and FastSLAM are
-#   overconfident by orders of magnitude, each for a reason we can name. With a wrong noise
-#   model, the EKF is overconfident too.
+# - Over 100 runs Gauss-Newton's Laplace covariance is consistent; structured VI is a little
+#   overconfident; EKF-SLAM is consistent until its first loop closure, where it goes wrong in
+#   a few worlds that pull the mean above the band; mean-field VI and FastSLAM are
+#   overconfident by orders of magnitude, each for a reason we can name. A study of 25 runs
+#   can say otherwise: its verdict depends on the draw. With a wrong noise model, the EKF is
+#   overconfident too.
 #
 # ## Exercises
 #

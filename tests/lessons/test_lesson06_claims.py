@@ -137,40 +137,54 @@ def _consistency(run):
 
 
 def test_the_consistency_verdict(run):
-    """'No estimate stays in the band throughout, and none is below it'; Gauss-Newton 'is the closest on average [...] in
-    the band at 31% of the steps and just above it at the rest (4.219 on average, against the band's top at
-    4.03)'; structured VI 'above the band at 99% of the steps, by about a factor of two'; mean-field VI and
-    FastSLAM 'overconfident by orders of magnitude'. (Closest: the lowest average NEES.)"""
+    """'With 100 runs the band is narrow, and no estimate is below it'; Gauss-Newton 'is consistent: its mean
+    NEES is in the band at 99% of the steps (3.095 on average)'; structured VI 'a little overconfident: 4.126 on
+    average, above the band at 92% of the steps'; mean-field VI and FastSLAM 'overconfident by orders of
+    magnitude'."""
     lo, hi, rows = _consistency(run)
+    assert number(run, r"band for the mean of (\d+) runs") == 100
     # columns: average NEES, median step, % inside, % above, % below
     for values in rows.values():
-        assert values[2] < 100 and values[4] == 0
+        assert values[4] == 0
     gn = rows["Gauss-Newton (Laplace)"]
-    assert gn[0] == min(v[0] for v in rows.values())
-    assert abs(gn[2] + gn[3] - 100) <= 1 and hi < gn[0] < 1.1 * hi
+    assert gn[2] >= 95 and lo < gn[0] < hi
     structured = rows["structured VI"]
-    assert structured[3] >= 95 and 1.5 < structured[0] / 3 < 2.5
+    assert structured[3] >= 80 and hi < structured[0] < 1.5 * hi
     for method in ("mean-field VI", "FastSLAM 1.0 (N=200)"):
         assert rows[method][0] > 100 * hi and rows[method][3] >= 95
 
 
-def test_the_ekf_goes_wrong_at_the_first_loop_closure_in_two_worlds(run):
-    """'EKF-SLAM is in the band at 97% of the steps before the first loop closure (step 62 or 63 in every world) and at
-    none after it. Two worlds do it: there the EKF reaches the closure 11.0 m and 6.7 m off (the median world's
-    largest error before the closure is 4.2 m) [...] average NEES 299.8 and 35.2, against 4.281 for the median
-    world'."""
-    assert number(run, r"EKF-SLAM's mean NEES in the band: (\d+)% of steps 0-") >= 90
+def test_a_verdict_from_25_runs_depends_on_the_draw(run):
+    """'Split the same 100 worlds into four draws of 25 [...] Gauss-Newton is in the band at 31%, 100%, 89% and
+    98% of the steps, structured VI at 1%, 67%, 97% and 75%. A verdict from 25 runs depends on which 25 worlds
+    were drawn'."""
+    text = printed(run)
+    block = text[text.index("in each draw of 25 worlds:"):]
+    draws = {label: [float(v) for v in re.findall(r"(\d+)%", next(line for line in block.splitlines()
+                                                                  if line.startswith(label))[len(label):])]
+             for label in ("Gauss-Newton (Laplace)", "structured VI")}
+    for values in draws.values():
+        assert len(values) == 4 and max(values) - min(values) >= 50
+
+
+def test_the_ekf_goes_wrong_at_the_first_loop_closure_in_a_few_worlds(run):
+    """'EKF-SLAM is in the band at 100% of the steps before the first loop closure (step 62 or 63 in every world)
+    and at none after it. A few worlds do it: in 6 of the 100 its NEES averages above 10 over the run (the worst
+    299.8, against 3.238 for the median world) [...] its largest position error before the closure has a median
+    of 8.0 m there, 3.6 m in the others'."""
+    assert number(run, r"EKF-SLAM's mean NEES in the band: (\d+)% of steps 0-") >= 95
     assert number(run, r"EKF-SLAM's mean NEES in the band: \d+% of steps 0-\d+, (\d+)% of steps") == 0
     first = number(run, r"first loop closure of the \d+ worlds: step (\d+) to")
     assert (first, number(run, r"first loop closure of the \d+ worlds: step \d+ to (\d+)")) == (62, 63)
-    worst = [float(v) for v in re.findall(r"EKF-SLAM world \d+: average NEES ([\d.]+)", printed(run))]
-    errors_before = [float(v) for v in re.findall(
-        r"EKF-SLAM world \d+: average NEES [\d.]+, largest position error before step \d+: ([\d.]+) m", printed(run))]
-    median_error = number(run, r"median over the worlds of the largest position error before step \d+: ([\d.]+) m")
-    median_world = _row(run, "EKF-SLAM", "median world")[0]
+    ekf = next(line for line in printed(run).splitlines() if line.startswith("EKF-SLAM") and " of 100" in line)
+    median_world, worst_world, bad = (float(v) for v in re.findall(r"[\d.]+(?:e[+-]?\d+)?", ekf[len("EKF-SLAM"):])[:3])
+    assert 1 <= bad <= 10 and worst_world > 10 * median_world
     _, hi, _ = _consistency(run)
-    assert len(worst) == 2 and min(worst) > 5 * hi and median_world < 1.5 * hi
-    assert min(errors_before) > 1.5 * median_error
+    assert median_world < hi
+    far = number(run, r"before step \d+: median ([\d.]+) m in the \d+ worlds averaging above 10")
+    others = number(run, r"worlds averaging above 10, ([\d.]+) m in the others")
+    assert number(run, r"median [\d.]+ m in the (\d+) worlds averaging above 10") == bad
+    assert far > 1.5 * others
 
 
 def test_a_wrong_model_makes_the_ekf_overconfident(run):
