@@ -358,7 +358,9 @@ for ax, method in zip(axes, METHODS):
     ax.set_title(f"{LABEL[method]}: {inside[method]:.0%} of the steps in the band", fontsize="medium", loc="left")
 axes[-1].set_xlabel("step")
 handles, labels = axes[0].get_legend_handles_labels()
-fig.legend(handles, labels, loc="upper center", ncol=3, frameon=False, bbox_to_anchor=(0.5, 1.0))
+handles[0] = plt.Line2D([], [], color="0.2", lw=1.5)  # the curve's colour is each panel's method's
+fig.legend(handles, ["mean NEES (each method's colour)"] + labels[1:], loc="upper center", ncol=3, frameon=False,
+           bbox_to_anchor=(0.5, 1.0))
 fig.suptitle(f"Pose NEES, mean of {N_RUNS} runs, against its 95% band", y=1.03)
 fig.tight_layout()
 plt.show()

@@ -40,7 +40,7 @@ import numpy as np
 
 import slamedu as se
 from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, sweep
-from slamedu.plotting import plot_scaling
+from slamedu.plotting import method_label, plot_scaling
 
 
 plt.rcParams["figure.dpi"] = 100
@@ -81,11 +81,11 @@ for row in rows:  # the smoothers' cost per iteration, the quantity the theory t
     row["time_per_iteration_s"] = row["time_s"] / row["iterations"] if row["iterations"] else row["time_s"]
 slopes = fit_slopes(rows, "time_s")
 per_iteration = fit_slopes(rows, "time_per_iteration_s")
-print(f"{'method':15s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
+print(f"{'method':24s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
 for method in dict.fromkeys(r["method"] for r in rows):
     iterations = [r["iterations"] for r in rows if r["method"] == method and r["sweep"] == "T"]
     smoother = method in se.estimators.names("smoother")
-    print(f"{method:15s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
+    print(f"{method_label(method):24s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
           f"{per_iteration[(method, 'T')] if smoother else float('nan'):20.2f}  {iterations if smoother else ''}")
 in_view = {axis: [r["n_obs"] / r["n_steps"] for r in rows if r["method"] == "ekf" and r["sweep"] == axis] for axis in "TM"}
 print(f"observations per step k: {min(in_view['T']):.1f} to {max(in_view['T']):.1f} in the T sweep, "
@@ -115,7 +115,7 @@ plt.show()
 # The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
 # the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
 # number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
-# The table's per-iteration slope for `vi-mean-field` is below that. Take an iteration apart.
+# The table's per-iteration slope for mean-field VI is below that. Take an iteration apart.
 #
 # "An iteration" is not one unit of work. The mean field fits in two phases: it first moves the
 # mean with the ELBO's quadratic model evaluated *at the mean* (one point, in numpy, Gauss-Newton

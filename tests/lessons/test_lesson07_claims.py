@@ -10,7 +10,7 @@ import pytest
 from lesson_runs import errors, executed, number, printed
 
 LESSON = Path(__file__).parents[2] / "lessons" / "07_scaling.py"
-SMOOTHERS = ("vi-mean-field", "vi-structured", "gauss-newton")
+SMOOTHERS = ("mean-field VI", "structured VI", "Gauss-Newton (Laplace)")  # the registry's labels
 
 
 @pytest.fixture(scope="module")
@@ -30,11 +30,11 @@ def _table(run, title, stop):
 
 
 def test_the_sweep_prints_k_and_the_smoothers_iterations(run):
-    """'Write k for the number of landmarks seen per step (the sweep below prints it)'; 'the iterations can
+    """The table names each method by its label (as the figure does); 'Write k for the number of landmarks seen per step (the sweep below prints it)'; 'the iterations can
     change from one world to the next (the last column)'; second-order fits 'stay at about ten however long
     the run'."""
     assert number(run, r"observations per step k: ([\d.]+) to") > 1
-    iterations = {m: [int(v) for v in re.search(rf"^{m} .*\[([\d, ]+)\]", printed(run), re.M).group(1).split(",")]
+    iterations = {m: [int(v) for v in re.search(rf"^{re.escape(m)} .*\[([\d, ]+)\]", printed(run), re.M).group(1).split(",")]
                   for m in SMOOTHERS}
     assert any(len(set(v)) > 1 for v in iterations.values())
     assert all(i <= 12 for v in iterations.values() for i in v)
