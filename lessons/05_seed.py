@@ -22,7 +22,7 @@
 # fitted by stochastic gradient ascent, 200,000 iterations, seven minutes. Here
 # we fit the same posterior with the same family, explain what the notebook's
 # objective (the ELBO) measures, see why it needed so many iterations, and do
-# it in a fraction of a second. Then we keep the correlations the mean field
+# it in about ten iterations. Then we keep the correlations the mean field
 # throws away, and fix the model the notebook got wrong.
 #
 # **What you will learn**
@@ -32,6 +32,7 @@
 # - why plain ADVI needs hundreds of thousands of steps here (conditioning) and how second-order updates need tens;
 # - why the heading residual has to be wrapped;
 # - how much uncertainty the mean-field family hides, against a structured (sparse) Gaussian and the Laplace approximation.
+# - how a reference posterior (Hamiltonian Monte Carlo, checked by split-R-hat) shows which error bars are honest: a higher ELBO does not mean calibrated.
 
 # %%
 import os
@@ -81,12 +82,14 @@ for name, est in (("seed's model", map_seed), ("matched model", map_matched)):
 # lesson: we first reproduce the seed faithfully, mistakes included, and fix the model at the end.
 
 # %%
-fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+fig, axes = plt.subplots(1, 2, figsize=(13, 6.5))
 for ax, est, title in ((axes[0], map_seed, "seed's model (motion sd 0.01)"),
                        (axes[1], map_matched, "matched model (motion sd 0.1)")):
     plot_world(data, ax=ax, rays=False, legend=False)
     plot_estimate(est, ax=ax, ellipses_every=4, label="MAP", start_pose=data.start_pose)
-    finish_map(ax, title)
+    finish_map(ax, title, legend=False)
+fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize="small")
+fig.subplots_adjust(bottom=0.22)
 plt.show()
 
 # %% [markdown]
@@ -178,15 +181,31 @@ for name, est in (("Adam from dead reckoning", adam), ("Adam from the MAP", adam
           f"{est.info['converged']}, {best - est.posterior.elbo_terms(8192, seed=4)['elbo']:6.1f} nats below the "
           f"optimum, poses up to {shift:.2f} m from it")
 print(f"natural (second-order): {est_mf.info['iterations']} iterations ({est_mf.runtime_s:.2f} s)")
+adam_elbo = adam.posterior.elbo_terms(8192, seed=4)["elbo"]
+pymc5_loss = 1882  # PyMC 5's ADVI on the seed's notebook: its loss after 200,000 steps (measured with PyMC 5, not run here)
+print(f"Adam from dead reckoning ends at ELBO {adam_elbo:.0f} nats, {-pymc5_loss - adam_elbo:.0f} below PyMC 5's "
+      f"-{pymc5_loss} (200,000 steps); {adam.info['n_samples']} samples per step")
+print(f"  its last learning rate {adam.info['learning_rate']:.5f} ({0.05 / adam.info['learning_rate']:.0f} times "
+      f"below the first); gradient test of its last 3 windows: "
+      f"{', '.join(f'{chi:.2f}' for chi in adam.info['gradient_test'][-3:])}, threshold "
+      f"{adam.info['gradient_test_threshold']:.2f}")
+rescue = se.VariationalSmoother(seed_model, progress=False).run(data, initial=adam)
+print(f"  the natural fit started where Adam stopped: {rescue.info['iterations']} iterations to ELBO "
+      f"{rescue.info['elbo']:.0f}, poses up to "
+      f"{np.linalg.norm(rescue.poses[:, :2] - est_mf.poses[:, :2], axis=1).max():.2f} m from the optimum's")
 
 # %% [markdown]
 # The second-order fit converges in about ten iterations. Adam from the MAP stops by its
 # gradient test at the same optimum (within a small fraction of a nat, poses within a few
 # centimetres). From dead reckoning the same schedule stops hundreds of nats below and metres
-# away: along the chain's soft directions the remaining pull is smaller than the Monte Carlo
-# noise, so no gradient test can see it, and the learning rate decays before the path gets
-# there. (Started from where Adam stopped, the natural fit still reaches the optimum: the
-# problem is the optimiser, not the posterior.)
+# away, and below the loss PyMC 5's ADVI reaches on the seed's notebook in 200,000 steps (1,882,
+# measured with PyMC 5 outside this lesson, which does not run it). Why it stops there is printed
+# above: its gradient test compares each coordinate's mean gradient over a window of steps with
+# its Monte Carlo noise (about 1 for pure noise), and in the last three windows it read below the
+# threshold at a learning rate 64 times below the first. Along the chain's soft directions the
+# remaining pull is smaller than the noise of the 16 samples per step, so no test on these
+# gradients can see it. The pull is there: started where Adam stopped, the natural fit climbs back to the optimum (printed
+# above). The problem is the optimiser, not the posterior.
 #
 # ## Why the heading residual must be wrapped
 #
@@ -261,9 +280,12 @@ print(f"structured VI: {est_st.info['iterations']} iterations, {est_st.runtime_s
       f"{est_st.info['converged']}, ELBO {est_st.info['elbo']:.1f} (cubature), {structured_elbo:.1f} (4,096 samples)")
 print(f"the Laplace Gaussian's ELBO (4,096 samples): {laplace_elbo:.1f}, {structured_elbo - laplace_elbo:.1f} nats lower")
 fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
-for ax, smoother, title in ((axes[0], mean_field, "mean-field samples"), (axes[1], structured, "structured samples")):
+for ax, smoother, title in ((axes[0], mean_field, "mean-field VI samples"), (axes[1], structured, "structured VI samples")):
     poses, landmarks = smoother.sample(200, seed=1)
     plot_posterior_samples(data, poses, landmarks, ax=ax, n_paths=40, title=title)
+    ax.get_legend().remove()
+fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=4, fontsize="small")
+fig.subplots_adjust(bottom=0.18)
 plt.show()
 
 # %% [markdown]
@@ -288,11 +310,13 @@ def stds(est):
 ratio_mf, ratio_st = stds(est_mf) / laplace_std, stds(est_st) / laplace_std
 print(f"mean-field / Laplace std: median {np.median(ratio_mf):.3f}, largest {ratio_mf.max():.2f}")
 print(f"structured / Laplace std: between {ratio_st.min():.2f} and {ratio_st.max():.2f}, median {np.median(ratio_st):.2f}")
+print(f"mean-field means: poses up to {np.linalg.norm(est_mf.poses[:, :2] - map_seed.poses[:, :2], axis=1).max():.3f} m "
+      f"from the MAP's")
 fig, axes = plt.subplots(1, 3, figsize=(16, 5))
-three = {"structured": est_st, "Laplace": map_seed, "mean-field": est_mf}
+three = {"structured VI": est_st, "Gauss-Newton (Laplace)": map_seed, "mean-field VI": est_mf}
 plot_uncertainty_comparison(three, ax=axes[0], step=data.n_steps // 2)
 plot_uncertainty_comparison(three, ax=axes[1], landmark=3)
-plot_std_ratio({"mean-field / Laplace": ratio_mf, "structured / Laplace": ratio_st}, ax=axes[2],
+plot_std_ratio({"mean-field VI / Laplace": ratio_mf, "structured VI / Laplace": ratio_st}, ax=axes[2],
                title="per-coordinate standard deviation ratio")
 plt.show()
 
@@ -312,34 +336,36 @@ plt.show()
 
 # %%
 matched = se.VariationalSmoother(matched_model, family="structured", progress=False).run(data)
-rows = (("seed's model", "structured VI", est_st), ("seed's model", "MAP + Laplace", map_seed),
-        ("matched model", "structured VI", matched), ("matched model", "MAP + Laplace", map_matched))
+rows = (("seed's model", "structured VI", est_st), ("seed's model", "Gauss-Newton (Laplace)", map_seed),
+        ("matched model", "structured VI", matched), ("matched model", "Gauss-Newton (Laplace)", map_matched))
 for name, method, est in rows:
     error = np.linalg.norm(est.poses[:, :2] - data.true_poses[:, :2], axis=1)
     spread = np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))
-    print(f"{name:14s} {method:14s}: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
+    print(f"{name:14s} {method:22s}: path RMSE {np.sqrt(np.mean(error**2)):.2f} m, "
           f"median error / std {np.median(error / spread):.1f}")
 spread = lambda est: np.sqrt(np.trace(est.pose_covs[:, :2, :2], axis1=1, axis2=2))  # noqa: E731
 print(f"matched model: structured VI / Laplace position spread, median {np.median(spread(matched) / spread(map_matched)):.2f}")
-fig, ax = plt.subplots(figsize=(7, 6))
+fig, ax = plt.subplots(figsize=(10.5, 6))
 plot_world(data, ax=ax, rays=False, legend=False)
-plot_estimate(map_matched, ax=ax, ellipses_every=4, label="MAP + Laplace, matched model", color="tab:red",
+plot_estimate(map_matched, ax=ax, ellipses_every=4, label="Gauss-Newton (Laplace), matched model", color="tab:red",
               start_pose=data.start_pose)
 plot_estimate(matched, ax=ax, ellipses_every=4, label="structured VI, matched model", color="tab:blue")
-finish_map(ax, "matched model: Laplace and structured VI")
+finish_map(ax, "matched model: Laplace and structured VI", legend=False)
+ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
+plt.tight_layout()
 plt.show()
 
 # %% [markdown]
 # With the matched model the path error drops by more than half (structured VI, from 2.29 m to 0.89 m) and
 # Laplace's reported uncertainty is honest: the median error is about 0.6 of its standard
 # deviation, not ten. The structured fit's ellipses are about five times narrower than
-# Laplace's, and its median error is about 2.4 of its standard deviations. That is the
-# variational criterion at work: $\mathrm{KL}(q \,\|\, p)$ punishes $q$ for mass where the
-# posterior has little, not the other way round, and this posterior is curved (with 0.01 m
-# range and 0.01 rad bearing, a pose seeing one landmark may still swing around it on an
-# arc). The best Gaussian by the ELBO sits inside the arc, narrow. On the hundred small, less
-# curved worlds below it is calibrated; read its ellipses with care whenever the posterior
-# is wide and curved.
+# Laplace's, and its median error is about 2.4 of its standard deviations: that is not
+# precision, it is overconfidence. It is the variational criterion at work:
+# $\mathrm{KL}(q \,\|\, p)$ punishes $q$ for mass where the posterior has little, not the other
+# way round, and this posterior is curved (with 0.01 m range and 0.01 rad bearing, a pose
+# seeing one landmark may still swing around it on an arc). The best Gaussian by the ELBO sits
+# inside the arc, narrow. A higher ELBO means a smaller $\mathrm{KL}(q \,\|\, p)$, not honest
+# error bars. Which spread is right is a question for the posterior itself, below.
 #
 # One more warning before you trust the mean field with it. "The mean field gets the centre
 # right" held above because the seed's narrow posterior is nearly Gaussian, and for a
@@ -361,6 +387,108 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # log-probability, and on this posterior it does. The structured family, which keeps the
 # correlations, has no such incentive. Read the mean field's centre with care whenever the
 # posterior is wide.
+#
+# ## The reference posterior: Hamiltonian Monte Carlo
+#
+# Every spread above is an approximation. To know which is right we need draws from the
+# posterior itself. *Hamiltonian Monte Carlo* (HMC) gives them: it treats $-\log p(x \mid Z, U)$
+# as a landscape, gives the unknowns a random momentum, follows the frictionless motion for a
+# while with the gradient (leapfrog steps), and accepts the end point with the probability that
+# makes the chain's draws, in the long run, draws from the posterior. It is exact in the limit,
+# and it says whether it got there: *split-$\hat R$* compares the spread between chains (and
+# between the halves of each chain) with the spread within them, and is 1 when all chains sample
+# the same distribution (above 1.1 they clearly do not; Vehtari et al., 2021, recommend at most 1.01).
+#
+# Two choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
+# rotate about pose 0, held only by the first motion factor (sd 0.1 rad): in the world's
+# coordinates that is a curved direction (each landmark moves on an arc about pose 0), which HMC,
+# whose leapfrog steps are straight, can follow only with small steps. Written relative to pose 0
+# it is one straight coordinate, pose 0's heading. And the chains move in the coordinates where the
+# Laplace approximation is a standard normal, so where the posterior is nearly Gaussian they move
+# freely. We run fewer draws than a careful study would, to keep the run short (its time is
+# printed), and print how far that got.
+
+# %%
+from slamedu.estimators.sampling import HMC
+
+reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95, rhat_threshold=1.1,
+                progress=False, seed=0).run(data, initial=map_matched)
+info = reference.info
+print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
+      f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")
+print(f"split R-hat at most {info.max_rhat:.3f} (chains clearly disagree above 1.1; the strict threshold is 1.01); "
+      f"bulk ESS at least {info.min_ess_bulk:.0f}; "
+      f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws} "
+      f"({100 * info.divergences / (info.n_chains * info.n_draws):.1f} %)")
+sightings = np.bincount(data.obs_step, minlength=data.n_steps)
+print(f"steps that see no landmark: {np.sum(sightings == 0)}, one: {np.sum(sightings == 1)}, "
+      f"two or more: {np.sum(sightings >= 2)} (of {data.n_steps})")
+print(f"so each sd below is known to about {100 / np.sqrt(2 * info.min_ess_bulk):.0f} % (one Monte Carlo standard error)")
+
+
+def sd_groups(est):
+    """Marginal standard deviations: pose x and y, headings, landmark x and y."""
+    poses = np.sqrt(np.diagonal(est.pose_covs, axis1=1, axis2=2))
+    return {"pose xy": poses[:, :2].ravel(), "heading": poses[:, 2],
+            "landmarks": np.sqrt(np.diagonal(est.landmark_covs, axis1=1, axis2=2)).ravel()}
+
+
+exact = sd_groups(reference)
+print(f"\nmarginal sd / HMC's, median [min, max]  {'pose xy':>19s} {'heading':>19s} {'landmarks':>19s}")
+sd_ratios = {}
+for name, est in (("structured VI", matched), ("Gauss-Newton (Laplace)", map_matched), ("mean-field VI", matched_mf)):
+    sd_ratios[name] = {group: sd / exact[group] for group, sd in sd_groups(est).items()}
+    cells = [f"{np.median(r):.2f} [{r.min():.2f}, {r.max():.2f}]" for r in sd_ratios[name].values()]
+    print(f"{name:38s} " + " ".join(f"{c:>19s}" for c in cells))
+elbos = {name: est.posterior.sampled_elbo(n_samples=4096, seed=2)[0] for name, est in
+         (("structured VI", matched), ("Gauss-Newton (Laplace)", map_matched))}
+print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}" for name, value in elbos.items())
+      + f"; structured VI higher by {elbos['structured VI'] - elbos['Gauss-Newton (Laplace)']:,.0f} nats")
+
+# %% [markdown]
+# The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01:
+# 64 chains of 1,000 draws is a short run, and a careful study would run longer. A few trajectories
+# diverged (their energy error blew up where the posterior bends more sharply than the step size can
+# follow), so HMC's own verdict, printed as a warning, is still "not
+# converged": read the ratios below as good to the few per cent printed, enough to tell Laplace's
+# 0.90 from structured VI's 0.26, not as the last word.
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(16, 5), gridspec_kw={"width_ratios": [1.2, 1]})
+names = list(sd_ratios)
+for k, name in enumerate(names):
+    for g, group in enumerate(exact):
+        r = sd_ratios[name][group]
+        axes[0].scatter(np.full(len(r), g + (k - 1) * 0.25), r, s=10, alpha=0.6,
+                        color=("tab:red", "tab:green", "tab:purple")[k], label=name if g == 0 else None)
+axes[0].axhline(1.0, color="k", linestyle="--", linewidth=1, label="HMC (reference)")
+axes[0].set_yscale("log")
+axes[0].set_xticks(range(len(exact)), list(exact))
+axes[0].set_ylabel("marginal sd / HMC's (log scale)")
+axes[0].set_title("matched model: each coordinate's spread against the posterior's")
+axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+poses, landmarks = reference.posterior.sample(400, seed=1)
+plot_posterior_samples(data, poses, landmarks, ax=axes[1], n_paths=40, title="HMC draws, matched model")
+axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Against the posterior itself the Laplace approximation is close: its spreads are a little
+# narrower than HMC's, with a median ratio near 0.9 for every kind of coordinate. Structured VI,
+# the family with the higher ELBO, is several times too narrow on this world (median ratios
+# printed above, the smallest about a tenth), and the mean field is narrower still (median
+# ratios of 0.1 or less). So on the matched seed world, whose posterior bends around landmarks
+# that most steps see one at a time (printed above), the Laplace approximation is nearly
+# calibrated (about a tenth too narrow) and structured VI is not.
+#
+# By the ELBO the verdict is the other way round: the structured fit is higher by 6,315 nats
+# (printed above). $\mathrm{KL}(q \,\|\, p)$ weighs the log ratio by $q$: the Laplace Gaussian
+# puts mass where the bent posterior has almost none, and pays for it heavily, while the posterior
+# mass the narrow fit leaves out costs it next to nothing. A higher ELBO picked the overconfident
+# Gaussian. On the small worlds below, where each step sees several landmarks and the posterior is
+# nearly Gaussian, structured VI is calibrated too (tests/estimators/sampling/test_sampling.py
+# checks one such world against HMC).
 #
 # ## Calibration over many worlds
 #
@@ -387,9 +515,9 @@ for s in range(n_worlds):
 fig, ax = plt.subplots(figsize=(7, 4.5))
 for offset, (family, values) in zip((-0.15, 0.15), coverage.items()):
     values = np.asarray(values)
-    ax.bar(np.array([0, 1]) + offset, values.mean(0), width=0.3, label=family,
+    ax.bar(np.array([0, 1]) + offset, values.mean(0), width=0.3, label=f"{family} VI",
            yerr=values.std(0, ddof=1) / np.sqrt(n_worlds), capsize=4)
-    print(f"{family:11s}: 1-sigma coverage {values[:, 0].mean():.0%}, 2-sigma {values[:, 1].mean():.0%}")
+    print(f"{family + ' VI':14s}: 1-sigma coverage {values[:, 0].mean():.0%}, 2-sigma {values[:, 1].mean():.0%}")
 for x, nominal in ((0, 0.6827), (1, 0.9545)):
     ax.hlines(nominal, x - 0.35, x + 0.35, colors="k", linestyles="--", label="nominal" if x == 0 else None)
 ax.set_xticks([0, 1], ["within 1 sd", "within 2 sd"])
@@ -408,17 +536,22 @@ plt.show()
 # - The seed's model assumes motion noise ten times smaller than the simulation's; its
 #   estimate is worse and about ten times overconfident. Matching the model fixes both.
 # - The ELBO is the expected log joint (motion, observations, prior) plus the entropy of $q$;
-#   it is a lower bound on the evidence in nats, so runs on the same model can be compared by it.
+#   it is a lower bound on the evidence in nats, so fits on the same model can be compared by it,
+#   as approximations in $\mathrm{KL}(q \,\|\, p)$: not as error bars.
 # - The posterior is badly conditioned along the chain of poses. First-order ADVI crawls: on
 #   its own model the seed ended about 270 nats short after 200,000 steps, and Adam from dead
 #   reckoning stops hundreds of nats short; from the MAP it reaches the optimum. Second-order
-#   updates of the same mean-field family converge in about ten iterations, in a fraction of a second.
+#   updates of the same mean-field family converge in about ten iterations.
 # - Angles must be compared modulo $2\pi$: wrap every angle residual.
 # - The mean field shrinks the variances (here by about ten times). Exactly sparse Gaussian
 #   VI keeps the correlations with the factor graph's sparsity and is the ELBO's best
 #   Gaussian, better than Laplace by that criterion and calibrated on small worlds, but
-#   narrow on a curved posterior. On a wide, non-Gaussian posterior (the matched model) the
-#   mean field's centre moves too.
+#   narrow on a curved posterior: against HMC's reference posterior on the matched seed world
+#   it is several times too narrow although its ELBO is thousands of nats higher, and the Laplace
+#   approximation is nearly calibrated there. Which one to trust depends on the regime: structured
+#   VI where the posterior is nearly Gaussian (several landmarks per step), Laplace where it bends
+#   (one landmark per step); a reference posterior (HMC, checked by split-$\hat R$) tells which.
+#   On a wide, non-Gaussian posterior (the matched model) the mean field's centre moves too.
 #
 # ## Exercises
 #

@@ -52,10 +52,14 @@ NEVER = [
     ("slamedu.linalg", ["slamedu.estimators", "slamedu.models", "slamedu.data", "slamedu.factors"]),
     ("slamedu.estimators", ["slamedu.plotting", "slamedu.experiments", "slamedu.cli", "slamedu.exercises",
                             "slamedu.interactive"]),
-    ("slamedu.estimators.filters", ["slamedu.estimators.smoothers", "slamedu.estimators.variational"]),
-    ("slamedu.estimators.smoothers", ["slamedu.estimators.filters", "slamedu.estimators.variational"]),
+    ("slamedu.estimators.filters", ["slamedu.estimators.smoothers", "slamedu.estimators.variational",
+                                    "slamedu.estimators.sampling"]),
+    ("slamedu.estimators.smoothers", ["slamedu.estimators.filters", "slamedu.estimators.variational",
+                                      "slamedu.estimators.sampling"]),
     ("slamedu.estimators.variational", ["slamedu.estimators.filters", "slamedu.estimators.smoothers.gauss_newton",
-                                        "slamedu.estimators.smoothers.fixed_lag"]),
+                                        "slamedu.estimators.smoothers.fixed_lag", "slamedu.estimators.sampling"]),
+    ("slamedu.estimators.sampling", ["slamedu.estimators.filters", "slamedu.estimators.variational",
+                                     "slamedu.estimators.smoothers.fixed_lag"]),
     ("slamedu.estimators.base", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
                                  "slamedu.estimators.variational"]),
     ("slamedu.estimators.results", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
@@ -63,6 +67,8 @@ NEVER = [
     ("slamedu.estimators.posteriors", ["slamedu.estimators.filters", "slamedu.estimators.smoothers",
                                        "slamedu.estimators.variational"]),
     ("slamedu.simulate", ["slamedu.estimators"]),
+    ("slamedu.association", ["slamedu.estimators", "slamedu.data", "slamedu.simulate", "slamedu.scenarios",
+                             "slamedu.metrics", "slamedu.experiments", "slamedu.plotting", "slamedu.cli"]),
 ]
 
 
@@ -88,7 +94,7 @@ def test_each_room_is_a_folder_of_its_own():
     loose = sorted(p.name for p in estimators.glob("*.py"))
     assert loose == ["__init__.py", "base.py", "posteriors.py", "registry.py", "results.py"]
     assert {p.name for p in estimators.iterdir() if p.is_dir() and not p.name.startswith("__")} == \
-        {"filters", "smoothers", "variational"}
+        {"filters", "smoothers", "variational", "sampling"}
     assert (PACKAGE / "linalg" / "structure.py").exists()
 
 
@@ -103,3 +109,12 @@ def test_the_layout_page_describes_exactly_the_rooms_of_the_tree():
     described = {name.rstrip("/").removesuffix(".py") for name in re.findall(r"^\*\*`([^`]+)`\*\*", page, re.M)}
     assert described == set(rooms), (f"rooms without a paragraph: {sorted(set(rooms) - described)}; "
                                      f"paragraphs without a room: {sorted(described - set(rooms))}")
+
+
+def test_every_test_file_has_a_name_of_its_own():
+    """The test tree mirrors the package, but pytest imports test files by their base name (the
+    tests are not a package): two ``test_ekf.py`` in two folders stop the collection of the second."""
+    names = {}
+    for path in sorted((PACKAGE.parent / "tests").rglob("test_*.py")):
+        names.setdefault(path.name, []).append(str(path.relative_to(PACKAGE.parent)))
+    assert {name: paths for name, paths in names.items() if len(paths) > 1} == {}

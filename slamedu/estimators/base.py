@@ -24,13 +24,22 @@ def model(value) -> SlamModel:
     return value
 
 
-def dataset(value, model: SlamModel | None = None) -> Dataset:
-    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain."""
+def dataset(value, model: SlamModel | None = None, identities: bool = True, who: str = "this estimator") -> Dataset:
+    """A :class:`~slamedu.Dataset` that ``model`` (if given) can explain; with ``identities`` (what an
+    estimator with known association needs), one whose every measurement says its landmark (``who``
+    names the estimator in the error)."""
     if not isinstance(value, Dataset):
         raise TypeError(f"data: expected a slamedu.Dataset (from se.simulate or se.datasets), "
                         f"got {type(value).__name__}")
     if model is not None:
         model.check_dataset(value)
+    if identities and not value.has_identities:
+        raise ValueError(
+            f"obs_landmark: {value.n_unidentified} of the dataset's {value.n_obs} measurements have no identity "
+            f"(-1: unknown or clutter) and {who} uses known association; use association='jcbb' (or 'nn'), "
+            "which decides who is who on its own: EKFSLAM(model, association='jcbb'), "
+            "se.compare(data, model, association='jcbb'), slamedu compare --association jcbb; "
+            "or data.with_true_identities() for the oracle's dataset")
     return value
 
 

@@ -22,7 +22,7 @@ Cholesky for small problems such as the seed world). Its layout is computed once
 
 The textbook version is :func:`slamedu.textbook.gauss_newton.gauss_newton` (a dense Jacobian
 built factor by factor, every Gauss-Newton step taken): this smoother reaches its optimum
-(tests/textbook/test_gauss_newton.py), and is fast by building :math:`J` sparse, factorising
+(tests/textbook/test_textbook_gauss_newton.py), and is fast by building :math:`J` sparse, factorising
 :math:`J^\top J` on its structure, and safe from far starts by its trust region.
 
 The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})` with
@@ -145,7 +145,7 @@ class GaussNewtonSmoother:
         poses, landmarks at their first sighting), an :class:`~slamedu.Estimate` (e.g. an EKF's,
         to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
         """
-        base.dataset(data, self.model)
+        base.dataset(data, self.model, who=type(self).__name__)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
