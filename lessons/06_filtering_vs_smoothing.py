@@ -45,7 +45,8 @@ import numpy as np
 import slamedu as se
 from slamedu.plotting import finish_map, method_color, plot_comparison, plot_landmarks, plot_nees
 
-N_RUNS = 25
+N_RUNS = 100  # the Monte Carlo's worlds
+DRAW = 25  # ... and the size of the smaller studies it is split into
 plt.rcParams["figure.dpi"] = 100
 
 # %% [markdown]
@@ -73,16 +74,26 @@ METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 estimates, rows = se.compare(data, model, METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
 print(se.metrics.format_table(rows))
 errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
+LABEL = {method: est.method for method, est in estimates.items()}  # the tables' names, used by every figure
 filter_error = np.mean([errors["ekf"].mean(), errors["fastslam"].mean()])
-smoother_error = np.mean([errors[m].mean() for m in ("gauss-newton", "vi-structured", "vi-mean-field")])
+SMOOTHERS = ["vi-mean-field", "vi-structured", "gauss-newton"]
+smoother_error = np.mean([errors[m].mean() for m in SMOOTHERS])
 print(f"mean position error: filters {filter_error:.2f} m, smoothers {smoother_error:.2f} m")
+print(f"largest gap between structured VI's and Gauss-Newton's position errors: "
+      f"{np.abs(errors['vi-structured'] - errors['gauss-newton']).max():.3f} m")
 
 # %% [markdown]
-# Every method beats dead reckoning by a wide margin, and every smoother is
-# closer to the truth than either filter. The three smoothers land close
-# together: they describe the same thing, the posterior given all the data,
-# and differ in how they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian,
-# or a Gaussian fitted by maximising the [ELBO](../docs/glossary.md#elbo), whose mean need not be the MAP).
+# Every method beats dead reckoning by a wide margin, and every smoother's
+# path is closer to the truth than either filter's, by pose error and by
+# [ATE](../docs/glossary.md#ate) (the error left once the whole path is aligned to the truth). The smoothers
+# describe the same thing, the posterior given all the data, and differ in how
+# they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian, or a Gaussian
+# fitted by maximising the [ELBO](../docs/glossary.md#elbo), whose mean need not be the MAP).
+# Gauss-Newton and structured VI end on the same path: their position errors
+# never differ by more than a centimetre. Mean-field VI has the same ATE, so
+# the same shape, but a larger pose error: its path is that shape shifted and
+# turned a little, the directions a long chain pins down least well. Its map
+# is no better than FastSLAM's.
 #
 # ## Error over time
 #
@@ -95,27 +106,77 @@ steps = np.arange(data.n_steps)
 fig, ax = plt.subplots(figsize=(10, 4))
 for method, error in errors.items():
     style = "-" if estimates[method].kind == "smoother" else "--"
-    ax.plot(steps, error, style, color=method_color(method), lw=1.2, label=f"{method} ({estimates[method].kind})")
+    ax.plot(steps, error, style, color=method_color(method), lw=1.2,
+            label=f"{LABEL[method]} ({estimates[method].kind})")
 ax.set(xlabel="step t", ylabel="position error [m]", title="Position error of each estimate of pose t")
 ax.set_yscale("log")
-ax.legend(ncol=3, fontsize="small")
+ax.legend(ncol=3, fontsize="small", loc="upper center", bbox_to_anchor=(0.5, -0.18), frameon=False)
 plt.show()
 
+quarter = data.n_steps // 4
+print(f"{'mean position error [m]':24s}" + "".join(f"  steps {q * quarter:3d}-{(q + 1) * quarter - 1:3d}" for q in range(4)))
+for method in METHODS:
+    print(f"{LABEL[method]:24s}" + "".join(f"  {errors[method][q * quarter:(q + 1) * quarter].mean():13.2f}"
+                                               for q in range(4)))
+ratios = [errors["ekf"][q * quarter:(q + 1) * quarter].mean() / errors["gauss-newton"][q * quarter:(q + 1) * quarter].mean()
+          for q in range(4)]
+print(f"{'EKF / Gauss-Newton':24s}" + "".join(f"  {r:13.2f}" for r in ratios))
 half = data.n_steps // 2
-print(f"first half of the run: EKF {errors['ekf'][:half].mean():.2f} m, Gauss-Newton {errors['gauss-newton'][:half].mean():.2f} m")
-print(f"last step: EKF {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
+segments = {"first half": slice(0, half), "second half": slice(half, None), "last quarter": slice(3 * quarter, None)}
+print("EKF-SLAM / Gauss-Newton mean position error: " + ", ".join(
+    f"{name} (steps {range(data.n_steps)[part][0]}-{range(data.n_steps)[part][-1]}) "
+    f"{errors['ekf'][part].mean() / errors['gauss-newton'][part].mean():.2f}" for name, part in segments.items()))
+for method in SMOOTHERS:
+    print(f"{LABEL[method]} below EKF-SLAM at {np.mean(errors[method] < errors['ekf']):.0%} of the steps, "
+          f"below FastSLAM at {np.mean(errors[method] < errors['fastslam']):.0%}")
+print(f"last step: EKF-SLAM {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gauss-newton'][-1]:.2f} m")
 
 # %% [markdown]
-# The smoothers' curves (solid) lie below the filters' (dashed) almost
-# everywhere, and most clearly early in the run: the first laps are
-# estimated by the filters from little data, by the smoothers from
-# everything that came after.
+# Structured VI's curve hides under Gauss-Newton's. Those two smoothers
+# (solid) are below EKF-SLAM at most steps and below FastSLAM at about
+# seven steps in ten, and their mean error is below both filters' in every
+# quarter of the run. Mean-field VI is the weak smoother: in the first quarter
+# it is no better than the EKF.
 #
-# At the very last step a filter and a smoother use exactly the same data, so
-# in a linear Gaussian world their estimates would coincide there. They do not
-# quite here, because the EKF linearised each step once, at the estimate it had
-# then, and cannot take those linearisations back. A smoother relinearises
-# everything at every iteration.
+# Read the last rows of the table: the smoother's lead over the EKF does not
+# shrink as the run goes on, it grows, and it is largest at the end. The EKF's mean
+# error is 1.47 times Gauss-Newton's over the first half, 1.82 times over the second
+# half and 1.96 times over the last quarter. That is
+# not what "the smoother sees the future" alone predicts: at the last step a
+# filter and a smoother use exactly the same data, and in a linear Gaussian
+# world their estimates would coincide there. Here the EKF's error at the last
+# step, 2.21 m, is more than twice Gauss-Newton's, 0.88 m. The EKF linearised each step once,
+# at the estimate it had then, and cannot take those linearisations back; their
+# errors pile up along the run. A smoother relinearises everything at every
+# iteration.
+#
+# So a smoother wins twice: it uses the data that came after, and it
+# relinearises. The two can be told apart. Run Gauss-Newton on the data up to
+# step $t$ only and keep its estimate of pose $t$: that is a filter that
+# relinearises (it sees no future). Compare it with the EKF at $t$ (the gain of
+# relinearising) and with the smoother on all the data at $t$ (the gain of the
+# future).
+
+# %%
+checkpoints = np.arange(25, data.n_steps + 1, 25)
+relinearised = []
+for t in checkpoints:
+    part = data.truncate(int(t))
+    last = se.GaussNewtonSmoother(model, progress=False).run(part, initial=se.EKFSLAM(model, progress=False).run(part))
+    relinearised.append(np.linalg.norm(last.poses[-1, :2] - data.true_poses[t - 1, :2]))
+relinearised = np.array(relinearised)
+print(f"{'step t':>6s} {'EKF-SLAM':>9s} {'GN, data to t':>14s} {'GN, all data':>13s}   (position error of pose t [m])")
+for t, mid in zip(checkpoints, relinearised):
+    print(f"{t - 1:6d} {errors['ekf'][t - 1]:9.2f} {mid:14.2f} {errors['gauss-newton'][t - 1]:13.2f}")
+print(f"mean over the {len(checkpoints)} steps: EKF-SLAM {errors['ekf'][checkpoints - 1].mean():.2f} m, "
+      f"GN on the data to t {relinearised.mean():.2f} m, GN on all the data {errors['gauss-newton'][checkpoints - 1].mean():.2f} m")
+
+# %% [markdown]
+# On average both gains are real: relinearising alone lowers the EKF's error,
+# and the data that came after lower it again (not at every step: at a few
+# steps the relinearising filter is no better than the EKF). At the last step the two
+# Gauss-Newton columns are the same estimate, and the whole gap to the EKF
+# there is the linearisation.
 #
 # ## What a loop closure does
 #
@@ -181,7 +242,8 @@ plt.show()
 # iteration. Here is the structured variational smoother (lesson 5) on the data up to the
 # loop closure, started from dead reckoning: each frame is the mean of $q$ and its 2σ
 # ellipses after one more iteration, beside the objective it climbs, the ELBO. The whole path
-# bends into place together, and within a few iterations the ELBO stops changing.
+# bends into place together: the first iteration leaves the ELBO far below its end (printed
+# below), the second brings it within a few nats of it, and the later iterations only polish.
 
 # %%
 from slamedu.plotting.animation import show, variational_animation, variational_snapshots
@@ -232,44 +294,110 @@ print(f"Gauss-Newton from the EKF:        pose RMSE {se.metrics.summary(from_ekf
 
 # %%
 mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
-mc_model = mc_world.model()
-nees = {method: [] for method in METHODS}
-for run in range(N_RUNS):
-    run_data = se.simulate(mc_world, seed=100 + run)
-    run_estimates, _ = se.compare(run_data, mc_model, METHODS, n_particles=200, fastslam_version=1, seed=run,
-                                  progress=False)
-    for method, est in run_estimates.items():
-        nees[method].append(se.metrics.pose_nees(est, run_data))
+# N_RUNS noise draws of the same world, every estimator on each; n_jobs=-1 would use every core
+# (the numbers are the same whatever n_jobs: each world has its own seeds).
+study = se.experiments.study(mc_world, METHODS, N_RUNS, seed=100, n_jobs=1, progress=False,
+                             options=se.estimators.Options(n_particles=200, fastslam_version=1, progress=False))
+nees = {method: np.array([world_result.pose_nees[method] for world_result in study]) for method in METHODS}
 lo, hi = se.metrics.chi2_band(3, N_RUNS)
 print(f"95% band for the mean of {N_RUNS} runs: [{lo:.2f}, {hi:.2f}]")
+print(f"{'method':24s} {'average NEES':>12s} {'median step':>12s}   steps inside the band / above it / below it")
+inside = {}
 for method, values in nees.items():
-    mean = np.mean(values, axis=0)
-    print(f"{method:15s} average NEES {mean.mean():12.4g}   steps inside the band: {np.mean((mean >= lo) & (mean <= hi)):.0%}")
+    mean = values.mean(axis=0)
+    inside[method] = np.mean((mean >= lo) & (mean <= hi))
+    print(f"{LABEL[method]:24s} {mean.mean():12.4g} {np.median(mean):12.4g}   {inside[method]:6.0%} "
+          f"{np.mean(mean > hi):6.0%} {np.mean(mean < lo):6.0%}")
+# How much a smaller study would have said: the same worlds split into draws of DRAW, each against its own band
+lo_draw, hi_draw = se.metrics.chi2_band(3, DRAW)
+print(f"\nsteps in the band [{lo_draw:.2f}, {hi_draw:.2f}] of the mean of {DRAW} runs, in each draw of {DRAW} worlds:")
+for method, values in nees.items():
+    draws = [values[k:k + DRAW].mean(axis=0) for k in range(0, N_RUNS, DRAW)]
+    print(f"{LABEL[method]:24s} " + "  ".join(f"{np.mean((d >= lo_draw) & (d <= hi_draw)):4.0%}" for d in draws))
+
+# A mean over runs is pulled by a few bad runs: each world's own average NEES
+print(f"\n{'method':24s} {'median world':>12s} {'worst world':>12s}  worlds averaging above 10  (a world's NEES averaged over its steps)")
+for method, values in nees.items():
+    per_world = values.mean(axis=1)
+    print(f"{LABEL[method]:24s} {np.median(per_world):12.4g} {per_world.max():12.4g}  {np.sum(per_world > 10):4d} of {N_RUNS}")
+
+
+def first_closure(run_data, gap=40):
+    """The first step that sees again a landmark first seen at least `gap` steps earlier (as in the loop closure above)."""
+    seen = {}
+    for t, j in zip(run_data.obs_step, run_data.obs_landmark):
+        if j in seen and t - seen[j] >= gap:
+            return int(t)
+        seen.setdefault(j, t)
+
+
+closures = [first_closure(se.simulate(mc_world, seed=world_result.data_seed)) for world_result in study]
+c = min(closures)
+ekf_mean = nees["ekf"].mean(axis=0)
+in_band = (ekf_mean >= lo) & (ekf_mean <= hi)
+print(f"\nfirst loop closure of the {N_RUNS} worlds: step {min(closures)} to {max(closures)}")
+print(f"EKF-SLAM's mean NEES in the band: {in_band[:c].mean():.0%} of steps 0-{c - 1}, "
+      f"{in_band[c:].mean():.0%} of steps {c}-{len(ekf_mean) - 1}")
+bad = nees["ekf"].mean(axis=1) > 10
+before = np.array([world_result.pose_errors["ekf"][:c].max() for world_result in study])
+print(f"EKF-SLAM's largest position error before step {c}: median {np.median(before[bad]):.1f} m in the {bad.sum()} "
+      f"worlds averaging above 10, {np.median(before[~bad]):.1f} m in the others")
 
 # %%
-fig, ax = plt.subplots(figsize=(10, 4.5))
-for i, (method, values) in enumerate(nees.items()):
-    plot_nees(ax, np.array(values), dof=3, label=method, color=method_color(method), band=(i == 0))
-ax.set_title(f"Pose NEES, mean of {N_RUNS} runs (log scale)")
-ax.legend(ncol=3, fontsize="small")
+# One panel per method, each with its own axis: linear where the curve stays within a few times the
+# band, logarithmic where it spans orders of magnitude. The grey strip is the band in every panel.
+fig, axes = plt.subplots(len(METHODS), 1, figsize=(10, 2.1 * len(METHODS)), sharex=True)
+for ax, method in zip(axes, METHODS):
+    mean = nees[method].mean(axis=0)
+    log = mean.max() > 10 * hi
+    plot_nees(ax, nees[method], dof=3, label="mean NEES", color=method_color(method), log=log)
+    ax.get_legend().remove()
+    ax.set(xlabel="", ylabel="NEES" + (" (log)" if log else ""))
+    if not log:
+        ax.set_ylim(0, max(2 * hi, 1.1 * mean.max()))
+    ax.set_title(f"{LABEL[method]}: {inside[method]:.0%} of the steps in the band", fontsize="medium", loc="left")
+axes[-1].set_xlabel("step")
+handles, labels = axes[0].get_legend_handles_labels()
+handles[0] = plt.Line2D([], [], color="0.2", lw=1.5)  # the curve's colour is each panel's method's
+fig.legend(handles, ["mean NEES (each method's colour)"] + labels[1:], loc="upper center", ncol=3, frameon=False,
+           bbox_to_anchor=(0.5, 1.0))
+fig.suptitle(f"Pose NEES, mean of {N_RUNS} runs, against its 95% band", y=1.03)
+fig.tight_layout()
 plt.show()
 
 # %% [markdown]
-# Three groups appear.
+# With 100 runs the band is narrow, and no estimate is below it. Read each panel with the
+# printed numbers.
 #
-# - **Gauss-Newton's Laplace covariance and the structured variational
-#   family** stay in the band nearly everywhere: they keep the correlations
-#   between consecutive poses, and their Gaussian describes this posterior well.
-# - **EKF-SLAM** is close to honest but drifts above the band at times: each
-#   linearisation error it makes is never undone, and it does not know about
-#   them.
-# - **Mean-field** variational inference and **FastSLAM** are overconfident,
-#   by orders of magnitude. Mean-field is a known effect: a factorised
-#   Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches the
-#   *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than its
-#   marginal variances when poses are strongly correlated, as along a chain
-#   (lesson 5). FastSLAM's particles collapse onto few ancestors (lesson 4),
-#   and its covariance is the spread of a cloud that has lost its diversity.
+# - **Gauss-Newton's Laplace covariance** is consistent: its mean NEES is in the band at 99%
+#   of the steps (3.095 on average). It keeps the correlations between consecutive poses, and
+#   its Gaussian describes this posterior well.
+# - **Structured VI** is a little overconfident: 4.126 on average, above the band at 92% of
+#   the steps. It maximises the ELBO, which means minimising $\mathrm{KL}(q \,\|\, p)$, and
+#   that divergence prefers a $q$ narrower than the posterior (lesson 5 shows the same on the
+#   seed world).
+# - **EKF-SLAM** is in the band at 100% of the steps before the first loop closure (step 62
+#   or 63 in every world) and at none after it. A few worlds do it: in 6 of the 100 its NEES
+#   averages above 10 over the run (the worst 299.8, against 3.238 for the median world). In
+#   those worlds the EKF reaches the closure far off (its largest position error before the
+#   closure has a median of 8.0 m there, 3.6 m in the others); the re-sighting of an old
+#   landmark shrinks its covariance at once, more than its single linearised update corrects
+#   the estimate. A mean over runs is that sensitive to a few bad runs, and an EKF that goes
+#   wrong at a loop closure does not know it.
+# - **Mean-field** variational inference and **FastSLAM** are overconfident by orders of
+#   magnitude (530.8 and 4.543e+11 on average, log axes in their panels). Mean-field is a
+#   known effect: a factorised Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches
+#   the *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than
+#   its marginal variances when poses are strongly correlated, as along a chain (lesson 5).
+#   FastSLAM's particles collapse onto few ancestors (lesson 4), and its covariance is the
+#   spread of a cloud that has lost its diversity.
+#
+# **How many runs?** Split the same 100 worlds into four draws of 25, each read against the
+# wider band of 25 runs: Gauss-Newton is in the band at 31%, 100%, 89% and 98% of the steps,
+# structured VI at 1%, 67%, 97% and 75%. A verdict from 25 runs depends on which 25 worlds
+# were drawn. More worlds cost only time, and `se.experiments.study(..., n_jobs=-1)` spreads
+# them over every core, with the same numbers whatever the number of processes (each world has
+# its own seeds).
 #
 # The seed world shows what a *wrong* model does: with the seed's assumed
 # motion noise, ten times too small, the EKF's NEES is far above even the
@@ -290,9 +418,11 @@ for matched in (False, True):
 # Finally, the map and path of every estimate over the truth, with 2σ
 # ellipses (landmarks never observed are left out: their estimate is just the
 # prior). The filters' laps fan out around the true path, the EKF's most,
-# and their landmarks sit further from the stars; the smoothers' laps lie on
-# top of one another and of the truth. FastSLAM's landmark ellipses are
-# mostly too small to see: the overconfidence of the NEES plot, drawn on the map.
+# and the EKF's landmarks sit furthest from the stars (its map error in the
+# first table is more than twice that of Gauss-Newton and structured VI); the
+# smoothers' laps lie on top of one another and of the truth. FastSLAM's
+# landmark ellipses are mostly too small to see: the overconfidence of the
+# NEES plot, drawn on the map.
 
 # %%
 fig = plot_comparison(data, estimates, title="Every estimate of the same run (matched model)")
@@ -302,14 +432,18 @@ plt.show()
 # ## Summary
 #
 # - A filter's estimate of step $t$ uses the data up to $t$; a smoother's uses
-#   all of it. On past poses the smoothers' errors are clearly lower.
+#   all of it. The smoothers' errors are lower, and their lead over the EKF
+#   grows along the run: a smoother uses the data that came after *and*
+#   relinearises, and at the last step only the second is left.
 # - A loop closure moves the whole past path in a smoother; a filter keeps
 #   only its current pose, so its past estimates never improve.
 # - Gauss-Newton finds a local optimum: start it from a filter's estimate.
-# - Gauss-Newton's Laplace covariance and the structured variational family
-#   are consistent here; EKF-SLAM nearly so; mean-field VI and FastSLAM are
-#   overconfident, each for a reason we can name. With a wrong noise model,
-#   every estimator is overconfident.
+# - Over 100 runs Gauss-Newton's Laplace covariance is consistent; structured VI is a little
+#   overconfident; EKF-SLAM is consistent until its first loop closure, where it goes wrong in
+#   a few worlds that pull the mean above the band; mean-field VI and FastSLAM are
+#   overconfident by orders of magnitude, each for a reason we can name. A study of 25 runs
+#   can say otherwise: its verdict depends on the draw. With a wrong noise model, the EKF is
+#   overconfident too.
 #
 # ## Exercises
 #

@@ -40,7 +40,7 @@ import numpy as np
 
 import slamedu as se
 from slamedu.experiments.bench import SweepSizes, ekf_update_entries, ekf_update_time, fit_slope, fit_slopes, sweep
-from slamedu.plotting import plot_scaling
+from slamedu.plotting import method_label, plot_scaling
 
 
 plt.rcParams["figure.dpi"] = 100
@@ -48,8 +48,8 @@ plt.rcParams["figure.dpi"] = 100
 # %% [markdown]
 # ## The theory
 #
-# Write $k$ for the number of landmarks seen per step (about ten in the
-# worlds below), $K = kT$ for the number of observations, $N$ for the number
+# Write $k$ for the number of landmarks seen per step (the sweep below
+# prints it for its worlds), $K = kT$ for the number of observations, $N$ for the number
 # of particles and $n = 3T + 2M$ for the number of unknowns of a smoother.
 #
 # | estimator | cost | memory |
@@ -69,8 +69,7 @@ plt.rcParams["figure.dpi"] = 100
 # ## Measured: every estimator against T and against M
 #
 # `se.bench.sweep` runs each estimator on circuit worlds of growing length
-# (map fixed) and growing map (length fixed), about ten landmarks in view per
-# step, and records run time and peak memory. (`slamedu bench` runs the same
+# (map fixed) and growing map (length fixed), and records run time and peak memory. (`slamedu bench` runs the same
 # sweep from the shell and writes a CSV.)
 
 # %%
@@ -82,12 +81,15 @@ for row in rows:  # the smoothers' cost per iteration, the quantity the theory t
     row["time_per_iteration_s"] = row["time_s"] / row["iterations"] if row["iterations"] else row["time_s"]
 slopes = fit_slopes(rows, "time_s")
 per_iteration = fit_slopes(rows, "time_per_iteration_s")
-print(f"{'method':15s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
+print(f"{'method':24s} {'time ~ T^b':>11s} {'time ~ M^b':>11s}   {'per iteration ~ T^b':>20s}  iterations")
 for method in dict.fromkeys(r["method"] for r in rows):
     iterations = [r["iterations"] for r in rows if r["method"] == method and r["sweep"] == "T"]
     smoother = method in se.estimators.names("smoother")
-    print(f"{method:15s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
+    print(f"{method_label(method):24s} {slopes[(method, 'T')]:11.2f} {slopes[(method, 'M')]:11.2f}   "
           f"{per_iteration[(method, 'T')] if smoother else float('nan'):20.2f}  {iterations if smoother else ''}")
+in_view = {axis: [r["n_obs"] / r["n_steps"] for r in rows if r["method"] == "ekf" and r["sweep"] == axis] for axis in "TM"}
+print(f"observations per step k: {min(in_view['T']):.1f} to {max(in_view['T']):.1f} in the T sweep, "
+      f"{min(in_view['M']):.1f} to {max(in_view['M']):.1f} in the M sweep")
 
 # %%
 fig = plot_scaling(rows, memory=False)  # memory: below, where it matters
@@ -95,10 +97,10 @@ plt.show()
 
 # %% [markdown]
 # Read the slopes against the table. The filters do the same work at each
-# step, so their time grows about linearly in $T$. A smoother's total time
+# step, so the theory makes their time linear in $T$. A smoother's total time
 # is its cost per iteration times its number of iterations, and the
-# iterations change from one world to the next (they depend on how far the
-# start is from the optimum), so its total-time slope scatters; its cost
+# iterations can change from one world to the next (they depend on how far the
+# start is from the optimum: the last column), so its total-time slope scatters; its cost
 # *per iteration*, the quantity in the table, is the one to compare with
 # the theory. Against $M$ the theory makes the EKF the steepest, but the
 # table need not show it: at these small sizes fixed costs (Python overhead
@@ -107,6 +109,96 @@ plt.show()
 # points is good to a few tenths and the order of two close slopes can flip
 # from run to run. The EKF's quadratic cost shows once the fixed cost is
 # taken out, in the next section.
+#
+# ### The mean field's slope against its theory
+#
+# The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
+# the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
+# number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
+# The table's per-iteration slope for mean-field VI is below that. Take an iteration apart.
+#
+# "An iteration" is not one unit of work. The mean field fits in two phases: it first moves the
+# mean with the ELBO's quadratic model evaluated *at the mean* (one point, in numpy, Gauss-Newton
+# steps), then fits the sampled ELBO with its $S$ samples (torch, with gradients). Every iteration
+# evaluates its objective at least twice (at the new precision, then at the trial mean), and more
+# when the line search halves the step. Only the sampled evaluations cost $O(S(T + K))$. Count
+# them, on circuits of growing length with the map fixed at 50 landmarks (`info["evaluations"]`:
+# per phase), and clock each fit by the process's CPU time (one torch and one BLAS thread), so
+# that other programs on the machine count less.
+
+# %%
+import time
+
+import torch
+from threadpoolctl import threadpool_limits
+
+torch.set_num_threads(1)  # one thread, so that CPU time is the work done
+lengths = np.array([250, 500, 1000, 2000, 4000])
+print(f"{'':14s} {'iterations':>19s} {'evaluations':>19s} {'sampled evaluations':>20s}")
+print(f"{'T':>6s} {'T + K':>7s} {'at the mean':>12s} {'sampled':>8s} {'at the mean':>12s} {'sampled':>8s} "
+      f"{'per sampled iteration':>22s} {'CPU per iteration [ms]':>23s}")
+fits, iteration_cpu, per_sampled_iteration = [], [], []
+for n_steps in lengths:
+    chain_world = se.scenarios.circuit(int(n_steps), 50, seed=0)
+    chain_data = se.simulate(chain_world, seed=0)
+    chain_model = chain_world.model()
+    ekf_estimate = se.EKFSLAM(chain_model, progress=False).run(chain_data)
+    with threadpool_limits(limits=1):
+        start = time.process_time()
+        fit = se.VariationalSmoother(chain_model, family="mean-field", progress=False).run(chain_data, initial=ekf_estimate)
+        cpu = time.process_time() - start
+    at_mean = fit.info["sampled_from"] - 1  # the ELBO history's first entries are the phase at the mean
+    sampled = fit.info["iterations"] - at_mean
+    mean_evaluations, sampled_evaluations = fit.info["evaluations"]
+    fits.append((chain_model, chain_data, fit))
+    iteration_cpu.append(cpu / fit.info["iterations"])
+    per_sampled_iteration.append(sampled_evaluations / sampled)
+    print(f"{n_steps:6d} {chain_data.n_steps + chain_data.n_obs:7d} {at_mean:12d} {sampled:8d} {mean_evaluations:12d} "
+          f"{sampled_evaluations:8d} {per_sampled_iteration[-1]:22.1f} {1e3 * iteration_cpu[-1]:23.1f}")
+n_samples = fits[0][2].info["n_samples"]
+print(f"samples S of a sampled evaluation: {n_samples}")
+print(f"slope against T of the CPU per iteration: {fit_slope(lengths, iteration_cpu):.2f}")
+
+# %% [markdown]
+# Now the work the theory counts. Time the kernel of a sampled evaluation alone: the log joint of
+# $S$ samples around the fitted mean, $S(T + K)$ factor evaluations (`FactorGraph.sampled_elbo`;
+# the gradient costs a fixed multiple more), the best of 5 by CPU time. If it is linear, its cost
+# per factor evaluation is the same at every $T$.
+
+# %%
+rng = np.random.default_rng(0)
+evaluations, kernel_s = [], []
+for chain_model, chain_data, fit in fits:
+    graph = se.FactorGraph(chain_model, chain_data)
+    samples = graph.pack(fit.poses, fit.landmarks) + 0.01 * rng.standard_normal((n_samples, graph.n_vars))
+    best = np.inf
+    for _ in range(5):
+        start = time.process_time()
+        graph.sampled_elbo([samples], 0.0)
+        best = min(best, time.process_time() - start)
+    evaluations.append(n_samples * (chain_data.n_steps + chain_data.n_obs))
+    kernel_s.append(best)
+evaluations, kernel_s = np.array(evaluations), np.array(kernel_s)
+print(f"{'T':>6s} {'S(T + K)':>9s} {'kernel CPU [ms]':>16s} {'per factor evaluation [ns]':>27s}")
+for n_steps, n_evaluations, measured in zip(lengths, evaluations, kernel_s):
+    print(f"{n_steps:6d} {n_evaluations:9d} {1e3 * measured:16.2f} {1e9 * measured / n_evaluations:27.0f}")
+print(f"S(T + K) grows like T^{fit_slope(lengths, evaluations):.2f} (counted)")
+print(f"slope against T: the kernel {fit_slope(lengths, kernel_s):.2f}, the whole iteration (CPU, above) "
+      f"{fit_slope(lengths, iteration_cpu):.2f}, the sweep's per-iteration wall time {per_iteration[('vi-mean-field', 'T')]:.2f}")
+
+# %% [markdown]
+# Read them together. The count says what the theory needs: $S(T + K)$ grows like $T$ to the
+# power printed, close to 1. The kernel's cost per factor evaluation is the theory's constant:
+# where it stays level across the lengths, one sampled evaluation is linear in $T$. What is not
+# linear is how many of them an iteration makes: the shortest circuits' line searches halve the
+# step again and again (the "per sampled iteration" column falls from 10.0 at the shortest to 2.5
+# at the longest), so their iterations cost several kernels each, and the longer runs' only a
+# few. Time per iteration is then a linear cost times a count that falls with $T$, and its slope
+# comes out below 1. So the theory's $O(S(T + K))$ is the cost of *one evaluation*, and it
+# is linear; "time per iteration" also counts the line search. The sweep's per-iteration slope
+# adds one more thing, a wall-clock time of single runs, which counts whatever else the machine
+# was doing. Timings scatter, so the CPU times and slopes move from run to run (the counts do
+# not); run the cells again, or `slamedu bench` over longer runs, to see how much.
 #
 # ## EKF-SLAM is quadratic in the map
 #
@@ -183,11 +275,11 @@ print(f"slope against N: {particle_slope:.2f};  map memory at N = 1000, M = 10,0
 
 # %% [markdown]
 # Beyond a fixed cost per step (the Python loop over time, the same for any
-# $N$) each extra particle costs about the same, so the time is linear in
-# $N$. At these small $N$ that fixed cost is a large share, which flattens
-# the fitted slope below 1; it approaches 1 as $N$ grows. Timings on a
-# shared machine scatter, so count instead: the memory the run allocates
-# at its peak, against $N$.
+# $N$) the algorithm does the same work for each extra particle, so the time
+# should be linear in $N$, with that fixed cost flattening the fitted slope
+# where it is a large share of a run. The clock's marginal costs above are
+# timings of single runs on a shared machine, and they scatter, so count
+# instead: the memory the run allocates at its peak, against $N$.
 
 # %%
 se.FastSLAM(world.model(), n_particles=50, seed=0, progress=False).run(data)  # first run: warm caches
@@ -396,9 +488,10 @@ for label, options in variants.items():
 # - From a filter's estimate every full step is accepted, so dogleg and plain Gauss-Newton take
 #   the same steps. Dogleg's trust region costs nothing when it is not needed, and it saves the
 #   run when it is (the seed world above).
-# - Reusing the factorisation replaces most factorisations by a handful of CG iterations each.
-#   With this map a factorisation is still cheap, so the seconds column barely moves (and it is a
-#   noisy measurement). The Schur complement grows like $M^2$: on the longest circuit of
+# - Reusing the factorisation replaces factorisations by CG steps: dogleg factorises 4 times and
+#   takes 3 CG steps, where refactorising every step takes 7 factorisations. The seconds column is
+#   a noisy measurement on a shared machine, and with this map a factorisation is still cheap.
+#   The Schur complement grows like $M^2$: on the longest circuit of
 #   `benchmarks/bench_smoothers.py` it is most of an iteration's cost, and the benchmark measures
 #   what reusing it saves.
 
@@ -415,7 +508,7 @@ for label, options in variants.items():
 #   conditioning of long chains, which second-order updates sidestep.
 # - A Gauss-Newton step needs a rule for when to trust it: dogleg and Levenberg-Marquardt never let
 #   the objective rise, plain Gauss-Newton can. On long runs the factorisation is the cost of an
-#   iteration, and reusing it as a preconditioner saves most of them.
+#   iteration, and reusing it as a preconditioner saves some of them.
 #
 # ## Exercises
 #
@@ -454,3 +547,15 @@ def ekf_memory(n_landmarks):
 
 
 lesson07.check_ekf_memory(ekf_memory)
+
+# %% [markdown]
+# **4. What a fixed cost does to a slope.** An iteration costs $t(T) = a + bT$: a fixed part $a$
+# and a part that grows linearly. Write `apparent_slope(a, b, sizes)` returning the log-log slope
+# that a fit to these times at `sizes` gives (the number the sweep's table would print).
+
+# %%
+def apparent_slope(a, b, sizes):
+    raise NotImplementedError  # your code here
+
+
+lesson07.check_apparent_slope(apparent_slope)
