@@ -46,6 +46,7 @@ from ...models import SlamModel
 from ...validation import choice, finite_array, positive_int, positive_scalar
 from .gauss_newton_steps import STRATEGIES, Settings, optimise
 from .initialisation import grown_start
+from .small_problem import fused
 from .. import posteriors
 from ..posteriors import LaplacePosterior
 from ..registry import EstimatorSpec, register
@@ -159,7 +160,9 @@ class GaussNewtonSmoother:
                                      progress=self.progress)
         else:
             x0, stages = initial_vector(graph, initial), 0
-        point, found = optimise(graph, structure, x0, settings, progress=self.progress)
+        # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
+        fast = fused(graph) if structure.uses_dense() else None
+        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress)
         if not found["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {found['iterations']} iterations "
                           f"(objective {found['objective']:.6g}): {found['stop_reason']}", RuntimeWarning, stacklevel=2)
