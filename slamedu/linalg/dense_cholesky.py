@@ -8,6 +8,8 @@ positive definite in exact arithmetic but not numerically.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
@@ -26,17 +28,31 @@ EIGEN_FLOOR = 1e-12
 NEGATIVE_TOLERANCE = 1e-6
 
 
+@lru_cache(maxsize=16)
+def _diagonal_block_index(n_steps, n_landmarks):
+    """Where each entry of the (T, 3, 3) pose and (M, 2, 2) landmark diagonal blocks of a
+    (3T + 2M) square matrix lies in its lower triangle (row >= column)."""
+    def blocks(start, count, size):
+        first = start + size * np.arange(count)[:, None, None]
+        rows = first + np.arange(size)[None, :, None]
+        cols = first + np.arange(size)[None, None, :]
+        return np.maximum(rows, cols), np.minimum(rows, cols)
+
+    return blocks(0, n_steps, 3), blocks(3 * n_steps, n_landmarks, 2)
+
+
 class DenseCholesky:
     """Dense Cholesky ``Lambda = L L^T`` of a small SLAM information matrix."""
 
-    def __init__(self, structure, matrix, name, regularise=True, symmetric=False):
+    def __init__(self, structure, matrix, name, regularise=True, symmetric=False, finite=False):
         """``symmetric``: ``matrix`` is exactly symmetric (the solvers' own sums of J_f^T J_f), so
-        it is factorised as it is; otherwise its symmetric part is."""
+        it is factorised as it is; otherwise its symmetric part is. ``finite``: the caller has
+        checked that every entry is finite."""
         self.structure = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
         if not symmetric:
             matrix = 0.5 * (matrix + matrix.T)
-        if not all_finite(matrix):
+        if not finite and not all_finite(matrix):
             raise ValueError(f"{name}: has non-finite entries")
         # LAPACK's dpotrf on the transpose: the same symmetric matrix, already in Fortran order.
         # Only the lower triangle of the result is L (clean=0 leaves the input above it): every
@@ -109,5 +125,10 @@ class DenseCholesky:
                               pose_landmark=blocks(poses[s.obs_step], lms[s.obs_landmark]) if pose_landmark else None)
 
     def marginals(self):
-        blocks = self.marginal_blocks(pose_landmark=False)
-        return blocks.pose, blocks.landmark
+        """``(pose (T, 3, 3), landmark (M, 2, 2))``: the diagonal blocks of :math:`\\Lambda^{-1}`, gathered
+        from LAPACK's inverse of the factor (``dpotri``, one call) by one index each."""
+        inverse, status = lapack.dpotri(self._chol, lower=1)
+        if status != 0:  # a zero pivot: impossible after a successful Cholesky
+            raise np.linalg.LinAlgError(f"dpotri failed (status {status})")
+        pose, landmark = _diagonal_block_index(self.structure.n_steps, self.structure.n_landmarks)
+        return inverse[pose], inverse[landmark]

@@ -159,8 +159,8 @@ class _Point:
     def factorise(self):
         """Factorise H at this point and take the exact Gauss-Newton step (replacing a CG one)."""
         if self.factor is None:
-            if self.dense:  # straight to the dense Cholesky: H = J^T J is ours, no checks needed
-                self.factor = self.structure.factorize_dense(self._hessian)
+            if self.dense:  # straight to the dense Cholesky: H = J^T J is ours, checked finite above
+                self.factor = self.structure.factorize_dense(self._hessian, finite=True)
             elif hasattr(self.graph, "information_blocks"):  # summed factor by factor into the factor's storage
                 motion, obs = self.graph.information_blocks(self.x, self._raw_residuals)
                 self.factor = self.structure.factorize_blocks(motion, obs, self.graph.prior_scale ** 2)
@@ -238,7 +238,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
     objectives, lambdas, radii = [point.objective], [], []
     n_rejected, first_count = 0, structure.n_factorisations
     converged, reason = False, ""
-    bar = tqdm(total=max_iterations, desc="Gauss-Newton", delay=0.5, disable=not progress)
+    bar = tqdm(total=max_iterations, desc="Gauss-Newton", delay=0.5) if progress else None  # (no setup cost otherwise)
     for iteration in range(max_iterations + 1):
         if point.converged(tol, gtol, last_factor):
             converged = True
@@ -327,7 +327,8 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
         if progress:
             bar.update()
             bar.set_postfix(objective=f"{point.objective:.6g}", refresh=False)
-    bar.close()
+    if bar is not None:
+        bar.close()
     point.factorise()  # the Laplace approximation needs H factorised at the answer
     cg_iterations += point.cg_iterations
     info = {

@@ -79,7 +79,6 @@ class FusedGraph:
         self._columns = np.concatenate([motion.ravel(), obs.ravel(), prior])
         self._blocks = np.concatenate([(motion[:, :, None] * n + motion[:, None, :]).ravel(),
                                        (obs[:, :, None] * n + obs[:, None, :]).ravel(), prior * n + prior])
-        self._prior_information = np.full(2 * M, self.prior_scale ** 2)
         # The unwhitened Jacobian blocks: motion factor t on (s_{t-1}, s_t) (zero on the known
         # start pose s_{-1}), observation k on (s_{t_k}, m_{j_k}); only the entries that depend on
         # x are rewritten at each linearisation.
@@ -90,6 +89,16 @@ class FusedGraph:
         jac_obs = np.zeros((K, 2, 5))
         jac_obs[:, 1, 2] = -1.0
         self._jac_obs = jac_obs
+        # The factors' J_f^T J_f and J_f^T r_f, written straight into the vectors bincount sums.
+        n_motion, n_obs = 36 * T, 25 * K
+        self._information = np.empty(n_motion + n_obs + 2 * M)
+        self._information[n_motion + n_obs:] = self.prior_scale ** 2
+        self._information_motion = self._information[:n_motion].reshape(T, 6, 6)
+        self._information_obs = self._information[n_motion: n_motion + n_obs].reshape(K, 5, 5)
+        self._gradient_terms = np.empty(6 * T + 5 * K + 2 * M)
+        self._gradient_motion = self._gradient_terms[: 6 * T].reshape(T, 6, 1)
+        self._gradient_obs = self._gradient_terms[6 * T: 6 * T + 5 * K].reshape(K, 5, 1)
+        self._gradient_prior = self._gradient_terms[6 * T + 5 * K:]
         self._cache = None  # (residuals, cos, sin, distance, dx, dy, q, r) of the last residual pass
 
     # --- the calls Gauss-Newton makes --------------------------------------------------
@@ -149,10 +158,11 @@ class FusedGraph:
         split = self._split
         r_motion = residuals[:split].reshape(T, 3, 1)
         r_obs = residuals[split: split + 2 * K].reshape(K, 2, 1)
-        hessian = np.bincount(self._blocks, np.concatenate([
-            (motion_t @ motion).ravel(), (obs_t @ obs).ravel(), self._prior_information]),
-            minlength=n * n).reshape(n, n)
-        gradient = np.bincount(self._columns, np.concatenate([
-            (motion_t @ r_motion).ravel(), (obs_t @ r_obs).ravel(),
-            self.prior_scale * residuals[split + 2 * K:]]), minlength=n)
+        np.matmul(motion_t, motion, out=self._information_motion)
+        np.matmul(obs_t, obs, out=self._information_obs)
+        np.matmul(motion_t, r_motion, out=self._gradient_motion)
+        np.matmul(obs_t, r_obs, out=self._gradient_obs)
+        np.multiply(residuals[split + 2 * K:], self.prior_scale, out=self._gradient_prior)
+        hessian = np.bincount(self._blocks, self._information, minlength=n * n).reshape(n, n)
+        gradient = np.bincount(self._columns, self._gradient_terms, minlength=n)
         return 0.5 * float(residuals @ residuals), residuals, gradient, hessian
