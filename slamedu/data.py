@@ -248,7 +248,7 @@ class Dataset:
 
 
 def _check_covs(name, covs, method):
-    covs = finite_array(name, covs, (None, covs.shape[1], covs.shape[1]) if np.ndim(covs) == 3 else None)
+    """``covs`` (already a finite array, from :func:`finite_array`) checked symmetric and positive semi-definite."""
     if covs.ndim != 3:
         raise ValueError(f"{name}: expected a stack of square matrices, got shape {covs.shape}")
     asym = np.abs(covs - np.swapaxes(covs, 1, 2)).max(initial=0.0)

@@ -34,7 +34,7 @@ def finite_array(name: str, value, shape=None, dtype=float) -> np.ndarray:
             s is not None and s != n for s, n in zip(shape, array.shape)
         ):
             raise ValueError(f"{name}: expected shape {expected}, got {array.shape}")
-    if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
+    if array.dtype.kind == "f" and not all_finite(array):
         bad = np.argwhere(~np.isfinite(array))
         where = tuple(int(i) for i in bad[0]) if array.ndim else ()
         raise ValueError(

@@ -70,21 +70,24 @@ class FusedGraph:
         self._motion_wt, self._obs_wt = graph.motion_whitener.T.copy(), graph.obs_whitener.T.copy()
         self.prior_scale = graph.prior_scale
         self._wrap_motion = graph.wrap_residuals
-        # Where each factor's entries of g and H go (poses first, then landmarks).
-        t = np.arange(T)
-        motion = np.concatenate([graph.pose_index(np.maximum(t - 1, 0)), graph.pose_index(t)], -1)  # (T, 6)
-        obs = np.concatenate([graph.pose_index(data.obs_step), graph.landmark_index(data.obs_landmark)], -1)
-        prior = graph.landmark_index(np.arange(M)).reshape(-1)
-        n = self.n_vars
+        # Where each factor's entries of g and H go (poses first, then landmarks): motion factor t on
+        # (s_{t-1}, s_t) (its first three columns, on the known start pose for t = 0, carry zeros),
+        # observation k on (s_{t_k}, m_{j_k}), the prior on each landmark coordinate.
+        split, n = self._split, self.n_vars
+        motion = 3 * np.arange(T)[:, None] + np.arange(-3, 3)  # (T, 6)
+        motion[0, :3] = 0
+        obs = np.empty((K, 5), dtype=np.int64)
+        obs[:, :3] = 3 * data.obs_step[:, None] + np.arange(3)
+        obs[:, 3:] = split + 2 * data.obs_landmark[:, None] + np.arange(2)
+        prior = np.arange(split, n)
         self._columns = np.concatenate([motion.ravel(), obs.ravel(), prior])
         self._blocks = np.concatenate([(motion[:, :, None] * n + motion[:, None, :]).ravel(),
-                                       (obs[:, :, None] * n + obs[:, None, :]).ravel(), prior * n + prior])
-        # The unwhitened Jacobian blocks: motion factor t on (s_{t-1}, s_t) (zero on the known
-        # start pose s_{-1}), observation k on (s_{t_k}, m_{j_k}); only the entries that depend on
-        # x are rewritten at each linearisation.
+                                       (obs[:, :, None] * n + obs[:, None, :]).ravel(), prior * (n + 1)])
+        # The unwhitened Jacobian blocks in that order; only the entries that depend on x are
+        # rewritten at each linearisation.
         jac_motion = np.zeros((T, 3, 6))
-        jac_motion[1:, :, :3] = -np.eye(3)
-        jac_motion[:, :, 3:] = np.eye(3)
+        jac_motion[:, [0, 1, 2], [3, 4, 5]] = 1.0
+        jac_motion[1:, [0, 1, 2], [0, 1, 2]] = -1.0
         self._jac_motion = jac_motion
         jac_obs = np.zeros((K, 2, 5))
         jac_obs[:, 1, 2] = -1.0
