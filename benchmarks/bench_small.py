@@ -2,13 +2,16 @@
 
     OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_small.py
     ... benchmarks/bench_small.py --before e0d47a5 --rounds 5 --repeat 200
+    ... benchmarks/bench_small.py --numba-path /tmp/numba_pkgs   # also the compiled kernels
 
 The whole ``GaussNewtonSmoother(model, progress=False).run(data)`` of the seed world (T = 40, M = 4,
 48 observations, 128 unknowns), graph built inside and Laplace marginals included, with the seed's
 model and with the matched one. "before" is the package at commit ``--before`` (extracted with
 ``git archive`` into a temporary folder), "after" the working tree; each runs in its own child
 process, and the rounds alternate before / after / GTSAM so that the machine's load falls on all
-alike. Each child times ``--repeat`` runs after a warm-up and reports the best CPU time
+alike. "after" is the fused numpy path (numba absent); with ``--numba-path`` (or numba installed:
+then both "after" rows use it) also the compiled kernels of
+:mod:`slamedu.estimators.smoothers.small_kernels`. Each child times ``--repeat`` runs after a warm-up and reports the best CPU time
 (``time.process_time``) and the best and median wall time; the table shows the best over rounds.
 
 GTSAM (``pip install gtsam``; skipped when it does not import) solves a problem of the same size and
@@ -122,8 +125,8 @@ def child_gtsam(repeat):
     return out
 
 
-def _child(which, path, repeat):
-    env = {**os.environ, "PYTHONPATH": path}
+def _child(which, path, repeat, extra=None):
+    env = {**os.environ, "PYTHONPATH": path if extra is None else path + os.pathsep + extra}
     result = subprocess.run([sys.executable, os.path.abspath(__file__), "--child", which, "--repeat", str(repeat)],
                             env=env, capture_output=True, text=True, check=True, cwd=path)
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -134,6 +137,8 @@ def main():
     parser.add_argument("--before", default="e0d47a5", help="commit of the 'before' package")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--repeat", type=int, default=100)
+    parser.add_argument("--numba-path", help="a folder holding numba (pip install --target DIR numba llvmlite) "
+                        "when the environment has none: adds the row 'after, numba kernels'")
     parser.add_argument("--child", choices=("slamedu", "gtsam"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -147,10 +152,12 @@ def main():
     with tempfile.TemporaryDirectory() as before_root:
         archive = subprocess.run(["git", "archive", args.before, "slamedu"], cwd=ROOT, capture_output=True, check=True)
         subprocess.run(["tar", "-x", "-C", before_root], input=archive.stdout, check=True)
-        runs = {"before": [], "after": [], "gtsam": []}
+        runs = {"before": [], "after": [], "numba": [], "gtsam": []}
         for _ in range(args.rounds):
             runs["before"].append(_child("slamedu", before_root, args.repeat))
             runs["after"].append(_child("slamedu", ROOT, args.repeat))
+            if args.numba_path:
+                runs["numba"].append(_child("slamedu", ROOT, args.repeat, args.numba_path))
             if have_gtsam:
                 runs["gtsam"].append(_child("gtsam", ROOT, args.repeat))
     print(f"Seed world, one BLAS thread; best of {args.rounds} rounds x {args.repeat} runs (ms); "
@@ -158,6 +165,8 @@ def main():
     print(f"{'model':14s} {'what':34s} {'iterations':>10s} {'CPU best':>9s} {'wall best':>9s} {'wall median':>11s}")
     for name in ("seed model", "matched model"):
         rows = [("before", "slamedu GN run (before)"), ("after", "slamedu GN run (after)")]
+        if args.numba_path:
+            rows.append(("numba", "slamedu GN run (after, numba)"))
         if have_gtsam:
             rows.append(("gtsam", "GTSAM LM optimize() alone"))
         for key, label in rows:
@@ -167,7 +176,8 @@ def main():
         if have_gtsam:
             print(f"{name:14s} {'GTSAM graph building (CPU)':34s} {'':10s} "
                   f"{1e3 * min(r[name]['build'] for r in runs['gtsam']):9.2f}")
-        gap = max(float(np.abs(np.subtract(r[name]["x"], runs["before"][0][name]["x"])).max()) for r in runs["after"])
+        gap = max(float(np.abs(np.subtract(r[name]["x"], runs["before"][0][name]["x"])).max())
+                  for r in runs["after"] + runs["numba"])
         print(f"{name:14s} max |x_after - x_before| = {gap:.2g}")
     if not have_gtsam:
         print("GTSAM not importable: the issue's number for its LM is 1.6 ms (not measured here)")

@@ -32,13 +32,21 @@ from ...models import CarMotion, RangeBearingSensor, VelocityMotion
 TWO_PI = 2.0 * math.pi
 
 
-def fused(graph: FactorGraph):
-    """A :class:`FusedGraph` of ``graph``, or None where its models or loss are not the fused ones."""
+def compiled_kernels():
+    """The numba kernels (:mod:`~slamedu.estimators.smoothers.small_kernels`), or None without numba."""
+    from . import small_kernels
+
+    return small_kernels if small_kernels.AVAILABLE else None
+
+
+def fused(graph: FactorGraph, compiled: bool | None = None):
+    """A :class:`FusedGraph` of ``graph``, or None where its models or loss are not the fused ones.
+    ``compiled``: use the numba kernels (None: when numba imports)."""
     model = graph.model
     if (type(model.motion) not in (CarMotion, VelocityMotion) or type(model.sensor) is not RangeBearingSensor
             or graph.obs_loss != "gaussian" or tuple(graph.obs_angle) != (False, True) or graph.n_steps < 1):
         return None
-    return FusedGraph(graph)
+    return FusedGraph(graph, compiled)
 
 
 def _wrap(angle):
@@ -53,8 +61,11 @@ class FusedGraph:
     """``residuals``, ``objective_of`` and ``normal_equations`` of ``graph`` (the methods Gauss-Newton's
     dense path calls), fused; every other use goes to ``graph`` itself."""
 
-    def __init__(self, graph: FactorGraph):
+    def __init__(self, graph: FactorGraph, compiled: bool | None = None):
         self.graph = graph
+        self._kernels = compiled_kernels() if compiled is None or compiled else None
+        if compiled and self._kernels is None:
+            raise ImportError("compiled: the compiled kernels need numba (pip install 'slamedu[fast]')")
         data, model = graph.data, graph.model
         T, K, M = graph.n_steps, graph.n_obs, graph.n_landmarks
         self.n_steps, self.n_obs, self.n_landmarks, self.n_vars = T, K, M, graph.n_vars
@@ -103,10 +114,24 @@ class FusedGraph:
         self._gradient_obs = self._gradient_terms[6 * T: 6 * T + 5 * K].reshape(K, 5, 1)
         self._gradient_prior = self._gradient_terms[6 * T + 5 * K:]
         self._cache = None  # (residuals, cos, sin, distance, dx, dy, q, r) of the last residual pass
+        if self._kernels is not None:  # the direction is theta + offset (both fused motion models)
+            self._distance, self._offset = (np.ascontiguousarray(v, dtype=float) * np.ones(T) for v in
+                                            model.motion._step(np.zeros(T), self._controls))
+            self._turn = np.ascontiguousarray(self._turn * np.ones(T), dtype=float)
+            self._z = np.ascontiguousarray(data.obs_z, dtype=float)
+            self._trig = np.empty((T, 2))
+            self._prior_pair = self._prior_mean * np.ones(2)
 
     # --- the calls Gauss-Newton makes --------------------------------------------------
     def residuals(self, x) -> np.ndarray:
         """:meth:`FactorGraph.residuals` at ``x`` (and what the Jacobian there needs, kept)."""
+        if self._kernels is not None:
+            residuals = np.empty(self.graph.n_residuals)
+            self._kernels.residuals(x, self._start, self._distance, self._offset, self._turn, self._obs_step,
+                                    self._obs_landmark, self._z, self._motion_w, self._obs_w, self.prior_scale,
+                                    self._prior_pair, self._wrap_motion, residuals, self._trig)
+            self._cache = (residuals,)
+            return residuals
         split = self._split
         poses = x[:split].reshape(-1, 3)
         previous = np.concatenate([self._start, x[: split - 3]]).reshape(-1, 3)
@@ -144,6 +169,12 @@ class FusedGraph:
         if residuals is None or cache is None or cache[0] is not residuals:
             residuals = self.residuals(x)
             cache = self._cache
+        if self._kernels is not None:
+            hessian, gradient = np.empty((self.n_vars, self.n_vars)), np.empty(self.n_vars)
+            self._kernels.normal_equations(x, residuals, self._distance, self._trig, self._obs_step,
+                                           self._obs_landmark, self._motion_w, self._obs_w, self.prior_scale,
+                                           hessian, gradient)
+            return 0.5 * float(residuals @ residuals), residuals, gradient, hessian
         _, cos, sin, distance, dx, dy, q, r = cache
         T, K, n = self.n_steps, self.n_obs, self.n_vars
         jm = self._jac_motion  # d r_t / d theta_{t-1} = -(-d sin alpha, d cos alpha, 1)

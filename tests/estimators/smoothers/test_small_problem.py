@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import slamedu as se
-from slamedu.estimators.smoothers.small_problem import fused
+from slamedu.estimators.smoothers.small_problem import compiled_kernels, fused
 from slamedu.factors import FactorGraph
 
 
@@ -13,10 +13,14 @@ def _graph(motion="car", matched=True, wrap=True):
     return FactorGraph(world.model(matched=matched), data, wrap_residuals=wrap)
 
 
+COMPILED = [False, pytest.param(True, marks=pytest.mark.skipif(compiled_kernels() is None, reason="numba not installed"))]
+
+
+@pytest.mark.parametrize("compiled", COMPILED)
 @pytest.mark.parametrize("motion,wrap", [("car", True), ("car", False), ("velocity", True)])
-def test_fused_matches_generic(motion, wrap):
+def test_fused_matches_generic(motion, wrap, compiled):
     graph = _graph(motion, wrap=wrap)
-    fast = fused(graph)
+    fast = fused(graph, compiled=compiled)
     assert fast is not None
     x = graph.initial_guess() + np.random.default_rng(0).normal(0.0, 0.5, graph.n_vars)
     r = graph.residuals(x)
@@ -38,7 +42,8 @@ def test_fused_only_for_known_models():
     assert fused(FactorGraph(linear.model(), se.simulate(linear, seed=0))) is None
 
 
-def test_gauss_newton_small_path_reaches_the_generic_optimum():
+@pytest.mark.parametrize("compiled", COMPILED)
+def test_gauss_newton_small_path_reaches_the_generic_optimum(compiled):
     """The dense path with the fused graph against the same iteration on the generic graph."""
     from slamedu.estimators.smoothers.gauss_newton_steps import Settings, optimise
     from slamedu.linalg import SlamStructure
@@ -48,6 +53,6 @@ def test_gauss_newton_small_path_reaches_the_generic_optimum():
     structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
     x0 = graph.initial_guess()
     generic = optimise(graph, structure, x0, Settings(), progress=False)[1]
-    fast = optimise(fused(graph), structure, x0, Settings(), progress=False)[1]
+    fast = optimise(fused(graph, compiled=compiled), structure, x0, Settings(), progress=False)[1]
     assert fast["iterations"] == generic["iterations"] and fast["converged"]
     np.testing.assert_allclose(fast["x"], generic["x"], rtol=0, atol=1e-9)
