@@ -44,12 +44,16 @@ def _diagonal_block_index(n_steps, n_landmarks):
 class DenseCholesky:
     """Dense Cholesky ``Lambda = L L^T`` of a small SLAM information matrix."""
 
-    def __init__(self, structure, matrix, name, regularise=True, symmetric=False, finite=False):
+    def __init__(self, structure, matrix, name, regularise=True, symmetric=False, finite=False, lower=None):
         """``symmetric``: ``matrix`` is exactly symmetric (the solvers' own sums of J_f^T J_f), so
         it is factorised as it is; otherwise its symmetric part is. ``finite``: the caller has
-        checked that every entry is finite."""
+        checked that every entry is finite. ``lower``: its Cholesky factor L, already computed (in
+        Fortran order; only the lower triangle is read)."""
         self.structure = structure
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
+        if lower is not None:
+            self._chol = lower
+            return
         if not symmetric:
             matrix = 0.5 * (matrix + matrix.T)
         if not finite and not all_finite(matrix):

@@ -218,13 +218,15 @@ class SlamStructure:
                              "other than its neighbours in time)")
         return pose_rows
 
-    def factorize_dense(self, matrix, name: str = "information", regularise: bool = True, finite: bool = False):
+    def factorize_dense(self, matrix, name: str = "information", regularise: bool = True, finite: bool = False,
+                        lower=None):
         """The dense Cholesky of a dense, exactly symmetric ``matrix`` the caller built (no checks of
         its shape, symmetry or sparsity: for the solvers' own small matrices, e.g. Gauss-Newton's
-        J^T J summed factor by factor); ``finite``: the caller has checked its entries are finite."""
+        J^T J summed factor by factor); ``finite``: the caller has checked its entries are finite;
+        ``lower``: its factor L if the caller has computed it (Fortran order)."""
         self.n_factorisations += 1
         return DenseCholesky(self, np.asarray(matrix, dtype=float), name, regularise,
-                           symmetric=True, finite=finite)
+                           symmetric=True, finite=finite, lower=lower)
 
     def factorize_blocks(self, motion, obs, prior, name: str = "information", regularise: bool = True):
         """The factorisation of the information matrix summed from its factors' blocks (Gauss-Newton's

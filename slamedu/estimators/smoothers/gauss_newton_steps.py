@@ -160,7 +160,8 @@ class _Point:
         """Factorise H at this point and take the exact Gauss-Newton step (replacing a CG one)."""
         if self.factor is None:
             if self.dense:  # straight to the dense Cholesky: H = J^T J is ours, checked finite above
-                self.factor = self.structure.factorize_dense(self._hessian, finite=True)
+                self.factor = self.structure.factorize_dense(self._hessian, finite=True,
+                                                             lower=self._envelope_factor(self._hessian))
             elif hasattr(self.graph, "information_blocks"):  # summed factor by factor into the factor's storage
                 motion, obs = self.graph.information_blocks(self.x, self._raw_residuals)
                 self.factor = self.structure.factorize_blocks(motion, obs, self.graph.prior_scale ** 2)
@@ -175,8 +176,14 @@ class _Point:
         if self.dense:
             matrix = self._hessian.copy()
             matrix[np.diag_indices_from(matrix)] += shift
-            return self.structure.factorize_dense(matrix)
+            return self.structure.factorize_dense(matrix, lower=self._envelope_factor(matrix))
         return self.structure.factorize(self.hessian, shift=shift)
+
+    def _envelope_factor(self, matrix):
+        """L of a dense ``matrix`` from the graph's compiled envelope Cholesky (the fused small-problem
+        graph), or None: then LAPACK's dense Cholesky factorises it."""
+        lower_factor = getattr(self.graph, "lower_factor", None)
+        return None if lower_factor is None else lower_factor(matrix)
 
     def model_decrease(self, step):
         return -float(self.gradient @ step) - 0.5 * self.curvature(step)

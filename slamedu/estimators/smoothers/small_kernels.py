@@ -125,3 +125,27 @@ def normal_equations(x, r, distance, trig, obs_step, obs_landmark, motion_w, obs
     for i in range(x.shape[0] - split):
         hessian[split + i, split + i] += prior_scale * prior_scale
         gradient[split + i] += prior_scale * r[rows + i]
+
+
+@njit(cache=True)
+def envelope_cholesky(matrix, first, factor):
+    """Cholesky :math:`H = L L^\\top` of a symmetric ``matrix`` whose row i has no entries left of column
+    ``first[i]`` (the envelope: poses tied to their neighbours in time, landmarks to the poses from
+    their first sighting on). The envelope keeps all of L's fill, so only its entries are computed:
+    a pose row costs a few products, not a row of the dense matrix. ``factor`` (zeros on entry) gets
+    :math:`L^\\top`, so that ``factor.T`` is L in Fortran order (LAPACK's). False when a pivot is not
+    positive (the caller then takes LAPACK's dense Cholesky and its regularisation)."""
+    n = matrix.shape[0]
+    for i in range(n):
+        start = first[i]
+        for j in range(start, i + 1):
+            total = matrix[i, j]
+            for k in range(max(start, first[j]), j):
+                total -= factor[k, i] * factor[k, j]
+            if j == i:
+                if not total > 0.0:
+                    return False
+                factor[i, i] = math.sqrt(total)
+            else:
+                factor[j, i] = total / factor[j, j]
+    return True

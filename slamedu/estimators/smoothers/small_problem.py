@@ -121,6 +121,11 @@ class FusedGraph:
             self._z = np.ascontiguousarray(data.obs_z, dtype=float)
             self._trig = np.empty((T, 2))
             self._prior_pair = self._prior_mean * np.ones(2)
+            # H's envelope: pose t's rows start at pose t-1, a landmark's at the first pose that sees it.
+            first = np.maximum(3 * (np.arange(split) // 3) - 3, 0)
+            landmark_first = np.arange(split, n, 2)
+            np.minimum.at(landmark_first, data.obs_landmark, 3 * data.obs_step)
+            self._envelope = np.concatenate([first, np.repeat(landmark_first, 2)]).astype(np.int64)
 
     # --- the calls Gauss-Newton makes --------------------------------------------------
     def residuals(self, x) -> np.ndarray:
@@ -200,3 +205,11 @@ class FusedGraph:
         hessian = np.bincount(self._blocks, self._information, minlength=n * n).reshape(n, n)
         gradient = np.bincount(self._columns, self._gradient_terms, minlength=n)
         return 0.5 * float(residuals @ residuals), residuals, gradient, hessian
+
+    def lower_factor(self, matrix):
+        """The Cholesky factor L of ``matrix`` (H, or H plus a diagonal) in Fortran order, computed on H's
+        envelope by the compiled kernel; None without the kernels or when a pivot is not positive."""
+        if self._kernels is None:
+            return None
+        factor = np.zeros((self.n_vars, self.n_vars))
+        return factor.T if self._kernels.envelope_cholesky(matrix, self._envelope, factor) else None

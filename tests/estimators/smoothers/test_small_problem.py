@@ -56,3 +56,31 @@ def test_gauss_newton_small_path_reaches_the_generic_optimum(compiled):
     fast = optimise(fused(graph, compiled=compiled), structure, x0, Settings(), progress=False)[1]
     assert fast["iterations"] == generic["iterations"] and fast["converged"]
     np.testing.assert_allclose(fast["x"], generic["x"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.skipif(compiled_kernels() is None, reason="numba not installed")
+def test_envelope_cholesky_is_lapacks():
+    for world in (se.scenarios.seed(), se.scenarios.circuit(40, 12, seed=3)):
+        graph = FactorGraph(world.model(matched=True), se.simulate(world, seed=2))
+        fast = fused(graph, compiled=True)
+        hessian = fast.normal_equations(graph.initial_guess())[3]
+        lower = np.tril(fast.lower_factor(hessian))
+        np.testing.assert_allclose(lower @ lower.T, hessian, rtol=0, atol=1e-10 * np.abs(hessian).max())
+        not_positive = hessian.copy()
+        not_positive[5, 5] = -1.0
+        assert fast.lower_factor(not_positive) is None
+
+
+@pytest.mark.parametrize("strategy", ["levenberg-marquardt", "none"])
+def test_other_strategies_on_the_small_path(strategy):
+    from slamedu.estimators.smoothers.gauss_newton_steps import Settings, optimise
+    from slamedu.linalg import SlamStructure
+
+    graph = _graph(matched=True)
+    data = graph.data
+    structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
+    settings = Settings(strategy=strategy)
+    generic = optimise(graph, structure, graph.initial_guess(), settings, progress=False)[1]
+    fast = optimise(fused(graph), structure, graph.initial_guess(), settings, progress=False)[1]
+    assert fast["iterations"] == generic["iterations"]
+    np.testing.assert_allclose(fast["x"], generic["x"], rtol=0, atol=1e-9)
