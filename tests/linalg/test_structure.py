@@ -47,9 +47,9 @@ def test_factor_matches_dense_algebra(problem, method):
     for got, want in zip((blocks.pose, blocks.pose_pair, blocks.landmark, blocks.pose_landmark),
                          _dense_blocks(cov, data)):
         np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9 * np.abs(want).max())
-    pose, landmark = factor.marginals()
-    np.testing.assert_allclose(pose, blocks.pose)
-    np.testing.assert_allclose(landmark, blocks.landmark)
+    pose, landmark = factor.marginals()  # (the dense factor's by another route: equal to rounding)
+    np.testing.assert_allclose(pose, blocks.pose, rtol=1e-7, atol=1e-12 * np.abs(blocks.pose).max())
+    np.testing.assert_allclose(landmark, blocks.landmark, rtol=1e-7, atol=1e-12 * np.abs(blocks.landmark).max())
 
 
 def test_a_shift_is_added_to_the_diagonal(problem):
