@@ -6,7 +6,9 @@ with the same values (tests/estimators/smoothers/test_small_problem.py compares 
 :class:`~slamedu.factors.FactorGraph`). The formulas are those of the motion models that move a
 distance :math:`d_t` in the direction :math:`\alpha_t = \theta_{t-1} + o_t` and turn by
 :math:`\tau_t` (:class:`~slamedu.models.CarMotion`, :class:`~slamedu.models.VelocityMotion`) and of
-the :class:`~slamedu.models.RangeBearingSensor`. Compiled once and cached on disk (``cache=True``).
+the :class:`~slamedu.models.RangeBearingSensor`. Compiled once and cached on disk (``cache=True``;
+the first run in a fresh install compiles for a few seconds); numpy's error model, so that 0/0 gives
+NaN (and the smoother's "diverged" hint), as in the numpy path.
 """
 from __future__ import annotations
 
@@ -26,13 +28,13 @@ except ImportError:  # the estimator registry imports every module: without numb
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _wrap(angle):
     wrapped = (angle + math.pi) % TWO_PI - math.pi
     return wrapped - TWO_PI if wrapped >= math.pi else wrapped
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def residuals(x, start, distance, offset, turn, obs_step, obs_landmark, z, motion_w, obs_w, prior_scale,
               prior_mean, wrap_motion, out, trig):
     """Whitened residuals of ``x`` into ``out`` (motion, observations, prior) and ``(cos, sin)`` of each
@@ -71,7 +73,7 @@ def residuals(x, start, distance, offset, turn, obs_step, obs_landmark, z, motio
     return 0.5 * total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def normal_equations(x, r, distance, trig, obs_step, obs_landmark, motion_w, obs_w, prior_scale, hessian, gradient):
     """:math:`g = J^\\top r` into ``gradient`` and :math:`H = J^\\top J` into ``hessian`` (dense), factor by
     factor; ``trig``: what :func:`residuals` kept at this ``x``."""
@@ -127,7 +129,7 @@ def normal_equations(x, r, distance, trig, obs_step, obs_landmark, motion_w, obs
         gradient[split + i] += prior_scale * r[rows + i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def envelope_cholesky(matrix, first, factor):
     """Cholesky :math:`H = L L^\\top` of a symmetric ``matrix`` whose row i has no entries left of column
     ``first[i]`` (the envelope: poses tied to their neighbours in time, landmarks to the poses from
