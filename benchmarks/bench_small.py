@@ -21,6 +21,25 @@ default ``LevenbergMarquardtParams``. Its motion factor is GTSAM's own (noise in
 so its optimum is close to, not the same as, slamedu's. Its graph building and its LM
 (``optimize()``) are timed apart; the issue's target compares slamedu's whole run with GTSAM's LM
 alone. One BLAS thread throughout.
+
+Printed by ``bench_small.py --rounds 3 --repeat 100 --numba-path /tmp/numba_pkgs`` (numba 0.68.1,
+gtsam 4.3.0, numpy 2.4.6), Dec 2026, on the shared 2-core machine under load (load average about 10,
+hence wall medians far above the CPU bests; compare the CPU column)::
+
+    Seed world, one BLAS thread; best of 3 rounds x 100 runs (ms); before = e0d47a5, after = working tree
+    model          what                               iterations  CPU best wall best wall median
+    seed model     slamedu GN run (before)                     9      2.75      2.75        7.21
+    seed model     slamedu GN run (after)                      9      1.69      1.68        3.96
+    seed model     slamedu GN run (after, numba)               9      0.97      0.97        1.15
+    seed model     GTSAM LM optimize() alone                   5      1.11      1.11        1.23
+    seed model     GTSAM graph building (CPU)                         0.34
+    seed model     max |x_after - x_before| = 4.4e-14
+    matched model  slamedu GN run (before)                    16      4.60      4.60        9.08
+    matched model  slamedu GN run (after)                     16      2.74      2.73        7.36
+    matched model  slamedu GN run (after, numba)              16      1.49      1.48        1.79
+    matched model  GTSAM LM optimize() alone                   6      1.32      1.32        1.47
+    matched model  GTSAM graph building (CPU)                         0.34
+    matched model  max |x_after - x_before| = 3.3e-12
 """
 from __future__ import annotations
 

@@ -14,7 +14,8 @@ Sections (each a function returning rows, so other scripts and lessons can impor
    (SuperLU, the banded-chain + landmark Schur core, cholespy when importable).
 
 1. ``seed_rows``: Gauss-Newton on the seed world, with the seed's model and the matched one
-   (best of ``repeat`` runs; the issue's target is about 20 ms).
+   (best of ``repeat`` runs; the issue's target is about 20 ms). The small-problem path before and
+   after, beside GTSAM, is ``benchmarks/bench_small.py``.
 2. ``scaling_rows``: Gauss-Newton on circuits of T = 1000, 2000, 5000 steps with 200 landmarks and
    the matched model, from dead reckoning: time (MAP and Laplace marginals separately),
    iterations, RMSE and peak resident memory above the start (``slamedu.bench.PeakMemory``),

@@ -18,7 +18,9 @@ only when the scaled gradient and the predicted decrease of a Gauss-Newton step 
 :math:`J^\top J` is sparse (a pose touches its neighbours in time and the landmarks it sees); it is
 factorised by the one solver core every smoother shares (:mod:`slamedu.linalg.structure`:
 banded Cholesky of the pose chain, dense Cholesky of the landmark Schur complement; a dense
-Cholesky for small problems such as the seed world). Its layout is computed once per run.
+Cholesky for small problems such as the seed world, whose residuals and normal equations come from
+the fused passes of :mod:`slamedu.estimators.smoothers.small_problem`, compiled when numba is
+installed). Its layout is computed once per run.
 
 The textbook version is :func:`slamedu.textbook.gauss_newton.gauss_newton` (a dense Jacobian
 built factor by factor, every Gauss-Newton step taken): this smoother reaches its optimum
