@@ -97,8 +97,8 @@ def _gtsam_problem(model, data):
     T, M = data.n_steps, data.n_landmarks
     motion_sigmas = np.sqrt(np.diag(model.motion_noise))
     obs_sigmas = np.sqrt(np.diag(model.obs_noise))[::-1]  # GTSAM's order: bearing, range
-    distance, direction = model.motion._step(np.zeros(T), data.controls)
-    turn = model.motion._turn(data.controls)
+    distance, direction = model.motion.move(np.zeros(T), data.controls)
+    turn = model.motion.turn(data.controls)
     first = model.motion.f(data.start_pose, data.controls[0])
 
     def build():

@@ -30,6 +30,15 @@ class MotionModel:
         difference = pose - predicted
         return xp.stack([difference[..., 0], difference[..., 1], wrap_angle(difference[..., 2])], -1)
 
+    def move(self, theta, control):
+        """``(distance, direction)``: how far the car moves, and in which direction, from heading ``theta``
+        under ``control`` (the direction is ``theta`` plus an offset that depends on the control only)."""
+        return self._step(theta, control)
+
+    def turn(self, control):
+        """The change of heading under ``control`` (it does not depend on the pose)."""
+        return self._turn(control)
+
     def jacobians(self, state, control):
         """``(F, G)``: the Jacobians with respect to the state and to the control."""
         return self.jacobian_state(state, control), self.jacobian_control(state, control)

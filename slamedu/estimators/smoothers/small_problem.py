@@ -72,7 +72,7 @@ class FusedGraph:
         self._split = 3 * T
         self._start = np.asarray(data.start_pose, dtype=float)
         self._controls = np.asarray(data.controls, dtype=float)
-        self._turn = model.motion._turn(self._controls)
+        self._turn = model.motion.turn(self._controls)
         self._motion = model.motion
         self._obs_step, self._obs_landmark = data.obs_step, data.obs_landmark
         self._z_range, self._z_bearing = data.obs_z[:, 0].copy(), data.obs_z[:, 1].copy()
@@ -116,7 +116,7 @@ class FusedGraph:
         self._cache = None  # (residuals, cos, sin, distance, dx, dy, q, r) of the last residual pass
         if self._kernels is not None:  # the direction is theta + offset (both fused motion models)
             self._distance, self._offset = (np.ascontiguousarray(v, dtype=float) * np.ones(T) for v in
-                                            model.motion._step(np.zeros(T), self._controls))
+                                            model.motion.move(np.zeros(T), self._controls))
             self._turn = np.ascontiguousarray(self._turn * np.ones(T), dtype=float)
             self._z = np.ascontiguousarray(data.obs_z, dtype=float)
             self._trig = np.empty((T, 2))
@@ -140,7 +140,7 @@ class FusedGraph:
         split = self._split
         poses = x[:split].reshape(-1, 3)
         previous = np.concatenate([self._start, x[: split - 3]]).reshape(-1, 3)
-        distance, direction = self._motion._step(previous[:, 2], self._controls)
+        distance, direction = self._motion.move(previous[:, 2], self._controls)
         cos, sin = np.cos(direction), np.sin(direction)
         motion = poses - previous
         motion[:, 0] -= distance * cos
