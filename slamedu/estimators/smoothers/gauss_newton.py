@@ -18,7 +18,9 @@ only when the scaled gradient and the predicted decrease of a Gauss-Newton step 
 :math:`J^\top J` is sparse (a pose touches its neighbours in time and the landmarks it sees); it is
 factorised by the one solver core every smoother shares (:mod:`slamedu.linalg.structure`:
 banded Cholesky of the pose chain, dense Cholesky of the landmark Schur complement; a dense
-Cholesky for small problems such as the seed world). Its layout is computed once per run.
+Cholesky for small problems such as the seed world, whose residuals and normal equations come from
+the fused passes of :mod:`slamedu.estimators.smoothers.small_problem`, compiled when numba is
+installed). Its layout is computed once per run.
 
 The textbook version is :func:`slamedu.textbook.gauss_newton.gauss_newton` (a dense Jacobian
 built factor by factor, every Gauss-Newton step taken): this smoother reaches its optimum
@@ -46,6 +48,7 @@ from ...models import SlamModel
 from ...validation import choice, finite_array, positive_int, positive_scalar
 from .gauss_newton_steps import STRATEGIES, Settings, optimise
 from .initialisation import grown_start
+from .small_problem import fused
 from .. import posteriors
 from ..posteriors import LaplacePosterior
 from ..registry import EstimatorSpec, register
@@ -159,7 +162,9 @@ class GaussNewtonSmoother:
                                      progress=self.progress)
         else:
             x0, stages = initial_vector(graph, initial), 0
-        point, found = optimise(graph, structure, x0, settings, progress=self.progress)
+        # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
+        fast = fused(graph) if structure.uses_dense() else None
+        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress)
         if not found["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {found['iterations']} iterations "
                           f"(objective {found['objective']:.6g}): {found['stop_reason']}", RuntimeWarning, stacklevel=2)
