@@ -13,7 +13,7 @@ def _graph(motion="car", matched=True, wrap=True):
     return FactorGraph(world.model(matched=matched), data, wrap_residuals=wrap)
 
 
-COMPILED = [False, pytest.param(True, marks=pytest.mark.skipif(compiled_kernels() is None, reason="numba not installed"))]
+COMPILED = [False, True]  # numba is a dev dependency: the compiled path is tested wherever the tests run
 
 
 @pytest.mark.parametrize("compiled", COMPILED)
@@ -58,7 +58,6 @@ def test_gauss_newton_small_path_reaches_the_generic_optimum(compiled):
     np.testing.assert_allclose(fast["x"], generic["x"], rtol=0, atol=1e-9)
 
 
-@pytest.mark.skipif(compiled_kernels() is None, reason="numba not installed")
 def test_envelope_cholesky_is_lapacks():
     for world in (se.scenarios.seed(), se.scenarios.circuit(40, 12, seed=3)):
         graph = FactorGraph(world.model(matched=True), se.simulate(world, seed=2))
