@@ -217,7 +217,7 @@ def _bench(args) -> int:
 
     matplotlib.use("Agg")
 
-    from .experiments.bench import QUICK, SweepSizes, fit_slopes, sweep, write_csv
+    from .experiments.bench import QUICK, SweepSizes, fit_slopes, sweep, t_exponents, write_csv
     from .plotting import plot_scaling
 
     methods = _methods(args.methods)
@@ -230,11 +230,14 @@ def _bench(args) -> int:
     rows = sweep(methods, sizes, options, progress=not args.quiet)
     write_csv(rows, out / "bench.csv")
     plot_scaling(rows).savefig(out / "bench.png", dpi=110, bbox_inches="tight")
-    print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7}")
+    print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7} {'cost~T^':>8}")
     time_slopes, memory_slopes = fit_slopes(rows, "time_s"), fit_slopes(rows, "peak_mb")
+    cost_slopes = t_exponents(rows)
     for method in dict.fromkeys(r["method"] for r in rows):
         print(f"{method:<15} {time_slopes[(method, 'T')]:>8.2f} {time_slopes[(method, 'M')]:>8.2f} "
-              f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f}")
+              f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f} {cost_slopes[method]:>8.2f}")
+    print("time~: wall time, least-squares over every size; cost~T^: CPU time of an iteration (the smoothers "
+          "over the whole run) or of the run (the others) between the two largest T, as benchmarks/bench_linear_t.py")
     print(f"wrote {out / 'bench.csv'} and {out / 'bench.png'}")
     return 0
 

@@ -103,33 +103,55 @@ class SweepSizes:
 QUICK = SweepSizes(steps=(100, 200, 400), landmarks=(20, 40, 80), fixed_steps=100, fixed_landmarks=20)
 
 
-def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed: int = 0) -> dict:
+def prepare(n_steps: int, n_landmarks: int, options: Options, seed: int = 0, start: bool = True):
+    """``(world, data, initial)`` of a circuit of ``n_steps`` x ``n_landmarks``, what :func:`measure` runs on;
+    ``initial`` is the smoothers' start (``options.initial``; None for dead reckoning or ``start=False``)."""
+    world = circuit(n_steps, n_landmarks, seed=seed)
+    data = simulate(world, seed=seed)
+    return world, data, start_estimate(data, world.model(), options) if start else None
+
+
+def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed: int = 0,
+            prepared=None) -> dict:
     """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error.
 
     Smoothers start from an EKF-SLAM estimate of the same data (``options.initial``, a filter's name),
-    computed before the clock starts, as ``slamedu compare`` does. The run uses one BLAS
+    computed before the clock starts, as ``slamedu compare`` does (``prepared``: the
+    ``(world, data, initial)`` of :func:`prepare`, to share one world and start between methods). The run uses one BLAS
     and OpenMP thread: these are scaling experiments, and on a small machine two threads
     competing with other work make small matrix operations erratically slow.
+
+    ``time_s`` is wall time, ``cpu_s`` the CPU time of this process (``time.process_time``: all its
+    threads, the memory sampler's included, about 1%; less sensitive than the wall clock to other
+    jobs on a shared machine). ``cpu_per_iteration_s`` is ``cpu_s / iterations`` for the smoothers
+    that iterate over the whole run (NaN for the filters and the fixed-lag smoother, whose
+    ``iterations`` are per step).
     """
     from threadpoolctl import threadpool_limits
 
     from ..metrics import position_errors, rmse
 
-    world = circuit(n_steps, n_landmarks, seed=seed)
-    data = simulate(world, seed=seed)
     spec = registry.get(method)
-    initial = start_estimate(data, world.model(), options) if spec.is_smoother else None
+    if prepared is None:
+        prepared = prepare(n_steps, n_landmarks, options, seed, start=spec.is_smoother)
+    world, data, initial = prepared
+    if world.n_steps != n_steps or world.n_landmarks != n_landmarks:
+        raise ValueError(f"prepared: a world of {n_steps} x {n_landmarks} was asked for, "
+                         f"got {world.n_steps} x {world.n_landmarks}")
+    initial = initial if spec.is_smoother else None
     estimator = spec.build(world.model(), options)
     with threadpool_limits(limits=1), PeakMemory() as memory:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         estimate = estimator.run(data, initial=initial)
-        elapsed = time.perf_counter() - start
+        elapsed, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     iterations = estimate.info.get("iterations", "")
     if np.ndim(iterations):  # per-step iterations (a fixed-lag window): their total
         iterations = int(np.sum(iterations))
+    per_iteration = spec.is_smoother and isinstance(iterations, (int, np.integer)) and iterations > 0
     return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
-            "iterations": iterations, "time_s": elapsed, "time_per_step_ms": 1e3 * elapsed / n_steps, "peak_mb": memory.megabytes,
-            "pose_rmse": rmse(position_errors(estimate, data))}
+            "iterations": iterations, "time_s": elapsed, "cpu_s": cpu, "time_per_step_ms": 1e3 * elapsed / n_steps,
+            "cpu_per_iteration_s": cpu / iterations if per_iteration else float("nan"),
+            "peak_mb": memory.megabytes, "pose_rmse": rmse(position_errors(estimate, data))}
 
 
 def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Options(progress=False),
@@ -243,15 +265,65 @@ def fit_slope(sizes, values) -> float:
 MEMORY_RESOLUTION_MB = 0.1
 
 
-def fit_slopes(rows, quantity: str = "time_s") -> dict:
-    """``{(method, "T" or "M"): slope}`` of ``quantity`` against the swept size (NaN if under 2 points)."""
+def fit_slopes(rows, quantity: str = "time_s", largest: bool = False) -> dict:
+    """``{(method, "T" or "M"): slope}`` of ``quantity`` against the swept size (NaN if under 2 points).
+
+    ``largest=True``: the slope between the two largest sizes only, where fixed costs (per call,
+    per step) weigh least; otherwise the least-squares line through every size."""
     slopes = {}
     for method in dict.fromkeys(r["method"] for r in rows):
         for axis, size in (("T", "n_steps"), ("M", "n_landmarks")):
             chosen = [r for r in rows if r["method"] == method and r["sweep"] == axis
                       and (quantity != "peak_mb" or r[quantity] >= MEMORY_RESOLUTION_MB)]
+            if largest:
+                chosen = sorted(chosen, key=lambda r: r[size])[-2:]
             slopes[(method, axis)] = fit_slope([r[size] for r in chosen], [r[quantity] for r in chosen])
     return slopes
+
+
+def cost_quantity(row) -> str:
+    """What a row's cost against T is: ``"cpu_per_iteration_s"`` for a smoother that iterates over the
+    whole run (an iteration costs O(T) in theory), ``"cpu_s"`` otherwise (a filter's or the fixed-lag
+    smoother's T steps cost the same each). Either way, linear in T is an exponent of 1."""
+    value = row.get("cpu_per_iteration_s", float("nan"))
+    return "cpu_per_iteration_s" if np.isfinite(value) else "cpu_s"
+
+
+def t_exponents(rows) -> dict:
+    """``{method: exponent}`` against T of each method's :func:`cost_quantity` (CPU time), the log-log
+    slope between the two largest T of the T sweep, where fixed costs weigh least. ``slamedu bench``
+    and ``benchmarks/bench_linear_t.py`` print these."""
+    exponents = {}
+    for method in dict.fromkeys(r["method"] for r in rows):
+        mine = sorted((r for r in rows if r["method"] == method and r.get("sweep", "T") == "T"),
+                      key=lambda r: r["n_steps"])[-2:]
+        exponents[method] = fit_slope([r["n_steps"] for r in mine], [r[cost_quantity(r)] for r in mine]) \
+            if len(mine) == 2 else float("nan")
+    return exponents
+
+
+def fit_power_with_floor(sizes, values) -> tuple:
+    """``(a, b, p)`` of ``value = a + b size^p`` (a >= 0, the fixed cost), by least squares on the
+    relative error; NaNs with fewer than 3 points (three points fit it exactly, when a >= 0 can)."""
+    from scipy.optimize import least_squares
+
+    sizes, values = np.asarray(sizes, float), np.asarray(values, float)
+    keep = (sizes > 0) & (values > 0)
+    sizes, values = sizes[keep], values[keep]
+    if len(sizes) < 3:
+        return float("nan"), float("nan"), float("nan")
+    order = np.argsort(sizes)
+    sizes, values = sizes[order], values[order]
+    p0 = float(np.clip(np.log(values[-1] / values[-2]) / np.log(sizes[-1] / sizes[-2]), 0.1, 3.9))
+    scale = values[-1] / sizes[-1] ** p0
+
+    def misfit(theta):
+        a, log_b, p = theta
+        return (a + np.exp(log_b) * sizes**p) / values - 1.0
+
+    fit = least_squares(misfit, [0.0, np.log(scale), p0], bounds=([0.0, -np.inf, 0.0], [values.min(), np.inf, 4.0]))
+    a, log_b, p = fit.x
+    return float(a), float(np.exp(log_b)), float(p)
 
 
 def write_csv(rows, path) -> Path:

@@ -114,3 +114,19 @@ def test_ekf_update_time_times_the_update_and_checks_its_input():
         ekf_update_time(4, in_view=10)
     with pytest.raises(ValueError, match="n_landmarks"):
         ekf_update_time(0)
+
+
+def test_t_exponents_use_cpu_per_iteration_for_whole_run_smoothers_and_the_two_largest_sizes():
+    from slamedu.experiments.bench import fit_power_with_floor, t_exponents
+
+    sizes = [100, 1000, 10_000]
+    rows = [{"method": "s", "sweep": "T", "n_steps": n, "cpu_s": 1.0, "cpu_per_iteration_s": 0.05 + 1e-4 * n}
+            for n in sizes]
+    rows += [{"method": "f", "sweep": "T", "n_steps": n, "cpu_s": 2e-3 * n, "cpu_per_iteration_s": float("nan")}
+             for n in sizes]
+    exponents = t_exponents(rows)
+    assert exponents["f"] == pytest.approx(1.0)
+    assert exponents["s"] == pytest.approx(np.log(1.05 / 0.15) / np.log(10))  # the two largest only
+    a, b, p = fit_power_with_floor(sizes, [0.05 + 1e-4 * n for n in sizes])
+    assert (a, b, p) == pytest.approx((0.05, 1e-4, 1.0), rel=1e-3)
+    assert np.isnan(fit_power_with_floor(sizes[:2], [1.0, 2.0])[2])

@@ -1,0 +1,127 @@
+"""Linear in T, measured: time per iteration, iterations and peak memory of every estimator
+against the length T of the run, with the fitted exponent (issue 25, "Linear in T, measured").
+
+    python benchmarks/bench_linear_t.py            # T = 1,000 and 10,000, M = 100 (some minutes)
+    python benchmarks/bench_linear_t.py --quick    # T = 500, 1,000, 2,000, M = 50 (about a minute)
+    python benchmarks/bench_linear_t.py --full     # T = 1,000, 10,000, 100,000, M = 1000 (an hour or more)
+    python benchmarks/bench_linear_t.py --steps 2000,8000,32000 --landmarks 100   # the issue's table
+
+The worlds are circuits, ``se.scenarios.circuit(T, M, seed=0)``, about ten landmarks in view and
+5-10 measurements a step (K, printed, is the number of measurements), simulated with seed 0.
+Each row is :func:`slamedu.experiments.bench.measure`, the function ``slamedu bench`` uses: one
+run, one BLAS/OpenMP thread, peak resident memory above the start of the run
+(:class:`~slamedu.experiments.bench.PeakMemory`).
+
+**Times are CPU time of this process** (``time.process_time``, every thread of it, the memory
+sampler's included, about 1%), printed beside the wall time: on a shared machine the wall clock
+counts the other jobs' time too. torch runs on one thread (``torch.set_num_threads(1)``).
+
+The smoothers (Gauss-Newton, mean-field VI, structured VI) start from the EKF-SLAM estimate of the
+same data (computed before the clock starts, as ``slamedu compare`` does), or, with ``--start
+dead-reckoning`` (the default at M > 200, where EKF-SLAM's O(M^2) step is too slow for long runs),
+from dead reckoning; that start is then built inside the run (Gauss-Newton stretch by stretch over
+400 steps, ``incremental``) and its time counts in the run's, not in the iterations. Their cost is
+reported per iteration (CPU time / iterations); the filters' (EKF-SLAM, FastSLAM with 100
+particles) and the fixed-lag smoother's (L = 10) per step. A filter is skipped at a size where its
+time, extrapolated linearly from the smallest size, would pass ``--budget`` seconds.
+
+The exponents: ``p (largest two)`` is the log-log slope against T of the CPU time of an
+iteration (the smoothers over the whole run) or of the whole run (the filters and the fixed-lag
+smoother, whose steps each cost the same: T of them), so that linear in T reads 1 for every
+method, between the two largest T, where fixed costs weigh least; ``p (a + bT^p)`` fits the fixed cost
+``a`` too (with at least three sizes; three points fit it exactly); the last two columns are the
+slopes of the total CPU time and of the peak memory between the two largest T. The issue's target:
+per-iteration exponent between 0.9 and 1.1 over 10^3-10^5, memory linear in T.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from slamedu.estimators import registry  # noqa: E402
+from slamedu.estimators.registry import Options  # noqa: E402
+from slamedu.experiments.bench import cost_quantity, fit_power_with_floor, fit_slope, measure, prepare, t_exponents  # noqa: E402
+
+torch.set_num_threads(1)
+
+METHODS = ("ekf", "fastslam", "fixed-lag", "gauss-newton", "vi-mean-field", "vi-structured")
+WHOLE_RUN = ("gauss-newton", "vi-mean-field", "vi-structured")  # iterate over the whole run
+
+
+def _sizes(text):
+    return tuple(int(v) for v in text.split(","))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="T = 500, 1000, 2000 at M = 50")
+    parser.add_argument("--full", action="store_true", help="T = 1000, 10000, 100000 at M = 1000")
+    parser.add_argument("--steps", type=_sizes, help="T values, e.g. 1000,10000")
+    parser.add_argument("--landmarks", type=int, help="M (default 100; 50 with --quick, 1000 with --full)")
+    parser.add_argument("--methods", default=",".join(METHODS), help="registry names, comma-separated")
+    parser.add_argument("--start", choices=("ekf", "dead-reckoning"), help="the smoothers' start")
+    parser.add_argument("--budget", type=float, default=300.0, help="skip a filter predicted to take longer [s]")
+    args = parser.parse_args(argv)
+    steps = args.steps or ((500, 1000, 2000) if args.quick else (1000, 10_000, 100_000) if args.full else (1000, 10_000))
+    landmarks = args.landmarks or (50 if args.quick else 1000 if args.full else 100)
+    start = args.start or ("ekf" if landmarks <= 200 else "dead-reckoning")
+    methods = registry.parse_methods(args.methods)
+    options = Options(n_particles=100, progress=False, initial=start)
+    print(f"circuits of M = {landmarks}, T = {', '.join(map(str, steps))}; smoothers from "
+          f"{'the EKF-SLAM estimate' if start == 'ekf' else 'dead reckoning'}; CPU time of this process "
+          f"(wall beside it), one thread; torch {torch.__version__}, numpy {np.__version__}")
+    print(f"command: python {' '.join(sys.argv)}")
+
+    warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
+    for method in methods:
+        measure(method, warm[0].n_steps, landmarks, options, prepared=warm)
+
+    rows, per_step_cpu = [], {}
+    header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>6s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
+              f"{'CPU per iter/step':>17s} | {'peak [MB]':>9s} |")
+    print("\n" + header + "\n|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
+    for n_steps in sorted(steps):
+        smoothers = [m for m in methods if registry.get(m).is_smoother]
+        prepared = prepare(n_steps, landmarks, options, start=bool(smoothers) and start == "ekf")
+        for method in methods:
+            if method not in WHOLE_RUN and method in per_step_cpu:
+                predicted = per_step_cpu[method] * n_steps
+                if predicted > args.budget:
+                    print(f"| {method:14s} | {n_steps:7d} | skipped: predicted {predicted:.0f} s CPU > --budget {args.budget:.0f} s |")
+                    continue
+            row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared)}
+            whole = method in WHOLE_RUN
+            row["unit_cpu_s"] = row["cpu_per_iteration_s"] if whole else row["cpu_s"] / n_steps
+            per_step_cpu.setdefault(method, row["cpu_s"] / n_steps)
+            rows.append(row)
+            unit = f"{row['unit_cpu_s']:.4g} s/iter" if whole else f"{1e3 * row['unit_cpu_s']:.4g} ms/step"
+            print(f"| {method:14s} | {n_steps:7d} | {row['n_obs']:8d} | {row['iterations']!s:>6s} | {row['cpu_s']:8.2f} | "
+                  f"{row['time_s']:8.2f} | {unit:>17s} | {row['peak_mb']:9.1f} |", flush=True)
+
+    print(f"\n| {'method':14s} | {'p (largest two)':>15s} | {'p (a + bT^p)':>12s} | {'a [s]':>8s} | "
+          f"{'total CPU ~T^':>13s} | {'memory ~T^':>10s} |")
+    print("|---|---|---|---|---|---|")
+    exponents = t_exponents(rows)  # what `slamedu bench` prints as cost~T^
+    for method in methods:
+        mine = sorted((r for r in rows if r["method"] == method), key=lambda r: r["n_steps"])
+        if len(mine) < 2:
+            continue
+        sizes = [r["n_steps"] for r in mine]
+        last = slice(-2, None)
+        cost = [r[cost_quantity(r)] for r in mine]  # an iteration's CPU time, or the whole run's: linear in T is 1
+        a, _, p = fit_power_with_floor(sizes, cost)
+        print(f"| {method:14s} | {exponents[method]:15.2f} | {p:12.2f} | "
+              f"{a:8.3g} | {fit_slope(sizes[last], [r['cpu_s'] for r in mine][last]):13.2f} | "
+              f"{fit_slope(sizes[last], [r['peak_mb'] for r in mine][last]):10.2f} |")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
