@@ -21,7 +21,11 @@ same data (computed before the clock starts, as ``slamedu compare`` does), or, w
 dead-reckoning`` (the default at M > 200, where EKF-SLAM's O(M^2) step is too slow for long runs),
 from dead reckoning; that start is then built inside the run (Gauss-Newton stretch by stretch over
 400 steps, ``incremental``) and its time counts in the run's, not in the iterations. Their cost is
-reported per iteration (CPU time / iterations); the filters' (EKF-SLAM, FastSLAM with 100
+reported per iteration (CPU time / iterations; for the variational smoothers ``iters`` reads
+"all (phase 1 + phase 2)": phase 1's Gauss-Newton steps are evaluated at the mean only and cost a
+fraction of phase 2's sampled (mean field) or cubature (structured) iterations, so the average
+over a run depends on the mix: ``phase-2 iter`` is the CPU time of one of phase 2's iterations,
+``info["phase2_cpu_s"]`` over their number); the filters' (EKF-SLAM, FastSLAM with 100
 particles) and the fixed-lag smoother's (L = 10) per step. A filter is skipped at a size where its
 time, extrapolated linearly from the smallest size, would pass ``--budget`` seconds.
 
@@ -84,8 +88,8 @@ def main(argv=None):
         measure(method, warm[0].n_steps, landmarks, options, prepared=warm)
 
     rows, per_step_cpu = [], {}
-    header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>6s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
-              f"{'CPU per iter/step':>17s} | {'peak [MB]':>9s} |")
+    header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>10s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
+              f"{'CPU per iter/step':>17s} | {'phase-2 iter':>12s} | {'peak [MB]':>9s} |")
     print("\n" + header + "\n|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
     for n_steps in sorted(steps):
         smoothers = [m for m in methods if registry.get(m).is_smoother]
@@ -102,12 +106,15 @@ def main(argv=None):
             per_step_cpu.setdefault(method, row["cpu_s"] / n_steps)
             rows.append(row)
             unit = f"{row['unit_cpu_s']:.4g} s/iter" if whole else f"{1e3 * row['unit_cpu_s']:.4g} ms/step"
-            print(f"| {method:14s} | {n_steps:7d} | {row['n_obs']:8d} | {row['iterations']!s:>6s} | {row['cpu_s']:8.2f} | "
-                  f"{row['time_s']:8.2f} | {unit:>17s} | {row['peak_mb']:9.1f} |", flush=True)
+            iters = f"{row['iterations']}" + (f" ({row['phase1_iterations']}+{row['iterations'] - row['phase1_iterations']})"
+                                             if row["phase1_iterations"] != "" else "")
+            print(f"| {method:14s} | {n_steps:7d} | {row['n_obs']:8d} | {iters:>10s} | {row['cpu_s']:8.2f} | "
+                  f"{row['time_s']:8.2f} | {unit:>17s} | {row['cpu_per_phase2_iteration_s']:10.4g} s | "
+                  f"{row['peak_mb']:9.1f} |", flush=True)
 
     print(f"\n| {'method':14s} | {'p (largest two)':>15s} | {'p (a + bT^p)':>12s} | {'a [s]':>8s} | "
-          f"{'total CPU ~T^':>13s} | {'memory ~T^':>10s} |")
-    print("|---|---|---|---|---|---|")
+          f"{'total CPU ~T^':>13s} | {'phase-2 iter ~T^':>16s} | {'memory ~T^':>10s} |")
+    print("|---|---|---|---|---|---|---|")
     exponents = t_exponents(rows)  # what `slamedu bench` prints as cost~T^
     for method in methods:
         mine = sorted((r for r in rows if r["method"] == method), key=lambda r: r["n_steps"])
@@ -119,6 +126,7 @@ def main(argv=None):
         a, _, p = fit_power_with_floor(sizes, cost)
         print(f"| {method:14s} | {exponents[method]:15.2f} | {p:12.2f} | "
               f"{a:8.3g} | {fit_slope(sizes[last], [r['cpu_s'] for r in mine][last]):13.2f} | "
+              f"{fit_slope(sizes[last], [r['cpu_per_phase2_iteration_s'] for r in mine][last]):16.2f} | "
               f"{fit_slope(sizes[last], [r['peak_mb'] for r in mine][last]):10.2f} |")
     return rows
 

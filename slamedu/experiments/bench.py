@@ -125,7 +125,10 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed:
     threads, the memory sampler's included, about 1%; less sensitive than the wall clock to other
     jobs on a shared machine). ``cpu_per_iteration_s`` is ``cpu_s / iterations`` for the smoothers
     that iterate over the whole run (NaN for the filters and the fixed-lag smoother, whose
-    ``iterations`` are per step).
+    ``iterations`` are per step). ``phase1_iterations``: of a variational smoother's ``iterations``,
+    those of its first phase (Gauss-Newton steps evaluated at the mean, several times cheaper than
+    the sampled or cubature iterations that follow); ``cpu_per_phase2_iteration_s`` the CPU time
+    of one of those (the variational smoothers only).
     """
     from threadpoolctl import threadpool_limits
 
@@ -148,10 +151,20 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed:
     if np.ndim(iterations):  # per-step iterations (a fixed-lag window): their total
         iterations = int(np.sum(iterations))
     per_iteration = spec.is_smoother and isinstance(iterations, (int, np.integer)) and iterations > 0
+    sampled_from = estimate.info.get("sampled_from")  # variational: phase 1's iterations are cheaper (at the mean)
     return {"method": method, "n_steps": n_steps, "n_landmarks": n_landmarks, "n_obs": data.n_obs,
             "iterations": iterations, "time_s": elapsed, "cpu_s": cpu, "time_per_step_ms": 1e3 * elapsed / n_steps,
             "cpu_per_iteration_s": cpu / iterations if per_iteration else float("nan"),
+            "phase1_iterations": sampled_from - 1 if sampled_from and sampled_from <= iterations else "",
+            "cpu_per_phase2_iteration_s": _per_phase2_iteration(estimate.info, iterations, sampled_from),
             "peak_mb": memory.megabytes, "pose_rmse": rmse(position_errors(estimate, data))}
+
+
+def _per_phase2_iteration(info, iterations, sampled_from) -> float:
+    """CPU seconds per iteration of a variational smoother's second phase (NaN for the others)."""
+    phase2 = info.get("phase2_cpu_s") if sampled_from else None
+    done = iterations - (sampled_from - 1) if phase2 is not None else 0
+    return phase2 / done if done > 0 else float("nan")
 
 
 def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Options(progress=False),

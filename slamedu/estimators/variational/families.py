@@ -51,6 +51,7 @@ import math
 import numpy as np
 from scipy import linalg, sparse
 
+from ...linalg import SlamStructure
 from .precision import NotPositiveDefinite, SlamPrecision
 
 LOG_2PI = math.log(2 * math.pi)
@@ -93,6 +94,9 @@ class GaussianFamily:
     def mean_step(self, grad, jtj) -> np.ndarray:
         r"""The natural-gradient direction :math:`\Lambda^{-1} g` for the mean."""
         raise NotImplementedError
+
+    def release_workspace(self) -> None:
+        """Drop what the fit kept between iterations to save work (buffers); the fitted q is unchanged."""
 
     # --- shared ------------------------------------------------------------------------
     def entropy(self) -> float:
@@ -178,10 +182,20 @@ class MeanField(GaussianFamily):
         landmark_covs[:, np.arange(2), np.arange(2)] = var[split:].reshape(-1, 2)
         return pose_covs, landmark_covs
 
+    #: The symbolic factorisation the mean steps' J^T J is factorised on, kept between iterations:
+    #: its placement plan of J^T J's pattern and its dense V = L^{-1} B buffer (3T x 2M; 150 MB at
+    #: T = 32,000, M = 100) are then made once per fit, not once per iteration (fresh pages fault).
+    _structure = None
+
     def mean_step(self, grad, jtj):
         # The ELBO's Hessian in the mean is E_q[grad^2 log p], the full matrix ~ J^T J, not its
         # diagonal: using it (Newton in mu) is what makes the mean field converge in tens of steps.
-        return SlamPrecision(jtj, self.n_steps, self.n_landmarks).solve(grad)
+        if self._structure is None:
+            self._structure = SlamStructure(self.n_steps, self.n_landmarks)
+        return SlamPrecision(jtj, self.n_steps, self.n_landmarks, structure=self._structure).solve(grad)
+
+    def release_workspace(self):
+        self._structure = None
 
     def quadratic_control(self, delta, eps, jtj):
         # The quadratic model's expectation is exact for the diagonal: sampled minus exact.

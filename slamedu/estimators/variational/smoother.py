@@ -167,7 +167,8 @@ class VariationalSmoother:
     ``elbo_history`` (np array, one ELBO per iteration, nats), ``elbo`` (the final one),
     ``iterations``, ``converged`` (bool), ``family``, ``optimizer``, ``n_samples``,
     ``entropy``, ``sampled_from`` (natural: ``elbo_history[:sampled_from]`` are the phase-1
-    values of the quadratic model, the rest the sampled ELBO). After ``run``, ``posterior``
+    values of the quadratic model, the rest the sampled ELBO); natural: ``timings`` has ``phase1_cpu_s``
+    and ``phase2_cpu_s``, the CPU time of the two phases (the sampled or cubature one second). After ``run``, ``posterior``
     is the fitted family object and :meth:`sample` draws posterior samples of the path
     and map; :meth:`elbo_terms` splits the ELBO into its parts.
     """
@@ -231,6 +232,7 @@ class VariationalSmoother:
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
         with _threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged, fit_info, sampled_from = fit(graph, family)
+        family.release_workspace()  # the estimate keeps q, not the fit's buffers
         poses, landmarks = graph.unpack(family.mean)
         pose_covs, landmark_covs = family.marginals()
         if converged:
@@ -240,8 +242,9 @@ class VariationalSmoother:
         else:
             reason = "stopped: no step raised the ELBO"
         runtime = time.perf_counter() - start
+        timings = {"total_s": runtime, **fit_info.pop("phase_cpu_s", {})}
         info = VariationalInfo(
-            iterations=iterations, converged=converged, stop_reason=reason, timings={"total_s": runtime},
+            iterations=iterations, converged=converged, stop_reason=reason, timings=timings,
             elbo_history=np.asarray(history), elbo=float(history[-1]), family=self.family, optimizer=self.optimizer,
             n_samples=self.n_samples, entropy=family.entropy(), sampled_from=sampled_from, **fit_info)
         posterior = VariationalPosterior(graph=graph, family=family, seed=self.seed, device=self.device,
@@ -309,11 +312,14 @@ class VariationalSmoother:
             phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance), (sampled, self.tolerance)]
         else:  # phase 1 only brings the mean near the optimum; exactly sparse GVI does the rest
             phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * self.tolerance)]
+        cpu = time.process_time()
         for eps, tolerance in phases_to_run:
             done, converged = self._natural_phase(graph, family, eps, history, bar,
                                                   self.max_iterations - iterations, tolerance)
             iterations += done
             phases.append(done)
+            if len(phases) == 1:
+                phase1_cpu = time.process_time() - cpu
         if self.family != "mean-field":  # exactly sparse (or dense) Gaussian VI, by cubature
             expectations = FactorExpectations(graph, device=self.device, dtype=self.dtype)
             if isinstance(family, Structured):
@@ -327,6 +333,8 @@ class VariationalSmoother:
             iterations += done
             phases.append(done)
         bar.close()
+        # CPU time of this process (less sensitive to other jobs than the wall clock), phase 1's and the rest's
+        fit_info["phase_cpu_s"] = {"phase1_cpu_s": phase1_cpu, "phase2_cpu_s": time.process_time() - cpu - phase1_cpu}
         # history[:sampled_from] is phase 1 (the quadratic model at the mean), the rest the ELBO itself
         sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
         return history, iterations, converged, fit_info, sampled_from
