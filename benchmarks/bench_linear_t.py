@@ -10,7 +10,9 @@ The worlds are circuits, ``se.scenarios.circuit(T, M, seed=0)``, about ten landm
 5-10 measurements a step (K, printed, is the number of measurements), simulated with seed 0.
 Each row is :func:`slamedu.experiments.bench.measure`, the function ``slamedu bench`` uses: one
 run, one BLAS/OpenMP thread, peak resident memory above the start of the run
-(:class:`~slamedu.experiments.bench.PeakMemory`).
+(:class:`~slamedu.experiments.bench.PeakMemory`, with glibc mapping buffers above 32 MiB one by
+one: ``TIMING_MMAP_THRESHOLD``; at PeakMemory's default 64 KiB every large temporary faults in fresh
+pages, which tripled the mean field's CPU time).
 
 **Times are CPU time of this process** (``time.process_time``, every thread of it, the memory
 sampler's included, about 1%), printed beside the wall time: on a shared machine the wall clock
@@ -51,7 +53,7 @@ import torch  # noqa: E402
 
 from slamedu.estimators import registry  # noqa: E402
 from slamedu.estimators.registry import Options  # noqa: E402
-from slamedu.experiments.bench import cost_quantity, fit_power_with_floor, fit_slope, measure, prepare, t_exponents  # noqa: E402
+from slamedu.experiments.bench import TIMING_MMAP_THRESHOLD, cost_quantity, fit_power_with_floor, fit_slope, measure, prepare, t_exponents  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -85,7 +87,7 @@ def main(argv=None):
 
     warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
     for method in methods:
-        measure(method, warm[0].n_steps, landmarks, options, prepared=warm)
+        measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
 
     rows, per_step_cpu = [], {}
     header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>10s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
@@ -100,7 +102,8 @@ def main(argv=None):
                 if predicted > args.budget:
                     print(f"| {method:14s} | {n_steps:7d} | skipped: predicted {predicted:.0f} s CPU > --budget {args.budget:.0f} s |")
                     continue
-            row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared)}
+            row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared,
+                                                   mmap_threshold=TIMING_MMAP_THRESHOLD)}
             whole = method in WHOLE_RUN
             row["unit_cpu_s"] = row["cpu_per_iteration_s"] if whole else row["cpu_s"] / n_steps
             per_step_cpu.setdefault(method, row["cpu_s"] / n_steps)

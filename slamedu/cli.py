@@ -217,7 +217,7 @@ def _bench(args) -> int:
 
     matplotlib.use("Agg")
 
-    from .experiments.bench import QUICK, SweepSizes, fit_slopes, sweep, t_exponents, write_csv
+    from .experiments.bench import QUICK, TIMING_MMAP_THRESHOLD, SweepSizes, fit_slopes, sweep, t_exponents, write_csv
     from .plotting import plot_scaling
 
     methods = _methods(args.methods)
@@ -227,7 +227,7 @@ def _bench(args) -> int:
         sizes = SweepSizes(steps=tuple(args.steps_list or sizes.steps), landmarks=tuple(args.landmarks_list or sizes.landmarks),
                            fixed_steps=sizes.fixed_steps, fixed_landmarks=sizes.fixed_landmarks)
     options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False)
-    rows = sweep(methods, sizes, options, progress=not args.quiet)
+    rows = sweep(methods, sizes, options, progress=not args.quiet, mmap_threshold=TIMING_MMAP_THRESHOLD)
     write_csv(rows, out / "bench.csv")
     plot_scaling(rows).savefig(out / "bench.png", dpi=110, bbox_inches="tight")
     print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7} {'cost~T^':>8}")

@@ -30,19 +30,31 @@ def _rss_bytes() -> int:
         return int(statm.read().split()[1]) * _PAGE_BYTES
 
 
-def _map_large_buffers() -> None:
-    """Ask glibc to mmap every buffer above 64 KiB and unmap it when freed.
+#: PeakMemory's default: glibc maps every buffer above this many bytes and unmaps it when freed.
+MMAP_THRESHOLD = 64 * 1024
+#: The threshold for timing runs (:func:`measure`'s ``mmap_threshold``, ``slamedu bench`` and
+#: ``benchmarks/bench_linear_t.py``): glibc's own ceiling. At 64 KiB every large temporary is fresh
+#: pages, one page fault each: the mean field at T = 8,000, M = 100 took 3.2 million faults and
+#: 10.8 s of CPU time against 42,000 faults and 3.9 s with glibc's defaults. Above 32 MiB (the long
+#: runs' V buffers and sample batches) memory is still tracked buffer by buffer; smaller freed blocks
+#: are recycled and the peak can include them.
+TIMING_MMAP_THRESHOLD = 32 * 1024 * 1024
+
+
+def _map_large_buffers(threshold: int = MMAP_THRESHOLD) -> None:
+    """Ask glibc to mmap every buffer above ``threshold`` bytes and unmap it when freed.
 
     By default glibc raises its mmap threshold after the first large free and
     then recycles freed heap memory, so resident memory stops tracking what
-    is in use. A fixed threshold turns that off. Elsewhere this does nothing.
+    is in use. A fixed threshold turns that off (for the rest of the process).
+    Elsewhere this does nothing.
     """
     import ctypes
     import ctypes.util
 
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c"))
-        libc.mallopt(-3, 64 * 1024)  # M_MMAP_THRESHOLD
+        libc.mallopt(-3, int(threshold))  # M_MMAP_THRESHOLD
         libc.mallopt(-1, 128 * 1024)  # M_TRIM_THRESHOLD
     except (OSError, AttributeError, TypeError):
         pass
@@ -53,11 +65,16 @@ class PeakMemory:
 
     Resident memory counts numpy and torch buffers alike, which tracemalloc
     does not; with large buffers mapped and unmapped one by one (see
-    ``_map_large_buffers``) it tracks the memory in use to within a page.
+    ``_map_large_buffers``) it tracks the memory in use to within a page. Each fresh page costs a
+    page fault, which slows programs with many large temporaries (three times, for the mean field):
+    time with ``mmap_threshold=TIMING_MMAP_THRESHOLD``.
     """
 
+    def __init__(self, mmap_threshold: int = MMAP_THRESHOLD):
+        self.mmap_threshold = positive_int("mmap_threshold", mmap_threshold)
+
     def __enter__(self):
-        _map_large_buffers()
+        _map_large_buffers(self.mmap_threshold)
         self.baseline = self.peak = _rss_bytes()
         self._running = True
         self._thread = threading.Thread(target=self._sample, daemon=True)
@@ -112,12 +129,13 @@ def prepare(n_steps: int, n_landmarks: int, options: Options, seed: int = 0, sta
 
 
 def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed: int = 0,
-            prepared=None) -> dict:
+            prepared=None, mmap_threshold: int = MMAP_THRESHOLD) -> dict:
     """Run ``method`` once on a circuit of ``n_steps`` x ``n_landmarks``: time, peak memory, error.
 
     Smoothers start from an EKF-SLAM estimate of the same data (``options.initial``, a filter's name),
     computed before the clock starts, as ``slamedu compare`` does (``prepared``: the
-    ``(world, data, initial)`` of :func:`prepare`, to share one world and start between methods). The run uses one BLAS
+    ``(world, data, initial)`` of :func:`prepare`, to share one world and start between methods;
+    ``mmap_threshold``: :class:`PeakMemory`'s, see :data:`TIMING_MMAP_THRESHOLD`). The run uses one BLAS
     and OpenMP thread: these are scaling experiments, and on a small machine two threads
     competing with other work make small matrix operations erratically slow.
 
@@ -143,7 +161,7 @@ def measure(method: str, n_steps: int, n_landmarks: int, options: Options, seed:
                          f"got {world.n_steps} x {world.n_landmarks}")
     initial = initial if spec.is_smoother else None
     estimator = spec.build(world.model(), options)
-    with threadpool_limits(limits=1), PeakMemory() as memory:
+    with threadpool_limits(limits=1), PeakMemory(mmap_threshold) as memory:
         start, start_cpu = time.perf_counter(), time.process_time()
         estimate = estimator.run(data, initial=initial)
         elapsed, cpu = time.perf_counter() - start, time.process_time() - start_cpu
@@ -168,7 +186,7 @@ def _per_phase2_iteration(info, iterations, sampled_from) -> float:
 
 
 def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Options(progress=False),
-          progress: bool = True) -> list[dict]:
+          progress: bool = True, mmap_threshold: int = MMAP_THRESHOLD) -> list[dict]:
     """Measure every method over ``sizes``; each row says which sweep (``"T"`` or ``"M"``) it belongs to.
 
     Each method first runs once, unmeasured, on the smallest world, so that
@@ -178,12 +196,12 @@ def sweep(methods=None, sizes: SweepSizes = SweepSizes(), options: Options = Opt
 
     methods = registry.parse_methods(methods)
     for method in methods:
-        measure(method, min(sizes.steps), min(sizes.landmarks), options)
+        measure(method, min(sizes.steps), min(sizes.landmarks), options, mmap_threshold=mmap_threshold)
     jobs = [(m, "T", t, sizes.fixed_landmarks) for m in methods for t in sizes.steps]
     jobs += [(m, "M", sizes.fixed_steps, n) for m in methods for n in sizes.landmarks]
     rows = []
     for method, axis, n_steps, n_landmarks in tqdm(jobs, desc="bench", disable=not progress):
-        rows.append({"sweep": axis, **measure(method, n_steps, n_landmarks, options)})
+        rows.append({"sweep": axis, **measure(method, n_steps, n_landmarks, options, mmap_threshold=mmap_threshold)})
     return rows
 
 
