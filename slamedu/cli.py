@@ -223,9 +223,9 @@ def _bench(args) -> int:
     methods = _methods(args.methods)
     out = _output_folder(args.out)
     sizes = QUICK if args.quick else SweepSizes()
-    if args.steps_list or args.landmarks_list:
+    if args.steps_list or args.landmarks_list or args.fixed_landmarks:
         sizes = SweepSizes(steps=tuple(args.steps_list or sizes.steps), landmarks=tuple(args.landmarks_list or sizes.landmarks),
-                           fixed_steps=sizes.fixed_steps, fixed_landmarks=sizes.fixed_landmarks)
+                           fixed_steps=sizes.fixed_steps, fixed_landmarks=args.fixed_landmarks or sizes.fixed_landmarks)
     options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False)
     rows = sweep(methods, sizes, options, progress=not args.quiet, mmap_threshold=TIMING_MMAP_THRESHOLD)
     write_csv(rows, out / "bench.csv")
@@ -369,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="small sizes: under a minute")
     bench.add_argument("--steps-list", type=_size_list, help="T values of the T sweep, e.g. 250,500,1000")
     bench.add_argument("--landmarks-list", type=_size_list, help="M values of the M sweep, e.g. 50,100,200")
+    bench.add_argument("--fixed-landmarks", type=int, help="M of the T sweep (default 50; 20 with --quick)")
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
     bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)

@@ -28,6 +28,15 @@ from ...linalg import NotPositiveDefinite, SlamStructure
 from .families import FullRank, GaussianFamily, Structured
 
 
+#: Entries (factors x cubature points x dimension) per chunk of factors that :meth:`FactorExpectations.evaluate`
+#: takes at a time on the CPU. Whole, a long run's arrays pass glibc's 32 MiB ceiling, above which every
+#: buffer is freshly mapped pages, one page fault each: at T = 32,000, M = 100 the structured fit spent
+#: 7.9 s of its 17.4 s of CPU time in the kernel (2.4 million faults, against 0.4 million and 1.0 of
+#: 3.3 s at T = 8,000), the one part of it that grew faster than T. In chunks of this size (2 MB
+#: arrays of a few MB) freed memory is reused and stays in cache.
+CPU_CHUNK_ENTRIES = 2**18
+
+
 # --- cubature ----------------------------------------------------------------------------------
 @lru_cache(maxsize=None)
 def cubature_rule(dim: int):
@@ -165,31 +174,33 @@ class FactorExpectations:
 
     def _kinds(self, blocks):
         """(unknowns' index (F, d), marginal covariance (F, d, d), is it an observation (robust loss),
-        function x (F, P, d') -> (r, J), projection A (d', d) onto the coordinates the factor depends
-        on, or None for x itself)."""
+        function (x (F, P, d'), known (F, 1, k), jac) -> (r, J), projection A (d', d) onto the
+        coordinates the factor depends on or None for x itself, the factors' known inputs (F, 1, k):
+        controls or measurements). Row f of every per-factor array is factor f, so that
+        :meth:`evaluate` can take the factors a chunk at a time."""
         T = self.graph.n_steps
-        start, first_control = self.start, self.controls[0]
+        start = self.start
         kinds = [(self.first_index, blocks.pose[:1], False,
-                  lambda x, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
-                                              first_control.expand(x.shape[:-1] + (2,)), True, jac), None)]
+                  lambda x, known, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
+                                                     known.expand(x.shape[:-1] + (2,)), True, jac), None,
+                  self.controls[:1, None, :])]
         if T > 1:
             pair_cov = _block_2x2(blocks.pose[:-1], blocks.pair, blocks.pose[1:])
-            controls = self.controls[1:, None, :]
             kinds.append((self.pair_index, pair_cov, False,
-                          lambda x, jac: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
-                                                      False, jac), None))
+                          lambda x, known, jac: self._motion(x[..., :3], x[..., 3:], known.expand(x.shape[:-1] + (2,)),
+                                                             False, jac), None, self.controls[1:, None, :]))
         if self.graph.n_obs:
             data = self.graph.data
             obs_cov = _block_2x2(blocks.pose[data.obs_step], blocks.cross, blocks.landmark[data.obs_landmark])
             z = self.obs_z[:, None, :]
             if self.obs_projection is not None:
                 kinds.append((self.obs_index, obs_cov, True,
-                              lambda u, jac: self._observation_reduced(u, z.expand(u.shape[:-1] + (2,)), jac),
-                              self.obs_projection))
+                              lambda u, known, jac: self._observation_reduced(u, known.expand(u.shape[:-1] + (2,)), jac),
+                              self.obs_projection, z))
             else:
                 kinds.append((self.obs_index, obs_cov, True,
-                              lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)),
-                                                               jac), None))
+                              lambda x, known, jac: self._observation(x[..., :3], x[..., 3:],
+                                                                      known.expand(x.shape[:-1] + (2,)), jac), None, z))
         return kinds
 
     def _assembly(self, indices):
@@ -229,50 +240,17 @@ class FactorExpectations:
         kinds = self._kinds(blocks)
         if derivatives and self._pattern is None:
             self._pattern = self._assembly([kind[0] for kind in kinds])
-        for index, cov, observation, residual_and_jacobian, projection in kinds:
-            centre = mean[index]
-            if projection is not None:  # the factor's own coordinates u = A x: N(A mu, A Sigma A^T)
-                cov, centre = projection @ cov @ projection.T, centre @ projection.T
-            d = cov.shape[-1]
+        for kind in kinds:
+            index, all_cov, observation, residual_and_jacobian, projection, all_known = kind
+            d = all_cov.shape[-1] if projection is None else projection.shape[0]
             points, weights = self.rules[d]
-            cov_t = torch.as_tensor(cov, **self.options)
-            chol, info = torch.linalg.cholesky_ex(cov_t)
-            if bool(info.any()):
-                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
-            centre = torch.as_tensor(centre, **self.options)
-            x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
-            r, jac = residual_and_jacobian(x, derivatives)  # (F, P, m), (F, P, m, d) or None
-            squared = (r**2).sum(-1)  # (F, P)
-            # a robust observation loss: phi = rho(e^2) / 2, grad phi = rho'(e^2) J^T r (IRLS weight)
-            robust = observation and graph.obs_loss != "gaussian"
-            rho, loss_weight = graph.obs_loss_terms(squared) if robust else (squared, None)
-            total += float(0.5 * (rho @ weights).sum())
-            if not derivatives:
-                continue
-            g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
-            if robust:
-                g = g * loss_weight[..., None]
-            weighted_g = g * weights[None, :, None]
-            expected_grad = weighted_g.sum(1)
-            # Stein: E[xi g^T] then L^{-T} from the left
-            moment = points.T @ weighted_g  # (F, d, d)
-            expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
-            expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
-            flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
-            point_weights = weights[None, :, None, None] if not robust else \
-                (weights[None, :] * loss_weight)[..., None, None]
-            weighted = (jac * point_weights).reshape(jac.shape[0], -1, d)
-            expected_gn = weighted.transpose(1, 2) @ flat
-            expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
-                                                         (expected_grad, expected_hess, expected_gn))
-            trace += float(np.einsum("fij,fji->", expected_hess, cov))  # tr(H_u Sigma_u) = tr(H_x Sigma_x)
-            if projection is not None:
-                expected_grad = expected_grad @ projection
-                expected_hess = projection.T @ expected_hess @ projection
-                expected_gn = projection.T @ expected_gn @ projection
-            grad += np.bincount(index.ravel(), weights=expected_grad.ravel(), minlength=n)
-            hess_values.append(expected_hess.ravel())
-            gn_values.append(expected_gn.ravel())
+            # a chunk of factors at a time: CPU_CHUNK_ENTRIES entries per (F, P, d) array (see there)
+            chunk = len(index) if self.device.type != "cpu" else max(1, CPU_CHUNK_ENTRIES // (len(points) * d))
+            for first in range(0, len(index), chunk):
+                rows = slice(first, first + chunk)
+                total, trace = self._add_chunk(mean, index[rows], all_cov[rows], all_known[rows], observation,
+                                               residual_and_jacobian, projection, points, weights, derivatives,
+                                               total, trace, grad, hess_values, gn_values)
         # landmark prior, linear-Gaussian: exact
         landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
         offset = landmarks - self.prior_mean
@@ -284,6 +262,55 @@ class FactorExpectations:
         trace += self.prior_precision * landmark_trace
         return SimpleNamespace(expected_phi=total, grad=grad, hessian=self._sparse(hess_values),
                                gauss_newton=self._sparse(gn_values), trace=trace)
+
+    def _add_chunk(self, mean, index, cov, known, observation, residual_and_jacobian, projection, points, weights,
+                   derivatives, total, trace, grad, hess_values, gn_values):
+        """One chunk of one kind of factor into the sums of :meth:`evaluate`: returns ``(total, trace)``,
+        adds to ``grad`` and appends the chunk's blocks to ``hess_values`` and ``gn_values`` (in factor order)."""
+        graph, n = self.graph, self.graph.n_vars
+        centre = mean[index]
+        if projection is not None:  # the factor's own coordinates u = A x: N(A mu, A Sigma A^T)
+            cov, centre = projection @ cov @ projection.T, centre @ projection.T
+        d = cov.shape[-1]
+        cov_t = torch.as_tensor(cov, **self.options)
+        chol, info = torch.linalg.cholesky_ex(cov_t)
+        if bool(info.any()):
+            raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
+        centre = torch.as_tensor(centre, **self.options)
+        x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
+        r, jac = residual_and_jacobian(x, known, derivatives)  # (F, P, m), (F, P, m, d) or None
+        squared = (r**2).sum(-1)  # (F, P)
+        # a robust observation loss: phi = rho(e^2) / 2, grad phi = rho'(e^2) J^T r (IRLS weight)
+        robust = observation and graph.obs_loss != "gaussian"
+        rho, loss_weight = graph.obs_loss_terms(squared) if robust else (squared, None)
+        total += float(0.5 * (rho @ weights).sum())
+        if not derivatives:
+            return total, trace
+        g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
+        if robust:
+            g = g * loss_weight[..., None]
+        weighted_g = g * weights[None, :, None]
+        expected_grad = weighted_g.sum(1)
+        # Stein: E[xi g^T] then L^{-T} from the left
+        moment = points.T @ weighted_g  # (F, d, d)
+        expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
+        expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
+        flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
+        point_weights = weights[None, :, None, None] if not robust else \
+            (weights[None, :] * loss_weight)[..., None, None]
+        weighted = (jac * point_weights).reshape(jac.shape[0], -1, d)
+        expected_gn = weighted.transpose(1, 2) @ flat
+        expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
+                                                     (expected_grad, expected_hess, expected_gn))
+        trace += float(np.einsum("fij,fji->", expected_hess, cov))  # tr(H_u Sigma_u) = tr(H_x Sigma_x)
+        if projection is not None:
+            expected_grad = expected_grad @ projection
+            expected_hess = projection.T @ expected_hess @ projection
+            expected_gn = projection.T @ expected_gn @ projection
+        grad += np.bincount(index.ravel(), weights=expected_grad.ravel(), minlength=n)
+        hess_values.append(expected_hess.ravel())
+        gn_values.append(expected_gn.ravel())
+        return total, trace
 
 
 #: u = A x for an observation's x = (x, y, theta, m_x, m_y): u = (m_x - x, m_y - y, theta).
