@@ -38,6 +38,54 @@ method, between the two largest T, where fixed costs weigh least; ``p (a + bT^p)
 ``a`` too (with at least three sizes; three points fit it exactly); the last two columns are the
 slopes of the total CPU time and of the peak memory between the two largest T. The issue's target:
 per-iteration exponent between 0.9 and 1.1 over 10^3-10^5, memory linear in T.
+
+Measured on 24 Dec 2026 on a shared 2-core machine (load 8-14 from other jobs: the wall times are
+noise, CPU times are the numbers; torch 2.13, numpy 2.4). ``python benchmarks/bench_linear_t.py``
+(M = 100, from the EKF-SLAM estimate), CPU time:
+
+    method          T       K      iters      CPU [s]  per iter/step   phase-2 iter  peak [MB]
+    ekf             1000    5625   1000       0.69     0.686 ms/step                 0.0
+    fastslam        1000    5625   1000       1.57     1.566 ms/step                 0.0
+    fixed-lag       1000    5625   3063       1.20     1.197 ms/step                 87.9
+    gauss-newton    1000    5625   6          0.15     0.0247 s/iter                 23.2
+    vi-mean-field   1000    5625   8 (5+3)    1.18     0.147 s/iter    0.351 s       41.5
+    vi-structured   1000    5625   9 (5+4)    0.61     0.068 s/iter    0.116 s       33.6
+    ekf             10000   56305  10000      7.36     0.736 ms/step                 0.0
+    fastslam        10000   56305  10000      13.83    1.383 ms/step                 0.0
+    fixed-lag       10000   56305  30087      10.17    1.017 ms/step                 853.6
+    gauss-newton    10000   56305  13         1.81     0.140 s/iter                  206.0
+    vi-mean-field   10000   56305  7 (4+3)    6.20     0.886 s/iter    1.641 s       263.6
+    vi-structured   10000   56305  13 (4+9)   10.48    0.806 s/iter    1.008 s       285.8
+
+    exponent (10^3 -> 10^4)  per iter (whole run for filters)  total CPU  phase-2 iter  memory
+    ekf                      1.03                                1.03                     -
+    fastslam                 0.95                                0.95                     -
+    fixed-lag                0.93                                0.93                     0.99
+    gauss-newton             0.75 (6 -> 13 iterations)           1.09                     0.95
+    vi-mean-field            0.78                                0.72       0.67          0.80
+    vi-structured            1.07                                1.23       0.94          0.93
+
+Gauss-Newton's "per iteration" divides a run that includes its one-off Laplace covariance by the
+iterations, so it falls when the iterations double; its total is the linear one. At T = 1000 fixed
+costs (and the mean field's backtracking, below) flatten the variational slopes.
+
+The issue's table, ``--steps 8000,32000 --landmarks 100 --methods gauss-newton,vi-mean-field,vi-structured``
+(structured VI after its fix, the cubature in chunks; before it: 5.07 s a phase-2 iteration, 18.5 s, 2.6 GB):
+
+    method          T       K       iters      CPU [s]  per iter      phase-2 iter  peak [MB]
+    gauss-newton    8000    45061   9          0.86     0.096 s                     154.0
+    vi-mean-field   8000    45061   10 (5+5)   3.36     0.336 s       0.542 s       171.5
+    vi-structured   8000    45061   8 (5+3)    4.26     0.532 s       0.925 s       330.5
+    gauss-newton    32000   180053  8          2.71     0.339 s                     176.3
+    vi-mean-field   32000   180053  19 (4+15)  36.65    1.929 s       2.125 s       297.3
+    vi-structured   32000   180053  7 (4+3)    13.37    1.910 s       2.963 s       1035.8
+
+    exponent (8,000 -> 32,000): Gauss-Newton 0.91 per iteration; mean field 1.26 per iteration
+    but 0.99 per phase-2 iteration (the average mixes 5 + 5 with 4 + 15 cheap + sampled iterations);
+    structured 0.92 per iteration, 0.84 per phase-2 iteration (1.35 and 1.29 before its fix).
+
+``--full`` (T = 10^5, M = 1000) was not run here: at M = 1000 the dense V = L^{-1} B of the
+Schur solver alone is 3T x 2M doubles, 4.8 GB at T = 10^5.
 """
 from __future__ import annotations
 
