@@ -233,24 +233,27 @@ def _bench(args) -> int:
 
     matplotlib.use("Agg")
 
-    from .experiments.bench import QUICK, SweepSizes, fit_slopes, sweep, write_csv
+    from .experiments.bench import QUICK, TIMING_MMAP_THRESHOLD, SweepSizes, fit_slopes, sweep, t_exponents, write_csv
     from .plotting import plot_scaling
 
     methods = _methods(args.methods)
     out = _output_folder(args.out)
     sizes = QUICK if args.quick else SweepSizes()
-    if args.steps_list or args.landmarks_list:
+    if args.steps_list or args.landmarks_list or args.fixed_landmarks:
         sizes = SweepSizes(steps=tuple(args.steps_list or sizes.steps), landmarks=tuple(args.landmarks_list or sizes.landmarks),
-                           fixed_steps=sizes.fixed_steps, fixed_landmarks=sizes.fixed_landmarks)
+                           fixed_steps=sizes.fixed_steps, fixed_landmarks=args.fixed_landmarks or sizes.fixed_landmarks)
     options = Options(n_particles=args.particles, fastslam_version=args.fastslam_version, progress=False)
-    rows = sweep(methods, sizes, options, progress=not args.quiet)
+    rows = sweep(methods, sizes, options, progress=not args.quiet, mmap_threshold=TIMING_MMAP_THRESHOLD)
     write_csv(rows, out / "bench.csv")
     plot_scaling(rows).savefig(out / "bench.png", dpi=110, bbox_inches="tight")
-    print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7}")
+    print(f"{'method':<15} {'time~T^':>8} {'time~M^':>8} {'mem~T^':>7} {'mem~M^':>7} {'cost~T^':>8}")
     time_slopes, memory_slopes = fit_slopes(rows, "time_s"), fit_slopes(rows, "peak_mb")
+    cost_slopes = t_exponents(rows)
     for method in dict.fromkeys(r["method"] for r in rows):
         print(f"{method:<15} {time_slopes[(method, 'T')]:>8.2f} {time_slopes[(method, 'M')]:>8.2f} "
-              f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f}")
+              f"{memory_slopes[(method, 'T')]:>7.2f} {memory_slopes[(method, 'M')]:>7.2f} {cost_slopes[method]:>8.2f}")
+    print("time~: wall time, least-squares over every size; cost~T^: CPU time of an iteration (the smoothers "
+          "over the whole run) or of the run (the others) between the two largest T, as benchmarks/bench_linear_t.py")
     print(f"wrote {out / 'bench.csv'} and {out / 'bench.png'}")
     return 0
 
@@ -390,6 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="small sizes: under a minute")
     bench.add_argument("--steps-list", type=_size_list, help="T values of the T sweep, e.g. 250,500,1000")
     bench.add_argument("--landmarks-list", type=_size_list, help="M values of the M sweep, e.g. 50,100,200")
+    bench.add_argument("--fixed-landmarks", type=int, help="M of the T sweep (default 50; 20 with --quick)")
     bench.add_argument("--out", default="out/bench", help="folder for bench.csv and bench.png")
     bench.add_argument("--quiet", action="store_true", help="no progress bar or warnings")
     bench.set_defaults(run=_bench, positive=("particles",), seed=0)
