@@ -98,6 +98,8 @@ class Window:
         self.passive_norm2 = float(landmarks @ landmarks) - float(self.x[:n_landmark] @ self.x[:n_landmark])
         # the previous window's motion factors are linearised where this one starts (the new one's error is nil)
         self.previous = previous if previous is not None and n_motion > 0 else None
+        if previous is not None:  # its own predecessor is spent: a chain of them would keep every window alive
+            previous.previous = None
 
     def factor_columns(self, pose_base, landmark_cols, local=True):
         """The window columns (K, 6) of each factor's six Jacobian columns, poses from ``pose_base``.
