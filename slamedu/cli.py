@@ -155,7 +155,8 @@ def _compare(args) -> int:
                       progress=not args.quiet, initial=args.initial)
     if not args.quiet:
         print(f"{data}\nmodel: {model!r}")
-    estimates, rows = compare(data, model, methods, options=options)
+    # the table, the figure and the files read the marginals and info: no posterior kept
+    estimates, rows = compare(data, model, methods, options=options, keep_posteriors=False)
     print(metrics.format_table(rows))
     fig = plot_comparison(data, estimates, title=title)
     fig.savefig(out / "compare.png", dpi=110, bbox_inches="tight")

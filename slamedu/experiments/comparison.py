@@ -27,7 +27,8 @@ def start_estimate(data: Dataset, model, options: Options):
     return spec.build(model, replace(options, progress=False)).run(data)
 
 
-def compare(data: Dataset, model, methods=None, *, options: Options | None = None, **settings):
+def compare(data: Dataset, model, methods=None, *, options: Options | None = None, keep_posteriors: bool = True,
+            **settings):
     """Run each method on ``data``; returns ``(estimates, rows)``.
 
     ``estimates`` maps each registry name (e.g. ``ekf``) to its :class:`~slamedu.Estimate`;
@@ -41,6 +42,11 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
     of the same data by default (its run time not counted in theirs), or from dead reckoning and
     first sightings with ``initial="dead-reckoning"``: on long runs with heading noise, a solve
     from dead reckoning can end in a wrong local optimum (lesson 6).
+
+    ``keep_posteriors=False`` drops each estimate's ``posterior`` (the fitted family, the Laplace
+    factor, the particle set: what analysis beyond the marginals needs) as soon as its row is made,
+    so that only one lives at a time: the table, the figure and ``Estimate.save`` read the
+    marginals and ``info`` alone (``slamedu compare`` runs so).
     """
     if options is None:
         options = Options(**settings)
@@ -57,6 +63,8 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
             estimate = start  # the warm start is this filter's own run: no need to run it twice
         else:
             estimate = spec.build(model, options).run(data, initial=start if spec.is_smoother else None)
+        if not keep_posteriors and estimate.posterior is not None:
+            estimate = replace(estimate, posterior=None)
         estimates[spec.name] = estimate
         if data.has_truth:
             rows.append({**metrics.summary(estimate, data), "method": spec.name, "label": estimate.method})

@@ -53,6 +53,11 @@ def cubature_rule(dim: int):
     return np.vstack(points), np.concatenate(weights)
 
 
+#: :meth:`FactorExpectations.evaluate` takes the factors this many cubature points at a time: the
+#: Jacobians of every point of every factor at once held hundreds of megabytes on a 4,430-step run.
+CUBATURE_CHUNK_POINTS = 1 << 14
+
+
 # --- marginal blocks of the covariance ---------------------------------------------------------
 def marginal_blocks(family: GaussianFamily, obs_step, obs_landmark, structure=None) -> SimpleNamespace:
     r"""The blocks of :math:`\Sigma = \Lambda^{-1}` the factors need.
@@ -165,18 +170,19 @@ class FactorExpectations:
 
     def _kinds(self, blocks):
         """(unknowns' index (F, d), marginal covariance (F, d, d), is it an observation (robust loss),
-        function x (F, P, d') -> (r, J), projection A (d', d) onto the coordinates the factor depends
+        function (x (F', P, d'), derivatives, the F' factors' slice) -> (r, J), projection A (d', d) onto the coordinates the factor depends
         on, or None for x itself)."""
         T = self.graph.n_steps
         start, first_control = self.start, self.controls[0]
         kinds = [(self.first_index, blocks.pose[:1], False,
-                  lambda x, jac: self._motion(start.expand(x.shape[:-1] + (3,)), x,
+                  lambda x, jac, rows: self._motion(start.expand(x.shape[:-1] + (3,)), x,
                                               first_control.expand(x.shape[:-1] + (2,)), True, jac), None)]
         if T > 1:
             pair_cov = _block_2x2(blocks.pose[:-1], blocks.pair, blocks.pose[1:])
             controls = self.controls[1:, None, :]
             kinds.append((self.pair_index, pair_cov, False,
-                          lambda x, jac: self._motion(x[..., :3], x[..., 3:], controls.expand(x.shape[:-1] + (2,)),
+                          lambda x, jac, rows: self._motion(x[..., :3], x[..., 3:],
+                                                            controls[rows].expand(x.shape[:-1] + (2,)),
                                                       False, jac), None))
         if self.graph.n_obs:
             data = self.graph.data
@@ -184,12 +190,13 @@ class FactorExpectations:
             z = self.obs_z[:, None, :]
             if self.obs_projection is not None:
                 kinds.append((self.obs_index, obs_cov, True,
-                              lambda u, jac: self._observation_reduced(u, z.expand(u.shape[:-1] + (2,)), jac),
+                              lambda u, jac, rows: self._observation_reduced(u, z[rows].expand(u.shape[:-1] + (2,)),
+                                                                             jac),
                               self.obs_projection))
             else:
                 kinds.append((self.obs_index, obs_cov, True,
-                              lambda x, jac: self._observation(x[..., :3], x[..., 3:], z.expand(x.shape[:-1] + (2,)),
-                                                               jac), None))
+                              lambda x, jac, rows: self._observation(x[..., :3], x[..., 3:],
+                                                                     z[rows].expand(x.shape[:-1] + (2,)), jac), None))
         return kinds
 
     def _assembly(self, indices):
@@ -229,50 +236,52 @@ class FactorExpectations:
         kinds = self._kinds(blocks)
         if derivatives and self._pattern is None:
             self._pattern = self._assembly([kind[0] for kind in kinds])
-        for index, cov, observation, residual_and_jacobian, projection in kinds:
-            centre = mean[index]
-            if projection is not None:  # the factor's own coordinates u = A x: N(A mu, A Sigma A^T)
-                cov, centre = projection @ cov @ projection.T, centre @ projection.T
-            d = cov.shape[-1]
+        for index, kind_cov, observation, residual_and_jacobian, projection in kinds:
+            d = kind_cov.shape[-1] if projection is None else projection.shape[0]
             points, weights = self.rules[d]
-            cov_t = torch.as_tensor(cov, **self.options)
-            chol, info = torch.linalg.cholesky_ex(cov_t)
-            if bool(info.any()):
-                raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
-            centre = torch.as_tensor(centre, **self.options)
-            x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
-            r, jac = residual_and_jacobian(x, derivatives)  # (F, P, m), (F, P, m, d) or None
-            squared = (r**2).sum(-1)  # (F, P)
-            # a robust observation loss: phi = rho(e^2) / 2, grad phi = rho'(e^2) J^T r (IRLS weight)
-            robust = observation and graph.obs_loss != "gaussian"
-            rho, loss_weight = graph.obs_loss_terms(squared) if robust else (squared, None)
-            total += float(0.5 * (rho @ weights).sum())
-            if not derivatives:
-                continue
-            g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
-            if robust:
-                g = g * loss_weight[..., None]
-            weighted_g = g * weights[None, :, None]
-            expected_grad = weighted_g.sum(1)
-            # Stein: E[xi g^T] then L^{-T} from the left
-            moment = points.T @ weighted_g  # (F, d, d)
-            expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
-            expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
-            flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
-            point_weights = weights[None, :, None, None] if not robust else \
-                (weights[None, :] * loss_weight)[..., None, None]
-            weighted = (jac * point_weights).reshape(jac.shape[0], -1, d)
-            expected_gn = weighted.transpose(1, 2) @ flat
-            expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
-                                                         (expected_grad, expected_hess, expected_gn))
-            trace += float(np.einsum("fij,fji->", expected_hess, cov))  # tr(H_u Sigma_u) = tr(H_x Sigma_x)
-            if projection is not None:
-                expected_grad = expected_grad @ projection
-                expected_hess = projection.T @ expected_hess @ projection
-                expected_gn = projection.T @ expected_gn @ projection
-            grad += np.bincount(index.ravel(), weights=expected_grad.ravel(), minlength=n)
-            hess_values.append(expected_hess.ravel())
-            gn_values.append(expected_gn.ravel())
+            for rows in _factor_chunks(len(index), len(weights)):  # a few factors at a time: same sums
+                index_rows, cov = index[rows], kind_cov[rows]
+                centre = mean[index_rows]
+                if projection is not None:  # the factor's own coordinates u = A x: N(A mu, A Sigma A^T)
+                    cov, centre = projection @ cov @ projection.T, centre @ projection.T
+                cov_t = torch.as_tensor(cov, **self.options)
+                chol, info = torch.linalg.cholesky_ex(cov_t)
+                if bool(info.any()):
+                    raise NotPositiveDefinite("a factor's marginal covariance is not positive definite")
+                centre = torch.as_tensor(centre, **self.options)
+                x = centre[:, None, :] + points @ chol.transpose(1, 2)  # (F, P, d)
+                r, jac = residual_and_jacobian(x, derivatives, rows)  # (F, P, m), (F, P, m, d) or None
+                squared = (r**2).sum(-1)  # (F, P)
+                # a robust observation loss: phi = rho(e^2) / 2, grad phi = rho'(e^2) J^T r (IRLS weight)
+                robust = observation and graph.obs_loss != "gaussian"
+                rho, loss_weight = graph.obs_loss_terms(squared) if robust else (squared, None)
+                total += float(0.5 * (rho @ weights).sum())
+                if not derivatives:
+                    continue
+                g = (jac.transpose(-1, -2) @ r[..., None])[..., 0]  # (F, P, d)
+                if robust:
+                    g = g * loss_weight[..., None]
+                weighted_g = g * weights[None, :, None]
+                expected_grad = weighted_g.sum(1)
+                # Stein: E[xi g^T] then L^{-T} from the left
+                moment = points.T @ weighted_g  # (F, d, d)
+                expected_hess = torch.linalg.solve_triangular(chol.transpose(1, 2), moment, upper=True)
+                expected_hess = 0.5 * (expected_hess + expected_hess.transpose(1, 2))
+                flat = jac.reshape(jac.shape[0], -1, d)  # (F, P*m, d)
+                point_weights = weights[None, :, None, None] if not robust else \
+                    (weights[None, :] * loss_weight)[..., None, None]
+                weighted = (jac * point_weights).reshape(jac.shape[0], -1, d)
+                expected_gn = weighted.transpose(1, 2) @ flat
+                expected_grad, expected_hess, expected_gn = (a.cpu().double().numpy() for a in
+                                                             (expected_grad, expected_hess, expected_gn))
+                trace += float(np.einsum("fij,fji->", expected_hess, cov))  # tr(H_u Sigma_u) = tr(H_x Sigma_x)
+                if projection is not None:
+                    expected_grad = expected_grad @ projection
+                    expected_hess = projection.T @ expected_hess @ projection
+                    expected_gn = projection.T @ expected_gn @ projection
+                grad += np.bincount(index_rows.ravel(), weights=expected_grad.ravel(), minlength=n)
+                hess_values.append(expected_hess.ravel())
+                gn_values.append(expected_gn.ravel())
         # landmark prior, linear-Gaussian: exact
         landmarks = mean[3 * graph.n_steps:].reshape(-1, 2)
         offset = landmarks - self.prior_mean
@@ -284,6 +293,12 @@ class FactorExpectations:
         trace += self.prior_precision * landmark_trace
         return SimpleNamespace(expected_phi=total, grad=grad, hessian=self._sparse(hess_values),
                                gauss_newton=self._sparse(gn_values), trace=trace)
+
+
+def _factor_chunks(n_factors: int, n_points: int):
+    """Slices of the factors whose cubature points, :data:`CUBATURE_CHUNK_POINTS` at most, go through together."""
+    step = max(1, CUBATURE_CHUNK_POINTS // n_points)
+    return [slice(start, start + step) for start in range(0, n_factors, step)]
 
 
 #: u = A x for an observation's x = (x, y, theta, m_x, m_y): u = (m_x - x, m_y - y, theta).
