@@ -114,3 +114,21 @@ def test_ekf_update_time_times_the_update_and_checks_its_input():
         ekf_update_time(4, in_view=10)
     with pytest.raises(ValueError, match="n_landmarks"):
         ekf_update_time(0)
+
+
+def test_compare_without_posteriors_has_the_same_rows(seed_world, seed_data):
+    """``keep_posteriors=False`` (what ``slamedu compare`` runs) drops each posterior and nothing else."""
+    methods = ["ekf", "fastslam", "gauss-newton"]
+    kept, rows = se.compare(seed_data, seed_world.model(), methods, progress=False)
+    lean, lean_rows = se.compare(seed_data, seed_world.model(), methods, progress=False, keep_posteriors=False)
+    assert kept["gauss-newton"].posterior is not None
+    assert all(estimate.posterior is None for estimate in lean.values())
+    for row, lean_row in zip(rows, lean_rows):
+        assert lean_row.keys() == row.keys()
+        for key, value in row.items():
+            if key != "runtime_s" and isinstance(value, float):
+                assert lean_row[key] == pytest.approx(value, rel=1e-9, nan_ok=True), key
+            elif key != "runtime_s":
+                assert lean_row[key] == value, key
+    for name in methods:
+        np.testing.assert_allclose(lean[name].poses, kept[name].poses, rtol=1e-12, atol=1e-12)

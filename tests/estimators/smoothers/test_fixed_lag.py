@@ -303,3 +303,25 @@ def test_the_active_set_solve_is_the_dense_window_solve(lag, fej, circuit):
     np.testing.assert_allclose(est.pose_covs, online_covs, atol=1e-7)
     np.testing.assert_allclose(est.posterior.lagged_poses[:, :2], lagged[:, :2], atol=1e-6)
     np.testing.assert_allclose(est.landmarks, final, atol=1e-6)
+
+
+def test_a_run_keeps_only_the_last_windows_alive(circuit, monkeypatch):
+    """Each window starts from its predecessor's factors; the chain is cut behind it, so a long run
+    does not hold every window it built (4,430 of them held 130 MB on mrclam6:2)."""
+    import weakref
+
+    from slamedu.estimators.smoothers import fixed_lag
+
+    model, data = circuit
+    live, most = [], [0]
+
+    class CountedWindow(fixed_lag.Window):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            live.append(weakref.ref(self))
+            most[0] = max(most[0], sum(ref() is not None for ref in live))
+
+    monkeypatch.setattr(fixed_lag, "Window", CountedWindow)
+    se.FixedLagSmoother(model, lag=5, progress=False).run(data)
+    assert len(live) == data.n_steps
+    assert most[0] <= 3  # without the cut, every window built so far (60 here)

@@ -247,3 +247,31 @@ def test_sampled_elbo_in_chunks_uses_the_same_draws(small_circuit, monkeypatch):
     monkeypatch.setattr(posteriors, "ELBO_CHUNK_ELEMENTS", 64 * family.n_vars)
     laplace = estimate.posterior.sampled_elbo(n_samples=300, seed=7)
     assert laplace == pytest.approx(one_batch, rel=1e-9)  # the same draws through the Laplace factor
+
+
+@pytest.mark.parametrize("loss", ["gaussian", "huber"])
+def test_cubature_in_chunks_of_factors_is_the_one_batch_answer(small_circuit, monkeypatch, loss):
+    """The cubature goes through the factors a few at a time (a long run held hundreds of megabytes at
+    once): the expectations are the sums of the whole batch's, to rounding."""
+    from types import SimpleNamespace
+
+    from slamedu.estimators.variational import expectations as ex
+    from slamedu.estimators.variational import gaussian_vi as vs
+
+    world, data = small_circuit
+    model = world.model().replace(obs_loss=loss)
+    estimate = se.GaussNewtonSmoother(model, progress=False).run(data)
+    graph = FactorGraph(model, data)
+    poses, landmarks = graph.unpack(estimate.info["x"])
+    family = vs.laplace_family(graph, SimpleNamespace(poses=poses, landmarks=landmarks))
+    blocks = marginal_blocks(family, data.obs_step, data.obs_landmark)
+    whole = ex.FactorExpectations(graph).evaluate(family.mean, blocks)
+    assert len(ex._factor_chunks(data.n_steps, 73)) == 1  # the default takes this world in one batch
+    monkeypatch.setattr(ex, "CUBATURE_CHUNK_POINTS", 7 * 73)  # 7 motion factors a chunk: dozens of chunks
+    chunked = ex.FactorExpectations(graph).evaluate(family.mean, blocks)
+    assert chunked.expected_phi == pytest.approx(whole.expected_phi, rel=1e-12)
+    assert chunked.trace == pytest.approx(whole.trace, rel=1e-12)
+    np.testing.assert_allclose(chunked.grad, whole.grad, rtol=1e-10, atol=1e-9 * np.abs(whole.grad).max())
+    for name in ("hessian", "gauss_newton"):
+        a, b = getattr(chunked, name), getattr(whole, name)
+        np.testing.assert_allclose(a.toarray(), b.toarray(), rtol=1e-10, atol=1e-10 * abs(b).max())
