@@ -7,7 +7,7 @@ an NIS threshold.
 """
 from __future__ import annotations
 
-from scipy import stats
+import math
 
 from ..data import Dataset
 from ..models import SlamModel
@@ -56,4 +56,6 @@ def gate_threshold(gating) -> float | None:
         raise ValueError(
             f"gating: expected None, a probability in (0, 1) or an NIS threshold > 1, got {gating!r}"
         )
-    return float(stats.chi2.ppf(value, 2)) if value < 1 else value
+    # chi-square with 2 dof is exponential with mean 2: its p-quantile is -2 log(1 - p) (no scipy.stats,
+    # whose import alone holds 50-80 MB resident)
+    return -2.0 * math.log1p(-value) if value < 1 else value

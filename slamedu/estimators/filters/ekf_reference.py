@@ -18,7 +18,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from ...data import Dataset
 from ...geometry import wrap_angle
@@ -34,6 +33,8 @@ def dense_filterpy_ekf(model: SlamModel, data: Dataset, n_steps: int | None = No
     the full map without running the slow filter from the start. Returns a dict: ``poses`` (n, 3), ``pose_covs`` (n, 3, 3), ``mean`` and ``cov`` (the final
     joint state, landmark ``j`` at rows ``3 + 2j``), ``seen`` (M,) bool and ``step_times_s`` (n,).
     """
+    from filterpy.kalman import ExtendedKalmanFilter  # here: filterpy imports scipy.stats (50-80 MB resident)
+
     if not isinstance(model, SlamModel):
         raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
     model.check_dataset(data)

@@ -15,7 +15,6 @@ from __future__ import annotations
 from contextlib import contextmanager
 
 import numpy as np
-from filterpy.monte_carlo import multinomial_resample, stratified_resample, systematic_resample
 from scipy.special import logsumexp
 
 from ...geometry import circular_mean, wrap_angle
@@ -107,6 +106,10 @@ def resample(weights, method: str, rng: np.random.Generator) -> np.ndarray:
     weights = np.array(weights, dtype=float)
     if method == "residual":
         return residual_resample(weights, rng)
+    # here, not at the top: filterpy's package imports scipy.stats (some 40 MB resident), which
+    # nothing else a compare run does needs
+    from filterpy.monte_carlo import multinomial_resample, stratified_resample, systematic_resample
+
     weights /= weights.sum()
     weights[-1] += max(0.0, 1.0 - np.cumsum(weights)[-1]) + 8 * np.finfo(float).eps
     function = {"systematic": systematic_resample, "stratified": stratified_resample,
