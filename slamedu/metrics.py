@@ -10,6 +10,7 @@ so its mean is 3; the average of N independent runs, times N, is
 from __future__ import annotations
 
 import numpy as np
+from scipy import special
 
 from .data import Dataset, Estimate
 from .geometry import wrap_angle
@@ -99,11 +100,11 @@ def ate(est: Estimate, data: Dataset) -> float:
 
 def chi2_band(dof: int, n_runs: int = 1, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided band for the average of ``n_runs`` independent NEES values of ``dof`` dimensions."""
-    from scipy import stats  # here: its import alone holds 50-80 MB resident, and only the bands need it
-
     alpha = 1.0 - confidence
     total = dof * n_runs
-    return (stats.chi2.ppf(alpha / 2, total) / n_runs, stats.chi2.ppf(1 - alpha / 2, total) / n_runs)
+    # chi2.ppf(q, k) is 2 gammaincinv(k / 2, q): the same numbers without scipy.stats (40-80 MB resident)
+    lo, hi = special.gammaincinv(total / 2, alpha / 2), special.gammaincinv(total / 2, 1 - alpha / 2)
+    return (2 * lo / n_runs, 2 * hi / n_runs)
 
 
 def rmse(values) -> float:

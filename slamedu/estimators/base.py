@@ -7,7 +7,7 @@ an NIS threshold.
 """
 from __future__ import annotations
 
-import math
+from scipy import special
 
 from ..data import Dataset
 from ..models import SlamModel
@@ -56,6 +56,10 @@ def gate_threshold(gating) -> float | None:
         raise ValueError(
             f"gating: expected None, a probability in (0, 1) or an NIS threshold > 1, got {gating!r}"
         )
-    # chi-square with 2 dof is exponential with mean 2: its p-quantile is -2 log(1 - p) (no scipy.stats,
-    # whose import alone holds 50-80 MB resident)
-    return -2.0 * math.log1p(-value) if value < 1 else value
+    return chi2_quantile(value, 2) if value < 1 else value
+
+
+def chi2_quantile(p: float, dof: float) -> float:
+    """The ``p``-quantile of :math:`\\chi^2_{dof}`: scipy.stats' ``chi2.ppf(p, dof)`` to the last bit (the same
+    ``2 gammaincinv(dof / 2, p)``) without importing scipy.stats, whose import alone holds 40-80 MB resident."""
+    return float(2.0 * special.gammaincinv(0.5 * dof, p))

@@ -21,6 +21,7 @@ of :math:`P` the algebra changes (:math:`O(M)` prediction, :math:`O(M^2)` update
 from __future__ import annotations
 
 import numpy as np
+from scipy import special
 
 from ..geometry import wrap_angle
 from ..models import SlamModel
@@ -134,7 +135,7 @@ def ekf_slam(data, model: SlamModel):
         raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
     model.check_dataset(data)
     T, M = data.n_steps, data.n_landmarks
-    gate = None if model.gate is None else -2.0 * np.log1p(-model.gate)  # the chi-square(2) quantile, closed form
+    gate = None if model.gate is None else 2.0 * special.gammaincinv(1.0, model.gate)  # scipy's chi2.ppf(gate, 2)
     mu, P = np.zeros(3 + 2 * M), np.zeros((3 + 2 * M, 3 + 2 * M))
     mu[:3] = data.start_pose
     seen = np.zeros(M, dtype=bool)

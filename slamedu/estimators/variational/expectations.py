@@ -170,8 +170,8 @@ class FactorExpectations:
 
     def _kinds(self, blocks):
         """(unknowns' index (F, d), marginal covariance (F, d, d), is it an observation (robust loss),
-        function (x (F', P, d'), derivatives, the F' factors' slice) -> (r, J), projection A (d', d) onto the coordinates the factor depends
-        on, or None for x itself)."""
+        function (x (F', P, d'), derivatives, the slice of the F' factors) -> (r, J), projection A (d', d)
+        onto the coordinates the factor depends on, or None for x itself)."""
         T = self.graph.n_steps
         start, first_control = self.start, self.controls[0]
         kinds = [(self.first_index, blocks.pose[:1], False,
