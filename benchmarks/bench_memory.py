@@ -14,8 +14,25 @@ The floors are what no compare run can go under: the interpreter, ``import torch
 variational smoothers need it, and the registry imports every estimator), torch with
 matplotlib's pyplot and slamedu, and those with the dataset loaded.
 
-One BLAS thread (set here), so the numbers hold on a shared machine; memory does not depend
-on the load, only the times do.
+One BLAS thread (set here). Peak RSS moves by a few tens of MB between runs of the same code
+(the before column's "all" read 790, 811 and 823 MB in three runs), so read differences of that
+size as noise.
+
+Measured 24 Dec 2026 (2-core shared machine, ``--before e0d47a5``, the branch's base):
+
+    run                  before   now [MB]
+    ekf                     390    370
+    iekf                    391    371
+    fastslam                395    394   (filterpy, which it needs, imports scipy.stats)
+    fixed-lag               517    371   (the windows no longer chain to every predecessor)
+    vi-mean-field           469    441
+    vi-structured           655    468   (the cubature a few factors at a time)
+    gauss-newton            414    380
+    all (default list)      790    511
+    floors: python 16, import torch 277, torch + pyplot + slamedu 337, ... + dataset loaded 355
+
+The issue's target, 300 MB for the whole default list, is below ``import torch`` with pyplot and
+slamedu (337 MB): unreachable while the variational smoothers, in the default list, use torch.
 """
 from __future__ import annotations
 

@@ -21,7 +21,6 @@ of :math:`P` the algebra changes (:math:`O(M)` prediction, :math:`O(M^2)` update
 from __future__ import annotations
 
 import numpy as np
-from scipy import special
 
 from ..geometry import wrap_angle
 from ..models import SlamModel
@@ -131,11 +130,13 @@ def ekf_slam(data, model: SlamModel):
     the model's (``model.gate``: None, every measurement used, or a probability, whose chi-square(2)
     quantile is the NIS threshold), applied to re-sightings only, as :class:`slamedu.EKFSLAM` does.
     """
+    from scipy import stats  # here, not at the top: its import holds 40-80 MB, which a compare run need not
+
     if not isinstance(model, SlamModel):
         raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
     model.check_dataset(data)
     T, M = data.n_steps, data.n_landmarks
-    gate = None if model.gate is None else 2.0 * special.gammaincinv(1.0, model.gate)  # scipy's chi2.ppf(gate, 2)
+    gate = None if model.gate is None else stats.chi2.ppf(model.gate, 2)
     mu, P = np.zeros(3 + 2 * M), np.zeros((3 + 2 * M, 3 + 2 * M))
     mu[:3] = data.start_pose
     seen = np.zeros(M, dtype=bool)
