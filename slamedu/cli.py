@@ -165,9 +165,10 @@ def _compare(args) -> int:
                       progress=not args.quiet, initial=args.initial, association=args.association)
     if not args.quiet:
         print(f"{data}\nmodel: {model!r}")
+    # the table, the figure and the files read the marginals and info: no posterior kept
     try:
         estimates, rows = compare(data, model, None if args.methods == "all" and args.association != "known"
-                                  else methods, options=options)
+                                  else methods, options=options, keep_posteriors=False)
     except ValueError as error:
         if str(error).startswith("association:"):
             raise CliError("--association, --methods: " + str(error).removeprefix("association: ")) from None

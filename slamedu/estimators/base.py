@@ -7,7 +7,7 @@ an NIS threshold.
 """
 from __future__ import annotations
 
-from scipy import stats
+from scipy import special
 
 from ..data import Dataset
 from ..models import SlamModel
@@ -65,4 +65,10 @@ def gate_threshold(gating) -> float | None:
         raise ValueError(
             f"gating: expected None, a probability in (0, 1) or an NIS threshold > 1, got {gating!r}"
         )
-    return float(stats.chi2.ppf(value, 2)) if value < 1 else value
+    return chi2_quantile(value, 2) if value < 1 else value
+
+
+def chi2_quantile(p: float, dof: float) -> float:
+    """The ``p``-quantile of :math:`\\chi^2_{dof}`: scipy.stats' ``chi2.ppf(p, dof)`` to the last bit (the same
+    ``2 gammaincinv(dof / 2, p)``) without importing scipy.stats, whose import alone holds 40-80 MB resident."""
+    return float(2.0 * special.gammaincinv(0.5 * dof, p))

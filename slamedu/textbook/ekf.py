@@ -21,7 +21,6 @@ of :math:`P` the algebra changes (:math:`O(M)` prediction, :math:`O(M^2)` update
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from ..geometry import wrap_angle
 from ..models import SlamModel
@@ -131,6 +130,8 @@ def ekf_slam(data, model: SlamModel):
     the model's (``model.gate``: None, every measurement used, or a probability, whose chi-square(2)
     quantile is the NIS threshold), applied to re-sightings only, as :class:`slamedu.EKFSLAM` does.
     """
+    from scipy import stats  # here, not at the top: its import holds 40-80 MB, which a compare run need not
+
     if not isinstance(model, SlamModel):
         raise TypeError(f"model: expected a SlamModel, got {type(model).__name__}")
     model.check_dataset(data)
