@@ -67,11 +67,12 @@ print(data)
 print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
       f"{world.route.length / world.route.speed:.0f} steps")
 
-# FastSLAM 1.0 here: on this world the motion model's spread covers the likelihood (lesson 4 shows
-# the seed world, where it does not and FastSLAM 2.0, the default of `se.compare`, is needed).
+# FastSLAM 2.0, the default of `se.compare`: on 20 worlds of this circuit its median pose RMSE is
+# 1.32 m against FastSLAM 1.0's 1.77 m, below 1.0's in 15 of them (benchmarks/fastslam_versions.py,
+# tabled in docs/theory/fastslam.md; lesson 4 runs the same study on four other regimes).
 # The two camps of this lesson (lesson 9 adds the estimators between them).
 METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
-estimates, rows = se.compare(data, model, METHODS, n_particles=200, fastslam_version=1, seed=0, progress=False)
+estimates, rows = se.compare(data, model, METHODS, n_particles=200, seed=0, progress=False)
 print(se.metrics.format_table(rows))
 errors = {method: se.metrics.position_errors(est, data) for method, est in estimates.items()}
 LABEL = {method: est.method for method, est in estimates.items()}  # the tables' names, used by every figure
@@ -297,7 +298,7 @@ mc_world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
 # N_RUNS noise draws of the same world, every estimator on each; n_jobs=-1 would use every core
 # (the numbers are the same whatever n_jobs: each world has its own seeds).
 study = se.experiments.study(mc_world, METHODS, N_RUNS, seed=100, n_jobs=1, progress=False,
-                             options=se.estimators.Options(n_particles=200, fastslam_version=1, progress=False))
+                             options=se.estimators.Options(n_particles=200, progress=False))
 nees = {method: np.array([world_result.pose_nees[method] for world_result in study]) for method in METHODS}
 lo, hi = se.metrics.chi2_band(3, N_RUNS)
 print(f"95% band for the mean of {N_RUNS} runs: [{lo:.2f}, {hi:.2f}]")
