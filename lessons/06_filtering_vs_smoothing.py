@@ -56,8 +56,9 @@ plt.rcParams["figure.dpi"] = 100
 # bit under five laps. The heading noise is 0.02 rad per step, so dead
 # reckoning is off by metres after a lap. Every estimator is given the
 # simulation's own noise (a *matched* model): differences below come from
-# the method, not from a wrong model. FastSLAM uses 200 particles. The
-# smoothers start from the EKF's estimate; we will see why.
+# the method, not from a wrong model. FastSLAM is FastSLAM 2.0, whose proposal uses each
+# step's measurements (lesson 4), with 200 particles. The smoothers start from the EKF's
+# estimate; we will see why.
 
 # %%
 world = se.scenarios.circuit(300, 40, seed=2, motion_std=(0.1, 0.1, 0.02))
@@ -67,9 +68,10 @@ print(data)
 print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
       f"{world.route.length / world.route.speed:.0f} steps")
 
-# FastSLAM 2.0, the default of `se.compare`: on 20 worlds of this circuit its median pose RMSE is
-# 1.32 m against FastSLAM 1.0's 1.77 m, below 1.0's in 15 of them (benchmarks/fastslam_versions.py,
-# tabled in docs/theory/fastslam.md; lesson 4 runs the same study on four other regimes).
+# FastSLAM 2.0, the default of `se.compare`: over 20 noise draws of this circuit (N = 100) its median
+# pose RMSE is 1.32 m against FastSLAM 1.0's 1.77 m, and below 1.0's in 15 of the 20
+# (benchmarks/fastslam_versions.py, tabled in docs/theory/fastslam.md; lesson 4 runs the same study
+# on its four regimes and explains when the versions differ).
 # The two camps of this lesson (lesson 9 adds the estimators between them).
 METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 estimates, rows = se.compare(data, model, METHODS, n_particles=200, seed=0, progress=False)
@@ -84,8 +86,8 @@ print(f"largest gap between structured VI's and Gauss-Newton's position errors: 
       f"{np.abs(errors['vi-structured'] - errors['gauss-newton']).max():.3f} m")
 
 # %% [markdown]
-# Every method beats dead reckoning by a wide margin, and every smoother's
-# path is closer to the truth than either filter's, by pose error and by
+# Every method beats dead reckoning, by at least a factor of three in pose error, and every
+# smoother's path is closer to the truth than either filter's, by pose error and by
 # [ATE](../docs/glossary.md#ate) (the error left once the whole path is aligned to the truth). The smoothers
 # describe the same thing, the posterior given all the data, and differ in how
 # they approximate it (a MAP point with a [Laplace](../docs/glossary.md#laplace) Gaussian, or a Gaussian
@@ -94,7 +96,30 @@ print(f"largest gap between structured VI's and Gauss-Newton's position errors: 
 # never differ by more than a centimetre. Mean-field VI has the same ATE, so
 # the same shape, but a larger pose error: its path is that shape shifted and
 # turned a little, the directions a long chain pins down least well. Its map
-# is no better than FastSLAM's.
+# error, 0.959 m, is above the other two smoothers' and below both filters'.
+#
+# Of the two filters, FastSLAM has the larger errors here: pose 2.203 m against the EKF's
+# 1.113 m, map 2.717 m against 1.706 m. A particle filter's run is one draw of its
+# particles, so run both FastSLAM versions again on the same data with other particle seeds
+# (seed 0 is the table's):
+
+# %%
+particle_seeds = range(8)
+seed_rmse = {version: np.array([se.metrics.summary(se.FastSLAM(model, n_particles=200, version=version, seed=s,
+                                                                progress=False).run(data), data)["pose_rmse"]
+                                for s in particle_seeds]) for version in (1, 2)}
+for version, rmse in seed_rmse.items():
+    print(f"FastSLAM {version}.0 (N=200), particle seeds 0-{len(rmse) - 1}: pose RMSE {rmse.min():.2f} to "
+          f"{rmse.max():.2f} m, median {np.median(rmse):.2f} m; seed 0 {rmse[0]:.2f} m, "
+          f"the largest but {np.sum(rmse > rmse[0])}")
+
+# %% [markdown]
+# Seed 0 is FastSLAM 2.0's worst of the eight: with other seeds its error on these data falls
+# to 0.70 m. FastSLAM 1.0's spread is wider, 0.87 to 2.89 m. Eight seeds on one dataset are
+# too few to rank the versions; lesson 4 ranks them over 20 worlds per regime
+# (`benchmarks/fastslam_versions.py` adds 20 noise draws of this circuit, where 2.0 is ahead),
+# so this lesson keeps the default, FastSLAM 2.0, with the table's seed rather than the seed
+# that flatters it.
 #
 # ## Error over time
 #
@@ -134,8 +159,8 @@ print(f"last step: EKF-SLAM {errors['ekf'][-1]:.2f} m, Gauss-Newton {errors['gau
 
 # %% [markdown]
 # Structured VI's curve hides under Gauss-Newton's. Those two smoothers
-# (solid) are below EKF-SLAM at most steps and below FastSLAM at about
-# seven steps in ten, and their mean error is below both filters' in every
+# (solid) are below EKF-SLAM at most steps and below FastSLAM at nearly
+# nine steps in ten (87%), and their mean error is below both filters' in every
 # quarter of the run. Mean-field VI is the weak smoother: in the first quarter
 # it is no better than the EKF.
 #
@@ -339,6 +364,10 @@ in_band = (ekf_mean >= lo) & (ekf_mean <= hi)
 print(f"\nfirst loop closure of the {N_RUNS} worlds: step {min(closures)} to {max(closures)}")
 print(f"EKF-SLAM's mean NEES in the band: {in_band[:c].mean():.0%} of steps 0-{c - 1}, "
       f"{in_band[c:].mean():.0%} of steps {c}-{len(ekf_mean) - 1}")
+fast_mean = nees["fastslam"].mean(axis=0)
+print(f"{LABEL['fastslam']}'s mean NEES: within a factor of two of 3 at "
+      f"{np.mean((fast_mean[:c] > 1.5) & (fast_mean[:c] < 6)):.0%} of steps 0-{c - 1} (median {np.median(fast_mean[:c]):.3g}), "
+      f"median {np.median(fast_mean[c:]):.3g} over steps {c}-{len(fast_mean) - 1}")
 bad = nees["ekf"].mean(axis=1) > 10
 before = np.array([world_result.pose_errors["ekf"][:c].max() for world_result in study])
 print(f"EKF-SLAM's largest position error before step {c}: median {np.median(before[bad]):.1f} m in the {bad.sum()} "
@@ -386,7 +415,10 @@ plt.show()
 #   the estimate. A mean over runs is that sensitive to a few bad runs, and an EKF that goes
 #   wrong at a loop closure does not know it.
 # - **Mean-field** variational inference and **FastSLAM** are overconfident by orders of
-#   magnitude (530.8 and 4.543e+11 on average, log axes in their panels). Mean-field is a
+#   magnitude (530.8 and 2.146e+09 on average, log axes in their panels; in the median world
+#   297.4 and 757.4, against the 3 of a consistent estimate). FastSLAM, like the EKF, changes
+#   at the first loop closure: before it its mean NEES stays within a factor of two of 3
+#   (median FSBEFORE), after it the median step is FSAFTER. Mean-field is a
 #   known effect: a factorised Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches
 #   the *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than
 #   its marginal variances when poses are strongly correlated, as along a chain (lesson 5).
@@ -418,9 +450,10 @@ for matched in (False, True):
 #
 # Finally, the map and path of every estimate over the truth, with 2σ
 # ellipses (landmarks never observed are left out: their estimate is just the
-# prior). The filters' laps fan out around the true path, the EKF's most,
-# and the EKF's landmarks sit furthest from the stars (its map error in the
-# first table is more than twice that of Gauss-Newton and structured VI); the
+# prior). The filters' laps fan out around the true path, FastSLAM's most,
+# and FastSLAM's landmarks sit furthest from the stars (its map error in the
+# first table is more than three times that of Gauss-Newton and structured VI, the
+# EKF's more than twice); the
 # smoothers' laps lie on top of one another and of the truth. FastSLAM's
 # landmark ellipses are mostly too small to see: the overconfidence of the
 # NEES plot, drawn on the map.
