@@ -11,7 +11,8 @@ import slamedu as se
 from lesson_runs import errors, executed, number, printed
 
 LESSON = Path(__file__).parents[2] / "lessons" / "06_filtering_vs_smoothing.py"
-FILTERS = ("EKF-SLAM", "FastSLAM 1.0 (N=200)")
+FASTSLAM = "FastSLAM 2.0 (N=200)"  # the default version, the label the lesson prints
+FILTERS = ("EKF-SLAM", FASTSLAM)
 SMOOTHERS = ("mean-field VI", "structured VI", "Gauss-Newton (Laplace)")
 FLOAT = r"(-?[\d.]+(?:e[+-]?\d+)?)"
 
@@ -37,36 +38,59 @@ def _summary(run, label):
 
 
 def test_smoothers_beat_filters_and_everyone_beats_dead_reckoning(run):
-    """'Every method beats dead reckoning by a wide margin, and every smoother's path is closer to the truth
-    than either filter's, by pose error and by ATE'; 'Mean-field VI has the same ATE [...] but a larger pose
-    error'; 'Its map is no better than FastSLAM's'."""
+    """'Every method beats dead reckoning, by at least a factor of three in pose error, and every smoother's
+    path is closer to the truth than either filter's, by pose error and by ATE'; 'Mean-field VI has the same
+    ATE [...] but a larger pose error'; 'Its map error, 0.959 m, is above the other two smoothers' and below
+    both filters''; 'Of the two filters, FastSLAM has the larger errors here: pose 2.203 m against the EKF's
+    1.113 m, map 2.717 m against 1.706 m'."""
     dead = _summary(run, "dead reckoning")
     rows = {m: _summary(run, m) for m in FILTERS + SMOOTHERS}
     for values in rows.values():
-        assert values[0] < dead[0] / 4 and values[1] < dead[1] / 4
+        assert values[0] < dead[0] / 3 and values[1] < dead[1] / 3
     for column in (0, 1):  # pose error, ATE
         assert max(rows[m][column] for m in SMOOTHERS) < min(rows[m][column] for m in FILTERS)
     assert rows["mean-field VI"][1] == rows["Gauss-Newton (Laplace)"][1] == rows["structured VI"][1]
     assert rows["mean-field VI"][0] > rows["Gauss-Newton (Laplace)"][0]
-    assert rows["mean-field VI"][3] >= rows["FastSLAM 1.0 (N=200)"][3]
+    mean_field_map = rows["mean-field VI"][3]
+    assert all(rows[m][3] < mean_field_map for m in ("structured VI", "Gauss-Newton (Laplace)"))
+    assert all(mean_field_map < rows[m][3] for m in FILTERS)
+    assert rows[FASTSLAM][0] > rows["EKF-SLAM"][0] and rows[FASTSLAM][3] > rows["EKF-SLAM"][3]
     assert number(run, r"largest gap between structured VI's and Gauss-Newton's position errors: ([\d.]+) m") <= 0.01
 
 
+def test_one_fastslam_run_is_one_draw_of_its_particles(run):
+    """'Seed 0 is FastSLAM 2.0's worst of the eight: with other seeds its error on these data falls to 0.70 m.
+    FastSLAM 1.0's spread is wider, 0.87 to 2.89 m'."""
+    spread = {}
+    for version in (1, 2):
+        prefix = rf"FastSLAM {version}\.0 \(N=200\), particle seeds 0-7: pose RMSE "
+        low, high = number(run, prefix + r"([\d.]+) to"), number(run, prefix + r"[\d.]+ to ([\d.]+) m")
+        seed0 = number(run, prefix + r".*; seed 0 ([\d.]+) m")
+        spread[version] = (low, high, seed0, number(run, prefix + r".*, the largest but (\d+)"))
+    low, high, seed0, above = spread[2]
+    assert above == 0 and seed0 == high and abs(seed0 - _summary(run, FASTSLAM)[0]) < 0.01
+    assert spread[1][1] - spread[1][0] > high - low
+
+
 def test_the_maps(run):
-    """'the EKF's landmarks sit furthest from the stars (its map error in the first table is more than twice
-    that of Gauss-Newton and structured VI)'."""
-    maps = {m: _summary(run, m)[3] for m in FILTERS + SMOOTHERS}
-    assert maps["EKF-SLAM"] == max(maps.values())
-    assert maps["EKF-SLAM"] > 2 * maps["Gauss-Newton (Laplace)"] and maps["EKF-SLAM"] > 2 * maps["structured VI"]
+    """'The filters' laps fan out around the true path, FastSLAM's most, and FastSLAM's landmarks sit furthest
+    from the stars (its map error in the first table is more than three times that of Gauss-Newton and
+    structured VI, the EKF's more than twice)'."""
+    rows = {m: _summary(run, m) for m in FILTERS + SMOOTHERS}
+    maps = {m: values[3] for m, values in rows.items()}
+    assert maps[FASTSLAM] == max(maps.values())
+    assert rows[FASTSLAM][1] == max(values[1] for values in rows.values())  # ATE: the laps' spread
+    for smoother in ("Gauss-Newton (Laplace)", "structured VI"):
+        assert maps[FASTSLAM] > 3 * maps[smoother] and maps["EKF-SLAM"] > 2 * maps[smoother]
 
 
 def test_error_over_time(run):
-    """'below EKF-SLAM at most steps and below FastSLAM at about seven steps in ten'; 'their mean error is below
+    """'below EKF-SLAM at most steps and below FastSLAM at nearly nine steps in ten (87%)'; 'their mean error is below
     both filters' in every quarter'; 'Mean-field VI [...] in the first quarter it is no better than the EKF'."""
     for smoother in ("structured VI", "Gauss-Newton (Laplace)"):
         below_ekf = number(run, rf"{re.escape(smoother)} below EKF-SLAM at (\d+)%") / 100
         below_fast = number(run, rf"{re.escape(smoother)} below EKF-SLAM at \d+% of the steps, below FastSLAM at (\d+)%") / 100
-        assert below_ekf > 0.5 and 0.65 <= below_fast <= 0.75
+        assert below_ekf > 0.5 and 0.82 <= below_fast < 0.9
         quarters = _row(run, smoother, "mean position error [m]")
         for filt in FILTERS:
             assert all(s < f for s, f in zip(quarters, _row(run, filt, "mean position error [m]")))
@@ -140,7 +164,8 @@ def test_the_consistency_verdict(run):
     """'With 100 runs the band is narrow, and no estimate is below it'; Gauss-Newton 'is consistent: its mean
     NEES is in the band at 99% of the steps (3.095 on average)'; structured VI 'a little overconfident: 4.126 on
     average, above the band at 92% of the steps'; mean-field VI and FastSLAM 'overconfident by orders of
-    magnitude'."""
+    magnitude (530.8 and 2.146e+09 on average [...]; in the median world 297.4 and 757.4, against the 3 of a
+    consistent estimate)'."""
     lo, hi, rows = _consistency(run)
     assert number(run, r"band for the mean of (\d+) runs") == 100
     # columns: average NEES, median step, % inside, % above, % below
@@ -150,8 +175,23 @@ def test_the_consistency_verdict(run):
     assert gn[2] >= 95 and lo < gn[0] < hi
     structured = rows["structured VI"]
     assert structured[3] >= 80 and hi < structured[0] < 1.5 * hi
-    for method in ("mean-field VI", "FastSLAM 1.0 (N=200)"):
-        assert rows[method][0] > 100 * hi and rows[method][3] >= 95
+    text = printed(run)
+    per_world = text[text.index("median world"):]
+    for method in ("mean-field VI", FASTSLAM):
+        median_world = float(re.findall(FLOAT, next(line for line in per_world.splitlines()
+                                                    if line.startswith(method))[len(method):])[0])
+        assert rows[method][0] > 100 * hi and median_world > 30 * hi
+
+
+def test_fastslam_goes_wrong_at_the_first_loop_closure(run):
+    """'FastSLAM, like the EKF, changes at the first loop closure: before it its mean NEES stays within a factor
+    of two of 3 (median ...), after it the median step is ...'."""
+    _, hi, _ = _consistency(run)
+    prefix = re.escape(FASTSLAM) + r"'s mean NEES: within a factor of two of 3 at "
+    assert number(run, prefix + r"(\d+)% of steps 0-") == 100
+    before = number(run, prefix + r"\d+% of steps 0-\d+ \(median " + FLOAT + r"\)")
+    after = number(run, prefix + r".*\), median " + FLOAT + r" over steps")
+    assert 2 < before < 2 * hi and after > 30 * hi
 
 
 def test_a_verdict_from_25_runs_depends_on_the_draw(run):
