@@ -111,7 +111,7 @@ seed_rmse = {version: np.array([se.metrics.summary(se.FastSLAM(model, n_particle
 for version, rmse in seed_rmse.items():
     print(f"FastSLAM {version}.0 (N=200), particle seeds 0-{len(rmse) - 1}: pose RMSE {rmse.min():.2f} to "
           f"{rmse.max():.2f} m, median {np.median(rmse):.2f} m; seed 0 {rmse[0]:.2f} m, "
-          f"the largest but {np.sum(rmse > rmse[0])}")
+          f"above {np.sum(rmse[1:] < rmse[0])} of the other {len(rmse) - 1}")
 
 # %% [markdown]
 # Seed 0 is FastSLAM 2.0's worst of the eight: with other seeds its error on these data falls
@@ -418,7 +418,7 @@ plt.show()
 #   magnitude (530.8 and 2.146e+09 on average, log axes in their panels; in the median world
 #   297.4 and 757.4, against the 3 of a consistent estimate). FastSLAM, like the EKF, changes
 #   at the first loop closure: before it its mean NEES stays within a factor of two of 3
-#   (median FSBEFORE), after it the median step is FSAFTER. Mean-field is a
+#   (median 3.54, just above the band), after it the median step is 594. Mean-field is a
 #   known effect: a factorised Gaussian fitted by minimising $\mathrm{KL}(q \,\|\, p)$ matches
 #   the *conditional* variances of the posterior, $1/\Lambda_{ii}$, which are far smaller than
 #   its marginal variances when poses are strongly correlated, as along a chain (lesson 5).

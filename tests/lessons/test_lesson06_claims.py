@@ -66,9 +66,9 @@ def test_one_fastslam_run_is_one_draw_of_its_particles(run):
         prefix = rf"FastSLAM {version}\.0 \(N=200\), particle seeds 0-7: pose RMSE "
         low, high = number(run, prefix + r"([\d.]+) to"), number(run, prefix + r"[\d.]+ to ([\d.]+) m")
         seed0 = number(run, prefix + r".*; seed 0 ([\d.]+) m")
-        spread[version] = (low, high, seed0, number(run, prefix + r".*, the largest but (\d+)"))
+        spread[version] = (low, high, seed0, number(run, prefix + r".*, above (\d+) of the other 7"))
     low, high, seed0, above = spread[2]
-    assert above == 0 and seed0 == high and abs(seed0 - _summary(run, FASTSLAM)[0]) < 0.01
+    assert above == 7 and seed0 == high and abs(seed0 - _summary(run, FASTSLAM)[0]) < 0.01
     assert spread[1][1] - spread[1][0] > high - low
 
 
@@ -185,13 +185,13 @@ def test_the_consistency_verdict(run):
 
 def test_fastslam_goes_wrong_at_the_first_loop_closure(run):
     """'FastSLAM, like the EKF, changes at the first loop closure: before it its mean NEES stays within a factor
-    of two of 3 (median ...), after it the median step is ...'."""
+    of two of 3 (median 3.54, just above the band), after it the median step is 594'."""
     _, hi, _ = _consistency(run)
     prefix = re.escape(FASTSLAM) + r"'s mean NEES: within a factor of two of 3 at "
     assert number(run, prefix + r"(\d+)% of steps 0-") == 100
     before = number(run, prefix + r"\d+% of steps 0-\d+ \(median " + FLOAT + r"\)")
     after = number(run, prefix + r".*\), median " + FLOAT + r" over steps")
-    assert 2 < before < 2 * hi and after > 30 * hi
+    assert hi < before < 2 * hi and after > 30 * hi
 
 
 def test_a_verdict_from_25_runs_depends_on_the_draw(run):
