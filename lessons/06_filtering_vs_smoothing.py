@@ -68,10 +68,10 @@ print(data)
 print(f"landmarks in view per step: {data.n_obs / data.n_steps:.1f};  one lap is about "
       f"{world.route.length / world.route.speed:.0f} steps")
 
-# FastSLAM 2.0, the default of `se.compare`: over 20 noise draws of this circuit (N = 100) its median
-# pose RMSE is 1.32 m against FastSLAM 1.0's 1.77 m, and below 1.0's in 15 of the 20
-# (benchmarks/fastslam_versions.py, tabled in docs/theory/fastslam.md; lesson 4 runs the same study
-# on its four regimes and explains when the versions differ).
+# FastSLAM 2.0, the default of `se.compare`: over 20 noise draws of this circuit (N = 100) its
+# median pose RMSE is 1.32 m against FastSLAM 1.0's 1.77 m, and below 1.0's in 15 of the 20
+# (benchmarks/fastslam_versions.py, tabled in docs/theory/fastslam.md; lesson 4 runs the same
+# study on its four regimes and explains when the versions differ).
 # The two camps of this lesson (lesson 9 adds the estimators between them).
 METHODS = ["ekf", "fastslam", "vi-mean-field", "vi-structured", "gauss-newton"]
 estimates, rows = se.compare(data, model, METHODS, n_particles=200, seed=0, progress=False)
@@ -116,10 +116,10 @@ for version, rmse in seed_rmse.items():
 # %% [markdown]
 # Seed 0 is FastSLAM 2.0's worst of the eight: with other seeds its error on these data falls
 # to 0.70 m. FastSLAM 1.0's spread is wider, 0.87 to 2.89 m. Eight seeds on one dataset are
-# too few to rank the versions; lesson 4 ranks them over 20 worlds per regime
-# (`benchmarks/fastslam_versions.py` adds 20 noise draws of this circuit, where 2.0 is ahead),
-# so this lesson keeps the default, FastSLAM 2.0, with the table's seed rather than the seed
-# that flatters it.
+# too few to rank the versions. Lesson 4 ranks them over 20 worlds per regime, and
+# `benchmarks/fastslam_versions.py` over 20 noise draws of this circuit, where FastSLAM 2.0 is
+# ahead (its table is in `docs/theory/fastslam.md`). So this lesson keeps the default,
+# FastSLAM 2.0, with the table's seed rather than the seed that flatters it.
 #
 # ## Error over time
 #
