@@ -72,6 +72,16 @@ def test_one_fastslam_run_is_one_draw_of_its_particles(run):
     assert spread[1][1] - spread[1][0] > high - low
 
 
+def test_the_benchmark_puts_fastslam_2_ahead_on_this_circuit():
+    """'`benchmarks/fastslam_versions.py` over 20 noise draws of this circuit, where FastSLAM 2.0 is ahead (its
+    table is in `docs/theory/fastslam.md`)': the recorded table's row for this lesson's circuit."""
+    table = (Path(__file__).parents[2] / "docs" / "theory" / "fastslam.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| lesson 6's circuit"))
+    ekf, fast1, fast2, wins = row.strip("|").split("|")[1:]
+    assert float(fast2.split()[0]) < float(fast1.split()[0])
+    assert wins.split() == ["15", "of", "20"] and int(wins.split()[0]) > 10
+
+
 def test_the_maps(run):
     """'The filters' laps fan out around the true path, FastSLAM's most, and FastSLAM's landmarks sit furthest
     from the stars (its map error in the first table is more than three times that of Gauss-Newton and
