@@ -119,7 +119,12 @@ class ParticleInfo(RunInfo):
     ``particle_poses``, ``particle_weights``, ``particle_landmarks``: dicts step -> (N, 3), (N,),
     (N, M, 2) at ``record_particles_at``; ``n_particles``, ``resampling``, ``version``, ``seed``;
     ``gated`` (K,) bool, ``n_gated``, ``gate_threshold`` (NaN without gating); ``n_rounds``: the
-    most rounds one step needed.
+    most rounds one step needed. With unknown association (``association="nn"``,
+    :mod:`slamedu.estimators.filters.fastslam_association`): ``association`` (K,) each measurement's
+    landmark in the estimate's map (the best particle's; -1: none), ``association_strategy``,
+    ``n_started``, ``n_deleted``, ``n_tentative`` (the best particle's landmarks started, deleted,
+    tentative at the end), ``n_hypotheses`` (K,) in how many distinct ways the particles decided
+    each measurement, and ``n_landmarks_particles`` (N,) each final particle's confirmed landmarks.
     """
 
     ess: np.ndarray = None
@@ -137,6 +142,13 @@ class ParticleInfo(RunInfo):
     n_gated: int = 0
     gate_threshold: float = float("nan")
     n_rounds: int = 0
+    association: np.ndarray = None
+    association_strategy: str = None
+    n_started: int = None
+    n_deleted: int = None
+    n_tentative: int = None
+    n_hypotheses: np.ndarray = None
+    n_landmarks_particles: np.ndarray = None
 
 
 @dataclass(eq=False, repr=False)

@@ -79,7 +79,6 @@ import numpy as np
 from tqdm import tqdm
 
 from ...data import Dataset, Estimate
-from ...geometry import wrap_angle
 from ...models import SlamModel
 from ... import validation
 from .. import base
@@ -91,39 +90,15 @@ from ...linalg import batched2x2 as m2
 from . import particle_tools
 from .particle_tools import RESAMPLING_METHODS
 from ..posteriors import ParticlePosterior
+from ...association import LifeCycle
+from ...association.compatibility import gate_probability
+from .fastslam_association import run_associating
+from .fastslam_parts import ParticleSet, _wrap_heading, pose_proposal  # noqa: F401 (public names here too)
 
-
-class ParticleSet:
-    """The particles' state: poses (N, 3), landmark means (N, M, 2) and
-    covariances (N, M, 2, 2), log-weights (N,).
-
-    Every particle observes the same measurements (known data association), so
-    whether a landmark has been seen is one mask ``seen`` (M,) shared by all.
-    Landmarks not yet seen hold the prior in every particle.
-    """
-
-    def __init__(self, model: SlamModel, n_particles: int, n_landmarks: int, start_pose):
-        prior_cov = model.landmark_prior_std**2 * np.eye(2)
-        self.poses = np.tile(np.asarray(start_pose, dtype=float), (n_particles, 1))
-        self.landmark_means = np.tile(model.landmark_prior_mean, (n_particles, n_landmarks, 1))
-        self.landmark_covs = np.tile(prior_cov, (n_particles, n_landmarks, 1, 1))
-        self.log_weights = np.full(n_particles, -np.log(n_particles))
-        self.seen = np.zeros(n_landmarks, dtype=bool)
-
-    @property
-    def n_particles(self) -> int:
-        return len(self.poses)
-
-    def resample(self, indices) -> None:
-        """Keep particles ``indices`` (with repeats), each one an independent copy.
-
-        Fancy indexing returns new arrays, so two copies of one particle own
-        separate map buffers: updating one never changes the other.
-        """
-        self.poses = self.poses[indices]
-        self.landmark_means = self.landmark_means[indices]
-        self.landmark_covs = self.landmark_covs[indices]
-        self.log_weights = np.full(self.n_particles, -np.log(self.n_particles))
+#: The ``association=`` strategies FastSLAM takes: the dataset's identities, or each particle's own
+#: maximum-likelihood association (called ``"nn"``, as nearest neighbour in each particle's map, by the
+#: likelihood: :mod:`slamedu.estimators.filters.fastslam_association`).
+ASSOCIATIONS = ("known", "nn")
 
 
 class FastSLAM:
@@ -144,6 +119,12 @@ class FastSLAM:
         the predicted pose, then at the previous proposal's mean (Gauss-Newton on each particle's
         pose). 1 (default) is Montemerlo et al.'s proposal.
     record_particles_at : step indices whose particle set is kept in ``info`` for figures.
+    association : ``"known"`` (default: ``data.obs_landmark``; a dataset without identities is refused)
+        or ``"nn"``: each particle associates by maximum likelihood against its own map and keeps its
+        own landmarks (:mod:`slamedu.estimators.filters.fastslam_association`; ``gating`` is replaced
+        by the association's gate).
+    association_gate, landmark_life : with ``association="nn"``: the gate probability (0.99) and the
+        life cycle (:class:`slamedu.association.LifeCycle`, its defaults when None), as for EKF-SLAM.
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
 
@@ -172,8 +153,15 @@ class FastSLAM:
 
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
-                 seed: int = 0, gating=FROM_MODEL, proposal_iterations: int = 1, progress: bool = True):
+                 seed: int = 0, gating=FROM_MODEL, proposal_iterations: int = 1, progress: bool = True,
+                 association: str = "known", association_gate: float = 0.99, landmark_life: LifeCycle | None = None):
         self.model = base.model(model)
+        self.association = choice("association", association, ASSOCIATIONS)
+        self.pose_spread = True
+        self.association_gate = gate_probability("association_gate", association_gate)
+        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
+        if not isinstance(self.landmark_life, LifeCycle):
+            raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
         self.gating = base.gating_option(gating, self.model)
         self.gate_threshold = base.gate_threshold(self.gating)
         self.n_particles = positive_int("n_particles", n_particles)
@@ -196,16 +184,20 @@ class FastSLAM:
     def __repr__(self) -> str:
         return (f"FastSLAM(n_particles={self.n_particles}, resampling={self.resampling!r}, "
                 f"resample_threshold={self.resample_threshold}, version={self.version}, seed={self.seed}, "
-                f"gating={self.gating!r}, proposal_iterations={self.proposal_iterations})")
+                f"gating={self.gating!r}, proposal_iterations={self.proposal_iterations}"
+                + (f", association={self.association!r})" if self.association != "known" else ")"))
 
     # --- the filter ------------------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Filter ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "FastSLAM")
-        base.dataset(data, self.model, who=type(self).__name__)
+        base.dataset(data, self.model, identities=self.association == "known",
+                     who=f"{type(self).__name__}(association='known')")
         for name in ("controls", "obs_z", "start_pose"):
             if not np.all(np.isfinite(getattr(data, name))):
                 raise ValueError(f"{name}: the dataset holds NaN or inf (was it modified after construction?)")
+        if self.association != "known":
+            return run_associating(self, data)
         record = set(validation.resolve_steps("record_particles_at", self.record_particles_at, data.n_steps))
 
         start = time.perf_counter()
@@ -388,47 +380,11 @@ class FastSLAM:
         return means, covs
 
 
-def pose_proposal(predicted, h_pose, innovation, innovation_cov, motion_noise):
-    r"""FastSLAM 2.0's Gaussian proposal for the pose and the predictive log-likelihood.
-
-    For N particles and K measurements: ``predicted`` (N, 3) the poses
-    :math:`\bar s = f(s, u)`, ``h_pose`` (N, K, 2, 3), ``innovation`` (N, K, 2)
-    :math:`\nu_j = z_j - \hat z_j` and ``innovation_cov`` (N, K, 2, 2) :math:`S_j`
-    (landmark uncertainty plus R), ``motion_noise`` Q. With
-    :math:`\Lambda = Q^{-1} + \sum_j H_{s,j}^\top S_j^{-1} H_{s,j}` and
-    :math:`b = \sum_j H_{s,j}^\top S_j^{-1} \nu_j`, the proposal is
-    :math:`N(\bar s + \Lambda^{-1} b,\ \Lambda^{-1})` and the predictive
-    log-likelihood of all K measurements, :math:`\log N(\nu;\ 0,\ H_s Q H_s^\top
-    + \operatorname{diag}(S_j))`, is by Woodbury's identity and the matrix
-    determinant lemma
-
-    .. math:: -\tfrac12\Big[\sum_j \big(\nu_j^\top S_j^{-1}\nu_j + \log|2\pi S_j|\big)
-              - b^\top\Lambda^{-1} b + \log|Q| + \log|\Lambda|\Big]
-
-    Returns ``(mean (N, 3), cov (N, 3, 3), log_likelihood (N,))``.
-    """
-    cov_inv, cov_det = m2.inv(innovation_cov)
-    h_pose_t = np.swapaxes(h_pose, -1, -2)
-    information = np.linalg.inv(motion_noise) + np.sum(h_pose_t @ cov_inv @ h_pose, axis=1)
-    b = np.sum(h_pose_t @ m2.matvec(cov_inv, innovation)[..., None], axis=1)[..., 0]
-    cov = np.linalg.inv(information)
-    cov = 0.5 * (cov + np.swapaxes(cov, -1, -2))
-    shift = np.einsum("nij,nj->ni", cov, b)
-    mahalanobis = np.sum(m2.quadratic_form(innovation, cov_inv), axis=1) - np.einsum("ni,ni->n", b, shift)
-    log_det = (np.sum(np.log((2 * np.pi) ** 2 * cov_det), axis=1)
-               + np.linalg.slogdet(motion_noise)[1] + np.linalg.slogdet(information)[1])
-    return predicted + shift, cov, -0.5 * (mahalanobis + log_det)
-
-
-def _wrap_heading(poses):
-    poses[..., 2] = wrap_angle(poses[..., 2])
-    return poses
-
-
 register(EstimatorSpec(
     name="fastslam", kind="filter", label="FastSLAM", color="tab:orange", order=20, public_name="FastSLAM",
-    theory="theory/fastslam.md",
+    theory="theory/fastslam.md", associations=ASSOCIATIONS,
     summary="FastSLAM (2.0 by default): particles over the path, a small EKF per landmark per particle",
     build=lambda model, options: FastSLAM(model, n_particles=options.n_particles, version=options.fastslam_version,
-                                          seed=options.seed, progress=options.progress),
+                                          seed=options.seed, progress=options.progress,
+                                          association=options.association),
 ))

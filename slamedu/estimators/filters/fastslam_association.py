@@ -1,0 +1,316 @@
+r"""FastSLAM with unknown data association: every particle decides who is who in its own map.
+
+:class:`~slamedu.FastSLAM` with ``association="nn"`` runs :func:`run_associating`. Each particle is
+a path *and* an association hypothesis (Montemerlo et al. 2002, 2003): it associates each
+measurement against its own landmarks, starts its own new ones and deletes its own tentative ones,
+and the weights and resampling keep the hypotheses that explain the data. A wrong association
+that one EKF cannot take back is, here, one particle's, and dies with it. The strategy is called
+``"nn"`` (a :data:`slamedu.association.STRATEGIES` name, so that ``compare(association="nn")``
+runs it beside EKF-SLAM's nearest neighbour): it is nearest neighbour in each particle's map with
+the predictive likelihood as the distance, i.e. per-particle **maximum likelihood**.
+
+Each particle i holds landmark slots (means, 2x2 covariances, a status, sightings, misses and a
+track id; the slots grow by doubling, a deleted landmark frees its slot). One step, for every
+particle at once (Python loops over the steps and over the k measurements of a step only):
+
+1. **Pose**: FastSLAM 1.0 samples :math:`s_i \sim N(f(s_i, u), Q)` and associates at the sample;
+   FastSLAM 2.0 associates at the predicted pose :math:`\bar s_i` with the motion noise in the
+   innovation covariance, :math:`S_{ij} = H_m P_{ij} H_m^\top + H_s Q H_s^\top + R`.
+2. **Likelihoods** of every measurement a against every landmark j of the particle:
+   :math:`D^2_{aj} = y_{aj}^\top S_{ij}^{-1} y_{aj}` and
+   :math:`\ell_{aj} = \log N(y_{aj}; 0, S_{ij}) = -\tfrac12 (D^2_{aj} + \log|2\pi S_{ij}|)`.
+3. **Maximum likelihood**, greedy: among the individually compatible pairings
+   (:math:`D^2 < \chi^2_2(\alpha)`, the gate of :mod:`slamedu.association.compatibility`) the most
+   likely is taken, its measurement and landmark removed, and so on (a landmark takes at most one
+   measurement of a step). A measurement left over starts a new landmark by the shared rule
+   (:func:`slamedu.association.new_landmarks`: far from every landmark of the particle,
+   :math:`\min_j D^2_{aj} \ge \chi^2_2(\alpha_{\text{new}})`); between the two gates it is
+   ambiguous and unused.
+4. **Weight**: :math:`\log w_i \mathrel{+}= \sum_{\text{associated}} \ell_{aj} + n_i \log p_0`, where
+   :math:`n_i` counts the particle's unassociated measurements (new or ambiguous) and
+   :math:`p_0 = N(y; 0, R)` at :math:`y^\top R^{-1} y = \chi^2_2(\alpha)` is the **new-landmark
+   likelihood**: the likelihood of a measurement on the gate of a landmark known exactly. A particle
+   that calls a measurement new is weighted as if it had explained it that well, so associating
+   wins when its likelihood is above :math:`p_0` (Montemerlo's threshold, written as the gate).
+   FastSLAM 2.0 weights the associated measurements by its proposal's predictive likelihood
+   (:func:`~slamedu.estimators.filters.fastslam_parts.pose_proposal`, the pairings a particle
+   did not make masked out) and samples its pose from that proposal.
+5. **Update** each associated landmark's EKF at the sampled pose (as with known association);
+   start the new ones from the inverse sensor model, tentative.
+6. **Life cycle** (:class:`slamedu.association.LifeCycle`, per particle): a sighting for each
+   associated landmark (confirmed after ``confirm_after``); a miss for each landmark expected in
+   view (:func:`slamedu.association.expected_in_view`, at the updated pose) that took no
+   measurement; a tentative landmark out of chances is deleted.
+7. **Resample** as with known association: the maps, life cycles and decisions go with the copies.
+
+**The estimate**: ``poses[t]`` is the particles' weighted mean after step t, as with known
+association; the map is the **best particle's** (the highest weight after the last step): its
+confirmed landmarks in the order it started them, with its own covariances (conditional on its
+path: tighter than the particle mixture's). Particles' maps are not averaged: their landmarks need
+not correspond. ``info["association"]`` (K,) is what the best particle's ancestors decided for each
+measurement (its lineage, traced back through the resampling), as an index into that map.
+``info["n_hypotheses"]`` (K,) counts the distinct decisions the particles made for each measurement
+(a landmark named by its track id, which copies inherit, or none): 1 where they agree, more where
+the particles hold different hypotheses about it (a lower bound: two particles' fresh track ids
+can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots.
+``Estimate.posterior`` is None (the particles' maps differ in size).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from ...association import chi2_threshold, expected_in_view, new_landmarks
+from ...association.lifecycle import CONFIRMED, TENTATIVE
+from ... import validation
+from ...data import Estimate
+from ...linalg import batched2x2 as m2
+from ..results import ParticleInfo
+from . import particle_tools
+from .fastslam_parts import _wrap_heading, pose_proposal
+
+FREE = -1  #: the status of a slot holding no landmark
+NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
+
+
+class _Maps:
+    """Every particle's landmarks in ``capacity`` slots: ``means`` (N, C, 2), ``covs`` (N, C, 2, 2),
+    ``status`` (N, C) (FREE, TENTATIVE, CONFIRMED), ``hits``, ``misses``, ``track`` (N, C) and
+    ``next_track`` (N,): the id the particle gives its next landmark."""
+
+    def __init__(self, n_particles: int, capacity: int = 16):
+        self.means = np.full((n_particles, capacity, 2), NOWHERE)
+        self.covs = np.tile(np.eye(2), (n_particles, capacity, 1, 1))
+        self.status = np.full((n_particles, capacity), FREE)
+        self.hits = np.zeros((n_particles, capacity), dtype=int)
+        self.misses = np.zeros((n_particles, capacity), dtype=int)
+        self.track = np.full((n_particles, capacity), -1)
+        self.next_track = np.zeros(n_particles, dtype=int)
+
+    _FIELDS = ("means", "covs", "status", "hits", "misses", "track", "next_track")
+
+    def ensure_free(self, needed) -> None:
+        """Grow (doubling) until every particle i has ``needed[i]`` free slots."""
+        while np.any(np.sum(self.status == FREE, axis=1) < needed):
+            n, c = self.status.shape
+            self.means = np.concatenate([self.means, np.full((n, c, 2), NOWHERE)], 1)
+            self.covs = np.concatenate([self.covs, np.tile(np.eye(2), (n, c, 1, 1))], 1)
+            self.status = np.concatenate([self.status, np.full((n, c), FREE)], 1)
+            self.hits = np.concatenate([self.hits, np.zeros((n, c), int)], 1)
+            self.misses = np.concatenate([self.misses, np.zeros((n, c), int)], 1)
+            self.track = np.concatenate([self.track, np.full((n, c), -1)], 1)
+
+    def free(self, particles, slots) -> None:
+        self.status[particles, slots] = FREE
+        self.means[particles, slots] = NOWHERE
+        self.covs[particles, slots] = np.eye(2)
+        self.track[particles, slots] = -1
+
+    def resample(self, indices) -> None:
+        for name in self._FIELDS:
+            setattr(self, name, getattr(self, name)[indices])
+
+
+def _ml_assignment(d2, loglik, threshold) -> np.ndarray:
+    """(N, k): each particle's greedy maximum-likelihood assignment (slot or -1) among the pairings
+    with ``d2`` (N, k, C) below ``threshold``, most likely first, each slot at most once."""
+    n, k, c = d2.shape
+    assignment = np.full((n, k), -1)
+    if c == 0:
+        return assignment
+    score = np.where(d2 < threshold, loglik, -np.inf)
+    for _ in range(k):
+        best = score.reshape(n, -1).argmax(axis=1)
+        rows = np.flatnonzero(np.isfinite(score.reshape(n, -1)[np.arange(n), best]))
+        if len(rows) == 0:
+            break
+        i, j = np.divmod(best[rows], c)
+        assignment[rows, i] = j
+        score[rows, i, :] = -np.inf
+        score[rows, :, j] = -np.inf
+    return assignment
+
+
+def run_associating(fs, data) -> Estimate:
+    """Filter ``data`` with each particle's own association (module docstring); ``fs`` a FastSLAM."""
+    if fs.proposal_iterations != 1:
+        raise ValueError("proposal_iterations: > 1 is for known association only; with association='nn' "
+                         "FastSLAM 2.0 linearises its proposal once")
+    model, rules = fs.model, fs.landmark_life
+    motion, sensor, q, r = model.motion, model.sensor, model.motion_noise, model.obs_noise
+    threshold = chi2_threshold(fs.association_gate, 2)
+    log_p0 = -0.5 * (chi2_threshold(rules.new_landmark_gate, 2) + np.log((2 * np.pi) ** 2 * np.linalg.det(r)))
+    start = time.perf_counter()
+    rng = np.random.default_rng(fs.seed)
+    n, n_steps, n_obs = fs.n_particles, data.n_steps, data.n_obs
+    everyone = np.arange(n)
+    poses_p = np.tile(np.asarray(data.start_pose, float), (n, 1))
+    log_weights = np.full(n, -np.log(n))
+    maps = _Maps(n)
+    motion_chol = np.linalg.cholesky(q)
+    record = set(validation.resolve_steps("record_particles_at", fs.record_particles_at, n_steps))
+    recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
+    poses, pose_covs, ess = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3)), np.empty(n_steps)
+    parents = np.tile(np.arange(n, dtype=np.int32), (n_steps, 1))
+    resampled = np.zeros(n_steps, dtype=bool)
+    decisions = np.full((n, n_obs), -1)  # the track id each particle (before resampling) gave each measurement
+    n_hypotheses = np.ones(n_obs, dtype=int)
+    deleted = np.zeros(n, dtype=int)
+    offsets = data.obs_offsets
+
+    for t in tqdm(range(n_steps), desc="FastSLAM (nn)", delay=0.5, disable=not fs.progress):
+        lo, hi = offsets[t], offsets[t + 1]
+        z = data.obs_z[lo:hi]
+        k = hi - lo
+        predicted = motion.f(poses_p, data.controls[t])
+        point = predicted
+        log_likelihood = np.zeros(n)
+        existing = maps.status != FREE
+        if k:
+            # 2. every measurement against every landmark of every particle: (N, k, C)
+            z_hat = sensor.h(point[:, None, :], maps.means)
+            h_pose, h_landmark = sensor.jacobians(point[:, None, :], maps.means)
+            s_landmark = m2.sandwich(h_landmark, maps.covs) + r
+            _, weights_now = particle_tools.normalise_log_weights(log_weights)
+            spread = q + particle_tools.weighted_pose_stats(predicted, weights_now)[1] if fs.pose_spread else q
+            s = s_landmark + h_pose @ spread @ np.swapaxes(h_pose, -1, -2)
+            s_inv, s_det = m2.inv(s)
+            y = sensor.residual(z[None, :, None, :], z_hat[:, None])
+            d2 = np.where(existing[:, None, :], m2.quadratic_form(y, s_inv[:, None]), np.inf)
+            loglik = -0.5 * (d2 + np.log((2 * np.pi) ** 2 * s_det)[:, None, :])
+            # 3. maximum likelihood per particle, then the new-landmark rule
+            assignment = _ml_assignment(d2, loglik, threshold)
+            paired = assignment >= 0
+            slot = np.where(paired, assignment, 0)
+            fresh = new_landmarks(d2.reshape(n * k, -1), assignment.reshape(-1),
+                                  rules.new_landmark_gate).reshape(n, k)
+            rows = everyone[:, None]
+            measured = np.broadcast_to(np.arange(k), (n, k))
+            # 4. weights (and FastSLAM 2.0's proposal)
+            log_likelihood = np.sum(~paired, axis=1) * log_p0
+            if fs.version == 2:
+                mask = paired[..., None]
+                innovation = np.where(mask, y[rows, measured, slot], 0.0)
+                hs = np.where(mask[..., None], h_pose[rows, slot], 0.0)
+                cov = np.where(mask[..., None], s_landmark[rows, slot], np.eye(2) / (2 * np.pi))  # masked: 0 terms
+                mean, pose_cov, proposal_ll = pose_proposal(predicted, hs, innovation, cov, q)
+                noise = np.einsum("nij,nj->ni", np.linalg.cholesky(pose_cov), rng.standard_normal((n, 3)))
+                poses_p = _wrap_heading(mean + noise)
+                log_likelihood = log_likelihood + proposal_ll
+            # 5. the associated landmarks' EKFs at the sampled pose, then the new landmarks
+            if fs.version == 1:
+                poses_p = _wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
+            measured_ll = _update(maps, poses_p, paired, slot, z, sensor, r)
+            if fs.version == 1:
+                log_likelihood = log_likelihood + measured_ll
+            decision = np.where(paired, maps.track[rows, slot], -1)
+            np.add.at(maps.hits, (np.broadcast_to(rows, (n, k))[paired], slot[paired]), 1)
+            promote = (maps.status == TENTATIVE) & (maps.hits >= rules.confirm_after)
+            maps.status[promote] = CONFIRMED
+            if fresh.any():
+                decision = np.where(fresh, _start(maps, poses_p, fresh, z, sensor, r, rules), decision)
+            decisions[:, lo:hi] = decision
+            ordered = np.sort(decision, axis=0)
+            n_hypotheses[lo:hi] = 1 + np.sum(np.diff(ordered, axis=0) != 0, axis=0)
+        else:
+            poses_p = _wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
+            paired = np.zeros((n, 0), bool)
+            slot = np.zeros((n, 0), int)
+        # 6. a miss for each (pre-existing) landmark expected in view that took no measurement
+        c = maps.status.shape[1]
+        existing = np.pad(existing, ((0, 0), (0, c - existing.shape[1])))
+        in_view = existing & expected_in_view(sensor, np.repeat(poses_p, c, axis=0), maps.means.reshape(-1, 2),
+                                              rules.view_margin).reshape(n, c)
+        took = np.zeros((n, c), dtype=bool)
+        took[np.broadcast_to(everyone[:, None], paired.shape)[paired], slot[paired]] = True
+        missed = in_view & ~took
+        maps.misses[missed] += 1
+        gone = missed & (maps.status == TENTATIVE) & (maps.misses >= rules.delete_after_misses)
+        if gone.any():
+            deleted += gone.sum(axis=1)
+            maps.free(*np.nonzero(gone))
+        if not np.all(np.isfinite(poses_p)):
+            raise FloatingPointError(f"FastSLAM (association='nn') diverged at step {t} (non-finite pose); "
+                                     "check the model's noise (motion_noise, obs_noise) against the data")
+
+        log_weights, weights = particle_tools.normalise_log_weights(log_weights + log_likelihood)
+        poses[t], pose_covs[t] = particle_tools.weighted_pose_stats(poses_p, weights)
+        ess[t] = particle_tools.effective_sample_size(weights)
+        if t in record:
+            recorded["particle_poses"][t] = poses_p.copy()
+            recorded["particle_weights"][t] = weights.copy()
+            recorded["particle_landmarks"][t] = np.where((maps.status != FREE)[..., None], maps.means, np.nan)
+        if ess[t] < fs.resample_threshold * n:
+            parents[t] = particle_tools.resample(weights, fs.resampling, rng)
+            poses_p = poses_p[parents[t]]
+            maps.resample(parents[t])
+            deleted = deleted[parents[t]]
+            log_weights = np.full(n, -np.log(n))
+            resampled[t] = True
+
+    best = int(np.argmax(log_weights))
+    association, lineage = np.full(n_obs, -1), best
+    for t in range(n_steps - 1, -1, -1):  # the best particle's ancestors' decisions, step by step
+        lineage = parents[t][lineage]
+        association[offsets[t]: offsets[t + 1]] = decisions[lineage, offsets[t]: offsets[t + 1]]
+    confirmed = np.flatnonzero(maps.status[best] == CONFIRMED)
+    confirmed = confirmed[np.argsort(maps.track[best, confirmed])]
+    index_of = np.full(int(maps.next_track[best]) + 1, -1)  # the last entry answers -1
+    index_of[maps.track[best, confirmed]] = np.arange(len(confirmed))
+    runtime = time.perf_counter() - start
+    info = ParticleInfo(
+        iterations=n_steps, converged=True, stop_reason=f"filtered all {n_steps} steps",
+        timings={"total_s": runtime}, ess=ess, resampled=resampled, resampling_steps=np.flatnonzero(resampled),
+        distinct_ancestors=particle_tools.distinct_ancestors(parents),
+        **{key: value for key, value in recorded.items() if value}, n_particles=n, resampling=fs.resampling,
+        version=fs.version, seed=fs.seed, gated=np.zeros(n_obs, dtype=bool), n_gated=0, gate_threshold=threshold,
+        n_rounds=1, association=index_of[association], association_strategy=fs.association,
+        n_started=int(maps.next_track[best]), n_deleted=int(deleted[best]),
+        n_tentative=int(np.sum(maps.status[best] == TENTATIVE)), n_hypotheses=n_hypotheses,
+        n_landmarks_particles=np.sum(maps.status == CONFIRMED, axis=1),
+    )
+    return Estimate(poses=poses, pose_covs=pose_covs, landmarks=maps.means[best, confirmed].copy(),
+                    landmark_covs=maps.covs[best, confirmed].copy(), method=f"FastSLAM {fs.version}.0 (N={n})",
+                    kind="filter", runtime_s=runtime, info=info)
+
+
+def _update(maps, poses, paired, slot, z, sensor, r) -> np.ndarray:
+    """Step 5: each particle's associated landmarks (``slot`` where ``paired``, both (N, k)), by their 2x2
+    EKFs at ``poses`` (N, 3), Joseph form; (N,) the log-likelihood of its associated measurements there."""
+    log_likelihood = np.zeros(len(poses))
+    if not paired.any():
+        return log_likelihood
+    who, which = np.nonzero(paired)
+    slots = slot[who, which]
+    means, covs = maps.means[who, slots], maps.covs[who, slots]
+    z_hat = sensor.h(poses[who], means)
+    _, h_landmark = sensor.jacobians(poses[who], means)
+    cov_inv, cov_det = m2.inv(m2.sandwich(h_landmark, covs) + r)
+    innovation = sensor.residual(z[which], z_hat)
+    gain = m2.matmul(m2.matmul(covs, m2.transpose(h_landmark)), cov_inv)
+    i_minus_kh = np.eye(2) - m2.matmul(gain, h_landmark)
+    maps.means[who, slots] = means + m2.matvec(gain, innovation)
+    maps.covs[who, slots] = m2.sandwich(i_minus_kh, covs) + m2.sandwich(gain, r)
+    np.add.at(log_likelihood, who, -0.5 * (m2.quadratic_form(innovation, cov_inv) + np.log((2 * np.pi) ** 2 * cov_det)))
+    return log_likelihood
+
+
+def _start(maps, poses, fresh, z, sensor, r, rules) -> np.ndarray:
+    """Step 5's new landmarks (``fresh`` (N, k)) in each particle's free slots; (N, k) their track ids."""
+    maps.ensure_free(fresh.sum(axis=1))
+    who, which = np.nonzero(fresh)
+    rank = (np.cumsum(fresh, axis=1) - 1)[who, which]
+    free_first = np.argsort(maps.status != FREE, axis=1, kind="stable")
+    slots = free_first[who, rank]
+    maps.means[who, slots] = sensor.inverse(poses[who], z[which])
+    _, g_z = sensor.inverse_jacobians(poses[who], z[which])
+    maps.covs[who, slots] = m2.sandwich(g_z, r)
+    maps.status[who, slots] = CONFIRMED if rules.confirm_after <= 1 else TENTATIVE
+    maps.hits[who, slots], maps.misses[who, slots] = 1, 0
+    ids = np.full(fresh.shape, -1)
+    ids[who, which] = maps.next_track[who] + rank
+    maps.track[who, slots] = ids[who, which]
+    maps.next_track += fresh.sum(axis=1)
+    return ids
