@@ -1,0 +1,88 @@
+"""FastSLAM that is not told who is who: each particle associates by maximum likelihood in its own map
+(slamedu.estimators.filters.fastslam_association), on a circuit with clutter and missed detections."""
+import numpy as np
+import pytest
+
+import slamedu as se
+from slamedu import metrics
+from slamedu.estimators import registry
+
+
+@pytest.fixture(scope="module")
+def world():
+    # a precise odometry (motion sd 1 cm, 0.002 rad a step): the particles' maps stay consistent enough
+    # for their gates (on the default circuit's noise they do not: benchmarks/association.py)
+    scenario = se.scenarios.circuit(200, 20, seed=2, motion_std=(0.01, 0.01, 0.002))
+    data = se.simulate(scenario, seed=2, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    return scenario.model(), data
+
+
+@pytest.fixture(scope="module")
+def runs(world):
+    model, data = world
+    known = se.FastSLAM(model, n_particles=30, seed=1, progress=False).run(data.with_true_identities())
+    nn = se.FastSLAM(model, n_particles=30, seed=1, progress=False, association="nn",
+                     record_particles_at=[100]).run(data)
+    return known, nn
+
+
+def test_each_particle_finds_who_is_who_and_keeps_the_known_runs_path(world, runs):
+    model, data = world
+    known, nn = runs
+    assert data.n_unidentified == data.n_obs and np.any(data.true_association < 0)
+    scores = metrics.association_scores(nn, data)
+    assert scores["precision"] >= 0.97 and scores["recall"] >= 0.95
+    assert scores["n_spurious"] <= 1 and scores["n_missed"] == 0  # the clutter did not grow the map
+    assert metrics.ate(nn, data) <= 1.25 * metrics.ate(known, data)
+
+
+def test_the_estimate_is_the_best_particles_map_and_its_association(world, runs):
+    model, data = world
+    _, est = runs
+    info = est.info
+    assert info.association.shape == (data.n_obs,) and info.association_strategy == "nn"
+    assert info.association.max() < est.n_landmarks and info.association.min() >= -1
+    assert est.n_landmarks in info.n_landmarks_particles
+    assert info.n_started >= est.n_landmarks + info.n_deleted
+    assert info.n_deleted > 0  # clutter started landmarks that died tentative
+    assert est.posterior is None and np.all(np.isfinite(est.landmarks)) and est.landmark_covs.shape == (
+        est.n_landmarks, 2, 2)
+    # the recorded particle maps: NaN in the free slots, every particle its own map
+    landmarks = info.particle_landmarks[100]
+    assert landmarks.shape[0] == 30 and landmarks.shape[2] == 2 and np.isnan(landmarks).any()
+
+
+def test_particles_disagree_about_some_measurements(world, runs):
+    """Each particle its own hypothesis: on some measurements the particles decide differently (one
+    pairs it with a landmark, another leaves it or starts a landmark of its own), and the weights and
+    resampling resolve it (the final association is right: the test above)."""
+    model, data = world
+    _, est = runs
+    hypotheses = est.info.n_hypotheses
+    assert hypotheses.shape == (data.n_obs,) and hypotheses.min() >= 1
+    assert np.sum(hypotheses > 1) >= 5
+    assert np.median(hypotheses) == 1  # mostly they agree
+
+
+def test_known_association_refuses_unidentified_data_and_bad_options(world):
+    model, data = world
+    with pytest.raises(ValueError, match="obs_landmark"):
+        se.FastSLAM(model, progress=False).run(data)
+    with pytest.raises(ValueError, match="association"):
+        se.FastSLAM(model, association="jcbb")
+    with pytest.raises(ValueError, match="association_gate"):
+        se.FastSLAM(model, association="nn", association_gate=1.5)
+    with pytest.raises(TypeError, match="landmark_life"):
+        se.FastSLAM(model, association="nn", landmark_life={"confirm_after": 2})
+    with pytest.raises(ValueError, match="proposal_iterations"):
+        se.FastSLAM(model, association="nn", version=2, proposal_iterations=2, progress=False).run(data)
+
+
+def test_the_registry_takes_fastslam_with_its_own_association(world):
+    model, data = world
+    assert registry.get("fastslam").associations == ("known", "nn")
+    assert "fastslam" in registry.names_for("nn") and "fastslam" not in registry.names_for("jcbb")
+    estimates, rows = se.compare(data, model, ["fastslam"], association="nn", n_particles=10, progress=False)
+    assert estimates["fastslam"].info.association_strategy == "nn"
+    with pytest.raises(ValueError, match="association"):
+        se.compare(data, model, ["fastslam"], association="jcbb", n_particles=10, progress=False)
