@@ -3,6 +3,7 @@ cluttered circuit (issue 23's targets).
 
     .venv/bin/python benchmarks/association.py            # both parts (about a minute, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
+    .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
 (``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the
@@ -24,6 +25,14 @@ ratio of the ATE to the known-association filter's; each also with ``drop_ambigu
 pairings whose landmark has a second return in its gate kept). ``--other-draws N`` repeats the
 circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
 far they hold.
+
+**FastSLAM (N = 100, FastSLAM 2.0) on the same circuit**, each particle associating by maximum
+likelihood in its own map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`),
+against the same filter with the true association: precision, recall, mapped/spurious/missed, ATE
+and its ratio (target: within 25 %). ``--fastslam-steps`` shortens its circuit (the 1000 steps take
+about a minute on one core). The circuit closes a loop every 64 steps; at the first closure each
+particle's drift is outside its own gate and the particles start twins of the landmarks they
+mapped a lap before (:mod:`slamedu.estimators.filters.fastslam_association`, "Where it fails").
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -116,16 +125,42 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
     return rows, data
 
 
+def circuit_fastslam(n_steps: int = 1000, n_particles: int = 100, version: int = 2, seed: int = 0) -> list[dict]:
+    """FastSLAM known / per-particle maximum likelihood on the cluttered circuit of
+    :func:`circuit_association`; one row each."""
+    scenario = se.scenarios.circuit(n_steps, 50, seed=seed)
+    data = se.simulate(scenario, seed=seed, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    known, model = data.with_true_identities(), scenario.model()
+    rows = []
+    for association, d in (("known", known), ("nn", data)):
+        est = se.FastSLAM(model, n_particles=n_particles, version=version, seed=seed, progress=False,
+                          association=association).run(d)
+        rows.append({"association": association if association == "known" else "ml per particle",
+                     "ate": metrics.ate(est, d), "runtime_s": est.runtime_s, **metrics.association_scores(est, d)})
+    for row in rows:
+        row["ate_ratio"] = row["ate"] / rows[0]["ate"]
+    return rows
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a 300-step circuit instead of 1000 steps")
     parser.add_argument("--other-draws", type=int, default=4,
                         help="also run the circuit with seeds 1..N (landmarks and noise), one line each (default 4)")
+    parser.add_argument("--fastslam-steps", type=int, default=None,
+                        help="FastSLAM's circuit length (default: the EKF's, 1000 or 300 with --quick)")
+    parser.add_argument("--only-fastslam", action="store_true", help="only the FastSLAM part")
     args = parser.parse_args(argv)
     command = COMMAND + (" --quick" if args.quick else "") + \
-        (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "")
+        (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "") + \
+        (f" --fastslam-steps {args.fastslam_steps}" if args.fastslam_steps else "") + \
+        (" --only-fastslam" if args.only_fastslam else "")
 
     print(f"$ {command}\n")
+    n_steps = 300 if args.quick else 1000
+    if args.only_fastslam:
+        fastslam_part(args.fastslam_steps or n_steps)
+        return
     step = jcbb_step_timing()
     print(f"JCBB on one step: 10 measurements against {step['n_landmarks']} mapped landmarks (EKF joint state, "
           "1 thread)")
@@ -140,7 +175,6 @@ def main(argv=None) -> None:
     for k, (count, mean, worst) in step["nodes_by_k"].items():
         print(f"   {k:2d}  {count:5d}  {mean:10.1f}  {worst:5d}")
 
-    n_steps = 300 if args.quick else 1000
     print(f"\nEKF-SLAM on the {n_steps}-step circuit, 50 landmarks, detection probability 0.9, "
           "0.5 clutter per step (seed 0)")
     rows, data = circuit_association(n_steps=n_steps)
@@ -167,6 +201,21 @@ def main(argv=None) -> None:
             print(f"  {seed:4d}  {100 * j['precision']:13.2f}%  {100 * j['recall']:5.2f}%  {j['n_spurious']:8d}  "
                   f"{j['ate_ratio']:11.3f}  |  {100 * n['precision']:11.2f}%  {100 * n['recall']:5.2f}%  "
                   f"{n['n_spurious']:8d}  {n['ate_ratio']:11.3f}")
+    fastslam_part(args.fastslam_steps or n_steps)
+    sys.stdout.flush()
+
+
+def fastslam_part(n_steps: int) -> None:
+    print(f"\nFastSLAM 2.0 (N = 100) on the {n_steps}-step circuit (the same world and draws, seed 0)")
+    rows = circuit_fastslam(n_steps)
+    print("  association             precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
+    for row in rows:
+        print(f"  {row['association']:22s}  {100 * row['precision']:8.2f}%  {100 * row['recall']:5.2f}%  "
+              f"{row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  {row['ate']:8.3f}  "
+              f"{row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
+    ratio = rows[1]["ate_ratio"]
+    print(f"  target: FastSLAM ATE within 25 % of known: {100 * (ratio - 1):+.1f} % "
+          f"({'met' if ratio <= 1.25 else 'NOT met'})")
     sys.stdout.flush()
 
 

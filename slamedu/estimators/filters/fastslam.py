@@ -157,7 +157,6 @@ class FastSLAM:
                  association: str = "known", association_gate: float = 0.99, landmark_life: LifeCycle | None = None):
         self.model = base.model(model)
         self.association = choice("association", association, ASSOCIATIONS)
-        self.pose_spread = True
         self.association_gate = gate_probability("association_gate", association_gate)
         self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
         if not isinstance(self.landmark_life, LifeCycle):

@@ -13,9 +13,12 @@ Each particle i holds landmark slots (means, 2x2 covariances, a status, sighting
 track id; the slots grow by doubling, a deleted landmark frees its slot). One step, for every
 particle at once (Python loops over the steps and over the k measurements of a step only):
 
-1. **Pose**: FastSLAM 1.0 samples :math:`s_i \sim N(f(s_i, u), Q)` and associates at the sample;
-   FastSLAM 2.0 associates at the predicted pose :math:`\bar s_i` with the motion noise in the
-   innovation covariance, :math:`S_{ij} = H_m P_{ij} H_m^\top + H_s Q H_s^\top + R`.
+1. **Pose**: both versions associate at the predicted pose :math:`\bar s_i = f(s_i, u)`, with the
+   step's motion noise and the particle cloud's spread in the innovation covariance,
+   :math:`S_{ij} = H_m P_{ij} H_m^\top + H_s (Q + \Sigma) H_s^\top + R`, :math:`\Sigma` the weighted
+   covariance of the predicted poses (as the known-association gate uses the particles' spread for
+   the pose uncertainty: without it a particle's gate holds only one step of motion noise).
+   FastSLAM 1.0 then samples :math:`s_i \sim N(\bar s_i, Q)`, FastSLAM 2.0 from its proposal.
 2. **Likelihoods** of every measurement a against every landmark j of the particle:
    :math:`D^2_{aj} = y_{aj}^\top S_{ij}^{-1} y_{aj}` and
    :math:`\ell_{aj} = \log N(y_{aj}; 0, S_{ij}) = -\tfrac12 (D^2_{aj} + \log|2\pi S_{ij}|)`.
@@ -27,11 +30,13 @@ particle at once (Python loops over the steps and over the k measurements of a s
    :math:`\min_j D^2_{aj} \ge \chi^2_2(\alpha_{\text{new}})`); between the two gates it is
    ambiguous and unused.
 4. **Weight**: :math:`\log w_i \mathrel{+}= \sum_{\text{associated}} \ell_{aj} + n_i \log p_0`, where
+   :math:`\ell_{aj}` is now the likelihood at the sampled pose (without :math:`Q + \Sigma`),
    :math:`n_i` counts the particle's unassociated measurements (new or ambiguous) and
-   :math:`p_0 = N(y; 0, R)` at :math:`y^\top R^{-1} y = \chi^2_2(\alpha)` is the **new-landmark
-   likelihood**: the likelihood of a measurement on the gate of a landmark known exactly. A particle
-   that calls a measurement new is weighted as if it had explained it that well, so associating
-   wins when its likelihood is above :math:`p_0` (Montemerlo's threshold, written as the gate).
+   :math:`p_0 = N(y; 0, R)` at :math:`y^\top R^{-1} y = \chi^2_2(\alpha_{\text{new}})` is the
+   **new-landmark likelihood**: the likelihood of a measurement on the new-landmark gate of a landmark
+   known exactly. A particle that calls a measurement new is weighted as if it had explained it that
+   well, so associating wins when its likelihood is above :math:`p_0` (Montemerlo's threshold,
+   written as the gate).
    FastSLAM 2.0 weights the associated measurements by its proposal's predictive likelihood
    (:func:`~slamedu.estimators.filters.fastslam_parts.pose_proposal`, the pairings a particle
    did not make masked out) and samples its pose from that proposal.
@@ -54,6 +59,16 @@ measurement (its lineage, traced back through the resampling), as an index into 
 the particles hold different hypotheses about it (a lower bound: two particles' fresh track ids
 can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots.
 ``Estimate.posterior`` is None (the particles' maps differ in size).
+
+**Where it fails.** Each particle's gate is as wide as *its* uncertainty: its landmark covariances
+are conditioned on its own path, and :math:`\Sigma` is the spread of a cloud that resampling keeps
+narrow (path degeneracy). At a loop closure the drift of every particle's path can be metres while
+the cloud is a few decimetres wide: no particle's map explains the returning measurements, every
+particle starts twins of the landmarks it mapped a lap ago, and the loop is not closed (on the
+default circuit, 0.05 m and 0.01 rad of motion noise a step, ``benchmarks/association.py``: the ATE
+several times the known-association run's). With a precise odometry (the tests' circuit) the
+particles' paths stay inside their gates and the association and the ATE are close to the known-association run's. EKF-SLAM's
+joint covariance carries the drift into its gate instead.
 """
 from __future__ import annotations
 
@@ -174,7 +189,7 @@ def run_associating(fs, data) -> Estimate:
             h_pose, h_landmark = sensor.jacobians(point[:, None, :], maps.means)
             s_landmark = m2.sandwich(h_landmark, maps.covs) + r
             _, weights_now = particle_tools.normalise_log_weights(log_weights)
-            spread = q + particle_tools.weighted_pose_stats(predicted, weights_now)[1] if fs.pose_spread else q
+            spread = q + particle_tools.weighted_pose_stats(predicted, weights_now)[1]
             s = s_landmark + h_pose @ spread @ np.swapaxes(h_pose, -1, -2)
             s_inv, s_det = m2.inv(s)
             y = sensor.residual(z[None, :, None, :], z_hat[:, None])

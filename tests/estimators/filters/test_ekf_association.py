@@ -97,6 +97,6 @@ def test_compare_takes_the_association_option(world):
     with pytest.raises(ValueError, match=r"obs_landmark.*association='jcbb'"):
         se.compare(data, model, methods="ekf", progress=False)
     with pytest.raises(ValueError, match="association: fastslam"):
-        se.compare(data, model, methods="ekf,fastslam", association="nn", progress=False)
+        se.compare(data, model, methods="ekf,fastslam", association="jcbb", progress=False)
     with pytest.raises(ValueError, match="association"):
         se.estimators.registry.Options(association="oracle")
