@@ -26,11 +26,11 @@ pairings whose landmark has a second return in its gate kept). ``--other-draws N
 circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
 far they hold.
 
-**FastSLAM (N = 100, FastSLAM 2.0) on the same circuit**, each particle associating by maximum
-likelihood in its own map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`),
+**FastSLAM on the same circuit** (the target: FastSLAM 2.0, the registry's default, N = 100; beside it
+FastSLAM 1.0 with N = 100 and N = 300), each particle associating by maximum likelihood in its own map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`),
 against the same filter with the true association: precision, recall, mapped/spurious/missed, ATE
 and its ratio (target: within 25 %). ``--fastslam-steps`` shortens its circuit (the 1000 steps take
-about a minute on one core). The circuit closes a loop every 64 steps; at the first closure each
+about three minutes for the three pairs on one core). The circuit closes a loop every 64 steps; at the first closure each
 particle's drift is outside its own gate and the particles start twins of the landmarks they
 mapped a lap before (:mod:`slamedu.estimators.filters.fastslam_association`, "Where it fails").
 
@@ -206,16 +206,20 @@ def main(argv=None) -> None:
 
 
 def fastslam_part(n_steps: int) -> None:
-    print(f"\nFastSLAM 2.0 (N = 100) on the {n_steps}-step circuit (the same world and draws, seed 0)")
-    rows = circuit_fastslam(n_steps)
-    print("  association             precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
-    for row in rows:
-        print(f"  {row['association']:22s}  {100 * row['precision']:8.2f}%  {100 * row['recall']:5.2f}%  "
-              f"{row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  {row['ate']:8.3f}  "
-              f"{row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
-    ratio = rows[1]["ate_ratio"]
-    print(f"  target: FastSLAM ATE within 25 % of known: {100 * (ratio - 1):+.1f} % "
-          f"({'met' if ratio <= 1.25 else 'NOT met'})")
+    print(f"\nFastSLAM on the {n_steps}-step circuit (the same world and draws, seed 0); the target is "
+          "FastSLAM 2.0 (the registry's default), N = 100; FastSLAM 1.0 with N = 100 and 300 beside it")
+    print("  version  N    association       precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
+    target = None
+    for version, n_particles in ((2, 100), (1, 100), (1, 300)):
+        rows = circuit_fastslam(n_steps, n_particles=n_particles, version=version)
+        for row in rows:
+            print(f"  {version:7d}  {n_particles:3d}  {row['association']:16s}  {100 * row['precision']:8.2f}%  "
+                  f"{100 * row['recall']:5.2f}%  {row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  "
+                  f"{row['ate']:8.3f}  {row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
+        sys.stdout.flush()
+        target = rows[1]["ate_ratio"] if target is None else target
+    print(f"  target: FastSLAM (2.0, N = 100) ATE within 25 % of known: {100 * (target - 1):+.1f} % "
+          f"({'met' if target <= 1.25 else 'NOT met'})")
     sys.stdout.flush()
 
 

@@ -222,5 +222,7 @@ def names_for(association: str) -> list[str]:
 def check_association(spec: EstimatorSpec, association: str) -> None:
     """Raise, naming the option and the estimators that take it, if ``spec`` does not take ``association``."""
     if association not in spec.associations:
-        raise ValueError(f"association: {spec.name} ({spec.label}) needs known association, not {association!r}; "
+        takes = ("needs known association" if spec.associations == ("known",)
+                 else f"takes association in {spec.associations}")
+        raise ValueError(f"association: {spec.name} ({spec.label}) {takes}, not {association!r}; "
                          f"with association={association!r} use {', '.join(names_for(association))}")

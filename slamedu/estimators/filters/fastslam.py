@@ -93,7 +93,7 @@ from ..posteriors import ParticlePosterior
 from ...association import LifeCycle
 from ...association.compatibility import gate_probability
 from .fastslam_association import run_associating
-from .fastslam_parts import ParticleSet, _wrap_heading, pose_proposal  # noqa: F401 (public names here too)
+from .fastslam_parts import ParticleSet, pose_proposal, wrap_heading as _wrap_heading  # noqa: F401 (public here too)
 
 #: The ``association=`` strategies FastSLAM takes: the dataset's identities, or each particle's own
 #: maximum-likelihood association (called ``"nn"``, as nearest neighbour in each particle's map, by the

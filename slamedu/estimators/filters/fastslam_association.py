@@ -60,15 +60,23 @@ the particles hold different hypotheses about it (a lower bound: two particles' 
 can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots.
 ``Estimate.posterior`` is None (the particles' maps differ in size).
 
-**Where it fails.** Each particle's gate is as wide as *its* uncertainty: its landmark covariances
-are conditioned on its own path, and :math:`\Sigma` is the spread of a cloud that resampling keeps
-narrow (path degeneracy). At a loop closure the drift of every particle's path can be metres while
-the cloud is a few decimetres wide: no particle's map explains the returning measurements, every
-particle starts twins of the landmarks it mapped a lap ago, and the loop is not closed (on the
-default circuit, 0.05 m and 0.01 rad of motion noise a step, ``benchmarks/association.py``: the ATE
-several times the known-association run's). With a precise odometry (the tests' circuit) the
-particles' paths stay inside their gates and the association and the ATE are close to the known-association run's. EKF-SLAM's
-joint covariance carries the drift into its gate instead.
+**Where it fails, and how many particles it needs.** Each particle's gate is as wide as *its*
+uncertainty: its landmark covariances are conditioned on its own path, and :math:`\Sigma` is the
+spread of a cloud that resampling keeps narrow. At a loop closure the drift of a particle's path can
+be metres: a particle whose map no longer explains the returning measurements starts twins of the
+landmarks it mapped a lap before, and one that does associate them is weighted down by the large
+innovations unless its path happens to be close. The loop closes only if some particle drifted
+little, so the answer depends on the number of particles more than with known association. On
+``benchmarks/association.py``'s 1000-step circuit (0.05 m and 0.01 rad of motion noise a step, a
+loop every 64 steps, pD = 0.9, 0.5 clutter a step), FastSLAM 1.0 with N = 300 associates as well as
+the truth (precision 99.96 %, recall 99.3 %, no spurious landmark, ATE 0.35 m against 0.46 m with
+the true association); with N = 100 it keeps 49 spurious landmarks (precision 88 %, ATE 3.2 times
+the known run's); FastSLAM 2.0 with N = 100 fails (precision 34 %, ATE 8.9 times; why is not settled:
+on a 100-step draw of the circuit its cloud before the first closure was a third as wide in x as
+the known-association 2.0's, 0.27 m against 0.79 m).
+With a precise odometry (the tests' circuit) the particles' paths stay inside their gates and the
+association and the ATE are close to the known-association run's. EKF-SLAM's joint covariance
+carries the drift into its gate instead.
 """
 from __future__ import annotations
 
@@ -84,7 +92,7 @@ from ...data import Estimate
 from ...linalg import batched2x2 as m2
 from ..results import ParticleInfo
 from . import particle_tools
-from .fastslam_parts import _wrap_heading, pose_proposal
+from .fastslam_parts import pose_proposal, wrap_heading
 
 FREE = -1  #: the status of a slot holding no landmark
 NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
@@ -212,11 +220,11 @@ def run_associating(fs, data) -> Estimate:
                 cov = np.where(mask[..., None], s_landmark[rows, slot], np.eye(2) / (2 * np.pi))  # masked: 0 terms
                 mean, pose_cov, proposal_ll = pose_proposal(predicted, hs, innovation, cov, q)
                 noise = np.einsum("nij,nj->ni", np.linalg.cholesky(pose_cov), rng.standard_normal((n, 3)))
-                poses_p = _wrap_heading(mean + noise)
+                poses_p = wrap_heading(mean + noise)
                 log_likelihood = log_likelihood + proposal_ll
             # 5. the associated landmarks' EKFs at the sampled pose, then the new landmarks
             if fs.version == 1:
-                poses_p = _wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
+                poses_p = wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
             measured_ll = _update(maps, poses_p, paired, slot, z, sensor, r)
             if fs.version == 1:
                 log_likelihood = log_likelihood + measured_ll
@@ -230,7 +238,7 @@ def run_associating(fs, data) -> Estimate:
             ordered = np.sort(decision, axis=0)
             n_hypotheses[lo:hi] = 1 + np.sum(np.diff(ordered, axis=0) != 0, axis=0)
         else:
-            poses_p = _wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
+            poses_p = wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
             paired = np.zeros((n, 0), bool)
             slot = np.zeros((n, 0), int)
         # 6. a miss for each (pre-existing) landmark expected in view that took no measurement

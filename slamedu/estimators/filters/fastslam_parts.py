@@ -74,6 +74,7 @@ def pose_proposal(predicted, h_pose, innovation, innovation_cov, motion_noise):
     return predicted + shift, cov, -0.5 * (mahalanobis + log_det)
 
 
-def _wrap_heading(poses):
+def wrap_heading(poses):
+    """Wrap the heading column of ``poses`` (..., 3) to [-pi, pi), in place; returns ``poses``."""
     poses[..., 2] = wrap_angle(poses[..., 2])
     return poses
