@@ -207,7 +207,13 @@ def run_associating(fs, data) -> Estimate:
             assignment = _ml_assignment(d2, loglik, threshold)
             paired = assignment >= 0
             slot = np.where(paired, assignment, 0)
-            fresh = new_landmarks(d2.reshape(n * k, -1), assignment.reshape(-1),
+            # a landmark paired this step cannot be another of its measurements: the new-landmark rule asks
+            # only about the landmarks left free (two landmarks closer than a gate would otherwise never
+            # both be mapped: the second is always "ambiguous" beside the first)
+            taken = np.zeros(existing.shape, dtype=bool)
+            taken[np.broadcast_to(everyone[:, None], (n, k))[paired], slot[paired]] = True
+            free_d2 = np.where(taken[:, None, :], np.inf, d2)
+            fresh = new_landmarks(free_d2.reshape(n * k, -1), assignment.reshape(-1),
                                   rules.new_landmark_gate).reshape(n, k)
             rows = everyone[:, None]
             measured = np.broadcast_to(np.arange(k), (n, k))

@@ -1,5 +1,7 @@
 """FastSLAM that is not told who is who: each particle associates by maximum likelihood in its own map
 (slamedu.estimators.filters.fastslam_association), on a circuit with clutter and missed detections."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,21 @@ def test_particles_disagree_about_some_measurements(world, runs):
     assert hypotheses.shape == (data.n_obs,) and hypotheses.min() >= 1
     assert np.sum(hypotheses > 1) >= 5
     assert np.median(hypotheses) == 1  # mostly they agree
+
+
+def test_two_landmarks_closer_than_the_noise_split_the_particles():
+    """An ambiguous case made on purpose: a second landmark 0.14 m beside the first (about the range
+    noise, inside each other's gates). Who is who of the pair is a coin toss for a pose a few cm off,
+    so the particles hold different hypotheses about its measurements; elsewhere they agree."""
+    scenario = se.scenarios.circuit(60, 12, seed=4)
+    landmarks = scenario.landmarks.copy()
+    landmarks[1] = landmarks[0] + [0.1, 0.1]
+    scenario = dataclasses.replace(scenario, landmarks=landmarks)
+    data = se.simulate(scenario, seed=4, identities=False)
+    est = se.FastSLAM(scenario.model(), n_particles=30, seed=0, progress=False, association="nn").run(data)
+    pair = np.isin(data.true_association, [0, 1])
+    assert np.any(est.info.n_hypotheses[pair] > 1)
+    assert np.all(est.info.n_hypotheses[~pair] == 1)
 
 
 def test_known_association_refuses_unidentified_data_and_bad_options(world):
