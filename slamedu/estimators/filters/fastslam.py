@@ -92,7 +92,7 @@ from .particle_tools import RESAMPLING_METHODS
 from ..posteriors import ParticlePosterior
 from ...association import LifeCycle
 from ...association.compatibility import gate_probability
-from .fastslam_association import run_associating
+from .fastslam_association import NEW_LANDMARK_GATE, run_associating
 from .fastslam_parts import ParticleSet, pose_proposal, wrap_heading as _wrap_heading  # noqa: F401 (public here too)
 
 #: The ``association=`` strategies FastSLAM takes: the dataset's identities, or each particle's own
@@ -124,7 +124,9 @@ class FastSLAM:
         own landmarks (:mod:`slamedu.estimators.filters.fastslam_association`; ``gating`` is replaced
         by the association's gate).
     association_gate, landmark_life : with ``association="nn"``: the gate probability (0.99) and the
-        life cycle (:class:`slamedu.association.LifeCycle`, its defaults when None), as for EKF-SLAM.
+        life cycle (:class:`slamedu.association.LifeCycle`; when None its defaults with a wider
+        new-landmark gate, ``NEW_LANDMARK_GATE`` = 1 - 1e-9, for the loop closures: see
+        :mod:`slamedu.estimators.filters.fastslam_association`).
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
 
@@ -158,7 +160,7 @@ class FastSLAM:
         self.model = base.model(model)
         self.association = choice("association", association, ASSOCIATIONS)
         self.association_gate = gate_probability("association_gate", association_gate)
-        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
+        self.landmark_life = LifeCycle(new_landmark_gate=NEW_LANDMARK_GATE) if landmark_life is None else landmark_life
         if not isinstance(self.landmark_life, LifeCycle):
             raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
         self.gating = base.gating_option(gating, self.model)

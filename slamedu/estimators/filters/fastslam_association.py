@@ -26,9 +26,10 @@ particle at once (Python loops over the steps and over the k measurements of a s
    (:math:`D^2 < \chi^2_2(\alpha)`, the gate of :mod:`slamedu.association.compatibility`) the most
    likely is taken, its measurement and landmark removed, and so on (a landmark takes at most one
    measurement of a step). A measurement left over starts a new landmark by the shared rule
-   (:func:`slamedu.association.new_landmarks`: far from every landmark of the particle,
-   :math:`\min_j D^2_{aj} \ge \chi^2_2(\alpha_{\text{new}})`); between the two gates it is
-   ambiguous and unused.
+   (:func:`slamedu.association.new_landmarks`: far from every landmark of the particle that took
+   no measurement this step, :math:`\min_j D^2_{aj} \ge \chi^2_2(\alpha_{\text{new}})`: a landmark
+   paired with another measurement cannot be this one, and without that a landmark closer than a
+   gate to a mapped one would never be started); between the two gates it is ambiguous and unused.
 4. **Weight**: :math:`\log w_i \mathrel{+}= \sum_{\text{associated}} \ell_{aj} + n_i \log p_0`, where
    :math:`\ell_{aj}` is now the likelihood at the sampled pose (without :math:`Q + \Sigma`),
    :math:`n_i` counts the particle's unassociated measurements (new or ambiguous) and
@@ -60,23 +61,23 @@ the particles hold different hypotheses about it (a lower bound: two particles' 
 can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots.
 ``Estimate.posterior`` is None (the particles' maps differ in size).
 
-**Where it fails, and how many particles it needs.** Each particle's gate is as wide as *its*
+**Loop closures, and the wide new-landmark gate.** Each particle's gate is as wide as *its*
 uncertainty: its landmark covariances are conditioned on its own path, and :math:`\Sigma` is the
 spread of a cloud that resampling keeps narrow. At a loop closure the drift of a particle's path can
-be metres: a particle whose map no longer explains the returning measurements starts twins of the
-landmarks it mapped a lap before, and one that does associate them is weighted down by the large
-innovations unless its path happens to be close. The loop closes only if some particle drifted
-little, so the answer depends on the number of particles more than with known association. On
-``benchmarks/association.py``'s 1000-step circuit (0.05 m and 0.01 rad of motion noise a step, a
-loop every 64 steps, pD = 0.9, 0.5 clutter a step), FastSLAM 1.0 with N = 300 associates as well as
-the truth (precision 99.96 %, recall 99.3 %, no spurious landmark, ATE 0.35 m against 0.46 m with
-the true association); with N = 100 it keeps 49 spurious landmarks (precision 88 %, ATE 3.2 times
-the known run's); FastSLAM 2.0 with N = 100 fails (precision 34 %, ATE 8.9 times; why is not settled:
-on a 100-step draw of the circuit its cloud before the first closure was a third as wide in x as
-the known-association 2.0's, 0.27 m against 0.79 m).
-With a precise odometry (the tests' circuit) the particles' paths stay inside their gates and the
-association and the ATE are close to the known-association run's. EKF-SLAM's joint covariance
-carries the drift into its gate instead.
+be metres, and the returning measurements fall far outside the gates of the landmarks it mapped a
+lap before. With EKF-SLAM's new-landmark gate (:math:`\alpha_{\text{new}}` = 0.999,
+:math:`\chi^2_2` = 13.8) such a particle starts twins of them, and since :math:`p_0` is then not much
+below a poor association's likelihood, the particles that start twins are not weighted down enough:
+on ``benchmarks/association.py``'s 1000-step circuit (0.05 m and 0.01 rad of motion noise a step,
+a loop every 64 steps, pD = 0.9, 0.5 clutter a step) FastSLAM 2.0 with N = 100 kept 54 to 61
+spurious landmarks for two of four filter seeds (ATE 1.9 and 5.2 times the known-association
+run's). FastSLAM's default is therefore :data:`NEW_LANDMARK_GATE` = 1 - 1e-9 (:math:`\chi^2_2` = 41.4):
+a measurement that far from one of the particle's landmarks but not inside its gate is left unused,
+and :math:`p_0` (at that gate) is small, so the particles that cannot explain the returning
+measurements lose their weight to those whose path closes the loop. On the same circuit and the
+same four seeds: precision 99.5 % and recall 99.0 % or more, at most one spurious landmark, and
+the ATE 0.46 to 1.19 times the known-association run's. EKF-SLAM's joint covariance carries the
+drift into its gate instead.
 """
 from __future__ import annotations
 
@@ -94,6 +95,9 @@ from ..results import ParticleInfo
 from . import particle_tools
 from .fastslam_parts import pose_proposal, wrap_heading
 
+#: FastSLAM's default new-landmark gate probability (``chi2_2`` = 41.4, against EKF-SLAM's 0.999, 13.8):
+#: see "Where it fails" in the module docstring.
+NEW_LANDMARK_GATE = 1 - 1e-9
 FREE = -1  #: the status of a slot holding no landmark
 NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
 
