@@ -26,13 +26,14 @@ pairings whose landmark has a second return in its gate kept). ``--other-draws N
 circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
 far they hold.
 
-**FastSLAM on the same circuit** (the target: FastSLAM 2.0, the registry's default, N = 100; beside it
-FastSLAM 1.0 with N = 100 and N = 300), each particle associating by maximum likelihood in its own map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`),
-against the same filter with the true association: precision, recall, mapped/spurious/missed, ATE
-and its ratio (target: within 25 %). ``--fastslam-steps`` shortens its circuit (the 1000 steps take
-about three minutes for the three pairs on one core). The circuit closes a loop every 64 steps; at the first closure each
-particle's drift is outside its own gate and the particles start twins of the landmarks they
-mapped a lap before (:mod:`slamedu.estimators.filters.fastslam_association`, "Where it fails").
+**FastSLAM on the same circuit** (the target: FastSLAM 2.0, the registry's default, N = 100;
+beside it FastSLAM 1.0 with N = 100), each particle associating by maximum likelihood in its own
+map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`), against the
+same filter with the true association: precision, recall, mapped/spurious/missed, ATE and its
+ratio (target: within 25 %); then FastSLAM 2.0 with the filter's seeds 1..3 on the same data (its
+particles' draws: how far the target holds). ``--fastslam-steps`` shortens its circuit (the
+1000-step part takes about four minutes on one core). The circuit closes a loop every 64 steps;
+what decides the result is whether the particles close it (the module's "Loop closures").
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -125,15 +126,16 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
     return rows, data
 
 
-def circuit_fastslam(n_steps: int = 1000, n_particles: int = 100, version: int = 2, seed: int = 0) -> list[dict]:
+def circuit_fastslam(n_steps: int = 1000, n_particles: int = 100, version: int = 2, seed: int = 0,
+                     filter_seed: int = 0) -> list[dict]:
     """FastSLAM known / per-particle maximum likelihood on the cluttered circuit of
-    :func:`circuit_association`; one row each."""
+    :func:`circuit_association` (world and draws ``seed``, the filter's own ``filter_seed``); one row each."""
     scenario = se.scenarios.circuit(n_steps, 50, seed=seed)
     data = se.simulate(scenario, seed=seed, identities=False, detection_probability=0.9, clutter_rate=0.5)
     known, model = data.with_true_identities(), scenario.model()
     rows = []
     for association, d in (("known", known), ("nn", data)):
-        est = se.FastSLAM(model, n_particles=n_particles, version=version, seed=seed, progress=False,
+        est = se.FastSLAM(model, n_particles=n_particles, version=version, seed=filter_seed, progress=False,
                           association=association).run(d)
         rows.append({"association": association if association == "known" else "ml per particle",
                      "ate": metrics.ate(est, d), "runtime_s": est.runtime_s, **metrics.association_scores(est, d)})
@@ -205,12 +207,13 @@ def main(argv=None) -> None:
     sys.stdout.flush()
 
 
-def fastslam_part(n_steps: int) -> None:
+def fastslam_part(n_steps: int, other_seeds: int = 3) -> None:
     print(f"\nFastSLAM on the {n_steps}-step circuit (the same world and draws, seed 0); the target is "
-          "FastSLAM 2.0 (the registry's default), N = 100; FastSLAM 1.0 with N = 100 and 300 beside it")
-    print("  version  N    association       precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)")
+          "FastSLAM 2.0 (the registry's default), N = 100; FastSLAM 1.0 with N = 100 beside it")
+    header = "  version  N    association       precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)"
+    print(header)
     target = None
-    for version, n_particles in ((2, 100), (1, 100), (1, 300)):
+    for version, n_particles in ((2, 100), (1, 100)):
         rows = circuit_fastslam(n_steps, n_particles=n_particles, version=version)
         for row in rows:
             print(f"  {version:7d}  {n_particles:3d}  {row['association']:16s}  {100 * row['precision']:8.2f}%  "
@@ -220,6 +223,14 @@ def fastslam_part(n_steps: int) -> None:
         target = rows[1]["ate_ratio"] if target is None else target
     print(f"  target: FastSLAM (2.0, N = 100) ATE within 25 % of known: {100 * (target - 1):+.1f} % "
           f"({'met' if target <= 1.25 else 'NOT met'})")
+    if other_seeds:
+        print(f"\n  FastSLAM 2.0, N = 100, other filter seeds (the same data): known ATE | per particle")
+        print("  filter seed  known ATE  precision  recall  spurious   ATE (m)  ATE / known")
+        for seed in range(1, other_seeds + 1):
+            known, mine = circuit_fastslam(n_steps, filter_seed=seed)
+            print(f"  {seed:11d}  {known['ate']:9.3f}  {100 * mine['precision']:8.2f}%  {100 * mine['recall']:5.2f}%  "
+                  f"{mine['n_spurious']:8d}  {mine['ate']:8.3f}  {mine['ate_ratio']:11.3f}")
+            sys.stdout.flush()
     sys.stdout.flush()
 
 

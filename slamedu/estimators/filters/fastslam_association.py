@@ -76,8 +76,9 @@ a measurement that far from one of the particle's landmarks but not inside its g
 and :math:`p_0` (at that gate) is small, so the particles that cannot explain the returning
 measurements lose their weight to those whose path closes the loop. On the same circuit and the
 same four seeds: precision 99.5 % and recall 99.0 % or more, at most one spurious landmark, and
-the ATE 0.46 to 1.19 times the known-association run's. EKF-SLAM's joint covariance carries the
-drift into its gate instead.
+the ATE 0.46 to 1.19 times the known-association run's. FastSLAM 1.0 with N = 100 does not close
+these loops, with either gate (seed 0: precision 20 % with the default, 88 % with 0.999; ATE 25 and
+3.2 times the known run's). EKF-SLAM's joint covariance carries the drift into its gate instead.
 """
 from __future__ import annotations
 

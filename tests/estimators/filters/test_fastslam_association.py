@@ -13,7 +13,7 @@ from slamedu.estimators import registry
 @pytest.fixture(scope="module")
 def world():
     # a precise odometry (motion sd 1 cm, 0.002 rad a step): 30 particles' paths stay inside their gates
-    # at the loop closures (with the default circuit's noise it takes N = 300: benchmarks/association.py)
+    # at the loop closures (the default circuit's noise and N = 100: benchmarks/association.py)
     scenario = se.scenarios.circuit(200, 20, seed=2, motion_std=(0.01, 0.01, 0.002))
     data = se.simulate(scenario, seed=2, identities=False, detection_probability=0.9, clutter_rate=0.5)
     return scenario.model(), data
