@@ -82,9 +82,9 @@ these loops, with either gate (seed 0: precision 20 % with the default, 88 % wit
 
 **Not robust yet.** On the 300-step circuit (``benchmarks/association.py --quick``: another world
 draw) FastSLAM 2.0 with N = 100 fails for the same four filter seeds (precision 31 to 69 %, ATE 1.9
-to 3.3 times the known run's): there the pose error jumps from 1.6 m to 5 m at steps 32 to 34,
+to 3.3 times the known run's): there the pose error jumps from 1.6 m to 5 m at steps 31 to 33,
 before the first loop closure, while the particles disagree about landmarks first seen there (two
-of them 1.8 m apart), and the cloud collapses from 1.7 m to 0.2 m. Why is not yet understood.
+of them 1.8 m apart), and the cloud shrinks from 1.7 m to 0.2 m between steps 30 and 40. Why is not yet understood.
 """
 from __future__ import annotations
 
