@@ -3,6 +3,7 @@ cluttered circuit (issue 23's targets).
 
     .venv/bin/python benchmarks/association.py            # both parts (about a minute, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
+    .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
 (``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the
@@ -24,6 +25,15 @@ ratio of the ATE to the known-association filter's; each also with ``drop_ambigu
 pairings whose landmark has a second return in its gate kept). ``--other-draws N`` repeats the
 circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
 far they hold.
+
+**FastSLAM on the same circuit** (the target: FastSLAM 2.0, the registry's default, N = 100;
+beside it FastSLAM 1.0 with N = 100), each particle associating by maximum likelihood in its own
+map (``association="nn"``, :mod:`slamedu.estimators.filters.fastslam_association`), against the
+same filter with the true association: precision, recall, mapped/spurious/missed, ATE and its
+ratio (target: within 25 %); then FastSLAM 2.0 with the filter's seeds 1..3 on the same data (its
+particles' draws: how far the target holds). ``--fastslam-steps`` shortens its circuit (the
+1000-step part takes about four minutes on one core). The circuit closes a loop every 64 steps;
+what decides the result is whether the particles close it (the module's "Loop closures").
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -116,16 +126,43 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
     return rows, data
 
 
+def circuit_fastslam(n_steps: int = 1000, n_particles: int = 100, version: int = 2, seed: int = 0,
+                     filter_seed: int = 0) -> list[dict]:
+    """FastSLAM known / per-particle maximum likelihood on the cluttered circuit of
+    :func:`circuit_association` (world and draws ``seed``, the filter's own ``filter_seed``); one row each."""
+    scenario = se.scenarios.circuit(n_steps, 50, seed=seed)
+    data = se.simulate(scenario, seed=seed, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    known, model = data.with_true_identities(), scenario.model()
+    rows = []
+    for association, d in (("known", known), ("nn", data)):
+        est = se.FastSLAM(model, n_particles=n_particles, version=version, seed=filter_seed, progress=False,
+                          association=association).run(d)
+        rows.append({"association": association if association == "known" else "ml per particle",
+                     "ate": metrics.ate(est, d), "runtime_s": est.runtime_s, **metrics.association_scores(est, d)})
+    for row in rows:
+        row["ate_ratio"] = row["ate"] / rows[0]["ate"]
+    return rows
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a 300-step circuit instead of 1000 steps")
     parser.add_argument("--other-draws", type=int, default=4,
                         help="also run the circuit with seeds 1..N (landmarks and noise), one line each (default 4)")
+    parser.add_argument("--fastslam-steps", type=int, default=None,
+                        help="FastSLAM's circuit length (default: the EKF's, 1000 or 300 with --quick)")
+    parser.add_argument("--only-fastslam", action="store_true", help="only the FastSLAM part")
     args = parser.parse_args(argv)
     command = COMMAND + (" --quick" if args.quick else "") + \
-        (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "")
+        (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "") + \
+        (f" --fastslam-steps {args.fastslam_steps}" if args.fastslam_steps else "") + \
+        (" --only-fastslam" if args.only_fastslam else "")
 
     print(f"$ {command}\n")
+    n_steps = 300 if args.quick else 1000
+    if args.only_fastslam:
+        fastslam_part(args.fastslam_steps or n_steps)
+        return
     step = jcbb_step_timing()
     print(f"JCBB on one step: 10 measurements against {step['n_landmarks']} mapped landmarks (EKF joint state, "
           "1 thread)")
@@ -140,7 +177,6 @@ def main(argv=None) -> None:
     for k, (count, mean, worst) in step["nodes_by_k"].items():
         print(f"   {k:2d}  {count:5d}  {mean:10.1f}  {worst:5d}")
 
-    n_steps = 300 if args.quick else 1000
     print(f"\nEKF-SLAM on the {n_steps}-step circuit, 50 landmarks, detection probability 0.9, "
           "0.5 clutter per step (seed 0)")
     rows, data = circuit_association(n_steps=n_steps)
@@ -167,6 +203,34 @@ def main(argv=None) -> None:
             print(f"  {seed:4d}  {100 * j['precision']:13.2f}%  {100 * j['recall']:5.2f}%  {j['n_spurious']:8d}  "
                   f"{j['ate_ratio']:11.3f}  |  {100 * n['precision']:11.2f}%  {100 * n['recall']:5.2f}%  "
                   f"{n['n_spurious']:8d}  {n['ate_ratio']:11.3f}")
+    fastslam_part(args.fastslam_steps or n_steps)
+    sys.stdout.flush()
+
+
+def fastslam_part(n_steps: int, other_seeds: int = 3) -> None:
+    print(f"\nFastSLAM on the {n_steps}-step circuit (the same world and draws, seed 0); the target is "
+          "FastSLAM 2.0 (the registry's default), N = 100; FastSLAM 1.0 with N = 100 beside it")
+    header = "  version  N    association       precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)"
+    print(header)
+    target = None
+    for version, n_particles in ((2, 100), (1, 100)):
+        rows = circuit_fastslam(n_steps, n_particles=n_particles, version=version)
+        for row in rows:
+            print(f"  {version:7d}  {n_particles:3d}  {row['association']:16s}  {100 * row['precision']:8.2f}%  "
+                  f"{100 * row['recall']:5.2f}%  {row['n_mapped']:6d}  {row['n_spurious']:8d}  {row['n_missed']:6d}  "
+                  f"{row['ate']:8.3f}  {row['ate_ratio']:11.3f}  {row['runtime_s']:7.2f}")
+        sys.stdout.flush()
+        target = rows[1]["ate_ratio"] if target is None else target
+    print(f"  target: FastSLAM (2.0, N = 100) ATE within 25 % of known: {100 * (target - 1):+.1f} % "
+          f"({'met' if target <= 1.25 else 'NOT met'})")
+    if other_seeds:
+        print(f"\n  FastSLAM 2.0, N = 100, other filter seeds (the same data): known ATE | per particle")
+        print("  filter seed  known ATE  precision  recall  spurious   ATE (m)  ATE / known")
+        for seed in range(1, other_seeds + 1):
+            known, mine = circuit_fastslam(n_steps, filter_seed=seed)
+            print(f"  {seed:11d}  {known['ate']:9.3f}  {100 * mine['precision']:8.2f}%  {100 * mine['recall']:5.2f}%  "
+                  f"{mine['n_spurious']:8d}  {mine['ate']:8.3f}  {mine['ate_ratio']:11.3f}")
+            sys.stdout.flush()
     sys.stdout.flush()
 
 
