@@ -140,7 +140,31 @@ class ParticleInfo(RunInfo):
 
 
 @dataclass(eq=False, repr=False)
-class GaussNewtonInfo(RunInfo):
+class SmootherInfo(RunInfo):
+    """What every smoother adds with unknown association (``association="nn"`` or ``"jcbb"``,
+    :mod:`slamedu.estimators.smoothers.reassociation`); None (not keys) with known association.
+
+    ``association`` (K,): each measurement's landmark in the estimate's map (-1: none);
+    ``association_strategy``; ``association_rounds``: the re-associations made;
+    ``association_changes`` (rounds,): the measurements each changed; ``association_converged``: the
+    last changed none; ``start_association`` (K,): the filter's, where the loop started;
+    ``n_new_landmarks``, ``n_dropped_landmarks``, ``n_merged_landmarks``: landmarks started, dropped
+    and merged into their twins over all rounds.
+    """
+
+    association: np.ndarray = None
+    association_strategy: str = None
+    association_rounds: int = None
+    association_changes: np.ndarray = None
+    association_converged: bool = None
+    start_association: np.ndarray = None
+    n_new_landmarks: int = None
+    n_dropped_landmarks: int = None
+    n_merged_landmarks: int = None
+
+
+@dataclass(eq=False, repr=False)
+class GaussNewtonInfo(SmootherInfo):
     """The Gauss-Newton smoother (timings ``optimise_s``, ``laplace_s``).
 
     ``strategy``; ``objective_history``: f at the start and after every iteration;
@@ -174,7 +198,7 @@ class GaussNewtonInfo(RunInfo):
 
 
 @dataclass(eq=False, repr=False)
-class VariationalInfo(RunInfo):
+class VariationalInfo(SmootherInfo):
     """The variational smoother.
 
     ``elbo_history``: one ELBO per iteration (nats); ``elbo``: the final one; ``family``,
@@ -203,7 +227,7 @@ class VariationalInfo(RunInfo):
 
 
 @dataclass(eq=False, repr=False)
-class FixedLagInfo(RunInfo):
+class FixedLagInfo(SmootherInfo):
     """The fixed-lag smoother.
 
     ``step_iterations`` (T,): Gauss-Newton steps taken at each step (the converged last one

@@ -31,6 +31,7 @@ The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})
 """
 from __future__ import annotations
 
+import copy
 import time
 import warnings
 from dataclasses import replace
@@ -51,6 +52,8 @@ from ..posteriors import LaplacePosterior
 from ..registry import EstimatorSpec, register
 from ..results import GaussNewtonInfo
 from ...linalg import SlamStructure
+from ...association import STRATEGIES as ASSOCIATIONS
+from . import reassociation
 
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
@@ -106,6 +109,16 @@ class GaussNewtonSmoother:
         wrapped). ``False`` reproduces the seed notebook, for teaching.
     progress : bool
         Show a tqdm bar for long solves.
+    association : ``"known"`` (default: the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"``
+        With unknown association the smoother starts from EKF-SLAM's associations (same strategy),
+        then re-associates every step at its estimate and re-solves until the associations stop
+        changing (:mod:`slamedu.estimators.smoothers.reassociation`); ``info`` adds the association
+        record (:class:`~slamedu.estimators.results.SmootherInfo`). A robust ``obs_loss`` on the model
+        limits what a wrong association does before it is repaired.
+    association_gate, landmark_life : the gate probability :math:`\alpha` and the new-landmark rule
+        and life cycle (:class:`slamedu.association.LifeCycle`), as EKF-SLAM's.
+    max_association_rounds : int
+        The most re-associations (each followed by a solve).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` (``kind="smoother"``) whose ``info`` is a
     :class:`~slamedu.estimators.results.GaussNewtonInfo`: ``iterations``; ``converged`` (True only
@@ -120,8 +133,10 @@ class GaussNewtonSmoother:
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str = "dogleg", gradient_tolerance: float = 1e-3, initial_radius=None,
                  incremental: int | None = 400, incremental_iterations: int = 10,
-                 reuse_factorisation: bool = True):
+                 reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
+                 landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS):
         self.model = base.model(model)
+        reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
         self.gradient_tolerance = positive_scalar("gradient_tolerance", gradient_tolerance)
@@ -145,7 +160,14 @@ class GaussNewtonSmoother:
         poses, landmarks at their first sighting), an :class:`~slamedu.Estimate` (e.g. an EKF's,
         to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
         """
-        base.dataset(data, self.model, who=type(self).__name__)
+        if self.association != "known":
+            base.dataset(data, self.model, identities=False)
+            known = copy.copy(self)
+            # its map is its own: as many landmarks as the associations found, not the model's M
+            known.association, known.progress, known.model = "known", False, self.model.replace(n_landmarks=None)
+            return reassociation.run_reassociating(self, lambda part, warm: known.run(part, initial=warm), data,
+                                                   initial)
+        base.dataset(data, self.model, who="GaussNewtonSmoother(association='known')")
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
@@ -221,5 +243,6 @@ register(EstimatorSpec(
     public_name="GaussNewtonSmoother",
     theory="theory/gauss_newton.md",
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
-    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
+    associations=ASSOCIATIONS,
+    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress, association=options.association),
 ))
