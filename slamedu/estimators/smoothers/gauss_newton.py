@@ -119,6 +119,9 @@ class GaussNewtonSmoother:
         and life cycle (:class:`slamedu.association.LifeCycle`), as EKF-SLAM's.
     max_association_rounds : int
         The most re-associations (each followed by a solve).
+    association_loss : ``"cauchy"`` (default), ``"huber"`` or None
+        With unknown association, the observation loss of the solves where the model's is Gaussian
+        (None: the model's own; a robust model loss is always kept).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` (``kind="smoother"``) whose ``info`` is a
     :class:`~slamedu.estimators.results.GaussNewtonInfo`: ``iterations``; ``converged`` (True only
@@ -134,9 +137,11 @@ class GaussNewtonSmoother:
                  strategy: str = "dogleg", gradient_tolerance: float = 1e-3, initial_radius=None,
                  incremental: int | None = 400, incremental_iterations: int = 10,
                  reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
-                 landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS):
+                 landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS,
+                 association_loss: str | None = "cauchy"):
         self.model = base.model(model)
-        reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds)
+        reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
+                                association_loss)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
         self.gradient_tolerance = positive_scalar("gradient_tolerance", gradient_tolerance)
@@ -163,8 +168,7 @@ class GaussNewtonSmoother:
         if self.association != "known":
             base.dataset(data, self.model, identities=False)
             known = copy.copy(self)
-            # its map is its own: as many landmarks as the associations found, not the model's M
-            known.association, known.progress, known.model = "known", False, self.model.replace(n_landmarks=None)
+            known.association, known.progress, known.model = "known", False, reassociation.solve_model(self)
             return reassociation.run_reassociating(self, lambda part, warm: known.run(part, initial=warm), data,
                                                    initial)
         base.dataset(data, self.model, who="GaussNewtonSmoother(association='known')")

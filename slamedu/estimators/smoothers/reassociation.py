@@ -26,9 +26,13 @@ association (Gauss-Newton, the variational families, the fixed-lag smoother):
 At a loop closure the filter decides with the widest gates and the poorest pose, and a wrong pairing
 there bends everything it does after; the smoothed path and map, fitted to all the other
 measurements, put the wrong pairing far outside its gate, and the next round pairs it right. A
-robust observation loss (the model's ``obs_loss="huber"`` or ``"cauchy"``) limits what one wrong
-association does to a solve before it is repaired: its pull is bounded, where the Gaussian loss's
-grows with the residual.
+robust observation loss limits what one wrong association does to a solve before it is repaired: its
+pull is bounded, where the Gaussian loss's grows with the residual. The solves inside the loop use
+the smoother's ``association_loss`` (``"cauchy"`` by default; None: the model's own) where the
+model's loss is Gaussian (:func:`solve_model`). On the 1000-step circuit of
+``benchmarks/association.py`` (seed 3, where EKF-SLAM with JCBB doubles 12 landmarks) the Cauchy
+loss repairs every association in 4 rounds; the Gaussian loss, pulled further by the wrong ones
+first, needs more.
 
 The returned estimate is the last solve's, its map the landmarks of the last associations; its
 ``info`` (the smoother's own record) adds ``association`` (K,) each measurement's landmark in that
@@ -50,23 +54,38 @@ from ...association.lifecycle import CONFIRMED
 from ...association import STRATEGIES
 from ...association.compatibility import gate_probability
 from ...data import Dataset, Estimate
+from ...models import OBS_LOSSES
 from ...validation import choice, positive_int
 from ..filters.ekf import EKFSLAM
 from ..filters.ekf_association import NEAR
 
 #: The most re-associations a smoother makes by default.
-MAX_ROUNDS = 5
+MAX_ROUNDS = 10
 
 
-def configure(smoother, association: str, association_gate: float, landmark_life, max_association_rounds: int):
+def configure(smoother, association: str, association_gate: float, landmark_life, max_association_rounds: int,
+              association_loss: str | None = "cauchy"):
     """Check the association options and set them on ``smoother`` (``association``,
-    ``association_gate``, ``landmark_life``, ``max_association_rounds``): the four every smoother takes."""
+    ``association_gate``, ``landmark_life``, ``max_association_rounds``, ``association_loss``): what
+    every smoother takes."""
     smoother.association = choice("association", association, STRATEGIES)
+    smoother.association_loss = None if association_loss is None else choice(
+        "association_loss", association_loss, tuple(loss for loss in OBS_LOSSES if loss != "gaussian"))
     smoother.association_gate = gate_probability("association_gate", association_gate)
     smoother.landmark_life = LifeCycle() if landmark_life is None else landmark_life
     if not isinstance(smoother.landmark_life, LifeCycle):
         raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
     smoother.max_association_rounds = positive_int("max_association_rounds", max_association_rounds)
+
+
+def solve_model(smoother):
+    """The model of ``smoother``'s known-association solves inside the loop: its map its own (as many
+    landmarks as the associations found, not the model's M), and its observation loss
+    ``association_loss`` where the model's is Gaussian (a robust model loss is kept)."""
+    model = smoother.model.replace(n_landmarks=None)
+    if smoother.association_loss is not None and model.obs_loss == "gaussian":
+        model = model.replace(obs_loss=smoother.association_loss)
+    return model
 
 
 def start_association(model, data: Dataset, initial, strategy: str, gate: float, rules: LifeCycle):
