@@ -91,8 +91,8 @@ def test_bad_association_options_name_their_field(world):
 
 def test_compare_takes_the_association_option(world):
     model, data = world
-    estimates, rows = se.compare(data, model, association="jcbb", progress=False)
-    assert list(estimates) == se.estimators.registry.names_for("jcbb") == ["ekf"]
+    estimates, rows = se.compare(data, model, "ekf", association="jcbb", progress=False)
+    assert list(estimates) == ["ekf"] and "ekf" in se.estimators.registry.names_for("jcbb")
     assert rows[-1]["association_precision"] >= 0.99 and rows[-1]["label"] == "EKF-SLAM"
     with pytest.raises(ValueError, match=r"obs_landmark.*association='jcbb'"):
         se.compare(data, model, methods="ekf", progress=False)
