@@ -170,8 +170,9 @@ def test_compare_with_unknown_association(tmp_path, capsys):
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
     assert "EKF-SLAM" in out and "precision" in out and "spurious" in out and "FastSLAM" not in out
+    assert "Gauss-Newton" in out  # the smoother re-associates: it takes the option too
     assert "clutter" in _fails(["compare", "--scenario", "circuit", "--steps", "50", "--clutter", "0.5",
                                 "--out", str(tmp_path), "--quiet"], capsys)
-    err = _fails(["compare", "--association", "nn", "--methods", "ekf,gauss-newton", "--out", str(tmp_path),
+    err = _fails(["compare", "--association", "nn", "--methods", "ekf,iekf", "--out", str(tmp_path),
                   "--quiet"], capsys)
-    assert "--association" in err and "gauss-newton" in err and "use ekf" in err
+    assert "--association" in err and "iekf" in err and "use ekf" in err
