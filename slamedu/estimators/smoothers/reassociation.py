@@ -113,12 +113,18 @@ def labelled(data: Dataset, association, n_landmarks: int) -> Dataset:
 
 
 def reassociate(model, data: Dataset, estimate: Estimate, previous, strategy: str, gate: float,
-                rules: LifeCycle):
+                rules: LifeCycle, banned=None):
     """One re-association of every measurement at ``estimate`` (module docstring, step 3).
 
-    Returns ``(association (K,), landmarks (N', 2), changes, n_new, n_dropped)``: the new association
-    in the new map (the old landmarks kept, renumbered in order, then the confirmed new ones), and
-    how many measurements changed landmark against ``previous`` (in the old map's numbering)."""
+    Returns ``(association (K,), landmarks (N', 2), changes, n_new, n_dropped, n_merged, orphans)``: the
+    new association in the new map (the old landmarks kept, renumbered in order, then the confirmed
+    new ones), how many measurements changed landmark against ``previous`` (in the old map's
+    numbering), the landmarks started, dropped and merged, and ``orphans`` (K,) bool: the measurements
+    of the landmarks dropped. ``banned`` (K,) bool: measurements that may not start a landmark (the
+    orphans of earlier rounds: a landmark of clutter, started from a few returns that a tentative
+    landmark's wide gate accepts and dropped once solved, would otherwise be started and dropped
+    in turn for ever)."""
+    banned = np.zeros(data.n_obs, dtype=bool) if banned is None else np.asarray(banned, dtype=bool)
     sensor, r = model.sensor, model.obs_noise
     threshold = chi2_threshold(gate, 2)
     new_threshold = chi2_threshold(rules.new_landmark_gate, 2)
@@ -166,7 +172,7 @@ def reassociate(model, data: Dataset, estimate: Estimate, previous, strategy: st
             assigned = chosen_all[chosen_all >= 0]
             fresh_tracks = assigned[assigned >= n_old] - n_old
             tracks.seen(fresh_tracks)
-            for k in np.flatnonzero(new_landmarks(d2, chosen_all, rules.new_landmark_gate)):
+            for k in np.flatnonzero(new_landmarks(d2, chosen_all, rules.new_landmark_gate) & ~banned[lo:hi]):
                 g_pose, g_z = sensor.inverse_jacobians(pose, zs[k])
                 block = g_pose @ pose_cov @ g_pose.T + g_z @ r @ g_z.T
                 means.append(sensor.inverse(pose, zs[k]))
@@ -184,11 +190,13 @@ def reassociate(model, data: Dataset, estimate: Estimate, previous, strategy: st
     keep[n_old:] &= tracks.status == CONFIRMED
     association = np.where(keep[np.maximum(association, 0)], association, -1)
     changes = int(np.sum(association != np.asarray(previous)))
-    n_dropped = int(np.sum(~keep[:n_old])) - n_merged
+    dropped = ~keep[:n_old] & (survivor == np.arange(n_old))
+    previous = np.asarray(previous)
+    orphans = (previous >= 0) & dropped[np.maximum(previous, 0)]
     index = np.full(len(means) + 1, -1)  # the last entry answers association == -1
     index[np.flatnonzero(keep)] = np.arange(int(keep.sum()))
-    return (index[association], np.array(means)[keep].reshape(-1, 2), changes, int(keep[n_old:].sum()), n_dropped,
-            n_merged)
+    return (index[association], np.array(means)[keep].reshape(-1, 2), changes, int(keep[n_old:].sum()),
+            int(dropped.sum()), n_merged, orphans)
 
 
 def twins(landmarks, landmark_covs, joint, association, obs_step, gate: float, sighting_noise) -> np.ndarray:
@@ -310,19 +318,26 @@ def run_reassociating(smoother, solve, data: Dataset, initial=None) -> Estimate:
     index[used] = np.arange(len(used))
     association, landmarks = index[association], np.asarray(landmarks)[used].reshape(-1, 2)
     estimate = solve(labelled(data, association, len(landmarks)), _warm(poses, landmarks))
-    changes, n_new, n_dropped, n_merged, converged = [], 0, 0, 0, False
+    changes, n_new, n_dropped, n_merged, converged, cycle = [], 0, 0, 0, False, 0
+    banned, seen = np.zeros(data.n_obs, dtype=bool), [association]
     for _ in range(smoother.max_association_rounds):
-        association_next, landmarks, changed, new, dropped, merged = reassociate(
-            model, data, estimate, association, strategy, gate, rules)
+        association_next, landmarks, changed, new, dropped, merged, orphans = reassociate(
+            model, data, estimate, association, strategy, gate, rules, banned)
         changes.append(changed)
         n_new, n_dropped, n_merged = n_new + new, n_dropped + dropped, n_merged + merged
+        banned |= orphans
         if changed == 0:
             converged = True
             break
+        cycle = next((len(seen) - k for k, old in enumerate(seen) if np.array_equal(old, association_next)), 0)
+        if cycle:  # back to the associations of an earlier round: they would repeat
+            break
         association = association_next
+        seen.append(association)
         estimate = solve(labelled(data, association, len(landmarks)), _warm(estimate.poses, landmarks))
     runtime = time.perf_counter() - start
     reason = (f"associations unchanged after {len(changes)} re-association(s)" if converged else
+              f"associations in a cycle of {cycle} rounds after {len(changes)} re-associations" if cycle else
               f"associations still changing after {len(changes)} re-associations (max_association_rounds)")
     info = replace(estimate.info, association=association, association_strategy=strategy,
                    association_rounds=len(changes), association_changes=np.array(changes, dtype=int),
