@@ -1,7 +1,7 @@
 """Who is who, measured: JCBB's cost on one step, and the EKF with unknown association on a
 cluttered circuit (issue 23's targets).
 
-    .venv/bin/python benchmarks/association.py            # both parts (about a minute, one core)
+    .venv/bin/python benchmarks/association.py            # every part (a few minutes, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
@@ -24,6 +24,12 @@ ratio of the ATE to the known-association filter's; each also with ``drop_ambigu
 pairings whose landmark has a second return in its gate kept). ``--other-draws N`` repeats the
 circuit for seeds 1..N, one line each: the targets are stated for seed 0, the other draws show how
 far they hold.
+
+**Gauss-Newton with re-association** on the same circuits: started from EKF-SLAM's JCBB associations
+and map, re-associated at its own estimate and re-solved until the associations stop changing
+(:mod:`slamedu.estimators.smoothers.reassociation`), against Gauss-Newton told the true association
+(started from the known-association EKF) and against the filter it started from: precision, recall,
+spurious landmarks, ATE, the rounds and the measurements each round changed.
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -116,6 +122,35 @@ def circuit_association(n_steps: int = 1000, n_landmarks: int = 50, detection_pr
     return rows, data
 
 
+def smoother_reassociation(n_steps: int = 1000, n_landmarks: int = 50, detection_probability: float = 0.9,
+                           clutter_rate: float = 0.5, seed: int = 0) -> dict:
+    """Gauss-Newton re-associating from EKF-SLAM (JCBB) against Gauss-Newton with known association and
+    against that filter, on one cluttered circuit; a dict of rows by name."""
+    scenario = se.scenarios.circuit(n_steps, n_landmarks, seed=seed)
+    data = se.simulate(scenario, seed=seed, identities=False, detection_probability=detection_probability,
+                       clutter_rate=clutter_rate)
+    known, model = data.with_true_identities(), scenario.model()
+    ekf = se.EKFSLAM(model, progress=False, association="jcbb").run(data)
+    reference = se.GaussNewtonSmoother(model, progress=False).run(
+        known, initial=se.EKFSLAM(model, progress=False).run(known))
+    smoothed = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+    rows = {}
+    for name, est, on in (("EKF-SLAM, jcbb", ekf, data), ("Gauss-Newton, known", reference, known),
+                          ("Gauss-Newton, re-associated", smoothed, data)):
+        rows[name] = {"ate": metrics.ate(est, on), "runtime_s": est.runtime_s, **metrics.association_scores(est, on)}
+    rows["Gauss-Newton, re-associated"].update(
+        rounds=smoothed.info.association_rounds, changes=smoothed.info.association_changes.tolist(),
+        converged=smoothed.info.association_converged, merged=smoothed.info.n_merged_landmarks)
+    return rows
+
+
+def _smoother_line(rows) -> str:
+    re, kn, ekf = rows["Gauss-Newton, re-associated"], rows["Gauss-Newton, known"], rows["EKF-SLAM, jcbb"]
+    return (f"{100 * ekf['precision']:7.2f}%  {ekf['ate']:6.3f}  |  {100 * re['precision']:7.2f}%  "
+            f"{100 * re['recall']:6.2f}%  {re['n_spurious']:3d}  {re['ate']:6.3f}  {kn['ate']:6.3f}  "
+            f"{re['ate'] / kn['ate']:6.3f}  {str(re['changes']):22s} {'yes' if re['converged'] else 'NO'}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a 300-step circuit instead of 1000 steps")
@@ -167,6 +202,27 @@ def main(argv=None) -> None:
             print(f"  {seed:4d}  {100 * j['precision']:13.2f}%  {100 * j['recall']:5.2f}%  {j['n_spurious']:8d}  "
                   f"{j['ate_ratio']:11.3f}  |  {100 * n['precision']:11.2f}%  {100 * n['recall']:5.2f}%  "
                   f"{n['n_spurious']:8d}  {n['ate_ratio']:11.3f}")
+
+    print(f"\nGauss-Newton re-associating from EKF-SLAM (JCBB) on the same {n_steps}-step circuits "
+          "(association_loss='cauchy', the default)")
+    print("  seed  EKF prec.  ATE   |  GN prec.  recall  spur.  ATE  known ATE  ratio  changes per round       "
+          "converged")
+    smoothers = {}
+    for seed in range(0, args.other_draws + 1):
+        smoothers[seed] = smoother_reassociation(n_steps=n_steps, seed=seed)
+        print(f"  {seed:4d}  {_smoother_line(smoothers[seed])}")
+        sys.stdout.flush()
+    first = smoothers[0]
+    re, kn, ekf = first["Gauss-Newton, re-associated"], first["Gauss-Newton, known"], first["EKF-SLAM, jcbb"]
+    print(f"\n  targets (seed 0): Gauss-Newton re-associated within 10 % of known association: "
+          f"{100 * (re['ate'] / kn['ate'] - 1):+.1f} % ({'met' if re['ate'] <= 1.10 * kn['ate'] else 'NOT met'}); "
+          f"no worse than the filter it started from: ATE {re['ate']:.3f} vs {ekf['ate']:.3f} m "
+          f"({'met' if re['ate'] <= ekf['ate'] else 'NOT met'}), precision {100 * re['precision']:.2f} % vs "
+          f"{100 * ekf['precision']:.2f} %")
+    worst = max(row["Gauss-Newton, re-associated"]["ate"] / row["Gauss-Newton, known"]["ate"] for row in smoothers.values())
+    print(f"  over seeds 0..{args.other_draws}: worst ATE ratio to known {worst:.3f}; "
+          f"re-association's precision below the filter's on seeds "
+          f"{[s for s, row in smoothers.items() if row['Gauss-Newton, re-associated']['precision'] < row['EKF-SLAM, jcbb']['precision']] or 'none'}")
     sys.stdout.flush()
 
 
