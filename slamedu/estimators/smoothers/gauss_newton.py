@@ -31,7 +31,6 @@ The **Laplace approximation** of the posterior is :math:`N(\hat x, \Lambda^{-1})
 """
 from __future__ import annotations
 
-import copy
 import time
 import warnings
 from dataclasses import replace
@@ -166,11 +165,7 @@ class GaussNewtonSmoother:
         to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
         """
         if self.association != "known":
-            base.dataset(data, self.model, identities=False)
-            known = copy.copy(self)
-            known.association, known.progress, known.model = "known", False, reassociation.solve_model(self)
-            return reassociation.run_reassociating(self, lambda part, warm: known.run(part, initial=warm), data,
-                                                   initial)
+            return reassociation.run_unknown(self, data, initial)
         base.dataset(data, self.model, who="GaussNewtonSmoother(association='known')")
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)

@@ -43,6 +43,7 @@ map (-1: none), ``association_strategy``, ``association_rounds`` (re-association
 """
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import replace
 
@@ -54,6 +55,9 @@ from ...association.lifecycle import CONFIRMED
 from ...association import STRATEGIES
 from ...association.compatibility import gate_probability
 from ...data import Dataset, Estimate
+from ...factors import FactorGraph
+from ...linalg import SlamStructure
+from .. import base
 from ...models import OBS_LOSSES
 from ...validation import choice, positive_int
 from ..filters.ekf import EKFSLAM
@@ -131,7 +135,7 @@ def reassociate(model, data: Dataset, estimate: Estimate, previous, strategy: st
     old = np.asarray(estimate.landmarks, dtype=float).reshape(-1, 2)
     n_old = len(old)
     means, covs = list(old), list(np.asarray(estimate.landmark_covs, dtype=float).reshape(-1, 2, 2))
-    joint = joint_covariance(estimate)
+    joint = joint_covariance(estimate, model, labelled(data, np.asarray(previous), n_old))
     survivor = twins(old, np.array(covs), joint, previous, data.obs_step, gate,
                      sighting_noise(sensor, r, estimate.poses, data, previous, n_old))
     tracks = Tracks(rules)  # the landmarks started in this round (ids n_old + track id)
@@ -222,7 +226,7 @@ def twins(landmarks, landmark_covs, joint, association, obs_step, gate: float, s
         return survivor
     covs = np.asarray(landmark_covs, dtype=float)[:n]
     if joint is not None:
-        full = joint[1].reshape(n, 2, n, 2).transpose(0, 2, 1, 3)  # (n, n, 2, 2): Sigma_ab
+        full = joint[2].reshape(n, 2, n, 2).transpose(0, 2, 1, 3)  # (n, n, 2, 2): Sigma_ab
     else:
         full = np.zeros((n, n, 2, 2))
         full[np.arange(n), np.arange(n)] = covs
@@ -265,23 +269,31 @@ def sighting_noise(sensor, obs_noise, poses, data: Dataset, association, n: int)
     return total / counts[:, None, None]
 
 
-def joint_covariance(estimate: Estimate):
-    r"""``(pose_landmark (T, 3, 2N), landmark (2N, 2N))``: the columns :math:`\Sigma_{x, m}` of the
+def joint_covariance(estimate: Estimate, model=None, data: Dataset | None = None):
+    r"""``(pose (T, 3, 3), pose_landmark (T, 3, 2N), landmark (2N, 2N))``: the pose marginals and the columns :math:`\Sigma_{x, m}` of the
     estimate's posterior covariance, every pose against every landmark and the map's joint
-    covariance, by 2N solves with its factorisation (a Laplace posterior's); None when the posterior
-    has none (the step's covariance is then block diagonal: the marginals alone).
+    covariance, by 2N solves with a factorisation of its information: a Laplace posterior's own, else
+    (a variational fit) the Laplace information :math:`J^\top J` of ``model`` and the labelled ``data``
+    at the estimate's mean. None when neither is at hand (the step's covariance is then block
+    diagonal: the marginals alone).
 
     The marginals alone overstate what the association needs: the smoothed pose and map share the
     uncertainty of where the whole run lies (the gauge of the start), which cancels in the
     innovation :math:`z - h(s_t, m_j)` only through the cross terms :math:`\Sigma_{s_t m_j}`."""
     factor = getattr(estimate.posterior, "factor", None)
     T, n = estimate.n_steps, estimate.n_landmarks
-    if factor is None or not hasattr(factor, "solve") or n == 0:
+    if n == 0:
         return None
+    if factor is None or not hasattr(factor, "solve"):
+        if model is None or data is None:
+            return None
+        graph = FactorGraph(model.replace(n_landmarks=None), data)
+        information = graph.information(graph.pack(estimate.poses, estimate.landmarks))
+        factor = SlamStructure(T, n, data.obs_step, data.obs_landmark).factorize(information, method="schur")
     unit = np.zeros((3 * T + 2 * n, 2 * n))
     unit[3 * T + np.arange(2 * n), np.arange(2 * n)] = 1.0
     columns = factor.solve(unit)
-    return columns[: 3 * T].reshape(T, 3, 2 * n), columns[3 * T:]
+    return factor.marginals()[0], columns[: 3 * T].reshape(T, 3, 2 * n), columns[3 * T:]
 
 
 def _step_covariance(joint, t, pose_cov, near, n_old, covs) -> np.ndarray:
@@ -296,11 +308,20 @@ def _step_covariance(joint, t, pose_cov, near, n_old, covs) -> np.ndarray:
         old = np.flatnonzero(near < n_old)
         rows = (2 * near[old][:, None] + np.arange(2)).ravel()
         at = 3 + (2 * old[:, None] + np.arange(2)).ravel()
-        pose_landmark, landmark = joint
+        cov[:3, :3], pose_landmark, landmark = joint[0][t], joint[1], joint[2]
         cov[:3, at] = pose_landmark[t][:, rows]
         cov[at, :3] = pose_landmark[t][:, rows].T
         cov[np.ix_(at, at)] = landmark[np.ix_(rows, rows)]
     return 0.5 * (cov + cov.T)
+
+
+def run_unknown(smoother, data: Dataset, initial=None) -> Estimate:
+    """``smoother.run(data, initial)`` with unknown association: :func:`run_reassociating` around a copy
+    of ``smoother`` with known association, quiet, with :func:`solve_model`'s model."""
+    base.dataset(data, smoother.model, identities=False)
+    known = copy.copy(smoother)
+    known.association, known.progress, known.model = "known", False, solve_model(smoother)
+    return run_reassociating(smoother, lambda part, warm: known.run(part, initial=warm), data, initial)
 
 
 def run_reassociating(smoother, solve, data: Dataset, initial=None) -> Estimate:

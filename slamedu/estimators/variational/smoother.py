@@ -91,6 +91,8 @@ from ..posteriors import VariationalPosterior
 from ..registry import EstimatorSpec, register
 from ..results import VariationalInfo
 from ..smoothers.initialisation import grown_start
+from ..smoothers import reassociation
+from ...association import STRATEGIES
 from .adam import DIVERGED_HINT, VariationalDiverged, fit_adam
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
 from .families import FAMILIES, GaussianFamily, Structured, make_family
@@ -155,6 +157,9 @@ class VariationalSmoother:
         mean from Gauss-Newton stretch by stretch (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`): one
         fit from raw dead reckoning can end in a wrong local optimum when the heading has drifted far
         (MR.CLAM robot 3, lesson 8). None: raw dead reckoning.
+    association, association_gate, landmark_life, max_association_rounds, association_loss : unknown
+        association as :class:`GaussNewtonSmoother`'s (:mod:`slamedu.estimators.smoothers.reassociation`:
+        each step re-associated with the Laplace covariance at q's mean).
     How the natural optimizer takes the expectations over q follows from the family: the mean field by
     Monte Carlo averages over fixed antithetic samples, so that it reaches its exact optimum; the
     structured and full-rank families by exactly sparse Gaussian VI
@@ -175,8 +180,12 @@ class VariationalSmoother:
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
                  tolerance: float | None = None, window: int = 100, seed: int = 0,
-                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400):
+                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400,
+                 association: str = "known", association_gate: float = 0.99, landmark_life=None,
+                 max_association_rounds: int = reassociation.MAX_ROUNDS, association_loss: str | None = "cauchy"):
         self.model = base.model(model)
+        reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
+                                association_loss)
         self.family = choice("family", family, FAMILIES)
         self.optimizer = choice("optimizer", optimizer, OPTIMIZERS)
         if self.optimizer == "adam" and self.family != "mean-field":
@@ -215,6 +224,8 @@ class VariationalSmoother:
         The returned estimate's ``posterior`` is a
         :class:`~slamedu.estimators.posteriors.VariationalPosterior`: samples of q and the ELBO's terms.
         """
+        if self.association != "known":
+            return reassociation.run_unknown(self, data, initial)
         base.dataset(data, self.model, who=type(self).__name__)
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
@@ -387,13 +398,15 @@ register(EstimatorSpec(
     public_name="VariationalSmoother",
     theory="theory/variational.md",
     summary="variational smoother, mean-field Gaussian q, fitted by maximising the ELBO (torch)",
+    associations=STRATEGIES,
     build=lambda model, options: VariationalSmoother(model, family="mean-field", seed=options.seed,
-                                                     progress=options.progress),
+                                                     progress=options.progress, association=options.association),
 ))
 register(EstimatorSpec(
     name="vi-structured", kind="smoother", label="structured VI", color="tab:red", order=41,
     theory="theory/variational.md",
     summary="exactly sparse Gaussian VI: q with the factor graph's sparse precision, fitted by cubature",
+    associations=STRATEGIES,
     build=lambda model, options: VariationalSmoother(model, family="structured", seed=options.seed,
-                                                     progress=options.progress),
+                                                     progress=options.progress, association=options.association),
 ))
