@@ -1,27 +1,30 @@
 r"""A smoother with unknown data association: start from a filter's associations, re-associate, re-solve.
 
 A filter commits to each association when it is made; a smoother sees every measurement at once and
-can revisit them. :func:`run_reassociating` wraps any smoother that solves a dataset with known
-association (Gauss-Newton, the variational families, the fixed-lag smoother):
+can revisit them. :func:`run_reassociating` wraps a smoother that solves a dataset with known
+association (Gauss-Newton and the variational families; :func:`run_unknown` is their
+``run`` with ``association="nn"`` or ``"jcbb"``):
 
-1. **start**: EKF-SLAM with the same association strategy (``"nn"`` or ``"jcbb"``) gives each
-   measurement a landmark of its own map (or none: clutter, ambiguous), and the map; the filter's
-   landmarks become the smoother's unknowns (or the associations of an ``initial`` estimate that
-   carries them, e.g. the one ``compare`` hands every smoother);
+1. **start**: EKF-SLAM with the same association strategy gives each measurement a landmark of its
+   own map (or none: clutter, ambiguous), and the map; the filter's landmarks become the smoother's
+   unknowns (or the associations of an ``initial`` estimate that carries them, e.g. the EKF-SLAM
+   estimate ``compare`` hands every smoother);
 2. **solve** the dataset those associations label (the unassociated measurements left out), from the
    filter's path and map, with the smoother's own ``run``;
-3. **re-associate** every step's measurements at the current estimate: the individual distances
-   :math:`D^2_{ij}` of every measurement against every landmark near the pose, with the smoothed
-   marginals :math:`\Sigma_{s_t}`, :math:`\Sigma_{m_j}` (the Laplace blocks for Gauss-Newton; block
-   diagonal: the pose-landmark cross terms are left out, which widens :math:`S_{ij}`), then JCBB or
-   nearest neighbour against the :math:`\chi^2_2(\alpha)` gate and the rule that drops ambiguous
-   pairings (:mod:`slamedu.association.search`); a measurement far from every landmark (the
-   new-landmark rule) starts a tentative landmark placed from the smoothed pose, which later steps
-   may take and the life cycle confirms or deletes (:mod:`slamedu.association.lifecycle`; the
-   steps are visited in time order); a landmark of the map left with fewer than ``confirm_after``
-   measurements is dropped (its measurements unassociated);
-4. **re-solve** from the current estimate, and repeat 3-4 until a re-association changes no
-   measurement's landmark, at most ``max_rounds`` times.
+3. **merge twins**: two landmarks no step saw together, which one sighting could not tell apart,
+   become one (:func:`twins`; a filter that missed a re-sighting started the second);
+4. **re-associate** every step's measurements at the current estimate: the distances
+   :math:`D^2_{ij}` of every measurement against every landmark near the pose, with the joint
+   covariance of the pose and those landmarks (:func:`joint_covariance`: the Laplace covariance's
+   blocks, cross terms included), then JCBB or nearest neighbour against the :math:`\chi^2_2(\alpha)`
+   gate and the rule that drops ambiguous pairings (:mod:`slamedu.association.search`), the map's
+   landmarks first; a measurement far from every landmark (the new-landmark rule) starts a tentative
+   landmark placed from the smoothed pose, which later steps may take and the life cycle confirms
+   or deletes (:mod:`slamedu.association.lifecycle`; the steps are visited in time order); a landmark
+   of the map left with fewer than ``confirm_after`` measurements is dropped (its measurements
+   unassociated, and barred from starting another);
+5. **re-solve** from the current estimate, and repeat 3-5 until a re-association changes no
+   measurement's landmark (or returns to an earlier round's), at most ``max_association_rounds`` times.
 
 At a loop closure the filter decides with the widest gates and the poorest pose, and a wrong pairing
 there bends everything it does after; the smoothed path and map, fitted to all the other

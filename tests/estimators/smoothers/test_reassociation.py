@@ -87,3 +87,15 @@ def test_compare_runs_the_smoother_with_the_option(world):
     estimates, rows = se.compare(data, model, "ekf,gauss-newton", association="jcbb", progress=False)
     assert rows[-1]["label"] == "Gauss-Newton (Laplace)" and rows[-1]["association_precision"] >= 0.99
     assert rows[-1]["association_precision"] > rows[-2]["association_precision"]
+
+
+@pytest.mark.parametrize("family", ["mean-field", "structured"])
+def test_the_variational_smoothers_reassociate_too(world, runs, family):
+    model, data = world
+    est = se.VariationalSmoother(model, family=family, progress=False, association="jcbb").run(data, initial=runs["ekf"])
+    scores = metrics.association_scores(est, data)
+    assert est.info.association_converged and est.info.association_changes[-1] == 0
+    assert scores["precision"] > metrics.association_scores(runs["ekf"], data)["precision"]
+    assert scores["precision"] >= 0.99 and scores["n_spurious"] == 0
+    assert metrics.ate(est, data) <= 1.10 * metrics.ate(runs["known"], data.with_true_identities())
+    assert "vi-structured" in se.estimators.registry.names_for("jcbb")
