@@ -3,7 +3,10 @@ r"""A smoother with unknown data association: start from a filter's associations
 A filter commits to each association when it is made; a smoother sees every measurement at once and
 can revisit them. :func:`run_reassociating` wraps a smoother that solves a dataset with known
 association (Gauss-Newton and the variational families; :func:`run_unknown` is their
-``run`` with ``association="nn"`` or ``"jcbb"``):
+``run`` with ``association="nn"`` or ``"jcbb"``). Not the fixed-lag smoother: its map and its
+lagged poses are not one estimate of the run (a pose left the window before the loop closed), and
+re-associating the whole run at them, tried on the circuit of the tests, loses most associations:
+an online smoother needs its re-association inside the window.
 
 1. **start**: EKF-SLAM with the same association strategy gives each measurement a landmark of its
    own map (or none: clutter, ambiguous), and the map; the filter's landmarks become the smoother's
