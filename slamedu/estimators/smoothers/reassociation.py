@@ -66,8 +66,10 @@ from ...linalg import SlamStructure
 from .. import base
 from ...models import OBS_LOSSES
 from ...validation import choice, positive_int
-from ..filters.ekf import EKFSLAM
-from ..filters.ekf_association import NEAR
+from .. import registry
+
+#: Landmarks farther than this many sensor ranges from the pose are not candidates (as in EKF-SLAM).
+NEAR = 1.5
 
 #: The most re-associations a smoother makes by default.
 MAX_ROUNDS = 10
@@ -98,17 +100,18 @@ def solve_model(smoother):
     return model
 
 
-def start_association(model, data: Dataset, initial, strategy: str, gate: float, rules: LifeCycle):
+def start_association(model, data: Dataset, initial, strategy: str):
     """``(association (K,), poses (T, 3), landmarks (N, 2))``: where the re-association starts: the
     associations and map of ``initial`` when it is an Estimate that carries them, else of EKF-SLAM
-    run with ``strategy``."""
+    (the registry's ``"ekf"``, its own gate and life cycle) run with ``strategy``."""
     if isinstance(initial, Estimate) and initial.info.get("association") is not None:
         association = np.asarray(initial.info["association"], dtype=int)
         if association.shape != (data.n_obs,) or initial.n_steps != data.n_steps:
             raise ValueError(f"initial: its info['association'] has shape {association.shape} and T="
                              f"{initial.n_steps}; the dataset has {data.n_obs} measurements and T={data.n_steps}")
         return association, initial.poses, initial.landmarks
-    ekf = EKFSLAM(model, progress=False, association=strategy, association_gate=gate, landmark_life=rules).run(data)
+    options = registry.Options(progress=False, association=strategy)
+    ekf = registry.get("ekf").build(model, options).run(data)
     return np.asarray(ekf.info["association"], dtype=int), ekf.poses, ekf.landmarks
 
 
@@ -337,7 +340,7 @@ def run_reassociating(smoother, solve, data: Dataset, initial=None) -> Estimate:
     model, strategy = smoother.model, smoother.association
     gate, rules = smoother.association_gate, smoother.landmark_life
     start = time.perf_counter()
-    association, poses, landmarks = start_association(model, data, initial, strategy, gate, rules)
+    association, poses, landmarks = start_association(model, data, initial, strategy)
     first = association.copy()
     # the filter's landmarks that no measurement kept are not unknowns
     used = np.unique(association[association >= 0])
