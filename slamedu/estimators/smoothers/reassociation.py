@@ -102,8 +102,9 @@ def solve_model(smoother):
 
 def start_association(model, data: Dataset, initial, strategy: str):
     """``(association (K,), poses (T, 3), landmarks (N, 2))``: where the re-association starts: the
-    associations and map of ``initial`` when it is an Estimate that carries them, else of EKF-SLAM
-    (the registry's ``"ekf"``, its own gate and life cycle) run with ``strategy``."""
+    associations and map of ``initial`` when it is an Estimate that carries them, else of the filter the
+    smoothers start from (``registry.Options().initial``: EKF-SLAM, its own gate and life cycle) run
+    with ``strategy``."""
     if isinstance(initial, Estimate) and initial.info.get("association") is not None:
         association = np.asarray(initial.info["association"], dtype=int)
         if association.shape != (data.n_obs,) or initial.n_steps != data.n_steps:
@@ -111,7 +112,7 @@ def start_association(model, data: Dataset, initial, strategy: str):
                              f"{initial.n_steps}; the dataset has {data.n_obs} measurements and T={data.n_steps}")
         return association, initial.poses, initial.landmarks
     options = registry.Options(progress=False, association=strategy)
-    ekf = registry.get("ekf").build(model, options).run(data)
+    ekf = registry.get(options.initial).build(model, options).run(data)
     return np.asarray(ekf.info["association"], dtype=int), ekf.poses, ekf.landmarks
 
 
