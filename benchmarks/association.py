@@ -29,7 +29,8 @@ far they hold.
 and map, re-associated at its own estimate and re-solved until the associations stop changing
 (:mod:`slamedu.estimators.smoothers.reassociation`), against Gauss-Newton told the true association
 (started from the known-association EKF) and against the filter it started from: precision, recall,
-spurious landmarks, ATE, the rounds and the measurements each round changed.
+spurious landmarks, ATE, the rounds and the measurements each round changed; the same for the
+structured variational smoother.
 
 One BLAS thread (set before numpy loads), one process.
 """
@@ -134,18 +135,21 @@ def smoother_reassociation(n_steps: int = 1000, n_landmarks: int = 50, detection
     reference = se.GaussNewtonSmoother(model, progress=False).run(
         known, initial=se.EKFSLAM(model, progress=False).run(known))
     smoothed = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+    vi_known = se.VariationalSmoother(model, family="structured", progress=False).run(known, initial=reference)
+    vi = se.VariationalSmoother(model, family="structured", progress=False, association="jcbb").run(data, initial=ekf)
     rows = {}
     for name, est, on in (("EKF-SLAM, jcbb", ekf, data), ("Gauss-Newton, known", reference, known),
-                          ("Gauss-Newton, re-associated", smoothed, data)):
+                          ("Gauss-Newton, re-associated", smoothed, data), ("structured VI, known", vi_known, known),
+                          ("structured VI, re-associated", vi, data)):
         rows[name] = {"ate": metrics.ate(est, on), "runtime_s": est.runtime_s, **metrics.association_scores(est, on)}
-    rows["Gauss-Newton, re-associated"].update(
-        rounds=smoothed.info.association_rounds, changes=smoothed.info.association_changes.tolist(),
-        converged=smoothed.info.association_converged, merged=smoothed.info.n_merged_landmarks)
+    for name, est in (("Gauss-Newton, re-associated", smoothed), ("structured VI, re-associated", vi)):
+        rows[name].update(rounds=est.info.association_rounds, changes=est.info.association_changes.tolist(),
+                          converged=est.info.association_converged, merged=est.info.n_merged_landmarks)
     return rows
 
 
-def _smoother_line(rows) -> str:
-    re, kn, ekf = rows["Gauss-Newton, re-associated"], rows["Gauss-Newton, known"], rows["EKF-SLAM, jcbb"]
+def _smoother_line(rows, smoother: str = "Gauss-Newton") -> str:
+    re, kn, ekf = rows[f"{smoother}, re-associated"], rows[f"{smoother}, known"], rows["EKF-SLAM, jcbb"]
     return (f"{100 * ekf['precision']:7.2f}%  {ekf['ate']:6.3f}  |  {100 * re['precision']:7.2f}%  "
             f"{100 * re['recall']:6.2f}%  {re['n_spurious']:3d}  {re['ate']:6.3f}  {kn['ate']:6.3f}  "
             f"{re['ate'] / kn['ate']:6.3f}  {str(re['changes']):22s} {'yes' if re['converged'] else 'NO'}")
@@ -219,6 +223,10 @@ def main(argv=None) -> None:
           f"no worse than the filter it started from: ATE {re['ate']:.3f} vs {ekf['ate']:.3f} m "
           f"({'met' if re['ate'] <= ekf['ate'] else 'NOT met'}), precision {100 * re['precision']:.2f} % vs "
           f"{100 * ekf['precision']:.2f} %")
+    print("\n  structured VI re-associating from the same EKF-SLAM (JCBB) run, against structured VI with known "
+          "association (started from Gauss-Newton's known-association MAP)")
+    for seed, row in smoothers.items():
+        print(f"  {seed:4d}  {_smoother_line(row, 'structured VI')}")
     worst = max(row["Gauss-Newton, re-associated"]["ate"] / row["Gauss-Newton, known"]["ate"] for row in smoothers.values())
     print(f"  over seeds 0..{args.other_draws}: worst ATE ratio to known {worst:.3f}; "
           f"re-association's precision below the filter's on seeds "
