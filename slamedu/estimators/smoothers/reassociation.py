@@ -14,7 +14,7 @@ an online smoother needs its re-association inside the window.
    estimate ``compare`` hands every smoother);
 2. **solve** the dataset those associations label (the unassociated measurements left out), from the
    filter's path and map, with the smoother's own ``run``;
-3. **merge twins**: two landmarks no step saw together, which one sighting could not tell apart,
+3. **merge twins**: two landmarks hardly a step saw together, which one sighting could not tell apart,
    become one (:func:`twins`; a filter that missed a re-sighting started the second);
 4. **re-associate** every step's measurements at the current estimate: the distances
    :math:`D^2_{ij}` of every measurement against every landmark near the pose, with the joint
@@ -67,6 +67,10 @@ from .. import base
 from ...models import OBS_LOSSES
 from ...validation import choice, positive_int
 from .. import registry
+
+#: Twins: the most steps that may see both, as a fraction of the fewer's (a clutter return beside a
+#: landmark can put both in one step; two real landmarks in view together are seen together most steps).
+TOGETHER = 0.05
 
 #: Landmarks farther than this many sensor ranges from the pose are not candidates (as in EKF-SLAM).
 NEAR = 1.5
@@ -216,8 +220,9 @@ def reassociate(model, data: Dataset, estimate: Estimate, previous, strategy: st
 def twins(landmarks, landmark_covs, joint, association, obs_step, gate: float, sighting_noise) -> np.ndarray:
     r"""(N,) the landmark each landmark is merged into (itself: none): the **twins**, two landmarks of
     one (a filter that missed a re-sighting starts a second landmark where the first is, and shares
-    the later sightings between them). Landmarks :math:`a, b` are twins when no step saw both and one
-    sighting could not tell them apart,
+    the later sightings between them). Landmarks :math:`a, b` are twins when hardly a step saw both (at
+    most ``TOGETHER`` of the steps that saw the fewer-seen one) and one sighting could not tell them
+    apart,
 
     .. math:: \Delta = m_a - m_b, \quad
         S_\Delta = \Sigma_{aa} + \Sigma_{bb} - \Sigma_{ab} - \Sigma_{ba} + \tfrac12 (R_a + R_b), \quad
@@ -252,7 +257,9 @@ def twins(landmarks, landmark_covs, joint, association, obs_step, gate: float, s
     seen = association >= 0
     steps = np.zeros((n, int(obs_step.max()) + 1 if len(obs_step) else 1), dtype=bool)
     steps[association[seen], obs_step[seen]] = True
-    together = (steps.astype(np.int32) @ steps.T.astype(np.int32)) > 0
+    shared = steps.astype(np.int32) @ steps.T.astype(np.int32)  # steps that saw both
+    sightings = np.diag(shared)
+    together = shared > TOGETHER * np.minimum(sightings[:, None], sightings[None, :])
     counts = np.bincount(association[seen], minlength=n)
     a, b = np.nonzero(np.triu(np.isfinite(d2) & (det > 0) & (d2 < chi2_threshold(gate, 2)) & ~together, 1))
     merged = np.zeros(n, dtype=bool)
