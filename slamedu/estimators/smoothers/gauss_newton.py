@@ -115,7 +115,8 @@ class GaussNewtonSmoother:
         record (:class:`~slamedu.estimators.results.SmootherInfo`). A robust ``obs_loss`` on the model
         limits what a wrong association does before it is repaired.
     association_gate, landmark_life : the gate probability :math:`\alpha` and the new-landmark rule
-        and life cycle (:class:`slamedu.association.LifeCycle`), as EKF-SLAM's.
+        and life cycle (:class:`slamedu.association.LifeCycle`) of the re-association, as EKF-SLAM's
+        (the filter it starts from keeps its defaults; pass ``initial=`` an EKF-SLAM estimate to choose them).
     max_association_rounds : int
         The most re-associations (each followed by a solve).
     association_loss : ``"cauchy"`` (default), ``"huber"`` or None
