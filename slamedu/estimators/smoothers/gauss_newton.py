@@ -54,6 +54,8 @@ from ..posteriors import LaplacePosterior
 from ..registry import EstimatorSpec, register
 from ..results import GaussNewtonInfo
 from ...linalg import SlamStructure
+from ...association import STRATEGIES as ASSOCIATIONS
+from . import reassociation
 
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
@@ -109,6 +111,20 @@ class GaussNewtonSmoother:
         wrapped). ``False`` reproduces the seed notebook, for teaching.
     progress : bool
         Show a tqdm bar for long solves.
+    association : ``"known"`` (default: the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"``
+        With unknown association the smoother starts from EKF-SLAM's associations (same strategy),
+        then re-associates every step at its estimate and re-solves until the associations stop
+        changing (:mod:`slamedu.estimators.smoothers.reassociation`); ``info`` adds the association
+        record (:class:`~slamedu.estimators.results.SmootherInfo`). A robust ``obs_loss`` on the model
+        limits what a wrong association does before it is repaired.
+    association_gate, landmark_life : the gate probability :math:`\alpha` and the new-landmark rule
+        and life cycle (:class:`slamedu.association.LifeCycle`) of the re-association, as EKF-SLAM's
+        (the filter it starts from keeps its defaults; pass ``initial=`` an EKF-SLAM estimate to choose them).
+    max_association_rounds : int
+        The most re-associations (each followed by a solve).
+    association_loss : ``"cauchy"`` (default), ``"huber"`` or None
+        With unknown association, the observation loss of the solves where the model's is Gaussian
+        (None: the model's own; a robust model loss is always kept).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` (``kind="smoother"``) whose ``info`` is a
     :class:`~slamedu.estimators.results.GaussNewtonInfo`: ``iterations``; ``converged`` (True only
@@ -123,8 +139,12 @@ class GaussNewtonSmoother:
                  wrap_residuals: bool = True, progress: bool = True,
                  strategy: str = "dogleg", gradient_tolerance: float = 1e-3, initial_radius=None,
                  incremental: int | None = 400, incremental_iterations: int = 10,
-                 reuse_factorisation: bool = True):
+                 reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
+                 landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS,
+                 association_loss: str | None = "cauchy"):
         self.model = base.model(model)
+        reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
+                                association_loss)
         self.max_iterations = positive_int("max_iterations", max_iterations)
         self.tolerance = positive_scalar("tolerance", tolerance)
         self.gradient_tolerance = positive_scalar("gradient_tolerance", gradient_tolerance)
@@ -148,7 +168,9 @@ class GaussNewtonSmoother:
         poses, landmarks at their first sighting), an :class:`~slamedu.Estimate` (e.g. an EKF's,
         to start from a filter's answer), or an array ``x0`` of length 3T + 2M.
         """
-        base.dataset(data, self.model, who=type(self).__name__)
+        if self.association != "known":
+            return reassociation.run_unknown(self, data, initial)
+        base.dataset(data, self.model, who="GaussNewtonSmoother(association='known')")
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
@@ -226,5 +248,6 @@ register(EstimatorSpec(
     public_name="GaussNewtonSmoother",
     theory="theory/gauss_newton.md",
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
-    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress),
+    associations=ASSOCIATIONS,
+    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress, association=options.association),
 ))
