@@ -409,10 +409,16 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # printed), and print how far that got.
 
 # %%
+import warnings
+
 from slamedu.estimators.sampling import HMC
 
-reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95, rhat_threshold=1.1,
-                progress=False, seed=0).run(data, initial=map_matched)
+with warnings.catch_warnings(record=True) as caught:  # HMC warns when its verdict is "not converged"
+    warnings.simplefilter("always")
+    reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95,
+                    rhat_threshold=1.1, progress=False, seed=0).run(data, initial=map_matched)
+for warning in caught:
+    print(f"HMC warns: {warning.message}")
 info = reference.info
 print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
       f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")

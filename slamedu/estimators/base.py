@@ -72,3 +72,19 @@ def chi2_quantile(p: float, dof: float) -> float:
     """The ``p``-quantile of :math:`\\chi^2_{dof}`: scipy.stats' ``chi2.ppf(p, dof)`` to the last bit (the same
     ``2 gammaincinv(dof / 2, p)``) without importing scipy.stats, whose import alone holds 40-80 MB resident."""
     return float(2.0 * special.gammaincinv(0.5 * dof, p))
+
+
+def torch_options(device, dtype):
+    """``(torch.device, dtype)`` checked for a torch estimator: a device torch knows and can use here,
+    float32 or float64. (torch is imported here, not at the top: ``import slamedu`` does not load it.)"""
+    import torch
+
+    try:
+        device = torch.device(device)
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"device: {device!r} is not a torch device ({error})") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device: 'cuda' was asked for but torch sees no CUDA device here; use device='cpu'")
+    if dtype not in (torch.float32, torch.float64):
+        raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
+    return device, dtype

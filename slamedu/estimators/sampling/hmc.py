@@ -189,15 +189,7 @@ class HMC:
         self.min_ess = positive_int("min_ess", min_ess)
         self.seed = validation.seed("seed", seed)
         self.progress = bool(progress)
-        try:
-            self.device = torch.device(device)
-        except (RuntimeError, TypeError) as error:
-            raise ValueError(f"device: {device!r} is not a torch device ({error})") from None
-        if self.device.type == "cuda" and not torch.cuda.is_available():
-            raise ValueError("device: 'cuda' was asked for but torch sees no CUDA device here; use device='cpu'")
-        if dtype not in (torch.float32, torch.float64):
-            raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
-        self.dtype = dtype
+        self.device, self.dtype = base.torch_options(device, dtype)
 
     # --- the public entry point -----------------------------------------------------------------
     def run(self, data: Dataset, initial: Estimate | None = None) -> Estimate:

@@ -205,15 +205,7 @@ class VariationalSmoother:
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
         self.seed = validation.seed("seed", seed)
-        try:
-            self.device = torch.device(device)
-        except (RuntimeError, TypeError) as error:
-            raise ValueError(f"device: {device!r} is not a torch device ({error})") from None
-        if self.device.type == "cuda" and not torch.cuda.is_available():
-            raise ValueError("device: 'cuda' was asked for but torch sees no CUDA device here; use device='cpu'")
-        if dtype not in (torch.float32, torch.float64):
-            raise ValueError(f"dtype: expected torch.float32 or torch.float64, got {dtype}")
-        self.dtype = dtype
+        self.device, self.dtype = base.torch_options(device, dtype)
         self.progress = bool(progress)
         self.wrap_residuals = bool(wrap_residuals)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
