@@ -13,6 +13,13 @@ column of every world's row but the run time, and the per-step NEES and errors):
 speed-up of at least 1.8 on 2 cores and a difference of exactly 0. The worker processes start
 once, before the timings (their start, printed first, is paid once per session); the dask cluster's
 start is not timed either.
+
+Measured here (2 cores, 200 worlds, 2026-12-24; two runs, the second with FastSLAM 2.0 as lesson 6 now runs):
+
+    engine              wall s           speed-up      largest difference
+    serial              77.2 / 68.0      1.00          0
+    2 processes         39.4 / 29.9      1.96 / 2.28   0
+    dask, 2 workers     43.9 / 38.9      1.76 / 1.75   0
 """
 from __future__ import annotations
 
@@ -50,7 +57,7 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     world = se.scenarios.circuit(150, 20, seed=2, motion_std=(0.1, 0.1, 0.02))
     run = dict(methods=METHODS, n_worlds=args.worlds, seed=0, model=world.model(),
-               options=Options(n_particles=200, fastslam_version=1, progress=False))
+               options=Options(n_particles=200, progress=False))
     # warm-up: this process's imports, and the loky workers (started once, reused by later calls)
     study(world, n_worlds=2, methods=METHODS, model=world.model(), progress=False)
     start = time.perf_counter()
