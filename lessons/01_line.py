@@ -42,6 +42,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from filterpy.kalman import KalmanFilter, rts_smoother
 from scipy import stats
+from threadpoolctl import threadpool_limits
 
 import slamedu as se
 from slamedu.plotting import chain_graph, finish_map, plot_factor_graph
@@ -388,6 +389,7 @@ def best_time(function, repeat=3):
 lengths = {"linear": np.array([1000, 2000, 4000, 8000]), "dense": np.array([250, 500, 1000, 2000])}
 rng = np.random.default_rng(5)
 timings = {"Kalman filter": [], "RTS smoother": [], "least squares, sparse": [], "least squares, dense": []}
+blas_one_thread = threadpool_limits(limits=1)  # the algorithm's cost, not how many cores the BLAS brings in
 for n in lengths["linear"]:
     z = rng.normal(size=(n, 1)).cumsum(axis=0)
     run = kalman.kalman_filter(z, F, Q, H, R, m0, P0)
@@ -400,6 +402,7 @@ for n in lengths["dense"]:
     dense = kalman.information_matrix(z, F, Q, H, R, P0).toarray()   # the same Λ, every zero stored
     rhs = rng.normal(size=len(dense))
     timings["least squares, dense"].append(best_time(lambda: np.linalg.solve(dense, rhs)))
+blas_one_thread.restore_original_limits()
 slopes = {}
 for name, times in timings.items():
     T_values = lengths["dense" if "dense" in name else "linear"]
@@ -414,7 +417,8 @@ print("at a million steps: " + ",  ".join(f"{name} about {t / 86400:.3g} days" i
 
 # %% [markdown]
 # Read the exponents the cell printed (timings vary from machine to machine; the exponents much
-# less). The filter, the RTS pass and the sparse least-squares solve grow about linearly in $T$,
+# less, and the cell keeps the linear algebra on one thread so that a machine's cores do not hide
+# the dense solve's growth). The filter, the RTS pass and the sparse least-squares solve grow about linearly in $T$,
 # exponents near 1; the dense solve's exponent is near 3: twice the steps, eight times the time.
 # Scaled to a million steps, the last line printed, the dense solve would take years where
 # the others take about a minute or less. A smoother is not necessarily slow: the structure of $\Lambda$, one factor tying two neighbours,
