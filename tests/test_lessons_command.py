@@ -110,7 +110,7 @@ def test_an_unwritable_dir_fails_clearly(tmp_path, capsys, monkeypatch):
     locked = tmp_path / "locked"
     locked.mkdir(mode=0o500)
     if os.geteuid() == 0:  # root writes into read-only folders: let the permission check say no instead
-        monkeypatch.setattr(cli.os, "access", lambda path, mode: False)
+        monkeypatch.setattr(os, "access", lambda path, mode: False)
     err = _fails(["lessons", str(locked)], capsys)
     assert "DIR: " in err and "not writable" in err
 
