@@ -151,8 +151,10 @@ def test_a_package_without_lessons_says_so(tmp_path, capsys, monkeypatch):
 def test_pyproject_lists_every_package_and_maps_the_lessons():
     """pyproject.toml lists the packages (it cannot find one outside slamedu/): a new subpackage
     of slamedu/ left off the list would be missing from the wheel."""
-    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
-
+    try:
+        import tomllib  # Python 3.11+
+    except ModuleNotFoundError:  # Python 3.10: the same parser, as pip vendors it
+        from pip._vendor import tomli as tomllib
     from setuptools import find_packages
 
     config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
