@@ -88,12 +88,14 @@ def child_slamedu(repeat):
     return out
 
 
-def _gtsam_problem(model, data):
+def _gtsam_problem(model, data, x0=None):
+    """A function that builds GTSAM's graph and initial values of ``data`` (from ``x0``, 3T + 2M
+    numbers; default the dead-reckoned start slamedu's Gauss-Newton takes)."""
     import gtsam
 
     from slamedu.factors import FactorGraph
 
-    x0 = FactorGraph(model, data).initial_guess()
+    x0 = FactorGraph(model, data).initial_guess() if x0 is None else np.asarray(x0, float)
     T, M = data.n_steps, data.n_landmarks
     motion_sigmas = np.sqrt(np.diag(model.motion_noise))
     obs_sigmas = np.sqrt(np.diag(model.obs_noise))[::-1]  # GTSAM's order: bearing, range

@@ -130,7 +130,8 @@ class GaussNewtonSmoother:
     :class:`~slamedu.estimators.results.GaussNewtonInfo`: ``iterations``; ``converged`` (True only
     when the stopping rule passed); ``stop_reason`` (what passed, or what is left: "max_iterations
     reached ...", "stalled: the damping grew to ..."); the objective's history, the MAP vector
-    ``x`` and its ``objective``, the solver's counts, and the timings ``optimise_s`` and ``laplace_s``.
+    ``x`` and its ``objective``, the solver's counts, and the timings ``optimise_s`` and ``laplace_s``
+    (wall clock) and ``optimise_cpu_s`` (this process's CPU time of the optimisation).
     """
 
     def __init__(self, model: SlamModel, max_iterations: int = 100, tolerance: float = 1e-8,
@@ -171,7 +172,7 @@ class GaussNewtonSmoother:
         if self.association != "known":
             return reassociation.run_unknown(self, data, initial)
         base.dataset(data, self.model, who="GaussNewtonSmoother(association='known')")
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
         settings = self._settings()
@@ -190,14 +191,15 @@ class GaussNewtonSmoother:
         if not found["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {found['iterations']} iterations "
                           f"(objective {found['objective']:.6g}): {found['stop_reason']}", RuntimeWarning, stacklevel=2)
-        optimise_s = time.perf_counter() - start
+        optimise_s, optimise_cpu_s = time.perf_counter() - start, time.process_time() - start_cpu
         # The Laplace approximation: the Gauss-Newton information at the MAP, already factorised.
         pose_covs, landmark_covs = point.factor.marginals()
         laplace_s = time.perf_counter() - start - optimise_s
         poses, landmarks = graph.unpack(point.x)
         runtime = time.perf_counter() - start
         info = GaussNewtonInfo(**found, incremental_stages=stages,
-                               timings={"total_s": runtime, "optimise_s": optimise_s, "laplace_s": laplace_s},
+                               timings={"total_s": runtime, "optimise_s": optimise_s, "laplace_s": laplace_s,
+                                        "optimise_cpu_s": optimise_cpu_s},
                                regularised=bool(point.factor.info["regularised"]),
                                regularisation=point.factor.info["message"].strip(),
                                log_posterior=graph.log_normaliser - found["objective"])
