@@ -32,7 +32,10 @@
 # - why nearest neighbour fails where landmarks stand close together, and how joint
 #   compatibility branch and bound (JCBB, Neira and Tardós 2001) fixes it, and at what cost;
 # - how to score an association: precision, recall, mapped and spurious landmarks, ATE;
-# - what one wrong association at a loop closure does to a filter;
+# - what one wrong association at a loop closure does to a filter, to FastSLAM and to a smoother
+#   with a Gaussian or a robust loss;
+# - how FastSLAM's particles hold competing associations and resampling settles them;
+# - how a smoother re-associates at its estimate and repairs a filter's associations;
 # - why association fails on the recorded MR.CLAM run once its barcodes are withheld.
 
 # %%
@@ -340,6 +343,286 @@ plt.show()
 # later measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and 1.849
 # m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good.
 #
+
+
+# %% [markdown]
+# ## One wrong pairing, four estimators
+#
+# The twin was a mild mistake: 1.0 m from the right landmark. Give the same return a worse one,
+# landmark FAR, also mapped at the start but about 20 m away, and feed the three mislabelled datasets
+# (none, the twin, FAR) to four estimators that take the labels as given: EKF-SLAM, FastSLAM 2.0
+# (N = 100), and the Gauss-Newton smoother with the Gaussian loss and with the robust
+# **[Cauchy loss](../docs/glossary.md#robust-loss)**. The smoother minimises
+# $\sum_k \tfrac12 \rho(e_k^2)$ over the whole path and map, $e_k^2$ the whitened squared residual of
+# measurement $k$. The Gaussian loss $\rho(s) = s$ pulls with a force that grows with the residual;
+# the Cauchy loss $\rho(s) = c^2 \log(1 + s / c^2)$ has the weight $\rho'(s) = 1 / (1 + s / c^2)$,
+# so a residual of many standard deviations is weighted almost to nothing.
+
+# %%
+early = np.flatnonzero(first_seen < 15)
+distance = np.linalg.norm(world.landmarks - world.landmarks[landmark], axis=1)
+far = int(early[np.argmax(distance[early])])
+far_label = known.obs_landmark.copy()
+far_label[closing] = far
+far_data = dataclasses.replace(known, obs_landmark=far_label)
+print(f"landmark FAR = {far}, first seen at step {first_seen[far]}, {distance[far]:.1f} m from landmark {landmark}")
+FS, GN = f"{method_label('fastslam')} 2.0", method_label("gauss-newton")
+cauchy_model = model.replace(obs_loss="cauchy")
+estimators = {
+    EKF: lambda d: se.EKFSLAM(model, progress=False).run(d),
+    FS: lambda d: se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False).run(d),
+    GN: lambda d: se.GaussNewtonSmoother(model, progress=False).run(d),
+    f"{GN}, Cauchy loss": lambda d: se.GaussNewtonSmoother(cauchy_model, progress=False).run(d),
+}
+wrong_table = {name: [se.metrics.ate(run(d), known) for d in (known, wrong_data, far_data)]
+               for name, run in estimators.items()}
+print(f"ATE [m] with the return at step {t_close} paired with:")
+print(f"{'estimator':>35} {'right':>7} {'twin':>7} {'FAR':>7} {'FAR/right':>9}")
+for name, (ok, near, bad) in wrong_table.items():
+    print(f"{name:>35} {ok:7.3f} {near:7.3f} {bad:7.3f} {bad / ok:9.2f}")
+
+# %% [markdown]
+# Paired with the twin, no estimator changes much: EKF-SLAM 1.840 m becomes 1.849 m, FastSLAM 2.0
+# 2.184 m becomes 2.173 m, Gauss-Newton 0.188 m becomes 0.191 m. Paired with FAR, 20.6 m away, the
+# error of EKF-SLAM grows 5.59 times, to 10.277 m: its update moves the pose and, through their
+# correlations, every landmark towards an explanation of a 20 m innovation, and the filter keeps
+# it. The Gauss-Newton smoother with the Gaussian loss grows 9.72 times, to 1.825 m: the quadratic
+# loss lets one residual of many standard deviations pull the whole path, though the other returns
+# keep its error below the filter's. With the Cauchy loss the smoother does not move at all (0.189 m
+# in all three columns): the weight $1/(1 + e^2/c^2)$ of that one residual is almost zero, so the
+# wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times (2.324 m): a particle's
+# landmarks are independent given its path, so the wrong return updates landmark FAR in each
+# particle's map and, through the proposal, that one step's pose, and nothing else in the
+# particle's map.
+
+# %% [markdown]
+# ## FastSLAM: every particle its own association
+#
+# `se.FastSLAM(model, association="nn")` lets each particle associate against its own map: for each
+# return, the landmark $j$ of particle $i$ with the highest predictive likelihood
+# $\ell_{ij} = \log N(z \ominus h(s_i, m^{(i)}_j);\, 0, S_{ij})$ among those inside the gate, or a new
+# landmark when the return is far from all of them. The particle's weight multiplies by the
+# likelihood of what it decided, and a return called new is weighted by a fixed new-landmark
+# likelihood $p_0$ (Montemerlo et al. 2003). Particles that decided differently are different
+# hypotheses, and resampling, which copies particles in proportion to their weights, chooses among
+# them. The filter counts for each return how many distinct decisions its particles made
+# (`info.n_hypotheses`). The run below uses filter seed 1, a draw on which the particles disagree
+# at the loop closure.
+#
+# Which particles called a return new can be read from the particle sets the filter records
+# (`record_particles_at`): a particle that started a landmark from the return holds a landmark
+# exactly where the return puts it from its pose. Which particle of step $t-1$ each particle of step
+# $t$ descends from can be read too: the landmarks that took no return at step $t$ are copied
+# unchanged from the parent, so the parent is the particle of step $t-1$ whose map it shares most.
+
+# %%
+window = range(int(lap) - 10, int(lap) + 30)
+fast = se.FastSLAM(model, n_particles=100, version=2, seed=1, association="nn", progress=False,
+                   record_particles_at=list(window)).run(data)
+particles = fast.info
+
+
+def called_new(k):
+    """(N,) bool: the particles that started a landmark from return k (one lies exactly where k puts it)."""
+    t = data.obs_step[k]
+    points = sensor.inverse(particles.particle_poses[t], data.obs_z[k])
+    gap = np.linalg.norm(particles.particle_landmarks[t] - points[:, None], axis=-1)
+    return np.nanmin(gap, axis=1) < 1e-9
+
+
+def parents(t):
+    """(N,): the particle of step t-1 that each particle of step t descends from (the most landmarks shared)."""
+    now, before = particles.particle_landmarks[t], particles.particle_landmarks[t - 1]
+    c = min(now.shape[1], before.shape[1])
+    return np.argmax(np.all(now[:, None, :c] == before[None, :, :c], axis=-1).sum(axis=-1), axis=1)
+
+
+# the returns of landmarks mapped in the first steps, seen again within the window: the most even split
+candidates = [k for k in range(data.n_obs) if data.obs_step[k] - 1 in window and data.obs_step[k] < window[-1] - 10
+              and truth[k] >= 0 and first_seen[truth[k]] < 15]
+split = {k: called_new(k) for k in candidates}
+pick = max(candidates, key=lambda k: min(split[k].sum(), 100 - split[k].sum()))
+t_pick, new_group = int(data.obs_step[pick]), split[pick]
+weights = particles.particle_weights[t_pick]
+print(f"{FS} (N = 100, per-particle association), filter seed 1:")
+print(f"step {t_pick}, the return of landmark {truth[pick]} (first seen at step {first_seen[truth[pick]]}): "
+      f"{new_group.sum()} particles start a new landmark, {100 - new_group.sum()} associate it with one of "
+      f"their map; {particles.n_hypotheses[pick]} distinct decisions in all")
+print(f"their weights after the step: the new-landmark particles hold {weights[new_group].sum():.2f}, "
+      f"the others {weights[~new_group].sum():.2f}")
+descends, settled = new_group.copy(), None
+history = [descends.sum()]
+for t in range(t_pick + 1, window[-1] + 1):
+    descends = descends[parents(t)]
+    history.append(descends.sum())
+    if particles.resampled[t - 1] and settled is None:
+        print(f"after the resampling of step {t - 1}: {descends.sum()} particles descend from the new-landmark "
+              f"particles, {100 - descends.sum()} from the others")
+    if settled is None and descends.sum() in (0, 100):
+        settled = t
+print(f"all 100 particles descend from one group from step {settled} on "
+      f"({'the new-landmark' if descends.sum() == 100 else 'the associating'} particles)")
+label, lineage = se.metrics.matched_landmarks(fast, data), np.asarray(particles.association)
+same = np.flatnonzero(truth == truth[pick])
+before, after = same[data.obs_step[same] < t_pick], same[data.obs_step[same] >= t_pick]
+print(f"the estimate (the best particle's lineage): landmark {truth[pick]}'s {len(before)} earlier return(s) "
+      f"{'unused' if np.all(lineage[before] < 0) else 'associated'}; of its {len(after)} returns from step {t_pick} "
+      f"on, {np.sum(label[np.where(lineage[after] >= 0, lineage[after], 0)] == truth[pick])} go to the landmark "
+      f"matched to it")
+fast_scores = scores(fast, data)
+fast_known = se.metrics.ate(se.FastSLAM(model, n_particles=100, version=2, seed=1, progress=False).run(known), known)
+print(f"the whole run: precision {fast_scores['precision']:.3f}, recall {fast_scores['recall']:.3f}, "
+      f"{fast_scores['n_mapped']} landmarks ({fast_scores['n_spurious']} spurious), ATE {fast_scores['ate']:.3f} m "
+      f"against {fast_known:.3f} m with the association known")
+print(f"returns on which the particles disagree (n_hypotheses > 1): {np.sum(particles.n_hypotheses > 1)} "
+      f"of {data.n_obs}")
+
+# %%
+fig, (ax, ax2) = plt.subplots(1, 2, figsize=(15, 5.8), gridspec_kw={"width_ratios": [1.1, 1]})
+poses_t = particles.particle_poses[t_pick]
+points = sensor.inverse(poses_t, data.obs_z[pick])
+size = 10 + 400 * weights / weights.max()
+for group, color, name in ((new_group, "tab:red", "calls it new"), (~new_group, "tab:green", "associates it")):
+    ax.scatter(*poses_t[group, :2].T, s=size[group], color=color, alpha=0.5, label=f"particle that {name}")
+    ax.scatter(*points[group].T, s=12, marker="x", color=color, lw=0.8)
+own = truth[pick]
+ax.scatter(*world.landmarks[[own, (own + base.n_landmarks) % world.n_landmarks]].T, s=120, facecolor="none",
+           edgecolor="k", lw=1.2, label="true landmark and its twin")
+ax.plot(*data.true_poses[t_pick, :2], "k*", ms=14, label="true pose")
+ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
+       title=f"Step {t_pick}: the particles (size: weight) and where the return puts the landmark (x)")
+ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2, frameon=False)
+steps = np.arange(t_pick, t_pick + len(history))
+ax2.step(steps, history, where="post", color="tab:red", label="descend from the new-landmark particles")
+ax2.step(steps, 100 - np.array(history), where="post", color="tab:green", label="descend from the others")
+for t in np.flatnonzero(particles.resampled[t_pick:steps[-1]]) + t_pick:
+    ax2.axvline(t + 0.5, color="0.7", lw=0.8, ls=":")
+ax2.set(xlabel="step (dotted: a resampling)", ylabel="particles (of 100)", ylim=(-3, 103),
+        title="Resampling settles the disagreement")
+ax2.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# At step 62 the particles split almost in half over the return of landmark 22: 49 start a new
+# landmark, 51 associate it with a landmark of their map, 2 distinct decisions in all. Landmark 22
+# had been seen once before, at step 0, beside its twin, and in the estimate that return is unused:
+# a return between the association gate and the new-landmark gate is ambiguous and used for
+# nothing. The landmark was not in the maps, so calling the return new was right. The weights do
+# not say so yet: after the step the new-landmark particles hold 0.27 of the weight, and the
+# resampling of step 62 keeps 27 copies of them. The next returns decide it: after the resampling
+# of step 63 all 100 particles descend from the new-landmark particles, and from step 64 on the
+# disagreement is gone (the right panel). A filter with one hypothesis decides each return once;
+# FastSLAM kept both answers for two steps and let the later returns choose. In the estimate, 15 of
+# the 19 returns of landmark 22 from step 62 on go to the landmark matched to it.
+#
+# Resampling also forgets: once every particle descends from one group, the other hypothesis is
+# gone, as a filter's would be, and it is only as good as the paths of the particles that held it.
+# Over the whole run the particles disagree on 287 of the 776 returns, and FastSLAM with
+# per-particle association reaches a precision of 0.635, keeps 59 landmarks (30 spurious) and has
+# an ATE of 3.104 m, against 1.873 m with the association known: on this twin circuit, with 100
+# particles, the right hypothesis is often not among the survivors.
+
+# %% [markdown]
+# ## The smoother repairs the filter's associations
+#
+# A smoother holds every measurement, so it can revisit every association.
+# `se.GaussNewtonSmoother(model, association="jcbb")` starts from EKF-SLAM's associations and map
+# (here the JCBB run of the first section, passed as `initial`), solves, then **re-associates**:
+# every return of every step against the map at the smoothed estimate, with the joint covariance of
+# the smoothed pose and landmarks in $S_{ij}$, by JCBB against the same gate; then it solves again,
+# until a round changes no association (`slamedu/estimators/smoothers/reassociation.py`; the solves
+# inside the loop use the Cauchy loss). The smoothed pose of a step is fitted to the measurements
+# of the whole run, the loop closures' included, so it is far better than the filter's pose at that
+# step, and an association made from it is better too. To separate what the re-association
+# repairs from what smoothing alone gives, the smoother also runs on the filter's associations
+# kept as they are.
+
+# %%
+def right_and_wrong(est, d):
+    """(K,) bool twice: the returns the estimate associated, and those it associated rightly."""
+    label = se.metrics.matched_landmarks(est, d)
+    mine = np.asarray(est.info.association)
+    associated = mine >= 0
+    return associated, associated & (label[np.where(associated, mine, 0)] == d.true_association)
+
+
+filter_run = runs["jcbb"]
+smoother = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=filter_run)
+kept = np.asarray(filter_run.info.association) >= 0
+filter_labels = dataclasses.replace(data, obs_step=data.obs_step[kept], obs_z=data.obs_z[kept],
+                                    obs_landmark=np.asarray(filter_run.info.association)[kept],
+                                    true_obs_landmark=None, n_landmarks=len(filter_run.landmarks),
+                                    true_landmarks=None)
+as_filtered = se.GaussNewtonSmoother(model.replace(n_landmarks=len(filter_run.landmarks)),
+                                     progress=False).run(filter_labels)
+smoothed_known = se.GaussNewtonSmoother(model, progress=False).run(known)
+repair = {f"{EKF} (JCBB)": scores(filter_run, data), f"{GN}, re-associated": scores(smoother, data)}
+print(f"{'':>37} {'precision':>9} {'recall':>6} {'mapped':>6} {'spurious':>8} {'ATE [m]':>7}")
+for name, row in repair.items():
+    print(f"{name:>37} {row['precision']:9.3f} {row['recall']:6.3f} {row['n_mapped']:6d} {row['n_spurious']:8d} "
+          f"{row['ate']:7.3f}")
+print(f"{GN}: ATE {se.metrics.ate(as_filtered, known):.3f} m on the filter's associations kept, "
+      f"{se.metrics.ate(smoothed_known, known):.3f} m with the association known")
+info = smoother.info
+print(f"re-associations: {info.association_rounds}, changing {info.association_changes.tolist()} returns "
+      f"(converged: {info.association_converged})")
+f_assoc, f_right = right_and_wrong(filter_run, data)
+s_assoc, s_right = right_and_wrong(smoother, data)
+f_wrong, s_wrong = f_assoc & ~f_right, s_assoc & ~s_right
+print(f"the filter's wrong pairings: {f_wrong.sum()}; the smoother pairs {np.sum(f_wrong & s_right)} of them "
+      f"rightly and leaves {np.sum(f_wrong & ~s_assoc)} unused; its own wrong pairings: {s_wrong.sum()} "
+      f"({np.sum(s_wrong & ~f_wrong)} new)")
+print(f"returns the filter left unused that the smoother pairs rightly: {np.sum(~f_assoc & s_right)}")
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(15, 6), sharex=True, sharey=True)
+for ax, est, name, color, wrong_mask in ((axes[0], filter_run, f"{EKF} (JCBB)", method_color("ekf"), f_wrong),
+                                         (axes[1], smoother, f"{GN}, re-associated", method_color("gauss-newton"),
+                                          s_wrong)):
+    ax.plot(data.true_poses[:, 0], data.true_poses[:, 1], color="k", lw=0.8, label="true path")
+    ax.plot(est.poses[:, 0], est.poses[:, 1], color=color, lw=1.0, label=f"{name} path")
+    ax.scatter(*world.landmarks.T, s=40, facecolor="none", edgecolor="k", label="true landmarks")
+    ax.scatter(*est.landmarks.T, s=16, marker="+", color="tab:red", label=f"{name} map")
+    at = est.poses[data.obs_step[wrong_mask], :2]
+    ax.scatter(*at.T, s=25, marker="v", color="tab:orange", zorder=4, label="pose of a wrong pairing")
+    ax.set(xlabel="x [m]", aspect="equal", title=f"{name}: ATE {se.metrics.ate(est, data):.2f} m, "
+           f"{wrong_mask.sum()} wrong pairings")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, frameon=False)
+axes[0].set_ylabel("y [m]")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# The same on a draw where the filter's start is confused: the second draw of the noise (seed 1),
+# where EKF-SLAM with JCBB reached a precision of 0.32.
+
+# %%
+confused = se.simulate(world, seed=1, identities=False, detection_probability=0.9, clutter_rate=0.5)
+confused_filter = se.EKFSLAM(model, progress=False, association="jcbb").run(confused)
+confused_smoother = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(confused,
+                                                                                           initial=confused_filter)
+for name, est in ((f"{EKF} (JCBB)", confused_filter), (f"{GN}, re-associated", confused_smoother)):
+    row = scores(est, confused)
+    print(f"seed 1, {name}: precision {row['precision']:.3f}, recall {row['recall']:.3f}, "
+          f"ATE {row['ate']:.3f} m")
+
+# %% [markdown]
+# Started from the filter's associations (precision 0.954, recall 0.891), the smoother
+# re-associated 3 times, changing 60, 1 and then 0 returns, and stopped: converged. Its precision
+# rises to 0.968 and its recall to 0.954. Of the filter's 25 wrong pairings it pairs 16 rightly and
+# leaves 2 unused; it makes 12 wrong pairings of its own (19 in all), and pairs rightly 25 returns
+# that the filter left unused. The ATE falls from 1.814 m to 0.286 m, most of it from smoothing
+# alone: on the filter's associations kept as they are the smoother reaches 0.299 m, and the
+# re-association takes it to 0.286 m, against 0.188 m with the association known.
+#
+# On the confused draw the re-association repairs nothing: precision 0.315 becomes 0.295 and the
+# ATE 9.013 m becomes 9.258 m. It starts from the filter's map and path; when they are wrong by
+# metres, the smoothed estimate built on the wrong associations is wrong too, and the gates drawn
+# around it accept the same mistakes. A smoother repairs a filter that is mostly right, not one that
+# is lost.
+
+# %% [markdown]
 # ## A recorded run without its barcodes
 #
 # Lesson 8's MR.CLAM dataset 6, robot 2, with the barcodes withheld
@@ -400,13 +683,15 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 #
 # ## What comes next
 #
-# A filter commits to an association at each step. Two other families need not. FastSLAM can
-# give each particle its own association, so that particles holding different hypotheses about
-# a landmark compete, and the resampling of later steps chooses between them. A smoother can
-# re-associate every return at its current estimate of the whole path and solve again, until
-# the associations stop changing, so that a loop closure can repair what the filter got wrong.
-# Both are being built for this package; this lesson will show their numbers on the same data
-# once they exist, and until then makes no claim about them.
+# Each family handles association its own way. The filter commits to every pairing when it makes
+# it; a robust loss cannot help it, because it never sees the residual again. FastSLAM keeps
+# several hypotheses in its particles and lets the resampling choose, but only among the
+# hypotheses its particles still hold. The smoother revisits every pairing with the whole run in
+# view and bounds what a wrong one does with the Cauchy loss, but it starts from a filter's
+# associations and cannot repair a start that is lost. Still missing from the package: FastSLAM
+# takes no JCBB (each particle's search is greedy maximum likelihood), and the fixed-lag smoother
+# does not re-associate (it would have to inside its window). `benchmarks/association.py` measures
+# every family on a longer circuit.
 #
 # ## Summary
 #
@@ -421,6 +706,13 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 #   above the known association's; in dense clutter neither search holds.
 # - A filter cannot take back an association: one wrong pairing at a loop closure changes the
 #   estimate for the rest of the run.
+# - One wrong pairing 20 m off multiplies the error of EKF-SLAM and of the Gauss-Newton smoother
+#   with the Gaussian loss several times; with the Cauchy loss the smoother ignores it; FastSLAM's
+#   per-particle maps keep it to one landmark and one step's pose.
+# - FastSLAM with per-particle association holds competing hypotheses about a return, and
+#   resampling settles them within a few steps, for better or worse.
+# - Re-associating at the smoothed estimate repairs most of a mostly right filter's wrong pairings
+#   and raises precision and recall; it cannot repair a filter that is lost.
 # - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), neither nearest
 #   neighbour nor JCBB tells them apart: the filter's error more than doubles.
 #
