@@ -401,127 +401,152 @@ for name, (ok, near, bad) in wrong_table.items():
 # `se.FastSLAM(model, association="nn")` lets each particle associate against its own map: for each
 # return, the landmark $j$ of particle $i$ with the highest predictive likelihood
 # $\ell_{ij} = \log N(z \ominus h(s_i, m^{(i)}_j);\, 0, S_{ij})$ among those inside the gate, or a new
-# landmark when the return is far from all of them. The particle's weight multiplies by the
-# likelihood of what it decided, and a return called new is weighted by a fixed new-landmark
-# likelihood $p_0$ (Montemerlo et al. 2003). Particles that decided differently are different
-# hypotheses, and resampling, which copies particles in proportion to their weights, chooses among
-# them. The filter counts for each return how many distinct decisions its particles made
-# (`info.n_hypotheses`). The run below uses filter seed 1, a draw on which the particles disagree
-# at the loop closure.
+# landmark when the return is far from all of them (and, between the two gates, no use at all).
+# The particle's weight multiplies by the likelihood of what it decided, a return called new being
+# weighted by a fixed new-landmark likelihood $p_0$ (Montemerlo et al. 2003). Particles that decided
+# differently are different hypotheses, and resampling, which copies particles in proportion to
+# their weights, chooses among them. The filter counts, for each return, how many distinct
+# decisions its particles made (`info.n_hypotheses`, a lower bound: two particles' new landmarks
+# can share a track number). This run uses filter seed 1, on which the particles disagree at the
+# twins.
 #
-# Which particles called a return new can be read from the particle sets the filter records
-# (`record_particles_at`): a particle that started a landmark from the return holds a landmark
-# exactly where the return puts it from its pose. Which particle of step $t-1$ each particle of step
-# $t$ descends from can be read too: the landmarks that took no return at step $t$ are copied
-# unchanged from the parent, so the parent is the particle of step $t-1$ whose map it shares most.
+# What each particle decided can be read back from the particle sets the filter records
+# (`record_particles_at`), one step after another. A particle's landmarks that took no return at
+# step $t$ are copied unchanged from its parent, so its **parent** is the particle of step $t-1$
+# whose map it shares most. A landmark that moved took one of the step's returns (matched one to
+# one, nearest first); a landmark that appeared was started by one. Each particle's landmark is
+# named by the true landmark whose return started it: the truth names the hypotheses, as the
+# metrics use it, and the filter never sees it.
 
 # %%
-window = range(int(lap) - 10, int(lap) + 30)
+from scipy.optimize import linear_sum_assignment
+
+recorded = list(range(int(lap) + 35))
 fast = se.FastSLAM(model, n_particles=100, version=2, seed=1, association="nn", progress=False,
-                   record_particles_at=list(window)).run(data)
+                   record_particles_at=recorded).run(data)
 particles = fast.info
-
-
-def called_new(k):
-    """(N,) bool: the particles that started a landmark from return k (one lies exactly where k puts it)."""
-    t = data.obs_step[k]
-    points = sensor.inverse(particles.particle_poses[t], data.obs_z[k])
-    gap = np.linalg.norm(particles.particle_landmarks[t] - points[:, None], axis=-1)
-    return np.nanmin(gap, axis=1) < 1e-9
+NEW, UNUSED = -2, -3
 
 
 def parents(t):
-    """(N,): the particle of step t-1 that each particle of step t descends from (the most landmarks shared)."""
+    """(N,): the particle of step t-1 each particle of step t descends from (the one whose map it shares most)."""
     now, before = particles.particle_landmarks[t], particles.particle_landmarks[t - 1]
     c = min(now.shape[1], before.shape[1])
     return np.argmax(np.all(now[:, None, :c] == before[None, :, :c], axis=-1).sum(axis=-1), axis=1)
 
 
-# the returns of landmarks mapped in the first steps, seen again within the window: the most even split
-candidates = [k for k in range(data.n_obs) if data.obs_step[k] - 1 in window and data.obs_step[k] < window[-1] - 10
-              and truth[k] >= 0 and first_seen[truth[k]] < 15]
-split = {k: called_new(k) for k in candidates}
-pick = max(candidates, key=lambda k: min(split[k].sum(), 100 - split[k].sum()))
-t_pick, new_group = int(data.obs_step[pick]), split[pick]
+decided = {}  # return k -> (N,): the origin of the landmark each particle paired it with, NEW or UNUSED
+origin = np.full((100, 0), -1)  # per particle and slot: the true landmark whose return started it (-1: clutter)
+for t in recorded:
+    now = particles.particle_landmarks[t]
+    before, start = (np.full((100, 0, 2), np.nan), origin) if t == 0 else \
+        (particles.particle_landmarks[t - 1][parents(t)], origin[parents(t)])
+    pad = now.shape[1] - before.shape[1]
+    before = np.pad(before, ((0, 0), (0, pad), (0, 0)), constant_values=np.nan)
+    origin = np.pad(start, ((0, 0), (0, pad)), constant_values=-1)
+    lo, hi = data.obs_offsets[t], data.obs_offsets[t + 1]
+    choice = np.full((100, hi - lo), UNUSED)
+    for i in range(100):
+        points = sensor.inverse(particles.particle_poses[t][i], data.obs_z[lo:hi])
+        moved = np.flatnonzero(~np.all(now[i] == before[i], axis=-1) & ~np.isnan(now[i, :, 0]))
+        slots, returns = linear_sum_assignment(np.linalg.norm(now[i, moved][:, None] - points[None], axis=-1))
+        for j, a in zip(moved[slots], returns):
+            if np.isnan(before[i, j, 0]):
+                choice[i, a], origin[i, j] = NEW, truth[lo + a]
+            else:
+                choice[i, a] = origin[i, j]
+        origin[i, np.isnan(now[i, :, 0])] = -1
+    decided.update({lo + a: choice[:, a] for a in range(hi - lo)})
+
+GROUPS = ("pair it with its own landmark", "pair it with its twin's landmark", "start a new landmark",
+          "pair it with another landmark", "leave it unused")
+
+
+def groups(k):
+    """(N,) int: what each particle did with return k, as an index into GROUPS."""
+    own, twin_of = truth[k], (truth[k] + base.n_landmarks) % world.n_landmarks
+    d = decided[k]
+    return np.select([d == own, d == twin_of, d == NEW, d == UNUSED], [0, 1, 2, 4], 3)
+
+
+# the return of a landmark on which the particles split between the first three groups most evenly
+real_returns = [k for k in decided if truth[k] >= 0 and data.obs_step[k] < recorded[-1] - 10]
+pick = max(real_returns, key=lambda k: (np.sum(np.bincount(groups(k), minlength=5)[:3] >= 5),
+                                         100 - np.bincount(groups(k)).max()))
+t_pick, split = int(data.obs_step[pick]), groups(pick)
 weights = particles.particle_weights[t_pick]
-print(f"{FS} (N = 100, per-particle association), filter seed 1:")
-print(f"step {t_pick}, the return of landmark {truth[pick]} (first seen at step {first_seen[truth[pick]]}): "
-      f"{new_group.sum()} particles start a new landmark, {100 - new_group.sum()} associate it with one of "
-      f"their map; {particles.n_hypotheses[pick]} distinct decisions in all")
-print(f"their weights after the step: the new-landmark particles hold {weights[new_group].sum():.2f}, "
-      f"the others {weights[~new_group].sum():.2f}")
-descends, settled = new_group.copy(), None
-history = [descends.sum()]
-for t in range(t_pick + 1, window[-1] + 1):
+counts = np.bincount(split, minlength=5)
+print(f"{FS} (N = 100, per-particle association), filter seed 1; step {t_pick}, the return of landmark "
+      f"{truth[pick]} (its twin: {(truth[pick] + base.n_landmarks) % world.n_landmarks}):")
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        print(f"  {counts[g]:3d} particles {name}, holding {weights[split == g].sum():.2f} of the weight")
+descends, settled, history = split.copy(), None, [np.bincount(split, minlength=5)]
+for t in range(t_pick + 1, recorded[-1] + 1):
     descends = descends[parents(t)]
-    history.append(descends.sum())
+    history.append(np.bincount(descends, minlength=5))
     if particles.resampled[t - 1] and settled is None:
-        print(f"after the resampling of step {t - 1}: {descends.sum()} particles descend from the new-landmark "
-              f"particles, {100 - descends.sum()} from the others")
-    if settled is None and descends.sum() in (0, 100):
+        print(f"after the resampling of step {t - 1}: " + ", ".join(
+            f"{c} descend from those that {GROUPS[g]}" for g, c in enumerate(history[-1]) if c))
+    if settled is None and history[-1].max() == 100:
         settled = t
-print(f"all 100 particles descend from one group from step {settled} on "
-      f"({'the new-landmark' if descends.sum() == 100 else 'the associating'} particles)")
-label, lineage = se.metrics.matched_landmarks(fast, data), np.asarray(particles.association)
-same = np.flatnonzero(truth == truth[pick])
-before, after = same[data.obs_step[same] < t_pick], same[data.obs_step[same] >= t_pick]
-print(f"the estimate (the best particle's lineage): landmark {truth[pick]}'s {len(before)} earlier return(s) "
-      f"{'unused' if np.all(lineage[before] < 0) else 'associated'}; of its {len(after)} returns from step {t_pick} "
-      f"on, {np.sum(label[np.where(lineage[after] >= 0, lineage[after], 0)] == truth[pick])} go to the landmark "
-      f"matched to it")
+print(f"all 100 particles descend from those that {GROUPS[int(np.argmax(history[-1]))]} "
+      f"from step {settled} on")
 fast_scores = scores(fast, data)
 fast_known = se.metrics.ate(se.FastSLAM(model, n_particles=100, version=2, seed=1, progress=False).run(known), known)
-print(f"the whole run: precision {fast_scores['precision']:.3f}, recall {fast_scores['recall']:.3f}, "
-      f"{fast_scores['n_mapped']} landmarks ({fast_scores['n_spurious']} spurious), ATE {fast_scores['ate']:.3f} m "
-      f"against {fast_known:.3f} m with the association known")
-print(f"returns on which the particles disagree (n_hypotheses > 1): {np.sum(particles.n_hypotheses > 1)} "
-      f"of {data.n_obs}")
+print(f"the whole run: the particles disagree on at least {np.sum(particles.n_hypotheses > 1)} of {data.n_obs} returns; "
+      f"precision {fast_scores['precision']:.3f}, recall {fast_scores['recall']:.3f}, {fast_scores['n_mapped']} "
+      f"landmarks ({fast_scores['n_spurious']} spurious), ATE {fast_scores['ate']:.3f} m against {fast_known:.3f} m "
+      f"with the association known")
 
 # %%
-fig, (ax, ax2) = plt.subplots(1, 2, figsize=(15, 5.8), gridspec_kw={"width_ratios": [1.1, 1]})
+fig, (ax, ax2) = plt.subplots(1, 2, figsize=(15, 6), gridspec_kw={"width_ratios": [1.1, 1]})
+colors = ("tab:green", "tab:red", "tab:orange", "tab:purple", "0.5")
 poses_t = particles.particle_poses[t_pick]
 points = sensor.inverse(poses_t, data.obs_z[pick])
-size = 10 + 400 * weights / weights.max()
-for group, color, name in ((new_group, "tab:red", "calls it new"), (~new_group, "tab:green", "associates it")):
-    ax.scatter(*poses_t[group, :2].T, s=size[group], color=color, alpha=0.5, label=f"particle that {name}")
-    ax.scatter(*points[group].T, s=12, marker="x", color=color, lw=0.8)
-own = truth[pick]
-ax.scatter(*world.landmarks[[own, (own + base.n_landmarks) % world.n_landmarks]].T, s=120, facecolor="none",
-           edgecolor="k", lw=1.2, label="true landmark and its twin")
+size = 15 + 300 * weights / weights.max()
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        ax.scatter(*poses_t[split == g, :2].T, s=size[split == g], color=colors[g], alpha=0.45,
+                   label=f"particles that {name} ({counts[g]})")
+        ax.scatter(*points[split == g].T, s=14, marker="x", color=colors[g], lw=0.9)
+own, own_twin = truth[pick], (truth[pick] + base.n_landmarks) % world.n_landmarks
+ax.scatter(*world.landmarks[[own, own_twin]].T, s=150, facecolor="none", edgecolor="k", lw=1.2,
+           label=f"true landmark {own} and its twin {own_twin}")
 ax.plot(*data.true_poses[t_pick, :2], "k*", ms=14, label="true pose")
 ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
-       title=f"Step {t_pick}: the particles (size: weight) and where the return puts the landmark (x)")
-ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=2, frameon=False)
+       title=f"Step {t_pick}: particle poses (size: weight), x: where the return puts the landmark")
+ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), ncol=2, frameon=False)
 steps = np.arange(t_pick, t_pick + len(history))
-ax2.step(steps, history, where="post", color="tab:red", label="descend from the new-landmark particles")
-ax2.step(steps, 100 - np.array(history), where="post", color="tab:green", label="descend from the others")
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        ax2.step(steps, [h[g] for h in history], where="post", color=colors[g], lw=1.5,
+                 label=f"descend from those that {name}")
 for t in np.flatnonzero(particles.resampled[t_pick:steps[-1]]) + t_pick:
     ax2.axvline(t + 0.5, color="0.7", lw=0.8, ls=":")
 ax2.set(xlabel="step (dotted: a resampling)", ylabel="particles (of 100)", ylim=(-3, 103),
-        title="Resampling settles the disagreement")
-ax2.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), frameon=False)
+        xlim=(t_pick - 0.5, min(steps[-1], t_pick + 15)), title="Resampling settles the disagreement")
+ax2.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), frameon=False)
 plt.tight_layout()
 plt.show()
 
 # %% [markdown]
-# At step 62 the particles split almost in half over the return of landmark 22: 49 start a new
-# landmark, 51 associate it with a landmark of their map, 2 distinct decisions in all. Landmark 22
-# had been seen once before, at step 0, beside its twin, and in the estimate that return is unused:
-# a return between the association gate and the new-landmark gate is ambiguous and used for
-# nothing. The landmark was not in the maps, so calling the return new was right. The weights do
-# not say so yet: after the step the new-landmark particles hold 0.27 of the weight, and the
-# resampling of step 62 keeps 27 copies of them. The next returns decide it: after the resampling
-# of step 63 all 100 particles descend from the new-landmark particles, and from step 64 on the
-# disagreement is gone (the right panel). A filter with one hypothesis decides each return once;
-# FastSLAM kept both answers for two steps and let the later returns choose. In the estimate, 15 of
-# the 19 returns of landmark 22 from step 62 on go to the landmark matched to it.
+# At step 57 the particles hold three hypotheses about the return of landmark 9, whose twin 29
+# stands 1.0 m away: 11 particles pair it with their own landmark 9 (the one they started from a
+# return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
+# landmark from it. The weights decide at once: the 11 right particles hold 1.00 of the weight,
+# the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
+# right panel: from step 58 on, one hypothesis). The returns of landmark 9 and of its twin, seen
+# from each particle's pose (the crosses), fit the landmarks of only the particles whose paths put
+# them in the right place. This is what a filter with one hypothesis cannot do: EKF-SLAM decides
+# each return once and keeps it; FastSLAM keeps the three answers until the weights have chosen.
 #
-# Resampling also forgets: once every particle descends from one group, the other hypothesis is
-# gone, as a filter's would be, and it is only as good as the paths of the particles that held it.
-# Over the whole run the particles disagree on 287 of the 776 returns, and FastSLAM with
-# per-particle association reaches a precision of 0.635, keeps 59 landmarks (30 spurious) and has
-# an ATE of 3.104 m, against 1.873 m with the association known: on this twin circuit, with 100
-# particles, the right hypothesis is often not among the survivors.
+# Resampling also forgets: once every particle descends from one group, the others' hypotheses are
+# gone, as a filter's would be, and the survivors are only as right as their paths. Over the whole
+# run the particles disagree on at least 287 of the 776 returns, and FastSLAM with per-particle
+# association reaches a precision of 0.635, keeps 59 landmarks (30 spurious) and has an ATE of
+# 3.104 m, against 1.873 m with the association known: on this twin circuit, with 100 particles,
+# the right hypothesis is often not among the survivors.
 
 # %% [markdown]
 # ## The smoother repairs the filter's associations
