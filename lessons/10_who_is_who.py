@@ -381,6 +381,19 @@ print(f"{'estimator':>35} {'right':>7} {'twin':>7} {'FAR':>7} {'FAR/right':>9}")
 for name, (ok, near, bad) in wrong_table.items():
     print(f"{name:>35} {ok:7.3f} {near:7.3f} {bad:7.3f} {bad / ok:9.2f}")
 
+# %%
+fig, ax = plt.subplots(figsize=(10, 4.5))
+names = list(wrong_table)
+for c, (column, color) in enumerate(zip(("right", "the twin (1.0 m)", f"FAR ({distance[far]:.1f} m)"),
+                                        ("0.6", "tab:orange", "tab:red"))):
+    ax.bar(np.arange(len(names)) + (c - 1) * 0.27, [wrong_table[n][c] for n in names], width=0.27, color=color,
+           label=f"paired with {column}")
+ax.set_xticks(np.arange(len(names)), [n.replace(", ", ",\n") for n in names])
+ax.set(ylabel="ATE [m]", yscale="log", title=f"One return at step {t_close}, paired three ways")
+ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+plt.tight_layout()
+plt.show()
+
 # %% [markdown]
 # Paired with the twin, no estimator changes much: EKF-SLAM 1.840 m becomes 1.849 m, FastSLAM 2.0
 # 2.184 m becomes 2.173 m, Gauss-Newton 0.188 m becomes 0.191 m. Paired with FAR, 20.6 m away, the
@@ -436,6 +449,7 @@ def parents(t):
 
 
 decided = {}  # return k -> (N,): the origin of the landmark each particle paired it with, NEW or UNUSED
+origins = {}  # step -> (N, C): the origin of each particle's landmark in each slot after that step
 origin = np.full((100, 0), -1)  # per particle and slot: the true landmark whose return started it (-1: clutter)
 for t in recorded:
     now = particles.particle_landmarks[t]
@@ -457,6 +471,7 @@ for t in recorded:
                 choice[i, a] = origin[i, j]
         origin[i, np.isnan(now[i, :, 0])] = -1
     decided.update({lo + a: choice[:, a] for a in range(hi - lo)})
+    origins[t] = origin.copy()
 
 GROUPS = ("pair it with its own landmark", "pair it with its twin's landmark", "start a new landmark",
           "pair it with another landmark", "leave it unused")
@@ -511,11 +526,13 @@ for g, name in enumerate(GROUPS):
                    label=f"particles that {name} ({counts[g]})")
         ax.scatter(*points[split == g].T, s=14, marker="x", color=colors[g], lw=0.9)
 own, own_twin = truth[pick], (truth[pick] + base.n_landmarks) % world.n_landmarks
-ax.scatter(*world.landmarks[[own, own_twin]].T, s=150, facecolor="none", edgecolor="k", lw=1.2,
-           label=f"true landmark {own} and its twin {own_twin}")
-ax.plot(*data.true_poses[t_pick, :2], "k*", ms=14, label="true pose")
+maps_t = particles.particle_landmarks[t_pick]
+for which, marker, name in ((own, "s", f"started from landmark {own}"), (own_twin, "^", f"started from its twin {own_twin}")):
+    ax.scatter(*maps_t[origins[t_pick] == which].T, s=40, marker=marker, facecolor="none", edgecolor="k", lw=0.8,
+               label=f"the particles' landmarks {name}")
 ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
-       title=f"Step {t_pick}: particle poses (size: weight), x: where the return puts the landmark")
+       title=f"Step {t_pick}: particle poses (size: weight), x: where the return puts the landmark,\n"
+             "in the particles' own (drifted) frame")
 ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), ncol=2, frameon=False)
 steps = np.arange(t_pick, t_pick + len(history))
 for g, name in enumerate(GROUPS):
@@ -536,9 +553,9 @@ plt.show()
 # return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
 # landmark from it. The weights decide at once: the 11 right particles hold 1.00 of the weight,
 # the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
-# right panel: from step 58 on, one hypothesis). The returns of landmark 9 and of its twin, seen
-# from each particle's pose (the crosses), fit the landmarks of only the particles whose paths put
-# them in the right place. This is what a filter with one hypothesis cannot do: EKF-SLAM decides
+# right panel: from step 58 on, one hypothesis). Each particle was weighted by the likelihood of its
+# own decision at its own pose; the crosses show where the return puts the landmark from each
+# particle's pose. This is what a filter with one hypothesis cannot do: EKF-SLAM decides
 # each return once and keeps it; FastSLAM keeps the three answers until the weights have chosen.
 #
 # Resampling also forgets: once every particle descends from one group, the others' hypotheses are
@@ -613,7 +630,7 @@ for ax, est, name, color, wrong_mask in ((axes[0], filter_run, f"{EKF} (JCBB)", 
     ax.scatter(*at.T, s=25, marker="v", color="tab:orange", zorder=4, label="pose of a wrong pairing")
     ax.set(xlabel="x [m]", aspect="equal", title=f"{name}: ATE {se.metrics.ate(est, data):.2f} m, "
            f"{wrong_mask.sum()} wrong pairings")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, frameon=False)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False)
 axes[0].set_ylabel("y [m]")
 plt.tight_layout()
 plt.show()
