@@ -143,3 +143,112 @@ def test_the_mrclam_landmarks_stand_closer_than_the_range_noise(run):
 def test_the_exercises_start_unsolved(run):
     """The student's stubs raise NotImplementedError: the checkers say so instead of a traceback."""
     assert printed(run).count("not implemented") >= 2 or printed(run).count("not yet") >= 2
+
+
+def wrong_pairing_row(run, name):
+    """(right, twin, FAR, FAR/right) ATEs of one estimator in the 'one wrong pairing, four estimators' table."""
+    import re
+    rows = re.findall(rf"^\s*{re.escape(name)}\s+{NUM}\s+{NUM}\s+{NUM}\s+{NUM}\s*$", printed(run), flags=re.M)
+    assert len(rows) == 1, (name, rows)
+    return tuple(float(v) for v in rows[0])
+
+
+GN = "Gauss-Newton (Laplace)"
+
+
+def test_one_wrong_pairing_in_four_estimators(run):
+    """'Paired with the twin, no estimator changes much'; 'FAR, 20.6 m away'; 'the error of EKF-SLAM grows
+    5.59 times'; 'The Gauss-Newton smoother with the Gaussian loss grows 9.72 times ... though the other
+    returns keep its error below the filter's'; 'With the Cauchy loss the smoother does not move at all
+    (0.189 m in all three columns)'; 'FastSLAM 2.0 moves only 1.06 times'. The summary: 'multiplies the error
+    of EKF-SLAM and of the Gauss-Newton smoother with the Gaussian loss several times; with the Cauchy loss
+    the smoother ignores it'."""
+    rows = {name: wrong_pairing_row(run, name) for name in ("EKF-SLAM", "FastSLAM 2.0", GN, f"{GN}, Cauchy loss")}
+    for right, twin, _, _ in rows.values():
+        assert abs(twin - right) < 0.05 * right  # the twin: no estimator changes much
+    assert 15 < number(run, r"landmark FAR = \d+, first seen at step \d+, ([\d.]+) m from") < 25
+    assert number(run, r"landmark FAR = \d+, first seen at step (\d+)") < 15  # 'also mapped at the start'
+    ekf, fast, gauss, cauchy = rows.values()
+    assert ekf[3] > 3 and gauss[3] > 3  # 'several times'
+    assert gauss[2] < ekf[2]  # below the filter's
+    assert max(cauchy[:3]) - min(cauchy[:3]) < 0.01 * cauchy[0] and cauchy[3] == 1.0  # does not move
+    assert fast[3] < 1.2 and fast[3] < ekf[3] and fast[3] < gauss[3]  # 'moves only'
+    for values in rows.values():
+        assert values[3] == pytest.approx(values[2] / values[0], rel=0.01)
+
+
+def test_fastslam_particles_disagree_and_resampling_settles_it(run):
+    """'At step 57 the particles hold three hypotheses about the return of landmark 9, whose twin 29 stands
+    1.0 m away: 11 ... 19 ... 70'; 'The weights decide at once: the 11 right particles hold 1.00 of the weight,
+    the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (... from step
+    58 on, one hypothesis)'. The summary: 'resampling settles them within a few steps'."""
+    text = printed(run)
+    step = int(number(run, r"filter seed 1; step (\d+), the return of landmark"))
+    own = number(run, r"the return of landmark (\d+) \(its twin")
+    assert number(run, r"the return of landmark \d+ \(its twin: (\d+)\)") == own + 20  # a twin pair
+    groups = {}
+    for name in ("pair it with its own landmark", "pair it with its twin's landmark", "start a new landmark"):
+        groups[name] = (number(run, rf"(\d+) particles {name}, holding"),
+                        number(run, rf"\d+ particles {name}, holding ([\d.]+) of the weight"))
+    assert all(count >= 5 for count, _ in groups.values())  # three hypotheses, each held by several particles
+    assert sum(count for count, _ in groups.values()) == 100
+    assert groups["pair it with its own landmark"][1] >= 0.95  # the weights decide at once
+    assert f"after the resampling of step {step}: 100 descend from those that pair it with its own landmark" in text
+    settled = number(run, r"descend from those that pair it with its own landmark from step (\d+) on")
+    assert settled == step + 1 and settled - step <= 5
+
+
+def test_fastslam_per_particle_association_on_the_whole_run(run):
+    """'the particles disagree on at least 287 of the 776 returns ... precision of 0.635, keeps 59 landmarks
+    (30 spurious) and has an ATE of 3.104 m, against 1.873 m with the association known: ... the right
+    hypothesis is often not among the survivors'."""
+    line = r"the whole run: the particles disagree on at least (\d+) of (\d+) returns"
+    assert number(run, line) > 0
+    precision = number(run, r"the whole run: .*?precision ([\d.]+)")
+    ate = number(run, r"the whole run: .*?ATE ([\d.]+) m against")
+    known = number(run, r"the whole run: .*?against ([\d.]+) m with the association known")
+    assert precision < 0.9 and ate > 1.25 * known
+    assert number(run, r"the whole run: .*?landmarks \((\d+) spurious\)") > 0
+
+
+def repair_row(run, name):
+    """(precision, recall, mapped, spurious, ATE) of one row of the re-association table."""
+    import re
+    rows = re.findall(rf"^\s*{re.escape(name)}\s+{NUM}\s+{NUM}\s+(\d+)\s+(\d+)\s+{NUM}\s*$", printed(run), flags=re.M)
+    assert len(rows) == 1, (name, rows)
+    return tuple(float(v) for v in rows[0])
+
+
+def test_the_smoother_repairs_a_mostly_right_filter(run):
+    """'the smoother re-associated 3 times, changing 60, 1 and then 0 returns, and stopped: converged. Its
+    precision rises to 0.968 and its recall to 0.954. Of the filter's 25 wrong pairings it pairs 16 rightly
+    ...'; 'The ATE falls from 1.814 m to 0.286 m, most of it from smoothing alone: on the filter's
+    associations kept as they are the smoother reaches 0.299 m, and the re-association takes it to 0.286 m,
+    against 0.188 m with the association known.' The summary: 'repairs most of a mostly right filter's wrong
+    pairings and raises precision and recall'."""
+    import re
+    ekf, gn = repair_row(run, "EKF-SLAM (JCBB)"), repair_row(run, f"{GN}, re-associated")
+    assert ekf[0] > 0.9  # mostly right
+    assert gn[0] > ekf[0] and gn[1] > ekf[1]
+    changes = re.search(r"re-associations: (\d+), changing \[([\d, ]+)\] returns \(converged: (\w+)\)", printed(run))
+    rounds, counts = int(changes.group(1)), [int(v) for v in changes.group(2).split(",")]
+    assert rounds >= 2 and len(counts) == rounds and counts[-1] == 0 and changes.group(3) == "True"
+    wrong = number(run, r"the filter's wrong pairings: (\d+);")
+    repaired = number(run, r"the smoother pairs (\d+) of them rightly")
+    assert repaired > 0.5 * wrong
+    kept = number(run, rf"{re.escape(GN)}: ATE ([\d.]+) m on the filter's associations kept")
+    known = number(run, r"on the filter's associations kept, ([\d.]+) m with the association known")
+    assert known <= gn[4] <= kept < ekf[4]
+    assert ekf[4] - kept > kept - gn[4]  # most of it from smoothing alone
+
+
+def test_the_smoother_cannot_repair_a_lost_filter(run):
+    """'On the confused draw the re-association repairs nothing: precision 0.315 becomes 0.295 and the ATE
+    9.013 m becomes 9.258 m'; 'where EKF-SLAM with JCBB reached a precision of 0.32'."""
+    value = lambda name, field: number(run, rf"seed 1, {name}: .*?{field} ([\d.]+)")  # noqa: E731
+    import re
+    ekf, gn = re.escape("EKF-SLAM (JCBB)"), re.escape(f"{GN}, re-associated")
+    assert value(ekf, "precision") < 0.5 and value(gn, "precision") <= value(ekf, "precision") + 0.02
+    assert value(gn, "ATE") >= 0.9 * value(ekf, "ATE") > 5.0
+    assert number(run, r"seed 1: .*?jcbb [\d.]+ m \(precision ([\d.]+)\)") == pytest.approx(value(ekf, "precision"),
+                                                                                          abs=0.006)
