@@ -374,21 +374,28 @@ estimators = {
     GN: lambda d: se.GaussNewtonSmoother(model, progress=False).run(d),
     f"{GN}, Cauchy loss": lambda d: se.GaussNewtonSmoother(cauchy_model, progress=False).run(d),
 }
-wrong_table = {name: [se.metrics.ate(run(d), known) for d in (known, wrong_data, far_data)]
-               for name, run in estimators.items()}
+wrong_runs = {name: [run(d) for d in (known, wrong_data, far_data)] for name, run in estimators.items()}
+wrong_table = {name: [se.metrics.ate(est, known) for est in ests] for name, ests in wrong_runs.items()}
 print(f"ATE [m] with the return at step {t_close} paired with:")
 print(f"{'estimator':>35} {'right':>7} {'twin':>7} {'FAR':>7} {'FAR/right':>9}")
 for name, (ok, near, bad) in wrong_table.items():
     print(f"{name:>35} {ok:7.3f} {near:7.3f} {bad:7.3f} {bad / ok:9.2f}")
+robust = wrong_runs[f"{GN}, Cauchy loss"][2]
+y_far = sensor.residual(known.obs_z[closing], sensor.h(robust.poses[t_close], robust.landmarks[far]))
+e2_far = float(y_far @ np.linalg.solve(model.obs_noise, y_far))
+c_scale = se.models.slam_model.DEFAULT_LOSS_SCALE["cauchy"]
+print(f"the FAR pairing at the Cauchy smoother's estimate: e^2 = {e2_far:.0f} (squared standard deviations), "
+      f"weight 1 / (1 + e^2 / c^2) = {1 / (1 + e2_far / c_scale**2):.1e} with c = {c_scale}; "
+      f"a residual of one standard deviation: {1 / (1 + 1 / c_scale**2):.2f}")
 
 # %%
 fig, ax = plt.subplots(figsize=(10, 4.5))
 names = list(wrong_table)
-for c, (column, color) in enumerate(zip(("right", "the twin (1.0 m)", f"FAR ({distance[far]:.1f} m)"),
+for c, (column, color) in enumerate(zip(("the right landmark", "the twin (1.0 m)", f"FAR ({distance[far]:.1f} m)"),
                                         ("0.6", "tab:orange", "tab:red"))):
     ax.bar(np.arange(len(names)) + (c - 1) * 0.27, [wrong_table[n][c] for n in names], width=0.27, color=color,
            label=f"paired with {column}")
-ax.set_xticks(np.arange(len(names)), [n.replace(", ", ",\n") for n in names])
+ax.set_xticks(np.arange(len(names)), [n.replace(", ", ",\n").replace(" (", "\n(") for n in names])
 ax.set(ylabel="ATE [m]", yscale="log", title=f"One return at step {t_close}, paired three ways")
 ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
 plt.tight_layout()
@@ -402,8 +409,9 @@ plt.show()
 # it. The Gauss-Newton smoother with the Gaussian loss grows 9.72 times, to 1.825 m: the quadratic
 # loss lets one residual of many standard deviations pull the whole path, though the other returns
 # keep its error below the filter's. With the Cauchy loss the smoother does not move at all (0.189 m
-# in all three columns): the weight $1/(1 + e^2/c^2)$ of that one residual is almost zero, so the
-# wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times (2.324 m): a particle's
+# in all three columns): at its estimate the wrong pairing's residual is 47166 squared standard
+# deviations, and its weight $1/(1 + e^2/c^2)$ is 1.2e-04 (a residual of one standard deviation
+# keeps 0.85), so the wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times (2.324 m): a particle's
 # landmarks are independent given its path, so the wrong return updates landmark FAR in each
 # particle's map and, through the proposal, that one step's pose, and nothing else in the
 # particle's map.
@@ -496,6 +504,11 @@ print(f"{FS} (N = 100, per-particle association), filter seed 1; step {t_pick}, 
 for g, name in enumerate(GROUPS):
     if counts[g]:
         print(f"  {counts[g]:3d} particles {name}, holding {weights[split == g].sum():.2f} of the weight")
+family = parents(t_pick)  # the particles' maps before the step: their parents'
+had_own = np.any(origins[t_pick - 1][family] == truth[pick], axis=1)
+print(f"held a landmark started from landmark {truth[pick]} before the step: {had_own[split == 0].sum()} of the "
+      f"{counts[0]} that pair it with their own, {had_own[split == 1].sum()} of the {counts[1]} that pair it with the "
+      f"twin's, {had_own[split == 2].sum()} of the {counts[2]} that start a new one")
 descends, settled, history = split.copy(), None, [np.bincount(split, minlength=5)]
 for t in range(t_pick + 1, recorded[-1] + 1):
     descends = descends[parents(t)]
@@ -515,7 +528,7 @@ print(f"the whole run: the particles disagree on at least {np.sum(particles.n_hy
       f"with the association known")
 
 # %%
-fig, (ax, ax2) = plt.subplots(1, 2, figsize=(15, 6), gridspec_kw={"width_ratios": [1.1, 1]})
+fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.5))
 colors = ("tab:green", "tab:red", "tab:orange", "tab:purple", "0.5")
 poses_t = particles.particle_poses[t_pick]
 points = sensor.inverse(poses_t, data.obs_z[pick])
@@ -526,14 +539,14 @@ for g, name in enumerate(GROUPS):
                    label=f"particles that {name} ({counts[g]})")
         ax.scatter(*points[split == g].T, s=14, marker="x", color=colors[g], lw=0.9)
 own, own_twin = truth[pick], (truth[pick] + base.n_landmarks) % world.n_landmarks
-maps_t = particles.particle_landmarks[t_pick]
+maps_before, origin_before = particles.particle_landmarks[t_pick - 1][family], origins[t_pick - 1][family]
 for which, marker, name in ((own, "s", f"started from landmark {own}"), (own_twin, "^", f"started from its twin {own_twin}")):
-    ax.scatter(*maps_t[origins[t_pick] == which].T, s=40, marker=marker, facecolor="none", edgecolor="k", lw=0.8,
-               label=f"the particles' landmarks {name}")
+    ax.scatter(*maps_before[origin_before == which].T, s=40, marker=marker, facecolor="none", edgecolor="k", lw=0.8,
+               label=f"the particles' landmarks {name}, before the step")
 ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
        title=f"Step {t_pick}: particle poses (size: weight), x: where the return puts the landmark,\n"
              "in the particles' own (drifted) frame")
-ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), ncol=2, frameon=False)
+ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), frameon=False)
 steps = np.arange(t_pick, t_pick + len(history))
 for g, name in enumerate(GROUPS):
     if counts[g]:
@@ -551,8 +564,10 @@ plt.show()
 # At step 57 the particles hold three hypotheses about the return of landmark 9, whose twin 29
 # stands 1.0 m away: 11 particles pair it with their own landmark 9 (the one they started from a
 # return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
-# landmark from it. The weights decide at once: the 11 right particles hold 1.00 of the weight,
-# the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
+# landmark from it. The split is inherited from what the particles did before: all 11 of the first
+# held a landmark started from a return of landmark 9 before this step, and none of the other 89
+# did: the 19 had mapped only the twin, the 70 neither. The weights decide at once: the 11 right
+# particles hold 1.00 of the weight, the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
 # right panel: from step 58 on, one hypothesis). Each particle was weighted by the likelihood of its
 # own decision at its own pose; the crosses show where the return puts the landmark from each
 # particle's pose. This is what a filter with one hypothesis cannot do: EKF-SLAM decides
@@ -786,5 +801,19 @@ def can_prune(paired, decided, n_measurements, best_paired):
 lesson10.check_can_prune(can_prune)
 
 # %% [markdown]
-# Stuck? `se.exercises.solution(10, "passes_gate")` and `se.exercises.solution(10, "can_prune")`
-# show worked solutions.
+# **3. The Cauchy weight.** Write `cauchy_weight(e2, c)`: the weight $\rho'(e^2)$ that the Cauchy
+# loss $\rho(s) = c^2 \log(1 + s / c^2)$ gives a measurement whose whitened squared residual is
+# `e2`, with scale `c` (the package's default is 2.3849). This is the factor by which the
+# Gauss-Newton smoother's iteratively reweighted least squares multiplies that measurement's
+# information in the next solve.
+
+# %%
+def cauchy_weight(e2, c):
+    raise NotImplementedError  # your code here
+
+
+lesson10.check_cauchy_weight(cauchy_weight)
+
+# %% [markdown]
+# Stuck? `se.exercises.solution(10, "passes_gate")`, `se.exercises.solution(10, "can_prune")` and
+# `se.exercises.solution(10, "cauchy_weight")` show worked solutions.

@@ -1,4 +1,4 @@
-"""Exercises of lesson 10, "Who is who": the chi-square gate, and one pruning test of JCBB."""
+"""Exercises of lesson 10, "Who is who": the chi-square gate, one pruning test of JCBB, and the Cauchy loss's weight."""
 from __future__ import annotations
 
 import numpy as np
@@ -138,3 +138,54 @@ def check_can_prune(student_can_prune):
     return failed(name, f"{paired} pairings after deciding {decided} of {k} measurements, the best so far has "
                         f"{best}: at most {paired + k - decided} pairings are still possible, so it {verdict} "
                         "be pruned; you said the opposite")
+
+
+def reference_cauchy_weight(e2, c):
+    r"""The weight the Cauchy loss gives a residual in iteratively reweighted least squares:
+    :math:`w = \rho'(e^2) = 1 / (1 + e^2 / c^2)`, with :math:`\rho(s) = c^2 \log(1 + s / c^2)`
+    and :math:`e^2` the whitened squared residual."""
+    return 1.0 / (1.0 + np.asarray(e2, float) / c**2)
+
+
+#: (whitened squared residual e^2, scale c): small and large residuals, c above and below 1
+_CAUCHY_CASES = [(0.0, 2.3849), (0.25, 2.3849), (1.0, 2.3849), (4.0, 2.3849), (9.0, 2.3849), (100.0, 2.3849),
+                 (4.0e4, 2.3849), (2.0, 0.5), (0.5, 0.5), (30.0, 5.0)]
+
+#: the mistakes the Cauchy checker names: (what the mistake returns, what to say)
+_CAUCHY_MISTAKES = (
+    (lambda e2, c: 1.0 / (1.0 + e2 / c),
+     "the scale enters squared: w = 1 / (1 + e^2 / c^2), e^2 and c^2 both in squared standard deviations"),
+    (lambda e2, c: c**2 * np.log1p(e2 / c**2),
+     "that is the loss rho(e^2) itself; the weight is its derivative, rho'(e^2) = 1 / (1 + e^2 / c^2)"),
+    (lambda e2, c: 1.0 / (1.0 + e2**2 / c**2),
+     "e2 is already the squared residual e^2: do not square it again"),
+    (lambda e2, c: 1.0 + 0.0 * e2,
+     "a weight of 1 for every residual is the Gaussian loss; the Cauchy weight falls as the residual grows"),
+)
+
+
+@checker
+def check_cauchy_weight(student_weight):
+    """``student_weight(e2, c) -> float``: the Cauchy loss's weight for a whitened squared residual ``e2``."""
+    name = "the Cauchy weight"
+    answers = []
+    for e2, c in _CAUCHY_CASES:
+        got, error = call_student(name, student_weight, e2, c)
+        if error is not None:
+            return error
+        try:
+            value = float(got)
+        except (TypeError, ValueError):
+            return failed(name, f"return one number (the weight), got {describe(got)}")
+        answers.append(value)
+    expected = [float(reference_cauchy_weight(e2, c)) for e2, c in _CAUCHY_CASES]
+    if np.allclose(answers, expected, rtol=1e-6, atol=1e-12):
+        return passed(name, f"right on all {len(expected)} residuals: the weight of a residual of 200 standard "
+                            f"deviations (e^2 = 40000, c = 2.3849) is {expected[6]:.1e}")
+    for mistake, message in _CAUCHY_MISTAKES:
+        if np.allclose(answers, [float(mistake(e2, c)) for e2, c in _CAUCHY_CASES], rtol=1e-6, atol=1e-12):
+            return failed(name, message)
+    first = int(np.flatnonzero(~np.isclose(answers, expected, rtol=1e-6, atol=1e-12))[0])
+    e2, c = _CAUCHY_CASES[first]
+    return failed(name, f"for e^2 = {e2}, c = {c} the weight is 1 / (1 + e^2 / c^2) = {expected[first]:.6g}; "
+                        f"you returned {answers[first]:.6g}")

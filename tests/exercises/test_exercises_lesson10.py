@@ -11,6 +11,8 @@ def test_the_worked_solutions_pass():
     assert lesson10.check_can_prune(worked.can_prune)
     assert "solve" in solution(10, "passes_gate").code
     assert "best_paired" in solution(10, "can_prune").code
+    assert lesson10.check_cauchy_weight(worked.cauchy_weight)
+    assert "c**2" in solution(10, "cauchy_weight").code
 
 
 def test_the_gate_cases_tell_the_mistakes_apart():
@@ -64,3 +66,24 @@ def test_the_pruning_rule_is_the_one_jcbb_uses():
     assert not lesson10.reference_can_prune(2, 3, 5, 4)  # 2 + 2 = 4: a tie, kept
     assert lesson10.reference_can_prune(1, 3, 5, 4)
     assert not lesson10.reference_can_prune(0, 0, 3, 3)
+
+
+def test_each_cauchy_mistake_gets_its_hint():
+    assert "enters squared" in lesson10.check_cauchy_weight(lambda e2, c: 1 / (1 + e2 / c)).message
+    assert "the loss rho" in lesson10.check_cauchy_weight(lambda e2, c: c**2 * np.log1p(e2 / c**2)).message
+    assert "do not square it" in lesson10.check_cauchy_weight(lambda e2, c: 1 / (1 + e2**2 / c**2)).message
+    assert "Gaussian loss" in lesson10.check_cauchy_weight(lambda e2, c: 1.0).message
+    feedback = lesson10.check_cauchy_weight(lambda e2, c: 1 / (1 + e2 / c**2) + (0.1 if e2 > 50 else 0.0))
+    assert not feedback and "you returned" in feedback.message
+    for hint in ("enters squared", "the loss rho", "do not square", "Gaussian loss"):
+        assert hint not in feedback.message
+    assert "one number" in lesson10.check_cauchy_weight(lambda e2, c: "heavy").message
+
+
+def test_the_cauchy_weight_is_the_one_the_smoothers_use():
+    """slamedu.factors's IRLS weight of the Cauchy loss, 1 / (1 + e^2 / c^2), at the package's default scale."""
+    from slamedu.models.slam_model import DEFAULT_LOSS_SCALE
+    c = DEFAULT_LOSS_SCALE["cauchy"]
+    assert lesson10.reference_cauchy_weight(c**2, c) == 0.5
+    assert lesson10.reference_cauchy_weight(4.0e4, c) < 2e-4
+    assert all(c == DEFAULT_LOSS_SCALE["cauchy"] for e2, c in lesson10._CAUCHY_CASES[:7])

@@ -175,6 +175,10 @@ def test_one_wrong_pairing_in_four_estimators(run):
     assert fast[3] < 1.2 and fast[3] < ekf[3] and fast[3] < gauss[3]  # 'moves only'
     for values in rows.values():
         assert values[3] == pytest.approx(values[2] / values[0], rel=0.01)
+    # 'its weight 1/(1 + e^2/c^2) is 1.2e-04 (a residual of one standard deviation keeps 0.85)'
+    weight = number(run, r"weight 1 / \(1 \+ e\^2 / c\^2\) = ([\d.e+-]+) with c")
+    assert weight < 1e-3 and number(run, r"a residual of one standard deviation: ([\d.]+)") > 0.8
+    assert number(run, r"the FAR pairing at the Cauchy smoother's estimate: e\^2 = (\d+)") > 1000
 
 
 def test_fastslam_particles_disagree_and_resampling_settles_it(run):
@@ -193,6 +197,10 @@ def test_fastslam_particles_disagree_and_resampling_settles_it(run):
     assert all(count >= 5 for count, _ in groups.values())  # three hypotheses, each held by several particles
     assert sum(count for count, _ in groups.values()) == 100
     assert groups["pair it with its own landmark"][1] >= 0.95  # the weights decide at once
+    own_before = number(run, r"before the step: (\d+) of the \d+ that pair it with their own")
+    twin_before = number(run, r"before the step: .*?, (\d+) of the \d+ that pair it with the twin's")
+    new_before = number(run, r"before the step: .*?, (\d+) of the \d+ that start a new one")
+    assert own_before == groups["pair it with its own landmark"][0] and twin_before == new_before == 0  # inherited
     assert f"after the resampling of step {step}: 100 descend from those that pair it with its own landmark" in text
     settled = number(run, r"descend from those that pair it with its own landmark from step (\d+) on")
     assert settled == step + 1 and settled - step <= 5

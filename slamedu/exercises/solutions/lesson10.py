@@ -11,3 +11,8 @@ def passes_gate(innovation, S, probability=0.99):
 def can_prune(paired, decided, n_measurements, best_paired):
     # at best, every measurement still to decide is paired; a tie is kept (it may have a lower D^2)
     return paired + (n_measurements - decided) < best_paired
+
+
+def cauchy_weight(e2, c):
+    # the derivative of rho(s) = c^2 log(1 + s / c^2) at s = e^2: what IRLS multiplies the residual's row by
+    return 1.0 / (1.0 + e2 / c**2)
