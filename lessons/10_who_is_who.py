@@ -565,7 +565,7 @@ plt.show()
 # stands 1.0 m away: 11 particles pair it with their own landmark 9 (the one they started from a
 # return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
 # landmark from it. The split is inherited from what the particles did before: all 11 of the first
-# held a landmark started from a return of landmark 9 before this step, and none of the other 89
+# held a landmark started from a return of landmark 9 before this step, and none of the others
 # did: the 19 had mapped only the twin, the 70 neither. The weights decide at once: the 11 right
 # particles hold 1.00 of the weight, the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
 # right panel: from step 58 on, one hypothesis). Each particle was weighted by the likelihood of its
