@@ -349,8 +349,8 @@ plt.show()
 # ## One wrong pairing, four estimators
 #
 # The twin was a mild mistake: 1.0 m from the right landmark. Give the same return a worse one,
-# landmark FAR, also mapped at the start but about 20 m away, and feed the three mislabelled datasets
-# (none, the twin, FAR) to four estimators that take the labels as given: EKF-SLAM, FastSLAM 2.0
+# landmark FAR, also mapped at the start but about 20 m away, and feed the three labellings of that
+# return (the right landmark, the twin, FAR) to four estimators that take the labels as given: EKF-SLAM, FastSLAM 2.0
 # (N = 100), and the Gauss-Newton smoother with the Gaussian loss and with the robust
 # **[Cauchy loss](../docs/glossary.md#robust-loss)**. The smoother minimises
 # $\sum_k \tfrac12 \rho(e_k^2)$ over the whole path and map, $e_k^2$ the whitened squared residual of
@@ -411,10 +411,10 @@ plt.show()
 # keep its error below the filter's. With the Cauchy loss the smoother does not move at all (0.189 m
 # in all three columns): at its estimate the wrong pairing's residual is 47166 squared standard
 # deviations, and its weight $1/(1 + e^2/c^2)$ is 1.2e-04 (a residual of one standard deviation
-# keeps 0.85), so the wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times (2.324 m): a particle's
-# landmarks are independent given its path, so the wrong return updates landmark FAR in each
-# particle's map and, through the proposal, that one step's pose, and nothing else in the
-# particle's map.
+# keeps 0.85), so the wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times
+# (2.324 m): a particle's landmarks are independent given its path, so the wrong return updates
+# landmark FAR in each particle's map and, through the proposal, the pose of that step; there is
+# no joint covariance to carry it to every other landmark, as in EKF-SLAM.
 
 # %% [markdown]
 # ## FastSLAM: every particle its own association
@@ -522,7 +522,8 @@ print(f"all 100 particles descend from those that {GROUPS[int(np.argmax(history[
       f"from step {settled} on")
 fast_scores = scores(fast, data)
 fast_known = se.metrics.ate(se.FastSLAM(model, n_particles=100, version=2, seed=1, progress=False).run(known), known)
-print(f"the whole run: the particles disagree on at least {np.sum(particles.n_hypotheses > 1)} of {data.n_obs} returns; "
+print(f"the whole run: the particles disagree on at least {np.sum(particles.n_hypotheses > 1)} of {data.n_obs} "
+      f"returns; "
       f"precision {fast_scores['precision']:.3f}, recall {fast_scores['recall']:.3f}, {fast_scores['n_mapped']} "
       f"landmarks ({fast_scores['n_spurious']} spurious), ATE {fast_scores['ate']:.3f} m against {fast_known:.3f} m "
       f"with the association known")
@@ -540,7 +541,8 @@ for g, name in enumerate(GROUPS):
         ax.scatter(*points[split == g].T, s=14, marker="x", color=colors[g], lw=0.9)
 own, own_twin = truth[pick], (truth[pick] + base.n_landmarks) % world.n_landmarks
 maps_before, origin_before = particles.particle_landmarks[t_pick - 1][family], origins[t_pick - 1][family]
-for which, marker, name in ((own, "s", f"started from landmark {own}"), (own_twin, "^", f"started from its twin {own_twin}")):
+for which, marker, name in ((own, "s", f"started from landmark {own}"),
+                            (own_twin, "^", f"started from its twin {own_twin}")):
     ax.scatter(*maps_before[origin_before == which].T, s=40, marker=marker, facecolor="none", edgecolor="k", lw=0.8,
                label=f"the particles' landmarks {name}, before the step")
 ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
@@ -565,13 +567,14 @@ plt.show()
 # stands 1.0 m away: 11 particles pair it with their own landmark 9 (the one they started from a
 # return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
 # landmark from it. The split is inherited from what the particles did before: all 11 of the first
-# held a landmark started from a return of landmark 9 before this step, and none of the others
-# did: the 19 had mapped only the twin, the 70 neither. The weights decide at once: the 11 right
-# particles hold 1.00 of the weight, the others 0.00, and after the resampling of step 57 all 100 particles descend from the 11 (the
-# right panel: from step 58 on, one hypothesis). Each particle was weighted by the likelihood of its
-# own decision at its own pose; the crosses show where the return puts the landmark from each
-# particle's pose. This is what a filter with one hypothesis cannot do: EKF-SLAM decides
-# each return once and keeps it; FastSLAM keeps the three answers until the weights have chosen.
+# held a landmark started from a return of landmark 9 before this step, and none of the others did
+# (the 19 had mapped the twin instead). The weights decide at once: the 11 right particles hold
+# 1.00 of the weight, the others 0.00, and after the resampling of step 57 all 100 particles
+# descend from the 11 (the right panel: from step 58 on, one hypothesis). Each particle was
+# weighted by the likelihood of its own decision at its own pose; the crosses show where the return
+# puts the landmark from each particle's pose. This is what a filter with one hypothesis cannot do:
+# EKF-SLAM decides each return once and keeps it; FastSLAM keeps the three answers until the
+# weights have chosen.
 #
 # Resampling also forgets: once every particle descends from one group, the others' hypotheses are
 # gone, as a filter's would be, and the survivors are only as right as their paths. Over the whole
@@ -675,8 +678,8 @@ for name, est in ((f"{EKF} (JCBB)", confused_filter), (f"{GN}, re-associated", c
 #
 # On the confused draw the re-association repairs nothing: precision 0.315 becomes 0.295 and the
 # ATE 9.013 m becomes 9.258 m. It starts from the filter's map and path; when they are wrong by
-# metres, the smoothed estimate built on the wrong associations is wrong too, and the gates drawn
-# around it accept the same mistakes. A smoother repairs a filter that is mostly right, not one that
+# metres, the smoothed estimate built on the wrong associations is wrong too, and re-associating at
+# it does not find the right pairings. A smoother repairs a filter that is mostly right, not one that
 # is lost.
 
 # %% [markdown]
@@ -741,7 +744,7 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 # ## What comes next
 #
 # Each family handles association its own way. The filter commits to every pairing when it makes
-# it; a robust loss cannot help it, because it never sees the residual again. FastSLAM keeps
+# it and never sees its residual again. FastSLAM keeps
 # several hypotheses in its particles and lets the resampling choose, but only among the
 # hypotheses its particles still hold. The smoother revisits every pairing with the whole run in
 # view and bounds what a wrong one does with the Cauchy loss, but it starts from a filter's
