@@ -634,6 +634,10 @@ print(f"the filter's wrong pairings: {f_wrong.sum()}; the smoother pairs {np.sum
       f"rightly and leaves {np.sum(f_wrong & ~s_assoc)} unused; its own wrong pairings: {s_wrong.sum()} "
       f"({np.sum(s_wrong & ~f_wrong)} new)")
 print(f"returns the filter left unused that the smoother pairs rightly: {np.sum(~f_assoc & s_right)}")
+later = data.obs_step > lap  # the later laps: every return re-observes a landmark mapped a lap or more before
+print(f"on the laps after the first: the filter's wrong pairings {np.sum(f_wrong & later)}, of which the smoother "
+      f"pairs {np.sum(f_wrong & later & s_right)} rightly; the smoother's own wrong pairings there "
+      f"{np.sum(s_wrong & later)}")
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(15, 6), sharex=True, sharey=True)
@@ -672,7 +676,10 @@ for name, est in ((f"{EKF} (JCBB)", confused_filter), (f"{GN}, re-associated", c
 # re-associated 3 times, changing 60, 1 and then 0 returns, and stopped: converged. Its precision
 # rises to 0.968 and its recall to 0.954. Of the filter's 25 wrong pairings it pairs 16 rightly and
 # leaves 2 unused; it makes 12 wrong pairings of its own (19 in all), and pairs rightly 25 returns
-# that the filter left unused. The ATE falls from 1.814 m to 0.286 m, most of it from smoothing
+# that the filter left unused. On the laps after the first, where every return re-observes a
+# landmark mapped a lap or more before, the filter made 13 wrong pairings, and the smoother pairs 7
+# of them rightly (its own wrong pairings there: 8): the loop closures that a filter got wrong and
+# could not take back, repaired with the whole run in view. The ATE falls from 1.814 m to 0.286 m, most of it from smoothing
 # alone: on the filter's associations kept as they are the smoother reaches 0.299 m, and the
 # re-association takes it to 0.286 m, against 0.188 m with the association known.
 #

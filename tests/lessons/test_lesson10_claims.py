@@ -244,6 +244,12 @@ def test_the_smoother_repairs_a_mostly_right_filter(run):
     wrong = number(run, r"the filter's wrong pairings: (\d+);")
     repaired = number(run, r"the smoother pairs (\d+) of them rightly")
     assert repaired > 0.5 * wrong
+    # 'On the laps after the first ... the filter made 13 wrong pairings, and the smoother pairs 7 of them rightly
+    # (its own wrong pairings there: 8): the loop closures that a filter got wrong ..., repaired'
+    later_wrong = number(run, r"on the laps after the first: the filter's wrong pairings (\d+)")
+    later_repaired = number(run, r"on the laps after the first: .*?of which the smoother pairs (\d+) rightly")
+    later_own = number(run, r"the smoother's own wrong pairings there (\d+)")
+    assert later_repaired > 0.5 * later_wrong and later_own < later_wrong
     kept = number(run, rf"{re.escape(GN)}: ATE ([\d.]+) m on the filter's associations kept")
     known = number(run, r"on the filter's associations kept, ([\d.]+) m with the association known")
     assert known <= gn[4] <= kept < ekf[4]
