@@ -32,7 +32,10 @@
 # - why nearest neighbour fails where landmarks stand close together, and how joint
 #   compatibility branch and bound (JCBB, Neira and Tardós 2001) fixes it, and at what cost;
 # - how to score an association: precision, recall, mapped and spurious landmarks, ATE;
-# - what one wrong association at a loop closure does to a filter;
+# - what one wrong association at a loop closure does to a filter, to FastSLAM and to a smoother
+#   with a Gaussian or a robust loss;
+# - how FastSLAM's particles hold competing associations and resampling settles them;
+# - how a smoother re-associates at its estimate and repairs a filter's associations;
 # - why association fails on the recorded MR.CLAM run once its barcodes are withheld.
 
 # %%
@@ -340,6 +343,353 @@ plt.show()
 # later measurement can single it out and remove it. Here its ATE hardly changes (1.840 m and 1.849
 # m): one wrong pairing with a twin 1.0 m away is a small error, but it is there for good.
 #
+
+
+# %% [markdown]
+# ## One wrong pairing, four estimators
+#
+# The twin was a mild mistake: 1.0 m from the right landmark. Give the same return a worse one,
+# landmark FAR, also mapped at the start but about 20 m away, and feed the three labellings of that
+# return (the right landmark, the twin, FAR) to four estimators that take the labels as given: EKF-SLAM, FastSLAM 2.0
+# (N = 100), and the Gauss-Newton smoother with the Gaussian loss and with the robust
+# **[Cauchy loss](../docs/glossary.md#robust-loss)**. The smoother minimises
+# $\sum_k \tfrac12 \rho(e_k^2)$ over the whole path and map, $e_k^2$ the whitened squared residual of
+# measurement $k$. The Gaussian loss $\rho(s) = s$ pulls with a force that grows with the residual;
+# the Cauchy loss $\rho(s) = c^2 \log(1 + s / c^2)$ has the weight $\rho'(s) = 1 / (1 + s / c^2)$,
+# so a residual of many standard deviations is weighted almost to nothing.
+
+# %%
+early = np.flatnonzero(first_seen < 15)
+distance = np.linalg.norm(world.landmarks - world.landmarks[landmark], axis=1)
+far = int(early[np.argmax(distance[early])])
+far_label = known.obs_landmark.copy()
+far_label[closing] = far
+far_data = dataclasses.replace(known, obs_landmark=far_label)
+print(f"landmark FAR = {far}, first seen at step {first_seen[far]}, {distance[far]:.1f} m from landmark {landmark}")
+FS, GN = f"{method_label('fastslam')} 2.0", method_label("gauss-newton")
+cauchy_model = model.replace(obs_loss="cauchy")
+estimators = {
+    EKF: lambda d: se.EKFSLAM(model, progress=False).run(d),
+    FS: lambda d: se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False).run(d),
+    GN: lambda d: se.GaussNewtonSmoother(model, progress=False).run(d),
+    f"{GN}, Cauchy loss": lambda d: se.GaussNewtonSmoother(cauchy_model, progress=False).run(d),
+}
+wrong_runs = {name: [run(d) for d in (known, wrong_data, far_data)] for name, run in estimators.items()}
+wrong_table = {name: [se.metrics.ate(est, known) for est in ests] for name, ests in wrong_runs.items()}
+print(f"ATE [m] with the return at step {t_close} paired with:")
+print(f"{'estimator':>35} {'right':>7} {'twin':>7} {'FAR':>7} {'FAR/right':>9}")
+for name, (ok, near, bad) in wrong_table.items():
+    print(f"{name:>35} {ok:7.3f} {near:7.3f} {bad:7.3f} {bad / ok:9.2f}")
+robust = wrong_runs[f"{GN}, Cauchy loss"][2]
+y_far = sensor.residual(known.obs_z[closing], sensor.h(robust.poses[t_close], robust.landmarks[far]))
+e2_far = float(y_far @ np.linalg.solve(model.obs_noise, y_far))
+c_scale = se.models.slam_model.DEFAULT_LOSS_SCALE["cauchy"]
+print(f"the FAR pairing at the Cauchy smoother's estimate: e^2 = {e2_far:.0f} (squared standard deviations), "
+      f"weight 1 / (1 + e^2 / c^2) = {1 / (1 + e2_far / c_scale**2):.1e} with c = {c_scale}; "
+      f"a residual of one standard deviation: {1 / (1 + 1 / c_scale**2):.2f}")
+
+# %%
+fig, ax = plt.subplots(figsize=(10, 4.5))
+names = list(wrong_table)
+for c, (column, color) in enumerate(zip(("the right landmark", "the twin (1.0 m)", f"FAR ({distance[far]:.1f} m)"),
+                                        ("0.6", "tab:orange", "tab:red"))):
+    ax.bar(np.arange(len(names)) + (c - 1) * 0.27, [wrong_table[n][c] for n in names], width=0.27, color=color,
+           label=f"paired with {column}")
+ax.set_xticks(np.arange(len(names)), [n.replace(", ", ",\n").replace(" (", "\n(") for n in names])
+ax.set(ylabel="ATE [m]", yscale="log", title=f"One return at step {t_close}, paired three ways")
+ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Paired with the twin, no estimator changes much: EKF-SLAM 1.840 m becomes 1.849 m, FastSLAM 2.0
+# 2.184 m becomes 2.173 m, Gauss-Newton 0.188 m becomes 0.191 m. Paired with FAR, 20.6 m away, the
+# error of EKF-SLAM grows 5.59 times, to 10.277 m: its update moves the pose and, through their
+# correlations, every landmark towards an explanation of a 20 m innovation, and the filter keeps
+# it. The Gauss-Newton smoother with the Gaussian loss grows 9.72 times, to 1.825 m: the quadratic
+# loss lets one residual of many standard deviations pull the whole path, though the other returns
+# keep its error below the filter's. With the Cauchy loss the smoother does not move at all (0.189 m
+# in all three columns): at its estimate the wrong pairing's residual is 47166 squared standard
+# deviations, and its weight $1/(1 + e^2/c^2)$ is 1.2e-04 (a residual of one standard deviation
+# keeps 0.85), so the wrong pairing is in effect ignored. FastSLAM 2.0 moves only 1.06 times
+# (2.324 m): a particle's landmarks are independent given its path, so the wrong return updates
+# landmark FAR in each particle's map and, through the proposal, the pose of that step; there is
+# no joint covariance to carry it to every other landmark, as in EKF-SLAM.
+
+# %% [markdown]
+# ## FastSLAM: every particle its own association
+#
+# `se.FastSLAM(model, association="nn")` lets each particle associate against its own map: for each
+# return, the landmark $j$ of particle $i$ with the highest predictive likelihood
+# $\ell_{ij} = \log N(z \ominus h(s_i, m^{(i)}_j);\, 0, S_{ij})$ among those inside the gate, or a new
+# landmark when the return is far from all of them (and, between the two gates, no use at all).
+# The particle's weight multiplies by the likelihood of what it decided, a return called new being
+# weighted by a fixed new-landmark likelihood $p_0$ (Montemerlo et al. 2003). Particles that decided
+# differently are different hypotheses, and resampling, which copies particles in proportion to
+# their weights, chooses among them. The filter counts, for each return, how many distinct
+# decisions its particles made (`info.n_hypotheses`, a lower bound: two particles' new landmarks
+# can share a track number). This run uses filter seed 1, on which the particles disagree at the
+# twins.
+#
+# What each particle decided can be read back from the particle sets the filter records
+# (`record_particles_at`), one step after another. A particle's landmarks that took no return at
+# step $t$ are copied unchanged from its parent, so its **parent** is the particle of step $t-1$
+# whose map it shares most. A landmark that moved took one of the step's returns (matched one to
+# one, nearest first); a landmark that appeared was started by one. Each particle's landmark is
+# named by the true landmark whose return started it: the truth names the hypotheses, as the
+# metrics use it, and the filter never sees it.
+
+# %%
+from scipy.optimize import linear_sum_assignment
+
+recorded = list(range(int(lap) + 35))
+fast = se.FastSLAM(model, n_particles=100, version=2, seed=1, association="nn", progress=False,
+                   record_particles_at=recorded).run(data)
+particles = fast.info
+NEW, UNUSED = -2, -3
+
+
+def parents(t):
+    """(N,): the particle of step t-1 each particle of step t descends from (the one whose map it shares most)."""
+    now, before = particles.particle_landmarks[t], particles.particle_landmarks[t - 1]
+    c = min(now.shape[1], before.shape[1])
+    return np.argmax(np.all(now[:, None, :c] == before[None, :, :c], axis=-1).sum(axis=-1), axis=1)
+
+
+decided = {}  # return k -> (N,): the origin of the landmark each particle paired it with, NEW or UNUSED
+origins = {}  # step -> (N, C): the origin of each particle's landmark in each slot after that step
+origin = np.full((100, 0), -1)  # per particle and slot: the true landmark whose return started it (-1: clutter)
+for t in recorded:
+    now = particles.particle_landmarks[t]
+    before, start = (np.full((100, 0, 2), np.nan), origin) if t == 0 else \
+        (particles.particle_landmarks[t - 1][parents(t)], origin[parents(t)])
+    pad = now.shape[1] - before.shape[1]
+    before = np.pad(before, ((0, 0), (0, pad), (0, 0)), constant_values=np.nan)
+    origin = np.pad(start, ((0, 0), (0, pad)), constant_values=-1)
+    lo, hi = data.obs_offsets[t], data.obs_offsets[t + 1]
+    choice = np.full((100, hi - lo), UNUSED)
+    for i in range(100):
+        points = sensor.inverse(particles.particle_poses[t][i], data.obs_z[lo:hi])
+        moved = np.flatnonzero(~np.all(now[i] == before[i], axis=-1) & ~np.isnan(now[i, :, 0]))
+        slots, returns = linear_sum_assignment(np.linalg.norm(now[i, moved][:, None] - points[None], axis=-1))
+        for j, a in zip(moved[slots], returns):
+            if np.isnan(before[i, j, 0]):
+                choice[i, a], origin[i, j] = NEW, truth[lo + a]
+            else:
+                choice[i, a] = origin[i, j]
+        origin[i, np.isnan(now[i, :, 0])] = -1
+    decided.update({lo + a: choice[:, a] for a in range(hi - lo)})
+    origins[t] = origin.copy()
+
+GROUPS = ("pair it with its own landmark", "pair it with its twin's landmark", "start a new landmark",
+          "pair it with another landmark", "leave it unused")
+
+
+def groups(k):
+    """(N,) int: what each particle did with return k, as an index into GROUPS."""
+    own, twin_of = truth[k], (truth[k] + base.n_landmarks) % world.n_landmarks
+    d = decided[k]
+    return np.select([d == own, d == twin_of, d == NEW, d == UNUSED], [0, 1, 2, 4], 3)
+
+
+# the return of a landmark on which the particles split between the first three groups most evenly
+real_returns = [k for k in decided if truth[k] >= 0 and data.obs_step[k] < recorded[-1] - 10]
+pick = max(real_returns, key=lambda k: (np.sum(np.bincount(groups(k), minlength=5)[:3] >= 5),
+                                         100 - np.bincount(groups(k)).max()))
+t_pick, split = int(data.obs_step[pick]), groups(pick)
+weights = particles.particle_weights[t_pick]
+counts = np.bincount(split, minlength=5)
+print(f"{FS} (N = 100, per-particle association), filter seed 1; step {t_pick}, the return of landmark "
+      f"{truth[pick]} (its twin: {(truth[pick] + base.n_landmarks) % world.n_landmarks}):")
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        print(f"  {counts[g]:3d} particles {name}, holding {weights[split == g].sum():.2f} of the weight")
+family = parents(t_pick)  # the particles' maps before the step: their parents'
+had_own = np.any(origins[t_pick - 1][family] == truth[pick], axis=1)
+print(f"held a landmark started from landmark {truth[pick]} before the step: {had_own[split == 0].sum()} of the "
+      f"{counts[0]} that pair it with their own, {had_own[split == 1].sum()} of the {counts[1]} that pair it with the "
+      f"twin's, {had_own[split == 2].sum()} of the {counts[2]} that start a new one")
+descends, settled, history = split.copy(), None, [np.bincount(split, minlength=5)]
+for t in range(t_pick + 1, recorded[-1] + 1):
+    descends = descends[parents(t)]
+    history.append(np.bincount(descends, minlength=5))
+    if particles.resampled[t - 1] and settled is None:
+        print(f"after the resampling of step {t - 1}: " + ", ".join(
+            f"{c} descend from those that {GROUPS[g]}" for g, c in enumerate(history[-1]) if c))
+    if settled is None and history[-1].max() == 100:
+        settled = t
+print(f"all 100 particles descend from those that {GROUPS[int(np.argmax(history[-1]))]} "
+      f"from step {settled} on")
+fast_scores = scores(fast, data)
+fast_known = se.metrics.ate(se.FastSLAM(model, n_particles=100, version=2, seed=1, progress=False).run(known), known)
+print(f"the whole run: the particles disagree on at least {np.sum(particles.n_hypotheses > 1)} of {data.n_obs} "
+      f"returns; "
+      f"precision {fast_scores['precision']:.3f}, recall {fast_scores['recall']:.3f}, {fast_scores['n_mapped']} "
+      f"landmarks ({fast_scores['n_spurious']} spurious), ATE {fast_scores['ate']:.3f} m against {fast_known:.3f} m "
+      f"with the association known")
+
+# %%
+fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6.5))
+colors = ("tab:green", "tab:red", "tab:orange", "tab:purple", "0.5")
+poses_t = particles.particle_poses[t_pick]
+points = sensor.inverse(poses_t, data.obs_z[pick])
+size = 15 + 300 * weights / weights.max()
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        ax.scatter(*poses_t[split == g, :2].T, s=size[split == g], color=colors[g], alpha=0.45,
+                   label=f"particles that {name} ({counts[g]})")
+        ax.scatter(*points[split == g].T, s=14, marker="x", color=colors[g], lw=0.9)
+own, own_twin = truth[pick], (truth[pick] + base.n_landmarks) % world.n_landmarks
+maps_before, origin_before = particles.particle_landmarks[t_pick - 1][family], origins[t_pick - 1][family]
+for which, marker, name in ((own, "s", f"started from landmark {own}"),
+                            (own_twin, "^", f"started from its twin {own_twin}")):
+    ax.scatter(*maps_before[origin_before == which].T, s=40, marker=marker, facecolor="none", edgecolor="k", lw=0.8,
+               label=f"the particles' landmarks {name}, before the step")
+ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal",
+       title=f"Step {t_pick}: particle poses (size: weight), x: where the return puts the landmark,\n"
+             "in the particles' own (drifted) frame")
+ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), frameon=False)
+steps = np.arange(t_pick, t_pick + len(history))
+for g, name in enumerate(GROUPS):
+    if counts[g]:
+        ax2.step(steps, [h[g] for h in history], where="post", color=colors[g], lw=1.5,
+                 label=f"descend from those that {name}")
+for t in np.flatnonzero(particles.resampled[t_pick:steps[-1]]) + t_pick:
+    ax2.axvline(t + 0.5, color="0.7", lw=0.8, ls=":")
+ax2.set(xlabel="step (dotted: a resampling)", ylabel="particles (of 100)", ylim=(-3, 103),
+        xlim=(t_pick - 0.5, min(steps[-1], t_pick + 15)), title="Resampling settles the disagreement")
+ax2.legend(loc="upper left", bbox_to_anchor=(0.0, -0.11), frameon=False)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# At step 57 the particles hold three hypotheses about the return of landmark 9, whose twin 29
+# stands 1.0 m away: 11 particles pair it with their own landmark 9 (the one they started from a
+# return of landmark 9), 19 with the landmark they started from its twin, and 70 start a new
+# landmark from it. The split is inherited from what the particles did before: all 11 of the first
+# held a landmark started from a return of landmark 9 before this step, and none of the others did
+# (the 19 had mapped the twin instead). The weights decide at once: the 11 right particles hold
+# 1.00 of the weight, the others 0.00, and after the resampling of step 57 all 100 particles
+# descend from the 11 (the right panel: from step 58 on, one hypothesis). Each particle was
+# weighted by the likelihood of its own decision at its own pose; the crosses show where the return
+# puts the landmark from each particle's pose. This is what a filter with one hypothesis cannot do:
+# EKF-SLAM decides each return once and keeps it; FastSLAM keeps the three answers until the
+# weights have chosen.
+#
+# Resampling also forgets: once every particle descends from one group, the others' hypotheses are
+# gone, as a filter's would be, and the survivors are only as right as their paths. Over the whole
+# run the particles disagree on at least 287 of the 776 returns, and FastSLAM with per-particle
+# association reaches a precision of 0.635, keeps 59 landmarks (30 spurious) and has an ATE of
+# 3.104 m, against 1.873 m with the association known: on this twin circuit, with 100 particles,
+# the right hypothesis is often not among the survivors.
+
+# %% [markdown]
+# ## The smoother repairs the filter's associations
+#
+# A smoother holds every measurement, so it can revisit every association.
+# `se.GaussNewtonSmoother(model, association="jcbb")` starts from EKF-SLAM's associations and map
+# (here the JCBB run of the first section, passed as `initial`), solves, then **re-associates**:
+# every return of every step against the map at the smoothed estimate, with the joint covariance of
+# the smoothed pose and landmarks in $S_{ij}$, by JCBB against the same gate; then it solves again,
+# until a round changes no association (`slamedu/estimators/smoothers/reassociation.py`; the solves
+# inside the loop use the Cauchy loss). The smoothed pose of a step is fitted to the measurements
+# of the whole run, the loop closures' included, so it is far better than the filter's pose at that
+# step, and an association made from it is better too. To separate what the re-association
+# repairs from what smoothing alone gives, the smoother also runs on the filter's associations
+# kept as they are.
+
+# %%
+def right_and_wrong(est, d):
+    """(K,) bool twice: the returns the estimate associated, and those it associated rightly."""
+    label = se.metrics.matched_landmarks(est, d)
+    mine = np.asarray(est.info.association)
+    associated = mine >= 0
+    return associated, associated & (label[np.where(associated, mine, 0)] == d.true_association)
+
+
+filter_run = runs["jcbb"]
+smoother = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=filter_run)
+kept = np.asarray(filter_run.info.association) >= 0
+filter_labels = dataclasses.replace(data, obs_step=data.obs_step[kept], obs_z=data.obs_z[kept],
+                                    obs_landmark=np.asarray(filter_run.info.association)[kept],
+                                    true_obs_landmark=None, n_landmarks=len(filter_run.landmarks),
+                                    true_landmarks=None)
+as_filtered = se.GaussNewtonSmoother(model.replace(n_landmarks=len(filter_run.landmarks)),
+                                     progress=False).run(filter_labels)
+smoothed_known = se.GaussNewtonSmoother(model, progress=False).run(known)
+repair = {f"{EKF} (JCBB)": scores(filter_run, data), f"{GN}, re-associated": scores(smoother, data)}
+print(f"{'':>37} {'precision':>9} {'recall':>6} {'mapped':>6} {'spurious':>8} {'ATE [m]':>7}")
+for name, row in repair.items():
+    print(f"{name:>37} {row['precision']:9.3f} {row['recall']:6.3f} {row['n_mapped']:6d} {row['n_spurious']:8d} "
+          f"{row['ate']:7.3f}")
+print(f"{GN}: ATE {se.metrics.ate(as_filtered, known):.3f} m on the filter's associations kept, "
+      f"{se.metrics.ate(smoothed_known, known):.3f} m with the association known")
+info = smoother.info
+print(f"re-associations: {info.association_rounds}, changing {info.association_changes.tolist()} returns "
+      f"(converged: {info.association_converged})")
+f_assoc, f_right = right_and_wrong(filter_run, data)
+s_assoc, s_right = right_and_wrong(smoother, data)
+f_wrong, s_wrong = f_assoc & ~f_right, s_assoc & ~s_right
+print(f"the filter's wrong pairings: {f_wrong.sum()}; the smoother pairs {np.sum(f_wrong & s_right)} of them "
+      f"rightly and leaves {np.sum(f_wrong & ~s_assoc)} unused; its own wrong pairings: {s_wrong.sum()} "
+      f"({np.sum(s_wrong & ~f_wrong)} new)")
+print(f"returns the filter left unused that the smoother pairs rightly: {np.sum(~f_assoc & s_right)}")
+later = data.obs_step > lap  # the later laps: every return re-observes a landmark mapped a lap or more before
+print(f"on the laps after the first: the filter's wrong pairings {np.sum(f_wrong & later)}, of which the smoother "
+      f"pairs {np.sum(f_wrong & later & s_right)} rightly; the smoother's own wrong pairings there "
+      f"{np.sum(s_wrong & later)}")
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(15, 6), sharex=True, sharey=True)
+for ax, est, name, color, wrong_mask in ((axes[0], filter_run, f"{EKF} (JCBB)", method_color("ekf"), f_wrong),
+                                         (axes[1], smoother, f"{GN}, re-associated", method_color("gauss-newton"),
+                                          s_wrong)):
+    ax.plot(data.true_poses[:, 0], data.true_poses[:, 1], color="k", lw=0.8, label="true path")
+    ax.plot(est.poses[:, 0], est.poses[:, 1], color=color, lw=1.0, label=f"{name} path")
+    ax.scatter(*world.landmarks.T, s=40, facecolor="none", edgecolor="k", label="true landmarks")
+    ax.scatter(*est.landmarks.T, s=16, marker="+", color="tab:red", label=f"{name} map")
+    at = est.poses[data.obs_step[wrong_mask], :2]
+    ax.scatter(*at.T, s=25, marker="v", color="tab:orange", zorder=4, label="pose of a wrong pairing")
+    ax.set(xlabel="x [m]", aspect="equal", title=f"{name}: ATE {se.metrics.ate(est, data):.2f} m, "
+           f"{wrong_mask.sum()} wrong pairings")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False)
+axes[0].set_ylabel("y [m]")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# The same on a draw where the filter's start is confused: the second draw of the noise (seed 1),
+# where EKF-SLAM with JCBB reached a precision of 0.32.
+
+# %%
+confused = se.simulate(world, seed=1, identities=False, detection_probability=0.9, clutter_rate=0.5)
+confused_filter = se.EKFSLAM(model, progress=False, association="jcbb").run(confused)
+confused_smoother = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(confused,
+                                                                                           initial=confused_filter)
+for name, est in ((f"{EKF} (JCBB)", confused_filter), (f"{GN}, re-associated", confused_smoother)):
+    row = scores(est, confused)
+    print(f"seed 1, {name}: precision {row['precision']:.3f}, recall {row['recall']:.3f}, "
+          f"ATE {row['ate']:.3f} m")
+
+# %% [markdown]
+# Started from the filter's associations (precision 0.954, recall 0.891), the smoother
+# re-associated 3 times, changing 60, 1 and then 0 returns, and stopped: converged. Its precision
+# rises to 0.968 and its recall to 0.954. Of the filter's 25 wrong pairings it pairs 16 rightly and
+# leaves 2 unused; it makes 12 wrong pairings of its own (19 in all), and pairs rightly 25 returns
+# that the filter left unused. On the laps after the first, where every return re-observes a
+# landmark mapped a lap or more before, the filter made 13 wrong pairings, and the smoother pairs 7
+# of them rightly (its own wrong pairings there: 8): the loop closures that a filter got wrong and
+# could not take back, repaired with the whole run in view. The ATE falls from 1.814 m to 0.286 m, most of it from smoothing
+# alone: on the filter's associations kept as they are the smoother reaches 0.299 m, and the
+# re-association takes it to 0.286 m, against 0.188 m with the association known.
+#
+# On the confused draw the re-association repairs nothing: precision 0.315 becomes 0.295 and the
+# ATE 9.013 m becomes 9.258 m. It starts from the filter's map and path; when they are wrong by
+# metres, the smoothed estimate built on the wrong associations is wrong too, and re-associating at
+# it does not find the right pairings. A smoother repairs a filter that is mostly right, not one that
+# is lost.
+
+# %% [markdown]
 # ## A recorded run without its barcodes
 #
 # Lesson 8's MR.CLAM dataset 6, robot 2, with the barcodes withheld
@@ -400,13 +750,15 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 #
 # ## What comes next
 #
-# A filter commits to an association at each step. Two other families need not. FastSLAM can
-# give each particle its own association, so that particles holding different hypotheses about
-# a landmark compete, and the resampling of later steps chooses between them. A smoother can
-# re-associate every return at its current estimate of the whole path and solve again, until
-# the associations stop changing, so that a loop closure can repair what the filter got wrong.
-# Both are being built for this package; this lesson will show their numbers on the same data
-# once they exist, and until then makes no claim about them.
+# Each family handles association its own way. The filter commits to every pairing when it makes
+# it and never sees its residual again. FastSLAM keeps
+# several hypotheses in its particles and lets the resampling choose, but only among the
+# hypotheses its particles still hold. The smoother revisits every pairing with the whole run in
+# view and bounds what a wrong one does with the Cauchy loss, but it starts from a filter's
+# associations and cannot repair a start that is lost. Still missing from the package: FastSLAM
+# takes no JCBB (each particle's search is greedy maximum likelihood), and the fixed-lag smoother
+# does not re-associate (it would have to inside its window). `benchmarks/association.py` measures
+# every family on a longer circuit.
 #
 # ## Summary
 #
@@ -421,6 +773,13 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 #   above the known association's; in dense clutter neither search holds.
 # - A filter cannot take back an association: one wrong pairing at a loop closure changes the
 #   estimate for the rest of the run.
+# - One wrong pairing 20 m off multiplies the error of EKF-SLAM and of the Gauss-Newton smoother
+#   with the Gaussian loss several times; with the Cauchy loss the smoother ignores it; FastSLAM's
+#   per-particle maps keep it to one landmark and one step's pose.
+# - FastSLAM with per-particle association holds competing hypotheses about a return, and
+#   resampling settles them within a few steps, for better or worse.
+# - Re-associating at the smoothed estimate repairs most of a mostly right filter's wrong pairings
+#   and raises precision and recall; it cannot repair a filter that is lost.
 # - Where landmarks are closer together than the sensor's noise (MR.CLAM 6), neither nearest
 #   neighbour nor JCBB tells them apart: the filter's error more than doubles.
 #
@@ -452,5 +811,19 @@ def can_prune(paired, decided, n_measurements, best_paired):
 lesson10.check_can_prune(can_prune)
 
 # %% [markdown]
-# Stuck? `se.exercises.solution(10, "passes_gate")` and `se.exercises.solution(10, "can_prune")`
-# show worked solutions.
+# **3. The Cauchy weight.** Write `cauchy_weight(e2, c)`: the weight $\rho'(e^2)$ that the Cauchy
+# loss $\rho(s) = c^2 \log(1 + s / c^2)$ gives a measurement whose whitened squared residual is
+# `e2`, with scale `c` (the package's default is 2.3849). This is the factor by which the
+# Gauss-Newton smoother's iteratively reweighted least squares multiplies that measurement's
+# information in the next solve.
+
+# %%
+def cauchy_weight(e2, c):
+    raise NotImplementedError  # your code here
+
+
+lesson10.check_cauchy_weight(cauchy_weight)
+
+# %% [markdown]
+# Stuck? `se.exercises.solution(10, "passes_gate")`, `se.exercises.solution(10, "can_prune")` and
+# `se.exercises.solution(10, "cauchy_weight")` show worked solutions.
