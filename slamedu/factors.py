@@ -222,6 +222,11 @@ class FactorGraph:
         return 3 * self.n_steps + 2 * np.asarray(j)[..., None] + np.arange(2)
 
     # --- residuals ---------------------------------------------------------------
+    def errors(self, poses, landmarks):
+        """Unwhitened errors of every factor, angles wrapped as the objective wraps them, for a batch (numpy or
+        torch): motion (..., T, 3), observation (..., K, 2), landmark prior (..., M, 2)."""
+        return self._errors(poses, landmarks)
+
     def _errors(self, poses, landmarks):
         """Unwhitened errors of every factor: motion (..., T, 3), observation (..., K, 2), prior (..., M, 2)."""
         model, data = self.model, self.data

@@ -26,8 +26,10 @@ import numpy as np
 import torch
 
 from ...factors import FactorGraph
+from ...geometry import wrap_angle
+from ...models.sensors import RangeBearingSensor
 
-FRAMES = ("first-pose", "world")
+FRAMES = ("sightings", "first-pose", "world")
 
 
 class FirstPoseFrame:
@@ -37,6 +39,39 @@ class FirstPoseFrame:
 
     def __init__(self, graph: FactorGraph):
         self.graph = graph
+
+    def log_det(self, y: torch.Tensor) -> torch.Tensor:
+        r""":math:`\log\lvert\det \partial x/\partial y\rvert` (...,): 0, the map keeps volume."""
+        return torch.zeros(y.shape[:-1], dtype=y.dtype, device=y.device)
+
+    def pull_back(self, y: np.ndarray, x: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        r"""The gradient in these coordinates, :math:`(\partial x/\partial y)^\top g`, of a function whose
+        gradient in the world's is ``gradient``; ``x = to_world(y)``; all (C, n), numpy."""
+        graph = self.graph
+        poses, landmarks = graph.unpack(x)
+        g_poses, g_landmarks = (part.copy() for part in graph.unpack(gradient))
+        theta0 = graph.unpack(y)[0][..., 0, 2][..., None]
+        cos, sin = np.cos(theta0), np.sin(theta0)
+
+        def unrotate(g):  # R(theta_0)^T g, g (C, k, 2)
+            return np.stack([cos * g[..., 0] + sin * g[..., 1], cos * g[..., 1] - sin * g[..., 0]], -1)
+
+        def turn(points, g):  # d/d theta_0 of p_0 + R(theta_0) offset, dotted with g: cross(point - p_0, g)
+            offset = points - poses[..., :1, :2]
+            return (offset[..., 0] * g[..., 1] - offset[..., 1] * g[..., 0]).sum(-1)
+
+        out_poses, out_landmarks = np.empty_like(g_poses), unrotate(g_landmarks)
+        out_poses[..., 1:, :2] = unrotate(g_poses[..., 1:, :2])
+        out_poses[..., 1:, 2] = g_poses[..., 1:, 2]
+        out_poses[..., 0, :2] = g_poses[..., :, :2].sum(-2) + g_landmarks.sum(-2)
+        out_poses[..., 0, 2] = (g_poses[..., :, 2].sum(-1) + turn(poses[..., 1:, :2], g_poses[..., 1:, :2])
+                                + turn(landmarks, g_landmarks))
+        lead = y.shape[:-1]
+        return np.concatenate([out_poses.reshape(*lead, -1), out_landmarks.reshape(*lead, -1)], -1)
+
+    def log_det_gradient(self, y: np.ndarray) -> np.ndarray:
+        """The gradient of :meth:`log_det` (C, n): 0."""
+        return np.zeros_like(y)
 
     def to_world(self, y: torch.Tensor) -> torch.Tensor:
         """World coordinates x (..., n) of relative coordinates ``y`` (..., n), in torch (differentiable)."""
@@ -73,6 +108,12 @@ class WorldFrame:
     def __init__(self, graph: FactorGraph):
         self.graph = graph
 
+    log_det = FirstPoseFrame.log_det
+    log_det_gradient = FirstPoseFrame.log_det_gradient
+
+    def pull_back(self, y, x, gradient):
+        return np.array(gradient, dtype=float)
+
     def to_world(self, y: torch.Tensor) -> torch.Tensor:
         return y
 
@@ -83,5 +124,96 @@ class WorldFrame:
         return self.graph.pack(poses, landmarks)
 
 
+class SightingFrame(FirstPoseFrame):
+    r"""As :class:`FirstPoseFrame`, and each pose :math:`t \ge 1` that sees a landmark written as the range
+    :math:`\rho_t` and bearing :math:`\beta_t` at which it sees the first landmark :math:`j` of its step:
+
+    .. math::
+
+        p_t = m_j - \rho_t\,\big(\cos(\theta_t + \beta_t),\ \sin(\theta_t + \beta_t)\big),
+
+    the coordinates of pose t being :math:`(\rho_t, \beta_t, \theta_t - \theta_0)`. A precise range and
+    bearing pin a pose to an arc about the landmark, along which the loose heading moves it: a curved
+    ridge, many observation sds off its own tangent within the heading's spread, in the world's
+    coordinates (and in :class:`FirstPoseFrame`'s). Here the measurement is two of the coordinates
+    themselves, so the ridge is straight; the curvature goes to the motion factors, whose noise is ten
+    times wider on the seed world. The map is not volume-preserving: :math:`\lvert\det\rvert = \prod_t \rho_t`
+    over the poses so written (polar coordinates), which :meth:`log_det` gives to the sampler.
+    """
+
+    name = "sightings"
+
+    def __init__(self, graph: FactorGraph):
+        super().__init__(graph)
+        data = graph.data
+        steps, landmarks = [], []
+        if type(graph.model.sensor).h is RangeBearingSensor.h:  # a range and a bearing: the frame applies
+            obs_step, ranges = np.asarray(data.obs_step), np.asarray(data.obs_z)[:, 0]
+            for step in np.unique(obs_step[obs_step >= 1]):
+                rows = np.flatnonzero(obs_step == step)
+                steps.append(step)
+                landmarks.append(data.obs_landmark[rows[np.argmax(ranges[rows])]])  # the farthest: its arc bends most
+        #: the poses written by a sighting, and the landmark each one is written about
+        self.steps, self.landmarks = np.asarray(steps, dtype=int), np.asarray(landmarks, dtype=int)
+        self._seen = np.zeros((graph.n_landmarks, len(self.steps)))  # (M, S): landmark j of sighted pose s
+        self._seen[self.landmarks, np.arange(len(self.steps))] = 1.0
+
+    def to_world(self, y: torch.Tensor) -> torch.Tensor:
+        x = super().to_world(y)
+        if len(self.steps) == 0:
+            return x
+        poses, landmarks = self.graph.unpack(x)
+        sight = self.graph.unpack(y)[0][..., self.steps, :]  # (..., S, 3): rho, beta, heading - heading_0
+        angle = poses[..., self.steps, 2] + sight[..., 1]  # theta_t + beta_t
+        seen = landmarks[..., self.landmarks, :]
+        placed = seen - sight[..., :1] * torch.stack([torch.cos(angle), torch.sin(angle)], -1)
+        positions = poses[..., :2].clone()
+        positions[..., self.steps, :] = placed
+        poses = torch.cat([positions, poses[..., 2:]], -1)
+        lead = y.shape[:-1]
+        return torch.cat([poses.reshape(*lead, -1), landmarks.reshape(*lead, -1)], -1)
+
+    def from_world(self, x: np.ndarray) -> np.ndarray:
+        y = super().from_world(x)
+        poses, landmarks = self.graph.unpack(np.asarray(x, dtype=float))
+        relative, rel_landmarks = self.graph.unpack(y)
+        relative = relative.copy()
+        theta = relative[0, 2] + relative[self.steps, 2]  # the unwrapped headings
+        offset = landmarks[self.landmarks] - poses[self.steps, :2]
+        relative[self.steps, 0] = np.linalg.norm(offset, axis=1)
+        relative[self.steps, 1] = wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - theta)
+        return self.graph.pack(relative, rel_landmarks)
+
+    def log_det(self, y: torch.Tensor) -> torch.Tensor:
+        r""":math:`\sum_t \log\lvert\rho_t\rvert` (...,) over the poses written by a sighting."""
+        return torch.log(torch.abs(self.graph.unpack(y)[0][..., self.steps, 0])).sum(-1)
+
+    def log_det_gradient(self, y: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(y)
+        rows = 3 * self.steps
+        out[..., rows] = 1.0 / y[..., rows]
+        return out
+
+    def pull_back(self, y, x, gradient):
+        graph = self.graph
+        poses, landmarks = graph.unpack(x)
+        sight = graph.unpack(y)[0][..., self.steps, :]
+        g_poses, g_landmarks = (part.copy() for part in graph.unpack(np.asarray(gradient, dtype=float)))
+        angle = poses[..., self.steps, 2] + sight[..., 1]
+        cos, sin = np.cos(angle), np.sin(angle)
+        g_placed = g_poses[..., self.steps, :2]  # p_t = m_j - rho (cos, sin)(theta_t + beta_t)
+        g_rho = -(cos * g_placed[..., 0] + sin * g_placed[..., 1])
+        g_beta = sight[..., 0] * (sin * g_placed[..., 0] - cos * g_placed[..., 1])
+        g_poses[..., self.steps, 2] += g_beta  # theta_t enters as beta_t does
+        g_landmarks += self._seen @ g_placed  # and m_j as itself
+        g_poses[..., self.steps, :2] = 0.0
+        lead = y.shape[:-1]
+        world = np.concatenate([g_poses.reshape(*lead, -1), g_landmarks.reshape(*lead, -1)], -1)
+        out = FirstPoseFrame.pull_back(self, y, x, world)
+        rows = 3 * self.steps
+        out[..., rows], out[..., rows + 1] = g_rho, g_beta
+        return out
+
+
 def make_frame(name: str, graph: FactorGraph):
-    return {"first-pose": FirstPoseFrame, "world": WorldFrame}[name](graph)
+    return {"sightings": SightingFrame, "first-pose": FirstPoseFrame, "world": WorldFrame}[name](graph)

@@ -12,27 +12,35 @@ with :meth:`FactorGraph.log_posterior_torch <slamedu.FactorGraph.log_posterior_t
 gradient, the same log joint every estimator works on. It is a *reference*, not an estimator in
 ``compare``: slower, exact in the limit, and it says whether it got there.
 
-**Where it moves.** Three choices make HMC work on SLAM posteriors:
+**Where it moves.** Four choices make HMC work on SLAM posteriors:
 
 1. *coordinates relative to pose 0* (:mod:`~slamedu.estimators.sampling.frames`): the global
    rotation about pose 0, held only by the first motion factor, is a curved direction in the
    world's coordinates and one straight coordinate in these;
-2. *a mass matrix from the Laplace approximation*: with :math:`H_y = A^\top J^\top J A` the
+2. *each pose that sees a landmark written as the range and bearing it sees it at* (the
+   ``"sightings"`` frame, the default): a precise range and bearing pin a pose to an arc about the
+   landmark along which its loose heading swings it, a ridge that bends by many observation sds
+   within the heading's spread (on the matched seed world, where 30 of 40 steps see one landmark,
+   the bend made 0.3 % of the trajectories of the first-pose frame diverge); in these coordinates the
+   ridge is straight and the curvature sits in the motion factors, which are ten times looser;
+3. *a mass matrix from the Laplace approximation*: with :math:`H_y = A^\top J^\top J A` the
    Gauss-Newton information at the MAP in those coordinates (:math:`A = \partial x/\partial y`)
    and :math:`H_y = L L^\top`, the chains move in :math:`z` with :math:`y = \hat y + L^{-\top} z`,
    where a Gaussian posterior would be the standard normal (HMC with mass matrix :math:`H_y`);
    where the posterior is not Gaussian, HMC is still exact, only slower;
-3. *many chains in lockstep*: every gradient is one torch evaluation over a ``(n_chains, n)``
-   batch; all chains share one step size (adapted on their mean acceptance), jittered per chain, so
+4. *many chains in lockstep*: every gradient is one evaluation over a ``(n_chains, n)`` batch
+   (by hand, :mod:`~slamedu.estimators.sampling.gradient`, on the CPU; torch's autograd elsewhere);
+   all chains share one step size (adapted on their mean acceptance), jittered per chain, so
    they take about the same number of leapfrog steps and none waits long for the slowest.
 
 **One iteration** (for every chain at once): draw a momentum :math:`p \sim N(0, I)`, take
 :math:`L = \lceil \ell / \epsilon \rceil` leapfrog steps of size :math:`\epsilon` (jittered by
 ±10 % each iteration, so no trajectory length resonates) with the potential
-:math:`U(z) = -\log p(x(z), Z)`, and accept the end point with probability
-:math:`\min(1, e^{H_0 - H_1})`, :math:`H = U + \tfrac12\lVert p\rVert^2`. A trajectory whose
-energy error exceeds 1000 nats, or leaves the region where the log joint is finite, is
-*divergent* and rejected. The warm-up (``n_warmup`` iterations, from starts spread ``dispersion``
+:math:`U(z) = -\log p(x(z), Z) - \log\lvert\det \partial x/\partial y\rvert` (the frame's volume), and
+accept the end point with probability :math:`\min(1, e^{H_0 - H_1})`, :math:`H = U + \tfrac12\lVert p\rVert^2`.
+A trajectory whose energy error :math:`H - H_0` exceeds 1000 nats at any of its leapfrog steps, or
+that leaves the region where the log joint is finite, is *divergent* (Stan's test and threshold):
+the leapfrog integrator was unstable there, the step too large for the posterior's curvature. The warm-up (``n_warmup`` iterations, from starts spread ``dispersion``
 times wider than the Laplace approximation) adapts the chains' common :math:`\epsilon` by dual averaging
 (Hoffman and Gelman, 2014) to an average acceptance of ``target_accept``; its draws are discarded.
 The step size is then fixed, so each chain is an exact sampler of the posterior.
@@ -66,8 +74,10 @@ from .. import base
 from ..posteriors import LaplacePosterior, unpack_samples
 from ..results import RunInfo
 from ..smoothers.gauss_newton import GaussNewtonSmoother
+from .adaptation import DualAveraging
 from .diagnostics import MIN_ESS, RHAT_THRESHOLD, summary
 from .frames import FRAMES, make_frame
+from .gradient import BatchLogPosterior
 
 #: The sampler's mass matrix is a dense n x n Cholesky factor: for problems this small (3T + 2M unknowns).
 MAX_VARS = 2500
@@ -156,11 +166,13 @@ class HMC:
     target_accept : the mean acceptance probability the warm-up aims for, in (0, 1). Default 0.8.
     dispersion : the chains start at :math:`\hat y + \text{dispersion}\cdot L^{-\top} \varepsilon`,
         more spread than the Laplace approximation, so R-hat can see chains that did not mix. Default 2.
-    frame : ``"first-pose"`` (default; see :mod:`~slamedu.estimators.sampling.frames`) or ``"world"``.
+    frame : ``"sightings"`` (default), ``"first-pose"`` or ``"world"`` (:mod:`~slamedu.estimators.sampling.frames`).
     rhat_threshold, min_ess : the convergence tests (1.01 and 400).
     seed : every random choice (starts, momenta, jitter, acceptance) comes from it.
     progress : a tqdm bar (quiet for runs under half a second); False is silent.
     device, dtype : where torch evaluates the log joint; float64 by default.
+    gradient : ``"by hand"`` (default: the closed-form gradient on the CPU in float64, torch's autograd
+        on other devices or dtypes) or ``"autograd"``; the same numbers up to rounding.
 
     ``run(data, initial=None)`` returns an :class:`~slamedu.Estimate` (method ``"HMC (reference)"``,
     kind ``"smoother"``): the posterior mean and marginal covariances of the draws, ``info`` a
@@ -171,8 +183,8 @@ class HMC:
 
     def __init__(self, model: SlamModel, n_chains: int = 64, n_draws: int = 400, n_warmup: int = 200,
                  path_length: float = math.pi / 2, target_accept: float = 0.8, dispersion: float = 2.0,
-                 frame: str = "first-pose", rhat_threshold: float = RHAT_THRESHOLD, min_ess: int = MIN_ESS,
-                 seed: int = 0, progress: bool = True, device="cpu", dtype=torch.float64):
+                 frame: str = "sightings", rhat_threshold: float = RHAT_THRESHOLD, min_ess: int = MIN_ESS,
+                 seed: int = 0, progress: bool = True, device="cpu", dtype=torch.float64, gradient: str = "by hand"):
         self.model = base.model(model)
         self.n_chains = positive_int("n_chains", n_chains, minimum=2)
         self.n_draws = positive_int("n_draws", n_draws, minimum=8)
@@ -190,6 +202,7 @@ class HMC:
         self.seed = validation.seed("seed", seed)
         self.progress = bool(progress)
         self.device, self.dtype = base.torch_options(device, dtype)
+        self.gradient = choice("gradient", gradient, ("by hand", "autograd"))
 
     # --- the public entry point -----------------------------------------------------------------
     def run(self, data: Dataset, initial: Estimate | None = None) -> Estimate:
@@ -212,7 +225,7 @@ class HMC:
             return frame.to_world(centre + z @ whitening.T)
 
         with _one_thread():
-            draws, record = self._sample(graph, to_world, options)
+            draws, record = self._sample(graph, to_world, self._potential(graph, frame, centre, whitening), options)
         # headings continuous about the MAP's (the chains' own are unwrapped reals)
         reference = frame.to_world(centre[None]).cpu().numpy()[0]
         heading = np.arange(graph.n_steps) * 3 + 2
@@ -269,8 +282,33 @@ class HMC:
                              "that no factor holds?); check the model's landmark prior") from None
         return linalg.solve_triangular(chol, np.eye(graph.n_vars), lower=True, trans="T")
 
+    def _potential(self, graph, frame, centre, whitening):
+        r"""``potential(z) -> (U (C,), grad U (C, n))``, :math:`U = -\log p(x(y(z))) - \log\lvert\det\partial x/\partial y\rvert`
+        (non-finite where the log joint is): by hand (:mod:`~slamedu.estimators.sampling.gradient`) on the CPU
+        in float64, by autograd otherwise."""
+        if self.gradient == "autograd" or centre.device.type != "cpu" or centre.dtype != torch.float64:
+            def potential(z):
+                z = z.detach().requires_grad_(True)
+                y = centre + z @ whitening.T
+                log_p = graph.log_posterior_torch(frame.to_world(y)) + frame.log_det(y)
+                (grad,) = torch.autograd.grad(log_p.sum(), z)
+                return -log_p.detach(), -grad
+            return potential
+        joint, centre_np, whitening_np = BatchLogPosterior(graph), centre.numpy(), whitening.numpy()
+
+        def potential(z):
+            y = centre_np + z.numpy() @ whitening_np.T
+            with torch.no_grad(), np.errstate(all="ignore"):
+                y_t = torch.from_numpy(y)
+                x = frame.to_world(y_t).numpy()
+                log_p, grad_x = joint(x)
+                log_p = log_p + frame.log_det(y_t).numpy()
+                grad = (frame.pull_back(y, x, grad_x) + frame.log_det_gradient(y)) @ whitening_np
+            return torch.from_numpy(-log_p), torch.from_numpy(-grad)
+        return potential
+
     # --- the chains ---------------------------------------------------------------------------------
-    def _sample(self, graph, to_world, options):
+    def _sample(self, graph, to_world, gradient, options):
         rng = np.random.default_rng(self.seed)
         C, n = self.n_chains, graph.n_vars
         normal = lambda: torch.as_tensor(rng.standard_normal((C, n)), **options)  # noqa: E731
@@ -280,17 +318,14 @@ class HMC:
             """``(U (C,), grad U (C, n))`` at ``z``; non-finite where the log joint is."""
             nonlocal evaluations
             evaluations += 1
-            z = z.detach().requires_grad_(True)
-            log_p = graph.log_posterior_torch(to_world(z))
-            (grad,) = torch.autograd.grad(log_p.sum(), z)
-            return -log_p.detach(), -grad
+            return gradient(z)
 
         z = self.dispersion * normal()
         u, grad = potential(z)
         if not bool(torch.isfinite(u).all() and torch.isfinite(grad).all()):
             raise ValueError("initial: the log posterior is not finite at the chains' starts; lower dispersion= "
                              "or check that the Gauss-Newton estimate converged")
-        adaptation = _DualAveraging(step_size=0.5, target=self.target_accept)
+        adaptation = DualAveraging(step_size=0.5, target=self.target_accept)
         step = adaptation.step_size
         draws = np.empty((C, self.n_draws, n))
         total = self.n_warmup + self.n_draws
@@ -308,10 +343,13 @@ class HMC:
             momentum = normal()
             energy = u + 0.5 * (momentum**2).sum(-1)
             z_new, p_new, u_new, grad_new = z, momentum - 0.5 * size_t * grad, u, grad
+            worst = torch.zeros_like(u)  # the largest energy error along the trajectory, as Stan checks it
             for leap in range(int(n_steps.max())):  # a chain whose trajectory has ended stands still
                 active = torch.as_tensor(leap < n_steps, device=z.device)
                 z_try = z_new + size_t * p_new
                 u_try, grad_try = potential(z_try)
+                step_error = u_try + 0.5 * ((p_new - 0.5 * size_t * grad_try) ** 2).sum(-1) - energy
+                worst = torch.where(active, torch.maximum(worst, torch.nan_to_num(step_error, nan=math.inf)), worst)
                 half = torch.as_tensor(np.where(leap == n_steps - 1, 0.5, 1.0), **options)[:, None]
                 p_try = p_new - half * size_t * grad_try
                 z_new = torch.where(active[:, None], z_try, z_new)
@@ -324,7 +362,7 @@ class HMC:
             error = np.where(finite, error, np.inf)
             probability = np.exp(np.minimum(0.0, -error))
             accept = rng.uniform(size=C) < probability
-            divergent = ~(error < DIVERGENCE_NATS)
+            divergent = ~(error < DIVERGENCE_NATS) | ~(worst.cpu().numpy() < DIVERGENCE_NATS)
             keep = torch.as_tensor(accept, device=z.device)
             z = torch.where(keep[:, None], z_new, z)
             u = torch.where(keep, u_new, u)
@@ -344,32 +382,6 @@ class HMC:
                   "gradient_evaluations": evaluations, "warmup_s": warmup_s,
                   "sampling_s": time.perf_counter() - began - warmup_s}
         return draws, record
-
-
-class _DualAveraging:
-    r"""Nesterov's dual averaging of :math:`\log\epsilon` (Hoffman and Gelman, 2014, section 3.2):
-    :math:`\log\epsilon_m = \mu - \tfrac{\sqrt m}{\gamma}\bar H_m`,
-    :math:`\bar H_m = (1 - \tfrac1{m+t_0})\bar H_{m-1} + \tfrac1{m+t_0}(\delta - \alpha_m)`,
-    and the final step size the average :math:`\log\bar\epsilon_m = m^{-\kappa}\log\epsilon_m + (1-m^{-\kappa})\log\bar\epsilon_{m-1}`."""
-
-    def __init__(self, step_size, target: float, gamma: float = 0.05, t0: float = 10.0, kappa: float = 0.75):
-        step_size = float(step_size)  # one for all chains, adapted on their mean acceptance
-        self.mu, self.target, self.gamma, self.t0, self.kappa = np.log(10 * step_size), target, gamma, t0, kappa
-        self.step_size, self.h_bar, self.log_bar, self.m = step_size, 0.0, math.log(step_size), 0
-
-    def update(self, acceptance) -> np.ndarray:
-        self.m += 1
-        m = self.m
-        self.h_bar = self.h_bar + (self.target - float(acceptance) - self.h_bar) / (m + self.t0)
-        log_step = self.mu - math.sqrt(m) / self.gamma * self.h_bar
-        weight = m ** -self.kappa
-        self.log_bar = weight * log_step + (1 - weight) * self.log_bar
-        self.step_size = np.exp(log_step)
-        return self.step_size
-
-    @property
-    def final_step_size(self) -> np.ndarray:
-        return np.exp(self.log_bar)
 
 
 def _moments(graph: FactorGraph, draws: np.ndarray):
