@@ -30,6 +30,9 @@ from ...geometry import wrap_angle
 from ...models.sensors import RangeBearingSensor
 
 FRAMES = ("sightings", "first-pose", "world")
+#: A pose is written by its sighting where the arc bends by more than this many range sds over one
+#: motion heading sd (on the matched seed world by 2 to 18, on the small circuit of the tests at most 0.03).
+BEND = 1.0
 
 
 class FirstPoseFrame:
@@ -147,12 +150,17 @@ class SightingFrame(FirstPoseFrame):
         super().__init__(graph)
         data = graph.data
         steps, landmarks = [], []
-        if type(graph.model.sensor).h is RangeBearingSensor.h:  # a range and a bearing: the frame applies
+        model = graph.model
+        if type(model.sensor).h is RangeBearingSensor.h:  # a range and a bearing: the frame applies
             obs_step, ranges = np.asarray(data.obs_step), np.asarray(data.obs_z)[:, 0]
+            # the arc's bend over one motion heading sd, rho (1 - cos sd), against the range's sd
+            bend = ranges * (1 - np.cos(np.sqrt(model.motion_noise[2, 2]))) / np.sqrt(model.obs_noise[0, 0])
             for step in np.unique(obs_step[obs_step >= 1]):
                 rows = np.flatnonzero(obs_step == step)
-                steps.append(step)
-                landmarks.append(data.obs_landmark[rows[np.argmax(ranges[rows])]])  # the farthest: its arc bends most
+                farthest = rows[np.argmax(ranges[rows])]  # its arc bends most
+                if bend[farthest] > BEND:
+                    steps.append(step)
+                    landmarks.append(data.obs_landmark[farthest])
         #: the poses written by a sighting, and the landmark each one is written about
         self.steps, self.landmarks = np.asarray(steps, dtype=int), np.asarray(landmarks, dtype=int)
         self._seen = np.zeros((graph.n_landmarks, len(self.steps)))  # (M, S): landmark j of sighted pose s
