@@ -399,37 +399,51 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # between the halves of each chain) with the spread within them, and is 1 when all chains sample
 # the same distribution (above 1.1 they clearly do not; Vehtari et al., 2021, recommend at most 1.01).
 #
-# Two choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
+# Three choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
 # rotate about pose 0, held only by the first motion factor (sd 0.1 rad): in the world's
 # coordinates that is a curved direction (each landmark moves on an arc about pose 0), which HMC,
 # whose leapfrog steps are straight, can follow only with small steps. Written relative to pose 0
-# it is one straight coordinate, pose 0's heading. And the chains move in the coordinates where the
-# Laplace approximation is a standard normal, so where the posterior is nearly Gaussian they move
-# freely. We run fewer draws than a careful study would, to keep the run short (its time is
-# printed), and print how far that got.
+# it is one straight coordinate, pose 0's heading. The same happens at every step that sees a
+# landmark: a range and a bearing known to 0.01 pin the pose to an arc about the landmark, and the
+# heading, known only to about 0.1 rad, swings it along that arc, a ridge that bends by many range
+# sds. So each such pose is written as the range and bearing at which it sees a landmark (the
+# farthest, whose arc bends most) and its heading: the measurement is then two of the coordinates,
+# and the ridge is straight. And the chains move in the coordinates where the Laplace
+# approximation is a standard normal, so where the posterior is nearly Gaussian they move freely.
+#
+# A trajectory *diverges* when its leapfrog steps become unstable (the energy error passes 1000
+# nats at some step, Stan's test): a sign of curvature the step size cannot follow, and of a
+# region the chains may be missing. HMC's verdict is "converged" only with split-$\hat R$ at most
+# 1.01 and at least 400 effective draws (bulk and tail) for every coordinate, and no divergent
+# trajectory. Its time is printed.
 
 # %%
 import warnings
 
 from slamedu.estimators.sampling import HMC
+from slamedu.estimators.sampling.hmc import DIVERGENCE_NATS
 
+ranges = data.obs_z[:, 0]
+bend = ranges * (1 - np.cos(np.sqrt(matched_model.motion_noise[2, 2]))) / np.sqrt(matched_model.obs_noise[0, 0])
+print(f"over one heading sd the arc of a sighting bends by {bend.min():.1f} to {bend.max():.1f} range sds")
 with warnings.catch_warnings(record=True) as caught:  # HMC warns when its verdict is "not converged"
     warnings.simplefilter("always")
-    reference = HMC(matched_model, n_chains=64, n_draws=1000, n_warmup=300, target_accept=0.95,
-                    rhat_threshold=1.1, progress=False, seed=0).run(data, initial=map_matched)
+    reference = HMC(matched_model, n_chains=32, n_draws=2000, n_warmup=300, target_accept=0.98,
+                    progress=False, seed=0).run(data, initial=map_matched)
 for warning in caught:
     print(f"HMC warns: {warning.message}")
 info = reference.info
 print(f"HMC: {info.n_chains} chains x {info.n_draws} draws after {info.n_warmup} warm-up, "
       f"{info.n_leapfrog} leapfrog steps each, {info.timings['total_s']:.0f} s")
-print(f"split R-hat at most {info.max_rhat:.3f} (chains clearly disagree above 1.1; the strict threshold is 1.01); "
-      f"bulk ESS at least {info.min_ess_bulk:.0f}; "
-      f"{info.divergences} divergent trajectories of {info.n_chains * info.n_draws} "
-      f"({100 * info.divergences / (info.n_chains * info.n_draws):.1f} %)")
+print(f"its tests: split R-hat at most {info.rhat_threshold:g}, ESS at least {info.min_ess:.0f}, "
+      f"no trajectory with an energy error above {DIVERGENCE_NATS:.0f} nats")
+print(f"split R-hat at most {info.max_rhat:.3f}; ESS at least {info.min_ess_bulk:.0f} (bulk) and "
+      f"{info.min_ess_tail:.0f} (tail); {info.divergences} divergent trajectories of {info.n_chains * info.n_draws}")
+print(f"HMC's verdict: {info.stop_reason}")
 sightings = np.bincount(data.obs_step, minlength=data.n_steps)
 print(f"steps that see no landmark: {np.sum(sightings == 0)}, one: {np.sum(sightings == 1)}, "
       f"two or more: {np.sum(sightings >= 2)} (of {data.n_steps})")
-print(f"so each sd below is known to about {100 / np.sqrt(2 * info.min_ess_bulk):.0f} % (one Monte Carlo standard error)")
+print(f"so each sd below is known to about {100 / np.sqrt(2 * info.min_ess_bulk):.1f} % (one Monte Carlo standard error)")
 
 
 def sd_groups(est):
@@ -452,12 +466,10 @@ print("\nmatched model, ELBO (4,096 samples): " + ", ".join(f"{name} {value:.1f}
       + f"; structured VI higher by {elbos['structured VI'] - elbos['Gauss-Newton (Laplace)']:,.0f} nats")
 
 # %% [markdown]
-# The chains agree: split-$\hat R$ is below 1.1 for every coordinate, though above the strict 1.01:
-# 64 chains of 1,000 draws is a short run, and a careful study would run longer. A few trajectories
-# diverged (their energy error blew up where the posterior bends more sharply than the step size can
-# follow), so HMC's own verdict, printed as a warning, is still "not
-# converged": read the ratios below as good to the few per cent printed, enough to tell Laplace's
-# 0.90 from structured VI's 0.26, not as the last word.
+# The chains pass HMC's own test, and its verdict, printed above, is "converged": split-$\hat R$ is
+# at most 1.01 for every coordinate, every coordinate has thousands of effective draws, and no
+# trajectory diverged. So each spread is known to about a per cent (printed), far closer than the
+# gaps between the methods below.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(16, 5), gridspec_kw={"width_ratios": [1.2, 1]})

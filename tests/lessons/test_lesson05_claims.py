@@ -119,16 +119,19 @@ def ratios(run, name):
 
 
 def test_the_reference_posterior(run):
-    """HMC: split R-hat below 1.1 (above 1.01), a few divergent trajectories (so its verdict 'not converged'
-    is printed as a warning), the sds known to a few per cent. Laplace close (median near 0.9 in every group,
-    'a little narrower'); structured VI several times too narrow (medians at most a third, the smallest about
-    a tenth); the mean field narrower still (medians 0.1 or less)."""
-    rhat = number(run, r"split R-hat at most " + F)
-    assert 1.01 < rhat < 1.1
-    assert 0 < number(run, r"\d+ divergent trajectories of \d+ \(" + F + " %\\)") < 1
-    assert "not converged" in printed(run) or any("not converged" in str(o.get("text", ""))
-                                                  for c in run.cells for o in c.get("outputs", []))
-    assert number(run, r"known to about (\d+) %") <= 5
+    """HMC: its own strict verdict is 'converged' (split R-hat at most 1.01, ESS at least 400, no divergent
+    trajectory, no warning; thousands of effective draws), the sds known to about 1 %; the arcs bend by 'many range sds'. Laplace close
+    (median near 0.9 in every group, 'a little narrower'); structured VI several times too narrow (medians at
+    most a third, the smallest about a tenth); the mean field narrower still (medians 0.1 or less)."""
+    assert number(run, r"its tests: split R-hat at most " + F) == 1.01
+    assert number(run, r"ESS at least (\d+), no trajectory with an energy error above") == 400
+    assert number(run, r"energy error above (\d+) nats") == 1000
+    assert number(run, r"split R-hat at most " + F + ";") <= 1.01
+    assert number(run, r"ESS at least (\d+) \(bulk\)") >= 1000 and number(run, r"(\d+) \(tail\)") >= 1000  # thousands
+    assert number(run, r"(\d+) divergent trajectories of") == 0
+    assert re.search(r"HMC's verdict: converged", printed(run)) and "HMC warns" not in printed(run)
+    assert number(run, r"known to about " + F + " %") <= 1.5
+    assert number(run, r"bends by [\d.]+ to " + F + " range sds") >= 10
     laplace, structured, mean_field = (ratios(run, n) for n in ("Gauss-Newton (Laplace)", "structured VI",
                                                                 "mean-field VI"))
     for group in laplace:
@@ -136,6 +139,8 @@ def test_the_reference_posterior(run):
         assert structured[group][0] <= 1 / 3, group
         assert mean_field[group][0] <= 0.1 and mean_field[group][0] < structured[group][0], group
     assert 0.05 <= min(s[1] for s in structured.values()) <= 0.15
+    # 'each spread is known to about a per cent ..., far closer than the gaps between the methods'
+    assert all(laplace[g][0] - structured[g][0] > 0.3 for g in laplace)
     # 'Structured VI, the family with the higher ELBO', 'higher by 6,315 nats'; 'most steps see one at a time'
     assert number(run, r"structured VI higher by ([\d,]+) nats") == 6315
     steps = number(run, r"two or more: \d+ \(of (\d+)\)")

@@ -1,4 +1,5 @@
-r"""The coordinates the sampler moves in: the world's, or everything relative to the first pose.
+r"""The coordinates the sampler moves in: the world's, everything relative to the first pose, or that and
+each pose by the range and bearing at which it sees a landmark (:class:`SightingFrame`, the default).
 
 Range and bearing, and the car's motion between two poses, do not change when the whole path
 and map are moved rigidly. So the only factor that holds the path's position and orientation is
@@ -129,7 +130,7 @@ class WorldFrame:
 
 class SightingFrame(FirstPoseFrame):
     r"""As :class:`FirstPoseFrame`, and each pose :math:`t \ge 1` that sees a landmark written as the range
-    :math:`\rho_t` and bearing :math:`\beta_t` at which it sees the first landmark :math:`j` of its step:
+    :math:`\rho_t` and bearing :math:`\beta_t` at which it sees one, :math:`j`:
 
     .. math::
 
@@ -137,11 +138,20 @@ class SightingFrame(FirstPoseFrame):
 
     the coordinates of pose t being :math:`(\rho_t, \beta_t, \theta_t - \theta_0)`. A precise range and
     bearing pin a pose to an arc about the landmark, along which the loose heading moves it: a curved
-    ridge, many observation sds off its own tangent within the heading's spread, in the world's
-    coordinates (and in :class:`FirstPoseFrame`'s). Here the measurement is two of the coordinates
+    ridge, in the world's coordinates (and in :class:`FirstPoseFrame`'s), that bends away from its own
+    tangent by :math:`\rho(1 - \cos\sigma_\theta)` over one motion heading sd :math:`\sigma_\theta`, on
+    the matched seed world 2 to 18 range sds. Here the measurement is two of the coordinates
     themselves, so the ridge is straight; the curvature goes to the motion factors, whose noise is ten
-    times wider on the seed world. The map is not volume-preserving: :math:`\lvert\det\rvert = \prod_t \rho_t`
+    times wider there. Of the landmarks a step sees, the farthest (its arc bends most); a pose is
+    written so only where that bend exceeds ``BEND`` range sds (elsewhere the posterior is nearly
+    Gaussian in the first-pose frame, and the polar map would only add curvature), and only for a
+    range-bearing sensor. The map is not volume-preserving: :math:`\lvert\det\rvert = \prod_t \rho_t`
     over the poses so written (polar coordinates), which :meth:`log_det` gives to the sampler.
+
+    On the matched seed world (64 chains x 1,000 draws, target_accept 0.95) this frame left 4 divergent
+    trajectories and a worst R-hat of 1.009 where the first-pose frame left 187 and 1.085; writing each
+    pose by the *first* landmark of its step left 64, by the nearest 163
+    (``benchmarks/bench_hmc_reference.py``).
     """
 
     name = "sightings"

@@ -71,11 +71,12 @@ from ...geometry import wrap_angle
 from ...models import SlamModel
 from ...validation import choice, positive_int, positive_scalar
 from .. import base
-from ..posteriors import LaplacePosterior, unpack_samples
+from ..posteriors import LaplacePosterior
 from ..results import RunInfo
 from ..smoothers.gauss_newton import GaussNewtonSmoother
 from .adaptation import DualAveraging
 from .diagnostics import MIN_ESS, RHAT_THRESHOLD, summary
+from .draws import SamplePosterior, moments
 from .frames import FRAMES, make_frame
 from .gradient import BatchLogPosterior
 
@@ -115,30 +116,6 @@ class SamplerInfo(RunInfo):
     min_ess_tail: float = float("nan")
     rhat_threshold: float = RHAT_THRESHOLD
     min_ess: float = MIN_ESS
-
-
-@dataclass(frozen=True, eq=False)
-class SamplePosterior:
-    """The draws of an :class:`HMC` run: ``draws`` (chains, draws per chain, n), world coordinates in
-    the order of :meth:`FactorGraph.pack` (headings continuous about the MAP's, not wrapped)."""
-
-    graph: FactorGraph
-    draws: np.ndarray
-
-    @property
-    def n_draws(self) -> int:
-        return self.draws.shape[0] * self.draws.shape[1]
-
-    def sample(self, n: int | None = None, seed: int = 0):
-        """``(poses (n, T, 3), landmarks (n, M, 2))``: ``n`` of the draws, chosen at random without
-        replacement (all of them, chain after chain, when ``n`` is None), headings wrapped."""
-        pooled = self.draws.reshape(-1, self.draws.shape[-1])
-        if n is not None:
-            n = positive_int("n", n)
-            if n > len(pooled):
-                raise ValueError(f"n: the run kept {len(pooled)} draws, asked for {n}")
-            pooled = pooled[np.random.default_rng(validation.seed("seed", seed)).choice(len(pooled), n, replace=False)]
-        return unpack_samples(self.graph, pooled)
 
 
 @contextmanager
@@ -238,7 +215,7 @@ class HMC:
                       "step size cannot follow) — lower the step size by raising target_accept")
         if not converged:
             warnings.warn(f"HMC: {reason}", RuntimeWarning, stacklevel=2)
-        poses, pose_covs, landmarks, landmark_covs = _moments(graph, draws)
+        poses, pose_covs, landmarks, landmark_covs = moments(graph, draws)
         runtime = time.perf_counter() - start
         info = SamplerInfo(
             iterations=self.n_warmup + self.n_draws, converged=converged, stop_reason=reason,
@@ -382,19 +359,6 @@ class HMC:
                   "gradient_evaluations": evaluations, "warmup_s": warmup_s,
                   "sampling_s": time.perf_counter() - began - warmup_s}
         return draws, record
-
-
-def _moments(graph: FactorGraph, draws: np.ndarray):
-    """``(poses, pose_covs, landmarks, landmark_covs)``: the draws' means and marginal covariances."""
-    pooled = draws.reshape(-1, draws.shape[-1])
-    mean = pooled.mean(0)
-    centred = pooled - mean
-    poses_c, landmarks_c = graph.unpack(centred)
-    scale = 1.0 / (len(pooled) - 1)
-    pose_covs = np.einsum("sti,stj->tij", poses_c, poses_c) * scale
-    landmark_covs = np.einsum("smi,smj->mij", landmarks_c, landmarks_c) * scale
-    poses, landmarks = graph.unpack(mean)
-    return poses, pose_covs, landmarks, landmark_covs
 
 
 def coordinate_names(graph: FactorGraph) -> list[str]:
