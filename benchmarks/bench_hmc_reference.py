@@ -22,10 +22,14 @@ time was 2 to 4 times longer), seed 0 unless said:
 | sightings (farthest landmark), 64 x 1000, 0.95 | 4 | 1.009 | 6556 / 8257 | 0.196, 8 | 46 |
 | the same, seed 1 | 3 | 1.009 | 6820 / 7693 | 0.195, 9 | 49 |
 | sightings (farthest), 64 x 1000, 0.98: converged | 0 | 1.009 | 6464 / 7372 | 0.136, 12 | 69 |
+| sightings (farthest), 32 x 2000, 0.98 (the lesson's run): converged | 0 | 1.006 | 5693 / 6362 | 0.137, 12 | 60 |
+| the same, seed 1: converged | 0 | 1.004 | 7833 / 9704 | 0.135, 12 | 59 |
 
 (Before the sightings frame, target_accept 0.98 with 500 warm-up left 22 divergences and R-hat 1.114.)
-The divergence test is Stan's: an energy error above 1000 nats at any leapfrog step (the runs in the
-first rows checked only the trajectory's end, a looser test).
+The divergence test is Stan's: an energy error above 1000 nats at any leapfrog step. The rows at 0.95
+were run before that test (and before the gradient by hand): they checked only the trajectory's end,
+a looser test. The same 64 x 1000 at 0.98 with that older code and autograd: 0 divergent, R-hat 1.009,
+ESS 6592 / 7327, 85 s CPU.
 """
 from __future__ import annotations
 

@@ -397,7 +397,7 @@ print(f"matched model, mean-field VI: path RMSE {np.sqrt(np.mean(mf_error**2)):.
 # makes the chain's draws, in the long run, draws from the posterior. It is exact in the limit,
 # and it says whether it got there: *split-$\hat R$* compares the spread between chains (and
 # between the halves of each chain) with the spread within them, and is 1 when all chains sample
-# the same distribution (above 1.1 they clearly do not; Vehtari et al., 2021, recommend at most 1.01).
+# the same distribution (chains that disagree give more; Vehtari et al., 2021, recommend at most 1.01).
 #
 # Three choices make it work here (`slamedu.estimators.sampling.HMC`). The whole path and map may
 # rotate about pose 0, held only by the first motion factor (sd 0.1 rad): in the world's

@@ -1,0 +1,62 @@
+"""Calibration on the matched seed world: how often do structured VI's and Laplace's intervals cover the truth?
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_seed_coverage.py              # 30 worlds
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_seed_coverage.py --worlds 10
+
+The seed world (``se.scenarios.seed()``) simulated with seeds 1..N and fitted with the matched model
+(``world.model(matched=True)``): for every coordinate (pose x and y, heading wrapped, the landmarks), is
+the truth within 1 sd and within 1.96 sd (the 95 % marginal interval) of each method's mean? The
+fraction over all coordinates and worlds is printed per method, with the spread over worlds
+(a world's coordinates are correlated, so the standard error is over worlds, not coordinates).
+A calibrated Gaussian covers 68 % and 95 %. Lesson 5 runs the same study on small circuits (where
+structured VI is calibrated); this is the regime where the posterior bends.
+
+Measured (30 worlds, seeds 1..30, on the shared 2-core machine, about 2 minutes):
+see the table printed by the run, quoted in the reply of the branch that added this script.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import slamedu as se
+
+
+def coverage(est, data) -> np.ndarray:
+    """``(within 1 sd, within 1.96 sd)`` fractions over the coordinates of one estimate."""
+    seen = data.landmark_observed
+    error = np.concatenate([(est.poses[:, :2] - data.true_poses[:, :2]).ravel(),
+                            se.wrap_angle(est.poses[:, 2] - data.true_poses[:, 2]),
+                            (est.landmarks - data.true_landmarks)[seen].ravel()])
+    sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
+                                 est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
+    score = np.abs(error / sd)
+    return np.array([np.mean(score < 1.0), np.mean(score < 1.96)])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worlds", type=int, default=30)
+    args = parser.parse_args(argv)
+    world = se.scenarios.seed()
+    model = world.model(matched=True)
+    methods = {"structured VI": lambda d: se.VariationalSmoother(model, family="structured", progress=False).run(d),
+               "Gauss-Newton (Laplace)": lambda d: se.GaussNewtonSmoother(model, progress=False).run(d)}
+    results = {name: [] for name in methods}
+    start = time.perf_counter()
+    for seed in range(1, args.worlds + 1):
+        data = se.simulate(world, seed=seed)
+        for name, fit in methods.items():
+            results[name].append(coverage(fit(data), data))
+    print(f"matched seed world, simulation seeds 1..{args.worlds} ({time.perf_counter() - start:.0f} s)")
+    for name, values in results.items():
+        values = np.asarray(values)
+        se_world = values.std(0, ddof=1) / np.sqrt(len(values))
+        print(f"{name:24s}: within 1 sd {values[:, 0].mean():.0%} (+- {se_world[0]:.0%}), "
+              f"within 1.96 sd {values[:, 1].mean():.0%} (+- {se_world[1]:.0%})  [nominal 68 %, 95 %]")
+
+
+if __name__ == "__main__":
+    main()
