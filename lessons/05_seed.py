@@ -549,6 +549,36 @@ plt.show()
 # tests/estimators/variational/test_gaussian_vi.py checks it over 100 worlds with binomial tolerances); the mean
 # field covers it far less often, because it shrinks every variance.
 #
+# Those circuits are the regime where each step sees several landmarks. The matched seed world is
+# the other one. Simulate it again with other seeds and count the same way, for structured VI and
+# the Laplace approximation, now with the 95 % interval (1.96 sd either side):
+
+# %%
+n_seed_worlds = 30
+seed_coverage = {"structured VI": [], "Gauss-Newton (Laplace)": []}
+for s in range(1, n_seed_worlds + 1):
+    seed_data = se.simulate(world, seed=s)
+    fits = {"structured VI": se.VariationalSmoother(matched_model, family="structured", progress=False),
+            "Gauss-Newton (Laplace)": se.GaussNewtonSmoother(matched_model, progress=False)}
+    for name, estimator in fits.items():
+        est = estimator.run(seed_data)
+        seen = seed_data.landmark_observed
+        error = np.concatenate([(est.poses[:, :2] - seed_data.true_poses[:, :2]).ravel(),
+                                se.wrap_angle(est.poses[:, 2] - seed_data.true_poses[:, 2]),
+                                (est.landmarks - seed_data.true_landmarks)[seen].ravel()])
+        sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
+                                     est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
+        seed_coverage[name].append([np.mean(np.abs(error / sd) < 1), np.mean(np.abs(error / sd) < 1.96)])
+for name, values in seed_coverage.items():
+    values = np.asarray(values)
+    print(f"seed worlds, {name:22s}: within 1 sd {values[:, 0].mean():.0%}, within 1.96 sd {values[:, 1].mean():.0%} "
+          f"({n_seed_worlds} simulations)")
+
+# %% [markdown]
+# What HMC showed on one simulation holds over all of them: where the posterior bends, the Laplace
+# approximation's intervals cover the truth about as often as they should, and structured VI's
+# 95 % intervals less than half the time. Which Gaussian is calibrated depends on the regime.
+#
 # ## Summary
 #
 # - The seed's model assumes motion noise ten times smaller than the simulation's; its

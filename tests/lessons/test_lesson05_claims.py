@@ -157,3 +157,14 @@ def test_the_coverage(run):
     mf2 = number(run, r"mean-field VI\s*: 1-sigma coverage \d+%, 2-sigma (\d+)%")
     assert abs(st1 - 68) <= 5 and abs(st2 - 95) <= 3
     assert mf1 < st1 - 15 and mf2 < st2 - 15
+
+
+def test_the_seed_world_coverage(run):
+    """Over 30 simulations of the matched seed world: Laplace 'about as often as they should' (1 sd within
+    10 points of 68 %, 1.96 sd within 10 of 95 %), structured VI's 95 % intervals 'less than half the time'."""
+    laplace = [number(run, r"seed worlds, Gauss-Newton \(Laplace\)\s*: within 1 sd (\d+)%"),
+               number(run, r"seed worlds, Gauss-Newton \(Laplace\)\s*: within 1 sd \d+%, within 1.96 sd (\d+)%")]
+    structured = number(run, r"seed worlds, structured VI\s*: within 1 sd \d+%, within 1.96 sd (\d+)%")
+    assert abs(laplace[0] - 68) <= 10 and abs(laplace[1] - 95) <= 10
+    assert structured < 50
+    assert number(run, r"within 1.96 sd \d+% \((\d+) simulations\)") == 30
