@@ -24,7 +24,11 @@ time was 2 to 4 times longer), seed 0 unless said:
 | sightings (farthest), 64 x 1000, 0.98: converged | 0 | 1.009 | 6464 / 7372 | 0.136, 12 | 69 |
 | sightings (farthest), 32 x 2000, 0.98 (the lesson's run): converged | 0 | 1.006 | 5693 / 6362 | 0.137, 12 | 60 |
 | the same, seed 1: converged | 0 | 1.004 | 7833 / 9704 | 0.135, 12 | 59 |
+| sightings (farthest), 32 x 500, 0.98, gradient by hand | 0 | 1.016 | 1699 / 2227 | 0.137, 12 | 23 |
+| the same, autograd (back to back, same machine load) | 0 | 1.016 | 1700 / 2227 | 0.137, 12 | 34 |
 
+The gradient by hand saves about a third of the CPU time (23 s against 34 s for the same 10,560
+gradient evaluations); 500 draws per chain are too few for R-hat 1.01 (pose 18 y), 2,000 pass.
 (Before the sightings frame, target_accept 0.98 with 500 warm-up left 22 divergences and R-hat 1.114.)
 The divergence test is Stan's: an energy error above 1000 nats at any leapfrog step. The rows at 0.95
 were run before that test (and before the gradient by hand): they checked only the trajectory's end,
