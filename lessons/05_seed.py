@@ -598,7 +598,8 @@ for name, values in seed_coverage.items():
 #   it is several times too narrow although its ELBO is thousands of nats higher, and the Laplace
 #   approximation is nearly calibrated there. Which one to trust depends on the regime: structured
 #   VI where the posterior is nearly Gaussian (several landmarks per step), Laplace where it bends
-#   (one landmark per step); a reference posterior (HMC, checked by split-$\hat R$) tells which.
+#   (one landmark per step, as on the 30 simulations of the seed world); a reference posterior (HMC, which
+#   checks its own convergence) tells which.
 #   On a wide, non-Gaussian posterior (the matched model) the mean field's centre moves too.
 #
 # ## Exercises
