@@ -29,6 +29,11 @@ time was 2 to 4 times longer), seed 0 unless said:
 
 The gradient by hand saves about a third of the CPU time (23 s against 34 s for the same 10,560
 gradient evaluations); 500 draws per chain are too few for R-hat 1.01 (pose 18 y), 2,000 pass.
+On the machine when it was quiet (wall = CPU), with the final code (Stan's per-step test, gradient by
+hand): ``--before`` 240 divergent of 64,000 (the stricter test finds more than the 187 above), R-hat
+1.079, ESS 573 / 1004, step 0.0805 x 20, 46.4 s CPU; the default (the lesson's run) 0 divergent,
+R-hat 1.006, ESS 5693 / 6362, step 0.137 x 12, 40.7 s CPU: converged, ten times the effective draws
+for less time.
 (Before the sightings frame, target_accept 0.98 with 500 warm-up left 22 divergences and R-hat 1.114.)
 The divergence test is Stan's: an energy error above 1000 nats at any leapfrog step. The rows at 0.95
 were run before that test (and before the gradient by hand): they checked only the trajectory's end,
