@@ -84,6 +84,7 @@ class Tracks:
         self.status = np.zeros(0, dtype=int)
         self.hits = np.zeros(0, dtype=int)
         self.misses = np.zeros(0, dtype=int)
+        self.merged_into = np.zeros(0, dtype=int)  # -1: not merged
 
     def __len__(self) -> int:
         return len(self.status)
@@ -95,7 +96,30 @@ class Tracks:
         self.status = np.r_[self.status, np.full(count, CONFIRMED if confirmed else TENTATIVE)]
         self.hits = np.r_[self.hits, np.ones(count, dtype=int)]
         self.misses = np.r_[self.misses, np.zeros(count, dtype=int)]
+        self.merged_into = np.r_[self.merged_into, np.full(count, -1)]
         return ids
+
+    def merge(self, keep: int, gone: int) -> None:
+        """Landmark ``gone`` is landmark ``keep`` (a twin): ``keep`` takes its sightings (confirmed if
+        either was, or if their sightings together confirm it); ``gone`` is deleted and remembered as
+        merged into ``keep`` (:meth:`resolve`)."""
+        self.hits[keep] += self.hits[gone]
+        if self.status[gone] == CONFIRMED or self.hits[keep] >= self.rules.confirm_after:
+            self.status[keep] = CONFIRMED
+        self.status[gone] = DELETED
+        self.merged_into[gone] = keep
+
+    def resolve(self, ids) -> np.ndarray:
+        """``ids`` with each merged landmark replaced by the one it was merged into (-1 stays -1)."""
+        ids = np.array(ids, dtype=int)
+        while True:
+            known = ids >= 0
+            target = np.full(len(ids), -1)
+            target[known] = self.merged_into[ids[known]]
+            move = target >= 0
+            if not move.any():
+                return ids
+            ids[move] = target[move]
 
     def seen(self, ids) -> None:
         ids = np.asarray(ids, dtype=int)

@@ -85,8 +85,9 @@ class FilterInfo(RunInfo):
     With unknown association (``association="nn"`` or ``"jcbb"``,
     :mod:`slamedu.estimators.filters.ekf_association`): ``association`` (K,) each measurement's
     landmark in the estimate's map (-1: none), ``association_strategy``, ``n_started``,
-    ``n_deleted``, ``n_tentative`` (landmarks started, deleted, tentative at the end) and
-    ``jcbb_nodes`` (T,) the branch-and-bound nodes of each step (JCBB).
+    ``n_deleted``, ``n_tentative`` (landmarks started, deleted, tentative at the end),
+    ``n_merged`` (twins merged, with ``merge_gate``) and ``jcbb_nodes`` (T,) the branch-and-bound
+    nodes of each step (JCBB).
     """
 
     nis: np.ndarray = None
@@ -106,6 +107,7 @@ class FilterInfo(RunInfo):
     n_started: int = None
     n_deleted: int = None
     n_tentative: int = None
+    n_merged: int = None
     jcbb_nodes: np.ndarray = None
 
 

@@ -197,7 +197,8 @@ class EKFSLAM:
 
     def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "sequential",
                  progress: bool = True, association: str = "known", association_gate: float = 0.99,
-                 landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True):
+                 landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True,
+                 merge_gate: float | None = None):
         self.model = base.model(model)
         self.association = choice("association", association, STRATEGIES)
         self.association_gate = gate_probability("association_gate", association_gate)
@@ -207,6 +208,7 @@ class EKFSLAM:
         if not isinstance(drop_ambiguous, (bool, np.bool_)):
             raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
         self.drop_ambiguous = bool(drop_ambiguous)
+        self.merge_gate = None if merge_gate is None else gate_probability("merge_gate", merge_gate)
         self.gating = base.gating_option(gating, self.model)
         self.update = choice("update", update, UPDATES)
         self.gate_threshold = base.gate_threshold(self.gating)

@@ -95,7 +95,8 @@ def run_associating(ekf, data) -> Estimate:
     nis, gated = np.full(n_obs, np.nan), np.zeros(n_obs, dtype=bool)
     poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
     step_times, nodes = np.empty(n_steps), np.zeros(n_steps, dtype=int)
-    n_deleted = 0
+    n_deleted = n_merged = 0
+    merge_threshold = None if ekf.merge_gate is None else chi2_threshold(ekf.merge_gate, 2)
     offsets = data.obs_offsets
 
     for t in tqdm(range(n_steps), desc=f"{ekf.method} ({ekf.association})", delay=0.5, disable=not ekf.progress):
@@ -144,6 +145,9 @@ def run_associating(ekf, data) -> Estimate:
                 add_landmark(state.mean, state.cov, slot, zs[k], sensor, r)
                 state.track[slot] = tracks.start(1)[0]
                 obs_track[lo + k] = state.track[slot]
+            if merge_threshold is not None:
+                touched = np.r_[assigned, np.flatnonzero(np.isin(state.track, obs_track[lo + fresh]))]
+                n_merged += _merge_twins(state, tracks, touched, merge_threshold)
         # the life cycle: a miss for each landmark expected in view that took no measurement
         if len(near):
             in_view = near[expected_in_view(sensor, state.mean[POSE], state.landmarks(near), rules.view_margin)]
@@ -159,6 +163,7 @@ def run_associating(ekf, data) -> Estimate:
         poses[t], pose_covs[t] = state.mean[POSE], state.cov[POSE, POSE]
         step_times[t] = time.perf_counter() - tick
 
+    obs_track = tracks.resolve(obs_track)
     confirmed = tracks.confirmed
     final_index = np.full(len(tracks) + 1, -1)  # the last entry answers obs_track == -1
     final_index[confirmed] = np.arange(len(confirmed))
@@ -175,6 +180,7 @@ def run_associating(ekf, data) -> Estimate:
         gate_threshold=threshold, step_times_s=step_times,
         association=final_index[obs_track], association_strategy=ekf.association,
         n_started=len(tracks), n_deleted=n_deleted, n_tentative=int(np.sum(tracks.status == 0)),
+        n_merged=n_merged,
         jcbb_nodes=nodes if ekf.association == "jcbb" else None,
     )
     return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
@@ -193,3 +199,46 @@ def _update(ekf, state, slots, zs, sensor, r) -> None:
         joseph_update(state.mean, state.cov, y[0], s, cov_ht)
     else:
         batch_update(state.mean, state.cov, y.ravel(), s, cov_ht)
+
+
+def _merge_twins(state, tracks, slots, threshold) -> int:
+    r"""Merge each landmark in ``slots`` (those this step touched) with a mapped landmark it cannot be
+    told apart from: the difference :math:`\Delta = m_i - m_j` has covariance
+    :math:`C = P_{ii} + P_{jj} - P_{ij} - P_{ji}`; when :math:`\Delta^\top C^{-1} \Delta` is under
+    ``threshold`` the pair is taken to be one landmark: the filter conditions on :math:`m_i = m_j` (an
+    exact measurement :math:`0 = m_i - m_j`, :math:`K = P H^\top C^{-1}`,
+    :math:`H = [\,\dots I \dots -I \dots]`) and drops the younger of the two. Closest pair first,
+    until none is left under the threshold; the number merged."""
+    merged = 0
+    pending = [int(s) for s in np.unique(slots) if state.track[s] >= 0]
+    while pending:
+        i = pending.pop()
+        if state.track[i] < 0:
+            continue
+        others = np.flatnonzero(state.track >= 0)
+        others = others[others != i]
+        if not len(others):
+            continue
+        ri = slice(3 + 2 * i, 5 + 2 * i)
+        delta = state.mean[ri] - state.landmarks(others)
+        rows = 3 + 2 * others[:, None] + np.arange(2)
+        c = (state.cov[ri, ri][None] + state.cov[rows[:, :, None], rows[:, None, :]]
+             - state.cov[ri][:, rows].transpose(1, 0, 2) - state.cov[ri][:, rows].transpose(1, 2, 0))
+        d2 = np.einsum("ki,kij,kj->k", delta, np.linalg.inv(c + 1e-12 * np.eye(2)), delta)
+        best = int(np.argmin(d2))
+        if d2[best] >= threshold:
+            continue
+        j = int(others[best])
+        keep, gone = (i, j) if state.track[i] < state.track[j] else (j, i)
+        rk, rg = slice(3 + 2 * keep, 5 + 2 * keep), slice(3 + 2 * gone, 5 + 2 * gone)
+        cov_ht = state.cov[:, rk] - state.cov[:, rg]  # P H^T
+        s = cov_ht[rk] - cov_ht[rg]
+        gain = np.linalg.solve(s + 1e-12 * np.eye(2), cov_ht.T).T
+        state.mean -= gain @ (state.mean[rk] - state.mean[rg])
+        state.cov -= gain @ cov_ht.T
+        state.cov[:] = 0.5 * (state.cov + state.cov.T)
+        tracks.merge(int(state.track[keep]), int(state.track[gone]))
+        state.remove([gone])
+        merged += 1
+        pending.append(keep)
+    return merged
