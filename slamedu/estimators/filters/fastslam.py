@@ -127,6 +127,10 @@ class FastSLAM:
         life cycle (:class:`slamedu.association.LifeCycle`; when None its defaults with a wider
         new-landmark gate, ``NEW_LANDMARK_GATE`` = 1 - 1e-9, for the loop closures: see
         :mod:`slamedu.estimators.filters.fastslam_association`).
+    new_landmark_pose : with ``association="nn"``: ``"cloud"`` (default) asks the new-landmark rule with
+        the cloud's spread in the innovation covariance, as the association gate does; ``"particle"`` at
+        each particle's own pose (one step's motion noise only): see "Not robust yet" in
+        :mod:`slamedu.estimators.filters.fastslam_association` for what each wins and loses.
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
 
@@ -156,13 +160,15 @@ class FastSLAM:
     def __init__(self, model: SlamModel, n_particles: int = 100, resampling: str = "systematic",
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
                  seed: int = 0, gating=FROM_MODEL, proposal_iterations: int = 1, progress: bool = True,
-                 association: str = "known", association_gate: float = 0.99, landmark_life: LifeCycle | None = None):
+                 association: str = "known", association_gate: float = 0.99, landmark_life: LifeCycle | None = None,
+                 new_landmark_pose: str = "cloud"):
         self.model = base.model(model)
         self.association = choice("association", association, ASSOCIATIONS)
         self.association_gate = gate_probability("association_gate", association_gate)
         self.landmark_life = LifeCycle(new_landmark_gate=NEW_LANDMARK_GATE) if landmark_life is None else landmark_life
         if not isinstance(self.landmark_life, LifeCycle):
             raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
+        self.new_landmark_pose = choice("new_landmark_pose", new_landmark_pose, ("particle", "cloud"))
         self.gating = base.gating_option(gating, self.model)
         self.gate_threshold = base.gate_threshold(self.gating)
         self.n_particles = positive_int("n_particles", n_particles)

@@ -82,9 +82,21 @@ these loops, with either gate (seed 0: precision 20 % with the default, 88 % wit
 
 **Not robust yet.** On the 300-step circuit (``benchmarks/association.py --quick``: another world
 draw) FastSLAM 2.0 with N = 100 fails for the same four filter seeds (precision 31 to 69 %, ATE 1.9
-to 3.3 times the known run's): there the pose error jumps from 1.6 m to 5 m at steps 31 to 33,
-before the first loop closure, while the particles disagree about landmarks first seen there (two
-of them 1.8 m apart), and the cloud shrinks from 1.7 m to 0.2 m between steps 30 and 40. Why is not yet understood.
+to 3.3 times the known run's). The cause, traced particle by particle (seed 0, steps 29-33): the
+cloud is bimodal there (a tenth of the particles 4-5 m off, with known association too), so
+:math:`\Sigma` is metres wide, and with it in :math:`S` a real landmark first seen 1-2 m from one
+the particle has mapped falls inside the wide ambiguous band (:math:`9.2 \le D^2 < 41.4`): the
+particles near the true pose leave it unused, never map it, and pay :math:`\log p_0` (about -16
+nats) at each of its sightings, while the particles 5 m off, to whom it is far from everything,
+start it and explain it from then on; by step 33 they hold all the weight and the run never
+recovers. Asking the new-landmark rule at the particle's own pose (``new_landmark_pose="particle"``:
+:math:`S` with one step's :math:`Q` instead of :math:`Q + \Sigma`; the association gate keeps
+:math:`\Sigma`) repairs that draw for filter seed 0 (ATE 0.91 times the known run's, precision
+96 %) and seed 3 in part (1.44x), not seeds 1 and 2 (1.27x, 3.0x); but on the 1000-step circuit
+it starts twins at loop closures for seeds 2 and 3 (ATE 11.4x and 8.5x, against 0.91x and 1.19x
+with the cloud's spread; seeds 0 and 1: 0.83x and 0.86x). So the default stays ``"cloud"``: one rule
+for both kinds of failure is not found yet (the particles need the spread to re-find a mapped
+landmark after drift, and must not have it when deciding that a measurement is new).
 """
 from __future__ import annotations
 
@@ -223,7 +235,12 @@ def run_associating(fs, data) -> Estimate:
             # both be mapped: the second is always "ambiguous" beside the first)
             taken = np.zeros(existing.shape, dtype=bool)
             taken[np.broadcast_to(everyone[:, None], (n, k))[paired], slot[paired]] = True
-            free_d2 = np.where(taken[:, None, :], np.inf, d2)
+            if fs.new_landmark_pose == "particle":  # the new-landmark rule at the particle's own pose
+                s_own_inv, _ = m2.inv(s_landmark + h_pose @ q @ np.swapaxes(h_pose, -1, -2))
+                d2_own = np.where(existing[:, None, :], m2.quadratic_form(y, s_own_inv[:, None]), np.inf)
+            else:
+                d2_own = d2
+            free_d2 = np.where(taken[:, None, :], np.inf, d2_own)
             fresh = new_landmarks(free_d2.reshape(n * k, -1), assignment.reshape(-1),
                                   rules.new_landmark_gate).reshape(n, k)
             rows = everyone[:, None]

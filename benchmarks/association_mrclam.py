@@ -1,0 +1,126 @@
+"""Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
+
+    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about two minutes)
+
+For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
+with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), their ATE and
+its ratio to the reference (target: within 25 %), precision, recall and the landmarks mapped against
+the 15 true ones and against the 6 **clusters** they stand in: the published landmarks stand in pairs
+and triples 0.18-0.25 m apart (subjects 6-8, 9-10, 11-13, 14-15, 16-18, 19-20), against a calibrated
+range noise sd of 0.28-0.36 m, so which landmark of a cluster a return is of is not identifiable; a
+mapped landmark is counted against the cluster most of its measurements are of.
+
+The **cluster oracle** (the bound on what any association rule that merges a cluster can give): the
+same filter and smoother told each measurement's cluster (one landmark per cluster, its members'
+mean). Where it meets the target and the association does not, the rule is what fails, not the data.
+Also printed: the fraction of returns from the true pose that also pass the 0.99 gate of their
+landmark's nearest other landmark (how ambiguous the data are).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+import slamedu as se
+from slamedu import metrics
+from slamedu.association import chi2_threshold
+
+#: the members of each cluster (0-based landmark index, landmarks closer than 0.5 m)
+CLUSTER_DISTANCE = 0.5
+
+
+def clusters(landmarks) -> np.ndarray:
+    """(M,) the cluster of each landmark: single linkage at :data:`CLUSTER_DISTANCE`."""
+    landmarks = np.asarray(landmarks, float)
+    label = np.arange(len(landmarks))
+    close = np.linalg.norm(landmarks[:, None] - landmarks[None], axis=2) < CLUSTER_DISTANCE
+    for _ in range(len(landmarks)):  # propagate the smallest label through the graph
+        label = np.array([label[close[i]].min() for i in range(len(landmarks))])
+    return np.unique(label, return_inverse=True)[1]
+
+
+def ambiguity(run) -> float:
+    """The fraction of returns whose innovation from the true pose against their landmark's nearest
+    other landmark is inside the 0.99 gate (R only)."""
+    data, sensor = run.data, run.sensor
+    truth, landmarks = data.true_association, data.true_landmarks
+    distance = np.linalg.norm(landmarks[:, None] - landmarks[None], axis=2)
+    np.fill_diagonal(distance, np.inf)
+    nearest = distance.argmin(axis=1)
+    model = run.model()
+    r_inv = np.linalg.inv(model.obs_noise)
+    keep = truth >= 0
+    poses = data.true_poses[data.obs_step[keep]]
+    other = landmarks[nearest[truth[keep]]]
+    y = sensor.residual(data.obs_z[keep], sensor.h(poses, other))
+    d2 = np.einsum("ki,ij,kj->k", y, r_inv, y)
+    return float(np.mean(d2 < chi2_threshold(0.99, 2)))
+
+
+def cluster_counts(est, data, cluster) -> tuple[int, int]:
+    """(mapped landmarks that took a measurement, distinct clusters they cover), each mapped landmark
+    counted against the cluster most of its measurements are of."""
+    association, truth = np.asarray(est.info.association), data.true_association
+    covered = set()
+    used = np.unique(association[association >= 0])
+    for j in used:
+        of = truth[(association == j) & (truth >= 0)]
+        if len(of):
+            covered.add(int(np.bincount(cluster[of]).argmax()))
+    return len(used), len(covered)
+
+
+def robot_rows(robot: int) -> dict:
+    run = se.datasets.mrclam(6, robot, identities=False)
+    data, model = run.data, run.model()
+    known = data.with_true_identities()
+    cluster = clusters(data.true_landmarks)
+    n_clusters = int(cluster.max()) + 1
+    centres = np.array([data.true_landmarks[cluster == c].mean(axis=0) for c in range(n_clusters)])
+    oracle = replace(known, obs_landmark=cluster[known.obs_landmark], true_landmarks=centres,
+                     n_landmarks=n_clusters, true_obs_landmark=None)
+    oracle_model = run.model(n_landmarks=n_clusters)
+    rows = {}
+    ekf_known = se.EKFSLAM(model, progress=False).run(known)
+    gn_known = se.GaussNewtonSmoother(model, progress=False).run(known, initial=ekf_known)
+    ekf = se.EKFSLAM(model, progress=False, association="jcbb").run(data)
+    gn = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+    ekf_oracle = se.EKFSLAM(oracle_model, progress=False).run(oracle)
+    gn_oracle = se.GaussNewtonSmoother(oracle_model, progress=False).run(oracle, initial=ekf_oracle)
+    for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data)):
+        mapped, covered = cluster_counts(est, data, cluster)
+        rows[name] = {"ate": metrics.ate(est, on), "known": metrics.ate(reference, known),
+                      **metrics.association_scores(est, on), "mapped": mapped, "clusters_covered": covered}
+    rows["EKF-SLAM"]["oracle"] = metrics.ate(ekf_oracle, oracle)
+    rows["Gauss-Newton"]["oracle"] = metrics.ate(gn_oracle, oracle)
+    rows["Gauss-Newton"]["rounds"] = gn.info.association_rounds
+    return {"rows": rows, "n_landmarks": data.n_landmarks, "n_clusters": n_clusters,
+            "ambiguity": ambiguity(run), "n_obs": data.n_obs}
+
+
+def mrclam_part(robots=(2, 3)) -> dict:
+    """Print the MR.CLAM rows (module docstring); the results by robot."""
+    print("\nMR.CLAM 6 without barcodes (identities=False): JCBB against the known-association run, and the "
+          "cluster oracle")
+    print("  robot  estimator     ATE (m)  known   ratio  target  | cluster oracle  ratio  | precision  recall  "
+          "mapped/15  clusters covered/6")
+    results = {}
+    for robot in robots:
+        result = results[robot] = robot_rows(robot)
+        for name, row in result["rows"].items():
+            ratio, oracle_ratio = row["ate"] / row["known"], row["oracle"] / row["known"]
+            print(f"  {robot:5d}  {name:12s}  {row['ate']:7.3f}  {row['known']:5.3f}  {ratio:6.2f}  "
+                  f"{'met' if ratio <= 1.25 else 'NOT met':7s} | {row['oracle']:14.3f}  {oracle_ratio:5.2f}  | "
+                  f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  {row['mapped']:6d}/{result['n_landmarks']}"
+                  f"  {row['clusters_covered']:9d}/{result['n_clusters']}")
+        print(f"         {result['n_obs']} returns; {100 * result['ambiguity']:.0f} % of them, from the true pose, "
+              "also inside the 0.99 gate of their landmark's nearest other landmark")
+    return results
+
+
+if __name__ == "__main__":
+    import os
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+    mrclam_part()
