@@ -4,6 +4,7 @@ cluttered circuit (issue 23's targets).
     .venv/bin/python benchmarks/association.py            # every part (several minutes, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
     .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about two minutes)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
 (``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the
@@ -42,6 +43,11 @@ and map, re-associated at its own estimate and re-solved until the associations 
 spurious landmarks, ATE, the rounds and the measurements each round changed; the same for the
 structured variational smoother.
 
+**MR.CLAM 6, robots 2 and 3, barcodes withheld** (``benchmarks/association_mrclam.py``): EKF-SLAM with JCBB
+and Gauss-Newton re-associating from it, against the same estimators told the barcodes (target: within
+25 %), the landmarks mapped against the 15 true ones and the 6 clusters they stand in, and the cluster
+oracle (the estimators told each return's cluster).
+
 One BLAS thread (set before numpy loads), one process.
 """
 from __future__ import annotations
@@ -61,6 +67,9 @@ import slamedu as se  # noqa: E402
 from slamedu import metrics  # noqa: E402
 from slamedu.association import StepProblem, jcbb  # noqa: E402
 from slamedu.estimators.filters.ekf_updates import predict_covariance  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from association_mrclam import mrclam_part  # noqa: E402
 
 COMMAND = "python benchmarks/association.py"
 
@@ -191,16 +200,20 @@ def main(argv=None) -> None:
     parser.add_argument("--fastslam-steps", type=int, default=None,
                         help="FastSLAM's circuit length (default: the EKF's, 1000 or 300 with --quick)")
     parser.add_argument("--only-fastslam", action="store_true", help="only the FastSLAM part")
+    parser.add_argument("--only-mrclam", action="store_true", help="only the MR.CLAM part")
     args = parser.parse_args(argv)
     command = COMMAND + (" --quick" if args.quick else "") + \
         (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "") + \
         (f" --fastslam-steps {args.fastslam_steps}" if args.fastslam_steps else "") + \
-        (" --only-fastslam" if args.only_fastslam else "")
+        (" --only-fastslam" if args.only_fastslam else "") + (" --only-mrclam" if args.only_mrclam else "")
 
     print(f"$ {command}\n")
     n_steps = 300 if args.quick else 1000
     if args.only_fastslam:
         fastslam_part(args.fastslam_steps or n_steps)
+        return
+    if args.only_mrclam:
+        mrclam_part()
         return
     step = jcbb_step_timing()
     print(f"JCBB on one step: 10 measurements against {step['n_landmarks']} mapped landmarks (EKF joint state, "
@@ -267,6 +280,8 @@ def main(argv=None) -> None:
           f"re-association's precision below the filter's on seeds "
           f"{[s for s, row in smoothers.items() if row['Gauss-Newton, re-associated']['precision'] < row['EKF-SLAM, jcbb']['precision']] or 'none'}")
     fastslam_part(args.fastslam_steps or n_steps)
+    sys.stdout.flush()
+    mrclam_part()
     sys.stdout.flush()
 
 

@@ -55,3 +55,14 @@ def test_expected_in_view_keeps_a_margin_inside_the_field_of_view():
 def test_bad_rules_name_their_field(field, value):
     with pytest.raises(ValueError, match=field):
         LifeCycle(**{field: value})
+
+
+def test_a_merged_landmark_hands_its_sightings_and_measurements_to_its_twin():
+    tracks = Tracks(LifeCycle(confirm_after=3))
+    tracks.start(3)  # 0, 1, 2: tentative, one sighting each
+    tracks.seen([0])
+    tracks.merge(0, 1)  # 0 takes 1's sighting: three, confirmed
+    assert tracks.status.tolist() == [CONFIRMED, DELETED, TENTATIVE] and tracks.hits[0] == 3
+    tracks.merge(2, 0)  # chains resolve to the last survivor
+    assert tracks.resolve([0, 1, 2, -1]).tolist() == [2, 2, 2, -1]
+    assert tracks.status[2] == CONFIRMED and tracks.confirmed.tolist() == [2]

@@ -100,3 +100,24 @@ def test_compare_takes_the_association_option(world):
         se.compare(data, model, methods="ekf,fastslam", association="jcbb", progress=False)
     with pytest.raises(ValueError, match="association"):
         se.estimators.registry.Options(association="oracle")
+
+
+def test_merge_gate_merges_the_twins_a_narrow_new_landmark_gate_grows(world):
+    """A new-landmark gate inside the spread of a re-sighting starts twins; merge_gate conditions each on
+    its twin (m_i = m_j) and drops one: fewer spurious landmarks, better association and path."""
+    model, data = world
+    narrow = dict(progress=False, association="jcbb", association_gate=0.5,
+                  landmark_life=se.association.LifeCycle(new_landmark_gate=0.6))
+    twins = se.EKFSLAM(model, **narrow).run(data)
+    merged = se.EKFSLAM(model, merge_gate=0.99, **narrow).run(data)
+    assert twins.info.n_merged == 0 and merged.info.n_merged > 10
+    before, after = metrics.association_scores(twins, data), metrics.association_scores(merged, data)
+    assert after["precision"] > before["precision"] + 0.1 and after["n_spurious"] < before["n_spurious"]
+    assert metrics.ate(merged, data) < 0.5 * metrics.ate(twins, data)
+    association = merged.info.association
+    assert association.max() < merged.n_landmarks and np.all(np.isfinite(merged.landmarks))
+    # on this world the default filter starts no twins: merging changes nothing
+    plain = se.EKFSLAM(model, progress=False, association="jcbb", merge_gate=0.99).run(data)
+    assert plain.info.n_merged == 0
+    with pytest.raises(ValueError, match="merge_gate"):
+        se.EKFSLAM(model, association="jcbb", merge_gate=1.5)

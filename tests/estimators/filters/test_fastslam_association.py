@@ -103,3 +103,15 @@ def test_the_registry_takes_fastslam_with_its_own_association(world):
     assert estimates["fastslam"].info.association_strategy == "nn"
     with pytest.raises(ValueError, match="association"):
         se.compare(data, model, ["fastslam"], association="jcbb", n_particles=10, progress=False)
+
+
+def test_the_new_landmark_rule_at_each_particles_own_pose(world):
+    """new_landmark_pose='particle' runs the same filter with the rule asked without the cloud's spread;
+    a bad value names the field."""
+    model, data = world
+    est = se.FastSLAM(model, n_particles=10, seed=1, progress=False, association="nn",
+                      new_landmark_pose="particle").run(data)
+    assert est.n_steps == data.n_steps and np.all(np.isfinite(est.poses))
+    assert est.info.association.max() < est.n_landmarks
+    with pytest.raises(ValueError, match="new_landmark_pose"):
+        se.FastSLAM(model, association="nn", new_landmark_pose="mine")
