@@ -15,6 +15,26 @@ same filter and smoother told each measurement's cluster (one landmark per clust
 mean). Where it meets the target and the association does not, the rule is what fails, not the data.
 Also printed: the fraction of returns from the true pose that also pass the 0.99 gate of their
 landmark's nearest other landmark (how ambiguous the data are).
+
+Measured (one thread; robot 2 unless said): EKF-SLAM with JCBB 0.507 m against 0.213 known (2.38x;
+robot 3: 0.747 against 0.211, 3.53x); the cluster oracle 0.222 (1.04x; robot 3 0.253, 1.20x);
+Gauss-Newton re-associated 0.529 against 0.112 (4.71x), its cluster oracle 0.137 (1.22x; robot 3
+0.156, 1.39x). So a map of one landmark per cluster would meet the EKF's target on both robots; the
+association rules tried do not build it. Tried on robot 2 (EKF-SLAM, JCBB; ATE m): the new-landmark
+gate 0.9999 / 0.99999 / 0.999999 / 1 - 1e-9: 0.517 / 0.753 / 0.429 / 0.671 (the best any rule
+reached: 2.0x); with the association gate 0.999 or 0.9999 and with ``drop_ambiguous`` on or off
+(12 combinations): 0.43 to 1.23; ``merge_gate`` 0.9 / 0.99 / 0.999: 0.528 / 0.494 / 0.864 (the
+twins that survive are confident: most of them are one member each, not a cluster split); no
+tentative stage (``confirm_after=1``): 0.85; the camera's real field of view (|bearing| < 0.57
+rad, not the model's 360 degrees, so that a landmark behind the robot is no miss) with
+``delete_after_misses`` 5 or 10: 0.91 / 1.50; the bearing noise inflated to 0.03 / 0.05 / 0.08 rad
+(a landmark as wide as its cluster): 0.75 / 0.82 / 0.44. What goes wrong, traced: the odometry's
+heading is 19-28 degrees off by steps 200-300 (no landmark in view for 230 steps); the
+known-association filter corrects it to 1 degree between steps 300 and 320 from the southern
+clusters' returns, while the JCBB filter, its twins and its dropped ambiguous pairs, goes from 1.1 to
+1.8 m of error there, does not re-find the start's landmarks at step 700 (they were deleted as
+tentative, or fall outside the gate) and starts them again. FastSLAM 2.0 (N = 100) each particle
+associating by itself does better on this run: ATE 0.304 m against its known 0.240 (1.27x).
 """
 from __future__ import annotations
 

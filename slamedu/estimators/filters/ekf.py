@@ -180,6 +180,12 @@ class EKFSLAM:
     drop_ambiguous : bool
         With unknown association, drop a pairing whose landmark has a second, unexplained return
         inside its new-landmark gate (:func:`slamedu.association.unambiguous`; True by default).
+    merge_gate : float, optional
+        With unknown association, merge two mapped landmarks whose difference is inside this
+        :math:`\chi^2_2` gate of its covariance (twins: the filter conditions on their being one and
+        drops the younger; ``info["n_merged"]``). None (default): never. It repairs the twins a too
+        narrow new-landmark gate grows (tests); on MR.CLAM 6 it does not help (robot 2, 0.99: ATE
+        0.494 m against 0.507 without; ``benchmarks/association_mrclam.py``'s docstring).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]``,
     ``pose_covs[t]`` after the measurements of step t; the map at the last step. ``info`` keys:

@@ -21,7 +21,11 @@ columns set to zero: marginalised out). Each step:
    from the updated pose as in the known-association filter; the rest (ambiguous) are not used;
 5. **life cycle**: the associated landmarks gain a sighting; the landmarks expected in view that
    took no measurement a miss; a tentative landmark out of chances is deleted
-   (:mod:`slamedu.association.lifecycle`).
+   (:mod:`slamedu.association.lifecycle`);
+6. with ``merge_gate``, **merge twins**: each landmark this step touched is compared with the other
+   mapped ones, and a pair whose difference is inside the gate of its covariance becomes one
+   (:func:`_merge_twins`: an exact update :math:`m_i = m_j`, the younger dropped, its measurements
+   handed to the older).
 
 The estimate's map is the confirmed landmarks, in the order they were started; ``info`` adds
 ``association`` (K,): each measurement's landmark in that map (-1: clutter, ambiguous, or of a

@@ -131,6 +131,8 @@ class FastSLAM:
         the cloud's spread in the innovation covariance, as the association gate does; ``"particle"`` at
         each particle's own pose (one step's motion noise only): see "Not robust yet" in
         :mod:`slamedu.estimators.filters.fastslam_association` for what each wins and loses.
+    cloud_spread : with ``association="nn"``: the spread the gates add, ``"full"`` (default: the predicted
+        poses' weighted covariance) or ``"trimmed"`` (of the particles inside its 99 % ellipsoid).
     seed : the only source of randomness; the same seed gives the same numbers.
     progress : show a tqdm progress bar for long runs.
 
@@ -161,7 +163,7 @@ class FastSLAM:
                  resample_threshold: float = 0.5, version: int = 1, record_particles_at=None,
                  seed: int = 0, gating=FROM_MODEL, proposal_iterations: int = 1, progress: bool = True,
                  association: str = "known", association_gate: float = 0.99, landmark_life: LifeCycle | None = None,
-                 new_landmark_pose: str = "cloud"):
+                 new_landmark_pose: str = "cloud", cloud_spread: str = "full"):
         self.model = base.model(model)
         self.association = choice("association", association, ASSOCIATIONS)
         self.association_gate = gate_probability("association_gate", association_gate)
@@ -169,6 +171,7 @@ class FastSLAM:
         if not isinstance(self.landmark_life, LifeCycle):
             raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
         self.new_landmark_pose = choice("new_landmark_pose", new_landmark_pose, ("particle", "cloud"))
+        self.cloud_spread = choice("cloud_spread", cloud_spread, ("full", "trimmed"))
         self.gating = base.gating_option(gating, self.model)
         self.gate_threshold = base.gate_threshold(self.gating)
         self.n_particles = positive_int("n_particles", n_particles)

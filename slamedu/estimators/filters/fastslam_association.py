@@ -82,7 +82,7 @@ these loops, with either gate (seed 0: precision 20 % with the default, 88 % wit
 
 **Not robust yet.** On the 300-step circuit (``benchmarks/association.py --quick``: another world
 draw) FastSLAM 2.0 with N = 100 fails for the same four filter seeds (precision 31 to 69 %, ATE 1.9
-to 3.3 times the known run's). The cause, traced particle by particle (seed 0, steps 29-33): the
+to 3.3 times the known run's; ``benchmarks/association.py --only-fastslam --fastslam-steps 300``). The cause, traced particle by particle (seed 0, steps 29-33): the
 cloud is bimodal there (a tenth of the particles 4-5 m off, with known association too), so
 :math:`\Sigma` is metres wide, and with it in :math:`S` a real landmark first seen 1-2 m from one
 the particle has mapped falls inside the wide ambiguous band (:math:`9.2 \le D^2 < 41.4`): the
@@ -93,10 +93,23 @@ recovers. Asking the new-landmark rule at the particle's own pose (``new_landmar
 :math:`S` with one step's :math:`Q` instead of :math:`Q + \Sigma`; the association gate keeps
 :math:`\Sigma`) repairs that draw for filter seed 0 (ATE 0.91 times the known run's, precision
 96 %) and seed 3 in part (1.44x), not seeds 1 and 2 (1.27x, 3.0x); but on the 1000-step circuit
-it starts twins at loop closures for seeds 2 and 3 (ATE 11.4x and 8.5x, against 0.91x and 1.19x
-with the cloud's spread; seeds 0 and 1: 0.83x and 0.86x). So the default stays ``"cloud"``: one rule
-for both kinds of failure is not found yet (the particles need the spread to re-find a mapped
-landmark after drift, and must not have it when deciding that a measurement is new).
+it starts twins at loop closures for seeds 2 and 3. The spread itself can be made robust to the far
+minority (``cloud_spread="trimmed"``: the covariance of the particles inside the full one's 99 %
+ellipsoid). ATE over the known-association run's, filter seeds 0 / 1 / 2 / 3, N = 100:
+
+=================================  ===========================  ===========================
+rule                               300-step draw (``--quick``)  1000-step circuit
+=================================  ===========================  ===========================
+``"cloud"``, ``"full"`` (default)  2.88 / 1.92 / 3.00 / 3.26    0.65 / 0.46 / 0.91 / 1.19
+``"particle"``, ``"full"``         0.91 / 1.27 / 3.00 / 1.44    0.83 / 0.86 / 11.4 / 8.5
+``"cloud"``, ``"trimmed"``         2.25 / 0.71 / 2.23 / 4.93    0.63 / 0.75 / 7.53 / 1.22
+``"particle"``, ``"trimmed"``      0.74 / 1.25 / 1.51 / 1.67    0.83 / 1.94 / 4.02 / 1.34
+=================================  ===========================  ===========================
+
+No rule wins both, so the default stays: the particles need the spread to re-find a mapped landmark
+after drift, and must not have it when deciding that a measurement is new; a rule that tells the two
+apart is not found yet. With 100 particles both circuits sit near the edge (the known-association
+run's own cloud is 4 m wide at step 26 of the short draw), and which mode survives decides the run.
 """
 from __future__ import annotations
 
@@ -117,6 +130,7 @@ from .fastslam_parts import pose_proposal, wrap_heading
 #: FastSLAM's default new-landmark gate probability (``chi2_2`` = 41.4, against EKF-SLAM's 0.999, 13.8):
 #: see "Where it fails" in the module docstring.
 NEW_LANDMARK_GATE = 1 - 1e-9
+TRIM_CHI2_3 = 11.34  #: the 99 % quantile of chi-square(3): the ellipsoid of :func:`_cloud_spread`'s trimming
 FREE = -1  #: the status of a slot holding no landmark
 NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
 
@@ -220,7 +234,7 @@ def run_associating(fs, data) -> Estimate:
             h_pose, h_landmark = sensor.jacobians(point[:, None, :], maps.means)
             s_landmark = m2.sandwich(h_landmark, maps.covs) + r
             _, weights_now = particle_tools.normalise_log_weights(log_weights)
-            spread = q + particle_tools.weighted_pose_stats(predicted, weights_now)[1]
+            spread = q + _cloud_spread(predicted, weights_now, fs.cloud_spread)
             s = s_landmark + h_pose @ spread @ np.swapaxes(h_pose, -1, -2)
             s_inv, s_det = m2.inv(s)
             y = sensor.residual(z[None, :, None, :], z_hat[:, None])
@@ -331,6 +345,23 @@ def run_associating(fs, data) -> Estimate:
     return Estimate(poses=poses, pose_covs=pose_covs, landmarks=maps.means[best, confirmed].copy(),
                     landmark_covs=maps.covs[best, confirmed].copy(), method=f"FastSLAM {fs.version}.0 (N={n})",
                     kind="filter", runtime_s=runtime, info=info)
+
+
+def _cloud_spread(poses, weights, how: str) -> np.ndarray:
+    r"""(3, 3) the spread :math:`\Sigma` of the predicted poses that the gates add: ``"full"`` their
+    weighted covariance; ``"trimmed"`` the weighted covariance of the particles inside the 99 %
+    :math:`\chi^2_3` ellipsoid of the full one, recomputed once (a far minority of the cloud, which
+    resampling has not yet removed, does not widen every particle's gates by its distance)."""
+    mean, cov = particle_tools.weighted_pose_stats(poses, weights)
+    if how == "full":
+        return cov
+    deviation = poses - mean
+    deviation[:, 2] = (deviation[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    inside = np.einsum("ni,ij,nj->n", deviation, np.linalg.inv(cov), deviation) < TRIM_CHI2_3
+    if inside.sum() < 3 or inside.all():
+        return cov
+    kept = np.where(inside, weights, 0.0)
+    return particle_tools.weighted_pose_stats(poses, kept / kept.sum())[1]
 
 
 def _update(maps, poses, paired, slot, z, sensor, r) -> np.ndarray:

@@ -115,3 +115,12 @@ def test_the_new_landmark_rule_at_each_particles_own_pose(world):
     assert est.info.association.max() < est.n_landmarks
     with pytest.raises(ValueError, match="new_landmark_pose"):
         se.FastSLAM(model, association="nn", new_landmark_pose="mine")
+
+
+def test_the_trimmed_cloud_spread_runs_and_bad_values_name_their_field(world):
+    model, data = world
+    est = se.FastSLAM(model, n_particles=10, seed=1, progress=False, association="nn",
+                      cloud_spread="trimmed").run(data)
+    assert np.all(np.isfinite(est.poses)) and est.info.association.max() < est.n_landmarks
+    with pytest.raises(ValueError, match="cloud_spread"):
+        se.FastSLAM(model, association="nn", cloud_spread="robust")
