@@ -4,7 +4,7 @@ cluttered circuit (issue 23's targets).
     .venv/bin/python benchmarks/association.py            # every part (several minutes, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
     .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
-    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about two minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about four minutes)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
 (``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the

@@ -1,9 +1,12 @@
 """Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
 
-    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about two minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about four minutes)
 
 For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
-with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), their ATE and
+with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), and FastSLAM
+2.0 (N = 100, filter seed 0) each particle associating by itself (``association="nn"``), and
+Gauss-Newton re-associating from FastSLAM's associations and map instead (``initial=`` that estimate:
+"GN from FastSLAM"), their ATE and
 its ratio to the reference (target: within 25 %), precision, recall and the landmarks mapped against
 the 15 true ones and against the 6 **clusters** they stand in: the published landmarks stand in pairs
 and triples 0.18-0.25 m apart (subjects 6-8, 9-10, 11-13, 14-15, 16-18, 19-20), against a calibrated
@@ -38,6 +41,7 @@ associating by itself does better on this run: ATE 0.304 m against its known 0.2
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -92,6 +96,14 @@ def cluster_counts(est, data, cluster) -> tuple[int, int]:
 
 
 def robot_rows(robot: int) -> dict:
+    """The rows of one robot (module docstring); the smoothers' not-converged warnings are kept in
+    their rows (``converged``), not printed."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _robot_rows(robot)
+
+
+def _robot_rows(robot: int) -> dict:
     run = se.datasets.mrclam(6, robot, identities=False)
     data, model = run.data, run.model()
     known = data.with_true_identities()
@@ -106,15 +118,24 @@ def robot_rows(robot: int) -> dict:
     gn_known = se.GaussNewtonSmoother(model, progress=False).run(known, initial=ekf_known)
     ekf = se.EKFSLAM(model, progress=False, association="jcbb").run(data)
     gn = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+    fast_known = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False).run(known)
+    fast = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False, association="nn").run(data)
+    fast_oracle = se.FastSLAM(oracle_model, n_particles=100, version=2, seed=0, progress=False).run(oracle)
+    gn_fast = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=fast)
     ekf_oracle = se.EKFSLAM(oracle_model, progress=False).run(oracle)
     gn_oracle = se.GaussNewtonSmoother(oracle_model, progress=False).run(oracle, initial=ekf_oracle)
-    for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data)):
+    for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data),
+                                     ("FastSLAM 2.0", fast, fast_known, data),
+                                     ("GN from FastSLAM", gn_fast, gn_known, data)):
         mapped, covered = cluster_counts(est, data, cluster)
         rows[name] = {"ate": metrics.ate(est, on), "known": metrics.ate(reference, known),
                       **metrics.association_scores(est, on), "mapped": mapped, "clusters_covered": covered}
     rows["EKF-SLAM"]["oracle"] = metrics.ate(ekf_oracle, oracle)
     rows["Gauss-Newton"]["oracle"] = metrics.ate(gn_oracle, oracle)
-    rows["Gauss-Newton"]["rounds"] = gn.info.association_rounds
+    rows["FastSLAM 2.0"]["oracle"] = metrics.ate(fast_oracle, oracle)
+    rows["GN from FastSLAM"]["oracle"] = rows["Gauss-Newton"]["oracle"]
+    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast)):
+        rows[name].update(rounds=est.info.association_rounds, converged=bool(est.info.association_converged))
     return {"rows": rows, "n_landmarks": data.n_landmarks, "n_clusters": n_clusters,
             "ambiguity": ambiguity(run), "n_obs": data.n_obs}
 
@@ -128,12 +149,14 @@ def mrclam_part(robots=(2, 3)) -> dict:
     results = {}
     for robot in robots:
         result = results[robot] = robot_rows(robot)
-        for name, row in result["rows"].items():
+        for name, row in result["rows"].items():  # (GN from FastSLAM: against Gauss-Newton's known run)
             ratio, oracle_ratio = row["ate"] / row["known"], row["oracle"] / row["known"]
             print(f"  {robot:5d}  {name:12s}  {row['ate']:7.3f}  {row['known']:5.3f}  {ratio:6.2f}  "
                   f"{'met' if ratio <= 1.25 else 'NOT met':7s} | {row['oracle']:14.3f}  {oracle_ratio:5.2f}  | "
                   f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  {row['mapped']:6d}/{result['n_landmarks']}"
-                  f"  {row['clusters_covered']:9d}/{result['n_clusters']}")
+                  f"  {row['clusters_covered']:9d}/{result['n_clusters']}"
+                  + (f"  ({row['rounds']} rounds, {'converged' if row['converged'] else 'NOT converged'})"
+                     if "rounds" in row else ""))
         print(f"         {result['n_obs']} returns; {100 * result['ambiguity']:.0f} % of them, from the true pose, "
               "also inside the 0.99 gate of their landmark's nearest other landmark")
     return results
