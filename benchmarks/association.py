@@ -279,13 +279,46 @@ def main(argv=None) -> None:
     print(f"  over seeds 0..{args.other_draws}: worst ATE ratio to known {worst:.3f}; "
           f"re-association's precision below the filter's on seeds "
           f"{[s for s, row in smoothers.items() if row['Gauss-Newton, re-associated']['precision'] < row['EKF-SLAM, jcbb']['precision']] or 'none'}")
-    fastslam_part(args.fastslam_steps or n_steps)
+    fast = fastslam_part(args.fastslam_steps or n_steps)
     sys.stdout.flush()
-    mrclam_part()
+    mrclam = mrclam_part()
     sys.stdout.flush()
 
+    # every target of issue 23 in one place, with its number
+    def line(name, number, met):
+        print(f"  {name:78s} {number:34s} {'reported' if met is None else 'met' if met else 'NOT met'}")
+    print(f"
+Issue 23's targets ({command})")
+    median_ms = float(np.median(times_ms))
+    line("JCBB, 10 measurements x 100 landmarks, < 5 ms (median; nodes median, worst)",
+         f"{median_ms:.2f} ms; {np.median(step['nodes']):.0f}, {step['nodes'].max()} nodes", median_ms < 5)
+    line(f"EKF + JCBB precision >= 99 % ({n_steps}-step circuit, seed 0)", f"{100 * jc['precision']:.2f} %",
+         jc["precision"] >= 0.99)
+    line("EKF + JCBB recall >= 95 %", f"{100 * jc['recall']:.2f} %", jc["recall"] >= 0.95)
+    line("EKF + JCBB ATE within 15 % of known", f"{100 * (jc['ate_ratio'] - 1):+.1f} %", jc["ate_ratio"] <= 1.15)
+    nn = next(r for r in rows if r["association"] == "nn")
+    line("  (nearest neighbour beside it: precision, recall, ATE / known)",
+         f"{100 * nn['precision']:.2f} %, {100 * nn['recall']:.2f} %, {nn['ate_ratio']:.2f}x", None)
+    line(f"FastSLAM 2.0 (N = 100) ATE within 25 % of known ({args.fastslam_steps or n_steps} steps, filter seed 0)",
+         f"{100 * (fast - 1):+.1f} %", fast <= 1.25)
+    line("Gauss-Newton re-associated within 10 % of known", f"{100 * (re['ate'] / kn['ate'] - 1):+.1f} %",
+         re["ate"] <= 1.10 * kn["ate"])
+    line("Gauss-Newton re-associated no worse than its filter (ATE)", f"{re['ate']:.3f} vs {ekf['ate']:.3f} m",
+         re["ate"] <= ekf["ate"])
+    for robot, result in mrclam.items():
+        for name in ("EKF-SLAM", "Gauss-Newton", "FastSLAM 2.0", "GN from FastSLAM"):
+            row = result["rows"][name]
+            ratio = row["ate"] / row["known"]
+            line(f"MR.CLAM 6 robot {robot}, no barcodes: {name} within 25 % of known",
+                 f"{row['ate']:.3f} vs {row['known']:.3f} m ({100 * (ratio - 1):+.0f} %)", ratio <= 1.25)
+        for name in ("EKF-SLAM", "Gauss-Newton"):
+            row = result["rows"][name]
+            line(f"MR.CLAM 6 robot {robot}: {name}'s mapped landmarks against the {result['n_landmarks']} true "
+                 f"({result['n_clusters']} clusters)", f"{row['mapped']} (covering {row['clusters_covered']} clusters)",
+                 None)
 
-def fastslam_part(n_steps: int, other_seeds: int = 3) -> None:
+
+def fastslam_part(n_steps: int, other_seeds: int = 3) -> float:
     print(f"\nFastSLAM on the {n_steps}-step circuit (the same world and draws, seed 0); the target is "
           "FastSLAM 2.0 (the registry's default), N = 100; FastSLAM 1.0 with N = 100 beside it")
     header = "  version  N    association       precision  recall  mapped  spurious  missed   ATE (m)  ATE / known  run (s)"
@@ -310,6 +343,7 @@ def fastslam_part(n_steps: int, other_seeds: int = 3) -> None:
                   f"{mine['n_spurious']:8d}  {mine['ate']:8.3f}  {mine['ate_ratio']:11.3f}")
             sys.stdout.flush()
     sys.stdout.flush()
+    return target
 
 
 if __name__ == "__main__":

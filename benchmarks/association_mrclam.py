@@ -37,7 +37,11 @@ known-association filter corrects it to 1 degree between steps 300 and 320 from 
 clusters' returns, while the JCBB filter, its twins and its dropped ambiguous pairs, goes from 1.1 to
 1.8 m of error there, does not re-find the start's landmarks at step 700 (they were deleted as
 tentative, or fall outside the gate) and starts them again. FastSLAM 2.0 (N = 100) each particle
-associating by itself does better on this run: ATE 0.304 m against its known 0.240 (1.27x).
+associating by itself does better on this run: ATE 0.304 m against its known 0.240 (1.27x), but it
+depends on the particles' draw (filter seeds 1 / 2 / 3: 4.07x / 1.02x / 1.70x; robot 3, seed 0:
+0.695 against 0.241, 2.9x). Gauss-Newton re-associating from FastSLAM's associations and map instead
+of EKF-SLAM's reaches 0.152 m on robot 2 (1.35x its known 0.112, near its cluster oracle's 1.22x;
+15 rounds with ``max_association_rounds=25``, the same ATE as after the default 10), 0.609 m on robot 3.
 """
 from __future__ import annotations
 
