@@ -130,7 +130,6 @@ from .fastslam_parts import pose_proposal, wrap_heading
 #: FastSLAM's default new-landmark gate probability (``chi2_2`` = 41.4, against EKF-SLAM's 0.999, 13.8):
 #: see "Where it fails" in the module docstring.
 NEW_LANDMARK_GATE = 1 - 1e-9
-TRIM_CHI2_3 = 11.34  #: the 99 % quantile of chi-square(3): the ellipsoid of :func:`_cloud_spread`'s trimming
 FREE = -1  #: the status of a slot holding no landmark
 NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
 
@@ -234,7 +233,8 @@ def run_associating(fs, data) -> Estimate:
             h_pose, h_landmark = sensor.jacobians(point[:, None, :], maps.means)
             s_landmark = m2.sandwich(h_landmark, maps.covs) + r
             _, weights_now = particle_tools.normalise_log_weights(log_weights)
-            spread = q + _cloud_spread(predicted, weights_now, fs.cloud_spread)
+            spread = q + (particle_tools.weighted_pose_stats(predicted, weights_now)[1] if fs.cloud_spread == "full"
+                          else particle_tools.trimmed_pose_cov(predicted, weights_now))
             s = s_landmark + h_pose @ spread @ np.swapaxes(h_pose, -1, -2)
             s_inv, s_det = m2.inv(s)
             y = sensor.residual(z[None, :, None, :], z_hat[:, None])
@@ -345,23 +345,6 @@ def run_associating(fs, data) -> Estimate:
     return Estimate(poses=poses, pose_covs=pose_covs, landmarks=maps.means[best, confirmed].copy(),
                     landmark_covs=maps.covs[best, confirmed].copy(), method=f"FastSLAM {fs.version}.0 (N={n})",
                     kind="filter", runtime_s=runtime, info=info)
-
-
-def _cloud_spread(poses, weights, how: str) -> np.ndarray:
-    r"""(3, 3) the spread :math:`\Sigma` of the predicted poses that the gates add: ``"full"`` their
-    weighted covariance; ``"trimmed"`` the weighted covariance of the particles inside the 99 %
-    :math:`\chi^2_3` ellipsoid of the full one, recomputed once (a far minority of the cloud, which
-    resampling has not yet removed, does not widen every particle's gates by its distance)."""
-    mean, cov = particle_tools.weighted_pose_stats(poses, weights)
-    if how == "full":
-        return cov
-    deviation = poses - mean
-    deviation[:, 2] = (deviation[:, 2] + np.pi) % (2 * np.pi) - np.pi
-    inside = np.einsum("ni,ij,nj->n", deviation, np.linalg.inv(cov), deviation) < TRIM_CHI2_3
-    if inside.sum() < 3 or inside.all():
-        return cov
-    kept = np.where(inside, weights, 0.0)
-    return particle_tools.weighted_pose_stats(poses, kept / kept.sum())[1]
 
 
 def _update(maps, poses, paired, slot, z, sensor, r) -> np.ndarray:

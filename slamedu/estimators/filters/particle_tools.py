@@ -119,6 +119,26 @@ def resample(weights, method: str, rng: np.random.Generator) -> np.ndarray:
     return np.asarray(indices, dtype=np.int64)
 
 
+#: The 99 % quantile of chi-square(3): the ellipsoid :func:`trimmed_pose_cov` keeps.
+TRIM_CHI2_3 = 11.34
+
+
+def trimmed_pose_cov(poses, weights) -> np.ndarray:
+    r"""(3, 3) the weighted covariance of the particles inside the 99 % :math:`\chi^2_3` ellipsoid of the
+    full one (:func:`weighted_pose_stats`), recomputed once: a far minority of the cloud, which
+    resampling has not yet removed, does not widen it by its distance. The full covariance when fewer
+    than three particles, or all of them, are inside."""
+    poses, weights = np.asarray(poses, dtype=float), np.asarray(weights, dtype=float)
+    mean, cov = weighted_pose_stats(poses, weights)
+    deviation = poses - mean
+    deviation[:, 2] = wrap_angle(deviation[:, 2])
+    inside = np.einsum("ni,ij,nj->n", deviation, np.linalg.inv(cov), deviation) < TRIM_CHI2_3
+    if inside.sum() < 3 or inside.all():
+        return cov
+    kept = np.where(inside, weights, 0.0)
+    return weighted_pose_stats(poses, kept / kept.sum())[1]
+
+
 def weighted_pose_stats(poses, weights) -> tuple[np.ndarray, np.ndarray]:
     r"""Weighted mean (3,) and covariance (3, 3) of particle poses (N, 3).
 

@@ -124,3 +124,18 @@ def test_the_trimmed_cloud_spread_runs_and_bad_values_name_their_field(world):
     assert np.all(np.isfinite(est.poses)) and est.info.association.max() < est.n_landmarks
     with pytest.raises(ValueError, match="cloud_spread"):
         se.FastSLAM(model, association="nn", cloud_spread="robust")
+
+
+def test_the_trimmed_spread_leaves_out_a_far_minority_of_the_cloud():
+    from slamedu.estimators.filters.particle_tools import trimmed_pose_cov, weighted_pose_stats
+    rng = np.random.default_rng(0)
+    poses = np.r_[rng.normal(0.0, 0.1, (95, 3)), rng.normal(0.0, 0.1, (5, 3)) + [5.0, 0.0, 0.0]]
+    weights = np.full(100, 0.01)
+    full = weighted_pose_stats(poses, weights)[1]
+    trimmed = trimmed_pose_cov(poses, weights)
+    assert full[0, 0] > 1.0  # the far five widen the full spread to metres
+    np.testing.assert_allclose(trimmed, weighted_pose_stats(poses[:95], np.full(95, 1 / 95))[1], atol=1e-9)
+    # a unimodal cloud keeps (nearly) its full covariance
+    close = rng.normal(0.0, 0.1, (100, 3))
+    np.testing.assert_allclose(np.diag(trimmed_pose_cov(close, weights)), np.diag(weighted_pose_stats(close, weights)[1]),
+                               rtol=0.1)
