@@ -138,4 +138,4 @@ def test_the_trimmed_spread_leaves_out_a_far_minority_of_the_cloud():
     # a unimodal cloud keeps (nearly) its full covariance
     close = rng.normal(0.0, 0.1, (100, 3))
     np.testing.assert_allclose(np.diag(trimmed_pose_cov(close, weights)), np.diag(weighted_pose_stats(close, weights)[1]),
-                               rtol=0.1)
+                               rtol=0.25)  # a sample: its few farthest points go
