@@ -286,9 +286,8 @@ def main(argv=None) -> None:
 
     # every target of issue 23 in one place, with its number
     def line(name, number, met):
-        print(f"  {name:78s} {number:34s} {'reported' if met is None else 'met' if met else 'NOT met'}")
-    print(f"
-Issue 23's targets ({command})")
+        print(f"  {name:86s} {number:34s} {'reported' if met is None else 'met' if met else 'NOT met'}")
+    print(f"\nIssue 23's targets ({command})")
     median_ms = float(np.median(times_ms))
     line("JCBB, 10 measurements x 100 landmarks, < 5 ms (median; nodes median, worst)",
          f"{median_ms:.2f} ms; {np.median(step['nodes']):.0f}, {step['nodes'].max()} nodes", median_ms < 5)

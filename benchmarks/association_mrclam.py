@@ -13,9 +13,10 @@ and triples 0.18-0.25 m apart (subjects 6-8, 9-10, 11-13, 14-15, 16-18, 19-20), 
 range noise sd of 0.28-0.36 m, so which landmark of a cluster a return is of is not identifiable; a
 mapped landmark is counted against the cluster most of its measurements are of.
 
-The **cluster oracle** (the bound on what any association rule that merges a cluster can give): the
-same filter and smoother told each measurement's cluster (one landmark per cluster, its members'
-mean). Where it meets the target and the association does not, the rule is what fails, not the data.
+The **cluster oracle**: the same estimator told each measurement's cluster (one landmark per cluster,
+its members' mean): what a rule that maps each cluster as one landmark would give at best. Where it
+meets the target and the association does not, the rule is what fails, not the data. (For FastSLAM it
+is no bound: told the clusters it does worse than with its own association, 0.420 m on robot 2.)
 Also printed: the fraction of returns from the true pose that also pass the 0.99 gate of their
 landmark's nearest other landmark (how ambiguous the data are).
 
@@ -148,14 +149,14 @@ def mrclam_part(robots=(2, 3)) -> dict:
     """Print the MR.CLAM rows (module docstring); the results by robot."""
     print("\nMR.CLAM 6 without barcodes (identities=False): JCBB against the known-association run, and the "
           "cluster oracle")
-    print("  robot  estimator     ATE (m)  known   ratio  target  | cluster oracle  ratio  | precision  recall  "
+    print("  robot  estimator         ATE (m)  known   ratio  target  | cluster oracle  ratio  | precision  recall  "
           "mapped/15  clusters covered/6")
     results = {}
     for robot in robots:
         result = results[robot] = robot_rows(robot)
         for name, row in result["rows"].items():  # (GN from FastSLAM: against Gauss-Newton's known run)
             ratio, oracle_ratio = row["ate"] / row["known"], row["oracle"] / row["known"]
-            print(f"  {robot:5d}  {name:12s}  {row['ate']:7.3f}  {row['known']:5.3f}  {ratio:6.2f}  "
+            print(f"  {robot:5d}  {name:16s}  {row['ate']:7.3f}  {row['known']:5.3f}  {ratio:6.2f}  "
                   f"{'met' if ratio <= 1.25 else 'NOT met':7s} | {row['oracle']:14.3f}  {oracle_ratio:5.2f}  | "
                   f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  {row['mapped']:6d}/{result['n_landmarks']}"
                   f"  {row['clusters_covered']:9d}/{result['n_clusters']}"
