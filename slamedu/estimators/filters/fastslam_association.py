@@ -106,7 +106,10 @@ rule                               300-step draw (``--quick``)  1000-step circui
 ``"particle"``, ``"trimmed"``      0.74 / 1.25 / 1.51 / 1.67    0.83 / 1.94 / 4.02 / 1.34
 =================================  ===========================  ===========================
 
-No rule wins both, so the default stays: the particles need the spread to re-find a mapped landmark
+No rule wins both (also tried: the own-pose rule unless most of the cloud's weight re-sights the
+measurement: 0.91 / 1.27 / 3.00 / 1.90 on the short draw, 13.1x and 8.5x on the long one's seeds 2
+and 3; a new-landmark likelihood :math:`p_0` of the uniform density over the field of view instead
+of the gate's: 2.83 / 2.25 / 5.48 / 3.86 on the short draw), so the default stays: the particles need the spread to re-find a mapped landmark
 after drift, and must not have it when deciding that a measurement is new; a rule that tells the two
 apart is not found yet. With 100 particles both circuits sit near the edge (the known-association
 run's own cloud is 4 m wide at step 26 of the short draw), and which mode survives decides the run.
