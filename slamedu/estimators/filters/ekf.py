@@ -180,6 +180,12 @@ class EKFSLAM:
     drop_ambiguous : bool
         With unknown association, drop a pairing whose landmark has a second, unexplained return
         inside its new-landmark gate (:func:`slamedu.association.unambiguous`; True by default).
+    merge_gate : float, optional
+        With unknown association, merge two mapped landmarks whose difference is inside this
+        :math:`\chi^2_2` gate of its covariance (twins: the filter conditions on their being one and
+        drops the younger; ``info["n_merged"]``). None (default): never. It repairs the twins a too
+        narrow new-landmark gate grows (tests); on MR.CLAM 6 it does not help (robot 2, 0.99: ATE
+        0.494 m against 0.507 without; ``benchmarks/association_mrclam.py``'s docstring).
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]``,
     ``pose_covs[t]`` after the measurements of step t; the map at the last step. ``info`` keys:
@@ -197,7 +203,8 @@ class EKFSLAM:
 
     def __init__(self, model: SlamModel, gating=FROM_MODEL, record_map_at=None, update: str = "sequential",
                  progress: bool = True, association: str = "known", association_gate: float = 0.99,
-                 landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True):
+                 landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True,
+                 merge_gate: float | None = None):
         self.model = base.model(model)
         self.association = choice("association", association, STRATEGIES)
         self.association_gate = gate_probability("association_gate", association_gate)
@@ -207,6 +214,7 @@ class EKFSLAM:
         if not isinstance(drop_ambiguous, (bool, np.bool_)):
             raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
         self.drop_ambiguous = bool(drop_ambiguous)
+        self.merge_gate = None if merge_gate is None else gate_probability("merge_gate", merge_gate)
         self.gating = base.gating_option(gating, self.model)
         self.update = choice("update", update, UPDATES)
         self.gate_threshold = base.gate_threshold(self.gating)

@@ -82,9 +82,37 @@ these loops, with either gate (seed 0: precision 20 % with the default, 88 % wit
 
 **Not robust yet.** On the 300-step circuit (``benchmarks/association.py --quick``: another world
 draw) FastSLAM 2.0 with N = 100 fails for the same four filter seeds (precision 31 to 69 %, ATE 1.9
-to 3.3 times the known run's): there the pose error jumps from 1.6 m to 5 m at steps 31 to 33,
-before the first loop closure, while the particles disagree about landmarks first seen there (two
-of them 1.8 m apart), and the cloud shrinks from 1.7 m to 0.2 m between steps 30 and 40. Why is not yet understood.
+to 3.3 times the known run's; ``benchmarks/association.py --only-fastslam --fastslam-steps 300``). The cause, traced particle by particle (seed 0, steps 29-33): the
+cloud is bimodal there (a tenth of the particles 4-5 m off, with known association too), so
+:math:`\Sigma` is metres wide, and with it in :math:`S` a real landmark first seen 1-2 m from one
+the particle has mapped falls inside the wide ambiguous band (:math:`9.2 \le D^2 < 41.4`): the
+particles near the true pose leave it unused, never map it, and pay :math:`\log p_0` (about -16
+nats) at each of its sightings, while the particles 5 m off, to whom it is far from everything,
+start it and explain it from then on; by step 33 they hold all the weight and the run never
+recovers. Asking the new-landmark rule at the particle's own pose (``new_landmark_pose="particle"``:
+:math:`S` with one step's :math:`Q` instead of :math:`Q + \Sigma`; the association gate keeps
+:math:`\Sigma`) repairs that draw for filter seed 0 (ATE 0.91 times the known run's, precision
+96 %) and seed 3 in part (1.44x), not seeds 1 and 2 (1.27x, 3.0x); but on the 1000-step circuit
+it starts twins at loop closures for seeds 2 and 3. The spread itself can be made robust to the far
+minority (``cloud_spread="trimmed"``: the covariance of the particles inside the full one's 99 %
+ellipsoid). ATE over the known-association run's, filter seeds 0 / 1 / 2 / 3, N = 100:
+
+=================================  ===========================  ===========================
+rule                               300-step draw (``--quick``)  1000-step circuit
+=================================  ===========================  ===========================
+``"cloud"``, ``"full"`` (default)  2.88 / 1.92 / 3.00 / 3.26    0.65 / 0.46 / 0.91 / 1.19
+``"particle"``, ``"full"``         0.91 / 1.27 / 3.00 / 1.44    0.83 / 0.86 / 11.4 / 8.5
+``"cloud"``, ``"trimmed"``         2.25 / 0.71 / 2.23 / 4.93    0.63 / 0.75 / 7.53 / 1.22
+``"particle"``, ``"trimmed"``      0.74 / 1.25 / 1.51 / 1.67    0.83 / 1.94 / 4.02 / 1.34
+=================================  ===========================  ===========================
+
+No rule wins both (also tried: the own-pose rule unless most of the cloud's weight re-sights the
+measurement: 0.91 / 1.27 / 3.00 / 1.90 on the short draw, 13.1x and 8.5x on the long one's seeds 2
+and 3; a new-landmark likelihood :math:`p_0` of the uniform density over the field of view instead
+of the gate's: 2.83 / 2.25 / 5.48 / 3.86 on the short draw), so the default stays: the particles need the spread to re-find a mapped landmark
+after drift, and must not have it when deciding that a measurement is new; a rule that tells the two
+apart is not found yet. With 100 particles both circuits sit near the edge (the known-association
+run's own cloud is 4 m wide at step 26 of the short draw), and which mode survives decides the run.
 """
 from __future__ import annotations
 
@@ -208,7 +236,8 @@ def run_associating(fs, data) -> Estimate:
             h_pose, h_landmark = sensor.jacobians(point[:, None, :], maps.means)
             s_landmark = m2.sandwich(h_landmark, maps.covs) + r
             _, weights_now = particle_tools.normalise_log_weights(log_weights)
-            spread = q + particle_tools.weighted_pose_stats(predicted, weights_now)[1]
+            spread = q + (particle_tools.weighted_pose_stats(predicted, weights_now)[1] if fs.cloud_spread == "full"
+                          else particle_tools.trimmed_pose_cov(predicted, weights_now))
             s = s_landmark + h_pose @ spread @ np.swapaxes(h_pose, -1, -2)
             s_inv, s_det = m2.inv(s)
             y = sensor.residual(z[None, :, None, :], z_hat[:, None])
@@ -223,7 +252,12 @@ def run_associating(fs, data) -> Estimate:
             # both be mapped: the second is always "ambiguous" beside the first)
             taken = np.zeros(existing.shape, dtype=bool)
             taken[np.broadcast_to(everyone[:, None], (n, k))[paired], slot[paired]] = True
-            free_d2 = np.where(taken[:, None, :], np.inf, d2)
+            if fs.new_landmark_pose == "particle":  # the new-landmark rule at the particle's own pose
+                s_own_inv, _ = m2.inv(s_landmark + h_pose @ q @ np.swapaxes(h_pose, -1, -2))
+                d2_own = np.where(existing[:, None, :], m2.quadratic_form(y, s_own_inv[:, None]), np.inf)
+            else:
+                d2_own = d2
+            free_d2 = np.where(taken[:, None, :], np.inf, d2_own)
             fresh = new_landmarks(free_d2.reshape(n * k, -1), assignment.reshape(-1),
                                   rules.new_landmark_gate).reshape(n, k)
             rows = everyone[:, None]

@@ -1,0 +1,174 @@
+"""Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
+
+    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about four minutes)
+
+For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
+with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), and FastSLAM
+2.0 (N = 100, filter seed 0) each particle associating by itself (``association="nn"``), and
+Gauss-Newton re-associating from FastSLAM's associations and map instead (``initial=`` that estimate:
+"GN from FastSLAM"), their ATE and
+its ratio to the reference (target: within 25 %), precision, recall and the landmarks mapped against
+the 15 true ones and against the 6 **clusters** they stand in: the published landmarks stand in pairs
+and triples 0.18-0.25 m apart (subjects 6-8, 9-10, 11-13, 14-15, 16-18, 19-20), against a calibrated
+range noise sd of 0.28-0.36 m, so which landmark of a cluster a return is of is not identifiable; a
+mapped landmark is counted against the cluster most of its measurements are of.
+
+The **cluster oracle**: the same estimator told each measurement's cluster (one landmark per cluster,
+its members' mean): what a rule that maps each cluster as one landmark would give at best. Where it
+meets the target and the association does not, the rule is what fails, not the data. (For FastSLAM it
+is no bound: told the clusters it does worse than with its own association, 0.420 m on robot 2.)
+Also printed: the fraction of returns from the true pose that also pass the 0.99 gate of their
+landmark's nearest other landmark (how ambiguous the data are).
+
+Measured (one thread; robot 2 unless said): EKF-SLAM with JCBB 0.507 m against 0.213 known (2.38x;
+robot 3: 0.747 against 0.211, 3.53x); the cluster oracle 0.222 (1.04x; robot 3 0.253, 1.20x);
+Gauss-Newton re-associated 0.529 against 0.112 (4.71x), its cluster oracle 0.137 (1.22x; robot 3
+0.156, 1.39x). So a map of one landmark per cluster would meet the EKF's target on both robots; the
+association rules tried do not build it. Tried on robot 2 (EKF-SLAM, JCBB; ATE m): the new-landmark
+gate 0.9999 / 0.99999 / 0.999999 / 1 - 1e-9: 0.517 / 0.753 / 0.429 / 0.671 (the best any rule
+reached: 2.0x); with the association gate 0.999 or 0.9999 and with ``drop_ambiguous`` on or off
+(12 combinations): 0.43 to 1.23; ``merge_gate`` 0.9 / 0.99 / 0.999: 0.528 / 0.494 / 0.864 (the
+twins that survive are confident: most of them are one member each, not a cluster split); no
+tentative stage (``confirm_after=1``): 0.85; the camera's real field of view (|bearing| < 0.57
+rad, not the model's 360 degrees, so that a landmark behind the robot is no miss) with
+``delete_after_misses`` 5 or 10: 0.91 / 1.50; the bearing noise inflated to 0.03 / 0.05 / 0.08 rad
+(a landmark as wide as its cluster): 0.75 / 0.82 / 0.44. What goes wrong, traced: the odometry's
+heading is 19-28 degrees off by steps 200-300 (no landmark in view for 230 steps); the
+known-association filter corrects it to 1 degree between steps 300 and 320 from the southern
+clusters' returns, while the JCBB filter, its twins and its dropped ambiguous pairs, goes from 1.1 to
+1.8 m of error there, does not re-find the start's landmarks at step 700 (they were deleted as
+tentative, or fall outside the gate) and starts them again. FastSLAM 2.0 (N = 100) each particle
+associating by itself does better on this run: ATE 0.304 m against its known 0.240 (1.27x), but it
+depends on the particles' draw (filter seeds 1 / 2 / 3: 4.07x / 1.02x / 1.70x; robot 3, seed 0:
+0.695 against 0.241, 2.9x). Gauss-Newton re-associating from FastSLAM's associations and map instead
+of EKF-SLAM's reaches 0.152 m on robot 2 (1.35x its known 0.112, near its cluster oracle's 1.22x;
+15 rounds with ``max_association_rounds=25``, the same ATE as after the default 10), 0.609 m on robot 3.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+
+import slamedu as se
+from slamedu import metrics
+from slamedu.association import chi2_threshold
+
+#: the members of each cluster (0-based landmark index, landmarks closer than 0.5 m)
+CLUSTER_DISTANCE = 0.5
+
+
+def clusters(landmarks) -> np.ndarray:
+    """(M,) the cluster of each landmark: single linkage at :data:`CLUSTER_DISTANCE`."""
+    landmarks = np.asarray(landmarks, float)
+    label = np.arange(len(landmarks))
+    close = np.linalg.norm(landmarks[:, None] - landmarks[None], axis=2) < CLUSTER_DISTANCE
+    for _ in range(len(landmarks)):  # propagate the smallest label through the graph
+        label = np.array([label[close[i]].min() for i in range(len(landmarks))])
+    return np.unique(label, return_inverse=True)[1]
+
+
+def ambiguity(run) -> float:
+    """The fraction of returns whose innovation from the true pose against their landmark's nearest
+    other landmark is inside the 0.99 gate (R only)."""
+    data, sensor = run.data, run.sensor
+    truth, landmarks = data.true_association, data.true_landmarks
+    distance = np.linalg.norm(landmarks[:, None] - landmarks[None], axis=2)
+    np.fill_diagonal(distance, np.inf)
+    nearest = distance.argmin(axis=1)
+    model = run.model()
+    r_inv = np.linalg.inv(model.obs_noise)
+    keep = truth >= 0
+    poses = data.true_poses[data.obs_step[keep]]
+    other = landmarks[nearest[truth[keep]]]
+    y = sensor.residual(data.obs_z[keep], sensor.h(poses, other))
+    d2 = np.einsum("ki,ij,kj->k", y, r_inv, y)
+    return float(np.mean(d2 < chi2_threshold(0.99, 2)))
+
+
+def cluster_counts(est, data, cluster) -> tuple[int, int]:
+    """(mapped landmarks that took a measurement, distinct clusters they cover), each mapped landmark
+    counted against the cluster most of its measurements are of."""
+    association, truth = np.asarray(est.info.association), data.true_association
+    covered = set()
+    used = np.unique(association[association >= 0])
+    for j in used:
+        of = truth[(association == j) & (truth >= 0)]
+        if len(of):
+            covered.add(int(np.bincount(cluster[of]).argmax()))
+    return len(used), len(covered)
+
+
+def robot_rows(robot: int) -> dict:
+    """The rows of one robot (module docstring); the smoothers' not-converged warnings are kept in
+    their rows (``converged``), not printed."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _robot_rows(robot)
+
+
+def _robot_rows(robot: int) -> dict:
+    run = se.datasets.mrclam(6, robot, identities=False)
+    data, model = run.data, run.model()
+    known = data.with_true_identities()
+    cluster = clusters(data.true_landmarks)
+    n_clusters = int(cluster.max()) + 1
+    centres = np.array([data.true_landmarks[cluster == c].mean(axis=0) for c in range(n_clusters)])
+    oracle = replace(known, obs_landmark=cluster[known.obs_landmark], true_landmarks=centres,
+                     n_landmarks=n_clusters, true_obs_landmark=None)
+    oracle_model = run.model(n_landmarks=n_clusters)
+    rows = {}
+    ekf_known = se.EKFSLAM(model, progress=False).run(known)
+    gn_known = se.GaussNewtonSmoother(model, progress=False).run(known, initial=ekf_known)
+    ekf = se.EKFSLAM(model, progress=False, association="jcbb").run(data)
+    gn = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+    fast_known = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False).run(known)
+    fast = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False, association="nn").run(data)
+    fast_oracle = se.FastSLAM(oracle_model, n_particles=100, version=2, seed=0, progress=False).run(oracle)
+    gn_fast = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=fast)
+    ekf_oracle = se.EKFSLAM(oracle_model, progress=False).run(oracle)
+    gn_oracle = se.GaussNewtonSmoother(oracle_model, progress=False).run(oracle, initial=ekf_oracle)
+    for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data),
+                                     ("FastSLAM 2.0", fast, fast_known, data),
+                                     ("GN from FastSLAM", gn_fast, gn_known, data)):
+        mapped, covered = cluster_counts(est, data, cluster)
+        rows[name] = {"ate": metrics.ate(est, on), "known": metrics.ate(reference, known),
+                      **metrics.association_scores(est, on), "mapped": mapped, "clusters_covered": covered}
+    rows["EKF-SLAM"]["oracle"] = metrics.ate(ekf_oracle, oracle)
+    rows["Gauss-Newton"]["oracle"] = metrics.ate(gn_oracle, oracle)
+    rows["FastSLAM 2.0"]["oracle"] = metrics.ate(fast_oracle, oracle)
+    rows["GN from FastSLAM"]["oracle"] = rows["Gauss-Newton"]["oracle"]
+    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast)):
+        rows[name].update(rounds=est.info.association_rounds, converged=bool(est.info.association_converged))
+    return {"rows": rows, "n_landmarks": data.n_landmarks, "n_clusters": n_clusters,
+            "ambiguity": ambiguity(run), "n_obs": data.n_obs}
+
+
+def mrclam_part(robots=(2, 3)) -> dict:
+    """Print the MR.CLAM rows (module docstring); the results by robot."""
+    print("\nMR.CLAM 6 without barcodes (identities=False): JCBB against the known-association run, and the "
+          "cluster oracle")
+    print("  robot  estimator         ATE (m)  known   ratio  target  | cluster oracle  ratio  | precision  recall  "
+          "mapped/15  clusters covered/6")
+    results = {}
+    for robot in robots:
+        result = results[robot] = robot_rows(robot)
+        for name, row in result["rows"].items():  # (GN from FastSLAM: against Gauss-Newton's known run)
+            ratio, oracle_ratio = row["ate"] / row["known"], row["oracle"] / row["known"]
+            print(f"  {robot:5d}  {name:16s}  {row['ate']:7.3f}  {row['known']:5.3f}  {ratio:6.2f}  "
+                  f"{'met' if ratio <= 1.25 else 'NOT met':7s} | {row['oracle']:14.3f}  {oracle_ratio:5.2f}  | "
+                  f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  {row['mapped']:6d}/{result['n_landmarks']}"
+                  f"  {row['clusters_covered']:9d}/{result['n_clusters']}"
+                  + (f"  ({row['rounds']} rounds, {'converged' if row['converged'] else 'NOT converged'})"
+                     if "rounds" in row else ""))
+        print(f"         {result['n_obs']} returns; {100 * result['ambiguity']:.0f} % of them, from the true pose, "
+              "also inside the 0.99 gate of their landmark's nearest other landmark")
+    return results
+
+
+if __name__ == "__main__":
+    import os
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+    mrclam_part()
