@@ -28,7 +28,7 @@ from ..association import STRATEGIES
 from ..validation import choice, positive_int
 
 KINDS = ("filter", "smoother")
-INITIALS = ("ekf", "dead-reckoning")
+INITIALS = ("ekf", "fastslam", "dead-reckoning")
 FASTSLAM_VERSIONS = (1, 2)
 
 
@@ -47,7 +47,11 @@ class Options:
     seed : the seed of every random choice.
     progress : tqdm progress bars.
     initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its
-        time not counted) or ``"dead-reckoning"``.
+        time not counted), ``"fastslam"`` (FastSLAM's, with these options) or ``"dead-reckoning"``.
+        With unknown association the smoothers re-associate from that filter's associations and
+        map: on MR.CLAM 6 without barcodes, FastSLAM's give Gauss-Newton an ATE 1.35x its
+        known-association run's on robot 2, against EKF-SLAM's 4.7x (robot 3: 5.4x against 8.4x;
+        ``benchmarks/association.py --only-mrclam``).
     association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
         decides who is who: only the estimators whose spec lists it in ``associations``).
     """

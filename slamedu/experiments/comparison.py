@@ -24,6 +24,10 @@ def start_estimate(data: Dataset, model, options: Options):
     if spec.is_smoother:
         raise ValueError(f"initial: {options.initial!r} is a smoother; the smoothers start from a filter's "
                          "estimate or from dead reckoning")
+    if options.association not in spec.associations:
+        raise ValueError(f"initial, association: the smoothers' start {options.initial!r} ({spec.label}) takes "
+                         f"association in {spec.associations}, not {options.association!r}; give initial='ekf' "
+                         f"or association in {tuple(a for a in spec.associations if a != 'known')}")
     return spec.build(model, replace(options, progress=False)).run(data)
 
 

@@ -89,6 +89,22 @@ def test_compare_runs_the_smoother_with_the_option(world):
     assert rows[-1]["association_precision"] > rows[-2]["association_precision"]
 
 
+def test_compare_starts_the_smoother_from_fastslams_associations(world):
+    """initial='fastslam': the smoother re-associates from FastSLAM's associations and map (its row is the
+    filter's own run, not a second one); a start that cannot take the association is refused by name."""
+    model, data = world
+    options = se.estimators.registry.Options(n_particles=30, progress=False, association="nn")
+    fast = se.estimators.registry.get("fastslam").build(model, options).run(data)
+    estimates, rows = se.compare(data, model, "fastslam,gauss-newton", association="nn", initial="fastslam",
+                                 n_particles=30, progress=False)
+    np.testing.assert_allclose(estimates["fastslam"].poses, fast.poses, atol=1e-9)
+    direct = se.GaussNewtonSmoother(model, progress=False, association="nn").run(data, initial=fast)
+    np.testing.assert_allclose(estimates["gauss-newton"].poses, direct.poses, atol=1e-6)
+    assert estimates["gauss-newton"].info["association"] is not None
+    with pytest.raises(ValueError, match="initial, association: .*'fastslam'.*'jcbb'"):
+        se.compare(data, model, "gauss-newton", association="jcbb", initial="fastslam", progress=False)
+
+
 @pytest.mark.parametrize("family", ["mean-field", "structured"])
 def test_the_variational_smoothers_reassociate_too(world, runs, family):
     model, data = world
