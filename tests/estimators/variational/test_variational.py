@@ -313,7 +313,7 @@ def test_deterministic_under_seed(seed_world, seed_data):
 def test_sample_batch_in_chunks_changes_only_rounding(seed_world, seed_data, seed_fits, monkeypatch):
     """On the CPU a long run's samples go through torch a few at a time (here 3 at a time, the last
     chunk short): the fit is the whole batch's up to rounding."""
-    from slamedu.estimators.variational import smoother as variational
+    from slamedu.estimators.variational import natural as variational
 
     _, _, fits = seed_fits
     _, whole = fits["mean-field"]
