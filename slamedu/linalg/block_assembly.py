@@ -5,7 +5,7 @@ Gauss-Newton's :math:`H = J^\top J` is a sum of one small block per factor: a mo
 :math:`J_k^\top J_k` (5 x 5) on its pose and landmark, the landmark prior a constant diagonal
 (:meth:`slamedu.factors.FactorGraph.information_blocks`). :class:`BlockAssembly` adds those blocks
 where :class:`~slamedu.linalg.structure.SlamCholesky` keeps them: the band of the pose chain,
-the dense pose-landmark coupling :math:`B` (and the same :math:`B` sparse, for the solves), and the
+the pose-landmark coupling :math:`B` (sparse, CSR), and the
 landmark block :math:`C`. Where each block entry goes is fixed by the dataset, so it is computed
 once (the symbolic part); each assembly is then a few ``np.bincount`` scatters, with no
 ``scipy.sparse`` matrix formed or checked on the way.
@@ -64,9 +64,6 @@ class BlockAssembly:
         src = (obs_offset + 25 * k[:, :, None] + 5 * a + 3 + c).ravel()
         by_row = np.argsort(rows, kind="stable")
         self.cross_src, self.cross_rows, self.cross_cols = src[by_row], rows[by_row], cols[by_row]
-        self.cross_flat = self.cross_rows * self.n_coupled + self.cross_cols
-        key = step * max(M, 1) + lm
-        self.repeats = len(np.unique(key)) < K  # a landmark measured twice from one pose: entries to sum
         self.cross_indptr = np.concatenate([[0], np.cumsum(np.bincount(self.cross_rows, minlength=split))])
         # C: each observation's landmark-landmark 2 x 2 block, in the factorisation's order
         c, d = np.meshgrid(np.arange(2), np.arange(2), indexing="ij")
@@ -74,24 +71,17 @@ class BlockAssembly:
         self.lm_dst = (place[2 * lm[:, None, None] + c] * (2 * M) + place[2 * lm[:, None, None] + d]).ravel()
         self.padded, self.split, self.n_landmarks = padded, split, M
 
-    def arrays(self, motion, obs, prior, coupling=None):
-        """``(band, coupling, sparse_coupling, landmark)`` for the blocks ``motion`` (T, 6, 6),
-        ``obs`` (K, 5, 5) and the prior's diagonal ``prior`` (a number, or (2M,) in landmark order).
-        ``coupling``: a zeroed (n_padded, n_coupled) array to write B into."""
+    def arrays(self, motion, obs, prior):
+        """``(band, sparse_coupling, landmark)`` for the blocks ``motion`` (T, 6, 6),
+        ``obs`` (K, 5, 5) and the prior's diagonal ``prior`` (a number, or (2M,) in landmark order)."""
         values = np.concatenate([motion.reshape(-1), obs.reshape(-1)])
         band = np.bincount(self.band_dst, values[self.band_src], minlength=self.band_size).reshape(-1, self.padded)
         band[0, self.split:] = 1.0  # padding poses: identity, decoupled
         cross = values[self.cross_src]
-        coupling = np.zeros((self.padded, self.n_coupled)) if coupling is None else coupling
-        flat = coupling.reshape(-1)
-        if self.repeats:
-            np.add.at(flat, self.cross_flat, cross)
-        else:
-            flat[self.cross_flat] = cross
         # duplicate (row, column) entries of a repeated measurement are summed by scipy's products
         sparse_coupling = sparse.csr_matrix((cross, self.cross_cols, self.cross_indptr),
                                             shape=(self.split, self.n_coupled))
         width = 2 * self.n_landmarks
         landmark = np.bincount(self.lm_dst, values[self.lm_src], minlength=width * width).reshape(width, width)
         landmark[np.diag_indices(width)] += prior
-        return band, coupling, sparse_coupling, landmark
+        return band, sparse_coupling, landmark

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg
-from scipy.linalg import blas
 
 @dataclass
 class MarginalBlocks:
@@ -73,35 +72,51 @@ def marginal_blocks(factor, pose_landmark: bool = True) -> MarginalBlocks:
     if M:
         free = factor._free
         inv_schur_chol = linalg.solve_triangular(factor._schur_chol, np.eye(2 * M), lower=True, check_finite=False)
+        sigma_mm = inv_schur_chol.T @ inv_schur_chol  # S^{-1}, the landmarks' joint covariance (factor order)
         every = np.arange(M)
         landmark = np.empty((M, 2, 2))
-        landmark[factor._order] = (inv_schur_chol.T @ inv_schur_chol).reshape(M, 2, M, 2)[every, :, every, :]
-        if factor._v.shape[1]:
-            # W = A^{-1} B (observed landmarks' columns), then Y and W S^{-1} below, all in one
-            # reused buffer (tens of MB on a long run: fresh memory would cost a page fault a page).
-            buffer = s.coupling_buffer(factor._v.shape[1], zero=False)
-            np.copyto(buffer, factor._v)
-            w = factor.backward(buffer, overwrite=True)[: s.split]
-            # Y = W L_S^{-T}; W's free columns are zero and L_S^{-1} is lower triangular, so only
-            # the trailing block of L_S^{-1} is needed (BLAS trmm on the transposes, in place).
-            tail = np.asfortranarray(inv_schur_chol[free:, free:])
-            y = blas.dtrmm(1.0, tail, w.T, side=0, lower=1, overwrite_b=1).T  # (3T, observed coordinates)
-            y3 = y.reshape(T, 3, -1)
-            pose = pose + np.einsum("tik,tjk->tij", y3, y3)
-            if T > 1:
-                pose_pair = pose_pair + np.einsum("tik,tjk->tij", y3[:-1], y3[1:])
-            if pose_landmark and len(s.obs_step):
-                # W S^{-1} = Y L_S^{-1}; an observed landmark is among the trailing (coupled)
-                # columns, which need only the trailing triangle: Y L_tail^{-1} (trmm).
-                x = blas.dtrmm(1.0, tail, y.T, side=0, lower=1, trans_a=1, overwrite_b=1).T
-                # Each observation's 3x2 block, gathered by flat index (faster than a 4-D fancy index).
-                position = np.argsort(factor._order) - free // 2
-                rows = 3 * s.obs_step[:, None, None] + np.arange(3)[:, None]
-                cols = 2 * position[s.obs_landmark][:, None, None] + np.arange(2)
-                pose_lm = -np.take(x.reshape(-1), rows * x.shape[1] + cols)
-            s.release(buffer)  # every result above is a new array, none a view of it
+        landmark[factor._order] = sigma_mm.reshape(M, 2, M, 2)[every, :, every, :]
+        if factor._v.n_cols:
+            pose, pose_pair, pose_lm = _coupled_terms(factor, sigma_mm[free:, free:], pose, pose_pair, pose_lm)
     return MarginalBlocks(pose=_symmetric(pose), pose_pair=pose_pair, landmark=_symmetric(landmark),
                           pose_landmark=pose_lm)
+
+
+def _coupled_terms(factor, sigma, pose, pose_pair, pose_lm):
+    r"""Add :math:`W_t S^{-1} W_t^\top` to the pose blocks, :math:`W_t S^{-1} W_{t+1}^\top` to the pairs and
+    fill :math:`-(W S^{-1})_{t_k j_k}` for each observation, with :math:`W = A^{-1} B` by row chunks
+    (:meth:`~slamedu.linalg.coupling.ChunkedCoupling.backward`): a chunk's rows of :math:`W` are zero off its
+    columns, so only :math:`S^{-1}` (``sigma``, observed coordinates) on those columns enters."""
+    s = factor.structure
+    T, free = s.n_steps, factor._free
+    pose, pose_pair = pose.copy(), pose_pair.copy()
+    position = np.argsort(factor._order) - free // 2  # landmark -> its place among the observed ones
+    by_step = np.argsort(s.obs_step, kind="stable")
+    steps = s.obs_step[by_step]
+    later = None  # (first pose's row of W, its columns) of the chunk after this one
+    for r0, r1, cols, w in factor._v.backward(factor):
+        t0, t1 = r0 // 3, min(r1 // 3, T)
+        if t1 <= t0:
+            later = None
+            continue
+        w3 = w[: 3 * (t1 - t0)].reshape(t1 - t0, 3, -1)
+        x3 = (w[: 3 * (t1 - t0)] @ sigma[np.ix_(cols, cols)]).reshape(t1 - t0, 3, -1)  # rows of W S^{-1}
+        pose[t0:t1] += np.einsum("tik,tjk->tij", x3, w3)
+        if t1 - t0 > 1:
+            pose_pair[t0:t1 - 1] += np.einsum("tik,tjk->tij", x3[:-1], w3[1:])
+        if later is not None and t1 < T:
+            w_next, cols_next = later
+            pose_pair[t1 - 1] += w3[-1] @ sigma[np.ix_(cols, cols_next)] @ w_next.T
+        later = (w3[0], cols)
+        if pose_lm is not None and len(steps):
+            lo, hi = np.searchsorted(steps, [t0, t1])
+            if hi > lo:
+                k = by_step[lo:hi]
+                coord = 2 * position[s.obs_landmark[k]][:, None] + np.arange(2)  # (n, 2) observed coordinates
+                place = np.searchsorted(cols, coord)
+                rows = x3[s.obs_step[k] - t0]  # (n, 3, a)
+                pose_lm[k] = -np.take_along_axis(rows, np.broadcast_to(place[:, None, :], (len(k), 3, 2)), axis=2)
+    return pose, pose_pair, pose_lm
 
 
 def _symmetric(covs):

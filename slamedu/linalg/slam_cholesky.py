@@ -5,19 +5,18 @@ log-determinant, samples and marginal blocks on them.
 """
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 from scipy import linalg, sparse
 from scipy.linalg import blas, lapack
 
+from .coupling import ChunkedCoupling
 from .errors import NotPositiveDefinite
 from .selected_inversion import MarginalBlocks, marginal_blocks
 
 #: Half-bandwidth of the pose block: the last row of pose t+1 reaches the first column of pose t.
 POSE_BANDWIDTH = 5
-#: Up to this many right-hand sides a solve uses the sparse B and banded LAPACK solves (memory-bound
-#: passes over the dense V = L^{-1} B cost more); beyond, the batched sweeps with V.
+#: Up to this many right-hand sides a solve uses the sparse B and banded LAPACK solves; beyond, the
+#: batched sweeps with the chunked V = L^{-1} B (:mod:`.coupling`).
 FEW_RHS = 4
 #: V = L^{-1} B is computed in place, this many bytes of its rows at a time.
 CHUNK_BYTES = 4 << 20
@@ -38,7 +37,7 @@ class SlamCholesky:
     """
 
     def __init__(self, structure: SlamStructure, band, coupling, landmark, name, landmark_order, free,
-                 regularise=True, sparse_coupling=None):
+                 regularise=True):
         self.structure = s = structure
         self._regularise = regularise
         self.info = {"regularised": False, "pose_jitter": 0.0, "schur_clipped": 0, "message": ""}
@@ -47,15 +46,13 @@ class SlamCholesky:
         self._free = free
         self._band_chol = self._pose_cholesky(band, name)
         self._pose_band = np.asfortranarray(self._band_chol[:, : s.split])  # L without the padding
-        self._coupling = sparse.csr_matrix(coupling[: s.split]) if sparse_coupling is None else sparse_coupling
+        self._coupling = sparse.csr_matrix(coupling)  # B (split, observed coordinates), sparse
         self._blocks()
-        self._v = self.forward(coupling, overwrite=True)  # V = L^{-1} B (observed landmarks' columns), in place
-        weakref.finalize(self, s.release, self._v)  # back to the structure when this factor is dropped
+        schur = landmark.copy() if s.n_landmarks else None
+        observed = None if schur is None else schur[free:, free:]  # a view: S -= V^T V chunk by chunk
+        # V = L^{-1} B (observed landmarks' columns), chunk by chunk, each with the columns it carries
+        self._v = ChunkedCoupling(self, self._coupling, self._coupling.shape[1], schur=observed)
         if s.n_landmarks:
-            schur = landmark.copy()
-            if self._v.shape[1]:
-                schur[free:, free:] = blas.dsyrk(-1.0, self._v.T, beta=1.0, c=np.asfortranarray(landmark[free:, free:]),
-                                                 trans=0, lower=1)
             schur = np.tril(schur) + np.tril(schur, -1).T
             self._schur_chol = self._schur_cholesky(schur, landmark, name)
         else:
@@ -189,10 +186,10 @@ class SlamCholesky:
             return out[:, 0] if vector else out
         u_s = self.forward(self._pad(b[: s.split]))
         x_m = b[s.split:][self._coords]
-        x_m[self._free:] -= self._v.T @ u_s
+        x_m[self._free:] -= self._v.rmatvec(u_s)
         if s.n_landmarks:
             x_m = linalg.cho_solve((self._schur_chol, True), x_m, check_finite=False)
-        x_s = self.backward(u_s - self._v @ x_m[self._free:])[: s.split]
+        x_s = self.backward(u_s - self._v.matvec(x_m[self._free:]))[: s.split]
         out = np.empty_like(b)
         out[: s.split], out[s.split:][self._coords] = x_s, x_m
         return out[:, 0] if vector else out
@@ -224,7 +221,7 @@ class SlamCholesky:
         e = eps.T
         x_m = linalg.solve_triangular(self._schur_chol, e[s.split:][self._coords], lower=True, trans="T",
                                       check_finite=False) if s.n_landmarks else e[s.split:]
-        x_s = self.backward(self._pad(e[: s.split]) - self._v @ x_m[self._free:])[: s.split]
+        x_s = self.backward(self._pad(e[: s.split]) - self._v.matvec(x_m[self._free:]))[: s.split]
         out = np.empty_like(e)
         out[: s.split], out[s.split:][self._coords] = x_s, x_m
         return out.T

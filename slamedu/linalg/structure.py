@@ -90,8 +90,6 @@ from .slam_cholesky import POSE_BANDWIDTH, SlamCholesky
 
 #: Poses per super-block in the sweeps (measured best at 5000 x 200 among 8, 16, 32).
 BLOCK_POSES = 8
-#: Buffers for V kept by a structure for its next factorisations.
-SPARE_BUFFERS = 2
 
 
 class SlamStructure:
@@ -121,7 +119,6 @@ class SlamStructure:
         #: numeric factorisations made from this structure (a statistic the solvers report)
         self.n_factorisations = 0
         self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
-        self._spare = []  # V buffers of factorisations no longer referenced, for the next ones
         self._csr_plan = None  # where a CSR matrix's entries go (factorize), for the last pattern seen
         self._band_layout = None  # where the band storage's entries go in the super-blocks (band_layout)
 
@@ -144,24 +141,6 @@ class SlamStructure:
     def uses_dense(self) -> bool:
         """Whether ``factorize(method="auto")`` (and Gauss-Newton) take the dense path: at most ``DENSE_LIMIT`` unknowns."""
         return self.n_vars <= DENSE_LIMIT
-
-    def coupling_buffer(self, columns: int, zero: bool = True) -> np.ndarray:
-        """A zeroed (n_padded, columns) array for B, which the factorisation turns into V = L^{-1} B in
-        place. It reuses the V of a factorisation nobody holds any more: on a long run this is tens of
-        MB, and fresh memory costs a page fault per page (on some virtual machines more than the
-        arithmetic that fills it)."""
-        for i, spare in enumerate(self._spare):
-            if spare.shape == (self.n_padded, columns):
-                del self._spare[i]
-                if zero:
-                    spare.fill(0.0)
-                return spare
-        return np.zeros((self.n_padded, columns))
-
-    def release(self, buffer) -> None:
-        """Hand back a :meth:`coupling_buffer` array no result refers to."""
-        if len(self._spare) < SPARE_BUFFERS:
-            self._spare.append(buffer)
 
     def _plan(self, csr, name):
         """Where each stored entry of a canonical CSR matrix goes in the factorisation's arrays, computed once
@@ -190,7 +169,6 @@ class SlamStructure:
             indptr=csr.indptr.copy(), indices=csr.indices.copy(), order=order, coords=coords, free=free,
             band_src=np.flatnonzero(lower), band_flat=(row[lower] - col[lower]) * self.n_padded + col[lower],
             cross_src=np.flatnonzero(cross), cross_cols=cross_cols,
-            cross_flat=row[cross] * (len(coords) - free) + cross_cols,
             cross_indptr=np.concatenate([[0], np.cumsum(np.bincount(row[cross], minlength=split))]),
             lm_src=np.flatnonzero(lms), lm_flat=place[row[lms] - split] * width + place[col[lms] - split])
         return self._csr_plan
@@ -235,9 +213,9 @@ class SlamStructure:
         if self._assembly is None:
             self._assembly = BlockAssembly(self, POSE_BANDWIDTH)
         a = self._assembly
-        band, coupling, sparse_coupling, landmark = a.arrays(motion, obs, prior, self.coupling_buffer(a.n_coupled))
+        band, sparse_coupling, landmark = a.arrays(motion, obs, prior)
         self.n_factorisations += 1
-        return SlamCholesky(self, band, coupling, landmark, name, a.order, a.free, regularise, sparse_coupling)
+        return SlamCholesky(self, band, sparse_coupling, landmark, name, a.order, a.free, regularise)
 
     def factorize(self, information, shift=None, name: str = "information", method: str = "auto",
                   regularise: bool = True):
@@ -266,10 +244,8 @@ class SlamStructure:
         band[plan.band_flat] = val[plan.band_src]
         band = band.reshape(POSE_BANDWIDTH + 1, self.n_padded)
         order, free, coords = plan.order, plan.free, plan.coords
-        coupling = self.coupling_buffer(len(coords) - free)
         cross = val[plan.cross_src]
-        coupling.reshape(-1)[plan.cross_flat] = cross
-        # B again, sparse (CSR: the rows stay in order), for the solves with few right-hand sides.
+        # B, sparse (CSR: the rows stay in order)
         sparse_coupling = sparse.csr_matrix((cross, plan.cross_cols, plan.cross_indptr), shape=(split, len(coords) - free))
         width = 2 * self.n_landmarks
         landmark = np.zeros(width * width)
@@ -280,4 +256,4 @@ class SlamStructure:
             band[0, :split] += shift[:split]
             landmark[np.diag_indices_from(landmark)] += shift[split:][coords]
         band[0, split:] = 1.0  # padding poses: identity, decoupled
-        return SlamCholesky(self, band, coupling, landmark, name, order, free, regularise, sparse_coupling)
+        return SlamCholesky(self, band, sparse_coupling, landmark, name, order, free, regularise)

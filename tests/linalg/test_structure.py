@@ -179,6 +179,7 @@ def test_blocks_assembled_into_the_factor_are_the_sparse_matrix(loss):
     assembled = structure.factorize_blocks(*graph.information_blocks(x), graph.prior_scale ** 2)
     rhs = np.random.default_rng(0).standard_normal((structure.n_vars, 6))
     for columns in (rhs[:, 0], rhs):
-        np.testing.assert_allclose(assembled.solve(columns), reference.solve(columns), rtol=1e-9, atol=1e-12)
+        want = reference.solve(columns)  # equal to rounding at the solution's scale (its largest entry is ~2e4)
+        np.testing.assert_allclose(assembled.solve(columns), want, rtol=1e-9, atol=1e-13 * np.abs(want).max())
     assert assembled.logdet() == pytest.approx(reference.logdet(), rel=1e-12)
     np.testing.assert_allclose(assembled.marginals()[0], reference.marginals()[0], rtol=1e-9, atol=1e-14)
