@@ -121,15 +121,17 @@ def main(argv=None):
     parser.add_argument("--landmarks", type=int, help="M (default 100; 50 with --quick, 1000 with --full)")
     parser.add_argument("--methods", default=",".join(METHODS), help="registry names, comma-separated")
     parser.add_argument("--start", choices=("ekf", "dead-reckoning"), help="the smoothers' start")
+    parser.add_argument("--incremental", type=int, help="the smoothers' stretch from dead reckoning (default 400; 100 at M > 200)")
     parser.add_argument("--budget", type=float, default=300.0, help="skip a filter predicted to take longer [s]")
     args = parser.parse_args(argv)
     steps = args.steps or ((500, 1000, 2000) if args.quick else (1000, 10_000, 100_000) if args.full else (1000, 10_000))
     landmarks = args.landmarks or (50 if args.quick else 1000 if args.full else 100)
     start = args.start or ("ekf" if landmarks <= 200 else "dead-reckoning")
     methods = registry.parse_methods(args.methods)
-    options = Options(n_particles=100, progress=False, initial=start)
+    incremental = args.incremental or (400 if landmarks <= 200 else 100)
+    options = Options(n_particles=100, progress=False, initial=start, incremental=incremental)
     print(f"circuits of M = {landmarks}, T = {', '.join(map(str, steps))}; smoothers from "
-          f"{'the EKF-SLAM estimate' if start == 'ekf' else 'dead reckoning'}; CPU time of this process "
+          f"{'the EKF-SLAM estimate' if start == 'ekf' else f'dead reckoning (stretches of {incremental} steps)'}; CPU time of this process "
           f"(wall beside it), one thread; torch {torch.__version__}, numpy {np.__version__}")
     print(f"command: python {' '.join(sys.argv)}")
 

@@ -50,6 +50,10 @@ class Options:
         time not counted) or ``"dead-reckoning"``.
     association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
         decides who is who: only the estimators whose spec lists it in ``associations``).
+    incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this
+        many steps at a time (their ``incremental``; None: raw dead reckoning). On a circuit of M = 1000
+        (a lap of some 390 steps) 400 leaves Gauss-Newton unconverged after 100 iterations at T = 1000,
+        100 converges in 6 (``benchmarks/bench_linear_t.py --full`` uses 100).
     """
 
     n_particles: int = 200
@@ -58,12 +62,15 @@ class Options:
     progress: bool = True
     initial: str = "ekf"
     association: str = "known"
+    incremental: int | None = 400
 
     def __post_init__(self):
         positive_int("n_particles", self.n_particles)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
         choice("fastslam_version", self.fastslam_version, FASTSLAM_VERSIONS)
+        if self.incremental is not None:
+            positive_int("incremental", self.incremental)
         choice("initial", self.initial, INITIALS)
         choice("association", self.association, STRATEGIES)
 

@@ -19,6 +19,13 @@ import numpy as np
 from scipy import sparse
 
 
+def sighting_order(first, observed):
+    """The observed landmarks by their first sighting (``first``: its step for each landmark): a landmark's
+    column of V = L^{-1} B starts there, so the columns a stretch of the run carries lie close together
+    (on a circuit driven lap after lap, in the same order every lap)."""
+    return np.flatnonzero(observed)[np.argsort(first[observed], kind="stable")]
+
+
 def _pairs(lo, hi, lower=True):
     """Entry pairs (a, b) of a block's rows and columns ``lo..hi-1`` (a >= b when ``lower``)."""
     a, b = np.meshgrid(np.arange(lo, hi), np.arange(lo, hi), indexing="ij")
@@ -36,7 +43,9 @@ class BlockAssembly:
         step, lm = s.obs_step, s.obs_landmark
         observed = np.zeros(M, dtype=bool)
         observed[lm] = True
-        self.order = np.concatenate([np.flatnonzero(~observed), np.flatnonzero(observed)])
+        first = np.full(M, T)
+        np.minimum.at(first, lm, step)
+        self.order = np.concatenate([np.flatnonzero(~observed), sighting_order(first, observed)])
         self.free = 2 * int(np.sum(~observed))
         self.n_coupled = 2 * M - self.free
         place = np.empty(2 * M, dtype=int)

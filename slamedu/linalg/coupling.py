@@ -19,12 +19,21 @@ pose-landmark blocks :math:`-(W S^{-1})_{t j}` then need :math:`S^{-1}` only on 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import blas
 
 #: Super-blocks of the pose chain per chunk (8 poses each): 4 is 32 poses, measured best at M = 1000.
 CHUNK_BLOCKS = 4
 #: A column is no longer carried once its carried rows are below this fraction of its largest entry.
 DROP = 1e-17
+
+
+def _subtract(matrix, index, block):
+    """``matrix[index, index] -= block`` for sorted ``index``; by slices where it is a contiguous range (the
+    usual case: the landmarks are ordered by first sighting)."""
+    lo, hi = index[0], index[-1] + 1
+    if hi - lo == len(index):
+        matrix[lo:hi, lo:hi] -= block
+    else:
+        matrix[np.ix_(index, index)] -= block
 
 
 class ChunkedCoupling:
@@ -72,9 +81,7 @@ class ChunkedCoupling:
                 continue
             np.maximum.at(colmax, active, np.abs(values).max(axis=0))
             if schur is not None:  # S -= V_c^T V_c on the chunk's columns
-                gram = blas.dsyrk(1.0, values.T, trans=0, lower=1)
-                gram = np.tril(gram) + np.tril(gram, -1).T
-                schur[np.ix_(active, active)] -= gram
+                _subtract(schur, active, values.T @ values)
             self.chunks.append((r0, r1, active, values))
             tail = values[-bw:]
             keep = np.abs(tail).max(axis=0) > DROP * colmax[active]

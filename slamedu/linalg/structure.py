@@ -83,7 +83,7 @@ import numpy as np
 from scipy import sparse
 
 from ..validation import all_finite
-from .block_assembly import BlockAssembly
+from .block_assembly import BlockAssembly, sighting_order
 from .dense_cholesky import DENSE_LIMIT, DenseCholesky
 from .errors import NotPositiveDefinite
 from .slam_cholesky import POSE_BANDWIDTH, SlamCholesky
@@ -157,7 +157,9 @@ class SlamStructure:
         cross = (row < split) & (col >= split)
         coupled = np.zeros(self.n_landmarks, dtype=bool)
         coupled[(col[cross] - split) // 2] = True
-        order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
+        first = np.full(self.n_landmarks, self.n_steps)  # the step of each landmark's first sighting
+        np.minimum.at(first, (col[cross] - split) // 2, row[cross] // 3)
+        order = np.concatenate([np.flatnonzero(~coupled), sighting_order(first, coupled)])
         coords = (2 * order[:, None] + np.arange(2)).ravel()
         free = 2 * int(np.sum(~coupled))
         place = np.empty(len(coords), dtype=int)

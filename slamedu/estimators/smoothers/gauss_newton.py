@@ -249,5 +249,6 @@ register(EstimatorSpec(
     theory="theory/gauss_newton.md",
     summary="Gauss-Newton MAP of the whole path and map, with Laplace covariances (the reference smoother)",
     associations=ASSOCIATIONS,
-    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress, association=options.association),
+    build=lambda model, options: GaussNewtonSmoother(model, progress=options.progress, association=options.association,
+                                                     incremental=options.incremental),
 ))

@@ -253,7 +253,8 @@ register(EstimatorSpec(
     summary="variational smoother, mean-field Gaussian q, fitted by maximising the ELBO (torch)",
     associations=STRATEGIES,
     build=lambda model, options: VariationalSmoother(model, family="mean-field", seed=options.seed,
-                                                     progress=options.progress, association=options.association),
+                                                     progress=options.progress, association=options.association,
+                                                     incremental=options.incremental),
 ))
 register(EstimatorSpec(
     name="vi-structured", kind="smoother", label="structured VI", color="tab:red", order=41,
@@ -261,5 +262,6 @@ register(EstimatorSpec(
     summary="exactly sparse Gaussian VI: q with the factor graph's sparse precision, fitted by cubature",
     associations=STRATEGIES,
     build=lambda model, options: VariationalSmoother(model, family="structured", seed=options.seed,
-                                                     progress=options.progress, association=options.association),
+                                                     progress=options.progress, association=options.association,
+                                                     incremental=options.incremental),
 ))
