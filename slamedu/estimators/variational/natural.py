@@ -105,9 +105,11 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     else:  # phase 1 only brings the mean near the optimum; exactly sparse GVI does the rest
         phases_to_run = [(np.zeros((1, graph.n_vars)), 100 * smoother.tolerance)]
     cpu = time.process_time()
+    trace = []  # the sampled phase's accepted steps (the mean field's): (length, gain, predicted)
     for eps, tolerance in phases_to_run:
         done, converged, evaluated = natural_phase(smoother, graph, family, eps, history, bar,
-                                                         smoother.max_iterations - iterations, tolerance)
+                                                   smoother.max_iterations - iterations, tolerance,
+                                                   trace if eps.any() else None)
         iterations += done
         phases.append(done)
         evaluations.append(evaluated)
@@ -126,13 +128,18 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
         iterations += done
         phases.append(done)
     bar.close()
+    if smoother.family == "mean-field":
+        steps = np.asarray(trace, dtype=float).reshape(-1, 3)
+        fit_info.update(step_lengths=steps[:, 0], gain_history=steps[:, 1], predicted_gains=tuple(steps[:, 2]))
     # CPU time of this process (less sensitive to other jobs than the wall clock), phase 1's and the rest's
     fit_info["phase_cpu_s"] = {"phase1_cpu_s": phase1_cpu, "phase2_cpu_s": time.process_time() - cpu - phase1_cpu}
     # history[:sampled_from] is phase 1 (the quadratic model at the mean), the rest the ELBO itself
     sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
     return history, iterations, converged, {"evaluations": tuple(evaluations), **fit_info}, sampled_from
 
-def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance):
+def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None):
+    """One phase of natural steps on the fixed ``eps``; ``trace`` (a list) gets ``(length, gain, predicted)``
+    of every accepted step."""
     current, evaluated = evaluate(smoother, graph, family, eps), 1  # evaluated: calls of _evaluate
     if current is None:
         raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
@@ -166,6 +173,8 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance)
         gain = accepted.elbo - reference.elbo
         predicted = length * slope - 0.5 * length**2 * curvature  # the quadratic model's gain
         current = accepted
+        if trace is not None:
+            trace.append((length, gain, predicted))
         history.append(current.elbo)
         bar.update(1)
         bar.set_postfix(elbo=f"{current.elbo:.2f}")
