@@ -4,7 +4,8 @@ It imports nothing of the estimators (the smoothers and the variational families
 
 - :mod:`.structure`, :class:`~.structure.SlamStructure`: the symbolic analysis once per dataset,
   and the choice between the dense and the banded-plus-Schur factorisation;
-- :mod:`.slam_cholesky` (the banded pose chain and the landmark Schur complement) and
+- :mod:`.slam_cholesky` (the banded pose chain and the landmark Schur complement), :mod:`.coupling`
+  (its :math:`V = L^{-1} B` by row chunks, each with the landmark columns it carries) and
   :mod:`.dense_cholesky` (one LAPACK Cholesky for small problems);
 - :mod:`.selected_inversion` (the blocks of the inverse on the factor graph's sparsity),
   :mod:`.block_assembly` (the information matrix summed straight into the factor's storage),

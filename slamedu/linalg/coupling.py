@@ -22,29 +22,62 @@ import numpy as np
 
 #: Super-blocks of the pose chain per chunk (8 poses each): 4 is 32 poses, measured best at M = 1000.
 CHUNK_BLOCKS = 4
+#: Gaps of at most this many columns between a chunk's columns are filled in (zero columns), to keep them in runs.
+GAP = 16
 #: A column is no longer carried once its carried rows are below this fraction of its largest entry.
 DROP = 1e-17
 
 
-def _subtract(matrix, index, block):
-    """``matrix[index, index] -= block`` for sorted ``index``; by slices where it is a contiguous range (the
-    usual case: the landmarks are ordered by first sighting)."""
-    lo, hi = index[0], index[-1] + 1
-    if hi - lo == len(index):
-        matrix[lo:hi, lo:hi] -= block
-    else:
-        matrix[np.ix_(index, index)] -= block
+def runs(index):
+    """``(index, bounds)``: sorted ``index`` with every gap of at most ``GAP`` filled in, and the
+    ``(lo, hi)`` of its contiguous runs. A filled-in column carries zeros (exact); slices over a few runs
+    are much faster than gathering and scattering by index arrays."""
+    if len(index) == 0:
+        return index, []
+    cut = np.flatnonzero(np.diff(index) > GAP)
+    starts = np.concatenate([[index[0]], index[cut + 1]])
+    stops = np.concatenate([index[cut] + 1, [index[-1] + 1]])
+    bounds = list(zip(starts.tolist(), stops.tolist()))
+    return np.concatenate([np.arange(lo, hi) for lo, hi in bounds]), bounds
+
+
+def _blocks(bounds):
+    """``(slice in the run-ordered columns, slice in the matrix)`` of each run."""
+    out, at = [], 0
+    for lo, hi in bounds:
+        out.append((slice(at, at + hi - lo), slice(lo, hi)))
+        at += hi - lo
+    return out
+
+
+def subtract(matrix, bounds, block) -> None:
+    """``matrix[index, index] -= block`` for the columns of :func:`runs`, run by run (slices)."""
+    parts = _blocks(bounds)
+    for local_a, a in parts:
+        for local_b, b in parts:
+            matrix[a, b] -= block[local_a, local_b]
+
+
+def gather(matrix, rows, cols) -> np.ndarray:
+    """``matrix[np.ix_(rows, cols)]`` for the bounds of :func:`runs`, run by run (slices)."""
+    row_parts, col_parts = _blocks(rows), _blocks(cols)
+    out = np.empty((row_parts[-1][0].stop, col_parts[-1][0].stop))
+    for local_a, a in row_parts:
+        for local_b, b in col_parts:
+            out[local_a, local_b] = matrix[a, b]
+    return out
 
 
 class ChunkedCoupling:
-    """V = L^{-1} B by row chunks: ``chunks[c] = (row_lo, row_hi, columns, values)`` (values (rows, len(columns)))
+    """V = L^{-1} B by row chunks: ``chunks[c] = (row_lo, row_hi, columns, values, runs)`` (values (rows,
+    len(columns)); ``runs`` the ``(lo, hi)`` ranges the sorted ``columns`` fill, :func:`runs`)
     over the ``n_cols`` observed landmark coordinates, built by the forward sweep of ``factor`` (its super-block
     inverses ``_inv`` and corners ``_corner``) from the sparse B ``coupling`` (CSR, split x n_cols)."""
 
-    def __init__(self, factor, coupling, n_cols: int, schur=None, chunk_blocks: int = CHUNK_BLOCKS):
+    def __init__(self, factor, coupling, n_cols: int, schur=None, chunk_blocks: int | None = None):
         s = factor.structure
         self.n_cols, self.n_padded, self.chunks = int(n_cols), s.n_padded, []
-        self.chunk_blocks = max(1, int(chunk_blocks))
+        self.chunk_blocks = max(1, int(CHUNK_BLOCKS if chunk_blocks is None else chunk_blocks))
         if self.n_cols == 0:
             return
         rows, nb, bw = s.block_rows, s.n_blocks, factor._corner.shape[-1]
@@ -59,7 +92,7 @@ class ChunkedCoupling:
             k1 = min(nb, k0 + self.chunk_blocks)
             r0, r1 = k0 * rows, k1 * rows
             lo, hi = indptr[min(r0, s.split)], indptr[min(r1, s.split)]
-            active = np.union1d(carry_cols, indices[lo:hi])  # every chunk is kept (W spreads back into empty ones)
+            active, bounds = runs(np.union1d(carry_cols, indices[lo:hi]))  # every chunk kept (W spreads back into empty ones)
             b = np.zeros((r1 - r0, len(active)))
             row_of = np.repeat(np.arange(min(r0, s.split), min(r1, s.split)), np.diff(indptr[min(r0, s.split):min(r1, s.split) + 1]))
             b[row_of - r0, np.searchsorted(active, indices[lo:hi])] = data[lo:hi]
@@ -77,12 +110,12 @@ class ChunkedCoupling:
                     prev = tails_own[i]
             values = (inv[k0:k1] @ bb).reshape(r1 - r0, -1)
             if not len(active):
-                self.chunks.append((r0, r1, active, values))
+                self.chunks.append((r0, r1, active, values, bounds))
                 continue
             np.maximum.at(colmax, active, np.abs(values).max(axis=0))
             if schur is not None:  # S -= V_c^T V_c on the chunk's columns
-                _subtract(schur, active, values.T @ values)
-            self.chunks.append((r0, r1, active, values))
+                subtract(schur, bounds, values.T @ values)
+            self.chunks.append((r0, r1, active, values, bounds))
             tail = values[-bw:]
             keep = np.abs(tail).max(axis=0) > DROP * colmax[active]
             carry_cols, carry = active[keep], tail[:, keep]
@@ -90,24 +123,24 @@ class ChunkedCoupling:
     def rmatvec(self, u) -> np.ndarray:
         """(n_cols, k) :math:`V^\\top u` for ``u`` (n_padded, k)."""
         out = np.zeros((self.n_cols, u.shape[1]))
-        for r0, r1, cols, values in self.chunks:
+        for r0, r1, cols, values, _ in self.chunks:
             out[cols] += values.T @ u[r0:r1]
         return out
 
     def matvec(self, x) -> np.ndarray:
         """(n_padded, k) :math:`V x` for ``x`` (n_cols, k)."""
         out = np.zeros((self.n_padded, x.shape[1]))
-        for r0, r1, cols, values in self.chunks:
+        for r0, r1, cols, values, _ in self.chunks:
             out[r0:r1] = values @ x[cols]
         return out
 
     @property
     def stored(self) -> int:
         """Entries stored (against ``n_padded * n_cols`` dense)."""
-        return sum(v.size for *_, v in self.chunks)
+        return sum(chunk[3].size for chunk in self.chunks)
 
     def backward(self, factor):
-        """:math:`W = L^{-\\top} V` by row chunks, last first, each ``(row_lo, row_hi, columns, values)``
+        """:math:`W = L^{-\\top} V` by row chunks, last first, each ``(row_lo, row_hi, columns, values, runs)``
         (the same dropping rule, carried backward), yielded from the end of the run to its start."""
         s = factor.structure
         rows, bw = s.block_rows, factor._corner.shape[-1]
@@ -116,9 +149,9 @@ class ChunkedCoupling:
         trail = inv_t[:-1, :bw, -bw:] @ corner_t  # (nb-1, bw, bw)
         colmax = np.zeros(self.n_cols)
         carry_cols, carry = np.zeros(0, dtype=int), np.zeros((bw, 0))
-        for r0, r1, cols, values in reversed(self.chunks):
+        for r0, r1, cols, values, _ in reversed(self.chunks):
             k0, k1 = r0 // rows, r1 // rows
-            active = np.union1d(carry_cols, cols)
+            active, bounds = runs(np.union1d(carry_cols, cols))
             y = np.zeros((r1 - r0, len(active)))
             y[:, np.searchsorted(active, cols)] = values
             nxt = None
@@ -136,10 +169,10 @@ class ChunkedCoupling:
                     nxt = heads_own[i]
             w = (inv_t[k0:k1] @ yy).reshape(r1 - r0, -1)
             if not len(active):
-                yield r0, r1, active, w
+                yield r0, r1, active, w, bounds
                 continue
             np.maximum.at(colmax, active, np.abs(w).max(axis=0))
             head = w[:bw]
             keep = np.abs(head).max(axis=0) > DROP * colmax[active]
             carry_cols, carry = active[keep], head[:, keep]
-            yield r0, r1, active, w
+            yield r0, r1, active, w, bounds

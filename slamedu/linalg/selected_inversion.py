@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
+from .coupling import gather
+
 @dataclass
 class MarginalBlocks:
     """Blocks of :math:`\\Sigma = \\Lambda^{-1}` on the factor graph's sparsity (see the module docstring)."""
@@ -94,20 +96,23 @@ def _coupled_terms(factor, sigma, pose, pose_pair, pose_lm):
     by_step = np.argsort(s.obs_step, kind="stable")
     steps = s.obs_step[by_step]
     later = None  # (first pose's row of W, its columns) of the chunk after this one
-    for r0, r1, cols, w in factor._v.backward(factor):
+    for r0, r1, cols, w, bounds in factor._v.backward(factor):
         t0, t1 = r0 // 3, min(r1 // 3, T)
         if t1 <= t0:
             later = None
             continue
         w3 = w[: 3 * (t1 - t0)].reshape(t1 - t0, 3, -1)
-        x3 = (w[: 3 * (t1 - t0)] @ sigma[np.ix_(cols, cols)]).reshape(t1 - t0, 3, -1)  # rows of W S^{-1}
+        if not len(cols):
+            later = None
+            continue
+        x3 = (w[: 3 * (t1 - t0)] @ gather(sigma, bounds, bounds)).reshape(t1 - t0, 3, -1)  # rows of W S^{-1}
         pose[t0:t1] += np.einsum("tik,tjk->tij", x3, w3)
         if t1 - t0 > 1:
             pose_pair[t0:t1 - 1] += np.einsum("tik,tjk->tij", x3[:-1], w3[1:])
         if later is not None and t1 < T:
-            w_next, cols_next = later
-            pose_pair[t1 - 1] += w3[-1] @ sigma[np.ix_(cols, cols_next)] @ w_next.T
-        later = (w3[0], cols)
+            w_next, bounds_next = later
+            pose_pair[t1 - 1] += w3[-1] @ gather(sigma, bounds, bounds_next) @ w_next.T
+        later = (w3[0], bounds)
         if pose_lm is not None and len(steps):
             lo, hi = np.searchsorted(steps, [t0, t1])
             if hi > lo:

@@ -19,7 +19,10 @@ block :math:`C` (2M x 2M, block diagonal in a factor graph). Its Cholesky factor
     A = L L^\top,\quad V = L^{-1} B,\quad S = C - V^\top V = L_S L_S^\top ,
 
 with :math:`L` banded (half-bandwidth 5) and :math:`S`, the landmark Schur complement, dense. The
-cost is :math:`O(T M^2 + M^3)` time and :math:`O(T M)` memory, linear in the length of the run.
+cost is :math:`O(T w^2 + M^3)` time and :math:`O(T w + M^2)` memory, linear in the length of the run,
+where :math:`w` is the number of landmark columns a stretch of the run carries in :math:`V`
+(:mod:`~slamedu.linalg.coupling`: a column of :math:`V` starts at the landmark's first sighting and decays
+after each; about 140 of 2,000 on a circuit of M = 1000; at most 2M, the dense algorithm's cost).
 
 How it is computed (chosen by measurement, ``benchmarks/bench_smoothers.py --solver``: SuperLU
 with its ordering reused is about as fast for one factorisation but gives no marginals; cholespy,
@@ -30,8 +33,11 @@ which has no way to reuse its analysis, is about twice as slow at 5000 x 200):
   of ``block_poses`` poses: :math:`L` is block bidiagonal in them, the diagonal blocks are
   inverted once (batched) and only a 5x5 corner links neighbouring super-blocks, so a sweep is one
   batched matrix product plus a short recursion on 5 rows;
-* :math:`S = C - V^\top V` by one BLAS ``syrk`` and its Cholesky by LAPACK; landmarks no pose is
-  tied to (never observed) are ordered first, so these products run over the observed ones only.
+* :math:`V` is never formed whole: the forward sweep runs over chunks of a few super-blocks, each
+  with only the columns it carries (:class:`~slamedu.linalg.coupling.ChunkedCoupling`), and
+  :math:`S = C - V^\top V` is accumulated chunk by chunk; its Cholesky by LAPACK. Landmarks no pose
+  is tied to (never observed) are ordered first, the others by first sighting (a chunk's columns are
+  then a contiguous range).
 
 The ordering itself is fixed by the problem (poses in time order, then landmarks): no
 fill-reducing analysis is needed, and what *is* symbolic (where the band storage of
