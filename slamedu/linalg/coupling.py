@@ -19,6 +19,7 @@ pose-landmark blocks :math:`-(W S^{-1})_{t j}` then need :math:`S^{-1}` only on 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import blas
 
 #: Super-blocks of the pose chain per chunk (8 poses each): 4 is 32 poses, measured best at M = 1000.
 CHUNK_BLOCKS = 4
@@ -50,11 +51,12 @@ def _blocks(bounds):
     return out
 
 
-def subtract(matrix, bounds, block) -> None:
-    """``matrix[index, index] -= block`` for the columns of :func:`runs`, run by run (slices)."""
+def subtract_lower(matrix, bounds, block) -> None:
+    """The lower triangle of ``matrix[index, index] -= block`` for the columns of :func:`runs`, run by run
+    (slices), from ``block``'s lower triangle (its upper one is zero: BLAS ``syrk``)."""
     parts = _blocks(bounds)
-    for local_a, a in parts:
-        for local_b, b in parts:
+    for i, (local_a, a) in enumerate(parts):
+        for local_b, b in parts[: i + 1]:
             matrix[a, b] -= block[local_a, local_b]
 
 
@@ -113,8 +115,8 @@ class ChunkedCoupling:
                 self.chunks.append((r0, r1, active, values, bounds))
                 continue
             np.maximum.at(colmax, active, np.abs(values).max(axis=0))
-            if schur is not None:  # S -= V_c^T V_c on the chunk's columns
-                subtract(schur, bounds, values.T @ values)
+            if schur is not None:  # S -= V_c^T V_c on the chunk's columns (the lower triangle of S only)
+                subtract_lower(schur, bounds, blas.dsyrk(1.0, values.T, trans=0, lower=1))
             self.chunks.append((r0, r1, active, values, bounds))
             tail = values[-bw:]
             keep = np.abs(tail).max(axis=0) > DROP * colmax[active]

@@ -52,7 +52,7 @@ class SlamCholesky:
         observed = None if schur is None else schur[free:, free:]  # a view: S -= V^T V chunk by chunk
         # V = L^{-1} B (observed landmarks' columns), chunk by chunk, each with the columns it carries
         self._v = ChunkedCoupling(self, self._coupling, self._coupling.shape[1], schur=observed)
-        if s.n_landmarks:  # symmetric: C is, and each chunk subtracts a whole V_c^T V_c
+        if s.n_landmarks:  # only S's lower triangle is updated: the Cholesky (and eigh) read that one
             self._schur_chol = self._schur_cholesky(schur, landmark, name)
         else:
             self._schur_chol = np.zeros((0, 0))
