@@ -90,7 +90,9 @@ Schur solver alone is 3T x 2M doubles, 4.8 GB at T = 10^5.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -113,6 +115,24 @@ def _sizes(text):
     return tuple(int(v) for v in text.split(","))
 
 
+def _row_in_child(method, n_steps, landmarks, start, incremental):
+    """One row measured in a fresh Python process (``--row``): its peak memory is the run's own, not what
+    an earlier run in the same process left mapped (glibc reuses freed heap, so a reused process reads low)."""
+    command = [sys.executable, os.path.abspath(__file__), "--row", method, str(n_steps), "--landmarks", str(landmarks),
+               "--start", start, "--incremental", str(incremental)]
+    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _one_row(method, n_steps, landmarks, options, start):
+    """``--row``: warm up on a small world, then measure one (method, T) and print it as JSON."""
+    warm = prepare(min(200, n_steps), landmarks, options, start=registry.get(method).is_smoother and start == "ekf")
+    measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    prepared = prepare(n_steps, landmarks, options, start=registry.get(method).is_smoother and start == "ekf")
+    row = measure(method, n_steps, landmarks, options, prepared=prepared, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    print(json.dumps({k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}))
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="T = 500, 1000, 2000 at M = 50")
@@ -122,22 +142,30 @@ def main(argv=None):
     parser.add_argument("--methods", default=",".join(METHODS), help="registry names, comma-separated")
     parser.add_argument("--start", choices=("ekf", "dead-reckoning"), help="the smoothers' start")
     parser.add_argument("--incremental", type=int, help="the smoothers' stretch from dead reckoning (default 400; 100 at M > 200)")
+    parser.add_argument("--fresh", action="store_true", help="each row in a fresh process (default with --full)")
+    parser.add_argument("--row", nargs=2, metavar=("METHOD", "T"), help=argparse.SUPPRESS)
     parser.add_argument("--budget", type=float, default=300.0, help="skip a filter predicted to take longer [s]")
     args = parser.parse_args(argv)
     steps = args.steps or ((500, 1000, 2000) if args.quick else (1000, 10_000, 100_000) if args.full else (1000, 10_000))
     landmarks = args.landmarks or (50 if args.quick else 1000 if args.full else 100)
     start = args.start or ("ekf" if landmarks <= 200 else "dead-reckoning")
     methods = registry.parse_methods(args.methods)
+    fresh = args.fresh or args.full
     incremental = args.incremental or (400 if landmarks <= 200 else 100)
     options = Options(n_particles=100, progress=False, initial=start, incremental=incremental)
+    if args.row:
+        return _one_row(args.row[0], int(args.row[1]), landmarks, options, start)
     print(f"circuits of M = {landmarks}, T = {', '.join(map(str, steps))}; smoothers from "
           f"{'the EKF-SLAM estimate' if start == 'ekf' else f'dead reckoning (stretches of {incremental} steps)'}; CPU time of this process "
           f"(wall beside it), one thread; torch {torch.__version__}, numpy {np.__version__}")
     print(f"command: python {' '.join(sys.argv)}")
 
-    warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
-    for method in methods:
-        measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    if fresh:
+        print("each row in a fresh process (--fresh), after a warm-up run on 200 steps in it")
+    else:
+        warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
+        for method in methods:
+            measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
 
     rows, per_step_cpu = [], {}
     header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>10s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
@@ -145,15 +173,18 @@ def main(argv=None):
     print("\n" + header + "\n|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
     for n_steps in sorted(steps):
         smoothers = [m for m in methods if registry.get(m).is_smoother]
-        prepared = prepare(n_steps, landmarks, options, start=bool(smoothers) and start == "ekf")
+        prepared = None if fresh else prepare(n_steps, landmarks, options, start=bool(smoothers) and start == "ekf")
         for method in methods:
             if method not in WHOLE_RUN and method in per_step_cpu:
                 predicted = per_step_cpu[method] * n_steps
                 if predicted > args.budget:
                     print(f"| {method:14s} | {n_steps:7d} | skipped: predicted {predicted:.0f} s CPU > --budget {args.budget:.0f} s |")
                     continue
-            row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared,
-                                                   mmap_threshold=TIMING_MMAP_THRESHOLD)}
+            if fresh:
+                row = {"sweep": "T", **_row_in_child(method, n_steps, landmarks, start, incremental)}
+            else:
+                row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared,
+                                               mmap_threshold=TIMING_MMAP_THRESHOLD)}
             whole = method in WHOLE_RUN
             row["unit_cpu_s"] = row["cpu_per_iteration_s"] if whole else row["cpu_s"] / n_steps
             per_step_cpu.setdefault(method, row["cpu_s"] / n_steps)
