@@ -4,7 +4,8 @@ only the landmark columns it carries, and :math:`W = A^{-1} B = L^{-\top} V` the
 A column of :math:`V` (one landmark coordinate) is zero before the landmark's first sighting, and after a
 sighting it decays along the pose chain: :math:`A^{-1}` is the covariance of the poses *given the map*, and
 poses that see a few landmarks each are localised, so their correlation dies out within some tens of steps.
-The forward sweep therefore runs over chunks of ``CHUNK_BLOCKS`` super-blocks; a chunk holds the columns
+The forward sweep therefore runs over chunks of super-blocks (about ``CHUNK_ENTRIES`` entries of V each:
+few blocks where many columns are carried, more where few are); a chunk holds the columns
 of :math:`B` that its rows touch plus those still carried from the chunk before, and a column stops being
 carried once its last rows fall below ``DROP`` times its largest entry so far (below rounding: the dense
 product's own rounding error in :math:`S = C - V^\top V` is of the same size). On a circuit of M = 1000
@@ -21,8 +22,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import blas
 
-#: Super-blocks of the pose chain per chunk (8 poses each): 4 is 32 poses, measured best at M = 1000.
-CHUNK_BLOCKS = 4
+#: Entries of V per chunk, about: the next chunk's super-blocks are this over its rows times the columns the
+#: last chunk carried (at M = 1000, some 4 super-blocks of 8 poses: 2 to 8 measured alike, 1 and 16 slower;
+#: where every column is carried, as at M = 100, longer chunks save numpy's per-call overhead).
+CHUNK_ENTRIES = 4 * 24 * 350
+#: The longest chunk, in super-blocks.
+MAX_CHUNK_BLOCKS = 64
 #: Gaps of at most this many columns between a chunk's columns are filled in (zero columns), to keep them in runs.
 GAP = 16
 #: A column is no longer carried once its carried rows are below this fraction of its largest entry.
@@ -76,10 +81,9 @@ class ChunkedCoupling:
     over the ``n_cols`` observed landmark coordinates, built by the forward sweep of ``factor`` (its super-block
     inverses ``_inv`` and corners ``_corner``) from the sparse B ``coupling`` (CSR, split x n_cols)."""
 
-    def __init__(self, factor, coupling, n_cols: int, schur=None, chunk_blocks: int | None = None):
+    def __init__(self, factor, coupling, n_cols: int, schur=None):
         s = factor.structure
         self.n_cols, self.n_padded, self.chunks = int(n_cols), s.n_padded, []
-        self.chunk_blocks = max(1, int(CHUNK_BLOCKS if chunk_blocks is None else chunk_blocks))
         if self.n_cols == 0:
             return
         rows, nb, bw = s.block_rows, s.n_blocks, factor._corner.shape[-1]
@@ -90,8 +94,10 @@ class ChunkedCoupling:
         indptr, indices, data = csr.indptr, csr.indices, csr.data
         colmax = np.zeros(self.n_cols)
         carry_cols, carry = np.zeros(0, dtype=int), np.zeros((bw, 0))
-        for k0 in range(0, nb, self.chunk_blocks):
-            k1 = min(nb, k0 + self.chunk_blocks)
+        k1, width = 0, 350
+        while k1 < nb:
+            k0 = k1
+            k1 = min(nb, k0 + int(np.clip(CHUNK_ENTRIES // (rows * max(width, 1)), 1, MAX_CHUNK_BLOCKS)))
             r0, r1 = k0 * rows, k1 * rows
             lo, hi = indptr[min(r0, s.split)], indptr[min(r1, s.split)]
             active, bounds = runs(np.union1d(carry_cols, indices[lo:hi]))  # every chunk kept (W spreads back into empty ones)
@@ -100,16 +106,18 @@ class ChunkedCoupling:
             b[row_of - r0, np.searchsorted(active, indices[lo:hi])] = data[lo:hi]
             prev = None
             if len(carry_cols):
-                prev = np.zeros((bw, len(active)))
-                prev[:, np.searchsorted(active, carry_cols)] = carry
+                prev = carried = np.zeros((bw, len(active)))
+                carried[:, np.searchsorted(active, carry_cols)] = carry
             bb = b.reshape(k1 - k0, rows, -1)
-            tails_own = inv[k0:k1, -bw:, :] @ bb
+            # the last bw rows of each block's V first (a recursion on bw rows), then fold them into b
+            tails = inv[k0:k1, -bw:, :] @ bb
             for i, k in enumerate(range(k0, k1)):
                 if k > 0 and prev is not None:
-                    bb[i, :bw] -= corner[k - 1] @ prev
-                    prev = tails_own[i] - lead[k - 1] @ prev
-                else:
-                    prev = tails_own[i]
+                    tails[i] -= lead[k - 1] @ prev
+                prev = tails[i]
+            if k0 > 0 and len(carry_cols):
+                bb[0, :bw] -= corner[k0 - 1] @ carried
+            bb[1:, :bw] -= corner[k0:k1 - 1] @ tails[:-1]
             values = (inv[k0:k1] @ bb).reshape(r1 - r0, -1)
             if not len(active):
                 self.chunks.append((r0, r1, active, values, bounds))
@@ -118,6 +126,7 @@ class ChunkedCoupling:
             if schur is not None:  # S -= V_c^T V_c on the chunk's columns (the lower triangle of S only)
                 subtract_lower(schur, bounds, blas.dsyrk(1.0, values.T, trans=0, lower=1))
             self.chunks.append((r0, r1, active, values, bounds))
+            width = len(active)
             tail = values[-bw:]
             keep = np.abs(tail).max(axis=0) > DROP * colmax[active]
             carry_cols, carry = active[keep], tail[:, keep]
@@ -158,17 +167,19 @@ class ChunkedCoupling:
             y[:, np.searchsorted(active, cols)] = values
             nxt = None
             if len(carry_cols):
-                nxt = np.zeros((bw, len(active)))
-                nxt[:, np.searchsorted(active, carry_cols)] = carry
+                nxt = carried = np.zeros((bw, len(active)))
+                carried[:, np.searchsorted(active, carry_cols)] = carry
             yy = y.reshape(k1 - k0, rows, -1)
-            heads_own = inv_t[k0:k1, :bw, :] @ yy
+            # the first bw rows of each block's W first (a recursion backward), then fold them into y
+            heads = inv_t[k0:k1, :bw, :] @ yy
             for i in range(k1 - k0 - 1, -1, -1):
                 k = k0 + i
                 if nxt is not None and k < s.n_blocks - 1:
-                    yy[i, -bw:] -= corner_t[k] @ nxt
-                    nxt = heads_own[i] - trail[k] @ nxt
-                else:
-                    nxt = heads_own[i]
+                    heads[i] -= trail[k] @ nxt
+                nxt = heads[i]
+            if k1 < s.n_blocks and len(carry_cols):
+                yy[-1, -bw:] -= corner_t[k1 - 1] @ carried
+            yy[:-1, -bw:] -= corner_t[k0:k1 - 1] @ heads[1:]
             w = (inv_t[k0:k1] @ yy).reshape(r1 - r0, -1)
             if not len(active):
                 yield r0, r1, active, w, bounds
