@@ -26,8 +26,11 @@ from scipy.linalg import blas
 #: last chunk carried (at M = 1000, some 4 super-blocks of 8 poses: 2 to 8 measured alike, 1 and 16 slower;
 #: where every column is carried, as at M = 100, longer chunks save numpy's per-call overhead).
 CHUNK_ENTRIES = 4 * 24 * 350
-#: The longest chunk, in super-blocks.
-MAX_CHUNK_BLOCKS = 64
+#: The longest chunk, in super-blocks: taken where the last chunk carried this fraction of the columns or more
+#: (at 5000 x 200 a lap is 80 steps and nine in ten columns are carried: there the per-chunk overhead is all
+#: that short chunks add).
+MAX_CHUNK_BLOCKS = 32
+DENSE_FRACTION = 0.75
 #: Gaps of at most this many columns between a chunk's columns are filled in (zero columns), to keep them in runs.
 GAP = 16
 #: A column is no longer carried once its carried rows are below this fraction of its largest entry.
@@ -97,7 +100,9 @@ class ChunkedCoupling:
         k1, width = 0, 350
         while k1 < nb:
             k0 = k1
-            k1 = min(nb, k0 + int(np.clip(CHUNK_ENTRIES // (rows * max(width, 1)), 1, MAX_CHUNK_BLOCKS)))
+            dense = width >= DENSE_FRACTION * self.n_cols  # nearly every column carried: short chunks save nothing
+            blocks = MAX_CHUNK_BLOCKS if dense else int(np.clip(CHUNK_ENTRIES // (rows * max(width, 1)), 1, MAX_CHUNK_BLOCKS))
+            k1 = min(nb, k0 + blocks)
             r0, r1 = k0 * rows, k1 * rows
             lo, hi = indptr[min(r0, s.split)], indptr[min(r1, s.split)]
             active, bounds = runs(np.union1d(carry_cols, indices[lo:hi]))  # every chunk kept (W spreads back into empty ones)
