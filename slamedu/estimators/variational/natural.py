@@ -7,6 +7,16 @@ with backtracking on its length) and for the structured and full-rank families e
 (:func:`~slamedu.estimators.variational.gaussian_vi.fit_gaussian_vi`). :func:`evaluate` is one evaluation of
 the ELBO and of what a step needs; :func:`log_joint_and_grad` the batched torch evaluation of the log joint.
 Each function takes the smoother whose settings it reads (``n_samples``, ``tolerance``, ``seed``, ``device``, ...).
+
+Why the mean field's phase 2 takes more iterations on longer runs (4, 5, 9, 15 at T = 4k, 8k, 16k, 32k, M = 100;
+diagnosed, not fixed). Each iteration updates the precision, then steps the mean. The precision update gains
+little (0.003-0.07 nats at T = 8,000) but it rescales the fixed samples' offsets
+:math:`\delta_s = \varepsilon_s / \sqrt\lambda`, which moves the sample-average objective's optimum in the
+mean; the mean then chases it, and its gain falls by only 0.35-0.45 per iteration (``info["gain_history"]``).
+Not the cause: the Monte Carlo noise (16, 32, 64 samples: 7, 5, 5 iterations, the same rate); the control
+variate's :math:`J^\top J` at the moving mean (frozen, the gains match the quadratic model's predictions
+within 1.5x instead of 2.8x, the same 5 iterations); a longer step (the parabola through the step's gain never
+rose there). With the precision frozen after its first update the gain falls by 0.1-0.34 per iteration.
 """
 from __future__ import annotations
 
