@@ -166,7 +166,7 @@ def main(argv=None):
     parser.add_argument("--landmarks", type=int, help="M (default 100; 50 with --quick, 1000 with --full)")
     parser.add_argument("--methods", default=",".join(METHODS), help="registry names, comma-separated")
     parser.add_argument("--start", choices=("ekf", "dead-reckoning"), help="the smoothers' start")
-    parser.add_argument("--incremental", type=int, help="the smoothers' stretch from dead reckoning (default 400; 100 at M > 200)")
+    parser.add_argument("--incremental", type=int, help="the smoothers' stretch from dead reckoning (default 400; 50 at M > 200)")
     parser.add_argument("--fresh", action="store_true", help="each row in a fresh process (default with --full)")
     parser.add_argument("--row", nargs=2, metavar=("METHOD", "T"), help=argparse.SUPPRESS)
     parser.add_argument("--budget", type=float, default=300.0, help="skip a filter predicted to take longer [s]")
@@ -176,7 +176,7 @@ def main(argv=None):
     start = args.start or ("ekf" if landmarks <= 200 else "dead-reckoning")
     methods = registry.parse_methods(args.methods)
     fresh = args.fresh or args.full
-    incremental = args.incremental or (400 if landmarks <= 200 else 100)
+    incremental = args.incremental or (400 if landmarks <= 200 else 50)
     options = Options(n_particles=100, progress=False, initial=start, incremental=incremental)
     if args.row:
         return _one_row(args.row[0], int(args.row[1]), landmarks, options, start)

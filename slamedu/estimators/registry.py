@@ -52,8 +52,9 @@ class Options:
         decides who is who: only the estimators whose spec lists it in ``associations``).
     incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this
         many steps at a time (their ``incremental``; None: raw dead reckoning). On a circuit of M = 1000
-        (a lap of some 390 steps) 400 leaves Gauss-Newton unconverged after 100 iterations at T = 1000,
-        100 converges in 6 (``benchmarks/bench_linear_t.py --full`` uses 100).
+        (a lap of some 390 steps) 400 leaves Gauss-Newton unconverged after 100 iterations at T = 1000;
+        100 converges in 6 there but takes 63 at T = 10,000, 50 converges in 10 (``benchmarks/bench_linear_t.py
+        --full`` uses 50).
     """
 
     n_particles: int = 200
