@@ -84,33 +84,40 @@ The issue's table, ``--steps 8000,32000 --landmarks 100 --methods gauss-newton,v
     but 0.99 per phase-2 iteration (the average mixes 5 + 5 with 4 + 15 cheap + sampled iterations);
     structured 0.92 per iteration, 0.84 per phase-2 iteration (1.35 and 1.29 before its fix).
 
-``--full`` (T = 10^3, 10^4, 10^5 at M = 1000; each row in a fresh process, ``--fresh``). The smoothers start
-from dead reckoning, built stretch by stretch (``--incremental``, 100 steps at M > 200: with 400, one stretch
-is a whole lap of this circuit, some 390 steps, and Gauss-Newton is still unconverged after 100 iterations at
-T = 1000; with 100 it converges in 6). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU
-at M = 1000 (the (3 + 2M)^2 covariance), about 15 minutes for T = 10^5, so ``--budget`` skips it.
-The solver core no longer forms V whole (``slamedu/linalg/coupling.py``: row chunks with the landmark columns
-each carries, 14-18 % of the dense V at M = 1000). Measured 24 Dec 2026 on the shared 2-core machine (load
-4-6), CPU time (``--steps 1000,10000`` in one process, the T = 10^5 row alone):
+``--full`` (T = 10^3, 10^4, 10^5 at M = 1000; each row in a fresh process, ``--fresh``, so that its peak memory
+is its own). The smoothers start from dead reckoning, built stretch by stretch (``--incremental``, 50 steps at
+M > 200: a lap of this circuit is some 390 steps; with 400 Gauss-Newton is unconverged after 100 iterations at
+T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it takes 10
+and 34). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU at M = 1000 (the (3 + 2M)^2
+covariance), some 15 minutes for T = 10^5, so it is left out. The solver core no longer forms V = L^{-1} B whole
+(``slamedu/linalg/coupling.py``: row chunks with the landmark columns each carries, 14-18 % of the dense V at
+M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall = CPU),
+``python benchmarks/bench_linear_t.py --full --methods gauss-newton,vi-mean-field,vi-structured``:
 
     method          T       K       iters       CPU [s]  per iter    phase-2 iter  peak [MB]
-    gauss-newton    1000    9112    6           1.88     0.313 s                   183.1
-    vi-mean-field   1000    9112    6 (4+2)     2.35     0.392 s     0.553 s       97.8
-    vi-structured   1000    9112    8 (4+4)     5.41     0.676 s     0.920 s       243.0
-    gauss-newton    10000   92583   63          38.74    0.615 s                   271.6
-    vi-mean-field   10000   92583   58 (54+4)   51.19    0.883 s     1.755 s       (0.0: see --fresh)
-    vi-structured   10000   92583   58 (54+4)   52.35    0.903 s     2.478 s       326.3
-    gauss-newton    100000  926596  100 (max)   362.0    3.62 s                    2949.7
+    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1
+    vi-mean-field   1000    9112    7 (4+3)     2.30     0.329 s     0.499 s       112.5
+    vi-structured   1000    9112    8 (4+4)     3.88     0.485 s     0.650 s       183.1
+    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8
+    vi-mean-field   10000   92583   8 (4+4)     10.18    1.272 s     1.066 s       336.0
+    vi-structured   10000   92583   9 (4+5)     15.47    1.718 s     2.115 s       586.6
+    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2
+    vi-mean-field   100000  926596  22 (4+18)   234.53   10.66 s     10.31 s       2667.0
+    vi-structured   100000  926596  7 (4+3)     113.75   16.25 s     17.79 s       4830.5
 
-Gauss-Newton's iteration 10^4 -> 10^5: exponent 0.77, peak memory 1.04 (linear in T). Before the chunked V, at
-T = 10^4: Gauss-Newton 45.1 s, structured VI 79.1 s (4.29 s a phase-2 iteration); one factorisation of the
+    exponent        per iter, p (a + bT^p)  total CPU 10^4->10^5  phase-2 iter  memory 10^4->10^5
+    gauss-newton    0.54                    1.06                                0.83
+    vi-mean-field   1.00                    1.36                  0.99          0.90
+    vi-structured   1.07                    0.87                  0.92          0.92
+
+Against the issue's targets at T = 10^5, M = 1000 (from dead reckoning, the EKF start being out of reach):
+structured VI 114 s (target 120 s: met); Gauss-Newton 85 s (target 30 s: missed, 34 iterations: its per-iteration
+figure includes the start built stretch by stretch, spread over the iterations); the mean field 235 s (target
+60 s: missed, 18 sampled iterations against 4 at 10^4: ``slamedu/estimators/variational/natural.py`` says why).
+Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
-254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5).
-The targets are not met at this size: from dead reckoning the iterations grow with T (6, 63, and 100
-unconverged: scaled gradient 60.5 at T = 10^5), so Gauss-Newton took 362 s, not 30; the variational smoothers'
-phase 1 (Gauss-Newton steps at the mean) has the same 54 iterations at 10^4, and at 10^5 they were not run.
-What is left is the start (the stretch-by-stretch start leaves each loop closure's error for the whole-run
-fit), not the cost of an iteration.
+254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80
+steps and every column is carried, Gauss-Newton from the EKF takes the same 0.60 s as before.
 """
 from __future__ import annotations
 
