@@ -3,7 +3,7 @@ against the length T of the run, with the fitted exponent (issue 25, "Linear in 
 
     python benchmarks/bench_linear_t.py            # T = 1,000 and 10,000, M = 100 (some minutes)
     python benchmarks/bench_linear_t.py --quick    # T = 500, 1,000, 2,000, M = 50 (about a minute)
-    python benchmarks/bench_linear_t.py --full     # T = 1,000, 10,000, 100,000, M = 1000 (an hour or more; --fresh)
+    python benchmarks/bench_linear_t.py --full     # T = 1,000, 10,000, 100,000, M = 1000 (about 10 minutes quiet; --fresh)
     python benchmarks/bench_linear_t.py --steps 2000,8000,32000 --landmarks 100   # the issue's table
 
 The worlds are circuits, ``se.scenarios.circuit(T, M, seed=0)``, about ten landmarks in view and
@@ -22,7 +22,7 @@ The smoothers (Gauss-Newton, mean-field VI, structured VI) start from the EKF-SL
 same data (computed before the clock starts, as ``slamedu compare`` does), or, with ``--start
 dead-reckoning`` (the default at M > 200, where EKF-SLAM's O(M^2) step is too slow for long runs),
 from dead reckoning; that start is then built inside the run (Gauss-Newton stretch by stretch over
-400 steps, ``incremental``) and its time counts in the run's, not in the iterations. Their cost is
+400 steps, or 50 at M > 200, ``--incremental``) and its time counts in the run's, not in the iterations. Their cost is
 reported per iteration (CPU time / iterations; for the variational smoothers ``iters`` reads
 "all (phase 1 + phase 2)": phase 1's Gauss-Newton steps are evaluated at the mean only and cost a
 fraction of phase 2's sampled (mean field) or cubature (structured) iterations, so the average
