@@ -3,7 +3,7 @@ against the length T of the run, with the fitted exponent (issue 25, "Linear in 
 
     python benchmarks/bench_linear_t.py            # T = 1,000 and 10,000, M = 100 (some minutes)
     python benchmarks/bench_linear_t.py --quick    # T = 500, 1,000, 2,000, M = 50 (about a minute)
-    python benchmarks/bench_linear_t.py --full     # T = 1,000, 10,000, 100,000, M = 1000 (an hour or more)
+    python benchmarks/bench_linear_t.py --full     # T = 1,000, 10,000, 100,000, M = 1000 (about 10 minutes quiet; --fresh)
     python benchmarks/bench_linear_t.py --steps 2000,8000,32000 --landmarks 100   # the issue's table
 
 The worlds are circuits, ``se.scenarios.circuit(T, M, seed=0)``, about ten landmarks in view and
@@ -22,7 +22,7 @@ The smoothers (Gauss-Newton, mean-field VI, structured VI) start from the EKF-SL
 same data (computed before the clock starts, as ``slamedu compare`` does), or, with ``--start
 dead-reckoning`` (the default at M > 200, where EKF-SLAM's O(M^2) step is too slow for long runs),
 from dead reckoning; that start is then built inside the run (Gauss-Newton stretch by stretch over
-400 steps, ``incremental``) and its time counts in the run's, not in the iterations. Their cost is
+400 steps, or 50 at M > 200, ``--incremental``) and its time counts in the run's, not in the iterations. Their cost is
 reported per iteration (CPU time / iterations; for the variational smoothers ``iters`` reads
 "all (phase 1 + phase 2)": phase 1's Gauss-Newton steps are evaluated at the mean only and cost a
 fraction of phase 2's sampled (mean field) or cubature (structured) iterations, so the average
@@ -84,13 +84,47 @@ The issue's table, ``--steps 8000,32000 --landmarks 100 --methods gauss-newton,v
     but 0.99 per phase-2 iteration (the average mixes 5 + 5 with 4 + 15 cheap + sampled iterations);
     structured 0.92 per iteration, 0.84 per phase-2 iteration (1.35 and 1.29 before its fix).
 
-``--full`` (T = 10^5, M = 1000) was not run here: at M = 1000 the dense V = L^{-1} B of the
-Schur solver alone is 3T x 2M doubles, 4.8 GB at T = 10^5.
+``--full`` (T = 10^3, 10^4, 10^5 at M = 1000; each row in a fresh process, ``--fresh``, so that its peak memory
+is its own). The smoothers start from dead reckoning, built stretch by stretch (``--incremental``, 50 steps at
+M > 200: a lap of this circuit is some 390 steps; with 400 Gauss-Newton is unconverged after 100 iterations at
+T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it takes 10
+and 34). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU at M = 1000 (the (3 + 2M)^2
+covariance), some 15 minutes for T = 10^5, so it is left out. The solver core no longer forms V = L^{-1} B whole
+(``slamedu/linalg/coupling.py``: row chunks with the landmark columns each carries, 14-18 % of the dense V at
+M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall = CPU),
+``python benchmarks/bench_linear_t.py --full --methods gauss-newton,vi-mean-field,vi-structured``:
+
+    method          T       K       iters       CPU [s]  per iter    phase-2 iter  peak [MB]
+    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1
+    vi-mean-field   1000    9112    7 (4+3)     2.30     0.329 s     0.499 s       112.5
+    vi-structured   1000    9112    8 (4+4)     3.88     0.485 s     0.650 s       183.1
+    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8
+    vi-mean-field   10000   92583   8 (4+4)     10.18    1.272 s     1.066 s       336.0
+    vi-structured   10000   92583   9 (4+5)     15.47    1.718 s     2.115 s       586.6
+    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2
+    vi-mean-field   100000  926596  22 (4+18)   234.53   10.66 s     10.31 s       2667.0
+    vi-structured   100000  926596  7 (4+3)     113.75   16.25 s     17.79 s       4830.5
+
+    exponent        per iter, p (a + bT^p)  total CPU 10^4->10^5  phase-2 iter  memory 10^4->10^5
+    gauss-newton    0.54                    1.06                                0.83
+    vi-mean-field   1.00                    1.36                  0.99          0.90
+    vi-structured   1.07                    0.87                  0.92          0.92
+
+Against the issue's targets at T = 10^5, M = 1000 (from dead reckoning, the EKF start being out of reach):
+structured VI 114 s (target 120 s: met); Gauss-Newton 85 s (target 30 s: missed, 34 iterations: its per-iteration
+figure includes the start built stretch by stretch, spread over the iterations); the mean field 235 s (target
+60 s: missed, 18 sampled iterations against 4 at 10^4: ``slamedu/estimators/variational/natural.py`` says why).
+Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
+information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
+254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80
+steps and every column is carried, Gauss-Newton from the EKF takes the same 0.60 s as before.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -113,6 +147,24 @@ def _sizes(text):
     return tuple(int(v) for v in text.split(","))
 
 
+def _row_in_child(method, n_steps, landmarks, start, incremental):
+    """One row measured in a fresh Python process (``--row``): its peak memory is the run's own, not what
+    an earlier run in the same process left mapped (glibc reuses freed heap, so a reused process reads low)."""
+    command = [sys.executable, os.path.abspath(__file__), "--row", method, str(n_steps), "--landmarks", str(landmarks),
+               "--start", start, "--incremental", str(incremental)]
+    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _one_row(method, n_steps, landmarks, options, start):
+    """``--row``: warm up on a small world, then measure one (method, T) and print it as JSON."""
+    warm = prepare(min(200, n_steps), landmarks, options, start=registry.get(method).is_smoother and start == "ekf")
+    measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    prepared = prepare(n_steps, landmarks, options, start=registry.get(method).is_smoother and start == "ekf")
+    row = measure(method, n_steps, landmarks, options, prepared=prepared, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    print(json.dumps({k: (v.item() if hasattr(v, "item") else v) for k, v in row.items()}))
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="T = 500, 1000, 2000 at M = 50")
@@ -121,21 +173,31 @@ def main(argv=None):
     parser.add_argument("--landmarks", type=int, help="M (default 100; 50 with --quick, 1000 with --full)")
     parser.add_argument("--methods", default=",".join(METHODS), help="registry names, comma-separated")
     parser.add_argument("--start", choices=("ekf", "dead-reckoning"), help="the smoothers' start")
+    parser.add_argument("--incremental", type=int, help="the smoothers' stretch from dead reckoning (default 400; 50 at M > 200)")
+    parser.add_argument("--fresh", action="store_true", help="each row in a fresh process (default with --full)")
+    parser.add_argument("--row", nargs=2, metavar=("METHOD", "T"), help=argparse.SUPPRESS)
     parser.add_argument("--budget", type=float, default=300.0, help="skip a filter predicted to take longer [s]")
     args = parser.parse_args(argv)
     steps = args.steps or ((500, 1000, 2000) if args.quick else (1000, 10_000, 100_000) if args.full else (1000, 10_000))
     landmarks = args.landmarks or (50 if args.quick else 1000 if args.full else 100)
     start = args.start or ("ekf" if landmarks <= 200 else "dead-reckoning")
     methods = registry.parse_methods(args.methods)
-    options = Options(n_particles=100, progress=False, initial=start)
+    fresh = args.fresh or args.full
+    incremental = args.incremental or (400 if landmarks <= 200 else 50)
+    options = Options(n_particles=100, progress=False, initial=start, incremental=incremental)
+    if args.row:
+        return _one_row(args.row[0], int(args.row[1]), landmarks, options, start)
     print(f"circuits of M = {landmarks}, T = {', '.join(map(str, steps))}; smoothers from "
-          f"{'the EKF-SLAM estimate' if start == 'ekf' else 'dead reckoning'}; CPU time of this process "
+          f"{'the EKF-SLAM estimate' if start == 'ekf' else f'dead reckoning (stretches of {incremental} steps)'}; CPU time of this process "
           f"(wall beside it), one thread; torch {torch.__version__}, numpy {np.__version__}")
     print(f"command: python {' '.join(sys.argv)}")
 
-    warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
-    for method in methods:
-        measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
+    if fresh:
+        print("each row in a fresh process (--fresh), after a warm-up run on 200 steps in it")
+    else:
+        warm = prepare(min(200, min(steps)), landmarks, options)  # one-time costs (imports, first calls) off the clock
+        for method in methods:
+            measure(method, warm[0].n_steps, landmarks, options, prepared=warm, mmap_threshold=TIMING_MMAP_THRESHOLD)
 
     rows, per_step_cpu = [], {}
     header = (f"| {'method':14s} | {'T':>7s} | {'K':>8s} | {'iters':>10s} | {'CPU [s]':>8s} | {'wall [s]':>8s} | "
@@ -143,15 +205,18 @@ def main(argv=None):
     print("\n" + header + "\n|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
     for n_steps in sorted(steps):
         smoothers = [m for m in methods if registry.get(m).is_smoother]
-        prepared = prepare(n_steps, landmarks, options, start=bool(smoothers) and start == "ekf")
+        prepared = None if fresh else prepare(n_steps, landmarks, options, start=bool(smoothers) and start == "ekf")
         for method in methods:
             if method not in WHOLE_RUN and method in per_step_cpu:
                 predicted = per_step_cpu[method] * n_steps
                 if predicted > args.budget:
                     print(f"| {method:14s} | {n_steps:7d} | skipped: predicted {predicted:.0f} s CPU > --budget {args.budget:.0f} s |")
                     continue
-            row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared,
-                                                   mmap_threshold=TIMING_MMAP_THRESHOLD)}
+            if fresh:
+                row = {"sweep": "T", **_row_in_child(method, n_steps, landmarks, start, incremental)}
+            else:
+                row = {"sweep": "T", **measure(method, n_steps, landmarks, options, prepared=prepared,
+                                               mmap_threshold=TIMING_MMAP_THRESHOLD)}
             whole = method in WHOLE_RUN
             row["unit_cpu_s"] = row["cpu_per_iteration_s"] if whole else row["cpu_s"] / n_steps
             per_step_cpu.setdefault(method, row["cpu_s"] / n_steps)

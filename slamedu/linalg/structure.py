@@ -19,7 +19,10 @@ block :math:`C` (2M x 2M, block diagonal in a factor graph). Its Cholesky factor
     A = L L^\top,\quad V = L^{-1} B,\quad S = C - V^\top V = L_S L_S^\top ,
 
 with :math:`L` banded (half-bandwidth 5) and :math:`S`, the landmark Schur complement, dense. The
-cost is :math:`O(T M^2 + M^3)` time and :math:`O(T M)` memory, linear in the length of the run.
+cost is :math:`O(T w^2 + M^3)` time and :math:`O(T w + M^2)` memory, linear in the length of the run,
+where :math:`w` is the number of landmark columns a stretch of the run carries in :math:`V`
+(:mod:`~slamedu.linalg.coupling`: a column of :math:`V` starts at the landmark's first sighting and decays
+after each; about 140 of 2,000 on a circuit of M = 1000; at most 2M, the dense algorithm's cost).
 
 How it is computed (chosen by measurement, ``benchmarks/bench_smoothers.py --solver``: SuperLU
 with its ordering reused is about as fast for one factorisation but gives no marginals; cholespy,
@@ -30,8 +33,11 @@ which has no way to reuse its analysis, is about twice as slow at 5000 x 200):
   of ``block_poses`` poses: :math:`L` is block bidiagonal in them, the diagonal blocks are
   inverted once (batched) and only a 5x5 corner links neighbouring super-blocks, so a sweep is one
   batched matrix product plus a short recursion on 5 rows;
-* :math:`S = C - V^\top V` by one BLAS ``syrk`` and its Cholesky by LAPACK; landmarks no pose is
-  tied to (never observed) are ordered first, so these products run over the observed ones only.
+* :math:`V` is never formed whole: the forward sweep runs over chunks of a few super-blocks, each
+  with only the columns it carries (:class:`~slamedu.linalg.coupling.ChunkedCoupling`), and
+  :math:`S = C - V^\top V` is accumulated chunk by chunk; its Cholesky by LAPACK. Landmarks no pose
+  is tied to (never observed) are ordered first, the others by first sighting (a chunk's columns are
+  then a contiguous range).
 
 The ordering itself is fixed by the problem (poses in time order, then landmarks): no
 fill-reducing analysis is needed, and what *is* symbolic (where the band storage of
@@ -83,15 +89,13 @@ import numpy as np
 from scipy import sparse
 
 from ..validation import all_finite
-from .block_assembly import BlockAssembly
+from .block_assembly import BlockAssembly, sighting_order
 from .dense_cholesky import DENSE_LIMIT, DenseCholesky
 from .errors import NotPositiveDefinite
 from .slam_cholesky import POSE_BANDWIDTH, SlamCholesky
 
 #: Poses per super-block in the sweeps (measured best at 5000 x 200 among 8, 16, 32).
 BLOCK_POSES = 8
-#: Buffers for V kept by a structure for its next factorisations.
-SPARE_BUFFERS = 2
 
 
 class SlamStructure:
@@ -121,7 +125,6 @@ class SlamStructure:
         #: numeric factorisations made from this structure (a statistic the solvers report)
         self.n_factorisations = 0
         self._assembly = None  # where each factor's block goes (factorize_blocks), made when first needed
-        self._spare = []  # V buffers of factorisations no longer referenced, for the next ones
         self._csr_plan = None  # where a CSR matrix's entries go (factorize), for the last pattern seen
         self._band_layout = None  # where the band storage's entries go in the super-blocks (band_layout)
 
@@ -145,24 +148,6 @@ class SlamStructure:
         """Whether ``factorize(method="auto")`` (and Gauss-Newton) take the dense path: at most ``DENSE_LIMIT`` unknowns."""
         return self.n_vars <= DENSE_LIMIT
 
-    def coupling_buffer(self, columns: int, zero: bool = True) -> np.ndarray:
-        """A zeroed (n_padded, columns) array for B, which the factorisation turns into V = L^{-1} B in
-        place. It reuses the V of a factorisation nobody holds any more: on a long run this is tens of
-        MB, and fresh memory costs a page fault per page (on some virtual machines more than the
-        arithmetic that fills it)."""
-        for i, spare in enumerate(self._spare):
-            if spare.shape == (self.n_padded, columns):
-                del self._spare[i]
-                if zero:
-                    spare.fill(0.0)
-                return spare
-        return np.zeros((self.n_padded, columns))
-
-    def release(self, buffer) -> None:
-        """Hand back a :meth:`coupling_buffer` array no result refers to."""
-        if len(self._spare) < SPARE_BUFFERS:
-            self._spare.append(buffer)
-
     def _plan(self, csr, name):
         """Where each stored entry of a canonical CSR matrix goes in the factorisation's arrays, computed once
         per sparsity pattern (a solver that refactorises the same pattern, e.g. the structured VI, reuses it);
@@ -178,7 +163,9 @@ class SlamStructure:
         cross = (row < split) & (col >= split)
         coupled = np.zeros(self.n_landmarks, dtype=bool)
         coupled[(col[cross] - split) // 2] = True
-        order = np.concatenate([np.flatnonzero(~coupled), np.flatnonzero(coupled)])
+        first = np.full(self.n_landmarks, self.n_steps)  # the step of each landmark's first sighting
+        np.minimum.at(first, (col[cross] - split) // 2, row[cross] // 3)
+        order = np.concatenate([np.flatnonzero(~coupled), sighting_order(first, coupled)])
         coords = (2 * order[:, None] + np.arange(2)).ravel()
         free = 2 * int(np.sum(~coupled))
         place = np.empty(len(coords), dtype=int)
@@ -190,7 +177,6 @@ class SlamStructure:
             indptr=csr.indptr.copy(), indices=csr.indices.copy(), order=order, coords=coords, free=free,
             band_src=np.flatnonzero(lower), band_flat=(row[lower] - col[lower]) * self.n_padded + col[lower],
             cross_src=np.flatnonzero(cross), cross_cols=cross_cols,
-            cross_flat=row[cross] * (len(coords) - free) + cross_cols,
             cross_indptr=np.concatenate([[0], np.cumsum(np.bincount(row[cross], minlength=split))]),
             lm_src=np.flatnonzero(lms), lm_flat=place[row[lms] - split] * width + place[col[lms] - split])
         return self._csr_plan
@@ -235,9 +221,9 @@ class SlamStructure:
         if self._assembly is None:
             self._assembly = BlockAssembly(self, POSE_BANDWIDTH)
         a = self._assembly
-        band, coupling, sparse_coupling, landmark = a.arrays(motion, obs, prior, self.coupling_buffer(a.n_coupled))
+        band, sparse_coupling, landmark = a.arrays(motion, obs, prior)
         self.n_factorisations += 1
-        return SlamCholesky(self, band, coupling, landmark, name, a.order, a.free, regularise, sparse_coupling)
+        return SlamCholesky(self, band, sparse_coupling, landmark, name, a.order, a.free, regularise)
 
     def factorize(self, information, shift=None, name: str = "information", method: str = "auto",
                   regularise: bool = True):
@@ -266,10 +252,8 @@ class SlamStructure:
         band[plan.band_flat] = val[plan.band_src]
         band = band.reshape(POSE_BANDWIDTH + 1, self.n_padded)
         order, free, coords = plan.order, plan.free, plan.coords
-        coupling = self.coupling_buffer(len(coords) - free)
         cross = val[plan.cross_src]
-        coupling.reshape(-1)[plan.cross_flat] = cross
-        # B again, sparse (CSR: the rows stay in order), for the solves with few right-hand sides.
+        # B, sparse (CSR: the rows stay in order)
         sparse_coupling = sparse.csr_matrix((cross, plan.cross_cols, plan.cross_indptr), shape=(split, len(coords) - free))
         width = 2 * self.n_landmarks
         landmark = np.zeros(width * width)
@@ -280,4 +264,4 @@ class SlamStructure:
             band[0, :split] += shift[:split]
             landmark[np.diag_indices_from(landmark)] += shift[split:][coords]
         band[0, split:] = 1.0  # padding poses: identity, decoupled
-        return SlamCholesky(self, band, coupling, landmark, name, order, free, regularise, sparse_coupling)
+        return SlamCholesky(self, band, sparse_coupling, landmark, name, order, free, regularise)
