@@ -76,6 +76,7 @@ class PeakMemory:
     def __enter__(self):
         _map_large_buffers(self.mmap_threshold)
         self.baseline = self.peak = _rss_bytes()
+        self.samples = 0  # how many times the sampler has read the resident memory
         self._running = True
         self._thread = threading.Thread(target=self._sample, daemon=True)
         self._thread.start()
@@ -84,6 +85,7 @@ class PeakMemory:
     def _sample(self):
         while self._running:
             self.peak = max(self.peak, _rss_bytes())
+            self.samples += 1
             time.sleep(0.002)
 
     def __exit__(self, *exc):

@@ -92,10 +92,18 @@ def test_fit_slope_recovers_exponents():
 
 
 def test_peak_memory_sees_a_large_array():
+    """The sampler sees a buffer that lives for two of its samples (on a busy machine the sampler's
+    thread can sleep through a short-lived one, so the test waits for the samples, not for a time)."""
+    import time
+
     with PeakMemory() as memory:
         block = np.ones(30_000_000)  # 240 MB
         block[::1000] = 2.0
+        seen, waited = memory.samples, time.perf_counter()
+        while memory.samples < seen + 2 and time.perf_counter() - waited < 30:
+            time.sleep(0.001)
         del block
+    assert memory.samples >= seen + 2, "the sampler took no sample in 30 s"
     assert memory.megabytes > 150
 
 
