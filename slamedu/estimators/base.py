@@ -7,6 +7,8 @@ an NIS threshold.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 from scipy import special
 
 from ..data import Dataset
@@ -72,6 +74,21 @@ def chi2_quantile(p: float, dof: float) -> float:
     """The ``p``-quantile of :math:`\\chi^2_{dof}`: scipy.stats' ``chi2.ppf(p, dof)`` to the last bit (the same
     ``2 gammaincinv(dof / 2, p)``) without importing scipy.stats, whose import alone holds 40-80 MB resident."""
     return float(2.0 * special.gammaincinv(0.5 * dof, p))
+
+
+@contextmanager
+def torch_threads(n: int = 1):
+    """torch on ``n`` threads inside the block, the setting restored after. Small batches run fastest
+    on one thread: the hand-offs between threads cost more than they save (ten times more on a busy
+    two-core machine). The variational smoothers and HMC evaluate under it."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def torch_options(device, dtype):

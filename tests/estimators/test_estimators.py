@@ -131,3 +131,18 @@ def test_info_is_a_typed_record_with_the_shared_fields(spec, results):
     assert info.timings["total_s"] > 0 and all(type(v) is float for v in info.timings.values())
     assert info["iterations"] == info.iterations and "iterations" in info and set(dict(info)) == set(info)
     assert info.get("no such key", 7) == 7
+
+
+def test_torch_threads_restores_the_setting_even_after_an_error():
+    import torch
+
+    from slamedu.estimators.base import torch_threads
+
+    before = torch.get_num_threads()
+    with torch_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == before
+    with pytest.raises(RuntimeError, match="inside"):
+        with torch_threads(1):
+            raise RuntimeError("inside")
+    assert torch.get_num_threads() == before

@@ -56,7 +56,6 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,17 +115,6 @@ class SamplerInfo(RunInfo):
     min_ess_tail: float = float("nan")
     rhat_threshold: float = RHAT_THRESHOLD
     min_ess: float = MIN_ESS
-
-
-@contextmanager
-def _one_thread():
-    """Small batches run fastest on one thread (hand-offs cost more than they save); restored after."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 class HMC:
@@ -201,7 +189,7 @@ class HMC:
         def to_world(z):  # z (C, n) -> x (C, n): y = centre + L^{-T} z, then the frame's map
             return frame.to_world(centre + z @ whitening.T)
 
-        with _one_thread():
+        with base.torch_threads(1):
             draws, record = self._sample(graph, to_world, self._potential(graph, frame, centre, whitening), options)
         # headings continuous about the MAP's (the chains' own are unwrapped reals)
         reference = frame.to_world(centre[None]).cpu().numpy()[0]

@@ -29,6 +29,7 @@ import torch
 from tqdm import tqdm
 
 from ...factors import FactorGraph
+from .. import base
 from .adam import DIVERGED_HINT, VariationalDiverged
 from .families import GaussianFamily, Structured
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
@@ -48,12 +49,8 @@ def threads_for(batch_size: int, device):
     if device.type != "cpu" or batch_size > 1_000_000:
         yield
         return
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with base.torch_threads(1):
         yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def log_joint_and_grad(smoother, graph: FactorGraph, x: np.ndarray):
