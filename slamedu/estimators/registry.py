@@ -48,10 +48,12 @@ class Options:
     progress : tqdm progress bars.
     initial : where the smoothers start: ``"ekf"`` (an EKF-SLAM estimate of the same data, its
         time not counted), ``"fastslam"`` (FastSLAM's, with these options) or ``"dead-reckoning"``.
-        With unknown association the smoothers re-associate from that filter's associations and
-        map: on MR.CLAM 6 without barcodes, FastSLAM's give Gauss-Newton an ATE 1.35x its
-        known-association run's on robot 2, against EKF-SLAM's 4.7x (robot 3: 5.4x against 8.4x;
-        ``benchmarks/association.py --only-mrclam``).
+        With unknown association the smoothers re-associate (by the strategy asked for) from that
+        filter's associations and map; FastSLAM, which has no JCBB, then runs its own per-particle
+        rule. On MR.CLAM 6 without barcodes, re-associating by JCBB from FastSLAM's answer gives
+        Gauss-Newton an ATE 1.6x its known-association run's on robot 2, against 4.7x from
+        EKF-SLAM's (robot 3: 5.4x against 8.4x; ``slamedu compare --dataset mrclam6:2 --association
+        jcbb --initial fastslam --methods gauss-newton --particles 100``).
     association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
         decides who is who: only the estimators whose spec lists it in ``associations``).
     incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this

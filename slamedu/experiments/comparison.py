@@ -24,11 +24,16 @@ def start_estimate(data: Dataset, model, options: Options):
     if spec.is_smoother:
         raise ValueError(f"initial: {options.initial!r} is a smoother; the smoothers start from a filter's "
                          "estimate or from dead reckoning")
+    start_options = replace(options, progress=False)
     if options.association not in spec.associations:
-        raise ValueError(f"initial, association: the smoothers' start {options.initial!r} ({spec.label}) takes "
-                         f"association in {spec.associations}, not {options.association!r}; give initial='ekf' "
-                         f"or association in {tuple(a for a in spec.associations if a != 'known')}")
-    return spec.build(model, replace(options, progress=False)).run(data)
+        unknown = [a for a in spec.associations if a != "known"]
+        if options.association == "known" or not unknown:
+            raise ValueError(f"initial, association: the smoothers' start {options.initial!r} ({spec.label}) takes "
+                             f"association in {spec.associations}, not {options.association!r}; give initial='ekf'")
+        # FastSLAM has one rule of its own (each particle's maximum-likelihood pairing): the filter runs with
+        # it, the smoothers re-associate from its answer with the strategy asked for (JCBB, say)
+        start_options = replace(start_options, association=unknown[0])
+    return spec.build(model, start_options).run(data)
 
 
 def compare(data: Dataset, model, methods=None, *, options: Options | None = None, keep_posteriors: bool = True,

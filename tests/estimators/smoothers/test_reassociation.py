@@ -91,7 +91,8 @@ def test_compare_runs_the_smoother_with_the_option(world):
 
 def test_compare_starts_the_smoother_from_fastslams_associations(world):
     """initial='fastslam': the smoother re-associates from FastSLAM's associations and map (its row is the
-    filter's own run, not a second one); a start that cannot take the association is refused by name."""
+    filter's own run, not a second one); with JCBB, which FastSLAM lacks, FastSLAM runs its own rule and the
+    smoother re-associates by JCBB."""
     model, data = world
     options = se.estimators.registry.Options(n_particles=30, progress=False, association="nn")
     fast = se.estimators.registry.get("fastslam").build(model, options).run(data)
@@ -101,8 +102,11 @@ def test_compare_starts_the_smoother_from_fastslams_associations(world):
     direct = se.GaussNewtonSmoother(model, progress=False, association="nn").run(data, initial=fast)
     np.testing.assert_allclose(estimates["gauss-newton"].poses, direct.poses, atol=1e-6)
     assert estimates["gauss-newton"].info["association"] is not None
-    with pytest.raises(ValueError, match="initial, association: .*'fastslam'.*'jcbb'"):
-        se.compare(data, model, "gauss-newton", association="jcbb", initial="fastslam", progress=False)
+    # JCBB for the smoother, FastSLAM's own per-particle rule for its start (it has no JCBB)
+    estimates, _ = se.compare(data, model, "gauss-newton", association="jcbb", initial="fastslam", n_particles=30,
+                              progress=False)
+    direct = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=fast)
+    np.testing.assert_allclose(estimates["gauss-newton"].poses, direct.poses, atol=1e-6)
 
 
 @pytest.mark.parametrize("family", ["mean-field", "structured"])
