@@ -56,6 +56,10 @@ def _map_large_buffers(threshold: int = MMAP_THRESHOLD) -> None:
         libc = ctypes.CDLL(ctypes.util.find_library("c"))
         libc.mallopt(-3, int(threshold))  # M_MMAP_THRESHOLD
         libc.mallopt(-1, 128 * 1024)  # M_TRIM_THRESHOLD
+        # glibc maps a buffer only when its heap cannot hold it: blocks freed earlier (before the fixed
+        # threshold) would serve a new buffer from pages already resident, and the peak would miss it.
+        # malloc_trim hands those free pages back, so that every buffer is fresh pages.
+        libc.malloc_trim(0)
     except (OSError, AttributeError, TypeError):
         pass
 

@@ -1,5 +1,6 @@
 """`slamedu compare` and `slamedu bench` end to end on small sizes, and their bad options."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -7,7 +8,7 @@ import pytest
 import slamedu as se
 from slamedu import cli
 from slamedu.estimators.registry import parse_methods
-from slamedu.experiments.bench import PeakMemory, SweepSizes, fit_slope, fit_slopes
+from slamedu.experiments.bench import SweepSizes, fit_slope, fit_slopes
 
 METHODS = se.estimators.names()
 
@@ -91,20 +92,47 @@ def test_fit_slope_recovers_exponents():
     assert slopes[("x", "T")] == pytest.approx(1.0) and slopes[("x", "M")] == pytest.approx(2.0)
 
 
-def test_peak_memory_sees_a_large_array():
-    """The sampler sees a buffer that lives for two of its samples (on a busy machine the sampler's
-    thread can sleep through a short-lived one, so the test waits for the samples, not for a time)."""
-    import time
+_PEAK_MEMORY_SCRIPT = """
+import time
+import numpy as np
 
-    with PeakMemory() as memory:
-        block = np.ones(30_000_000)  # 240 MB
-        block[::1000] = 2.0
-        seen, waited = memory.samples, time.perf_counter()
-        while memory.samples < seen + 2 and time.perf_counter() - waited < 30:
-            time.sleep(0.001)
-        del block
-    assert memory.samples >= seen + 2, "the sampler took no sample in 30 s"
-    assert memory.megabytes > 150
+if HEAP_HOLDS_FREE_BLOCKS:  # what earlier work leaves: 320 MB of freed, still resident heap blocks
+    primer = np.ones(2_500_000)  # a 20 MB mapped block: its free raises glibc's mmap threshold
+    del primer
+    blocks = [np.ones(2_000_000) for _ in range(20)]  # 16 MB each, now served from the heap
+    pins = [np.ones(100) for _ in range(100)]  # small blocks above them keep the heap from shrinking
+    del blocks
+from slamedu.experiments.bench import PeakMemory  # after the heap work, as in a worker that ran other tests
+
+with PeakMemory() as memory:
+    block = np.ones(30_000_000)  # 240 MB
+    block[::1000] = 2.0
+    seen, waited = memory.samples, time.perf_counter()
+    while memory.samples < seen + 2 and time.perf_counter() - waited < 30:
+        time.sleep(0.001)
+    del block
+print(memory.samples - seen, memory.megabytes)
+"""
+
+
+@pytest.mark.parametrize("heap_holds_free_blocks", [False, True])
+def test_peak_memory_sees_a_large_array(heap_holds_free_blocks):
+    """The sampler sees a buffer that lives for two of its samples, also where the heap already holds
+    enough freed memory for it (glibc then reuses resident pages unless PeakMemory hands them back: the
+    clean-clone CI run measured 0.004 MB for this 240 MB buffer after other tests in the same worker).
+    Each case runs in a fresh interpreter so that the heap's history is the one set up here; the test
+    waits for samples, not for a time (on a busy machine the sampler's thread can sleep through a
+    short-lived buffer)."""
+    import subprocess
+    import sys
+
+    script = _PEAK_MEMORY_SCRIPT.replace("HEAP_HOLDS_FREE_BLOCKS", str(heap_holds_free_blocks))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr
+    samples, megabytes = done.stdout.split()
+    assert int(samples) >= 2, "the sampler took no sample in 30 s"
+    assert float(megabytes) > 150
 
 
 def test_sweep_sizes_are_validated():
