@@ -29,18 +29,6 @@ import numpy as np
 import slamedu as se
 
 
-def coverage(est, data) -> np.ndarray:
-    """``(within 1 sd, within 1.96 sd)`` fractions over the coordinates of one estimate."""
-    seen = data.landmark_observed
-    error = np.concatenate([(est.poses[:, :2] - data.true_poses[:, :2]).ravel(),
-                            se.wrap_angle(est.poses[:, 2] - data.true_poses[:, 2]),
-                            (est.landmarks - data.true_landmarks)[seen].ravel()])
-    sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
-                                 est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
-    score = np.abs(error / sd)
-    return np.array([np.mean(score < 1.0), np.mean(score < 1.96)])
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worlds", type=int, default=30)
@@ -54,7 +42,7 @@ def main(argv=None):
     for seed in range(1, args.worlds + 1):
         data = se.simulate(world, seed=seed)
         for name, fit in methods.items():
-            results[name].append(coverage(fit(data), data))
+            results[name].append(se.metrics.coverage(fit(data), data, widths=(1.0, 1.96)))
     print(f"matched seed world, simulation seeds 1..{args.worlds} ({time.perf_counter() - start:.0f} s)")
     for name, values in results.items():
         values = np.asarray(values)

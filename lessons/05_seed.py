@@ -512,24 +512,30 @@ plt.show()
 #
 # One world is one draw. Over many small simulated worlds (12 steps, 5 landmarks, the
 # matched model) we count how often the truth falls within one and two reported standard
-# deviations of each coordinate: an honest Gaussian covers about 68 % and 95 %.
+# deviations of each coordinate (`se.metrics.coverage`): an honest Gaussian covers about 68 % and 95 %.
+#
+# A study like this is the same function run on many worlds, and `se.experiments.run_worlds` runs
+# it: one world after another here, on every core of the machine with `n_jobs=-1`, or on a dask
+# cluster with `client=`, with the same numbers in every case (each world runs on one thread, in
+# order of its index).
 
 # %%
 
-n_worlds = 100
-coverage = {"structured": [], "mean-field": []}
-for s in range(n_worlds):
+FAMILIES = ("structured", "mean-field")
+
+
+def small_world_coverage(s):
+    """Each family's coverage at 1 and 2 sd on small world ``s`` (its circuit and its noise drawn with seed s)."""
     small = se.scenarios.circuit(12, 5, seed=s, motion_std=(0.1, 0.1, 0.03), obs_std=(0.2, 0.05), landmarks_in_view=4)
     small_data = se.simulate(small, seed=s)
-    seen = small_data.landmark_observed
-    for family in coverage:
-        est = se.VariationalSmoother(small.model(), family=family, progress=False, tolerance=1e-6).run(small_data)
-        error = np.concatenate([(est.poses[:, :2] - small_data.true_poses[:, :2]).ravel(),
-                                se.wrap_angle(est.poses[:, 2] - small_data.true_poses[:, 2]),
-                                (est.landmarks - small_data.true_landmarks)[seen].ravel()])
-        sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
-                                     est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
-        coverage[family].append([np.mean(np.abs(error / sd) < 1), np.mean(np.abs(error / sd) < 2)])
+    fits = {family: se.VariationalSmoother(small.model(), family=family, progress=False, tolerance=1e-6).run(small_data)
+            for family in FAMILIES}
+    return {family: se.metrics.coverage(est, small_data, widths=(1.0, 2.0)) for family, est in fits.items()}
+
+
+n_worlds = 100
+per_world = se.experiments.run_worlds(small_world_coverage, range(n_worlds), progress=False)
+coverage = {family: np.array([world_coverage[family] for world_coverage in per_world]) for family in FAMILIES}
 fig, ax = plt.subplots(figsize=(7, 4.5))
 for offset, (family, values) in zip((-0.15, 0.15), coverage.items()):
     values = np.asarray(values)
@@ -540,7 +546,7 @@ for x, nominal in ((0, 0.6827), (1, 0.9545)):
     ax.hlines(nominal, x - 0.35, x + 0.35, colors="k", linestyles="--", label="nominal" if x == 0 else None)
 ax.set_xticks([0, 1], ["within 1 sd", "within 2 sd"])
 ax.set_ylabel(f"fraction of coordinates ({n_worlds} worlds)")
-ax.set_title("calibration against the truth, matched model")
+ax.set_title(f"calibration against the truth: {n_worlds} small worlds, matched model")
 ax.legend(loc="upper left")
 plt.show()
 
@@ -555,20 +561,20 @@ plt.show()
 
 # %%
 n_seed_worlds = 30
-seed_coverage = {"structured VI": [], "Gauss-Newton (Laplace)": []}
-for s in range(1, n_seed_worlds + 1):
+
+
+def seed_world_coverage(s):
+    """Coverage at 1 and 1.96 sd of structured VI and of the Laplace approximation on the seed world's simulation ``s``."""
     seed_data = se.simulate(world, seed=s)
     fits = {"structured VI": se.VariationalSmoother(matched_model, family="structured", progress=False),
             "Gauss-Newton (Laplace)": se.GaussNewtonSmoother(matched_model, progress=False)}
-    for name, estimator in fits.items():
-        est = estimator.run(seed_data)
-        seen = seed_data.landmark_observed
-        error = np.concatenate([(est.poses[:, :2] - seed_data.true_poses[:, :2]).ravel(),
-                                se.wrap_angle(est.poses[:, 2] - seed_data.true_poses[:, 2]),
-                                (est.landmarks - seed_data.true_landmarks)[seen].ravel()])
-        sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs[:, :2, :2], axis1=1, axis2=2).ravel(),
-                                     est.pose_covs[:, 2, 2], np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
-        seed_coverage[name].append([np.mean(np.abs(error / sd) < 1), np.mean(np.abs(error / sd) < 1.96)])
+    return {name: se.metrics.coverage(estimator.run(seed_data), seed_data, widths=(1.0, 1.96))
+            for name, estimator in fits.items()}
+
+
+per_seed_world = se.experiments.run_worlds(seed_world_coverage, range(1, n_seed_worlds + 1), progress=False)
+seed_coverage = {name: [world_coverage[name] for world_coverage in per_seed_world]
+                 for name in ("structured VI", "Gauss-Newton (Laplace)")}
 for name, values in seed_coverage.items():
     values = np.asarray(values)
     print(f"seed worlds, {name:22s}: within 1 sd {values[:, 0].mean():.0%}, within 1.96 sd {values[:, 1].mean():.0%} "

@@ -431,55 +431,43 @@ plt.show()
 # can share a track number). This run uses filter seed 1, on which the particles disagree at the
 # twins.
 #
-# What each particle decided can be read back from the particle sets the filter records
-# (`record_particles_at`), one step after another. A particle's landmarks that took no return at
-# step $t$ are copied unchanged from its parent, so its **parent** is the particle of step $t-1$
-# whose map it shares most. A landmark that moved took one of the step's returns (matched one to
-# one, nearest first); a landmark that appeared was started by one. Each particle's landmark is
-# named by the true landmark whose return started it: the truth names the hypotheses, as the
-# metrics use it, and the filter never sees it.
+# What each particle decided is recorded at the steps asked for (`record_particles_at`):
+# `particle_decisions[t]` holds, for each particle and each of the step's returns, the number of the
+# landmark (its *track*) the particle paired it with, or -1 where it left it unused, and
+# `particle_started[t]` says which of those tracks the return started. `parents[t]` says which
+# particle each particle copies when step t resamples, so a hypothesis can be followed from step to
+# step. Each particle's track is named by the true landmark whose return started it: the truth names
+# the hypotheses, as the metrics use it, and the filter never sees it.
 
 # %%
-from scipy.optimize import linear_sum_assignment
-
 recorded = list(range(int(lap) + 35))
 fast = se.FastSLAM(model, n_particles=100, version=2, seed=1, association="nn", progress=False,
                    record_particles_at=recorded).run(data)
 particles = fast.info
 NEW, UNUSED = -2, -3
+everyone = np.arange(100)[:, None]
 
 
 def parents(t):
-    """(N,): the particle of step t-1 each particle of step t descends from (the one whose map it shares most)."""
-    now, before = particles.particle_landmarks[t], particles.particle_landmarks[t - 1]
-    c = min(now.shape[1], before.shape[1])
-    return np.argmax(np.all(now[:, None, :c] == before[None, :, :c], axis=-1).sum(axis=-1), axis=1)
+    """(N,): the particle of step t-1 each particle of step t descends from."""
+    return particles.parents[t - 1]
 
 
 decided = {}  # return k -> (N,): the origin of the landmark each particle paired it with, NEW or UNUSED
-origins = {}  # step -> (N, C): the origin of each particle's landmark in each slot after that step
-origin = np.full((100, 0), -1)  # per particle and slot: the true landmark whose return started it (-1: clutter)
+origins = {}  # step -> (N, C): the origin of the landmark in each particle's slots after that step (-1: none)
+origin = np.full((100, 1), -1)  # per particle and track: the true landmark whose return started it (-1: clutter)
 for t in recorded:
-    now = particles.particle_landmarks[t]
-    before, start = (np.full((100, 0, 2), np.nan), origin) if t == 0 else \
-        (particles.particle_landmarks[t - 1][parents(t)], origin[parents(t)])
-    pad = now.shape[1] - before.shape[1]
-    before = np.pad(before, ((0, 0), (0, pad), (0, 0)), constant_values=np.nan)
-    origin = np.pad(start, ((0, 0), (0, pad)), constant_values=-1)
+    if t:
+        origin = origin[parents(t)]
     lo, hi = data.obs_offsets[t], data.obs_offsets[t + 1]
-    choice = np.full((100, hi - lo), UNUSED)
-    for i in range(100):
-        points = sensor.inverse(particles.particle_poses[t][i], data.obs_z[lo:hi])
-        moved = np.flatnonzero(~np.all(now[i] == before[i], axis=-1) & ~np.isnan(now[i, :, 0]))
-        slots, returns = linear_sum_assignment(np.linalg.norm(now[i, moved][:, None] - points[None], axis=-1))
-        for j, a in zip(moved[slots], returns):
-            if np.isnan(before[i, j, 0]):
-                choice[i, a], origin[i, j] = NEW, truth[lo + a]
-            else:
-                choice[i, a] = origin[i, j]
-        origin[i, np.isnan(now[i, :, 0])] = -1
+    track, started = particles.particle_decisions[t], particles.particle_started[t]
+    grow = max(track.max(initial=0), particles.particle_tracks[t].max()) + 1 - origin.shape[1]
+    origin = np.pad(origin, ((0, 0), (0, max(grow, 0))), constant_values=-1)
+    choice = np.where(track < 0, UNUSED, np.where(started, NEW, origin[everyone, np.maximum(track, 0)]))
+    origin[everyone.repeat(hi - lo, 1)[started], track[started]] = np.broadcast_to(truth[lo:hi], track.shape)[started]
     decided.update({lo + a: choice[:, a] for a in range(hi - lo)})
-    origins[t] = origin.copy()
+    slots = particles.particle_tracks[t]
+    origins[t] = np.where(slots >= 0, origin[everyone, np.maximum(slots, 0)], -1)
 
 GROUPS = ("pair it with its own landmark", "pair it with its twin's landmark", "start a new landmark",
           "pair it with another landmark", "leave it unused")

@@ -90,6 +90,30 @@ def landmark_nees(est: Estimate, data: Dataset) -> np.ndarray:
     return np.where(matched, nees, np.nan)
 
 
+def standardised_errors(est: Estimate, data: Dataset) -> np.ndarray:
+    r"""Each coordinate's error in its reported standard deviations, :math:`(\hat x_i - x_i) / \sigma_i`:
+    every pose's x and y (step by step), then every heading (wrapped), then the x and y of every observed
+    (matched) landmark. An honest Gaussian gives standard normal values, coordinate by coordinate."""
+    error = pose_errors(est, data)
+    landmarks, covs, matched = _map_on_truth(est, data)
+    pose_sd = np.sqrt(np.diagonal(est.pose_covs, axis1=1, axis2=2))
+    values = np.concatenate([error[:, :2].ravel(), error[:, 2], (landmarks - data.true_landmarks)[matched].ravel()])
+    sd = np.concatenate([pose_sd[:, :2].ravel(), pose_sd[:, 2],
+                         np.sqrt(np.diagonal(covs, axis1=1, axis2=2))[matched].ravel()])
+    return values / sd
+
+
+def coverage(est: Estimate, data: Dataset, widths=(1.0, 1.96)) -> np.ndarray:
+    """The fraction of coordinates (:func:`standardised_errors`) whose truth lies within ``width``
+    reported standard deviations of the estimate, for each width: an honest Gaussian covers 68.3 % at
+    1 sd, 95 % at 1.96 sd."""
+    widths = np.asarray(widths, dtype=float)
+    if widths.ndim != 1 or widths.size == 0 or not np.all(np.isfinite(widths)) or np.any(widths <= 0):
+        raise ValueError(f"widths: positive numbers of standard deviations, got {widths.tolist()!r}")
+    score = np.abs(standardised_errors(est, data))
+    return np.mean(score[:, None] < widths, axis=0)
+
+
 def _true_association(data: Dataset) -> np.ndarray:
     truth = data.true_association
     if truth is None:

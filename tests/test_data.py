@@ -152,6 +152,29 @@ def test_metrics_of_the_truth_and_of_dead_reckoning(seed_data):
     assert "truth" in table and "pose [m]" in table
 
 
+def test_standardised_errors_and_coverage_count_each_coordinate(seed_data):
+    """Errors set by hand in units of the reported sd: the order is poses' x, y, then headings, then the
+    observed landmarks' x, y; a heading error is wrapped; coverage counts each coordinate once."""
+    T, seen = seed_data.n_steps, seed_data.landmark_observed
+    poses = seed_data.true_poses.copy()
+    poses[:, 0] += 0.5 * 2.0  # x half an sd off (sd 2)
+    poses[:, 2] = seed_data.true_poses[:, 2] + 2 * np.pi + 3 * 0.1  # three sds off once wrapped (sd 0.1)
+    pose_covs = np.tile(np.diag([4.0, 1.0, 0.01]), (T, 1, 1))
+    landmarks = seed_data.true_landmarks + [1.5, 0.0]  # x 1.5 sd off (sd 1)
+    est = make_estimate(seed_data, poses=poses, pose_covs=pose_covs, landmarks=landmarks)
+    z = se.metrics.standardised_errors(est, seed_data)
+    n_lm = int(seen.sum())
+    assert z.shape == (3 * T + 2 * n_lm,)
+    np.testing.assert_allclose(z[:2 * T].reshape(T, 2), np.tile([0.5, 0.0], (T, 1)), atol=1e-12)
+    np.testing.assert_allclose(z[2 * T:3 * T], 3.0, atol=1e-9)
+    np.testing.assert_allclose(z[3 * T:].reshape(n_lm, 2), np.tile([1.5, 0.0], (n_lm, 1)), atol=1e-12)
+    within = se.metrics.coverage(est, seed_data, widths=(1.0, 2.0, 4.0))
+    total = 3 * T + 2 * n_lm
+    np.testing.assert_allclose(within, [(2 * T + n_lm) / total, (2 * T + 2 * n_lm) / total, 1.0])
+    with pytest.raises(ValueError, match="widths"):
+        se.metrics.coverage(est, seed_data, widths=(1.0, -1.0))
+
+
 def test_a_dataset_without_identities_keeps_the_truth_for_the_metrics_only(seed_data, tmp_path):
     """obs_landmark -1 is "unknown"; the true association travels in true_obs_landmark, through
     save/load and truncate, and the oracle's dataset gives the identities back."""

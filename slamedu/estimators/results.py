@@ -117,7 +117,9 @@ class ParticleInfo(RunInfo):
 
     ``ess`` (T,): effective sample size after each step's weighting, before resampling;
     ``resampled`` (T,) bool and ``resampling_steps`` (R,); ``distinct_ancestors`` (T,): how many
-    particles of step t are ancestors of the final particles (path degeneracy);
+    particles of step t are ancestors of the final particles (path degeneracy); ``parents`` (T, N): the
+    particle before step t's resampling that each particle after it copies (``arange(N)`` where the
+    step did not resample), so particle i of step t + 1 descends from particle ``parents[t, i]`` of step t;
     ``particle_poses``, ``particle_weights``, ``particle_landmarks``: dicts step -> (N, 3), (N,),
     (N, M, 2) at ``record_particles_at``; ``n_particles``, ``resampling``, ``version``, ``seed``;
     ``gated`` (K,) bool, ``n_gated``, ``gate_threshold`` (NaN without gating); ``n_rounds``: the
@@ -126,13 +128,17 @@ class ParticleInfo(RunInfo):
     landmark in the estimate's map (the best particle's; -1: none), ``association_strategy``,
     ``n_started``, ``n_deleted``, ``n_tentative`` (the best particle's landmarks started, deleted,
     tentative at the end), ``n_hypotheses`` (K,) in how many distinct ways the particles decided
-    each measurement, and ``n_landmarks_particles`` (N,) each final particle's confirmed landmarks.
+    each measurement, ``n_landmarks_particles`` (N,) each final particle's confirmed landmarks, and at
+    ``record_particles_at`` the dicts step -> ``particle_tracks`` (N, C) each slot's track id (-1: free),
+    ``particle_decisions`` (N, k) the track id each particle gave each of the step's measurements (-1:
+    none) and ``particle_started`` (N, k) bool, the measurement started that track.
     """
 
     ess: np.ndarray = None
     resampled: np.ndarray = None
     resampling_steps: np.ndarray = None
     distinct_ancestors: np.ndarray = None
+    parents: np.ndarray = None
     particle_poses: dict = None
     particle_weights: dict = None
     particle_landmarks: dict = None
@@ -151,6 +157,9 @@ class ParticleInfo(RunInfo):
     n_tentative: int = None
     n_hypotheses: np.ndarray = None
     n_landmarks_particles: np.ndarray = None
+    particle_tracks: dict = None
+    particle_decisions: dict = None
+    particle_started: dict = None
 
 
 @dataclass(eq=False, repr=False)

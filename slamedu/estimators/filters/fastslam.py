@@ -278,7 +278,7 @@ class FastSLAM:
         info = ParticleInfo(
             iterations=data.n_steps, converged=True, stop_reason=f"filtered all {data.n_steps} steps",
             timings={"total_s": runtime}, ess=ess, resampled=resampled, resampling_steps=np.flatnonzero(resampled),
-            distinct_ancestors=particle_tools.distinct_ancestors(parents),
+            distinct_ancestors=particle_tools.distinct_ancestors(parents), parents=parents,
             **recorded, n_particles=n, resampling=self.resampling, version=self.version,
             seed=self.seed, gated=gated, n_gated=int(gated.sum()),
             gate_threshold=float("nan") if self.gate_threshold is None else self.gate_threshold,

@@ -58,7 +58,12 @@ measurement (its lineage, traced back through the resampling), as an index into 
 ``info["n_hypotheses"]`` (K,) counts the distinct decisions the particles made for each measurement
 (a landmark named by its track id, which copies inherit, or none): 1 where they agree, more where
 the particles hold different hypotheses about it (a lower bound: two particles' fresh track ids
-can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots.
+can coincide). ``record_particles_at`` keeps ``particle_landmarks`` (N, C, 2) with NaN in free slots,
+``particle_tracks`` (N, C) the track id in each slot (-1: free), and what each particle did with each of
+the step's k measurements: ``particle_decisions`` (N, k) the track id it gave the measurement (-1: none,
+left unused) and ``particle_started`` (N, k) whether that track is a landmark the measurement started.
+With ``parents`` (T, N), the particle of step t-1 each particle of step t copies, they tell each
+hypothesis's history (lesson 10 follows one disagreement to its end).
 ``Estimate.posterior`` is None (the particles' maps differ in size).
 
 **Loop closures, and the wide new-landmark gate.** Each particle's gate is as wide as *its*
@@ -128,53 +133,11 @@ from ...data import Estimate
 from ...linalg import batched2x2 as m2
 from ..results import ParticleInfo
 from . import particle_tools
-from .fastslam_parts import pose_proposal, wrap_heading
+from .fastslam_parts import FREE, ParticleMaps, pose_proposal, wrap_heading
 
 #: FastSLAM's default new-landmark gate probability (``chi2_2`` = 41.4, against EKF-SLAM's 0.999, 13.8):
 #: see "Where it fails" in the module docstring.
 NEW_LANDMARK_GATE = 1 - 1e-9
-FREE = -1  #: the status of a slot holding no landmark
-NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
-
-
-class _Maps:
-    """Every particle's landmarks in ``capacity`` slots: ``means`` (N, C, 2), ``covs`` (N, C, 2, 2),
-    ``status`` (N, C) (FREE, TENTATIVE, CONFIRMED), ``hits``, ``misses``, ``track`` (N, C) and
-    ``next_track`` (N,): the id the particle gives its next landmark."""
-
-    def __init__(self, n_particles: int, capacity: int = 16):
-        self.means = np.full((n_particles, capacity, 2), NOWHERE)
-        self.covs = np.tile(np.eye(2), (n_particles, capacity, 1, 1))
-        self.status = np.full((n_particles, capacity), FREE)
-        self.hits = np.zeros((n_particles, capacity), dtype=int)
-        self.misses = np.zeros((n_particles, capacity), dtype=int)
-        self.track = np.full((n_particles, capacity), -1)
-        self.next_track = np.zeros(n_particles, dtype=int)
-
-    _FIELDS = ("means", "covs", "status", "hits", "misses", "track", "next_track")
-
-    def ensure_free(self, needed) -> None:
-        """Grow (doubling) until every particle i has ``needed[i]`` free slots."""
-        while np.any(np.sum(self.status == FREE, axis=1) < needed):
-            n, c = self.status.shape
-            self.means = np.concatenate([self.means, np.full((n, c, 2), NOWHERE)], 1)
-            self.covs = np.concatenate([self.covs, np.tile(np.eye(2), (n, c, 1, 1))], 1)
-            self.status = np.concatenate([self.status, np.full((n, c), FREE)], 1)
-            self.hits = np.concatenate([self.hits, np.zeros((n, c), int)], 1)
-            self.misses = np.concatenate([self.misses, np.zeros((n, c), int)], 1)
-            self.track = np.concatenate([self.track, np.full((n, c), -1)], 1)
-
-    def free(self, particles, slots) -> None:
-        self.status[particles, slots] = FREE
-        self.means[particles, slots] = NOWHERE
-        self.covs[particles, slots] = np.eye(2)
-        self.track[particles, slots] = -1
-
-    def resample(self, indices) -> None:
-        for name in self._FIELDS:
-            setattr(self, name, getattr(self, name)[indices])
-
-
 def _ml_assignment(d2, loglik, threshold) -> np.ndarray:
     """(N, k): each particle's greedy maximum-likelihood assignment (slot or -1) among the pairings
     with ``d2`` (N, k, C) below ``threshold``, most likely first, each slot at most once."""
@@ -210,10 +173,11 @@ def run_associating(fs, data) -> Estimate:
     everyone = np.arange(n)
     poses_p = np.tile(np.asarray(data.start_pose, float), (n, 1))
     log_weights = np.full(n, -np.log(n))
-    maps = _Maps(n)
+    maps = ParticleMaps(n)
     motion_chol = np.linalg.cholesky(q)
     record = set(validation.resolve_steps("record_particles_at", fs.record_particles_at, n_steps))
-    recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}}
+    recorded = {"particle_poses": {}, "particle_weights": {}, "particle_landmarks": {}, "particle_tracks": {},
+                "particle_decisions": {}, "particle_started": {}}
     poses, pose_covs, ess = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3)), np.empty(n_steps)
     parents = np.tile(np.arange(n, dtype=np.int32), (n_steps, 1))
     resampled = np.zeros(n_steps, dtype=bool)
@@ -290,8 +254,8 @@ def run_associating(fs, data) -> Estimate:
             n_hypotheses[lo:hi] = 1 + np.sum(np.diff(ordered, axis=0) != 0, axis=0)
         else:
             poses_p = wrap_heading(predicted + rng.standard_normal((n, 3)) @ motion_chol.T)
-            paired = np.zeros((n, 0), bool)
-            slot = np.zeros((n, 0), int)
+            paired = fresh = np.zeros((n, 0), bool)
+            slot = decision = np.zeros((n, 0), int)
         # 6. a miss for each (pre-existing) landmark expected in view that took no measurement
         c = maps.status.shape[1]
         existing = np.pad(existing, ((0, 0), (0, c - existing.shape[1])))
@@ -316,6 +280,8 @@ def run_associating(fs, data) -> Estimate:
             recorded["particle_poses"][t] = poses_p.copy()
             recorded["particle_weights"][t] = weights.copy()
             recorded["particle_landmarks"][t] = np.where((maps.status != FREE)[..., None], maps.means, np.nan)
+            recorded["particle_tracks"][t] = maps.track.copy()
+            recorded["particle_decisions"][t], recorded["particle_started"][t] = decision.copy(), fresh.copy()
         if ess[t] < fs.resample_threshold * n:
             parents[t] = particle_tools.resample(weights, fs.resampling, rng)
             poses_p = poses_p[parents[t]]
@@ -337,7 +303,7 @@ def run_associating(fs, data) -> Estimate:
     info = ParticleInfo(
         iterations=n_steps, converged=True, stop_reason=f"filtered all {n_steps} steps",
         timings={"total_s": runtime}, ess=ess, resampled=resampled, resampling_steps=np.flatnonzero(resampled),
-        distinct_ancestors=particle_tools.distinct_ancestors(parents),
+        distinct_ancestors=particle_tools.distinct_ancestors(parents), parents=parents,
         **{key: value for key, value in recorded.items() if value}, n_particles=n, resampling=fs.resampling,
         version=fs.version, seed=fs.seed, gated=np.zeros(n_obs, dtype=bool), n_gated=0, gate_threshold=threshold,
         n_rounds=1, association=index_of[association], association_strategy=fs.association,

@@ -1,4 +1,5 @@
-"""FastSLAM's particle set (known association) and FastSLAM 2.0's pose proposal (shared by the known-
+"""FastSLAM's particle set (known association), every particle's own map (unknown association,
+:mod:`~slamedu.estimators.filters.fastslam_association`) and FastSLAM 2.0's pose proposal (shared by the known-
 and the unknown-association filters)."""
 from __future__ import annotations
 
@@ -40,6 +41,48 @@ class ParticleSet:
         self.landmark_means = self.landmark_means[indices]
         self.landmark_covs = self.landmark_covs[indices]
         self.log_weights = np.full(self.n_particles, -np.log(self.n_particles))
+
+
+FREE = -1  #: the status of a slot holding no landmark
+NOWHERE = 1e6  #: where a free slot's mean sits (finite, far from everything: no 0/0 in the Jacobians)
+
+
+class ParticleMaps:
+    """Every particle's own map (unknown association): its landmarks in ``capacity`` slots, ``means``
+    (N, C, 2), ``covs`` (N, C, 2, 2), ``status`` (N, C) (FREE, TENTATIVE, CONFIRMED), ``hits``, ``misses``,
+    ``track`` (N, C) and ``next_track`` (N,): the id the particle gives its next landmark."""
+
+    def __init__(self, n_particles: int, capacity: int = 16):
+        self.means = np.full((n_particles, capacity, 2), NOWHERE)
+        self.covs = np.tile(np.eye(2), (n_particles, capacity, 1, 1))
+        self.status = np.full((n_particles, capacity), FREE)
+        self.hits = np.zeros((n_particles, capacity), dtype=int)
+        self.misses = np.zeros((n_particles, capacity), dtype=int)
+        self.track = np.full((n_particles, capacity), -1)
+        self.next_track = np.zeros(n_particles, dtype=int)
+
+    _FIELDS = ("means", "covs", "status", "hits", "misses", "track", "next_track")
+
+    def ensure_free(self, needed) -> None:
+        """Grow (doubling) until every particle i has ``needed[i]`` free slots."""
+        while np.any(np.sum(self.status == FREE, axis=1) < needed):
+            n, c = self.status.shape
+            self.means = np.concatenate([self.means, np.full((n, c, 2), NOWHERE)], 1)
+            self.covs = np.concatenate([self.covs, np.tile(np.eye(2), (n, c, 1, 1))], 1)
+            self.status = np.concatenate([self.status, np.full((n, c), FREE)], 1)
+            self.hits = np.concatenate([self.hits, np.zeros((n, c), int)], 1)
+            self.misses = np.concatenate([self.misses, np.zeros((n, c), int)], 1)
+            self.track = np.concatenate([self.track, np.full((n, c), -1)], 1)
+
+    def free(self, particles, slots) -> None:
+        self.status[particles, slots] = FREE
+        self.means[particles, slots] = NOWHERE
+        self.covs[particles, slots] = np.eye(2)
+        self.track[particles, slots] = -1
+
+    def resample(self, indices) -> None:
+        for name in self._FIELDS:
+            setattr(self, name, getattr(self, name)[indices])
 
 
 def pose_proposal(predicted, h_pose, innovation, innovation_cov, motion_noise):

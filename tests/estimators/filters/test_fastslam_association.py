@@ -24,7 +24,7 @@ def runs(world):
     model, data = world
     known = se.FastSLAM(model, n_particles=30, seed=1, progress=False).run(data.with_true_identities())
     nn = se.FastSLAM(model, n_particles=30, seed=1, progress=False, association="nn",
-                     record_particles_at=[100]).run(data)
+                     record_particles_at=range(90, 121)).run(data)
     return known, nn
 
 
@@ -64,6 +64,42 @@ def test_particles_disagree_about_some_measurements(world, runs):
     assert hypotheses.shape == (data.n_obs,) and hypotheses.min() >= 1
     assert np.sum(hypotheses > 1) >= 5
     assert np.median(hypotheses) == 1  # mostly they agree
+
+
+def test_the_recorded_decisions_and_parents_tell_each_particles_history(world, runs):
+    """What each particle did with each measurement, and whom it copies: a measurement paired with a
+    track of the particle's map before the step (its parent's), or started a track new to it; the
+    tracks a particle holds after a step are its parent's (less deletions) and those it started; the
+    distinct decisions are ``n_hypotheses``."""
+    model, data = world
+    _, est = runs
+    info, offsets = est.info, data.obs_offsets
+    assert info.parents.shape == (data.n_steps, 30)
+    assert np.array_equal(info.parents[~info.resampled], np.tile(np.arange(30), (np.sum(~info.resampled), 1)))
+    n_started = 0
+    for t in range(91, 121):
+        lo, hi = offsets[t], offsets[t + 1]
+        decisions, started = info.particle_decisions[t], info.particle_started[t]
+        assert decisions.shape == started.shape == (30, hi - lo)
+        ordered = np.sort(decisions, axis=0)
+        assert np.array_equal(1 + np.sum(np.diff(ordered, axis=0) != 0, axis=0), info.n_hypotheses[lo:hi])
+        for i in range(30):
+            before = set(info.particle_tracks[t - 1][info.parents[t - 1, i]].tolist()) - {-1}
+            after = set(info.particle_tracks[t][i].tolist()) - {-1}
+            fresh = set(decisions[i, started[i]].tolist())
+            paired = set(decisions[i, ~started[i] & (decisions[i] >= 0)].tolist())
+            assert paired <= before and not fresh & before and fresh <= after
+            assert after - fresh <= before
+            n_started += len(fresh)
+    assert n_started > 0  # clutter starts tentative landmarks in these steps
+
+
+def test_known_association_records_the_parents_too(world):
+    model, data = world
+    est = se.FastSLAM(model, n_particles=20, seed=3, progress=False).run(data.with_true_identities())
+    assert est.info.parents.shape == (data.n_steps, 20) and est.info.resampled.any()
+    resampled = np.flatnonzero(est.info.resampled)
+    assert not np.array_equal(est.info.parents[resampled[0]], np.arange(20))
 
 
 def test_two_landmarks_closer_than_the_noise_split_the_particles():

@@ -11,7 +11,6 @@ from slamedu.estimators.variational.expectations import cubature_rule, marginal_
 from slamedu.estimators.variational.smoother import VariationalSmoother
 from slamedu.estimators.variational.families import FullRank, Structured
 from slamedu.factors import FactorGraph
-from slamedu.geometry import wrap_angle
 
 
 def fit(model, data, **options):
@@ -164,7 +163,7 @@ def test_calibration_over_a_hundred_small_worlds():
         data = se.simulate(world, seed=s)
         for family in coverage:
             _, est = fit(world.model(), data, family=family, tolerance=1e-6)
-            z = np.abs(standardised_errors(est, data))
+            z = np.abs(se.metrics.standardised_errors(est, data))
             coverage[family].append([np.mean(z < 1), np.mean(z < 2)])
     for family, values in coverage.items():
         coverage[family] = np.mean(values, axis=0)
@@ -172,18 +171,6 @@ def test_calibration_over_a_hundred_small_worlds():
     for nominal, got in zip((0.6827, 0.9545), coverage["structured"]):
         assert abs(got - nominal) < 3 * np.sqrt(nominal * (1 - nominal) / 100)
     assert coverage["mean-field"][0] < 0.45 and coverage["mean-field"][1] < 0.7
-
-
-def standardised_errors(est, data):
-    """(estimate - truth) / reported sd for every pose coordinate and every observed landmark coordinate."""
-    seen = data.landmark_observed
-    error = np.concatenate([(est.poses[:, :2] - data.true_poses[:, :2]).ravel(),
-                            wrap_angle(est.poses[:, 2] - data.true_poses[:, 2]),
-                            (est.landmarks - data.true_landmarks)[seen].ravel()])
-    sd = np.sqrt(np.concatenate([np.diagonal(est.pose_covs, axis1=1, axis2=2).ravel()[np.arange(3 * data.n_steps) % 3 < 2],
-                                 est.pose_covs[:, 2, 2],
-                                 np.diagonal(est.landmark_covs, axis1=1, axis2=2)[seen].ravel()]))
-    return error / sd
 
 
 def test_structured_runs_in_torch_on_the_device_argument(seed_world, seed_data):
