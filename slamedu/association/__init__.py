@@ -11,12 +11,12 @@ It imports no estimator: the filters and smoothers call it with their own belief
 """
 from .compatibility import StepProblem, chi2_threshold, joint_nis
 from .lifecycle import LifeCycle, Tracks, expected_in_view, new_landmarks
-from .search import NONE, best_by_enumeration, jcbb, jointly_compatible, nearest_neighbour, pairs_of, \
+from .search import NONE, associate, best_by_enumeration, jcbb, jointly_compatible, nearest_neighbour, pairs_of, \
     unambiguous
 
 #: The strategies an estimator's ``association=`` option takes.
 STRATEGIES = ("known", "nn", "jcbb")
 
-__all__ = ["LifeCycle", "NONE", "STRATEGIES", "StepProblem", "Tracks", "best_by_enumeration", "chi2_threshold",
+__all__ = ["LifeCycle", "NONE", "STRATEGIES", "StepProblem", "Tracks", "associate", "best_by_enumeration", "chi2_threshold",
            "expected_in_view", "jcbb", "joint_nis", "jointly_compatible", "nearest_neighbour", "new_landmarks",
            "pairs_of", "unambiguous"]

@@ -100,6 +100,36 @@ def jcbb(problem: StepProblem, gate: float = 0.99, d2=None) -> tuple[np.ndarray,
     return assignment, {"nodes": nodes, "joint_nis": best["nis"], "pairings": len(best["pairs"])}
 
 
+def associate(problem: StepProblem, strategy: str, gate: float = 0.99, new_landmark_gate: float = 0.999,
+              drop_ambiguous: bool = True, d2=None) -> tuple[np.ndarray, np.ndarray, int]:
+    r"""One step's association as the estimators make it: ``(assignment (k,), d2 (k, n), nodes)``.
+
+    ``strategy`` ``"jcbb"`` or ``"nn"`` is run on the landmarks with a measurement inside the gate
+    :math:`\chi^2_2(\alpha)` (``gate``) only; with ``drop_ambiguous`` the ambiguous pairings are then
+    dropped (:func:`unambiguous` against the new-landmark gate ``new_landmark_gate``). ``assignment[i]``
+    indexes the problem's landmarks (-1: none); ``d2`` the :math:`D^2_{ij}` of every pairing (for the
+    new-landmark rule); ``nodes`` JCBB's branch-and-bound nodes (0 for nearest neighbour)."""
+    d2 = problem.individual() if d2 is None else np.asarray(d2, float)
+    threshold = chi2_threshold(gate_probability("gate", gate), 2)
+    assignment = np.full(d2.shape[0], NONE)
+    nodes = 0
+    candidates = np.flatnonzero(np.any(d2 < threshold, axis=0))
+    if len(candidates):
+        sub = problem.subset(candidates)
+        if strategy == "jcbb":
+            chosen, stats = jcbb(sub, gate, d2[:, candidates])
+            nodes = stats["nodes"]
+        elif strategy == "nn":
+            chosen = nearest_neighbour(sub, gate, d2[:, candidates])
+        else:
+            raise ValueError(f"association: expected 'nn' or 'jcbb', got {strategy!r}")
+        if drop_ambiguous:
+            chosen = unambiguous(chosen, d2[:, candidates], chi2_threshold(new_landmark_gate, 2))
+        paired = chosen >= 0
+        assignment[paired] = candidates[chosen[paired]]
+    return assignment, d2, nodes
+
+
 def pairs_of(assignment) -> np.ndarray:
     """(p, 2) the ``(measurement, landmark)`` rows of an assignment, in measurement order."""
     assignment = np.asarray(assignment)

@@ -9,7 +9,8 @@ columns set to zero: marginalised out). Each step:
 2. **linearise** every measurement against every landmark near the pose (within 1.5 times the
    sensor's range): the innovations :math:`y_{ij}`, their covariances :math:`S_{ij}` and the
    :math:`D^2_{ij} = y_{ij}^\top S_{ij}^{-1} y_{ij}` (:class:`~slamedu.association.StepProblem`);
-3. **associate**: nearest neighbour or JCBB on the landmarks with a measurement inside the gate
+3. **associate** (:func:`slamedu.association.associate`, which the fixed-lag smoother shares):
+   nearest neighbour or JCBB on the landmarks with a measurement inside the gate
    :math:`\chi^2_2(\alpha)` (:mod:`slamedu.association.search`); with ``drop_ambiguous`` (the
    default) the ambiguous pairings are then dropped (:func:`slamedu.association.unambiguous`: a
    landmark with a second, unexplained return inside its new-landmark gate), since a wrong
@@ -39,8 +40,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from ...association import StepProblem, Tracks, chi2_threshold, expected_in_view, jcbb, \
-    nearest_neighbour, new_landmarks, unambiguous
+from ...association import StepProblem, Tracks, associate, chi2_threshold, expected_in_view, new_landmarks
 from ...data import Estimate
 from ..results import FilterInfo
 from .ekf_updates import POSE, add_landmark, batch_innovation, batch_update, joseph_update, predict_covariance, \
@@ -122,20 +122,10 @@ def run_associating(ekf, data) -> Estimate:
         if hi > lo:
             zs = data.obs_z[lo:hi]
             problem = StepProblem.linearise(sensor, pose, state.landmarks(near), state.sub_cov(near), zs, r)
-            d2 = problem.individual()
-            candidates = np.flatnonzero(np.any(d2 < threshold, axis=0))
+            chosen, d2, nodes[t] = associate(problem, ekf.association, gate, rules.new_landmark_gate,
+                                             ekf.drop_ambiguous)
             assignment = np.full(hi - lo, -1)
-            if len(candidates):
-                sub = problem.subset(candidates)
-                if ekf.association == "jcbb":
-                    chosen, stats = jcbb(sub, gate, d2[:, candidates])
-                    nodes[t] = stats["nodes"]
-                else:
-                    chosen = nearest_neighbour(sub, gate, d2[:, candidates])
-                if ekf.drop_ambiguous:
-                    chosen = unambiguous(chosen, d2[:, candidates], chi2_threshold(rules.new_landmark_gate, 2))
-                paired = chosen >= 0
-                assignment[paired] = near[candidates[chosen[paired]]]
+            assignment[chosen >= 0] = near[chosen[chosen >= 0]]
             rows = np.flatnonzero(assignment >= 0)
             nis[lo + rows] = d2[rows, np.searchsorted(near, assignment[rows])]
             _update(ekf, state, assignment[rows], zs[rows], sensor, r)
