@@ -72,12 +72,15 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from ...association import STRATEGIES, LifeCycle
+from ...association.compatibility import gate_probability
 from ...data import Dataset, Estimate
 from ...geometry import wrap_angle
 from ...models import SlamModel
 from ... import validation
 from .. import base
-from ...validation import positive_int, positive_scalar
+from ...validation import choice, positive_int, positive_scalar
+from .fixed_lag_association import Associator
 from .fixed_lag_window import POSE, XY, Window
 from ..registry import EstimatorSpec, register
 from ..results import FixedLagInfo
@@ -115,6 +118,17 @@ class FixedLagSmoother:
         (``info["window_at"][t]``, a :class:`~slamedu.estimators.smoothers.window.WindowGaussian`).
     progress : bool
         Show a tqdm bar on long runs.
+    association : ``"known"`` (default), ``"nn"`` or ``"jcbb"``
+        With ``"nn"`` or ``"jcbb"`` the smoother decides who is who: at each step at the predicted pose
+        against the window's Gaussian, then again inside the window after its solve, re-solving while
+        anything changed (:mod:`slamedu.estimators.smoothers.fixed_lag_association`); the dataset may
+        then lack identities, and the map is the landmarks the smoother started and confirmed.
+    association_gate, landmark_life, drop_ambiguous
+        The association's gate probability, the new-landmark rule and life cycle
+        (:class:`slamedu.association.LifeCycle`), and whether ambiguous pairings are dropped: as in
+        :class:`~slamedu.EKFSLAM`.
+    max_association_rounds : int
+        The most re-solves the re-association inside the window makes at one step.
 
     ``run(data)`` returns an :class:`~slamedu.Estimate` with ``kind="filter"``: ``poses[t]`` and
     ``pose_covs[t]`` are the *online* estimate, pose t given the data up to step t (the last pose
@@ -134,7 +148,9 @@ class FixedLagSmoother:
     method = "fixed-lag smoother"
 
     def __init__(self, model: SlamModel, lag: int = 10, iterations: int = 5, tolerance: float = 1e-8,
-                 fej: bool = False, record_window_at=None, progress: bool = True):
+                 fej: bool = False, record_window_at=None, progress: bool = True, association: str = "known",
+                 association_gate: float = 0.99, landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True,
+                 max_association_rounds: int = 3):
         self.model = base.model(model)
         self.lag = positive_int("lag", lag, minimum=0)
         self.iterations = positive_int("iterations", iterations)
@@ -144,6 +160,15 @@ class FixedLagSmoother:
         self.fej = bool(fej)
         self.record_window_at = validation.steps("record_window_at", record_window_at)
         self.progress = bool(progress)
+        self.association = choice("association", association, STRATEGIES)
+        self.association_gate = gate_probability("association_gate", association_gate)
+        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
+        if not isinstance(self.landmark_life, LifeCycle):
+            raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
+        if not isinstance(drop_ambiguous, (bool, np.bool_)):
+            raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
+        self.drop_ambiguous = bool(drop_ambiguous)
+        self.max_association_rounds = positive_int("max_association_rounds", max_association_rounds, minimum=0)
         self._motion_w = _whitener(self.model.motion_noise)
         self._obs_w = _whitener(self.model.obs_noise)
         self._minus_motion_w, self._minus_obs_w = -self._motion_w, -self._obs_w
@@ -151,11 +176,13 @@ class FixedLagSmoother:
     def run(self, data: Dataset, initial=None) -> Estimate:
         """Smooth ``data`` step by step (see the class docstring); ``initial`` must be None."""
         base.filter_initial(initial, "FixedLagSmoother")
-        base.dataset(data, self.model, who=type(self).__name__)
+        known = self.association == "known"
+        base.dataset(data, self.model, identities=known, who=f"{type(self).__name__}(association='known')")
         n_steps, n_landmarks = data.n_steps, data.n_landmarks
         snapshot_steps = set(validation.resolve_steps("record_window_at", self.record_window_at, n_steps))
         start = time.perf_counter()
-        state, offsets = _RunState(self, data), data.obs_offsets
+        state, offsets = _RunState(self, data, None if known else 16), data.obs_offsets
+        associator = None if known else Associator(self, data, state)
 
         poses, pose_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
         lagged, lagged_covs = np.empty((n_steps, 3)), np.empty((n_steps, 3, 3))
@@ -163,21 +190,30 @@ class FixedLagSmoother:
         step_times, windows, max_window, max_active = np.empty(n_steps), {}, 0, 0
         pose_oldest = cov_oldest = None
         motion = self.model.motion
-        _, first_rows = np.unique(data.obs_landmark, return_index=True)  # each landmark's first sighting
+        _, first_rows = np.unique(data.obs_landmark if known else [], return_index=True)  # each one's first sighting
         first_sightings = np.split(np.sort(first_rows), np.searchsorted(np.sort(first_rows), offsets[1:-1]))
         for t in tqdm(range(n_steps), desc=self.method, delay=0.5, disable=not self.progress):
             tick = time.perf_counter()
             state.poses[t] = state.window.ahead()[0] if t else motion.f(data.start_pose, data.controls[0])
             if t == 0:
                 state.mean[:3], state.cov[:3, :3] = state.poses[0], self.model.motion_noise
+            pending = None if known else associator.first(t)  # against the last window, before it loses a pose
             if t - state.first > self.lag:
                 lagged[state.first], lagged_covs[state.first] = pose_oldest, cov_oldest
                 state.marginalise_oldest()
-            for row in first_sightings[t]:
-                state.add_landmark(data.obs_landmark[row], self.model.sensor.inverse(state.poses[t], data.obs_z[row]))
+            if known:
+                for row in first_sightings[t]:
+                    state.add_landmark(data.obs_landmark[row], self.model.sensor.inverse(state.poses[t], data.obs_z[row]))
+            else:
+                associator.start(t, pending)
             window = Window(state, t, previous=state.window)
             iterations[t], converged[t] = window.solve()
             state.window = window
+            if not known:
+                more, last = associator.reassociate(t)
+                iterations[t] += more
+                converged[t] = converged[t] if last is None else last
+                window = state.window
             max_window = max(max_window, 3 * window.n_poses + 2 * len(state.ids))
             max_active = max(max_active, window.n)
             poses[t], pose_covs[t], pose_oldest, cov_oldest = window.end_poses()
@@ -191,12 +227,16 @@ class FixedLagSmoother:
         for i, step in enumerate(final.steps):
             lagged[step] = final.poses[i]
             lagged_covs[step] = _symmetric(covariance[3 * i:3 * i + 3, 3 * i:3 * i + 3])
-        landmarks = np.tile(self.model.landmark_prior_mean, (n_landmarks, 1))
-        landmark_covs = np.tile(self.model.landmark_prior_cov, (n_landmarks, 1, 1))
-        for slot, j in enumerate(state.ids):
-            rows = 3 * n_window + 2 * slot + XY
-            landmarks[j] = final.landmarks[slot]
-            landmark_covs[j] = _symmetric(covariance[np.ix_(rows, rows)])
+        association = {}
+        if known:
+            landmarks = np.tile(self.model.landmark_prior_mean, (n_landmarks, 1))
+            landmark_covs = np.tile(self.model.landmark_prior_cov, (n_landmarks, 1, 1))
+            for slot, j in enumerate(state.ids):
+                rows = 3 * n_window + 2 * slot + XY
+                landmarks[j] = final.landmarks[slot]
+                landmark_covs[j] = _symmetric(covariance[np.ix_(rows, rows)])
+        else:
+            landmarks, landmark_covs, association = associator.finish(final, covariance)
         unconverged = int(np.sum(~converged))
         runtime = time.perf_counter() - start
         info = FixedLagInfo(
@@ -205,7 +245,7 @@ class FixedLagSmoother:
                          f"{unconverged} of {n_steps} steps stopped at iterations={self.iterations} unconverged"),
             timings={"total_s": runtime}, step_iterations=iterations, step_converged=converged,
             step_times_s=step_times, max_window=max_window, max_active=max_active, lag=self.lag, fej=self.fej,
-            window_at=windows or None,
+            window_at=windows or None, **association,
         )
         posterior = FixedLagPosterior(lag=self.lag, lagged_poses=lagged, lagged_pose_covs=lagged_covs, final=final)
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,
@@ -213,8 +253,9 @@ class FixedLagSmoother:
                         runtime_s=runtime, info=info, posterior=posterior)
 
     def __repr__(self) -> str:
+        shown = f", association={self.association!r}" if self.association != "known" else ""
         return (f"FixedLagSmoother(lag={self.lag}, iterations={self.iterations}, tolerance={self.tolerance}, "
-                f"fej={self.fej})")
+                f"fej={self.fej}{shown})")
 
 
 
@@ -222,12 +263,12 @@ class _RunState:
     """What one run of :class:`FixedLagSmoother` changes as it goes (the smoother itself keeps none of it):
     the window's extent, the estimate of every pose and landmark, and the marginalisation prior."""
 
-    def __init__(self, smoother: FixedLagSmoother, data: Dataset):
+    def __init__(self, smoother: FixedLagSmoother, data: Dataset, n_landmarks: int | None = None):
         self.model, self.fej = smoother.model, smoother.fej
         self.iterations, self.tolerance = smoother.iterations, smoother.tolerance
         self.motion_w, self.obs_w = smoother._motion_w, smoother._obs_w
         self.minus_motion_w, self.minus_obs_w = smoother._minus_motion_w, smoother._minus_obs_w
-        n_steps, n_landmarks = data.n_steps, data.n_landmarks
+        n_steps, n_landmarks = data.n_steps, data.n_landmarks if n_landmarks is None else n_landmarks
         self.data = data
         self.first = 0  # the oldest pose in the window
         self.poses = np.empty((n_steps, 3))  # the current estimate of every pose; the window's are [first, t]
@@ -328,7 +369,8 @@ def _symmetric(matrix):
 
 register(EstimatorSpec(
     name="fixed-lag", kind="filter", label="fixed-lag smoother (L=10)", color="tab:brown", order=30,
-    public_name="FixedLagSmoother", theory="theory/fixed_lag.md",
+    public_name="FixedLagSmoother", theory="theory/fixed_lag.md", associations=STRATEGIES,
     summary="fixed-lag smoother: Gauss-Newton over the last L+1 poses, older ones marginalised into a prior",
-    build=lambda model, options: FixedLagSmoother(model, lag=10, progress=options.progress),
+    build=lambda model, options: FixedLagSmoother(model, lag=10, progress=options.progress,
+                                                  association=options.association),
 ))
