@@ -50,6 +50,7 @@ from scipy.linalg import lapack
 from ...association import StepProblem, Tracks, associate, expected_in_view, new_landmarks
 from ...association.lifecycle import DELETED
 from .fixed_lag_window import XY, Window
+from .window import cholesky, cholesky_solve
 
 #: Landmarks farther than this many sensor ranges from the pose are not candidates (as in EKF-SLAM).
 NEAR = 1.5
@@ -109,6 +110,26 @@ def window_covariance(window, state, sigma, i, slots) -> np.ndarray:
     return 0.5 * (cov + cov.T)
 
 
+def leave_step_out(window, information, shift, columns, i):
+    r"""``(x, sigma)``: the window's Gaussian without the measurements of its pose ``i``, one Gauss-Newton
+    step from its last linearisation: :math:`H_{-i} = H - J_i^\top J_i` and
+    :math:`x_{-i} = x + H_{-i}^{-1} (H \delta + J_i^\top r_i)`, with :math:`J_i, r_i` those measurements'
+    whitened Jacobian and residual, :math:`\delta` the window's last step (its gradient is
+    :math:`-H\delta`) and ``shift`` :math:`H\delta`; ``columns``: each factor's window columns."""
+    rows = window.n_motion + np.flatnonzero(window.obs_pose == i)
+    jacobian = np.zeros((2 * len(rows), window.n))
+    if len(rows):
+        at = np.repeat(2 * np.arange(len(rows)), 2)[:, None] + np.tile(XY, len(rows))[:, None]  # (2p, 1)
+        jacobian[at, np.repeat(columns[rows, :5], 2, axis=0)] = window.jacobian[rows, :2, :5].reshape(-1, 5)
+    reduced = information - jacobian.T @ jacobian
+    factor = cholesky(reduced)
+    x = window.x + cholesky_solve(factor, shift + jacobian.T @ window.residual[rows, :2].ravel())
+    inverse, status = lapack.dpotri(factor, lower=True)
+    full = inverse + inverse.T
+    full.flat[::len(full) + 1] *= 0.5
+    return x, full
+
+
 class Associator:
     """The unknown association of one :class:`~slamedu.estimators.smoothers.fixed_lag.FixedLagSmoother` run
     (module docstring): it owns the measurements' landmarks and the life cycle, and keeps the run state's
@@ -131,12 +152,15 @@ class Associator:
     def _slot_tracks(self):
         return np.asarray(self.state.ids, dtype=int)
 
-    def _near(self, pose):
-        """The slots of the live landmarks near ``pose``, and their tracks."""
+    def _near(self, pose, points, excluded=None):
+        """The slots of the live landmarks near ``pose`` (``points`` (slots, 2) where they are; ``excluded``
+        (tracks,) bool: not candidates), and their tracks."""
         ids = self._slot_tracks()
         slots = np.flatnonzero(ids >= 0)
+        if excluded is not None:
+            slots = slots[~excluded[ids[slots]]]
         if len(slots):
-            distance = np.linalg.norm(self.state.landmarks[slots] - pose[:2], axis=1)
+            distance = np.linalg.norm(points[slots] - pose[:2], axis=1)
             slots = slots[distance <= NEAR * self.model.sensor.max_range]
         return slots, ids[slots]
 
@@ -192,15 +216,15 @@ class Associator:
         self.state.data = _Labelled(self.data, self.association, self.track_slot)
 
     # --- one step's association ------------------------------------------------------
-    def _associate(self, pose, cov_of, zs):
-        """``(tracks (k,), fresh (k,) bool, near slots)``: ``zs`` associated at ``pose``; ``cov_of(slots)``
-        the joint covariance of the pose and those landmarks."""
+    def _associate(self, pose, points, cov_of, zs, excluded=None):
+        """``(tracks (k,), fresh (k,) bool, near slots)``: ``zs`` associated at ``pose`` against the landmarks at
+        ``points`` (by slot; ``excluded`` tracks left out); ``cov_of(slots)`` the joint covariance of the
+        pose and those landmarks."""
         model, rules = self.model, self.rules
-        slots, tracks = self._near(pose)
+        slots, tracks = self._near(pose, points, excluded)
         if len(slots) == 0:
             return np.full(len(zs), -1), np.ones(len(zs), dtype=bool), slots
-        problem = StepProblem.linearise(model.sensor, pose, self.state.landmarks[slots], cov_of(slots), zs,
-                                        model.obs_noise)
+        problem = StepProblem.linearise(model.sensor, pose, points[slots], cov_of(slots), zs, model.obs_noise)
         chosen, d2, _ = associate(problem, self.strategy, self.gate, rules.new_landmark_gate,
                                   self.smoother.drop_ambiguous)
         assigned = np.full(len(zs), -1)
@@ -229,9 +253,9 @@ class Associator:
                 return cov
 
             if hi > lo:
-                assigned, fresh, slots = self._associate(pose, cov_of, data.obs_z[lo:hi])
+                assigned, fresh, slots = self._associate(pose, state.landmarks, cov_of, data.obs_z[lo:hi])
             else:
-                slots, assigned, fresh = self._near(pose)[0], np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
+                slots, assigned, fresh = self._near(pose, state.landmarks)[0], np.zeros(0, int), np.zeros(0, bool)
         in_view = slots[expected_in_view(self.model.sensor, pose, state.landmarks[slots], self.rules.view_margin)] \
             if len(slots) else slots
         missed = np.setdiff1d(self._slot_tracks()[in_view], assigned)
@@ -255,21 +279,12 @@ class Associator:
     def reassociate(self, t):
         """Re-associate the window's steps at its solved estimate and re-solve while anything changed;
         ``(Gauss-Newton steps of the re-solves, the last solve converged or None)``."""
-        state, data = self.state, self.data
-        offsets = data.obs_offsets
+        state, offsets = self.state, self.data.obs_offsets
         taken, converged = 0, None
         for round_ in range(self.smoother.max_association_rounds + 1):
             window = state.window
-            sigma = window_inverse(window)
             lo_all, hi_all = offsets[window.first], offsets[t + 1]
-            proposed = self.association[lo_all:hi_all].copy()
-            for s in range(window.first, t + 1):
-                lo, hi = offsets[s], offsets[s + 1]
-                if hi == lo:
-                    continue
-                i = s - window.first
-                proposed[lo - lo_all:hi - lo_all] = self._associate(
-                    state.poses[s], lambda slots: window_covariance(window, state, sigma, i, slots), data.obs_z[lo:hi])[0]
+            proposed = self._reassociated(window, t)
             changed = np.flatnonzero(proposed != self.association[lo_all:hi_all])
             if len(changed) == 0:
                 return taken, converged
@@ -288,6 +303,41 @@ class Associator:
             state.window = window
             taken, self.rounds = taken + steps, self.rounds + 1
         return taken, converged
+
+    def _reassociated(self, window, t):
+        r"""The associations of the window's steps (its measurements, in order), each step's made at the
+        window's Gaussian **without that step's measurements** (:func:`leave_step_out`): at the solved
+        estimate a measurement's own factor has pulled the pose and its landmark towards it, so that a
+        wrong pairing would pass its own test. The landmarks only that step has seen are no candidates
+        (left out, their position is their prior's); a measurement of one keeps it unless it pairs with
+        another."""
+        state, data = self.state, self.data
+        offsets = data.obs_offsets
+        lo_all, hi_all = offsets[window.first], offsets[t + 1]
+        proposed = self.association[lo_all:hi_all].copy()
+        counts = np.bincount(self.association[self.association >= 0], minlength=len(self.tracks))
+        information = window.factor @ window.factor.T
+        shift = information @ window.last_step if np.ndim(window.last_step) else np.zeros(window.n)
+        columns = window.factor_columns(window.n_landmark, 2 * window.obs_local[:, None] + XY, local=False)
+        for s in range(window.first, t + 1):
+            lo, hi = offsets[s], offsets[s + 1]
+            if hi == lo:
+                continue
+            i = s - window.first
+            current = self.association[lo:hi]
+            here = np.bincount(current[current >= 0], minlength=len(self.tracks))
+            excluded = counts == here  # tracks only this step has seen (and those of no measurement)
+            x, sigma = leave_step_out(window, information, shift, columns, i)
+            points = np.zeros((len(state.ids), 2))
+            points[:] = window.conditional_landmarks(x)
+            points[window.active] = x[:window.n_landmark].reshape(-1, 2)
+            pose = window.pose_at(x, i)
+            assigned = self._associate(pose, points, lambda slots: window_covariance(window, state, sigma, i, slots),
+                                       data.obs_z[lo:hi], excluded)[0]
+            keep_own = (assigned < 0) & (current >= 0) & excluded[np.maximum(current, 0)]
+            assigned[keep_own] = current[keep_own]
+            proposed[lo - lo_all:hi - lo_all] = assigned
+        return proposed
 
     # --- the answer ------------------------------------------------------------------
     def finish(self, final, covariance):
