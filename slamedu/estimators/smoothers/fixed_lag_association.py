@@ -281,6 +281,8 @@ class Associator:
         ``(Gauss-Newton steps of the re-solves, the last solve converged or None)``."""
         state, offsets = self.state, self.data.obs_offsets
         taken, converged = 0, None
+        if self.smoother.max_association_rounds == 0:
+            return taken, converged
         for round_ in range(self.smoother.max_association_rounds + 1):
             window = state.window
             lo_all, hi_all = offsets[window.first], offsets[t + 1]

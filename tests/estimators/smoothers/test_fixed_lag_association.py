@@ -1,0 +1,168 @@
+"""The fixed-lag smoother with unknown association: a first pass at the predicted pose against the window's
+Gaussian (as EKF-SLAM), then re-association inside the window, each step without its own measurements,
+re-solving while anything changes; on a circuit with clutter and missed detections."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import slamedu as se
+from slamedu import metrics
+from slamedu.association import STRATEGIES
+from slamedu.estimators import registry
+from slamedu.estimators.smoothers.fixed_lag_association import leave_step_out, window_covariance, window_inverse
+
+
+@pytest.fixture(scope="module")
+def world():
+    # seed 0 (as tests/estimators/smoothers/test_reassociation.py): EKF-SLAM with JCBB takes wrong pairings
+    # (precision 0.97); the in-window re-association repairs two of them (step 229)
+    scenario = se.scenarios.circuit(300, 20, seed=0)
+    data = se.simulate(scenario, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    return scenario.model(), data
+
+
+@pytest.fixture(scope="module")
+def runs(world):
+    model, data = world
+    known = data.with_true_identities()
+    return {"ekf": se.EKFSLAM(model, progress=False, association="jcbb").run(data),
+            "known": se.FixedLagSmoother(model, progress=False).run(known),
+            "jcbb": se.FixedLagSmoother(model, progress=False, association="jcbb").run(data),
+            "nn": se.FixedLagSmoother(model, progress=False, association="nn").run(data)}
+
+
+def first_pass(est):
+    """The estimate with its first pass's associations (the same map)."""
+    return replace(est, info=replace(est.info, association=est.info.start_association))
+
+
+@pytest.mark.parametrize("strategy", ["jcbb", "nn"])
+def test_it_associates_as_well_as_the_filter_and_tracks_the_known_run(world, runs, strategy):
+    model, data = world
+    ekf = metrics.association_scores(runs["ekf"], data)
+    mine = metrics.association_scores(runs[strategy], data)
+    assert mine["precision"] >= ekf["precision"] - 0.005 and mine["recall"] >= ekf["recall"] - 0.01
+    assert mine["n_spurious"] <= ekf["n_spurious"]  # clutter does not grow the map
+    # the online path within 10 % of the same smoother told the true association (measured 1.06x)
+    assert metrics.ate(runs[strategy], data) <= 1.10 * metrics.ate(runs["known"], data.with_true_identities())
+
+
+def test_the_window_repairs_wrong_pairings_of_the_first_pass(world, runs):
+    model, data = world
+    est = runs["jcbb"]
+    assert est.info.association_changes.sum() > 0 and est.info.association_rounds > 0
+    final, first = metrics.association_scores(est, data), metrics.association_scores(first_pass(est), data)
+    assert final["precision"] > first["precision"]
+    # measurement by measurement: first paired with the wrong landmark, then with the right one
+    label = np.r_[metrics.matched_landmarks(est, data), -1]
+    truth, before, after = data.true_association, est.info.start_association, est.info.association
+    repaired = (before >= 0) & (label[before] != truth) & (after >= 0) & (label[after] == truth)
+    broken = (before >= 0) & (label[before] == truth) & (after >= 0) & (label[after] != truth)
+    assert repaired.sum() >= 2 and broken.sum() == 0
+
+
+def test_the_record(world, runs):
+    model, data = world
+    est, info = runs["jcbb"], runs["jcbb"].info
+    assert info.association.shape == info.start_association.shape == (data.n_obs,)
+    assert info.association.max() == est.n_landmarks - 1 and info.association.min() == -1
+    assert set(np.unique(info.association[info.association >= 0])) == set(range(est.n_landmarks))
+    assert info.association_strategy == "jcbb" and info.association_changes.shape == (data.n_steps,)
+    assert info.n_new_landmarks > est.n_landmarks and info.n_dropped_landmarks > 0  # clutter started and deleted
+    assert info.association_converged and est.kind == "filter" and est.method == "fixed-lag smoother (L=10)"
+    assert est.landmark_covs.shape == (est.n_landmarks, 2, 2)
+    assert np.all(np.linalg.eigvalsh(est.landmark_covs) > 0)
+    row = metrics.summary(est, data)  # the map is matched to the truth before its error is measured
+    assert row["association_precision"] > 0.95 and np.isfinite(row["landmark_rmse"])
+    assert runs["known"].info.get("association") is None  # known association: no association record
+    assert "association='jcbb'" in repr(se.FixedLagSmoother(model, association="jcbb"))
+
+
+def _last_state(smoother, data):
+    """The run state of ``smoother`` on ``data`` after its last step (the run's internals: it is caught when
+    the run forms its final window's Gaussian)."""
+    from slamedu.estimators.smoothers import fixed_lag
+    captured, original = {}, fixed_lag._RunState.window_gaussian
+
+    def keep(self):
+        captured["state"] = self
+        return original(self)
+
+    fixed_lag._RunState.window_gaussian = keep
+    try:
+        smoother.run(data)
+    finally:
+        fixed_lag._RunState.window_gaussian = original
+    return captured["state"]
+
+
+@pytest.mark.parametrize("strategy", ["known", "jcbb"])
+def test_the_association_covariance_is_the_windows_gaussian(world, strategy):
+    """window_covariance (active landmarks from the window's factor, passive ones through the prior) is the
+    dense Gaussian of the whole window, pose and every landmark, at its last linearisation."""
+    model, data = world
+    run = data.with_true_identities() if strategy == "known" else data
+    state = _last_state(se.FixedLagSmoother(model, lag=5, progress=False, association=strategy), run.truncate(65))
+    window, full = state.window, state.window_gaussian().covariance()
+    slots = np.flatnonzero(np.asarray(state.ids) >= 0)
+    assert 0 < len(window.active) < len(slots)  # both kinds of landmark
+    for i in (0, window.n_poses - 1):
+        cov = window_covariance(window, state, window_inverse(window), i, slots)
+        index = np.r_[3 * i + np.arange(3), (3 * window.n_poses + 2 * slots[:, None] + np.arange(2)).ravel()]
+        np.testing.assert_allclose(cov, full[np.ix_(index, index)], rtol=1e-6, atol=1e-10)
+
+
+def test_leaving_a_step_out(world):
+    """The window's Gaussian without a step's measurements: no less uncertain anywhere, the pose near the
+    window's; for a step without measurements, the window's answer itself."""
+    model, data = world
+    state = _last_state(se.FixedLagSmoother(model, lag=8, progress=False), data.with_true_identities().truncate(46))
+    window = state.window
+    information = window.factor @ window.factor.T
+    step = window.last_step if np.ndim(window.last_step) else np.zeros(window.n)
+    columns = window.factor_columns(window.n_landmark, 2 * window.obs_local[:, None] + np.arange(2), local=False)
+    counts = np.bincount(window.obs_pose, minlength=window.n_poses)
+    i = int(np.argmax(counts))
+    x, sigma = leave_step_out(window, information, information @ step, columns, i)
+    assert np.all(np.diag(sigma) >= np.diag(window_inverse(window)) * (1 - 1e-9))
+    np.testing.assert_allclose(window.pose_at(x, i)[:2], window.pose_at(window.x + step, i)[:2], atol=1.0)
+    # without any measurement left out: the window's own answer and covariance
+    assert counts.min() == 0  # the window of step 45 holds poses without measurements
+    x, sigma = leave_step_out(window, information, information @ step, columns, int(np.argmin(counts)))
+    np.testing.assert_allclose(x, window.x + step, atol=1e-8)
+    np.testing.assert_allclose(sigma, window_inverse(window), rtol=1e-8, atol=1e-12)
+
+
+def test_the_registry_and_compare_take_it(world):
+    model, data = world
+    assert registry.get("fixed-lag").associations == STRATEGIES
+    assert "fixed-lag" in registry.names_for("jcbb") and "fixed-lag" in registry.names_for("nn")
+    short = data.truncate(120)
+    estimates, rows = se.compare(short, model, "ekf,fixed-lag", association="jcbb", progress=False)
+    assert "fixed-lag" in estimates and estimates["fixed-lag"].info.association_strategy == "jcbb"
+    row = next(r for r in rows if r.get("method") == "fixed-lag")
+    assert row["association_precision"] > 0.9
+
+
+def test_bad_options_name_the_field(world):
+    model, data = world
+    with pytest.raises(ValueError, match="association"):
+        se.FixedLagSmoother(model, association="hungarian")
+    with pytest.raises(ValueError, match="association_gate"):
+        se.FixedLagSmoother(model, association="jcbb", association_gate=1.0)
+    with pytest.raises(TypeError, match="landmark_life"):
+        se.FixedLagSmoother(model, association="jcbb", landmark_life={"confirm_after": 2})
+    with pytest.raises(TypeError, match="drop_ambiguous"):
+        se.FixedLagSmoother(model, association="jcbb", drop_ambiguous="yes")
+    with pytest.raises(ValueError, match="max_association_rounds"):
+        se.FixedLagSmoother(model, association="jcbb", max_association_rounds=-1)
+    with pytest.raises(ValueError, match="obs_landmark.*association='jcbb'"):
+        se.FixedLagSmoother(model, progress=False).run(data)  # known association needs identities
+
+
+def test_no_rounds_is_the_first_pass(world):
+    model, data = world
+    est = se.FixedLagSmoother(model, progress=False, association="jcbb", max_association_rounds=0).run(data.truncate(150))
+    assert est.info.association_rounds == 0 and est.info.association_changes.sum() == 0
+    np.testing.assert_array_equal(est.info.association, est.info.start_association)
