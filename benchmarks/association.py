@@ -5,6 +5,7 @@ cluttered circuit (issue 23's targets).
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
     .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
     .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about four minutes)
+    .venv/bin/python benchmarks/association.py --only-fixed-lag  # the fixed-lag smoother's rows (circuit, MR.CLAM)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
 (``se.scenarios.circuit(400, 125, landmarks_in_view=10)``: 125 landmarks along the route, 101 of which the
@@ -48,6 +49,10 @@ and Gauss-Newton re-associating from it, against the same estimators told the ba
 25 %), the landmarks mapped against the 15 true ones and the 6 clusters they stand in, and the cluster
 oracle (the estimators told each return's cluster).
 
+**The fixed-lag smoother** (``benchmarks/association_fixed_lag.py``): re-associating inside its window,
+with JCBB and nearest neighbour against the same smoother told the true association, on the same
+circuit and on MR.CLAM 6 robots 2 and 3 without barcodes.
+
 One BLAS thread (set before numpy loads), one process.
 """
 from __future__ import annotations
@@ -69,6 +74,7 @@ from slamedu.association import StepProblem, jcbb  # noqa: E402
 from slamedu.estimators.filters.ekf_updates import predict_covariance  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from association_fixed_lag import fixed_lag_part  # noqa: E402
 from association_mrclam import mrclam_part  # noqa: E402
 
 COMMAND = "python benchmarks/association.py"
@@ -201,11 +207,13 @@ def main(argv=None) -> None:
                         help="FastSLAM's circuit length (default: the EKF's, 1000 or 300 with --quick)")
     parser.add_argument("--only-fastslam", action="store_true", help="only the FastSLAM part")
     parser.add_argument("--only-mrclam", action="store_true", help="only the MR.CLAM part")
+    parser.add_argument("--only-fixed-lag", action="store_true", help="only the fixed-lag smoother's part")
     args = parser.parse_args(argv)
     command = COMMAND + (" --quick" if args.quick else "") + \
         (f" --other-draws {args.other_draws}" if args.other_draws != 4 else "") + \
         (f" --fastslam-steps {args.fastslam_steps}" if args.fastslam_steps else "") + \
-        (" --only-fastslam" if args.only_fastslam else "") + (" --only-mrclam" if args.only_mrclam else "")
+        (" --only-fastslam" if args.only_fastslam else "") + (" --only-mrclam" if args.only_mrclam else "") + \
+        (" --only-fixed-lag" if args.only_fixed_lag else "")
 
     print(f"$ {command}\n")
     n_steps = 300 if args.quick else 1000
@@ -214,6 +222,9 @@ def main(argv=None) -> None:
         return
     if args.only_mrclam:
         mrclam_part()
+        return
+    if args.only_fixed_lag:
+        fixed_lag_lines(fixed_lag_part(n_steps), n_steps, command)
         return
     step = jcbb_step_timing()
     print(f"JCBB on one step: 10 measurements against {step['n_landmarks']} mapped landmarks (EKF joint state, "
@@ -283,6 +294,7 @@ def main(argv=None) -> None:
     sys.stdout.flush()
     mrclam = mrclam_part()
     sys.stdout.flush()
+    lagged = fixed_lag_part(n_steps)
 
     # every target of issue 23 in one place, with its number
     def line(name, number, met):
@@ -315,6 +327,24 @@ def main(argv=None) -> None:
             line(f"MR.CLAM 6 robot {robot}: {name}'s mapped landmarks against the {result['n_landmarks']} true "
                  f"({result['n_clusters']} clusters)", f"{row['mapped']} (covering {row['clusters_covered']} clusters)",
                  None)
+    fixed_lag_lines(lagged, n_steps)
+
+
+def fixed_lag_lines(result, n_steps, command=None) -> None:
+    """The fixed-lag smoother's rows of the targets' table (``result``: :func:`fixed_lag_part`'s)."""
+    if command:
+        print(f"\nIssue 23's targets, the fixed-lag smoother ({command})")
+    rows = result["circuit"]
+    for strategy in ("jcbb", "nn"):
+        row = rows[strategy]
+        print(f"  {'fixed-lag (L=10) + ' + strategy + f', {n_steps}-step circuit: precision, recall, ATE / known':86s} "
+              f"{100 * row['precision']:.2f} %, {100 * row['recall']:.2f} %, {row['ate_ratio']:.2f}x"
+              f" ({row['ate']:.3f} vs {rows['known']['ate']:.3f} m)")
+    for robot, robot_rows in result.get("mrclam", {}).items():
+        row = robot_rows["fixed-lag"]
+        print(f"  {f'MR.CLAM 6 robot {robot}, no barcodes: fixed-lag + jcbb within 25 % of known':86s} "
+              f"{row['ate']:.3f} vs {row['known']:.3f} m ({100 * (row['ate_ratio'] - 1):+.0f} %)"
+              f"{'':10s}{'met' if row['ate_ratio'] <= 1.25 else 'NOT met'}")
 
 
 def fastslam_part(n_steps: int, other_seeds: int = 3) -> float:

@@ -171,6 +171,7 @@ def test_compare_with_unknown_association(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "EKF-SLAM" in out and "precision" in out and "spurious" in out and "FastSLAM" not in out
     assert "Gauss-Newton" in out  # the smoother re-associates: it takes the option too
+    assert "fixed-lag smoother" in out  # it re-associates inside its window
     assert "clutter" in _fails(["compare", "--scenario", "circuit", "--steps", "50", "--clutter", "0.5",
                                 "--out", str(tmp_path), "--quiet"], capsys)
     err = _fails(["compare", "--association", "nn", "--methods", "ekf,iekf", "--out", str(tmp_path),

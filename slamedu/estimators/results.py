@@ -251,7 +251,11 @@ class FixedLagInfo(SmootherInfo):
     included); ``step_converged`` (T,) bool: that step's test passed; ``step_times_s`` (T,);
     ``max_window``: the most unknowns a window held (its poses and every landmark seen);
     ``max_active``: the most unknowns Gauss-Newton solved for; ``lag``, ``fej``; ``window_at``
-    (with ``record_window_at``): dict step -> the window's Gaussian.
+    (with ``record_window_at``): dict step -> the window's Gaussian. With unknown association
+    (:mod:`slamedu.estimators.smoothers.fixed_lag_association`) the association fields of
+    :class:`SmootherInfo`, re-associated inside the window: ``association_changes`` (T,) the
+    measurements the re-association changed at each step, ``association_rounds`` the re-solves it made,
+    ``start_association`` the first pass's (at each step's predicted pose).
     """
 
     step_iterations: np.ndarray = None

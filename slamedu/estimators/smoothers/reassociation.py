@@ -6,7 +6,10 @@ association (Gauss-Newton and the variational families; :func:`run_unknown` is t
 ``run`` with ``association="nn"`` or ``"jcbb"``). Not the fixed-lag smoother: its map and its
 lagged poses are not one estimate of the run (a pose left the window before the loop closed), and
 re-associating the whole run at them, tried on the circuit of the tests, loses most associations:
-an online smoother needs its re-association inside the window.
+an online smoother needs its re-association inside the window, and has it:
+:mod:`~slamedu.estimators.smoothers.fixed_lag_association` associates each step as it comes and
+re-associates the window's steps after each solve, a step's associations final once its pose is
+marginalised.
 
 1. **start**: EKF-SLAM with the same association strategy gives each measurement a landmark of its
    own map (or none: clutter, ambiguous), and the map; the filter's landmarks become the smoother's
