@@ -340,11 +340,14 @@ def fixed_lag_lines(result, n_steps, command=None) -> None:
         print(f"  {'fixed-lag (L=10) + ' + strategy + f', {n_steps}-step circuit: precision, recall, ATE / known':86s} "
               f"{100 * row['precision']:.2f} %, {100 * row['recall']:.2f} %, {row['ate_ratio']:.2f}x"
               f" ({row['ate']:.3f} vs {rows['known']['ate']:.3f} m)")
+
+    def number(row):
+        return f"{row['ate']:.3f} vs {row['known']:.3f} m ({100 * (row['ate_ratio'] - 1):+.0f} %)"
+
     for robot, robot_rows in result.get("mrclam", {}).items():
         row = robot_rows["fixed-lag"]
         print(f"  {f'MR.CLAM 6 robot {robot}, no barcodes: fixed-lag + jcbb within 25 % of known':86s} "
-              f"{row['ate']:.3f} vs {row['known']:.3f} m ({100 * (row['ate_ratio'] - 1):+.0f} %)"
-              f"{'':10s}{'met' if row['ate_ratio'] <= 1.25 else 'NOT met'}")
+              f"{number(row):34s} {'met' if row['ate_ratio'] <= 1.25 else 'NOT met'}")
 
 
 def fastslam_part(n_steps: int, other_seeds: int = 3) -> float:
