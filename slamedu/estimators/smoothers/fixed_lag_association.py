@@ -79,55 +79,77 @@ def window_inverse(window) -> np.ndarray:
     return full
 
 
-def window_covariance(window, state, sigma, i, slots) -> np.ndarray:
+def window_covariance(window, state, sigma, i, slots, downdate=None) -> np.ndarray:
     r"""The joint covariance of (pose ``i`` of ``window``, the landmarks in ``slots``) under its Gaussian.
 
     The active variables :math:`x` (the landmarks measured in the window, then its poses) have the
-    covariance ``sigma`` (:func:`window_inverse`); a passive landmark is its conditional mean given the
-    prior's active part :math:`x_A` plus an independent error,
-    :math:`y_P = \mu_P + K (x_A - \mu_A) + e`, :math:`K = P_{PA} P_{AA}^{-1}`,
-    :math:`\operatorname{cov} e = P_{PP} - K P_{AP}` (the window's own construction), so that
-    :math:`\operatorname{cov}(y_P, x) = K \Sigma_{A,:}`."""
+    covariance ``sigma`` (:func:`window_inverse`), less a step's measurements with the ``downdate`` of
+    :func:`leave_step_out`; a passive landmark is its conditional mean given the prior's active part
+    :math:`x_A` plus an independent error, :math:`y_P = \mu_P + K (x_A - \mu_A) + e`,
+    :math:`K = P_{PA} P_{AA}^{-1}`, :math:`\operatorname{cov} e = P_{PP} - K P_{AP}` (the window's own
+    construction), so that :math:`\operatorname{cov}(y_P, x) = K \Sigma_{A,:}`. Only the rows and
+    columns of :math:`\Sigma` these touch are read."""
     slots = np.asarray(slots, dtype=int)
     active, n_landmark, n_prior = window.active, window.n_landmark, window.n_prior
-    out = 3 + 2 * len(slots)
-    mix = np.zeros((out, window.n))
-    mix[np.arange(3), n_landmark + 3 * i + np.arange(3)] = 1.0
     where = np.minimum(np.searchsorted(active, slots), max(len(active) - 1, 0))
     is_active = active[where] == slots if len(active) else np.zeros(len(slots), dtype=bool)
-    on = np.flatnonzero(is_active)
-    mix[(3 + 2 * on[:, None] + XY).ravel(), (2 * where[on][:, None] + XY).ravel()] = 1.0
-    passive = np.flatnonzero(~is_active)
+    on, passive = np.flatnonzero(is_active), np.flatnonzero(~is_active)
+    pose_cols = n_landmark + 3 * i + np.arange(3)
+    landmark_cols = (2 * where[on][:, None] + XY).ravel()
+    used = np.unique(np.r_[pose_cols, landmark_cols, np.arange(n_prior) if len(passive) else []].astype(int))
+    mix = np.zeros((3 + 2 * len(slots), len(used)))  # the outputs as combinations of x[used]
+    mix[np.arange(3), np.searchsorted(used, pose_cols)] = 1.0
+    mix[(3 + 2 * on[:, None] + XY).ravel(), np.searchsorted(used, landmark_cols)] = 1.0
     if len(passive):
         rows = (3 + 2 * slots[passive][:, None] + XY).ravel()
         cross = state.cov[np.ix_(rows, window.prior_rows)]
         gain = cross @ window.prior_information
         at = (3 + 2 * passive[:, None] + XY).ravel()
-        mix[at, :n_prior] = gain
-    cov = mix @ sigma @ mix.T
+        mix[np.ix_(at, np.searchsorted(used, np.arange(n_prior)))] = gain
+    cov = mix @ sigma[np.ix_(used, used)] @ mix.T
+    if downdate is not None:  # + Sigma J^T C^{-1} J Sigma, on the rows used
+        columns, jacobian, factor = downdate
+        w = mix @ (sigma[np.ix_(used, columns)] @ jacobian.T)
+        cov += w @ cholesky_solve(factor, w.T)
     if len(passive):
         cov[np.ix_(at, at)] += state.cov[np.ix_(rows, rows)] - gain @ cross.T
     return 0.5 * (cov + cov.T)
 
 
-def leave_step_out(window, information, shift, columns, i):
-    r"""``(x, sigma)``: the window's Gaussian without the measurements of its pose ``i``, one Gauss-Newton
-    step from its last linearisation: :math:`H_{-i} = H - J_i^\top J_i` and
-    :math:`x_{-i} = x + H_{-i}^{-1} (H \delta + J_i^\top r_i)`, with :math:`J_i, r_i` those measurements'
-    whitened Jacobian and residual, :math:`\delta` the window's last step (its gradient is
-    :math:`-H\delta`) and ``shift`` :math:`H\delta`; ``columns``: each factor's window columns."""
+def leave_step_out(window, sigma, columns, i):
+    r"""``(x, downdate)``: the window's Gaussian without the measurements of its pose ``i``, one Gauss-Newton
+    step from its last linearisation :math:`\bar x`: information :math:`H_{-i} = H - J_i^\top J_i` and
+    :math:`x_{-i} = \bar x + H_{-i}^{-1} (H \delta + J_i^\top r_i)`, with :math:`J_i, r_i` those
+    measurements' whitened Jacobian and residual and :math:`\delta` the window's last step (its gradient
+    there is :math:`-H\delta`). ``sigma`` is :math:`\Sigma = H^{-1}` (:func:`window_inverse`); the
+    covariance is Woodbury's downdate :math:`H_{-i}^{-1} = \Sigma + \Sigma J_i^\top C^{-1} J_i \Sigma`,
+    :math:`C = I - J_i \Sigma J_i^\top`, kept as ``downdate`` ``(columns c, J_i's columns c, the Cholesky
+    factor of C)`` for :func:`window_covariance` (None when the pose has no measurement): :math:`O(n^2)`
+    a step, not a factorisation of the window. ``columns``: each factor's window columns."""
+    step = window.last_step if np.ndim(window.last_step) else np.zeros(window.n)
     rows = window.n_motion + np.flatnonzero(window.obs_pose == i)
-    jacobian = np.zeros((2 * len(rows), window.n))
-    if len(rows):
-        at = np.repeat(2 * np.arange(len(rows)), 2)[:, None] + np.tile(XY, len(rows))[:, None]  # (2p, 1)
-        jacobian[at, np.repeat(columns[rows, :5], 2, axis=0)] = window.jacobian[rows, :2, :5].reshape(-1, 5)
-    reduced = information - jacobian.T @ jacobian
-    factor = cholesky(reduced)
-    x = window.x + cholesky_solve(factor, shift + jacobian.T @ window.residual[rows, :2].ravel())
-    inverse, status = lapack.dpotri(factor, lower=True)
-    full = inverse + inverse.T
-    full.flat[::len(full) + 1] *= 0.5
-    return x, full
+    if not len(rows):
+        return window.x + step, None
+    used = np.unique(columns[rows, :5])
+    jacobian = np.zeros((2 * len(rows), len(used)))
+    at = np.repeat(2 * np.arange(len(rows)), 2)[:, None] + np.tile(XY, len(rows))[:, None]  # (2p, 1)
+    jacobian[at, np.repeat(np.searchsorted(used, columns[rows, :5]), 2, axis=0)] = \
+        window.jacobian[rows, :2, :5].reshape(-1, 5)
+    gradient = window.factor @ (window.factor.T @ step)  # H delta
+    gradient[used] += jacobian.T @ window.residual[rows, :2].ravel()
+    factor = cholesky(np.eye(len(jacobian)) - jacobian @ sigma[np.ix_(used, used)] @ jacobian.T)
+    moved = sigma @ gradient
+    moved += sigma[:, used] @ (jacobian.T @ cholesky_solve(factor, jacobian @ moved[used]))
+    return window.x + moved, (used, jacobian, factor)
+
+
+def downdated(sigma, downdate) -> np.ndarray:
+    """The whole covariance :func:`leave_step_out`'s ``downdate`` stands for (n x n: for tests and figures)."""
+    if downdate is None:
+        return sigma
+    used, jacobian, factor = downdate
+    w = sigma[:, used] @ jacobian.T
+    return sigma + w @ cholesky_solve(factor, w.T)
 
 
 class Associator:
@@ -318,8 +340,7 @@ class Associator:
         lo_all, hi_all = offsets[window.first], offsets[t + 1]
         proposed = self.association[lo_all:hi_all].copy()
         counts = np.bincount(self.association[self.association >= 0], minlength=len(self.tracks))
-        information = window.factor @ window.factor.T
-        shift = information @ window.last_step if np.ndim(window.last_step) else np.zeros(window.n)
+        sigma_all = window_inverse(window)
         columns = window.factor_columns(window.n_landmark, 2 * window.obs_local[:, None] + XY, local=False)
         for s in range(window.first, t + 1):
             lo, hi = offsets[s], offsets[s + 1]
@@ -329,12 +350,12 @@ class Associator:
             current = self.association[lo:hi]
             here = np.bincount(current[current >= 0], minlength=len(self.tracks))
             excluded = counts == here  # tracks only this step has seen (and those of no measurement)
-            x, sigma = leave_step_out(window, information, shift, columns, i)
+            x, downdate = leave_step_out(window, sigma_all, columns, i)
             points = np.zeros((len(state.ids), 2))
             points[:] = window.conditional_landmarks(x)
             points[window.active] = x[:window.n_landmark].reshape(-1, 2)
             pose = window.pose_at(x, i)
-            assigned = self._associate(pose, points, lambda slots: window_covariance(window, state, sigma, i, slots),
+            assigned = self._associate(pose, points, lambda slots: window_covariance(window, state, sigma_all, i, slots, downdate),
                                        data.obs_z[lo:hi], excluded)[0]
             keep_own = (assigned < 0) & (current >= 0) & excluded[np.maximum(current, 0)]
             assigned[keep_own] = current[keep_own]

@@ -10,7 +10,8 @@ import slamedu as se
 from slamedu import metrics
 from slamedu.association import STRATEGIES
 from slamedu.estimators import registry
-from slamedu.estimators.smoothers.fixed_lag_association import leave_step_out, window_covariance, window_inverse
+from slamedu.estimators.smoothers.fixed_lag_association import downdated, leave_step_out, window_covariance, \
+    window_inverse
 
 
 @pytest.fixture(scope="module")
@@ -119,19 +120,35 @@ def test_leaving_a_step_out(world):
     model, data = world
     state = _last_state(se.FixedLagSmoother(model, lag=8, progress=False), data.with_true_identities().truncate(46))
     window = state.window
-    information = window.factor @ window.factor.T
     step = window.last_step if np.ndim(window.last_step) else np.zeros(window.n)
     columns = window.factor_columns(window.n_landmark, 2 * window.obs_local[:, None] + np.arange(2), local=False)
     counts = np.bincount(window.obs_pose, minlength=window.n_poses)
+    sigma_all, information = window_inverse(window), window.factor @ window.factor.T
     i = int(np.argmax(counts))
-    x, sigma = leave_step_out(window, information, information @ step, columns, i)
-    assert np.all(np.diag(sigma) >= np.diag(window_inverse(window)) * (1 - 1e-9))
+    x, downdate = leave_step_out(window, sigma_all, columns, i)
+    sigma = downdated(sigma_all, downdate)
+    # Woodbury's downdate against the factorisation of H - J^T J, built here from the window's factors
+    rows = window.n_motion + np.flatnonzero(window.obs_pose == i)
+    jacobian = np.zeros((2 * len(rows), window.n))
+    for q, row in enumerate(rows):
+        jacobian[2 * q:2 * q + 2, columns[row, :5]] = window.jacobian[row, :2, :5]
+    reduced = information - jacobian.T @ jacobian
+    np.testing.assert_allclose(sigma, np.linalg.inv(reduced), rtol=1e-6, atol=1e-9)
+    expected = window.x + np.linalg.solve(reduced, information @ step + jacobian.T @ window.residual[rows, :2].ravel())
+    np.testing.assert_allclose(x, expected, rtol=1e-7, atol=1e-8)
+    assert np.all(np.diag(sigma) >= np.diag(sigma_all) * (1 - 1e-9))  # less data: no less uncertain
     np.testing.assert_allclose(window.pose_at(x, i)[:2], window.pose_at(window.x + step, i)[:2], atol=1.0)
     # without any measurement left out: the window's own answer and covariance
     assert counts.min() == 0  # the window of step 45 holds poses without measurements
-    x, sigma = leave_step_out(window, information, information @ step, columns, int(np.argmin(counts)))
+    x, downdate = leave_step_out(window, sigma_all, columns, int(np.argmin(counts)))
     np.testing.assert_allclose(x, window.x + step, atol=1e-8)
-    np.testing.assert_allclose(sigma, window_inverse(window), rtol=1e-8, atol=1e-12)
+    assert downdate is None
+    # the covariance of a pose and its landmarks without the pose's measurements, from the downdate
+    x, downdate = leave_step_out(window, sigma_all, columns, i)
+    slots = window.active
+    cov = window_covariance(window, state, sigma_all, i, slots, downdate)
+    index = np.r_[window.n_landmark + 3 * i + np.arange(3), (2 * np.arange(len(slots))[:, None] + np.arange(2)).ravel()]
+    np.testing.assert_allclose(cov, np.linalg.inv(reduced)[np.ix_(index, index)], rtol=1e-6, atol=1e-9)
 
 
 def test_the_registry_and_compare_take_it(world):
@@ -166,3 +183,16 @@ def test_no_rounds_is_the_first_pass(world):
     est = se.FixedLagSmoother(model, progress=False, association="jcbb", max_association_rounds=0).run(data.truncate(150))
     assert est.info.association_rounds == 0 and est.info.association_changes.sum() == 0
     np.testing.assert_array_equal(est.info.association, est.info.start_association)
+
+
+@pytest.mark.parametrize("settings", [dict(lag=0), dict(lag=3, fej=True), dict(lag=400)])
+def test_every_lag_and_first_estimate_jacobians(world, runs, settings):
+    """Lag 0 (the iterated EKF's window), first-estimate Jacobians, and a lag past the run (nothing is
+    marginalised: every association stays open to the end) associate as well as the filter."""
+    model, data = world
+    short = data.truncate(150)
+    est = se.FixedLagSmoother(model, progress=False, association="jcbb", **settings).run(short)
+    scores = metrics.association_scores(est, short)
+    ekf = metrics.association_scores(se.EKFSLAM(model, progress=False, association="jcbb").run(short), short)
+    assert scores["precision"] >= ekf["precision"] - 0.01 and scores["recall"] >= ekf["recall"] - 0.02
+    assert np.all(np.isfinite(est.poses)) and est.info.association.shape == (short.n_obs,)
