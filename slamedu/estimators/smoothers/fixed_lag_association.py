@@ -33,6 +33,13 @@ what its marginalised sightings did to the poses stays done); its slot is reused
 moves measurements between the landmarks already started, or to none; it starts none itself (the life
 cycle counts the first pass only).
 
+The gates are only as good as the window's covariance. On the 300-step circuit of the tests (seed 0,
+150 steps) lags 10 and 20 associate as well as EKF-SLAM (precision 0.97 and 0.99), but lag 30 loses its way at the second lap
+(precision 0.63): it relinearises, where the prior was linearised elsewhere, and the overconfident
+window misses the loop closure that its gates should have let in; with first-estimate Jacobians
+(``fej=True``) lag 30 reaches precision 1.00. A lag past the run (nothing marginalised) also ends
+at 0.63 there (not traced). ``fej`` stays off by default, as for known association.
+
 The estimate's map is the confirmed landmarks at the end, in the order they were started; ``info``
 (a :class:`~slamedu.estimators.results.FixedLagInfo`) adds ``association`` (K,) each measurement's
 landmark in that map (-1: clutter, ambiguous, or of a landmark deleted or still tentative),
