@@ -107,7 +107,8 @@ def fixed_lag_part(n_steps: int = 1000, mrclam: bool = True) -> dict:
             for name in ("fixed-lag", "EKF-SLAM"):
                 row = result[name]
                 print(f"  {robot:5d}  {name:10s}  {row['ate']:7.3f}  {row['known']:5.3f}  {row['ate_ratio']:6.2f}  "
-                      f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  {row['n_mapped']:3d}/{result['n_landmarks']}")
+                      f"{100 * row['precision']:8.1f}%  {100 * row['recall']:5.1f}%  "
+                      f"{row['n_mapped']:3d}/{result['n_landmarks']}")
         sys.stdout.flush()
     return results
 

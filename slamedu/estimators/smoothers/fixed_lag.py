@@ -203,7 +203,8 @@ class FixedLagSmoother:
                 state.marginalise_oldest()
             if known:
                 for row in first_sightings[t]:
-                    state.add_landmark(data.obs_landmark[row], self.model.sensor.inverse(state.poses[t], data.obs_z[row]))
+                    position = self.model.sensor.inverse(state.poses[t], data.obs_z[row])
+                    state.add_landmark(data.obs_landmark[row], position)
             else:
                 associator.start(t, pending)
             window = Window(state, t, previous=state.window)

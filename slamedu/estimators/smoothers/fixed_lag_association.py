@@ -34,8 +34,8 @@ moves measurements between the landmarks already started, or to none; it starts 
 cycle counts the first pass only).
 
 The gates are only as good as the window's covariance. On the 300-step circuit of the tests (seed 0,
-150 steps) lags 10 and 20 associate as well as EKF-SLAM (precision 0.97 and 0.99), but lag 30 loses its way at the second lap
-(precision 0.63): it relinearises, where the prior was linearised elsewhere, and the overconfident
+150 steps) lags 10 and 20 associate as well as EKF-SLAM (precision 0.97 and 0.99), but lag 30 loses
+its way at the second lap (precision 0.63): it relinearises, where the prior was linearised elsewhere, and the overconfident
 window misses the loop closure that its gates should have let in; with first-estimate Jacobians
 (``fej=True``) lag 30 reaches precision 1.00. A lag past the run (nothing marginalised) also ends
 at 0.63 there (not traced). ``fej`` stays off by default, as for known association.
@@ -362,7 +362,8 @@ class Associator:
             points[:] = window.conditional_landmarks(x)
             points[window.active] = x[:window.n_landmark].reshape(-1, 2)
             pose = window.pose_at(x, i)
-            assigned = self._associate(pose, points, lambda slots: window_covariance(window, state, sigma_all, i, slots, downdate),
+            assigned = self._associate(pose, points,
+                                       lambda slots: window_covariance(window, state, sigma_all, i, slots, downdate),
                                        data.obs_z[lo:hi], excluded)[0]
             keep_own = (assigned < 0) & (current >= 0) & excluded[np.maximum(current, 0)]
             assigned[keep_own] = current[keep_own]

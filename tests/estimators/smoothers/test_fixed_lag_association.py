@@ -180,7 +180,8 @@ def test_bad_options_name_the_field(world):
 
 def test_no_rounds_is_the_first_pass(world):
     model, data = world
-    est = se.FixedLagSmoother(model, progress=False, association="jcbb", max_association_rounds=0).run(data.truncate(150))
+    smoother = se.FixedLagSmoother(model, progress=False, association="jcbb", max_association_rounds=0)
+    est = smoother.run(data.truncate(150))
     assert est.info.association_rounds == 0 and est.info.association_changes.sum() == 0
     np.testing.assert_array_equal(est.info.association, est.info.start_association)
 
