@@ -32,44 +32,54 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
     landmarks = np.array(whole.unpack(whole.initial_guess())[1])  # the never-seen keep the prior mean
     seen = np.zeros(M, dtype=bool)
     stages = 0
+    local_model = model.replace(n_landmarks=None)  # a stretch's graph holds only the landmarks it sees
     for begin in tqdm(range(0, T, chunk), desc="Gauss-Newton, stretch by stretch", delay=0.5, disable=not progress):
         end = min(begin + chunk, T)
         start_pose = data.start_pose if begin == 0 else poses[begin - 1]
-        part = _stretch(data, start_pose, begin, end)
+        part, sees = _stretch(data, start_pose, begin, end)
         guess = model.motion.rollout(start_pose, part.controls)
-        new = np.zeros(M, dtype=bool)
-        new[part.obs_landmark] = True
-        new &= ~seen
-        first = np.unique(part.obs_landmark, return_index=True)[1]
-        fresh = first[new[part.obs_landmark[first]]]
-        landmarks[part.obs_landmark[fresh]] = model.sensor.inverse(guess[part.obs_step[fresh]], part.obs_z[fresh])
-        graph = FactorGraph(model, part, wrap_residuals=wrap_residuals)
-        x = graph.pack(guess, landmarks)
+        new = ~seen[sees]  # of the stretch's landmarks (local numbers), those first seen in it
+        first = np.unique(part.obs_landmark, return_index=True)[1]  # each local landmark's first sighting
+        landmarks[sees[new]] = model.sensor.inverse(guess[part.obs_step[first[new]]], part.obs_z[first[new]])
+        graph = FactorGraph(local_model, part, wrap_residuals=wrap_residuals)
+        x = graph.pack(guess, landmarks[sees])
         free = np.concatenate([np.arange(3 * (end - begin)), graph.landmark_index(np.flatnonzero(new)).ravel()])
         structure = SlamStructure(end - begin, int(new.sum()))
-        point, _ = optimise(_Held(graph, x, free), structure, x[free], settings, progress=False)
+        # The priors of the landmarks it does not see, constant here, keep the objective (and so the
+        # stopping rule's max(f, 1)) that of a stretch graph over the whole map.
+        unseen = np.ones(M, dtype=bool)
+        unseen[sees] = False
+        offset = 0.5 * graph.prior_scale ** 2 * float(((landmarks[unseen] - model.landmark_prior_mean) ** 2).sum())
+        point, _ = optimise(_Held(graph, x, free, offset), structure, x[free], settings, progress=False)
         x[free] = point.x
         stretch_poses, stretch_landmarks = graph.unpack(x)
-        poses[begin:end], landmarks[new] = stretch_poses, stretch_landmarks[new]
-        seen |= new
+        poses[begin:end], landmarks[sees[new]] = stretch_poses, stretch_landmarks[new]
+        seen[sees] = True
         stages += 1
     return whole.pack(poses, landmarks), stages
 
 
-def _stretch(data: Dataset, start_pose, begin: int, end: int) -> Dataset:
-    """Steps ``begin .. end-1`` of ``data`` as a run of their own, started from ``start_pose``."""
+def _stretch(data: Dataset, start_pose, begin: int, end: int):
+    """``(part, sees)``: steps ``begin .. end-1`` of ``data`` as a run of their own, started from
+    ``start_pose``, with only the landmarks they see, numbered ``0 .. len(sees)-1`` (``sees``: their
+    numbers in ``data``, ascending). The landmarks the stretch does not see are in none of its factors
+    but their priors (constants here), so leaving them out changes nothing but the size of the problem:
+    its matrices are (3 chunk + 2 seen)^2, not (3 chunk + 2M)^2."""
     rows = slice(data.obs_offsets[begin], data.obs_offsets[end])
-    return Dataset(start_pose=np.asarray(start_pose, dtype=float), controls=data.controls[begin:end],
-                   obs_step=data.obs_step[rows] - begin, obs_landmark=data.obs_landmark[rows], obs_z=data.obs_z[rows],
-                   n_landmarks=data.n_landmarks, name=f"{data.name} [{begin}:{end}]")
+    sees, local = np.unique(data.obs_landmark[rows], return_inverse=True)
+    part = Dataset(start_pose=np.asarray(start_pose, dtype=float), controls=data.controls[begin:end],
+                   obs_step=data.obs_step[rows] - begin, obs_landmark=local.reshape(-1), obs_z=data.obs_z[rows],
+                   n_landmarks=len(sees), name=f"{data.name} [{begin}:{end}]")
+    return part, sees
 
 
 class _Held:
     """``graph`` with the unknowns outside ``free`` held at their values in ``x``: the objective and
-    the linearisation over the free ones (what :func:`optimise` needs of a graph)."""
+    the linearisation over the free ones (what :func:`optimise` needs of a graph), the objective plus
+    the constant ``offset``."""
 
-    def __init__(self, graph, x, free):
-        self.graph, self.x, self.free = graph, np.array(x, dtype=float), free
+    def __init__(self, graph, x, free, offset=0.0):
+        self.graph, self.x, self.free, self.offset = graph, np.array(x, dtype=float), free, float(offset)
 
     def _full(self, x_free):
         full = self.x.copy()
@@ -78,14 +88,14 @@ class _Held:
 
     def linearise(self, x_free, residuals=None):
         objective, residuals, jacobian = self.graph.linearise(self._full(x_free), residuals)
-        return objective, residuals, jacobian.tocsc()[:, self.free].tocsr()
+        return objective + self.offset, residuals, jacobian.tocsc()[:, self.free].tocsr()
 
     def normal_equations(self, x_free, residuals=None):
         objective, residuals, gradient, hessian = self.graph.normal_equations(self._full(x_free), residuals)
-        return objective, residuals, gradient[self.free], hessian[np.ix_(self.free, self.free)]
+        return objective + self.offset, residuals, gradient[self.free], hessian[np.ix_(self.free, self.free)]
 
     def residuals(self, x_free):
         return self.graph.residuals(self._full(x_free))
 
     def objective_of(self, residuals):
-        return self.graph.objective_of(residuals)
+        return self.graph.objective_of(residuals) + self.offset
