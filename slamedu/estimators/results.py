@@ -189,7 +189,8 @@ class GaussNewtonInfo(SmootherInfo):
     ``predicted_decrease`` at the MAP; ``x``: the MAP vector; ``objective``: f there;
     ``log_posterior``: the unnormalised log posterior there; ``regularised``, ``regularisation``:
     whether the information at the MAP had to be regularised to be factorised, and how;
-    ``incremental_stages``: stretches solved before the whole run (0: one batch solve).
+    ``incremental_stages``: stretches solved before the whole run (0: one batch solve);
+    ``n_aligned``: points replaced by their rigid alignment (``align_gauge``; 0 when it is off).
     """
 
     strategy: str = ""
@@ -209,6 +210,7 @@ class GaussNewtonInfo(SmootherInfo):
     regularised: bool = False
     regularisation: str = ""
     incremental_stages: int = 0
+    n_aligned: int = 0
 
 
 @dataclass(eq=False, repr=False)

@@ -36,6 +36,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 from scipy import sparse
@@ -47,6 +48,7 @@ from ...factors import FactorGraph, initial_vector
 from ...models import SlamModel
 from ...validation import choice, finite_array, positive_int, positive_scalar
 from .gauss_newton_steps import STRATEGIES, Settings, optimise
+from .gauge import rigid_alignment
 from .initialisation import grown_start
 from .small_problem import fused
 from .. import posteriors
@@ -106,6 +108,14 @@ class GaussNewtonSmoother:
         two sparse products and two banded solves, a factorisation the :math:`O(TM^2)` Schur
         complement; convergence is always confirmed on a fresh factorisation. False: factorise at
         every iteration.
+    align_gauge : int or None
+        On a run of more than this many steps (and above the dense limit), every point the iteration
+        reaches is also moved by the rigid motion of the whole solution that the objective prefers,
+        kept when it lowers the objective (:mod:`slamedu.estimators.smoothers.gauge`): along that
+        motion the objective is almost flat (one motion factor ties the run to its start), and
+        Gauss-Newton's own steps approach it a fixed fraction at a time (at T = 10^5, M = 1000: 34
+        iterations, 30 of them creeping). None: never. The default leaves the runs of up to 5000 steps
+        (every lesson's) as they were.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -142,7 +152,7 @@ class GaussNewtonSmoother:
                  incremental: int | None = 400, incremental_iterations: int = 10,
                  reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
                  landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS,
-                 association_loss: str | None = "cauchy"):
+                 association_loss: str | None = "cauchy", align_gauge: int | None = 5000):
         self.model = base.model(model)
         reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
                                 association_loss)
@@ -157,6 +167,7 @@ class GaussNewtonSmoother:
         self.initial_radius = None if initial_radius is None else positive_scalar("initial_radius", initial_radius)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
         self.incremental_iterations = positive_int("incremental_iterations", incremental_iterations)
+        self.align_gauge = None if align_gauge is None else positive_int("align_gauge", align_gauge)
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
         self.reuse_factorisation = bool(reuse_factorisation)
@@ -187,7 +198,11 @@ class GaussNewtonSmoother:
             x0, stages = initial_vector(graph, initial), 0
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
         fast = fused(graph) if structure.uses_dense() else None
-        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress)
+        align = None
+        if fast is None and self.align_gauge is not None and data.n_steps > self.align_gauge:
+            align = partial(rigid_alignment, graph)
+        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress,
+                                align=align)
         if not found["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {found['iterations']} iterations "
                           f"(objective {found['objective']:.6g}): {found['stop_reason']}", RuntimeWarning, stacklevel=2)

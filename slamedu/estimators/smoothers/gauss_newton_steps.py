@@ -229,8 +229,13 @@ def preconditioned_cg(matvec, rhs, precondition, tolerance, max_iterations):
     return x, max_iterations, False
 
 
-def optimise(graph, structure, x, settings: Settings, progress=True):
-    """Minimise ``graph.objective`` from ``x``: ``(point at the answer, info)``; see the module docstring."""
+def optimise(graph, structure, x, settings: Settings, progress=True, align=None):
+    """Minimise ``graph.objective`` from ``x``: ``(point at the answer, info)``; see the module docstring.
+
+    ``align``: None, or a map ``x -> x'`` along directions the objective is almost flat in (the rigid
+    motion of the whole solution, :func:`~slamedu.estimators.smoothers.gauge.rigid_alignment`), tried at
+    the start and after each step taken; its point replaces the step's when its objective is lower
+    (``info["n_aligned"]`` counts those)."""
     strategy = settings.strategy
     tol, gtol = settings.tolerance, settings.gradient_tolerance
     max_iterations = settings.max_iterations
@@ -240,8 +245,13 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
     # systems are refactorised; small problems are cheaper to refactorise than to iterate on).
     reuse = (settings.reuse_factorisation and strategy != "levenberg-marquardt"
              and not structure.uses_dense())
-    last_factor, cg_steps, cg_iterations = None, 0, 0
-    point = _Point(graph, structure, np.array(x, dtype=float), 0)
+    last_factor, cg_steps, cg_iterations, n_aligned = None, 0, 0, 0
+    x = np.array(x, dtype=float)
+    residuals = None
+    if align is not None:
+        x, residuals, moved = _aligned(graph, align, x, graph.residuals(x))
+        n_aligned += moved
+    point = _Point(graph, structure, x, 0, residuals)
     objectives, lambdas, radii = [point.objective], [], []
     n_rejected, first_count = 0, structure.n_factorisations
     converged, reason = False, ""
@@ -329,6 +339,9 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
             last_factor = point.factor
         cg_steps += point.by_cg
         cg_iterations += point.cg_iterations
+        if align is not None:
+            trial_x, trial_residuals, moved = _aligned(graph, align, trial_x, trial_residuals)
+            n_aligned += moved
         point = _Point(graph, structure, trial_x, iteration + 1, trial_residuals)
         objectives.append(point.objective)
         if progress:
@@ -342,7 +355,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
         "iterations": len(objectives) - 1, "converged": converged, "stop_reason": reason,
         "strategy": strategy, "objective_history": np.array(objectives), "lambda_history": np.array(lambdas),
         "n_rejected": n_rejected, "n_factorisations": structure.n_factorisations - first_count,
-        "n_cg_steps": cg_steps, "cg_iterations": cg_iterations,
+        "n_cg_steps": cg_steps, "cg_iterations": cg_iterations, "n_aligned": n_aligned,
         "gradient_norm": float(np.abs(point.gradient).max()) if len(point.x) else 0.0,
         "scaled_gradient": point.scaled_gradient, "predicted_decrease": point.predicted,
         "x": point.x, "objective": point.objective,
@@ -350,6 +363,17 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
     if strategy == "dogleg":
         info["radius_history"] = np.array(radii)
     return point, info
+
+
+def _aligned(graph, align, x, residuals):
+    """``(x, residuals, moved)``: ``align(x)`` and its residuals if its objective is below that of ``x``, else ``x``."""
+    candidate = align(x)
+    if candidate is x:
+        return x, residuals, False
+    candidate_residuals = graph.residuals(candidate)
+    if graph.objective_of(candidate_residuals) < graph.objective_of(residuals):
+        return candidate, candidate_residuals, True
+    return x, residuals, False
 
 
 def _dogleg(q_gn_vec, q_gn, q_sd, g_scaled, radius):
