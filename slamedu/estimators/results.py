@@ -190,7 +190,7 @@ class GaussNewtonInfo(SmootherInfo):
     ``log_posterior``: the unnormalised log posterior there; ``regularised``, ``regularisation``:
     whether the information at the MAP had to be regularised to be factorised, and how;
     ``incremental_stages``: stretches solved before the whole run (0: one batch solve);
-    ``n_aligned``: points replaced by their rigid alignment (``align_gauge``; 0 when it is off).
+    ``n_aligned``: points replaced by their rigid alignment (the long-run path, ``long_run``; 0 off it).
     """
 
     strategy: str = ""

@@ -59,6 +59,10 @@ from ...linalg import SlamStructure
 from ...association import STRATEGIES as ASSOCIATIONS
 from . import reassociation
 
+#: Conjugate-gradient iterations a step may take on the long-run path (``long_run``) before H is factorised.
+LONG_RUN_CG_ITERATIONS = 50
+
+
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
 
@@ -108,14 +112,16 @@ class GaussNewtonSmoother:
         two sparse products and two banded solves, a factorisation the :math:`O(TM^2)` Schur
         complement; convergence is always confirmed on a fresh factorisation. False: factorise at
         every iteration.
-    align_gauge : int or None
-        On a run of more than this many steps (and above the dense limit), every point the iteration
-        reaches is also moved by the rigid motion of the whole solution that the objective prefers,
-        kept when it lowers the objective (:mod:`slamedu.estimators.smoothers.gauge`): along that
-        motion the objective is almost flat (one motion factor ties the run to its start), and
-        Gauss-Newton's own steps approach it a fixed fraction at a time (at T = 10^5, M = 1000: 34
-        iterations, 30 of them creeping). None: never. The default leaves the runs of up to 5000 steps
-        (every lesson's) as they were.
+    long_run : int or None
+        A run of more than this many steps (above the dense limit) takes the long-run path:
+        every point the iteration reaches is also moved by the rigid motion of the whole solution
+        that the objective prefers, kept when it lowers the objective
+        (:mod:`slamedu.estimators.smoothers.gauge`: along that motion the objective is almost flat,
+        one motion factor tying the run to its start, and Gauss-Newton's own steps approach it a
+        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping), and
+        conjugate gradients get up to ``LONG_RUN_CG_ITERATIONS`` iterations before :math:`H` is
+        factorised (there one factorisation costs some 300 of them). None: never. The default
+        leaves every run of up to 5000 steps (every lesson's) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -152,7 +158,7 @@ class GaussNewtonSmoother:
                  incremental: int | None = 400, incremental_iterations: int = 10,
                  reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
                  landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS,
-                 association_loss: str | None = "cauchy", align_gauge: int | None = 5000):
+                 association_loss: str | None = "cauchy", long_run: int | None = 5000):
         self.model = base.model(model)
         reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
                                 association_loss)
@@ -167,7 +173,7 @@ class GaussNewtonSmoother:
         self.initial_radius = None if initial_radius is None else positive_scalar("initial_radius", initial_radius)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
         self.incremental_iterations = positive_int("incremental_iterations", incremental_iterations)
-        self.align_gauge = None if align_gauge is None else positive_int("align_gauge", align_gauge)
+        self.long_run = None if long_run is None else positive_int("long_run", long_run)
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
         self.reuse_factorisation = bool(reuse_factorisation)
@@ -199,8 +205,9 @@ class GaussNewtonSmoother:
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
         fast = fused(graph) if structure.uses_dense() else None
         align = None
-        if fast is None and self.align_gauge is not None and data.n_steps > self.align_gauge:
+        if fast is None and self.long_run is not None and data.n_steps > self.long_run:
             align = partial(rigid_alignment, graph)
+            settings = replace(settings, max_cg_iterations=LONG_RUN_CG_ITERATIONS)
         point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress,
                                 align=align)
         if not found["converged"]:

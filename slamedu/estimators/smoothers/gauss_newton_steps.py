@@ -58,6 +58,17 @@ from ...validation import all_finite
 STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 
 
+#: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
+MAX_LAMBDA = 1e16
+#: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
+MIN_RADIUS = 1e-12
+#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
+#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
+CG_TOLERANCE = 1e-3
+#: ... within this many iterations (``Settings.max_cg_iterations``); otherwise H is factorised afresh.
+MAX_CG_ITERATIONS = 8
+
+
 @dataclass(frozen=True)
 class Settings:
     """How :func:`optimise` iterates (the options of :class:`GaussNewtonSmoother`, which documents
@@ -71,17 +82,7 @@ class Settings:
     max_lambda_decrease: float = 10.0
     initial_radius: float | None = None
     reuse_factorisation: bool = True
-#: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
-MAX_LAMBDA = 1e16
-#: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
-MIN_RADIUS = 1e-12
-#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
-#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
-CG_TOLERANCE = 1e-3
-#: ... within this many iterations; otherwise H is factorised afresh.
-MAX_CG_ITERATIONS = 8
-
-
+    max_cg_iterations: int = MAX_CG_ITERATIONS
 def diverged(what, iteration):
     return FloatingPointError(
         f"GaussNewtonSmoother diverged: {what} is not finite at iteration {iteration}. Hint: a "
@@ -140,14 +141,14 @@ class _Point:
             self._hessian = (self.jacobian.T @ self.jacobian).tocsr()
         return self._hessian
 
-    def newton(self, preconditioner=None):
+    def newton(self, preconditioner=None, max_cg_iterations=MAX_CG_ITERATIONS):
         """The Gauss-Newton step :math:`-H^{-1} g` (once). With ``preconditioner`` (an earlier point's
         factor) it is first sought by preconditioned conjugate gradients; if they do not reach
-        ``CG_TOLERANCE`` in ``MAX_CG_ITERATIONS``, H is factorised here."""
+        ``CG_TOLERANCE`` in ``max_cg_iterations``, H is factorised here."""
         if self.gn_step is None and preconditioner is not None:
             jac = self.jacobian  # (a factorisation is reused only above the dense limit: J is sparse here)
             step, iterations, ok = preconditioned_cg(lambda v: jac.T @ (jac @ v), -self.gradient, preconditioner.solve,
-                                        CG_TOLERANCE, MAX_CG_ITERATIONS)
+                                        CG_TOLERANCE, max_cg_iterations)
             self.cg_iterations = iterations
             if ok:
                 self.gn_step, self.by_cg = step, True
@@ -188,10 +189,10 @@ class _Point:
     def model_decrease(self, step):
         return -float(self.gradient @ step) - 0.5 * self.curvature(step)
 
-    def converged(self, tolerance, gradient_tolerance, preconditioner=None):
+    def converged(self, tolerance, gradient_tolerance, preconditioner=None, max_cg_iterations=MAX_CG_ITERATIONS):
         if self.scaled_gradient > gradient_tolerance:
             return False
-        self.newton(preconditioner)
+        self.newton(preconditioner, max_cg_iterations)
         passed = self.predicted <= tolerance * max(self.objective, 1.0)
         if passed and self.factor is None:
             # Only an exact step may say "converged" (and the Laplace step needs H factorised here).
@@ -257,7 +258,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True, align=None)
     converged, reason = False, ""
     bar = tqdm(total=max_iterations, desc="Gauss-Newton", delay=0.5) if progress else None  # (no setup cost otherwise)
     for iteration in range(max_iterations + 1):
-        if point.converged(tol, gtol, last_factor):
+        if point.converged(tol, gtol, last_factor, settings.max_cg_iterations):
             converged = True
             reason = (f"converged: scaled gradient {point.scaled_gradient:.2g} <= {gtol:g} and predicted "
                       f"decrease {point.predicted:.2g} <= {tol:g} x max(objective, 1)")
@@ -269,7 +270,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True, align=None)
             break
         stalled = False
         if strategy == "none":
-            step = point.newton(last_factor)
+            step = point.newton(last_factor, settings.max_cg_iterations)
             trial_x = point.x + step
             trial_residuals = graph.residuals(trial_x)
             trial_objective = graph.objective_of(trial_residuals)
@@ -277,7 +278,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True, align=None)
                 raise diverged("the objective", iteration + 1)
             lambdas.append(0.0)
         elif strategy == "dogleg":
-            gn = point.newton(last_factor)
+            gn = point.newton(last_factor, settings.max_cg_iterations)
             d = point.scale
             q_gn = np.linalg.norm(d * gn)
             if radius is None:
