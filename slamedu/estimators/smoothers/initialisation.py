@@ -37,7 +37,11 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
         end = min(begin + chunk, T)
         start_pose = data.start_pose if begin == 0 else poses[begin - 1]
         part, sees = _stretch(data, start_pose, begin, end)
-        guess = model.motion.rollout(start_pose, part.controls)
+        guess = model.motion.rollout(start_pose, data.controls[begin:end])
+        if part is None:  # nothing seen: the motion factors alone, satisfied exactly by dead reckoning
+            poses[begin:end] = guess
+            stages += 1
+            continue
         new = ~seen[sees]  # of the stretch's landmarks (local numbers), those first seen in it
         first = np.unique(part.obs_landmark, return_index=True)[1]  # each local landmark's first sighting
         landmarks[sees[new]] = model.sensor.inverse(guess[part.obs_step[first[new]]], part.obs_z[first[new]])
@@ -62,11 +66,13 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
 def _stretch(data: Dataset, start_pose, begin: int, end: int):
     """``(part, sees)``: steps ``begin .. end-1`` of ``data`` as a run of their own, started from
     ``start_pose``, with only the landmarks they see, numbered ``0 .. len(sees)-1`` (``sees``: their
-    numbers in ``data``, ascending). The landmarks the stretch does not see are in none of its factors
+    numbers in ``data``, ascending; ``part`` is None when they see none). The landmarks the stretch does not see are in none of its factors
     but their priors (constants here), so leaving them out changes nothing but the size of the problem:
     its matrices are (3 chunk + 2 seen)^2, not (3 chunk + 2M)^2."""
     rows = slice(data.obs_offsets[begin], data.obs_offsets[end])
     sees, local = np.unique(data.obs_landmark[rows], return_inverse=True)
+    if len(sees) == 0:
+        return None, sees
     part = Dataset(start_pose=np.asarray(start_pose, dtype=float), controls=data.controls[begin:end],
                    obs_step=data.obs_step[rows] - begin, obs_landmark=local.reshape(-1), obs_z=data.obs_z[rows],
                    n_landmarks=len(sees), name=f"{data.name} [{begin}:{end}]")

@@ -112,3 +112,17 @@ def test_the_start_built_stretch_by_stretch(world_and_data):
     poses, landmarks = graph.unpack(x0)
     never = ~data.landmark_observed
     np.testing.assert_allclose(landmarks[never], np.broadcast_to(model.landmark_prior_mean, landmarks[never].shape))
+
+
+def test_a_stretch_that_sees_nothing_is_dead_reckoned(world_and_data):
+    """Steps 80..159 see no landmark (two whole stretches of 40): those stretches are the motion factors
+    alone, which dead reckoning from the last solved pose satisfies exactly."""
+    world, data = world_and_data
+    keep = (data.obs_step < 80) | (data.obs_step >= 160)
+    fields = {k: getattr(data, k) for k in ("start_pose", "controls", "n_landmarks", "true_poses", "true_landmarks")}
+    blind = se.Dataset(**fields, obs_step=data.obs_step[keep], obs_landmark=data.obs_landmark[keep], obs_z=data.obs_z[keep])
+    model = world.model()
+    x0, stages = grown_start(model, blind, 40)
+    assert stages == 6
+    poses = FactorGraph(model, blind).unpack(x0)[0]
+    np.testing.assert_allclose(poses[80:160], model.motion.rollout(poses[79], blind.controls[80:160]), atol=1e-12)
