@@ -17,6 +17,7 @@ from ...data import Dataset
 from ...factors import FactorGraph
 from ...linalg import SlamStructure
 from .gauss_newton_steps import Settings, optimise
+from .small_problem import fused
 
 
 def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = True,
@@ -54,7 +55,9 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
         unseen = np.ones(M, dtype=bool)
         unseen[sees] = False
         offset = 0.5 * graph.prior_scale ** 2 * float(((landmarks[unseen] - model.landmark_prior_mean) ** 2).sum())
-        point, _ = optimise(_Held(graph, x, free, offset), structure, x[free], settings, progress=False)
+        fast = fused(graph) if structure.uses_dense() else None  # the fused passes on small stretches
+        point, _ = optimise(_Held(graph if fast is None else fast, x, free, offset), structure, x[free], settings,
+                            progress=False)
         x[free] = point.x
         stretch_poses, stretch_landmarks = graph.unpack(x)
         poses[begin:end], landmarks[sees[new]] = stretch_poses, stretch_landmarks[new]
