@@ -59,10 +59,6 @@ from ...linalg import SlamStructure
 from ...association import STRATEGIES as ASSOCIATIONS
 from . import reassociation
 
-#: Conjugate-gradient iterations a step may take on the long-run path (``long_run``) before H is factorised.
-LONG_RUN_CG_ITERATIONS = 50
-
-
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
 
@@ -118,10 +114,8 @@ class GaussNewtonSmoother:
         that the objective prefers, kept when it lowers the objective
         (:mod:`slamedu.estimators.smoothers.gauge`: along that motion the objective is almost flat,
         one motion factor tying the run to its start, and Gauss-Newton's own steps approach it a
-        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping), and
-        conjugate gradients get up to ``LONG_RUN_CG_ITERATIONS`` iterations before :math:`H` is
-        factorised (there one factorisation costs some 300 of them). None: never. The default
-        leaves every run of up to 5000 steps (every lesson's) as it was.
+        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping).
+        None: never. The default leaves every run of up to 5000 steps (every lesson's) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -207,7 +201,6 @@ class GaussNewtonSmoother:
         align = None
         if fast is None and self.long_run is not None and data.n_steps > self.long_run:
             align = partial(rigid_alignment, graph)
-            settings = replace(settings, max_cg_iterations=LONG_RUN_CG_ITERATIONS)
         point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress,
                                 align=align)
         if not found["converged"]:
