@@ -59,6 +59,15 @@ from ...linalg import SlamStructure
 from ...association import STRATEGIES as ASSOCIATIONS
 from . import reassociation
 
+#: On the long-run path (``long_run``) from dead reckoning, the stretches' prefix of this many steps is
+#: solved whole, ``LONG_RUN_PREFIX_ITERATIONS`` iterations, before the later stretches are localised
+#: against its map (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`'s ``prefixes``).
+#: Measured on the circuit of T = 10^5, M = 1000 (a lap some 390 steps): the start's objective 6.80e6
+#: -> 0.99e6 (the optimum 0.925e6), the whole-run iterations 10 -> 3.
+LONG_RUN_PREFIX = 1600
+LONG_RUN_PREFIX_ITERATIONS = 2
+
+
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
 
@@ -114,8 +123,10 @@ class GaussNewtonSmoother:
         that the objective prefers, kept when it lowers the objective
         (:mod:`slamedu.estimators.smoothers.gauge`: along that motion the objective is almost flat,
         one motion factor tying the run to its start, and Gauss-Newton's own steps approach it a
-        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping).
-        None: never. The default leaves every run of up to 5000 steps (every lesson's) as it was.
+        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping); and
+        from dead reckoning the start's first ``LONG_RUN_PREFIX`` steps are solved whole before the
+        later stretches are localised against their map (the first laps' loop closures solved once,
+        not left in the map for the whole-run fit). None: never. The default leaves every run of up to 5000 steps (every lesson's) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -191,9 +202,11 @@ class GaussNewtonSmoother:
         if from_dead_reckoning and (self.incremental is None or data.n_steps <= self.incremental):
             x0, stages = graph.initial_guess(), 0  # what grown_start gives, without a second graph
         elif from_dead_reckoning:
+            long_run = self.long_run is not None and data.n_steps > self.long_run and not structure.uses_dense()
             x0, stages = grown_start(self.model, data, self.incremental, wrap_residuals=self.wrap_residuals,
                                      settings=replace(settings, max_iterations=self.incremental_iterations),
-                                     progress=self.progress)
+                                     progress=self.progress, prefixes=(LONG_RUN_PREFIX,) if long_run else (),
+                                     prefix_settings=replace(settings, max_iterations=LONG_RUN_PREFIX_ITERATIONS))
         else:
             x0, stages = initial_vector(graph, initial), 0
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).

@@ -10,6 +10,8 @@ Gauss-Newton and the variational smoother both start from it.
 """
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 from tqdm import tqdm
 
@@ -17,14 +19,23 @@ from ...data import Dataset
 from ...factors import FactorGraph
 from ...linalg import SlamStructure
 from .gauss_newton_steps import Settings, optimise
+from .gauge import rigid_alignment
 from .small_problem import fused
 
 
 def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = True,
-                settings: Settings = Settings(max_iterations=10), progress: bool = False):
+                settings: Settings = Settings(max_iterations=10), progress: bool = False, prefixes=(),
+                prefix_settings: Settings = Settings(max_iterations=5)):
     """``(x0, stages)``: the start of a run from dead reckoning, built ``chunk`` steps at a time (module
     docstring), each stretch iterated by :func:`optimise` with ``settings``. A run of at most ``chunk``
-    steps (or ``chunk=None``) starts from dead reckoning itself, in 0 stages."""
+    steps (or ``chunk=None``) starts from dead reckoning itself, in 0 stages.
+
+    ``prefixes``: step counts at which, once the stretches have reached them (at the first stretch end
+    at or past each), the whole prefix so far
+    (its poses and every landmark it sees) is iterated by :func:`optimise` with ``prefix_settings`` and
+    the rigid-motion step (:mod:`~slamedu.estimators.smoothers.gauge`), on the sparse solver core: the
+    loop closures of the first laps are then solved before the later stretches are localised against
+    the map, which otherwise keeps the first lap's drift for the whole-run fit to undo (each is a stage)."""
     T, M = data.n_steps, data.n_landmarks
     whole = FactorGraph(model, data, wrap_residuals=wrap_residuals)
     if chunk is None or T <= chunk:
@@ -33,6 +44,7 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
     landmarks = np.array(whole.unpack(whole.initial_guess())[1])  # the never-seen keep the prior mean
     seen = np.zeros(M, dtype=bool)
     stages = 0
+    pending = sorted(int(p) for p in prefixes)
     local_model = model.replace(n_landmarks=None)  # a stretch's graph holds only the landmarks it sees
     for begin in tqdm(range(0, T, chunk), desc="Gauss-Newton, stretch by stretch", delay=0.5, disable=not progress):
         end = min(begin + chunk, T)
@@ -63,7 +75,26 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
         poses[begin:end], landmarks[sees[new]] = stretch_poses, stretch_landmarks[new]
         seen[sees] = True
         stages += 1
+        if pending and end >= pending[0] and end < T:  # the first stretch end at or past the next prefix
+            _solve_prefix(model, data, end, poses, landmarks, wrap_residuals, prefix_settings)
+            stages += 1
+            pending = [p for p in pending if p > end]
     return whole.pack(poses, landmarks), stages
+
+
+def _solve_prefix(model, data, end, poses, landmarks, wrap_residuals, settings):
+    """Iterate steps ``0 .. end-1`` of ``data`` and the landmarks they see as a run of their own, from
+    ``poses[:end]`` and ``landmarks``; the answer is written back into both."""
+    part, sees = _stretch(data, data.start_pose, 0, end)
+    if part is None:
+        return
+    graph = FactorGraph(model.replace(n_landmarks=None), part, wrap_residuals=wrap_residuals)
+    structure = SlamStructure(end, len(sees), part.obs_step, part.obs_landmark)
+    if structure.uses_dense():
+        return
+    point, _ = optimise(graph, structure, graph.pack(poses[:end], landmarks[sees]), settings, progress=False,
+                        align=partial(rigid_alignment, graph))
+    poses[:end], landmarks[sees] = graph.unpack(point.x)
 
 
 def _stretch(data: Dataset, start_pose, begin: int, end: int):

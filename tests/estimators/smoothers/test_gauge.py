@@ -126,3 +126,31 @@ def test_a_stretch_that_sees_nothing_is_dead_reckoned(world_and_data):
     assert stages == 6
     poses = FactorGraph(model, blind).unpack(x0)[0]
     np.testing.assert_allclose(poses[80:160], model.motion.rollout(poses[79], blind.controls[80:160]), atol=1e-12)
+
+
+def test_a_solved_prefix_gives_a_better_start(world_and_data, tight_map):
+    """With the first 100 steps solved whole (loop closures and all) before the later stretches are
+    localised against their map, the start is nearer the MAP; the prefix solve is one more stage, at the
+    first stretch end at or past 100 (step 120)."""
+    world, data = world_and_data
+    model = world.model()
+    graph = FactorGraph(model, data)
+    plain, plain_stages = grown_start(model, data, 40)
+    solved, solved_stages = grown_start(model, data, 40, prefixes=(100,))
+    assert solved_stages == plain_stages + 1
+    best = tight_map.info["objective"]
+    assert graph.objective(solved) - best < 0.5 * (graph.objective(plain) - best)
+
+
+def test_the_long_run_path_from_dead_reckoning_reaches_the_same_map(world_and_data, tight_map, monkeypatch):
+    """A 240-step run as a long run (``long_run=100``, its prefix 100 steps where the default is 1600): the
+    gauge step and, from dead reckoning, the start with its prefix solved (a stage more than the
+    stretches); the same MAP as the plain iteration's."""
+    from slamedu.estimators.smoothers import gauss_newton
+
+    monkeypatch.setattr(gauss_newton, "LONG_RUN_PREFIX", 100)
+    world, data = world_and_data
+    est = GaussNewtonSmoother(world.model(), long_run=100, incremental=40, progress=False).run(data)
+    assert est.info["incremental_stages"] == 7 and est.info["converged"]
+    best = tight_map.info["objective"]
+    assert est.info["objective"] - best <= 1e-8 * best
