@@ -126,7 +126,8 @@ class GaussNewtonSmoother:
         fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping); and
         from dead reckoning the start's first ``LONG_RUN_PREFIX`` steps are solved whole before the
         later stretches are localised against their map (the first laps' loop closures solved once,
-        not left in the map for the whole-run fit). None: never. The default leaves every run of up to 5000 steps (every lesson's) as it was.
+        not left in the map for the whole-run fit). None: never. The default leaves every run of up
+        to 5000 steps (every lesson's, and the 5000 x 200 benchmark against GTSAM) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -198,11 +199,11 @@ class GaussNewtonSmoother:
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
         settings = self._settings()
+        long_run = self.long_run is not None and data.n_steps > self.long_run and not structure.uses_dense()
         from_dead_reckoning = initial is None or (isinstance(initial, str) and initial == "dead-reckoning")
         if from_dead_reckoning and (self.incremental is None or data.n_steps <= self.incremental):
             x0, stages = graph.initial_guess(), 0  # what grown_start gives, without a second graph
         elif from_dead_reckoning:
-            long_run = self.long_run is not None and data.n_steps > self.long_run and not structure.uses_dense()
             x0, stages = grown_start(self.model, data, self.incremental, wrap_residuals=self.wrap_residuals,
                                      settings=replace(settings, max_iterations=self.incremental_iterations),
                                      progress=self.progress, prefixes=(LONG_RUN_PREFIX,) if long_run else (),
@@ -211,9 +212,7 @@ class GaussNewtonSmoother:
             x0, stages = initial_vector(graph, initial), 0
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
         fast = fused(graph) if structure.uses_dense() else None
-        align = None
-        if fast is None and self.long_run is not None and data.n_steps > self.long_run:
-            align = partial(rigid_alignment, graph)
+        align = partial(rigid_alignment, graph) if long_run else None
         point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress,
                                 align=align)
         if not found["converged"]:
