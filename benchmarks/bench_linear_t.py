@@ -87,33 +87,58 @@ The issue's table, ``--steps 8000,32000 --landmarks 100 --methods gauss-newton,v
 ``--full`` (T = 10^3, 10^4, 10^5 at M = 1000; each row in a fresh process, ``--fresh``, so that its peak memory
 is its own). The smoothers start from dead reckoning, built stretch by stretch (``--incremental``, 50 steps at
 M > 200: a lap of this circuit is some 390 steps; with 400 Gauss-Newton is unconverged after 100 iterations at
-T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it takes 10
-and 34). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU at M = 1000 (the (3 + 2M)^2
+T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it took 10
+and 34 before the long-run path below). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU at M = 1000 (the (3 + 2M)^2
 covariance), some 15 minutes for T = 10^5, so it is left out. The solver core no longer forms V = L^{-1} B whole
 (``slamedu/linalg/coupling.py``: row chunks with the landmark columns each carries, 14-18 % of the dense V at
 M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall = CPU),
 ``python benchmarks/bench_linear_t.py --full --methods gauss-newton,vi-mean-field,vi-structured``:
 
     method          T       K       iters       CPU [s]  per iter    phase-2 iter  peak [MB]
-    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1
+    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1   (1.76 s, 215.0 MB: below)
     vi-mean-field   1000    9112    7 (4+3)     2.30     0.329 s     0.499 s       112.5
     vi-structured   1000    9112    8 (4+4)     3.88     0.485 s     0.650 s       183.1
-    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8
+    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8   (3 iterations, 3.86 s, 432.0 MB)
     vi-mean-field   10000   92583   8 (4+4)     10.18    1.272 s     1.066 s       336.0
     vi-structured   10000   92583   9 (4+5)     15.47    1.718 s     2.115 s       586.6
-    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2
+    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2  (3 iterations, 28.02 s, 2814.5 MB)
     vi-mean-field   100000  926596  22 (4+18)   234.53   10.66 s     10.31 s       2667.0
     vi-structured   100000  926596  7 (4+3)     113.75   16.25 s     17.79 s       4830.5
 
     exponent        per iter, p (a + bT^p)  total CPU 10^4->10^5  phase-2 iter  memory 10^4->10^5
-    gauss-newton    0.54                    1.06                                0.83
+    gauss-newton    0.54 (0.91 now)         1.06 (0.86 now)                     0.83 (0.81 now)
     vi-mean-field   1.00                    1.36                  0.99          0.90
     vi-structured   1.07                    0.87                  0.92          0.92
 
 Against the issue's targets at T = 10^5, M = 1000 (from dead reckoning, the EKF start being out of reach):
-structured VI 114 s (target 120 s: met); Gauss-Newton 85 s (target 30 s: missed, 34 iterations: its per-iteration
-figure includes the start built stretch by stretch, spread over the iterations); the mean field 235 s (target
-60 s: missed, 18 sampled iterations against 4 at 10^4: ``slamedu/estimators/variational/natural.py`` says why).
+structured VI 114 s (target 120 s: met); Gauss-Newton 85 s then (target 30 s: missed, 34 iterations), **28 s now**
+(below); the mean field 235 s (target 60 s: missed, 18 sampled iterations against 4 at 10^4:
+``slamedu/estimators/variational/natural.py`` says why).
+
+Gauss-Newton's long-run path (``GaussNewtonSmoother(long_run=5000)``, runs of more than 5000 steps; shorter
+runs, every lesson's and the 5000 x 200 GTSAM benchmark, are as they were). Of the 34 iterations at 10^5, 30
+crept along the rigid motion of the whole solution, which one motion factor ties to the start (ten successive
+steps parallel to 1e-4, each 0.7-0.9 of the last): each point is now moved by the rigid motion the objective
+prefers (``slamedu/estimators/smoothers/gauge.py``). The start kept the first lap's drift in its map, objective
+6.80e6 against the optimum's 0.925e6: its first 1600 steps are now solved whole (2 iterations) before the later
+stretches are localised against their map, 0.99e6. And each stretch's graph holds only the landmarks it sees
+(its dense matrices were (150 + 2M)^2, 2150^2), with the fused small-problem passes: the start 28.3 s -> about
+4 s. The MAP: at 10^5 the objective 925356.2400 against 925356.3539 before (the optimum, iterated to 1e-13,
+925356.2398); pose RMSE against the truth 1.68 m against 0.71 m before, because before stopped short along the
+rigid rotation: at T = 30,000 the old iteration run to 1e-13 reaches RMSE 0.960 m, the new one 0.961 m, the old
+default 1.238 m. Rerun 24 Dec 2026 before and after in one session on the shared machine under load 4-6 (CPU
+times some 40 % above the quiet machine's: 117.93 s against 84.65 s for the same code), ``python benchmarks/bench_linear_t.py --full --methods gauss-newton``:
+
+    method          T       K       iters  CPU [s]  wall [s]  peak [MB]   (before, same session: iters, CPU, peak)
+    gauss-newton    1000    9112    6      1.76     2.94      215.0       6, 1.79, 171.3
+    gauss-newton    10000   92583   3      3.86     6.38      432.0       10, 10.57, 447.5
+    gauss-newton    100000  926596  3      28.02    39.78     2814.5      34, 117.93, 2994.0
+
+    exponents: total CPU 10^4 -> 10^5 0.86 (1.05 before), memory 0.81 (0.83), p (a + bT^p) 0.91 (0.53)
+
+At 10^5, one run timed by parts (load 3.4): 21.9 s CPU, of which the start 4.2 s, the three
+whole-run iterations 12.0 s (two factorisations, 2.5-3 s each, and the one-off block layout), the Laplace
+marginals 5.8 s.
 Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
 254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80
