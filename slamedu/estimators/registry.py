@@ -59,8 +59,9 @@ class Options:
     incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this
         many steps at a time (their ``incremental``; None: raw dead reckoning). On a circuit of M = 1000
         (a lap of some 390 steps) 400 leaves Gauss-Newton unconverged after 100 iterations at T = 1000;
-        100 converges in 6 there but takes 63 at T = 10,000, 50 converges in 10 (``benchmarks/bench_linear_t.py
-        --full`` uses 50).
+        100 converges in 6 there but takes 63 at T = 10,000, 50 converged in 10 (``benchmarks/bench_linear_t.py
+        --full`` uses 50); on Gauss-Newton's long-run path (its ``long_run``: the gauge step and the first
+        1600 steps solved whole) 3 at T = 10,000 and at 10^5.
     """
 
     n_particles: int = 200

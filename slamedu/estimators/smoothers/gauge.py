@@ -20,7 +20,11 @@ hundredths an iteration; at T = 10^5, 30 of the 34 iterations).
 first motion factor and of the observed landmarks' priors (:math:`O(M)`, a few Gauss-Newton
 iterations on a 3 x 3 system). The smoother applies it to each accepted point and keeps it only if
 the whole objective, evaluated afresh, is lower (so it is a descent step whatever the model); the
-optimum is the same one, reached without the creep.
+optimum is the same one, reached without the creep: at T = 30,000 from the same start 6 iterations
+instead of 9, to an objective 0.0096 lower (the old iteration, run on to 1e-13, reaches the same one).
+It changes where a run that stops on its tolerances stands along the rotation, and with it the pose
+RMSE against the truth: at T = 30,000 0.961 m, against 1.238 m for the old default stop and 0.960 m
+for the old iteration run to 1e-13.
 """
 from __future__ import annotations
 

@@ -7,6 +7,12 @@ sees first are the unknowns, the landmarks mapped before are held where they wer
 new stretch is localised against the map so far (which removes its heading drift) at a cost of
 O(chunk), not of the run. Incremental smoothers (iSAM) avoid the wrong optimum the same way.
 Gauss-Newton and the variational smoother both start from it.
+
+A stretch's graph holds only the landmarks it sees (the others are in none of its factors), so its
+cost does not grow with the map. Holding the mapped landmarks keeps the first lap's drift in the map
+for every later lap; ``prefixes`` solves the run so far whole at the steps named, so that the later
+stretches are localised against a map whose first loop closures are solved (Gauss-Newton's long-run
+path: the first 1600 steps, at T = 10^5, M = 1000 the start's objective 6.80e6 -> 0.99e6, the optimum 0.925e6).
 """
 from __future__ import annotations
 
