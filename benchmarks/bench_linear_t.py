@@ -95,7 +95,7 @@ M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall =
 ``python benchmarks/bench_linear_t.py --full --methods gauss-newton,vi-mean-field,vi-structured``:
 
     method          T       K       iters       CPU [s]  per iter    phase-2 iter  peak [MB]
-    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1   (1.76 s, 215.0 MB: below)
+    gauss-newton    1000    9112    6           1.34     0.223 s                   170.1   (unchanged: below)
     vi-mean-field   1000    9112    7 (4+3)     2.30     0.329 s     0.499 s       112.5
     vi-structured   1000    9112    8 (4+4)     3.88     0.485 s     0.650 s       183.1
     gauss-newton    10000   92583   10          7.33     0.733 s                   443.8   (3 iterations, 3.86 s, 432.0 MB)
@@ -130,7 +130,8 @@ default 1.238 m. Rerun 24 Dec 2026 before and after in one session on the shared
 times some 40 % above the quiet machine's: 117.93 s against 84.65 s for the same code), ``python benchmarks/bench_linear_t.py --full --methods gauss-newton``:
 
     method          T       K       iters  CPU [s]  wall [s]  peak [MB]   (before, same session: iters, CPU, peak)
-    gauss-newton    1000    9112    6      1.76     2.94      215.0       6, 1.79, 171.3
+    gauss-newton    1000    9112    6      1.35     -         171.3       6, 1.79, 171.3 (T = 1000 is not a long run;
+                                                                          this row rerun alone, ``--row``, load 3)
     gauss-newton    10000   92583   3      3.86     6.38      432.0       10, 10.57, 447.5
     gauss-newton    100000  926596  3      28.02    39.78     2814.5      34, 117.93, 2994.0
 

@@ -126,7 +126,8 @@ class GaussNewtonSmoother:
         fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping); and
         from dead reckoning the start's first ``LONG_RUN_PREFIX`` steps are solved whole before the
         later stretches are localised against their map (the first laps' loop closures solved once,
-        not left in the map for the whole-run fit). None: never. The default leaves every run of up
+        not left in the map for the whole-run fit), its small stretches by the fused passes of the
+        small-problem path. None: never. The default leaves every run of up
         to 5000 steps (every lesson's, and the 5000 x 200 benchmark against GTSAM) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
@@ -207,7 +208,8 @@ class GaussNewtonSmoother:
             x0, stages = grown_start(self.model, data, self.incremental, wrap_residuals=self.wrap_residuals,
                                      settings=replace(settings, max_iterations=self.incremental_iterations),
                                      progress=self.progress, prefixes=(LONG_RUN_PREFIX,) if long_run else (),
-                                     prefix_settings=replace(settings, max_iterations=LONG_RUN_PREFIX_ITERATIONS))
+                                     prefix_settings=replace(settings, max_iterations=LONG_RUN_PREFIX_ITERATIONS),
+                                     fused_stretches=long_run)
         else:
             x0, stages = initial_vector(graph, initial), 0
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).

@@ -31,7 +31,7 @@ from .small_problem import fused
 
 def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = True,
                 settings: Settings = Settings(max_iterations=10), progress: bool = False, prefixes=(),
-                prefix_settings: Settings = Settings(max_iterations=5)):
+                prefix_settings: Settings = Settings(max_iterations=5), fused_stretches: bool = False):
     """``(x0, stages)``: the start of a run from dead reckoning, built ``chunk`` steps at a time (module
     docstring), each stretch iterated by :func:`optimise` with ``settings``. A run of at most ``chunk``
     steps (or ``chunk=None``) starts from dead reckoning itself, in 0 stages.
@@ -41,7 +41,10 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
     (its poses and every landmark it sees) is iterated by :func:`optimise` with ``prefix_settings`` and
     the rigid-motion step (:mod:`~slamedu.estimators.smoothers.gauge`), on the sparse solver core: the
     loop closures of the first laps are then solved before the later stretches are localised against
-    the map, which otherwise keeps the first lap's drift for the whole-run fit to undo (each is a stage)."""
+    the map, which otherwise keeps the first lap's drift for the whole-run fit to undo (each is a stage).
+    ``fused_stretches``: the stretches small enough for the dense path use the fused small-problem passes
+    (:mod:`~slamedu.estimators.smoothers.small_problem`; the same values to rounding, about half the time;
+    off by default so that the runs that start here, lesson 8's, stay as they were to the last digit)."""
     T, M = data.n_steps, data.n_landmarks
     whole = FactorGraph(model, data, wrap_residuals=wrap_residuals)
     if chunk is None or T <= chunk:
@@ -73,7 +76,7 @@ def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = 
         unseen = np.ones(M, dtype=bool)
         unseen[sees] = False
         offset = 0.5 * graph.prior_scale ** 2 * float(((landmarks[unseen] - model.landmark_prior_mean) ** 2).sum())
-        fast = fused(graph) if structure.uses_dense() else None  # the fused passes on small stretches
+        fast = fused(graph) if fused_stretches and structure.uses_dense() else None
         point, _ = optimise(_Held(graph if fast is None else fast, x, free, offset), structure, x[free], settings,
                             progress=False)
         x[free] = point.x

@@ -154,3 +154,11 @@ def test_the_long_run_path_from_dead_reckoning_reaches_the_same_map(world_and_da
     assert est.info["incremental_stages"] == 7 and est.info["converged"]
     best = tight_map.info["objective"]
     assert est.info["objective"] - best <= 1e-8 * best
+
+
+def test_the_fused_stretches_give_the_same_start(world_and_data):
+    world, data = world_and_data
+    model = world.model()
+    plain, _ = grown_start(model, data, 40)
+    fast, _ = grown_start(model, data, 40, fused_stretches=True)
+    np.testing.assert_allclose(fast, plain, atol=1e-6)
