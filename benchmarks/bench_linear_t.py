@@ -111,9 +111,9 @@ M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall =
     vi-structured   1.07                    0.87                  0.92          0.92
 
 Against the issue's targets at T = 10^5, M = 1000 (from dead reckoning, the EKF start being out of reach):
-structured VI 114 s (target 120 s: met); Gauss-Newton 85 s then (target 30 s: missed, 34 iterations), **28 s now**
-(below); the mean field 235 s (target 60 s: missed, 18 sampled iterations against 4 at 10^4:
-``slamedu/estimators/variational/natural.py`` says why).
+structured VI 114 s (target 120 s: met); Gauss-Newton 85 s then (target 30 s: missed, 34
+iterations), now 28-31 s on the loaded machine and 22 s timed by parts (below); the mean field 235 s (target
+60 s: missed, 18 sampled iterations against 4 at 10^4: ``slamedu/estimators/variational/natural.py`` says why).
 
 Gauss-Newton's long-run path (``GaussNewtonSmoother(long_run=5000)``, runs of more than 5000 steps; shorter
 runs, every lesson's and the 5000 x 200 GTSAM benchmark, are as they were). Of the 34 iterations at 10^5, 30
@@ -126,20 +126,24 @@ stretches are localised against their map, 0.99e6. And each stretch's graph hold
 4 s. The MAP: at 10^5 the objective 925356.2400 against 925356.3539 before (the optimum, iterated to 1e-13,
 925356.2398); pose RMSE against the truth 1.68 m against 0.71 m before, because before stopped short along the
 rigid rotation: at T = 30,000 the old iteration run to 1e-13 reaches RMSE 0.960 m, the new one 0.961 m, the old
-default 1.238 m. Rerun 24 Dec 2026 before and after in one session on the shared machine under load 4-6 (CPU
-times some 40 % above the quiet machine's: 117.93 s against 84.65 s for the same code), ``python benchmarks/bench_linear_t.py --full --methods gauss-newton``:
+default 1.238 m. Measured 24 Dec 2026 on the shared machine, ``python benchmarks/bench_linear_t.py --full
+--methods gauss-newton``, before (the code before the long-run path, under load 4-6: CPU times some 40 % above
+the quiet machine's, 117.93 s against 84.65 s) and after:
 
     method          T       K       iters  CPU [s]  wall [s]  peak [MB]   (before, same session: iters, CPU, peak)
-    gauss-newton    1000    9112    6      1.35     -         171.3       6, 1.79, 171.3 (T = 1000 is not a long run;
-                                                                          this row rerun alone, ``--row``, load 3)
-    gauss-newton    10000   92583   3      3.86     6.38      432.0       10, 10.57, 447.5
-    gauss-newton    100000  926596  3      28.02    39.78     2814.5      34, 117.93, 2994.0
+    gauss-newton    1000    9112    6      1.17     1.13      171.3       6, 1.79, 171.3 (T = 1000 is not a long run)
+    gauss-newton    10000   92583   3      3.49     3.57      432.4       10, 10.57, 447.5
+    gauss-newton    100000  926596  3      31.39    51.33     2813.1      34, 117.93, 2994.0
 
-    exponents: total CPU 10^4 -> 10^5 0.86 (1.05 before), memory 0.81 (0.83), p (a + bT^p) 0.91 (0.53)
+(the final code, rerun at load 2.4-3.2, wall 51 s against 31 s CPU in the 10^5 row; the same long-run path
+right after the before run gave 3.86 s at 10^4 and 28.02 s, 2814.5 MB at 10^5.)
+
+    exponents: total CPU 10^4 -> 10^5 0.95 (1.05 before), memory 0.81 (0.83), p (a + bT^p) 0.98 (0.53)
 
 At 10^5, one run timed by parts (load 3.4): 21.9 s CPU, of which the start 4.2 s, the three
 whole-run iterations 12.0 s (two factorisations, 2.5-3 s each, and the one-off block layout), the Laplace
 marginals 5.8 s.
+
 Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
 254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80
