@@ -87,9 +87,9 @@ The issue's table, ``--steps 8000,32000 --landmarks 100 --methods gauss-newton,v
 ``--full`` (T = 10^3, 10^4, 10^5 at M = 1000; each row in a fresh process, ``--fresh``, so that its peak memory
 is its own). The smoothers start from dead reckoning, built stretch by stretch (``--incremental``, 50 steps at
 M > 200: a lap of this circuit is some 390 steps; with 400 Gauss-Newton is unconverged after 100 iterations at
-T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it took 10
-and 34 before the long-run path below). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms CPU at M = 1000 (the (3 + 2M)^2
-covariance), some 15 minutes for T = 10^5, so it is left out. The solver core no longer forms V = L^{-1} B whole
+T = 1000, with 100 it takes 63 iterations at T = 10^4 and is unconverged after 100 at 10^5, with 50 it took
+10 and 34 before the long-run path below). EKF-SLAM cannot start them at that size: its step costs 7.4-9.7 ms
+CPU at M = 1000 (the (3 + 2M)^2 covariance), some 15 minutes for T = 10^5, so it is left out. The solver core no longer forms V = L^{-1} B whole
 (``slamedu/linalg/coupling.py``: row chunks with the landmark columns each carries, 14-18 % of the dense V at
 M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall = CPU),
 ``python benchmarks/bench_linear_t.py --full --methods gauss-newton,vi-mean-field,vi-structured``:
@@ -98,10 +98,10 @@ M = 1000). Measured 24 Dec 2026 on the shared 2-core machine, quiet then (wall =
     gauss-newton    1000    9112    6           1.34     0.223 s                   170.1   (unchanged: below)
     vi-mean-field   1000    9112    7 (4+3)     2.30     0.329 s     0.499 s       112.5
     vi-structured   1000    9112    8 (4+4)     3.88     0.485 s     0.650 s       183.1
-    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8   (3 iterations, 3.86 s, 432.0 MB)
+    gauss-newton    10000   92583   10          7.33     0.733 s                   443.8   (now 3 iterations, 3.49 s, 432.4 MB)
     vi-mean-field   10000   92583   8 (4+4)     10.18    1.272 s     1.066 s       336.0
     vi-structured   10000   92583   9 (4+5)     15.47    1.718 s     2.115 s       586.6
-    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2  (3 iterations, 28.02 s, 2814.5 MB)
+    gauss-newton    100000  926596  34          84.65    2.49 s                    2991.2  (now 3, 31.39 s, 2813.1 MB)
     vi-mean-field   100000  926596  22 (4+18)   234.53   10.66 s     10.31 s       2667.0
     vi-structured   100000  926596  7 (4+3)     113.75   16.25 s     17.79 s       4830.5
 
