@@ -36,6 +36,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import replace
+from functools import partial
 
 import numpy as np
 from scipy import sparse
@@ -47,6 +48,7 @@ from ...factors import FactorGraph, initial_vector
 from ...models import SlamModel
 from ...validation import choice, finite_array, positive_int, positive_scalar
 from .gauss_newton_steps import STRATEGIES, Settings, optimise
+from .gauge import rigid_alignment
 from .initialisation import grown_start
 from .small_problem import fused
 from .. import posteriors
@@ -56,6 +58,15 @@ from ..results import GaussNewtonInfo
 from ...linalg import SlamStructure
 from ...association import STRATEGIES as ASSOCIATIONS
 from . import reassociation
+
+#: On the long-run path (``long_run``) from dead reckoning, the stretches' prefix of this many steps is
+#: solved whole, ``LONG_RUN_PREFIX_ITERATIONS`` iterations, before the later stretches are localised
+#: against its map (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`'s ``prefixes``).
+#: Measured on the circuit of T = 10^5, M = 1000 (a lap some 390 steps): the start's objective 6.80e6
+#: -> 0.99e6 (the optimum 0.925e6), the whole-run iterations 10 -> 3.
+LONG_RUN_PREFIX = 1600
+LONG_RUN_PREFIX_ITERATIONS = 2
+
 
 class GaussNewtonSmoother:
     r"""MAP smoothing of the whole run (dogleg, Levenberg-Marquardt or plain Gauss-Newton), with Laplace marginals.
@@ -106,6 +117,18 @@ class GaussNewtonSmoother:
         two sparse products and two banded solves, a factorisation the :math:`O(TM^2)` Schur
         complement; convergence is always confirmed on a fresh factorisation. False: factorise at
         every iteration.
+    long_run : int or None
+        A run of more than this many steps (above the dense limit) takes the long-run path:
+        every point the iteration reaches is also moved by the rigid motion of the whole solution
+        that the objective prefers, kept when it lowers the objective
+        (:mod:`slamedu.estimators.smoothers.gauge`: along that motion the objective is almost flat,
+        one motion factor tying the run to its start, and Gauss-Newton's own steps approach it a
+        fixed fraction at a time: at T = 10^5, M = 1000, 34 iterations, 30 of them creeping); and
+        from dead reckoning the start's first ``LONG_RUN_PREFIX`` steps are solved whole before the
+        later stretches are localised against their map (the first laps' loop closures solved once,
+        not left in the map for the whole-run fit), its small stretches by the fused passes of the
+        small-problem path. None: never. The default leaves every run of up
+        to 5000 steps (every lesson's, and the 5000 x 200 benchmark against GTSAM) as it was.
     wrap_residuals : bool
         Wrap the heading residual of the motion factors (the bearing residual is always
         wrapped). ``False`` reproduces the seed notebook, for teaching.
@@ -142,7 +165,7 @@ class GaussNewtonSmoother:
                  incremental: int | None = 400, incremental_iterations: int = 10,
                  reuse_factorisation: bool = True, association: str = "known", association_gate: float = 0.99,
                  landmark_life=None, max_association_rounds: int = reassociation.MAX_ROUNDS,
-                 association_loss: str | None = "cauchy"):
+                 association_loss: str | None = "cauchy", long_run: int | None = 5000):
         self.model = base.model(model)
         reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
                                 association_loss)
@@ -157,6 +180,7 @@ class GaussNewtonSmoother:
         self.initial_radius = None if initial_radius is None else positive_scalar("initial_radius", initial_radius)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
         self.incremental_iterations = positive_int("incremental_iterations", incremental_iterations)
+        self.long_run = None if long_run is None else positive_int("long_run", long_run)
         self.wrap_residuals = bool(wrap_residuals)
         self.progress = bool(progress)
         self.reuse_factorisation = bool(reuse_factorisation)
@@ -176,18 +200,23 @@ class GaussNewtonSmoother:
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         structure = SlamStructure(graph.n_steps, graph.n_landmarks, data.obs_step, data.obs_landmark)
         settings = self._settings()
+        long_run = self.long_run is not None and data.n_steps > self.long_run and not structure.uses_dense()
         from_dead_reckoning = initial is None or (isinstance(initial, str) and initial == "dead-reckoning")
         if from_dead_reckoning and (self.incremental is None or data.n_steps <= self.incremental):
             x0, stages = graph.initial_guess(), 0  # what grown_start gives, without a second graph
         elif from_dead_reckoning:
             x0, stages = grown_start(self.model, data, self.incremental, wrap_residuals=self.wrap_residuals,
                                      settings=replace(settings, max_iterations=self.incremental_iterations),
-                                     progress=self.progress)
+                                     progress=self.progress, prefixes=(LONG_RUN_PREFIX,) if long_run else (),
+                                     prefix_settings=replace(settings, max_iterations=LONG_RUN_PREFIX_ITERATIONS),
+                                     fused_stretches=long_run)
         else:
             x0, stages = initial_vector(graph, initial), 0
         # Small problems: the fused residuals and normal equations (same values, a fraction of the calls).
         fast = fused(graph) if structure.uses_dense() else None
-        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress)
+        align = partial(rigid_alignment, graph) if long_run else None
+        point, found = optimise(graph if fast is None else fast, structure, x0, settings, progress=self.progress,
+                                align=align)
         if not found["converged"]:
             warnings.warn(f"GaussNewtonSmoother: not converged in {found['iterations']} iterations "
                           f"(objective {found['objective']:.6g}): {found['stop_reason']}", RuntimeWarning, stacklevel=2)

@@ -58,6 +58,17 @@ from ...validation import all_finite
 STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 
 
+#: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
+MAX_LAMBDA = 1e16
+#: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
+MIN_RADIUS = 1e-12
+#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
+#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
+CG_TOLERANCE = 1e-3
+#: ... within this many iterations (``Settings.max_cg_iterations``); otherwise H is factorised afresh.
+MAX_CG_ITERATIONS = 8
+
+
 @dataclass(frozen=True)
 class Settings:
     """How :func:`optimise` iterates (the options of :class:`GaussNewtonSmoother`, which documents
@@ -71,17 +82,7 @@ class Settings:
     max_lambda_decrease: float = 10.0
     initial_radius: float | None = None
     reuse_factorisation: bool = True
-#: Above this damping (LM) no step decreases the objective any more: the iteration has stalled.
-MAX_LAMBDA = 1e16
-#: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
-MIN_RADIUS = 1e-12
-#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
-#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
-CG_TOLERANCE = 1e-3
-#: ... within this many iterations; otherwise H is factorised afresh.
-MAX_CG_ITERATIONS = 8
-
-
+    max_cg_iterations: int = MAX_CG_ITERATIONS
 def diverged(what, iteration):
     return FloatingPointError(
         f"GaussNewtonSmoother diverged: {what} is not finite at iteration {iteration}. Hint: a "
@@ -140,14 +141,14 @@ class _Point:
             self._hessian = (self.jacobian.T @ self.jacobian).tocsr()
         return self._hessian
 
-    def newton(self, preconditioner=None):
+    def newton(self, preconditioner=None, max_cg_iterations=MAX_CG_ITERATIONS):
         """The Gauss-Newton step :math:`-H^{-1} g` (once). With ``preconditioner`` (an earlier point's
         factor) it is first sought by preconditioned conjugate gradients; if they do not reach
-        ``CG_TOLERANCE`` in ``MAX_CG_ITERATIONS``, H is factorised here."""
+        ``CG_TOLERANCE`` in ``max_cg_iterations``, H is factorised here."""
         if self.gn_step is None and preconditioner is not None:
             jac = self.jacobian  # (a factorisation is reused only above the dense limit: J is sparse here)
             step, iterations, ok = preconditioned_cg(lambda v: jac.T @ (jac @ v), -self.gradient, preconditioner.solve,
-                                        CG_TOLERANCE, MAX_CG_ITERATIONS)
+                                        CG_TOLERANCE, max_cg_iterations)
             self.cg_iterations = iterations
             if ok:
                 self.gn_step, self.by_cg = step, True
@@ -188,10 +189,10 @@ class _Point:
     def model_decrease(self, step):
         return -float(self.gradient @ step) - 0.5 * self.curvature(step)
 
-    def converged(self, tolerance, gradient_tolerance, preconditioner=None):
+    def converged(self, tolerance, gradient_tolerance, preconditioner=None, max_cg_iterations=MAX_CG_ITERATIONS):
         if self.scaled_gradient > gradient_tolerance:
             return False
-        self.newton(preconditioner)
+        self.newton(preconditioner, max_cg_iterations)
         passed = self.predicted <= tolerance * max(self.objective, 1.0)
         if passed and self.factor is None:
             # Only an exact step may say "converged" (and the Laplace step needs H factorised here).
@@ -229,8 +230,13 @@ def preconditioned_cg(matvec, rhs, precondition, tolerance, max_iterations):
     return x, max_iterations, False
 
 
-def optimise(graph, structure, x, settings: Settings, progress=True):
-    """Minimise ``graph.objective`` from ``x``: ``(point at the answer, info)``; see the module docstring."""
+def optimise(graph, structure, x, settings: Settings, progress=True, align=None):
+    """Minimise ``graph.objective`` from ``x``: ``(point at the answer, info)``; see the module docstring.
+
+    ``align``: None, or a map ``x -> x'`` along directions the objective is almost flat in (the rigid
+    motion of the whole solution, :func:`~slamedu.estimators.smoothers.gauge.rigid_alignment`), tried at
+    the start and after each step taken; its point replaces the step's when its objective is lower
+    (``info["n_aligned"]`` counts those)."""
     strategy = settings.strategy
     tol, gtol = settings.tolerance, settings.gradient_tolerance
     max_iterations = settings.max_iterations
@@ -240,14 +246,19 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
     # systems are refactorised; small problems are cheaper to refactorise than to iterate on).
     reuse = (settings.reuse_factorisation and strategy != "levenberg-marquardt"
              and not structure.uses_dense())
-    last_factor, cg_steps, cg_iterations = None, 0, 0
-    point = _Point(graph, structure, np.array(x, dtype=float), 0)
+    last_factor, cg_steps, cg_iterations, n_aligned = None, 0, 0, 0
+    x = np.array(x, dtype=float)
+    residuals = None
+    if align is not None:
+        x, residuals, moved = _aligned(graph, align, x, graph.residuals(x))
+        n_aligned += moved
+    point = _Point(graph, structure, x, 0, residuals)
     objectives, lambdas, radii = [point.objective], [], []
     n_rejected, first_count = 0, structure.n_factorisations
     converged, reason = False, ""
     bar = tqdm(total=max_iterations, desc="Gauss-Newton", delay=0.5) if progress else None  # (no setup cost otherwise)
     for iteration in range(max_iterations + 1):
-        if point.converged(tol, gtol, last_factor):
+        if point.converged(tol, gtol, last_factor, settings.max_cg_iterations):
             converged = True
             reason = (f"converged: scaled gradient {point.scaled_gradient:.2g} <= {gtol:g} and predicted "
                       f"decrease {point.predicted:.2g} <= {tol:g} x max(objective, 1)")
@@ -259,7 +270,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
             break
         stalled = False
         if strategy == "none":
-            step = point.newton(last_factor)
+            step = point.newton(last_factor, settings.max_cg_iterations)
             trial_x = point.x + step
             trial_residuals = graph.residuals(trial_x)
             trial_objective = graph.objective_of(trial_residuals)
@@ -267,7 +278,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
                 raise diverged("the objective", iteration + 1)
             lambdas.append(0.0)
         elif strategy == "dogleg":
-            gn = point.newton(last_factor)
+            gn = point.newton(last_factor, settings.max_cg_iterations)
             d = point.scale
             q_gn = np.linalg.norm(d * gn)
             if radius is None:
@@ -329,6 +340,9 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
             last_factor = point.factor
         cg_steps += point.by_cg
         cg_iterations += point.cg_iterations
+        if align is not None:
+            trial_x, trial_residuals, moved = _aligned(graph, align, trial_x, trial_residuals)
+            n_aligned += moved
         point = _Point(graph, structure, trial_x, iteration + 1, trial_residuals)
         objectives.append(point.objective)
         if progress:
@@ -342,7 +356,7 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
         "iterations": len(objectives) - 1, "converged": converged, "stop_reason": reason,
         "strategy": strategy, "objective_history": np.array(objectives), "lambda_history": np.array(lambdas),
         "n_rejected": n_rejected, "n_factorisations": structure.n_factorisations - first_count,
-        "n_cg_steps": cg_steps, "cg_iterations": cg_iterations,
+        "n_cg_steps": cg_steps, "cg_iterations": cg_iterations, "n_aligned": n_aligned,
         "gradient_norm": float(np.abs(point.gradient).max()) if len(point.x) else 0.0,
         "scaled_gradient": point.scaled_gradient, "predicted_decrease": point.predicted,
         "x": point.x, "objective": point.objective,
@@ -350,6 +364,17 @@ def optimise(graph, structure, x, settings: Settings, progress=True):
     if strategy == "dogleg":
         info["radius_history"] = np.array(radii)
     return point, info
+
+
+def _aligned(graph, align, x, residuals):
+    """``(x, residuals, moved)``: ``align(x)`` and its residuals if its objective is below that of ``x``, else ``x``."""
+    candidate = align(x)
+    if candidate is x:
+        return x, residuals, False
+    candidate_residuals = graph.residuals(candidate)
+    if graph.objective_of(candidate_residuals) < graph.objective_of(residuals):
+        return candidate, candidate_residuals, True
+    return x, residuals, False
 
 
 def _dogleg(q_gn_vec, q_gn, q_sd, g_scaled, radius):
