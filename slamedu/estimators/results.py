@@ -222,6 +222,8 @@ class VariationalInfo(SmootherInfo):
     and its gradient were evaluated (line search included; the second phase of the mean field is
     the sampled one, each evaluation costing O(S(T + K))); structured and full-rank fits add ``predicted_gains``, ``gain_history``,
     ``step_lengths`` and ``gauss_newton_fallbacks`` (:func:`~slamedu.estimators.variational.gaussian_vi.fit_gaussian_vi`);
+    the mean field's natural fit adds the same three for its sampled phase and ``extrapolated``, the iterations of
+    that phase (1-based) whose jump ahead was kept (:func:`~slamedu.estimators.variational.natural.extrapolation`);
     Adam adds ``learning_rate``, ``gradient_test`` and ``gradient_test_threshold``
     (:func:`~slamedu.estimators.variational.adam.fit_adam`).
     """
@@ -237,6 +239,7 @@ class VariationalInfo(SmootherInfo):
     predicted_gains: tuple = None
     gain_history: np.ndarray = None
     step_lengths: np.ndarray = None
+    extrapolated: tuple = None
     gauss_newton_fallbacks: int = None
     learning_rate: float = None
     gradient_test: np.ndarray = None

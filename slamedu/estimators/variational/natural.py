@@ -114,9 +114,12 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     cpu = time.process_time()
     trace = []  # the sampled phase's accepted steps (the mean field's): (length, gain, predicted)
     for eps, tolerance in phases_to_run:
-        done, converged, evaluated = natural_phase(smoother, graph, family, eps, history, bar,
-                                                   smoother.max_iterations - iterations, tolerance,
-                                                   trace if eps.any() else None)
+        sampled_phase = bool(eps.any())
+        done, converged, evaluated, jumps = natural_phase(
+            smoother, graph, family, eps, history, bar, smoother.max_iterations - iterations, tolerance,
+            trace if sampled_phase else None, extrapolate=sampled_phase and smoother.extrapolate)
+        if sampled_phase:
+            fit_info["extrapolated"] = jumps
         iterations += done
         phases.append(done)
         evaluations.append(evaluated)
@@ -144,49 +147,123 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
     return history, iterations, converged, {"evaluations": tuple(evaluations), **fit_info}, sampled_from
 
-def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None):
+#: The mean field's phase-2 extrapolation (:func:`extrapolation`, see the module docstring): two consecutive
+#: steps must point the same way (cosine at least this) and shrink by a ratio in this range.
+EXTRAPOLATION_ALIGNMENT = 0.99
+EXTRAPOLATION_RATIOS = (0.5, 0.95)  # below: the plain iteration converges fast; above: at most 38 steps ahead
+#: The jump, in geometric remainders rho / (1 - rho) of the last step: two (see :func:`extrapolation`).
+EXTRAPOLATION_FACTOR = 2.0
+
+
+def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None, extrapolate=False):
     """One phase of natural steps on the fixed ``eps``; ``trace`` (a list) gets ``(length, gain, predicted)``
-    of every accepted step."""
+    of every accepted step. ``extrapolate`` (the mean field's sampled phase): try the jump of
+    :func:`extrapolation` where the last two iterations allow it. Returns ``(iterations, converged,
+    evaluations, extrapolated)``, the last the iterations (1-based) whose jump was kept."""
     current, evaluated = evaluate(smoother, graph, family, eps), 1  # evaluated: calls of _evaluate
     if current is None:
         raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
     history.append(current.elbo)
-    converged, iteration = False, 0
+    converged, iteration, steps, extrapolated = False, 0, [], []
     for iteration in range(1, budget + 1):
         before = family.snapshot()
-        family.update_curvature(current.jtj, current.corrections, current.delta)
-        # The mean step is judged against the ELBO at the *new* precision and the old mean, so
-        # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
-        reference, evaluated = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj), evaluated + 1
-        if reference is None:
-            family.restore(before)
-            reference = current
-        # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
-        direction = family.mean_step(reference.grad, reference.jtj)
-        slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
-        accepted, length = None, 1.0
-        for _ in range(30):
-            family.mean = before[0] + length * direction
-            candidate, evaluated = evaluate(smoother, graph, family, eps), evaluated + 1
-            if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
-                accepted = candidate
-                break
-            length *= 0.5
-        if accepted is None:  # no step raises the (deterministic) objective: the mean is optimal
-            family.mean = before[0]
-            history.append(reference.elbo)
+        step, jump = None, extrapolation(family, steps) if extrapolate else None
+        if jump is not None:  # jump, then one plain iteration from there; kept only if it ends above `current`
+            steps.clear()
+            family.mean, family.precision = jump
+            start = evaluate(smoother, graph, family, eps)
+            evaluated += 1
+            if start is not None:
+                step = _iteration(smoother, graph, family, eps, start, tolerance)
+                evaluated += step.evaluated
+                if step.accepted is None or step.accepted.elbo <= current.elbo:
+                    step = None
+            if step is None:
+                family.restore(before)
+            else:  # the plain step from the jump starts the next pair
+                extrapolated.append(iteration)
+                steps.append((family.mean - jump[0], np.log(family.precision / jump[1])))
+        if step is None:
+            step = _iteration(smoother, graph, family, eps, current, tolerance)
+            evaluated += step.evaluated
+            if step.accepted is not None and extrapolate:
+                steps.append((family.mean - before[0], np.log(family.precision / before[1])))
+        if step.accepted is None:  # no step raises the (deterministic) objective: the mean is optimal
+            history.append(step.reference.elbo)
             converged = True
             break
-        gain = accepted.elbo - reference.elbo
-        predicted = length * slope - 0.5 * length**2 * curvature  # the quadratic model's gain
-        current = accepted
+        gain = step.accepted.elbo - step.reference.elbo
+        predicted = step.length * step.slope - 0.5 * step.length**2 * step.curvature  # the quadratic model's gain
+        current = step.accepted
         if trace is not None:
-            trace.append((length, gain, predicted))
+            trace.append((step.length, gain, predicted))
         history.append(current.elbo)
         bar.update(1)
         bar.set_postfix(elbo=f"{current.elbo:.2f}")
         scale = tolerance * (1.0 + abs(current.elbo))
-        if abs(gain) <= scale and abs(predicted) <= scale:
+        # an iteration that jumped is never the last: the test is passed by a plain one
+        if abs(gain) <= scale and abs(predicted) <= scale and not (extrapolated and extrapolated[-1] == iteration):
             converged = True
             break
-    return iteration, converged, evaluated
+    return iteration, converged, evaluated, tuple(extrapolated)
+
+
+def _iteration(smoother, graph, family, eps, current, tolerance):
+    """One plain iteration from ``current`` (the evaluation at the family's mean and precision): the
+    precision update, then the mean's Gauss-Newton step with backtracking on its length, which gives up once
+    the linear model's gain ``length * slope`` is below ``tolerance * (1 + |ELBO|)`` (what the stopping test
+    counts as nothing). The family is left at the accepted step (or, when none raises the ELBO, at the old mean
+    and the new precision)."""
+    start = family.mean.copy()
+    snapshot = family.snapshot()
+    family.update_curvature(current.jtj, current.corrections, current.delta)
+    # The mean step is judged against the ELBO at the *new* precision and the old mean, so
+    # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
+    reference, evaluated = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj), 1
+    if reference is None:
+        family.restore(snapshot)
+        reference = current
+    # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
+    direction = family.mean_step(reference.grad, reference.jtj)
+    slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
+    accepted, length = None, 1.0
+    negligible = tolerance * (1.0 + abs(reference.elbo))
+    for _ in range(30):
+        family.mean = start + length * direction
+        candidate = evaluate(smoother, graph, family, eps)
+        evaluated += 1
+        if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
+            accepted = candidate
+            break
+        if length * slope <= negligible:  # no shorter step can gain what the stopping test counts: the mean is optimal
+            break
+        length *= 0.5
+    if accepted is None:
+        family.mean = start
+    return SimpleNamespace(reference=reference, accepted=accepted, length=length, slope=slope, curvature=curvature,
+                           evaluated=evaluated)
+
+
+def extrapolation(family, steps):
+    r"""The jump ``(mean, precision)`` to the limit of the last two iterations' geometric sequence, or None.
+
+    ``steps``: the plain iterations' changes :math:`(\Delta\mu, \Delta\log\lambda)` since the last jump. When
+    the last two point the same way (in standard deviations of q and in :math:`\log\lambda`: cosine at least
+    :data:`EXTRAPOLATION_ALIGNMENT`) and the second is a fraction :math:`\rho` of the first
+    (:data:`EXTRAPOLATION_RATIOS`), the iteration is converging linearly along one mode, and the rest of
+    its geometric series, :math:`\rho/(1-\rho)` times the last step, is added to the mean and to
+    :math:`\log\lambda` (the squared-extrapolation, SQUAREM, step of Varadhan and Roland 2008 for such a
+    sequence)."""
+    if len(steps) < 2:
+        return None
+    scale = np.sqrt(family.precision)
+    (mean_1, log_1), (mean_2, log_2) = steps[-2:]
+    first, second = np.concatenate([mean_1 * scale, log_1]), np.concatenate([mean_2 * scale, log_2])
+    norms = np.linalg.norm(first) * np.linalg.norm(second)
+    if not norms > 0:
+        return None
+    ratio = np.linalg.norm(second) / np.linalg.norm(first)
+    if float(first @ second) < EXTRAPOLATION_ALIGNMENT * norms or not EXTRAPOLATION_RATIOS[0] <= ratio <= EXTRAPOLATION_RATIOS[1]:
+        return None
+    ahead = EXTRAPOLATION_FACTOR * ratio / (1.0 - ratio)
+    return family.mean + ahead * mean_2, family.precision * np.exp(ahead * log_2)

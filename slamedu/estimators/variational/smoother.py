@@ -137,6 +137,9 @@ class VariationalSmoother:
     association, association_gate, landmark_life, max_association_rounds, association_loss : unknown
         association as :class:`GaussNewtonSmoother`'s (:mod:`slamedu.estimators.smoothers.reassociation`:
         each step re-associated with the Laplace covariance at q's mean).
+    extrapolate : natural optimizer, mean field: jump ahead along the mean and precision's joint mode when the
+        sampled phase converges linearly (:func:`~slamedu.estimators.variational.natural.extrapolation`; the same
+        optimum in fewer iterations on long runs). ``False``: the plain iteration.
     How the natural optimizer takes the expectations over q follows from the family: the mean field by
     Monte Carlo averages over fixed antithetic samples, so that it reaches its exact optimum; the
     structured and full-rank families by exactly sparse Gaussian VI
@@ -160,7 +163,8 @@ class VariationalSmoother:
                  tolerance: float | None = None, window: int = 100, seed: int = 0,
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400,
                  association: str = "known", association_gate: float = 0.99, landmark_life=None,
-                 max_association_rounds: int = reassociation.MAX_ROUNDS, association_loss: str | None = "cauchy"):
+                 max_association_rounds: int = reassociation.MAX_ROUNDS, association_loss: str | None = "cauchy",
+                 extrapolate: bool = True):
         self.model = base.model(model)
         reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
                                 association_loss)
@@ -186,6 +190,7 @@ class VariationalSmoother:
         self.progress = bool(progress)
         self.wrap_residuals = bool(wrap_residuals)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
+        self.extrapolate = bool(extrapolate)
 
     # --- the public entry points -----------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
