@@ -107,12 +107,13 @@ class GaussianFamily:
         r"""The new precision: the Gauss-Newton curvature at the mean, :math:`J(\mu)^\top J(\mu)`, by default."""
         return self.restrict(jtj)
 
-    def quadratic_control(self, delta, eps, jtj) -> float:
+    def quadratic_control(self, delta, eps, jtj, jtj_delta=None) -> float:
         r"""A zero-mean control variate for the Monte Carlo :math:`\mathbb E_q[\log p]`.
 
         With :math:`\Lambda = J^\top J` the quadratic model's
         :math:`\delta^\top J^\top J \delta = \lVert\varepsilon\rVert^2`, whose mean is exactly
-        :math:`n`: this is the "log p - log q" estimator, nearly constant when q fits.
+        :math:`n`: this is the "log p - log q" estimator, nearly constant when q fits. ``jtj_delta``:
+        :math:`J^\top J\,\delta_s` for each row of ``delta``, when already computed.
         """
         return 0.5 * (np.einsum("si,si->", eps, eps) / len(eps) - self.n_vars)
 
@@ -197,9 +198,10 @@ class MeanField(GaussianFamily):
     def release_workspace(self):
         self._structure = None
 
-    def quadratic_control(self, delta, eps, jtj):
+    def quadratic_control(self, delta, eps, jtj, jtj_delta=None):
         # The quadratic model's expectation is exact for the diagonal: sampled minus exact.
-        sampled = np.einsum("si,si->", delta, (jtj @ delta.T).T) / len(delta)
+        jtj_delta = (jtj @ delta.T).T if jtj_delta is None else jtj_delta
+        sampled = np.einsum("si,si->", delta, jtj_delta) / len(delta)
         return 0.5 * (sampled - float(jtj.diagonal() @ (1.0 / self.precision)))
 
     def curvature(self, jtj, corrections, delta):

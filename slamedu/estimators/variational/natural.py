@@ -8,15 +8,28 @@ with backtracking on its length) and for the structured and full-rank families e
 the ELBO and of what a step needs; :func:`log_joint_and_grad` the batched torch evaluation of the log joint.
 Each function takes the smoother whose settings it reads (``n_samples``, ``tolerance``, ``seed``, ``device``, ...).
 
-Why the mean field's phase 2 takes more iterations on longer runs (4, 5, 9, 15 at T = 4k, 8k, 16k, 32k, M = 100;
-diagnosed, not fixed). Each iteration updates the precision, then steps the mean. The precision update gains
-little (0.003-0.07 nats at T = 8,000) but it rescales the fixed samples' offsets
-:math:`\delta_s = \varepsilon_s / \sqrt\lambda`, which moves the sample-average objective's optimum in the
-mean; the mean then chases it, and its gain falls by only 0.35-0.45 per iteration (``info["gain_history"]``).
-Not the cause: the Monte Carlo noise (16, 32, 64 samples: 7, 5, 5 iterations, the same rate); the control
-variate's :math:`J^\top J` at the moving mean (frozen, the gains match the quadratic model's predictions
-within 1.5x instead of 2.8x, the same 5 iterations); a longer step (the parabola through the step's gain never
-rose there). With the precision frozen after its first update the gain falls by 0.1-0.34 per iteration.
+Why the mean field's phase 2 took more iterations on longer runs, and the jump that cuts them. Each plain
+iteration updates the precision (to the Stein estimate of :math:`\mathbb E_q[-\nabla^2\log p]`'s diagonal at the
+mean), then takes the mean's Gauss-Newton step at that precision: block-coordinate ascent, which is slow along a
+direction where the mean and the precision are coupled. On long circuits that direction is the whole map and path
+turning about the start (at T = 32,000, M = 100: every heading moves 0.003 rad an iteration, poses far from the
+start 0.1 m): turning the map moves the x/y split of each coordinate's information and so the mean field's
+entropy, which the precision follows an iteration late; only the first motion factor resists it. The steps then
+form a geometric sequence: consecutive changes of (mean in q's standard deviations, log precision) have cosine
+1.000 and a fixed ratio (0.84 at T = 32,000, M = 100; ELBO gains falling by 0.87 an iteration at T = 10^5,
+M = 1000, where the plain iteration took 4 + 18). The sampled phase therefore jumps along it
+(:func:`extrapolation`, a SQUAREM-style step) when two consecutive steps allow, runs one plain iteration from
+the jump, and keeps the result only if it ends above the ELBO it left; the stopping test is passed by a plain
+iteration only, so the optimum is the plain iteration's fixed point. Measured from the same starts: 4 + 15 -> 4 + 9
+iterations at T = 32,000, M = 100 (ELBO 651834.605 -> 651834.679); 4 + 18 -> 4 + 6 at T = 10^5, M = 1000 (ELBO
+3462184.42 -> 3462185.03); the seed world's matched model (lesson 5), ratio 0.98: 15 + 107 -> 15 + 50, and the
+plain iteration had stopped with its path up to 0.51 m (42 of q's standard deviations) from the optimum that a
+400-iteration run with jumps confirms (the jumps end within 0.3 mm of it; ELBO -16.0200 -> -15.9981). Short
+circuits that converge in three or four steps have no two steps that qualify. The line search also gives up once a step's linear gain is below the stopping tolerance: at
+T = 30,000, M = 1000 its last step had halved 17 times for a gain of -6e-7 nats (5 sampled evaluations, not 19).
+Ruled out before (T = 8,000): the sample count (16 / 32 / 64: 7 / 5 / 5 iterations, the same rate); the
+control variate's :math:`J^\top J` at the moving mean; a longer mean step at a fixed precision (it lowers the
+ELBO at that precision: the gain is in the precision's response).
 """
 from __future__ import annotations
 
@@ -91,11 +104,12 @@ def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarr
             grads = -(weighted.T @ residuals)[None]
     if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
         return None
-    elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj) + family.entropy()
+    jtj_delta = (jtj @ delta.T).T  # once: the control variate and the curvature update's corrections share it
+    elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj, jtj_delta) + family.entropy()
     if not np.isfinite(elbo):
         return None
     return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jacobian=jacobian, jtj=jtj, delta=delta,
-                           corrections=grads + (jtj @ delta.T).T)
+                           corrections=grads + jtj_delta)
 
 def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     rng = np.random.default_rng(smoother.seed)
@@ -150,9 +164,9 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
 #: The mean field's phase-2 extrapolation (:func:`extrapolation`, see the module docstring): two consecutive
 #: steps must point the same way (cosine at least this) and shrink by a ratio in this range.
 EXTRAPOLATION_ALIGNMENT = 0.99
-EXTRAPOLATION_RATIOS = (0.5, 0.95)  # below: the plain iteration converges fast; above: at most 38 steps ahead
-#: The jump, in geometric remainders rho / (1 - rho) of the last step: two (see :func:`extrapolation`).
-EXTRAPOLATION_FACTOR = 2.0
+EXTRAPOLATION_RATIOS = (0.5, 0.995)  # below: the plain iteration converges fast; above: at most 398 steps ahead
+#: The jumps tried in turn, in geometric remainders rho / (1 - rho) of the last step (see :func:`extrapolation`).
+EXTRAPOLATION_FACTORS = (2.0, 1.0)
 
 
 def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None, extrapolate=False):
@@ -167,22 +181,17 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance,
     converged, iteration, steps, extrapolated = False, 0, [], []
     for iteration in range(1, budget + 1):
         before = family.snapshot()
-        step, jump = None, extrapolation(family, steps) if extrapolate else None
-        if jump is not None:  # jump, then one plain iteration from there; kept only if it ends above `current`
+        step = None
+        for jump in (extrapolation(family, steps) if extrapolate else ()):
+            # jump, then one plain iteration from there; kept only if it ends above `current`
             steps.clear()
-            family.mean, family.precision = jump
-            start = evaluate(smoother, graph, family, eps)
-            evaluated += 1
-            if start is not None:
-                step = _iteration(smoother, graph, family, eps, start, tolerance)
-                evaluated += step.evaluated
-                if step.accepted is None or step.accepted.elbo <= current.elbo:
-                    step = None
-            if step is None:
-                family.restore(before)
-            else:  # the plain step from the jump starts the next pair
+            step, evaluations = _from_jump(smoother, graph, family, eps, jump, current, tolerance)
+            evaluated += evaluations
+            if step is not None:  # the plain step from the jump starts the next pair
                 extrapolated.append(iteration)
                 steps.append((family.mean - jump[0], np.log(family.precision / jump[1])))
+                break
+            family.restore(before)
         if step is None:
             step = _iteration(smoother, graph, family, eps, current, tolerance)
             evaluated += step.evaluated
@@ -206,6 +215,19 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance,
             converged = True
             break
     return iteration, converged, evaluated, tuple(extrapolated)
+
+
+def _from_jump(smoother, graph, family, eps, jump, current, tolerance):
+    """``(step, evaluations)``: the plain iteration from ``jump`` (mean, precision), or None for the step when
+    the ELBO there is not finite or the iteration does not end above ``current``'s."""
+    family.mean, family.precision = jump
+    start = evaluate(smoother, graph, family, eps)
+    if start is None:
+        return None, 1
+    step = _iteration(smoother, graph, family, eps, start, tolerance)
+    if step.accepted is None or step.accepted.elbo <= current.elbo:
+        return None, 1 + step.evaluated
+    return step, 1 + step.evaluated
 
 
 def _iteration(smoother, graph, family, eps, current, tolerance):
@@ -245,25 +267,29 @@ def _iteration(smoother, graph, family, eps, current, tolerance):
 
 
 def extrapolation(family, steps):
-    r"""The jump ``(mean, precision)`` to the limit of the last two iterations' geometric sequence, or None.
+    r"""The jumps ``[(mean, precision), ...]`` along the last two iterations' geometric sequence (none: ``[]``).
 
     ``steps``: the plain iterations' changes :math:`(\Delta\mu, \Delta\log\lambda)` since the last jump. When
     the last two point the same way (in standard deviations of q and in :math:`\log\lambda`: cosine at least
     :data:`EXTRAPOLATION_ALIGNMENT`) and the second is a fraction :math:`\rho` of the first
     (:data:`EXTRAPOLATION_RATIOS`), the iteration is converging linearly along one mode, and the rest of
-    its geometric series, :math:`\rho/(1-\rho)` times the last step, is added to the mean and to
-    :math:`\log\lambda` (the squared-extrapolation, SQUAREM, step of Varadhan and Roland 2008 for such a
-    sequence)."""
+    its geometric series is :math:`\rho/(1-\rho)` times the last step (the squared extrapolation, SQUAREM, of
+    Varadhan and Roland 2008, for such a sequence). Each jump adds a multiple of that
+    (:data:`EXTRAPOLATION_FACTORS`) to the mean and to :math:`\log\lambda`: first twice the remainder, because
+    two steps underestimate the slow mode's ratio while a faster one is still decaying (at T = 32,000, M = 100:
+    0.71, 0.65 and 0.54 from the pairs before the three jumps, against 0.84 in the plain iteration's tail), then
+    the remainder itself (the seed world's matched model, whose ratio 0.98 two steps measure well)."""
     if len(steps) < 2:
-        return None
+        return []
     scale = np.sqrt(family.precision)
     (mean_1, log_1), (mean_2, log_2) = steps[-2:]
     first, second = np.concatenate([mean_1 * scale, log_1]), np.concatenate([mean_2 * scale, log_2])
     norms = np.linalg.norm(first) * np.linalg.norm(second)
     if not norms > 0:
-        return None
+        return []
     ratio = np.linalg.norm(second) / np.linalg.norm(first)
     if float(first @ second) < EXTRAPOLATION_ALIGNMENT * norms or not EXTRAPOLATION_RATIOS[0] <= ratio <= EXTRAPOLATION_RATIOS[1]:
-        return None
-    ahead = EXTRAPOLATION_FACTOR * ratio / (1.0 - ratio)
-    return family.mean + ahead * mean_2, family.precision * np.exp(ahead * log_2)
+        return []
+    remainder = ratio / (1.0 - ratio)
+    return [(family.mean + factor * remainder * mean_2, family.precision * np.exp(factor * remainder * log_2))
+            for factor in EXTRAPOLATION_FACTORS]
