@@ -115,7 +115,8 @@ plt.show()
 # The theory gives the mean field $O(S(T + K))$ per iteration: each of its $S$ samples evaluates
 # the $T$ motion factors and the $K$ observation factors. $K$ grows with $T$ (about the same
 # number of landmarks in view at every step), so the cost should be linear in $T$, a slope of 1.
-# The table's per-iteration slope for mean-field VI is below that. Take an iteration apart.
+# The table's per-iteration slope for mean-field VI is a wall-clock time over short runs, which need not
+# show it. Take an iteration apart.
 #
 # "An iteration" is not one unit of work. The mean field fits in two phases: it first moves the
 # mean with the ELBO's quadratic model evaluated *at the mean* (one point, in numpy, Gauss-Newton
@@ -189,15 +190,18 @@ print(f"slope against T: the kernel {fit_slope(lengths, kernel_s):.2f}, the whol
 # %% [markdown]
 # Read them together. The count says what the theory needs: $S(T + K)$ grows like $T$ to the
 # power printed, close to 1. The kernel's cost per factor evaluation is the theory's constant:
-# where it stays level across the lengths, one sampled evaluation is linear in $T$. What is not
-# linear is how many of them an iteration makes: the shortest circuits' line searches halve the
-# step again and again (the "per sampled iteration" column falls from 10.0 at the shortest to 2.5
-# at the longest), so their iterations cost several kernels each, and the longer runs' only a
-# few. Time per iteration is then a linear cost times a count that falls with $T$, and its slope
-# comes out below 1. So the theory's $O(S(T + K))$ is the cost of *one evaluation*, and it
-# is linear; "time per iteration" also counts the line search. The sweep's per-iteration slope
-# adds one more thing, a wall-clock time of single runs, which counts whatever else the machine
-# was doing. Timings scatter, so the CPU times and slopes move from run to run (the counts do
+# where it stays level across the lengths, one sampled evaluation is linear in $T$. And an
+# iteration makes about the same number of them at every length: the "per sampled iteration"
+# column stays between 2.3 and 2.5 (two an iteration, at the new precision and at the trial mean,
+# plus the phase's first). That is the line search's stopping rule at work: it halves a step only
+# while the shorter step could still gain what the convergence test counts, so it spends no
+# evaluations on steps too small to matter. Time per iteration is then a linear cost times a
+# constant count, and its CPU slope printed above comes out near the kernel's, close to 1. So
+# the theory's $O(S(T + K))$ per iteration holds once the count of evaluations is fixed; what
+# still bends a measured slope is a fixed cost per run, which weighs most at the smallest $T$.
+# The sweep's per-iteration slope (the first table) adds that and one more thing, a wall-clock
+# time of single runs, which counts whatever else the machine was doing. Timings scatter, so
+# the CPU times and slopes move from run to run (the counts do
 # not); run the cells again, or `slamedu bench` over longer runs, to see how much.
 #
 # ## EKF-SLAM is quadratic in the map

@@ -47,16 +47,16 @@ def _mean_field_rows(run):
 
 def test_the_mean_field_iteration_taken_apart(run):
     """'Every iteration evaluates its objective at least twice [...] and more when the line search halves
-    the step'; 'the "per sampled iteration" column falls from 10.0 at the shortest to 2.5 at the longest';
-    'S(T + K) grows like T to the power printed, close to 1' (counted)."""
+    the step'; 'the "per sampled iteration" column stays between 2.3 and 2.5 (two an iteration [...] plus the
+    phase's first)'; 'S(T + K) grows like T to the power printed, close to 1' (counted)."""
     rows = _mean_field_rows(run)
     assert [int(r[0]) for r in rows] == [250, 500, 1000, 2000, 4000]
     for T, factors, at_mean, sampled, mean_evaluations, sampled_evaluations, per_iteration, _ in rows:
         assert factors > T
         assert mean_evaluations >= 1 + 2 * at_mean and sampled_evaluations >= 1 + 2 * sampled
         assert per_iteration == pytest.approx(sampled_evaluations / sampled, abs=0.05)
-    assert rows[0][6] == 10.0 and rows[-1][6] == 2.5
-    assert rows[0][6] > 3 * rows[-1][6]
+    assert min(r[6] for r in rows) == 2.3 and max(r[6] for r in rows) == 2.5
+    assert all(r[5] <= 1 + 2 * r[3] for r in rows)  # no halving spent on negligible steps
     assert 0.95 < number(run, r"S\(T \+ K\) grows like T\^([\d.]+) \(counted\)") < 1.05
     assert number(run, r"samples S of a sampled evaluation: (\d+)") > 1
 
