@@ -114,6 +114,24 @@ Against the issue's targets at T = 10^5, M = 1000 (from dead reckoning, the EKF 
 structured VI 114 s (target 120 s: met); Gauss-Newton 85 s (target 30 s: missed, 34 iterations: its per-iteration
 figure includes the start built stretch by stretch, spread over the iterations); the mean field 235 s (target
 60 s: missed, 18 sampled iterations against 4 at 10^4: ``slamedu/estimators/variational/natural.py`` says why).
+
+The mean field after its phase-2 jump (``natural.extrapolation``: the plain iteration had been converging along
+the map's slow turn about the start, gains falling by 0.87 an iteration) and the line search that gives up on
+negligible steps; ``--full --methods vi-mean-field``, 24 Dec 2026, the machine loaded by other jobs for the
+10^4 and 10^5 rows (wall 2x CPU: the CPU times are inflated too, so compare the iterations):
+
+    method          T       K       iters       CPU [s]  per iter    phase-2 iter  peak [MB]
+    vi-mean-field   1000    9112    7 (4+3)     1.92     0.274 s     0.299 s       124.7
+    vi-mean-field   10000   92583   8 (4+4)     17.93    2.242 s     1.738 s       326.5
+    vi-mean-field   100000  926596  10 (4+6)    146.75   14.68 s     12.85 s       2931.9
+
+and, quiet, the same session, ``--steps 1000,10000 --landmarks 1000 --fresh --methods vi-mean-field``, before
+(main's code) -> after: T = 1000 7 (4+3) both, 2.33 -> 1.39 s CPU, phase-2 iteration 0.523 -> 0.210 s (its
+line search had halved a step for nothing); T = 10^4 8 (4+4) both, 9.88 -> 10.47 s (the same work: noise). At
+10^5 the iterations fall 4 + 18 -> 4 + 6 (ELBO 3462184.42 -> 3462185.03 from the same start, in a script that
+times the fit alone: 198 -> 132 s CPU); the run is still 147 s against the 60 s target: the start built stretch
+by stretch takes some 28 s, phase 1 15-25 s, and a phase-2 iteration 10-13 s, of which the sparse factorisation
+of J^T J for the mean's step is about 40 % (profiled at T = 30,000: 1.85 s of each 3.8 s iteration).
 Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
 254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80

@@ -36,7 +36,8 @@ evaluates at the mean only (the quadratic model's ELBO; its steps are
 Gauss-Newton steps towards the MAP, cheap while the mean is far away), the
 second the ELBO itself: for the mean field by the sampled average (it stops when
 the ELBO rises by less than ``tolerance * (1 + |ELBO|)`` and so does the step's
-predicted gain); for ``"structured"`` and ``"full-rank"`` by exactly sparse
+predicted gain; where two consecutive steps shrink by a steady ratio it jumps ahead along
+them, :func:`~slamedu.estimators.variational.natural.extrapolation`); for ``"structured"`` and ``"full-rank"`` by exactly sparse
 Gaussian VI (:mod:`~slamedu.estimators.variational.gaussian_vi`: per-factor cubature over
 the factor's marginal of q, which stops when the predicted gains of both the
 mean and the precision update are below ``tolerance * (1 + |ELBO|)``). The
