@@ -131,7 +131,9 @@ line search had halved a step for nothing); T = 10^4 8 (4+4) both, 9.88 -> 10.47
 10^5 the iterations fall 4 + 18 -> 4 + 6 (ELBO 3462184.42 -> 3462185.03 from the same start, in a script that
 times the fit alone: 198 -> 132 s CPU); the run is still 147 s against the 60 s target: the start built stretch
 by stretch takes some 28 s, phase 1 15-25 s, and a phase-2 iteration 10-13 s, of which the sparse factorisation
-of J^T J for the mean's step is about 40 % (profiled at T = 30,000: 1.85 s of each 3.8 s iteration).
+of J^T J for the mean's step is about 40 % (profiled at T = 30,000: 1.85 s of each 3.8 s iteration, both phases).
+The issue's T = 32,000, M = 100 from the EKF, same session: 19 (4+15) -> 13 (4+9) iterations, 39.16 -> 26.54 s CPU,
+peak 685 -> 740 MB (a jump holds one more evaluation, the one it may fall back to).
 Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
 254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80

@@ -25,7 +25,8 @@ iterations at T = 32,000, M = 100 (ELBO 651834.605 -> 651834.679); 4 + 18 -> 4 +
 3462184.42 -> 3462185.03); the seed world's matched model (lesson 5), ratio 0.98: 15 + 107 -> 15 + 50, and the
 plain iteration had stopped with its path up to 0.51 m (42 of q's standard deviations) from the optimum that a
 400-iteration run with jumps confirms (the jumps end within 0.3 mm of it; ELBO -16.0200 -> -15.9981). Short
-circuits that converge in three or four steps have no two steps that qualify. The line search also gives up once a step's linear gain is below the stopping tolerance: at
+circuits that converge in three or four steps have no two steps that qualify; MR.CLAM robot 3 (lesson 8): 22 -> 24
+iterations, ELBO 9251.639 -> 9251.709, the path moved 0.24 mm at most. The line search also gives up once a step's linear gain is below the stopping tolerance: at
 T = 30,000, M = 1000 its last step had halved 17 times for a gain of -6e-7 nats (5 sampled evaluations, not 19).
 Ruled out before (T = 8,000): the sample count (16 / 32 / 64: 7 / 5 / 5 iterations, the same rate); the
 control variate's :math:`J^\top J` at the moving mean; a longer mean step at a fixed precision (it lowers the
