@@ -8,15 +8,29 @@ with backtracking on its length) and for the structured and full-rank families e
 the ELBO and of what a step needs; :func:`log_joint_and_grad` the batched torch evaluation of the log joint.
 Each function takes the smoother whose settings it reads (``n_samples``, ``tolerance``, ``seed``, ``device``, ...).
 
-Why the mean field's phase 2 takes more iterations on longer runs (4, 5, 9, 15 at T = 4k, 8k, 16k, 32k, M = 100;
-diagnosed, not fixed). Each iteration updates the precision, then steps the mean. The precision update gains
-little (0.003-0.07 nats at T = 8,000) but it rescales the fixed samples' offsets
-:math:`\delta_s = \varepsilon_s / \sqrt\lambda`, which moves the sample-average objective's optimum in the
-mean; the mean then chases it, and its gain falls by only 0.35-0.45 per iteration (``info["gain_history"]``).
-Not the cause: the Monte Carlo noise (16, 32, 64 samples: 7, 5, 5 iterations, the same rate); the control
-variate's :math:`J^\top J` at the moving mean (frozen, the gains match the quadratic model's predictions
-within 1.5x instead of 2.8x, the same 5 iterations); a longer step (the parabola through the step's gain never
-rose there). With the precision frozen after its first update the gain falls by 0.1-0.34 per iteration.
+Why the mean field's phase 2 took more iterations on longer runs, and the jump that cuts them. Each plain
+iteration updates the precision (to the Stein estimate of :math:`\mathbb E_q[-\nabla^2\log p]`'s diagonal at the
+mean), then takes the mean's Gauss-Newton step at that precision: block-coordinate ascent, which is slow along a
+direction where the mean and the precision are coupled. On long circuits that direction is the whole map and path
+turning about the start (at T = 32,000, M = 100: every heading moves 0.003 rad an iteration, poses far from the
+start 0.1 m): turning the map moves the x/y split of each coordinate's information and so the mean field's
+entropy, which the precision follows an iteration late; only the first motion factor resists it. The steps then
+form a geometric sequence: consecutive changes of (mean in q's standard deviations, log precision) have cosine
+1.000 and a fixed ratio (0.84 at T = 32,000, M = 100; ELBO gains falling by 0.87 an iteration at T = 10^5,
+M = 1000, where the plain iteration took 4 + 18). The sampled phase therefore jumps along it
+(:func:`extrapolation`, a SQUAREM-style step) when two consecutive steps allow, runs one plain iteration from
+the jump, and keeps the result only if it ends above the ELBO it left; the stopping test is passed by a plain
+iteration only, so the optimum is the plain iteration's fixed point. Measured from the same starts: 4 + 15 -> 4 + 9
+iterations at T = 32,000, M = 100 (ELBO 651834.605 -> 651834.679); 4 + 18 -> 4 + 6 at T = 10^5, M = 1000 (ELBO
+3462184.42 -> 3462185.03); the seed world's matched model (lesson 5), ratio 0.98: 15 + 107 -> 15 + 50, and the
+plain iteration had stopped with its path up to 0.51 m (42 of q's standard deviations) from the optimum that a
+400-iteration run with jumps confirms (the jumps end within 0.3 mm of it; ELBO -16.0200 -> -15.9981). Short
+circuits that converge in three or four steps have no two steps that qualify; MR.CLAM robot 3 (lesson 8): 22 -> 24
+iterations, ELBO 9251.639 -> 9251.709, the path moved 0.24 mm at most. The line search also gives up once a step's linear gain is below the stopping tolerance: at
+T = 30,000, M = 1000 its last step had halved 17 times for a gain of -6e-7 nats (5 sampled evaluations, not 19).
+Ruled out before (T = 8,000): the sample count (16 / 32 / 64: 7 / 5 / 5 iterations, the same rate); the
+control variate's :math:`J^\top J` at the moving mean; a longer mean step at a fixed precision (it lowers the
+ELBO at that precision: the gain is in the precision's response).
 """
 from __future__ import annotations
 
@@ -91,11 +105,12 @@ def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarr
             grads = -(weighted.T @ residuals)[None]
     if not (np.all(np.isfinite(log_joint)) and np.all(np.isfinite(grads))):
         return None
-    elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj) + family.entropy()
+    jtj_delta = (jtj @ delta.T).T  # once: the control variate and the curvature update's corrections share it
+    elbo = log_joint.mean() + family.quadratic_control(delta, eps, jtj, jtj_delta) + family.entropy()
     if not np.isfinite(elbo):
         return None
     return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jacobian=jacobian, jtj=jtj, delta=delta,
-                           corrections=grads + (jtj @ delta.T).T)
+                           corrections=grads + jtj_delta)
 
 def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     rng = np.random.default_rng(smoother.seed)
@@ -114,9 +129,12 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     cpu = time.process_time()
     trace = []  # the sampled phase's accepted steps (the mean field's): (length, gain, predicted)
     for eps, tolerance in phases_to_run:
-        done, converged, evaluated = natural_phase(smoother, graph, family, eps, history, bar,
-                                                   smoother.max_iterations - iterations, tolerance,
-                                                   trace if eps.any() else None)
+        sampled_phase = bool(eps.any())
+        done, converged, evaluated, jumps = natural_phase(
+            smoother, graph, family, eps, history, bar, smoother.max_iterations - iterations, tolerance,
+            trace if sampled_phase else None, extrapolate=sampled_phase and smoother.extrapolate)
+        if sampled_phase:
+            fit_info["extrapolated"] = jumps
         iterations += done
         phases.append(done)
         evaluations.append(evaluated)
@@ -144,49 +162,135 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     sampled_from = phases[0] + 1 if len(phases) > 1 else len(history)
     return history, iterations, converged, {"evaluations": tuple(evaluations), **fit_info}, sampled_from
 
-def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None):
+#: The mean field's phase-2 extrapolation (:func:`extrapolation`, see the module docstring): two consecutive
+#: steps must point the same way (cosine at least this) and shrink by a ratio in this range.
+EXTRAPOLATION_ALIGNMENT = 0.99
+EXTRAPOLATION_RATIOS = (0.5, 0.995)  # below: the plain iteration converges fast; above: at most 398 steps ahead
+#: The jumps tried in turn, in geometric remainders rho / (1 - rho) of the last step (see :func:`extrapolation`).
+EXTRAPOLATION_FACTORS = (2.0, 1.0)
+
+
+def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None, extrapolate=False):
     """One phase of natural steps on the fixed ``eps``; ``trace`` (a list) gets ``(length, gain, predicted)``
-    of every accepted step."""
+    of every accepted step. ``extrapolate`` (the mean field's sampled phase): try the jump of
+    :func:`extrapolation` where the last two iterations allow it. Returns ``(iterations, converged,
+    evaluations, extrapolated)``, the last the iterations (1-based) whose jump was kept."""
     current, evaluated = evaluate(smoother, graph, family, eps), 1  # evaluated: calls of _evaluate
     if current is None:
         raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
     history.append(current.elbo)
-    converged, iteration = False, 0
+    converged, iteration, steps, extrapolated = False, 0, [], []
     for iteration in range(1, budget + 1):
         before = family.snapshot()
-        family.update_curvature(current.jtj, current.corrections, current.delta)
-        # The mean step is judged against the ELBO at the *new* precision and the old mean, so
-        # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
-        reference, evaluated = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj), evaluated + 1
-        if reference is None:
-            family.restore(before)
-            reference = current
-        # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
-        direction = family.mean_step(reference.grad, reference.jtj)
-        slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
-        accepted, length = None, 1.0
-        for _ in range(30):
-            family.mean = before[0] + length * direction
-            candidate, evaluated = evaluate(smoother, graph, family, eps), evaluated + 1
-            if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
-                accepted = candidate
+        step = None
+        for jump in (extrapolation(family, steps) if extrapolate else ()):
+            # jump, then one plain iteration from there; kept only if it ends above `current`
+            steps.clear()
+            step, evaluations = _from_jump(smoother, graph, family, eps, jump, current, tolerance)
+            evaluated += evaluations
+            if step is not None:  # the plain step from the jump starts the next pair
+                extrapolated.append(iteration)
+                steps.append((family.mean - jump[0], np.log(family.precision / jump[1])))
                 break
-            length *= 0.5
-        if accepted is None:  # no step raises the (deterministic) objective: the mean is optimal
-            family.mean = before[0]
-            history.append(reference.elbo)
+            family.restore(before)
+        if step is None:
+            step = _iteration(smoother, graph, family, eps, current, tolerance)
+            evaluated += step.evaluated
+            if step.accepted is not None and extrapolate:
+                steps.append((family.mean - before[0], np.log(family.precision / before[1])))
+        if step.accepted is None:  # no step raises the (deterministic) objective: the mean is optimal
+            history.append(step.reference.elbo)
             converged = True
             break
-        gain = accepted.elbo - reference.elbo
-        predicted = length * slope - 0.5 * length**2 * curvature  # the quadratic model's gain
-        current = accepted
+        gain = step.accepted.elbo - step.reference.elbo
+        predicted = step.length * step.slope - 0.5 * step.length**2 * step.curvature  # the quadratic model's gain
+        current = step.accepted
         if trace is not None:
-            trace.append((length, gain, predicted))
+            trace.append((step.length, gain, predicted))
         history.append(current.elbo)
         bar.update(1)
         bar.set_postfix(elbo=f"{current.elbo:.2f}")
         scale = tolerance * (1.0 + abs(current.elbo))
-        if abs(gain) <= scale and abs(predicted) <= scale:
+        # an iteration that jumped is never the last: the test is passed by a plain one
+        if abs(gain) <= scale and abs(predicted) <= scale and not (extrapolated and extrapolated[-1] == iteration):
             converged = True
             break
-    return iteration, converged, evaluated
+    return iteration, converged, evaluated, tuple(extrapolated)
+
+
+def _from_jump(smoother, graph, family, eps, jump, current, tolerance):
+    """``(step, evaluations)``: the plain iteration from ``jump`` (mean, precision), or None for the step when
+    the ELBO there is not finite or the iteration does not end above ``current``'s."""
+    family.mean, family.precision = jump
+    start = evaluate(smoother, graph, family, eps)
+    if start is None:
+        return None, 1
+    step = _iteration(smoother, graph, family, eps, start, tolerance)
+    if step.accepted is None or step.accepted.elbo <= current.elbo:
+        return None, 1 + step.evaluated
+    return step, 1 + step.evaluated
+
+
+def _iteration(smoother, graph, family, eps, current, tolerance):
+    """One plain iteration from ``current`` (the evaluation at the family's mean and precision): the
+    precision update, then the mean's Gauss-Newton step with backtracking on its length, which gives up once
+    the linear model's gain ``length * slope`` is below ``tolerance * (1 + |ELBO|)`` (what the stopping test
+    counts as nothing). The family is left at the accepted step (or, when none raises the ELBO, at the old mean
+    and the new precision)."""
+    start = family.mean.copy()
+    snapshot = family.snapshot()
+    family.update_curvature(current.jtj, current.corrections, current.delta)
+    # The mean step is judged against the ELBO at the *new* precision and the old mean, so
+    # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
+    reference, evaluated = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj), 1
+    if reference is None:
+        family.restore(snapshot)
+        reference = current
+    # Gauss-Newton direction, then backtracking on its length (one factorisation per iteration).
+    direction = family.mean_step(reference.grad, reference.jtj)
+    slope, curvature = float(reference.grad @ direction), float(direction @ (reference.jtj @ direction))
+    accepted, length = None, 1.0
+    negligible = tolerance * (1.0 + abs(reference.elbo))
+    for _ in range(30):
+        family.mean = start + length * direction
+        candidate = evaluate(smoother, graph, family, eps)
+        evaluated += 1
+        if candidate is not None and candidate.elbo >= reference.elbo - 1e-12 * abs(reference.elbo):
+            accepted = candidate
+            break
+        if length * slope <= negligible:  # no shorter step can gain what the stopping test counts: the mean is optimal
+            break
+        length *= 0.5
+    if accepted is None:
+        family.mean = start
+    return SimpleNamespace(reference=reference, accepted=accepted, length=length, slope=slope, curvature=curvature,
+                           evaluated=evaluated)
+
+
+def extrapolation(family, steps):
+    r"""The jumps ``[(mean, precision), ...]`` along the last two iterations' geometric sequence (none: ``[]``).
+
+    ``steps``: the plain iterations' changes :math:`(\Delta\mu, \Delta\log\lambda)` since the last jump. When
+    the last two point the same way (in standard deviations of q and in :math:`\log\lambda`: cosine at least
+    :data:`EXTRAPOLATION_ALIGNMENT`) and the second is a fraction :math:`\rho` of the first
+    (:data:`EXTRAPOLATION_RATIOS`), the iteration is converging linearly along one mode, and the rest of
+    its geometric series is :math:`\rho/(1-\rho)` times the last step (the squared extrapolation, SQUAREM, of
+    Varadhan and Roland 2008, for such a sequence). Each jump adds a multiple of that
+    (:data:`EXTRAPOLATION_FACTORS`) to the mean and to :math:`\log\lambda`: first twice the remainder, because
+    two steps underestimate the slow mode's ratio while a faster one is still decaying (at T = 32,000, M = 100:
+    0.71, 0.65 and 0.54 from the pairs before the three jumps, against 0.84 in the plain iteration's tail), then
+    the remainder itself (the seed world's matched model, whose ratio 0.98 two steps measure well)."""
+    if len(steps) < 2:
+        return []
+    scale = np.sqrt(family.precision)
+    (mean_1, log_1), (mean_2, log_2) = steps[-2:]
+    first, second = np.concatenate([mean_1 * scale, log_1]), np.concatenate([mean_2 * scale, log_2])
+    norms = np.linalg.norm(first) * np.linalg.norm(second)
+    if not norms > 0:
+        return []
+    ratio = np.linalg.norm(second) / np.linalg.norm(first)
+    if float(first @ second) < EXTRAPOLATION_ALIGNMENT * norms or not EXTRAPOLATION_RATIOS[0] <= ratio <= EXTRAPOLATION_RATIOS[1]:
+        return []
+    remainder = ratio / (1.0 - ratio)
+    return [(family.mean + factor * remainder * mean_2, family.precision * np.exp(factor * remainder * log_2))
+            for factor in EXTRAPOLATION_FACTORS]
