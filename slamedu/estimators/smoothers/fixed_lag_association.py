@@ -20,9 +20,12 @@ are still in the window:
    does not grow the map;
 2. the window is **solved** with the measurements that have a landmark (the others are not factors);
 3. **re-association inside the window**: every step of the window (not yet marginalised) is
-   associated again at the solved estimate with its covariance; if any measurement changed
-   landmark the window is re-solved, at most ``max_association_rounds`` times a step. A landmark left
-   with no measurement is dropped. A wrong pairing made at the predicted pose (a loop closure seen
+   associated again at the solved estimate with its covariance. A measurement left without a landmark
+   (ambiguous, between the gates, or its landmark deleted) is paired only with a confirmed landmark or
+   one started inside the window: the re-association counts no sightings, so a tentative landmark left
+   from long ago (clutter, never expected in view again) could otherwise take a run of returns, never
+   to be confirmed or deleted. If any measurement changed landmark the window is re-solved, at most
+   ``max_association_rounds`` times a step. A landmark left with no measurement is dropped. A wrong pairing made at the predicted pose (a loop closure seen
    from a drifted pose, two landmarks close together) is repaired here when the window's other
    measurements move the pose;
 4. a step's associations become **final** when its pose is marginalised: its measurements' factors
@@ -55,7 +58,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from ...association import StepProblem, Tracks, associate, expected_in_view, new_landmarks
-from ...association.lifecycle import DELETED
+from ...association.lifecycle import CONFIRMED, DELETED
 from .fixed_lag_window import XY, Window
 from .window import cholesky, cholesky_solve
 
@@ -172,6 +175,7 @@ class Associator:
         self.association = np.full(data.n_obs, -1)  # each measurement's track; -1: none (yet)
         self.first_pass = np.full(data.n_obs, -1)
         self.track_slot = np.zeros(0, dtype=int)
+        self.started = np.zeros(0, dtype=int)  # each track's first step
         self.changes = np.zeros(data.n_steps, dtype=int)
         self.rounds, self.converged, self.n_dropped = 0, True, 0
         state.slot = np.arange(len(state.slot))  # the windows' "landmarks" are slots
@@ -205,8 +209,9 @@ class Associator:
         state.in_prior = np.r_[state.in_prior, np.zeros(old, dtype=bool)]
         state.slot = np.arange(capacity)
 
-    def _start(self, track, position):
-        """A new landmark ``track`` at ``position``: a free slot (or a new one), its prior N(mu_0, Sigma_0)."""
+    def _start(self, track, position, t):
+        """A new landmark ``track`` at ``position``, first seen at step ``t``: a free slot (or a new one), its
+        prior N(mu_0, Sigma_0)."""
         state = self.state
         ids = self._slot_tracks()
         free = np.flatnonzero(ids < 0)
@@ -223,6 +228,7 @@ class Associator:
         state.cov[rows[0]:rows[-1] + 1, rows[0]:rows[-1] + 1] = self.model.landmark_prior_cov
         state.landmarks[slot] = position
         self.track_slot = np.r_[self.track_slot, slot]  # tracks start in order: this one is the next
+        self.started = np.r_[self.started, t]
 
     def _delete(self, tracks) -> None:
         """Marginalise the landmarks ``tracks`` out of the prior, free their slots, unlabel their measurements."""
@@ -299,7 +305,7 @@ class Associator:
         self.tracks.seen(assigned[paired])
         for k in np.flatnonzero(fresh):
             track = int(self.tracks.start(1)[0])
-            self._start(track, sensor.inverse(state.poses[t], self.data.obs_z[lo + k]))
+            self._start(track, sensor.inverse(state.poses[t], self.data.obs_z[lo + k]), t)
             self.association[lo + k] = track
         self._delete(self.tracks.missed(missed))
         self.first_pass[lo:lo + len(assigned)] = self.association[lo:lo + len(assigned)]
@@ -341,7 +347,8 @@ class Associator:
         estimate a measurement's own factor has pulled the pose and its landmark towards it, so that a
         wrong pairing would pass its own test. The landmarks only that step has seen are no candidates
         (left out, their position is their prior's); a measurement of one keeps it unless it pairs with
-        another."""
+        another. A measurement without a landmark is paired only with a confirmed landmark or one started
+        inside the window (module docstring)."""
         state, data = self.state, self.data
         offsets = data.obs_offsets
         lo_all, hi_all = offsets[window.first], offsets[t + 1]
@@ -367,6 +374,9 @@ class Associator:
                                        data.obs_z[lo:hi], excluded)[0]
             keep_own = (assigned < 0) & (current >= 0) & excluded[np.maximum(current, 0)]
             assigned[keep_own] = current[keep_own]
+            landmark = np.maximum(assigned, 0)
+            stale = (self.tracks.status[landmark] != CONFIRMED) & (self.started[landmark] < window.first)
+            assigned[(current < 0) & (assigned >= 0) & stale] = -1
             proposed[lo - lo_all:hi - lo_all] = assigned
         return proposed
 

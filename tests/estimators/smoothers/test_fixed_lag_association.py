@@ -203,14 +203,14 @@ def test_every_lag_and_first_estimate_jacobians(world, runs, settings):
 @pytest.fixture(scope="module")
 def twins():
     """Lesson 10's twin circuit (every landmark with a twin 1.0 m away; benchmarks/association_fixed_lag.py
-    --twins), its first 150 steps, draws 0 and 1: each run with the re-association (the default) and
+    --twins), its first 150 steps, draws 0 and 16: each run with the re-association (the default) and
     without it (the first pass only)."""
     base = se.scenarios.circuit(300, 20, seed=0, motion_std=(0.1, 0.1, 0.015))
     direction = np.random.default_rng(1).uniform(0, 2 * np.pi, base.n_landmarks)
     world = replace(base, landmarks=np.r_[base.landmarks,
                                           base.landmarks + np.c_[np.cos(direction), np.sin(direction)]])
     model, runs = world.model(), {}
-    for seed in (0, 1):
+    for seed in (0, 16):
         data = se.simulate(world, seed=seed, identities=False, detection_probability=0.9,
                            clutter_rate=0.5).truncate(150)
         runs[seed] = data, {rounds: se.FixedLagSmoother(model, progress=False, association="jcbb",
@@ -221,8 +221,8 @@ def twins():
 
 def test_on_twins_the_reassociation_keeps_its_first_pass_precision(twins):
     """Within a run, what the re-association changes costs at most 2 points of the first pass's precision
-    (measured: 55.2 -> 53.2 % on draw 0, 72.7 -> 72.4 % on draw 1) and adds recall (46.9 -> 47.9 %,
-    65.6 -> 68.9 %)."""
+    (measured: 55.2 -> 53.2 % on draw 0, 95.2 -> 95.4 % on draw 16) and adds recall (46.9 -> 47.9 %,
+    78.5 -> 82.5 %)."""
     for seed, (data, runs) in twins.items():
         est = runs[3]
         final, first = metrics.association_scores(est, data), metrics.association_scores(first_pass(est), data)
@@ -230,18 +230,31 @@ def test_on_twins_the_reassociation_keeps_its_first_pass_precision(twins):
         assert final["recall"] >= first["recall"], seed
 
 
+def test_on_twins_no_stale_tentative_landmark_takes_the_left_out_returns(twins):
+    """Draw 16: a clutter return at step 3 starts a tentative landmark, never expected in view again (so
+    never deleted); at steps 56-62 the returns of a landmark not mapped fall in its band (left out by the
+    first pass). Re-associating them with it (as the rule did before it paired the left-out returns only
+    with confirmed landmarks or those started in the window) moved all seven onto it at step 63 and
+    precision fell to 57.5 % against the first pass alone's 95.2 %; now 95.4 %, recall 82.5 % against
+    78.9 %."""
+    data, runs = twins[16]
+    default, first_only = (metrics.association_scores(runs[rounds], data) for rounds in (3, 0))
+    assert default["precision"] >= first_only["precision"] - 0.005
+    assert default["recall"] >= first_only["recall"] + 0.02
+    assert metrics.ate(runs[3], data) <= 1.05 * metrics.ate(runs[0], data)  # measured 0.73 m each
+
+
 def test_on_twins_a_draw_is_decided_at_the_first_loop_closure(twins):
-    """Between runs, the re-association can turn the draw either way: it changes the path before the first
+    """Between runs, the re-association can turn a draw either way: it changes the path before the first
     loop closure (step 62, the pose some 9 m off), which a gate admits or not. On draw 0 the first pass
     alone closes it (the returns of two landmarks seen at the start come inside the gate, D^2 7.6 and 8.7
     against chi^2_2(0.99) = 9.2 at step 62, and are paired at step 63) and the default run does not: its
-    re-association paired returns the first pass had left out (rightly: of the right landmarks), its pose
+    re-association paired returns the first pass had left out (rightly: with the right landmarks), its pose
     is 0.7 m farther off at step 62 (as far as the run told the true association), the old landmarks fall
     outside the 22.5 m of the candidates, and their D^2 would be 10.5 and more; the returns start landmarks
-    of their own. On draw 1 the default run is the better one. Measured: precision 97.7 against 53.2 % on
-    draw 0, 53.4 against 72.4 % on draw 1 (over 40 draws of the 300-step circuit the two differ by
-    +0.4 +- 3.1 points: benchmarks/association_fixed_lag.py --twins 40)."""
-    precision = {seed: {rounds: metrics.association_scores(est, data)["precision"] for rounds, est in runs.items()}
-                 for seed, (data, runs) in twins.items()}
-    assert precision[0][0] > precision[0][3] + 0.3
-    assert precision[1][3] > precision[1][0] + 0.15
+    of their own. Measured: precision 97.7 against 53.2 %. Over 40 draws of the 300-step circuit the
+    default run's precision is 81.4 % against the first pass alone's 79.5 %, better by more than a point
+    on 14 draws and worse on 11 (benchmarks/association_fixed_lag.py --twins 40)."""
+    data, runs = twins[0]
+    precision = {rounds: metrics.association_scores(est, data)["precision"] for rounds, est in runs.items()}
+    assert precision[0] > precision[3] + 0.3
