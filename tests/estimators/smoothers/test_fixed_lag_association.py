@@ -250,7 +250,7 @@ def test_on_twins_a_draw_is_decided_at_the_first_loop_closure(twins):
     alone closes it (the returns of two landmarks seen at the start come inside the gate, D^2 7.6 and 8.7
     against chi^2_2(0.99) = 9.2 at step 62, and are paired at step 63) and the default run does not: its
     re-association paired returns the first pass had left out (rightly: with the right landmarks), its pose
-    is 0.7 m farther off at step 62 (as far as the run told the true association), the old landmarks fall
+    is 0.7 m farther off at step 62 (the run told the true association: 9.6 m at step 61), the old landmarks fall
     outside the 22.5 m of the candidates, and their D^2 would be 10.5 and more; the returns start landmarks
     of their own. Measured: precision 97.7 against 53.2 %. Over 40 draws of the 300-step circuit the
     default run's precision is 81.4 % against the first pass alone's 79.5 %, better by more than a point
