@@ -743,10 +743,15 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 # several hypotheses in its particles and lets the resampling choose, but only among the
 # hypotheses its particles still hold. The smoother revisits every pairing with the whole run in
 # view and bounds what a wrong one does with the Cauchy loss, but it starts from a filter's
-# associations and cannot repair a start that is lost. Still missing from the package: FastSLAM
-# takes no JCBB (each particle's search is greedy maximum likelihood), and the fixed-lag smoother
-# does not re-associate (it would have to inside its window). `benchmarks/association.py` measures
-# every family on a longer circuit.
+# associations and cannot repair a start that is lost. The fixed-lag smoother
+# (`se.FixedLagSmoother(model, association="jcbb")`) sits between: it re-associates only the steps
+# still in its window, each judged against the window's Gaussian without that step's own returns, and
+# a pairing becomes final when its pose leaves the window. With a lag of 10 steps the window never
+# reaches back to the lap before, so the pairings of a loop closure are final before the rest of the
+# loop's evidence arrives. Still missing from the package: FastSLAM takes no JCBB (each particle's
+# search is greedy maximum likelihood). `benchmarks/association.py` measures every family on a longer
+# circuit, and `benchmarks/association_fixed_lag.py --twins 40` the fixed-lag smoother on 40 draws of
+# this one.
 #
 # ## Summary
 #

@@ -43,6 +43,16 @@ def small_circuit():
     return world, se.simulate(world, seed=1)
 
 
+@pytest.fixture(scope="session")
+def clutter_circuit():
+    """``(model, data)``: a 300-step circuit of 20 landmarks without identities, p_D = 0.9 and 0.5 clutter
+    returns a step (seed 0). EKF-SLAM with JCBB takes wrong pairings there (precision 0.97) that the
+    smoothers' re-association repairs."""
+    scenario = se.scenarios.circuit(300, 20, seed=0)
+    data = se.simulate(scenario, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
+    return scenario.model(), data
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

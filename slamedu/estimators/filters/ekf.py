@@ -130,7 +130,7 @@ from .. import base
 from ..base import FROM_MODEL
 from ..registry import EstimatorSpec, register
 from ..results import FilterInfo
-from ...association import STRATEGIES, LifeCycle
+from ...association import STRATEGIES, LifeCycle, checked_options
 from ...association.compatibility import gate_probability
 from .ekf_association import run_associating
 from .ekf_updates import POSE, add_landmark, batch_innovation, batch_update, joseph_update, predict_covariance, \
@@ -206,14 +206,8 @@ class EKFSLAM:
                  landmark_life: LifeCycle | None = None, drop_ambiguous: bool = True,
                  merge_gate: float | None = None):
         self.model = base.model(model)
-        self.association = choice("association", association, STRATEGIES)
-        self.association_gate = gate_probability("association_gate", association_gate)
-        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
-        if not isinstance(self.landmark_life, LifeCycle):
-            raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
-        if not isinstance(drop_ambiguous, (bool, np.bool_)):
-            raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
-        self.drop_ambiguous = bool(drop_ambiguous)
+        self.association, self.association_gate, self.landmark_life, self.drop_ambiguous = checked_options(
+            association, association_gate, landmark_life, drop_ambiguous)
         self.merge_gate = None if merge_gate is None else gate_probability("merge_gate", merge_gate)
         self.gating = base.gating_option(gating, self.model)
         self.update = choice("update", update, UPDATES)

@@ -72,14 +72,13 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from ...association import STRATEGIES, LifeCycle
-from ...association.compatibility import gate_probability
+from ...association import STRATEGIES, LifeCycle, checked_options
 from ...data import Dataset, Estimate
 from ...geometry import wrap_angle
 from ...models import SlamModel
 from ... import validation
 from .. import base
-from ...validation import choice, positive_int, positive_scalar
+from ...validation import positive_int, positive_scalar
 from .fixed_lag_association import Associator
 from .fixed_lag_window import POSE, XY, Window
 from ..registry import EstimatorSpec, register
@@ -160,14 +159,8 @@ class FixedLagSmoother:
         self.fej = bool(fej)
         self.record_window_at = validation.steps("record_window_at", record_window_at)
         self.progress = bool(progress)
-        self.association = choice("association", association, STRATEGIES)
-        self.association_gate = gate_probability("association_gate", association_gate)
-        self.landmark_life = LifeCycle() if landmark_life is None else landmark_life
-        if not isinstance(self.landmark_life, LifeCycle):
-            raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
-        if not isinstance(drop_ambiguous, (bool, np.bool_)):
-            raise TypeError(f"drop_ambiguous: expected True or False, got {drop_ambiguous!r}")
-        self.drop_ambiguous = bool(drop_ambiguous)
+        self.association, self.association_gate, self.landmark_life, self.drop_ambiguous = checked_options(
+            association, association_gate, landmark_life, drop_ambiguous)
         self.max_association_rounds = positive_int("max_association_rounds", max_association_rounds, minimum=0)
         self._motion_w = _whitener(self.model.motion_noise)
         self._obs_w = _whitener(self.model.obs_noise)

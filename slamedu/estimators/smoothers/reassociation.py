@@ -61,7 +61,7 @@ import numpy as np
 from ...association import LifeCycle, StepProblem, Tracks, chi2_threshold, expected_in_view, jcbb, \
     nearest_neighbour, new_landmarks, unambiguous
 from ...association.lifecycle import CONFIRMED
-from ...association import STRATEGIES
+from ...association import checked_options
 from ...association.compatibility import gate_probability
 from ...data import Dataset, Estimate
 from ...factors import FactorGraph
@@ -87,13 +87,10 @@ def configure(smoother, association: str, association_gate: float, landmark_life
     """Check the association options and set them on ``smoother`` (``association``,
     ``association_gate``, ``landmark_life``, ``max_association_rounds``, ``association_loss``): what
     every smoother takes."""
-    smoother.association = choice("association", association, STRATEGIES)
+    smoother.association, smoother.association_gate, smoother.landmark_life, _ = checked_options(
+        association, association_gate, landmark_life)
     smoother.association_loss = None if association_loss is None else choice(
         "association_loss", association_loss, tuple(loss for loss in OBS_LOSSES if loss != "gaussian"))
-    smoother.association_gate = gate_probability("association_gate", association_gate)
-    smoother.landmark_life = LifeCycle() if landmark_life is None else landmark_life
-    if not isinstance(smoother.landmark_life, LifeCycle):
-        raise TypeError(f"landmark_life: expected a slamedu.association.LifeCycle, got {landmark_life!r}")
     smoother.max_association_rounds = positive_int("max_association_rounds", max_association_rounds)
 
 

@@ -15,12 +15,9 @@ from slamedu.estimators.smoothers.fixed_lag_association import downdated, leave_
 
 
 @pytest.fixture(scope="module")
-def world():
-    # seed 0 (as tests/estimators/smoothers/test_reassociation.py): EKF-SLAM with JCBB takes wrong pairings
-    # (precision 0.97); the in-window re-association repairs two of them (step 229)
-    scenario = se.scenarios.circuit(300, 20, seed=0)
-    data = se.simulate(scenario, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
-    return scenario.model(), data
+def world(clutter_circuit):
+    # conftest's clutter circuit: the in-window re-association repairs two of EKF-SLAM's wrong pairings (step 229)
+    return clutter_circuit
 
 
 @pytest.fixture(scope="module")

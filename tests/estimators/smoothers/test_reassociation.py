@@ -10,12 +10,9 @@ from slamedu.estimators.smoothers import reassociation
 
 
 @pytest.fixture(scope="module")
-def world():
-    # seed 0: EKF-SLAM with JCBB takes wrong pairings (precision 0.97) and its ATE is ten times the
-    # known-association filter's; the smoother repairs them in two re-associations
-    scenario = se.scenarios.circuit(300, 20, seed=0)
-    data = se.simulate(scenario, seed=0, identities=False, detection_probability=0.9, clutter_rate=0.5)
-    return scenario.model(), data
+def world(clutter_circuit):
+    # conftest's clutter circuit: EKF-SLAM's ATE is ten times the known-association filter's; the smoother repairs its wrong pairings in two re-associations
+    return clutter_circuit
 
 
 @pytest.fixture(scope="module")
