@@ -77,18 +77,6 @@ def test_known_association_refuses_data_without_identities(world, make):
         make(model).run(data)
 
 
-def test_bad_association_options_name_their_field(world):
-    model, _ = world
-    with pytest.raises(ValueError, match="association"):
-        se.EKFSLAM(model, association="greedy")
-    with pytest.raises(ValueError, match="association_gate"):
-        se.EKFSLAM(model, association="jcbb", association_gate=1.0)
-    with pytest.raises(TypeError, match="landmark_life"):
-        se.EKFSLAM(model, association="jcbb", landmark_life={"confirm_after": 2})
-    with pytest.raises(TypeError, match="drop_ambiguous"):
-        se.EKFSLAM(model, association="jcbb", drop_ambiguous="yes")
-
-
 def test_compare_takes_the_association_option(world):
     model, data = world
     estimates, rows = se.compare(data, model, "ekf", association="jcbb", progress=False)

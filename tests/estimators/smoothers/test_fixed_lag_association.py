@@ -161,14 +161,7 @@ def test_the_registry_and_compare_take_it(world):
 
 def test_bad_options_name_the_field(world):
     model, data = world
-    with pytest.raises(ValueError, match="association"):
-        se.FixedLagSmoother(model, association="hungarian")
-    with pytest.raises(ValueError, match="association_gate"):
-        se.FixedLagSmoother(model, association="jcbb", association_gate=1.0)
-    with pytest.raises(TypeError, match="landmark_life"):
-        se.FixedLagSmoother(model, association="jcbb", landmark_life={"confirm_after": 2})
-    with pytest.raises(TypeError, match="drop_ambiguous"):
-        se.FixedLagSmoother(model, association="jcbb", drop_ambiguous="yes")
+    # the options it shares with EKF-SLAM: tests/association/test_options.py
     with pytest.raises(ValueError, match="max_association_rounds"):
         se.FixedLagSmoother(model, association="jcbb", max_association_rounds=-1)
     with pytest.raises(ValueError, match="obs_landmark.*association='jcbb'"):
