@@ -53,21 +53,13 @@ import numpy as np
 from scipy import sparse
 
 from .data import Dataset, Estimate
-from .geometry import array_namespace, is_torch, wrap_angle
+from .geometry import array_namespace, wrap_angle
+from .factors_torch import TorchFactors
 from .models import SlamModel
 from .validation import finite_array
 
 
-def _like(value, like):
-    """A constant as an array of the same library (and torch dtype and device) as ``like``."""
-    if is_torch(like):
-        import torch
-
-        return torch.as_tensor(value, dtype=like.dtype, device=like.device)
-    return np.asarray(value, dtype=float)
-
-
-class FactorGraph:
+class FactorGraph(TorchFactors):
     """Motion, range-bearing and landmark-prior factors of ``data`` under ``model``.
 
     ``wrap_residuals=False`` reproduces the seed notebook, which leaves the
@@ -230,20 +222,9 @@ class FactorGraph:
     def _errors(self, poses, landmarks):
         """Unwhitened errors of every factor: motion (..., T, 3), observation (..., K, 2), prior (..., M, 2)."""
         model, data = self.model, self.data
-        xp = array_namespace(poses)
-        if xp is np:
+        if array_namespace(poses) is np:
             return self._errors_numpy(poses, landmarks)
-        concat = xp.cat  # torch from here on
-        start = _like(data.start_pose, poses)
-        previous = concat([start.expand(*poses.shape[:-2], 1, 3), poses[..., :-1, :]], -2)
-        motion = poses - model.motion.f(previous, _like(data.controls, poses))
-        if self.wrap_residuals:
-            motion = concat([motion[..., :2], wrap_angle(motion[..., 2:3])], -1)
-        observed = model.sensor.h(poses[..., data.obs_step, :], landmarks[..., data.obs_landmark, :])
-        observed = observed - _like(data.obs_z, poses)
-        observed = xp.stack([wrap_angle(observed[..., i]) if angle else observed[..., i]
-                             for i, angle in enumerate(self.obs_angle)], -1)
-        return motion, observed, landmarks - _like(model.landmark_prior_mean, poses)
+        return self._errors_torch(poses, landmarks)
 
     def _errors_numpy(self, poses, landmarks):
         """:meth:`_errors` for numpy arrays, the same formulas with the wraps done in place (the
@@ -271,47 +252,6 @@ class FactorGraph:
             (observed @ self.obs_whitener.T).reshape(-1),
             (prior * self.prior_scale).reshape(-1),
         ])
-
-    def residuals_torch(self, x):
-        """Whitened residuals of a batch ``x`` (..., n) of torch tensors: (..., n_residuals)."""
-        import torch
-
-        poses, landmarks = self.unpack(x)
-        motion, observed, prior = self._errors(poses, landmarks)
-        motion_w = torch.as_tensor(self.motion_whitener, dtype=x.dtype, device=x.device)
-        obs_w = torch.as_tensor(self.obs_whitener, dtype=x.dtype, device=x.device)
-        lead = x.shape[:-1]
-        return torch.cat([
-            (motion @ motion_w.T).reshape(*lead, -1),
-            (observed @ obs_w.T).reshape(*lead, -1),
-            (prior * self.prior_scale).reshape(*lead, -1),
-        ], -1)
-
-    def log_posterior_torch(self, x):
-        """Unnormalised log posterior, including the Gaussian constants: (...,) for x (..., n).
-
-        Under a robust ``obs_loss`` the observation terms are ``-0.5 * rho`` (same as
-        :meth:`objective`) and the constants stay the Gaussian ones: the log posterior up to a constant."""
-        residuals = self.residuals_torch(x)
-        if self.obs_loss == "gaussian":
-            return self.log_normaliser - 0.5 * (residuals ** 2).sum(-1)
-        start, stop = self._obs_rows.start, self._obs_rows.stop
-        obs = residuals[..., start:stop].reshape(*residuals.shape[:-1], -1, 2)
-        rho, _ = self.obs_loss_terms((obs ** 2).sum(-1))
-        rest = (residuals[..., :start] ** 2).sum(-1) + (residuals[..., stop:] ** 2).sum(-1)
-        return self.log_normaliser - 0.5 * (rest + rho.sum(-1))
-
-    def sampled_elbo(self, draws, entropy: float):
-        r"""``(ELBO, standard error)`` in nats of a Gaussian q by plain Monte Carlo:
-        :math:`\mathbb E_q[\log p(x, Z)] + H[q]`, the mean over ``draws`` (an iterable of (S, n)
-        sample arrays, e.g. a few at a time so that a long run's samples need not all fit in memory)
-        plus q's ``entropy``. Any Gaussian: a variational fit's, or the Laplace approximation's."""
-        import torch
-
-        with torch.no_grad():
-            log_p = np.concatenate([self.log_posterior_torch(torch.as_tensor(x, dtype=torch.float64)).numpy()
-                                    for x in draws])
-        return float(log_p.mean() + entropy), float(log_p.std() / math.sqrt(len(log_p)))
 
     def objective(self, x) -> float:
         r"""The negative log posterior up to a constant: :math:`\tfrac12 \lVert r(x) \rVert^2` for the

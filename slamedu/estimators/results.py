@@ -234,7 +234,9 @@ class VariationalInfo(SmootherInfo):
     the sampled one, each evaluation costing O(S(T + K))); structured and full-rank fits add ``predicted_gains``, ``gain_history``,
     ``step_lengths`` and ``gauss_newton_fallbacks`` (:func:`~slamedu.estimators.variational.gaussian_vi.fit_gaussian_vi`);
     the mean field's natural fit adds the same three for its sampled phase and ``extrapolated``, the iterations of
-    that phase (1-based) whose jump ahead was kept (:func:`~slamedu.estimators.variational.natural.extrapolation`);
+    that phase (1-based) whose jump ahead was kept (:func:`~slamedu.estimators.variational.natural.extrapolation`),
+    ``factorisations`` and ``cg_steps`` (the mean steps by each way); ``long_run``: the run took the long-run path
+    (the smoother's ``long_run``);
     Adam adds ``learning_rate``, ``gradient_test`` and ``gradient_test_threshold``
     (:func:`~slamedu.estimators.variational.adam.fit_adam`).
     """
@@ -251,6 +253,9 @@ class VariationalInfo(SmootherInfo):
     gain_history: np.ndarray = None
     step_lengths: np.ndarray = None
     extrapolated: tuple = None
+    long_run: bool = False
+    factorisations: int = None
+    cg_steps: int = None
     gauss_newton_fallbacks: int = None
     learning_rate: float = None
     gradient_test: np.ndarray = None

@@ -9,7 +9,8 @@ It imports nothing of the estimators (the smoothers and the variational families
   :mod:`.dense_cholesky` (one LAPACK Cholesky for small problems);
 - :mod:`.selected_inversion` (the blocks of the inverse on the factor graph's sparsity),
   :mod:`.block_assembly` (the information matrix summed straight into the factor's storage),
-  :mod:`.batched2x2` (stacks of 2x2 matrices, FastSLAM's per-landmark EKFs).
+  :mod:`.batched2x2` (stacks of 2x2 matrices, FastSLAM's per-landmark EKFs), :mod:`.cg` (conjugate
+  gradients preconditioned with an earlier factorisation).
 """
 from .dense_cholesky import DENSE_LIMIT, DenseCholesky
 from .errors import NotPositiveDefinite

@@ -58,14 +58,8 @@ from ..results import GaussNewtonInfo
 from ...linalg import SlamStructure
 from ...association import STRATEGIES as ASSOCIATIONS
 from . import reassociation
+from .initialisation import LONG_RUN_PREFIX, LONG_RUN_PREFIX_ITERATIONS
 
-#: On the long-run path (``long_run``) from dead reckoning, the stretches' prefix of this many steps is
-#: solved whole, ``LONG_RUN_PREFIX_ITERATIONS`` iterations, before the later stretches are localised
-#: against its map (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`'s ``prefixes``).
-#: Measured on the circuit of T = 10^5, M = 1000 (a lap some 390 steps): the start's objective 6.80e6
-#: -> 0.99e6 (the optimum 0.925e6), the whole-run iterations 10 -> 3.
-LONG_RUN_PREFIX = 1600
-LONG_RUN_PREFIX_ITERATIONS = 2
 
 
 class GaussNewtonSmoother:
@@ -113,7 +107,7 @@ class GaussNewtonSmoother:
         Between factorisations, find the Gauss-Newton step by conjugate gradients preconditioned
         with the last factorisation (``"dogleg"`` and ``"none"``, on problems too large for the
         dense Cholesky); :math:`H` is factorised afresh when they do not converge within
-        ``MAX_CG_ITERATIONS`` (:mod:`slamedu.estimators.smoothers.gauss_newton_steps`). A CG iteration costs
+        ``MAX_CG_ITERATIONS`` (:mod:`slamedu.linalg.cg`, :mod:`slamedu.estimators.smoothers.gauss_newton_steps`). A CG iteration costs
         two sparse products and two banded solves, a factorisation the :math:`O(TM^2)` Schur
         complement; convergence is always confirmed on a fresh factorisation. False: factorise at
         every iteration.

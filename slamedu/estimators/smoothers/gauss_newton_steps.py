@@ -52,6 +52,7 @@ import numpy as np
 from scipy import sparse
 from tqdm import tqdm
 
+from ...linalg.cg import CG_TOLERANCE, MAX_CG_ITERATIONS, preconditioned_cg
 from ...validation import all_finite
 
 
@@ -62,11 +63,6 @@ STRATEGIES = ("dogleg", "levenberg-marquardt", "none")
 MAX_LAMBDA = 1e16
 #: Below this trust radius (dogleg, relative to the scaled size of x) the iteration has stalled.
 MIN_RADIUS = 1e-12
-#: Conjugate gradients preconditioned with the last factorisation stop when the residual's
-#: preconditioned norm is this fraction of the right-hand side's (the step's energy-norm error)...
-CG_TOLERANCE = 1e-3
-#: ... within this many iterations (``Settings.max_cg_iterations``); otherwise H is factorised afresh.
-MAX_CG_ITERATIONS = 8
 
 
 @dataclass(frozen=True)
@@ -199,35 +195,6 @@ class _Point:
             self.factorise()
             passed = self.predicted <= tolerance * max(self.objective, 1.0)
         return passed
-
-
-def preconditioned_cg(matvec, rhs, precondition, tolerance, max_iterations):
-    """``(x, iterations, ok)``: conjugate gradients for ``H x = rhs`` preconditioned by ``precondition``
-    (:math:`\\approx H^{-1}`), started from ``precondition(rhs)``; ``ok`` when the residual's
-    preconditioned norm fell to ``tolerance`` times the right-hand side's."""
-    x = precondition(rhs)
-    target = tolerance ** 2 * max(float(rhs @ x), 0.0)
-    r = rhs - matvec(x)
-    z = precondition(r)
-    rz = float(r @ z)
-    if rz <= target:
-        return x, 0, True
-    p = z
-    for iteration in range(1, max_iterations + 1):
-        q = matvec(p)
-        curvature = float(p @ q)
-        if not curvature > 0:
-            return x, iteration, False
-        alpha = rz / curvature
-        x += alpha * p
-        r -= alpha * q
-        z = precondition(r)
-        rz_next = float(r @ z)
-        if rz_next <= target:
-            return x, iteration, True
-        p = z + (rz_next / rz) * p
-        rz = rz_next
-    return x, max_iterations, False
 
 
 def optimise(graph, structure, x, settings: Settings, progress=True, align=None):

@@ -29,6 +29,14 @@ from .gauge import rigid_alignment
 from .small_problem import fused
 
 
+#: On the long-run path (the smoothers' ``long_run``) from dead reckoning, the stretches' prefix of this many steps is
+#: solved whole, ``LONG_RUN_PREFIX_ITERATIONS`` iterations, before the later stretches are localised
+#: against its map (:func:`~slamedu.estimators.smoothers.initialisation.grown_start`'s ``prefixes``).
+#: Measured on the circuit of T = 10^5, M = 1000 (a lap some 390 steps): the start's objective 6.80e6
+#: -> 0.99e6 (the optimum 0.925e6), the whole-run iterations 10 -> 3.
+LONG_RUN_PREFIX = 1600
+LONG_RUN_PREFIX_ITERATIONS = 2
+
 def grown_start(model, data: Dataset, chunk: int | None, wrap_residuals: bool = True,
                 settings: Settings = Settings(max_iterations=10), progress: bool = False, prefixes=(),
                 prefix_settings: Settings = Settings(max_iterations=5), fused_stretches: bool = False):

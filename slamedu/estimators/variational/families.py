@@ -52,6 +52,7 @@ import numpy as np
 from scipy import linalg, sparse
 
 from ...linalg import SlamStructure
+from ...linalg.cg import CG_TOLERANCE, MAX_CG_ITERATIONS, preconditioned_cg
 from .precision import NotPositiveDefinite, SlamPrecision
 
 LOG_2PI = math.log(2 * math.pi)
@@ -61,6 +62,8 @@ class GaussianFamily:
     """Interface shared by the families; ``mean`` (n,) and a precision, both numpy, float64."""
 
     name = ""
+    #: The fit is on the smoother's long-run path (``VariationalSmoother(long_run=...)``).
+    long_run = False
 
     def __init__(self, n_steps: int, n_landmarks: int):
         self.n_steps, self.n_landmarks = int(n_steps), int(n_landmarks)
@@ -188,15 +191,35 @@ class MeanField(GaussianFamily):
     #: T = 32,000, M = 100) are then made once per fit, not once per iteration (fresh pages fault).
     _structure = None
 
+    #: Long runs (:attr:`GaussianFamily.long_run`): the mean's step is first sought by conjugate gradients
+    #: preconditioned with the last factorisation of J^T J (:func:`~slamedu.linalg.cg.preconditioned_cg`,
+    #: to ``CG_TOLERANCE`` within ``MAX_CG_ITERATIONS``, as the Gauss-Newton smoother's
+    #: ``reuse_factorisation``), factorised afresh when they do not converge: a factorisation costs the
+    #: O(T M^2) Schur complement (3 s at T = 10^5, M = 1000), a CG iteration one product and one banded solve.
+    _factor = None
+    #: mean steps taken by CG, and factorisations (long runs)
+    cg_steps = factorisations = 0
+
     def mean_step(self, grad, jtj):
         # The ELBO's Hessian in the mean is E_q[grad^2 log p], the full matrix ~ J^T J, not its
         # diagonal: using it (Newton in mu) is what makes the mean field converge in tens of steps.
+        if self.long_run and self._factor is not None:
+            step, _, found = preconditioned_cg(lambda v: jtj @ v, grad, self._factor.solve, CG_TOLERANCE,
+                                               MAX_CG_ITERATIONS)
+            if found:
+                self.cg_steps += 1
+                return step
         if self._structure is None:
             self._structure = SlamStructure(self.n_steps, self.n_landmarks)
-        return SlamPrecision(jtj, self.n_steps, self.n_landmarks, structure=self._structure).solve(grad)
+        self._factor = None  # the old factor's buffers go before the new one's are made
+        factor = SlamPrecision(jtj, self.n_steps, self.n_landmarks, structure=self._structure)
+        self.factorisations += 1
+        if self.long_run:
+            self._factor = factor
+        return factor.solve(grad)
 
     def release_workspace(self):
-        self._structure = None
+        self._structure = self._factor = None
 
     def quadratic_control(self, delta, eps, jtj, jtj_delta=None):
         # The quadratic model's expectation is exact for the diagonal: sampled minus exact.

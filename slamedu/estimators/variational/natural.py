@@ -5,7 +5,7 @@ r"""The natural-gradient optimizer of :class:`~slamedu.estimators.variational.sm
 then for the mean field phase 2 on fixed antithetic samples (:func:`natural_phase`, one step per iteration
 with backtracking on its length) and for the structured and full-rank families exactly sparse Gaussian VI
 (:func:`~slamedu.estimators.variational.gaussian_vi.fit_gaussian_vi`). :func:`evaluate` is one evaluation of
-the ELBO and of what a step needs; :func:`log_joint_and_grad` the batched torch evaluation of the log joint.
+the ELBO and of what a step needs (the log joint by :func:`.log_joint.log_joint_and_grad`).
 Each function takes the smoother whose settings it reads (``n_samples``, ``tolerance``, ``seed``, ``device``, ...).
 
 Why the mean field's phase 2 took more iterations on longer runs, and the jump that cuts them. Each plain
@@ -35,54 +35,16 @@ ELBO at that precision: the gain is in the precision's response).
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from ...factors import FactorGraph
-from .. import base
 from .adam import DIVERGED_HINT, VariationalDiverged
 from .families import GaussianFamily, Structured
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
-
-#: Residuals (samples x ``n_residuals``) per torch evaluation of the log joint on the CPU. Some 30
-#: arrays of the batch's size pass through memory per evaluation; the whole batch of a long run
-#: (32 samples at T = 40,000: 80 MB each, freshly mapped pages past glibc's 32 MB threshold) streams
-#: from main memory, a batch this size (1 MB each) stays in cache. Measured per step and sample at
-#: T = 5,000, 10,000, 40,000: 421, 431, 514 ns in batches this size, 646, 735, 816 ns whole.
-CPU_CHUNK_RESIDUALS = 2**17
-
-
-@contextmanager
-def threads_for(batch_size: int, device):
-    """Evaluate small CPU batches on one thread: below ~1e6 entries, thread hand-offs cost more than
-    they save (ten times more on a busy two-core machine). The setting is restored afterwards."""
-    if device.type != "cpu" or batch_size > 1_000_000:
-        yield
-        return
-    with base.torch_threads(1):
-        yield
-
-
-def log_joint_and_grad(smoother, graph: FactorGraph, x: np.ndarray):
-    """log p(x_s, Z) (S,) and its gradients (S, n) for a batch of samples, in torch.
-
-    On the CPU the samples go through a few at a time (:data:`CPU_CHUNK_RESIDUALS`): each
-    sample's log joint and gradient are independent of the others, so only the memory the
-    intermediates stream through changes (and the numbers by rounding at most)."""
-    x = np.asarray(x, dtype=float)
-    chunk = len(x) if smoother.device.type != "cpu" else max(1, CPU_CHUNK_RESIDUALS // graph.n_residuals)
-    log_joint, grad = np.empty(len(x)), np.empty(x.shape)
-    for start in range(0, len(x), chunk):
-        rows = slice(start, start + chunk)
-        batch = torch.as_tensor(x[rows], dtype=smoother.dtype, device=smoother.device).requires_grad_(True)
-        value = graph.log_posterior_torch(batch)
-        (gradient,) = torch.autograd.grad(value.sum(), batch)
-        log_joint[rows], grad[rows] = value.detach().cpu().double().numpy(), gradient.cpu().double().numpy()
-    return log_joint, grad
+from .log_joint import log_joint_and_grad
 
 def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jacobian=None, jtj=None):
     """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
@@ -96,7 +58,7 @@ def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarr
         jtj = (jacobian.T @ jacobian).tocsr()
     if eps.any():
         delta = family.offsets(eps)
-        log_joint, grads = log_joint_and_grad(smoother, graph, family.mean + delta)
+        log_joint, grads = log_joint_and_grad(graph, family.mean + delta, smoother.dtype, smoother.device)
     else:  # phase 1, at the mean: log p and its gradient -J^T r in numpy, no autograd needed
         delta = np.zeros_like(eps)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -132,9 +94,10 @@ def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
         sampled_phase = bool(eps.any())
         done, converged, evaluated, jumps = natural_phase(
             smoother, graph, family, eps, history, bar, smoother.max_iterations - iterations, tolerance,
-            trace if sampled_phase else None, extrapolate=sampled_phase and smoother.extrapolate)
+            trace if sampled_phase else None, extrapolate=sampled_phase and smoother.extrapolate,
+            fast=sampled_phase and family.long_run)
         if sampled_phase:
-            fit_info["extrapolated"] = jumps
+            fit_info.update(extrapolated=jumps, factorisations=family.factorisations, cg_steps=family.cg_steps)
         iterations += done
         phases.append(done)
         evaluations.append(evaluated)
@@ -170,11 +133,13 @@ EXTRAPOLATION_RATIOS = (0.5, 0.995)  # below: the plain iteration converges fast
 EXTRAPOLATION_FACTORS = (2.0, 1.0)
 
 
-def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None, extrapolate=False):
+def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance, trace=None, extrapolate=False,
+                  fast=False):
     """One phase of natural steps on the fixed ``eps``; ``trace`` (a list) gets ``(length, gain, predicted)``
     of every accepted step. ``extrapolate`` (the mean field's sampled phase): try the jump of
     :func:`extrapolation` where the last two iterations allow it. Returns ``(iterations, converged,
-    evaluations, extrapolated)``, the last the iterations (1-based) whose jump was kept."""
+    evaluations, extrapolated)``, the last the iterations (1-based) whose jump was kept. ``fast``: the iterations
+    of :func:`_iteration` with ``fast`` (the mean field's sampled phase on long runs)."""
     current, evaluated = evaluate(smoother, graph, family, eps), 1  # evaluated: calls of _evaluate
     if current is None:
         raise VariationalDiverged(f"the ELBO is not finite at the initial guess; {DIVERGED_HINT}")
@@ -186,7 +151,7 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance,
         for jump in (extrapolation(family, steps) if extrapolate else ()):
             # jump, then one plain iteration from there; kept only if it ends above `current`
             steps.clear()
-            step, evaluations = _from_jump(smoother, graph, family, eps, jump, current, tolerance)
+            step, evaluations = _from_jump(smoother, graph, family, eps, jump, current, tolerance, fast)
             evaluated += evaluations
             if step is not None:  # the plain step from the jump starts the next pair
                 extrapolated.append(iteration)
@@ -194,7 +159,7 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance,
                 break
             family.restore(before)
         if step is None:
-            step = _iteration(smoother, graph, family, eps, current, tolerance)
+            step = _iteration(smoother, graph, family, eps, current, tolerance, fast)
             evaluated += step.evaluated
             if step.accepted is not None and extrapolate:
                 steps.append((family.mean - before[0], np.log(family.precision / before[1])))
@@ -218,31 +183,48 @@ def natural_phase(smoother, graph, family, eps, history, bar, budget, tolerance,
     return iteration, converged, evaluated, tuple(extrapolated)
 
 
-def _from_jump(smoother, graph, family, eps, jump, current, tolerance):
+def _from_jump(smoother, graph, family, eps, jump, current, tolerance, fast=False):
     """``(step, evaluations)``: the plain iteration from ``jump`` (mean, precision), or None for the step when
     the ELBO there is not finite or the iteration does not end above ``current``'s."""
     family.mean, family.precision = jump
     start = evaluate(smoother, graph, family, eps)
     if start is None:
         return None, 1
-    step = _iteration(smoother, graph, family, eps, start, tolerance)
+    step = _iteration(smoother, graph, family, eps, start, tolerance, fast)
     if step.accepted is None or step.accepted.elbo <= current.elbo:
         return None, 1 + step.evaluated
     return step, 1 + step.evaluated
 
 
-def _iteration(smoother, graph, family, eps, current, tolerance):
+def _iteration(smoother, graph, family, eps, current, tolerance, fast=False):
     """One plain iteration from ``current`` (the evaluation at the family's mean and precision): the
     precision update, then the mean's Gauss-Newton step with backtracking on its length, which gives up once
     the linear model's gain ``length * slope`` is below ``tolerance * (1 + |ELBO|)`` (what the stopping test
     counts as nothing). The family is left at the accepted step (or, when none raises the ELBO, at the old mean
-    and the new precision)."""
+    and the new precision).
+
+    ``fast`` (the mean field's long runs): first the precision update and the full mean step from ``current``'s
+    gradient (at the old precision) together, taken if the ELBO does not fall from ``current``'s; the same fixed
+    point (where the gradient vanishes and the precision stops moving), one sampled evaluation an iteration
+    where the plain iteration needs two (at T = 10^5, M = 1000 each costs some 4 s). Otherwise the plain
+    iteration follows."""
     start = family.mean.copy()
     snapshot = family.snapshot()
     family.update_curvature(current.jtj, current.corrections, current.delta)
+    evaluated = 0
+    if fast:  # both updates at once, judged against `current`: one evaluation instead of two when it is taken
+        direction = family.mean_step(current.grad, current.jtj)
+        family.mean = start + direction
+        candidate, evaluated = evaluate(smoother, graph, family, eps), 1
+        if candidate is not None and candidate.elbo >= current.elbo - 1e-12 * abs(current.elbo):
+            return SimpleNamespace(reference=current, accepted=candidate, length=1.0,
+                                   slope=float(current.grad @ direction),
+                                   curvature=float(direction @ (current.jtj @ direction)), evaluated=evaluated)
+        family.mean = start  # not taken: the plain iteration from here
     # The mean step is judged against the ELBO at the *new* precision and the old mean, so
     # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
-    reference, evaluated = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj), 1
+    reference = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj)
+    evaluated += 1
     if reference is None:
         family.restore(snapshot)
         reference = current

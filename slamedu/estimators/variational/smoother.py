@@ -88,10 +88,12 @@ from .. import base
 from ..posteriors import VariationalPosterior
 from ..registry import EstimatorSpec, register
 from ..results import VariationalInfo
-from ..smoothers.initialisation import grown_start
+from ..smoothers.gauss_newton_steps import Settings
+from ..smoothers.initialisation import LONG_RUN_PREFIX, LONG_RUN_PREFIX_ITERATIONS, grown_start
+from ...linalg import SlamStructure
 from ..smoothers import reassociation
 from ...association import STRATEGIES
-from . import natural
+from . import log_joint, natural
 from .adam import VariationalDiverged, fit_adam
 from .families import FAMILIES, GaussianFamily, make_family
 
@@ -138,6 +140,14 @@ class VariationalSmoother:
     association, association_gate, landmark_life, max_association_rounds, association_loss : unknown
         association as :class:`GaussNewtonSmoother`'s (:mod:`slamedu.estimators.smoothers.reassociation`:
         each step re-associated with the Laplace covariance at q's mean).
+    long_run : int or None
+        A run of more than this many steps (above the dense limit) takes the long-run path: from dead
+        reckoning, the start of :class:`~slamedu.estimators.smoothers.gauss_newton.GaussNewtonSmoother`'s long
+        runs (its first ``LONG_RUN_PREFIX`` steps solved whole); and the natural mean field finds its mean
+        steps by conjugate gradients preconditioned with the last factorisation and takes the precision
+        update and the mean step together, judged by one sampled evaluation
+        (:func:`~slamedu.estimators.variational.natural._iteration`'s ``fast``). None: never. The default
+        leaves every run of up to 5000 steps as it was (every lesson's).
     extrapolate : natural optimizer, mean field: jump ahead along the mean and precision's joint mode when the
         sampled phase converges linearly (:func:`~slamedu.estimators.variational.natural.extrapolation`; the same
         optimum in fewer iterations on long runs). ``False``: the plain iteration.
@@ -165,7 +175,7 @@ class VariationalSmoother:
                  device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400,
                  association: str = "known", association_gate: float = 0.99, landmark_life=None,
                  max_association_rounds: int = reassociation.MAX_ROUNDS, association_loss: str | None = "cauchy",
-                 extrapolate: bool = True):
+                 extrapolate: bool = True, long_run: int | None = 5000):
         self.model = base.model(model)
         reassociation.configure(self, association, association_gate, landmark_life, max_association_rounds,
                                 association_loss)
@@ -192,6 +202,7 @@ class VariationalSmoother:
         self.wrap_residuals = bool(wrap_residuals)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
         self.extrapolate = bool(extrapolate)
+        self.long_run = None if long_run is None else positive_int("long_run", long_run)
 
     # --- the public entry points -----------------------------------------------------------
     def run(self, data: Dataset, initial=None) -> Estimate:
@@ -206,17 +217,24 @@ class VariationalSmoother:
         start = time.perf_counter()
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
+        long_run = (self.long_run is not None and data.n_steps > self.long_run
+                    and not SlamStructure(graph.n_steps, graph.n_landmarks).uses_dense())
+        if long_run and self.family == "mean-field" and self.optimizer == "natural":
+            family.long_run = True
         if initial is None or (isinstance(initial, str) and initial == "dead-reckoning"):
-            # long runs: dead reckoning improved by Gauss-Newton stretch by stretch (as the MAP smoother)
+            # long runs: dead reckoning improved by Gauss-Newton stretch by stretch (as the MAP smoother),
+            # on the long-run path with the Gauss-Newton smoother's solved prefix and fused stretches
             x0, _ = grown_start(self.model, data, self.incremental, wrap_residuals=self.wrap_residuals,
-                                progress=self.progress)
+                                progress=self.progress, prefixes=(LONG_RUN_PREFIX,) if long_run else (),
+                                prefix_settings=Settings(max_iterations=LONG_RUN_PREFIX_ITERATIONS),
+                                fused_stretches=long_run)
         else:
             x0 = initial_vector(graph, initial)
         _, _, jacobian = graph.linearise(x0)  # IRLS-weighted under a robust loss
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
-        with natural.threads_for(self.n_samples * graph.n_residuals, self.device):
+        with log_joint.threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged, fit_info, sampled_from = fit(graph, family)
         family.release_workspace()  # the estimate keeps q, not the fit's buffers
         poses, landmarks = graph.unpack(family.mean)
@@ -232,7 +250,8 @@ class VariationalSmoother:
         info = VariationalInfo(
             iterations=iterations, converged=converged, stop_reason=reason, timings=timings,
             elbo_history=np.asarray(history), elbo=float(history[-1]), family=self.family, optimizer=self.optimizer,
-            n_samples=self.n_samples, entropy=family.entropy(), sampled_from=sampled_from, **fit_info)
+            n_samples=self.n_samples, entropy=family.entropy(), sampled_from=sampled_from, long_run=long_run,
+            **fit_info)
         posterior = VariationalPosterior(graph=graph, family=family, seed=self.seed, device=self.device,
                                          dtype=self.dtype)
         return Estimate(poses=poses, pose_covs=pose_covs, landmarks=landmarks, landmark_covs=landmark_covs,

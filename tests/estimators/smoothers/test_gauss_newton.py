@@ -325,7 +325,7 @@ def test_reusing_the_factorisation_reaches_the_same_map_with_fewer_factorisation
 
 
 def test_preconditioned_conjugate_gradients():
-    from slamedu.estimators.smoothers.gauss_newton_steps import preconditioned_cg
+    from slamedu.linalg.cg import preconditioned_cg
 
     rng = np.random.default_rng(0)
     root = rng.standard_normal((40, 40))

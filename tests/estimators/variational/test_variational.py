@@ -310,16 +310,18 @@ def test_deterministic_under_seed(seed_world, seed_data):
     assert not np.array_equal(runs[0].poses, runs[2].poses)
 
 
-def test_sample_batch_in_chunks_changes_only_rounding(seed_world, seed_data, seed_fits, monkeypatch):
+@pytest.mark.parametrize("per_call", [3.0, 1 / 7])
+def test_sample_batch_in_chunks_changes_only_rounding(seed_world, seed_data, seed_fits, monkeypatch, per_call):
     """On the CPU a long run's samples go through torch a few at a time (here 3 at a time, the last
-    chunk short): the fit is the whole batch's up to rounding."""
-    from slamedu.estimators.variational import natural as variational
+    chunk short), or, where one sample has more residuals than a call takes, a stretch of the factors at a
+    time (here a seventh of one sample's residuals per call): the fit is the whole batch's up to rounding."""
+    from slamedu.estimators.variational import log_joint
 
     _, _, fits = seed_fits
     _, whole = fits["mean-field"]
     graph = FactorGraph(seed_world.model(), seed_data)
-    assert 32 * graph.n_residuals <= variational.CPU_CHUNK_RESIDUALS  # the seed world's batch is whole
-    monkeypatch.setattr(variational, "CPU_CHUNK_RESIDUALS", 3 * graph.n_residuals)
+    assert 32 * graph.n_residuals <= log_joint.CPU_CHUNK_RESIDUALS  # the seed world's batch is whole
+    monkeypatch.setattr(log_joint, "CPU_CHUNK_RESIDUALS", int(per_call * graph.n_residuals))
     _, chunked = fit(seed_world.model(), seed_data)
     np.testing.assert_allclose(chunked.info["elbo_history"], whole.info["elbo_history"], rtol=1e-12)
     for name in ("poses", "pose_covs", "landmarks", "landmark_covs"):
