@@ -14,8 +14,8 @@ own few variables, so the batch can be cut either way without changing more than
 Some 30 arrays of a call's size pass through memory per evaluation: a call of ``CPU_CHUNK_RESIDUALS``
 (1 MB arrays) stays in cache, a whole long run's (80 MB a sample at T = 40,000, fresh pages past glibc's
 mmap threshold) streams from main memory. Measured per step and sample at T = 5,000, 10,000, 40,000: 421, 431,
-514 ns by samples, 646, 735, 816 ns whole; at T = 10^5, M = 1000 (32 samples, 2.2 million residuals each) one
-evaluation takes 4.6 s by samples, one at a time, and 2.1 s by factors (``benchmarks/bench_log_joint.py``).
+514 ns by samples, 646, 735, 816 ns whole. At T = 10^5, M = 1000 (32 samples of 2.2 million residuals) one sample
+alone is past the cache; ``benchmarks/bench_log_joint.py`` prints the ways side by side.
 """
 from __future__ import annotations
 
@@ -27,8 +27,13 @@ import torch
 from ...factors import FactorGraph
 from .. import base
 
-#: Residuals (samples x residuals) per torch call on the CPU (see the module docstring).
+#: Residuals (samples x residuals) per torch call on the CPU (see the module docstring) ...
 CPU_CHUNK_RESIDUALS = 2**17
+#: ... and per call by factors, where each slice's call also sets up its autograd graph. At T = 10^5,
+#: M = 1000, 32 samples (``benchmarks/bench_log_joint.py``, two runs on the shared machine): 2^17 / 2^18 /
+#: 2^19 / 2^20 residuals a call 4.28 / 3.94 / 3.94 / 4.13 s and 6.51 / 6.09 / 5.42 / 5.74 s, against 5.13 and
+#: 6.24 s by samples one at a time and 18.7 and 29.5 s for the whole batch in one call.
+FACTOR_CHUNK_RESIDUALS = 2**19
 
 
 @contextmanager
@@ -46,12 +51,13 @@ def log_joint_and_grad(graph: FactorGraph, x: np.ndarray, dtype=torch.float64, d
                        chunk_residuals: int | None = None):
     """``(log p (S,), gradients (S, n))`` of the samples ``x`` (S, n), in numpy.
 
-    ``chunk_residuals``: residuals per torch call on the CPU (default :data:`CPU_CHUNK_RESIDUALS`); by
-    samples when one sample fits, else by factors (see the module docstring). Off the CPU: one call."""
+    ``chunk_residuals``: residuals per torch call on the CPU (default :data:`CPU_CHUNK_RESIDUALS`, and
+    :data:`FACTOR_CHUNK_RESIDUALS` by factors); by samples when one sample fits, else by factors (see the
+    module docstring). Off the CPU: one call."""
     x = np.asarray(x, dtype=float)
     chunk = CPU_CHUNK_RESIDUALS if chunk_residuals is None else int(chunk_residuals)
     if device.type == "cpu" and graph.n_residuals > chunk:
-        return _by_factors(graph, x, dtype, device, chunk)
+        return _by_factors(graph, x, dtype, device, FACTOR_CHUNK_RESIDUALS if chunk_residuals is None else chunk)
     per_call = len(x) if device.type != "cpu" else max(1, chunk // graph.n_residuals)
     log_joint, grad = np.empty(len(x)), np.empty(x.shape)
     for start in range(0, len(x), per_call):

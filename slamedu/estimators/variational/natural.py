@@ -28,7 +28,11 @@ plain iteration had stopped with its path up to 0.51 m (42 of q's standard devia
 circuits that converge in three or four steps have no two steps that qualify; MR.CLAM robot 3 (lesson 8): 22 -> 24
 iterations, ELBO 9251.639 -> 9251.709, the path moved 0.24 mm at most. The line search also gives up once a step's linear gain is below the stopping tolerance: at
 T = 30,000, M = 1000 its last step had halved 17 times for a gain of -6e-7 nats (5 sampled evaluations, not 19).
-Ruled out before (T = 8,000): the sample count (16 / 32 / 64: 7 / 5 / 5 iterations, the same rate); the
+On the long-run path (the smoother's ``long_run``, runs of more than 5000 steps: no lesson's) the mean field's
+iteration takes the precision update and the mean step together, judged by one sampled evaluation
+(:func:`_iteration`'s ``fast``), and its mean steps by conjugate gradients on the last factorisation
+(:meth:`~slamedu.estimators.variational.families.MeanField.mean_step`); docs/theory/variational.md, "Long runs",
+has what it costs and where both paths stop. Ruled out before (T = 8,000): the sample count (16 / 32 / 64: 7 / 5 / 5 iterations, the same rate); the
 control variate's :math:`J^\top J` at the moving mean; a longer mean step at a fixed precision (it lowers the
 ELBO at that precision: the gain is in the precision's response).
 """
@@ -46,11 +50,13 @@ from .families import GaussianFamily, Structured
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
 from .log_joint import log_joint_and_grad
 
-def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jacobian=None, jtj=None):
+def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarray, jacobian=None, jtj=None,
+             at_mean=None):
     """Everything one natural step needs at the family's current (mean, precision); None if non-finite.
 
-    ``jacobian``, ``jtj``: the Jacobian and Gauss-Newton matrix at this mean, when already known."""
-    at_mean = None
+    ``jacobian``, ``jtj``: the Jacobian and Gauss-Newton matrix at this mean, when already known; ``at_mean``:
+    :meth:`~slamedu.factors.FactorGraph.linearise` at this mean, when known (phase 1 reads its objective and
+    gradient from it)."""
     if jacobian is None:
         with np.errstate(over="ignore", invalid="ignore"):
             at_mean = graph.linearise(family.mean)  # (objective, r, J), IRLS-weighted under a robust loss
@@ -72,7 +78,7 @@ def evaluate(smoother, graph: FactorGraph, family: GaussianFamily, eps: np.ndarr
     if not np.isfinite(elbo):
         return None
     return SimpleNamespace(elbo=float(elbo), grad=grads.mean(0), jacobian=jacobian, jtj=jtj, delta=delta,
-                           corrections=grads + jtj_delta)
+                           corrections=grads + jtj_delta, at_mean=at_mean)
 
 def fit_natural(smoother, graph: FactorGraph, family: GaussianFamily):
     rng = np.random.default_rng(smoother.seed)
@@ -223,7 +229,8 @@ def _iteration(smoother, graph, family, eps, current, tolerance, fast=False):
         family.mean = start  # not taken: the plain iteration from here
     # The mean step is judged against the ELBO at the *new* precision and the old mean, so
     # that a precision update that lowers the ELBO (far from the optimum) is not blamed on it.
-    reference = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj)
+    reference = evaluate(smoother, graph, family, eps, jacobian=current.jacobian, jtj=current.jtj,
+                         at_mean=current.at_mean)
     evaluated += 1
     if reference is None:
         family.restore(snapshot)
