@@ -164,6 +164,33 @@ of J^T J for the mean's step is about 40 % (profiled at T = 30,000: 1.85 s of ea
 The issue's T = 32,000, M = 100 from the EKF, same session: 19 (4+15) -> 13 (4+9) iterations, 39.16 -> 26.54 s CPU,
 peak 685 -> 740 MB (a jump holds one more evaluation, the one it may fall back to).
 
+The variational smoothers' long-run path (``VariationalSmoother(long_run=5000)``, runs of more than 5000 steps:
+the Gauss-Newton smoother's long-run start; for the mean field, its mean steps by CG on the last factorisation
+and one sampled evaluation an iteration; docs/theory/variational.md, "Long runs"). ``--full --methods
+gauss-newton,vi-mean-field,vi-structured``, 24 Dec 2026, the shared machine in one of its slow hours (the
+Gauss-Newton row, whose code did not change, 43.7 s against 29.9 s the day before):
+
+    method          T       K       iters      CPU [s]  per iter      phase-2 iter  peak [MB]
+    gauss-newton    1000    9112    6          1.56     0.260 s                     154.5
+    vi-mean-field   1000    9112    7 (4+3)    1.63     0.233 s       0.294 s       122.4   (T = 1000: not a long run)
+    vi-structured   1000    9112    8 (4+4)    4.87     0.608 s       0.871 s       246.6
+    gauss-newton    10000   92583   3          5.53     1.843 s                     432.7
+    vi-mean-field   10000   92583   4 (2+2)    6.42     1.604 s       1.459 s       377.5
+    vi-structured   10000   92583   5 (2+3)    23.24    4.648 s       4.859 s       732.1
+    gauss-newton    100000  926596  3          43.71    14.57 s                     2810.8
+    vi-mean-field   100000  926596  5 (2+3)    79.97    15.99 s       17.11 s       2673.0
+    vi-structured   100000  926596  4 (2+2)    170.26   42.57 s       51.03 s       4769.7
+
+    exponent        p (largest two)  p (a + bT^p)  total CPU  phase-2 iter  memory
+    gauss-newton    0.90             0.91          0.90                     0.81
+    vi-mean-field   1.00             1.02          1.10       1.07          0.85
+    vi-structured   0.96             0.97          0.86       1.02          0.81
+
+The machine's speed moved by half within the hour, so the targets are judged side by side
+(``benchmarks/bench_long_run.py --before 7b6d3e9``, before / after one after the other, each in its own
+process): the mean field 131.61 -> 57.48 s CPU (0.44; in two earlier pairs 119.70 -> 44.87 and 220.96 -> 82.87 s,
+0.37), structured VI 128.42 -> 94.33 s (0.73; 184.19 -> 123.70 s earlier), its pose RMSE 7.42 -> 2.40 m.
+
 Memory is linear in T (exponents 0.83-0.92). Before the chunked V, at T = 10^4: one factorisation of the
 information matrix 2.91 -> 0.48 s CPU and its marginal blocks 4.67 -> 1.25 s, the memory they add 1,241 ->
 254 MB (498 MB at T = 30,000; the dense V alone would be 4.8 GB at T = 10^5); at 5000 x 200, where a lap is 80

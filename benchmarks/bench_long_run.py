@@ -9,6 +9,20 @@ process, from dead reckoning built stretch by stretch (50 steps, as ``bench_line
 warm-up on 200 steps. "before" is the package at ``--before`` (``git archive`` into a temporary folder),
 "after" the working tree; the rows alternate before / after so that the shared machine's load, which moves
 these times by half from one hour to the next, falls on both alike: compare the ratio.
+
+Printed on 24 Dec 2026 (the shared 2-core machine, one BLAS thread), ``--before 7b6d3e9``::
+
+    T = 100000, M = 1000, from dead reckoning; before = 7b6d3e9, after = working tree
+    method                iterations  CPU [s] wall [s] peak [MB] pose RMSE [m]
+    vi-mean-field  before         10   131.61   125.31    2971.0         5.541
+    vi-mean-field  after           5    57.48    54.51    2750.7         3.807
+    vi-mean-field  after / before CPU: 0.44
+    vi-structured  before          7   128.42   122.48    4882.0         7.421
+    vi-structured  after           4    94.33    89.77    4784.4         2.396
+    vi-structured  after / before CPU: 0.73
+
+The pose RMSE is against the simulated truth: the mean field's own optimum lies some 8 m from it on this circuit
+(docs/theory/variational.md, "Long runs"), so the answer that stops sooner reads closer.
 """
 from __future__ import annotations
 
