@@ -90,7 +90,7 @@ from ..registry import EstimatorSpec, register
 from ..results import VariationalInfo
 from ..smoothers.gauss_newton_steps import Settings
 from ..smoothers.initialisation import LONG_RUN_PREFIX, LONG_RUN_PREFIX_ITERATIONS, grown_start
-from ...linalg import SlamStructure
+from ...linalg import DENSE_LIMIT
 from ..smoothers import reassociation
 from ...association import STRATEGIES
 from . import log_joint, natural
@@ -218,7 +218,7 @@ class VariationalSmoother:
         graph = FactorGraph(self.model, data, wrap_residuals=self.wrap_residuals)
         family = make_family(self.family, graph.n_steps, graph.n_landmarks)
         long_run = (self.long_run is not None and data.n_steps > self.long_run
-                    and not SlamStructure(graph.n_steps, graph.n_landmarks).uses_dense())
+                    and graph.n_vars > DENSE_LIMIT)  # above the dense limit, as Gauss-Newton's
         if long_run and self.family == "mean-field" and self.optimizer == "natural":
             family.long_run = True
         if initial is None or (isinstance(initial, str) and initial == "dead-reckoning"):
