@@ -38,15 +38,18 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from ..validation import finite_array, positive_scalar
 
 
 @lru_cache(maxsize=256)
 def chi2_threshold(probability: float, dof: int) -> float:
-    r"""The gate :math:`\chi^2_{\text{dof}}(\alpha)`: the quantile of probability ``probability``."""
-    return float(stats.chi2.ppf(probability, dof))
+    r"""The gate :math:`\chi^2_{\text{dof}}(\alpha)`: the quantile of probability ``probability``, that is
+    :math:`2\,P^{-1}(\text{dof}/2, \alpha)` with :math:`P` the regularised lower incomplete gamma function
+    (scipy.stats' ``chi2.ppf`` to the last bit, without importing scipy.stats: its import alone holds
+    40-80 MB resident, which a ``compare`` run need not)."""
+    return float(2.0 * special.gammaincinv(0.5 * dof, probability))
 
 
 def gate_probability(name: str, value) -> float:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 
-from scipy import special
-
+from ..association.compatibility import chi2_threshold
 from ..data import Dataset
 from ..models import SlamModel
 from ..validation import finite_array
@@ -71,9 +70,8 @@ def gate_threshold(gating) -> float | None:
 
 
 def chi2_quantile(p: float, dof: float) -> float:
-    """The ``p``-quantile of :math:`\\chi^2_{dof}`: scipy.stats' ``chi2.ppf(p, dof)`` to the last bit (the same
-    ``2 gammaincinv(dof / 2, p)``) without importing scipy.stats, whose import alone holds 40-80 MB resident."""
-    return float(2.0 * special.gammaincinv(0.5 * dof, p))
+    """The ``p``-quantile of :math:`\\chi^2_{dof}` (:func:`slamedu.association.compatibility.chi2_threshold`)."""
+    return chi2_threshold(float(p), dof)
 
 
 @contextmanager
@@ -93,8 +91,12 @@ def torch_threads(n: int = 1):
 
 def torch_options(device, dtype):
     """``(torch.device, dtype)`` checked for a torch estimator: a device torch knows and can use here,
-    float32 or float64. (torch is imported here, not at the top: ``import slamedu`` does not load it.)"""
+    float32 or float64 (None: float64). (torch is imported here, not at the top: ``import slamedu`` does not
+    load it.)"""
     import torch
+
+    if dtype is None:
+        dtype = torch.float64
 
     try:
         device = torch.device(device)

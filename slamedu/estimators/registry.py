@@ -13,15 +13,18 @@ and everything that lists estimators iterates over :func:`specs`: ``se.compare``
 docs' API pages and the home page's table. Adding an estimator is one module (plus its
 theory page and its test file); nothing else names it.
 
-Modules are found by walking the :mod:`slamedu.estimators` package and its rooms
-(``filters/``, ``smoothers/``, ``variational/``), so the first call of :func:`specs` imports
-every estimator (and so torch, for the variational smoother).
+Modules are found by reading the sources of the :mod:`slamedu.estimators` package and its rooms
+(``filters/``, ``smoothers/``, ``variational/``): the first call of :func:`specs` imports every module
+that calls ``register(`` at its top level, and nothing else (:func:`registering_modules`). An estimator
+module imports what it needs to *run* (torch, numba) where it runs, so that listing the estimators, or
+a ``compare`` of the filters only, does not load them.
 """
 from __future__ import annotations
 
-import pkgutil
+import re
 from dataclasses import dataclass
 from importlib import import_module
+from pathlib import Path
 from typing import Callable
 
 from ..association import STRATEGIES
@@ -161,15 +164,33 @@ def _caller_module() -> str:
     return frame.f_globals.get("__name__", "")
 
 
+#: A module registers an estimator by a call of :func:`register` at its top level, at the start of a line.
+_REGISTERS = re.compile(r"^register\(", re.MULTILINE)
+
+
+def registering_modules() -> list[str]:
+    """The modules under :mod:`slamedu.estimators` that call :func:`register` at their top level, found by
+    reading their source, not by importing them: the walk imports no package or helper module, so that
+    the registry lists every estimator without loading torch (for the variational smoother's log joint)
+    or numba (for the small-problem kernels), which only the estimators that use them import, when run."""
+    root = Path(__file__).resolve().parent
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        if any(part.startswith("_") for part in parts) or "__pycache__" in path.parts:
+            continue
+        if _REGISTERS.search(path.read_text(encoding="utf-8")):
+            found.append(".".join(("slamedu", "estimators") + parts))
+    return found
+
+
 def _discover() -> None:
     global _DISCOVERED
     if _DISCOVERED:
         return
     _DISCOVERED = True
-    package = import_module("slamedu.estimators")
-    for info in pkgutil.walk_packages(package.__path__, prefix="slamedu.estimators."):
-        if not info.name.rsplit(".", 1)[-1].startswith("_"):
-            import_module(info.name)
+    for name in registering_modules():
+        import_module(name)
 
 
 def specs(kind: str | None = None) -> list[EstimatorSpec]:

@@ -120,3 +120,30 @@ def test_import_direction():
 def test_import_slamedu_does_not_load_torch():
     code = "import sys, slamedu; print('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_discovery_reads_the_sources_and_finds_every_registering_module():
+    """The registry imports the modules whose source calls ``register(`` at the top level and nothing else;
+    importing every module under slamedu.estimators registers no estimator that list misses."""
+    import pkgutil
+    from importlib import import_module
+
+    found = registry.registering_modules()
+    assert "slamedu.estimators.filters.ekf" in found and "slamedu.estimators.variational.smoother" in found
+    assert not any(name.endswith(("log_joint", "small_kernels", "frames", "registry")) for name in found)
+    package = import_module("slamedu.estimators")
+    for info in pkgutil.walk_packages(package.__path__, prefix="slamedu.estimators."):
+        import_module(info.name)
+    registered = {spec.module for spec in registry.specs() if spec.module.startswith("slamedu.")}
+    assert registered == set(found)
+
+
+def test_listing_the_estimators_and_a_filter_run_load_neither_torch_nor_numba():
+    """torch (the variational smoother's log joint) and numba (the small-problem kernels) are imported where
+    they run: the registry's walk, the CLI's help and an EKF run do not pay for them (some 180 and 50 MB)."""
+    code = ("import sys, slamedu as se; from slamedu.estimators import registry; names = registry.names(); "
+            "world = se.scenarios.seed(); data = se.simulate(world, seed=0); "
+            "se.compare(data, world.model(), 'ekf', progress=False); se.VariationalSmoother; "
+            "print(len(names), 'torch' in sys.modules, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert int(out[0]) >= 7 and out[1:] == ["False", "False"]

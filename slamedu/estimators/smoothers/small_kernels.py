@@ -19,7 +19,7 @@ import numpy as np
 try:
     from numba import njit
     AVAILABLE = True
-except ImportError:  # the estimator registry imports every module: without numba these stay plain Python, unused
+except ImportError:  # without numba these stay plain Python, unused (small_problem imports this module only to use it)
     AVAILABLE = False
 
     def njit(**_options):

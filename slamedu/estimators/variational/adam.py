@@ -20,16 +20,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from .diverged import DIVERGED_HINT, VariationalDiverged
+
 #: consecutive windows without detectable drift before Adam's learning rate is halved
 ADAM_PATIENCE = 3
-DIVERGED_HINT = ("lower lr, check that the model matches the data (motion and sensor noise, landmark count), "
-                 "or start from a better initial estimate (initial=a filter's Estimate)")
-
-
-class VariationalDiverged(FloatingPointError):
-    """The ELBO became non-finite: the fit diverged."""
-
-
 def fit_adam(graph, family, *, n_samples, max_iterations, lr, smallest_lr, window, seed, device, dtype, progress):
     """Fit the mean-field ``family`` (its mean and precision are the start) to ``graph``'s posterior.
 

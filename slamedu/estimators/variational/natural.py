@@ -45,7 +45,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ...factors import FactorGraph
-from .adam import DIVERGED_HINT, VariationalDiverged
+from .diverged import DIVERGED_HINT, VariationalDiverged
 from .families import GaussianFamily, Structured
 from .gaussian_vi import FactorExpectations, fit_gaussian_vi
 from .log_joint import log_joint_and_grad

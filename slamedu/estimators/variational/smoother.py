@@ -77,7 +77,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch
 
 from ... import validation
 from ...data import Dataset, Estimate
@@ -93,8 +92,7 @@ from ..smoothers.initialisation import LONG_RUN_PREFIX, LONG_RUN_PREFIX_ITERATIO
 from ...linalg import DENSE_LIMIT
 from ..smoothers import reassociation
 from ...association import STRATEGIES
-from . import log_joint, natural
-from .adam import VariationalDiverged, fit_adam
+from .diverged import VariationalDiverged
 from .families import FAMILIES, GaussianFamily, make_family
 
 __all__ = ["VariationalDiverged", "VariationalSmoother"]
@@ -130,7 +128,8 @@ class VariationalSmoother:
         (for the mean field :math:`\sigma_i = 1/\sqrt{(J^\top J)_{ii}}`, the mean-field
         optimum of the local Gaussian).
     seed : all randomness (the samples) comes from it; same seed, same numbers.
-    device, dtype : where torch evaluates the log joint (``"cuda"`` when present); float64 default.
+    device, dtype : where torch evaluates the log joint (``"cuda"`` when present); ``torch.float64`` (None, the
+        default) or ``torch.float32``. torch is imported when the smoother is built, not when this module is.
     progress : show a tqdm bar (quiet for runs under half a second); ``False`` is silent.
     wrap_residuals : wrap the heading and bearing residuals (``False`` reproduces the seed).
     incremental : started from dead reckoning, a run longer than this many steps takes its initial
@@ -172,7 +171,7 @@ class VariationalSmoother:
     def __init__(self, model: SlamModel, family: str = "mean-field", optimizer: str = "natural",
                  n_samples: int | None = None, max_iterations: int | None = None, lr: float = 0.05,
                  tolerance: float | None = None, window: int = 100, seed: int = 0,
-                 device="cpu", dtype=torch.float64, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400,
+                 device="cpu", dtype=None, progress: bool = True, wrap_residuals: bool = True, incremental: int | None = 400,
                  association: str = "known", association_gate: float = 0.99, landmark_life=None,
                  max_association_rounds: int = reassociation.MAX_ROUNDS, association_loss: str | None = "cauchy",
                  extrapolate: bool = True, long_run: int | None = 5000):
@@ -234,6 +233,8 @@ class VariationalSmoother:
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
+        from . import log_joint  # torch: imported where it runs (the registry imports this module)
+
         with log_joint.threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged, fit_info, sampled_from = fit(graph, family)
         family.release_workspace()  # the estimate keeps q, not the fit's buffers
@@ -260,10 +261,14 @@ class VariationalSmoother:
 
     # --- fitting (the natural optimizer in .natural) -----------------------------------------
     def _fit_natural(self, graph: FactorGraph, family: GaussianFamily):
+        from . import natural
+
         return natural.fit_natural(self, graph, family)
 
 
     def _fit_adam(self, graph: FactorGraph, family: GaussianFamily):
+        from .adam import fit_adam
+
         history, iterations, converged, fit_info = fit_adam(
             graph, family, n_samples=self.n_samples, max_iterations=self.max_iterations, lr=self.lr,
             smallest_lr=self.lr * min(self.tolerance, 1.0), window=self.window, seed=self.seed, device=self.device,
