@@ -10,29 +10,37 @@ size (``ru_maxrss`` of that child, from ``os.wait4``) is what ``/usr/bin/time -f
 ``--before REV`` extracts ``slamedu/`` of a git revision (``git archive``) into a temporary
 folder and runs the same commands against it, the two side by side.
 
-The floors are what no compare run can go under: the interpreter, ``import torch`` (the
-variational smoothers need it, and the registry imports every estimator), torch with
-matplotlib's pyplot and slamedu, and those with the dataset loaded.
+The floors are what no compare run with the variational smoothers can go under: the interpreter,
+``import torch`` (the variational smoothers need it; since the registry reads its modules' sources, only
+a run that builds one of them imports it), torch with matplotlib's pyplot and slamedu, and those with
+the dataset loaded.
 
 One BLAS thread (set here). Peak RSS moves by a few tens of MB between runs of the same code
 (the before column's "all" read 790, 811 and 823 MB in three runs), so read differences of that
 size as noise.
 
-Measured 24 Dec 2026 (2-core shared machine, ``--before e0d47a5``, the branch's base):
+Measured 24 Dec 2026 (2-core shared machine, ``--before f8db489``: the registry's walk imported every
+estimator module, and so torch and numba, for every run; now only the modules that register, and the
+variational smoother's imports torch when it runs; ``compare`` hands freed pages back after each
+estimator):
 
-    run                  before   now [MB]
-    ekf                     390    370
-    iekf                    391    371
-    fastslam                395    394   (filterpy, which it needs, imports scipy.stats)
-    fixed-lag               517    371   (the windows no longer chain to every predecessor)
-    vi-mean-field           469    441
-    vi-structured           655    468   (the cubature a few factors at a time)
-    gauss-newton            414    380
-    all (default list)      790    511
-    floors: python 16, import torch 277, torch + pyplot + slamedu 337, ... + dataset loaded 355
+    run                  before    now [MB]
+    ekf                     389    132
+    iekf                    390    133
+    fastslam                396    158   (filterpy, which it needs, imports scipy.stats)
+    fixed-lag               390    132
+    vi-mean-field           446    367
+    vi-structured           464    380
+    gauss-newton            393    133
+    all (default list)      471    408
+    floors: python 16, import torch 218, torch + pyplot + slamedu 288, ... + dataset loaded 298
 
-The issue's target, 300 MB for the whole default list, is below ``import torch`` with pyplot and
-slamedu (337 MB): unreachable while the variational smoothers, in the default list, use torch.
+The session before (``--before e0d47a5``): all 790 -> 511 MB (the fixed-lag windows no longer chained to every
+predecessor, the structured VI's cubature a few factors at a time).
+
+The issue's target, 300 MB for the whole default list, is at the floor of ``import torch`` with pyplot,
+slamedu and the dataset (298 MB) and leaves no room for a run: unreachable while the variational smoothers,
+in the default list, use torch. A compare of the filters and Gauss-Newton stays at 132-158 MB.
 """
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ from ..estimators import base
 from ..data import Dataset
 from ..estimators import registry
 from ..estimators.registry import Options
+from .memory import release_free_memory
 
 
 def start_estimate(data: Dataset, model, options: Options):
@@ -83,6 +84,7 @@ def compare(data: Dataset, model, methods=None, *, options: Options | None = Non
         if not keep_posteriors and estimate.posterior is not None:
             estimate = replace(estimate, posterior=None)
         estimates[spec.name] = estimate
+        release_free_memory()  # the run's freed temporaries: pages back to the system before the next one
         if data.has_truth:
             rows.append({**metrics.summary(estimate, data), "method": spec.name, "label": estimate.method})
     return estimates, rows

@@ -184,3 +184,39 @@ def test_compare_without_posteriors_has_the_same_rows(seed_world, seed_data):
                 assert lean_row[key] == value, key
     for name in methods:
         np.testing.assert_allclose(lean[name].poses, kept[name].poses, rtol=1e-12, atol=1e-12)
+
+
+_RELEASE_SCRIPT = """
+import ctypes, ctypes.util
+from slamedu.experiments.memory import _rss_bytes, release_free_memory
+
+libc = ctypes.CDLL(ctypes.util.find_library("c"))
+libc.malloc.restype = ctypes.c_void_p
+libc.free.argtypes = [ctypes.c_void_p]
+libc.mallopt(-3, 64 * 2**20)  # M_MMAP_THRESHOLD: 8 MB blocks come from the heap
+libc.mallopt(-1, 2**30)  # M_TRIM_THRESHOLD: free() itself does not shrink the heap
+blocks, pins = [], []
+for _ in range(20):
+    block = libc.malloc(8 * 2**20)
+    ctypes.memset(block, 1, 8 * 2**20)  # touched: resident
+    blocks.append(block)
+    pins.append(libc.malloc(64))  # a live block above each: the heap cannot shrink from its top
+for block in blocks:
+    libc.free(block)
+held = _rss_bytes()
+release_free_memory()
+print((held - _rss_bytes()) / 2**20)
+"""
+
+
+def test_release_free_memory_hands_freed_heap_pages_back():
+    """160 MB of freed heap blocks, each below a live one, stay resident until release_free_memory hands them
+    back (compare calls it after each estimator). In a fresh interpreter, with glibc told to serve the blocks
+    from the heap and not to trim it on free, so that the heap's history is this one."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _RELEASE_SCRIPT], capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr
+    assert float(done.stdout) > 100, f"{done.stdout.strip()} MB handed back"
