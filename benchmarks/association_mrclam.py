@@ -87,6 +87,21 @@ def ambiguity(run) -> float:
     return float(np.mean(d2 < chi2_threshold(0.99, 2)))
 
 
+def identifiable(run) -> float:
+    """The fraction of returns whose most likely landmark, from the true pose and the true map (R only), is
+    their own: how far the data tell the members of a cluster apart when nothing else is uncertain."""
+    data, sensor = run.data, run.sensor
+    truth, landmarks = data.true_association, data.true_landmarks
+    keep = truth >= 0
+    poses, z = data.true_poses[data.obs_step[keep]], data.obs_z[keep]
+    r_inv = np.linalg.inv(run.model().obs_noise)
+    d2 = np.empty((len(z), len(landmarks)))
+    for j, landmark in enumerate(landmarks):
+        y = sensor.residual(z, sensor.h(poses, np.broadcast_to(landmark, (len(z), 2))))
+        d2[:, j] = np.einsum("ki,ij,kj->k", y, r_inv, y)
+    return float(np.mean(d2.argmin(axis=1) == truth[keep]))
+
+
 def cluster_counts(est, data, cluster) -> tuple[int, int]:
     """(mapped landmarks that took a measurement, distinct clusters they cover), each mapped landmark
     counted against the cluster most of its measurements are of."""
@@ -127,22 +142,27 @@ def _robot_rows(robot: int) -> dict:
     fast = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False, association="nn").run(data)
     fast_oracle = se.FastSLAM(oracle_model, n_particles=100, version=2, seed=0, progress=False).run(oracle)
     gn_fast = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=fast)
+    # the fixed-point check: re-associating from the answer itself (the known-association MAP, its associations
+    # the true ones) - does the loop keep it, or walk away from it?
+    at_map = replace(gn_known, info={**dict(gn_known.info), "association": np.asarray(known.obs_landmark)})
+    gn_map = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=at_map)
     ekf_oracle = se.EKFSLAM(oracle_model, progress=False).run(oracle)
     gn_oracle = se.GaussNewtonSmoother(oracle_model, progress=False).run(oracle, initial=ekf_oracle)
     for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data),
                                      ("FastSLAM 2.0", fast, fast_known, data),
-                                     ("GN from FastSLAM", gn_fast, gn_known, data)):
+                                     ("GN from FastSLAM", gn_fast, gn_known, data),
+                                     ("GN from its MAP", gn_map, gn_known, data)):
         mapped, covered = cluster_counts(est, data, cluster)
         rows[name] = {"ate": metrics.ate(est, on), "known": metrics.ate(reference, known),
                       **metrics.association_scores(est, on), "mapped": mapped, "clusters_covered": covered}
     rows["EKF-SLAM"]["oracle"] = metrics.ate(ekf_oracle, oracle)
     rows["Gauss-Newton"]["oracle"] = metrics.ate(gn_oracle, oracle)
     rows["FastSLAM 2.0"]["oracle"] = metrics.ate(fast_oracle, oracle)
-    rows["GN from FastSLAM"]["oracle"] = rows["Gauss-Newton"]["oracle"]
-    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast)):
+    rows["GN from FastSLAM"]["oracle"] = rows["GN from its MAP"]["oracle"] = rows["Gauss-Newton"]["oracle"]
+    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast), ("GN from its MAP", gn_map)):
         rows[name].update(rounds=est.info.association_rounds, converged=bool(est.info.association_converged))
     return {"rows": rows, "n_landmarks": data.n_landmarks, "n_clusters": n_clusters,
-            "ambiguity": ambiguity(run), "n_obs": data.n_obs}
+            "ambiguity": ambiguity(run), "identifiable": identifiable(run), "n_obs": data.n_obs}
 
 
 def mrclam_part(robots=(2, 3)) -> dict:
@@ -163,7 +183,8 @@ def mrclam_part(robots=(2, 3)) -> dict:
                   + (f"  ({row['rounds']} rounds, {'converged' if row['converged'] else 'NOT converged'})"
                      if "rounds" in row else ""))
         print(f"         {result['n_obs']} returns; {100 * result['ambiguity']:.0f} % of them, from the true pose, "
-              "also inside the 0.99 gate of their landmark's nearest other landmark")
+              f"also inside the 0.99 gate of their landmark's nearest other landmark; {100 * result['identifiable']:.1f} % "
+              "most likely of their own landmark from the true pose and map")
     return results
 
 

@@ -196,7 +196,10 @@ class VariationalSmoother:
         self.tolerance = positive_scalar("tolerance", default_tolerance if tolerance is None else tolerance)
         self.window = positive_int("window", window)
         self.seed = validation.seed("seed", seed)
-        self.device, self.dtype = base.torch_options(device, dtype)
+        self.device, self.dtype = base.torch_options(device, dtype)  # imports torch
+        # and the modules that use it (not at the top: the registry imports this module to list the estimators);
+        # here, not in run, so that a run's time is the fit's and not the imports'
+        from . import adam, log_joint, natural  # noqa: F401
         self.progress = bool(progress)
         self.wrap_residuals = bool(wrap_residuals)
         self.incremental = None if incremental is None else positive_int("incremental", incremental)
@@ -233,7 +236,7 @@ class VariationalSmoother:
         family.mean = x0
         family.set_precision(family.restrict((jacobian.T @ jacobian).tocsr()))
         fit = self._fit_natural if self.optimizer == "natural" else self._fit_adam
-        from . import log_joint  # torch: imported where it runs (the registry imports this module)
+        from . import log_joint  # imported by __init__ already (see there)
 
         with log_joint.threads_for(self.n_samples * graph.n_residuals, self.device):
             history, iterations, converged, fit_info, sampled_from = fit(graph, family)
