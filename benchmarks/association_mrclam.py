@@ -1,6 +1,7 @@
 """Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
 
     .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about four minutes)
+    .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown smoother, robots 2 and 3 (minutes)
 
 For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
 with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), and FastSLAM
@@ -10,15 +11,22 @@ Gauss-Newton re-associating from FastSLAM's associations and map instead (``init
 its ratio to the reference (target: within 25 %), precision, recall and the landmarks mapped against
 the 15 true ones and against the 6 **clusters** they stand in: the published landmarks stand in pairs
 and triples 0.18-0.25 m apart (subjects 6-8, 9-10, 11-13, 14-15, 16-18, 19-20), against a calibrated
-range noise sd of 0.28-0.36 m, so which landmark of a cluster a return is of is not identifiable; a
-mapped landmark is counted against the cluster most of its measurements are of.
+range noise sd of 0.28-0.36 m; a mapped landmark is counted against the cluster most of its
+measurements are of. The members of a cluster are told apart by bearing (sd 0.012-0.019 rad): from
+the true pose and map, 92.3 % (robot 2) and 97.0 % (robot 3) of the returns are most likely of their
+own landmark (printed).
 
 The **cluster oracle**: the same estimator told each measurement's cluster (one landmark per cluster,
 its members' mean): what a rule that maps each cluster as one landmark would give at best. Where it
 meets the target and the association does not, the rule is what fails, not the data. (For FastSLAM it
 is no bound: told the clusters it does worse than with its own association, 0.420 m on robot 2.)
 Also printed: the fraction of returns from the true pose that also pass the 0.99 gate of their
-landmark's nearest other landmark (how ambiguous the data are).
+landmark's nearest other landmark (how ambiguous the data are), and **the fixed-point check** ("GN from
+its MAP"): Gauss-Newton re-associating by JCBB from the answer itself, the known-association MAP with
+the true associations. On both robots the loop keeps it: ATE 0.113 and 0.112 m (1.00x), precision 95.8 %
+and 98.6 %, 15 landmarks mapped (24 Dec 2026). So the target is not beyond the data or the
+re-association's fixed point: the estimators fail to reach its basin from a filter's start, which
+commits to associations while the odometry's heading is far off.
 
 Measured (one thread; robot 2 unless said): EKF-SLAM with JCBB 0.507 m against 0.213 known (2.38x;
 robot 3: 0.747 against 0.211, 3.53x); the cluster oracle 0.222 (1.04x; robot 3 0.253, 1.20x);
@@ -41,8 +49,10 @@ tentative, or fall outside the gate) and starts them again. FastSLAM 2.0 (N = 10
 associating by itself does better on this run: ATE 0.304 m against its known 0.240 (1.27x), but it
 depends on the particles' draw (filter seeds 1 / 2 / 3: 4.07x / 1.02x / 1.70x; robot 3, seed 0:
 0.695 against 0.241, 2.9x). Gauss-Newton re-associating from FastSLAM's associations and map instead
-of EKF-SLAM's reaches 0.152 m on robot 2 (1.35x its known 0.112, near its cluster oracle's 1.22x;
-15 rounds with ``max_association_rounds=25``, the same ATE as after the default 10), 0.609 m on robot 3.
+of EKF-SLAM's reaches 0.180 m on robot 2 (1.60x its known 0.112; 0.152 m, 1.35x, before 24 Dec 2026),
+0.609 m on robot 3 (5.4x). Growing the smoother's run instead (``--grown``, :func:`grown`, robot 2: Gauss-Newton
+with JCBB re-association on the first 200, 400, ... steps, each stretch started from the last one's answer,
+dead reckoning and unassigned returns for the new steps): 0.172 m (1.53x), precision 64 %, 290 s.
 """
 from __future__ import annotations
 
@@ -188,8 +198,44 @@ def mrclam_part(robots=(2, 3)) -> dict:
     return results
 
 
+def grown(robot: int = 2, stretch: int = 200) -> dict:
+    """Gauss-Newton re-associating by JCBB on the first ``stretch``, 2 ``stretch``, ... steps of the run
+    without barcodes, each started from the last one's poses, map and associations (the new steps dead
+    reckoned from its last pose, their returns unassigned for the loop to place): a smoother that never
+    takes a filter's commitments. Its ATE, precision and recall, and the seconds it took."""
+    import time
+
+    run = se.datasets.mrclam(6, robot, identities=False)
+    data, model = run.data, run.model()
+    start, estimate = time.perf_counter(), None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for n_steps in [*range(stretch, data.n_steps, stretch), data.n_steps]:
+            part, initial = data.truncate(n_steps), None
+            if estimate is not None:
+                poses = list(estimate.poses)
+                for t in range(estimate.n_steps, n_steps):
+                    poses.append(model.motion.f(poses[-1], part.controls[t]))
+                association = np.full(part.n_obs, -1)
+                association[:len(estimate.info["association"])] = estimate.info["association"]
+                n_mapped = len(estimate.landmarks)
+                initial = se.Estimate(poses=np.asarray(poses), pose_covs=np.tile(np.eye(3), (n_steps, 1, 1)),
+                                      landmarks=estimate.landmarks, landmark_covs=np.tile(np.eye(2), (n_mapped, 1, 1)),
+                                      method="grown", kind="smoother", info={"association": association})
+            estimate = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(part, initial=initial)
+    return {"ate": metrics.ate(estimate, data), **metrics.association_scores(estimate, data),
+            "seconds": time.perf_counter() - start}
+
+
 if __name__ == "__main__":
     import os
+    import sys
     for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
-    mrclam_part()
+    if "--grown" in sys.argv:
+        for robot in (2, 3):
+            row = grown(robot)
+            print(f"robot {robot}, grown by 200 steps: ATE {row['ate']:.3f} m, precision {100 * row['precision']:.1f} %, "
+                  f"recall {100 * row['recall']:.1f} % ({row['seconds']:.0f} s)", flush=True)
+    else:
+        mrclam_part()
