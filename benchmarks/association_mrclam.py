@@ -50,9 +50,10 @@ associating by itself does better on this run: ATE 0.304 m against its known 0.2
 depends on the particles' draw (filter seeds 1 / 2 / 3: 4.07x / 1.02x / 1.70x; robot 3, seed 0:
 0.695 against 0.241, 2.9x). Gauss-Newton re-associating from FastSLAM's associations and map instead
 of EKF-SLAM's reaches 0.180 m on robot 2 (1.60x its known 0.112; 0.152 m, 1.35x, before 24 Dec 2026),
-0.609 m on robot 3 (5.4x). Growing the smoother's run instead (``--grown``, :func:`grown`, robot 2: Gauss-Newton
-with JCBB re-association on the first 200, 400, ... steps, each stretch started from the last one's answer,
-dead reckoning and unassigned returns for the new steps): 0.172 m (1.53x), precision 64 %, 290 s.
+0.609 m on robot 3 (5.4x). Growing the smoother's run instead (``--grown``, :func:`grown`: Gauss-Newton with
+JCBB re-association on the first 200, 400, ... steps, each stretch started from the last one's answer, dead
+reckoning and unassigned returns for the new steps): robot 2 0.172 m (1.53x), precision 63.9 %, 73 s; robot 3
+1.085 m (9.7x), precision 54.6 %, 185 s: better than EKF-SLAM's start on one robot, worse on the other.
 """
 from __future__ import annotations
 
