@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about four minutes)
     .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown smoother, robots 2 and 3 (minutes)
+    .venv/bin/python benchmarks/association_mrclam.py --restarts   # several starts and what could choose among them
 
 For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
 with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), and FastSLAM
@@ -54,6 +55,15 @@ of EKF-SLAM's reaches 0.180 m on robot 2 (1.60x its known 0.112; 0.152 m, 1.35x,
 JCBB re-association on the first 200, 400, ... steps, each stretch started from the last one's answer, dead
 reckoning and unassigned returns for the new steps): robot 2 0.172 m (1.53x), precision 63.9 %, 73 s; robot 3
 1.085 m (9.7x), precision 54.6 %, 185 s: better than EKF-SLAM's start on one robot, worse on the other.
+
+What could choose among starts (``--restarts``; 24 Dec 2026, robot 2 / robot 3): Gauss-Newton re-associated from
+FastSLAM's answer for filter seeds 0-3 reaches 1.60x / 8.23x / 1.46x / 4.41x on robot 2 and 5.43x / 7.46x / 7.34x /
+20.1x on robot 3; from the known-association MAP 1.00x on both. Its objective alone ranks the right answer *last*
+on robot 2 (1239.8 against 1153.0-1459.0): extra landmarks fit the returns more closely (25-28 mapped for 15).
+With each unassociated return charged half the 0.99 gate of chi-square 2 (4.61, the cost of calling it
+clutter) the right answer scores lowest on both robots (robot 2: 1267.4 against 1328.0 at best, seed 0; robot 3:
+1732.9 against 1773.0, seed 0) before any charge per landmark, which would only widen the gap: a score that
+needs no truth ranks these starts right, so a search over starts (or over associations) has an objective.
 """
 from __future__ import annotations
 
@@ -228,6 +238,32 @@ def grown(robot: int = 2, stretch: int = 200) -> dict:
             "seconds": time.perf_counter() - start}
 
 
+def restarts(robot: int = 2, seeds=(0, 1, 2, 3)) -> list[dict]:
+    """Gauss-Newton re-associating by JCBB from FastSLAM 2.0's answer (N = 100, each particle associating by
+    itself) for each filter seed, and from the known-association MAP (the fixed-point check), with what a
+    choice among them could read without the truth: the objective over the associated returns, the returns
+    left unassociated and the landmarks mapped. The ATE and precision beside them, for the reader."""
+    run = se.datasets.mrclam(6, robot, identities=False)
+    data, model = run.data, run.model()
+    known = data.with_true_identities()
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        gn_known = se.GaussNewtonSmoother(model, progress=False).run(known)
+        at_map = replace(gn_known, info={**dict(gn_known.info), "association": np.asarray(known.obs_landmark)})
+        starts = [(f"FastSLAM seed {seed}", se.FastSLAM(model, n_particles=100, version=2, seed=seed, progress=False,
+                                                        association="nn").run(data)) for seed in seeds]
+        for name, start in [*starts, ("its MAP", at_map)]:
+            est = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=start)
+            association = np.asarray(est.info.association)
+            rows.append({"start": name, "objective": float(est.info.objective),
+                         "unassociated": int(np.sum(association < 0)),
+                         "mapped": int(len(np.unique(association[association >= 0]))),
+                         "ate": metrics.ate(est, data), "known": metrics.ate(gn_known, known),
+                         **metrics.association_scores(est, data)})
+    return rows
+
+
 if __name__ == "__main__":
     import os
     import sys
@@ -238,5 +274,12 @@ if __name__ == "__main__":
             row = grown(robot)
             print(f"robot {robot}, grown by 200 steps: ATE {row['ate']:.3f} m, precision {100 * row['precision']:.1f} %, "
                   f"recall {100 * row['recall']:.1f} % ({row['seconds']:.0f} s)", flush=True)
+    elif "--restarts" in sys.argv:
+        for robot in (2, 3):
+            for row in restarts(robot):
+                print(f"robot {robot}, GN (JCBB) from {row['start']:15s}: objective {row['objective']:10.1f}, "
+                      f"{row['unassociated']:4d} returns unassociated, {row['mapped']:3d} landmarks | ATE "
+                      f"{row['ate']:.3f} m ({row['ate'] / row['known']:.2f}x), precision {100 * row['precision']:.1f} %",
+                      flush=True)
     else:
         mrclam_part()
