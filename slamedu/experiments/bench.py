@@ -20,7 +20,8 @@ from ..scenarios import circuit
 from ..simulate import simulate
 from ..validation import positive_int
 from .comparison import start_estimate
-from .memory import MMAP_THRESHOLD, TIMING_MMAP_THRESHOLD, PeakMemory  # noqa: F401  (bench's names since 0.1)
+from .memory import MMAP_THRESHOLD, TIMING_MMAP_THRESHOLD, PeakMemory
+
 
 @dataclass(frozen=True)
 class SweepSizes:

@@ -24,6 +24,8 @@ from .diverged import DIVERGED_HINT, VariationalDiverged
 
 #: consecutive windows without detectable drift before Adam's learning rate is halved
 ADAM_PATIENCE = 3
+
+
 def fit_adam(graph, family, *, n_samples, max_iterations, lr, smallest_lr, window, seed, device, dtype, progress):
     """Fit the mean-field ``family`` (its mean and precision are the start) to ``graph``'s posterior.
 
