@@ -176,6 +176,7 @@ class FastSLAM:
         self.gate_threshold = base.gate_threshold(self.gating)
         self.n_particles = positive_int("n_particles", n_particles)
         self.resampling = choice("resampling", resampling, RESAMPLING_METHODS)
+        particle_tools.load_resampler(self.resampling)  # here, not at the first resampling: a run's time is its own
         try:
             threshold = float(resample_threshold)
         except (TypeError, ValueError):

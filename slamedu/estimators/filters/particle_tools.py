@@ -106,17 +106,25 @@ def resample(weights, method: str, rng: np.random.Generator) -> np.ndarray:
     weights = np.array(weights, dtype=float)
     if method == "residual":
         return residual_resample(weights, rng)
-    # here, not at the top: filterpy's package imports scipy.stats (some 40 MB resident), which
-    # nothing else a compare run does needs
-    from filterpy.monte_carlo import multinomial_resample, stratified_resample, systematic_resample
-
+    function = load_resampler(method)
     weights /= weights.sum()
     weights[-1] += max(0.0, 1.0 - np.cumsum(weights)[-1]) + 8 * np.finfo(float).eps
-    function = {"systematic": systematic_resample, "stratified": stratified_resample,
-                "multinomial": multinomial_resample}[method]
     with _global_numpy_rng_seeded_from(rng):
         indices = function(weights)
     return np.asarray(indices, dtype=np.int64)
+
+
+def load_resampler(method: str):
+    """filterpy's resampler of ``method`` (None for ``"residual"``, which is ours). Imported here, not at the
+    top: filterpy's package imports scipy.stats (0.5 s and some 40 MB resident), which nothing else a compare
+    run needs; :class:`~slamedu.estimators.filters.fastslam.FastSLAM` calls this when it is built, so that
+    the import is not in a run's time."""
+    if method == "residual":
+        return None
+    from filterpy.monte_carlo import multinomial_resample, stratified_resample, systematic_resample
+
+    return {"systematic": systematic_resample, "stratified": stratified_resample,
+            "multinomial": multinomial_resample}[method]
 
 
 #: The 99 % quantile of chi-square(3): the ellipsoid :func:`trimmed_pose_cov` keeps.

@@ -502,3 +502,18 @@ def test_iterated_proposal_converges_to_the_pose_map():
     assert gradients[20] < 1e-6 * gradients[1], gradients
     with pytest.raises(ValueError, match="proposal_iterations"):
         se.FastSLAM(model, proposal_iterations=0)
+
+
+def test_fastslam_imports_its_resampler_when_built_not_in_its_first_run():
+    """filterpy's resamplers import scipy.stats (some 0.5 s): FastSLAM loads them when it is built, so that
+    its first run's time (and its progress bar, shown for runs over half a second) is the filter's own.
+    In a fresh interpreter, where nothing else has imported them."""
+    import subprocess
+    import sys
+
+    code = ("import sys, slamedu as se; world = se.scenarios.seed(); "
+            "before = 'filterpy.monte_carlo' in sys.modules; "
+            "se.FastSLAM(world.model(), progress=False); "
+            "print(before, 'filterpy.monte_carlo' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True"]
