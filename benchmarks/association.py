@@ -4,7 +4,7 @@ cluttered circuit (issue 23's targets).
     .venv/bin/python benchmarks/association.py            # every part (several minutes, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
     .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
-    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about four minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about ten minutes)
     .venv/bin/python benchmarks/association.py --only-fixed-lag  # the fixed-lag smoother's rows (circuit, MR.CLAM)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks
@@ -45,8 +45,8 @@ spurious landmarks, ATE, the rounds and the measurements each round changed; the
 structured variational smoother.
 
 **MR.CLAM 6, robots 2 and 3, barcodes withheld** (``benchmarks/association_mrclam.py``): EKF-SLAM with JCBB
-and Gauss-Newton re-associating from it, against the same estimators told the barcodes (target: within
-25 %), the landmarks mapped against the 15 true ones and the 6 clusters they stand in, and the cluster
+and Gauss-Newton re-associating from it, from FastSLAM 2.0's answer and from its own grown start
+(``initial="grown"``), against the same estimators told the barcodes (target: within 25 %), the landmarks mapped against the 15 true ones and the 6 clusters they stand in, and the cluster
 oracle (the estimators told each return's cluster).
 
 **The fixed-lag smoother** (``benchmarks/association_fixed_lag.py``): re-associating inside its window,
@@ -317,12 +317,12 @@ def main(argv=None) -> None:
     line("Gauss-Newton re-associated no worse than its filter (ATE)", f"{re['ate']:.3f} vs {ekf['ate']:.3f} m",
          re["ate"] <= ekf["ate"])
     for robot, result in mrclam.items():
-        for name in ("EKF-SLAM", "Gauss-Newton", "FastSLAM 2.0", "GN from FastSLAM"):
+        for name in ("EKF-SLAM", "Gauss-Newton", "FastSLAM 2.0", "GN from FastSLAM", "GN grown start"):
             row = result["rows"][name]
             ratio = row["ate"] / row["known"]
             line(f"MR.CLAM 6 robot {robot}, no barcodes: {name} within 25 % of known",
                  f"{row['ate']:.3f} vs {row['known']:.3f} m ({100 * (ratio - 1):+.0f} %)", ratio <= 1.25)
-        for name in ("EKF-SLAM", "Gauss-Newton"):
+        for name in ("EKF-SLAM", "Gauss-Newton", "GN grown start"):
             row = result["rows"][name]
             line(f"MR.CLAM 6 robot {robot}: {name}'s mapped landmarks against the {result['n_landmarks']} true "
                  f"({result['n_clusters']} clusters)", f"{row['mapped']} (covering {row['clusters_covered']} clusters)",

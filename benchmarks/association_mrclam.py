@@ -1,7 +1,7 @@
 """Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
 
-    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about four minutes)
-    .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown smoother, robots 2 and 3 (minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about ten minutes)
+    .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown start without its alignments (minutes)
     .venv/bin/python benchmarks/association_mrclam.py --restarts   # several starts and what could choose among them
 
 For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
@@ -56,6 +56,15 @@ JCBB re-association on the first 200, 400, ... steps, each stretch started from 
 reckoning and unassigned returns for the new steps): robot 2 0.172 m (1.53x), precision 63.9 %, 73 s; robot 3
 1.085 m (9.7x), precision 54.6 %, 185 s: better than EKF-SLAM's start on one robot, worse on the other.
 
+**The grown start** ("GN grown start", 24 Dec 2026; ``initial="grown"``,
+:mod:`slamedu.estimators.smoothers.grown_association`): the growing above, and at each re-acquisition after
+40 steps without a return the poses from there on turned and shifted to explain the next 60 steps' returns by
+the map so far, their returns paired by nearest neighbour at the aligned poses before the solve. Robot 2
+0.180 m (1.61x), robot 3 0.169 m (1.51x), in 3-5 minutes each: no second copy of the world on either robot
+(every mapped landmark is of the cluster it stands in); what remains is which member of a cluster a return is
+of (precision 65 % / 50 %, 19 / 38 landmarks mapped for 15). ``--grown`` runs the same without the alignments
+(``max_turn=0``) for the comparison.
+
 What could choose among starts (``--restarts``; 24 Dec 2026, robot 2 / robot 3): Gauss-Newton re-associated from
 FastSLAM's answer for filter seeds 0-3 reaches 1.60x / 8.23x / 1.46x / 4.41x on robot 2 and 5.43x / 7.46x / 7.34x /
 20.1x on robot 3; from the known-association MAP 1.00x on both. Its objective alone ranks the right answer *last*
@@ -75,6 +84,7 @@ import numpy as np
 import slamedu as se
 from slamedu import metrics
 from slamedu.association import chi2_threshold
+from slamedu.estimators.smoothers.grown_association import grown_association
 
 #: the members of each cluster (0-based landmark index, landmarks closer than 0.5 m)
 CLUSTER_DISTANCE = 0.5
@@ -163,6 +173,7 @@ def _robot_rows(robot: int) -> dict:
     fast = se.FastSLAM(model, n_particles=100, version=2, seed=0, progress=False, association="nn").run(data)
     fast_oracle = se.FastSLAM(oracle_model, n_particles=100, version=2, seed=0, progress=False).run(oracle)
     gn_fast = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=fast)
+    gn_grown = grown_association(model, data, strategy="jcbb")
     # the fixed-point check: re-associating from the answer itself (the known-association MAP, its associations
     # the true ones) - does the loop keep it, or walk away from it?
     at_map = replace(gn_known, info={**dict(gn_known.info), "association": np.asarray(known.obs_landmark)})
@@ -172,6 +183,7 @@ def _robot_rows(robot: int) -> dict:
     for name, est, reference, on in (("EKF-SLAM", ekf, ekf_known, data), ("Gauss-Newton", gn, gn_known, data),
                                      ("FastSLAM 2.0", fast, fast_known, data),
                                      ("GN from FastSLAM", gn_fast, gn_known, data),
+                                     ("GN grown start", gn_grown, gn_known, data),
                                      ("GN from its MAP", gn_map, gn_known, data)):
         mapped, covered = cluster_counts(est, data, cluster)
         rows[name] = {"ate": metrics.ate(est, on), "known": metrics.ate(reference, known),
@@ -179,8 +191,10 @@ def _robot_rows(robot: int) -> dict:
     rows["EKF-SLAM"]["oracle"] = metrics.ate(ekf_oracle, oracle)
     rows["Gauss-Newton"]["oracle"] = metrics.ate(gn_oracle, oracle)
     rows["FastSLAM 2.0"]["oracle"] = metrics.ate(fast_oracle, oracle)
-    rows["GN from FastSLAM"]["oracle"] = rows["GN from its MAP"]["oracle"] = rows["Gauss-Newton"]["oracle"]
-    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast), ("GN from its MAP", gn_map)):
+    for name in ("GN from FastSLAM", "GN grown start", "GN from its MAP"):
+        rows[name]["oracle"] = rows["Gauss-Newton"]["oracle"]
+    for name, est in (("Gauss-Newton", gn), ("GN from FastSLAM", gn_fast), ("GN grown start", gn_grown),
+                      ("GN from its MAP", gn_map)):
         rows[name].update(rounds=est.info.association_rounds, converged=bool(est.info.association_converged))
     return {"rows": rows, "n_landmarks": data.n_landmarks, "n_clusters": n_clusters,
             "ambiguity": ambiguity(run), "identifiable": identifiable(run), "n_obs": data.n_obs}
@@ -209,31 +223,18 @@ def mrclam_part(robots=(2, 3)) -> dict:
     return results
 
 
-def grown(robot: int = 2, stretch: int = 200) -> dict:
-    """Gauss-Newton re-associating by JCBB on the first ``stretch``, 2 ``stretch``, ... steps of the run
-    without barcodes, each started from the last one's poses, map and associations (the new steps dead
-    reckoned from its last pose, their returns unassigned for the loop to place): a smoother that never
-    takes a filter's commitments. Its ATE, precision and recall, and the seconds it took."""
+def grown(robot: int = 2, max_turn: float = 0.0) -> dict:
+    """The grown start (:func:`~slamedu.estimators.smoothers.grown_association.grown_association`) with the
+    alignments' turns limited to ``max_turn`` degrees (0: none, only the growing): its ATE, precision and
+    recall, and the seconds it took."""
     import time
 
     run = se.datasets.mrclam(6, robot, identities=False)
     data, model = run.data, run.model()
-    start, estimate = time.perf_counter(), None
+    start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        for n_steps in [*range(stretch, data.n_steps, stretch), data.n_steps]:
-            part, initial = data.truncate(n_steps), None
-            if estimate is not None:
-                poses = list(estimate.poses)
-                for t in range(estimate.n_steps, n_steps):
-                    poses.append(model.motion.f(poses[-1], part.controls[t]))
-                association = np.full(part.n_obs, -1)
-                association[:len(estimate.info["association"])] = estimate.info["association"]
-                n_mapped = len(estimate.landmarks)
-                initial = se.Estimate(poses=np.asarray(poses), pose_covs=np.tile(np.eye(3), (n_steps, 1, 1)),
-                                      landmarks=estimate.landmarks, landmark_covs=np.tile(np.eye(2), (n_mapped, 1, 1)),
-                                      method="grown", kind="smoother", info={"association": association})
-            estimate = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(part, initial=initial)
+        estimate = grown_association(model, data, strategy="jcbb", max_turn=max_turn)
     return {"ate": metrics.ate(estimate, data), **metrics.association_scores(estimate, data),
             "seconds": time.perf_counter() - start}
 
@@ -272,7 +273,7 @@ if __name__ == "__main__":
     if "--grown" in sys.argv:
         for robot in (2, 3):
             row = grown(robot)
-            print(f"robot {robot}, grown by 200 steps: ATE {row['ate']:.3f} m, precision {100 * row['precision']:.1f} %, "
+            print(f"robot {robot}, grown start without its alignments: ATE {row['ate']:.3f} m, precision {100 * row['precision']:.1f} %, "
                   f"recall {100 * row['recall']:.1f} % ({row['seconds']:.0f} s)", flush=True)
     elif "--restarts" in sys.argv:
         for robot in (2, 3):

@@ -31,7 +31,7 @@ from ..association import STRATEGIES
 from ..validation import choice, positive_int
 
 KINDS = ("filter", "smoother")
-INITIALS = ("ekf", "fastslam", "dead-reckoning")
+INITIALS = ("ekf", "fastslam", "dead-reckoning", "grown")
 FASTSLAM_VERSIONS = (1, 2)
 
 
@@ -56,7 +56,11 @@ class Options:
         rule. On MR.CLAM 6 without barcodes, re-associating by JCBB from FastSLAM's answer gives
         Gauss-Newton an ATE 1.6x its known-association run's on robot 2, against 4.7x from
         EKF-SLAM's (robot 3: 5.4x against 8.4x; ``slamedu compare --dataset mrclam6:2 --association
-        jcbb --initial fastslam --methods gauss-newton --particles 100``).
+        jcbb --initial fastslam --methods gauss-newton --particles 100``). ``"grown"`` (unknown association
+        only): no filter's commitments; Gauss-Newton grows its own start stretch by stretch and aligns each
+        re-acquisition after a gap to the map before associating it
+        (:mod:`~slamedu.estimators.smoothers.grown_association`): on MR.CLAM 6 without barcodes 1.61x on
+        robot 2 and 1.92x on robot 3, in 4-5 minutes (``--initial grown``).
     association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
         decides who is who: only the estimators whose spec lists it in ``associations``).
     incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this
@@ -84,6 +88,9 @@ class Options:
             positive_int("incremental", self.incremental)
         choice("initial", self.initial, INITIALS)
         choice("association", self.association, STRATEGIES)
+        if self.initial == "grown" and self.association == "known":
+            raise ValueError("initial: 'grown' is a start for unknown association (it associates the returns itself); "
+                             "give association='nn' or 'jcbb', or initial='ekf'")
 
 
 @dataclass(frozen=True)

@@ -172,7 +172,9 @@ class SmootherInfo(RunInfo):
     ``association_changes`` (rounds,): the measurements each changed; ``association_converged``: the
     last changed none; ``start_association`` (K,): the filter's, where the loop started;
     ``n_new_landmarks``, ``n_dropped_landmarks``, ``n_merged_landmarks``: landmarks started, dropped
-    and merged into their twins over all rounds.
+    and merged into their twins over all rounds; ``alignments``: where the estimate is the grown start
+    (:mod:`slamedu.estimators.smoothers.grown_association`), each re-acquisition's alignment, a tuple
+    ``(step, turn in degrees, shift (2,), cost, cost before)``.
     """
 
     association: np.ndarray = None
@@ -184,6 +186,7 @@ class SmootherInfo(RunInfo):
     n_new_landmarks: int = None
     n_dropped_landmarks: int = None
     n_merged_landmarks: int = None
+    alignments: list = None
 
 
 @dataclass(eq=False, repr=False)

@@ -17,10 +17,14 @@ from .memory import release_free_memory
 
 
 def start_estimate(data: Dataset, model, options: Options):
-    """What the smoothers start from: a filter's estimate of ``data`` (``options.initial`` names it), or
+    """What the smoothers start from: a filter's estimate of ``data`` (``options.initial`` names it), the
+    grown start (``"grown"``, unknown association: :mod:`~slamedu.estimators.smoothers.grown_association`), or
     None for dead reckoning and first sightings."""
     if options.initial == "dead-reckoning":
         return None
+    if options.initial == "grown":  # Gauss-Newton's own start, grown and aligned (unknown association)
+        from ..estimators.smoothers.grown_association import grown_association
+        return grown_association(model, data, strategy=options.association, progress=options.progress)
     spec = registry.get(options.initial)
     if spec.is_smoother:
         raise ValueError(f"initial: {options.initial!r} is a smoother; the smoothers start from a filter's "
