@@ -29,10 +29,12 @@ before committing:
    cells, the ``candidates`` fullest cells scored); the correction is kept only where it lowers the
    cost by more than :math:`\tfrac12 \chi^2_3(\alpha)` (the likelihood-ratio test of its three
    parameters: a few returns are explained by some turn and shift whether it is the right one or not);
-3. **associate** the stretch's returns at those poses by nearest neighbour against the map
+3. **associate** the returns from an aligned re-acquisition on at those poses by nearest neighbour against the map
    (:math:`d^2 < \chi^2_2(\alpha)`, with R alone: the poses were just aligned, their covariance is not
    known yet), a pairing kept only when the runner-up is at least :data:`MARGIN` behind (:math:`e` times
-   less likely); the rest are left to the solve's re-association, which starts landmarks from them;
+   less likely); the rest, and the returns of a stretch without an alignment (its poses dead-reckoned, no
+   jump to hold), are left to the solve's re-association, whose gates take the dead reckoning's
+   uncertainty, and which starts landmarks from them;
 4. **solve** the run so far by Gauss-Newton with re-association from there, and go on at 2.
 
 The stretches end every ``stretch`` steps and ``window`` steps after each re-acquisition (so that an
@@ -41,10 +43,19 @@ undo the alignment: the new poses, tied to the old ones by their odometry alone,
 reckoning.
 
 Measured on MR.CLAM 6 without barcodes (``benchmarks/association_mrclam.py``, 24 Dec 2026): Gauss-Newton from
-this start, robot 2 / 3, ATE 0.180 / 0.215 m against 0.112 / 0.112 known (1.61x / 1.92x), where from
-EKF-SLAM's answer 4.71x / 8.39x and from FastSLAM 2.0's 1.60x / 5.43x. What remains is inside the clusters
-(members 0.2-0.3 m apart, the range's sd 0.28-0.36 m): every cluster is mapped once, where it is, but
-which member a return is of is still right for 65 % (robot 2) of the returns, 47 % (robot 3).
+this start, robot 2 / 3, ATE 0.180 / 0.169 m against 0.112 / 0.112 known (1.61x / 1.51x), where from
+EKF-SLAM's answer 4.71x / 8.39x and from FastSLAM 2.0's 1.60x / 5.43x; 3-5 minutes a robot. What remains is
+inside the clusters (members 0.2-0.3 m apart, the range's sd 0.28-0.36 m): which member a return is of is
+right for 65 % (robot 2) and 50 % (robot 3) of the returns, with 19 and 38 landmarks mapped for 15.
+
+**Where it fails**: an alignment needs mapped landmarks in view at the re-acquisition. Where the robot
+comes back to landmarks it has not mapped, a turn and a shift may match them to mapped ones that look
+alike (MR.CLAM's landmarks stand in pairs and triples): with ``max_turn`` 60 degrees, robot 3 turns by
+60 degrees at step 528, where it first sees the northern clusters, onto the southern ones, and ends at
+1.258 m (11x). The likelihood-ratio test cannot see this (the false match explains as many returns as a
+true one); the search's width is what keeps it out. On the circuit of the tests (a 400-step circuit, no
+return for 80 steps while the steering is misreported, the heading 18 degrees off at re-acquisition)
+Gauss-Newton from this start reaches its known-association ATE, from EKF-SLAM's answer 4.5 times it.
 """
 from __future__ import annotations
 
@@ -100,7 +111,7 @@ def truncated_cost(sensor, obs_noise, poses, z, landmarks, charge: float) -> flo
     return float(np.minimum(0.5 * distances(sensor, obs_noise, poses, z, landmarks).min(axis=1), charge).sum())
 
 
-def align(sensor, obs_noise, poses, z, landmarks, charge: float, test: float, max_turn: float = 45.0,
+def align(sensor, obs_noise, poses, z, landmarks, charge: float, test: float, max_turn: float = 30.0,
           candidates: int = 5) -> tuple[float, np.ndarray, float, float]:
     """``(turn, shift, cost, cost_before)``: the rigid correction of ``poses`` (K, 3; the pose each
     return ``z`` (K, 2) was taken from, the first the pivot) that best explains the returns by
@@ -152,7 +163,7 @@ def boundaries(data: Dataset, stretch: int, gap: int, window: int) -> list[int]:
 
 
 def grown_association(model, data: Dataset, strategy: str = "jcbb", gate: float = 0.99, landmark_life=None,
-                      stretch: int = 200, gap: int = 40, window: int = 60, max_turn: float = 45.0,
+                      stretch: int = 100, gap: int = 40, window: int = 60, max_turn: float = 30.0,
                       max_association_rounds: int = 10, progress: bool = False) -> Estimate:
     """The start of the module docstring: Gauss-Newton's estimate of ``data`` (identities withheld), with
     its ``info`` (``association``, the re-association's record of the last stretch) and
@@ -184,6 +195,7 @@ def grown_association(model, data: Dataset, strategy: str = "jcbb", gate: float 
             poses = np.asarray(poses)
             landmarks = np.asarray(estimate.landmarks, dtype=float).reshape(-1, 2)
             offsets = part.obs_offsets
+            aligned = []
             for step in sorted(s for s in again if done <= s < end):
                 lo, hi = offsets[step], offsets[min(step + window, end)]
                 turn, shift, cost, before = align(sensor, r, poses[part.obs_step[lo:hi]], part.obs_z[lo:hi], landmarks,
@@ -191,10 +203,13 @@ def grown_association(model, data: Dataset, strategy: str = "jcbb", gate: float 
                 # (the first return's pose is the pivot: the re-acquisition's)
                 poses[step:] = rigid(poses[step:], poses[step], turn, shift)
                 alignments.append((step, float(np.degrees(turn)), shift, cost, before))
+                if turn != 0 or np.any(shift != 0):
+                    aligned.append(step)
             association = np.full(part.n_obs, -1)
             association[:len(estimate.info.association)] = estimate.info.association
-            lo = offsets[done]
-            association[lo:] = nearest(sensor, r, poses[part.obs_step[lo:]], part.obs_z[lo:], landmarks, gate)
+            if aligned:  # hold the alignment: pair the returns from the first aligned step on (step 3)
+                lo = offsets[aligned[0]]
+                association[lo:] = nearest(sensor, r, poses[part.obs_step[lo:]], part.obs_z[lo:], landmarks, gate)
             initial = Estimate(poses=poses, pose_covs=np.broadcast_to(np.eye(3), (end, 3, 3)).copy(),
                                landmarks=landmarks, landmark_covs=np.broadcast_to(np.eye(2), (len(landmarks), 2, 2)).copy(),
                                method="grown start", kind="smoother", info={"association": association})
