@@ -59,8 +59,10 @@ class Options:
         jcbb --initial fastslam --methods gauss-newton --particles 100``). ``"grown"`` (unknown association
         only): no filter's commitments; Gauss-Newton grows its own start stretch by stretch and aligns each
         re-acquisition after a gap to the map before associating it
-        (:mod:`~slamedu.estimators.smoothers.grown_association`): on MR.CLAM 6 without barcodes 1.61x on
-        robot 2 and 1.92x on robot 3, in 4-5 minutes (``--initial grown``).
+        (:mod:`~slamedu.estimators.smoothers.grown_association`): on MR.CLAM 6 without barcodes Gauss-Newton's
+        ATE 1.21x its known-association run's on robot 2 and 1.06x on robot 3 (settings chosen on these two
+        runs), in 3-5 minutes (``--initial grown``); between gaps it tracks less well than a filter (one of
+        four simulated 1000-step circuits lost at a loop closure), so it is not the default.
     association : ``"known"`` (the dataset's ``obs_landmark``), ``"nn"`` or ``"jcbb"`` (the estimator
         decides who is who: only the estimators whose spec lists it in ``associations``).
     incremental : started from dead reckoning, the smoothers build their start stretch by stretch, this
