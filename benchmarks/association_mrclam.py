@@ -62,7 +62,7 @@ each re-acquisition after 40 steps without a return the poses from there on turn
 shifted to explain the next 60 steps' returns by the map so far, those returns paired by nearest neighbour
 at the aligned poses before the solve. Robot 2 0.136 m (1.21x), robot 3 0.119 m (1.06x), 3-5 minutes each:
 the first rows to meet the 25 % target without barcodes; 12 and 16 landmarks mapped for 15, precision 71 % and
-91 %. The settings were chosen on these two runs (the module's docstring lists the six tried, 1.06x to 16x),
+91 %. The settings were chosen on these two runs (the module's docstring lists the others tried, 1.06x to 16x),
 so this is not a held-out measurement. ``--grown`` runs the same without the alignments (``max_turn=0``).
 
 What could choose among starts (``--restarts``; 24 Dec 2026, robot 2 / robot 3): Gauss-Newton re-associated from
