@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about ten minutes)
     .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown start without its alignments (minutes)
     .venv/bin/python benchmarks/association_mrclam.py --restarts   # several starts and what could choose among them
+    .venv/bin/python benchmarks/association_mrclam.py --circuits   # the grown start on simulated circuits (2 minutes)
 
 For each robot: EKF-SLAM and Gauss-Newton told the barcodes (the known-association references) and
 with JCBB (Gauss-Newton re-associating from EKF-SLAM's JCBB run, the registry's start), and FastSLAM
@@ -265,6 +266,27 @@ def restarts(robot: int = 2, seeds=(0, 1, 2, 3)) -> list[dict]:
     return rows
 
 
+def circuits(seeds=(0, 1, 2, 3)) -> list[dict]:
+    """The grown start where there is no gap to align: issue 23's 1000-step circuits (50 landmarks, p_D 0.9,
+    0.5 clutter returns a step), Gauss-Newton with JCBB re-association from EKF-SLAM's answer and from the grown
+    start, each ATE over the known-association Gauss-Newton's."""
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for seed in seeds:
+            scenario = se.scenarios.circuit(1000, 50, seed=seed)
+            data = se.simulate(scenario, seed=seed, identities=False, detection_probability=0.9, clutter_rate=0.5)
+            model, known = scenario.model(), data.with_true_identities()
+            reference = metrics.ate(se.GaussNewtonSmoother(model, progress=False).run(
+                known, initial=se.EKFSLAM(model, progress=False).run(known)), known)
+            ekf = se.EKFSLAM(model, progress=False, association="jcbb").run(data)
+            from_ekf = se.GaussNewtonSmoother(model, progress=False, association="jcbb").run(data, initial=ekf)
+            grown_start = grown_association(model, data, strategy="jcbb")
+            rows.append({"seed": seed, "from_ekf": metrics.ate(from_ekf, data) / reference,
+                         "grown": metrics.ate(grown_start, data) / reference})
+    return rows
+
+
 if __name__ == "__main__":
     import os
     import sys
@@ -275,6 +297,10 @@ if __name__ == "__main__":
             row = grown(robot)
             print(f"robot {robot}, grown start without its alignments: ATE {row['ate']:.3f} m, precision {100 * row['precision']:.1f} %, "
                   f"recall {100 * row['recall']:.1f} % ({row['seconds']:.0f} s)", flush=True)
+    elif "--circuits" in sys.argv:
+        for row in circuits():
+            print(f"1000-step circuit, seed {row['seed']}: Gauss-Newton (JCBB) from EKF-SLAM {row['from_ekf']:.3f}x, "
+                  f"from the grown start {row['grown']:.3f}x its known-association ATE", flush=True)
     elif "--restarts" in sys.argv:
         for robot in (2, 3):
             for row in restarts(robot):

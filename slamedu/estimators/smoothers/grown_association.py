@@ -64,8 +64,9 @@ alike (MR.CLAM's landmarks stand in pairs and triples): searching within 60 degr
 degrees at step 528, where it first sees the northern clusters, onto the southern ones, and ends at
 1.258 m. The likelihood-ratio test cannot see this (the false match explains as many returns as a true
 one); the search's width is what keeps it out. And between re-acquisitions the growing itself is weaker
-than a filter's step-by-step tracking: on the 1000-step circuits of ``benchmarks/association.py`` (50
-landmarks, p_D 0.9, 0.5 clutter returns a step, no gap), Gauss-Newton from this start is within 3 % of
+than a filter's step-by-step tracking: on issue 23's 1000-step circuits
+(``benchmarks/association_mrclam.py --circuits``; 50 landmarks, p_D 0.9, 0.5 clutter returns a step, no
+gap), Gauss-Newton from this start is within 3 % of
 its known-association ATE on seeds 0, 2 and 3 and 10.7x on seed 1 (a loop closure at steps 400-500 met
 with 100 dead-reckoned steps: the re-association's gates, that wide, take wrong pairings), where from
 EKF-SLAM's answer it is within 5 % on all four. Tried against it: the new steps of a stretch without a
