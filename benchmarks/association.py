@@ -4,7 +4,7 @@ cluttered circuit (issue 23's targets).
     .venv/bin/python benchmarks/association.py            # every part (several minutes, one core)
     .venv/bin/python benchmarks/association.py --quick    # a 300-step circuit instead of 1000 steps
     .venv/bin/python benchmarks/association.py --only-fastslam   # FastSLAM's part only (about a minute)
-    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about ten minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # MR.CLAM 6, robots 2 and 3 (about thirteen minutes)
     .venv/bin/python benchmarks/association.py --only-fixed-lag  # the fixed-lag smoother's rows (circuit, MR.CLAM)
 
 **One step, 10 measurements, 100 mapped landmarks.** A circuit with 100 landmarks

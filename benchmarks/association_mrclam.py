@@ -1,6 +1,6 @@
 """Issue 23's MR.CLAM targets, measured: dataset 6, robots 2 and 3, barcodes withheld.
 
-    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about ten minutes)
+    .venv/bin/python benchmarks/association.py --only-mrclam     # this part alone (about thirteen minutes)
     .venv/bin/python benchmarks/association_mrclam.py --grown   # the grown start without its alignments (minutes)
     .venv/bin/python benchmarks/association_mrclam.py --restarts   # several starts and what could choose among them
     .venv/bin/python benchmarks/association_mrclam.py --circuits   # the grown start on simulated circuits (2 minutes)

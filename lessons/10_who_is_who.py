@@ -746,9 +746,9 @@ print(f"returns whose landmark's nearest neighbour also passes the gate, from th
 # associations and cannot repair a start that is lost. It need not take a filter's start:
 # `se.compare(data, model, association="jcbb", initial="grown")` has Gauss-Newton grow its own,
 # stretch by stretch, and turn and shift the poses after each gap without landmarks until the
-# returns that follow it fit the map so far, before it pairs them. On this run that keeps the
-# second copy of the world out of the map; which member of a cluster a return is of is still wrong
-# for many returns (`benchmarks/association_mrclam.py` measures both robots, in minutes). The fixed-lag smoother
+# returns that follow it fit the map so far, before it pairs them. It takes minutes on this run,
+# too long for a lesson: `benchmarks/association_mrclam.py` measures it on both robots, and says
+# where it fails. The fixed-lag smoother
 # (`se.FixedLagSmoother(model, association="jcbb")`) sits between: it re-associates only the steps
 # still in its window, each judged against the window's Gaussian without that step's own returns, and
 # a pairing becomes final when its pose leaves the window. With a lag of 10 steps the window never

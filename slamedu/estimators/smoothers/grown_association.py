@@ -66,16 +66,16 @@ degrees at step 528, where it first sees the northern clusters, onto the souther
 one); the search's width is what keeps it out. And between re-acquisitions the growing itself is weaker
 than a filter's step-by-step tracking: on issue 23's 1000-step circuits
 (``benchmarks/association_mrclam.py --circuits``; 50 landmarks, p_D 0.9, 0.5 clutter returns a step, no
-gap), Gauss-Newton from this start is within 3 % of
-its known-association ATE on seeds 0, 2 and 3 and 10.7x on seed 1 (a loop closure at steps 400-500 met
-with 100 dead-reckoned steps: the re-association's gates, that wide, take wrong pairings), where from
-EKF-SLAM's answer it is within 5 % on all four. Tried against it: the new steps of a stretch without a
-re-acquisition localised against the map by an EKF on the pose alone (the map held, each step's returns paired
-by JCBB against it) before the solve: the four circuits then within 3.5 % (seed 1: 1.01x), MR.CLAM robot 2
-1.15x, robot 3 6.9x. So EKF-SLAM's answer stays the smoothers' default start; this one is for runs with long
-stretches blind. On the circuit of the tests (400 steps, no return for 80
-steps while the steering is misreported, the heading 18 degrees off at re-acquisition) Gauss-Newton from
-this start reaches its known-association ATE (1.01x), from EKF-SLAM's answer 4.5 times it.
+gap), Gauss-Newton from this start is within 3 % of its known-association ATE on seeds 0, 2 and 3 and
+10.7x on seed 1 (a loop closure at steps 400-500 met with 100 dead-reckoned steps: the re-association's
+gates, that wide, take wrong pairings), where from EKF-SLAM's answer it is within 5 % on all four. Tried
+against it: the new steps of a stretch without a re-acquisition localised against the map by an EKF on the
+pose alone (the map held, each step's returns paired by JCBB against it) before the solve: the four
+circuits then within 3.5 % (seed 1: 1.01x), MR.CLAM robot 2 1.15x, robot 3 6.9x. So EKF-SLAM's answer stays
+the smoothers' default start; this one is for runs with long stretches blind. On the circuit of the tests
+(400 steps, no return for 80 steps while the steering is misreported, the heading 18 degrees off at
+re-acquisition) Gauss-Newton from this start reaches its known-association ATE (1.01x), from EKF-SLAM's
+answer 4.5 times it.
 """
 from __future__ import annotations
 
